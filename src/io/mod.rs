@@ -1,0 +1,16 @@
+//! File formats (SPEC 2 and 4.2). Every EXR goes through [`exr_io`]; every output
+//! is written through [`atomic`]. Knows the model's types, nothing of egui or wgpu.
+
+pub mod atomic;
+pub mod calibration;
+pub mod directional;
+pub mod error;
+pub mod exr_io;
+pub mod image_name;
+pub mod maps_folder;
+pub mod material_info;
+pub mod matv5;
+pub mod observations;
+pub mod ubofab;
+
+pub use error::FormatError;

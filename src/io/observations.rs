@@ -1,0 +1,220 @@
+//! The in-memory store of measurements: one f16 value per pixel and image, `-1`
+//! for an invalid observation.
+//!
+//! Layout: the image is cut into 8 x 8 pixel tiles; each tile holds all images
+//! one after another (`[tile][image][8 rows][8 cols]`). Both access patterns are
+//! then cheap: a fitter takes a tile (all observations of 64 pixels, 62 KB for
+//! 488 images, in one contiguous run that fits in L2) and the viewer extracts one
+//! image by copying 64 contiguous values per tile. A pixel-interleaved layout
+//! would make the viewer's image extraction stride over the whole stack; an
+//! image-major layout would make every fitted pixel touch hundreds of pages.
+//! Values stay f16 (2 bytes each); nothing here keeps an f32 copy.
+
+use half::f16;
+
+/// Tile edge in pixels.
+pub const TILE: usize = 8;
+const TILE_PIXELS: usize = TILE * TILE;
+
+/// The value of an invalid observation.
+pub const INVALID: f16 = f16::from_f32_const(-1.0);
+
+/// True if a stored value is a usable observation (not `-1`, not NaN).
+#[inline]
+#[must_use]
+pub fn is_valid(v: f16) -> bool {
+    let f = v.to_f32();
+    f >= 0.0 && f.is_finite()
+}
+
+/// A stack of `images` single-channel f16 images of `width` x `height`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ObservationStack {
+    width: usize,
+    height: usize,
+    images: usize,
+    tiles_x: usize,
+    tiles_y: usize,
+    data: Vec<f16>,
+}
+
+impl ObservationStack {
+    /// A stack with every observation invalid.
+    #[must_use]
+    pub fn new(width: usize, height: usize, images: usize) -> Self {
+        let (tiles_x, tiles_y) = (width.div_ceil(TILE), height.div_ceil(TILE));
+        Self {
+            width,
+            height,
+            images,
+            tiles_x,
+            tiles_y,
+            data: vec![INVALID; tiles_x * tiles_y * images * TILE_PIXELS],
+        }
+    }
+
+    /// Width in pixels.
+    #[must_use]
+    pub fn width(&self) -> usize {
+        self.width
+    }
+
+    /// Height in pixels.
+    #[must_use]
+    pub fn height(&self) -> usize {
+        self.height
+    }
+
+    /// Number of images.
+    #[must_use]
+    pub fn images(&self) -> usize {
+        self.images
+    }
+
+    /// Tiles along x and y.
+    #[must_use]
+    pub fn tiles(&self) -> (usize, usize) {
+        (self.tiles_x, self.tiles_y)
+    }
+
+    /// Bytes held.
+    #[must_use]
+    pub fn bytes(&self) -> usize {
+        self.data.len() * 2
+    }
+
+    #[inline]
+    fn offset(&self, image: usize, col: usize, row: usize) -> usize {
+        let tile = (row / TILE) * self.tiles_x + col / TILE;
+        ((tile * self.images + image) * TILE + row % TILE) * TILE + col % TILE
+    }
+
+    /// One value.
+    #[inline]
+    #[must_use]
+    pub fn get(&self, image: usize, col: usize, row: usize) -> f16 {
+        self.data[self.offset(image, col, row)]
+    }
+
+    /// Sets one value.
+    #[inline]
+    pub fn set(&mut self, image: usize, col: usize, row: usize, v: f16) {
+        let o = self.offset(image, col, row);
+        self.data[o] = v;
+    }
+
+    /// Stores a run of values of one image row starting at `col0`, mapping any
+    /// non-finite or negative value to [`INVALID`].
+    pub fn set_run(
+        &mut self,
+        image: usize,
+        row: usize,
+        col0: usize,
+        values: impl IntoIterator<Item = f16>,
+    ) {
+        let mut col = col0;
+        for v in values {
+            if col >= self.width {
+                break;
+            }
+            let v = if is_valid(v) { v } else { INVALID };
+            let o = self.offset(image, col, row);
+            self.data[o] = v;
+            col += 1;
+        }
+    }
+
+    /// Copies image `image` into `out` (row-major, `width * height` f32 values).
+    pub fn image_into(&self, image: usize, out: &mut [f32]) {
+        assert_eq!(out.len(), self.width * self.height);
+        for ty in 0..self.tiles_y {
+            for tx in 0..self.tiles_x {
+                let base = ((ty * self.tiles_x + tx) * self.images + image) * TILE_PIXELS;
+                let block = &self.data[base..base + TILE_PIXELS];
+                for r in 0..TILE {
+                    let row = ty * TILE + r;
+                    if row >= self.height {
+                        break;
+                    }
+                    for c in 0..TILE {
+                        let col = tx * TILE + c;
+                        if col >= self.width {
+                            break;
+                        }
+                        out[row * self.width + col] = block[r * TILE + c].to_f32();
+                    }
+                }
+            }
+        }
+    }
+
+    /// Copies all observations of one pixel into `out` (`images` values).
+    pub fn pixel_into(&self, col: usize, row: usize, out: &mut [f16]) {
+        assert_eq!(out.len(), self.images);
+        let base = self.offset(0, col, row);
+        for (k, o) in out.iter_mut().enumerate() {
+            *o = self.data[base + k * TILE_PIXELS];
+        }
+    }
+
+    /// The raw block of tile (`tx`, `ty`): `images` runs of 64 values, row-major
+    /// within the tile. Pixels past the image edge hold [`INVALID`].
+    #[must_use]
+    pub fn tile(&self, tx: usize, ty: usize) -> &[f16] {
+        let base = (ty * self.tiles_x + tx) * self.images * TILE_PIXELS;
+        &self.data[base..base + self.images * TILE_PIXELS]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn image_pixel_and_tile_views_agree() {
+        let (w, h, n) = (13, 10, 5);
+        let mut s = ObservationStack::new(w, h, n);
+        let value = |k: usize, c: usize, r: usize| (k * 1000 + r * 20 + c) as f32 * 0.01;
+        for k in 0..n {
+            for r in 0..h {
+                s.set_run(k, r, 0, (0..w).map(|c| f16::from_f32(value(k, c, r))));
+            }
+        }
+        let mut img = vec![0.0; w * h];
+        s.image_into(3, &mut img);
+        let mut px = vec![f16::ZERO; n];
+        s.pixel_into(12, 9, &mut px);
+        for k in 0..n {
+            assert!((px[k].to_f32() - value(k, 12, 9)).abs() < 0.05);
+        }
+        for r in 0..h {
+            for c in 0..w {
+                assert!((img[r * w + c] - value(3, c, r)).abs() < 0.05);
+            }
+        }
+        // The last tile's padding stays invalid.
+        let t = s.tile(1, 1);
+        assert_eq!(t.len(), n * 64);
+        assert!(!is_valid(t[7 * 8 + 7]));
+    }
+
+    #[test]
+    fn negative_and_nan_become_invalid() {
+        let mut s = ObservationStack::new(4, 1, 1);
+        s.set_run(
+            0,
+            0,
+            0,
+            [
+                f16::from_f32(0.5),
+                f16::from_f32(-1.0),
+                f16::NAN,
+                f16::INFINITY,
+            ],
+        );
+        assert!(is_valid(s.get(0, 0, 0)));
+        assert!(
+            !is_valid(s.get(0, 1, 0)) && !is_valid(s.get(0, 2, 0)) && !is_valid(s.get(0, 3, 0))
+        );
+    }
+}

@@ -1,0 +1,478 @@
+//! The scanner layout of the public Bonn UBOFAB19 release (SPEC 2.1): one folder
+//! per material with `matXXXX.txt`, the calibration, the pan / poly / lls EXRs and
+//! the position maps. Loading streams each EXR straight into the f16
+//! [`ObservationStack`]s, so peak memory is the stacks plus a few decoded blocks.
+
+use super::calibration::Calibration;
+use super::error::{FormatError, Result};
+use super::exr_io::{self, ExrInfo};
+use super::image_name::{Colour, EXPECTED_FORM, ImageKind, ImageName};
+use super::material_info::MaterialInfo;
+use super::observations::ObservationStack;
+use crate::model::Vec3;
+use crate::model::measurement::LUMINANCE_WEIGHTS;
+use std::path::{Path, PathBuf};
+
+/// The files of one material folder.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MaterialFiles {
+    /// The folder.
+    pub dir: PathBuf,
+    /// The file prefix (`mat0001`).
+    pub id: String,
+    /// `matXXXX.txt`.
+    pub info: PathBuf,
+    /// `matXXXX_calibration.mat`.
+    pub calibration: PathBuf,
+    /// `matXXXX_pan.exr`.
+    pub pan: PathBuf,
+    /// `matXXXX_poly.exr`.
+    pub poly: PathBuf,
+    /// `matXXXX_lls.exr`.
+    pub lls: PathBuf,
+    /// `matXXXX_xyz_rot000.exr`.
+    pub xyz: PathBuf,
+    /// `matXXXX_xyz_others.exr`.
+    pub xyz_others: PathBuf,
+}
+
+/// The suffixes of measurement files: a folder holding any of them is input that
+/// we never write into.
+pub const MEASUREMENT_SUFFIXES: [&str; 6] = [
+    "_pan.exr",
+    "_poly.exr",
+    "_lls.exr",
+    "_calibration.mat",
+    "_xyz_rot000.exr",
+    "_xyz_others.exr",
+];
+
+/// The first measurement file in `dir`, if any (used to refuse writing there).
+#[must_use]
+pub fn find_measurement_file(dir: &Path) -> Option<String> {
+    let entries = std::fs::read_dir(dir).ok()?;
+    for e in entries.flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        if MEASUREMENT_SUFFIXES.iter().any(|s| name.ends_with(s)) {
+            return Some(name);
+        }
+    }
+    None
+}
+
+impl MaterialFiles {
+    /// The file names for material `id` in `dir` (whether or not they exist).
+    #[must_use]
+    pub fn named(dir: &Path, id: &str) -> Self {
+        let f = |suffix: &str| dir.join(format!("{id}{suffix}"));
+        Self {
+            dir: dir.into(),
+            id: id.into(),
+            info: f(".txt"),
+            calibration: f("_calibration.mat"),
+            pan: f("_pan.exr"),
+            poly: f("_poly.exr"),
+            lls: f("_lls.exr"),
+            xyz: f("_xyz_rot000.exr"),
+            xyz_others: f("_xyz_others.exr"),
+        }
+    }
+
+    /// Finds the material in `dir` by its `*_pan.exr` file.
+    pub fn find(dir: &Path) -> Result<Self> {
+        let entries =
+            std::fs::read_dir(dir).map_err(|e| FormatError::io(dir, "cannot list folder", e))?;
+        let mut ids: Vec<String> = entries
+            .flatten()
+            .filter_map(|e| {
+                e.file_name()
+                    .to_string_lossy()
+                    .strip_suffix("_pan.exr")
+                    .map(str::to_string)
+            })
+            .collect();
+        ids.sort();
+        match ids.as_slice() {
+            [id] => Ok(Self::named(dir, id)),
+            [] => Err(FormatError::invalid(
+                dir,
+                "not a material folder: no matXXXX_pan.exr",
+            )),
+            _ => Err(FormatError::invalid(
+                dir,
+                format!("several materials in one folder: {}", ids.join(", ")),
+            )),
+        }
+    }
+
+    /// The folder of a fit of this material (`fits/<name>`).
+    #[must_use]
+    pub fn fit_dir(&self, name: &str) -> PathBuf {
+        self.dir.join("fits").join(name)
+    }
+}
+
+/// True if `dir` looks like a material folder.
+#[must_use]
+pub fn is_material_dir(dir: &Path) -> bool {
+    MaterialFiles::find(dir).is_ok()
+}
+
+/// What to load.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct LoadOptions {
+    /// Also load the LLS images (optional for fitting; 280 more images).
+    pub lls: bool,
+}
+
+impl Default for LoadOptions {
+    fn default() -> Self {
+        Self { lls: false }
+    }
+}
+
+/// A loaded material: description, geometry and measurements.
+#[derive(Clone, Debug)]
+pub struct Material {
+    /// Its files.
+    pub files: MaterialFiles,
+    /// `matXXXX.txt`.
+    pub info: MaterialInfo,
+    /// The calibration.
+    pub calibration: Calibration,
+    /// Width in pixels.
+    pub width: usize,
+    /// Height in pixels.
+    pub height: usize,
+    /// Per-pixel 3D position in mm (row-major).
+    pub xyz_mm: Vec<Vec3>,
+    /// The pan images, in file channel order.
+    pub pan_names: Vec<ImageName>,
+    /// RGB-to-grey weights of each pan image.
+    pub pan_weights: Vec<[f32; 3]>,
+    /// Pan measurements.
+    pub pan: ObservationStack,
+    /// The colour images (without colour), sorted by name.
+    pub poly_names: Vec<ImageName>,
+    /// Poly measurements: image `3 k + c` is colour `c` (R, G, B) of `poly_names[k]`.
+    pub poly: ObservationStack,
+    /// LLS images, if loaded.
+    pub lls_names: Vec<ImageName>,
+    /// LLS measurements, if loaded.
+    pub lls: Option<ObservationStack>,
+}
+
+/// A progress callback: gets the fraction done, returns false to cancel.
+pub type Progress<'a> = &'a mut dyn FnMut(f32) -> bool;
+
+fn parse_names(info: &ExrInfo, kind: ImageKind) -> Result<Vec<ImageName>> {
+    let part = info
+        .parts
+        .first()
+        .ok_or_else(|| FormatError::invalid(&info.path, "has no image part"))?;
+    part.channels
+        .iter()
+        .map(|c| match ImageName::parse(&c.name) {
+            Some(n) if n.kind == kind => Ok(n),
+            _ => Err(FormatError::BadChannelName {
+                path: info.path.clone(),
+                name: c.name.clone(),
+                expected: EXPECTED_FORM,
+            }),
+        })
+        .collect()
+}
+
+fn check_size(
+    path: &Path,
+    what: &str,
+    found: (usize, usize),
+    expected: (usize, usize),
+) -> Result<()> {
+    if found == expected {
+        Ok(())
+    } else {
+        Err(FormatError::SizeMismatch {
+            path: path.into(),
+            what: what.into(),
+            found_width: found.0,
+            found_height: found.1,
+            expected_width: expected.0,
+            expected_height: expected.1,
+        })
+    }
+}
+
+fn check_geometry(cal_path: &Path, cal: &Calibration, names: &[ImageName]) -> Result<()> {
+    for n in names {
+        let missing = |what: String| FormatError::MissingGeometry {
+            path: cal_path.into(),
+            name: what,
+            image: n.to_string(),
+        };
+        let rot = cal
+            .rotation(n.rotation_deg)
+            .ok_or_else(|| missing(format!("rotation rot{:03}", n.rotation_deg)))?;
+        if !rot.cameras_mm.contains_key(&n.camera) {
+            return Err(missing(format!(
+                "camera cv{:02} in rot{:03}",
+                n.camera, n.rotation_deg
+            )));
+        }
+        match n.light {
+            crate::io::image_name::Light::Led(il) => {
+                if !rot.leds_mm.contains_key(&il) {
+                    return Err(missing(format!(
+                        "LED il{il:02} in rot{:03}",
+                        n.rotation_deg
+                    )));
+                }
+            }
+            crate::io::image_name::Light::Lls { index, .. } => {
+                if index == 0 || index as usize > rot.lls_corners_mm.len() {
+                    return Err(missing(format!(
+                        "LLS position {index} in rot{:03}.llsCorners",
+                        n.rotation_deg
+                    )));
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Streams a measurement EXR into a stack; `slot(channel)` maps a file channel to
+/// a stack image.
+fn load_stack(
+    path: &Path,
+    info: &ExrInfo,
+    images: usize,
+    slot: &[usize],
+    progress: Progress<'_>,
+    done: f32,
+    share: f32,
+) -> Result<ObservationStack> {
+    let part = &info.parts[0];
+    let mut stack = ObservationStack::new(part.width, part.height, images);
+    let total_lines = (part.channels.len() * part.height).max(1);
+    let mut lines = 0usize;
+    let step = (total_lines / 100).max(1);
+    exr_io::read_part(path, 0, |_, line| {
+        let n = line.samples.len();
+        stack.set_run(
+            slot[line.channel],
+            line.row,
+            line.col,
+            (0..n).map(|i| line.samples.get_f16(i)),
+        );
+        lines += 1;
+        if lines % step == 0 && !progress(done + share * lines as f32 / total_lines as f32) {
+            return Err(FormatError::Cancelled { path: path.into() });
+        }
+        Ok(())
+    })?;
+    Ok(stack)
+}
+
+impl Material {
+    /// Loads a material folder.
+    pub fn load(dir: &Path, options: LoadOptions, progress: Progress<'_>) -> Result<Self> {
+        let files = MaterialFiles::find(dir)?;
+        let info = MaterialInfo::read(&files.info)?;
+        let calibration = Calibration::read(&files.calibration)?;
+
+        let pan_info = exr_io::read_info(&files.pan)?;
+        let pan_names = parse_names(&pan_info, ImageKind::Pan)?;
+        let poly_info = exr_io::read_info(&files.poly)?;
+        let poly_channels = parse_names(&poly_info, ImageKind::Poly)?;
+        let size = (pan_info.parts[0].width, pan_info.parts[0].height);
+        check_size(&files.info, "pixel dimensions", info.pixels, size)?;
+        check_size(
+            &files.poly,
+            "poly images",
+            (poly_info.parts[0].width, poly_info.parts[0].height),
+            size,
+        )?;
+        check_geometry(&files.calibration, &calibration, &pan_names)?;
+        check_geometry(&files.calibration, &calibration, &poly_channels)?;
+
+        // Colour images: distinct names without colour, each needing R, G and B.
+        let mut poly_names: Vec<ImageName> = Vec::new();
+        let mut keys: Vec<String> = Vec::new();
+        for n in &poly_channels {
+            let key = n.without_colour().to_string();
+            if !keys.contains(&key) {
+                keys.push(key);
+                poly_names.push(n.without_colour());
+            }
+        }
+        let mut order: Vec<usize> = (0..keys.len()).collect();
+        order.sort_by(|&a, &b| keys[a].cmp(&keys[b]));
+        let poly_names: Vec<ImageName> = order.iter().map(|&i| poly_names[i]).collect();
+        let keys: Vec<String> = order.iter().map(|&i| keys[i].clone()).collect();
+        let mut poly_slot = Vec::with_capacity(poly_channels.len());
+        for n in &poly_channels {
+            let k = keys
+                .binary_search(&n.without_colour().to_string())
+                .unwrap_or(0);
+            poly_slot.push(3 * k + n.colour.map_or(0, Colour::index));
+        }
+        for (k, key) in keys.iter().enumerate() {
+            for c in [Colour::R, Colour::G, Colour::B] {
+                if !poly_slot.contains(&(3 * k + c.index())) {
+                    return Err(FormatError::MissingChannel {
+                        path: files.poly.clone(),
+                        channel: format!("{key}_{}", c.letter()),
+                        expected: "R, G and B channels for every colour image".into(),
+                    });
+                }
+            }
+        }
+
+        // Grey weights of each pan image, from poly2panIndices/Weights.
+        let mut pan_weights = vec![LUMINANCE_WEIGHTS; pan_names.len()];
+        let cal = &calibration;
+        if !cal.poly2pan_indices.is_empty() {
+            if cal.poly2pan_indices.len() != poly_names.len() {
+                return Err(FormatError::invalid(
+                    &files.calibration,
+                    format!(
+                        "poly2panIndices has {} entries, expected one per colour image ({})",
+                        cal.poly2pan_indices.len(),
+                        poly_names.len()
+                    ),
+                ));
+            }
+            for (k, &idx) in cal.poly2pan_indices.iter().enumerate() {
+                if idx == 0 || idx > pan_names.len() {
+                    return Err(FormatError::invalid(
+                        &files.calibration,
+                        format!(
+                            "poly2panIndices[{k}] = {idx}, but there are {} pan images",
+                            pan_names.len()
+                        ),
+                    ));
+                }
+                pan_weights[idx - 1] = cal.poly2pan_weights[k];
+            }
+        }
+
+        let (xw, xh, xyz) = exr_io::read_channels_f32(&files.xyz, &["X", "Y", "Z"])?;
+        check_size(&files.xyz, "position map", (xw, xh), size)?;
+        let xyz_mm: Vec<Vec3> = (0..xw * xh)
+            .map(|i| Vec3::new(xyz[0][i], xyz[1][i], xyz[2][i]))
+            .collect();
+        drop(xyz);
+
+        let (lls_share, n_lls) = if options.lls { (0.25, 1.0) } else { (0.0, 0.0) };
+        let pan_share = (1.0 - lls_share) * 0.6;
+        let pan_slot: Vec<usize> = (0..pan_names.len()).collect();
+        let pan = load_stack(
+            &files.pan,
+            &pan_info,
+            pan_names.len(),
+            &pan_slot,
+            progress,
+            0.0,
+            pan_share,
+        )?;
+        let poly = load_stack(
+            &files.poly,
+            &poly_info,
+            3 * poly_names.len(),
+            &poly_slot,
+            progress,
+            pan_share,
+            (1.0 - lls_share) * 0.4,
+        )?;
+        let (lls_names, lls) = if n_lls > 0.0 {
+            let lls_info = exr_io::read_info(&files.lls)?;
+            let names = parse_names(&lls_info, ImageKind::Lls)?;
+            check_size(
+                &files.lls,
+                "LLS images",
+                (lls_info.parts[0].width, lls_info.parts[0].height),
+                size,
+            )?;
+            check_geometry(&files.calibration, &calibration, &names)?;
+            let slot: Vec<usize> = (0..names.len()).collect();
+            let stack = load_stack(
+                &files.lls,
+                &lls_info,
+                names.len(),
+                &slot,
+                progress,
+                1.0 - lls_share,
+                lls_share,
+            )?;
+            (names, Some(stack))
+        } else {
+            (Vec::new(), None)
+        };
+        progress(1.0);
+        Ok(Self {
+            files,
+            info,
+            calibration,
+            width: size.0,
+            height: size.1,
+            xyz_mm,
+            pan_names,
+            pan_weights,
+            pan,
+            poly_names,
+            poly,
+            lls_names,
+            lls,
+        })
+    }
+
+    /// LED and camera position (mm) of a point-lit image.
+    #[must_use]
+    pub fn led_and_camera(&self, name: &ImageName) -> Option<(Vec3, Vec3)> {
+        let rot = self.calibration.rotation(name.rotation_deg)?;
+        Some((
+            *rot.leds_mm.get(&name.led()?)?,
+            *rot.cameras_mm.get(&name.camera)?,
+        ))
+    }
+
+    /// Bytes of measurement data held.
+    #[must_use]
+    pub fn measurement_bytes(&self) -> usize {
+        self.pan.bytes() + self.poly.bytes() + self.lls.as_ref().map_or(0, ObservationStack::bytes)
+    }
+
+    /// The fits found under `fits/`, by name.
+    #[must_use]
+    pub fn fit_names(&self) -> Vec<String> {
+        list_fits(&self.files.dir)
+    }
+}
+
+/// The names of the fits in `<material>/fits/` that hold a `fit.json`.
+#[must_use]
+pub fn list_fits(material_dir: &Path) -> Vec<String> {
+    let mut names: Vec<String> = std::fs::read_dir(material_dir.join("fits"))
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter(|e| e.path().join("fit.json").is_file())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    names
+}
+
+/// The material folders of a test set, sorted by name.
+pub fn list_materials(set_dir: &Path) -> Result<Vec<PathBuf>> {
+    let entries = std::fs::read_dir(set_dir)
+        .map_err(|e| FormatError::io(set_dir, "cannot list folder", e))?;
+    let mut dirs: Vec<PathBuf> = entries
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.is_dir() && is_material_dir(p))
+        .collect();
+    dirs.sort();
+    Ok(dirs)
+}

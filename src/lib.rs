@@ -1,0 +1,23 @@
+//! svbrdf-inspector: load material scans and SVBRDF fits, re-render them under
+//! every measured light and view, and compare.
+//!
+//! A tour of the modules, in dependency order (each may import only those above it):
+//!
+//! - [`model`]: the physics. The Ward BRDF of SPEC 3.3, local frames from the
+//!   heightmap, the measurement model of SPEC 3.4, parameter maps and heightmap
+//!   visibility. Pure f32 maths, no allocation per evaluation, no I/O.
+//! - [`io`]: file formats. The one OpenEXR loader every EXR read goes through, the
+//!   UBOFAB19 scanner layout (channel names, calibration `.mat`, `matXXXX.txt`),
+//!   the f16 observation store, directional-light captures, the maps folder, and
+//!   atomic writes. Typed errors that name the file.
+//! - [`sim`]: the virtual scanner (SPEC 6): a TAC7-like rig, procedural and
+//!   texture-derived material families, shadows, masking, noise, f16 output.
+//! - [`rerender`]: re-renders a fit under measured geometries or a free light on
+//!   the CPU; [`metrics`]: SPEC 5's MAD, RMSE and parameter errors; [`eval`]: the
+//!   report over a test set.
+//! - [`demo`]: the built-in demo set in the user's data directory.
+//! - [`bench`]: the `bench` command's measurements.
+//! - [`ui`]: the eframe application; reads the store, sends commands to workers.
+
+pub mod io;
+pub mod model;

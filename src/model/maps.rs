@@ -1,0 +1,366 @@
+//! The 13 parameter maps of an SVBRDF fit (SPEC 3.1), row 0 at the top.
+
+use super::frame::{LocalFrame, geometric_tangent, normal_from_xy};
+use super::measurement::Surface;
+use super::vec3::Vec3;
+use super::ward::{SIGMA_MAX, SIGMA_MIN, WardParams};
+
+/// Names of the maps, in the order of SPEC 4.2, for messages and file names.
+pub const MAP_NAMES: [&str; 7] = [
+    "diffuse_albedo",
+    "specular_albedo",
+    "fresnel_f0",
+    "sigma",
+    "normal",
+    "anisotropy_angle",
+    "height",
+];
+
+/// A full set of parameter maps, one value set per pixel, row-major.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SvbrdfMaps {
+    /// Width in pixels.
+    pub width: usize,
+    /// Height in pixels.
+    pub height: usize,
+    /// Physical width of the sample in mm.
+    pub width_mm: f32,
+    /// Physical height of the sample in mm.
+    pub height_mm: f32,
+    /// Diffuse albedo a_d (linear RGB).
+    pub diffuse: Vec<[f32; 3]>,
+    /// Specular albedo a_s (linear RGB).
+    pub specular: Vec<[f32; 3]>,
+    /// Fresnel F0.
+    pub f0: Vec<f32>,
+    /// Ward (sigma_x, sigma_y).
+    pub sigma: Vec<[f32; 2]>,
+    /// Unit shading normal in the sample frame.
+    pub normal: Vec<[f32; 3]>,
+    /// Anisotropy angle alpha in radians.
+    pub alpha: Vec<f32>,
+    /// Height H in mm.
+    pub height_map_mm: Vec<f32>,
+    /// 1 where the fit is valid, 0 where it is not; `None` means valid everywhere.
+    pub validity: Option<Vec<f32>>,
+}
+
+/// A problem found by [`SvbrdfMaps::check`].
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum MapProblem {
+    /// A map has a different number of pixels than width x height.
+    #[error("map {map} has {found} pixels, expected {expected} ({width} x {height})")]
+    SizeMismatch {
+        /// Which map.
+        map: &'static str,
+        /// Pixels found.
+        found: usize,
+        /// Pixels expected.
+        expected: usize,
+        /// Width.
+        width: usize,
+        /// Height.
+        height: usize,
+    },
+    /// NaN or infinity in a map.
+    #[error("map {map} holds a non-finite value at pixel (col {col}, row {row})")]
+    NonFinite {
+        /// Which map.
+        map: &'static str,
+        /// Column.
+        col: usize,
+        /// Row.
+        row: usize,
+    },
+    /// A value outside SPEC 3.1's range.
+    #[error("map {map} holds {value} at pixel (col {col}, row {row}), expected {expected}")]
+    OutOfRange {
+        /// Which map.
+        map: &'static str,
+        /// The value.
+        value: f32,
+        /// Column.
+        col: usize,
+        /// Row.
+        row: usize,
+        /// The allowed range in words.
+        expected: &'static str,
+    },
+}
+
+impl SvbrdfMaps {
+    /// Constant maps: a flat, uniform material (useful for tests and defaults).
+    #[must_use]
+    pub fn uniform(
+        width: usize,
+        height: usize,
+        width_mm: f32,
+        height_mm: f32,
+        p: &WardParams,
+    ) -> Self {
+        let n = width * height;
+        Self {
+            width,
+            height,
+            width_mm,
+            height_mm,
+            diffuse: vec![p.diffuse; n],
+            specular: vec![p.specular; n],
+            f0: vec![p.f0; n],
+            sigma: vec![[p.sigma_x, p.sigma_y]; n],
+            normal: vec![[0.0, 0.0, 1.0]; n],
+            alpha: vec![0.0; n],
+            height_map_mm: vec![0.0; n],
+            validity: None,
+        }
+    }
+
+    /// Pixel pitch along x in mm.
+    #[must_use]
+    pub fn pitch_x_mm(&self) -> f32 {
+        self.width_mm / self.width as f32
+    }
+
+    /// Pixel pitch along y in mm.
+    #[must_use]
+    pub fn pitch_y_mm(&self) -> f32 {
+        self.height_mm / self.height as f32
+    }
+
+    /// Number of pixels.
+    #[must_use]
+    pub fn len(&self) -> usize {
+        self.width * self.height
+    }
+
+    /// True for a 0 x 0 map set.
+    #[must_use]
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The BRDF parameters of pixel `i` (row-major index).
+    #[inline]
+    #[must_use]
+    pub fn ward(&self, i: usize) -> WardParams {
+        WardParams {
+            diffuse: self.diffuse[i],
+            specular: self.specular[i],
+            f0: self.f0[i],
+            sigma_x: self.sigma[i][0],
+            sigma_y: self.sigma[i][1],
+        }
+    }
+
+    /// The local frame of pixel `i` from the heightmap, shading normal and alpha.
+    #[inline]
+    #[must_use]
+    pub fn frame(&self, i: usize) -> LocalFrame {
+        let (col, row) = (i % self.width, i / self.width);
+        let t_g = geometric_tangent(&self.height_map_mm, self.width, col, row, self.pitch_x_mm());
+        let n = self.normal[i];
+        // Re-normalise: maps read from files may carry rounding.
+        let n_s = normal_from_xy(n[0], n[1]);
+        LocalFrame::new(t_g, n_s, self.alpha[i])
+    }
+
+    /// The full appearance of pixel `i`.
+    #[inline]
+    #[must_use]
+    pub fn surface(&self, i: usize) -> Surface {
+        Surface {
+            brdf: self.ward(i),
+            frame: self.frame(i),
+        }
+    }
+
+    /// True where the fit is valid.
+    #[inline]
+    #[must_use]
+    pub fn is_valid(&self, i: usize) -> bool {
+        self.validity.as_ref().is_none_or(|v| v[i] > 0.5)
+    }
+
+    /// The largest RGB value of the diffuse albedo over valid pixels: SPEC 5's
+    /// normaliser N.
+    #[must_use]
+    pub fn max_diffuse(&self) -> f32 {
+        let mut m = 0.0f32;
+        for (i, d) in self.diffuse.iter().enumerate() {
+            if self.is_valid(i) {
+                m = m.max(d[0]).max(d[1]).max(d[2]);
+            }
+        }
+        m
+    }
+
+    /// Checks sizes, finiteness and SPEC 3.1's ranges. Invalid pixels (validity 0)
+    /// must still be finite but are not range-checked.
+    pub fn check(&self) -> Result<(), MapProblem> {
+        let n = self.len();
+        let sizes: [(&'static str, usize); 7] = [
+            ("diffuse_albedo", self.diffuse.len()),
+            ("specular_albedo", self.specular.len()),
+            ("fresnel_f0", self.f0.len()),
+            ("sigma", self.sigma.len()),
+            ("normal", self.normal.len()),
+            ("anisotropy_angle", self.alpha.len()),
+            ("height", self.height_map_mm.len()),
+        ];
+        for (map, found) in sizes {
+            if found != n {
+                return Err(MapProblem::SizeMismatch {
+                    map,
+                    found,
+                    expected: n,
+                    width: self.width,
+                    height: self.height,
+                });
+            }
+        }
+        if let Some(v) = &self.validity
+            && v.len() != n
+        {
+            return Err(MapProblem::SizeMismatch {
+                map: "validity",
+                found: v.len(),
+                expected: n,
+                width: self.width,
+                height: self.height,
+            });
+        }
+        let w = self.width;
+        let at = |i: usize| (i % w, i / w);
+        for i in 0..n {
+            let (col, row) = at(i);
+            let values: [(&'static str, &[f32]); 7] = [
+                ("diffuse_albedo", &self.diffuse[i]),
+                ("specular_albedo", &self.specular[i]),
+                ("fresnel_f0", std::slice::from_ref(&self.f0[i])),
+                ("sigma", &self.sigma[i]),
+                ("normal", &self.normal[i]),
+                ("anisotropy_angle", std::slice::from_ref(&self.alpha[i])),
+                ("height", std::slice::from_ref(&self.height_map_mm[i])),
+            ];
+            for (map, vals) in values {
+                if vals.iter().any(|x| !x.is_finite()) {
+                    return Err(MapProblem::NonFinite { map, col, row });
+                }
+            }
+            if !self.is_valid(i) {
+                continue;
+            }
+            let range = |map, value: f32, ok: bool, expected| {
+                if ok {
+                    Ok(())
+                } else {
+                    Err(MapProblem::OutOfRange {
+                        map,
+                        value,
+                        col,
+                        row,
+                        expected,
+                    })
+                }
+            };
+            for &d in &self.diffuse[i] {
+                range("diffuse_albedo", d, (0.0..=1.0).contains(&d), "[0, 1]")?;
+            }
+            for &s in &self.specular[i] {
+                range("specular_albedo", s, s >= 0.0, ">= 0")?;
+            }
+            let f0 = self.f0[i];
+            range("fresnel_f0", f0, f0 > 0.0 && f0 < 1.0, "(0, 1)")?;
+            for &s in &self.sigma[i] {
+                // Allow the boundary itself and float rounding around it.
+                range(
+                    "sigma",
+                    s,
+                    (SIGMA_MIN * 0.999..=SIGMA_MAX * 1.001).contains(&s),
+                    "[0.01, 1]",
+                )?;
+            }
+            let nz = self.normal[i][2];
+            range("normal", nz, nz > 0.0, "z > 0")?;
+        }
+        Ok(())
+    }
+
+    /// The position of pixel centre (`col`, `row`) on the nominal flat sample in mm,
+    /// origin at the sample's centre (x right, y up), z the height.
+    #[must_use]
+    pub fn nominal_position_mm(&self, col: usize, row: usize) -> Vec3 {
+        let x = (col as f32 + 0.5 - self.width as f32 * 0.5) * self.pitch_x_mm();
+        let y = (self.height as f32 * 0.5 - row as f32 - 0.5) * self.pitch_y_mm();
+        Vec3::new(x, y, self.height_map_mm[row * self.width + col])
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample() -> SvbrdfMaps {
+        let p = WardParams {
+            diffuse: [0.3; 3],
+            specular: [1.0; 3],
+            f0: 0.04,
+            sigma_x: 0.2,
+            sigma_y: 0.3,
+        };
+        SvbrdfMaps::uniform(4, 3, 4.0, 3.0, &p)
+    }
+
+    #[test]
+    fn check_accepts_valid_and_names_problems() {
+        let mut m = sample();
+        assert_eq!(m.check(), Ok(()));
+        m.f0[5] = f32::NAN;
+        assert_eq!(
+            m.check(),
+            Err(MapProblem::NonFinite {
+                map: "fresnel_f0",
+                col: 1,
+                row: 1
+            })
+        );
+        let mut m = sample();
+        m.sigma.pop();
+        assert!(matches!(
+            m.check(),
+            Err(MapProblem::SizeMismatch { map: "sigma", .. })
+        ));
+        let mut m = sample();
+        m.diffuse[0][1] = 1.5;
+        assert!(matches!(
+            m.check(),
+            Err(MapProblem::OutOfRange {
+                map: "diffuse_albedo",
+                ..
+            })
+        ));
+        // Invalid pixels are not range-checked but must be finite.
+        m.validity = Some(vec![1.0; 12]);
+        m.validity.as_mut().unwrap()[0] = 0.0;
+        assert_eq!(m.check(), Ok(()));
+    }
+
+    #[test]
+    fn normaliser_is_max_rgb_of_valid_diffuse() {
+        let mut m = sample();
+        m.diffuse[3] = [0.1, 0.9, 0.2];
+        m.diffuse[4] = [0.95, 0.0, 0.0];
+        m.validity = Some(vec![1.0; 12]);
+        m.validity.as_mut().unwrap()[4] = 0.0;
+        assert_eq!(m.max_diffuse(), 0.9);
+    }
+
+    #[test]
+    fn nominal_positions_are_centred_with_y_up() {
+        let m = sample();
+        let a = m.nominal_position_mm(0, 0);
+        let b = m.nominal_position_mm(3, 2);
+        assert!((a.x + 1.5).abs() < 1e-6 && (a.y - 1.0).abs() < 1e-6);
+        assert!((b.x - 1.5).abs() < 1e-6 && (b.y + 1.0).abs() < 1e-6);
+    }
+}

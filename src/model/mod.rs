@@ -1,0 +1,16 @@
+//! The reflectance model (SPEC 3): vectors, frames, the Ward BRDF, the
+//! measurement model, parameter maps and heightmap visibility. Knows nothing of
+//! files, egui or wgpu.
+
+pub mod frame;
+pub mod maps;
+pub mod measurement;
+pub mod vec3;
+pub mod visibility;
+pub mod ward;
+
+pub use frame::LocalFrame;
+pub use maps::SvbrdfMaps;
+pub use measurement::Surface;
+pub use vec3::Vec3;
+pub use ward::WardParams;
