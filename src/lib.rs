@@ -19,5 +19,12 @@
 //! - [`bench`]: the `bench` command's measurements.
 //! - [`ui`]: the eframe application; reads the store, sends commands to workers.
 
+pub mod bench;
+pub mod demo;
+pub mod eval;
 pub mod io;
+pub mod metrics;
 pub mod model;
+pub mod rerender;
+pub mod sim;
+pub mod ui;

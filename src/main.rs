@@ -1,1 +1,323 @@
-fn main() {}
+//! The `svbrdf-inspector` binary: the inspector window (default) and the
+//! command-line tools (simulate, render, eval, bench).
+
+use anyhow::{Context, Result, bail};
+use clap::{Parser, Subcommand};
+use std::path::PathBuf;
+use svbrdf_inspector::io::exr_io::{self, ChannelSpec};
+use svbrdf_inspector::io::maps_folder::read_fit;
+use svbrdf_inspector::io::ubofab::{LoadOptions, Material};
+use svbrdf_inspector::model::Vec3;
+use svbrdf_inspector::rerender::{self, FreeLight};
+use svbrdf_inspector::sim::{ScanSettings, SetSpec, simulate_set};
+use svbrdf_inspector::{bench, eval, ui};
+
+#[derive(Parser)]
+#[command(
+    name = "svbrdf-inspector",
+    version,
+    about = "Inspect measured and fitted SVBRDFs of material scans"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Open the inspector on material folders, test-set folders or maps folders.
+    Open {
+        /// Folders to open.
+        paths: Vec<PathBuf>,
+    },
+    /// Write a simulated test set in the scanner layout, with ground-truth fits.
+    Simulate {
+        /// Output folder (materials go to OUT/matNNNN).
+        #[arg(long)]
+        out: PathBuf,
+        /// Number of materials.
+        #[arg(long, default_value_t = 8)]
+        materials: usize,
+        /// Edge length in pixels.
+        #[arg(long, default_value_t = 128)]
+        size: usize,
+        /// Seed (the same seed gives the same bytes).
+        #[arg(long, default_value_t = 2019)]
+        seed: u64,
+        /// Relative sensor noise.
+        #[arg(long, default_value_t = 0.01)]
+        noise: f32,
+        /// Skip the linear-light-source images.
+        #[arg(long)]
+        no_lls: bool,
+    },
+    /// Re-render a fit under a measured observation or a free point light.
+    Render {
+        /// The material folder (geometry and calibration).
+        #[arg(long)]
+        material: PathBuf,
+        /// The fit (maps folder).
+        #[arg(long)]
+        fit: PathBuf,
+        /// A measured image: a pan channel, a poly channel, or a poly image name without colour (RGB).
+        #[arg(long, conflicts_with = "light", required_unless_present = "light")]
+        image: Option<String>,
+        /// A free point light at X,Y,Z mm (radiance, seen from the top camera).
+        #[arg(long, value_parser = parse_vec3)]
+        light: Option<Vec3>,
+        /// Output .exr (linear) or .png (exposure, sRGB).
+        #[arg(long)]
+        out: PathBuf,
+        /// Exposure in stops for PNG output.
+        #[arg(long, default_value_t = 0.0)]
+        exposure: f32,
+    },
+    /// Evaluate a test set: SPEC 5's MAD, RMSE and parameter errors per material.
+    Eval {
+        /// The test-set folder.
+        #[arg(long)]
+        set: PathBuf,
+        /// The fit used as reference.
+        #[arg(long, default_value = "reference")]
+        reference: String,
+        /// The fit used as learned.
+        #[arg(long, default_value = "learned")]
+        learned: String,
+        /// The report (.json; a .csv is written beside it).
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Measure simulation, loading and model speed; prints a table.
+    Bench {
+        /// Also load a simulated 1306 x 1199 material with all 688 point-lit images (slow; needs ~4 GB disk).
+        #[arg(long)]
+        large: bool,
+        /// Folder for the benchmark's files (default: a temporary folder).
+        #[arg(long)]
+        dir: Option<PathBuf>,
+    },
+}
+
+fn parse_vec3(s: &str) -> Result<Vec3, String> {
+    let v: Vec<f32> = s
+        .split(',')
+        .map(|x| x.trim().parse::<f32>().map_err(|e| format!("{x:?}: {e}")))
+        .collect::<Result<_, _>>()?;
+    match v.as_slice() {
+        [x, y, z] if v.iter().all(|c| c.is_finite()) => Ok(Vec3::new(*x, *y, *z)),
+        _ => Err(format!("expected X,Y,Z in mm, got {s:?}")),
+    }
+}
+
+fn progress_bar(label: &str) -> impl FnMut(usize, usize, f32) -> bool + '_ {
+    let mut last = -1i32;
+    move |done, total, f| {
+        let pct = if done >= total {
+            100
+        } else {
+            (((done as f32 + f.clamp(0.0, 1.0)) / total.max(1) as f32) * 100.0) as i32
+        };
+        if pct != last {
+            last = pct;
+            eprint!("\r{label}: {pct:3}% ({done}/{total})");
+            if done == total {
+                eprintln!();
+            }
+        }
+        true
+    }
+}
+
+fn render(
+    material: &PathBuf,
+    fit: &PathBuf,
+    image: Option<&str>,
+    light: Option<Vec3>,
+    out: &PathBuf,
+    exposure: f32,
+) -> Result<()> {
+    let mat = Material::load(material, LoadOptions::geometry_only(), &mut |_| true)?;
+    let (maps, _) = read_fit(fit)?;
+    if (maps.width, maps.height) != (mat.width, mat.height) {
+        bail!(
+            "{}: fit is {} x {}, material {} is {} x {}",
+            fit.display(),
+            maps.width,
+            maps.height,
+            material.display(),
+            mat.width,
+            mat.height
+        );
+    }
+    let (w, h) = (mat.width, mat.height);
+    let channels: Vec<Vec<f32>> = if let Some(name) = image {
+        let obs = rerender::observations(&mat);
+        if let Some((_, _, o, _)) = obs.iter().find(|(_, _, _, n)| n.to_string() == name) {
+            let mut img = vec![0.0; w * h];
+            rerender::render_observation(&maps, &mat.xyz_mm, o, &mut img);
+            vec![img]
+        } else {
+            let rgb: Vec<_> = obs
+                .iter()
+                .filter(|(_, _, _, n)| n.without_colour().to_string() == name && n.colour.is_some())
+                .collect();
+            if rgb.len() != 3 {
+                bail!(
+                    "{}: no image named {name:?} (pan channels like pan_cv01_il009_rot000, poly channels like poly_cv01_il026_rot000_R, or a poly image without colour)",
+                    material.display()
+                );
+            }
+            rgb.iter()
+                .map(|(_, _, o, _)| {
+                    let mut img = vec![0.0; w * h];
+                    rerender::render_observation(&maps, &mat.xyz_mm, o, &mut img);
+                    img
+                })
+                .collect()
+        }
+    } else {
+        let light_mm = light.context("--light or --image is required")?;
+        let camera_mm = mat
+            .calibration
+            .rotation(0)
+            .and_then(|r| r.cameras_mm.get(&1).copied())
+            .unwrap_or(Vec3::new(0.0, 0.0, 640.0));
+        let fl = FreeLight {
+            light_mm,
+            camera_mm,
+            reference_distance_mm: light_mm.length().max(1.0),
+        };
+        let rad = rerender::render_free_light(&maps, &mat.xyz_mm, &fl);
+        (0..3).map(|c| rad.iter().map(|p| p[c]).collect()).collect()
+    };
+    let ext = out
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase);
+    match ext.as_deref() {
+        Some("exr") => {
+            let names: &[&str] = if channels.len() == 1 {
+                &["Y"]
+            } else {
+                &["R", "G", "B"]
+            };
+            let specs: Vec<ChannelSpec> = names.iter().map(|n| ChannelSpec::float(*n)).collect();
+            exr_io::write_exr(out, w, h, &specs, |row0, rows, buf| {
+                for (c, img) in channels.iter().enumerate() {
+                    buf[c * rows * w..(c + 1) * rows * w]
+                        .copy_from_slice(&img[row0 * w..(row0 + rows) * w]);
+                }
+                Ok(())
+            })?;
+        }
+        Some("png") => {
+            let mut rgb = Vec::with_capacity(w * h * 3);
+            for i in 0..w * h {
+                let px = if channels.len() == 1 {
+                    [channels[0][i]; 3]
+                } else {
+                    [channels[0][i], channels[1][i], channels[2][i]]
+                };
+                rgb.extend(rerender::tonemap_srgb8(px.map(|v| v.max(0.0)), exposure));
+            }
+            let img = image::RgbImage::from_raw(w as u32, h as u32, rgb).context("image buffer")?;
+            let mut bytes = Vec::new();
+            img.write_to(
+                &mut std::io::Cursor::new(&mut bytes),
+                image::ImageFormat::Png,
+            )?;
+            svbrdf_inspector::io::atomic::write_bytes_atomically(out, &bytes)?;
+        }
+        _ => bail!("{}: output must end in .exr or .png", out.display()),
+    }
+    println!("wrote {}", out.display());
+    Ok(())
+}
+
+fn main() -> Result<()> {
+    let cli = Cli::parse();
+    match cli.command {
+        None => ui::run(Vec::new()),
+        Some(Command::Open { paths }) => ui::run(paths),
+        Some(Command::Simulate {
+            out,
+            materials,
+            size,
+            seed,
+            noise,
+            no_lls,
+        }) => {
+            if size < 8 || materials == 0 {
+                bail!("--size must be at least 8 and --materials at least 1");
+            }
+            let spec = SetSpec {
+                materials,
+                size,
+                seed,
+                settings: ScanSettings {
+                    noise,
+                    lls: !no_lls,
+                    ..ScanSettings::default()
+                },
+            };
+            let t = std::time::Instant::now();
+            let dirs = simulate_set(&out, &spec, &mut progress_bar("simulating"))?;
+            println!(
+                "wrote {} materials to {} in {:.1} s",
+                dirs.len(),
+                out.display(),
+                t.elapsed().as_secs_f64()
+            );
+            Ok(())
+        }
+        Some(Command::Render {
+            material,
+            fit,
+            image,
+            light,
+            out,
+            exposure,
+        }) => render(&material, &fit, image.as_deref(), light, &out, exposure),
+        Some(Command::Eval {
+            set,
+            reference,
+            learned,
+            out,
+        }) => {
+            let roles = eval::FitRoles { reference, learned };
+            let mut bar = progress_bar("evaluating");
+            let bar = std::sync::Mutex::new(&mut bar);
+            let report = eval::evaluate_set(&set, &roles, &|d, t, f| {
+                bar.lock().map(|mut b| b(d, t, f)).unwrap_or(true)
+            })?;
+            let csv = eval::write_report(&report, &out)?;
+            eprintln!();
+            println!(
+                "{:<12} {:>12} {:>14} {:>14} {:>14}",
+                "material", "observations", "MAD meas-ref", "MAD meas-lrn", "MAD lrn-ref"
+            );
+            for m in &report.materials {
+                let f = |k: &str| m.mad.get(k).map_or("-".to_string(), |v| format!("{v:.5}"));
+                println!(
+                    "{:<12} {:>12} {:>14} {:>14} {:>14}",
+                    m.name,
+                    m.observations,
+                    f("measured_reference"),
+                    f("measured_learned"),
+                    f("learned_reference")
+                );
+            }
+            println!("wrote {} and {}", out.display(), csv.display());
+            Ok(())
+        }
+        Some(Command::Bench { large, dir }) => {
+            let dir = dir.unwrap_or_else(|| {
+                std::env::temp_dir().join(format!("svbrdf-bench-{}", std::process::id()))
+            });
+            let rows = bench::run(&dir, large)?;
+            bench::print_table(&rows);
+            let _ = std::fs::remove_dir_all(&dir);
+            Ok(())
+        }
+    }
+}

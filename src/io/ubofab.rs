@@ -121,13 +121,31 @@ pub fn is_material_dir(dir: &Path) -> bool {
 /// What to load.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct LoadOptions {
+    /// Load the point-lit measurements (pan and poly). Without them only the
+    /// description, calibration, image names and positions are read (for
+    /// rendering a fit under the material's geometry).
+    pub measurements: bool,
     /// Also load the LLS images (optional for fitting; 280 more images).
     pub lls: bool,
 }
 
 impl Default for LoadOptions {
     fn default() -> Self {
-        Self { lls: false }
+        Self {
+            measurements: true,
+            lls: false,
+        }
+    }
+}
+
+impl LoadOptions {
+    /// Geometry only: no measurement stacks.
+    #[must_use]
+    pub fn geometry_only() -> Self {
+        Self {
+            measurements: false,
+            lls: false,
+        }
     }
 }
 
@@ -367,24 +385,33 @@ impl Material {
         let (lls_share, n_lls) = if options.lls { (0.25, 1.0) } else { (0.0, 0.0) };
         let pan_share = (1.0 - lls_share) * 0.6;
         let pan_slot: Vec<usize> = (0..pan_names.len()).collect();
-        let pan = load_stack(
-            &files.pan,
-            &pan_info,
-            pan_names.len(),
-            &pan_slot,
-            progress,
-            0.0,
-            pan_share,
-        )?;
-        let poly = load_stack(
-            &files.poly,
-            &poly_info,
-            3 * poly_names.len(),
-            &poly_slot,
-            progress,
-            pan_share,
-            (1.0 - lls_share) * 0.4,
-        )?;
+        let (pan, poly) = if options.measurements {
+            let pan = load_stack(
+                &files.pan,
+                &pan_info,
+                pan_names.len(),
+                &pan_slot,
+                progress,
+                0.0,
+                pan_share,
+            )?;
+            let poly_share = (1.0 - lls_share) * 0.4;
+            let poly = load_stack(
+                &files.poly,
+                &poly_info,
+                3 * poly_names.len(),
+                &poly_slot,
+                progress,
+                pan_share,
+                poly_share,
+            )?;
+            (pan, poly)
+        } else {
+            (
+                ObservationStack::new(size.0, size.1, 0),
+                ObservationStack::new(size.0, size.1, 0),
+            )
+        };
         let (lls_names, lls) = if n_lls > 0.0 {
             let lls_info = exr_io::read_info(&files.lls)?;
             let names = parse_names(&lls_info, ImageKind::Lls)?;

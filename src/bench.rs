@@ -1,0 +1,211 @@
+//! The `bench` command: speed and memory of simulation, loading and the model,
+//! printed as a table. Ratios are measured in one run, since a shared machine is
+//! noisy; nothing here is asserted in tests.
+
+use crate::io::exr_io;
+use crate::io::ubofab::{LoadOptions, Material, MaterialFiles};
+use crate::model::measurement::Surface;
+use crate::model::{LocalFrame, Vec3, WardParams};
+use crate::sim::{Family, ScanSettings, SetSpec, families, scanner, simulate_set};
+use std::path::Path;
+use std::time::Instant;
+
+/// One row of the table.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Row {
+    /// What was measured.
+    pub what: String,
+    /// The number.
+    pub value: f64,
+    /// Its unit.
+    pub unit: &'static str,
+}
+
+fn row(what: impl Into<String>, value: f64, unit: &'static str) -> Row {
+    Row {
+        what: what.into(),
+        value,
+        unit,
+    }
+}
+
+/// Peak resident set size of this process in bytes (Linux), if known.
+#[must_use]
+pub fn peak_rss_bytes() -> Option<u64> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = s.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
+}
+
+/// Current resident set size in bytes (Linux), if known.
+#[must_use]
+pub fn rss_bytes() -> Option<u64> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = s.lines().find(|l| l.starts_with("VmRSS:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
+}
+
+/// Resets the peak RSS counter (Linux: writing 5 to clear_refs), so the next
+/// reading covers only what follows.
+pub fn reset_peak_rss() {
+    let _ = std::fs::write("/proc/self/clear_refs", "5");
+}
+
+/// Model evaluations per second on one thread.
+#[must_use]
+pub fn model_evals_per_second() -> f64 {
+    let s = Surface {
+        brdf: WardParams {
+            diffuse: [0.3, 0.2, 0.1],
+            specular: [1.0; 3],
+            f0: 0.05,
+            sigma_x: 0.1,
+            sigma_y: 0.3,
+        },
+        frame: LocalFrame::flat(Vec3::new(0.1, 0.05, 0.99).normalize(), 0.3),
+    };
+    let n = 4_000_000u32;
+    let t = Instant::now();
+    let mut acc = 0.0f32;
+    for k in 0..n {
+        let a = k as f32 * 1e-6;
+        let l = Vec3::new(a.sin() * 0.6, 0.3, 0.74).normalize();
+        let v = Vec3::new(-0.2, a.cos() * 0.5, 0.84).normalize();
+        acc += s.grey_reflectance_factor(l, v, crate::model::measurement::LUMINANCE_WEIGHTS);
+    }
+    std::hint::black_box(acc);
+    f64::from(n) / t.elapsed().as_secs_f64()
+}
+
+fn load_rows(dir: &Path, label: &str, rows: &mut Vec<Row>) -> crate::io::error::Result<()> {
+    let files = MaterialFiles::find(dir)?;
+    // Bare decode: every line of pan and poly, discarded.
+    let t = Instant::now();
+    for p in [&files.pan, &files.poly] {
+        exr_io::read_part(p, 0, |_, line| {
+            std::hint::black_box(line.samples.len());
+            Ok(())
+        })?;
+    }
+    let bare = t.elapsed().as_secs_f64();
+    let before = rss_bytes().unwrap_or(0);
+    reset_peak_rss();
+    let t = Instant::now();
+    let m = Material::load(dir, LoadOptions::default(), &mut |_| true)?;
+    let load = t.elapsed().as_secs_f64();
+    let peak = peak_rss_bytes().unwrap_or(0);
+    rows.push(row(
+        format!("{label}: bare EXR decode (pan + poly)"),
+        bare,
+        "s",
+    ));
+    rows.push(row(format!("{label}: load into f16 store"), load, "s"));
+    rows.push(row(
+        format!("{label}: load / bare decode"),
+        load / bare,
+        "x",
+    ));
+    rows.push(row(
+        format!("{label}: images held"),
+        (m.pan.images() + m.poly.images()) as f64,
+        "images",
+    ));
+    rows.push(row(
+        format!("{label}: measurement bytes held"),
+        m.measurement_bytes() as f64 / 1e6,
+        "MB",
+    ));
+    rows.push(row(
+        format!("{label}: peak RSS during load"),
+        peak as f64 / 1e6,
+        "MB",
+    ));
+    rows.push(row(
+        format!("{label}: RSS before load"),
+        before as f64 / 1e6,
+        "MB",
+    ));
+    Ok(())
+}
+
+/// Runs the benchmarks with files under `dir`. `large` adds the 1306 x 1199
+/// material.
+pub fn run(dir: &Path, large: bool) -> anyhow::Result<Vec<Row>> {
+    let mut rows = Vec::new();
+    let _ = std::fs::remove_dir_all(dir);
+    std::fs::create_dir_all(dir)?;
+    rows.push(row("threads", rayon::current_num_threads() as f64, ""));
+    let evals = model_evals_per_second();
+    rows.push(row(
+        "model: grey m(l, v) evaluations, 1 thread",
+        evals / 1e6,
+        "M/s",
+    ));
+
+    let spec = SetSpec::default();
+    let t = Instant::now();
+    simulate_set(&dir.join("set"), &spec, &mut |_, _, _| true)?;
+    let sim = t.elapsed().as_secs_f64();
+    rows.push(row("simulate 8 materials x 128 px (with LLS)", sim, "s"));
+    load_rows(&dir.join("set/mat0001"), "128 px material", &mut rows)?;
+
+    if large {
+        let (w, h) = (1306usize, 1199usize);
+        let mut maps = families::generate(Family::PlainWeave, w.max(h), 7);
+        crop(&mut maps, w, h);
+        let mdir = dir.join("large/mat0001");
+        let t = Instant::now();
+        let settings = ScanSettings {
+            lls: false,
+            ..ScanSettings::default()
+        };
+        scanner::scan_material(
+            &mdir,
+            "mat0001",
+            Family::PlainWeave,
+            &maps,
+            7,
+            &settings,
+            &mut |_| true,
+        )?;
+        rows.push(row(
+            "simulate 1306 x 1199 (pan + poly, no LLS)",
+            t.elapsed().as_secs_f64(),
+            "s",
+        ));
+        drop(maps);
+        load_rows(&mdir, "1306 x 1199 material", &mut rows)?;
+    }
+    Ok(rows)
+}
+
+/// Crops square maps to `w` x `h` (top-left), keeping the pitch.
+fn crop(m: &mut crate::model::SvbrdfMaps, w: usize, h: usize) {
+    let src_w = m.width;
+    let pitch_x = m.pitch_x_mm();
+    let pitch_y = m.pitch_y_mm();
+    let pick = |i: usize| (i / w) * src_w + i % w;
+    let n = w * h;
+    m.diffuse = (0..n).map(|i| m.diffuse[pick(i)]).collect();
+    m.specular = (0..n).map(|i| m.specular[pick(i)]).collect();
+    m.f0 = (0..n).map(|i| m.f0[pick(i)]).collect();
+    m.sigma = (0..n).map(|i| m.sigma[pick(i)]).collect();
+    m.normal = (0..n).map(|i| m.normal[pick(i)]).collect();
+    m.alpha = (0..n).map(|i| m.alpha[pick(i)]).collect();
+    m.height_map_mm = (0..n).map(|i| m.height_map_mm[pick(i)]).collect();
+    m.width = w;
+    m.height = h;
+    m.width_mm = pitch_x * w as f32;
+    m.height_mm = pitch_y * h as f32;
+}
+
+/// Prints the table.
+pub fn print_table(rows: &[Row]) {
+    println!("{:<52} {:>12}  unit", "benchmark", "value");
+    println!("{}", "-".repeat(72));
+    for r in rows {
+        println!("{:<52} {:>12.3}  {}", r.what, r.value, r.unit);
+    }
+}

@@ -1,0 +1,270 @@
+//! The evaluation report of a test set (SPEC 5): per material the MAD and RMSE of
+//! the three pairs where both fits exist, and parameter errors against the
+//! reference and against ground truth. Written as JSON with a CSV beside it.
+
+use crate::io::atomic::write_bytes_atomically;
+use crate::io::error::{FormatError, Result};
+use crate::io::maps_folder::read_fit;
+use crate::io::ubofab::{LoadOptions, Material, list_materials};
+use crate::metrics::{ParamErrors, compare_stacks, param_errors};
+use crate::model::SvbrdfMaps;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// `format` of the report.
+pub const REPORT_FORMAT: &str = "svbrdf-inspector-report";
+/// Its version.
+pub const REPORT_VERSION: u32 = 1;
+/// The fit name of the simulator's ground truth.
+pub const GROUND_TRUTH: &str = "ground-truth";
+
+/// Which fits play which role.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct FitRoles {
+    /// The fit used as reference (default `reference`).
+    pub reference: String,
+    /// The fit used as learned (default `learned`).
+    pub learned: String,
+}
+
+impl Default for FitRoles {
+    fn default() -> Self {
+        Self {
+            reference: "reference".into(),
+            learned: "learned".into(),
+        }
+    }
+}
+
+/// One material's numbers.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MaterialReport {
+    /// Folder name.
+    pub name: String,
+    /// Valid observations compared.
+    pub observations: u64,
+    /// The normaliser N (largest RGB diffuse albedo of the reference fit).
+    pub normaliser: Option<f64>,
+    /// MAD per pair (`learned_reference`, `measured_reference`, `measured_learned`).
+    pub mad: BTreeMap<String, f64>,
+    /// RMSE per pair.
+    pub rmse: BTreeMap<String, f64>,
+    /// Parameter errors (`reference_vs_ground_truth`, `learned_vs_ground_truth`,
+    /// `learned_vs_reference`).
+    pub params: BTreeMap<String, ParamErrors>,
+    /// Problems with this material (a fit that could not be read, ...).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub problems: Vec<String>,
+}
+
+/// The whole report.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Report {
+    /// Always [`REPORT_FORMAT`].
+    pub format: String,
+    /// Always [`REPORT_VERSION`].
+    pub version: u32,
+    /// The set folder.
+    pub set: String,
+    /// The fits used for each role.
+    pub fits: FitRoles,
+    /// Materials sorted by learned-vs-reference MAD (those without it last, by name).
+    pub materials: Vec<MaterialReport>,
+}
+
+fn load_fit(
+    dir: &Path,
+    name: &str,
+    w: usize,
+    h: usize,
+    problems: &mut Vec<String>,
+) -> Option<SvbrdfMaps> {
+    let fit_dir = dir.join("fits").join(name);
+    if !fit_dir.join("fit.json").exists() {
+        return None;
+    }
+    match read_fit(&fit_dir) {
+        Ok((m, _)) if m.width == w && m.height == h => Some(m),
+        Ok((m, _)) => {
+            problems.push(format!(
+                "fit {name} is {} x {}, the material {w} x {h}",
+                m.width, m.height
+            ));
+            None
+        }
+        Err(e) => {
+            problems.push(e.to_string());
+            None
+        }
+    }
+}
+
+/// Evaluates one material folder.
+pub fn evaluate_material(
+    dir: &Path,
+    roles: &FitRoles,
+    progress: &(dyn Fn(f32) -> bool + Sync),
+) -> Result<MaterialReport> {
+    let name = dir
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let material = Material::load(dir, LoadOptions::default(), &mut |f| progress(0.3 * f))?;
+    let (w, h) = (material.width, material.height);
+    let mut problems = Vec::new();
+    let reference = load_fit(dir, &roles.reference, w, h, &mut problems);
+    let learned = load_fit(dir, &roles.learned, w, h, &mut problems);
+    let truth = load_fit(dir, GROUND_TRUTH, w, h, &mut problems);
+    let cmp = compare_stacks(&material, reference.as_ref(), learned.as_ref(), &|f| {
+        progress(0.3 + 0.7 * f)
+    })
+    .ok_or_else(|| FormatError::Cancelled { path: dir.into() })?;
+    let normaliser = reference
+        .as_ref()
+        .map(|r| f64::from(r.max_diffuse()).max(1e-6));
+    let mut mad = BTreeMap::new();
+    let mut rmse = BTreeMap::new();
+    if let Some(n) = normaliser {
+        for (key, sums) in [
+            ("learned_reference", cmp.learned_reference),
+            ("measured_reference", cmp.measured_reference),
+            ("measured_learned", cmp.measured_learned),
+        ] {
+            if let Some(s) = sums {
+                mad.insert(key.to_string(), s.mad(n));
+                rmse.insert(key.to_string(), s.rmse(n));
+            }
+        }
+    }
+    let mut params = BTreeMap::new();
+    let pairs = [
+        ("reference_vs_ground_truth", &reference, &truth),
+        ("learned_vs_ground_truth", &learned, &truth),
+        ("learned_vs_reference", &learned, &reference),
+    ];
+    for (key, a, b) in pairs {
+        if let (Some(a), Some(b)) = (a, b)
+            && let Some(e) = param_errors(a, b)
+        {
+            params.insert(key.to_string(), e);
+        }
+    }
+    Ok(MaterialReport {
+        name,
+        observations: cmp.observations,
+        normaliser,
+        mad,
+        rmse,
+        params,
+        problems,
+    })
+}
+
+/// Evaluates every material of a set. `progress(material, total, fraction)`
+/// returns false to cancel.
+pub fn evaluate_set(
+    set: &Path,
+    roles: &FitRoles,
+    progress: &(dyn Fn(usize, usize, f32) -> bool + Sync),
+) -> Result<Report> {
+    let dirs: Vec<PathBuf> = list_materials(set)?;
+    if dirs.is_empty() {
+        return Err(FormatError::invalid(
+            set,
+            "no material folders (matXXXX with a _pan.exr) in this set",
+        ));
+    }
+    let mut materials = Vec::with_capacity(dirs.len());
+    for (k, d) in dirs.iter().enumerate() {
+        materials.push(evaluate_material(d, roles, &|f| {
+            progress(k, dirs.len(), f)
+        })?);
+    }
+    materials.sort_by(|a, b| {
+        let ka = a.mad.get("learned_reference");
+        let kb = b.mad.get("learned_reference");
+        match (ka, kb) {
+            (Some(x), Some(y)) => x.total_cmp(y),
+            (Some(_), None) => std::cmp::Ordering::Less,
+            (None, Some(_)) => std::cmp::Ordering::Greater,
+            (None, None) => a.name.cmp(&b.name),
+        }
+    });
+    Ok(Report {
+        format: REPORT_FORMAT.into(),
+        version: REPORT_VERSION,
+        set: set.display().to_string(),
+        fits: roles.clone(),
+        materials,
+    })
+}
+
+const PAIRS: [&str; 3] = [
+    "learned_reference",
+    "measured_reference",
+    "measured_learned",
+];
+const PARAM_PAIRS: [&str; 3] = [
+    "reference_vs_ground_truth",
+    "learned_vs_ground_truth",
+    "learned_vs_reference",
+];
+
+/// The CSV of a report: one row per material, empty cells where a pair is missing.
+#[must_use]
+pub fn to_csv(report: &Report) -> String {
+    let mut head = vec!["material".to_string(), "observations".into()];
+    for p in PAIRS {
+        head.push(format!("mad_{p}"));
+    }
+    for p in PAIRS {
+        head.push(format!("rmse_{p}"));
+    }
+    for p in PARAM_PAIRS {
+        for f in [
+            "diffuse_mae",
+            "specular_mae",
+            "log_sigma_mae",
+            "normal_deg",
+            "anisotropy_deg",
+        ] {
+            head.push(format!("{p}_{f}"));
+        }
+    }
+    let mut out = head.join(",") + "\n";
+    let fmt = |v: Option<f64>| v.map(|x| format!("{x:.6e}")).unwrap_or_default();
+    for m in &report.materials {
+        let mut row = vec![m.name.replace(',', "_"), m.observations.to_string()];
+        for p in PAIRS {
+            row.push(fmt(m.mad.get(p).copied()));
+        }
+        for p in PAIRS {
+            row.push(fmt(m.rmse.get(p).copied()));
+        }
+        for p in PARAM_PAIRS {
+            let e = m.params.get(p);
+            for v in [
+                e.map(|e| e.diffuse_mae),
+                e.map(|e| e.specular_mae),
+                e.map(|e| e.log_sigma_mae),
+                e.map(|e| e.normal_deg),
+                e.map(|e| e.anisotropy_deg),
+            ] {
+                row.push(fmt(v));
+            }
+        }
+        out += &(row.join(",") + "\n");
+    }
+    out
+}
+
+/// Writes `report` as JSON at `path` and CSV beside it (same stem), atomically.
+pub fn write_report(report: &Report, path: &Path) -> Result<PathBuf> {
+    let json = serde_json::to_string_pretty(report)
+        .map_err(|e| FormatError::invalid(path, e.to_string()))?;
+    write_bytes_atomically(path, json.as_bytes())?;
+    let csv = path.with_extension("csv");
+    write_bytes_atomically(&csv, to_csv(report).as_bytes())?;
+    Ok(csv)
+}

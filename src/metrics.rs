@@ -1,0 +1,267 @@
+//! SPEC 5's metrics: MAD and RMSE between image stacks (measured and fits
+//! re-rendered under the measured geometries), normalised by the reference fit's
+//! largest diffuse albedo value, and per-map parameter errors.
+
+use crate::io::observations::is_valid;
+use crate::io::ubofab::Material;
+use crate::model::SvbrdfMaps;
+use crate::rerender::{Stack, observations};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// Sums over the valid observations for one pair of stacks.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct PairSums {
+    /// Sum of |A - B|.
+    pub abs: f64,
+    /// Sum of (A - B)^2.
+    pub sq: f64,
+    /// Number of observations.
+    pub count: u64,
+}
+
+impl PairSums {
+    fn add(&mut self, d: f64) {
+        self.abs += d.abs();
+        self.sq += d * d;
+        self.count += 1;
+    }
+
+    fn merge(mut self, o: Self) -> Self {
+        self.abs += o.abs;
+        self.sq += o.sq;
+        self.count += o.count;
+        self
+    }
+
+    /// MAD = mean |A - B| / N.
+    #[must_use]
+    pub fn mad(&self, normaliser: f64) -> f64 {
+        self.abs / self.count.max(1) as f64 / normaliser
+    }
+
+    /// RMSE = sqrt(mean (A - B)^2) / N.
+    #[must_use]
+    pub fn rmse(&self, normaliser: f64) -> f64 {
+        (self.sq / self.count.max(1) as f64).sqrt() / normaliser
+    }
+}
+
+/// The three pairs of SPEC 5 for one material, as sums.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StackComparison {
+    /// Valid observations (pixel x image where the measurement is not -1 and
+    /// every fit compared is valid).
+    pub observations: u64,
+    /// measured vs reference.
+    pub measured_reference: Option<PairSums>,
+    /// measured vs learned.
+    pub measured_learned: Option<PairSums>,
+    /// learned vs reference.
+    pub learned_reference: Option<PairSums>,
+}
+
+/// Compares the measurements of `material` with the re-renderings of the fits
+/// over all point-lit observations (pan and every poly channel). Fits must have
+/// the material's size. `progress(fraction)` returns false to cancel (then
+/// `None` is returned).
+#[must_use]
+pub fn compare_stacks(
+    material: &Material,
+    reference: Option<&SvbrdfMaps>,
+    learned: Option<&SvbrdfMaps>,
+    progress: &(dyn Fn(f32) -> bool + Sync),
+) -> Option<StackComparison> {
+    let obs = observations(material);
+    let (w, h) = (material.width, material.height);
+    let n = w * h;
+    let surfaces =
+        |m: Option<&SvbrdfMaps>| m.map(|m| (0..n).map(|i| m.surface(i)).collect::<Vec<_>>());
+    let (ref_s, learn_s) = (surfaces(reference), surfaces(learned));
+    let valid_fit =
+        |i: usize| reference.is_none_or(|m| m.is_valid(i)) && learned.is_none_or(|m| m.is_valid(i));
+    let cancelled = std::sync::atomic::AtomicBool::new(false);
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let rows: Vec<(u64, PairSums, PairSums, PairSums)> = (0..h)
+        .into_par_iter()
+        .map(|row| {
+            let (mut count, mut mr, mut ml, mut lr) = (
+                0u64,
+                PairSums::default(),
+                PairSums::default(),
+                PairSums::default(),
+            );
+            if cancelled.load(std::sync::atomic::Ordering::Relaxed) {
+                return (count, mr, ml, lr);
+            }
+            for col in 0..w {
+                let i = row * w + col;
+                if !valid_fit(i) {
+                    continue;
+                }
+                let p = material.xyz_mm[i];
+                for (stack, k, o, _) in &obs {
+                    let m = match stack {
+                        Stack::Pan => material.pan.get(*k, col, row),
+                        Stack::Poly => material.poly.get(*k, col, row),
+                    };
+                    if !is_valid(m) {
+                        continue;
+                    }
+                    let m = f64::from(m.to_f32());
+                    count += 1;
+                    let r = ref_s.as_ref().map(|s| f64::from(o.predict(&s[i], p)));
+                    let l = learn_s.as_ref().map(|s| f64::from(o.predict(&s[i], p)));
+                    if let Some(r) = r {
+                        mr.add(m - r);
+                    }
+                    if let Some(l) = l {
+                        ml.add(m - l);
+                    }
+                    if let (Some(r), Some(l)) = (r, l) {
+                        lr.add(l - r);
+                    }
+                }
+            }
+            let d = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+            if d % 8 == 0 && !progress(d as f32 / h as f32) {
+                cancelled.store(true, std::sync::atomic::Ordering::Relaxed);
+            }
+            (count, mr, ml, lr)
+        })
+        .collect();
+    if cancelled.load(std::sync::atomic::Ordering::Relaxed) {
+        return None;
+    }
+    let (count, mr, ml, lr) = rows.into_iter().fold(
+        (
+            0,
+            PairSums::default(),
+            PairSums::default(),
+            PairSums::default(),
+        ),
+        |a, b| (a.0 + b.0, a.1.merge(b.1), a.2.merge(b.2), a.3.merge(b.3)),
+    );
+    Some(StackComparison {
+        observations: count,
+        measured_reference: reference.map(|_| mr),
+        measured_learned: learned.map(|_| ml),
+        learned_reference: (reference.is_some() && learned.is_some()).then_some(lr),
+    })
+}
+
+/// Per-map parameter errors between two fits (SPEC 5).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct ParamErrors {
+    /// MAE of the diffuse albedo, over pixels and RGB.
+    pub diffuse_mae: f64,
+    /// MAE of a_s * F0, over pixels and RGB.
+    pub specular_mae: f64,
+    /// MAE of ln sigma, over pixels and both sigmas.
+    pub log_sigma_mae: f64,
+    /// Mean angle between the shading normals in degrees.
+    pub normal_deg: f64,
+    /// Mean anisotropy angle error modulo pi, in degrees (in [0, 90]).
+    pub anisotropy_deg: f64,
+    /// Number of pixels compared (valid in both).
+    pub pixels: u64,
+}
+
+/// Angle difference modulo pi, in [0, pi/2], radians.
+#[must_use]
+pub fn angle_diff_mod_pi(a: f32, b: f32) -> f32 {
+    let d = (a - b).rem_euclid(std::f32::consts::PI);
+    d.min(std::f32::consts::PI - d)
+}
+
+/// Parameter errors of `a` against `b` (same size) over pixels valid in both.
+#[must_use]
+pub fn param_errors(a: &SvbrdfMaps, b: &SvbrdfMaps) -> Option<ParamErrors> {
+    if a.width != b.width || a.height != b.height {
+        return None;
+    }
+    let mut e = ParamErrors::default();
+    for i in 0..a.len() {
+        if !a.is_valid(i) || !b.is_valid(i) {
+            continue;
+        }
+        e.pixels += 1;
+        for c in 0..3 {
+            e.diffuse_mae += f64::from((a.diffuse[i][c] - b.diffuse[i][c]).abs());
+            e.specular_mae +=
+                f64::from((a.specular[i][c] * a.f0[i] - b.specular[i][c] * b.f0[i]).abs());
+        }
+        for c in 0..2 {
+            e.log_sigma_mae += f64::from((a.sigma[i][c].ln() - b.sigma[i][c].ln()).abs());
+        }
+        let (na, nb) = (
+            crate::model::Vec3::from_array(a.normal[i]).normalize(),
+            crate::model::Vec3::from_array(b.normal[i]).normalize(),
+        );
+        e.normal_deg += f64::from(na.dot(nb).clamp(-1.0, 1.0)).acos().to_degrees();
+        e.anisotropy_deg += f64::from(angle_diff_mod_pi(a.alpha[i], b.alpha[i])).to_degrees();
+    }
+    let p = e.pixels.max(1) as f64;
+    e.diffuse_mae /= 3.0 * p;
+    e.specular_mae /= 3.0 * p;
+    e.log_sigma_mae /= 2.0 * p;
+    e.normal_deg /= p;
+    e.anisotropy_deg /= p;
+    Some(e)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::WardParams;
+
+    #[test]
+    fn pair_sums_give_mad_and_rmse() {
+        let mut s = PairSums::default();
+        for d in [1.0, -1.0, 3.0, -3.0] {
+            s.add(d);
+        }
+        assert_eq!(s.mad(2.0), 1.0);
+        assert!((s.rmse(1.0) - 5f64.sqrt()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn angle_difference_is_modulo_pi() {
+        let pi = std::f32::consts::PI;
+        assert!(angle_diff_mod_pi(1.5, -1.5) < 0.15);
+        assert!((angle_diff_mod_pi(0.0, pi / 2.0) - pi / 2.0).abs() < 1e-6);
+        assert!(angle_diff_mod_pi(0.3, 0.3 + pi) < 1e-5);
+    }
+
+    #[test]
+    fn param_errors_known_values() {
+        let p = WardParams {
+            diffuse: [0.5; 3],
+            specular: [1.0; 3],
+            f0: 0.1,
+            sigma_x: 0.2,
+            sigma_y: 0.2,
+        };
+        let a = SvbrdfMaps::uniform(4, 4, 1.0, 1.0, &p);
+        assert_eq!(
+            param_errors(&a, &a).unwrap(),
+            ParamErrors {
+                pixels: 16,
+                ..Default::default()
+            }
+        );
+        let mut b = a.clone();
+        for i in 0..16 {
+            b.diffuse[i] = [0.6; 3];
+            b.sigma[i] = [0.4, 0.2];
+            b.normal[i] = [0.0, 30f32.to_radians().sin(), 30f32.to_radians().cos()];
+            b.alpha[i] = 0.5;
+        }
+        let e = param_errors(&a, &b).unwrap();
+        assert!((e.diffuse_mae - 0.1).abs() < 1e-6);
+        assert!((e.log_sigma_mae - 2f64.ln() / 2.0).abs() < 1e-6);
+        assert!((e.normal_deg - 30.0).abs() < 1e-3);
+        assert!((e.anisotropy_deg - 0.5f64.to_degrees()).abs() < 1e-3);
+        assert_eq!(e.specular_mae, 0.0);
+    }
+}

@@ -1,0 +1,208 @@
+//! Re-renders a fit on the CPU: under a measured observation with the measurement
+//! model of SPEC 3.4 (what a calibrated pixel would hold), or under a free point
+//! light as radiance with exposure and sRGB tone mapping. The GPU renderer is the
+//! twin of this for interactive use; this one is the reference, and feeds metrics.
+
+use crate::io::image_name::ImageName;
+use crate::io::ubofab::Material;
+use crate::model::measurement::LUMINANCE_WEIGHTS;
+use crate::model::{SvbrdfMaps, Vec3};
+
+/// The geometry of one measured image (one channel of the stack).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Observation {
+    /// LED position in mm.
+    pub led_mm: Vec3,
+    /// Camera position in mm.
+    pub camera_mm: Vec3,
+    /// RGB-to-grey weights (pan images).
+    pub weights: [f32; 3],
+    /// Colour channel (poly images), or `None` for grey.
+    pub colour: Option<usize>,
+}
+
+impl Observation {
+    /// The predicted value for a pixel at `pos_mm` with surface `s`.
+    #[inline]
+    #[must_use]
+    pub fn predict(&self, s: &crate::model::Surface, pos_mm: Vec3) -> f32 {
+        let l = (self.led_mm - pos_mm).normalize();
+        let v = (self.camera_mm - pos_mm).normalize();
+        let m = s.reflectance_factor(l, v);
+        match self.colour {
+            Some(c) => m[c],
+            None => self.weights[0] * m[0] + self.weights[1] * m[1] + self.weights[2] * m[2],
+        }
+    }
+}
+
+/// Which stack an observation lives in.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Stack {
+    /// Pan (grey) images.
+    Pan,
+    /// Poly images, one channel each.
+    Poly,
+}
+
+/// All point-lit observations of a material: (stack, image index in the stack,
+/// geometry, name), pan first, then every poly channel.
+#[must_use]
+pub fn observations(material: &Material) -> Vec<(Stack, usize, Observation, ImageName)> {
+    let mut out = Vec::with_capacity(material.pan.images() + material.poly.images());
+    for (k, n) in material.pan_names.iter().enumerate() {
+        if let Some((led_mm, camera_mm)) = material.led_and_camera(n) {
+            out.push((
+                Stack::Pan,
+                k,
+                Observation {
+                    led_mm,
+                    camera_mm,
+                    weights: material.pan_weights[k],
+                    colour: None,
+                },
+                *n,
+            ));
+        }
+    }
+    for (k, n) in material.poly_names.iter().enumerate() {
+        if let Some((led_mm, camera_mm)) = material.led_and_camera(n) {
+            for c in 0..3 {
+                let name = ImageName {
+                    colour: Some(
+                        [
+                            crate::io::image_name::Colour::R,
+                            crate::io::image_name::Colour::G,
+                            crate::io::image_name::Colour::B,
+                        ][c],
+                    ),
+                    ..*n
+                };
+                out.push((
+                    Stack::Poly,
+                    3 * k + c,
+                    Observation {
+                        led_mm,
+                        camera_mm,
+                        weights: LUMINANCE_WEIGHTS,
+                        colour: Some(c),
+                    },
+                    name,
+                ));
+            }
+        }
+    }
+    out
+}
+
+/// Renders `maps` under one observation into `out` (row-major), positions from
+/// `xyz_mm`. Invalid fit pixels give -1.
+pub fn render_observation(maps: &SvbrdfMaps, xyz_mm: &[Vec3], obs: &Observation, out: &mut [f32]) {
+    use rayon::prelude::*;
+    out.par_iter_mut().enumerate().for_each(|(i, o)| {
+        *o = if maps.is_valid(i) {
+            obs.predict(&maps.surface(i), xyz_mm[i])
+        } else {
+            -1.0
+        };
+    });
+}
+
+/// A free point light for the viewer.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FreeLight {
+    /// Light position in mm.
+    pub light_mm: Vec3,
+    /// Camera (viewer) position in mm.
+    pub camera_mm: Vec3,
+    /// Irradiance is `(reference_distance_mm / d)^2`, so a light at that distance
+    /// gives unit irradiance.
+    pub reference_distance_mm: f32,
+}
+
+/// Renders radiance (RGB, linear) under a free light.
+#[must_use]
+pub fn render_free_light(maps: &SvbrdfMaps, xyz_mm: &[Vec3], light: &FreeLight) -> Vec<[f32; 3]> {
+    use rayon::prelude::*;
+    (0..maps.len())
+        .into_par_iter()
+        .map(|i| {
+            if !maps.is_valid(i) {
+                return [0.0; 3];
+            }
+            let p = xyz_mm[i];
+            let v = (light.camera_mm - p).normalize();
+            maps.surface(i)
+                .point_light_radiance(p, light.light_mm, v, light.reference_distance_mm)
+        })
+        .collect()
+}
+
+/// Positions of a fit's pixels on the nominal flat sample (when no measured
+/// position map is at hand).
+#[must_use]
+pub fn nominal_positions(maps: &SvbrdfMaps) -> Vec<Vec3> {
+    (0..maps.len())
+        .map(|i| maps.nominal_position_mm(i % maps.width, i / maps.width))
+        .collect()
+}
+
+/// Linear to sRGB-encoded [0, 1].
+#[inline]
+#[must_use]
+pub fn linear_to_srgb(x: f32) -> f32 {
+    let x = x.clamp(0.0, 1.0);
+    if x <= 0.003_130_8 {
+        12.92 * x
+    } else {
+        1.055 * x.powf(1.0 / 2.4) - 0.055
+    }
+}
+
+/// Tone maps linear RGB with an exposure in stops to 8-bit sRGB.
+#[must_use]
+pub fn tonemap_srgb8(rgb: [f32; 3], exposure_stops: f32) -> [u8; 3] {
+    let k = exposure_stops.exp2();
+    rgb.map(|c| (linear_to_srgb(c * k) * 255.0 + 0.5) as u8)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::WardParams;
+
+    #[test]
+    fn lambertian_fit_renders_its_albedo_under_any_observation() {
+        let p = WardParams {
+            diffuse: [0.4, 0.3, 0.2],
+            specular: [0.0; 3],
+            f0: 0.04,
+            sigma_x: 0.2,
+            sigma_y: 0.2,
+        };
+        let maps = SvbrdfMaps::uniform(6, 5, 6.0, 5.0, &p);
+        let xyz = nominal_positions(&maps);
+        let obs = Observation {
+            led_mm: Vec3::new(200.0, 50.0, 300.0),
+            camera_mm: Vec3::new(0.0, -100.0, 600.0),
+            weights: LUMINANCE_WEIGHTS,
+            colour: None,
+        };
+        let mut out = vec![0.0; 30];
+        render_observation(&maps, &xyz, &obs, &mut out);
+        let grey = 0.2126 * 0.4 + 0.7152 * 0.3 + 0.0722 * 0.2;
+        assert!(out.iter().all(|&v| (v - grey).abs() < 1e-5), "{out:?}");
+        let red = Observation {
+            colour: Some(0),
+            ..obs
+        };
+        render_observation(&maps, &xyz, &red, &mut out);
+        assert!(out.iter().all(|&v| (v - 0.4).abs() < 1e-5));
+    }
+
+    #[test]
+    fn srgb_endpoints() {
+        assert_eq!(tonemap_srgb8([0.0, 1.0, 2.0], 0.0), [0, 255, 255]);
+        assert!((linear_to_srgb(0.5) - 0.7354).abs() < 1e-3);
+    }
+}

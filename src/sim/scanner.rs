@@ -1,0 +1,378 @@
+//! The virtual scanner: renders ground-truth maps into the scanner layout of SPEC
+//! 2.1 with near-field point lights and cameras, positions from the heightmap,
+//! masking (`-1`) and cast shadows from the heightmap, HDR sensor noise and
+//! half-float storage. Files are generated block by block while they are written,
+//! so a 1306 x 1199 material needs no more than a block of images in memory.
+
+use super::families::Family;
+use super::rig;
+use super::rng::{mix, normal};
+use crate::io::calibration::Calibration;
+use crate::io::error::{FormatError, Result};
+use crate::io::exr_io::{self, ChannelSpec};
+use crate::io::image_name::{ImageName, Light};
+use crate::io::maps_folder::{Producer, write_fit};
+use crate::io::material_info::MaterialInfo;
+use crate::io::ubofab::{MaterialFiles, find_measurement_file};
+use crate::model::measurement::{LUMINANCE_WEIGHTS, MIN_Z_DOT_L, Surface};
+use crate::model::visibility::HeightField;
+use crate::model::{SvbrdfMaps, Vec3};
+use rayon::prelude::*;
+use std::path::Path;
+
+/// Simulation settings.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ScanSettings {
+    /// Relative sensor noise (standard deviation as a fraction of the value);
+    /// an additive floor of a tenth of it is added too.
+    pub noise: f32,
+    /// What fraction of the light remains in a cast shadow (inter-reflections).
+    pub shadow_residual: f32,
+    /// Write the LLS images too.
+    pub lls: bool,
+}
+
+impl Default for ScanSettings {
+    fn default() -> Self {
+        Self {
+            noise: 0.01,
+            shadow_residual: 0.03,
+            lls: true,
+        }
+    }
+}
+
+/// Where an image's light and camera are, resolved from the calibration.
+#[derive(Clone, Copy)]
+struct ChannelGeometry {
+    camera_mm: Vec3,
+    /// Point LED position, or the LLS quad.
+    light: LightGeometry,
+    weights: [f32; 3],
+    colour: Option<usize>,
+    cam_slot: usize,
+    light_slot: usize,
+}
+
+#[derive(Clone, Copy)]
+enum LightGeometry {
+    Point(Vec3),
+    Bar([Vec3; 4]),
+}
+
+/// Samples along the LLS bar.
+const BAR_SAMPLES: usize = 8;
+
+fn resolve(cal: &Calibration, names: &[ImageName], weights: &[[f32; 3]]) -> Vec<ChannelGeometry> {
+    let rot_index = |deg: u16| {
+        cal.rotations
+            .iter()
+            .position(|r| r.degrees == deg)
+            .unwrap_or(0)
+    };
+    names
+        .iter()
+        .zip(weights)
+        .map(|(n, w)| {
+            let ri = rot_index(n.rotation_deg);
+            let rot = &cal.rotations[ri];
+            let camera_mm = rot.cameras_mm.get(&n.camera).copied().unwrap_or(Vec3::Z);
+            let (light, light_slot) = match n.light {
+                Light::Led(il) => (
+                    LightGeometry::Point(rot.leds_mm.get(&il).copied().unwrap_or(Vec3::Z)),
+                    ri * 64 + il as usize,
+                ),
+                Light::Lls { index, .. } => {
+                    let q = rot
+                        .lls_corners_mm
+                        .get(index as usize - 1)
+                        .copied()
+                        .unwrap_or([Vec3::Z; 4]);
+                    (LightGeometry::Bar(q), ri * 64 + 40 + index as usize)
+                }
+            };
+            ChannelGeometry {
+                camera_mm,
+                light,
+                weights: *w,
+                colour: n.colour.map(crate::io::image_name::Colour::index),
+                cam_slot: ri * 8 + n.camera as usize,
+                light_slot,
+            }
+        })
+        .collect()
+}
+
+struct Scene<'a> {
+    maps: &'a SvbrdfMaps,
+    surfaces: Vec<Surface>,
+    positions: Vec<Vec3>,
+    field: HeightField<'a>,
+    settings: &'a ScanSettings,
+    seed: u64,
+}
+
+/// Visibility cache of one pixel: 0 unknown, 1 visible, 2 blocked.
+struct VisCache {
+    cams: [u8; 64],
+    lights: [u8; 64 * 6],
+}
+
+impl Scene<'_> {
+    fn visible(&self, cache: &mut u8, col: usize, row: usize, dir: Vec3) -> bool {
+        if *cache == 0 {
+            *cache = if self.field.visible(col, row, dir) {
+                1
+            } else {
+                2
+            };
+        }
+        *cache == 1
+    }
+
+    fn value(&self, i: usize, ch: &ChannelGeometry, key: u64, vis: &mut VisCache) -> f32 {
+        let (col, row) = (i % self.maps.width, i / self.maps.width);
+        let p = self.positions[i];
+        let v = (ch.camera_mm - p).normalize();
+        if !self.visible(&mut vis.cams[ch.cam_slot % 64], col, row, v) {
+            return -1.0;
+        }
+        let s = &self.surfaces[i];
+        let m = match ch.light {
+            LightGeometry::Point(led) => {
+                let l = (led - p).normalize();
+                let rgb = s.reflectance_factor(l, v);
+                let lit = self.visible(
+                    &mut vis.lights[ch.light_slot % vis.lights.len()],
+                    col,
+                    row,
+                    l,
+                );
+                let m = match ch.colour {
+                    Some(c) => rgb[c],
+                    None => {
+                        ch.weights[0] * rgb[0] + ch.weights[1] * rgb[1] + ch.weights[2] * rgb[2]
+                    }
+                };
+                if lit {
+                    m
+                } else {
+                    m * self.settings.shadow_residual
+                }
+            }
+            LightGeometry::Bar(q) => {
+                // White-frame calibration of an extended source: the sample's
+                // radiance over a white Lambertian reference's, both summed over
+                // points along the bar.
+                let centre = (q[0] + q[1] + q[2] + q[3]) * 0.25;
+                let lit = self.visible(
+                    &mut vis.lights[ch.light_slot % vis.lights.len()],
+                    col,
+                    row,
+                    (centre - p).normalize(),
+                );
+                let (mut sample, mut white) = (0.0f32, 0.0f32);
+                let (a, b) = ((q[0] + q[3]) * 0.5, (q[1] + q[2]) * 0.5);
+                let lv = s.frame.to_local(v);
+                for k in 0..BAR_SAMPLES {
+                    let t = (k as f32 + 0.5) / BAR_SAMPLES as f32;
+                    let pt = a + (b - a) * t;
+                    let d = pt - p;
+                    let d2 = d.dot(d).max(1e-6);
+                    let l = d * (1.0 / d2.sqrt());
+                    white += l.z.max(MIN_Z_DOT_L) / (std::f32::consts::PI * d2);
+                    let n_dot_l = s.frame.n.dot(l);
+                    if n_dot_l > 0.0 {
+                        let f = s.brdf.eval(s.frame.to_local(l), lv);
+                        let g = LUMINANCE_WEIGHTS[0] * f[0]
+                            + LUMINANCE_WEIGHTS[1] * f[1]
+                            + LUMINANCE_WEIGHTS[2] * f[2];
+                        sample += g * n_dot_l / d2;
+                    }
+                }
+                let m = sample / white.max(1e-12);
+                if lit {
+                    m
+                } else {
+                    m * self.settings.shadow_residual
+                }
+            }
+        };
+        let n1 = normal(self.seed, key);
+        let n2 = normal(self.seed ^ 0x5bd1_e995, key);
+        (m * (1.0 + self.settings.noise * n1) + 0.1 * self.settings.noise * n2).max(0.0)
+    }
+
+    fn write_file(
+        &self,
+        path: &Path,
+        names: &[ImageName],
+        geometry: &[ChannelGeometry],
+        tag: u64,
+        progress: &mut dyn FnMut(f32) -> bool,
+    ) -> Result<()> {
+        let w = self.maps.width;
+        let h = self.maps.height;
+        let specs: Vec<ChannelSpec> = names
+            .iter()
+            .map(|n| ChannelSpec::half(n.to_string()))
+            .collect();
+        let nch = names.len();
+        exr_io::write_exr(path, w, h, &specs, |row0, rows, out| {
+            let per_row: Vec<Vec<f32>> = (0..rows)
+                .into_par_iter()
+                .map(|r| {
+                    let row = row0 + r;
+                    let mut vals = vec![0.0f32; w * nch];
+                    for col in 0..w {
+                        let i = row * w + col;
+                        let mut vis = VisCache {
+                            cams: [0; 64],
+                            lights: [0; 64 * 6],
+                        };
+                        for (c, g) in geometry.iter().enumerate() {
+                            let key = mix(tag ^ ((c as u64) << 40) ^ i as u64);
+                            vals[col * nch + c] = self.value(i, g, key, &mut vis);
+                        }
+                    }
+                    vals
+                })
+                .collect();
+            for (r, vals) in per_row.iter().enumerate() {
+                for col in 0..w {
+                    for c in 0..nch {
+                        out[(c * rows + r) * w + col] = vals[col * nch + c];
+                    }
+                }
+            }
+            if progress((row0 + rows) as f32 / h as f32) {
+                Ok(())
+            } else {
+                Err(FormatError::Cancelled { path: path.into() })
+            }
+        })
+    }
+}
+
+/// Simulates one material into `dir` (which must not hold measurements already).
+pub fn scan_material(
+    dir: &Path,
+    id: &str,
+    family: Family,
+    maps: &SvbrdfMaps,
+    seed: u64,
+    settings: &ScanSettings,
+    progress: &mut dyn FnMut(f32) -> bool,
+) -> Result<()> {
+    std::fs::create_dir_all(dir).map_err(|e| FormatError::io(dir, "cannot create folder", e))?;
+    if let Some(found) = find_measurement_file(dir) {
+        return Err(FormatError::WouldOverwriteInput {
+            path: dir.into(),
+            found,
+        });
+    }
+    maps.check().map_err(|problem| FormatError::BadMap {
+        path: dir.into(),
+        problem,
+    })?;
+    let files = MaterialFiles::named(dir, id);
+    let cal = rig::calibration();
+    let glossiness = {
+        let s = maps.sigma.iter().map(|s| s[0].min(s[1])).sum::<f32>() / maps.len() as f32;
+        if s < 0.08 {
+            "high"
+        } else if s < 0.2 {
+            "medium"
+        } else {
+            "low"
+        }
+    };
+    let mean_f0 = maps.f0.iter().sum::<f32>() / maps.len() as f32;
+    let info = MaterialInfo {
+        name: format!("simulated {}", family.name()),
+        fabric_type: family.fabric_type().into(),
+        glossiness: glossiness.into(),
+        fresnel_f0: Some(mean_f0),
+        pixels: (maps.width, maps.height),
+        size_mm: (maps.width_mm, maps.height_mm),
+        extra: vec![(
+            "source".into(),
+            format!("svbrdf-inspector virtual scanner, seed {seed}"),
+        )],
+    };
+    crate::io::atomic::write_bytes_atomically(&files.info, info.to_text().as_bytes())?;
+    cal.write(&files.calibration)?;
+
+    let (w, h) = (maps.width, maps.height);
+    let positions: Vec<Vec3> = (0..w * h)
+        .map(|i| maps.nominal_position_mm(i % w, i / w))
+        .collect();
+    let xyz_specs = [
+        ChannelSpec::float("X"),
+        ChannelSpec::float("Y"),
+        ChannelSpec::float("Z"),
+    ];
+    let write_xyz = |path: &Path, specs: &[ChannelSpec]| {
+        exr_io::write_exr(path, w, h, specs, |row0, rows, out| {
+            for c in 0..specs.len() {
+                for r in 0..rows {
+                    for col in 0..w {
+                        let p = positions[(row0 + r) * w + col].to_array();
+                        out[(c * rows + r) * w + col] = p[c % 3];
+                    }
+                }
+            }
+            Ok(())
+        })
+    };
+    write_xyz(&files.xyz, &xyz_specs)?;
+    // The other rotations share the top camera's grid, so their positions agree.
+    let others: Vec<ChannelSpec> = rig::ROTATIONS[1..]
+        .iter()
+        .flat_map(|r| ["X", "Y", "Z"].map(|c| ChannelSpec::float(format!("rot{r:03}_{c}"))))
+        .collect();
+    write_xyz(&files.xyz_others, &others)?;
+
+    let scene = Scene {
+        maps,
+        surfaces: (0..w * h).map(|i| maps.surface(i)).collect(),
+        positions: positions.clone(),
+        field: HeightField::new(&maps.height_map_mm, w, maps.pitch_x_mm(), maps.pitch_y_mm()),
+        settings,
+        seed,
+    };
+    let pan = rig::pan_images();
+    let mut pan_weights = vec![LUMINANCE_WEIGHTS; pan.len()];
+    let mut pan_sorted: Vec<String> = pan.iter().map(ToString::to_string).collect();
+    pan_sorted.sort();
+    for (k, &idx) in cal.poly2pan_indices.iter().enumerate() {
+        let name = &pan_sorted[idx - 1];
+        if let Some(j) = pan.iter().position(|p| &p.to_string() == name) {
+            pan_weights[j] = cal.poly2pan_weights[k];
+        }
+    }
+    let files_total = if settings.lls { 3.0 } else { 2.0 };
+    let pan_geo = resolve(&cal, &pan, &pan_weights);
+    scene.write_file(&files.pan, &pan, &pan_geo, 1, &mut |f| {
+        progress(f / files_total)
+    })?;
+    let poly = rig::poly_channels();
+    let poly_geo = resolve(&cal, &poly, &vec![LUMINANCE_WEIGHTS; poly.len()]);
+    scene.write_file(&files.poly, &poly, &poly_geo, 2, &mut |f| {
+        progress((1.0 + f) / files_total)
+    })?;
+    if settings.lls {
+        let lls = rig::lls_images();
+        let lls_geo = resolve(&cal, &lls, &vec![LUMINANCE_WEIGHTS; lls.len()]);
+        scene.write_file(&files.lls, &lls, &lls_geo, 3, &mut |f| {
+            progress((2.0 + f) / files_total)
+        })?;
+    }
+    let producer = Producer {
+        method: "ground-truth".into(),
+        settings: serde_json::json!({"simulator": "svbrdf-inspector virtual scanner", "family": family.name(), "seed": seed, "noise": settings.noise}),
+        seconds: 0.0,
+    };
+    write_fit(&files.fit_dir("ground-truth"), maps, &producer)?;
+    Ok(())
+}

@@ -1,0 +1,573 @@
+//! The inspector's main window: the materials of the open set on the left, the
+//! selected material's measured image beside the fits re-rendered under the same
+//! observation, and every running job in the status bar.
+
+use super::jobs::Job;
+use crate::demo;
+use crate::io::maps_folder::read_fit;
+use crate::io::material_info::MaterialInfo;
+use crate::io::ubofab::{
+    LoadOptions, Material, MaterialFiles, is_material_dir, list_fits, list_materials,
+};
+use crate::model::SvbrdfMaps;
+use crate::rerender::{self, Stack};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+/// One material of the open set, as listed.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MaterialEntry {
+    /// Its folder.
+    pub dir: PathBuf,
+    /// Folder name (`mat0001`).
+    pub id: String,
+    /// The `name` from `matXXXX.txt`.
+    pub name: String,
+    /// Fits found under `fits/`.
+    pub fits: Vec<String>,
+}
+
+fn entry(dir: &Path) -> MaterialEntry {
+    let id = dir
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let name = MaterialFiles::find(dir)
+        .ok()
+        .and_then(|f| MaterialInfo::read(&f.info).ok())
+        .map(|i| i.name)
+        .unwrap_or_default();
+    MaterialEntry {
+        dir: dir.into(),
+        id,
+        name,
+        fits: list_fits(dir),
+    }
+}
+
+/// Lists the materials of the given folders (material folders or set folders).
+pub fn list_entries(paths: &[PathBuf]) -> Result<Vec<MaterialEntry>, String> {
+    let mut out = Vec::new();
+    for p in paths {
+        if is_material_dir(p) {
+            out.push(entry(p));
+        } else {
+            let dirs = list_materials(p).map_err(|e| e.to_string())?;
+            if dirs.is_empty() {
+                return Err(format!(
+                    "{}: no material folders (matXXXX with a _pan.exr) here",
+                    p.display()
+                ));
+            }
+            out.extend(dirs.iter().map(|d| entry(d)));
+        }
+    }
+    Ok(out)
+}
+
+/// A loaded material with its fits.
+pub struct Loaded {
+    /// The measurements.
+    pub material: Arc<Material>,
+    /// Fits by name that could be read, with the errors of those that could not.
+    pub fits: Vec<(String, Result<Arc<SvbrdfMaps>, String>)>,
+}
+
+/// Rendered panels for one observation.
+pub struct Panels {
+    /// Which material generation and observation they show.
+    pub key: (u64, usize, i32),
+    /// Title and RGB image (tone-mapped) per panel.
+    pub images: Vec<(String, egui::ColorImage)>,
+}
+
+/// The application state.
+pub struct InspectorApp {
+    /// Folders the user opened (empty: the demo set).
+    pub sources: Vec<PathBuf>,
+    /// Materials listed on the left.
+    pub materials: Vec<MaterialEntry>,
+    /// An error to show instead of the list.
+    pub list_error: Option<String>,
+    /// Index into `materials`.
+    pub selected: Option<usize>,
+    /// The selected material, once loaded.
+    pub loaded: Option<Loaded>,
+    /// Error of the last load.
+    pub load_error: Option<String>,
+    /// The observation shown (index into the point-lit observations).
+    pub observation: usize,
+    /// Exposure in stops.
+    pub exposure: f32,
+    /// The path field's text.
+    pub path_text: String,
+    generation: u64,
+    demo_job: Option<Job<PathBuf>>,
+    load_job: Option<Job<Loaded>>,
+    render_job: Option<Job<Panels>>,
+    panels: Option<(Panels, Vec<egui::TextureHandle>)>,
+}
+
+impl InspectorApp {
+    /// Creates the app on `paths`, or on the demo set (created in the background
+    /// on first run) when `paths` is empty.
+    #[must_use]
+    pub fn new(ctx: &egui::Context, paths: Vec<PathBuf>) -> Self {
+        let mut app = Self {
+            sources: Vec::new(),
+            materials: Vec::new(),
+            list_error: None,
+            selected: None,
+            loaded: None,
+            load_error: None,
+            observation: 0,
+            exposure: 0.0,
+            path_text: String::new(),
+            generation: 0,
+            demo_job: None,
+            load_job: None,
+            render_job: None,
+            panels: None,
+        };
+        if paths.is_empty() {
+            let dir = demo::demo_dir();
+            if demo::demo_ready(&dir) {
+                app.open(ctx, vec![dir]);
+            } else {
+                app.demo_job = Some(Job::spawn(
+                    ctx,
+                    "demo-builder",
+                    "Creating the demo set (first run)",
+                    0,
+                    move |h| {
+                        let spec = demo::demo_spec();
+                        demo::ensure_demo(&dir, &spec, &mut |done, total, f| {
+                            h.progress(
+                                (done as f32 + f) / total as f32,
+                                format!("material {} of {total}", (done + 1).min(total)),
+                            )
+                        })
+                        .map_err(|e| e.to_string())
+                    },
+                ));
+            }
+        } else {
+            app.open(ctx, paths);
+        }
+        app
+    }
+
+    /// Opens folders: lists their materials and selects the first.
+    pub fn open(&mut self, ctx: &egui::Context, paths: Vec<PathBuf>) {
+        self.path_text = paths
+            .iter()
+            .map(|p| p.display().to_string())
+            .collect::<Vec<_>>()
+            .join(" ");
+        match list_entries(&paths) {
+            Ok(list) => {
+                self.materials = list;
+                self.list_error = None;
+                self.sources = paths;
+                self.selected = None;
+                if !self.materials.is_empty() {
+                    self.select(ctx, 0);
+                }
+            }
+            Err(e) => self.list_error = Some(e),
+        }
+    }
+
+    /// Selects material `index` and loads it in the background.
+    pub fn select(&mut self, ctx: &egui::Context, index: usize) {
+        if self.selected == Some(index) && (self.loaded.is_some() || self.load_job.is_some()) {
+            return;
+        }
+        self.selected = Some(index);
+        self.generation += 1;
+        self.loaded = None;
+        self.load_error = None;
+        self.panels = None;
+        if let Some(j) = self.load_job.take() {
+            j.cancel();
+        }
+        let e = self.materials[index].clone();
+        self.load_job = Some(Job::spawn(
+            ctx,
+            "material-loader",
+            format!("Loading {}", e.id),
+            self.generation,
+            move |h| {
+                let material = Material::load(&e.dir, LoadOptions::default(), &mut |f| {
+                    h.progress(f, "reading measurements")
+                })
+                .map_err(|err| err.to_string())?;
+                let fits = e
+                    .fits
+                    .iter()
+                    .map(|name| {
+                        let r = read_fit(&e.dir.join("fits").join(name))
+                            .map_err(|err| err.to_string())
+                            .and_then(|(m, _)| {
+                                if (m.width, m.height) == (material.width, material.height) {
+                                    Ok(Arc::new(m))
+                                } else {
+                                    Err(format!(
+                                        "fit {name} is {} x {}, the material {} x {}",
+                                        m.width, m.height, material.width, material.height
+                                    ))
+                                }
+                            });
+                        (name.clone(), r)
+                    })
+                    .collect();
+                Ok(Loaded {
+                    material: Arc::new(material),
+                    fits,
+                })
+            },
+        ));
+    }
+
+    /// The number of point-lit observations of the loaded material.
+    #[must_use]
+    pub fn observation_count(&self) -> usize {
+        self.loaded
+            .as_ref()
+            .map_or(0, |l| l.material.pan.images() + l.material.poly.images())
+    }
+
+    /// True while any job runs.
+    #[must_use]
+    pub fn busy(&self) -> bool {
+        self.demo_job.is_some() || self.load_job.is_some() || self.render_job.is_some()
+    }
+
+    /// The titles of the panels shown now.
+    #[must_use]
+    pub fn panel_titles(&self) -> Vec<String> {
+        self.panels
+            .as_ref()
+            .map(|(p, _)| p.images.iter().map(|(t, _)| t.clone()).collect())
+            .unwrap_or_default()
+    }
+
+    fn request_render(&mut self, ctx: &egui::Context) {
+        let Some(loaded) = &self.loaded else { return };
+        let key = (
+            self.generation,
+            self.observation,
+            (self.exposure * 100.0) as i32,
+        );
+        if self.panels.as_ref().is_some_and(|(p, _)| p.key == key)
+            || self
+                .render_job
+                .as_ref()
+                .is_some_and(|j| j.generation == key.0 && j.status == format!("{key:?}"))
+        {
+            return;
+        }
+        if let Some(j) = self.render_job.take() {
+            j.cancel();
+        }
+        let material = loaded.material.clone();
+        let fits: Vec<(String, Arc<SvbrdfMaps>)> = loaded
+            .fits
+            .iter()
+            .filter_map(|(n, r)| r.as_ref().ok().map(|m| (n.clone(), m.clone())))
+            .collect();
+        let (observation, exposure) = (self.observation, self.exposure);
+        let mut job = Job::spawn(
+            ctx,
+            "image-renderer",
+            "Rendering",
+            self.generation,
+            move |_| Ok(render_panels(&material, &fits, observation, exposure, key)),
+        );
+        job.status = format!("{key:?}");
+        self.render_job = Some(job);
+    }
+
+    fn poll_jobs(&mut self, ctx: &egui::Context) {
+        if let Some(j) = &mut self.demo_job
+            && let Some(r) = j.poll()
+        {
+            self.demo_job = None;
+            match r {
+                Ok(dir) => self.open(ctx, vec![dir]),
+                Err(e) => self.list_error = Some(format!("Could not create the demo set: {e}")),
+            }
+        }
+        if let Some(j) = &mut self.load_job
+            && let Some(r) = j.poll()
+        {
+            let current = j.generation == self.generation;
+            self.load_job = None;
+            if current {
+                match r {
+                    Ok(l) => {
+                        self.observation = self.observation.min(
+                            (l.material.pan.images() + l.material.poly.images()).saturating_sub(1),
+                        );
+                        self.loaded = Some(l);
+                    }
+                    Err(e) => self.load_error = Some(e),
+                }
+            }
+        }
+        if let Some(j) = &mut self.render_job
+            && let Some(r) = j.poll()
+        {
+            self.render_job = None;
+            if let Ok(p) = r
+                && p.key.0 == self.generation
+            {
+                let textures = p
+                    .images
+                    .iter()
+                    .enumerate()
+                    .map(|(k, (_, img))| {
+                        ctx.load_texture(
+                            format!("panel-{k}"),
+                            img.clone(),
+                            egui::TextureOptions::NEAREST,
+                        )
+                    })
+                    .collect();
+                self.panels = Some((p, textures));
+            }
+        }
+    }
+
+    fn list_ui(&mut self, ui: &mut egui::Ui) {
+        ui.heading("Materials");
+        if let Some(e) = &self.list_error {
+            ui.colored_label(ui.visuals().error_fg_color, e);
+        }
+        if self.demo_job.is_some() {
+            ui.label("Creating the demo set…");
+        }
+        let mut clicked = None;
+        egui::ScrollArea::vertical().show(ui, |ui| {
+            for (k, m) in self.materials.iter().enumerate() {
+                let text = format!("{}  {}", m.id, m.name);
+                if ui
+                    .selectable_label(self.selected == Some(k), text)
+                    .clicked()
+                {
+                    clicked = Some(k);
+                }
+                let fits = if m.fits.is_empty() {
+                    "no fits".to_string()
+                } else {
+                    format!("fits: {}", m.fits.join(", "))
+                };
+                ui.small(fits);
+            }
+        });
+        if let Some(k) = clicked {
+            self.select(ui.ctx(), k);
+        }
+    }
+
+    fn material_ui(&mut self, ui: &mut egui::Ui) {
+        if let Some(e) = &self.load_error {
+            ui.colored_label(ui.visuals().error_fg_color, format!("Could not load: {e}"));
+            return;
+        }
+        let Some(loaded) = &self.loaded else {
+            if self.load_job.is_some() {
+                ui.spinner();
+            } else if self.materials.is_empty() && self.demo_job.is_none() {
+                ui.label("Open a material or test-set folder.");
+            }
+            return;
+        };
+        let m = &loaded.material;
+        ui.horizontal_wrapped(|ui| {
+            ui.strong(&m.info.name);
+            ui.label(format!(
+                "{} x {} px, {:.1} x {:.1} mm, {} pan + {} poly images",
+                m.width,
+                m.height,
+                m.info.size_mm.0,
+                m.info.size_mm.1,
+                m.pan.images(),
+                m.poly_names.len()
+            ));
+        });
+        for (name, r) in &loaded.fits {
+            if let Err(e) = r {
+                ui.colored_label(ui.visuals().error_fg_color, format!("fit {name}: {e}"));
+            }
+        }
+        let count = self.observation_count();
+        let names = observation_names(m);
+        ui.horizontal(|ui| {
+            ui.label("Observation");
+            if ui.button("◀").clicked() {
+                self.observation = self.observation.saturating_sub(1);
+            }
+            egui::ComboBox::from_id_salt("observation")
+                .selected_text(names.get(self.observation).cloned().unwrap_or_default())
+                .height(400.0)
+                .show_ui(ui, |ui| {
+                    for (k, n) in names.iter().enumerate() {
+                        ui.selectable_value(&mut self.observation, k, n);
+                    }
+                });
+            if ui.button("▶").clicked() {
+                self.observation = (self.observation + 1).min(count.saturating_sub(1));
+            }
+            ui.label(format!("{} / {count}", self.observation + 1));
+            ui.separator();
+            ui.add(egui::Slider::new(&mut self.exposure, -6.0..=6.0).text("exposure (stops)"));
+        });
+        if ui.input(|i| i.key_pressed(egui::Key::ArrowRight)) {
+            self.observation = (self.observation + 1).min(count.saturating_sub(1));
+        }
+        if ui.input(|i| i.key_pressed(egui::Key::ArrowLeft)) {
+            self.observation = self.observation.saturating_sub(1);
+        }
+        if let Some((p, textures)) = &self.panels {
+            let n = textures.len().max(1) as f32;
+            let avail = ui.available_size();
+            let side = ((avail.x - 12.0 * n) / n).min(avail.y - 30.0).max(64.0);
+            ui.horizontal(|ui| {
+                for ((title, _), tex) in p.images.iter().zip(textures) {
+                    ui.vertical(|ui| {
+                        ui.strong(title);
+                        let aspect = tex.size()[1] as f32 / tex.size()[0] as f32;
+                        ui.image((tex.id(), egui::vec2(side, side * aspect)));
+                    });
+                }
+            });
+        }
+    }
+
+    fn status_ui(&mut self, ui: &mut egui::Ui) {
+        ui.horizontal(|ui| {
+            let mut cancel_demo = false;
+            let mut cancel_load = false;
+            if let Some(j) = &self.demo_job {
+                ui.label(&j.label);
+                ui.add(
+                    egui::ProgressBar::new(j.progress)
+                        .desired_width(200.0)
+                        .text(j.status.clone()),
+                );
+                cancel_demo = ui.button("Cancel").clicked();
+            }
+            if let Some(j) = &self.load_job {
+                ui.label(&j.label);
+                ui.add(
+                    egui::ProgressBar::new(j.progress)
+                        .desired_width(160.0)
+                        .show_percentage(),
+                );
+                cancel_load = ui.button("Cancel").clicked();
+            }
+            if cancel_demo && let Some(j) = &self.demo_job {
+                j.cancel();
+            }
+            if cancel_load && let Some(j) = &self.load_job {
+                j.cancel();
+            }
+            if !self.busy() {
+                ui.label("Ready");
+            }
+        });
+    }
+
+    fn open_ui(&mut self, ui: &mut egui::Ui) {
+        ui.horizontal(|ui| {
+            ui.label("Folder");
+            let edit = ui.add(
+                egui::TextEdit::singleline(&mut self.path_text)
+                    .desired_width(ui.available_width() - 80.0)
+                    .hint_text("material or test-set folder"),
+            );
+            let enter = edit.lost_focus() && ui.input(|i| i.key_pressed(egui::Key::Enter));
+            if ui.button("Open").clicked() || enter {
+                let paths: Vec<PathBuf> = self
+                    .path_text
+                    .split_whitespace()
+                    .map(PathBuf::from)
+                    .collect();
+                if !paths.is_empty() {
+                    self.open(ui.ctx(), paths);
+                }
+            }
+        });
+    }
+}
+
+/// Names of the point-lit observations, pan then poly channels.
+#[must_use]
+pub fn observation_names(m: &Material) -> Vec<String> {
+    rerender::observations(m)
+        .into_iter()
+        .map(|(_, _, _, n)| n.to_string())
+        .collect()
+}
+
+fn to_image(values: &[f32], w: usize, h: usize, exposure: f32) -> egui::ColorImage {
+    let mut rgb = Vec::with_capacity(w * h * 3);
+    for &v in values {
+        if v < 0.0 {
+            // Invalid observation: a dim magenta, never mistaken for black.
+            rgb.extend([70, 0, 70]);
+        } else {
+            rgb.extend(rerender::tonemap_srgb8([v; 3], exposure));
+        }
+    }
+    egui::ColorImage::from_rgb([w, h], &rgb)
+}
+
+/// Renders MEAS and every fit under observation `index` (CPU).
+#[must_use]
+pub fn render_panels(
+    m: &Material,
+    fits: &[(String, Arc<SvbrdfMaps>)],
+    index: usize,
+    exposure: f32,
+    key: (u64, usize, i32),
+) -> Panels {
+    let obs = rerender::observations(m);
+    let (w, h) = (m.width, m.height);
+    let mut images = Vec::new();
+    if let Some((stack, k, o, _)) = obs.get(index) {
+        let mut meas = vec![0.0; w * h];
+        match stack {
+            Stack::Pan => m.pan.image_into(*k, &mut meas),
+            Stack::Poly => m.poly.image_into(*k, &mut meas),
+        }
+        images.push(("MEAS".to_string(), to_image(&meas, w, h, exposure)));
+        for (name, maps) in fits {
+            let mut img = vec![0.0; w * h];
+            rerender::render_observation(maps, &m.xyz_mm, o, &mut img);
+            let title = match name.as_str() {
+                "reference" => "REF".to_string(),
+                "learned" => "OURS".to_string(),
+                "ground-truth" => "GT".to_string(),
+                other => other.to_string(),
+            };
+            images.push((title, to_image(&img, w, h, exposure)));
+        }
+    }
+    Panels { key, images }
+}
+
+impl eframe::App for InspectorApp {
+    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+        let ctx = ui.ctx().clone();
+        self.poll_jobs(&ctx);
+        self.request_render(&ctx);
+        egui::Panel::top("open").show(ui, |ui| self.open_ui(ui));
+        egui::Panel::bottom("status").show(ui, |ui| self.status_ui(ui));
+        egui::Panel::left("materials")
+            .default_size(260.0)
+            .show(ui, |ui| self.list_ui(ui));
+        egui::CentralPanel::default().show(ui, |ui| self.material_ui(ui));
+    }
+}

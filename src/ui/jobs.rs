@@ -1,0 +1,134 @@
+//! Background jobs for the UI: named worker threads that report over bounded
+//! channels, can be cancelled, and carry a generation number so that a result for
+//! a request the user has since replaced is dropped.
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{Receiver, SyncSender, TrySendError, sync_channel};
+
+/// A message from a worker.
+#[derive(Debug)]
+pub enum JobEvent<T> {
+    /// Progress in [0, 1] and a short status text.
+    Progress(f32, String),
+    /// The result.
+    Done(T),
+    /// The error, as shown to the user.
+    Failed(String),
+}
+
+/// The UI side of a running job.
+pub struct Job<T> {
+    /// What the job does, for the status bar.
+    pub label: String,
+    /// The generation this job was started for.
+    pub generation: u64,
+    /// The latest progress.
+    pub progress: f32,
+    /// The latest status text.
+    pub status: String,
+    cancel: Arc<AtomicBool>,
+    rx: Receiver<JobEvent<T>>,
+}
+
+/// The worker side: report progress and check for cancellation.
+#[derive(Clone)]
+pub struct JobHandle<T> {
+    tx: SyncSender<JobEvent<T>>,
+    cancel: Arc<AtomicBool>,
+    ctx: egui::Context,
+}
+
+impl<T> JobHandle<T> {
+    /// Reports progress (dropped if the UI is behind: progress is not precious).
+    /// Returns false once cancelled.
+    pub fn progress(&self, fraction: f32, status: impl Into<String>) -> bool {
+        match self
+            .tx
+            .try_send(JobEvent::Progress(fraction, status.into()))
+        {
+            Ok(()) => self.ctx.request_repaint(),
+            Err(TrySendError::Full(_) | TrySendError::Disconnected(_)) => {}
+        }
+        !self.cancelled()
+    }
+
+    /// True once the user cancelled.
+    #[must_use]
+    pub fn cancelled(&self) -> bool {
+        self.cancel.load(Ordering::Relaxed)
+    }
+
+    fn finish(&self, event: JobEvent<T>) {
+        // The final message must arrive: block until the UI has room.
+        let _ = self.tx.send(event);
+        self.ctx.request_repaint();
+    }
+}
+
+impl<T: Send + 'static> Job<T> {
+    /// Starts `work` on a named thread.
+    pub fn spawn(
+        ctx: &egui::Context,
+        thread_name: &str,
+        label: impl Into<String>,
+        generation: u64,
+        work: impl FnOnce(&JobHandle<T>) -> Result<T, String> + Send + 'static,
+    ) -> Self {
+        let (tx, rx) = sync_channel(16);
+        let cancel = Arc::new(AtomicBool::new(false));
+        let handle = JobHandle {
+            tx,
+            cancel: cancel.clone(),
+            ctx: ctx.clone(),
+        };
+        let spawned = std::thread::Builder::new()
+            .name(thread_name.into())
+            .spawn(move || {
+                let event = match work(&handle) {
+                    Ok(v) => JobEvent::Done(v),
+                    Err(e) => JobEvent::Failed(e),
+                };
+                handle.finish(event);
+            });
+        let label = label.into();
+        let (tx2, rx2) = sync_channel(1);
+        let rx = match spawned {
+            Ok(_) => rx,
+            Err(e) => {
+                let _ = tx2.send(JobEvent::Failed(format!(
+                    "cannot start a worker thread: {e}"
+                )));
+                rx2
+            }
+        };
+        Self {
+            label,
+            generation,
+            progress: 0.0,
+            status: String::new(),
+            cancel,
+            rx,
+        }
+    }
+
+    /// Asks the worker to stop.
+    pub fn cancel(&self) {
+        self.cancel.store(true, Ordering::Relaxed);
+    }
+
+    /// Drains the channel: the final result if it arrived.
+    pub fn poll(&mut self) -> Option<Result<T, String>> {
+        while let Ok(ev) = self.rx.try_recv() {
+            match ev {
+                JobEvent::Progress(p, s) => {
+                    self.progress = p;
+                    self.status = s;
+                }
+                JobEvent::Done(v) => return Some(Ok(v)),
+                JobEvent::Failed(e) => return Some(Err(e)),
+            }
+        }
+        None
+    }
+}

@@ -1,0 +1,24 @@
+//! The eframe application. Reads what the workers produce and sends them work;
+//! never blocks on files or computation.
+
+pub mod app;
+pub mod jobs;
+
+use std::path::PathBuf;
+
+/// Opens the inspector window on `paths` (the demo set when empty).
+pub fn run(paths: Vec<PathBuf>) -> anyhow::Result<()> {
+    let options = eframe::NativeOptions {
+        renderer: eframe::Renderer::Wgpu,
+        viewport: egui::ViewportBuilder::default()
+            .with_title("svbrdf-inspector")
+            .with_inner_size([1280.0, 800.0]),
+        ..Default::default()
+    };
+    eframe::run_native(
+        "svbrdf-inspector",
+        options,
+        Box::new(move |cc| Ok(Box::new(app::InspectorApp::new(&cc.egui_ctx, paths)))),
+    )
+    .map_err(|e| anyhow::anyhow!("cannot open the window: {e}"))
+}
