@@ -3,7 +3,7 @@
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use svbrdf_inspector::io::exr_io::{self, ChannelSpec};
 use svbrdf_inspector::io::maps_folder::read_fit;
 use svbrdf_inspector::io::ubofab::{LoadOptions, Material};
@@ -129,11 +129,11 @@ fn progress_bar(label: &str) -> impl FnMut(usize, usize, f32) -> bool + '_ {
 }
 
 fn render(
-    material: &PathBuf,
-    fit: &PathBuf,
+    material: &Path,
+    fit: &Path,
     image: Option<&str>,
     light: Option<Vec3>,
-    out: &PathBuf,
+    out: &Path,
     exposure: f32,
 ) -> Result<()> {
     let mat = Material::load(material, LoadOptions::geometry_only(), &mut |_| true)?;
@@ -288,7 +288,7 @@ fn main() -> Result<()> {
             let mut bar = progress_bar("evaluating");
             let bar = std::sync::Mutex::new(&mut bar);
             let report = eval::evaluate_set(&set, &roles, &|d, t, f| {
-                bar.lock().map(|mut b| b(d, t, f)).unwrap_or(true)
+                bar.lock().map_or(true, |mut b| b(d, t, f))
             })?;
             let csv = eval::write_report(&report, &out)?;
             eprintln!();

@@ -124,7 +124,7 @@ pub fn compare_stacks(
                 }
             }
             let d = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
-            if d % 8 == 0 && !progress(d as f32 / h as f32) {
+            if d.is_multiple_of(8) && !progress(d as f32 / h as f32) {
                 cancelled.store(true, std::sync::atomic::Ordering::Relaxed);
             }
             (count, mr, ml, lr)

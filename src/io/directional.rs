@@ -1,1 +1,350 @@
+//! Directional-light captures (SPEC 2.2), the layout of photometric-stereo
+//! benchmarks: `filenames.txt`, the images (16-bit PNG, 8-bit PNG or EXR, linear),
+//! `light_directions.txt` (unit `x y z`, x right, y up, z towards the camera),
+//! `light_intensities.txt` (`r g b` per image, divided out) and `mask.png`
+//! (non-zero = valid). The camera is orthographic: `v = (0, 0, 1)` everywhere.
+//!
+//! 16-bit PNGs are decoded at 16 bits (never reduced to 8), divided by their
+//! intensities in f32, and stored in the f16 [`ObservationStack`] like every other
+//! measurement: f16 keeps a relative precision of 2^-11 at every level, so dark
+//! pixels, where 8 bits would lose everything, keep their 16-bit resolution.
 
+use super::error::{FormatError, Result};
+use super::exr_io;
+use super::observations::{INVALID, ObservationStack};
+use crate::model::Vec3;
+use half::f16;
+use std::path::{Path, PathBuf};
+
+/// A loaded directional-light capture.
+#[derive(Clone, Debug)]
+pub struct DirectionalCapture {
+    /// The folder.
+    pub dir: PathBuf,
+    /// Width in pixels.
+    pub width: usize,
+    /// Height in pixels.
+    pub height: usize,
+    /// Image file names, in order.
+    pub image_names: Vec<String>,
+    /// Unit light directions in the sample frame.
+    pub light_dirs: Vec<Vec3>,
+    /// Per-image RGB intensities (already divided out of `rgb`).
+    pub intensities: Vec<[f32; 3]>,
+    /// True where the mask marks the pixel valid.
+    pub mask: Vec<bool>,
+    /// Image `3 k + c` is colour `c` of image `k`, intensity-normalised; `-1`
+    /// outside the mask.
+    pub rgb: ObservationStack,
+}
+
+/// The view direction of every pixel (orthographic camera looking down -z).
+pub const VIEW_DIR: Vec3 = Vec3::Z;
+
+/// A decoded image: width, height, channels (1 or 3 used), values in [0, 1] or HDR.
+struct Decoded {
+    width: usize,
+    height: usize,
+    channels: usize,
+    data: Vec<f32>,
+}
+
+fn decode_png(path: &Path) -> Result<Decoded> {
+    let file = std::fs::File::open(path).map_err(|e| FormatError::io(path, "cannot open", e))?;
+    let mut decoder = png::Decoder::new(std::io::BufReader::new(file));
+    // Expand palettes and low bit depths, but keep 16-bit samples at 16 bits.
+    decoder.set_transformations(png::Transformations::EXPAND);
+    let mut reader = decoder
+        .read_info()
+        .map_err(|e| FormatError::invalid(path, format!("not a readable PNG: {e}")))?;
+    let size = reader
+        .output_buffer_size()
+        .ok_or_else(|| FormatError::invalid(path, "PNG too large"))?;
+    let mut buf = vec![0u8; size];
+    let info = reader
+        .next_frame(&mut buf)
+        .map_err(|e| FormatError::invalid(path, format!("PNG data damaged: {e}")))?;
+    let (width, height) = (info.width as usize, info.height as usize);
+    let channels = info.color_type.samples();
+    let data: Vec<f32> = match info.bit_depth {
+        png::BitDepth::Sixteen => buf[..info.buffer_size()]
+            .chunks_exact(2)
+            .map(|b| f32::from(u16::from_be_bytes([b[0], b[1]])) / 65535.0)
+            .collect(),
+        _ => buf[..info.buffer_size()]
+            .iter()
+            .map(|&b| f32::from(b) / 255.0)
+            .collect(),
+    };
+    Ok(Decoded {
+        width,
+        height,
+        channels,
+        data,
+    })
+}
+
+fn decode(path: &Path) -> Result<Decoded> {
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase);
+    match ext.as_deref() {
+        Some("png") => decode_png(path),
+        Some("exr") => {
+            let info = exr_io::read_info(path)?;
+            let has = |n: &str| info.parts[0].channel_index(n).is_some();
+            let names: &[&str] = if has("R") && has("G") && has("B") {
+                &["R", "G", "B"]
+            } else {
+                &["Y"]
+            };
+            let (w, h, ch) = exr_io::read_channels_f32(path, names)?;
+            let n = w * h;
+            let mut data = Vec::with_capacity(n * ch.len());
+            for i in 0..n {
+                for c in &ch {
+                    data.push(c[i]);
+                }
+            }
+            Ok(Decoded {
+                width: w,
+                height: h,
+                channels: ch.len(),
+                data,
+            })
+        }
+        _ => Err(FormatError::invalid(path, "expected a .png or .exr image")),
+    }
+}
+
+fn read_lines(path: &Path) -> Result<Vec<String>> {
+    let text =
+        std::fs::read_to_string(path).map_err(|e| FormatError::io(path, "cannot read", e))?;
+    Ok(text
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty() && !l.starts_with('#'))
+        .map(str::to_string)
+        .collect())
+}
+
+fn read_triples(path: &Path) -> Result<Vec<[f32; 3]>> {
+    read_lines(path)?
+        .iter()
+        .enumerate()
+        .map(|(k, l)| {
+            let v: Vec<f32> = l
+                .split_whitespace()
+                .filter_map(|x| x.parse().ok())
+                .collect();
+            match v.as_slice() {
+                [a, b, c] if v.iter().all(|x| x.is_finite()) => Ok([*a, *b, *c]),
+                _ => Err(FormatError::invalid(
+                    path,
+                    format!("line {}: {l:?} is not three numbers", k + 1),
+                )),
+            }
+        })
+        .collect()
+}
+
+impl DirectionalCapture {
+    /// Reads a capture folder. `progress(fraction)` returns false to cancel.
+    pub fn read(dir: &Path, progress: &mut dyn FnMut(f32) -> bool) -> Result<Self> {
+        let image_names = read_lines(&dir.join("filenames.txt"))?;
+        let dirs_path = dir.join("light_directions.txt");
+        let light_dirs: Vec<Vec3> = read_triples(&dirs_path)?
+            .into_iter()
+            .map(Vec3::from_array)
+            .collect();
+        let int_path = dir.join("light_intensities.txt");
+        let intensities = read_triples(&int_path)?;
+        let n = image_names.len();
+        if n == 0 {
+            return Err(FormatError::invalid(
+                dir.join("filenames.txt"),
+                "lists no images",
+            ));
+        }
+        for (path, count) in [
+            (&dirs_path, light_dirs.len()),
+            (&int_path, intensities.len()),
+        ] {
+            if count != n {
+                return Err(FormatError::invalid(
+                    path,
+                    format!("has {count} lines, expected one per image ({n})"),
+                ));
+            }
+        }
+        for (k, d) in light_dirs.iter().enumerate() {
+            if (d.length() - 1.0).abs() > 0.01 || d.z <= 0.0 {
+                return Err(FormatError::invalid(
+                    &dirs_path,
+                    format!(
+                        "line {}: ({}, {}, {}) is not a unit vector towards the camera side",
+                        k + 1,
+                        d.x,
+                        d.y,
+                        d.z
+                    ),
+                ));
+            }
+        }
+        for (k, i) in intensities.iter().enumerate() {
+            if i.iter().any(|&x| x <= 0.0) {
+                return Err(FormatError::invalid(
+                    &int_path,
+                    format!("line {}: intensities must be positive", k + 1),
+                ));
+            }
+        }
+        let mask_path = dir.join("mask.png");
+        let mask_img = if mask_path.exists() {
+            Some(decode(&mask_path)?)
+        } else {
+            None
+        };
+        let mut stack: Option<ObservationStack> = None;
+        let (mut width, mut height) = (0, 0);
+        let mut mask = Vec::new();
+        for (k, name) in image_names.iter().enumerate() {
+            if name.contains("..") || Path::new(name).is_absolute() {
+                return Err(FormatError::invalid(
+                    dir.join("filenames.txt"),
+                    format!("{name:?} must be a file inside the capture folder"),
+                ));
+            }
+            let path = dir.join(name);
+            let img = decode(&path)?;
+            let s = stack.get_or_insert_with(|| {
+                width = img.width;
+                height = img.height;
+                ObservationStack::new(width, height, 3 * n)
+            });
+            if (img.width, img.height) != (width, height) {
+                return Err(FormatError::SizeMismatch {
+                    path,
+                    what: "image".into(),
+                    found_width: img.width,
+                    found_height: img.height,
+                    expected_width: width,
+                    expected_height: height,
+                });
+            }
+            if mask.is_empty() {
+                mask = match &mask_img {
+                    Some(m) if (m.width, m.height) != (width, height) => {
+                        return Err(FormatError::SizeMismatch {
+                            path: mask_path,
+                            what: "mask".into(),
+                            found_width: m.width,
+                            found_height: m.height,
+                            expected_width: width,
+                            expected_height: height,
+                        });
+                    }
+                    Some(m) => (0..width * height)
+                        .map(|i| m.data[i * m.channels] > 0.0)
+                        .collect(),
+                    None => vec![true; width * height],
+                };
+            }
+            let inten = intensities[k];
+            for row in 0..height {
+                for (c, &scale) in inten.iter().enumerate() {
+                    let ch = if img.channels >= 3 { c } else { 0 };
+                    let run = (0..width).map(|col| {
+                        let i = row * width + col;
+                        if mask[i] {
+                            f16::from_f32(img.data[i * img.channels + ch] / scale)
+                        } else {
+                            INVALID
+                        }
+                    });
+                    s.set_run(3 * k + c, row, 0, run);
+                }
+            }
+            if !progress((k + 1) as f32 / n as f32) {
+                return Err(FormatError::Cancelled { path: dir.into() });
+            }
+        }
+        let rgb = stack.unwrap_or_else(|| ObservationStack::new(0, 0, 0));
+        Ok(Self {
+            dir: dir.into(),
+            width,
+            height,
+            image_names,
+            light_dirs,
+            intensities,
+            mask,
+            rgb,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn write_png16(path: &Path, w: u32, h: u32, rgb: &[u16]) {
+        let file = std::fs::File::create(path).unwrap();
+        let mut enc = png::Encoder::new(std::io::BufWriter::new(file), w, h);
+        enc.set_color(png::ColorType::Rgb);
+        enc.set_depth(png::BitDepth::Sixteen);
+        let mut wr = enc.write_header().unwrap();
+        let bytes: Vec<u8> = rgb.iter().flat_map(|v| v.to_be_bytes()).collect();
+        wr.write_image_data(&bytes).unwrap();
+    }
+
+    fn write_mask(path: &Path, w: u32, h: u32, m: &[u8]) {
+        let file = std::fs::File::create(path).unwrap();
+        let mut enc = png::Encoder::new(std::io::BufWriter::new(file), w, h);
+        enc.set_color(png::ColorType::Grayscale);
+        enc.set_depth(png::BitDepth::Eight);
+        enc.write_header().unwrap().write_image_data(m).unwrap();
+    }
+
+    #[test]
+    fn reads_16_bit_pngs_divides_intensities_and_masks() {
+        let dir = std::env::temp_dir().join(format!("svbrdf-dir-capture-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        // Two adjacent 16-bit levels that 8 bits would merge.
+        let a: Vec<u16> = (0..4 * 3)
+            .flat_map(|i| [1000 + (i % 2) as u16, 2000, 40000])
+            .collect();
+        write_png16(&dir.join("a.png"), 4, 3, &a);
+        write_png16(&dir.join("b.png"), 4, 3, &a);
+        write_mask(
+            &dir.join("mask.png"),
+            4,
+            3,
+            &[255, 255, 255, 255, 255, 0, 255, 255, 255, 255, 255, 255],
+        );
+        std::fs::write(dir.join("filenames.txt"), "a.png\nb.png\n").unwrap();
+        std::fs::write(dir.join("light_directions.txt"), "0 0 1\n0.6 0 0.8\n").unwrap();
+        std::fs::write(dir.join("light_intensities.txt"), "1 1 1\n2 2 4\n").unwrap();
+        let c = DirectionalCapture::read(&dir, &mut |_| true).unwrap();
+        assert_eq!((c.width, c.height, c.rgb.images()), (4, 3, 6));
+        let v0 = c.rgb.get(0, 0, 0).to_f32();
+        let v1 = c.rgb.get(0, 1, 0).to_f32();
+        assert!((v0 - 1000.0 / 65535.0).abs() < 1e-5 && v1 > v0, "{v0} {v1}");
+        // Divided by the second image's intensities.
+        assert!((c.rgb.get(3, 0, 0).to_f32() - 1000.0 / 65535.0 / 2.0).abs() < 1e-5);
+        assert!((c.rgb.get(5, 0, 0).to_f32() - 40000.0 / 65535.0 / 4.0).abs() < 1e-3);
+        // Masked pixel (col 1, row 1) is invalid in every image.
+        assert!(!super::super::observations::is_valid(c.rgb.get(2, 1, 1)));
+        // A count mismatch is a typed error naming the file.
+        std::fs::write(dir.join("light_intensities.txt"), "1 1 1\n").unwrap();
+        let e = DirectionalCapture::read(&dir, &mut |_| true)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("light_intensities.txt") && e.contains("expected one per image"),
+            "{e}"
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

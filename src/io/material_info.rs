@@ -1,6 +1,7 @@
 //! `matXXXX.txt`: `key: value` lines describing a material (SPEC 2.1).
 
 use super::error::{FormatError, Result};
+use std::fmt::Write as _;
 use std::path::Path;
 
 /// The description of a material.
@@ -114,19 +115,21 @@ impl MaterialInfo {
             self.name, self.fabric_type, self.glossiness
         );
         if let Some(f0) = self.fresnel_f0 {
-            s += &format!("Fresnel F0: {f0:.4}\n");
+            let _ = writeln!(s, "Fresnel F0: {f0:.4}");
         }
-        s += &format!(
-            "pixel dimensions: {} px x {} px\n",
+        let _ = writeln!(
+            s,
+            "pixel dimensions: {} px x {} px",
             self.pixels.0, self.pixels.1
         );
-        s += &format!(
-            "physical dimensions: {:.2} cm x {:.2} cm\n",
+        let _ = writeln!(
+            s,
+            "physical dimensions: {:.2} cm x {:.2} cm",
             self.size_mm.0 / 10.0,
             self.size_mm.1 / 10.0
         );
         for (k, v) in &self.extra {
-            s += &format!("{k}: {v}\n");
+            let _ = writeln!(s, "{k}: {v}");
         }
         s
     }

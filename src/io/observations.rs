@@ -112,15 +112,10 @@ impl ObservationStack {
         col0: usize,
         values: impl IntoIterator<Item = f16>,
     ) {
-        let mut col = col0;
-        for v in values {
-            if col >= self.width {
-                break;
-            }
+        for (col, v) in (col0..self.width).zip(values) {
             let v = if is_valid(v) { v } else { INVALID };
             let o = self.offset(image, col, row);
             self.data[o] = v;
-            col += 1;
         }
     }
 
@@ -184,8 +179,8 @@ mod tests {
         s.image_into(3, &mut img);
         let mut px = vec![f16::ZERO; n];
         s.pixel_into(12, 9, &mut px);
-        for k in 0..n {
-            assert!((px[k].to_f32() - value(k, 12, 9)).abs() < 0.05);
+        for (k, p) in px.iter().enumerate() {
+            assert!((p.to_f32() - value(k, 12, 9)).abs() < 0.05);
         }
         for r in 0..h {
             for c in 0..w {

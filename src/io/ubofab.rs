@@ -284,7 +284,8 @@ fn load_stack(
             (0..n).map(|i| line.samples.get_f16(i)),
         );
         lines += 1;
-        if lines % step == 0 && !progress(done + share * lines as f32 / total_lines as f32) {
+        if lines.is_multiple_of(step) && !progress(done + share * lines as f32 / total_lines as f32)
+        {
             return Err(FormatError::Cancelled { path: path.into() });
         }
         Ok(())

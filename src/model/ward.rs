@@ -185,7 +185,7 @@ mod tests {
             1.0,
             1.4,
             1.55,
-            1.5707,
+            std::f32::consts::FRAC_PI_2 - 1e-4,
             std::f32::consts::FRAC_PI_2,
         ];
         for &sx in &sigmas {
@@ -194,7 +194,7 @@ mod tests {
                     for &tl in &thetas {
                         for &tv in &thetas {
                             for k in 0..12 {
-                                let l = dir(tl, k as f32 * 0.5236);
+                                let l = dir(tl, k as f32 * 0.52);
                                 let v = dir(tv, -(k as f32) * 0.9);
                                 let s = specular_lobe(f0, sx, sy, l, v);
                                 assert!(

@@ -345,7 +345,7 @@ impl InspectorApp {
             ui.colored_label(ui.visuals().error_fg_color, e);
         }
         if self.demo_job.is_some() {
-            ui.label("Creating the demo set…");
+            ui.label("Creating the demo set...");
         }
         let mut clicked = None;
         egui::ScrollArea::vertical().show(ui, |ui| {
@@ -405,7 +405,7 @@ impl InspectorApp {
         let names = observation_names(m);
         ui.horizontal(|ui| {
             ui.label("Observation");
-            if ui.button("◀").clicked() {
+            if ui.button("< Prev").clicked() {
                 self.observation = self.observation.saturating_sub(1);
             }
             egui::ComboBox::from_id_salt("observation")
@@ -416,7 +416,7 @@ impl InspectorApp {
                         ui.selectable_value(&mut self.observation, k, n);
                     }
                 });
-            if ui.button("▶").clicked() {
+            if ui.button("Next >").clicked() {
                 self.observation = (self.observation + 1).min(count.saturating_sub(1));
             }
             ui.label(format!("{} / {count}", self.observation + 1));

@@ -1,0 +1,89 @@
+//! The real inspector app under egui_kittest with wgpu (lavapipe in CI): it lists
+//! the materials of a set, loads the selected one in the background and shows
+//! MEAS beside the ground-truth re-rendering, steps through observations, and
+//! shows a failed load's error.
+
+mod common;
+
+use common::{TempDir, simulate};
+use egui_kittest::Harness;
+use egui_kittest::kittest::Queryable;
+use svbrdf_inspector::ui::app::InspectorApp;
+
+fn wait_until(h: &mut Harness<'_, InspectorApp>, what: &str, done: impl Fn(&InspectorApp) -> bool) {
+    let start = std::time::Instant::now();
+    while !done(h.state()) {
+        assert!(
+            start.elapsed().as_secs() < 120,
+            "timed out waiting for {what}"
+        );
+        h.step();
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    h.run_steps(2);
+}
+
+fn harness(paths: Vec<std::path::PathBuf>) -> Harness<'static, InspectorApp> {
+    Harness::builder()
+        .with_size(egui::vec2(1100.0, 700.0))
+        .wgpu()
+        .build_eframe(move |cc| InspectorApp::new(&cc.egui_ctx, paths))
+}
+
+#[test]
+fn lists_materials_loads_and_steps_observations() {
+    let t = TempDir::new("ui");
+    simulate(t.path(), 3, 16, 8, 0.01, false);
+    let mut h = harness(vec![t.path().to_path_buf()]);
+    wait_until(&mut h, "the first material and its panels", |a| {
+        a.loaded.is_some() && a.panel_titles().len() == 2
+    });
+    for id in ["mat0001", "mat0002", "mat0003"] {
+        h.get_by_label_contains(id);
+    }
+    assert_eq!(
+        h.state().panel_titles(),
+        vec!["MEAS".to_string(), "GT".to_string()]
+    );
+    h.get_by_label("MEAS");
+    assert_eq!(h.state().observation_count(), 688);
+    h.get_by_label("Next >").click();
+    h.run_steps(2);
+    assert_eq!(h.state().observation, 1);
+    // Selecting another material loads it.
+    h.get_by_label_contains("mat0003").click();
+    wait_until(&mut h, "the third material", |a| {
+        a.selected == Some(2) && a.loaded.is_some() && !a.busy()
+    });
+    assert!(
+        h.state()
+            .loaded
+            .as_ref()
+            .unwrap()
+            .material
+            .files
+            .dir
+            .ends_with("mat0003")
+    );
+}
+
+#[test]
+fn a_failed_load_shows_its_error() {
+    let t = TempDir::new("ui-bad");
+    let dirs = simulate(t.path(), 1, 12, 8, 0.01, false);
+    let pan = dirs[0].join("mat0001_pan.exr");
+    let bytes = std::fs::read(&pan).unwrap();
+    std::fs::write(&pan, &bytes[..bytes.len() / 2]).unwrap();
+    let mut h = harness(vec![t.path().to_path_buf()]);
+    wait_until(&mut h, "the load to fail", |a| a.load_error.is_some());
+    h.get_by_label_contains("Could not load");
+    h.get_by_label_contains("mat0001_pan.exr");
+}
+
+#[test]
+fn opening_a_folder_without_materials_says_so() {
+    let t = TempDir::new("ui-empty");
+    let mut h = harness(vec![t.path().to_path_buf()]);
+    h.run_steps(2);
+    h.get_by_label_contains("no material folders");
+}
