@@ -209,7 +209,7 @@ fn compute_pass_matches_the_rust_model() {
     device
         .poll(wgpu::PollType::Wait {
             submission_index: None,
-            timeout: Some(std::time::Duration::from_secs(60)),
+            timeout: Some(std::time::Duration::from_mins(1)),
         })
         .unwrap();
     rx.recv().unwrap().unwrap();
