@@ -23,6 +23,13 @@ fn wait_until(h: &mut Harness<'_, InspectorApp>, what: &str, done: impl Fn(&Insp
     h.run_steps(2);
 }
 
+/// One tolerance for every snapshot: lavapipe renders deterministically, so the
+/// default per-pixel colour threshold holds; a few pixels may differ in text
+/// anti-aliasing.
+fn snapshot_options() -> egui_kittest::SnapshotOptions {
+    egui_kittest::SnapshotOptions::new().max_failed_pixels(50)
+}
+
 fn harness(paths: Vec<std::path::PathBuf>) -> Harness<'static, InspectorApp> {
     Harness::builder()
         .with_size(egui::vec2(1100.0, 700.0))
@@ -46,6 +53,12 @@ fn lists_materials_loads_and_steps_observations() {
         vec!["MEAS".to_string(), "GT".to_string()]
     );
     h.get_by_label("MEAS");
+    // The folder field shows a temporary path: mask it so the snapshot is stable.
+    h.mask(egui::Rect::from_min_max(
+        egui::pos2(0.0, 0.0),
+        egui::pos2(1100.0, 32.0),
+    ));
+    h.snapshot_options("inspector_material_view", &snapshot_options());
     assert_eq!(h.state().observation_count(), 688);
     h.get_by_label("Next >").click();
     h.run_steps(2);
