@@ -131,10 +131,10 @@ fn load_rows(dir: &Path, label: &str, rows: &mut Vec<Row>) -> crate::io::error::
 }
 
 /// Runs the benchmarks with files under `dir`. `large` adds the 1306 x 1199
-/// material.
+/// material, which is kept in `dir/large` and reused by a later run.
 pub fn run(dir: &Path, large: bool) -> anyhow::Result<Vec<Row>> {
     let mut rows = Vec::new();
-    let _ = std::fs::remove_dir_all(dir);
+    let _ = std::fs::remove_dir_all(dir.join("set"));
     std::fs::create_dir_all(dir)?;
     rows.push(row("threads", rayon::current_num_threads() as f64, ""));
     let evals = model_evals_per_second();

@@ -311,12 +311,20 @@ fn main() -> Result<()> {
             Ok(())
         }
         Some(Command::Bench { large, dir }) => {
-            let dir = dir.unwrap_or_else(|| {
-                std::env::temp_dir().join(format!("svbrdf-bench-{}", std::process::id()))
-            });
+            // A folder the user names is kept (the large material is reused);
+            // a temporary one is removed.
+            let (dir, temporary) = match dir {
+                Some(d) => (d, false),
+                None => (
+                    std::env::temp_dir().join(format!("svbrdf-bench-{}", std::process::id())),
+                    true,
+                ),
+            };
             let rows = bench::run(&dir, large)?;
             bench::print_table(&rows);
-            let _ = std::fs::remove_dir_all(&dir);
+            if temporary {
+                let _ = std::fs::remove_dir_all(&dir);
+            }
             Ok(())
         }
     }

@@ -222,3 +222,37 @@ fn refuses_to_simulate_over_measurements() {
     assert!(err.to_string().contains("mat0001"), "{err}");
     assert_eq!(tree_bytes(d.path()), before, "inputs were touched");
 }
+
+#[test]
+fn set_report_sorts_by_learned_vs_reference_and_omits_missing_pairs() {
+    use svbrdf_inspector::eval::{evaluate_set, to_csv, write_report};
+    use svbrdf_inspector::io::maps_folder::{read_fit, write_fit};
+    let d = TempDir::new("report");
+    let dirs = simulate(d.path(), 3, 10, 17, 0.01, false);
+    // mat0001: learned = truth with sigma doubled (worse); mat0002: learned = truth
+    // (perfect); mat0003: no learned fit at all.
+    for (k, scale) in [(0usize, 2.0f32), (1, 1.0)] {
+        let (mut maps, json) = read_fit(&dirs[k].join("fits/ground-truth")).unwrap();
+        for s in &mut maps.sigma {
+            *s = [(s[0] * scale).min(1.0), (s[1] * scale).min(1.0)];
+        }
+        write_fit(&dirs[k].join("fits/learned"), &maps, &json.producer).unwrap();
+    }
+    let roles = FitRoles { reference: "ground-truth".into(), learned: "learned".into() };
+    let report = evaluate_set(d.path(), &roles, &|_, _, _| true).unwrap();
+    let order: Vec<&str> = report.materials.iter().map(|m| m.name.as_str()).collect();
+    assert_eq!(order, ["mat0002", "mat0001", "mat0003"]);
+    assert_eq!(report.materials[0].mad["learned_reference"], 0.0);
+    assert!(report.materials[1].mad["learned_reference"] > 0.001);
+    let last = &report.materials[2];
+    assert!(!last.mad.contains_key("learned_reference") && !last.mad.contains_key("measured_learned"));
+    assert!(last.mad.contains_key("measured_reference"));
+    let csv = to_csv(&report);
+    let row3 = csv.lines().nth(3).unwrap();
+    assert!(row3.starts_with("mat0003,") && row3.contains(",,"), "{row3}");
+    let out = d.path().join("report.json");
+    let csv_path = write_report(&report, &out).unwrap();
+    let back: svbrdf_inspector::eval::Report = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    assert_eq!(back, report);
+    assert_eq!(std::fs::read_to_string(csv_path).unwrap(), csv);
+}

@@ -19,12 +19,15 @@ const TILE_PIXELS: usize = TILE * TILE;
 /// The value of an invalid observation.
 pub const INVALID: f16 = f16::from_f32_const(-1.0);
 
-/// True if a stored value is a usable observation (not `-1`, not NaN).
+/// True if a stored value is a usable observation (not negative such as `-1`, not
+/// NaN or infinite). Works on the bits: no conversion to f32.
 #[inline]
 #[must_use]
 pub fn is_valid(v: f16) -> bool {
-    let f = v.to_f32();
-    f >= 0.0 && f.is_finite()
+    let b = v.to_bits();
+    let non_negative = b & 0x8000 == 0 || b == 0x8000;
+    let finite = b & 0x7c00 != 0x7c00;
+    non_negative && finite
 }
 
 /// A stack of `images` single-channel f16 images of `width` x `height`.
@@ -119,6 +122,23 @@ impl ObservationStack {
         }
     }
 
+    /// Stores a run of f16 values of one image row starting at `col0` (the fast
+    /// path of the loader: whole tile rows are copied at once), mapping invalid
+    /// values to [`INVALID`].
+    pub fn set_run_f16(&mut self, image: usize, row: usize, col0: usize, values: &[f16]) {
+        let end = (col0 + values.len()).min(self.width);
+        let mut col = col0;
+        while col < end {
+            let n = (TILE - col % TILE).min(end - col);
+            let base = self.offset(image, col, row);
+            let src = &values[col - col0..col - col0 + n];
+            for (d, &v) in self.data[base..base + n].iter_mut().zip(src) {
+                *d = if is_valid(v) { v } else { INVALID };
+            }
+            col += n;
+        }
+    }
+
     /// Copies image `image` into `out` (row-major, `width * height` f32 values).
     pub fn image_into(&self, image: usize, out: &mut [f32]) {
         assert_eq!(out.len(), self.width * self.height);
@@ -191,6 +211,24 @@ mod tests {
         let t = s.tile(1, 1);
         assert_eq!(t.len(), n * 64);
         assert!(!is_valid(t[7 * 8 + 7]));
+    }
+
+    #[test]
+    fn fast_run_matches_the_general_one() {
+        let (w, h) = (21, 3);
+        let mut a = ObservationStack::new(w, h, 2);
+        let mut b = ObservationStack::new(w, h, 2);
+        let vals: Vec<f16> = (0..w)
+            .map(|c| f16::from_f32(if c == 4 { -1.0 } else { c as f32 * 0.1 }))
+            .collect();
+        for col0 in [0, 3, 9] {
+            a.set_run(1, 2, col0, vals[..w - col0].iter().copied());
+            b.set_run_f16(1, 2, col0, &vals[..w - col0]);
+        }
+        assert_eq!(a, b);
+        assert!(
+            is_valid(f16::from_f32(-0.0)) && is_valid(f16::ZERO) && !is_valid(f16::NEG_INFINITY)
+        );
     }
 
     #[test]

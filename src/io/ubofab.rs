@@ -5,7 +5,7 @@
 
 use super::calibration::Calibration;
 use super::error::{FormatError, Result};
-use super::exr_io::{self, ExrInfo};
+use super::exr_io::{self, ExrInfo, LineSamples};
 use super::image_name::{Colour, EXPECTED_FORM, ImageKind, ImageName};
 use super::material_info::MaterialInfo;
 use super::observations::ObservationStack;
@@ -277,12 +277,15 @@ fn load_stack(
     let step = (total_lines / 100).max(1);
     exr_io::read_part(path, 0, |_, line| {
         let n = line.samples.len();
-        stack.set_run(
-            slot[line.channel],
-            line.row,
-            line.col,
-            (0..n).map(|i| line.samples.get_f16(i)),
-        );
+        match line.samples {
+            LineSamples::F16(v) => stack.set_run_f16(slot[line.channel], line.row, line.col, v),
+            other => stack.set_run(
+                slot[line.channel],
+                line.row,
+                line.col,
+                (0..n).map(|i| other.get_f16(i)),
+            ),
+        }
         lines += 1;
         if lines.is_multiple_of(step) && !progress(done + share * lines as f32 / total_lines as f32)
         {
