@@ -238,21 +238,30 @@ fn set_report_sorts_by_learned_vs_reference_and_omits_missing_pairs() {
         }
         write_fit(&dirs[k].join("fits/learned"), &maps, &json.producer).unwrap();
     }
-    let roles = FitRoles { reference: "ground-truth".into(), learned: "learned".into() };
+    let roles = FitRoles {
+        reference: "ground-truth".into(),
+        learned: "learned".into(),
+    };
     let report = evaluate_set(d.path(), &roles, &|_, _, _| true).unwrap();
     let order: Vec<&str> = report.materials.iter().map(|m| m.name.as_str()).collect();
     assert_eq!(order, ["mat0002", "mat0001", "mat0003"]);
     assert_eq!(report.materials[0].mad["learned_reference"], 0.0);
     assert!(report.materials[1].mad["learned_reference"] > 0.001);
     let last = &report.materials[2];
-    assert!(!last.mad.contains_key("learned_reference") && !last.mad.contains_key("measured_learned"));
+    assert!(
+        !last.mad.contains_key("learned_reference") && !last.mad.contains_key("measured_learned")
+    );
     assert!(last.mad.contains_key("measured_reference"));
     let csv = to_csv(&report);
     let row3 = csv.lines().nth(3).unwrap();
-    assert!(row3.starts_with("mat0003,") && row3.contains(",,"), "{row3}");
+    assert!(
+        row3.starts_with("mat0003,") && row3.contains(",,"),
+        "{row3}"
+    );
     let out = d.path().join("report.json");
     let csv_path = write_report(&report, &out).unwrap();
-    let back: svbrdf_inspector::eval::Report = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    let back: svbrdf_inspector::eval::Report =
+        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
     assert_eq!(back, report);
     assert_eq!(std::fs::read_to_string(csv_path).unwrap(), csv);
 }
