@@ -22,6 +22,7 @@
 pub mod bench;
 pub mod demo;
 pub mod eval;
+pub mod fit;
 pub mod io;
 pub mod metrics;
 pub mod model;

@@ -1,0 +1,251 @@
+//! A small dense Levenberg-Marquardt solver for per-pixel problems of up to
+//! [`MAX_PARAMS`] parameters, with fixed-size arrays and no allocation per
+//! iteration (the residual buffers are reused). Forward-difference Jacobians.
+//!
+//! A maintained crate (`levenberg-marquardt` on nalgebra) was the alternative; its
+//! generic matrix types allocate per problem and its residual trait wants a whole
+//! Jacobian matrix object per evaluation, which for hundreds of thousands of tiny
+//! 8-parameter problems costs more than the model itself. This solver keeps the
+//! inner loop in one place where the numbers can be measured (see `bench`).
+
+/// The most parameters a problem may have.
+pub const MAX_PARAMS: usize = 9;
+
+/// Solver settings.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LmSettings {
+    /// Maximum iterations (accepted or rejected steps).
+    pub max_iterations: usize,
+    /// Stop when the relative cost decrease of an accepted step falls below this.
+    pub tolerance: f64,
+    /// Initial damping.
+    pub lambda0: f64,
+}
+
+impl Default for LmSettings {
+    fn default() -> Self {
+        Self {
+            max_iterations: 40,
+            tolerance: 1e-7,
+            lambda0: 1e-3,
+        }
+    }
+}
+
+/// What the solver reports.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LmReport {
+    /// Iterations used.
+    pub iterations: usize,
+    /// Final cost (sum of squared residuals).
+    pub cost: f64,
+    /// Cost at the start.
+    pub initial_cost: f64,
+}
+
+/// Reusable buffers of one solver instance (one per thread).
+#[derive(Clone, Debug, Default)]
+pub struct LmWorkspace {
+    r: Vec<f64>,
+    r_trial: Vec<f64>,
+    jac: Vec<f64>,
+}
+
+fn cost(r: &[f64]) -> f64 {
+    r.iter().map(|x| x * x).sum()
+}
+
+// Dense linear algebra on fixed-size arrays reads best with explicit indices.
+#[allow(clippy::needless_range_loop)]
+/// Solves `n`-parameter least squares in place. `residuals(params, out)` fills
+/// `out` (its length fixed by the first call via `count`); `project(params)`
+/// maps a trial point back into the feasible set (bounds).
+pub fn solve(
+    params: &mut [f64; MAX_PARAMS],
+    n: usize,
+    count: usize,
+    ws: &mut LmWorkspace,
+    settings: &LmSettings,
+    mut residuals: impl FnMut(&[f64; MAX_PARAMS], &mut [f64]),
+    project: impl Fn(&mut [f64; MAX_PARAMS]),
+) -> LmReport {
+    ws.r.resize(count, 0.0);
+    ws.r_trial.resize(count, 0.0);
+    ws.jac.resize(count * n, 0.0);
+    project(params);
+    residuals(params, &mut ws.r);
+    let mut c = cost(&ws.r);
+    let initial_cost = c;
+    let mut lambda = settings.lambda0;
+    let mut iterations = 0;
+    while iterations < settings.max_iterations {
+        iterations += 1;
+        // Forward-difference Jacobian, column by column.
+        for j in 0..n {
+            let h = 1e-4 * params[j].abs().max(1e-2);
+            let mut p = *params;
+            p[j] += h;
+            residuals(&p, &mut ws.r_trial);
+            for i in 0..count {
+                ws.jac[i * n + j] = (ws.r_trial[i] - ws.r[i]) / h;
+            }
+        }
+        // Normal equations J^T J and J^T r.
+        let mut jtj = [[0.0f64; MAX_PARAMS]; MAX_PARAMS];
+        let mut jtr = [0.0f64; MAX_PARAMS];
+        for i in 0..count {
+            let row = &ws.jac[i * n..i * n + n];
+            for a in 0..n {
+                jtr[a] += row[a] * ws.r[i];
+                for b in a..n {
+                    jtj[a][b] += row[a] * row[b];
+                }
+            }
+        }
+        for a in 0..n {
+            for b in 0..a {
+                jtj[a][b] = jtj[b][a];
+            }
+        }
+        // Try steps with increasing damping until one lowers the cost.
+        let mut accepted = false;
+        for _ in 0..10 {
+            let mut m = jtj;
+            for (a, row) in m.iter_mut().enumerate().take(n) {
+                row[a] += lambda * (jtj[a][a] + 1e-9);
+            }
+            let Some(delta) = cholesky_solve(&m, &jtr, n) else {
+                lambda *= 10.0;
+                continue;
+            };
+            let mut trial = *params;
+            for a in 0..n {
+                trial[a] -= delta[a];
+            }
+            project(&mut trial);
+            residuals(&trial, &mut ws.r_trial);
+            let ct = cost(&ws.r_trial);
+            if ct.is_finite() && ct < c {
+                let rel = (c - ct) / c.max(1e-300);
+                *params = trial;
+                std::mem::swap(&mut ws.r, &mut ws.r_trial);
+                c = ct;
+                lambda = (lambda * 0.3).max(1e-9);
+                accepted = true;
+                if rel < settings.tolerance {
+                    return LmReport {
+                        iterations,
+                        cost: c,
+                        initial_cost,
+                    };
+                }
+                break;
+            }
+            lambda *= 10.0;
+        }
+        if !accepted {
+            break;
+        }
+    }
+    LmReport {
+        iterations,
+        cost: c,
+        initial_cost,
+    }
+}
+
+#[allow(clippy::needless_range_loop)]
+/// Solves `m x = b` for symmetric positive definite `m` (upper `n` x `n` block).
+#[must_use]
+pub fn cholesky_solve(
+    m: &[[f64; MAX_PARAMS]; MAX_PARAMS],
+    b: &[f64; MAX_PARAMS],
+    n: usize,
+) -> Option<[f64; MAX_PARAMS]> {
+    let mut l = [[0.0f64; MAX_PARAMS]; MAX_PARAMS];
+    for i in 0..n {
+        for j in 0..=i {
+            let mut s = m[i][j];
+            for k in 0..j {
+                s -= l[i][k] * l[j][k];
+            }
+            if i == j {
+                if s <= 0.0 || !s.is_finite() {
+                    return None;
+                }
+                l[i][i] = s.sqrt();
+            } else {
+                l[i][j] = s / l[j][j];
+            }
+        }
+    }
+    let mut y = [0.0f64; MAX_PARAMS];
+    for i in 0..n {
+        let mut s = b[i];
+        for k in 0..i {
+            s -= l[i][k] * y[k];
+        }
+        y[i] = s / l[i][i];
+    }
+    let mut x = [0.0f64; MAX_PARAMS];
+    for i in (0..n).rev() {
+        let mut s = y[i];
+        for k in i + 1..n {
+            s -= l[k][i] * x[k];
+        }
+        x[i] = s / l[i][i];
+    }
+    Some(x)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fits_an_exponential_decay() {
+        // y = 2.5 exp(-1.3 t) + 0.4 sampled without noise.
+        let t: Vec<f64> = (0..30).map(|i| f64::from(i) * 0.1).collect();
+        let y: Vec<f64> = t.iter().map(|t| 2.5 * (-1.3 * t).exp() + 0.4).collect();
+        let mut p = [0.0; MAX_PARAMS];
+        p[0] = 1.0;
+        p[1] = 0.5;
+        p[2] = 0.0;
+        let mut ws = LmWorkspace::default();
+        let rep = solve(
+            &mut p,
+            3,
+            t.len(),
+            &mut ws,
+            &LmSettings::default(),
+            |p, out| {
+                for (i, o) in out.iter_mut().enumerate() {
+                    *o = p[0] * (-p[1] * t[i]).exp() + p[2] - y[i];
+                }
+            },
+            |_| {},
+        );
+        assert!(
+            (p[0] - 2.5).abs() < 1e-5 && (p[1] - 1.3).abs() < 1e-5 && (p[2] - 0.4).abs() < 1e-5,
+            "{p:?} {rep:?}"
+        );
+        assert!(rep.cost < 1e-12 && rep.initial_cost > 1.0);
+    }
+
+    #[test]
+    fn respects_projection() {
+        let mut p = [0.0; MAX_PARAMS];
+        p[0] = 0.5;
+        let mut ws = LmWorkspace::default();
+        solve(
+            &mut p,
+            1,
+            1,
+            &mut ws,
+            &LmSettings::default(),
+            |p, out| out[0] = p[0] + 3.0,
+            |p| p[0] = p[0].max(0.0),
+        );
+        assert_eq!(p[0], 0.0);
+    }
+}

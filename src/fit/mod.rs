@@ -1,0 +1,7 @@
+//! Fitting SVBRDF parameters to measurements: the per-pixel observation gatherer,
+//! a small Levenberg-Marquardt solver, and the reference (classical) fit. Builds on
+//! [`crate::model`] and [`crate::io`]; knows nothing of egui or wgpu.
+
+pub mod lm;
+pub mod observations;
+pub mod reference;

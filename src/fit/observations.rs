@@ -1,0 +1,292 @@
+//! The observations of one pixel, gathered for fitting: directions, measured
+//! values and confidence weights (SPEC 3.4: `w = min(vis, max(0, (n . l)(n . v)))`,
+//! the visibility traced through the heightmap with the same test the simulator
+//! uses, `n` the geometric normal of the heightmap).
+
+use crate::io::directional::{DirectionalCapture, VIEW_DIR};
+use crate::io::observations::is_valid;
+use crate::io::ubofab::Material;
+use crate::model::Vec3;
+use crate::model::frame::geometric_normal;
+use crate::model::visibility::HeightField;
+use crate::rerender::{Stack, observations};
+
+/// One grey observation.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GreyObs {
+    /// Unit direction to the light (sample frame).
+    pub l: Vec3,
+    /// Unit direction to the camera.
+    pub v: Vec3,
+    /// RGB-to-grey weights of the image.
+    pub weights: [f32; 3],
+    /// Measured reflectance factor.
+    pub value: f32,
+    /// Confidence weight.
+    pub weight: f32,
+    /// The measurement model's normalisation: `1 / max(eps, z . l)` for the
+    /// white-frame calibrated scanner, 1 for directional captures (which hold
+    /// `pi f (n . l)` once the intensities are divided out).
+    pub norm: f32,
+}
+
+/// One colour observation (some channels may be invalid, weight 0).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ColourObs {
+    /// Unit direction to the light.
+    pub l: Vec3,
+    /// Unit direction to the camera.
+    pub v: Vec3,
+    /// Measured RGB reflectance factor.
+    pub rgb: [f32; 3],
+    /// Confidence weight per channel (0 where invalid).
+    pub weight: [f32; 3],
+    /// As [`GreyObs::norm`].
+    pub norm: f32,
+}
+
+/// Everything the fitter needs of one pixel.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct PixelObs {
+    /// Grey observations (pan images, or luminance of colour images).
+    pub grey: Vec<GreyObs>,
+    /// Colour observations (poly images, or the RGB images of a capture).
+    pub colour: Vec<ColourObs>,
+    /// Geometric tangent from the heightmap.
+    pub tangent: Vec3,
+    /// Height in mm.
+    pub height_mm: f32,
+}
+
+/// Where the observations come from: a scanner material or a directional capture.
+pub trait ObservationSource: Sync {
+    /// Width in pixels.
+    fn width(&self) -> usize;
+    /// Height in pixels.
+    fn height(&self) -> usize;
+    /// Physical size in mm (width, height).
+    fn size_mm(&self) -> (f32, f32);
+    /// Fills `out` with the observations of pixel (`col`, `row`).
+    fn gather(&self, col: usize, row: usize, out: &mut PixelObs);
+    /// The heightmap in mm (row-major), which the fit records.
+    fn height_map_mm(&self) -> Vec<f32>;
+    /// True where no observation of the pixel is masked (`-1`) or in a cast shadow
+    /// (the pixels the accuracy goals of SPEC 7 are measured on).
+    fn clean(&self, col: usize, row: usize) -> bool;
+}
+
+fn scanner_norm(l: Vec3) -> f32 {
+    1.0 / l.z.max(crate::model::measurement::MIN_Z_DOT_L)
+}
+
+fn confidence(n_g: Vec3, l: Vec3, v: Vec3, visible: bool) -> f32 {
+    if !visible {
+        return 0.0;
+    }
+    (n_g.dot(l) * n_g.dot(v)).clamp(0.0, 1.0)
+}
+
+/// A scanner material prepared for fitting: geometry resolved once.
+pub struct ScannerSource<'a> {
+    material: &'a Material,
+    obs: Vec<(Stack, usize, crate::rerender::Observation)>,
+    height_mm: Vec<f32>,
+    pitch: (f32, f32),
+}
+
+impl<'a> ScannerSource<'a> {
+    /// Prepares a material (its heights come from the position map's z).
+    #[must_use]
+    pub fn new(material: &'a Material) -> Self {
+        let obs = observations(material)
+            .into_iter()
+            .map(|(s, k, o, _)| (s, k, o))
+            .collect();
+        let height_mm = material.xyz_mm.iter().map(|p| p.z).collect();
+        let pitch = (
+            material.info.size_mm.0 / material.width as f32,
+            material.info.size_mm.1 / material.height as f32,
+        );
+        Self {
+            material,
+            obs,
+            height_mm,
+            pitch,
+        }
+    }
+}
+
+impl ObservationSource for ScannerSource<'_> {
+    fn height_map_mm(&self) -> Vec<f32> {
+        self.height_mm.clone()
+    }
+
+    fn clean(&self, col: usize, row: usize) -> bool {
+        let m = self.material;
+        let p = m.xyz_mm[row * m.width + col];
+        let field = HeightField::new(&self.height_mm, m.width, self.pitch.0, self.pitch.1);
+        self.obs.iter().all(|(stack, k, o)| {
+            let value = match stack {
+                Stack::Pan => m.pan.get(*k, col, row),
+                Stack::Poly => m.poly.get(*k, col, row),
+            };
+            is_valid(value) && field.visible(col, row, (o.led_mm - p).normalize())
+        })
+    }
+
+    fn width(&self) -> usize {
+        self.material.width
+    }
+
+    fn height(&self) -> usize {
+        self.material.height
+    }
+
+    fn size_mm(&self) -> (f32, f32) {
+        self.material.info.size_mm
+    }
+
+    fn gather(&self, col: usize, row: usize, out: &mut PixelObs) {
+        out.grey.clear();
+        out.colour.clear();
+        let m = self.material;
+        let w = m.width;
+        let i = row * w + col;
+        let p = m.xyz_mm[i];
+        let field = HeightField::new(&self.height_mm, w, self.pitch.0, self.pitch.1);
+        let n_g = geometric_normal(&self.height_mm, w, col, row, self.pitch.0, self.pitch.1);
+        out.tangent =
+            crate::model::frame::geometric_tangent(&self.height_mm, w, col, row, self.pitch.0);
+        out.height_mm = self.height_mm[i];
+        let mut colour_slot: Option<(usize, usize)> = None; // (colour image, index in out.colour)
+        for (stack, k, o) in &self.obs {
+            let l = (o.led_mm - p).normalize();
+            let v = (o.camera_mm - p).normalize();
+            match stack {
+                Stack::Pan => {
+                    let value = m.pan.get(*k, col, row);
+                    if !is_valid(value) {
+                        continue;
+                    }
+                    let weight = confidence(n_g, l, v, field.visible(col, row, l));
+                    out.grey.push(GreyObs {
+                        l,
+                        v,
+                        weights: o.weights,
+                        value: value.to_f32(),
+                        weight,
+                        norm: scanner_norm(l),
+                    });
+                }
+                Stack::Poly => {
+                    let image = k / 3;
+                    let c = o.colour.unwrap_or(0);
+                    let value = m.poly.get(*k, col, row);
+                    let idx = match colour_slot {
+                        Some((img, idx)) if img == image => idx,
+                        _ => {
+                            let vis = field.visible(col, row, l);
+                            let wgt = confidence(n_g, l, v, vis);
+                            out.colour.push(ColourObs {
+                                l,
+                                v,
+                                rgb: [0.0; 3],
+                                weight: [wgt; 3],
+                                norm: scanner_norm(l),
+                            });
+                            let idx = out.colour.len() - 1;
+                            colour_slot = Some((image, idx));
+                            idx
+                        }
+                    };
+                    let obs = &mut out.colour[idx];
+                    if is_valid(value) {
+                        obs.rgb[c] = value.to_f32();
+                    } else {
+                        obs.weight[c] = 0.0;
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// A directional-light capture prepared for fitting (flat: no heightmap, so
+/// every observation is visible; the mask has already invalidated pixels).
+pub struct DirectionalSource<'a> {
+    capture: &'a DirectionalCapture,
+    /// Physical size to record in the fit (captures carry none).
+    pub size_mm: (f32, f32),
+}
+
+impl<'a> DirectionalSource<'a> {
+    /// Wraps a capture; the fit's physical size is one mm per pixel.
+    #[must_use]
+    pub fn new(capture: &'a DirectionalCapture) -> Self {
+        Self {
+            capture,
+            size_mm: (capture.width as f32, capture.height as f32),
+        }
+    }
+}
+
+impl ObservationSource for DirectionalSource<'_> {
+    fn height_map_mm(&self) -> Vec<f32> {
+        vec![0.0; self.capture.width * self.capture.height]
+    }
+
+    fn clean(&self, col: usize, row: usize) -> bool {
+        self.capture.mask[row * self.capture.width + col]
+    }
+
+    fn width(&self) -> usize {
+        self.capture.width
+    }
+
+    fn height(&self) -> usize {
+        self.capture.height
+    }
+
+    fn size_mm(&self) -> (f32, f32) {
+        self.size_mm
+    }
+
+    fn gather(&self, col: usize, row: usize, out: &mut PixelObs) {
+        out.grey.clear();
+        out.colour.clear();
+        out.tangent = Vec3::new(1.0, 0.0, 0.0);
+        out.height_mm = 0.0;
+        let c = self.capture;
+        for (k, &l) in c.light_dirs.iter().enumerate() {
+            let mut rgb = [0.0f32; 3];
+            let mut wgt = [0.0f32; 3];
+            let w0 = confidence(Vec3::Z, l, VIEW_DIR, true);
+            for ch in 0..3 {
+                let v = c.rgb.get(3 * k + ch, col, row);
+                if is_valid(v) {
+                    rgb[ch] = v.to_f32();
+                    wgt[ch] = w0;
+                }
+            }
+            if wgt.iter().all(|&x| x > 0.0) {
+                let lum = crate::model::measurement::LUMINANCE_WEIGHTS;
+                let value = lum[0] * rgb[0] + lum[1] * rgb[1] + lum[2] * rgb[2];
+                out.grey.push(GreyObs {
+                    l,
+                    v: VIEW_DIR,
+                    weights: lum,
+                    value,
+                    weight: w0,
+                    norm: 1.0,
+                });
+            }
+            out.colour.push(ColourObs {
+                l,
+                v: VIEW_DIR,
+                rgb,
+                weight: wgt,
+                norm: 1.0,
+            });
+        }
+    }
+}

@@ -1,0 +1,620 @@
+//! The reference fit (SPEC 7): per-pixel weighted, robust nonlinear least squares
+//! of the model of SPEC 3 to all valid point-lit observations, as vendor tools do.
+//!
+//! 1. Achromatic stage on the grey observations: grey a_d, grey a_s, F0, sigma_x,
+//!    sigma_y, alpha and the normal, by Levenberg-Marquardt ([`super::lm`]), in a
+//!    parameterisation that cannot leave SPEC 3.1's ranges: a_d clamped to [0, 1],
+//!    ln a_s, logit F0, ln sigma clamped to [ln 0.01, 0], alpha free (wrapped modulo
+//!    pi at the end), and the normal as `normalize(p, q, 1)` (no pole at the top).
+//! 2. Colour stage: RGB a_d and a_s from the colour observations by linear least
+//!    squares given the lobe (non-negative, a_d <= 1).
+//!
+//! Initialisation: normal and diffuse albedo from a Lambertian (photometric
+//! stereo) solve on the darker 60 % of the observations, then a coarse search over
+//! sigma_x, sigma_y and alpha with a_d and a_s solved linearly for each candidate;
+//! LM starts from the best few candidates (the cost is multimodal in alpha and in
+//! the sigma_x/sigma_y swap) and the lowest final cost wins.
+//!
+//! Residuals are `sqrt(w) (model - measured) / s`, with `w` the confidence of
+//! SPEC 3.4 and `s = 0.01 m + 0.002` the noise scale, passed through a Cauchy loss
+//! (scale 3) so that remaining shadows and inter-reflections do not pull the lobe.
+
+use super::lm::{self, LmSettings, LmWorkspace, MAX_PARAMS};
+use super::observations::{ColourObs, GreyObs, ObservationSource, PixelObs};
+use crate::model::frame::LocalFrame;
+use crate::model::ward::{SIGMA_MAX, SIGMA_MIN, specular_lobe};
+use crate::model::{SvbrdfMaps, Vec3};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::f32::consts::{FRAC_PI_2, FRAC_PI_4, PI};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::time::Instant;
+
+/// Settings of the reference fit.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ReferenceSettings {
+    /// LM starts from the best coarse candidates.
+    pub starts: usize,
+    /// LM iterations per start.
+    pub max_iterations: usize,
+    /// Cauchy loss scale in noise units.
+    pub robust_scale: f64,
+    /// Minimum usable grey observations for a pixel to be fitted.
+    pub min_observations: usize,
+}
+
+impl Default for ReferenceSettings {
+    fn default() -> Self {
+        Self {
+            starts: 2,
+            max_iterations: 30,
+            robust_scale: 3.0,
+            min_observations: 12,
+        }
+    }
+}
+
+/// The achromatic parameters of one pixel.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Lobe {
+    /// Grey diffuse albedo.
+    pub a_d: f32,
+    /// Grey specular albedo.
+    pub a_s: f32,
+    /// Fresnel F0.
+    pub f0: f32,
+    /// sigma_x.
+    pub sigma_x: f32,
+    /// sigma_y.
+    pub sigma_y: f32,
+    /// Anisotropy angle.
+    pub alpha: f32,
+    /// Shading normal.
+    pub normal: Vec3,
+}
+
+/// Time and effort spent, summed over pixels.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct FitStats {
+    /// Pixels fitted.
+    pub pixels: u64,
+    /// Pixels marked invalid (too few observations).
+    pub invalid: u64,
+    /// LM iterations, all starts.
+    pub iterations: u64,
+    /// Seconds in initialisation (all threads).
+    pub init_seconds: f64,
+    /// Seconds in LM.
+    pub lm_seconds: f64,
+    /// Seconds in the colour stage.
+    pub colour_seconds: f64,
+    /// How often the best coarse candidate's LM won over the later starts.
+    pub first_start_won: u64,
+    /// Sum over pixels of the final cost relative to the best coarse candidate's
+    /// cost (how much LM improved on the initialisation).
+    pub cost_ratio_sum: f64,
+}
+
+impl FitStats {
+    fn merge(mut self, o: &Self) -> Self {
+        self.pixels += o.pixels;
+        self.invalid += o.invalid;
+        self.iterations += o.iterations;
+        self.init_seconds += o.init_seconds;
+        self.lm_seconds += o.lm_seconds;
+        self.colour_seconds += o.colour_seconds;
+        self.first_start_won += o.first_start_won;
+        self.cost_ratio_sum += o.cost_ratio_sum;
+        self
+    }
+}
+
+fn logistic(x: f64) -> f64 {
+    1.0 / (1.0 + (-x).exp())
+}
+
+fn logit(p: f64) -> f64 {
+    let p = p.clamp(1e-6, 1.0 - 1e-6);
+    (p / (1.0 - p)).ln()
+}
+
+const LN_SIGMA_MIN: f64 = -4.595; // ln(0.0101): just inside (0.01, 1]
+
+fn project(p: &mut [f64; MAX_PARAMS]) {
+    p[0] = p[0].clamp(0.0, 1.0);
+    p[1] = p[1].clamp(-14.0, 4.0);
+    p[2] = p[2].clamp(-7.0, 7.0);
+    p[3] = p[3].clamp(LN_SIGMA_MIN, f64::from(SIGMA_MAX).ln());
+    p[4] = p[4].clamp(LN_SIGMA_MIN, f64::from(SIGMA_MAX).ln());
+    p[6] = p[6].clamp(-5.0, 5.0);
+    p[7] = p[7].clamp(-5.0, 5.0);
+}
+
+fn to_params(l: &Lobe) -> [f64; MAX_PARAMS] {
+    let n = l.normal;
+    let nz = f64::from(n.z.max(0.05));
+    let mut p = [0.0; MAX_PARAMS];
+    p[0] = f64::from(l.a_d);
+    p[1] = f64::from(l.a_s.max(1e-6)).ln();
+    p[2] = logit(f64::from(l.f0));
+    p[3] = f64::from(l.sigma_x.max(SIGMA_MIN)).ln();
+    p[4] = f64::from(l.sigma_y.max(SIGMA_MIN)).ln();
+    p[5] = f64::from(l.alpha);
+    p[6] = f64::from(n.x) / nz;
+    p[7] = f64::from(n.y) / nz;
+    project(&mut p);
+    p
+}
+
+fn from_params(p: &[f64; MAX_PARAMS]) -> Lobe {
+    Lobe {
+        a_d: p[0] as f32,
+        a_s: p[1].exp() as f32,
+        f0: logistic(p[2]) as f32,
+        sigma_x: p[3].exp() as f32,
+        sigma_y: p[4].exp() as f32,
+        alpha: p[5] as f32,
+        normal: Vec3::new(p[6] as f32, p[7] as f32, 1.0).normalize(),
+    }
+}
+
+/// Diffuse and specular basis values of an observation: the model is
+/// `a_d * d + a_s * s`.
+#[inline]
+fn basis(lobe: &Lobe, frame: &LocalFrame, l: Vec3, v: Vec3, norm: f32) -> (f32, f32) {
+    let n_dot_l = frame.n.dot(l);
+    if n_dot_l <= 0.0 {
+        return (0.0, 0.0);
+    }
+    let (ll, vl) = (frame.to_local(l), frame.to_local(v));
+    if ll.z <= 0.0 || vl.z <= 0.0 {
+        return (0.0, 0.0);
+    }
+    let k = n_dot_l * norm;
+    (
+        k,
+        PI * specular_lobe(lobe.f0, lobe.sigma_x, lobe.sigma_y, ll, vl) * k,
+    )
+}
+
+#[inline]
+fn noise_scale(m: f32) -> f64 {
+    f64::from(0.01 * m.abs() + 0.002)
+}
+
+/// Solves `min sum w (a d_k + b s_k - m_k)^2` with `0 <= a <= 1`, `b >= 0`.
+fn two_term_nnls(rows: impl Iterator<Item = (f64, f64, f64, f64)>) -> (f64, f64) {
+    let (mut dd, mut ds, mut ss, mut dm, mut sm) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    for (d, s, m, w) in rows {
+        dd += w * d * d;
+        ds += w * d * s;
+        ss += w * s * s;
+        dm += w * d * m;
+        sm += w * s * m;
+    }
+    let det = dd * ss - ds * ds;
+    let mut best = (0.0, 0.0);
+    let mut best_cost = f64::INFINITY;
+    let mut consider = |a: f64, b: f64| {
+        let (a, b) = (a.clamp(0.0, 1.0), b.max(0.0));
+        let c = a * a * dd + 2.0 * a * b * ds + b * b * ss - 2.0 * (a * dm + b * sm);
+        if c < best_cost {
+            best_cost = c;
+            best = (a, b);
+        }
+    };
+    if det > 1e-12 * dd.max(1e-30) * ss.max(1e-30) {
+        consider((dm * ss - sm * ds) / det, (sm * dd - dm * ds) / det);
+    }
+    if dd > 0.0 {
+        consider(dm / dd, 0.0);
+        consider(1.0, ((sm - ds) / ss.max(1e-30)).max(0.0));
+    }
+    if ss > 0.0 {
+        consider(0.0, sm / ss);
+    }
+    best
+}
+
+fn grey_cost(lobe: &Lobe, tangent: Vec3, obs: &[GreyObs]) -> f64 {
+    let frame = LocalFrame::new(tangent, lobe.normal, lobe.alpha);
+    obs.iter()
+        .map(|o| {
+            let (d, s) = basis(lobe, &frame, o.l, o.v, o.norm);
+            let r = (f64::from(lobe.a_d * d + lobe.a_s * s) - f64::from(o.value))
+                / noise_scale(o.value);
+            f64::from(o.weight) * r * r
+        })
+        .sum()
+}
+
+/// Lambertian photometric stereo on the darker 60 % of the observations.
+fn lambertian_init(obs: &[GreyObs]) -> (Vec3, f32) {
+    let mut usable: Vec<&GreyObs> = obs.iter().filter(|o| o.weight > 0.0).collect();
+    usable.sort_by(|a, b| a.value.total_cmp(&b.value));
+    let keep = (usable.len() * 6 / 10).max(usable.len().min(6));
+    let mut ata = [[0.0f64; MAX_PARAMS]; MAX_PARAMS];
+    let mut atb = [0.0f64; MAX_PARAMS];
+    for o in &usable[..keep] {
+        let l = [f64::from(o.l.x), f64::from(o.l.y), f64::from(o.l.z)];
+        let y = f64::from(o.value / o.norm);
+        let w = f64::from(o.weight);
+        for a in 0..3 {
+            atb[a] += w * l[a] * y;
+            for b in 0..3 {
+                ata[a][b] += w * l[a] * l[b];
+            }
+        }
+    }
+    for (a, row) in ata.iter_mut().enumerate().take(3) {
+        row[a] += 1e-9;
+    }
+    match lm::cholesky_solve(&ata, &atb, 3) {
+        Some(b) if b[2] > 0.0 => {
+            let v = Vec3::new(b[0] as f32, b[1] as f32, b[2] as f32);
+            let len = v.length();
+            let n = v * (1.0 / len);
+            let n = if n.z < 0.2 {
+                Vec3::new(n.x, n.y, 0.2).normalize()
+            } else {
+                n
+            };
+            (n, len.clamp(0.0, 1.0))
+        }
+        _ => (Vec3::Z, 0.5),
+    }
+}
+
+const SIGMA_GRID: [f32; 5] = [0.02, 0.05, 0.1, 0.2, 0.4];
+const ALPHA_GRID: [f32; 4] = [0.0, FRAC_PI_4, -FRAC_PI_2, -FRAC_PI_4];
+
+/// Coarse candidates, best first.
+fn coarse_search(px: &PixelObs, normal: Vec3, a_d0: f32, keep: usize) -> Vec<(f64, Lobe)> {
+    let mut cands: Vec<(f64, Lobe)> = Vec::new();
+    for (i, &sx) in SIGMA_GRID.iter().enumerate() {
+        for &sy in &SIGMA_GRID[i..] {
+            let alphas: &[f32] = if sx == sy {
+                &ALPHA_GRID[..1]
+            } else {
+                &ALPHA_GRID
+            };
+            for &alpha in alphas {
+                let mut lobe = Lobe {
+                    a_d: a_d0,
+                    a_s: 0.0,
+                    f0: 0.05,
+                    sigma_x: sx,
+                    sigma_y: sy,
+                    alpha,
+                    normal,
+                };
+                let frame = LocalFrame::new(px.tangent, normal, alpha);
+                let rows = px.grey.iter().map(|o| {
+                    let (d, s) = basis(&lobe, &frame, o.l, o.v, o.norm);
+                    let ns = noise_scale(o.value);
+                    (
+                        f64::from(d),
+                        f64::from(s),
+                        f64::from(o.value),
+                        f64::from(o.weight) / (ns * ns),
+                    )
+                });
+                let (a, b) = two_term_nnls(rows);
+                lobe.a_d = a as f32;
+                lobe.a_s = b as f32;
+                cands.push((grey_cost(&lobe, px.tangent, &px.grey), lobe));
+            }
+        }
+    }
+    cands.sort_by(|a, b| a.0.total_cmp(&b.0));
+    // Keep distinct candidates: different sigma pairs or alphas.
+    let mut out: Vec<(f64, Lobe)> = Vec::new();
+    for c in cands {
+        if out.iter().all(|(_, o)| {
+            o.sigma_x != c.1.sigma_x || o.sigma_y != c.1.sigma_y || o.alpha != c.1.alpha
+        }) {
+            out.push(c);
+        }
+        if out.len() >= keep {
+            break;
+        }
+    }
+    out
+}
+
+fn lm_fit(
+    start: &Lobe,
+    px: &PixelObs,
+    settings: &ReferenceSettings,
+    ws: &mut LmWorkspace,
+) -> (Lobe, lm::LmReport) {
+    let mut p = to_params(start);
+    let c = settings.robust_scale;
+    let obs = &px.grey;
+    let tangent = px.tangent;
+    let report = lm::solve(
+        &mut p,
+        8,
+        obs.len(),
+        ws,
+        &LmSettings {
+            max_iterations: settings.max_iterations,
+            ..LmSettings::default()
+        },
+        |p, out| {
+            let lobe = from_params(p);
+            let frame = LocalFrame::new(tangent, lobe.normal, lobe.alpha);
+            for (o, r) in obs.iter().zip(out.iter_mut()) {
+                let (d, s) = basis(&lobe, &frame, o.l, o.v, o.norm);
+                let e = (f64::from(lobe.a_d * d + lobe.a_s * s) - f64::from(o.value))
+                    / noise_scale(o.value);
+                let e = e * f64::from(o.weight).sqrt();
+                // Cauchy loss as a residual: rho(e) = c^2 ln(1 + e^2 / c^2).
+                *r = e.signum() * c * (e * e / (c * c)).ln_1p().sqrt();
+            }
+        },
+        project,
+    );
+    (from_params(&p), report)
+}
+
+/// Swaps sigma_x and sigma_y (turning alpha by pi/2) so that sigma_x <= sigma_y,
+/// and wraps alpha into [-pi/2, pi/2).
+#[must_use]
+pub fn canonical(mut l: Lobe) -> Lobe {
+    if l.sigma_x > l.sigma_y {
+        std::mem::swap(&mut l.sigma_x, &mut l.sigma_y);
+        l.alpha += FRAC_PI_2;
+    }
+    l.alpha = crate::sim::families::wrap_alpha(l.alpha);
+    l
+}
+
+/// The colour stage: RGB a_d and a_s given the lobe.
+fn colour_stage(lobe: &Lobe, px: &PixelObs) -> ([f32; 3], [f32; 3]) {
+    if px.colour.is_empty() {
+        return ([lobe.a_d; 3], [lobe.a_s; 3]);
+    }
+    let frame = LocalFrame::new(px.tangent, lobe.normal, lobe.alpha);
+    let bases: Vec<(f32, f32, &ColourObs)> = px
+        .colour
+        .iter()
+        .map(|o| {
+            let (d, s) = basis(lobe, &frame, o.l, o.v, o.norm);
+            (d, s, o)
+        })
+        .collect();
+    let mut a_d = [0.0; 3];
+    let mut a_s = [0.0; 3];
+    for c in 0..3 {
+        let rows = bases.iter().map(|(d, s, o)| {
+            let ns = noise_scale(o.rgb[c]);
+            (
+                f64::from(*d),
+                f64::from(*s),
+                f64::from(o.rgb[c]),
+                f64::from(o.weight[c]) / (ns * ns),
+            )
+        });
+        if bases.iter().all(|(_, _, o)| o.weight[c] <= 0.0) {
+            a_d[c] = lobe.a_d;
+            a_s[c] = lobe.a_s;
+            continue;
+        }
+        let (a, b) = two_term_nnls(rows);
+        a_d[c] = a as f32;
+        a_s[c] = b as f32;
+    }
+    (a_d, a_s)
+}
+
+/// The fit of one pixel.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PixelFit {
+    /// Achromatic parameters (canonical).
+    pub lobe: Lobe,
+    /// RGB diffuse albedo.
+    pub diffuse: [f32; 3],
+    /// RGB specular albedo.
+    pub specular: [f32; 3],
+    /// False if the pixel had too few observations.
+    pub valid: bool,
+}
+
+/// Fits one pixel; `init` replaces the initialisation (warm start).
+pub fn fit_pixel(
+    px: &PixelObs,
+    init: Option<&Lobe>,
+    settings: &ReferenceSettings,
+    ws: &mut LmWorkspace,
+    stats: &mut FitStats,
+) -> PixelFit {
+    let usable = px.grey.iter().filter(|o| o.weight > 0.0).count();
+    stats.pixels += 1;
+    if usable < settings.min_observations {
+        stats.invalid += 1;
+        let lobe = Lobe {
+            a_d: 0.0,
+            a_s: 0.0,
+            f0: 0.04,
+            sigma_x: 0.3,
+            sigma_y: 0.3,
+            alpha: 0.0,
+            normal: Vec3::Z,
+        };
+        return PixelFit {
+            lobe,
+            diffuse: [0.0; 3],
+            specular: [0.0; 3],
+            valid: false,
+        };
+    }
+    let t0 = Instant::now();
+    let starts: Vec<(f64, Lobe)> = if let Some(l) = init {
+        vec![(grey_cost(l, px.tangent, &px.grey), *l)]
+    } else {
+        let (n, a_d) = lambertian_init(&px.grey);
+        coarse_search(px, n, a_d, settings.starts.max(1))
+    };
+
+    let t1 = Instant::now();
+    let mut best: Option<(f64, Lobe, usize)> = None;
+    for (k, (_, start)) in starts.iter().enumerate() {
+        let (lobe, rep) = lm_fit(start, px, settings, ws);
+        stats.iterations += rep.iterations as u64;
+        if best.as_ref().is_none_or(|b| rep.cost < b.0) {
+            best = Some((rep.cost, lobe, k));
+        }
+    }
+    let (_, lobe, winner) = best.unwrap_or((0.0, starts[0].1, 0));
+    let lobe = canonical(lobe);
+    if winner == 0 {
+        stats.first_start_won += 1;
+    }
+    let init_cost = starts[0].0.max(1e-30);
+    stats.cost_ratio_sum += grey_cost(&lobe, px.tangent, &px.grey) / init_cost;
+    let t2 = Instant::now();
+    let (diffuse, specular) = colour_stage(&lobe, px);
+    let t3 = Instant::now();
+    stats.init_seconds += (t1 - t0).as_secs_f64();
+    stats.lm_seconds += (t2 - t1).as_secs_f64();
+    stats.colour_seconds += (t3 - t2).as_secs_f64();
+    PixelFit {
+        lobe,
+        diffuse,
+        specular,
+        valid: true,
+    }
+}
+
+/// Progress of a running fit.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct FitProgress {
+    /// Pixels done.
+    pub done: usize,
+    /// Pixels in all.
+    pub total: usize,
+}
+
+/// A finished tile, for showing a fit while it runs.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TileResult {
+    /// Tile origin (column, row) in pixels.
+    pub origin: (usize, usize),
+    /// Tile size (width, height).
+    pub size: (usize, usize),
+    /// The pixel fits, row-major within the tile.
+    pub pixels: Vec<PixelFit>,
+}
+
+/// Tile edge of the fit's work units.
+pub const FIT_TILE: usize = 16;
+
+/// Fits a whole material. `init` (same size) warm-starts every pixel;
+/// `progress` returns false to cancel (then `None` is returned); `on_tile` sees
+/// each finished tile.
+pub fn fit_source(
+    source: &dyn ObservationSource,
+    init: Option<&SvbrdfMaps>,
+    settings: &ReferenceSettings,
+    progress: &(dyn Fn(FitProgress) -> bool + Sync),
+    on_tile: &(dyn Fn(&TileResult) + Sync),
+) -> Option<(SvbrdfMaps, FitStats)> {
+    let (w, h) = (source.width(), source.height());
+    let (tx, ty) = (w.div_ceil(FIT_TILE), h.div_ceil(FIT_TILE));
+    let done = AtomicUsize::new(0);
+    let cancelled = AtomicBool::new(false);
+    let total = w * h;
+    let tiles: Vec<(TileResult, FitStats)> = (0..tx * ty)
+        .into_par_iter()
+        .map_init(
+            || (LmWorkspace::default(), PixelObs::default()),
+            |(ws, px), t| {
+                let (x0, y0) = ((t % tx) * FIT_TILE, (t / tx) * FIT_TILE);
+                let (tw, th) = (FIT_TILE.min(w - x0), FIT_TILE.min(h - y0));
+                let mut stats = FitStats::default();
+                let mut pixels = Vec::with_capacity(tw * th);
+                if cancelled.load(Ordering::Relaxed) {
+                    return (
+                        TileResult {
+                            origin: (x0, y0),
+                            size: (0, 0),
+                            pixels,
+                        },
+                        stats,
+                    );
+                }
+                for r in 0..th {
+                    for c in 0..tw {
+                        let (col, row) = (x0 + c, y0 + r);
+                        source.gather(col, row, px);
+                        let start = init.map(|m| {
+                            let i = row * w + col;
+                            let lum = |x: [f32; 3]| 0.2126 * x[0] + 0.7152 * x[1] + 0.0722 * x[2];
+                            Lobe {
+                                a_d: lum(m.diffuse[i]),
+                                a_s: lum(m.specular[i]),
+                                f0: m.f0[i],
+                                sigma_x: m.sigma[i][0],
+                                sigma_y: m.sigma[i][1],
+                                alpha: m.alpha[i],
+                                normal: Vec3::from_array(m.normal[i]).normalize(),
+                            }
+                        });
+                        pixels.push(fit_pixel(px, start.as_ref(), settings, ws, &mut stats));
+                    }
+                }
+                let tile = TileResult {
+                    origin: (x0, y0),
+                    size: (tw, th),
+                    pixels,
+                };
+                on_tile(&tile);
+                let d = done.fetch_add(tw * th, Ordering::Relaxed) + tw * th;
+                if !progress(FitProgress { done: d, total }) {
+                    cancelled.store(true, Ordering::Relaxed);
+                }
+                (tile, stats)
+            },
+        )
+        .collect();
+    if cancelled.load(Ordering::Relaxed) {
+        return None;
+    }
+    let (width_mm, height_mm) = source.size_mm();
+    let mut maps = SvbrdfMaps::uniform(
+        w,
+        h,
+        width_mm,
+        height_mm,
+        &crate::model::WardParams {
+            diffuse: [0.0; 3],
+            specular: [0.0; 3],
+            f0: 0.04,
+            sigma_x: 0.3,
+            sigma_y: 0.3,
+        },
+    );
+    maps.height_map_mm = source.height_map_mm();
+    let mut validity = vec![1.0f32; w * h];
+    let mut stats = FitStats::default();
+    for (tile, s) in &tiles {
+        stats = stats.merge(s);
+        for (k, p) in tile.pixels.iter().enumerate() {
+            let (col, row) = (
+                tile.origin.0 + k % tile.size.0,
+                tile.origin.1 + k / tile.size.0,
+            );
+            let i = row * w + col;
+            maps.diffuse[i] = p.diffuse;
+            maps.specular[i] = p.specular;
+            maps.f0[i] = p.lobe.f0;
+            maps.sigma[i] = [p.lobe.sigma_x, p.lobe.sigma_y];
+            maps.normal[i] = p.lobe.normal.to_array();
+            maps.alpha[i] = p.lobe.alpha;
+            validity[i] = if p.valid { 1.0 } else { 0.0 };
+        }
+    }
+    maps.validity = validity.iter().any(|&v| v < 0.5).then_some(validity);
+    Some((maps, stats))
+}
