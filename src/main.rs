@@ -72,6 +72,27 @@ enum Command {
         #[arg(long, default_value_t = 0.0)]
         exposure: f32,
     },
+    /// Fit SVBRDF parameter maps to a material's measurements (or a directional-light capture).
+    Fit {
+        /// Fitting method (`reference`: the classical per-pixel optimiser).
+        #[arg(long, default_value = "reference")]
+        method: String,
+        /// The material folder, or a directional-light capture folder (with filenames.txt).
+        #[arg(long)]
+        material: PathBuf,
+        /// The output maps folder (e.g. MATERIAL/fits/reference).
+        #[arg(long)]
+        out: PathBuf,
+        /// Warm-start every pixel from this fit (a maps folder of the same size).
+        #[arg(long)]
+        init: Option<PathBuf>,
+        /// With --init: also run a cold start and report iterations, time and how far the results differ.
+        #[arg(long, requires = "init")]
+        compare_cold: bool,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+    },
     /// Evaluate a test set: SPEC 5's MAD, RMSE and parameter errors per material.
     Eval {
         /// The test-set folder.
@@ -234,6 +255,116 @@ fn render(
     Ok(())
 }
 
+fn fit_command(material: &Path, out: &Path, init: Option<&Path>, compare_cold: bool) -> Result<()> {
+    use svbrdf_inspector::fit::observations::{
+        DirectionalSource, ObservationSource, ScannerSource,
+    };
+    use svbrdf_inspector::fit::reference::{ReferenceSettings, fit_source};
+    use svbrdf_inspector::io::directional::DirectionalCapture;
+    use svbrdf_inspector::io::maps_folder::{Producer, write_fit};
+    let t_load = std::time::Instant::now();
+    let capture;
+    let mat;
+    let source: Box<dyn ObservationSource> = if material.join("filenames.txt").is_file() {
+        capture = DirectionalCapture::read(material, &mut |_| true)?;
+        Box::new(DirectionalSource::new(&capture))
+    } else {
+        mat = Material::load(material, LoadOptions::default(), &mut |_| true)?;
+        Box::new(ScannerSource::new(&mat))
+    };
+    let load_seconds = t_load.elapsed().as_secs_f64();
+    let init_maps = match init {
+        Some(dir) => {
+            let (m, _) = read_fit(dir)?;
+            if (m.width, m.height) != (source.width(), source.height()) {
+                bail!(
+                    "{}: the --init fit is {} x {}, the material {} x {}",
+                    dir.display(),
+                    m.width,
+                    m.height,
+                    source.width(),
+                    source.height()
+                );
+            }
+            Some(m)
+        }
+        None => None,
+    };
+    let settings = ReferenceSettings::default();
+    let total = source.width() * source.height();
+    let last = std::sync::atomic::AtomicUsize::new(0);
+    let progress = |p: svbrdf_inspector::fit::reference::FitProgress| {
+        let pct = p.done * 100 / p.total.max(1);
+        if last.swap(pct, std::sync::atomic::Ordering::Relaxed) != pct {
+            eprint!("\rfitting {total} pixels: {pct:3}%");
+        }
+        true
+    };
+    let t = std::time::Instant::now();
+    let (maps, stats) = fit_source(
+        source.as_ref(),
+        init_maps.as_ref(),
+        &settings,
+        &progress,
+        &|_| {},
+    )
+    .context("cancelled")?;
+    let seconds = t.elapsed().as_secs_f64();
+    eprintln!();
+    let producer = Producer {
+        method: "reference".into(),
+        settings: serde_json::json!({
+            "fitter": "svbrdf-inspector reference (Levenberg-Marquardt)",
+            "settings": settings,
+            "init": init.map(|p| p.display().to_string()),
+            "threads": rayon::current_num_threads(),
+            "stats": stats,
+        }),
+        seconds,
+    };
+    write_fit(out, &maps, &producer)?;
+    let px = stats.pixels.max(1) as f64;
+    println!(
+        "loaded in {load_seconds:.2} s; fitted {} pixels ({} invalid) in {seconds:.2} s = {:.0} pixels/s",
+        stats.pixels,
+        stats.invalid,
+        stats.pixels as f64 / seconds
+    );
+    println!(
+        "iterations per pixel {:.1}; best coarse start won {:.1} %; final/initial cost {:.3}",
+        stats.iterations as f64 / px,
+        100.0 * stats.first_start_won as f64 / px,
+        stats.cost_ratio_sum / px
+    );
+    println!(
+        "cpu seconds: init {:.2}, LM {:.2}, colour {:.2}",
+        stats.init_seconds, stats.lm_seconds, stats.colour_seconds
+    );
+    if compare_cold {
+        let t = std::time::Instant::now();
+        let (cold, cold_stats) = fit_source(source.as_ref(), None, &settings, &|_| true, &|_| {})
+            .context("cancelled")?;
+        let cold_seconds = t.elapsed().as_secs_f64();
+        let moved = svbrdf_inspector::metrics::param_errors(&maps, &cold).context("sizes")?;
+        println!("{:<8} {:>12} {:>10}", "start", "iterations", "seconds");
+        println!("{:<8} {:>12} {:>10.2}", "warm", stats.iterations, seconds);
+        println!(
+            "{:<8} {:>12} {:>10.2}",
+            "cold", cold_stats.iterations, cold_seconds
+        );
+        println!(
+            "warm vs cold: a_d MAE {:.5}, a_s*F0 MAE {:.5}, log sigma MAE {:.4}, normal {:.3} deg, anisotropy {:.2} deg",
+            moved.diffuse_mae,
+            moved.specular_mae,
+            moved.log_sigma_mae,
+            moved.normal_deg,
+            moved.anisotropy_deg
+        );
+    }
+    println!("wrote {}", out.display());
+    Ok(())
+}
+
 fn main() -> Result<()> {
     let cli = Cli::parse();
     match cli.command {
@@ -278,6 +409,23 @@ fn main() -> Result<()> {
             out,
             exposure,
         }) => render(&material, &fit, image.as_deref(), light, &out, exposure),
+        Some(Command::Fit {
+            method,
+            material,
+            out,
+            init,
+            compare_cold,
+            threads,
+        }) => {
+            if method != "reference" {
+                bail!("unknown --method {method:?}: this build fits with \"reference\"");
+            }
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads.unwrap_or(0))
+                .thread_name(|i| format!("fit-{i}"))
+                .build()?;
+            pool.install(|| fit_command(&material, &out, init.as_deref(), compare_cold))
+        }
         Some(Command::Eval {
             set,
             reference,

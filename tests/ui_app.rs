@@ -100,3 +100,24 @@ fn opening_a_folder_without_materials_says_so() {
     h.run_steps(2);
     h.get_by_label_contains("no material folders");
 }
+
+#[test]
+fn fits_the_reference_in_the_background_and_shows_it() {
+    let t = TempDir::new("ui-fit");
+    simulate(t.path(), 1, 8, 8, 0.01, false);
+    let mut h = harness(vec![t.path().to_path_buf()]);
+    wait_until(&mut h, "the material", |a| a.loaded.is_some() && !a.busy());
+    h.get_by_label("Fit reference").click();
+    h.run_steps(2);
+    assert!(h.state().fitting());
+    wait_until(&mut h, "the reference fit and the reload", |a| {
+        !a.fitting() && a.panel_titles().iter().any(|t| t == "REF") && !a.busy()
+    });
+    assert!(h.state().fit_error.is_none());
+    assert!(t.path().join("mat0001/fits/reference/fit.json").exists());
+    assert_eq!(
+        h.state().materials[0].fits,
+        vec!["ground-truth".to_string(), "reference".to_string()]
+    );
+    h.get_by_label("Refit reference");
+}

@@ -465,6 +465,11 @@ pub fn fit_pixel(
         if best.as_ref().is_none_or(|b| rep.cost < b.0) {
             best = Some((rep.cost, lobe, k));
         }
+        // A start that explains the data to the noise level (mean squared
+        // normalised residual below 2) needs no rival.
+        if rep.cost < 2.0 * usable as f64 {
+            break;
+        }
     }
     let (_, lobe, winner) = best.unwrap_or((0.0, starts[0].1, 0));
     let lobe = canonical(lobe);
@@ -548,6 +553,9 @@ pub fn fit_source(
                     for c in 0..tw {
                         let (col, row) = (x0 + c, y0 + r);
                         source.gather(col, row, px);
+                        // Zero-confidence observations (shadowed, grazing) carry no
+                        // information; dropping them saves their evaluations.
+                        px.grey.retain(|o| o.weight > 0.0);
                         let start = init.map(|m| {
                             let i = row * w + col;
                             let lum = |x: [f32; 3]| 0.2126 * x[0] + 0.7152 * x[1] + 0.0722 * x[2];

@@ -106,6 +106,10 @@ pub struct InspectorApp {
     load_job: Option<Job<Loaded>>,
     render_job: Option<Job<Panels>>,
     panels: Option<(Panels, Vec<egui::TextureHandle>)>,
+    /// The running reference fit: material index, start time, job.
+    fit_job: Option<(usize, std::time::Instant, Job<PathBuf>)>,
+    /// Error of the last fit.
+    pub fit_error: Option<String>,
 }
 
 impl InspectorApp {
@@ -128,6 +132,8 @@ impl InspectorApp {
             load_job: None,
             render_job: None,
             panels: None,
+            fit_job: None,
+            fit_error: None,
         };
         if paths.is_empty() {
             let dir = demo::demo_dir();
@@ -178,11 +184,72 @@ impl InspectorApp {
         }
     }
 
+    /// Starts the reference fit of the loaded material on a worker thread; the
+    /// result is written to `fits/reference` and the material reloaded.
+    pub fn start_reference_fit(&mut self, ctx: &egui::Context) {
+        let (Some(index), Some(loaded)) = (self.selected, &self.loaded) else {
+            return;
+        };
+        if self.fit_job.is_some() {
+            return;
+        }
+        self.fit_error = None;
+        let material = loaded.material.clone();
+        let out = material.files.fit_dir("reference");
+        let id = self.materials[index].id.clone();
+        let job = Job::spawn(
+            ctx,
+            "reference-fit",
+            format!("Reference fit of {id}"),
+            self.generation,
+            move |h| {
+                use crate::fit::observations::ScannerSource;
+                use crate::fit::reference::{ReferenceSettings, fit_source};
+                let settings = ReferenceSettings::default();
+                let source = ScannerSource::new(&material);
+                let t = std::time::Instant::now();
+                let (maps, stats) = fit_source(
+                    &source,
+                    None,
+                    &settings,
+                    &|p| {
+                        h.progress(
+                            p.done as f32 / p.total.max(1) as f32,
+                            format!("{} / {} pixels", p.done, p.total),
+                        )
+                    },
+                    &|_| {},
+                )
+                .ok_or_else(|| "cancelled".to_string())?;
+                let producer = crate::io::maps_folder::Producer {
+                    method: "reference".into(),
+                    settings: serde_json::json!({"fitter": "svbrdf-inspector reference (Levenberg-Marquardt)", "settings": settings, "stats": stats}),
+                    seconds: t.elapsed().as_secs_f64(),
+                };
+                crate::io::maps_folder::write_fit(&out, &maps, &producer)
+                    .map_err(|e| e.to_string())?;
+                Ok(out)
+            },
+        );
+        self.fit_job = Some((index, std::time::Instant::now(), job));
+    }
+
+    /// True while a reference fit runs.
+    #[must_use]
+    pub fn fitting(&self) -> bool {
+        self.fit_job.is_some()
+    }
+
     /// Selects material `index` and loads it in the background.
     pub fn select(&mut self, ctx: &egui::Context, index: usize) {
         if self.selected == Some(index) && (self.loaded.is_some() || self.load_job.is_some()) {
             return;
         }
+        self.reload(ctx, index);
+    }
+
+    /// Loads material `index` (again) in the background.
+    pub fn reload(&mut self, ctx: &egui::Context, index: usize) {
         self.selected = Some(index);
         self.generation += 1;
         self.loaded = None;
@@ -240,7 +307,10 @@ impl InspectorApp {
     /// True while any job runs.
     #[must_use]
     pub fn busy(&self) -> bool {
-        self.demo_job.is_some() || self.load_job.is_some() || self.render_job.is_some()
+        self.demo_job.is_some()
+            || self.load_job.is_some()
+            || self.render_job.is_some()
+            || self.fit_job.is_some()
     }
 
     /// The titles of the panels shown now.
@@ -289,6 +359,24 @@ impl InspectorApp {
     }
 
     fn poll_jobs(&mut self, ctx: &egui::Context) {
+        if let Some((index, _, j)) = &mut self.fit_job
+            && let Some(r) = j.poll()
+        {
+            let index = *index;
+            self.fit_job = None;
+            match r {
+                Ok(_) => {
+                    let dir = self.materials[index].dir.clone();
+                    self.materials[index].fits = list_fits(&dir);
+                    if self.selected == Some(index) {
+                        self.reload(ctx, index);
+                    }
+                }
+                // A cancelled fit is no error.
+                Err(e) if e == "cancelled" => {}
+                Err(e) => self.fit_error = Some(e),
+            }
+        }
         if let Some(j) = &mut self.demo_job
             && let Some(r) = j.poll()
         {
@@ -401,6 +489,23 @@ impl InspectorApp {
                 ui.colored_label(ui.visuals().error_fg_color, format!("fit {name}: {e}"));
             }
         }
+        let has_reference = loaded
+            .fits
+            .iter()
+            .any(|(n, r)| n == "reference" && r.is_ok());
+        let mut start_fit = false;
+        ui.horizontal(|ui| {
+            let label = if has_reference { "Refit reference" } else { "Fit reference" };
+            start_fit = ui.add_enabled(self.fit_job.is_none(), egui::Button::new(label)).on_hover_text("Run the classical per-pixel optimiser in the background and save it as fits/reference").clicked();
+            if let Some(e) = &self.fit_error {
+                ui.colored_label(ui.visuals().error_fg_color, format!("Reference fit failed: {e}"));
+            }
+        });
+        if start_fit {
+            self.start_reference_fit(ui.ctx());
+        }
+        let Some(loaded) = &self.loaded else { return };
+        let m = &loaded.material;
         let count = self.observation_count();
         let names = observation_names(m);
         ui.horizontal(|ui| {
@@ -466,6 +571,27 @@ impl InspectorApp {
                         .show_percentage(),
                 );
                 cancel_load = ui.button("Cancel").clicked();
+            }
+            let mut cancel_fit = false;
+            if let Some((_, started, j)) = &self.fit_job {
+                ui.label(&j.label);
+                let eta = if j.progress > 0.01 {
+                    format!(
+                        ", {:.0} s left",
+                        started.elapsed().as_secs_f32() * (1.0 - j.progress) / j.progress
+                    )
+                } else {
+                    String::new()
+                };
+                ui.add(
+                    egui::ProgressBar::new(j.progress)
+                        .desired_width(220.0)
+                        .text(format!("{}{eta}", j.status)),
+                );
+                cancel_fit = ui.button("Cancel fit").clicked();
+            }
+            if cancel_fit && let Some((_, _, j)) = &self.fit_job {
+                j.cancel();
             }
             if cancel_demo && let Some(j) = &self.demo_job {
                 j.cancel();
