@@ -276,16 +276,7 @@ fn fit_command(material: &Path, out: &Path, init: Option<&Path>, compare_cold: b
     let init_maps = match init {
         Some(dir) => {
             let (m, _) = read_fit(dir)?;
-            if (m.width, m.height) != (source.width(), source.height()) {
-                bail!(
-                    "{}: the --init fit is {} x {}, the material {} x {}",
-                    dir.display(),
-                    m.width,
-                    m.height,
-                    source.width(),
-                    source.height()
-                );
-            }
+            svbrdf_inspector::fit::reference::check_init(dir, &m, source.as_ref())?;
             Some(m)
         }
         None => None,

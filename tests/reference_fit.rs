@@ -75,3 +75,192 @@ fn recovers_ground_truth_on_clean_pixels() {
         assert_eq!(fit.check(), Ok(()));
     }
 }
+
+#[test]
+fn fully_masked_pixels_are_marked_invalid_not_nan() {
+    use svbrdf_inspector::io::observations::INVALID;
+    let t = TempDir::new("ref-masked");
+    let dirs = simulate(t.path(), 1, 8, 5, 0.01, false);
+    let mut m = Material::load(&dirs[0], LoadOptions::default(), &mut |_| true).unwrap();
+    for (col, row) in [(2, 3), (7, 7)] {
+        for k in 0..m.pan.images() {
+            m.pan.set(k, col, row, INVALID);
+        }
+        for k in 0..m.poly.images() {
+            m.poly.set(k, col, row, INVALID);
+        }
+    }
+    let src = ScannerSource::new(&m);
+    let (fit, stats) = fit_source(
+        &src,
+        None,
+        &ReferenceSettings::default(),
+        &|_| true,
+        &|_| {},
+    )
+    .unwrap();
+    let v = fit.validity.as_ref().expect("a validity map");
+    assert_eq!(stats.invalid, 2);
+    assert_eq!(v[3 * 8 + 2], 0.0);
+    assert_eq!(v[7 * 8 + 7], 0.0);
+    assert_eq!(v.iter().filter(|&&x| x == 1.0).count(), 62);
+    assert_eq!(fit.check(), Ok(()));
+    // It round-trips through the maps folder with its validity map.
+    let out = t.path().join("fit");
+    svbrdf_inspector::io::maps_folder::write_fit(
+        &out,
+        &fit,
+        &svbrdf_inspector::io::maps_folder::Producer {
+            method: "reference".into(),
+            settings: serde_json::Value::Null,
+            seconds: 0.0,
+        },
+    )
+    .unwrap();
+    let (back, _) = read_fit(&out).unwrap();
+    assert_eq!(back.validity, fit.validity);
+}
+
+#[test]
+fn warm_start_from_the_truth_needs_fewer_iterations_and_lands_close() {
+    let t = TempDir::new("ref-warm");
+    let dirs = simulate(t.path(), 1, 12, 6, 0.01, false);
+    let m = Material::load(&dirs[0], LoadOptions::default(), &mut |_| true).unwrap();
+    let (gt, _) = read_fit(&dirs[0].join("fits/ground-truth")).unwrap();
+    let src = ScannerSource::new(&m);
+    let s = ReferenceSettings::default();
+    let (cold, cold_stats) = fit_source(&src, None, &s, &|_| true, &|_| {}).unwrap();
+    let (warm, warm_stats) = fit_source(&src, Some(&gt), &s, &|_| true, &|_| {}).unwrap();
+    println!(
+        "iterations: cold {}, warm {}",
+        cold_stats.iterations, warm_stats.iterations
+    );
+    assert!(warm_stats.iterations < cold_stats.iterations);
+    let moved = svbrdf_inspector::metrics::param_errors(&warm, &cold).unwrap();
+    assert!(
+        moved.normal_deg < 2.0 && moved.diffuse_mae < 0.02,
+        "{moved:?}"
+    );
+    // A warm start of another size is a typed error naming the fit.
+    let small = svbrdf_inspector::model::SvbrdfMaps::uniform(
+        4,
+        4,
+        1.0,
+        1.0,
+        &svbrdf_inspector::model::WardParams {
+            diffuse: [0.5; 3],
+            specular: [1.0; 3],
+            f0: 0.04,
+            sigma_x: 0.2,
+            sigma_y: 0.2,
+        },
+    );
+    let e = svbrdf_inspector::fit::reference::check_init(
+        std::path::Path::new("other/fit"),
+        &small,
+        &src,
+    )
+    .unwrap_err();
+    assert!(
+        e.to_string().contains("other/fit") && e.to_string().contains("4 x 4"),
+        "{e}"
+    );
+}
+
+#[test]
+fn fits_a_directional_light_capture() {
+    use svbrdf_inspector::fit::observations::DirectionalSource;
+    use svbrdf_inspector::io::directional::DirectionalCapture;
+    use svbrdf_inspector::model::measurement::Surface;
+    use svbrdf_inspector::model::{LocalFrame, WardParams};
+    let t = TempDir::new("ref-dir");
+    let (w, h) = (6usize, 5usize);
+    let truth = |col: usize, row: usize| Surface {
+        brdf: WardParams {
+            diffuse: [0.5, 0.3, 0.2],
+            specular: [0.8; 3],
+            f0: 0.05,
+            sigma_x: 0.15,
+            sigma_y: 0.15,
+        },
+        frame: LocalFrame::flat(
+            Vec3::new(0.05 * col as f32 - 0.1, 0.04 * row as f32 - 0.08, 1.0).normalize(),
+            0.0,
+        ),
+    };
+    let mut names = String::new();
+    let mut dirs_txt = String::new();
+    let mut ints = String::new();
+    let mut k = 0;
+    for theta in [0.0f32, 15.0, 30.0, 45.0, 60.0] {
+        for phi in 0..8 {
+            if theta == 0.0 && phi > 0 {
+                continue;
+            }
+            let (th, ph) = (theta.to_radians(), (phi as f32 * 45.0).to_radians());
+            let l = Vec3::new(th.sin() * ph.cos(), th.sin() * ph.sin(), th.cos());
+            let mut bytes = Vec::new();
+            for row in 0..h {
+                for col in 0..w {
+                    let s = truth(col, row);
+                    let f = s.brdf.eval(s.frame.to_local(l), s.frame.to_local(Vec3::Z));
+                    let n_dot_l = s.frame.n.dot(l).max(0.0);
+                    for c in 0..3 {
+                        let v = (std::f32::consts::PI * f[c] * n_dot_l * 0.5).clamp(0.0, 1.0);
+                        bytes.extend(((v * 65535.0).round() as u16).to_be_bytes());
+                    }
+                }
+            }
+            let name = format!("img{k:02}.png");
+            let file = std::fs::File::create(t.path().join(&name)).unwrap();
+            let mut enc = png::Encoder::new(std::io::BufWriter::new(file), w as u32, h as u32);
+            enc.set_color(png::ColorType::Rgb);
+            enc.set_depth(png::BitDepth::Sixteen);
+            enc.write_header()
+                .unwrap()
+                .write_image_data(&bytes)
+                .unwrap();
+            names += &format!("{name}\n");
+            dirs_txt += &format!("{} {} {}\n", l.x, l.y, l.z);
+            ints += "0.5 0.5 0.5\n";
+            k += 1;
+        }
+    }
+    std::fs::write(t.path().join("filenames.txt"), names).unwrap();
+    std::fs::write(t.path().join("light_directions.txt"), dirs_txt).unwrap();
+    std::fs::write(t.path().join("light_intensities.txt"), ints).unwrap();
+    let cap = DirectionalCapture::read(t.path(), &mut |_| true).unwrap();
+    let src = DirectionalSource::new(&cap);
+    let (fit, _) = fit_source(
+        &src,
+        None,
+        &ReferenceSettings::default(),
+        &|_| true,
+        &|_| {},
+    )
+    .unwrap();
+    for row in 0..h {
+        for col in 0..w {
+            let i = row * w + col;
+            let s = truth(col, row);
+            let err = Vec3::from_array(fit.normal[i])
+                .dot(s.frame.n)
+                .clamp(-1.0, 1.0)
+                .acos()
+                .to_degrees();
+            assert!(err < 1.0, "normal error {err} at ({col}, {row})");
+            for c in 0..3 {
+                assert!(
+                    (fit.diffuse[i][c] - s.brdf.diffuse[c]).abs() < 0.01,
+                    "{:?}",
+                    fit.diffuse[i]
+                );
+            }
+            assert!(
+                (fit.sigma[i][0].ln() - 0.15f32.ln()).abs() < 0.1,
+                "{:?}",
+                fit.sigma[i]
+            );
+        }
+    }
+}

@@ -626,3 +626,23 @@ pub fn fit_source(
     maps.validity = validity.iter().any(|&v| v < 0.5).then_some(validity);
     Some((maps, stats))
 }
+
+/// Checks that a warm-start fit (read from `path`) matches the source's size.
+pub fn check_init(
+    path: &std::path::Path,
+    init: &SvbrdfMaps,
+    source: &dyn ObservationSource,
+) -> Result<(), crate::io::FormatError> {
+    if (init.width, init.height) == (source.width(), source.height()) {
+        Ok(())
+    } else {
+        Err(crate::io::FormatError::SizeMismatch {
+            path: path.into(),
+            what: "the --init fit".into(),
+            found_width: init.width,
+            found_height: init.height,
+            expected_width: source.width(),
+            expected_height: source.height(),
+        })
+    }
+}
