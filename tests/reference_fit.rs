@@ -169,6 +169,7 @@ fn warm_start_from_the_truth_needs_fewer_iterations_and_lands_close() {
 
 #[test]
 fn fits_a_directional_light_capture() {
+    use std::fmt::Write as _;
     use svbrdf_inspector::fit::observations::DirectionalSource;
     use svbrdf_inspector::io::directional::DirectionalCapture;
     use svbrdf_inspector::model::measurement::Surface;
@@ -205,8 +206,8 @@ fn fits_a_directional_light_capture() {
                     let s = truth(col, row);
                     let f = s.brdf.eval(s.frame.to_local(l), s.frame.to_local(Vec3::Z));
                     let n_dot_l = s.frame.n.dot(l).max(0.0);
-                    for c in 0..3 {
-                        let v = (std::f32::consts::PI * f[c] * n_dot_l * 0.5).clamp(0.0, 1.0);
+                    for fc in f {
+                        let v = (std::f32::consts::PI * fc * n_dot_l * 0.5).clamp(0.0, 1.0);
                         bytes.extend(((v * 65535.0).round() as u16).to_be_bytes());
                     }
                 }
@@ -220,8 +221,8 @@ fn fits_a_directional_light_capture() {
                 .unwrap()
                 .write_image_data(&bytes)
                 .unwrap();
-            names += &format!("{name}\n");
-            dirs_txt += &format!("{} {} {}\n", l.x, l.y, l.z);
+            writeln!(names, "{name}").unwrap();
+            writeln!(dirs_txt, "{} {} {}", l.x, l.y, l.z).unwrap();
             ints += "0.5 0.5 0.5\n";
             k += 1;
         }
