@@ -130,9 +130,69 @@ fn load_rows(dir: &Path, label: &str, rows: &mut Vec<Row>) -> crate::io::error::
     Ok(())
 }
 
+fn fit_rows(
+    dir: &Path,
+    label: &str,
+    rows: &mut Vec<Row>,
+    evals_per_second: f64,
+) -> anyhow::Result<()> {
+    use crate::fit::observations::ScannerSource;
+    use crate::fit::reference::{ReferenceSettings, fit_source};
+    let m = Material::load(dir, LoadOptions::default(), &mut |_| true)?;
+    let src = ScannerSource::new(&m);
+    let t = Instant::now();
+    let (_, stats) = fit_source(
+        &src,
+        None,
+        &ReferenceSettings::default(),
+        &|_| true,
+        &|_| {},
+    )
+    .ok_or_else(|| anyhow::anyhow!("cancelled"))?;
+    let secs = t.elapsed().as_secs_f64();
+    let px = stats.pixels.max(1) as f64;
+    rows.push(row(format!("{label}: reference fit wall time"), secs, "s"));
+    rows.push(row(
+        format!("{label}: reference fit"),
+        px / secs,
+        "pixels/s",
+    ));
+    let cpu = stats.init_seconds + stats.lm_seconds + stats.colour_seconds;
+    rows.push(row(format!("{label}: share init / LM / colour"), 0.0, ""));
+    rows.push(row(
+        "    initialisation (Lambertian + coarse search)",
+        100.0 * stats.init_seconds / cpu,
+        "%",
+    ));
+    rows.push(row(
+        "    Levenberg-Marquardt",
+        100.0 * stats.lm_seconds / cpu,
+        "%",
+    ));
+    rows.push(row(
+        "    colour stage",
+        100.0 * stats.colour_seconds / cpu,
+        "%",
+    ));
+    rows.push(row(
+        format!("{label}: LM iterations per pixel"),
+        stats.iterations as f64 / px,
+        "",
+    ));
+    // The solver's own overhead: LM time not explained by model evaluations at
+    // the single-thread evaluation rate measured above.
+    let model_secs = stats.lm_evaluations as f64 / evals_per_second;
+    rows.push(row(
+        format!("{label}: LM time outside the model"),
+        100.0 * (1.0 - model_secs / stats.lm_seconds).max(0.0),
+        "%",
+    ));
+    Ok(())
+}
+
 /// Runs the benchmarks with files under `dir`. `large` adds the 1306 x 1199
 /// material, which is kept in `dir/large` and reused by a later run.
-pub fn run(dir: &Path, large: bool) -> anyhow::Result<Vec<Row>> {
+pub fn run(dir: &Path, large: bool, fit: bool) -> anyhow::Result<Vec<Row>> {
     let mut rows = Vec::new();
     let _ = std::fs::remove_dir_all(dir.join("set"));
     std::fs::create_dir_all(dir)?;
@@ -150,6 +210,32 @@ pub fn run(dir: &Path, large: bool) -> anyhow::Result<Vec<Row>> {
     let sim = t.elapsed().as_secs_f64();
     rows.push(row("simulate 8 materials x 128 px (with LLS)", sim, "s"));
     load_rows(&dir.join("set/mat0001"), "128 px material", &mut rows)?;
+    if fit {
+        fit_rows(
+            &dir.join("set/mat0001"),
+            "128 x 128 plain weave",
+            &mut rows,
+            evals,
+        )?;
+        let mdir = dir.join("fit512/mat0001");
+        if !mdir.join("fits/ground-truth/fit.json").exists() {
+            let maps = families::generate(Family::PlainWeave, 512, 3);
+            let settings = ScanSettings {
+                lls: false,
+                ..ScanSettings::default()
+            };
+            scanner::scan_material(
+                &mdir,
+                "mat0001",
+                Family::PlainWeave,
+                &maps,
+                3,
+                &settings,
+                &mut |_| true,
+            )?;
+        }
+        fit_rows(&mdir, "512 x 512 plain weave", &mut rows, evals)?;
+    }
 
     if large {
         let (w, h) = (1306usize, 1199usize);

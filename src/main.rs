@@ -113,6 +113,9 @@ enum Command {
         /// Also load a simulated 1306 x 1199 material with all 688 point-lit images (slow; needs ~4 GB disk).
         #[arg(long)]
         large: bool,
+        /// Also time the reference fit at 128 x 128 and 512 x 512 (minutes).
+        #[arg(long)]
+        fit: bool,
         /// Folder for the benchmark's files (default: a temporary folder).
         #[arg(long)]
         dir: Option<PathBuf>,
@@ -449,7 +452,7 @@ fn main() -> Result<()> {
             println!("wrote {} and {}", out.display(), csv.display());
             Ok(())
         }
-        Some(Command::Bench { large, dir }) => {
+        Some(Command::Bench { large, fit, dir }) => {
             // A folder the user names is kept (the large material is reused);
             // a temporary one is removed.
             let (dir, temporary) = match dir {
@@ -459,7 +462,7 @@ fn main() -> Result<()> {
                     true,
                 ),
             };
-            let rows = bench::run(&dir, large)?;
+            let rows = bench::run(&dir, large, fit)?;
             bench::print_table(&rows);
             if temporary {
                 let _ = std::fs::remove_dir_all(&dir);

@@ -41,6 +41,8 @@ pub struct LmReport {
     pub cost: f64,
     /// Cost at the start.
     pub initial_cost: f64,
+    /// Calls of the residual function (each evaluates all residuals).
+    pub residual_calls: usize,
 }
 
 /// Reusable buffers of one solver instance (one per thread).
@@ -73,6 +75,7 @@ pub fn solve(
     ws.r_trial.resize(count, 0.0);
     ws.jac.resize(count * n, 0.0);
     project(params);
+    let mut calls = 1;
     residuals(params, &mut ws.r);
     let mut c = cost(&ws.r);
     let initial_cost = c;
@@ -86,6 +89,7 @@ pub fn solve(
             let mut p = *params;
             p[j] += h;
             residuals(&p, &mut ws.r_trial);
+            calls += 1;
             for i in 0..count {
                 ws.jac[i * n + j] = (ws.r_trial[i] - ws.r[i]) / h;
             }
@@ -124,6 +128,7 @@ pub fn solve(
             }
             project(&mut trial);
             residuals(&trial, &mut ws.r_trial);
+            calls += 1;
             let ct = cost(&ws.r_trial);
             if ct.is_finite() && ct < c {
                 let rel = (c - ct) / c.max(1e-300);
@@ -137,6 +142,7 @@ pub fn solve(
                         iterations,
                         cost: c,
                         initial_cost,
+                        residual_calls: calls,
                     };
                 }
                 break;
@@ -151,6 +157,7 @@ pub fn solve(
         iterations,
         cost: c,
         initial_cost,
+        residual_calls: calls,
     }
 }
 

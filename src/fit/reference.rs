@@ -90,6 +90,8 @@ pub struct FitStats {
     pub colour_seconds: f64,
     /// How often the best coarse candidate's LM won over the later starts.
     pub first_start_won: u64,
+    /// Model evaluations (observations x residual calls) inside LM.
+    pub lm_evaluations: u64,
     /// Sum over pixels of the final cost relative to the best coarse candidate's
     /// cost (how much LM improved on the initialisation).
     pub cost_ratio_sum: f64,
@@ -105,6 +107,7 @@ impl FitStats {
         self.colour_seconds += o.colour_seconds;
         self.first_start_won += o.first_start_won;
         self.cost_ratio_sum += o.cost_ratio_sum;
+        self.lm_evaluations += o.lm_evaluations;
         self
     }
 }
@@ -462,6 +465,7 @@ pub fn fit_pixel(
     for (k, (_, start)) in starts.iter().enumerate() {
         let (lobe, rep) = lm_fit(start, px, settings, ws);
         stats.iterations += rep.iterations as u64;
+        stats.lm_evaluations += (rep.residual_calls * px.grey.len()) as u64;
         if best.as_ref().is_none_or(|b| rep.cost < b.0) {
             best = Some((rep.cost, lobe, k));
         }
