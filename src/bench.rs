@@ -130,6 +130,60 @@ fn load_rows(dir: &Path, label: &str, rows: &mut Vec<Row>) -> crate::io::error::
     Ok(())
 }
 
+/// Accuracy of a fit against the ground truth over pixels that no shadow or mask
+/// touches (SPEC 7's goals), and MAD(measured, fit) / MAD(measured, truth).
+fn accuracy_rows(
+    m: &Material,
+    src: &dyn crate::fit::observations::ObservationSource,
+    fit: &crate::model::SvbrdfMaps,
+    gt: &crate::model::SvbrdfMaps,
+    label: &str,
+    rows: &mut Vec<Row>,
+) {
+    let (w, h) = (m.width, m.height);
+    let (mut n, mut normal, mut ad, mut ls) = (0usize, 0.0f64, 0.0f64, 0.0f64);
+    for row in 0..h {
+        for col in 0..w {
+            if !src.clean(col, row) {
+                continue;
+            }
+            let i = row * w + col;
+            n += 1;
+            let (a, b) = (
+                Vec3::from_array(fit.normal[i]),
+                Vec3::from_array(gt.normal[i]),
+            );
+            normal += f64::from(a.dot(b).clamp(-1.0, 1.0)).acos().to_degrees();
+            for c in 0..3 {
+                ad += f64::from((fit.diffuse[i][c] - gt.diffuse[i][c]).abs()) / 3.0;
+            }
+            for c in 0..2 {
+                ls += f64::from((fit.sigma[i][c].ln() - gt.sigma[i][c].ln()).abs()) / 2.0;
+            }
+        }
+    }
+    let nn = n.max(1) as f64;
+    rows.push(row(
+        format!("{label}: clean pixels (no shadow, no mask)"),
+        100.0 * n as f64 / (w * h) as f64,
+        "%",
+    ));
+    rows.push(row("    mean normal error (goal < 1)", normal / nn, "deg"));
+    rows.push(row("    a_d MAE (goal < 0.005)", ad / nn, ""));
+    rows.push(row("    MAE of ln sigma (goal < 0.05)", ls / nn, ""));
+    let f = crate::metrics::compare_stacks(m, Some(fit), None, &|_| true)
+        .and_then(|c| c.measured_reference);
+    let g = crate::metrics::compare_stacks(m, Some(gt), None, &|_| true)
+        .and_then(|c| c.measured_reference);
+    if let (Some(f), Some(g)) = (f, g) {
+        rows.push(row(
+            "    MAD(meas, fit) / MAD(meas, truth) (goal <= 1.1)",
+            f.mad(1.0) / g.mad(1.0),
+            "x",
+        ));
+    }
+}
+
 fn fit_rows(
     dir: &Path,
     label: &str,
@@ -141,7 +195,7 @@ fn fit_rows(
     let m = Material::load(dir, LoadOptions::default(), &mut |_| true)?;
     let src = ScannerSource::new(&m);
     let t = Instant::now();
-    let (_, stats) = fit_source(
+    let (fit, stats) = fit_source(
         &src,
         None,
         &ReferenceSettings::default(),
@@ -150,6 +204,8 @@ fn fit_rows(
     )
     .ok_or_else(|| anyhow::anyhow!("cancelled"))?;
     let secs = t.elapsed().as_secs_f64();
+    let (gt, _) = crate::io::maps_folder::read_fit(&dir.join("fits/ground-truth"))?;
+    accuracy_rows(&m, &src, &fit, &gt, label, rows);
     let px = stats.pixels.max(1) as f64;
     rows.push(row(format!("{label}: reference fit wall time"), secs, "s"));
     rows.push(row(
