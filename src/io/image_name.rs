@@ -88,6 +88,14 @@ fn number(s: &str, prefix: &str) -> Option<u16> {
 
 impl ImageName {
     /// Parses a channel name; `None` if it does not follow the layout.
+    ///
+    /// ```
+    /// use svbrdf_inspector::io::image_name::{ImageKind, ImageName, Light};
+    /// let n = ImageName::parse("lls_cv01_lls01_la22.00_rot045").unwrap();
+    /// assert_eq!((n.kind, n.camera, n.rotation_deg), (ImageKind::Lls, 1, 45));
+    /// assert_eq!(n.light, Light::Lls { index: 1, angle_deg: 22.0 });
+    /// assert!(ImageName::parse("left.R").is_none());
+    /// ```
     #[must_use]
     pub fn parse(name: &str) -> Option<Self> {
         let parts: Vec<&str> = name.split('_').collect();

@@ -28,6 +28,12 @@ pub const SIGMA_MIN: f32 = 0.01;
 pub const SIGMA_MAX: f32 = 1.0;
 
 /// Schlick's approximation of the Fresnel reflectance for cosine `c` (SPEC 3.3).
+///
+/// ```
+/// use svbrdf_inspector::model::ward::schlick;
+/// assert_eq!(schlick(0.04, 1.0), 0.04); // normal incidence gives F0
+/// assert_eq!(schlick(0.04, 0.0), 1.0); // grazing incidence gives 1
+/// ```
 #[inline]
 #[must_use]
 pub fn schlick(f0: f32, c: f32) -> f32 {
