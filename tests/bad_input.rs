@@ -253,3 +253,22 @@ fn not_a_material_folder() {
         .unwrap_err();
     assert!(e.to_string().contains("no matXXXX_pan.exr"), "{e}");
 }
+
+#[test]
+fn pan_exr_missing_channels() {
+    let (_t, f) = copy();
+    // Drop a white-LED image early in the channel order: every later index of
+    // poly2panIndices now points one image too far.
+    let n: Vec<String> = names(&f.pan)
+        .into_iter()
+        .filter(|c| c != "pan_cv01_il002_rot000")
+        .collect();
+    assert_eq!(n.len(), 387);
+    write_channels(&f.pan, 12, 12, &n);
+    let e = load(&f);
+    assert!(matches!(e, FormatError::MissingChannel { .. }), "{e}");
+    assert!(
+        e.to_string().contains("mat0001_pan.exr") && e.to_string().contains("poly2panIndices"),
+        "{e}"
+    );
+}

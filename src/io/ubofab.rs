@@ -375,6 +375,26 @@ impl Material {
                         ),
                     ));
                 }
+                // The index must point at the pan image of the same camera, LED
+                // and rotation: a pan file missing channels shifts every index
+                // after the gap, and that must not pass silently.
+                let (pan, poly) = (&pan_names[idx - 1], &poly_names[k]);
+                if (pan.camera, pan.led(), pan.rotation_deg)
+                    != (poly.camera, poly.led(), poly.rotation_deg)
+                {
+                    return Err(FormatError::MissingChannel {
+                        path: files.pan.clone(),
+                        channel: ImageName {
+                            kind: ImageKind::Pan,
+                            colour: None,
+                            ..*poly
+                        }
+                        .to_string(),
+                        expected: format!(
+                            "the pan image of colour image {poly} at poly2panIndices[{k}] = {idx}, found {pan} there (a pan channel is missing or out of order)"
+                        ),
+                    });
+                }
                 pan_weights[idx - 1] = cal.poly2pan_weights[k];
             }
         }
