@@ -140,37 +140,19 @@ fn accuracy_rows(
     label: &str,
     rows: &mut Vec<Row>,
 ) {
-    let (w, h) = (m.width, m.height);
-    let (mut n, mut normal, mut ad, mut ls) = (0usize, 0.0f64, 0.0f64, 0.0f64);
-    for row in 0..h {
-        for col in 0..w {
-            if !src.clean(col, row) {
-                continue;
-            }
-            let i = row * w + col;
-            n += 1;
-            let (a, b) = (
-                Vec3::from_array(fit.normal[i]),
-                Vec3::from_array(gt.normal[i]),
-            );
-            normal += f64::from(a.dot(b).clamp(-1.0, 1.0)).acos().to_degrees();
-            for c in 0..3 {
-                ad += f64::from((fit.diffuse[i][c] - gt.diffuse[i][c]).abs()) / 3.0;
-            }
-            for c in 0..2 {
-                ls += f64::from((fit.sigma[i][c].ln() - gt.sigma[i][c].ln()).abs()) / 2.0;
-            }
-        }
-    }
-    let nn = n.max(1) as f64;
+    let a = crate::fit::accuracy::clean_accuracy(src, fit, gt);
     rows.push(row(
         format!("{label}: clean pixels (no shadow, no mask)"),
-        100.0 * n as f64 / (w * h) as f64,
+        100.0 * a.clean_pixels as f64 / a.pixels as f64,
         "%",
     ));
-    rows.push(row("    mean normal error (goal < 1)", normal / nn, "deg"));
-    rows.push(row("    a_d MAE (goal < 0.005)", ad / nn, ""));
-    rows.push(row("    MAE of ln sigma (goal < 0.05)", ls / nn, ""));
+    rows.push(row("    mean normal error (goal < 1)", a.normal_deg, "deg"));
+    rows.push(row("    a_d MAE (goal < 0.005)", a.diffuse_mae, ""));
+    rows.push(row(
+        "    MAE of ln sigma (goal < 0.05)",
+        a.log_sigma_mae,
+        "",
+    ));
     let f = crate::metrics::compare_stacks(m, Some(fit), None, &|_| true)
         .and_then(|c| c.measured_reference);
     let g = crate::metrics::compare_stacks(m, Some(gt), None, &|_| true)
@@ -235,13 +217,17 @@ fn fit_rows(
         stats.iterations as f64 / px,
         "",
     ));
-    // The solver's own overhead: LM time not explained by model evaluations at
-    // the single-thread evaluation rate measured above.
-    let model_secs = stats.lm_evaluations as f64 / evals_per_second;
+    // The solver's own cost shows as a lower evaluation rate inside LM than the
+    // bare model's single-thread rate measured above.
     rows.push(row(
-        format!("{label}: LM time outside the model"),
-        100.0 * (1.0 - model_secs / stats.lm_seconds).max(0.0),
-        "%",
+        format!("{label}: model evaluations inside LM, per CPU second"),
+        stats.lm_evaluations as f64 / stats.lm_seconds / 1e6,
+        "M/s",
+    ));
+    rows.push(row(
+        "    (bare model, one thread)",
+        evals_per_second / 1e6,
+        "M/s",
     ));
     Ok(())
 }

@@ -5,11 +5,12 @@
 mod common;
 
 use common::{TempDir, simulate};
-use svbrdf_inspector::fit::observations::{ObservationSource, ScannerSource};
+use svbrdf_inspector::fit::accuracy::clean_accuracy;
+use svbrdf_inspector::fit::observations::ScannerSource;
 use svbrdf_inspector::fit::reference::{ReferenceSettings, fit_source};
 use svbrdf_inspector::io::maps_folder::read_fit;
 use svbrdf_inspector::io::ubofab::{LoadOptions, Material};
-use svbrdf_inspector::metrics::{angle_diff_mod_pi, compare_stacks};
+use svbrdf_inspector::metrics::compare_stacks;
 use svbrdf_inspector::model::Vec3;
 
 #[test]
@@ -28,30 +29,13 @@ fn recovers_ground_truth_on_clean_pixels() {
             &|_| {},
         )
         .unwrap();
-        let (mut n, mut normal_deg, mut ad, mut ls) = (0usize, 0.0f64, 0.0f64, 0.0f64);
-        for row in 0..16 {
-            for col in 0..16 {
-                if !src.clean(col, row) {
-                    continue;
-                }
-                let i = row * 16 + col;
-                n += 1;
-                let (a, b) = (
-                    Vec3::from_array(fit.normal[i]),
-                    Vec3::from_array(gt.normal[i]),
-                );
-                normal_deg += f64::from(a.dot(b).clamp(-1.0, 1.0)).acos().to_degrees();
-                for c in 0..3 {
-                    ad += f64::from((fit.diffuse[i][c] - gt.diffuse[i][c]).abs()) / 3.0;
-                }
-                for c in 0..2 {
-                    ls += f64::from((fit.sigma[i][c].ln() - gt.sigma[i][c].ln()).abs()) / 2.0;
-                }
-                let _ = angle_diff_mod_pi(fit.alpha[i], gt.alpha[i]);
-            }
-        }
-        let nn = n.max(1) as f64;
-        let (normal_deg, ad, ls) = (normal_deg / nn, ad / nn, ls / nn);
+        let acc = clean_accuracy(&src, &fit, &gt);
+        let (n, normal_deg, ad, ls) = (
+            acc.clean_pixels,
+            acc.normal_deg,
+            acc.diffuse_mae,
+            acc.log_sigma_mae,
+        );
         let cmp_fit = compare_stacks(&m, Some(&fit), None, &|_| true).unwrap();
         let cmp_gt = compare_stacks(&m, Some(&gt), None, &|_| true).unwrap();
         let (mad_fit, mad_gt) = (

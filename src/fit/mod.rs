@@ -2,6 +2,7 @@
 //! a small Levenberg-Marquardt solver, and the reference (classical) fit. Builds on
 //! [`crate::model`] and [`crate::io`]; knows nothing of egui or wgpu.
 
+pub mod accuracy;
 pub mod lm;
 pub mod observations;
 pub mod reference;

@@ -28,7 +28,9 @@ impl LocalFrame {
     #[must_use]
     pub fn new(tangent_geometric: Vec3, n_s: Vec3, alpha: f32) -> Self {
         let mut t = tangent_geometric - n_s * tangent_geometric.dot(n_s);
-        if t.dot(t) < 1e-12 {
+        // Below this the projection is dominated by rounding and would not be
+        // orthogonal to n after normalising.
+        if t.dot(t) < 1e-6 {
             // The tangent is parallel to the normal (only for absurd slopes): fall
             // back to the sample's y axis so the frame stays defined.
             t = Vec3::new(0.0, 1.0, 0.0).cross(n_s);
