@@ -161,6 +161,15 @@ mod tests {
     }
 
     #[test]
+    fn frame_stays_orthonormal_when_the_tangent_nearly_equals_the_normal() {
+        let t_g = Vec3::new(1.0, 0.0, 0.2).normalize();
+        for eps in [0.0, 1e-7, 1e-5, 1e-4, 1e-3] {
+            let n = Vec3::new(1.0, eps, 0.2).normalize();
+            assert_orthonormal(&LocalFrame::new(t_g, n, 0.4));
+        }
+    }
+
+    #[test]
     fn frame_rotates_with_alpha() {
         let f0 = LocalFrame::flat(Vec3::Z, 0.0);
         assert!((f0.t - Vec3::new(1.0, 0.0, 0.0)).length() < 1e-6);
