@@ -125,8 +125,9 @@ const LN_SIGMA_MIN: f64 = -4.595; // ln(0.0101): just inside (0.01, 1]
 
 fn project(p: &mut [f64; MAX_PARAMS]) {
     p[0] = p[0].clamp(0.0, 1.0);
-    p[1] = p[1].clamp(-14.0, 4.0);
     p[2] = p[2].clamp(-7.0, 7.0);
+    // a_s F0 <= 1 (SPEC 3.1): ln a_s <= -ln F0.
+    p[1] = p[1].clamp(-14.0, -logistic(p[2]).ln());
     p[3] = p[3].clamp(LN_SIGMA_MIN, f64::from(SIGMA_MAX).ln());
     p[4] = p[4].clamp(LN_SIGMA_MIN, f64::from(SIGMA_MAX).ln());
     p[6] = p[6].clamp(-5.0, 5.0);
@@ -185,8 +186,11 @@ fn noise_scale(m: f32) -> f64 {
     f64::from(0.01 * m.abs() + 0.002)
 }
 
-/// Solves `min sum w (a d_k + b s_k - m_k)^2` with `0 <= a <= 1`, `b >= 0`.
-fn two_term_nnls(rows: impl Iterator<Item = (f64, f64, f64, f64)>) -> (f64, f64) {
+/// Solves `min sum w (a d_k + b s_k - m_k)^2` over the box `0 <= a <= 1`,
+/// `0 <= b <= b_max` (the convex quadratic's minimum lies at the interior
+/// solution or on an edge: every candidate is tried). Also returns the specular
+/// basis energy `sum w s^2`, so callers can tell an unobserved lobe.
+fn two_term_nnls(rows: impl Iterator<Item = (f64, f64, f64, f64)>, b_max: f64) -> (f64, f64, f64) {
     let (mut dd, mut ds, mut ss, mut dm, mut sm) = (0.0, 0.0, 0.0, 0.0, 0.0);
     for (d, s, m, w) in rows {
         dd += w * d * d;
@@ -199,7 +203,10 @@ fn two_term_nnls(rows: impl Iterator<Item = (f64, f64, f64, f64)>) -> (f64, f64)
     let mut best = (0.0, 0.0);
     let mut best_cost = f64::INFINITY;
     let mut consider = |a: f64, b: f64| {
-        let (a, b) = (a.clamp(0.0, 1.0), b.max(0.0));
+        if !a.is_finite() || !b.is_finite() {
+            return;
+        }
+        let (a, b) = (a.clamp(0.0, 1.0), b.clamp(0.0, b_max));
         let c = a * a * dd + 2.0 * a * b * ds + b * b * ss - 2.0 * (a * dm + b * sm);
         if c < best_cost {
             best_cost = c;
@@ -209,14 +216,18 @@ fn two_term_nnls(rows: impl Iterator<Item = (f64, f64, f64, f64)>) -> (f64, f64)
     if det > 1e-12 * dd.max(1e-30) * ss.max(1e-30) {
         consider((dm * ss - sm * ds) / det, (sm * dd - dm * ds) / det);
     }
+    for a in [0.0, 1.0] {
+        if ss > 0.0 {
+            consider(a, (sm - a * ds) / ss);
+        }
+        consider(a, 0.0);
+        consider(a, b_max);
+    }
     if dd > 0.0 {
         consider(dm / dd, 0.0);
-        consider(1.0, ((sm - ds) / ss.max(1e-30)).max(0.0));
+        consider((dm - b_max * ds) / dd, b_max);
     }
-    if ss > 0.0 {
-        consider(0.0, sm / ss);
-    }
-    best
+    (best.0, best.1, ss)
 }
 
 fn grey_cost(lobe: &Lobe, tangent: Vec3, obs: &[GreyObs]) -> f64 {
@@ -302,7 +313,7 @@ fn coarse_search(px: &PixelObs, normal: Vec3, a_d0: f32, keep: usize) -> Vec<(f6
                         f64::from(o.weight) / (ns * ns),
                     )
                 });
-                let (a, b) = two_term_nnls(rows);
+                let (a, b, _) = two_term_nnls(rows, 1.0 / f64::from(lobe.f0));
                 lobe.a_d = a as f32;
                 lobe.a_s = b as f32;
                 cands.push((grey_cost(&lobe, px.tangent, &px.grey), lobe));
@@ -404,9 +415,19 @@ fn colour_stage(lobe: &Lobe, px: &PixelObs) -> ([f32; 3], [f32; 3]) {
             a_s[c] = lobe.a_s;
             continue;
         }
-        let (a, b) = two_term_nnls(rows);
-        a_d[c] = a as f32;
-        a_s[c] = b as f32;
+        // a_s F0 <= 1 (SPEC 3.1).
+        let b_max = 1.0 / f64::from(lobe.f0.max(1e-3));
+        let (a, b, spec_energy) = two_term_nnls(rows.clone(), b_max);
+        if spec_energy <= 1e-9 {
+            // No colour observation sees the lobe: a_s is not observable in
+            // colour, so keep the grey value and fit a_d alone.
+            let (a, _, _) = two_term_nnls(rows.map(|(d, _, m, w)| (d, 0.0, m, w)), 0.0);
+            a_d[c] = a as f32;
+            a_s[c] = lobe.a_s;
+        } else {
+            a_d[c] = a as f32;
+            a_s[c] = b as f32;
+        }
     }
     (a_d, a_s)
 }
@@ -648,5 +669,29 @@ pub fn check_init(
             expected_width: source.width(),
             expected_height: source.height(),
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn box_least_squares_respects_bounds_and_finds_the_interior() {
+        // Exact data a = 0.3, b = 2: the interior solution.
+        let rows: Vec<(f64, f64, f64, f64)> = (0..10)
+            .map(|k| {
+                let (d, s) = (0.5 + 0.05 * f64::from(k), 0.1 * f64::from(k % 3));
+                (d, s, 0.3 * d + 2.0 * s, 1.0)
+            })
+            .collect();
+        let (a, b, e) = two_term_nnls(rows.iter().copied(), 10.0);
+        assert!((a - 0.3).abs() < 1e-9 && (b - 2.0).abs() < 1e-9 && e > 0.0);
+        // The same data with b capped at 1: b sits on the bound, a compensates.
+        let (_, b, _) = two_term_nnls(rows.iter().copied(), 1.0);
+        assert_eq!(b, 1.0);
+        // A lobe no observation sees: zero energy reported, b stays bounded.
+        let (a, b, e) = two_term_nnls(rows.iter().map(|&(d, _, m, w)| (d, 1e-30, m, w)), 25.0);
+        assert!(e < 1e-9 && b <= 25.0 && (0.0..=1.0).contains(&a));
     }
 }
