@@ -104,12 +104,23 @@ fn opening_a_folder_without_materials_says_so() {
 #[test]
 fn fits_the_reference_in_the_background_and_shows_it() {
     let t = TempDir::new("ui-fit");
-    simulate(t.path(), 1, 8, 8, 0.01, false);
+    // 48 px: nine 16 px tiles, so the fit runs over several rounds of tiles and
+    // a partial result is shown before it ends.
+    simulate(t.path(), 1, 48, 8, 0.01, false);
     let mut h = harness(vec![t.path().to_path_buf()]);
     wait_until(&mut h, "the material", |a| a.loaded.is_some() && !a.busy());
     h.get_by_label("Fit reference").click();
     h.run_steps(2);
     assert!(h.state().fitting());
+    // Finished tiles show while the fit runs.
+    wait_until(&mut h, "the partial fit", |a| {
+        !a.fitting() || a.panel_titles().iter().any(|t| t == "REF (fitting)")
+    });
+    assert!(
+        h.state().fitting(),
+        "the fit ended before any partial result was shown"
+    );
+    h.get_by_label("Cancel fit");
     wait_until(&mut h, "the reference fit and the reload", |a| {
         !a.fitting() && a.panel_titles().iter().any(|t| t == "REF") && !a.busy()
     });
@@ -120,4 +131,24 @@ fn fits_the_reference_in_the_background_and_shows_it() {
         vec!["ground-truth".to_string(), "reference".to_string()]
     );
     h.get_by_label("Refit reference");
+}
+
+#[test]
+fn cancelling_a_fit_stops_it_and_writes_nothing() {
+    let t = TempDir::new("ui-cancel");
+    simulate(t.path(), 1, 48, 8, 0.01, false);
+    let mut h = harness(vec![t.path().to_path_buf()]);
+    wait_until(&mut h, "the material", |a| a.loaded.is_some() && !a.busy());
+    h.get_by_label("Fit reference").click();
+    wait_until(&mut h, "the partial fit", |a| {
+        a.panel_titles().iter().any(|t| t == "REF (fitting)")
+    });
+    h.get_by_label("Cancel fit").click();
+    wait_until(&mut h, "the fit to stop", |a| !a.fitting());
+    assert!(h.state().fit_error.is_none(), "{:?}", h.state().fit_error);
+    assert!(
+        !t.path().join("mat0001/fits/reference").exists(),
+        "a cancelled fit must write nothing"
+    );
+    h.get_by_label("Fit reference");
 }

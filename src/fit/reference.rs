@@ -575,6 +575,18 @@ pub fn fit_source(
                     );
                 }
                 for r in 0..th {
+                    // Check for cancellation every row, so a cancel takes effect
+                    // within a row of pixels rather than a whole tile.
+                    if cancelled.load(Ordering::Relaxed)
+                        || (r > 0
+                            && !progress(FitProgress {
+                                done: done.load(Ordering::Relaxed),
+                                total,
+                            }))
+                    {
+                        cancelled.store(true, Ordering::Relaxed);
+                        break;
+                    }
                     for c in 0..tw {
                         let (col, row) = (x0 + c, y0 + r);
                         source.gather(col, row, px);

@@ -76,7 +76,7 @@ pub struct Loaded {
 /// Rendered panels for one observation.
 pub struct Panels {
     /// Which material generation and observation they show.
-    pub key: (u64, usize, i32),
+    pub key: (u64, usize, i32, u64),
     /// Title and RGB image (tone-mapped) per panel.
     pub images: Vec<(String, egui::ColorImage)>,
 }
@@ -108,6 +108,12 @@ pub struct InspectorApp {
     panels: Option<(Panels, Vec<egui::TextureHandle>)>,
     /// The running reference fit: material index, start time, job.
     fit_job: Option<(usize, std::time::Instant, Job<PathBuf>)>,
+    /// Tiles of the running fit as they finish, and the partial maps they fill
+    /// (pixels not yet fitted are invalid), shown as "REF (fitting)".
+    fit_tiles: Option<std::sync::mpsc::Receiver<crate::fit::reference::TileResult>>,
+    partial: Option<(u64, Arc<SvbrdfMaps>)>,
+    partial_version: u64,
+    partial_shown: std::time::Instant,
     /// Error of the last fit.
     pub fit_error: Option<String>,
 }
@@ -134,6 +140,10 @@ impl InspectorApp {
             panels: None,
             fit_job: None,
             fit_error: None,
+            fit_tiles: None,
+            partial: None,
+            partial_version: 0,
+            partial_shown: std::time::Instant::now(),
         };
         if paths.is_empty() {
             let dir = demo::demo_dir();
@@ -197,6 +207,28 @@ impl InspectorApp {
         let material = loaded.material.clone();
         let out = material.files.fit_dir("reference");
         let id = self.materials[index].id.clone();
+        // One slot per tile: the channel is bounded and a worker never blocks.
+        let tiles = material.width.div_ceil(crate::fit::reference::FIT_TILE)
+            * material.height.div_ceil(crate::fit::reference::FIT_TILE);
+        let (tile_tx, tile_rx) = std::sync::mpsc::sync_channel(tiles.max(1));
+        self.fit_tiles = Some(tile_rx);
+        let mut partial = SvbrdfMaps::uniform(
+            material.width,
+            material.height,
+            material.info.size_mm.0,
+            material.info.size_mm.1,
+            &crate::model::WardParams {
+                diffuse: [0.0; 3],
+                specular: [0.0; 3],
+                f0: 0.04,
+                sigma_x: 0.3,
+                sigma_y: 0.3,
+            },
+        );
+        partial.height_map_mm = material.xyz_mm.iter().map(|p| p.z).collect();
+        partial.validity = Some(vec![0.0; material.width * material.height]);
+        self.partial = Some((self.generation, Arc::new(partial)));
+        let repaint = ctx.clone();
         let job = Job::spawn(
             ctx,
             "reference-fit",
@@ -218,7 +250,10 @@ impl InspectorApp {
                             format!("{} / {} pixels", p.done, p.total),
                         )
                     },
-                    &|_| {},
+                    &|t| {
+                        let _ = tile_tx.try_send(t.clone());
+                        repaint.request_repaint();
+                    },
                 )
                 .ok_or_else(|| "cancelled".to_string())?;
                 let producer = crate::io::maps_folder::Producer {
@@ -328,6 +363,7 @@ impl InspectorApp {
             self.generation,
             self.observation,
             (self.exposure * 100.0) as i32,
+            self.partial_version,
         );
         if self.panels.as_ref().is_some_and(|(p, _)| p.key == key)
             || self
@@ -341,11 +377,17 @@ impl InspectorApp {
             j.cancel();
         }
         let material = loaded.material.clone();
-        let fits: Vec<(String, Arc<SvbrdfMaps>)> = loaded
+        let mut fits: Vec<(String, Arc<SvbrdfMaps>)> = loaded
             .fits
             .iter()
             .filter_map(|(n, r)| r.as_ref().ok().map(|m| (n.clone(), m.clone())))
             .collect();
+        if let Some((generation, partial)) = &self.partial
+            && *generation == self.generation
+        {
+            fits.retain(|(n, _)| n != "reference");
+            fits.push(("reference (fitting)".to_string(), partial.clone()));
+        }
         let (observation, exposure) = (self.observation, self.exposure);
         let mut job = Job::spawn(
             ctx,
@@ -358,12 +400,45 @@ impl InspectorApp {
         self.render_job = Some(job);
     }
 
+    fn drain_tiles(&mut self) {
+        let Some(rx) = &self.fit_tiles else { return };
+        let Some((_, maps)) = &mut self.partial else {
+            return;
+        };
+        let maps = Arc::make_mut(maps);
+        let mut any = false;
+        while let Ok(t) = rx.try_recv() {
+            any = true;
+            let w = maps.width;
+            for (k, p) in t.pixels.iter().enumerate() {
+                let i = (t.origin.1 + k / t.size.0) * w + t.origin.0 + k % t.size.0;
+                maps.diffuse[i] = p.diffuse;
+                maps.specular[i] = p.specular;
+                maps.f0[i] = p.lobe.f0;
+                maps.sigma[i] = [p.lobe.sigma_x, p.lobe.sigma_y];
+                maps.normal[i] = p.lobe.normal.to_array();
+                maps.alpha[i] = p.lobe.alpha;
+                if let Some(v) = &mut maps.validity {
+                    v[i] = if p.valid { 1.0 } else { 0.0 };
+                }
+            }
+        }
+        // Re-render the partial fit at most twice a second.
+        if any && self.partial_shown.elapsed().as_secs_f32() > 0.5 {
+            self.partial_version += 1;
+            self.partial_shown = std::time::Instant::now();
+        }
+    }
+
     fn poll_jobs(&mut self, ctx: &egui::Context) {
+        self.drain_tiles();
         if let Some((index, _, j)) = &mut self.fit_job
             && let Some(r) = j.poll()
         {
             let index = *index;
             self.fit_job = None;
+            self.fit_tiles = None;
+            self.partial = None;
             match r {
                 Ok(_) => {
                     let dir = self.materials[index].dir.clone();
@@ -657,7 +732,7 @@ pub fn render_panels(
     fits: &[(String, Arc<SvbrdfMaps>)],
     index: usize,
     exposure: f32,
-    key: (u64, usize, i32),
+    key: (u64, usize, i32, u64),
 ) -> Panels {
     let obs = rerender::observations(m);
     let (w, h) = (m.width, m.height);
@@ -674,6 +749,7 @@ pub fn render_panels(
             rerender::render_observation(maps, &m.xyz_mm, o, &mut img);
             let title = match name.as_str() {
                 "reference" => "REF".to_string(),
+                "reference (fitting)" => "REF (fitting)".to_string(),
                 "learned" => "OURS".to_string(),
                 "ground-truth" => "GT".to_string(),
                 other => other.to_string(),
