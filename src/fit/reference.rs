@@ -537,6 +537,25 @@ pub struct TileResult {
     pub pixels: Vec<PixelFit>,
 }
 
+impl TileResult {
+    /// Writes this tile's pixels into `maps` (and marks them valid or not).
+    pub fn apply_to(&self, maps: &mut SvbrdfMaps) {
+        let w = maps.width;
+        for (k, p) in self.pixels.iter().enumerate() {
+            let i = (self.origin.1 + k / self.size.0) * w + self.origin.0 + k % self.size.0;
+            maps.diffuse[i] = p.diffuse;
+            maps.specular[i] = p.specular;
+            maps.f0[i] = p.lobe.f0;
+            maps.sigma[i] = [p.lobe.sigma_x, p.lobe.sigma_y];
+            maps.normal[i] = p.lobe.normal.to_array();
+            maps.alpha[i] = p.lobe.alpha;
+            if let Some(v) = &mut maps.validity {
+                v[i] = if p.valid { 1.0 } else { 0.0 };
+            }
+        }
+    }
+}
+
 /// Tile edge of the fit's work units.
 pub const FIT_TILE: usize = 16;
 
@@ -627,39 +646,14 @@ pub fn fit_source(
         return None;
     }
     let (width_mm, height_mm) = source.size_mm();
-    let mut maps = SvbrdfMaps::uniform(
-        w,
-        h,
-        width_mm,
-        height_mm,
-        &crate::model::WardParams {
-            diffuse: [0.0; 3],
-            specular: [0.0; 3],
-            f0: 0.04,
-            sigma_x: 0.3,
-            sigma_y: 0.3,
-        },
-    );
+    let mut maps = SvbrdfMaps::unfitted(w, h, width_mm, height_mm);
     maps.height_map_mm = source.height_map_mm();
-    let mut validity = vec![1.0f32; w * h];
     let mut stats = FitStats::default();
     for (tile, s) in &tiles {
         stats = stats.merge(s);
-        for (k, p) in tile.pixels.iter().enumerate() {
-            let (col, row) = (
-                tile.origin.0 + k % tile.size.0,
-                tile.origin.1 + k / tile.size.0,
-            );
-            let i = row * w + col;
-            maps.diffuse[i] = p.diffuse;
-            maps.specular[i] = p.specular;
-            maps.f0[i] = p.lobe.f0;
-            maps.sigma[i] = [p.lobe.sigma_x, p.lobe.sigma_y];
-            maps.normal[i] = p.lobe.normal.to_array();
-            maps.alpha[i] = p.lobe.alpha;
-            validity[i] = if p.valid { 1.0 } else { 0.0 };
-        }
+        tile.apply_to(&mut maps);
     }
+    let validity = maps.validity.take().unwrap_or_default();
     maps.validity = validity.iter().any(|&v| v < 0.5).then_some(validity);
     Some((maps, stats))
 }

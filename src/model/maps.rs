@@ -115,6 +115,22 @@ impl SvbrdfMaps {
         }
     }
 
+    /// Placeholder maps for a fit that has not produced values yet: neutral,
+    /// in-range parameters and validity 0 everywhere.
+    #[must_use]
+    pub fn unfitted(width: usize, height: usize, width_mm: f32, height_mm: f32) -> Self {
+        let neutral = WardParams {
+            diffuse: [0.0; 3],
+            specular: [0.0; 3],
+            f0: 0.04,
+            sigma_x: 0.3,
+            sigma_y: 0.3,
+        };
+        let mut m = Self::uniform(width, height, width_mm, height_mm, &neutral);
+        m.validity = Some(vec![0.0; width * height]);
+        m
+    }
+
     /// Pixel pitch along x in mm.
     #[must_use]
     pub fn pitch_x_mm(&self) -> f32 {

@@ -212,21 +212,13 @@ impl InspectorApp {
             * material.height.div_ceil(crate::fit::reference::FIT_TILE);
         let (tile_tx, tile_rx) = std::sync::mpsc::sync_channel(tiles.max(1));
         self.fit_tiles = Some(tile_rx);
-        let mut partial = SvbrdfMaps::uniform(
+        let mut partial = SvbrdfMaps::unfitted(
             material.width,
             material.height,
             material.info.size_mm.0,
             material.info.size_mm.1,
-            &crate::model::WardParams {
-                diffuse: [0.0; 3],
-                specular: [0.0; 3],
-                f0: 0.04,
-                sigma_x: 0.3,
-                sigma_y: 0.3,
-            },
         );
         partial.height_map_mm = material.xyz_mm.iter().map(|p| p.z).collect();
-        partial.validity = Some(vec![0.0; material.width * material.height]);
         self.partial = Some((self.generation, Arc::new(partial)));
         let repaint = ctx.clone();
         let job = Job::spawn(
@@ -409,19 +401,7 @@ impl InspectorApp {
         let mut any = false;
         while let Ok(t) = rx.try_recv() {
             any = true;
-            let w = maps.width;
-            for (k, p) in t.pixels.iter().enumerate() {
-                let i = (t.origin.1 + k / t.size.0) * w + t.origin.0 + k % t.size.0;
-                maps.diffuse[i] = p.diffuse;
-                maps.specular[i] = p.specular;
-                maps.f0[i] = p.lobe.f0;
-                maps.sigma[i] = [p.lobe.sigma_x, p.lobe.sigma_y];
-                maps.normal[i] = p.lobe.normal.to_array();
-                maps.alpha[i] = p.lobe.alpha;
-                if let Some(v) = &mut maps.validity {
-                    v[i] = if p.valid { 1.0 } else { 0.0 };
-                }
-            }
+            t.apply_to(maps);
         }
         // Re-render the partial fit at most twice a second.
         if any && self.partial_shown.elapsed().as_secs_f32() > 0.5 {
