@@ -232,6 +232,27 @@ fn fit_rows(
     Ok(())
 }
 
+/// Simulates a plain-weave material (pan and poly, no LLS) into `dir`.
+fn scan_plain_weave(
+    dir: &Path,
+    maps: &crate::model::SvbrdfMaps,
+    seed: u64,
+) -> crate::io::error::Result<()> {
+    let settings = ScanSettings {
+        lls: false,
+        ..ScanSettings::default()
+    };
+    scanner::scan_material(
+        dir,
+        "mat0001",
+        Family::PlainWeave,
+        maps,
+        seed,
+        &settings,
+        &mut |_| true,
+    )
+}
+
 /// Runs the benchmarks with files under `dir`. `large` adds the 1306 x 1199
 /// material, which is kept in `dir/large` and reused by a later run.
 pub fn run(dir: &Path, large: bool, fit: bool) -> anyhow::Result<Vec<Row>> {
@@ -261,49 +282,31 @@ pub fn run(dir: &Path, large: bool, fit: bool) -> anyhow::Result<Vec<Row>> {
         )?;
         let mdir = dir.join("fit512/mat0001");
         if !mdir.join("fits/ground-truth/fit.json").exists() {
-            let maps = families::generate(Family::PlainWeave, 512, 3);
-            let settings = ScanSettings {
-                lls: false,
-                ..ScanSettings::default()
-            };
-            scanner::scan_material(
-                &mdir,
-                "mat0001",
-                Family::PlainWeave,
-                &maps,
-                3,
-                &settings,
-                &mut |_| true,
-            )?;
+            scan_plain_weave(&mdir, &families::generate(Family::PlainWeave, 512, 3), 3)?;
         }
         fit_rows(&mdir, "512 x 512 plain weave", &mut rows, evals)?;
     }
 
     if large {
-        let (w, h) = (1306usize, 1199usize);
-        let mut maps = families::generate(Family::PlainWeave, w.max(h), 7);
-        crop(&mut maps, w, h);
         let mdir = dir.join("large/mat0001");
-        let t = Instant::now();
-        let settings = ScanSettings {
-            lls: false,
-            ..ScanSettings::default()
-        };
-        scanner::scan_material(
-            &mdir,
-            "mat0001",
-            Family::PlainWeave,
-            &maps,
-            7,
-            &settings,
-            &mut |_| true,
-        )?;
-        rows.push(row(
-            "simulate 1306 x 1199 (pan + poly, no LLS)",
-            t.elapsed().as_secs_f64(),
-            "s",
-        ));
-        drop(maps);
+        if mdir.join("fits/ground-truth/fit.json").exists() {
+            rows.push(row(
+                "simulate 1306 x 1199: reused from an earlier run",
+                0.0,
+                "",
+            ));
+        } else {
+            let (w, h) = (1306usize, 1199usize);
+            let mut maps = families::generate(Family::PlainWeave, w.max(h), 7);
+            crop(&mut maps, w, h);
+            let t = Instant::now();
+            scan_plain_weave(&mdir, &maps, 7)?;
+            rows.push(row(
+                "simulate 1306 x 1199 (pan + poly, no LLS)",
+                t.elapsed().as_secs_f64(),
+                "s",
+            ));
+        }
         load_rows(&mdir, "1306 x 1199 material", &mut rows)?;
     }
     Ok(rows)

@@ -226,13 +226,7 @@ fn render(
                 &["R", "G", "B"]
             };
             let specs: Vec<ChannelSpec> = names.iter().map(|n| ChannelSpec::float(*n)).collect();
-            exr_io::write_exr(out, w, h, &specs, |row0, rows, buf| {
-                for (c, img) in channels.iter().enumerate() {
-                    buf[c * rows * w..(c + 1) * rows * w]
-                        .copy_from_slice(&img[row0 * w..(row0 + rows) * w]);
-                }
-                Ok(())
-            })?;
+            exr_io::write_planes(out, w, h, &specs, &channels)?;
         }
         Some("png") => {
             let mut rgb = Vec::with_capacity(w * h * 3);

@@ -483,6 +483,30 @@ impl ChannelSpec {
     }
 }
 
+/// Writes whole row-major float images (one per channel, each `width * height`
+/// values) as a scan-line EXR, atomically.
+pub fn write_planes(
+    path: &Path,
+    width: usize,
+    height: usize,
+    channels: &[ChannelSpec],
+    planes: &[Vec<f32>],
+) -> Result<()> {
+    if planes.len() != channels.len() || planes.iter().any(|p| p.len() != width * height) {
+        return Err(FormatError::invalid(
+            path,
+            "image planes do not match the channels and size",
+        ));
+    }
+    write_exr(path, width, height, channels, |row0, rows, out| {
+        for (c, v) in planes.iter().enumerate() {
+            out[c * rows * width..(c + 1) * rows * width]
+                .copy_from_slice(&v[row0 * width..(row0 + rows) * width]);
+        }
+        Ok(())
+    })
+}
+
 /// Writes a scan-line EXR (ZIP, 16 lines per block) atomically, generating the
 /// pixels block by block: `fill(row0, rows, values)` fills `values[(c * rows + r) *
 /// width + x]` for channel `c` in the order of `channels`. Only one block of

@@ -84,8 +84,9 @@ fn map_values(maps: &SvbrdfMaps, name: &str) -> Option<Vec<Vec<f32>>> {
     })
 }
 
-/// Writes a fit atomically into `dir` (replacing an earlier fit there).
-pub fn write_fit(dir: &Path, maps: &SvbrdfMaps, producer: &Producer) -> Result<()> {
+/// The checks before writing `maps` (or files made from them) into `dir`: the
+/// folder must not hold a user's measurements, and the maps must be valid.
+pub fn check_output(dir: &Path, maps: &SvbrdfMaps) -> Result<()> {
     if let Some(found) = find_measurement_file(dir) {
         return Err(FormatError::WouldOverwriteInput {
             path: dir.into(),
@@ -95,7 +96,12 @@ pub fn write_fit(dir: &Path, maps: &SvbrdfMaps, producer: &Producer) -> Result<(
     maps.check().map_err(|problem| FormatError::BadMap {
         path: dir.into(),
         problem,
-    })?;
+    })
+}
+
+/// Writes a fit atomically into `dir` (replacing an earlier fit there).
+pub fn write_fit(dir: &Path, maps: &SvbrdfMaps, producer: &Producer) -> Result<()> {
+    check_output(dir, maps)?;
     let mut json = FitJson {
         format: FIT_FORMAT.into(),
         version: FIT_VERSION,
@@ -113,20 +119,7 @@ pub fn write_fit(dir: &Path, maps: &SvbrdfMaps, producer: &Producer) -> Result<(
                 continue;
             };
             let specs: Vec<ChannelSpec> = channels.iter().map(|c| ChannelSpec::float(*c)).collect();
-            let w = maps.width;
-            exr_io::write_exr(
-                &tmp.join(file),
-                w,
-                maps.height,
-                &specs,
-                |row0, rows, out| {
-                    for (c, v) in values.iter().enumerate() {
-                        out[c * rows * w..(c + 1) * rows * w]
-                            .copy_from_slice(&v[row0 * w..(row0 + rows) * w]);
-                    }
-                    Ok(())
-                },
-            )?;
+            exr_io::write_planes(&tmp.join(file), maps.width, maps.height, &specs, &values)?;
             json.maps.insert(name.into(), file.into());
         }
         let text = serde_json::to_string_pretty(&json)

@@ -13,7 +13,7 @@ use crate::io::exr_io::{self, ChannelSpec};
 use crate::io::image_name::{ImageName, Light};
 use crate::io::maps_folder::{Producer, write_fit};
 use crate::io::material_info::MaterialInfo;
-use crate::io::ubofab::{MaterialFiles, find_measurement_file};
+use crate::io::ubofab::MaterialFiles;
 use crate::model::measurement::{LUMINANCE_WEIGHTS, MIN_Z_DOT_L, Surface};
 use crate::model::visibility::HeightField;
 use crate::model::{SvbrdfMaps, Vec3};
@@ -265,16 +265,7 @@ pub fn scan_material(
     progress: &mut dyn FnMut(f32) -> bool,
 ) -> Result<()> {
     std::fs::create_dir_all(dir).map_err(|e| FormatError::io(dir, "cannot create folder", e))?;
-    if let Some(found) = find_measurement_file(dir) {
-        return Err(FormatError::WouldOverwriteInput {
-            path: dir.into(),
-            found,
-        });
-    }
-    maps.check().map_err(|problem| FormatError::BadMap {
-        path: dir.into(),
-        problem,
-    })?;
+    crate::io::maps_folder::check_output(dir, maps)?;
     let files = MaterialFiles::named(dir, id);
     let cal = rig::calibration();
     let glossiness = {
