@@ -24,6 +24,7 @@ pub mod demo;
 pub mod eval;
 pub mod fit;
 pub mod io;
+pub mod learned;
 pub mod metrics;
 pub mod model;
 pub mod rerender;

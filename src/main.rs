@@ -74,9 +74,12 @@ enum Command {
     },
     /// Fit SVBRDF parameter maps to a material's measurements (or a directional-light capture).
     Fit {
-        /// Fitting method (`reference`: the classical per-pixel optimiser).
+        /// Fitting method: `reference` (the classical per-pixel optimiser) or `learned` (the network).
         #[arg(long, default_value = "reference")]
         method: String,
+        /// With --method learned: a model file (default: the shipped patch model; `pixel` names the shipped ablation).
+        #[arg(long)]
+        model: Option<PathBuf>,
         /// The material folder, or a directional-light capture folder (with filenames.txt).
         #[arg(long)]
         material: PathBuf,
@@ -92,6 +95,33 @@ enum Command {
         /// Worker threads (default: all cores).
         #[arg(long)]
         threads: Option<usize>,
+    },
+    /// Train the learned fit's network on a set with label fits (simulated ground truth or reference fits).
+    Train {
+        /// The training set (a folder of materials).
+        #[arg(long)]
+        set: PathBuf,
+        /// The model file to write (e.g. assets/models/patch.svbrdfnet).
+        #[arg(long)]
+        out: PathBuf,
+        /// `patch` (CNN over patches) or `pixel` (the pixel-wise ablation).
+        #[arg(long, default_value = "patch")]
+        variant: String,
+        /// Optimiser steps.
+        #[arg(long, default_value_t = 1000)]
+        steps: usize,
+        /// Seed of initialisation and sampling.
+        #[arg(long, default_value_t = 7)]
+        seed: u64,
+        /// Resume from this checkpoint folder (default checkpoint folder: OUT.ckpt).
+        #[arg(long)]
+        resume: Option<PathBuf>,
+        /// The fit used as labels.
+        #[arg(long, default_value = "ground-truth")]
+        labels: String,
+        /// Patch edge in pixels.
+        #[arg(long, default_value_t = 32)]
+        patch: usize,
     },
     /// Evaluate a test set: SPEC 5's MAD, RMSE and parameter errors per material.
     Eval {
@@ -353,6 +383,132 @@ fn fit_command(material: &Path, out: &Path, init: Option<&Path>, compare_cold: b
     Ok(())
 }
 
+#[allow(clippy::too_many_arguments)]
+fn train_command(
+    set: &Path,
+    out: &Path,
+    variant: &str,
+    steps: usize,
+    seed: u64,
+    resume: Option<&Path>,
+    labels: &str,
+    patch: usize,
+) -> Result<()> {
+    use svbrdf_inspector::learned::train::{TrainSettings, load_set, train};
+    let variant = svbrdf_inspector::learned::Variant::parse(variant)
+        .with_context(|| format!("unknown --variant {variant:?}: expected patch or pixel"))?;
+    if patch < 8 || steps == 0 {
+        bail!("--patch must be at least 8 and --steps at least 1");
+    }
+    let settings = TrainSettings {
+        variant,
+        steps,
+        seed,
+        patch,
+        labels: labels.into(),
+        ..TrainSettings::default()
+    };
+    let t = std::time::Instant::now();
+    let data = load_set(set, labels, &mut |d, n| {
+        eprint!("\rloading training set: {d}/{n}")
+    })?;
+    eprintln!(
+        "\rloaded {} materials with {labels:?} labels in {:.1} s",
+        data.len(),
+        t.elapsed().as_secs_f64()
+    );
+    let ckpt = PathBuf::from(format!("{}.ckpt", out.display()));
+    let t = std::time::Instant::now();
+    let state = train(
+        set,
+        &data,
+        &settings,
+        out,
+        &ckpt,
+        resume,
+        &mut |step, total, lp, lr, dt| {
+            if step % 10 == 0 || step == total {
+                let eta = dt * (total - step) as f64;
+                eprintln!(
+                    "step {step:>6}/{total}  parameter loss {lp:.4}  rendering loss {lr:.4}  {dt:.2} s/step  ETA {eta:.0} s"
+                );
+            }
+            true
+        },
+    )?;
+    println!(
+        "trained {} steps in {:.0} s (this run {:.0} s); wrote {} (checkpoints in {})",
+        state.step,
+        state.seconds,
+        t.elapsed().as_secs_f64(),
+        out.display(),
+        ckpt.display()
+    );
+    Ok(())
+}
+
+fn learned_fit_command(material: &Path, out: &Path, model: Option<&Path>) -> Result<()> {
+    use svbrdf_inspector::io::maps_folder::{Producer, write_fit};
+    use svbrdf_inspector::learned::tokens::TokenSource;
+    use svbrdf_inspector::learned::{LearnedModel, Variant, fit_learned};
+    let model = match model {
+        None => LearnedModel::shipped(Variant::Patch)?,
+        Some(p) if p.as_os_str() == "pixel" => LearnedModel::shipped(Variant::Pixel)?,
+        Some(p) if p.as_os_str() == "patch" => LearnedModel::shipped(Variant::Patch)?,
+        Some(p) => LearnedModel::load(p)?,
+    };
+    let t_load = std::time::Instant::now();
+    let mat = Material::load(
+        material,
+        LoadOptions {
+            measurements: true,
+            lls: false,
+        },
+        &mut |_| true,
+    )?;
+    let load_seconds = t_load.elapsed().as_secs_f64();
+    let source = TokenSource::new(&mat);
+    let t = std::time::Instant::now();
+    let last = std::sync::atomic::AtomicUsize::new(0);
+    let (maps, stats) = fit_learned(&source, &model, &mut |d, n| {
+        let pct = d * 100 / n.max(1);
+        if last.swap(pct, std::sync::atomic::Ordering::Relaxed) != pct {
+            eprint!("\rlearned fit: {pct:3}%");
+        }
+        true
+    })?;
+    let seconds = t.elapsed().as_secs_f64();
+    eprintln!();
+    if let Some(w) = &stats.warning {
+        eprintln!("warning: {w}");
+    }
+    let producer = Producer {
+        method: "learned".into(),
+        settings: serde_json::json!({
+            "fitter": "svbrdf-inspector learned (set encoder + CNN, burn flex)",
+            "model": model.source.display().to_string(),
+            "variant": model.variant().name(),
+            "model_training": model.header.training,
+            "mean_observations_per_pixel": stats.mean_tokens,
+            "empty_pixels": stats.empty_pixels,
+            "warning": stats.warning,
+            "encode_seconds": stats.encode_seconds,
+            "network_seconds": stats.network_seconds,
+        }),
+        seconds,
+    };
+    write_fit(out, &maps, &producer)?;
+    println!(
+        "loaded in {load_seconds:.2} s; learned fit of {} x {} in {seconds:.2} s (encoder {:.2} s, network {:.2} s); wrote {}",
+        maps.width,
+        maps.height,
+        stats.encode_seconds,
+        stats.network_seconds,
+        out.display()
+    );
+    Ok(())
+}
+
 fn main() -> Result<()> {
     let cli = Cli::parse();
     match cli.command {
@@ -397,16 +553,42 @@ fn main() -> Result<()> {
             out,
             exposure,
         }) => render(&material, &fit, image.as_deref(), light, &out, exposure),
+        Some(Command::Train {
+            set,
+            out,
+            variant,
+            steps,
+            seed,
+            resume,
+            labels,
+            patch,
+        }) => train_command(
+            &set,
+            &out,
+            &variant,
+            steps,
+            seed,
+            resume.as_deref(),
+            &labels,
+            patch,
+        ),
         Some(Command::Fit {
             method,
+            model,
             material,
             out,
             init,
             compare_cold,
             threads,
         }) => {
+            if method == "learned" {
+                if init.is_some() {
+                    bail!("--init applies to --method reference only");
+                }
+                return learned_fit_command(&material, &out, model.as_deref());
+            }
             if method != "reference" {
-                bail!("unknown --method {method:?}: this build fits with \"reference\"");
+                bail!("unknown --method {method:?}: expected \"reference\" or \"learned\"");
             }
             let pool = rayon::ThreadPoolBuilder::new()
                 .num_threads(threads.unwrap_or(0))

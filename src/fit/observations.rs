@@ -92,6 +92,7 @@ pub struct ScannerSource<'a> {
     obs: Vec<(Stack, usize, crate::rerender::Observation)>,
     height_mm: Vec<f32>,
     pitch: (f32, f32),
+    max_height_mm: f32,
 }
 
 impl<'a> ScannerSource<'a> {
@@ -102,16 +103,18 @@ impl<'a> ScannerSource<'a> {
             .into_iter()
             .map(|(s, k, o, _)| (s, k, o))
             .collect();
-        let height_mm = material.xyz_mm.iter().map(|p| p.z).collect();
+        let height_mm: Vec<f32> = material.xyz_mm.iter().map(|p| p.z).collect();
         let pitch = (
             material.info.size_mm.0 / material.width as f32,
             material.info.size_mm.1 / material.height as f32,
         );
+        let max_height_mm = crate::model::visibility::max_height(&height_mm);
         Self {
             material,
             obs,
             height_mm,
             pitch,
+            max_height_mm,
         }
     }
 }
@@ -124,7 +127,13 @@ impl ObservationSource for ScannerSource<'_> {
     fn clean(&self, col: usize, row: usize) -> bool {
         let m = self.material;
         let p = m.xyz_mm[row * m.width + col];
-        let field = HeightField::new(&self.height_mm, m.width, self.pitch.0, self.pitch.1);
+        let field = HeightField::with_max(
+            &self.height_mm,
+            m.width,
+            self.pitch.0,
+            self.pitch.1,
+            self.max_height_mm,
+        );
         self.obs.iter().all(|(stack, k, o)| {
             let value = match stack {
                 Stack::Pan => m.pan.get(*k, col, row),
@@ -153,7 +162,13 @@ impl ObservationSource for ScannerSource<'_> {
         let w = m.width;
         let i = row * w + col;
         let p = m.xyz_mm[i];
-        let field = HeightField::new(&self.height_mm, w, self.pitch.0, self.pitch.1);
+        let field = HeightField::with_max(
+            &self.height_mm,
+            w,
+            self.pitch.0,
+            self.pitch.1,
+            self.max_height_mm,
+        );
         let n_g = geometric_normal(&self.height_mm, w, col, row, self.pitch.0, self.pitch.1);
         out.tangent =
             crate::model::frame::geometric_tangent(&self.height_mm, w, col, row, self.pitch.0);

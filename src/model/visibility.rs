@@ -5,6 +5,12 @@
 
 use super::vec3::Vec3;
 
+/// The largest value of a heightmap (what [`HeightField::with_max`] takes).
+#[must_use]
+pub fn max_height(height_mm: &[f32]) -> f32 {
+    height_mm.iter().copied().fold(f32::NEG_INFINITY, f32::max)
+}
+
 /// A heightmap with its pixel pitch, ready for ray marching.
 #[derive(Clone, Debug)]
 pub struct HeightField<'a> {
@@ -24,7 +30,25 @@ impl<'a> HeightField<'a> {
     /// Wraps a row-major heightmap (`width` columns) with its pitch in mm.
     #[must_use]
     pub fn new(height_mm: &'a [f32], width: usize, pitch_x_mm: f32, pitch_y_mm: f32) -> Self {
-        let max_height_mm = height_mm.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+        Self::with_max(
+            height_mm,
+            width,
+            pitch_x_mm,
+            pitch_y_mm,
+            max_height(height_mm),
+        )
+    }
+
+    /// As [`HeightField::new`] with the maximum height already known (from
+    /// [`max_height`]), for callers that build one per pixel.
+    #[must_use]
+    pub fn with_max(
+        height_mm: &'a [f32],
+        width: usize,
+        pitch_x_mm: f32,
+        pitch_y_mm: f32,
+        max_height_mm: f32,
+    ) -> Self {
         Self {
             height_mm,
             width,
@@ -33,6 +57,12 @@ impl<'a> HeightField<'a> {
             pitch_y_mm,
             max_height_mm,
         }
+    }
+
+    /// The largest height of the field.
+    #[must_use]
+    pub fn max_height_mm(&self) -> f32 {
+        self.max_height_mm
     }
 
     /// Bilinear height at fractional pixel coordinates (column, row), clamped.

@@ -1,0 +1,142 @@
+//! The model file: `svbrdf-net\n`, a little-endian u32 header length, a JSON
+//! header ([`ModelHeader`]: format version, network shape and variant, training
+//! record) and burn's burnpack bytes of the weights. Written atomically.
+
+use super::net::{Net, NetConfig, Variant};
+use crate::io::atomic::write_bytes_atomically;
+use crate::io::error::{FormatError, Result};
+use burn::module::Module;
+use burn::store::ModuleRecord;
+use burn::tensor::Device;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+const MAGIC: &[u8] = b"svbrdf-net\n";
+/// The model file format this program writes and reads.
+pub const MODEL_FORMAT_VERSION: u32 = 1;
+
+/// What a model file says about itself.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ModelHeader {
+    /// [`MODEL_FORMAT_VERSION`] of the writer.
+    pub format_version: u32,
+    /// The network's shape and variant.
+    pub config: NetConfig,
+    /// Observations per pixel seen in training (min, max), for coverage warnings.
+    pub training_tokens: (usize, usize),
+    /// Free-form training record (command, set, steps, seed, wall time, losses).
+    #[serde(default)]
+    pub training: serde_json::Value,
+}
+
+/// Writes `net` with `header` to `path` atomically.
+pub fn save_model(path: &Path, net: Net, header: &ModelHeader) -> Result<()> {
+    let weights = net
+        .into_record()
+        .into_bytes()
+        .map_err(|e| FormatError::invalid(path, format!("cannot serialise the weights: {e:?}")))?;
+    let json = serde_json::to_vec_pretty(header)
+        .map_err(|e| FormatError::invalid(path, format!("cannot serialise the header: {e}")))?;
+    let mut bytes = Vec::with_capacity(MAGIC.len() + 4 + json.len() + weights.len());
+    bytes.extend_from_slice(MAGIC);
+    bytes.extend_from_slice(&(json.len() as u32).to_le_bytes());
+    bytes.extend_from_slice(&json);
+    bytes.extend_from_slice(&weights);
+    write_bytes_atomically(path, &bytes)
+}
+
+/// Reads only the header of a model file (checks magic and version).
+pub fn parse_header(path: &Path, bytes: &[u8]) -> Result<(ModelHeader, usize)> {
+    if bytes.len() < MAGIC.len() + 4 || &bytes[..MAGIC.len()] != MAGIC {
+        return Err(FormatError::invalid(
+            path,
+            "not an svbrdf-inspector model file (expected it to start with \"svbrdf-net\")",
+        ));
+    }
+    let n = u32::from_le_bytes(bytes[MAGIC.len()..MAGIC.len() + 4].try_into().unwrap()) as usize;
+    let start = MAGIC.len() + 4;
+    let end = start
+        .checked_add(n)
+        .filter(|&e| e <= bytes.len())
+        .ok_or_else(|| {
+            FormatError::invalid(
+                path,
+                format!(
+                    "header of {n} bytes runs past the end of the file ({} bytes)",
+                    bytes.len()
+                ),
+            )
+        })?;
+    let value: serde_json::Value = serde_json::from_slice(&bytes[start..end])
+        .map_err(|e| FormatError::invalid(path, format!("header is not JSON: {e}")))?;
+    let version = value
+        .get("format_version")
+        .and_then(serde_json::Value::as_u64);
+    if version != Some(u64::from(MODEL_FORMAT_VERSION)) {
+        return Err(FormatError::UnknownVersion {
+            path: path.into(),
+            what: "model format version",
+            found: version.map_or_else(|| "none".into(), |v| v.to_string()),
+            supported: MODEL_FORMAT_VERSION.to_string(),
+        });
+    }
+    if let Some(v) = value
+        .pointer("/config/variant")
+        .and_then(serde_json::Value::as_str)
+        && Variant::parse(v).is_none()
+    {
+        return Err(FormatError::UnknownVersion {
+            path: path.into(),
+            what: "network variant",
+            found: v.into(),
+            supported: "patch, pixel".into(),
+        });
+    }
+    let header: ModelHeader = serde_json::from_value(value).map_err(|e| {
+        FormatError::invalid(path, format!("header does not describe a network: {e}"))
+    })?;
+    Ok((header, end))
+}
+
+/// Loads a model from bytes (`path` names it in errors); `expect` refuses a
+/// model of another variant.
+pub fn load_model_bytes(
+    path: &Path,
+    bytes: &[u8],
+    expect: Option<Variant>,
+    device: &Device,
+) -> Result<(Net, ModelHeader)> {
+    let (header, end) = parse_header(path, bytes)?;
+    if let Some(v) = expect
+        && v != header.config.variant
+    {
+        return Err(FormatError::UnknownVersion {
+            path: path.into(),
+            what: "network variant",
+            found: header.config.variant.name().into(),
+            supported: v.name().into(),
+        });
+    }
+    let record =
+        ModuleRecord::from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes[end..].to_vec()))
+            .map_err(|e| FormatError::invalid(path, format!("weights do not read: {e:?}")))?;
+    let net = Net::new(&header.config, device)
+        .try_load_record(record)
+        .map_err(|e| {
+            FormatError::invalid(
+                path,
+                format!("weights do not fit the network of the header: {e:?}"),
+            )
+        })?;
+    Ok((net, header))
+}
+
+/// Loads a model file.
+pub fn load_model(
+    path: &Path,
+    expect: Option<Variant>,
+    device: &Device,
+) -> Result<(Net, ModelHeader)> {
+    let bytes = std::fs::read(path).map_err(|e| FormatError::io(path, "reading the model", e))?;
+    load_model_bytes(path, &bytes, expect, device)
+}

@@ -1,0 +1,343 @@
+//! Inference: a whole material, any size.
+//!
+//! The set encoder runs fused on the CPU ([`EncoderWeights::pool`]: one pass over
+//! each pixel's observations, no token tensor), because as tensor operations it
+//! would write 32 floats per observation (4 GB for a 512^2 material with 488
+//! observations) before pooling them away. Its result, 65 values per pixel, is
+//! kept in f16. The CNN then runs on tiles with a halo wider than its receptive
+//! field, and only each tile's core is kept, so tiles join without seams: the
+//! result equals one pass over the whole material.
+
+use super::file::{ModelHeader, load_model, load_model_bytes};
+use super::net::{EXTRA_INPUTS, Net, NetConfig, RAW_OUTPUTS, Variant, heads};
+use super::tokens::{PixelScratch, TOKEN_FEATURES, TokenSource};
+use crate::io::error::{FormatError, Result};
+use crate::model::SvbrdfMaps;
+use burn::tensor::{Device, Tensor, TensorData};
+use half::f16;
+use rayon::prelude::*;
+use std::path::{Path, PathBuf};
+
+/// The set encoder's weights, copied out of the network for the fused pass.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EncoderWeights {
+    /// Row `e` holds the weights of output `e`.
+    pub w: Vec<[f32; TOKEN_FEATURES]>,
+    /// Bias per output.
+    pub b: Vec<f32>,
+}
+
+impl EncoderWeights {
+    /// Copies the encoder of `net`.
+    #[must_use]
+    pub fn of(net: &Net) -> Self {
+        let w = net
+            .encoder
+            .weight
+            .val()
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap_or_default();
+        let e = w.len() / TOKEN_FEATURES;
+        // burn's Linear stores [d_input, d_output].
+        let rows = (0..e)
+            .map(|o| std::array::from_fn(|f| w[f * e + o]))
+            .collect();
+        let b = net.encoder.bias.as_ref().map_or_else(
+            || vec![0.0; e],
+            |b| b.val().into_data().try_to_vec::<f32>().unwrap_or_default(),
+        );
+        Self { w: rows, b }
+    }
+
+    /// Outputs.
+    #[must_use]
+    pub fn width(&self) -> usize {
+        self.b.len()
+    }
+
+    /// Pools the tokens of one pixel into `out` (`2 E + 1` values: mean and max
+    /// of the ReLU outputs over the valid tokens, then the valid fraction of
+    /// `total` observations). Returns the number of valid tokens.
+    pub fn pool<'t>(
+        &self,
+        tokens: impl IntoIterator<Item = &'t [f32; TOKEN_FEATURES]>,
+        total: usize,
+        out: &mut [f32],
+    ) -> usize {
+        let e = self.width();
+        let (sum, rest) = out.split_at_mut(e);
+        let (max, frac) = rest.split_at_mut(e);
+        sum.fill(0.0);
+        max.fill(0.0);
+        let mut n = 0usize;
+        for t in tokens {
+            n += 1;
+            for o in 0..e {
+                let w = &self.w[o];
+                let mut a = self.b[o];
+                for f in 0..TOKEN_FEATURES {
+                    a += w[f] * t[f];
+                }
+                let a = a.max(0.0);
+                sum[o] += a;
+                max[o] = max[o].max(a);
+            }
+        }
+        let inv = 1.0 / (n.max(1) as f32);
+        for s in sum.iter_mut() {
+            *s *= inv;
+        }
+        frac[0] = n as f32 / total.max(1) as f32;
+        n
+    }
+}
+
+/// A loaded network ready for inference.
+pub struct LearnedModel {
+    /// The network (plain flex device).
+    pub net: Net,
+    /// Its header.
+    pub header: ModelHeader,
+    /// Where it came from (a file, or the name of the built-in model).
+    pub source: PathBuf,
+    encoder: EncoderWeights,
+    device: Device,
+}
+
+/// The shipped patch model.
+pub const SHIPPED_PATCH: &[u8] = include_bytes!("../../assets/models/patch.svbrdfnet");
+/// The shipped pixel-wise ablation.
+pub const SHIPPED_PIXEL: &[u8] = include_bytes!("../../assets/models/pixel.svbrdfnet");
+
+impl LearnedModel {
+    fn wrap(net: Net, header: ModelHeader, source: PathBuf, device: Device) -> Self {
+        let encoder = EncoderWeights::of(&net);
+        Self {
+            net,
+            header,
+            source,
+            encoder,
+            device,
+        }
+    }
+
+    /// Loads a model file.
+    pub fn load(path: &Path) -> Result<Self> {
+        let device = Device::flex();
+        let (net, header) = load_model(path, None, &device)?;
+        Ok(Self::wrap(net, header, path.to_path_buf(), device))
+    }
+
+    /// The model shipped inside the program.
+    pub fn shipped(variant: Variant) -> Result<Self> {
+        let device = Device::flex();
+        let (bytes, name) = match variant {
+            Variant::Patch => (SHIPPED_PATCH, "assets/models/patch.svbrdfnet"),
+            Variant::Pixel => (SHIPPED_PIXEL, "assets/models/pixel.svbrdfnet"),
+        };
+        let (net, header) = load_model_bytes(Path::new(name), bytes, Some(variant), &device)?;
+        Ok(Self::wrap(net, header, PathBuf::from(name), device))
+    }
+
+    /// Wraps a network being trained (for validation during training).
+    #[must_use]
+    pub fn from_net(net: Net, config: NetConfig, training_tokens: (usize, usize)) -> Self {
+        let device = Device::flex();
+        let header = ModelHeader {
+            format_version: super::file::MODEL_FORMAT_VERSION,
+            config,
+            training_tokens,
+            training: serde_json::Value::Null,
+        };
+        Self::wrap(net, header, PathBuf::from("(training)"), device)
+    }
+
+    /// The variant.
+    #[must_use]
+    pub fn variant(&self) -> Variant {
+        self.header.config.variant
+    }
+}
+
+/// What a learned fit reports besides the maps.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct LearnedStats {
+    /// Seconds for the set encoder (all pixels).
+    pub encode_seconds: f64,
+    /// Seconds for the CNN and heads.
+    pub network_seconds: f64,
+    /// Mean valid observations per pixel.
+    pub mean_tokens: f64,
+    /// Pixels without any valid observation (marked invalid).
+    pub empty_pixels: usize,
+    /// A warning when the observations per pixel are far outside training.
+    pub warning: Option<String>,
+}
+
+/// Core tile edge of the CNN pass (pixels).
+pub const TILE: usize = 192;
+/// Halo around each tile: at least the receptive field radius (15 px).
+pub const HALO: usize = 16;
+
+/// Runs the learned fit on a material. `progress(done, total)` counts pixel rows
+/// of the encoder then tiles of the CNN (total = height + tiles) and returns
+/// false to cancel.
+pub fn fit_learned(
+    source: &TokenSource<'_>,
+    model: &LearnedModel,
+    progress: &mut (dyn FnMut(usize, usize) -> bool + Send),
+) -> Result<(SvbrdfMaps, LearnedStats)> {
+    let (w, h) = (source.width(), source.height());
+    let c = model.header.config.pooled();
+    let total_obs = source.images.len();
+    let tiles_x = w.div_ceil(TILE);
+    let tiles_y = h.div_ceil(TILE);
+    let total = h + tiles_x * tiles_y;
+    let cancelled = || FormatError::Cancelled {
+        path: source.material.files.dir.clone(),
+    };
+    let t0 = std::time::Instant::now();
+    // 1. Fused encoder, rows in parallel, pooled features in f16.
+    let mut pooled = vec![f16::ZERO; c * w * h];
+    let mut counts = vec![0u32; w * h];
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let stop = std::sync::atomic::AtomicBool::new(false);
+    let progress = std::sync::Mutex::new(progress);
+    pooled
+        .par_chunks_mut(c * w)
+        .zip(counts.par_chunks_mut(w))
+        .enumerate()
+        .for_each_init(
+            || {
+                (
+                    PixelScratch::default(),
+                    Vec::<[f32; TOKEN_FEATURES]>::new(),
+                    vec![0.0f32; c],
+                )
+            },
+            |(scratch, toks, buf), (row, (out, cnt))| {
+                if stop.load(std::sync::atomic::Ordering::Relaxed) {
+                    return;
+                }
+                for col in 0..w {
+                    toks.clear();
+                    source.for_each_token(col, row, scratch, |t| toks.push(*t));
+                    cnt[col] = model.encoder.pool(toks.iter(), total_obs, buf) as u32;
+                    for (o, &v) in out[col * c..(col + 1) * c].iter_mut().zip(buf.iter()) {
+                        *o = f16::from_f32(v);
+                    }
+                }
+                let d = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+                if let Ok(mut p) = progress.try_lock()
+                    && !p(d, total)
+                {
+                    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+                }
+            },
+        );
+    if stop.load(std::sync::atomic::Ordering::Relaxed) {
+        return Err(cancelled());
+    }
+    let encode_seconds = t0.elapsed().as_secs_f64();
+    let t1 = std::time::Instant::now();
+    let slopes: Vec<[f32; 2]> = (0..w * h).map(|i| source.slopes(i % w, i / w)).collect();
+
+    // 2. CNN per tile with halo; keep the core.
+    let (w_mm, h_mm) = source.material.info.size_mm;
+    let mut maps = SvbrdfMaps::unfitted(w, h, w_mm, h_mm);
+    maps.validity = None;
+    maps.height_map_mm.clone_from(&source.height_mm);
+    let mut validity = vec![1.0f32; w * h];
+    let mut tile_index = 0;
+    for ty in 0..tiles_y {
+        for tx in 0..tiles_x {
+            let (cx0, cy0) = (tx * TILE, ty * TILE);
+            let (cx1, cy1) = ((cx0 + TILE).min(w), (cy0 + TILE).min(h));
+            let (x0, y0) = (cx0.saturating_sub(HALO), cy0.saturating_sub(HALO));
+            let (x1, y1) = ((cx1 + HALO).min(w), (cy1 + HALO).min(h));
+            let (tw, th) = (x1 - x0, y1 - y0);
+            let mut input = vec![0.0f32; (c + EXTRA_INPUTS) * tw * th];
+            for y in 0..th {
+                for x in 0..tw {
+                    let i = (y0 + y) * w + (x0 + x);
+                    for k in 0..c {
+                        input[(k * th + y) * tw + x] = pooled[i * c + k].to_f32();
+                    }
+                    for k in 0..EXTRA_INPUTS {
+                        input[((c + k) * th + y) * tw + x] = slopes[i][k];
+                    }
+                }
+            }
+            let input = Tensor::<4>::from_data(
+                TensorData::new(input, [1, c + EXTRA_INPUTS, th, tw]),
+                &model.device,
+            );
+            let pooled_t = input.clone().narrow(1, 0, c);
+            let slopes_t = input.narrow(1, c, EXTRA_INPUTS);
+            let raw = model.net.forward_pooled(pooled_t, slopes_t);
+            debug_assert_eq!(raw.dims()[1], RAW_OUTPUTS);
+            let p = heads(&raw);
+            let get = |t: Tensor<4>| t.into_data().try_to_vec::<f32>().unwrap_or_default();
+            let (diffuse, spec, f0, ls, normal, rot) = (
+                get(p.diffuse),
+                get(p.spec_f0),
+                get(p.f0),
+                get(p.log_sigma),
+                get(p.normal),
+                get(p.rot),
+            );
+            let plane = tw * th;
+            for y in cy0..cy1 {
+                for x in cx0..cx1 {
+                    let i = y * w + x;
+                    let j = (y - y0) * tw + (x - x0);
+                    if counts[i] == 0 {
+                        validity[i] = 0.0;
+                        continue;
+                    }
+                    let f0v = f0[j];
+                    maps.diffuse[i] = [diffuse[j], diffuse[plane + j], diffuse[2 * plane + j]];
+                    maps.specular[i] = [
+                        spec[j] / f0v,
+                        spec[plane + j] / f0v,
+                        spec[2 * plane + j] / f0v,
+                    ];
+                    maps.f0[i] = f0v;
+                    maps.sigma[i] = [ls[j].exp(), ls[plane + j].exp()];
+                    maps.normal[i] = [normal[j], normal[plane + j], normal[2 * plane + j]];
+                    maps.alpha[i] =
+                        crate::sim::families::wrap_alpha(0.5 * rot[plane + j].atan2(rot[j]));
+                }
+            }
+            tile_index += 1;
+            let mut p = progress
+                .lock()
+                .unwrap_or_else(std::sync::PoisonError::into_inner);
+            if !p(h + tile_index, total) {
+                return Err(cancelled());
+            }
+        }
+    }
+    let empty_pixels = validity.iter().filter(|&&v| v == 0.0).count();
+    if empty_pixels > 0 {
+        maps.validity = Some(validity);
+    }
+    let mean_tokens = counts.iter().map(|&n| f64::from(n)).sum::<f64>() / (w * h).max(1) as f64;
+    let (lo, hi) = model.header.training_tokens;
+    let warning = (mean_tokens < 0.5 * lo as f64 || mean_tokens > 2.0 * hi as f64).then(|| {
+        format!(
+            "{mean_tokens:.0} valid observations per pixel on average, far outside the {lo}..{hi} this model was trained with; expect lower accuracy"
+        )
+    });
+    Ok((
+        maps,
+        LearnedStats {
+            encode_seconds,
+            network_seconds: t1.elapsed().as_secs_f64(),
+            mean_tokens,
+            empty_pixels,
+            warning,
+        },
+    ))
+}

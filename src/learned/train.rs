@@ -1,0 +1,569 @@
+//! Training: patches of simulated (or reference-fitted) materials, a random
+//! subset of each pixel's observations per step, the parameter loss against
+//! label maps plus the rendering loss against the measurements (the seed's
+//! semi-supervised training), Adam with warm-up and cosine decay.
+//!
+//! Everything a step draws comes from a counter-based generator keyed by
+//! (seed, step), so a run stopped and resumed from a checkpoint draws exactly
+//! the batches it would have drawn; the checkpoint holds the weights, the Adam
+//! state and the loss history.
+
+use super::file::{MODEL_FORMAT_VERSION, ModelHeader, load_model, save_model};
+use super::net::{
+    EXTRA_INPUTS, Heads, LABELS, Net, NetConfig, RenderInputs, Variant, heads, parameter_loss,
+    rendering_loss,
+};
+use super::tokens::{TOKEN_FEATURES, TokenSource};
+use crate::io::atomic::write_bytes_atomically;
+use crate::io::error::{FormatError, Result};
+use crate::io::maps_folder::read_fit;
+use crate::io::ubofab::{LoadOptions, Material, list_materials};
+use crate::model::SvbrdfMaps;
+use crate::sim::rng::{Rng, mix};
+use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use burn::tensor::{Device, Tensor, TensorData};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// Training settings (all recorded in the model file).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TrainSettings {
+    /// Patch or pixel network.
+    pub variant: Variant,
+    /// Optimiser steps.
+    pub steps: usize,
+    /// Seed of initialisation and sampling.
+    pub seed: u64,
+    /// Patch edge in pixels.
+    pub patch: usize,
+    /// Observations per pixel drawn per step: log-uniform in this range.
+    pub tokens: (usize, usize),
+    /// Tokens per step (batch = budget / (tokens x patch^2), at least 2).
+    pub token_budget: usize,
+    /// Peak learning rate.
+    pub learning_rate: f64,
+    /// Weight of the rendering loss against the parameter loss.
+    pub render_weight: f32,
+    /// Steps between checkpoints.
+    pub checkpoint_every: usize,
+    /// The fit used as labels (`ground-truth` for simulated sets, `reference`
+    /// for real scans).
+    pub labels: String,
+}
+
+impl Default for TrainSettings {
+    fn default() -> Self {
+        Self {
+            variant: Variant::Patch,
+            steps: 1000,
+            seed: 7,
+            patch: 32,
+            tokens: (48, 488),
+            token_budget: 600_000,
+            learning_rate: 2e-3,
+            render_weight: 0.3,
+            checkpoint_every: 25,
+            labels: "ground-truth".into(),
+        }
+    }
+}
+
+/// One training material: measurements and label maps.
+pub struct TrainMaterial {
+    /// The measurements.
+    pub material: Material,
+    /// The labels.
+    pub labels: SvbrdfMaps,
+}
+
+/// Loads every material of a set that has the label fit.
+pub fn load_set(
+    set: &Path,
+    labels: &str,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<Vec<TrainMaterial>> {
+    let dirs = list_materials(set)?;
+    let mut out = Vec::new();
+    for (i, dir) in dirs.iter().enumerate() {
+        progress(i, dirs.len());
+        let fit = dir.join("fits").join(labels);
+        if !fit.join("fit.json").is_file() {
+            continue;
+        }
+        let material = Material::load(
+            dir,
+            LoadOptions {
+                measurements: true,
+                lls: false,
+            },
+            &mut |_| true,
+        )?;
+        let (maps, _) = read_fit(&fit)?;
+        if (maps.width, maps.height) != (material.width, material.height) {
+            return Err(FormatError::SizeMismatch {
+                path: fit,
+                what: "label fit".into(),
+                found_width: maps.width,
+                found_height: maps.height,
+                expected_width: material.width,
+                expected_height: material.height,
+            });
+        }
+        out.push(TrainMaterial {
+            material,
+            labels: maps,
+        });
+    }
+    progress(dirs.len(), dirs.len());
+    if out.is_empty() {
+        return Err(FormatError::invalid(
+            set,
+            format!("no material of this set has a fit named {labels:?} to train against"),
+        ));
+    }
+    Ok(out)
+}
+
+/// A batch on the CPU, laid out as the network wants it.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Batch {
+    /// Patches.
+    pub b: usize,
+    /// Tokens per pixel.
+    pub k: usize,
+    /// Patch edge.
+    pub p: usize,
+    /// [B, K, P, P, F].
+    pub tokens: Vec<f32>,
+    /// [B, K, P, P].
+    pub mask: Vec<f32>,
+    /// l, v, target, weights: 12 planes [12][B, K, P, P].
+    pub geometry: Vec<f32>,
+    /// [B, K, P, P].
+    pub colour: Vec<f32>,
+    /// [B, K, P, P].
+    pub confidence: Vec<f32>,
+    /// [B, 3, P, P].
+    pub tangent: Vec<f32>,
+    /// [B, 2, P, P].
+    pub slopes: Vec<f32>,
+    /// [B, 13, P, P].
+    pub labels: Vec<f32>,
+}
+
+/// Draws the batch of `step`.
+#[must_use]
+pub fn make_batch(
+    sources: &[TokenSource<'_>],
+    labels: &[&SvbrdfMaps],
+    s: &TrainSettings,
+    step: usize,
+) -> Batch {
+    let mut rng = Rng::new(mix(s.seed ^ mix(step as u64 + 1)));
+    let n_images = sources[0].images.len();
+    let (lo, hi) = (
+        s.tokens.0.min(n_images).max(1),
+        s.tokens.1.min(n_images).max(1),
+    );
+    let k = ((lo as f32).ln() + rng.next_f32() * ((hi as f32).ln() - (lo as f32).ln()))
+        .exp()
+        .round() as usize;
+    let k = k.clamp(lo, hi);
+    let p = s.patch;
+    let b = (s.token_budget / (k * p * p)).clamp(2, 16);
+    let picks: Vec<(usize, usize, usize, u64)> = (0..b)
+        .map(|_| {
+            let m = ((rng.next_f32() * sources.len() as f32) as usize).min(sources.len() - 1);
+            let src = &sources[m];
+            let x0 = (rng.next_f32() * (src.width().saturating_sub(p) + 1) as f32) as usize;
+            let y0 = (rng.next_f32() * (src.height().saturating_sub(p) + 1) as f32) as usize;
+            (
+                m,
+                x0.min(src.width().saturating_sub(p)),
+                y0.min(src.height().saturating_sub(p)),
+                mix(rng.seed() ^ rng.next_f32().to_bits() as u64),
+            )
+        })
+        .collect();
+    let pp = p * p;
+    let parts: Vec<Batch> = picks
+        .par_iter()
+        .map(|&(m, x0, y0, subset_seed)| {
+            let src = &sources[m];
+            let lab = labels[m];
+            // The images of this patch: a partial Fisher-Yates shuffle.
+            let mut order: Vec<usize> = (0..src.images.len()).collect();
+            let mut r = Rng::new(subset_seed);
+            for i in 0..k {
+                let j = i
+                    + ((r.next_f32() * (order.len() - i) as f32) as usize).min(order.len() - i - 1);
+                order.swap(i, j);
+            }
+            let mut part = Batch {
+                tokens: vec![0.0; k * pp * TOKEN_FEATURES],
+                mask: vec![0.0; k * pp],
+                geometry: vec![0.0; 12 * k * pp],
+                colour: vec![0.0; k * pp],
+                confidence: vec![0.0; k * pp],
+                tangent: vec![0.0; 3 * pp],
+                slopes: vec![0.0; 2 * pp],
+                labels: vec![0.0; LABELS * pp],
+                ..Batch::default()
+            };
+            for y in 0..p {
+                for x in 0..p {
+                    let (col, row) = (x0 + x, y0 + y);
+                    let q = y * p + x;
+                    for (slot, &image) in order[..k].iter().enumerate() {
+                        let i = slot * pp + q;
+                        let plane = k * pp;
+                        match src.token(image, col, row) {
+                            Some(t) => {
+                                part.tokens[i * TOKEN_FEATURES..(i + 1) * TOKEN_FEATURES]
+                                    .copy_from_slice(&t.features);
+                                part.mask[i] = 1.0;
+                                let g = [
+                                    t.l.x,
+                                    t.l.y,
+                                    t.l.z,
+                                    t.v.x,
+                                    t.v.y,
+                                    t.v.z,
+                                    t.target[0],
+                                    t.target[1],
+                                    t.target[2],
+                                    t.weights[0],
+                                    t.weights[1],
+                                    t.weights[2],
+                                ];
+                                for (c, &gv) in g.iter().enumerate() {
+                                    part.geometry[c * plane + i] = gv;
+                                }
+                                part.colour[i] = f32::from(u8::from(t.colour));
+                                part.confidence[i] = src.confidence(col, row, t.l, t.v);
+                            }
+                            None => {
+                                // Harmless geometry for masked tokens (weight 0).
+                                part.geometry[2 * plane + i] = 1.0;
+                                part.geometry[5 * plane + i] = 1.0;
+                            }
+                        }
+                    }
+                    let tg = src.tangent(col, row);
+                    part.tangent[q] = tg.x;
+                    part.tangent[pp + q] = tg.y;
+                    part.tangent[2 * pp + q] = tg.z;
+                    let sl = src.slopes(col, row);
+                    part.slopes[q] = sl[0];
+                    part.slopes[pp + q] = sl[1];
+                    let j = row * src.width() + col;
+                    let f0 = lab.f0[j];
+                    let l = [
+                        lab.diffuse[j][0],
+                        lab.diffuse[j][1],
+                        lab.diffuse[j][2],
+                        lab.specular[j][0] * f0,
+                        lab.specular[j][1] * f0,
+                        lab.specular[j][2] * f0,
+                        f0,
+                        lab.sigma[j][0].ln(),
+                        lab.sigma[j][1].ln(),
+                        lab.normal[j][0],
+                        lab.normal[j][1],
+                        lab.normal[j][2],
+                        lab.alpha[j],
+                    ];
+                    for (c, &lv) in l.iter().enumerate() {
+                        part.labels[c * pp + q] = lv;
+                    }
+                }
+            }
+            part
+        })
+        .collect();
+    // Concatenate; geometry planes are [12][B][K][P][P].
+    let mut out = Batch {
+        b,
+        k,
+        p,
+        ..Batch::default()
+    };
+    for part in &parts {
+        out.tokens.extend_from_slice(&part.tokens);
+        out.mask.extend_from_slice(&part.mask);
+        out.colour.extend_from_slice(&part.colour);
+        out.confidence.extend_from_slice(&part.confidence);
+        out.tangent.extend_from_slice(&part.tangent);
+        out.slopes.extend_from_slice(&part.slopes);
+        out.labels.extend_from_slice(&part.labels);
+    }
+    let plane = k * pp;
+    for c in 0..12 {
+        for part in &parts {
+            out.geometry
+                .extend_from_slice(&part.geometry[c * plane..(c + 1) * plane]);
+        }
+    }
+    out
+}
+
+/// The tensors of a batch.
+pub struct BatchTensors {
+    /// [B, K, P, P, F].
+    pub tokens: Tensor<5>,
+    /// [B, K, P, P].
+    pub mask: Tensor<4>,
+    /// [B, 2, P, P].
+    pub slopes: Tensor<4>,
+    /// [B, 13, P, P].
+    pub labels: Tensor<4>,
+    /// For the rendering loss.
+    pub render: RenderInputs,
+}
+
+impl Batch {
+    /// Moves the batch to `device`.
+    #[must_use]
+    pub fn to_tensors(&self, device: &Device) -> BatchTensors {
+        let (b, k, p) = (self.b, self.k, self.p);
+        let t4 = |v: &[f32], c: usize| {
+            Tensor::<4>::from_data(TensorData::new(v.to_vec(), [b, c, p, p]), device)
+        };
+        let plane = b * k * p * p;
+        let g: Vec<Tensor<4>> = (0..12)
+            .map(|c| t4(&self.geometry[c * plane..(c + 1) * plane], k))
+            .collect();
+        let mask = t4(&self.mask, k);
+        BatchTensors {
+            tokens: Tensor::<5>::from_data(
+                TensorData::new(self.tokens.clone(), [b, k, p, p, TOKEN_FEATURES]),
+                device,
+            ),
+            slopes: t4(&self.slopes, EXTRA_INPUTS),
+            labels: t4(&self.labels, LABELS),
+            render: RenderInputs {
+                l: [g[0].clone(), g[1].clone(), g[2].clone()],
+                v: [g[3].clone(), g[4].clone(), g[5].clone()],
+                target: [g[6].clone(), g[7].clone(), g[8].clone()],
+                weights: [g[9].clone(), g[10].clone(), g[11].clone()],
+                colour: t4(&self.colour, k),
+                confidence: t4(&self.confidence, k) * mask.clone(),
+                tangent: t4(&self.tangent, 3),
+            },
+            mask,
+        }
+    }
+}
+
+/// The prediction and losses of one batch.
+pub struct StepLosses {
+    /// The parameter loss.
+    pub parameter: Tensor<1>,
+    /// The rendering loss.
+    pub render: Tensor<1>,
+    /// The prediction.
+    pub heads: Heads,
+}
+
+/// Forward pass and losses.
+#[must_use]
+pub fn forward_losses(net: &Net, t: &BatchTensors) -> StepLosses {
+    let pooled = net.encode(t.tokens.clone(), t.mask.clone());
+    let raw = net.forward_pooled(pooled, t.slopes.clone());
+    let h = heads(&raw);
+    StepLosses {
+        parameter: parameter_loss(&h, &t.labels),
+        render: rendering_loss(&h, &t.render),
+        heads: h,
+    }
+}
+
+/// What a checkpoint's `state.json` holds.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TrainState {
+    /// Steps done.
+    pub step: usize,
+    /// The settings of the run.
+    pub settings: TrainSettings,
+    /// The training set.
+    pub set: PathBuf,
+    /// (step, parameter loss, rendering loss) every 10 steps.
+    pub losses: Vec<(usize, f32, f32)>,
+    /// Wall seconds spent so far.
+    pub seconds: f64,
+}
+
+fn checkpoint_paths(ckpt: &Path) -> (PathBuf, PathBuf, PathBuf) {
+    (
+        ckpt.join("model.svbrdfnet"),
+        ckpt.join("adam.bin"),
+        ckpt.join("state.json"),
+    )
+}
+
+fn header_for(s: &TrainSettings, state: &TrainState) -> ModelHeader {
+    ModelHeader {
+        format_version: MODEL_FORMAT_VERSION,
+        config: NetConfig::standard(s.variant),
+        training_tokens: s.tokens,
+        training: serde_json::json!({
+            "set": state.set,
+            "settings": s,
+            "steps_done": state.step,
+            "seconds": state.seconds,
+            "final_losses": state.losses.last(),
+            "program": format!("svbrdf-inspector {}", env!("CARGO_PKG_VERSION")),
+        }),
+    }
+}
+
+fn save_checkpoint(
+    ckpt: &Path,
+    net: &Net,
+    optim: &ModuleOptimizer,
+    state: &TrainState,
+) -> Result<()> {
+    std::fs::create_dir_all(ckpt)
+        .map_err(|e| FormatError::io(ckpt, "creating the checkpoint folder", e))?;
+    let (model, adam, st) = checkpoint_paths(ckpt);
+    save_model(&model, net.clone(), &header_for(&state.settings, state))?;
+    let bytes = optim.clone().into_bytes().map_err(|e| {
+        FormatError::invalid(&adam, format!("cannot serialise the optimiser: {e:?}"))
+    })?;
+    write_bytes_atomically(&adam, &bytes)?;
+    let json =
+        serde_json::to_vec_pretty(state).map_err(|e| FormatError::invalid(&st, e.to_string()))?;
+    write_bytes_atomically(&st, &json)
+}
+
+/// Progress of a run: (step, steps, parameter loss, rendering loss, seconds per step).
+pub type TrainProgress<'a> = &'a mut dyn FnMut(usize, usize, f32, f32, f64) -> bool;
+
+/// Trains (or resumes from `resume`, a checkpoint folder) and writes the model
+/// to `out` and checkpoints to `ckpt`. Returns the final state.
+pub fn train(
+    set: &Path,
+    data: &[TrainMaterial],
+    settings: &TrainSettings,
+    out: &Path,
+    ckpt: &Path,
+    resume: Option<&Path>,
+    progress: TrainProgress<'_>,
+) -> Result<TrainState> {
+    let device = Device::flex().autodiff();
+    device.seed(settings.seed);
+    let config = NetConfig::standard(settings.variant);
+    let (mut net, mut optim, mut state) = match resume {
+        Some(dir) => {
+            let (model, adam, st) = checkpoint_paths(dir);
+            let state: TrainState = serde_json::from_slice(
+                &std::fs::read(&st)
+                    .map_err(|e| FormatError::io(&st, "reading the training state", e))?,
+            )
+            .map_err(|e| FormatError::invalid(&st, format!("not a training state: {e}")))?;
+            if state.settings.variant != settings.variant || state.settings.seed != settings.seed {
+                return Err(FormatError::invalid(
+                    &st,
+                    format!(
+                        "checkpoint is of variant {} seed {}, the run asks for {} seed {}",
+                        state.settings.variant.name(),
+                        state.settings.seed,
+                        settings.variant.name(),
+                        settings.seed
+                    ),
+                ));
+            }
+            let (net, _) = load_model(&model, Some(settings.variant), &device)?;
+            let bytes = std::fs::read(&adam)
+                .map_err(|e| FormatError::io(&adam, "reading the optimiser state", e))?;
+            let optim = AdamConfig::new()
+                .init()
+                .from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes))
+                .map_err(|e| {
+                    FormatError::invalid(&adam, format!("optimiser state does not read: {e:?}"))
+                })?;
+            (
+                net,
+                optim,
+                TrainState {
+                    settings: settings.clone(),
+                    ..state
+                },
+            )
+        }
+        None => (
+            Net::new(&config, &device),
+            AdamConfig::new().init(),
+            TrainState {
+                step: 0,
+                settings: settings.clone(),
+                set: set.to_path_buf(),
+                losses: Vec::new(),
+                seconds: 0.0,
+            },
+        ),
+    };
+    let sources: Vec<TokenSource<'_>> =
+        data.iter().map(|d| TokenSource::new(&d.material)).collect();
+    let labels: Vec<&SvbrdfMaps> = data.iter().map(|d| &d.labels).collect();
+    let mut window = (0.0f32, 0.0f32, 0usize);
+    while state.step < settings.steps {
+        let t0 = std::time::Instant::now();
+        let step = state.step;
+        let batch = make_batch(&sources, &labels, settings, step);
+        let tb = t0.elapsed().as_secs_f64();
+        let t = batch.to_tensors(&device);
+        let losses = forward_losses(&net, &t);
+        let lp = losses.parameter.clone().into_scalar::<f32>();
+        let lr_ = losses.render.clone().into_scalar::<f32>();
+        let tf = t0.elapsed().as_secs_f64();
+        let loss = losses.parameter + losses.render * settings.render_weight;
+        let grads = GradientsParams::from_grads(loss.backward(), &net);
+        let tg = t0.elapsed().as_secs_f64();
+        net = optim.step(learning_rate(settings, step), net, grads);
+        if std::env::var_os("SVBRDF_TRAIN_TIMING").is_some() {
+            eprintln!(
+                "k {} b {}: batch {tb:.3} forward {:.3} backward {:.3} step {:.3}",
+                batch.k,
+                batch.b,
+                tf - tb,
+                tg - tf,
+                t0.elapsed().as_secs_f64() - tg
+            );
+        }
+        state.step += 1;
+        let dt = t0.elapsed().as_secs_f64();
+        state.seconds += dt;
+        window = (window.0 + lp, window.1 + lr_, window.2 + 1);
+        if state.step.is_multiple_of(10) || state.step == settings.steps {
+            let n = window.2.max(1) as f32;
+            state.losses.push((state.step, window.0 / n, window.1 / n));
+            window = (0.0, 0.0, 0);
+        }
+        let keep_going = progress(state.step, settings.steps, lp, lr_, dt);
+        if state.step.is_multiple_of(settings.checkpoint_every)
+            || state.step == settings.steps
+            || !keep_going
+        {
+            save_checkpoint(ckpt, &net, &optim, &state)?;
+        }
+        if !keep_going {
+            return Err(FormatError::Cancelled { path: ckpt.into() });
+        }
+    }
+    save_model(out, net, &header_for(settings, &state))?;
+    Ok(state)
+}
+
+/// Warm-up over the first 5 % of the steps, then cosine decay to 1/20.
+#[must_use]
+pub fn learning_rate(s: &TrainSettings, step: usize) -> f64 {
+    let warm = (s.steps / 20).max(1);
+    if step < warm {
+        return s.learning_rate * (step + 1) as f64 / warm as f64;
+    }
+    let t = (step - warm) as f64 / (s.steps - warm).max(1) as f64;
+    let floor = s.learning_rate / 20.0;
+    floor + (s.learning_rate - floor) * 0.5 * (1.0 + (std::f64::consts::PI * t).cos())
+}

@@ -1,0 +1,307 @@
+//! The learned fit: the tensor twin of the measurement model, the fused encoder
+//! twin, range-safe heads, model files (versions, variants, damage), exact
+//! resume, and inference on a small simulated material.
+
+mod common;
+
+use burn::tensor::{Device, Tensor, TensorData};
+use svbrdf_inspector::learned::file::{
+    MODEL_FORMAT_VERSION, ModelHeader, load_model_bytes, parse_header, save_model,
+};
+use svbrdf_inspector::learned::infer::EncoderWeights;
+use svbrdf_inspector::learned::net::{
+    Heads, Net, NetConfig, RenderInputs, Variant, heads, reflectance_factor,
+};
+use svbrdf_inspector::learned::tokens::TOKEN_FEATURES;
+use svbrdf_inspector::model::Vec3;
+use svbrdf_inspector::model::frame::LocalFrame;
+use svbrdf_inspector::model::measurement::Surface;
+use svbrdf_inspector::model::ward::WardParams;
+use svbrdf_inspector::sim::rng::Rng;
+
+fn t4(v: Vec<f32>, shape: [usize; 4], device: &Device) -> Tensor<4> {
+    Tensor::<4>::from_data(TensorData::new(v, shape), device)
+}
+
+fn unit(rng: &mut Rng, min_z: f32) -> Vec3 {
+    loop {
+        let d = Vec3::new(
+            rng.range(-1.0, 1.0),
+            rng.range(-1.0, 1.0),
+            rng.range(min_z, 1.0),
+        );
+        if d.dot(d) <= 1.0 && d.dot(d) > 0.05 {
+            return d.normalize();
+        }
+    }
+}
+
+/// The differentiable measurement model used by the rendering loss agrees with
+/// `Surface::reflectance_factor` on random pixels, directions and parameters
+/// (relative 1e-3, absolute 1e-5), grazing and below-horizon cases included.
+#[test]
+fn tensor_measurement_model_matches_rust() {
+    let device = Device::flex();
+    let mut rng = Rng::new(42);
+    let (pixels, k) = (64usize, 24usize);
+    let mut diffuse = vec![0.0; 3 * pixels];
+    let mut spec = vec![0.0; 3 * pixels];
+    let mut f0 = vec![0.0; pixels];
+    let mut ls = vec![0.0; 2 * pixels];
+    let mut normal = vec![0.0; 3 * pixels];
+    let mut rot = vec![0.0; 2 * pixels];
+    let mut tangent = vec![0.0; 3 * pixels];
+    let mut surfaces = Vec::new();
+    for i in 0..pixels {
+        let a_d = [
+            rng.range(0.0, 1.0),
+            rng.range(0.0, 1.0),
+            rng.range(0.0, 1.0),
+        ];
+        let f = rng.range(0.02, 0.98);
+        let s = [
+            rng.range(0.0, 1.0),
+            rng.range(0.0, 1.0),
+            rng.range(0.0, 1.0),
+        ];
+        let sx = rng.range(0.03, 0.8);
+        let sy = rng.range(0.03, 0.8);
+        let n = unit(&mut rng, 0.5);
+        let alpha = rng.range(-1.5, 1.5);
+        let tg = Vec3::new(1.0, 0.0, rng.range(-0.5, 0.5)).normalize();
+        for c in 0..3 {
+            diffuse[c * pixels + i] = a_d[c];
+            spec[c * pixels + i] = s[c];
+        }
+        f0[i] = f;
+        ls[i] = sx.ln();
+        ls[pixels + i] = sy.ln();
+        normal[i] = n.x;
+        normal[pixels + i] = n.y;
+        normal[2 * pixels + i] = n.z;
+        rot[i] = (2.0 * alpha).cos();
+        rot[pixels + i] = (2.0 * alpha).sin();
+        tangent[i] = tg.x;
+        tangent[pixels + i] = tg.y;
+        tangent[2 * pixels + i] = tg.z;
+        surfaces.push(Surface {
+            brdf: WardParams {
+                diffuse: a_d,
+                specular: [s[0] / f, s[1] / f, s[2] / f],
+                f0: f,
+                sigma_x: sx,
+                sigma_y: sy,
+            },
+            frame: LocalFrame::new(tg, n, alpha),
+        });
+    }
+    let shape = |c| [1, c, 1, pixels];
+    let p = Heads {
+        diffuse: t4(diffuse, shape(3), &device),
+        spec_f0: t4(spec, shape(3), &device),
+        f0: t4(f0, shape(1), &device),
+        log_sigma: t4(ls, shape(2), &device),
+        normal: t4(normal, shape(3), &device),
+        rot: t4(rot, shape(2), &device),
+    };
+    let mut dirs = vec![vec![0.0; k * pixels]; 6];
+    let mut expected = vec![[0.0f32; 3]; k * pixels];
+    for j in 0..k {
+        for i in 0..pixels {
+            // Some directions below the horizon of the shading normal.
+            let l = unit(&mut rng, if j % 6 == 0 { 0.001 } else { 0.05 });
+            let v = unit(&mut rng, 0.05);
+            let q = j * pixels + i;
+            for (c, x) in [l.x, l.y, l.z, v.x, v.y, v.z].into_iter().enumerate() {
+                dirs[c][q] = x;
+            }
+            expected[q] = surfaces[i].reflectance_factor(l, v);
+        }
+    }
+    let ks = [1, k, 1, pixels];
+    let d = |c: usize| t4(dirs[c].clone(), ks, &device);
+    let zero = || Tensor::<4>::zeros(ks, &device);
+    let r = RenderInputs {
+        l: [d(0), d(1), d(2)],
+        v: [d(3), d(4), d(5)],
+        target: [zero(), zero(), zero()],
+        weights: [zero(), zero(), zero()],
+        colour: zero(),
+        confidence: zero(),
+        tangent: t4(tangent, shape(3), &device),
+    };
+    let m = reflectance_factor(&p, &r);
+    let mut worst = 0.0f32;
+    for (c, mc) in m.into_iter().enumerate() {
+        let got = mc.into_data().try_to_vec::<f32>().unwrap();
+        for (q, g) in got.iter().enumerate() {
+            let e = expected[q][c];
+            let err = (g - e).abs();
+            assert!(
+                err <= 1e-5 + 1e-3 * e.abs(),
+                "token {q} channel {c}: tensor {g} vs Rust {e}"
+            );
+            worst = worst.max(err / e.abs().max(1e-3));
+        }
+    }
+    println!("tensor vs Rust measurement model: worst relative difference {worst:.2e}");
+}
+
+/// The heads keep every parameter inside SPEC 3.1's ranges, even for extreme
+/// raw outputs.
+#[test]
+fn heads_respect_ranges() {
+    let device = Device::flex();
+    let mut rng = Rng::new(3);
+    let n = 500;
+    let raw: Vec<f32> = (0..13 * n).map(|_| rng.range(-60.0, 60.0)).collect();
+    let h = heads(&t4(raw, [1, 13, 1, n], &device));
+    let v = |t: Tensor<4>| t.into_data().try_to_vec::<f32>().unwrap();
+    let (d, s, f, ls, nn, rot) = (
+        v(h.diffuse),
+        v(h.spec_f0),
+        v(h.f0),
+        v(h.log_sigma),
+        v(h.normal),
+        v(h.rot),
+    );
+    assert!(d.iter().chain(&s).all(|x| (0.0..=1.0).contains(x)));
+    assert!(f.iter().all(|x| *x > 0.0 && *x < 1.0));
+    assert!(ls.iter().all(|x| x.exp() >= 0.0099 && x.exp() <= 1.0001));
+    for i in 0..n {
+        let len = (nn[i].powi(2) + nn[n + i].powi(2) + nn[2 * n + i].powi(2)).sqrt();
+        assert!((len - 1.0).abs() < 1e-4 && nn[2 * n + i] > 0.0);
+        let r = (rot[i].powi(2) + rot[n + i].powi(2)).sqrt();
+        assert!(r <= 1.0 + 1e-4);
+    }
+}
+
+/// The fused CPU encoder used for inference equals the network's tensor encoder.
+#[test]
+fn fused_encoder_matches_tensor_encoder() {
+    let device = Device::flex();
+    device.seed(5);
+    let config = NetConfig::standard(Variant::Patch);
+    let net = Net::new(&config, &device);
+    let mut rng = Rng::new(9);
+    let (k, pixels) = (37usize, 6usize);
+    let tokens: Vec<f32> = (0..k * pixels * TOKEN_FEATURES)
+        .map(|_| rng.range(-2.0, 2.0))
+        .collect();
+    let mask: Vec<f32> = (0..k * pixels)
+        .map(|i| if i % 5 == 3 { 0.0 } else { 1.0 })
+        .collect();
+    let pooled = net.encode(
+        Tensor::<5>::from_data(
+            TensorData::new(tokens.clone(), [1, k, 1, pixels, TOKEN_FEATURES]),
+            &device,
+        ),
+        t4(mask.clone(), [1, k, 1, pixels], &device),
+    );
+    let c = config.pooled();
+    let got = pooled.into_data().try_to_vec::<f32>().unwrap(); // [1, c, 1, pixels]
+    let enc = EncoderWeights::of(&net);
+    for px in 0..pixels {
+        let toks: Vec<[f32; TOKEN_FEATURES]> = (0..k)
+            .filter(|j| mask[j * pixels + px] > 0.0)
+            .map(|j| std::array::from_fn(|f| tokens[(j * pixels + px) * TOKEN_FEATURES + f]))
+            .collect();
+        let mut out = vec![0.0; c];
+        enc.pool(toks.iter(), k, &mut out);
+        for ch in 0..c {
+            let g = got[ch * pixels + px];
+            assert!(
+                (g - out[ch]).abs() < 1e-4,
+                "pixel {px} channel {ch}: tensor {g} vs fused {}",
+                out[ch]
+            );
+        }
+    }
+}
+
+/// Replaces the first occurrence of `from` by `to` (same length).
+fn replace(bytes: &[u8], from: &[u8], to: &[u8]) -> Vec<u8> {
+    assert_eq!(from.len(), to.len());
+    let at = bytes
+        .windows(from.len())
+        .position(|w| w == from)
+        .expect("pattern present");
+    let mut out = bytes.to_vec();
+    out[at..at + to.len()].copy_from_slice(to);
+    out
+}
+
+fn header(variant: Variant) -> ModelHeader {
+    ModelHeader {
+        format_version: MODEL_FORMAT_VERSION,
+        config: NetConfig::standard(variant),
+        training_tokens: (48, 488),
+        training: serde_json::Value::Null,
+    }
+}
+
+/// A model file round-trips; other versions, variants, damaged and truncated
+/// files give typed errors naming the file and both versions.
+#[test]
+fn model_files_round_trip_and_refuse_bad_ones() {
+    let device = Device::flex();
+    let dir = common::TempDir::new("model-file");
+    let path = dir.path().join("m.svbrdfnet");
+    let net = Net::new(&NetConfig::standard(Variant::Pixel), &device);
+    let w0 = net
+        .encoder
+        .weight
+        .val()
+        .into_data()
+        .try_to_vec::<f32>()
+        .unwrap();
+    save_model(&path, net, &header(Variant::Pixel)).unwrap();
+    let bytes = std::fs::read(&path).unwrap();
+    let (back, h) = load_model_bytes(&path, &bytes, Some(Variant::Pixel), &device).unwrap();
+    assert_eq!(h, header(Variant::Pixel));
+    assert_eq!(
+        back.encoder
+            .weight
+            .val()
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap(),
+        w0
+    );
+
+    let err = load_model_bytes(&path, &bytes, Some(Variant::Patch), &device)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("m.svbrdfnet") && err.contains("pixel") && err.contains("patch"),
+        "{err}"
+    );
+
+    let err = parse_header(
+        &path,
+        &replace(&bytes, b"\"format_version\": 1", b"\"format_version\": 7"),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        err.contains("format version") && err.contains('7') && err.contains('1'),
+        "{err}"
+    );
+
+    let err = parse_header(
+        &path,
+        &replace(&bytes, b"\"variant\": \"pixel\"", b"\"variant\": \"unet9\""),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        err.contains("unet9") && err.contains("patch, pixel"),
+        "{err}"
+    );
+
+    for cut in [0, 5, 20, bytes.len() / 2, bytes.len() - 3] {
+        let err = load_model_bytes(&path, &bytes[..cut], None, &device);
+        assert!(err.is_err(), "truncated at {cut} bytes was accepted");
+        assert!(err.unwrap_err().to_string().contains("m.svbrdfnet"));
+    }
+}
