@@ -188,6 +188,12 @@ fn fit_rows(
     let secs = t.elapsed().as_secs_f64();
     let (gt, _) = crate::io::maps_folder::read_fit(&dir.join("fits/ground-truth"))?;
     accuracy_rows(&m, &src, &fit, &gt, label, rows);
+    let learned_secs = learned_rows(&m, label, rows)?;
+    rows.push(row(
+        format!("{label}: reference fit time / learned fit time"),
+        secs / learned_secs,
+        "x",
+    ));
     let px = stats.pixels.max(1) as f64;
     rows.push(row(format!("{label}: reference fit wall time"), secs, "s"));
     rows.push(row(
@@ -232,6 +238,39 @@ fn fit_rows(
     Ok(())
 }
 
+/// Times the shipped patch model's learned fit of a loaded material (and its
+/// peak memory); returns the seconds.
+fn learned_rows(m: &Material, label: &str, rows: &mut Vec<Row>) -> anyhow::Result<f64> {
+    use crate::learned::{LearnedModel, Variant, fit_learned, tokens::TokenSource};
+    let model = LearnedModel::shipped(Variant::Patch)?;
+    let src = TokenSource::new(m);
+    let rss0 = rss_bytes().unwrap_or(0);
+    reset_peak_rss();
+    let t = Instant::now();
+    let (_, stats) = fit_learned(&src, &model, &mut |_, _| true)?;
+    let secs = t.elapsed().as_secs_f64();
+    rows.push(row(format!("{label}: learned fit wall time"), secs, "s"));
+    rows.push(row(
+        "    set encoder (fused, all observations)",
+        stats.encode_seconds,
+        "s",
+    ));
+    rows.push(row("    CNN tiles and heads", stats.network_seconds, "s"));
+    rows.push(row(
+        "    learned fit",
+        (m.width * m.height) as f64 / secs,
+        "pixels/s",
+    ));
+    if let Some(peak) = peak_rss_bytes() {
+        rows.push(row(
+            "    memory added during the learned fit (peak RSS)",
+            peak.saturating_sub(rss0) as f64 / 1e6,
+            "MB",
+        ));
+    }
+    Ok(secs)
+}
+
 /// Simulates a plain-weave material (pan and poly, no LLS) into `dir`.
 fn scan_plain_weave(
     dir: &Path,
@@ -273,6 +312,14 @@ pub fn run(dir: &Path, large: bool, fit: bool) -> anyhow::Result<Vec<Row>> {
     let sim = t.elapsed().as_secs_f64();
     rows.push(row("simulate 8 materials x 128 px (with LLS)", sim, "s"));
     load_rows(&dir.join("set/mat0001"), "128 px material", &mut rows)?;
+    if !fit {
+        let m = Material::load(
+            &dir.join("set/mat0001"),
+            LoadOptions::default(),
+            &mut |_| true,
+        )?;
+        learned_rows(&m, "128 x 128", &mut rows)?;
+    }
     if fit {
         fit_rows(
             &dir.join("set/mat0001"),
@@ -308,6 +355,15 @@ pub fn run(dir: &Path, large: bool, fit: bool) -> anyhow::Result<Vec<Row>> {
             ));
         }
         load_rows(&mdir, "1306 x 1199 material", &mut rows)?;
+        let m = Material::load(
+            &mdir,
+            LoadOptions {
+                measurements: true,
+                lls: false,
+            },
+            &mut |_| true,
+        )?;
+        learned_rows(&m, "1306 x 1199", &mut rows)?;
     }
     Ok(rows)
 }

@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 pub const DATA_DIR_ENV: &str = "SVBRDF_INSPECTOR_DATA";
 
 /// The folder name of the current demo set (bumped when the simulator changes).
-pub const DEMO_NAME: &str = "demo-set-v1";
+pub const DEMO_NAME: &str = "demo-set-v2";
 
 /// The program's data directory.
 #[must_use]
@@ -32,7 +32,8 @@ pub fn demo_dir() -> PathBuf {
 }
 
 /// The demo set's specification: 8 materials of 128 px (every family but coated
-/// plastic), the default noise and seed.
+/// plastic), the default noise and seed. Each gets its learned fit (OURS) when
+/// the set is created.
 #[must_use]
 pub fn demo_spec() -> SetSpec {
     SetSpec::default()
@@ -65,7 +66,21 @@ pub fn ensure_demo(
         std::process::id()
     ));
     let _ = std::fs::remove_dir_all(&tmp);
-    let result = simulate_set(&tmp, spec, progress).and_then(|_| {
+    let result = simulate_set(&tmp, spec, progress).and_then(|dirs| {
+        // The learned fit (OURS) of every material: seconds for the whole set.
+        for d in &dirs {
+            let material = crate::io::ubofab::Material::load(
+                d,
+                crate::io::ubofab::LoadOptions {
+                    measurements: true,
+                    lls: false,
+                },
+                &mut |_| true,
+            )?;
+            let out = material.files.fit_dir("learned");
+            crate::learned::write_learned_fit(&material, &out, &|_, _| true)
+                .map_err(|e| FormatError::invalid(d, format!("learned fit of the demo: {e}")))?;
+        }
         crate::io::atomic::write_bytes_atomically(
             &tmp.join(".complete"),
             b"svbrdf-inspector demo set\n",

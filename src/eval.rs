@@ -51,7 +51,8 @@ pub struct MaterialReport {
     /// RMSE per pair.
     pub rmse: BTreeMap<String, f64>,
     /// Parameter errors (`reference_vs_ground_truth`, `learned_vs_ground_truth`,
-    /// `learned_vs_reference`).
+    /// `learned_vs_reference`; against ground truth also over `_shadowed` pixels,
+    /// where some observation is masked or cast-shadowed, and `_clean` ones).
     pub params: BTreeMap<String, ParamErrors>,
     /// Problems with this material (a fit that could not be read, ...).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
@@ -148,6 +149,29 @@ pub fn evaluate_material(
             && let Some(e) = param_errors(a, b)
         {
             params.insert(key.to_string(), e);
+        }
+    }
+    // Against ground truth, also split by region: pixels where some observation
+    // is masked or in a cast shadow (what the patch network is for) and the rest.
+    if truth.is_some() && (reference.is_some() || learned.is_some()) {
+        use rayon::prelude::*;
+        let src = crate::fit::observations::ScannerSource::new(&material);
+        let clean: Vec<bool> = (0..w * h)
+            .into_par_iter()
+            .map(|i| {
+                use crate::fit::observations::ObservationSource;
+                src.clean(i % w, i / w)
+            })
+            .collect();
+        let shadowed: Vec<bool> = clean.iter().map(|c| !c).collect();
+        for (name, fit) in [("reference", &reference), ("learned", &learned)] {
+            if let (Some(a), Some(b)) = (fit, &truth) {
+                for (region, mask) in [("shadowed", &shadowed), ("clean", &clean)] {
+                    if let Some(e) = crate::metrics::param_errors_where(a, b, Some(mask)) {
+                        params.insert(format!("{name}_vs_ground_truth_{region}"), e);
+                    }
+                }
+            }
         }
     }
     Ok(MaterialReport {

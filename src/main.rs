@@ -410,7 +410,7 @@ fn train_command(
     };
     let t = std::time::Instant::now();
     let data = load_set(set, labels, &mut |d, n| {
-        eprint!("\rloading training set: {d}/{n}")
+        eprint!("\rloading training set: {d}/{n}");
     })?;
     eprintln!(
         "\rloaded {} materials with {labels:?} labels in {:.1} s",
@@ -448,7 +448,7 @@ fn train_command(
 }
 
 fn learned_fit_command(material: &Path, out: &Path, model: Option<&Path>) -> Result<()> {
-    use svbrdf_inspector::io::maps_folder::{Producer, write_fit};
+    use svbrdf_inspector::io::maps_folder::write_fit;
     use svbrdf_inspector::learned::tokens::TokenSource;
     use svbrdf_inspector::learned::{LearnedModel, Variant, fit_learned};
     let model = match model {
@@ -458,16 +458,23 @@ fn learned_fit_command(material: &Path, out: &Path, model: Option<&Path>) -> Res
         Some(p) => LearnedModel::load(p)?,
     };
     let t_load = std::time::Instant::now();
-    let mat = Material::load(
-        material,
-        LoadOptions {
-            measurements: true,
-            lls: false,
-        },
-        &mut |_| true,
-    )?;
+    let (mat, capture);
+    let source = if material.join("filenames.txt").is_file() {
+        capture =
+            svbrdf_inspector::io::directional::DirectionalCapture::read(material, &mut |_| true)?;
+        TokenSource::directional(&capture)
+    } else {
+        mat = Material::load(
+            material,
+            LoadOptions {
+                measurements: true,
+                lls: false,
+            },
+            &mut |_| true,
+        )?;
+        TokenSource::new(&mat)
+    };
     let load_seconds = t_load.elapsed().as_secs_f64();
-    let source = TokenSource::new(&mat);
     let t = std::time::Instant::now();
     let last = std::sync::atomic::AtomicUsize::new(0);
     let (maps, stats) = fit_learned(&source, &model, &mut |d, n| {
@@ -482,21 +489,7 @@ fn learned_fit_command(material: &Path, out: &Path, model: Option<&Path>) -> Res
     if let Some(w) = &stats.warning {
         eprintln!("warning: {w}");
     }
-    let producer = Producer {
-        method: "learned".into(),
-        settings: serde_json::json!({
-            "fitter": "svbrdf-inspector learned (set encoder + CNN, burn flex)",
-            "model": model.source.display().to_string(),
-            "variant": model.variant().name(),
-            "model_training": model.header.training,
-            "mean_observations_per_pixel": stats.mean_tokens,
-            "empty_pixels": stats.empty_pixels,
-            "warning": stats.warning,
-            "encode_seconds": stats.encode_seconds,
-            "network_seconds": stats.network_seconds,
-        }),
-        seconds,
-    };
+    let producer = svbrdf_inspector::learned::producer(&model, &stats, seconds);
     write_fit(out, &maps, &producer)?;
     println!(
         "loaded in {load_seconds:.2} s; learned fit of {} x {} in {seconds:.2} s (encoder {:.2} s, network {:.2} s); wrote {}",

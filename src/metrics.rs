@@ -177,12 +177,23 @@ pub fn angle_diff_mod_pi(a: f32, b: f32) -> f32 {
 /// Parameter errors of `a` against `b` (same size) over pixels valid in both.
 #[must_use]
 pub fn param_errors(a: &SvbrdfMaps, b: &SvbrdfMaps) -> Option<ParamErrors> {
-    if a.width != b.width || a.height != b.height {
+    param_errors_where(a, b, None)
+}
+
+/// As [`param_errors`], over the pixels where `mask` (row-major, when given) is
+/// true: e.g. only the shadowed pixels.
+#[must_use]
+pub fn param_errors_where(
+    a: &SvbrdfMaps,
+    b: &SvbrdfMaps,
+    mask: Option<&[bool]>,
+) -> Option<ParamErrors> {
+    if a.width != b.width || a.height != b.height || mask.is_some_and(|m| m.len() != a.len()) {
         return None;
     }
     let mut e = ParamErrors::default();
     for i in 0..a.len() {
-        if !a.is_valid(i) || !b.is_valid(i) {
+        if !a.is_valid(i) || !b.is_valid(i) || mask.is_some_and(|m| !m[i]) {
             continue;
         }
         e.pixels += 1;

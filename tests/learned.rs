@@ -107,7 +107,7 @@ fn tensor_measurement_model_matches_rust() {
     let mut dirs = vec![vec![0.0; k * pixels]; 6];
     let mut expected = vec![[0.0f32; 3]; k * pixels];
     for j in 0..k {
-        for i in 0..pixels {
+        for (i, surface) in surfaces.iter().enumerate() {
             // Some directions below the horizon of the shading normal.
             let l = unit(&mut rng, if j % 6 == 0 { 0.001 } else { 0.05 });
             let v = unit(&mut rng, 0.05);
@@ -115,7 +115,7 @@ fn tensor_measurement_model_matches_rust() {
             for (c, x) in [l.x, l.y, l.z, v.x, v.y, v.z].into_iter().enumerate() {
                 dirs[c][q] = x;
             }
-            expected[q] = surfaces[i].reflectance_factor(l, v);
+            expected[q] = surface.reflectance_factor(l, v);
         }
     }
     let ks = [1, k, 1, pixels];
@@ -304,4 +304,227 @@ fn model_files_round_trip_and_refuse_bad_ones() {
         assert!(err.is_err(), "truncated at {cut} bytes was accepted");
         assert!(err.unwrap_err().to_string().contains("m.svbrdfnet"));
     }
+}
+
+fn tiny_settings(
+    variant: Variant,
+    steps: usize,
+) -> svbrdf_inspector::learned::train::TrainSettings {
+    svbrdf_inspector::learned::train::TrainSettings {
+        variant,
+        steps,
+        seed: 11,
+        patch: 8,
+        tokens: (16, 48),
+        token_budget: 8 * 8 * 48 * 2,
+        checkpoint_every: 1,
+        ..Default::default()
+    }
+}
+
+fn encoder_weights(path: &std::path::Path) -> Vec<f32> {
+    let (net, _) =
+        svbrdf_inspector::learned::file::load_model(path, None, &Device::flex()).unwrap();
+    net.encoder
+        .weight
+        .val()
+        .into_data()
+        .try_to_vec::<f32>()
+        .unwrap()
+}
+
+/// Training runs, writes a model and checkpoints, and a run stopped after two
+/// steps and resumed from its checkpoint ends with exactly the weights of an
+/// uninterrupted run.
+#[test]
+fn training_resumes_exactly() {
+    use svbrdf_inspector::learned::train::{load_set, train};
+    let dir = common::TempDir::new("train");
+    common::simulate(&dir.path().join("set"), 2, 16, 5, 0.01, false);
+    let data = load_set(&dir.path().join("set"), "ground-truth", &mut |_, _| {}).unwrap();
+    assert_eq!(data.len(), 2);
+    let set = dir.path().join("set");
+    let straight = dir.path().join("straight.svbrdfnet");
+    let s = tiny_settings(Variant::Patch, 4);
+    let state = train(
+        &set,
+        &data,
+        &s,
+        &straight,
+        &dir.path().join("a.ckpt"),
+        None,
+        &mut |_, _, lp, lr, _| {
+            assert!(lp.is_finite() && lr.is_finite());
+            true
+        },
+    )
+    .unwrap();
+    assert_eq!(state.step, 4);
+    // Stop after two steps (the progress callback says stop), then resume.
+    let resumed = dir.path().join("resumed.svbrdfnet");
+    let ckpt = dir.path().join("b.ckpt");
+    let err = train(
+        &set,
+        &data,
+        &s,
+        &resumed,
+        &ckpt,
+        None,
+        &mut |step, _, _, _, _| step < 2,
+    )
+    .unwrap_err();
+    assert!(err.to_string().contains("cancelled"), "{err}");
+    assert!(
+        !resumed.exists(),
+        "a stopped run must not write the final model"
+    );
+    let state = train(
+        &set,
+        &data,
+        &s,
+        &resumed,
+        &ckpt,
+        Some(&ckpt),
+        &mut |_, _, _, _, _| true,
+    )
+    .unwrap();
+    assert_eq!(state.step, 4);
+    assert_eq!(encoder_weights(&straight), encoder_weights(&resumed));
+    // Resuming with another variant is refused with both named.
+    let err = train(
+        &set,
+        &data,
+        &tiny_settings(Variant::Pixel, 4),
+        &resumed,
+        &ckpt,
+        Some(&ckpt),
+        &mut |_, _, _, _, _| true,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(err.contains("patch") && err.contains("pixel"), "{err}");
+}
+
+/// Inference on a whole material: maps in range, fully masked pixels marked
+/// invalid (not NaN), identical results for any tile size (no seams), and a
+/// coverage warning for a material with far fewer observations than training.
+#[test]
+fn inference_covers_material_and_marks_empty_pixels() {
+    use svbrdf_inspector::io::observations::INVALID;
+    use svbrdf_inspector::io::ubofab::{LoadOptions, Material};
+    use svbrdf_inspector::learned::infer::{LearnedModel, fit_learned_tiled};
+    use svbrdf_inspector::learned::tokens::TokenSource;
+    let dir = common::TempDir::new("infer");
+    let dirs = common::simulate(dir.path(), 1, 40, 8, 0.01, false);
+    let mut m = Material::load(
+        &dirs[0],
+        LoadOptions {
+            measurements: true,
+            lls: false,
+        },
+        &mut |_| true,
+    )
+    .unwrap();
+    // Mask every observation of pixel (3, 5).
+    for k in 0..m.pan.images() {
+        m.pan.set(k, 3, 5, INVALID);
+    }
+    for k in 0..m.poly.images() {
+        m.poly.set(k, 3, 5, INVALID);
+    }
+    let device = Device::flex();
+    device.seed(1);
+    let config = NetConfig::standard(Variant::Patch);
+    let net = Net::new(&config, &device);
+    let model = LearnedModel::from_net(net, config, (48, 488));
+    let src = TokenSource::new(&m);
+    let (maps, stats) = fit_learned_tiled(&src, &model, 40, &mut |_, _| true).unwrap();
+    assert_eq!((maps.width, maps.height), (40, 40));
+    assert_eq!(maps.check(), Ok(()));
+    let validity = maps
+        .validity
+        .as_ref()
+        .expect("an empty pixel makes a validity map");
+    assert_eq!(validity[5 * 40 + 3], 0.0);
+    assert_eq!(validity.iter().filter(|&&v| v == 0.0).count(), 1);
+    assert_eq!(stats.empty_pixels, 1);
+    assert!(stats.mean_tokens > 400.0, "{}", stats.mean_tokens);
+    assert!(stats.warning.is_none());
+    // Small tiles (several per axis, halos clipped at borders) give the same maps.
+    let (tiled, _) = fit_learned_tiled(&src, &model, 12, &mut |_, _| true).unwrap();
+    for i in 0..40 * 40 {
+        for c in 0..3 {
+            assert!(
+                (tiled.diffuse[i][c] - maps.diffuse[i][c]).abs() < 1e-4,
+                "pixel {i}"
+            );
+        }
+        assert!((tiled.sigma[i][0] - maps.sigma[i][0]).abs() < 1e-4 * maps.sigma[i][0].max(1.0));
+    }
+    // Cancel stops it with a typed error.
+    let err = fit_learned_tiled(&src, &model, 40, &mut |_, _| false).unwrap_err();
+    assert!(err.to_string().contains("cancelled"));
+    // A model trained on many more observations warns.
+    let picky = LearnedModel::from_net(
+        Net::new(&NetConfig::standard(Variant::Patch), &device),
+        NetConfig::standard(Variant::Patch),
+        (2000, 4000),
+    );
+    let (_, stats) = fit_learned_tiled(&src, &picky, 40, &mut |_, _| true).unwrap();
+    assert!(
+        stats
+            .warning
+            .as_deref()
+            .is_some_and(|w| w.contains("far outside")),
+        "{:?}",
+        stats.warning
+    );
+}
+
+/// A directional-light capture feeds the same network: its tokens hold the
+/// scanner's reflectance factor (`pi f (n . l) / (z . l)`), and a learned fit of it
+/// gives in-range maps.
+#[test]
+fn directional_captures_give_scanner_equivalent_tokens() {
+    use svbrdf_inspector::io::directional::DirectionalCapture;
+    use svbrdf_inspector::learned::infer::{LearnedModel, fit_learned};
+    use svbrdf_inspector::learned::tokens::TokenSource;
+    let t = common::TempDir::new("learned-dir");
+    let (w, h) = (6usize, 5usize);
+    let truth = |col: usize, row: usize| Surface {
+        brdf: WardParams {
+            diffuse: [0.5, 0.3, 0.2],
+            specular: [0.8; 3],
+            f0: 0.05,
+            sigma_x: 0.15,
+            sigma_y: 0.15,
+        },
+        frame: LocalFrame::flat(
+            Vec3::new(0.05 * col as f32 - 0.1, 0.04 * row as f32 - 0.08, 1.0).normalize(),
+            0.0,
+        ),
+    };
+    common::write_directional_capture(t.path(), w, h, &truth);
+    let cap = DirectionalCapture::read(t.path(), &mut |_| true).unwrap();
+    let src = TokenSource::directional(&cap);
+    assert_eq!(src.images.len(), cap.light_dirs.len());
+    for (k, &l) in cap.light_dirs.iter().enumerate() {
+        let tok = src.token(k, 2, 3).expect("unmasked");
+        let expected = truth(2, 3).reflectance_factor(l, Vec3::Z);
+        for (c, (&got, &want)) in tok.target.iter().zip(&expected).enumerate() {
+            // 16-bit quantisation of pi f (n . l) / 2, divided by z . l.
+            assert!(
+                (got - want).abs() <= 2e-4 / l.z + 1e-3 * want,
+                "light {k} channel {c}: token {got} vs model {want}"
+            );
+        }
+        assert_eq!(tok.v, Vec3::Z);
+    }
+    let device = Device::flex();
+    let config = NetConfig::standard(Variant::Patch);
+    let model = LearnedModel::from_net(Net::new(&config, &device), config, (20, 488));
+    let (maps, stats) = fit_learned(&src, &model, &mut |_, _| true).unwrap();
+    assert_eq!((maps.width, maps.height), (w, h));
+    assert_eq!(maps.check(), Ok(()));
+    assert_eq!(stats.mean_tokens, cap.light_dirs.len() as f64);
 }

@@ -153,7 +153,6 @@ fn warm_start_from_the_truth_needs_fewer_iterations_and_lands_close() {
 
 #[test]
 fn fits_a_directional_light_capture() {
-    use std::fmt::Write as _;
     use svbrdf_inspector::fit::observations::DirectionalSource;
     use svbrdf_inspector::io::directional::DirectionalCapture;
     use svbrdf_inspector::model::measurement::Surface;
@@ -173,47 +172,7 @@ fn fits_a_directional_light_capture() {
             0.0,
         ),
     };
-    let mut names = String::new();
-    let mut dirs_txt = String::new();
-    let mut ints = String::new();
-    let mut k = 0;
-    for theta in [0.0f32, 15.0, 30.0, 45.0, 60.0] {
-        for phi in 0..8 {
-            if theta == 0.0 && phi > 0 {
-                continue;
-            }
-            let (th, ph) = (theta.to_radians(), (phi as f32 * 45.0).to_radians());
-            let l = Vec3::new(th.sin() * ph.cos(), th.sin() * ph.sin(), th.cos());
-            let mut bytes = Vec::new();
-            for row in 0..h {
-                for col in 0..w {
-                    let s = truth(col, row);
-                    let f = s.brdf.eval(s.frame.to_local(l), s.frame.to_local(Vec3::Z));
-                    let n_dot_l = s.frame.n.dot(l).max(0.0);
-                    for fc in f {
-                        let v = (std::f32::consts::PI * fc * n_dot_l * 0.5).clamp(0.0, 1.0);
-                        bytes.extend(((v * 65535.0).round() as u16).to_be_bytes());
-                    }
-                }
-            }
-            let name = format!("img{k:02}.png");
-            let file = std::fs::File::create(t.path().join(&name)).unwrap();
-            let mut enc = png::Encoder::new(std::io::BufWriter::new(file), w as u32, h as u32);
-            enc.set_color(png::ColorType::Rgb);
-            enc.set_depth(png::BitDepth::Sixteen);
-            enc.write_header()
-                .unwrap()
-                .write_image_data(&bytes)
-                .unwrap();
-            writeln!(names, "{name}").unwrap();
-            writeln!(dirs_txt, "{} {} {}", l.x, l.y, l.z).unwrap();
-            ints += "0.5 0.5 0.5\n";
-            k += 1;
-        }
-    }
-    std::fs::write(t.path().join("filenames.txt"), names).unwrap();
-    std::fs::write(t.path().join("light_directions.txt"), dirs_txt).unwrap();
-    std::fs::write(t.path().join("light_intensities.txt"), ints).unwrap();
+    common::write_directional_capture(t.path(), w, h, &truth);
     let cap = DirectionalCapture::read(t.path(), &mut |_| true).unwrap();
     let src = DirectionalSource::new(&cap);
     let (fit, _) = fit_source(

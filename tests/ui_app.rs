@@ -152,3 +152,28 @@ fn cancelling_a_fit_stops_it_and_writes_nothing() {
     );
     h.get_by_label("Fit reference");
 }
+
+#[test]
+fn fits_the_learned_model_in_the_background_and_shows_ours() {
+    let t = TempDir::new("ui-learned");
+    simulate(t.path(), 1, 32, 8, 0.01, false);
+    let mut h = harness(vec![t.path().to_path_buf()]);
+    wait_until(&mut h, "the material", |a| a.loaded.is_some() && !a.busy());
+    assert!(!h.state().panel_titles().iter().any(|t| t == "OURS"));
+    h.get_by_label("Fit learned").click();
+    h.run_steps(1);
+    wait_until(&mut h, "the learned fit and the reload", |a| {
+        !a.learned_fitting() && a.panel_titles().iter().any(|t| t == "OURS") && !a.busy()
+    });
+    assert!(
+        h.state().learned_error.is_none(),
+        "{:?}",
+        h.state().learned_error
+    );
+    assert!(t.path().join("mat0001/fits/learned/fit.json").exists());
+    assert_eq!(
+        h.state().materials[0].fits,
+        vec!["ground-truth".to_string(), "learned".to_string()]
+    );
+    h.get_by_label("Refit learned");
+}

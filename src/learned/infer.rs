@@ -9,7 +9,7 @@
 //! result equals one pass over the whole material.
 
 use super::file::{ModelHeader, load_model, load_model_bytes};
-use super::net::{EXTRA_INPUTS, Net, NetConfig, RAW_OUTPUTS, Variant, heads};
+use super::net::{ENCODER_WIDTH, EXTRA_INPUTS, Net, NetConfig, RAW_OUTPUTS, Variant, heads};
 use super::tokens::{PixelScratch, TOKEN_FEATURES, TokenSource};
 use crate::io::error::{FormatError, Result};
 use crate::model::SvbrdfMaps;
@@ -18,19 +18,22 @@ use half::f16;
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
 
-/// The set encoder's weights, copied out of the network for the fused pass.
+/// The set encoder's weights, copied out of the network for the fused pass
+/// (width fixed at [`ENCODER_WIDTH`] so the inner loop is a fixed-size vector
+/// operation the compiler unrolls and vectorises).
 #[derive(Clone, Debug, PartialEq)]
 pub struct EncoderWeights {
-    /// Row `e` holds the weights of output `e`.
-    pub w: Vec<[f32; TOKEN_FEATURES]>,
+    /// `w[f][e]`: weight of feature `f` for output `e`.
+    pub w: [[f32; ENCODER_WIDTH]; TOKEN_FEATURES],
     /// Bias per output.
-    pub b: Vec<f32>,
+    pub b: [f32; ENCODER_WIDTH],
 }
 
 impl EncoderWeights {
-    /// Copies the encoder of `net`.
+    /// Copies the encoder of `net` (whose width must be [`ENCODER_WIDTH`]).
     #[must_use]
     pub fn of(net: &Net) -> Self {
+        // burn's Linear stores [d_input, d_output], the layout used here.
         let w = net
             .encoder
             .weight
@@ -38,22 +41,15 @@ impl EncoderWeights {
             .into_data()
             .try_to_vec::<f32>()
             .unwrap_or_default();
-        let e = w.len() / TOKEN_FEATURES;
-        // burn's Linear stores [d_input, d_output].
-        let rows = (0..e)
-            .map(|o| std::array::from_fn(|f| w[f * e + o]))
-            .collect();
         let b = net.encoder.bias.as_ref().map_or_else(
-            || vec![0.0; e],
+            || vec![0.0; ENCODER_WIDTH],
             |b| b.val().into_data().try_to_vec::<f32>().unwrap_or_default(),
         );
-        Self { w: rows, b }
-    }
-
-    /// Outputs.
-    #[must_use]
-    pub fn width(&self) -> usize {
-        self.b.len()
+        let at = |v: &[f32], i: usize| v.get(i).copied().unwrap_or(0.0);
+        Self {
+            w: std::array::from_fn(|f| std::array::from_fn(|e| at(&w, f * ENCODER_WIDTH + e))),
+            b: std::array::from_fn(|e| at(&b, e)),
+        }
     }
 
     /// Pools the tokens of one pixel into `out` (`2 E + 1` values: mean and max
@@ -65,30 +61,62 @@ impl EncoderWeights {
         total: usize,
         out: &mut [f32],
     ) -> usize {
-        let e = self.width();
-        let (sum, rest) = out.split_at_mut(e);
-        let (max, frac) = rest.split_at_mut(e);
-        sum.fill(0.0);
-        max.fill(0.0);
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        {
+            // SAFETY: the CPU has AVX2 and FMA (checked just above), the only
+            // requirement of calling a function compiled for them.
+            #[allow(unsafe_code)]
+            return unsafe { self.pool_avx2(tokens, total, out) };
+        }
+        self.pool_body(tokens, total, out)
+    }
+
+    /// [`EncoderWeights::pool`] compiled with AVX2 and FMA (8-wide fused
+    /// multiply-adds over the 32 outputs).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    fn pool_avx2<'t>(
+        &self,
+        tokens: impl IntoIterator<Item = &'t [f32; TOKEN_FEATURES]>,
+        total: usize,
+        out: &mut [f32],
+    ) -> usize {
+        self.pool_body(tokens, total, out)
+    }
+
+    // Inlined into the AVX2 twin so that it is compiled with those features.
+    #[allow(clippy::inline_always)]
+    #[inline(always)]
+    fn pool_body<'t>(
+        &self,
+        tokens: impl IntoIterator<Item = &'t [f32; TOKEN_FEATURES]>,
+        total: usize,
+        out: &mut [f32],
+    ) -> usize {
+        let mut sum = [0.0f32; ENCODER_WIDTH];
+        let mut max = [0.0f32; ENCODER_WIDTH];
         let mut n = 0usize;
         for t in tokens {
             n += 1;
-            for o in 0..e {
-                let w = &self.w[o];
-                let mut a = self.b[o];
-                for f in 0..TOKEN_FEATURES {
-                    a += w[f] * t[f];
+            let mut a = self.b;
+            for (wf, &tf) in self.w.iter().zip(t.iter()) {
+                for (ae, &we) in a.iter_mut().zip(wf.iter()) {
+                    *ae += we * tf;
                 }
-                let a = a.max(0.0);
-                sum[o] += a;
-                max[o] = max[o].max(a);
+            }
+            for e in 0..ENCODER_WIDTH {
+                let x = a[e].max(0.0);
+                sum[e] += x;
+                max[e] = max[e].max(x);
             }
         }
         let inv = 1.0 / (n.max(1) as f32);
-        for s in sum.iter_mut() {
-            *s *= inv;
+        for e in 0..ENCODER_WIDTH {
+            out[e] = sum[e] * inv;
+            out[ENCODER_WIDTH + e] = max[e];
         }
-        frac[0] = n as f32 / total.max(1) as f32;
+        out[2 * ENCODER_WIDTH] = n as f32 / total.max(1) as f32;
         n
     }
 }
@@ -188,14 +216,26 @@ pub fn fit_learned(
     model: &LearnedModel,
     progress: &mut (dyn FnMut(usize, usize) -> bool + Send),
 ) -> Result<(SvbrdfMaps, LearnedStats)> {
+    fit_learned_tiled(source, model, TILE, progress)
+}
+
+/// [`fit_learned`] with a chosen core tile edge (tests check that the result
+/// does not depend on it).
+pub fn fit_learned_tiled(
+    source: &TokenSource<'_>,
+    model: &LearnedModel,
+    tile: usize,
+    progress: &mut (dyn FnMut(usize, usize) -> bool + Send),
+) -> Result<(SvbrdfMaps, LearnedStats)> {
+    let tile = tile.max(1);
     let (w, h) = (source.width(), source.height());
     let c = model.header.config.pooled();
     let total_obs = source.images.len();
-    let tiles_x = w.div_ceil(TILE);
-    let tiles_y = h.div_ceil(TILE);
+    let tiles_x = w.div_ceil(tile);
+    let tiles_y = h.div_ceil(tile);
     let total = h + tiles_x * tiles_y;
     let cancelled = || FormatError::Cancelled {
-        path: source.material.files.dir.clone(),
+        path: source.dir.clone(),
     };
     let t0 = std::time::Instant::now();
     // 1. Fused encoder, rows in parallel, pooled features in f16.
@@ -244,7 +284,7 @@ pub fn fit_learned(
     let slopes: Vec<[f32; 2]> = (0..w * h).map(|i| source.slopes(i % w, i / w)).collect();
 
     // 2. CNN per tile with halo; keep the core.
-    let (w_mm, h_mm) = source.material.info.size_mm;
+    let (w_mm, h_mm) = source.size_mm;
     let mut maps = SvbrdfMaps::unfitted(w, h, w_mm, h_mm);
     maps.validity = None;
     maps.height_map_mm.clone_from(&source.height_mm);
@@ -252,8 +292,8 @@ pub fn fit_learned(
     let mut tile_index = 0;
     for ty in 0..tiles_y {
         for tx in 0..tiles_x {
-            let (cx0, cy0) = (tx * TILE, ty * TILE);
-            let (cx1, cy1) = ((cx0 + TILE).min(w), (cy0 + TILE).min(h));
+            let (cx0, cy0) = (tx * tile, ty * tile);
+            let (cx1, cy1) = ((cx0 + tile).min(w), (cy0 + tile).min(h));
             let (x0, y0) = (cx0.saturating_sub(HALO), cy0.saturating_sub(HALO));
             let (x1, y1) = ((cx1 + HALO).min(w), (cy1 + HALO).min(h));
             let (tw, th) = (x1 - x0, y1 - y0);

@@ -17,3 +17,48 @@ pub mod train;
 
 pub use infer::{LearnedModel, LearnedStats, fit_learned};
 pub use net::Variant;
+
+/// Runs the shipped patch model on `material` and writes the maps folder `out`
+/// (the inspector's learned-fit job and the demo set; `progress(done, total)` returns false to
+/// cancel, which gives the error "cancelled").
+pub fn write_learned_fit(
+    material: &crate::io::ubofab::Material,
+    out: &std::path::Path,
+    progress: &(dyn Fn(usize, usize) -> bool + Sync),
+) -> Result<(), String> {
+    let model = LearnedModel::shipped(Variant::Patch).map_err(|e| e.to_string())?;
+    let source = tokens::TokenSource::new(material);
+    let t = std::time::Instant::now();
+    let (maps, stats) =
+        fit_learned(&source, &model, &mut |d, n| progress(d, n)).map_err(|e| match e {
+            crate::io::error::FormatError::Cancelled { .. } => "cancelled".to_string(),
+            other => other.to_string(),
+        })?;
+    let producer = producer(&model, &stats, t.elapsed().as_secs_f64());
+    crate::io::maps_folder::write_fit(out, &maps, &producer).map_err(|e| e.to_string())
+}
+
+/// The `producer` record of a learned fit's `fit.json`: the model, its training
+/// record, the coverage (and its warning) and the time split.
+#[must_use]
+pub fn producer(
+    model: &LearnedModel,
+    stats: &LearnedStats,
+    seconds: f64,
+) -> crate::io::maps_folder::Producer {
+    crate::io::maps_folder::Producer {
+        method: "learned".into(),
+        settings: serde_json::json!({
+            "fitter": "svbrdf-inspector learned (set encoder + CNN, burn flex)",
+            "model": model.source.display().to_string(),
+            "variant": model.variant().name(),
+            "model_training": model.header.training,
+            "mean_observations_per_pixel": stats.mean_tokens,
+            "empty_pixels": stats.empty_pixels,
+            "warning": stats.warning,
+            "encode_seconds": stats.encode_seconds,
+            "network_seconds": stats.network_seconds,
+        }),
+        seconds,
+    }
+}

@@ -70,7 +70,7 @@ impl NetConfig {
     pub fn standard(variant: Variant) -> Self {
         Self {
             variant,
-            encoder_width: 32,
+            encoder_width: ENCODER_WIDTH,
             channels: 32,
             blocks: 3,
         }
@@ -82,6 +82,10 @@ impl NetConfig {
         2 * self.encoder_width + 1
     }
 }
+
+/// Width of the set encoder of every shipped shape (the fused inference pass is
+/// written for it; model files with another width are refused).
+pub const ENCODER_WIDTH: usize = 32;
 
 /// Per-pixel inputs besides the pooled tokens: dH/dx and dH/dy.
 pub const EXTRA_INPUTS: usize = 2;

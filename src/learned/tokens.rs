@@ -5,6 +5,7 @@
 //! [`token_features`] is the one definition of a token; training batches and
 //! inference both call it.
 
+use crate::io::directional::{DirectionalCapture, VIEW_DIR};
 use crate::io::observations::is_valid;
 use crate::io::ubofab::Material;
 use crate::model::Vec3;
@@ -74,15 +75,41 @@ pub enum ImageKind {
         /// Index of the colour image (channels `3 k + c`).
         k: usize,
     },
+    /// Image `k` of a directional-light capture (channels `3 k + c` of its
+    /// stack), which holds `pi f (n . l)`: divided by `max(eps, z . l)` here so
+    /// that its tokens mean what the scanner's white-frame calibrated ones mean.
+    Directional {
+        /// Index of the image.
+        k: usize,
+    },
+}
+
+/// Where a light or camera is.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Place {
+    /// A point in mm (near field: the direction depends on the pixel).
+    Point(Vec3),
+    /// A unit direction (far field).
+    Direction(Vec3),
+}
+
+impl Place {
+    #[inline]
+    fn towards(self, p: Vec3) -> Vec3 {
+        match self {
+            Self::Point(q) => (q - p).normalize(),
+            Self::Direction(d) => d,
+        }
+    }
 }
 
 /// The geometry and source of one image.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ImageGeom {
-    /// LED position in mm.
-    pub led_mm: Vec3,
-    /// Camera position in mm.
-    pub camera_mm: Vec3,
+    /// The light.
+    pub light: Place,
+    /// The camera.
+    pub camera: Place,
     /// Where its values are.
     pub kind: ImageKind,
 }
@@ -104,10 +131,25 @@ pub struct PixelToken {
     pub colour: bool,
 }
 
-/// A material prepared for the network: its images, positions and heights.
+/// Where a source's values are.
+#[derive(Clone, Copy)]
+enum Values<'a> {
+    Scanner(&'a Material),
+    Directional(&'a DirectionalCapture),
+}
+
+/// A material or capture prepared for the network: its images, positions and
+/// heights.
 pub struct TokenSource<'a> {
-    /// The material.
-    pub material: &'a Material,
+    values: Values<'a>,
+    /// The folder it came from (for messages).
+    pub dir: std::path::PathBuf,
+    /// Width and height in pixels.
+    pub size_px: (usize, usize),
+    /// Physical size in mm (width, height).
+    pub size_mm: (f32, f32),
+    /// Positions in mm (scanner) or `None` (directional: far field).
+    positions: Option<&'a [Vec3]>,
     /// Every point-lit image: pan first, then colour images.
     pub images: Vec<ImageGeom>,
     /// Heights in mm (the z of the position map), row-major.
@@ -125,8 +167,8 @@ impl<'a> TokenSource<'a> {
         for (k, n) in material.pan_names.iter().enumerate() {
             if let Some((led_mm, camera_mm)) = material.led_and_camera(n) {
                 images.push(ImageGeom {
-                    led_mm,
-                    camera_mm,
+                    light: Place::Point(led_mm),
+                    camera: Place::Point(camera_mm),
                     kind: ImageKind::Pan {
                         k,
                         weights: material
@@ -141,8 +183,8 @@ impl<'a> TokenSource<'a> {
         for (k, n) in material.poly_names.iter().enumerate() {
             if let Some((led_mm, camera_mm)) = material.led_and_camera(n) {
                 images.push(ImageGeom {
-                    led_mm,
-                    camera_mm,
+                    light: Place::Point(led_mm),
+                    camera: Place::Point(camera_mm),
                     kind: ImageKind::Colour { k },
                 });
             }
@@ -154,7 +196,11 @@ impl<'a> TokenSource<'a> {
         );
         let max_height_mm = crate::model::visibility::max_height(&height_mm);
         Self {
-            material,
+            values: Values::Scanner(material),
+            dir: material.files.dir.clone(),
+            size_px: (material.width, material.height),
+            size_mm: material.info.size_mm,
+            positions: Some(&material.xyz_mm),
             images,
             height_mm,
             pitch_mm,
@@ -162,32 +208,58 @@ impl<'a> TokenSource<'a> {
         }
     }
 
+    /// Prepares a directional-light capture: far-field lights, orthographic view
+    /// from above, a flat heightmap, one mm per pixel (as the reference fit).
+    #[must_use]
+    pub fn directional(capture: &'a DirectionalCapture) -> Self {
+        let images = capture
+            .light_dirs
+            .iter()
+            .enumerate()
+            .map(|(k, &l)| ImageGeom {
+                light: Place::Direction(l),
+                camera: Place::Direction(VIEW_DIR),
+                kind: ImageKind::Directional { k },
+            })
+            .collect();
+        let (w, h) = (capture.width, capture.height);
+        Self {
+            values: Values::Directional(capture),
+            dir: capture.dir.clone(),
+            size_px: (w, h),
+            size_mm: (w as f32, h as f32),
+            positions: None,
+            images,
+            height_mm: vec![0.0; w * h],
+            pitch_mm: (1.0, 1.0),
+            max_height_mm: 0.0,
+        }
+    }
+
     /// Width in pixels.
     #[must_use]
     pub fn width(&self) -> usize {
-        self.material.width
+        self.size_px.0
     }
 
     /// Height in pixels.
     #[must_use]
     pub fn height(&self) -> usize {
-        self.material.height
+        self.size_px.1
     }
 
-    /// The token of image `image` at pixel (`col`, `row`), or `None` where the
-    /// observation is masked (`-1`, any channel) or not finite.
     #[inline]
-    #[must_use]
-    pub fn token(&self, image: usize, col: usize, row: usize) -> Option<PixelToken> {
-        let m = self.material;
-        let g = &self.images[image];
-        let p = m.xyz_mm[row * m.width + col];
-        let l = (g.led_mm - p).normalize();
-        let v = (g.camera_mm - p).normalize();
-        let read = |x: f16| if is_valid(x) { Some(x.to_f32()) } else { None };
+    fn position(&self, col: usize, row: usize) -> Vec3 {
+        self.positions
+            .map_or(Vec3::new(0.0, 0.0, 0.0), |p| p[row * self.size_px.0 + col])
+    }
+
+    /// Builds the token of image `g` from its values (`None` where masked).
+    #[inline]
+    fn make_token(g: &ImageGeom, l: Vec3, v: Vec3, values: [Option<f32>; 3]) -> Option<PixelToken> {
         match g.kind {
-            ImageKind::Pan { k, weights } => {
-                let y = read(m.pan.get(k, col, row))?;
+            ImageKind::Pan { weights, .. } => {
+                let y = values[0]?;
                 Some(PixelToken {
                     features: token_features(y, None, l, v),
                     l,
@@ -197,13 +269,16 @@ impl<'a> TokenSource<'a> {
                     colour: false,
                 })
             }
-            ImageKind::Colour { k } => {
-                let r = read(m.poly.get(3 * k, col, row))?;
-                let gr = read(m.poly.get(3 * k + 1, col, row))?;
-                let b = read(m.poly.get(3 * k + 2, col, row))?;
-                let rgb = [r, gr, b];
-                let y =
-                    LUMINANCE_WEIGHTS[0] * r + LUMINANCE_WEIGHTS[1] * gr + LUMINANCE_WEIGHTS[2] * b;
+            ImageKind::Colour { .. } | ImageKind::Directional { .. } => {
+                let scale = if matches!(g.kind, ImageKind::Directional { .. }) {
+                    1.0 / l.z.max(crate::model::measurement::MIN_Z_DOT_L)
+                } else {
+                    1.0
+                };
+                let rgb = [values[0]? * scale, values[1]? * scale, values[2]? * scale];
+                let y = LUMINANCE_WEIGHTS[0] * rgb[0]
+                    + LUMINANCE_WEIGHTS[1] * rgb[1]
+                    + LUMINANCE_WEIGHTS[2] * rgb[2];
                 Some(PixelToken {
                     features: token_features(y, Some(rgb), l, v),
                     l,
@@ -216,6 +291,30 @@ impl<'a> TokenSource<'a> {
         }
     }
 
+    /// The token of image `image` at pixel (`col`, `row`), or `None` where the
+    /// observation is masked (`-1`, any channel) or not finite.
+    #[inline]
+    #[must_use]
+    pub fn token(&self, image: usize, col: usize, row: usize) -> Option<PixelToken> {
+        let g = &self.images[image];
+        let p = self.position(col, row);
+        let (l, v) = (g.light.towards(p), g.camera.towards(p));
+        let read = |x: f16| if is_valid(x) { Some(x.to_f32()) } else { None };
+        let values = match (self.values, g.kind) {
+            (Values::Scanner(m), ImageKind::Pan { k, .. }) => {
+                [read(m.pan.get(k, col, row)), None, None]
+            }
+            (Values::Scanner(m), ImageKind::Colour { k }) => {
+                std::array::from_fn(|c| read(m.poly.get(3 * k + c, col, row)))
+            }
+            (Values::Directional(d), ImageKind::Directional { k }) => {
+                std::array::from_fn(|c| read(d.rgb.get(3 * k + c, col, row)))
+            }
+            _ => return None,
+        };
+        Self::make_token(g, l, v, values)
+    }
+
     /// Calls `f` with the token of every valid observation of a pixel. Reads the
     /// pixel's values with one pass over each stack's tile (`scratch` is reused).
     pub fn for_each_token(
@@ -225,32 +324,29 @@ impl<'a> TokenSource<'a> {
         scratch: &mut PixelScratch,
         mut f: impl FnMut(&[f32; TOKEN_FEATURES]),
     ) {
-        let m = self.material;
-        scratch.pan.resize(m.pan.images(), f16::ZERO);
-        scratch.poly.resize(m.poly.images(), f16::ZERO);
-        m.pan.pixel_into(col, row, &mut scratch.pan);
-        m.poly.pixel_into(col, row, &mut scratch.poly);
-        let p = m.xyz_mm[row * m.width + col];
+        let (a, b) = match self.values {
+            Values::Scanner(m) => (&m.pan, Some(&m.poly)),
+            Values::Directional(d) => (&d.rgb, None),
+        };
+        scratch.pan.resize(a.images(), f16::ZERO);
+        a.pixel_into(col, row, &mut scratch.pan);
+        if let Some(b) = b {
+            scratch.poly.resize(b.images(), f16::ZERO);
+            b.pixel_into(col, row, &mut scratch.poly);
+        }
+        let p = self.position(col, row);
+        let read = |x: f16| if is_valid(x) { Some(x.to_f32()) } else { None };
         for g in &self.images {
-            let l = (g.led_mm - p).normalize();
-            let v = (g.camera_mm - p).normalize();
-            match g.kind {
-                ImageKind::Pan { k, .. } => {
-                    let x = scratch.pan[k];
-                    if is_valid(x) {
-                        f(&token_features(x.to_f32(), None, l, v));
-                    }
+            let (l, v) = (g.light.towards(p), g.camera.towards(p));
+            let values = match g.kind {
+                ImageKind::Pan { k, .. } => [read(scratch.pan[k]), None, None],
+                ImageKind::Colour { k } => std::array::from_fn(|c| read(scratch.poly[3 * k + c])),
+                ImageKind::Directional { k } => {
+                    std::array::from_fn(|c| read(scratch.pan[3 * k + c]))
                 }
-                ImageKind::Colour { k } => {
-                    let c = &scratch.poly[3 * k..3 * k + 3];
-                    if c.iter().all(|&x| is_valid(x)) {
-                        let rgb = [c[0].to_f32(), c[1].to_f32(), c[2].to_f32()];
-                        let y = LUMINANCE_WEIGHTS[0] * rgb[0]
-                            + LUMINANCE_WEIGHTS[1] * rgb[1]
-                            + LUMINANCE_WEIGHTS[2] * rgb[2];
-                        f(&token_features(y, Some(rgb), l, v));
-                    }
-                }
+            };
+            if let Some(t) = Self::make_token(g, l, v, values) {
+                f(&t.features);
             }
         }
     }

@@ -218,36 +218,33 @@ pub fn make_batch(
                     for (slot, &image) in order[..k].iter().enumerate() {
                         let i = slot * pp + q;
                         let plane = k * pp;
-                        match src.token(image, col, row) {
-                            Some(t) => {
-                                part.tokens[i * TOKEN_FEATURES..(i + 1) * TOKEN_FEATURES]
-                                    .copy_from_slice(&t.features);
-                                part.mask[i] = 1.0;
-                                let g = [
-                                    t.l.x,
-                                    t.l.y,
-                                    t.l.z,
-                                    t.v.x,
-                                    t.v.y,
-                                    t.v.z,
-                                    t.target[0],
-                                    t.target[1],
-                                    t.target[2],
-                                    t.weights[0],
-                                    t.weights[1],
-                                    t.weights[2],
-                                ];
-                                for (c, &gv) in g.iter().enumerate() {
-                                    part.geometry[c * plane + i] = gv;
-                                }
-                                part.colour[i] = f32::from(u8::from(t.colour));
-                                part.confidence[i] = src.confidence(col, row, t.l, t.v);
+                        if let Some(t) = src.token(image, col, row) {
+                            part.tokens[i * TOKEN_FEATURES..(i + 1) * TOKEN_FEATURES]
+                                .copy_from_slice(&t.features);
+                            part.mask[i] = 1.0;
+                            let g = [
+                                t.l.x,
+                                t.l.y,
+                                t.l.z,
+                                t.v.x,
+                                t.v.y,
+                                t.v.z,
+                                t.target[0],
+                                t.target[1],
+                                t.target[2],
+                                t.weights[0],
+                                t.weights[1],
+                                t.weights[2],
+                            ];
+                            for (c, &gv) in g.iter().enumerate() {
+                                part.geometry[c * plane + i] = gv;
                             }
-                            None => {
-                                // Harmless geometry for masked tokens (weight 0).
-                                part.geometry[2 * plane + i] = 1.0;
-                                part.geometry[5 * plane + i] = 1.0;
-                            }
+                            part.colour[i] = f32::from(u8::from(t.colour));
+                            part.confidence[i] = src.confidence(col, row, t.l, t.v);
+                        } else {
+                            // Harmless geometry for masked tokens (weight 0).
+                            part.geometry[2 * plane + i] = 1.0;
+                            part.geometry[5 * plane + i] = 1.0;
                         }
                     }
                     let tg = src.tangent(col, row);
@@ -553,6 +550,7 @@ pub fn train(
         }
     }
     save_model(out, net, &header_for(settings, &state))?;
+    plot_losses(&state.losses, &out.with_extension("loss.png"))?;
     Ok(state)
 }
 
@@ -566,4 +564,62 @@ pub fn learning_rate(s: &TrainSettings, step: usize) -> f64 {
     let t = (step - warm) as f64 / (s.steps - warm).max(1) as f64;
     let floor = s.learning_rate / 20.0;
     floor + (s.learning_rate - floor) * 0.5 * (1.0 + (std::f64::consts::PI * t).cos())
+}
+
+/// Draws the loss history of a run (parameter loss dark, rendering loss light,
+/// log scale, steps along x) as a PNG, for the model card. Written atomically.
+pub fn plot_losses(losses: &[(usize, f32, f32)], path: &Path) -> Result<()> {
+    let (w, h) = (640u32, 320u32);
+    let mut img = image::RgbImage::from_pixel(w, h, image::Rgb([255, 255, 255]));
+    let last = losses.last().map_or(1, |l| l.0.max(1));
+    let values = losses
+        .iter()
+        .flat_map(|l| [l.1, l.2])
+        .filter(|v| *v > 0.0 && v.is_finite());
+    let (lo, hi) = values.fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), v| {
+        (a.min(v), b.max(v))
+    });
+    let (lo, hi) = if lo < hi {
+        (lo.ln(), hi.ln())
+    } else {
+        (-1.0, 1.0)
+    };
+    let margin = 20.0;
+    let to_px = |step: usize, v: f32| {
+        let x = margin + (w as f32 - 2.0 * margin) * step as f32 / last as f32;
+        let y = h as f32 - margin - (h as f32 - 2.0 * margin) * (v.max(1e-9).ln() - lo) / (hi - lo);
+        (x, y)
+    };
+    // Axes.
+    for x in margin as u32..w - margin as u32 {
+        img.put_pixel(x, h - margin as u32, image::Rgb([0, 0, 0]));
+    }
+    for y in margin as u32..h - margin as u32 {
+        img.put_pixel(margin as u32, y, image::Rgb([0, 0, 0]));
+    }
+    for (series, colour) in [(1usize, [20u8, 60, 160]), (2, [230, 120, 30])] {
+        let pts: Vec<(f32, f32)> = losses
+            .iter()
+            .map(|l| to_px(l.0, if series == 1 { l.1 } else { l.2 }))
+            .collect();
+        for seg in pts.windows(2) {
+            let ((x0, y0), (x1, y1)) = (seg[0], seg[1]);
+            let n = ((x1 - x0).abs().max((y1 - y0).abs()).ceil() as usize).max(1);
+            for k in 0..=n {
+                let t = k as f32 / n as f32;
+                let (x, y) = (x0 + t * (x1 - x0), y0 + t * (y1 - y0));
+                if x >= 0.0 && y >= 0.0 && (x as u32) < w && (y as u32) < h {
+                    img.put_pixel(x as u32, y as u32, image::Rgb(colour));
+                }
+            }
+        }
+    }
+    let mut bytes = Vec::new();
+    image::DynamicImage::ImageRgb8(img)
+        .write_to(
+            &mut std::io::Cursor::new(&mut bytes),
+            image::ImageFormat::Png,
+        )
+        .map_err(|e| FormatError::invalid(path, format!("cannot encode the plot: {e}")))?;
+    write_bytes_atomically(path, &bytes)
 }

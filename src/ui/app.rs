@@ -116,6 +116,10 @@ pub struct InspectorApp {
     partial_shown: std::time::Instant,
     /// Error of the last fit.
     pub fit_error: Option<String>,
+    /// The running learned fit: material index and job.
+    learned_job: Option<(usize, Job<PathBuf>)>,
+    /// Error of the last learned fit.
+    pub learned_error: Option<String>,
 }
 
 impl InspectorApp {
@@ -140,6 +144,8 @@ impl InspectorApp {
             panels: None,
             fit_job: None,
             fit_error: None,
+            learned_job: None,
+            learned_error: None,
             fit_tiles: None,
             partial: None,
             partial_version: 0,
@@ -261,6 +267,41 @@ impl InspectorApp {
         self.fit_job = Some((index, std::time::Instant::now(), job));
     }
 
+    /// Starts the learned fit (the shipped patch model) of the loaded material on
+    /// a worker thread; the result is written to `fits/learned` and the material
+    /// reloaded.
+    pub fn start_learned_fit(&mut self, ctx: &egui::Context) {
+        let (Some(index), Some(loaded)) = (self.selected, &self.loaded) else {
+            return;
+        };
+        if self.learned_job.is_some() {
+            return;
+        }
+        self.learned_error = None;
+        let material = loaded.material.clone();
+        let out = material.files.fit_dir("learned");
+        let id = self.materials[index].id.clone();
+        let job = Job::spawn(
+            ctx,
+            "learned-fit",
+            format!("Learned fit of {id}"),
+            self.generation,
+            move |h| {
+                crate::learned::write_learned_fit(&material, &out, &|d, n| {
+                    h.progress(d as f32 / n.max(1) as f32, format!("{d} / {n}"))
+                })
+                .map(|()| out)
+            },
+        );
+        self.learned_job = Some((index, job));
+    }
+
+    /// True while a learned fit runs.
+    #[must_use]
+    pub fn learned_fitting(&self) -> bool {
+        self.learned_job.is_some()
+    }
+
     /// True while a reference fit runs.
     #[must_use]
     pub fn fitting(&self) -> bool {
@@ -338,6 +379,7 @@ impl InspectorApp {
             || self.load_job.is_some()
             || self.render_job.is_some()
             || self.fit_job.is_some()
+            || self.learned_job.is_some()
     }
 
     /// The titles of the panels shown now.
@@ -412,6 +454,23 @@ impl InspectorApp {
 
     fn poll_jobs(&mut self, ctx: &egui::Context) {
         self.drain_tiles();
+        if let Some((index, j)) = &mut self.learned_job
+            && let Some(r) = j.poll()
+        {
+            let index = *index;
+            self.learned_job = None;
+            match r {
+                Ok(_) => {
+                    let dir = self.materials[index].dir.clone();
+                    self.materials[index].fits = list_fits(&dir);
+                    if self.selected == Some(index) {
+                        self.reload(ctx, index);
+                    }
+                }
+                Err(e) if e == "cancelled" => {}
+                Err(e) => self.learned_error = Some(e),
+            }
+        }
         if let Some((index, _, j)) = &mut self.fit_job
             && let Some(r) = j.poll()
         {
@@ -556,8 +615,23 @@ impl InspectorApp {
                 ui.colored_label(ui.visuals().error_fg_color, format!("Reference fit failed: {e}"));
             }
         });
+        let has_learned = loaded.fits.iter().any(|(n, r)| n == "learned" && r.is_ok());
+        let mut start_learned = false;
+        ui.horizontal(|ui| {
+            let label = if has_learned { "Refit learned" } else { "Fit learned" };
+            start_learned = ui
+                .add_enabled(self.learned_job.is_none(), egui::Button::new(label))
+                .on_hover_text("Run the shipped patch network in the background (seconds) and save it as fits/learned (OURS)")
+                .clicked();
+            if let Some(e) = &self.learned_error {
+                ui.colored_label(ui.visuals().error_fg_color, format!("Learned fit failed: {e}"));
+            }
+        });
         if start_fit {
             self.start_reference_fit(ui.ctx());
+        }
+        if start_learned {
+            self.start_learned_fit(ui.ctx());
         }
         let Some(loaded) = &self.loaded else { return };
         let m = &loaded.material;
@@ -645,6 +719,19 @@ impl InspectorApp {
                 );
                 cancel_fit = ui.button("Cancel fit").clicked();
             }
+            let mut cancel_learned = false;
+            if let Some((_, j)) = &self.learned_job {
+                ui.label(&j.label);
+                ui.add(
+                    egui::ProgressBar::new(j.progress)
+                        .desired_width(160.0)
+                        .show_percentage(),
+                );
+                cancel_learned = ui.button("Cancel").clicked();
+            }
+            if cancel_learned && let Some((_, j)) = &self.learned_job {
+                j.cancel();
+            }
             if cancel_fit && let Some((_, _, j)) = &self.fit_job {
                 j.cancel();
             }
@@ -685,6 +772,7 @@ impl InspectorApp {
 
 /// Names of the point-lit observations, pan then poly channels.
 #[must_use]
+/// The names of the point-lit observations, in panel order.
 pub fn observation_names(m: &Material) -> Vec<String> {
     rerender::observations(m)
         .into_iter()

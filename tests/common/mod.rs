@@ -85,3 +85,58 @@ pub fn tree_bytes(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
     out.sort_by(|a, b| a.0.cmp(&b.0));
     out
 }
+
+/// Writes a directional-light capture of `w` x `h` pixels (33 lights up to 60
+/// degrees, 16-bit PNGs at intensity 0.5, orthographic view from above) of the
+/// surfaces `truth(col, row)` into `dir`.
+pub fn write_directional_capture(
+    dir: &Path,
+    w: usize,
+    h: usize,
+    truth: &dyn Fn(usize, usize) -> svbrdf_inspector::model::measurement::Surface,
+) {
+    use std::fmt::Write as _;
+    use svbrdf_inspector::model::Vec3;
+    let t = dir;
+    let mut names = String::new();
+    let mut dirs_txt = String::new();
+    let mut ints = String::new();
+    let mut k = 0;
+    for theta in [0.0f32, 15.0, 30.0, 45.0, 60.0] {
+        for phi in 0..8 {
+            if theta == 0.0 && phi > 0 {
+                continue;
+            }
+            let (th, ph) = (theta.to_radians(), (phi as f32 * 45.0).to_radians());
+            let l = Vec3::new(th.sin() * ph.cos(), th.sin() * ph.sin(), th.cos());
+            let mut bytes = Vec::new();
+            for row in 0..h {
+                for col in 0..w {
+                    let s = truth(col, row);
+                    let f = s.brdf.eval(s.frame.to_local(l), s.frame.to_local(Vec3::Z));
+                    let n_dot_l = s.frame.n.dot(l).max(0.0);
+                    for fc in f {
+                        let v = (std::f32::consts::PI * fc * n_dot_l * 0.5).clamp(0.0, 1.0);
+                        bytes.extend(((v * 65535.0).round() as u16).to_be_bytes());
+                    }
+                }
+            }
+            let name = format!("img{k:02}.png");
+            let file = std::fs::File::create(t.join(&name)).unwrap();
+            let mut enc = png::Encoder::new(std::io::BufWriter::new(file), w as u32, h as u32);
+            enc.set_color(png::ColorType::Rgb);
+            enc.set_depth(png::BitDepth::Sixteen);
+            enc.write_header()
+                .unwrap()
+                .write_image_data(&bytes)
+                .unwrap();
+            writeln!(names, "{name}").unwrap();
+            writeln!(dirs_txt, "{} {} {}", l.x, l.y, l.z).unwrap();
+            ints += "0.5 0.5 0.5\n";
+            k += 1;
+        }
+    }
+    std::fs::write(t.join("filenames.txt"), names).unwrap();
+    std::fs::write(t.join("light_directions.txt"), dirs_txt).unwrap();
+    std::fs::write(t.join("light_intensities.txt"), ints).unwrap();
+}
