@@ -180,9 +180,8 @@ fn heads_respect_ranges() {
 #[test]
 fn fused_encoder_matches_tensor_encoder() {
     let device = Device::flex();
-    device.seed(5);
     let config = NetConfig::standard(Variant::Patch);
-    let net = Net::new(&config, &device);
+    let net = Net::seeded(&config, &device, 5);
     let mut rng = Rng::new(9);
     let (k, pixels) = (37usize, 6usize);
     let tokens: Vec<f32> = (0..k * pixels * TOKEN_FEATURES)
@@ -247,7 +246,7 @@ fn model_files_round_trip_and_refuse_bad_ones() {
     let device = Device::flex();
     let dir = common::TempDir::new("model-file");
     let path = dir.path().join("m.svbrdfnet");
-    let net = Net::new(&NetConfig::standard(Variant::Pixel), &device);
+    let net = Net::seeded(&NetConfig::standard(Variant::Pixel), &device, 6);
     let w0 = net
         .encoder
         .weight
@@ -279,12 +278,14 @@ fn model_files_round_trip_and_refuse_bad_ones() {
 
     let err = parse_header(
         &path,
-        &replace(&bytes, b"\"format_version\": 1", b"\"format_version\": 7"),
+        &replace(&bytes, b"\"format_version\": 2", b"\"format_version\": 7"),
     )
     .unwrap_err()
     .to_string();
     assert!(
-        err.contains("format version") && err.contains('7') && err.contains('1'),
+        err.contains("format version")
+            && err.contains("\"7\"")
+            && err.contains(&format!("reads {MODEL_FORMAT_VERSION}")),
         "{err}"
     );
 
@@ -433,9 +434,8 @@ fn inference_covers_material_and_marks_empty_pixels() {
         m.poly.set(k, 3, 5, INVALID);
     }
     let device = Device::flex();
-    device.seed(1);
     let config = NetConfig::standard(Variant::Patch);
-    let net = Net::new(&config, &device);
+    let net = Net::seeded(&config, &device, 5);
     let model = LearnedModel::from_net(net, config, (48, 488));
     let src = TokenSource::new(&m);
     let (maps, stats) = fit_learned_tiled(&src, &model, 40, &mut |_, _| true).unwrap();
@@ -466,7 +466,7 @@ fn inference_covers_material_and_marks_empty_pixels() {
     assert!(err.to_string().contains("cancelled"));
     // A model trained on many more observations warns.
     let picky = LearnedModel::from_net(
-        Net::new(&NetConfig::standard(Variant::Patch), &device),
+        Net::seeded(&NetConfig::standard(Variant::Patch), &device, 7),
         NetConfig::standard(Variant::Patch),
         (2000, 4000),
     );
@@ -522,9 +522,71 @@ fn directional_captures_give_scanner_equivalent_tokens() {
     }
     let device = Device::flex();
     let config = NetConfig::standard(Variant::Patch);
-    let model = LearnedModel::from_net(Net::new(&config, &device), config, (20, 488));
+    let model = LearnedModel::from_net(Net::seeded(&config, &device, 5), config, (20, 488));
     let (maps, stats) = fit_learned(&src, &model, &mut |_, _| true).unwrap();
     assert_eq!((maps.width, maps.height), (w, h));
     assert_eq!(maps.check(), Ok(()));
     assert_eq!(stats.mean_tokens, cap.light_dirs.len() as f64);
+}
+
+/// The analytic per-pixel inputs recover a Lambertian pixel exactly: RGB albedo
+/// and normal from the darker 60 % of its tokens, also with highlights mixed in.
+#[test]
+fn lambertian_inputs_recover_a_lambertian_pixel() {
+    use svbrdf_inspector::learned::tokens::{PixelToken, pixel_inputs, token_features};
+    use svbrdf_inspector::model::measurement::LUMINANCE_WEIGHTS;
+    let surface = Surface {
+        brdf: WardParams {
+            diffuse: [0.6, 0.4, 0.2],
+            specular: [0.0; 3],
+            f0: 0.04,
+            sigma_x: 0.2,
+            sigma_y: 0.2,
+        },
+        frame: LocalFrame::flat(Vec3::new(0.2, -0.1, 1.0).normalize(), 0.0),
+    };
+    let mut rng = Rng::new(77);
+    let mut tokens = Vec::new();
+    for k in 0..120 {
+        let l = unit(&mut rng, 0.3);
+        let v = Vec3::Z;
+        let mut m = surface.reflectance_factor(l, v);
+        if k % 10 == 0 {
+            // A highlight the darker-60 % rule must ignore.
+            m = [m[0] + 3.0, m[1] + 3.0, m[2] + 3.0];
+        }
+        let colour = k % 2 == 0;
+        let y = LUMINANCE_WEIGHTS
+            .iter()
+            .zip(&m)
+            .map(|(w, x)| w * x)
+            .sum::<f32>();
+        tokens.push(PixelToken {
+            features: token_features(y, colour.then_some(m), l, v),
+            l,
+            v,
+            target: if colour { m } else { [y, 0.0, 0.0] },
+            weights: LUMINANCE_WEIGHTS,
+            colour,
+        });
+    }
+    let x = pixel_inputs([0.1, -0.2], &mut tokens);
+    assert_eq!(&x[..2], &[0.1, -0.2]);
+    for c in 0..3 {
+        assert!(
+            (x[2 + c] - surface.brdf.diffuse[c]).abs() < 2e-3,
+            "albedo {c}: {}",
+            x[2 + c]
+        );
+    }
+    assert!(
+        (x[5] - surface.frame.n.x).abs() < 2e-3 && (x[6] - surface.frame.n.y).abs() < 2e-3,
+        "{x:?}"
+    );
+    // No tokens: defined, finite values.
+    assert!(
+        pixel_inputs([0.0, 0.0], &mut [])
+            .iter()
+            .all(|v| v.is_finite())
+    );
 }

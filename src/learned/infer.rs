@@ -10,7 +10,7 @@
 
 use super::file::{ModelHeader, load_model, load_model_bytes};
 use super::net::{ENCODER_WIDTH, EXTRA_INPUTS, Net, NetConfig, RAW_OUTPUTS, Variant, heads};
-use super::tokens::{PixelScratch, TOKEN_FEATURES, TokenSource};
+use super::tokens::{PixelScratch, PixelToken, TOKEN_FEATURES, TokenSource, pixel_inputs};
 use crate::io::error::{FormatError, Result};
 use crate::model::SvbrdfMaps;
 use burn::tensor::{Device, Tensor, TensorData};
@@ -241,29 +241,35 @@ pub fn fit_learned_tiled(
     // 1. Fused encoder, rows in parallel, pooled features in f16.
     let mut pooled = vec![f16::ZERO; c * w * h];
     let mut counts = vec![0u32; w * h];
+    let mut extra = vec![[0.0f32; EXTRA_INPUTS]; w * h];
     let done = std::sync::atomic::AtomicUsize::new(0);
     let stop = std::sync::atomic::AtomicBool::new(false);
     let progress = std::sync::Mutex::new(progress);
     pooled
         .par_chunks_mut(c * w)
         .zip(counts.par_chunks_mut(w))
+        .zip(extra.par_chunks_mut(w))
         .enumerate()
         .for_each_init(
             || {
                 (
                     PixelScratch::default(),
-                    Vec::<[f32; TOKEN_FEATURES]>::new(),
+                    Vec::<PixelToken>::new(),
                     vec![0.0f32; c],
                 )
             },
-            |(scratch, toks, buf), (row, (out, cnt))| {
+            |(scratch, toks, buf), (row, ((out, cnt), ext))| {
                 if stop.load(std::sync::atomic::Ordering::Relaxed) {
                     return;
                 }
                 for col in 0..w {
                     toks.clear();
                     source.for_each_token(col, row, scratch, |t| toks.push(*t));
-                    cnt[col] = model.encoder.pool(toks.iter(), total_obs, buf) as u32;
+                    cnt[col] = model
+                        .encoder
+                        .pool(toks.iter().map(|t| &t.features), total_obs, buf)
+                        as u32;
+                    ext[col] = pixel_inputs(source.slopes(col, row), toks);
                     for (o, &v) in out[col * c..(col + 1) * c].iter_mut().zip(buf.iter()) {
                         *o = f16::from_f32(v);
                     }
@@ -281,7 +287,6 @@ pub fn fit_learned_tiled(
     }
     let encode_seconds = t0.elapsed().as_secs_f64();
     let t1 = std::time::Instant::now();
-    let slopes: Vec<[f32; 2]> = (0..w * h).map(|i| source.slopes(i % w, i / w)).collect();
 
     // 2. CNN per tile with halo; keep the core.
     let (w_mm, h_mm) = source.size_mm;
@@ -305,7 +310,7 @@ pub fn fit_learned_tiled(
                         input[(k * th + y) * tw + x] = pooled[i * c + k].to_f32();
                     }
                     for k in 0..EXTRA_INPUTS {
-                        input[((c + k) * th + y) * tw + x] = slopes[i][k];
+                        input[((c + k) * th + y) * tw + x] = extra[i][k];
                     }
                 }
             }
@@ -314,8 +319,8 @@ pub fn fit_learned_tiled(
                 &model.device,
             );
             let pooled_t = input.clone().narrow(1, 0, c);
-            let slopes_t = input.narrow(1, c, EXTRA_INPUTS);
-            let raw = model.net.forward_pooled(pooled_t, slopes_t);
+            let extra_t = input.narrow(1, c, EXTRA_INPUTS);
+            let raw = model.net.forward_pooled(pooled_t, extra_t);
             debug_assert_eq!(raw.dims()[1], RAW_OUTPUTS);
             let p = heads(&raw);
             let get = |t: Tensor<4>| t.into_data().try_to_vec::<f32>().unwrap_or_default();

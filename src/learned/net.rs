@@ -87,8 +87,9 @@ impl NetConfig {
 /// written for it; model files with another width are refused).
 pub const ENCODER_WIDTH: usize = 32;
 
-/// Per-pixel inputs besides the pooled tokens: dH/dx and dH/dy.
-pub const EXTRA_INPUTS: usize = 2;
+/// Per-pixel inputs besides the pooled tokens: dH/dx, dH/dy and the Lambertian
+/// estimate of [`super::tokens::pixel_inputs`].
+pub const EXTRA_INPUTS: usize = 2 + super::tokens::LAMBERT_FEATURES;
 /// Raw output channels (see [`heads`]).
 pub const RAW_OUTPUTS: usize = 13;
 
@@ -121,7 +122,8 @@ fn conv(cin: usize, cout: usize, kernel: usize, dilation: usize, device: &Device
 }
 
 impl Net {
-    /// A freshly initialised network (seed the device first for reproducibility).
+    /// A freshly initialised network from the device's random state (see
+    /// [`Net::seeded`] for a reproducible one).
     #[must_use]
     pub fn new(config: &NetConfig, device: &Device) -> Self {
         let k = match config.variant {
@@ -146,6 +148,19 @@ impl Net {
         }
     }
 
+    /// A network initialised from `seed`, reproducibly: burn's device seed may
+    /// be process-global, so seeding and initialising happen under one lock
+    /// that every caller of this function shares.
+    #[must_use]
+    pub fn seeded(config: &NetConfig, device: &Device, seed: u64) -> Self {
+        static INIT: std::sync::Mutex<()> = std::sync::Mutex::new(());
+        let _guard = INIT
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        device.seed(seed);
+        Self::new(config, device)
+    }
+
     /// Encodes and pools tokens: `tokens` [B, K, P, P, F], `mask` [B, K, P, P]
     /// (1 valid, 0 masked) -> [B, 2E + 1, P, P].
     #[must_use]
@@ -162,11 +177,11 @@ impl Net {
             .permute([0, 3, 1, 2])
     }
 
-    /// The CNN on pooled features [B, 2E + 1, P, P] and slopes [B, 2, P, P]:
-    /// raw outputs [B, 13, P, P].
+    /// The CNN on pooled features [B, 2E + 1, P, P] and the per-pixel inputs
+    /// [B, EXTRA_INPUTS, P, P]: raw outputs [B, 13, P, P].
     #[must_use]
-    pub fn forward_pooled(&self, pooled: Tensor<4>, slopes: Tensor<4>) -> Tensor<4> {
-        let mut x = relu(self.stem.forward(Tensor::cat(vec![pooled, slopes], 1)));
+    pub fn forward_pooled(&self, pooled: Tensor<4>, extra: Tensor<4>) -> Tensor<4> {
+        let mut x = relu(self.stem.forward(Tensor::cat(vec![pooled, extra], 1)));
         for b in &self.blocks {
             let y = b.b.forward(relu(b.a.forward(x.clone())));
             x = relu(x + y);
@@ -246,7 +261,7 @@ pub fn parameter_loss(p: &Heads, labels: &Tensor<4>) -> Tensor<1> {
         + aniso.clone() * (cos_d.clone().neg() + 1.0);
     let swapped = (sx - gy).abs() + (sy - gx).abs() + aniso * (cos_d + 1.0);
     let lobe = straight.min_pair(swapped) * 0.5;
-    let total = diffuse + spec * 2.0 + f0 * 0.5 + normal * 2.0 + lobe;
+    let total = diffuse * 3.0 + spec * 2.0 + f0 * 0.5 + normal * 2.0 + lobe;
     total.mean()
 }
 

@@ -322,7 +322,7 @@ impl<'a> TokenSource<'a> {
         col: usize,
         row: usize,
         scratch: &mut PixelScratch,
-        mut f: impl FnMut(&[f32; TOKEN_FEATURES]),
+        mut f: impl FnMut(&PixelToken),
     ) {
         let (a, b) = match self.values {
             Values::Scanner(m) => (&m.pan, Some(&m.poly)),
@@ -346,7 +346,7 @@ impl<'a> TokenSource<'a> {
                 }
             };
             if let Some(t) = Self::make_token(g, l, v, values) {
-                f(&t.features);
+                f(&t);
             }
         }
     }
@@ -396,6 +396,104 @@ impl<'a> TokenSource<'a> {
         );
         (n_g.dot(l) * n_g.dot(v)).clamp(0.0, 1.0)
     }
+}
+
+/// Values of the analytic per-pixel inputs.
+pub const LAMBERT_FEATURES: usize = 5;
+
+/// The per-pixel inputs the network gets beside the pooled tokens: the height
+/// slopes dH/dx, dH/dy (unitless), then a Lambertian photometric-stereo estimate
+/// from the darker 60 % of the tokens (`m z.l = a_d n . l` solved for `a_d n` by
+/// least squares on the grey values, colour from the ratio of the colour tokens'
+/// channels to their luminance): RGB albedo and the normal's x and y. One
+/// definition for training (on the sampled tokens) and inference (on all).
+#[must_use]
+pub fn pixel_inputs(slopes: [f32; 2], tokens: &mut [PixelToken]) -> [f32; 2 + LAMBERT_FEATURES] {
+    let grey = |t: &PixelToken| {
+        if t.colour {
+            LUMINANCE_WEIGHTS[0] * t.target[0]
+                + LUMINANCE_WEIGHTS[1] * t.target[1]
+                + LUMINANCE_WEIGHTS[2] * t.target[2]
+        } else {
+            t.target[0]
+        }
+    };
+    let n = tokens.len();
+    let keep = (n * 6 / 10).max(n.min(6));
+    if keep > 0 && keep < n {
+        tokens.select_nth_unstable_by(keep, |a, b| grey(a).total_cmp(&grey(b)));
+    }
+    let kept = &tokens[..keep];
+    let mut ata = [[0.0f64; 3]; 3];
+    let mut atb = [0.0f64; 3];
+    let (mut rgb, mut lum) = ([0.0f64; 3], 0.0f64);
+    for t in kept {
+        let l = [f64::from(t.l.x), f64::from(t.l.y), f64::from(t.l.z)];
+        let y = f64::from(grey(t)) * l[2].max(f64::from(crate::model::measurement::MIN_Z_DOT_L));
+        for a in 0..3 {
+            atb[a] += l[a] * y;
+            for b in 0..3 {
+                ata[a][b] += l[a] * l[b];
+            }
+        }
+        if t.colour {
+            for c in 0..3 {
+                rgb[c] += f64::from(t.target[c]);
+            }
+            lum += f64::from(grey(t));
+        }
+    }
+    for (a, row) in ata.iter_mut().enumerate() {
+        row[a] += 1e-6;
+    }
+    let (albedo, normal) = match solve3(ata, atb) {
+        Some(b) if b[2] > 0.0 => {
+            let len = (b[0] * b[0] + b[1] * b[1] + b[2] * b[2]).sqrt();
+            (
+                len.min(2.0) as f32,
+                [(b[0] / len) as f32, (b[1] / len) as f32],
+            )
+        }
+        _ => (0.0, [0.0, 0.0]),
+    };
+    let chroma = |c: usize| {
+        if lum > 1e-6 {
+            (rgb[c] / lum) as f32
+        } else {
+            1.0
+        }
+    };
+    [
+        slopes[0],
+        slopes[1],
+        albedo * chroma(0),
+        albedo * chroma(1),
+        albedo * chroma(2),
+        normal[0],
+        normal[1],
+    ]
+}
+
+/// Solves a symmetric positive 3 x 3 system by Cramer's rule (None if singular).
+fn solve3(a: [[f64; 3]; 3], b: [f64; 3]) -> Option<[f64; 3]> {
+    let det = |m: &[[f64; 3]; 3]| {
+        m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
+            - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+            + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
+    };
+    let d = det(&a);
+    if d.abs() < 1e-12 {
+        return None;
+    }
+    let mut x = [0.0; 3];
+    for (i, xi) in x.iter_mut().enumerate() {
+        let mut m = a;
+        for r in 0..3 {
+            m[r][i] = b[r];
+        }
+        *xi = det(&m) / d;
+    }
+    Some(x)
 }
 
 /// Reused buffers for [`TokenSource::for_each_token`].

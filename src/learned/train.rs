@@ -13,7 +13,7 @@ use super::net::{
     EXTRA_INPUTS, Heads, LABELS, Net, NetConfig, RenderInputs, Variant, heads, parameter_loss,
     rendering_loss,
 };
-use super::tokens::{TOKEN_FEATURES, TokenSource};
+use super::tokens::{PixelToken, TOKEN_FEATURES, TokenSource, pixel_inputs};
 use crate::io::atomic::write_bytes_atomically;
 use crate::io::error::{FormatError, Result};
 use crate::io::maps_folder::read_fit;
@@ -146,8 +146,8 @@ pub struct Batch {
     pub confidence: Vec<f32>,
     /// [B, 3, P, P].
     pub tangent: Vec<f32>,
-    /// [B, 2, P, P].
-    pub slopes: Vec<f32>,
+    /// Per-pixel inputs [B, EXTRA_INPUTS, P, P].
+    pub extra: Vec<f32>,
     /// [B, 13, P, P].
     pub labels: Vec<f32>,
 }
@@ -207,18 +207,21 @@ pub fn make_batch(
                 colour: vec![0.0; k * pp],
                 confidence: vec![0.0; k * pp],
                 tangent: vec![0.0; 3 * pp],
-                slopes: vec![0.0; 2 * pp],
+                extra: vec![0.0; EXTRA_INPUTS * pp],
                 labels: vec![0.0; LABELS * pp],
                 ..Batch::default()
             };
+            let mut toks: Vec<PixelToken> = Vec::with_capacity(k);
             for y in 0..p {
                 for x in 0..p {
                     let (col, row) = (x0 + x, y0 + y);
                     let q = y * p + x;
+                    toks.clear();
                     for (slot, &image) in order[..k].iter().enumerate() {
                         let i = slot * pp + q;
                         let plane = k * pp;
                         if let Some(t) = src.token(image, col, row) {
+                            toks.push(t);
                             part.tokens[i * TOKEN_FEATURES..(i + 1) * TOKEN_FEATURES]
                                 .copy_from_slice(&t.features);
                             part.mask[i] = 1.0;
@@ -251,9 +254,10 @@ pub fn make_batch(
                     part.tangent[q] = tg.x;
                     part.tangent[pp + q] = tg.y;
                     part.tangent[2 * pp + q] = tg.z;
-                    let sl = src.slopes(col, row);
-                    part.slopes[q] = sl[0];
-                    part.slopes[pp + q] = sl[1];
+                    let extra = pixel_inputs(src.slopes(col, row), &mut toks);
+                    for (c, &e) in extra.iter().enumerate() {
+                        part.extra[c * pp + q] = e;
+                    }
                     let j = row * src.width() + col;
                     let f0 = lab.f0[j];
                     let l = [
@@ -292,7 +296,7 @@ pub fn make_batch(
         out.colour.extend_from_slice(&part.colour);
         out.confidence.extend_from_slice(&part.confidence);
         out.tangent.extend_from_slice(&part.tangent);
-        out.slopes.extend_from_slice(&part.slopes);
+        out.extra.extend_from_slice(&part.extra);
         out.labels.extend_from_slice(&part.labels);
     }
     let plane = k * pp;
@@ -311,8 +315,8 @@ pub struct BatchTensors {
     pub tokens: Tensor<5>,
     /// [B, K, P, P].
     pub mask: Tensor<4>,
-    /// [B, 2, P, P].
-    pub slopes: Tensor<4>,
+    /// Per-pixel inputs [B, EXTRA_INPUTS, P, P].
+    pub extra: Tensor<4>,
     /// [B, 13, P, P].
     pub labels: Tensor<4>,
     /// For the rendering loss.
@@ -337,7 +341,7 @@ impl Batch {
                 TensorData::new(self.tokens.clone(), [b, k, p, p, TOKEN_FEATURES]),
                 device,
             ),
-            slopes: t4(&self.slopes, EXTRA_INPUTS),
+            extra: t4(&self.extra, EXTRA_INPUTS),
             labels: t4(&self.labels, LABELS),
             render: RenderInputs {
                 l: [g[0].clone(), g[1].clone(), g[2].clone()],
@@ -367,7 +371,7 @@ pub struct StepLosses {
 #[must_use]
 pub fn forward_losses(net: &Net, t: &BatchTensors) -> StepLosses {
     let pooled = net.encode(t.tokens.clone(), t.mask.clone());
-    let raw = net.forward_pooled(pooled, t.slopes.clone());
+    let raw = net.forward_pooled(pooled, t.extra.clone());
     let h = heads(&raw);
     StepLosses {
         parameter: parameter_loss(&h, &t.labels),
@@ -449,7 +453,6 @@ pub fn train(
     progress: TrainProgress<'_>,
 ) -> Result<TrainState> {
     let device = Device::flex().autodiff();
-    device.seed(settings.seed);
     let config = NetConfig::standard(settings.variant);
     let (mut net, mut optim, mut state) = match resume {
         Some(dir) => {
@@ -490,7 +493,7 @@ pub fn train(
             )
         }
         None => (
-            Net::new(&config, &device),
+            Net::seeded(&config, &device, settings.seed),
             AdamConfig::new().init(),
             TrainState {
                 step: 0,
