@@ -437,8 +437,8 @@ pub fn pixel_inputs(slopes: [f32; 2], tokens: &mut [PixelToken]) -> [f32; 2 + LA
             }
         }
         if t.colour {
-            for c in 0..3 {
-                rgb[c] += f64::from(t.target[c]);
+            for (acc, &x) in rgb.iter_mut().zip(&t.target) {
+                *acc += f64::from(x);
             }
             lum += f64::from(grey(t));
         }
