@@ -122,6 +122,12 @@ enum Command {
         /// Patch edge in pixels.
         #[arg(long, default_value_t = 32)]
         patch: usize,
+        /// Peak learning rate of Adam.
+        #[arg(long, default_value_t = 2e-3)]
+        lr: f64,
+        /// Weight of the rendering loss against the parameter loss.
+        #[arg(long, default_value_t = 0.3)]
+        render_weight: f32,
     },
     /// Evaluate a test set: SPEC 5's MAD, RMSE and parameter errors per material.
     Eval {
@@ -392,7 +398,7 @@ fn train_command(
     seed: u64,
     resume: Option<&Path>,
     labels: &str,
-    patch: usize,
+    (patch, learning_rate, render_weight): (usize, f64, f32),
 ) -> Result<()> {
     use svbrdf_inspector::learned::train::{TrainSettings, load_set, train};
     let variant = svbrdf_inspector::learned::Variant::parse(variant)
@@ -405,6 +411,8 @@ fn train_command(
         steps,
         seed,
         patch,
+        learning_rate,
+        render_weight,
         labels: labels.into(),
         ..TrainSettings::default()
     };
@@ -555,6 +563,8 @@ fn main() -> Result<()> {
             resume,
             labels,
             patch,
+            lr,
+            render_weight,
         }) => train_command(
             &set,
             &out,
@@ -563,7 +573,7 @@ fn main() -> Result<()> {
             seed,
             resume.as_deref(),
             &labels,
-            patch,
+            (patch, lr, render_weight),
         ),
         Some(Command::Fit {
             method,

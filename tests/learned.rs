@@ -278,7 +278,7 @@ fn model_files_round_trip_and_refuse_bad_ones() {
 
     let err = parse_header(
         &path,
-        &replace(&bytes, b"\"format_version\": 2", b"\"format_version\": 7"),
+        &replace(&bytes, b"\"format_version\": 3", b"\"format_version\": 7"),
     )
     .unwrap_err()
     .to_string();

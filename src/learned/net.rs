@@ -144,7 +144,11 @@ impl Net {
             encoder: LinearConfig::new(TOKEN_FEATURES, config.encoder_width).init(device),
             stem: conv(config.pooled() + EXTRA_INPUTS, c, k, 1, device),
             blocks,
-            head: conv(c, RAW_OUTPUTS, 1, 1, device),
+            // Zero-initialised: the untrained network returns the prior of
+            // `prior_raw` exactly and learns corrections to it.
+            head: Conv2dConfig::new([c, RAW_OUTPUTS], [1, 1])
+                .with_initializer(burn::nn::Initializer::Zeros)
+                .init(device),
         }
     }
 
@@ -181,13 +185,43 @@ impl Net {
     /// [B, EXTRA_INPUTS, P, P]: raw outputs [B, 13, P, P].
     #[must_use]
     pub fn forward_pooled(&self, pooled: Tensor<4>, extra: Tensor<4>) -> Tensor<4> {
-        let mut x = relu(self.stem.forward(Tensor::cat(vec![pooled, extra], 1)));
+        let mut x = relu(
+            self.stem
+                .forward(Tensor::cat(vec![pooled, extra.clone()], 1)),
+        );
         for b in &self.blocks {
             let y = b.b.forward(relu(b.a.forward(x.clone())));
             x = relu(x + y);
         }
-        self.head.forward(x)
+        self.head.forward(x) + prior_raw(&extra)
     }
+}
+
+/// The raw outputs that the Lambertian per-pixel inputs imply (albedo through
+/// the inverse sigmoid, the normal as slopes `n_x / n_z`, `n_y / n_z`; zero for
+/// the other channels). The network's head adds its correction to these, so it
+/// starts from photometric stereo and learns what that misses (speculars,
+/// shadows, the lobe).
+#[must_use]
+pub fn prior_raw(extra: &Tensor<4>) -> Tensor<4> {
+    let [b, _, h, w] = extra.dims();
+    let device = extra.device();
+    let albedo = ch(extra, 2, 3).clamp(0.01, 0.99);
+    let logit = (albedo.clone() / (albedo.neg() + 1.0)).log();
+    let (nx, ny) = (ch(extra, 5, 1), ch(extra, 6, 1));
+    let nz = ((nx.clone().square() + ny.clone().square()).neg() + 1.0)
+        .clamp_min(0.04)
+        .sqrt();
+    Tensor::cat(
+        vec![
+            logit,
+            Tensor::zeros([b, 6, h, w], &device),
+            nx / nz.clone(),
+            ny / nz,
+            Tensor::zeros([b, 2, h, w], &device),
+        ],
+        1,
+    )
 }
 
 /// The parameters a network predicts, as tensors [B, c, P, P] inside SPEC 3.1's
