@@ -193,7 +193,7 @@ impl Net {
             let y = b.b.forward(relu(b.a.forward(x.clone())));
             x = relu(x + y);
         }
-        self.head.forward(x) + prior_raw(&extra)
+        self.head.forward(x) + prior
     }
 }
 
