@@ -185,10 +185,8 @@ impl Net {
     /// [B, EXTRA_INPUTS, P, P]: raw outputs [B, 13, P, P].
     #[must_use]
     pub fn forward_pooled(&self, pooled: Tensor<4>, extra: Tensor<4>) -> Tensor<4> {
-        let mut x = relu(
-            self.stem
-                .forward(Tensor::cat(vec![pooled, extra.clone()], 1)),
-        );
+        let prior = prior_raw(&extra);
+        let mut x = relu(self.stem.forward(Tensor::cat(vec![pooled, extra], 1)));
         for b in &self.blocks {
             let y = b.b.forward(relu(b.a.forward(x.clone())));
             x = relu(x + y);
