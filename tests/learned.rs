@@ -491,19 +491,7 @@ fn directional_captures_give_scanner_equivalent_tokens() {
     use svbrdf_inspector::learned::tokens::TokenSource;
     let t = common::TempDir::new("learned-dir");
     let (w, h) = (6usize, 5usize);
-    let truth = |col: usize, row: usize| Surface {
-        brdf: WardParams {
-            diffuse: [0.5, 0.3, 0.2],
-            specular: [0.8; 3],
-            f0: 0.05,
-            sigma_x: 0.15,
-            sigma_y: 0.15,
-        },
-        frame: LocalFrame::flat(
-            Vec3::new(0.05 * col as f32 - 0.1, 0.04 * row as f32 - 0.08, 1.0).normalize(),
-            0.0,
-        ),
-    };
+    let truth = common::directional_truth;
     common::write_directional_capture(t.path(), w, h, &truth);
     let cap = DirectionalCapture::read(t.path(), &mut |_| true).unwrap();
     let src = TokenSource::directional(&cap);

@@ -155,23 +155,9 @@ fn warm_start_from_the_truth_needs_fewer_iterations_and_lands_close() {
 fn fits_a_directional_light_capture() {
     use svbrdf_inspector::fit::observations::DirectionalSource;
     use svbrdf_inspector::io::directional::DirectionalCapture;
-    use svbrdf_inspector::model::measurement::Surface;
-    use svbrdf_inspector::model::{LocalFrame, WardParams};
     let t = TempDir::new("ref-dir");
     let (w, h) = (6usize, 5usize);
-    let truth = |col: usize, row: usize| Surface {
-        brdf: WardParams {
-            diffuse: [0.5, 0.3, 0.2],
-            specular: [0.8; 3],
-            f0: 0.05,
-            sigma_x: 0.15,
-            sigma_y: 0.15,
-        },
-        frame: LocalFrame::flat(
-            Vec3::new(0.05 * col as f32 - 0.1, 0.04 * row as f32 - 0.08, 1.0).normalize(),
-            0.0,
-        ),
-    };
+    let truth = common::directional_truth;
     common::write_directional_capture(t.path(), w, h, &truth);
     let cap = DirectionalCapture::read(t.path(), &mut |_| true).unwrap();
     let src = DirectionalSource::new(&cap);

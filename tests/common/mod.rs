@@ -86,6 +86,25 @@ pub fn tree_bytes(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
     out
 }
 
+/// The surfaces of the synthetic directional capture: one material, a normal
+/// tilting across the image.
+pub fn directional_truth(col: usize, row: usize) -> svbrdf_inspector::model::measurement::Surface {
+    use svbrdf_inspector::model::{LocalFrame, Vec3, WardParams};
+    svbrdf_inspector::model::measurement::Surface {
+        brdf: WardParams {
+            diffuse: [0.5, 0.3, 0.2],
+            specular: [0.8; 3],
+            f0: 0.05,
+            sigma_x: 0.15,
+            sigma_y: 0.15,
+        },
+        frame: LocalFrame::flat(
+            Vec3::new(0.05 * col as f32 - 0.1, 0.04 * row as f32 - 0.08, 1.0).normalize(),
+            0.0,
+        ),
+    }
+}
+
 /// Writes a directional-light capture of `w` x `h` pixels (33 lights up to 60
 /// degrees, 16-bit PNGs at intensity 0.5, orthographic view from above) of the
 /// surfaces `truth(col, row)` into `dir`.
