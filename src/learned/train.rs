@@ -512,26 +512,13 @@ pub fn train(
         let t0 = std::time::Instant::now();
         let step = state.step;
         let batch = make_batch(&sources, &labels, settings, step);
-        let tb = t0.elapsed().as_secs_f64();
         let t = batch.to_tensors(&device);
         let losses = forward_losses(&net, &t);
         let lp = losses.parameter.clone().into_scalar::<f32>();
         let lr_ = losses.render.clone().into_scalar::<f32>();
-        let tf = t0.elapsed().as_secs_f64();
         let loss = losses.parameter + losses.render * settings.render_weight;
         let grads = GradientsParams::from_grads(loss.backward(), &net);
-        let tg = t0.elapsed().as_secs_f64();
         net = optim.step(learning_rate(settings, step), net, grads);
-        if std::env::var_os("SVBRDF_TRAIN_TIMING").is_some() {
-            eprintln!(
-                "k {} b {}: batch {tb:.3} forward {:.3} backward {:.3} step {:.3}",
-                batch.k,
-                batch.b,
-                tf - tb,
-                tg - tf,
-                t0.elapsed().as_secs_f64() - tg
-            );
-        }
         state.step += 1;
         let dt = t0.elapsed().as_secs_f64();
         state.seconds += dt;

@@ -452,6 +452,30 @@ impl InspectorApp {
         }
     }
 
+    /// A fit job of material `index` ended: on success its fits are listed
+    /// again and the material reloaded if shown. Returns the error to show
+    /// (none for success or cancel).
+    fn fit_finished(
+        &mut self,
+        ctx: &egui::Context,
+        index: usize,
+        result: Result<PathBuf, String>,
+    ) -> Option<String> {
+        match result {
+            Ok(_) => {
+                let dir = self.materials[index].dir.clone();
+                self.materials[index].fits = list_fits(&dir);
+                if self.selected == Some(index) {
+                    self.reload(ctx, index);
+                }
+                None
+            }
+            // A cancelled fit is no error.
+            Err(e) if e == "cancelled" => None,
+            Err(e) => Some(e),
+        }
+    }
+
     fn poll_jobs(&mut self, ctx: &egui::Context) {
         self.drain_tiles();
         if let Some((index, j)) = &mut self.learned_job
@@ -459,17 +483,7 @@ impl InspectorApp {
         {
             let index = *index;
             self.learned_job = None;
-            match r {
-                Ok(_) => {
-                    let dir = self.materials[index].dir.clone();
-                    self.materials[index].fits = list_fits(&dir);
-                    if self.selected == Some(index) {
-                        self.reload(ctx, index);
-                    }
-                }
-                Err(e) if e == "cancelled" => {}
-                Err(e) => self.learned_error = Some(e),
-            }
+            self.learned_error = self.fit_finished(ctx, index, r);
         }
         if let Some((index, _, j)) = &mut self.fit_job
             && let Some(r) = j.poll()
@@ -478,18 +492,7 @@ impl InspectorApp {
             self.fit_job = None;
             self.fit_tiles = None;
             self.partial = None;
-            match r {
-                Ok(_) => {
-                    let dir = self.materials[index].dir.clone();
-                    self.materials[index].fits = list_fits(&dir);
-                    if self.selected == Some(index) {
-                        self.reload(ctx, index);
-                    }
-                }
-                // A cancelled fit is no error.
-                Err(e) if e == "cancelled" => {}
-                Err(e) => self.fit_error = Some(e),
-            }
+            self.fit_error = self.fit_finished(ctx, index, r);
         }
         if let Some(j) = &mut self.demo_job
             && let Some(r) = j.poll()
