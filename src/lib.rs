@@ -15,6 +15,8 @@
 //! - [`rerender`]: re-renders a fit under measured geometries or a free light on
 //!   the CPU; [`metrics`]: SPEC 5's MAD, RMSE and parameter errors; [`eval`]: the
 //!   report over a test set.
+//! - [`gpu`]: the GPU twin of [`rerender`] for the compare view (WGSL in
+//!   `shaders/`, drawn through egui-wgpu paint callbacks or off screen).
 //! - [`demo`]: the built-in demo set in the user's data directory.
 //! - [`bench`]: the `bench` command's measurements.
 //! - [`ui`]: the eframe application; reads the store, sends commands to workers.
@@ -23,6 +25,7 @@ pub mod bench;
 pub mod demo;
 pub mod eval;
 pub mod fit;
+pub mod gpu;
 pub mod io;
 pub mod learned;
 pub mod metrics;

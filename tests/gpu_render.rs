@@ -1,0 +1,204 @@
+//! The GPU panel renderer (`shaders/panel.wgsl`, lavapipe in CI) against its CPU
+//! twin `rerender`: a simulated material's ground-truth fit under measured
+//! observations (measurement model), under free lights (radiance), and the error
+//! heat map's values, rendered into a float target one texel per pixel.
+//!
+//! Tolerance: the albedos and F0 go to the GPU as half floats, so the values may
+//! differ by their rounding (relative 2^-11 per albedo) plus single-precision
+//! differences of `exp`/`pow`: relative 2e-3 or 2e-4 absolute, with at most 0.5 %
+//! of the pixels (grazing, narrow highlights) allowed up to 2 %.
+
+mod common;
+
+use common::{TempDir, simulate};
+use svbrdf_inspector::gpu::{
+    ErrorMeasure, Lighting, PanelSpec, Renderer, Show, Target, Tone, headless,
+};
+use svbrdf_inspector::io::maps_folder::read_fit;
+use svbrdf_inspector::io::ubofab::{LoadOptions, Material};
+use svbrdf_inspector::model::Vec3;
+use svbrdf_inspector::rerender::{self, FreeLight, Stack};
+
+fn spec(left: Show, lighting: Lighting) -> PanelSpec {
+    PanelSpec {
+        left,
+        right: left,
+        wipe: None,
+        lighting,
+        exposure_stops: 0.0,
+        tone: Tone::Raw,
+        error: ErrorMeasure::Absolute,
+        error_scale: 1.0,
+        view: [0.0, 0.0, 1.0, 1.0],
+    }
+}
+
+fn floats(bytes: &[u8]) -> Vec<f32> {
+    bytes
+        .chunks_exact(4)
+        .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+        .collect()
+}
+
+/// Checks `gpu` (RGBA per pixel) channel `c` against `cpu`, relative to the
+/// magnitudes `scale` (the rendered values); returns the worst relative
+/// difference.
+fn compare(what: &str, gpu: &[f32], cpu: &[f32], c: usize, scale: &[f32]) -> f32 {
+    let mut worst = 0.0f32;
+    let mut loose = 0;
+    for (i, &want) in cpu.iter().enumerate() {
+        let got = gpu[4 * i + c];
+        let err = (got - want).abs();
+        let s = scale[i].abs();
+        worst = worst.max(err / s.max(0.1));
+        if err > (2e-3 * s).max(2e-4) {
+            loose += 1;
+            assert!(
+                err <= (2e-2 * s).max(2e-3),
+                "{what}: pixel {i}: gpu {got} cpu {want}"
+            );
+        }
+    }
+    assert!(
+        loose * 200 <= cpu.len(),
+        "{what}: {loose} of {} pixels beyond the tight tolerance",
+        cpu.len()
+    );
+    worst
+}
+
+#[test]
+fn panels_match_the_cpu_renderer() {
+    let t = TempDir::new("gpu");
+    let dirs = simulate(t.path(), 2, 24, 5, 0.01, false);
+    let state = match headless() {
+        Ok(s) => s,
+        Err(e) => panic!("the GPU renderer needs a wgpu adapter (lavapipe in CI): {e}"),
+    };
+    println!("adapter: {:?}", state.adapter.get_info());
+    let (device, queue) = (&state.device, &state.queue);
+    let format = svbrdf_inspector::gpu::wgpu::TextureFormat::Rgba32Float;
+    let mut renderer = Renderer::new(device, queue, format);
+    for dir in &dirs {
+        let m = Material::load(dir, LoadOptions::default(), &mut |_| true).unwrap();
+        let (gt, _) = read_fit(&dir.join("fits/ground-truth")).unwrap();
+        let (w, h) = (m.width, m.height);
+        renderer
+            .set_material(device, queue, w, h, &m.xyz_mm)
+            .unwrap();
+        renderer.set_fits(device, queue, &[&gt]).unwrap();
+        let target = Target::new(device, w as u32, h as u32, format);
+        let obs = rerender::observations(&m);
+        let mut worst = 0.0f32;
+        // Pan and poly observations from every camera.
+        for k in (0..obs.len()).step_by(37) {
+            let (stack, index, o, name) = obs[k];
+            let mut meas = vec![0.0; w * h];
+            match stack {
+                Stack::Pan => m.pan.image_into(index, &mut meas),
+                Stack::Poly => m.poly.image_into(index, &mut meas),
+            }
+            renderer.set_measured(queue, &meas).unwrap();
+            let mut cpu = vec![0.0; w * h];
+            rerender::render_observation(&gt, &m.xyz_mm, &o, &mut cpu);
+            for (slot, show) in [Show::Measured, Show::FitA, Show::ErrorAMeasured]
+                .into_iter()
+                .enumerate()
+            {
+                renderer.prepare_panel(device, queue, slot, &spec(show, Lighting::Observation(o)));
+                let mut enc = device.create_command_encoder(&Default::default());
+                target.draw(&mut enc, &renderer, slot, Some(0), None);
+                queue.submit([enc.finish()]);
+                let gpu = floats(&target.read(device, queue));
+                let what = format!("{name} {show:?}");
+                match show {
+                    Show::Measured => {
+                        for (i, &v) in meas.iter().enumerate() {
+                            let (got, valid) = (gpu[4 * i], gpu[4 * i + 3]);
+                            if v < 0.0 {
+                                assert_eq!(valid, 0.0, "{what}: masked pixel {i}");
+                            } else {
+                                assert_eq!(got, v, "{what}: pixel {i}");
+                            }
+                        }
+                    }
+                    Show::FitA => worst = worst.max(compare(&what, &gpu, &cpu, 0, &cpu)),
+                    _ => {
+                        // |fit - meas| where both are valid, flagged as an error.
+                        let err: Vec<f32> = cpu
+                            .iter()
+                            .zip(&meas)
+                            .map(|(&c, &v)| if v < 0.0 { 0.0 } else { (c - v).abs() })
+                            .collect();
+                        for (i, &v) in meas.iter().enumerate() {
+                            assert_eq!(gpu[4 * i + 3], if v < 0.0 { 0.0 } else { 2.0 }, "{what}");
+                        }
+                        compare(&what, &gpu, &err, 0, &cpu);
+                    }
+                }
+            }
+        }
+        // Free lights from several directions and distances; camera overhead.
+        for (k, &(theta, phi, d)) in [
+            (0.2f32, 0.3f32, 400.0f32),
+            (0.9, 2.0, 250.0),
+            (1.3, -1.0, 900.0),
+        ]
+        .iter()
+        .enumerate()
+        {
+            let light = FreeLight {
+                light_mm: Vec3::new(
+                    theta.sin() * phi.cos(),
+                    theta.sin() * phi.sin(),
+                    theta.cos(),
+                ) * d,
+                camera_mm: Vec3::new(10.0, -20.0, 640.0),
+                reference_distance_mm: 300.0,
+            };
+            renderer.prepare_panel(device, queue, 0, &spec(Show::FitA, Lighting::Free(light)));
+            let mut enc = device.create_command_encoder(&Default::default());
+            target.draw(&mut enc, &renderer, 0, Some(0), None);
+            queue.submit([enc.finish()]);
+            let gpu = floats(&target.read(device, queue));
+            let cpu = rerender::render_free_light(&gt, &m.xyz_mm, &light);
+            for c in 0..3 {
+                let channel: Vec<f32> = cpu.iter().map(|p| p[c]).collect();
+                worst = worst.max(compare(
+                    &format!("free light {k} channel {c}"),
+                    &gpu,
+                    &channel,
+                    c,
+                    &channel,
+                ));
+            }
+        }
+        println!("{}: worst relative difference {worst:.2e}", dir.display());
+    }
+}
+
+#[test]
+fn a_fit_of_another_size_is_refused() {
+    let state = headless().expect("a wgpu adapter");
+    let (device, queue) = (&state.device, &state.queue);
+    let mut r = Renderer::new(
+        device,
+        queue,
+        svbrdf_inspector::gpu::wgpu::TextureFormat::Rgba8Unorm,
+    );
+    let p = svbrdf_inspector::model::WardParams {
+        diffuse: [0.5; 3],
+        specular: [0.0; 3],
+        f0: 0.04,
+        sigma_x: 0.2,
+        sigma_y: 0.2,
+    };
+    let maps = svbrdf_inspector::model::SvbrdfMaps::uniform(4, 4, 4.0, 4.0, &p);
+    let pos = rerender::nominal_positions(&maps);
+    r.set_material(device, queue, 4, 4, &pos).unwrap();
+    let other = svbrdf_inspector::model::SvbrdfMaps::uniform(5, 4, 5.0, 4.0, &p);
+    let e = r.set_fits(device, queue, &[&other]).unwrap_err();
+    assert!(e.to_string().contains("a fit is 20 values"), "{e}");
+    assert!(r.set_measured(queue, &[0.0; 3]).is_err());
+    assert!(r.set_material(device, queue, 4, 4, &pos[..3]).is_err());
+}
