@@ -101,6 +101,23 @@ fn load_fit(
     }
 }
 
+/// SPEC 5's normalised MAD and RMSE of each pair a comparison has:
+/// (`learned_reference` | `measured_reference` | `measured_learned`, MAD, RMSE).
+#[must_use]
+pub fn pair_numbers(
+    cmp: &crate::metrics::StackComparison,
+    normaliser: f64,
+) -> Vec<(&'static str, f64, f64)> {
+    [
+        ("learned_reference", cmp.learned_reference),
+        ("measured_reference", cmp.measured_reference),
+        ("measured_learned", cmp.measured_learned),
+    ]
+    .into_iter()
+    .filter_map(|(key, sums)| sums.map(|s| (key, s.mad(normaliser), s.rmse(normaliser))))
+    .collect()
+}
+
 /// Evaluates one material folder.
 pub fn evaluate_material(
     dir: &Path,
@@ -127,15 +144,9 @@ pub fn evaluate_material(
     let mut mad = BTreeMap::new();
     let mut rmse = BTreeMap::new();
     if let Some(n) = normaliser {
-        for (key, sums) in [
-            ("learned_reference", cmp.learned_reference),
-            ("measured_reference", cmp.measured_reference),
-            ("measured_learned", cmp.measured_learned),
-        ] {
-            if let Some(s) = sums {
-                mad.insert(key.to_string(), s.mad(n));
-                rmse.insert(key.to_string(), s.rmse(n));
-            }
+        for (key, m, r) in pair_numbers(&cmp, n) {
+            mad.insert(key.to_string(), m);
+            rmse.insert(key.to_string(), r);
         }
     }
     let mut params = BTreeMap::new();

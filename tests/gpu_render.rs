@@ -106,7 +106,9 @@ fn panels_match_the_cpu_renderer() {
                 .enumerate()
             {
                 renderer.prepare_panel(device, queue, slot, &spec(show, Lighting::Observation(o)));
-                let mut enc = device.create_command_encoder(&Default::default());
+                let mut enc = device.create_command_encoder(
+                    &svbrdf_inspector::gpu::wgpu::CommandEncoderDescriptor::default(),
+                );
                 target.draw(&mut enc, &renderer, slot, Some(0), None);
                 queue.submit([enc.finish()]);
                 let gpu = floats(&target.read(device, queue));
@@ -157,7 +159,9 @@ fn panels_match_the_cpu_renderer() {
                 reference_distance_mm: 300.0,
             };
             renderer.prepare_panel(device, queue, 0, &spec(Show::FitA, Lighting::Free(light)));
-            let mut enc = device.create_command_encoder(&Default::default());
+            let mut enc = device.create_command_encoder(
+                &svbrdf_inspector::gpu::wgpu::CommandEncoderDescriptor::default(),
+            );
             target.draw(&mut enc, &renderer, 0, Some(0), None);
             queue.submit([enc.finish()]);
             let gpu = floats(&target.read(device, queue));

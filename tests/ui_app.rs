@@ -1,7 +1,9 @@
 //! The real inspector app under egui_kittest with wgpu (lavapipe in CI): it lists
 //! the materials of a set, loads the selected one in the background and shows
-//! MEAS beside the ground-truth re-rendering, steps through observations, and
-//! shows a failed load's error.
+//! MEAS beside the fits re-rendered on the GPU, steps through observations (the
+//! MEAS panel changes), moves the free light by dragging (the REF panel
+//! changes), opens the pixel probe on a click, shows heat maps with the
+//! material's numbers and the maps tab, and shows a failed load's error.
 
 mod common;
 
@@ -176,4 +178,164 @@ fn fits_the_learned_model_in_the_background_and_shows_ours() {
         vec!["ground-truth".to_string(), "learned".to_string()]
     );
     h.get_by_label("Refit learned");
+}
+
+/// The panel's pixels in a rendered frame (1 point = 1 pixel in these tests).
+fn crop(img: &image::RgbaImage, rect: egui::Rect) -> Vec<u8> {
+    let mut out = Vec::new();
+    for y in rect.top().ceil() as u32..rect.bottom().floor() as u32 {
+        for x in rect.left().ceil() as u32..rect.right().floor() as u32 {
+            out.extend_from_slice(&img.get_pixel(x, y).0);
+        }
+    }
+    out
+}
+
+fn panel(h: &Harness<'_, InspectorApp>, title: &str) -> egui::Rect {
+    h.state()
+        .panels
+        .iter()
+        .find(|p| p.title.starts_with(title))
+        .unwrap_or_else(|| panic!("no panel {title}: {:?}", h.state().panel_titles()))
+        .rect
+}
+
+fn mean_abs_difference(a: &[u8], b: &[u8]) -> f64 {
+    assert_eq!(a.len(), b.len());
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| f64::from(x.abs_diff(*y)))
+        .sum::<f64>()
+        / a.len() as f64
+}
+
+/// A set whose material has its ground truth also as `fits/reference` (REF).
+fn set_with_reference(tag: &str) -> TempDir {
+    let t = TempDir::new(tag);
+    let dirs = simulate(t.path(), 1, 32, 8, 0.01, false);
+    common::copy_tree(
+        &dirs[0].join("fits/ground-truth"),
+        &dirs[0].join("fits/reference"),
+    );
+    t
+}
+
+#[test]
+fn another_observation_changes_the_meas_panel() {
+    let t = set_with_reference("ui-obs");
+    let mut h = harness(vec![t.path().to_path_buf()]);
+    wait_until(&mut h, "the panels", |a| {
+        a.loaded.is_some() && !a.busy() && a.panel_titles().len() == 3
+    });
+    assert_eq!(h.state().panel_titles(), ["MEAS", "REF", "GT"]);
+    let before = crop(&h.render().unwrap(), panel(&h, "MEAS"));
+    // Another LED of the same camera.
+    for _ in 0..5 {
+        h.get_by_label("Next >").click();
+        h.run_steps(1);
+    }
+    h.run_steps(2);
+    assert_eq!(h.state().observation, 5);
+    let after = crop(&h.render().unwrap(), panel(&h, "MEAS"));
+    let d = mean_abs_difference(&before, &after);
+    println!("MEAS panel: mean |difference| {d:.2} of 255");
+    assert!(d > 1.0, "the MEAS panel did not change ({d})");
+}
+
+#[test]
+fn dragging_the_free_light_changes_the_ref_panel() {
+    let t = set_with_reference("ui-light");
+    let mut h = harness(vec![t.path().to_path_buf()]);
+    wait_until(&mut h, "the panels", |a| {
+        a.loaded.is_some() && !a.busy() && a.panels.len() == 3
+    });
+    h.get_by_label("Free light").click();
+    h.run_steps(3);
+    assert!(h.state().free_light);
+    let rect = panel(&h, "REF");
+    let before = crop(&h.render().unwrap(), rect);
+    let light_before = h.state().light;
+    // Drag on the REF image from its centre to the lower left.
+    let from = rect.center();
+    let to = rect.left_bottom() + egui::vec2(10.0, -10.0);
+    h.hover_at(from);
+    h.run_steps(1);
+    h.drag_at(from);
+    h.run_steps(1);
+    for k in 1..=5 {
+        h.hover_at(from + (to - from) * (k as f32 / 5.0));
+        h.run_steps(1);
+    }
+    h.drop_at(to);
+    h.run_steps(2);
+    let light = h.state().light;
+    assert_ne!(light, light_before);
+    // Lower left of the image = light towards -x, -y.
+    assert!(
+        light.phi < -std::f32::consts::FRAC_PI_2,
+        "phi {}",
+        light.phi
+    );
+    let after = crop(&h.render().unwrap(), rect);
+    let d = mean_abs_difference(&before, &after);
+    println!("REF panel: mean |difference| {d:.2} of 255");
+    assert!(d > 1.0, "the REF panel did not change ({d})");
+    // MEAS shows the nearest LED of the camera.
+    assert!(h.state().panel_titles()[0].starts_with("MEAS (nearest LED"));
+}
+
+#[test]
+fn clicking_a_pixel_opens_the_probe_plot() {
+    let t = set_with_reference("ui-probe");
+    let mut h = harness(vec![t.path().to_path_buf()]);
+    wait_until(&mut h, "the panels", |a| {
+        a.loaded.is_some() && !a.busy() && a.panels.len() == 3
+    });
+    let rect = panel(&h, "MEAS");
+    // The centre of a 32 px image.
+    h.hover_at(rect.center());
+    h.run_steps(1);
+    h.event(egui::Event::PointerButton {
+        pos: rect.center(),
+        button: egui::PointerButton::Primary,
+        pressed: true,
+        modifiers: egui::Modifiers::NONE,
+    });
+    h.event(egui::Event::PointerButton {
+        pos: rect.center(),
+        button: egui::PointerButton::Primary,
+        pressed: false,
+        modifiers: egui::Modifiers::NONE,
+    });
+    h.run_steps(3);
+    let probe = h.state().probe.clone().expect("the probe opened");
+    assert_eq!(probe.pixel, (16, 16));
+    assert_eq!(probe.names.len(), h.state().observation_count());
+    // REF and GT are the same maps: the same predictions.
+    assert_eq!(probe.predictions.len(), 2);
+    assert_eq!(probe.predictions[0].1, probe.predictions[1].1);
+    h.get_by_label_contains("Pixel probe (16, 16)");
+    h.get_by_label_contains("MAD REF");
+}
+
+#[test]
+fn the_errors_tab_shows_heat_maps_and_numbers_and_the_maps_tab_every_map() {
+    let t = set_with_reference("ui-errors");
+    let mut h = harness(vec![t.path().to_path_buf()]);
+    wait_until(&mut h, "the panels", |a| {
+        a.loaded.is_some() && !a.busy() && a.panels.len() == 3
+    });
+    h.get_by_label("Errors").click();
+    wait_until(&mut h, "the numbers", |a| a.numbers.is_some() && !a.busy());
+    assert_eq!(h.state().panel_titles(), ["|REF − MEAS|", "|GT − MEAS|"]);
+    let n = h.state().numbers.clone().unwrap();
+    assert_eq!(n.reference, "reference");
+    assert_eq!(n.rows.len(), 1, "{n:?}");
+    assert!(n.rows[0].1 > 0.0 && n.rows[0].1 < 0.05, "{n:?}");
+    h.get_by_label_contains("MEAS vs REF");
+    h.get_by_label("Maps").click();
+    wait_until(&mut h, "the maps", |a| a.maps_shown() == 8 && !a.busy());
+    for label in ["a_d", "sigma_x", "normal", "height", "|REF − GT|"] {
+        h.get_by_label(label);
+    }
 }

@@ -258,6 +258,37 @@ impl FitPack {
     }
 }
 
+/// The colour map of heat maps and false colour (the twin of `inferno` in
+/// `shaders/panel.wgsl`), t in [0, 1], as linear-free display values in [0, 1].
+#[must_use]
+pub fn inferno(t: f32) -> [f32; 3] {
+    const C: [[f32; 3]; 7] = [
+        [0.000_218_940_37, 0.001_651_004_6, -0.019_480_898],
+        [0.106_513_42, 0.563_956_44, 3.932_712_4],
+        [11.602_493, -3.972_854, -15.942_394],
+        [-41.703_995, 17.436_4, 44.354_145],
+        [77.162_94, -33.402_36, -81.807_31],
+        [-71.319_43, 32.626_064, 73.209_52],
+        [25.131_126, -12.242_669, -23.070_325],
+    ];
+    let t = if t.is_nan() { 0.0 } else { t.clamp(0.0, 1.0) };
+    let mut out = [0.0; 3];
+    for (c, o) in out.iter_mut().enumerate() {
+        let mut v = C[6][c];
+        for k in (0..6).rev() {
+            v = C[k][c] + t * v;
+        }
+        *o = v.clamp(0.0, 1.0);
+    }
+    out
+}
+
+/// [`inferno`] as 8-bit sRGB-encoded colour.
+#[must_use]
+pub fn inferno8(t: f32) -> [u8; 3] {
+    inferno(t).map(|c| (c * 255.0 + 0.5) as u8)
+}
+
 /// Why the renderer cannot take some data.
 #[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
 pub enum GpuError {
@@ -307,7 +338,7 @@ pub struct Renderer {
     empty_fit: wgpu::BindGroup,
     panels: Vec<(wgpu::Buffer, wgpu::BindGroup)>,
     /// What the caller uploaded (material generation, fits), to skip uploads.
-    pub key: Option<(u64, usize)>,
+    pub key: Option<(u64, u64)>,
     /// Which observation the measured texture holds.
     pub measured_key: Option<(u64, usize)>,
 }
@@ -828,6 +859,7 @@ impl Target {
     }
 
     /// Copies the target out (waits for the GPU): rows of `width` texels.
+    #[must_use]
     pub fn read(&self, device: &wgpu::Device, queue: &wgpu::Queue) -> Vec<u8> {
         let (w, h) = self.size;
         let row = w * self.texel_bytes;
@@ -969,6 +1001,19 @@ mod tests {
         // Zoom 4 about the centre shows a quarter of the width.
         let z = view_rect((400.0, 400.0), 200, 100, (0.5, 0.5), 4.0);
         assert!((z[2] - 0.25).abs() < 1e-6 && (z[0] - 0.375).abs() < 1e-6);
+    }
+
+    #[test]
+    fn inferno_runs_dark_to_bright() {
+        let lum = |c: [f32; 3]| 0.2126 * c[0] + 0.7152 * c[1] + 0.0722 * c[2];
+        let mut last = -1.0;
+        for k in 0..=20 {
+            let l = lum(inferno(k as f32 / 20.0));
+            assert!(l > last, "not increasing at {k}");
+            last = l;
+        }
+        assert!(lum(inferno(0.0)) < 0.01 && lum(inferno(1.0)) > 0.9);
+        assert_eq!(inferno(f32::NAN), inferno(0.0));
     }
 
     #[test]

@@ -2,6 +2,10 @@
 //! selected material's measured image beside the fits re-rendered under the same
 //! observation, and every running job in the status bar.
 
+mod view;
+
+pub use view::{fit_title, nearest_observation};
+
 use super::jobs::Job;
 use crate::demo;
 use crate::io::maps_folder::read_fit;
@@ -10,7 +14,7 @@ use crate::io::ubofab::{
     LoadOptions, Material, MaterialFiles, is_material_dir, list_fits, list_materials,
 };
 use crate::model::SvbrdfMaps;
-use crate::rerender::{self, Stack};
+use crate::rerender;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -73,13 +77,75 @@ pub struct Loaded {
     pub fits: Vec<(String, Result<Arc<SvbrdfMaps>, String>)>,
 }
 
-/// Rendered panels for one observation.
-pub struct Panels {
-    /// Which material generation and observation they show.
-    pub key: (u64, usize, i32, u64),
-    /// Title and RGB image (tone-mapped) per panel.
-    pub images: Vec<(String, egui::ColorImage)>,
+/// The tabs of the material view.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Tab {
+    /// MEAS | REF | OURS (| GT) re-rendered.
+    Compare,
+    /// Error heat maps and this material's SPEC 5 numbers.
+    Errors,
+    /// Each parameter map of the fits and their difference.
+    Maps,
 }
+
+/// What a panel (or one side of a wipe) shows.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Source {
+    /// The measured image.
+    Measured,
+    /// Fit slot k re-rendered.
+    Fit(usize),
+    /// |fit k - MEAS|.
+    ErrorMeasured(usize),
+    /// |fit a - fit b|.
+    ErrorFits(usize, usize),
+}
+
+/// A panel drawn this frame: its title and where it is on screen.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PanelInfo {
+    /// Title shown above it.
+    pub title: String,
+    /// Screen rectangle (points).
+    pub rect: egui::Rect,
+}
+
+/// The wipe: one large panel split between two sources.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Wipe {
+    /// Shown left of the line.
+    pub left: Source,
+    /// Shown right of the line.
+    pub right: Source,
+    /// The line's position across the panel, 0..1.
+    pub position: f32,
+}
+
+/// This material's SPEC 5 numbers (MAD and RMSE, normalised).
+#[derive(Clone, Debug, PartialEq)]
+pub struct MaterialNumbers {
+    /// The fit in the reference role.
+    pub reference: String,
+    /// Pair name, MAD, RMSE.
+    pub rows: Vec<(String, f64, f64)>,
+    /// Valid observations compared.
+    pub observations: u64,
+}
+
+/// The maps tab's textures: per map kind, per fit, and the difference.
+type MapTextures = (
+    crate::ui::maps_view::MapKind,
+    Vec<egui::TextureHandle>,
+    Option<(egui::TextureHandle, f32)>,
+);
+
+/// The maps tab's images: per map kind, one image per fit slot, then the
+/// difference of the chosen pair with its mean.
+pub type MapImages = Vec<(
+    crate::ui::maps_view::MapKind,
+    Vec<egui::ColorImage>,
+    Option<(egui::ColorImage, f32)>,
+)>;
 
 /// The application state.
 pub struct InspectorApp {
@@ -101,18 +167,53 @@ pub struct InspectorApp {
     pub exposure: f32,
     /// The path field's text.
     pub path_text: String,
+    /// The tab shown.
+    pub tab: Tab,
+    /// Free light instead of the measured observation.
+    pub free_light: bool,
+    /// The free light.
+    pub light: super::compare::FreeLightState,
+    /// Shared zoom and pan.
+    pub view: super::compare::ViewState,
+    /// Tone mapping of values.
+    pub tone: crate::gpu::Tone,
+    /// Error measure of heat maps.
+    pub error_measure: crate::gpu::ErrorMeasure,
+    /// The error at the top of the colour bar.
+    pub error_scale: f32,
+    /// The wipe, when on.
+    pub wipe: Option<Wipe>,
+    /// The probed pixel's series.
+    pub probe: Option<super::probe::ProbeData>,
+    /// Probe plot ordered by half-angle instead of observation.
+    pub probe_by_half_angle: bool,
+    /// The pixel under the cursor.
+    pub hover: Option<(usize, usize)>,
+    /// The panels drawn in the last frame.
+    pub panels: Vec<PanelInfo>,
+    /// A problem of the GPU renderer (shown instead of the panels).
+    pub gpu_error: Option<String>,
+    /// The maps tab's difference pair (fit slots).
+    pub maps_pair: (usize, usize),
+    /// This material's numbers, once computed.
+    pub numbers: Option<MaterialNumbers>,
     generation: u64,
+    /// Bumped whenever the fits shown change (reload, partial fit tiles).
+    fits_version: u64,
     demo_job: Option<Job<PathBuf>>,
     load_job: Option<Job<Loaded>>,
-    render_job: Option<Job<Panels>>,
-    panels: Option<(Panels, Vec<egui::TextureHandle>)>,
+    numbers_job: Option<Job<MaterialNumbers>>,
+    maps_job: Option<Job<MapImages>>,
+    maps_key: Option<(u64, (usize, usize))>,
+    maps_textures: Vec<MapTextures>,
+    /// The measured image on the CPU (for read-outs): (generation, observation).
+    meas_cache: Option<((u64, usize), Vec<f32>)>,
     /// The running reference fit: material index, start time, job.
     fit_job: Option<(usize, std::time::Instant, Job<PathBuf>)>,
     /// Tiles of the running fit as they finish, and the partial maps they fill
     /// (pixels not yet fitted are invalid), shown as "REF (fitting)".
     fit_tiles: Option<std::sync::mpsc::Receiver<crate::fit::reference::TileResult>>,
     partial: Option<(u64, Arc<SvbrdfMaps>)>,
-    partial_version: u64,
     partial_shown: std::time::Instant,
     /// Error of the last fit.
     pub fit_error: Option<String>,
@@ -137,18 +238,36 @@ impl InspectorApp {
             observation: 0,
             exposure: 0.0,
             path_text: String::new(),
+            tab: Tab::Compare,
+            free_light: false,
+            light: super::compare::FreeLightState::default(),
+            view: super::compare::ViewState::default(),
+            tone: crate::gpu::Tone::Srgb,
+            error_measure: crate::gpu::ErrorMeasure::Absolute,
+            error_scale: 0.05,
+            wipe: None,
+            probe: None,
+            probe_by_half_angle: false,
+            hover: None,
+            panels: Vec::new(),
+            gpu_error: None,
+            maps_pair: (0, 1),
+            numbers: None,
             generation: 0,
+            fits_version: 0,
             demo_job: None,
             load_job: None,
-            render_job: None,
-            panels: None,
+            numbers_job: None,
+            maps_job: None,
+            maps_key: None,
+            maps_textures: Vec::new(),
+            meas_cache: None,
             fit_job: None,
             fit_error: None,
             learned_job: None,
             learned_error: None,
             fit_tiles: None,
             partial: None,
-            partial_version: 0,
             partial_shown: std::time::Instant::now(),
         };
         if paths.is_empty() {
@@ -322,7 +441,12 @@ impl InspectorApp {
         self.generation += 1;
         self.loaded = None;
         self.load_error = None;
-        self.panels = None;
+        self.fits_version += 1;
+        self.numbers = None;
+        self.meas_cache = None;
+        if let Some(j) = self.numbers_job.take() {
+            j.cancel();
+        }
         if let Some(j) = self.load_job.take() {
             j.cancel();
         }
@@ -377,61 +501,16 @@ impl InspectorApp {
     pub fn busy(&self) -> bool {
         self.demo_job.is_some()
             || self.load_job.is_some()
-            || self.render_job.is_some()
+            || self.numbers_job.is_some()
+            || self.maps_job.is_some()
             || self.fit_job.is_some()
             || self.learned_job.is_some()
     }
 
-    /// The titles of the panels shown now.
+    /// The titles of the panels drawn in the last frame.
     #[must_use]
     pub fn panel_titles(&self) -> Vec<String> {
-        self.panels
-            .as_ref()
-            .map(|(p, _)| p.images.iter().map(|(t, _)| t.clone()).collect())
-            .unwrap_or_default()
-    }
-
-    fn request_render(&mut self, ctx: &egui::Context) {
-        let Some(loaded) = &self.loaded else { return };
-        let key = (
-            self.generation,
-            self.observation,
-            (self.exposure * 100.0) as i32,
-            self.partial_version,
-        );
-        if self.panels.as_ref().is_some_and(|(p, _)| p.key == key)
-            || self
-                .render_job
-                .as_ref()
-                .is_some_and(|j| j.generation == key.0 && j.status == format!("{key:?}"))
-        {
-            return;
-        }
-        if let Some(j) = self.render_job.take() {
-            j.cancel();
-        }
-        let material = loaded.material.clone();
-        let mut fits: Vec<(String, Arc<SvbrdfMaps>)> = loaded
-            .fits
-            .iter()
-            .filter_map(|(n, r)| r.as_ref().ok().map(|m| (n.clone(), m.clone())))
-            .collect();
-        if let Some((generation, partial)) = &self.partial
-            && *generation == self.generation
-        {
-            fits.retain(|(n, _)| n != "reference");
-            fits.push(("reference (fitting)".to_string(), partial.clone()));
-        }
-        let (observation, exposure) = (self.observation, self.exposure);
-        let mut job = Job::spawn(
-            ctx,
-            "image-renderer",
-            "Rendering",
-            self.generation,
-            move |_| Ok(render_panels(&material, &fits, observation, exposure, key)),
-        );
-        job.status = format!("{key:?}");
-        self.render_job = Some(job);
+        self.panels.iter().map(|p| p.title.clone()).collect()
     }
 
     fn drain_tiles(&mut self) {
@@ -447,7 +526,7 @@ impl InspectorApp {
         }
         // Re-render the partial fit at most twice a second.
         if any && self.partial_shown.elapsed().as_secs_f32() > 0.5 {
-            self.partial_version += 1;
+            self.fits_version += 1;
             self.partial_shown = std::time::Instant::now();
         }
     }
@@ -520,26 +599,37 @@ impl InspectorApp {
                 }
             }
         }
-        if let Some(j) = &mut self.render_job
+        if let Some(j) = &mut self.numbers_job
             && let Some(r) = j.poll()
         {
-            self.render_job = None;
-            if let Ok(p) = r
-                && p.key.0 == self.generation
-            {
-                let textures = p
-                    .images
-                    .iter()
-                    .enumerate()
-                    .map(|(k, (_, img))| {
-                        ctx.load_texture(
-                            format!("panel-{k}"),
-                            img.clone(),
-                            egui::TextureOptions::NEAREST,
-                        )
+            let current = j.generation == self.generation;
+            self.numbers_job = None;
+            if current && let Ok(n) = r {
+                self.numbers = Some(n);
+            }
+        }
+        if let Some(j) = &mut self.maps_job
+            && let Some(r) = j.poll()
+        {
+            let current = j.generation == self.fits_version;
+            self.maps_job = None;
+            if current && let Ok(images) = r {
+                let tex = |name: String, img: egui::ColorImage| {
+                    ctx.load_texture(name, img, egui::TextureOptions::NEAREST)
+                };
+                self.maps_textures = images
+                    .into_iter()
+                    .map(|(kind, per_fit, diff)| {
+                        let per_fit = per_fit
+                            .into_iter()
+                            .enumerate()
+                            .map(|(k, img)| tex(format!("map-{kind:?}-{k}"), img))
+                            .collect();
+                        let diff =
+                            diff.map(|(img, mean)| (tex(format!("map-{kind:?}-diff"), img), mean));
+                        (kind, per_fit, diff)
                     })
                     .collect();
-                self.panels = Some((p, textures));
             }
         }
     }
@@ -575,7 +665,7 @@ impl InspectorApp {
         }
     }
 
-    fn material_ui(&mut self, ui: &mut egui::Ui) {
+    fn material_ui(&mut self, ui: &mut egui::Ui, rs: Option<&eframe::egui_wgpu::RenderState>) {
         if let Some(e) = &self.load_error {
             ui.colored_label(ui.visuals().error_fg_color, format!("Could not load: {e}"));
             return;
@@ -636,49 +726,18 @@ impl InspectorApp {
         if start_learned {
             self.start_learned_fit(ui.ctx());
         }
-        let Some(loaded) = &self.loaded else { return };
-        let m = &loaded.material;
-        let count = self.observation_count();
-        let names = observation_names(m);
         ui.horizontal(|ui| {
-            ui.label("Observation");
-            if ui.button("< Prev").clicked() {
-                self.observation = self.observation.saturating_sub(1);
-            }
-            egui::ComboBox::from_id_salt("observation")
-                .selected_text(names.get(self.observation).cloned().unwrap_or_default())
-                .height(400.0)
-                .show_ui(ui, |ui| {
-                    for (k, n) in names.iter().enumerate() {
-                        ui.selectable_value(&mut self.observation, k, n);
-                    }
-                });
-            if ui.button("Next >").clicked() {
-                self.observation = (self.observation + 1).min(count.saturating_sub(1));
-            }
-            ui.label(format!("{} / {count}", self.observation + 1));
-            ui.separator();
-            ui.add(egui::Slider::new(&mut self.exposure, -6.0..=6.0).text("exposure (stops)"));
+            ui.selectable_value(&mut self.tab, Tab::Compare, "Compare");
+            ui.selectable_value(&mut self.tab, Tab::Errors, "Errors");
+            ui.selectable_value(&mut self.tab, Tab::Maps, "Maps");
         });
-        if ui.input(|i| i.key_pressed(egui::Key::ArrowRight)) {
-            self.observation = (self.observation + 1).min(count.saturating_sub(1));
-        }
-        if ui.input(|i| i.key_pressed(egui::Key::ArrowLeft)) {
-            self.observation = self.observation.saturating_sub(1);
-        }
-        if let Some((p, textures)) = &self.panels {
-            let n = textures.len().max(1) as f32;
-            let avail = ui.available_size();
-            let side = ((avail.x - 12.0 * n) / n).min(avail.y - 30.0).max(64.0);
-            ui.horizontal(|ui| {
-                for ((title, _), tex) in p.images.iter().zip(textures) {
-                    ui.vertical(|ui| {
-                        ui.strong(title);
-                        let aspect = tex.size()[1] as f32 / tex.size()[0] as f32;
-                        ui.image((tex.id(), egui::vec2(side, side * aspect)));
-                    });
-                }
-            });
+        ui.separator();
+        match self.tab {
+            Tab::Compare | Tab::Errors => self.panels_ui(ui, rs),
+            Tab::Maps => {
+                self.panels.clear();
+                self.maps_ui(ui);
+            }
         }
     }
 
@@ -750,6 +809,21 @@ impl InspectorApp {
         });
     }
 
+    /// Folders dropped onto the window open as a set.
+    fn open_dropped(&mut self, ctx: &egui::Context) {
+        let dropped: Vec<PathBuf> = ctx.input(|i| {
+            i.raw
+                .dropped_files
+                .iter()
+                .map(|f| f.path().to_path_buf())
+                .filter(|p| !p.as_os_str().is_empty())
+                .collect()
+        });
+        if !dropped.is_empty() {
+            self.open(ctx, dropped);
+        }
+    }
+
     fn open_ui(&mut self, ui: &mut egui::Ui) {
         ui.horizontal(|ui| {
             ui.label("Folder");
@@ -773,7 +847,6 @@ impl InspectorApp {
     }
 }
 
-/// Names of the point-lit observations, pan then poly channels.
 #[must_use]
 /// The names of the point-lit observations, in panel order.
 pub fn observation_names(m: &Material) -> Vec<String> {
@@ -783,64 +856,17 @@ pub fn observation_names(m: &Material) -> Vec<String> {
         .collect()
 }
 
-fn to_image(values: &[f32], w: usize, h: usize, exposure: f32) -> egui::ColorImage {
-    let mut rgb = Vec::with_capacity(w * h * 3);
-    for &v in values {
-        if v < 0.0 {
-            // Invalid observation: a dim magenta, never mistaken for black.
-            rgb.extend([70, 0, 70]);
-        } else {
-            rgb.extend(rerender::tonemap_srgb8([v; 3], exposure));
-        }
-    }
-    egui::ColorImage::from_rgb([w, h], &rgb)
-}
-
-/// Renders MEAS and every fit under observation `index` (CPU).
-#[must_use]
-pub fn render_panels(
-    m: &Material,
-    fits: &[(String, Arc<SvbrdfMaps>)],
-    index: usize,
-    exposure: f32,
-    key: (u64, usize, i32, u64),
-) -> Panels {
-    let obs = rerender::observations(m);
-    let (w, h) = (m.width, m.height);
-    let mut images = Vec::new();
-    if let Some((stack, k, o, _)) = obs.get(index) {
-        let mut meas = vec![0.0; w * h];
-        match stack {
-            Stack::Pan => m.pan.image_into(*k, &mut meas),
-            Stack::Poly => m.poly.image_into(*k, &mut meas),
-        }
-        images.push(("MEAS".to_string(), to_image(&meas, w, h, exposure)));
-        for (name, maps) in fits {
-            let mut img = vec![0.0; w * h];
-            rerender::render_observation(maps, &m.xyz_mm, o, &mut img);
-            let title = match name.as_str() {
-                "reference" => "REF".to_string(),
-                "reference (fitting)" => "REF (fitting)".to_string(),
-                "learned" => "OURS".to_string(),
-                "ground-truth" => "GT".to_string(),
-                other => other.to_string(),
-            };
-            images.push((title, to_image(&img, w, h, exposure)));
-        }
-    }
-    Panels { key, images }
-}
-
 impl eframe::App for InspectorApp {
-    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+    fn ui(&mut self, ui: &mut egui::Ui, frame: &mut eframe::Frame) {
         let ctx = ui.ctx().clone();
         self.poll_jobs(&ctx);
-        self.request_render(&ctx);
+        self.open_dropped(&ctx);
+        let rs = frame.wgpu_render_state().cloned();
         egui::Panel::top("open").show(ui, |ui| self.open_ui(ui));
         egui::Panel::bottom("status").show(ui, |ui| self.status_ui(ui));
         egui::Panel::left("materials")
             .default_size(260.0)
             .show(ui, |ui| self.list_ui(ui));
-        egui::CentralPanel::default().show(ui, |ui| self.material_ui(ui));
+        egui::CentralPanel::default().show(ui, |ui| self.material_ui(ui, rs.as_ref()));
     }
 }

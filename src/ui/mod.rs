@@ -2,7 +2,10 @@
 //! never blocks on files or computation.
 
 pub mod app;
+pub mod compare;
 pub mod jobs;
+pub mod maps_view;
+pub mod probe;
 
 use std::path::PathBuf;
 

@@ -1,0 +1,229 @@
+//! The maps tab: each parameter map of a fit as an image, and the difference of
+//! two fits' maps as a heat map with its scale.
+
+use crate::gpu::inferno8;
+use crate::metrics::angle_diff_mod_pi;
+use crate::model::SvbrdfMaps;
+use crate::rerender::linear_to_srgb;
+
+/// One parameter map of SPEC 3.1 as shown.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MapKind {
+    /// a_d, sRGB.
+    Diffuse,
+    /// a_s x F0 (the specular colour at normal incidence), sRGB.
+    Specular,
+    /// F0, grey.
+    F0,
+    /// sigma_x, log scale 0.005..1 through the colour map.
+    SigmaX,
+    /// sigma_y, as sigma_x.
+    SigmaY,
+    /// The shading normal, (n + 1) / 2 as RGB.
+    Normal,
+    /// alpha, 0..pi through the colour map.
+    Alpha,
+    /// The heightmap, its range through the colour map.
+    Height,
+}
+
+impl MapKind {
+    /// Every map in display order.
+    pub const ALL: [Self; 8] = [
+        Self::Diffuse,
+        Self::Specular,
+        Self::F0,
+        Self::SigmaX,
+        Self::SigmaY,
+        Self::Normal,
+        Self::Alpha,
+        Self::Height,
+    ];
+
+    /// The label shown.
+    #[must_use]
+    pub fn label(self) -> &'static str {
+        match self {
+            Self::Diffuse => "a_d",
+            Self::Specular => "a_s · F0",
+            Self::F0 => "F0",
+            Self::SigmaX => "sigma_x",
+            Self::SigmaY => "sigma_y",
+            Self::Normal => "normal",
+            Self::Alpha => "alpha",
+            Self::Height => "height",
+        }
+    }
+
+    /// What the colours of a map mean.
+    #[must_use]
+    pub fn legend(self) -> &'static str {
+        match self {
+            Self::Diffuse | Self::Specular => "linear RGB, sRGB-encoded",
+            Self::F0 => "0 (black) .. 1 (white)",
+            Self::SigmaX | Self::SigmaY => "log scale 0.005 (dark) .. 1 (bright)",
+            Self::Normal => "RGB = (n + 1) / 2",
+            Self::Alpha => "0 (dark) .. pi (bright)",
+            Self::Height => "lowest (dark) .. highest (bright)",
+        }
+    }
+
+    /// The difference of two fits at pixel `i` in this map's natural unit.
+    #[must_use]
+    pub fn difference(self, a: &SvbrdfMaps, b: &SvbrdfMaps, i: usize) -> f32 {
+        let max3 = |x: [f32; 3], y: [f32; 3]| {
+            (x[0] - y[0])
+                .abs()
+                .max((x[1] - y[1]).abs())
+                .max((x[2] - y[2]).abs())
+        };
+        match self {
+            Self::Diffuse => max3(a.diffuse[i], b.diffuse[i]),
+            Self::Specular => max3(
+                a.specular[i].map(|c| c * a.f0[i]),
+                b.specular[i].map(|c| c * b.f0[i]),
+            ),
+            Self::F0 => (a.f0[i] - b.f0[i]).abs(),
+            Self::SigmaX => (a.sigma[i][0].ln() - b.sigma[i][0].ln()).abs(),
+            Self::SigmaY => (a.sigma[i][1].ln() - b.sigma[i][1].ln()).abs(),
+            Self::Normal => {
+                let (n, m) = (a.normal[i], b.normal[i]);
+                let d = (n[0] * m[0] + n[1] * m[1] + n[2] * m[2]).clamp(-1.0, 1.0);
+                d.acos().to_degrees()
+            }
+            Self::Alpha => angle_diff_mod_pi(a.alpha[i], b.alpha[i]).to_degrees(),
+            Self::Height => (a.height_map_mm[i] - b.height_map_mm[i]).abs(),
+        }
+    }
+
+    /// The difference shown at the top of the heat map, and its unit.
+    #[must_use]
+    pub fn difference_scale(self) -> (f32, &'static str) {
+        match self {
+            Self::Diffuse | Self::Specular | Self::F0 => (0.1, ""),
+            Self::SigmaX | Self::SigmaY => (1.0, "in ln sigma"),
+            Self::Normal | Self::Alpha => (20.0, "degrees"),
+            Self::Height => (0.1, "mm"),
+        }
+    }
+}
+
+const INVALID: [u8; 3] = [70, 0, 70];
+
+/// `kind` of `maps` as an RGB image (invalid pixels dim magenta).
+#[must_use]
+pub fn map_image(maps: &SvbrdfMaps, kind: MapKind) -> egui::ColorImage {
+    let srgb = |c: [f32; 3]| c.map(|x| (linear_to_srgb(x) * 255.0 + 0.5) as u8);
+    let (lo, hi) = maps
+        .height_map_mm
+        .iter()
+        .fold((f32::INFINITY, f32::NEG_INFINITY), |(l, h), &v| {
+            (l.min(v), h.max(v))
+        });
+    let span = (hi - lo).max(1e-6);
+    let log_sigma = |s: f32| (s.max(1e-6).ln() - 0.005f32.ln()) / (1.0f32.ln() - 0.005f32.ln());
+    let mut rgb = Vec::with_capacity(maps.len() * 3);
+    for i in 0..maps.len() {
+        let c = if maps.is_valid(i) {
+            match kind {
+                MapKind::Diffuse => srgb(maps.diffuse[i]),
+                MapKind::Specular => srgb(maps.specular[i].map(|c| c * maps.f0[i])),
+                MapKind::F0 => {
+                    let g = (maps.f0[i].clamp(0.0, 1.0) * 255.0 + 0.5) as u8;
+                    [g; 3]
+                }
+                MapKind::SigmaX => inferno8(log_sigma(maps.sigma[i][0])),
+                MapKind::SigmaY => inferno8(log_sigma(maps.sigma[i][1])),
+                MapKind::Normal => maps.normal[i].map(|x| ((x + 1.0) * 0.5 * 255.0 + 0.5) as u8),
+                MapKind::Alpha => {
+                    inferno8(maps.alpha[i].rem_euclid(std::f32::consts::PI) / std::f32::consts::PI)
+                }
+                MapKind::Height => inferno8((maps.height_map_mm[i] - lo) / span),
+            }
+        } else {
+            INVALID
+        };
+        rgb.extend(c);
+    }
+    egui::ColorImage::from_rgb([maps.width, maps.height], &rgb)
+}
+
+/// The difference of `a` and `b` in `kind` as a heat map (0 black, the scale of
+/// [`MapKind::difference_scale`] bright), with the mean difference over pixels
+/// valid in both.
+#[must_use]
+pub fn difference_image(a: &SvbrdfMaps, b: &SvbrdfMaps, kind: MapKind) -> (egui::ColorImage, f32) {
+    let (scale, _) = kind.difference_scale();
+    let mut rgb = Vec::with_capacity(a.len() * 3);
+    let (mut sum, mut n) = (0.0f64, 0usize);
+    for i in 0..a.len().min(b.len()) {
+        if a.is_valid(i) && b.is_valid(i) {
+            let d = kind.difference(a, b, i);
+            sum += f64::from(d);
+            n += 1;
+            rgb.extend(inferno8(d / scale));
+        } else {
+            rgb.extend(INVALID);
+        }
+    }
+    let mean = if n > 0 { (sum / n as f64) as f32 } else { 0.0 };
+    (egui::ColorImage::from_rgb([a.width, a.height], &rgb), mean)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::WardParams;
+
+    fn maps(sigma: f32) -> SvbrdfMaps {
+        SvbrdfMaps::uniform(
+            3,
+            2,
+            3.0,
+            2.0,
+            &WardParams {
+                diffuse: [0.5, 0.2, 0.1],
+                specular: [0.8; 3],
+                f0: 0.5,
+                sigma_x: sigma,
+                sigma_y: 0.2,
+            },
+        )
+    }
+
+    #[test]
+    fn differences_are_in_natural_units() {
+        let (a, mut b) = (maps(0.1), maps(0.1 * std::f32::consts::E));
+        assert!((MapKind::SigmaX.difference(&a, &b, 0) - 1.0).abs() < 1e-5);
+        assert_eq!(MapKind::SigmaY.difference(&a, &b, 0), 0.0);
+        b.alpha[1] = 3.1;
+        // alpha is modulo pi: 3.1 rad is 2.4 degrees from 0.
+        let d = MapKind::Alpha.difference(&a, &b, 1);
+        assert!(
+            (d - (std::f32::consts::PI - 3.1).to_degrees()).abs() < 1e-3,
+            "{d}"
+        );
+        b.normal[2] = [0.0, 1.0, 0.0];
+        assert!((MapKind::Normal.difference(&a, &b, 2) - 90.0).abs() < 1e-3);
+        let (img, mean) = difference_image(&a, &b, MapKind::SigmaX);
+        assert_eq!(img.size, [3, 2]);
+        assert!((mean - 1.0).abs() < 1e-5);
+    }
+
+    #[test]
+    fn images_mark_invalid_pixels() {
+        let mut m = maps(0.1);
+        m.validity = Some(vec![1.0, 0.0, 1.0, 1.0, 1.0, 1.0]);
+        for kind in MapKind::ALL {
+            let img = map_image(&m, kind);
+            assert_eq!(
+                img.pixels[1],
+                egui::Color32::from_rgb(70, 0, 70),
+                "{kind:?}"
+            );
+            assert_ne!(img.pixels[0], img.pixels[1]);
+        }
+        // sRGB of a_d's red channel 0.5.
+        assert_eq!(map_image(&m, MapKind::Diffuse).pixels[0].r(), 188);
+    }
+}
