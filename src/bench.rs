@@ -271,6 +271,96 @@ fn learned_rows(m: &Material, label: &str, rows: &mut Vec<Row>) -> anyhow::Resul
     Ok(secs)
 }
 
+/// The compare view's GPU cost: frames per second of three panels (MEAS, a fit
+/// under a measured observation, a second fit) each `size` x `size` pixels at
+/// one texel per pixel, off screen, waiting for the GPU after every frame.
+fn gpu_rows(rows: &mut Vec<Row>) {
+    use crate::gpu::{self, ErrorMeasure, Lighting, PanelSpec, Renderer, Show, Target, Tone};
+    let state = match gpu::headless() {
+        Ok(s) => s,
+        Err(e) => {
+            rows.push(row(format!("GPU renderer: skipped ({e})"), 0.0, ""));
+            return;
+        }
+    };
+    let info = state.adapter.get_info();
+    rows.push(row(
+        format!(
+            "GPU adapter: {} ({:?}, {:?})",
+            info.name, info.device_type, info.backend
+        ),
+        0.0,
+        "",
+    ));
+    let (device, queue) = (&state.device, &state.queue);
+    let format = gpu::wgpu::TextureFormat::Rgba8Unorm;
+    let mut renderer = Renderer::new(device, queue, format);
+    for size in [512usize, 2048] {
+        let maps = families::generate(Family::PlainWeave, size, 3);
+        let mut other = maps.clone();
+        for s in &mut other.sigma {
+            s[0] *= 1.5;
+        }
+        let positions = crate::rerender::nominal_positions(&maps);
+        if let Err(e) = renderer
+            .set_material(device, queue, size, size, &positions)
+            .and_then(|()| renderer.set_fits(device, queue, &[&maps, &other]))
+        {
+            rows.push(row(format!("GPU {size}^2: skipped ({e})"), 0.0, ""));
+            continue;
+        }
+        let meas: Vec<f32> = (0..size * size).map(|i| (i % 7) as f32 * 0.05).collect();
+        let _ = renderer.set_measured(queue, &meas);
+        let targets: Vec<Target> = (0..3)
+            .map(|_| Target::new(device, size as u32, size as u32, format))
+            .collect();
+        let o = crate::rerender::Observation {
+            led_mm: crate::model::Vec3::new(250.0, 120.0, 500.0),
+            camera_mm: crate::model::Vec3::new(0.0, -150.0, 600.0),
+            weights: crate::model::measurement::LUMINANCE_WEIGHTS,
+            colour: None,
+        };
+        let shows = [Show::Measured, Show::FitA, Show::FitB];
+        let frame = |renderer: &mut Renderer, k: usize| {
+            let mut enc =
+                device.create_command_encoder(&gpu::wgpu::CommandEncoderDescriptor::default());
+            for (p, show) in shows.iter().enumerate() {
+                let spec = PanelSpec {
+                    left: *show,
+                    right: *show,
+                    wipe: None,
+                    lighting: Lighting::Observation(o),
+                    // A different exposure every frame: nothing can be cached.
+                    exposure_stops: (k % 5) as f32 * 0.1,
+                    tone: Tone::Srgb,
+                    error: ErrorMeasure::Absolute,
+                    error_scale: 0.05,
+                    view: [0.0, 0.0, 1.0, 1.0],
+                };
+                renderer.prepare_panel(device, queue, p, &spec);
+                targets[p].draw(&mut enc, renderer, p, Some(0), Some(1));
+            }
+            queue.submit([enc.finish()]);
+            gpu::wait(device);
+        };
+        for k in 0..2 {
+            frame(&mut renderer, k);
+        }
+        let t = Instant::now();
+        let mut frames = 0u32;
+        while frames < 3 || (t.elapsed().as_secs_f64() < 3.0 && frames < 500) {
+            frame(&mut renderer, frames as usize);
+            frames += 1;
+        }
+        let fps = f64::from(frames) / t.elapsed().as_secs_f64();
+        rows.push(row(
+            format!("GPU: 3 panels at {size}^2 (MEAS, REF, OURS), frames"),
+            fps,
+            "fps",
+        ));
+    }
+}
+
 /// Simulates a plain-weave material (pan and poly, no LLS) into `dir`.
 fn scan_plain_weave(
     dir: &Path,
@@ -312,6 +402,7 @@ pub fn run(dir: &Path, large: bool, fit: bool) -> anyhow::Result<Vec<Row>> {
     let sim = t.elapsed().as_secs_f64();
     rows.push(row("simulate 8 materials x 128 px (with LLS)", sim, "s"));
     load_rows(&dir.join("set/mat0001"), "128 px material", &mut rows)?;
+    gpu_rows(&mut rows);
     if !fit {
         let m = Material::load(
             &dir.join("set/mat0001"),

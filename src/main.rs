@@ -29,6 +29,21 @@ enum Command {
     Open {
         /// Folders to open.
         paths: Vec<PathBuf>,
+        /// Start on this tab: compare, errors or maps.
+        #[arg(long, default_value = "compare")]
+        tab: String,
+        /// Start on this observation (index, 0 = the first).
+        #[arg(long, default_value_t = 0)]
+        observation: usize,
+        /// Start under the free light at THETA,PHI degrees (polar, azimuth).
+        #[arg(long, value_name = "THETA,PHI")]
+        free_light: Option<String>,
+        /// Probe this pixel once the material is loaded.
+        #[arg(long, value_name = "COL,ROW")]
+        probe: Option<String>,
+        /// Select this material of the set (index, 0 = the first).
+        #[arg(long, default_value_t = 0)]
+        material: usize,
     },
     /// Write a simulated test set in the scanner layout, with ground-truth fits.
     Simulate {
@@ -513,8 +528,52 @@ fn learned_fit_command(material: &Path, out: &Path, model: Option<&Path>) -> Res
 fn main() -> Result<()> {
     let cli = Cli::parse();
     match cli.command {
-        None => ui::run(Vec::new()),
-        Some(Command::Open { paths }) => ui::run(paths),
+        None => ui::run(Vec::new(), ui::app::ViewOptions::default()),
+        Some(Command::Open {
+            paths,
+            tab,
+            observation,
+            free_light,
+            probe,
+            material,
+        }) => {
+            let pair = |s: &str, what: &str| -> anyhow::Result<(f32, f32)> {
+                let v: Vec<f32> = s
+                    .split(',')
+                    .map(|x| x.trim().parse::<f32>())
+                    .collect::<Result<_, _>>()
+                    .map_err(|e| anyhow::anyhow!("{what}: {s:?}: {e}"))?;
+                match v.as_slice() {
+                    [a, b] if a.is_finite() && b.is_finite() => Ok((*a, *b)),
+                    _ => anyhow::bail!("{what}: expected two numbers A,B, got {s:?}"),
+                }
+            };
+            let tab = match tab.as_str() {
+                "compare" => ui::app::Tab::Compare,
+                "errors" => ui::app::Tab::Errors,
+                "maps" => ui::app::Tab::Maps,
+                other => anyhow::bail!("--tab: expected compare, errors or maps, got {other:?}"),
+            };
+            let free_light = free_light.map(|s| pair(&s, "--free-light")).transpose()?;
+            let probe = probe
+                .map(|s| {
+                    pair(&s, "--probe").and_then(|(c, r)| {
+                        anyhow::ensure!(c >= 0.0 && r >= 0.0, "--probe: pixel {s:?} is negative");
+                        Ok((c as usize, r as usize))
+                    })
+                })
+                .transpose()?;
+            ui::run(
+                paths,
+                ui::app::ViewOptions {
+                    tab,
+                    observation,
+                    free_light_deg: free_light,
+                    probe,
+                    material,
+                },
+            )
+        }
         Some(Command::Simulate {
             out,
             materials,

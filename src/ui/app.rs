@@ -88,6 +88,34 @@ pub enum Tab {
     Maps,
 }
 
+/// The state the window starts in (`open --tab --observation --free-light
+/// --probe --material`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ViewOptions {
+    /// The tab.
+    pub tab: Tab,
+    /// The observation index.
+    pub observation: usize,
+    /// Free light at (theta, phi) in degrees.
+    pub free_light_deg: Option<(f32, f32)>,
+    /// A pixel to probe once the material is loaded.
+    pub probe: Option<(usize, usize)>,
+    /// The material of the set to select.
+    pub material: usize,
+}
+
+impl Default for ViewOptions {
+    fn default() -> Self {
+        Self {
+            tab: Tab::Compare,
+            observation: 0,
+            free_light_deg: None,
+            probe: None,
+            material: 0,
+        }
+    }
+}
+
 /// What a panel (or one side of a wipe) shows.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Source {
@@ -193,6 +221,10 @@ pub struct InspectorApp {
     pub panels: Vec<PanelInfo>,
     /// A problem of the GPU renderer (shown instead of the panels).
     pub gpu_error: Option<String>,
+    /// A pixel to probe once the material is loaded.
+    pending_probe: Option<(usize, usize)>,
+    /// The material to select once the set is listed.
+    pending_material: usize,
     /// The maps tab's difference pair (fit slots).
     pub maps_pair: (usize, usize),
     /// This material's numbers, once computed.
@@ -252,6 +284,8 @@ impl InspectorApp {
             panels: Vec::new(),
             gpu_error: None,
             maps_pair: (0, 1),
+            pending_probe: None,
+            pending_material: 0,
             numbers: None,
             generation: 0,
             fits_version: 0,
@@ -296,6 +330,42 @@ impl InspectorApp {
             app.open(ctx, paths);
         }
         app
+    }
+
+    /// Starts in the state `v` names (a material and probe apply once loaded).
+    #[must_use]
+    pub fn with_view(mut self, v: ViewOptions) -> Self {
+        self.tab = v.tab;
+        self.observation = v.observation;
+        if let Some((theta, phi)) = v.free_light_deg {
+            self.free_light = true;
+            self.light.theta = theta
+                .to_radians()
+                .clamp(0.0, super::compare::FreeLightState::MAX_THETA);
+            self.light.phi = phi.to_radians();
+        }
+        self.pending_probe = v.probe;
+        self.pending_material = v.material;
+        self
+    }
+
+    /// Applies what `with_view` asked for once the set is listed and loaded.
+    fn apply_pending(&mut self, ctx: &egui::Context) {
+        if self.pending_material > 0 && self.pending_material < self.materials.len() {
+            let k = std::mem::take(&mut self.pending_material);
+            self.select(ctx, k);
+        }
+        if let (Some((c, r)), Some(loaded)) = (self.pending_probe, &self.loaded)
+            && self.pending_material == 0
+        {
+            self.pending_probe = None;
+            let slots: Vec<_> = self
+                .fit_slots()
+                .into_iter()
+                .map(|(n, m)| (fit_title(&n), m))
+                .collect();
+            self.probe = super::probe::probe(&loaded.material, &slots, c, r);
+        }
     }
 
     /// Opens folders: lists their materials and selects the first.
@@ -860,6 +930,7 @@ impl eframe::App for InspectorApp {
     fn ui(&mut self, ui: &mut egui::Ui, frame: &mut eframe::Frame) {
         let ctx = ui.ctx().clone();
         self.poll_jobs(&ctx);
+        self.apply_pending(&ctx);
         self.open_dropped(&ctx);
         let rs = frame.wgpu_render_state().cloned();
         egui::Panel::top("open").show(ui, |ui| self.open_ui(ui));

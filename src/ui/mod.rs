@@ -9,8 +9,9 @@ pub mod probe;
 
 use std::path::PathBuf;
 
-/// Opens the inspector window on `paths` (the demo set when empty).
-pub fn run(paths: Vec<PathBuf>) -> anyhow::Result<()> {
+/// Opens the inspector window on `paths` (the demo set when empty) in the
+/// state `view` names.
+pub fn run(paths: Vec<PathBuf>, view: app::ViewOptions) -> anyhow::Result<()> {
     let options = eframe::NativeOptions {
         renderer: eframe::Renderer::Wgpu,
         viewport: egui::ViewportBuilder::default()
@@ -21,7 +22,11 @@ pub fn run(paths: Vec<PathBuf>) -> anyhow::Result<()> {
     eframe::run_native(
         "svbrdf-inspector",
         options,
-        Box::new(move |cc| Ok(Box::new(app::InspectorApp::new(&cc.egui_ctx, paths)))),
+        Box::new(move |cc| {
+            Ok(Box::new(
+                app::InspectorApp::new(&cc.egui_ctx, paths).with_view(view),
+            ))
+        }),
     )
     .map_err(|e| anyhow::anyhow!("cannot open the window: {e}"))
 }
