@@ -5,7 +5,16 @@
 // side is src/gpu/mod.rs (bind groups, uniform layout) and its CPU twin
 // src/rerender.rs; tests/gpu_render.rs compares the two.
 
-// What one side of a panel shows (Panel.modes.x left of the wipe, .y right).
+// What a panel shows is fixed per pipeline (override constants), so that the
+// shader compiler removes every other path: a CPU rasteriser (lavapipe) would
+// otherwise run all branches of a switch it cannot prove uniform. The uniform
+// block's `modes` repeat them for the record.
+override LEFT_MODE: u32 = 1u;
+override RIGHT_MODE: u32 = 1u;
+override TONE: u32 = 0u;
+override WIPE: bool = false;
+
+// What one side of a panel shows (LEFT_MODE left of the wipe, RIGHT_MODE right).
 const SHOW_MEASURED: u32 = 0u;
 const SHOW_FIT_A: u32 = 1u;
 const SHOW_FIT_B: u32 = 2u;
@@ -13,7 +22,7 @@ const SHOW_ERROR_A_MEASURED: u32 = 3u;
 const SHOW_ERROR_B_MEASURED: u32 = 4u;
 const SHOW_ERROR_A_B: u32 = 5u;
 
-// Panel.modes.z: how values become colours.
+// TONE: how values become colours.
 const TONE_SRGB: u32 = 0u;
 const TONE_FALSE_COLOUR: u32 = 1u;
 // Linear values straight out (tests render into a float target).
@@ -48,7 +57,10 @@ struct Panel {
 @group(0) @binding(0) var positions: texture_2d<f32>;
 @group(0) @binding(1) var measured: texture_2d<f32>;
 // Groups 1 and 2: fits A and B. diffuse.rgb + validity, specular.rgb + F0,
-// (sigma_x, sigma_y, alpha, dH/dx), (n_x, n_y).
+// the local frame's tangent + sigma_x, its normal + sigma_y. The frame (from
+// the heightmap, the shading normal and alpha) is computed once on the CPU by
+// the Rust model (SvbrdfMaps::frame), so there is no second implementation of
+// it here and nothing per frame to recompute.
 @group(1) @binding(0) var a_diffuse: texture_2d<f32>;
 @group(1) @binding(1) var a_specular: texture_2d<f32>;
 @group(1) @binding(2) var a_lobe: texture_2d<f32>;
@@ -88,12 +100,9 @@ fn shade(t: Texel, p: vec2<i32>) -> vec4<f32> {
     if (t.diffuse.w < 0.5) {
         return vec4<f32>(0.0);
     }
-    let params = WardParams(t.diffuse.xyz, t.specular.xyz, t.specular.w, t.lobe.x, t.lobe.y);
-    let frame = local_frame(
-        normalize(vec3<f32>(1.0, 0.0, t.lobe.w)),
-        normal_from_xy(t.normal.x, t.normal.y),
-        t.lobe.z,
-    );
+    let params = WardParams(t.diffuse.xyz, t.specular.xyz, t.specular.w, t.lobe.w, t.normal.w);
+    let n = t.normal.xyz;
+    let frame = LocalFrame(t.lobe.xyz, cross(n, t.lobe.xyz), n);
     let pos = textureLoad(positions, p, 0).xyz;
     let v = normalize(panel.camera.xyz - pos);
     if (panel.light.w > 0.5) {
@@ -196,6 +205,14 @@ fn inferno(t_in: f32) -> vec3<f32> {
     return clamp(c0 + t * (c1 + t * (c2 + t * (c3 + t * (c4 + t * (c5 + t * c6))))), vec3<f32>(0.0), vec3<f32>(1.0));
 }
 
+fn srgb_encode1(x: f32) -> f32 {
+    let c = clamp(x, 0.0, 1.0);
+    if (c <= 0.0031308) {
+        return 12.92 * c;
+    }
+    return 1.055 * pow(c, 1.0 / 2.4) - 0.055;
+}
+
 fn srgb_encode(x: vec3<f32>) -> vec3<f32> {
     let c = clamp(x, vec3<f32>(0.0), vec3<f32>(1.0));
     let lo = 12.92 * c;
@@ -222,16 +239,17 @@ fn fs_main(in: VertexOut) -> @location(0) vec4<f32> {
         return to_target(vec3<f32>(0.09));
     }
     let p = vec2<i32>(floor(uv * size));
-    var mode = panel.modes.x;
-    if (in.frag.x >= panel.tone.z) {
-        mode = panel.modes.y;
+    var r: vec4<f32>;
+    if (WIPE && in.frag.x >= panel.tone.z) {
+        r = evaluate(RIGHT_MODE, p);
+    } else {
+        r = evaluate(LEFT_MODE, p);
     }
-    let r = evaluate(mode, p);
-    if (panel.modes.z == TONE_RAW) {
+    if (TONE == TONE_RAW) {
         return r;
     }
     // The wipe line.
-    if (panel.tone.z <= 1.0 && abs(in.frag.x - panel.tone.z) < 0.002) {
+    if (WIPE && abs(in.frag.x - panel.tone.z) < 0.002) {
         return to_target(vec3<f32>(1.0, 0.85, 0.2));
     }
     if (r.w < 0.5) {
@@ -243,9 +261,13 @@ fn fs_main(in: VertexOut) -> @location(0) vec4<f32> {
         return to_target(inferno(e / max(panel.tone.y, 1e-12)));
     }
     let v = r.xyz * panel.tone.x;
-    if (panel.modes.z == TONE_FALSE_COLOUR) {
+    if (TONE == TONE_FALSE_COLOUR) {
         let grey = dot(v, vec3<f32>(0.2126, 0.7152, 0.0722));
-        return to_target(inferno(srgb_encode(vec3<f32>(grey)).x));
+        return to_target(inferno(srgb_encode1(grey)));
+    }
+    if (v.x == v.y && v.y == v.z) {
+        // Grey (every measured observation): one transfer curve, not three.
+        return to_target(vec3<f32>(srgb_encode1(v.x)));
     }
     return to_target(srgb_encode(v));
 }

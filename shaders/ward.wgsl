@@ -68,29 +68,6 @@ fn reflectance_factor(p: WardParams, f: LocalFrame, l: vec3<f32>, v: vec3<f32>) 
     return brdf * (PI * n_dot_l / max(l.z, MIN_Z_DOT_L));
 }
 
-// normal_from_xy in src/model/frame.rs: the unit normal from its x and y.
-fn normal_from_xy(x: f32, y: f32) -> vec3<f32> {
-    let z2 = 1.0 - x * x - y * y;
-    if (z2 > 1e-8) {
-        return vec3<f32>(x, y, sqrt(z2));
-    }
-    return normalize(vec3<f32>(x, y, 1e-4));
-}
-
-// LocalFrame::new in src/model/frame.rs: the geometric tangent made orthogonal
-// to the shading normal, then rotated by alpha about it.
-fn local_frame(tangent_geometric: vec3<f32>, n_s: vec3<f32>, alpha: f32) -> LocalFrame {
-    var t = tangent_geometric - n_s * dot(tangent_geometric, n_s);
-    if (dot(t, t) < 1e-6) {
-        t = cross(vec3<f32>(0.0, 1.0, 0.0), n_s);
-    }
-    t = normalize(t);
-    let b = cross(n_s, t);
-    let s = sin(alpha);
-    let c = cos(alpha);
-    return LocalFrame(t * c + b * s, b * c - t * s, n_s);
-}
-
 // Surface::point_light_radiance in src/model/measurement.rs: radiance towards v
 // from a point light at light_mm with irradiance (distance_scale_mm / d)^2.
 fn point_light_radiance(

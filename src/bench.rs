@@ -361,6 +361,14 @@ fn gpu_rows(rows: &mut Vec<Row>) {
     }
 }
 
+/// Only the GPU renderer's rows.
+#[must_use]
+pub fn gpu_only() -> Vec<Row> {
+    let mut rows = Vec::new();
+    gpu_rows(&mut rows);
+    rows
+}
+
 /// Simulates a plain-weave material (pan and poly, no LLS) into `dir`.
 fn scan_plain_weave(
     dir: &Path,

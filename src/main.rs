@@ -167,6 +167,9 @@ enum Command {
         /// Also time the reference fit at 128 x 128 and 512 x 512 (minutes).
         #[arg(long)]
         fit: bool,
+        /// Only the GPU renderer's rows (frames per second of the compare view).
+        #[arg(long)]
+        gpu_only: bool,
         /// Folder for the benchmark's files (default: a temporary folder).
         #[arg(long)]
         dir: Option<PathBuf>,
@@ -690,7 +693,16 @@ fn main() -> Result<()> {
             println!("wrote {} and {}", out.display(), csv.display());
             Ok(())
         }
-        Some(Command::Bench { large, fit, dir }) => {
+        Some(Command::Bench {
+            large,
+            fit,
+            gpu_only,
+            dir,
+        }) => {
+            if gpu_only {
+                bench::print_table(&bench::gpu_only());
+                return Ok(());
+            }
             // A folder the user names is kept (the large material is reused);
             // a temporary one is removed.
             let (dir, temporary) = match dir {

@@ -202,39 +202,31 @@ pub struct FitPack {
     pub diffuse: Vec<f16>,
     /// specular RGB + F0, 4 halves per pixel.
     pub specular: Vec<f16>,
-    /// sigma_x, sigma_y, alpha, dH/dx.
+    /// The local frame's tangent t + sigma_x.
     pub lobe: Vec<f32>,
-    /// n_x, n_y.
+    /// The local frame's normal n + sigma_y.
     pub normal: Vec<f32>,
 }
 
 impl FitPack {
-    /// Packs `maps`; the geometric tangent's slope comes from its heightmap as
-    /// in [`SvbrdfMaps::frame`].
+    /// Packs `maps`, with each pixel's local frame from [`SvbrdfMaps::frame`]
+    /// (the one implementation of SPEC 3.2).
     #[must_use]
     pub fn new(maps: &SvbrdfMaps) -> Self {
         let n = maps.len();
         let mut diffuse = Vec::with_capacity(4 * n);
         let mut specular = Vec::with_capacity(4 * n);
         let mut lobe = Vec::with_capacity(4 * n);
-        let mut normal = Vec::with_capacity(2 * n);
-        let pitch = maps.pitch_x_mm();
+        let mut normal = Vec::with_capacity(4 * n);
         for i in 0..n {
             let d = maps.diffuse[i];
             let valid = if maps.is_valid(i) { 1.0 } else { 0.0 };
             diffuse.extend([d[0], d[1], d[2], valid].map(f16::from_f32));
             let s = maps.specular[i];
             specular.extend([s[0], s[1], s[2], maps.f0[i]].map(f16::from_f32));
-            let (h_x, _) = crate::model::frame::height_gradient(
-                &maps.height_map_mm,
-                maps.width,
-                i % maps.width,
-                i / maps.width,
-                pitch,
-                1.0,
-            );
-            lobe.extend([maps.sigma[i][0], maps.sigma[i][1], maps.alpha[i], h_x]);
-            normal.extend([maps.normal[i][0], maps.normal[i][1]]);
+            let f = maps.frame(i);
+            lobe.extend([f.t.x, f.t.y, f.t.z, maps.sigma[i][0]]);
+            normal.extend([f.n.x, f.n.y, f.n.z, maps.sigma[i][1]]);
         }
         Self {
             size: (maps.width, maps.height),
@@ -252,8 +244,8 @@ impl FitPack {
             size: (1, 1),
             diffuse: vec![f16::ZERO; 4],
             specular: vec![f16::ZERO; 4],
-            lobe: vec![0.1, 0.1, 0.0, 0.0],
-            normal: vec![0.0; 2],
+            lobe: vec![1.0, 0.0, 0.0, 0.1],
+            normal: vec![0.0, 0.0, 1.0, 0.1],
         }
     }
 }
@@ -330,18 +322,26 @@ pub const MAX_PANELS: usize = 8;
 /// The panel pipeline with the current material's textures, its fits and a
 /// uniform buffer per panel.
 pub struct Renderer {
-    pipeline: wgpu::RenderPipeline,
+    module: wgpu::ShaderModule,
+    layout: wgpu::PipelineLayout,
+    format: wgpu::TextureFormat,
+    /// One pipeline per (left, right, tone, wipe), made when first needed.
+    pipelines: std::collections::HashMap<PipelineKey, wgpu::RenderPipeline>,
     layouts: [wgpu::BindGroupLayout; 4],
     srgb_target: bool,
     material: Option<MaterialTextures>,
     fits: Vec<wgpu::BindGroup>,
     empty_fit: wgpu::BindGroup,
-    panels: Vec<(wgpu::Buffer, wgpu::BindGroup)>,
+    panels: Vec<(wgpu::Buffer, wgpu::BindGroup, PipelineKey)>,
     /// What the caller uploaded (material generation, fits), to skip uploads.
     pub key: Option<(u64, u64)>,
     /// Which observation the measured texture holds.
     pub measured_key: Option<(u64, usize)>,
 }
+
+/// The override constants of one panel pipeline: left mode, right mode, tone,
+/// wipe.
+type PipelineKey = (u32, u32, u32, bool);
 
 fn texture_entry(binding: u32) -> wgpu::BindGroupLayoutEntry {
     wgpu::BindGroupLayoutEntry {
@@ -432,11 +432,40 @@ impl Renderer {
             bind_group_layouts: &[Some(&material), Some(&fit_a), Some(&fit_b), Some(&uniform)],
             immediate_size: 0,
         });
-        let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+        let layouts = [material, fit_a, fit_b, uniform];
+        let empty_fit = Self::fit_group(device, queue, &layouts[1], &FitPack::empty());
+        Self {
+            module,
+            layout,
+            format,
+            pipelines: std::collections::HashMap::new(),
+            layouts,
+            srgb_target: format.is_srgb(),
+            material: None,
+            fits: Vec::new(),
+            empty_fit,
+            panels: Vec::new(),
+            key: None,
+            measured_key: None,
+        }
+    }
+
+    fn pipeline(&self, device: &wgpu::Device, key: PipelineKey) -> wgpu::RenderPipeline {
+        let constants = [
+            ("LEFT_MODE", f64::from(key.0)),
+            ("RIGHT_MODE", f64::from(key.1)),
+            ("TONE", f64::from(key.2)),
+            ("WIPE", if key.3 { 1.0 } else { 0.0 }),
+        ];
+        let options = wgpu::PipelineCompilationOptions {
+            constants: &constants,
+            ..Default::default()
+        };
+        device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
             label: Some("panel"),
-            layout: Some(&layout),
+            layout: Some(&self.layout),
             vertex: wgpu::VertexState {
-                module: &module,
+                module: &self.module,
                 entry_point: Some("vs_main"),
                 compilation_options: wgpu::PipelineCompilationOptions::default(),
                 buffers: &[],
@@ -448,31 +477,18 @@ impl Renderer {
             depth_stencil: None,
             multisample: wgpu::MultisampleState::default(),
             fragment: Some(wgpu::FragmentState {
-                module: &module,
+                module: &self.module,
                 entry_point: Some("fs_main"),
-                compilation_options: wgpu::PipelineCompilationOptions::default(),
+                compilation_options: options,
                 targets: &[Some(wgpu::ColorTargetState {
-                    format,
+                    format: self.format,
                     blend: None,
                     write_mask: wgpu::ColorWrites::ALL,
                 })],
             }),
             multiview_mask: None,
             cache: None,
-        });
-        let layouts = [material, fit_a, fit_b, uniform];
-        let empty_fit = Self::fit_group(device, queue, &layouts[1], &FitPack::empty());
-        Self {
-            pipeline,
-            layouts,
-            srgb_target: format.is_srgb(),
-            material: None,
-            fits: Vec::new(),
-            empty_fit,
-            panels: Vec::new(),
-            key: None,
-            measured_key: None,
-        }
+        })
     }
 
     fn fit_group(
@@ -511,7 +527,7 @@ impl Renderer {
                 queue,
                 "fit normal",
                 pack.size,
-                wgpu::TextureFormat::Rg32Float,
+                wgpu::TextureFormat::Rgba32Float,
                 bytemuck::cast_slice(&pack.normal),
             ),
         ];
@@ -688,14 +704,17 @@ impl Renderer {
                     resource: buffer.as_entire_binding(),
                 }],
             });
-            self.panels.push((buffer, group));
+            self.panels.push((buffer, group, (0, 0, 0, false)));
         }
         let u = spec.uniform(w, h, self.srgb_target);
-        queue.write_buffer(
-            &self.panels[index.min(MAX_PANELS - 1)].0,
-            0,
-            bytemuck::bytes_of(&u),
-        );
+        let key = (u.modes[0], u.modes[1], u.modes[2], spec.wipe.is_some());
+        if !self.pipelines.contains_key(&key) {
+            let p = self.pipeline(device, key);
+            self.pipelines.insert(key, p);
+        }
+        let slot = &mut self.panels[index.min(MAX_PANELS - 1)];
+        slot.2 = key;
+        queue.write_buffer(&slot.0, 0, bytemuck::bytes_of(&u));
     }
 
     /// Draws panel `index` (prepared) over the pass's viewport with fits in
@@ -707,13 +726,16 @@ impl Renderer {
         fit_a: Option<usize>,
         fit_b: Option<usize>,
     ) {
-        let (Some(m), Some((_, uniform))) =
+        let (Some(m), Some((_, uniform, key))) =
             (&self.material, self.panels.get(index.min(MAX_PANELS - 1)))
         else {
             return;
         };
+        let Some(pipeline) = self.pipelines.get(key) else {
+            return;
+        };
         let fit = |s: Option<usize>| s.and_then(|k| self.fits.get(k)).unwrap_or(&self.empty_fit);
-        pass.set_pipeline(&self.pipeline);
+        pass.set_pipeline(pipeline);
         pass.set_bind_group(0, &m.bind_group, &[]);
         pass.set_bind_group(1, fit(fit_a), &[]);
         pass.set_bind_group(2, fit(fit_b), &[]);
@@ -1024,7 +1046,7 @@ mod tests {
     }
 
     #[test]
-    fn packing_keeps_validity_and_the_tangent_slope() {
+    fn packing_keeps_validity_and_the_frame() {
         let p = crate::model::WardParams {
             diffuse: [0.4, 0.3, 0.2],
             specular: [0.1; 3],
@@ -1043,8 +1065,11 @@ mod tests {
         let pack = FitPack::new(&maps);
         assert_eq!(pack.diffuse[4 * 5 + 3].to_f32(), 0.0);
         assert_eq!(pack.diffuse[3].to_f32(), 1.0);
-        assert!((pack.lobe[4 + 3] - 0.5).abs() < 1e-6);
-        assert_eq!(&pack.lobe[0..3], &[0.03, 0.2, 0.0]);
+        for i in [0, 5, 6] {
+            let f = maps.frame(i);
+            assert_eq!(&pack.lobe[4 * i..4 * i + 4], &[f.t.x, f.t.y, f.t.z, 0.03]);
+            assert_eq!(&pack.normal[4 * i..4 * i + 4], &[f.n.x, f.n.y, f.n.z, 0.2]);
+        }
         assert!((pack.specular[3].to_f32() - 0.5).abs() < 1e-3);
     }
 }

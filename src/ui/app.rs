@@ -221,6 +221,11 @@ pub struct InspectorApp {
     pub panels: Vec<PanelInfo>,
     /// A problem of the GPU renderer (shown instead of the panels).
     pub gpu_error: Option<String>,
+    /// Fits that failed, per material index: (fit name, error).
+    pub fit_failures: Vec<(usize, String, String)>,
+    /// Where recently opened sets are remembered (the real window only).
+    recent_file: Option<PathBuf>,
+    recent: super::recent::Recent,
     /// A pixel to probe once the material is loaded.
     pending_probe: Option<(usize, usize)>,
     /// The material to select once the set is listed.
@@ -286,6 +291,9 @@ impl InspectorApp {
             maps_pair: (0, 1),
             pending_probe: None,
             pending_material: 0,
+            fit_failures: Vec::new(),
+            recent_file: None,
+            recent: super::recent::Recent::default(),
             numbers: None,
             generation: 0,
             fits_version: 0,
@@ -305,27 +313,7 @@ impl InspectorApp {
             partial_shown: std::time::Instant::now(),
         };
         if paths.is_empty() {
-            let dir = demo::demo_dir();
-            if demo::demo_ready(&dir) {
-                app.open(ctx, vec![dir]);
-            } else {
-                app.demo_job = Some(Job::spawn(
-                    ctx,
-                    "demo-builder",
-                    "Creating the demo set (first run)",
-                    0,
-                    move |h| {
-                        let spec = demo::demo_spec();
-                        demo::ensure_demo(&dir, &spec, &mut |done, total, f| {
-                            h.progress(
-                                (done as f32 + f) / total as f32,
-                                format!("material {} of {total}", (done + 1).min(total)),
-                            )
-                        })
-                        .map_err(|e| e.to_string())
-                    },
-                ));
-            }
+            app.open_demo(ctx);
         } else {
             app.open(ctx, paths);
         }
@@ -368,6 +356,34 @@ impl InspectorApp {
         }
     }
 
+    /// Opens the built-in demo set, creating it in the background on first run.
+    pub fn open_demo(&mut self, ctx: &egui::Context) {
+        if self.demo_job.is_some() {
+            return;
+        }
+        let dir = demo::demo_dir();
+        if demo::demo_ready(&dir) {
+            self.open(ctx, vec![dir]);
+        } else {
+            self.demo_job = Some(Job::spawn(
+                ctx,
+                "demo-builder",
+                "Creating the demo set (first run)",
+                0,
+                move |h| {
+                    let spec = demo::demo_spec();
+                    demo::ensure_demo(&dir, &spec, &mut |done, total, f| {
+                        h.progress(
+                            (done as f32 + f) / total as f32,
+                            format!("material {} of {total}", (done + 1).min(total)),
+                        )
+                    })
+                    .map_err(|e| e.to_string())
+                },
+            ));
+        }
+    }
+
     /// Opens folders: lists their materials and selects the first.
     pub fn open(&mut self, ctx: &egui::Context, paths: Vec<PathBuf>) {
         self.path_text = paths
@@ -377,6 +393,14 @@ impl InspectorApp {
             .join(" ");
         match list_entries(&paths) {
             Ok(list) => {
+                if let Some(file) = &self.recent_file
+                    && paths.iter().all(|p| p != &demo::demo_dir())
+                {
+                    self.recent.push(&paths);
+                    // Remembering is a convenience: a read-only data folder is no error.
+                    let _ = self.recent.save(file);
+                }
+                self.fit_failures.clear();
                 self.materials = list;
                 self.list_error = None;
                 self.sources = paths;
@@ -601,6 +625,27 @@ impl InspectorApp {
         }
     }
 
+    fn note_failure(&mut self, index: usize, fit: &str, error: Option<String>) {
+        self.fit_failures
+            .retain(|(k, f, _)| !(*k == index && f == fit));
+        if let Some(e) = error {
+            self.fit_failures.push((index, fit.to_string(), e));
+        }
+    }
+
+    /// Remembers opened sets in `file` (the real window; tests leave it unset)
+    /// and reads those remembered before.
+    #[must_use]
+    pub fn with_recent_file(mut self, file: PathBuf) -> Self {
+        self.recent = super::recent::Recent::load(&file);
+        if !self.sources.is_empty() && self.sources.iter().all(|p| p != &demo::demo_dir()) {
+            self.recent.push(&self.sources);
+            let _ = self.recent.save(&file);
+        }
+        self.recent_file = Some(file);
+        self
+    }
+
     /// A fit job of material `index` ended: on success its fits are listed
     /// again and the material reloaded if shown. Returns the error to show
     /// (none for success or cancel).
@@ -633,6 +678,7 @@ impl InspectorApp {
             let index = *index;
             self.learned_job = None;
             self.learned_error = self.fit_finished(ctx, index, r);
+            self.note_failure(index, "learned", self.learned_error.clone());
         }
         if let Some((index, _, j)) = &mut self.fit_job
             && let Some(r) = j.poll()
@@ -642,6 +688,7 @@ impl InspectorApp {
             self.fit_tiles = None;
             self.partial = None;
             self.fit_error = self.fit_finished(ctx, index, r);
+            self.note_failure(index, "reference", self.fit_error.clone());
         }
         if let Some(j) = &mut self.demo_job
             && let Some(r) = j.poll()
@@ -728,6 +775,24 @@ impl InspectorApp {
                     format!("fits: {}", m.fits.join(", "))
                 };
                 ui.small(fits);
+                if let Some((_, _, j)) = self.fit_job.as_ref().filter(|(i, _, _)| *i == k) {
+                    ui.add(
+                        egui::ProgressBar::new(j.progress)
+                            .desired_height(8.0)
+                            .text(format!("reference fitting {:.0} %", 100.0 * j.progress)),
+                    );
+                }
+                if let Some((_, j)) = self.learned_job.as_ref().filter(|(i, _)| *i == k) {
+                    ui.add(
+                        egui::ProgressBar::new(j.progress)
+                            .desired_height(8.0)
+                            .text(format!("learned fitting {:.0} %", 100.0 * j.progress)),
+                    );
+                }
+                for (_, fit, e) in self.fit_failures.iter().filter(|(i, _, _)| *i == k) {
+                    ui.colored_label(ui.visuals().error_fg_color, format!("{fit} failed: {e}"))
+                        .on_hover_text(e);
+                }
             }
         });
         if let Some(k) = clicked {
@@ -899,10 +964,35 @@ impl InspectorApp {
             ui.label("Folder");
             let edit = ui.add(
                 egui::TextEdit::singleline(&mut self.path_text)
-                    .desired_width(ui.available_width() - 80.0)
+                    .desired_width(ui.available_width() - 200.0)
                     .hint_text("material or test-set folder"),
             );
             let enter = edit.lost_focus() && ui.input(|i| i.key_pressed(egui::Key::Enter));
+            let mut chosen = None;
+            ui.add_enabled_ui(!self.recent.sets.is_empty(), |ui| {
+                ui.menu_button("Recent", |ui| {
+                    for set in &self.recent.sets {
+                        let label = set
+                            .iter()
+                            .map(|p| p.display().to_string())
+                            .collect::<Vec<_>>()
+                            .join(" ");
+                        if ui.button(label).clicked() {
+                            chosen = Some(set.clone());
+                        }
+                    }
+                });
+            });
+            if ui
+                .button("Demo")
+                .on_hover_text("The built-in simulated demo set")
+                .clicked()
+            {
+                self.open_demo(ui.ctx());
+            }
+            if let Some(paths) = chosen {
+                self.open(ui.ctx(), paths);
+            }
             if ui.button("Open").clicked() || enter {
                 let paths: Vec<PathBuf> = self
                     .path_text

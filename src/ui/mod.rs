@@ -6,6 +6,7 @@ pub mod compare;
 pub mod jobs;
 pub mod maps_view;
 pub mod probe;
+pub mod recent;
 
 use std::path::PathBuf;
 
@@ -24,7 +25,9 @@ pub fn run(paths: Vec<PathBuf>, view: app::ViewOptions) -> anyhow::Result<()> {
         options,
         Box::new(move |cc| {
             Ok(Box::new(
-                app::InspectorApp::new(&cc.egui_ctx, paths).with_view(view),
+                app::InspectorApp::new(&cc.egui_ctx, paths)
+                    .with_view(view)
+                    .with_recent_file(crate::demo::data_dir().join("recent.json")),
             ))
         }),
     )

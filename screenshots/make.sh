@@ -1,0 +1,40 @@
+#!/usr/bin/env bash
+# Makes the README's screenshots: the real inspector window under Xvfb, rendered
+# by Mesa's lavapipe (Vulkan on the CPU), on the built-in demo set.
+#
+#   bash screenshots/make.sh            # all shots into screenshots/
+#   WAIT=20 bash screenshots/make.sh    # slower machine: wait longer per shot
+#
+# Needs: xvfb, imagemagick, mesa-vulkan-drivers (apt). The demo set is created
+# on first run (SVBRDF_INSPECTOR_DATA picks where); set MATERIAL to show another
+# material of it (index, default 3).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+cargo build --release
+BIN=target/release/svbrdf-inspector
+WAIT=${WAIT:-12}
+MATERIAL=${MATERIAL:-3}
+Xvfb :99 -screen 0 1600x900x24 >/dev/null 2>&1 &
+XVFB=$!
+trap 'kill $XVFB 2>/dev/null || true' EXIT
+sleep 1
+export DISPLAY=:99 WGPU_BACKEND=vulkan
+
+shot() {
+    local name=$1
+    shift
+    "$BIN" open --material "$MATERIAL" "$@" >/dev/null 2>&1 &
+    local app=$!
+    sleep "$WAIT"
+    import -window root "/tmp/svbrdf-shot.png"
+    convert "/tmp/svbrdf-shot.png" -crop 1280x800+0+0 +repage "screenshots/$name.png"
+    kill "$app" 2>/dev/null || true
+    wait "$app" 2>/dev/null || true
+    echo "screenshots/$name.png"
+}
+
+shot compare-observation --observation 30
+shot compare-free-light --free-light 40,150
+shot error-view --tab errors --observation 30
+shot probe --observation 30 --probe 64,64
+shot maps --tab maps
