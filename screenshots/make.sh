@@ -13,7 +13,7 @@ cd "$(dirname "$0")/.."
 cargo build --release
 BIN=target/release/svbrdf-inspector
 WAIT=${WAIT:-12}
-MATERIAL=${MATERIAL:-3}
+MATERIAL=${MATERIAL:-0}
 Xvfb :99 -screen 0 1600x900x24 >/dev/null 2>&1 &
 XVFB=$!
 trap 'kill $XVFB 2>/dev/null || true' EXIT

@@ -339,3 +339,17 @@ fn the_errors_tab_shows_heat_maps_and_numbers_and_the_maps_tab_every_map() {
         h.get_by_label(label);
     }
 }
+
+#[test]
+fn a_maps_folder_opens_its_material_and_a_lone_one_is_explained() {
+    let t = TempDir::new("ui-maps-folder");
+    let dirs = simulate(t.path(), 1, 8, 8, 0.01, false);
+    let list =
+        svbrdf_inspector::ui::app::list_entries(&[dirs[0].join("fits/ground-truth")]).unwrap();
+    assert_eq!(list.len(), 1);
+    assert_eq!(list[0].dir, dirs[0]);
+    let lone = t.path().join("lone");
+    common::copy_tree(&dirs[0].join("fits/ground-truth"), &lone);
+    let e = svbrdf_inspector::ui::app::list_entries(&[lone]).unwrap_err();
+    assert!(e.contains("a maps folder on its own"), "{e}");
+}

@@ -55,6 +55,24 @@ pub fn list_entries(paths: &[PathBuf]) -> Result<Vec<MaterialEntry>, String> {
     for p in paths {
         if is_material_dir(p) {
             out.push(entry(p));
+        } else if p.join("fit.json").is_file() {
+            // A maps folder: open the material whose fits/ it is in.
+            match p.parent().and_then(Path::parent) {
+                Some(m)
+                    if p.parent().is_some_and(|f| f.ends_with("fits")) && is_material_dir(m) =>
+                {
+                    out.push(entry(m));
+                }
+                _ => {
+                    return Err(format!(
+                        "{}: a maps folder on its own; the inspector compares fits with measurements, so open the material folder (matXXXX with fits/{}) instead",
+                        p.display(),
+                        p.file_name()
+                            .map(|n| n.to_string_lossy().into_owned())
+                            .unwrap_or_default()
+                    ));
+                }
+            }
         } else {
             let dirs = list_materials(p).map_err(|e| e.to_string())?;
             if dirs.is_empty() {
@@ -158,6 +176,8 @@ pub struct MaterialNumbers {
     pub rows: Vec<(String, f64, f64)>,
     /// Valid observations compared.
     pub observations: u64,
+    /// Why there are no rows, if there are none.
+    pub note: String,
 }
 
 /// The maps tab's textures: per map kind, per fit, and the difference.
@@ -223,6 +243,8 @@ pub struct InspectorApp {
     pub gpu_error: Option<String>,
     /// Fits that failed, per material index: (fit name, error).
     pub fit_failures: Vec<(usize, String, String)>,
+    /// The folder dialog running on its own thread, if one is open.
+    dialog: Option<std::sync::mpsc::Receiver<Option<Vec<PathBuf>>>>,
     /// Where recently opened sets are remembered (the real window only).
     recent_file: Option<PathBuf>,
     recent: super::recent::Recent,
@@ -293,6 +315,7 @@ impl InspectorApp {
             pending_material: 0,
             fit_failures: Vec::new(),
             recent_file: None,
+            dialog: None,
             recent: super::recent::Recent::default(),
             numbers: None,
             generation: 0,
@@ -721,8 +744,13 @@ impl InspectorApp {
         {
             let current = j.generation == self.generation;
             self.numbers_job = None;
-            if current && let Ok(n) = r {
-                self.numbers = Some(n);
+            if current {
+                self.numbers = Some(r.unwrap_or_else(|e| MaterialNumbers {
+                    reference: String::new(),
+                    rows: Vec::new(),
+                    observations: 0,
+                    note: format!("Not computed ({e}); reopen the material to try again."),
+                }));
             }
         }
         if let Some(j) = &mut self.maps_job
@@ -877,65 +905,54 @@ impl InspectorApp {
     }
 
     fn status_ui(&mut self, ui: &mut egui::Ui) {
+        /// One job in the status bar: label, progress with status and ETA,
+        /// cancel. Returns true when cancel was clicked.
+        fn row<T: Send + 'static>(ui: &mut egui::Ui, j: &Job<T>, id: &str) -> bool {
+            ui.label(&j.label);
+            let eta = j.eta();
+            let text = match (j.status.is_empty(), eta.is_empty()) {
+                (true, true) => format!("{:.0} %", 100.0 * j.progress),
+                (true, false) => format!("{:.0} %, {eta}", 100.0 * j.progress),
+                (false, true) => j.status.clone(),
+                (false, false) => format!("{}, {eta}", j.status),
+            };
+            ui.add(
+                egui::ProgressBar::new(j.progress)
+                    .desired_width(200.0)
+                    .text(text),
+            );
+            let label = if id == "fit" { "Cancel fit" } else { "Cancel" };
+            ui.push_id(id, |ui| ui.button(label).clicked()).inner
+        }
         ui.horizontal(|ui| {
-            let mut cancel_demo = false;
-            let mut cancel_load = false;
-            if let Some(j) = &self.demo_job {
-                ui.label(&j.label);
-                ui.add(
-                    egui::ProgressBar::new(j.progress)
-                        .desired_width(200.0)
-                        .text(j.status.clone()),
-                );
-                cancel_demo = ui.button("Cancel").clicked();
-            }
-            if let Some(j) = &self.load_job {
-                ui.label(&j.label);
-                ui.add(
-                    egui::ProgressBar::new(j.progress)
-                        .desired_width(160.0)
-                        .show_percentage(),
-                );
-                cancel_load = ui.button("Cancel").clicked();
-            }
-            let mut cancel_fit = false;
-            if let Some((_, started, j)) = &self.fit_job {
-                ui.label(&j.label);
-                let eta = if j.progress > 0.01 {
-                    format!(
-                        ", {:.0} s left",
-                        started.elapsed().as_secs_f32() * (1.0 - j.progress) / j.progress
-                    )
-                } else {
-                    String::new()
-                };
-                ui.add(
-                    egui::ProgressBar::new(j.progress)
-                        .desired_width(220.0)
-                        .text(format!("{}{eta}", j.status)),
-                );
-                cancel_fit = ui.button("Cancel fit").clicked();
-            }
-            let mut cancel_learned = false;
-            if let Some((_, j)) = &self.learned_job {
-                ui.label(&j.label);
-                ui.add(
-                    egui::ProgressBar::new(j.progress)
-                        .desired_width(160.0)
-                        .show_percentage(),
-                );
-                cancel_learned = ui.button("Cancel").clicked();
-            }
-            if cancel_learned && let Some((_, j)) = &self.learned_job {
+            if let Some(j) = &self.demo_job
+                && row(ui, j, "demo")
+            {
                 j.cancel();
             }
-            if cancel_fit && let Some((_, _, j)) = &self.fit_job {
+            if let Some(j) = &self.load_job
+                && row(ui, j, "load")
+            {
                 j.cancel();
             }
-            if cancel_demo && let Some(j) = &self.demo_job {
+            if let Some((_, _, j)) = &self.fit_job
+                && row(ui, j, "fit")
+            {
                 j.cancel();
             }
-            if cancel_load && let Some(j) = &self.load_job {
+            if let Some((_, j)) = &self.learned_job
+                && row(ui, j, "learned")
+            {
+                j.cancel();
+            }
+            if let Some(j) = &self.numbers_job
+                && row(ui, j, "numbers")
+            {
+                j.cancel();
+            }
+            if let Some(j) = &self.maps_job
+                && row(ui, j, "maps")
+            {
                 j.cancel();
             }
             if !self.busy() {
@@ -964,7 +981,7 @@ impl InspectorApp {
             ui.label("Folder");
             let edit = ui.add(
                 egui::TextEdit::singleline(&mut self.path_text)
-                    .desired_width(ui.available_width() - 200.0)
+                    .desired_width(ui.available_width() - 270.0)
                     .hint_text("material or test-set folder"),
             );
             let enter = edit.lost_focus() && ui.input(|i| i.key_pressed(egui::Key::Enter));
@@ -989,6 +1006,37 @@ impl InspectorApp {
                 .clicked()
             {
                 self.open_demo(ui.ctx());
+            }
+            let browse = ui
+                .add_enabled(self.dialog.is_none(), egui::Button::new("Browse…"))
+                .on_hover_text("Choose folders with the desktop's dialog (xdg portal); where none is available, type the path instead");
+            if browse.clicked() {
+                let (tx, rx) = std::sync::mpsc::sync_channel(1);
+                let ctx = ui.ctx().clone();
+                let spawned = std::thread::Builder::new()
+                    .name("file-dialog".into())
+                    .spawn(move || {
+                        let picked = rfd::FileDialog::new()
+                            .set_title("Open material, test-set or maps folders")
+                            .pick_folders();
+                        let _ = tx.send(picked);
+                        ctx.request_repaint();
+                    });
+                if spawned.is_ok() {
+                    self.dialog = Some(rx);
+                }
+            }
+            if let Some(rx) = &self.dialog {
+                match rx.try_recv() {
+                    Ok(picked) => {
+                        self.dialog = None;
+                        if let Some(paths) = picked.filter(|p| !p.is_empty()) {
+                            chosen = Some(paths);
+                        }
+                    }
+                    Err(std::sync::mpsc::TryRecvError::Disconnected) => self.dialog = None,
+                    Err(std::sync::mpsc::TryRecvError::Empty) => {}
+                }
             }
             if let Some(paths) = chosen {
                 self.open(ui.ctx(), paths);

@@ -27,6 +27,8 @@ pub struct Job<T> {
     pub progress: f32,
     /// The latest status text.
     pub status: String,
+    /// When it started.
+    pub started: std::time::Instant,
     cancel: Arc<AtomicBool>,
     rx: Receiver<JobEvent<T>>,
 }
@@ -63,6 +65,20 @@ impl<T> JobHandle<T> {
         // The final message must arrive: block until the UI has room.
         let _ = self.tx.send(event);
         self.ctx.request_repaint();
+    }
+}
+
+/// "N s left" after `elapsed` seconds at `progress` in [0, 1] ("" before 2 %).
+#[must_use]
+pub fn eta_text(elapsed: f32, progress: f32) -> String {
+    if !(0.02..1.0).contains(&progress) {
+        return String::new();
+    }
+    let left = elapsed * (1.0 - progress) / progress;
+    if left >= 120.0 {
+        format!("{:.0} min left", left / 60.0)
+    } else {
+        format!("{left:.0} s left")
     }
 }
 
@@ -107,9 +123,17 @@ impl<T: Send + 'static> Job<T> {
             generation,
             progress: 0.0,
             status: String::new(),
+            started: std::time::Instant::now(),
             cancel,
             rx,
         }
+    }
+
+    /// The time left, extrapolated from the progress so far ("" until there
+    /// is enough progress to say).
+    #[must_use]
+    pub fn eta(&self) -> String {
+        eta_text(self.started.elapsed().as_secs_f32(), self.progress)
     }
 
     /// Asks the worker to stop.
@@ -130,5 +154,18 @@ impl<T: Send + 'static> Job<T> {
             }
         }
         None
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn eta_extrapolates_the_progress() {
+        assert_eq!(eta_text(10.0, 0.25), "30 s left");
+        assert_eq!(eta_text(60.0, 0.2), "4 min left");
+        assert_eq!(eta_text(1.0, 0.01), "");
+        assert_eq!(eta_text(1.0, 1.0), "");
     }
 }

@@ -616,6 +616,9 @@ impl InspectorApp {
             self.start_numbers(ui.ctx(), slots);
         }
         match &self.numbers {
+            Some(n) if n.rows.is_empty() => {
+                ui.label(&n.note);
+            }
             Some(n) => {
                 ui.label(format!(
                     "SPEC 5 over {} valid observations, normalised by the largest diffuse albedo of {}:",
@@ -659,6 +662,7 @@ impl InspectorApp {
                 reference: "reference".into(),
                 rows: Vec::new(),
                 observations: 0,
+                note: "No numbers: SPEC 5 normalises by the reference fit, and this material has neither a reference nor a ground-truth fit.".into(),
             });
             return;
         };
@@ -694,6 +698,7 @@ impl InspectorApp {
                     reference: reference_name,
                     rows,
                     observations: cmp.observations,
+                    note: String::new(),
                 })
             },
         ));
@@ -707,7 +712,8 @@ impl InspectorApp {
         egui::Window::new(format!("Pixel probe ({}, {})", p.pixel.0, p.pixel.1))
             .id(egui::Id::unique("pixel probe"))
             .open(&mut open)
-            .default_size([620.0, 320.0])
+            .default_size([620.0, 300.0])
+            .default_pos(egui::pos2(270.0, 460.0))
             .show(ctx, |ui| {
                 ui.horizontal(|ui| {
                     ui.label("order by");
