@@ -497,40 +497,17 @@ impl Renderer {
         layout: &wgpu::BindGroupLayout,
         pack: &FitPack,
     ) -> wgpu::BindGroup {
-        let t = [
-            texture_with_data(
-                device,
-                queue,
-                "fit diffuse",
-                pack.size,
-                wgpu::TextureFormat::Rgba16Float,
-                bytemuck::cast_slice(&pack.diffuse),
-            ),
-            texture_with_data(
-                device,
-                queue,
-                "fit specular",
-                pack.size,
-                wgpu::TextureFormat::Rgba16Float,
-                bytemuck::cast_slice(&pack.specular),
-            ),
-            texture_with_data(
-                device,
-                queue,
-                "fit lobe",
-                pack.size,
-                wgpu::TextureFormat::Rgba32Float,
-                bytemuck::cast_slice(&pack.lobe),
-            ),
-            texture_with_data(
-                device,
-                queue,
-                "fit normal",
-                pack.size,
-                wgpu::TextureFormat::Rgba32Float,
-                bytemuck::cast_slice(&pack.normal),
-            ),
+        let half = wgpu::TextureFormat::Rgba16Float;
+        let full = wgpu::TextureFormat::Rgba32Float;
+        let parts: [(&str, wgpu::TextureFormat, &[u8]); 4] = [
+            ("fit diffuse", half, bytemuck::cast_slice(&pack.diffuse)),
+            ("fit specular", half, bytemuck::cast_slice(&pack.specular)),
+            ("fit tangent", full, bytemuck::cast_slice(&pack.lobe)),
+            ("fit normal", full, bytemuck::cast_slice(&pack.normal)),
         ];
+        let t = parts.map(|(label, format, bytes)| {
+            texture_with_data(device, queue, label, pack.size, format, bytes)
+        });
         let views: Vec<_> = t.iter().map(view).collect();
         device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("fit"),
