@@ -2,6 +2,7 @@
 //! is written through [`atomic`]. Knows the model's types, nothing of egui or wgpu.
 
 pub mod atomic;
+pub mod axf;
 pub mod calibration;
 pub mod directional;
 pub mod error;

@@ -243,6 +243,9 @@ pub struct InspectorApp {
     pub gpu_error: Option<String>,
     /// Fits that failed, per material index: (fit name, error).
     pub fit_failures: Vec<(usize, String, String)>,
+    /// Reference fits of the demo set's materials, one after another.
+    demo_fits_job: Option<Job<()>>,
+    demo_fits_status: String,
     /// The folder dialog running on its own thread, if one is open.
     dialog: Option<std::sync::mpsc::Receiver<Option<Vec<PathBuf>>>>,
     /// Where recently opened sets are remembered (the real window only).
@@ -316,6 +319,8 @@ impl InspectorApp {
             fit_failures: Vec::new(),
             recent_file: None,
             dialog: None,
+            demo_fits_job: None,
+            demo_fits_status: String::new(),
             recent: super::recent::Recent::default(),
             numbers: None,
             generation: 0,
@@ -407,6 +412,90 @@ impl InspectorApp {
         }
     }
 
+    /// Fits the reference of every demo material that has none, in the
+    /// background on all cores but one, one material after another, each saved
+    /// as `fits/reference` as it finishes (so the next start has them).
+    fn start_demo_fits(&mut self, ctx: &egui::Context) {
+        if self.demo_fits_job.is_some() {
+            return;
+        }
+        let todo: Vec<(String, PathBuf)> = self
+            .materials
+            .iter()
+            .filter(|m| !m.fits.iter().any(|f| f == "reference"))
+            .map(|m| (m.id.clone(), m.dir.clone()))
+            .collect();
+        if todo.is_empty() {
+            return;
+        }
+        let n = todo.len();
+        self.demo_fits_job = Some(Job::spawn(
+            ctx,
+            "demo-reference-fits",
+            format!("Reference fits of the demo set ({n} to do)"),
+            0,
+            move |h| {
+                use crate::fit::observations::ScannerSource;
+                use crate::fit::reference::{ReferenceSettings, fit_source};
+                let threads = rayon::current_num_threads().saturating_sub(1).max(1);
+                let pool = rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .thread_name(|i| format!("demo-fit-{i}"))
+                    .build()
+                    .map_err(|e| format!("cannot start the fitting threads: {e}"))?;
+                let settings = ReferenceSettings::default();
+                for (k, (id, dir)) in todo.iter().enumerate() {
+                    let m = Material::load(dir, LoadOptions::default(), &mut |_| !h.cancelled())
+                        .map_err(|e| e.to_string())?;
+                    let src = ScannerSource::new(&m);
+                    let t = std::time::Instant::now();
+                    let (maps, stats) = pool
+                        .install(|| {
+                            fit_source(
+                                &src,
+                                None,
+                                &settings,
+                                &|p| {
+                                    h.progress(
+                                        (k as f32 + p.done as f32 / p.total.max(1) as f32)
+                                            / n as f32,
+                                        format!("{id} ({} of {n})", k + 1),
+                                    )
+                                },
+                                &|_| {},
+                            )
+                        })
+                        .ok_or_else(|| "cancelled".to_string())?;
+                    let producer = reference_producer(&settings, &stats, t.elapsed().as_secs_f64());
+                    crate::io::maps_folder::write_fit(
+                        &m.files.fit_dir("reference"),
+                        &maps,
+                        &producer,
+                    )
+                    .map_err(|e| e.to_string())?;
+                }
+                Ok(())
+            },
+        ));
+    }
+
+    /// Lists every material's fits again; reloads the shown one if its changed.
+    fn refresh_fit_lists(&mut self, ctx: &egui::Context) {
+        let mut reload = None;
+        for (k, m) in self.materials.iter_mut().enumerate() {
+            let fits = list_fits(&m.dir);
+            if fits != m.fits {
+                m.fits = fits;
+                if self.selected == Some(k) {
+                    reload = Some(k);
+                }
+            }
+        }
+        if let Some(k) = reload {
+            self.reload(ctx, k);
+        }
+    }
+
     /// Opens folders: lists their materials and selects the first.
     pub fn open(&mut self, ctx: &egui::Context, paths: Vec<PathBuf>) {
         self.path_text = paths
@@ -426,10 +515,14 @@ impl InspectorApp {
                 self.fit_failures.clear();
                 self.materials = list;
                 self.list_error = None;
+                let demo = paths.len() == 1 && paths[0] == demo::demo_dir();
                 self.sources = paths;
                 self.selected = None;
                 if !self.materials.is_empty() {
                     self.select(ctx, 0);
+                }
+                if demo {
+                    self.start_demo_fits(ctx);
                 }
             }
             Err(e) => self.list_error = Some(e),
@@ -490,11 +583,7 @@ impl InspectorApp {
                     },
                 )
                 .ok_or_else(|| "cancelled".to_string())?;
-                let producer = crate::io::maps_folder::Producer {
-                    method: "reference".into(),
-                    settings: serde_json::json!({"fitter": "svbrdf-inspector reference (Levenberg-Marquardt)", "settings": settings, "stats": stats}),
-                    seconds: t.elapsed().as_secs_f64(),
-                };
+                let producer = reference_producer(&settings, &stats, t.elapsed().as_secs_f64());
                 crate::io::maps_folder::write_fit(&out, &maps, &producer)
                     .map_err(|e| e.to_string())?;
                 Ok(out)
@@ -619,6 +708,7 @@ impl InspectorApp {
         self.demo_job.is_some()
             || self.load_job.is_some()
             || self.numbers_job.is_some()
+            || self.demo_fits_job.is_some()
             || self.maps_job.is_some()
             || self.fit_job.is_some()
             || self.learned_job.is_some()
@@ -695,6 +785,22 @@ impl InspectorApp {
 
     fn poll_jobs(&mut self, ctx: &egui::Context) {
         self.drain_tiles();
+        if let Some(j) = &mut self.demo_fits_job {
+            let done = j.poll();
+            if j.status != self.demo_fits_status || done.is_some() {
+                // A material finished (or the job ended): show its new fit.
+                self.demo_fits_status = j.status.clone();
+                if let Some(Err(e)) = &done
+                    && e != "cancelled"
+                {
+                    self.list_error = Some(format!("Reference fits of the demo set: {e}"));
+                }
+                if done.is_some() {
+                    self.demo_fits_job = None;
+                }
+                self.refresh_fit_lists(ctx);
+            }
+        }
         if let Some((index, j)) = &mut self.learned_job
             && let Some(r) = j.poll()
         {
@@ -945,6 +1051,11 @@ impl InspectorApp {
             {
                 j.cancel();
             }
+            if let Some(j) = &self.demo_fits_job
+                && row(ui, j, "demo fits")
+            {
+                j.cancel();
+            }
             if let Some(j) = &self.numbers_job
                 && row(ui, j, "numbers")
             {
@@ -1052,6 +1163,19 @@ impl InspectorApp {
                 }
             }
         });
+    }
+}
+
+/// The `fit.json` producer record of a reference fit.
+fn reference_producer(
+    settings: &crate::fit::reference::ReferenceSettings,
+    stats: &crate::fit::reference::FitStats,
+    seconds: f64,
+) -> crate::io::maps_folder::Producer {
+    crate::io::maps_folder::Producer {
+        method: "reference".into(),
+        settings: serde_json::json!({"fitter": "svbrdf-inspector reference (Levenberg-Marquardt)", "settings": settings, "stats": stats}),
+        seconds,
     }
 }
 
