@@ -34,8 +34,8 @@ fn reads_an_anisotropic_file_with_a_fresnel_map() {
             let (x, y) = (col as f32, row as f32);
             let i = row * 6 + col;
             let want_d = [0.1 + 0.1 * x, 0.2 + 0.05 * y, 0.3];
-            for c in 0..3 {
-                assert!(close(m.diffuse[i][c], want_d[c]), "a_d {i}");
+            for (got, want) in m.diffuse[i].iter().zip(want_d) {
+                assert!(close(*got, want), "a_d {i}");
             }
             assert!(close(m.specular[i][2], 0.7 + 0.01 * y));
             assert!(close(m.sigma[i][0], 0.05 + 0.01 * x), "sigma_x {i}");
@@ -118,9 +118,7 @@ fn ground_truth_round_trips_and_renders_the_same() {
     assert_eq!(back.alpha, gt.alpha);
     assert_eq!(back.height_map_mm, gt.height_map_mm);
     for (a, b) in back.normal.iter().zip(&gt.normal) {
-        for c in 0..3 {
-            assert!((a[c] - b[c]).abs() < 1e-6);
-        }
+        assert!(a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-6));
     }
     assert_eq!(back.validity.is_some(), gt.validity.is_some());
     let m = Material::load(&dirs[0], LoadOptions::default(), &mut |_| true).unwrap();
