@@ -4,7 +4,6 @@
 
 use crate::io::atomic::write_bytes_atomically;
 use crate::io::error::{FormatError, Result};
-use crate::io::maps_folder::read_fit;
 use crate::io::ubofab::{LoadOptions, Material, list_materials};
 use crate::metrics::{ParamErrors, compare_stacks, param_errors};
 use crate::model::SvbrdfMaps;
@@ -81,13 +80,13 @@ fn load_fit(
     h: usize,
     problems: &mut Vec<String>,
 ) -> Option<SvbrdfMaps> {
-    let fit_dir = dir.join("fits").join(name);
-    if !fit_dir.join("fit.json").exists() {
+    let fit_dir = crate::io::axf::fit_path(dir, name);
+    if !fit_dir.join("fit.json").exists() && !fit_dir.is_file() {
         return None;
     }
-    match read_fit(&fit_dir) {
-        Ok((m, _)) if m.width == w && m.height == h => Some(m),
-        Ok((m, _)) => {
+    match crate::io::axf::read_any_fit(&fit_dir) {
+        Ok(m) if m.width == w && m.height == h => Some(m),
+        Ok(m) => {
             problems.push(format!(
                 "fit {name} is {} x {}, the material {w} x {h}",
                 m.width, m.height

@@ -4,8 +4,8 @@
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 use std::path::{Path, PathBuf};
+use svbrdf_inspector::io::axf::read_any_fit;
 use svbrdf_inspector::io::exr_io::{self, ChannelSpec};
-use svbrdf_inspector::io::maps_folder::read_fit;
 use svbrdf_inspector::io::ubofab::{LoadOptions, Material};
 use svbrdf_inspector::model::Vec3;
 use svbrdf_inspector::rerender::{self, FreeLight};
@@ -71,7 +71,7 @@ enum Command {
         /// The material folder (geometry and calibration).
         #[arg(long)]
         material: PathBuf,
-        /// The fit (maps folder).
+        /// The fit (maps folder or AxF file).
         #[arg(long)]
         fit: PathBuf,
         /// A measured image: a pan channel, a poly channel, or a poly image name without colour (RGB).
@@ -86,6 +86,16 @@ enum Command {
         /// Exposure in stops for PNG output.
         #[arg(long, default_value_t = 0.0)]
         exposure: f32,
+    },
+    /// Convert a fit between a maps folder and an AxF file (either direction).
+    Convert {
+        /// The fit to read: a maps folder or an .axf file.
+        input: PathBuf,
+        /// What to write: an .axf file, or a new maps folder.
+        output: PathBuf,
+        /// The material id written into an AxF file (default: the input's material folder name, else mat0001).
+        #[arg(long)]
+        id: Option<String>,
     },
     /// Fit SVBRDF parameter maps to a material's measurements (or a directional-light capture).
     Fit {
@@ -176,6 +186,46 @@ enum Command {
     },
 }
 
+/// `convert`: maps folder <-> AxF. Never replaces an existing output.
+fn convert(input: &std::path::Path, output: &std::path::Path, id: Option<String>) -> Result<()> {
+    use svbrdf_inspector::io::axf::{is_axf, write_axf};
+    if output.exists() {
+        bail!(
+            "{}: exists; choose a new name (convert never replaces a file or folder)",
+            output.display()
+        );
+    }
+    let maps = read_any_fit(input)?;
+    if is_axf(output) {
+        // The material folder a maps folder sits in: matXXXX/fits/NAME.
+        let id = id.unwrap_or_else(|| {
+            input
+                .ancestors()
+                .find_map(|a| {
+                    let n = a.file_name()?.to_string_lossy().into_owned();
+                    (n.starts_with("mat") && n.len() == 7).then_some(n)
+                })
+                .unwrap_or_else(|| "mat0001".into())
+        });
+        write_axf(output, &maps, &id)?;
+    } else {
+        let producer = svbrdf_inspector::io::maps_folder::Producer {
+            method: "converted".into(),
+            settings: serde_json::json!({ "from": input.display().to_string() }),
+            seconds: 0.0,
+        };
+        svbrdf_inspector::io::maps_folder::write_fit(output, &maps, &producer)?;
+    }
+    println!(
+        "{} -> {} ({} x {} px)",
+        input.display(),
+        output.display(),
+        maps.width,
+        maps.height
+    );
+    Ok(())
+}
+
 fn parse_vec3(s: &str) -> Result<Vec3, String> {
     let v: Vec<f32> = s
         .split(',')
@@ -215,7 +265,7 @@ fn render(
     exposure: f32,
 ) -> Result<()> {
     let mat = Material::load(material, LoadOptions::geometry_only(), &mut |_| true)?;
-    let (maps, _) = read_fit(fit)?;
+    let maps = read_any_fit(fit)?;
     if (maps.width, maps.height) != (mat.width, mat.height) {
         bail!(
             "{}: fit is {} x {}, material {} is {} x {}",
@@ -326,7 +376,7 @@ fn fit_command(material: &Path, out: &Path, init: Option<&Path>, compare_cold: b
     let load_seconds = t_load.elapsed().as_secs_f64();
     let init_maps = match init {
         Some(dir) => {
-            let (m, _) = read_fit(dir)?;
+            let m = read_any_fit(dir)?;
             svbrdf_inspector::fit::reference::check_init(dir, &m, source.as_ref())?;
             Some(m)
         }
@@ -608,6 +658,7 @@ fn main() -> Result<()> {
             );
             Ok(())
         }
+        Some(Command::Convert { input, output, id }) => convert(&input, &output, id),
         Some(Command::Render {
             material,
             fit,

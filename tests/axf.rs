@@ -242,3 +242,78 @@ print(json.dumps(out))
     }
     assert_eq!(r.as_object().unwrap().len(), 8);
 }
+
+#[test]
+fn convert_goes_both_ways_and_never_replaces() {
+    let exe = env!("CARGO_BIN_EXE_svbrdf-inspector");
+    let t = TempDir::new("axf-convert");
+    let dirs = simulate(t.path(), 1, 8, 4, 0.01, false);
+    let gt_dir = dirs[0].join("fits/ground-truth");
+    let axf = t.path().join("gt.axf");
+    let back_dir = t.path().join("back");
+    let run = |args: &[&Path]| {
+        std::process::Command::new(exe)
+            .arg("convert")
+            .args(args)
+            .output()
+            .unwrap()
+    };
+    let o = run(&[&gt_dir, &axf]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = run(&[&axf, &back_dir]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (gt, _) = read_fit(&gt_dir).unwrap();
+    let (back, json) = read_fit(&back_dir).unwrap();
+    assert_eq!(back.diffuse, gt.diffuse);
+    assert_eq!(back.sigma, gt.sigma);
+    assert_eq!(json.producer.method, "converted");
+    // The AxF names the material it came from.
+    let m = svbrdf_inspector::io::axf::read_axf(&axf).unwrap();
+    assert_eq!(m.f0, gt.f0);
+    let before = std::fs::read(&axf).unwrap();
+    let o = run(&[&gt_dir, &axf]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("never replaces"));
+    assert_eq!(std::fs::read(&axf).unwrap(), before);
+}
+
+#[test]
+fn axf_fits_are_listed_and_evaluated_like_maps_folders() {
+    use svbrdf_inspector::eval::{FitRoles, evaluate_material};
+    let t = TempDir::new("axf-list");
+    let dirs = simulate(t.path(), 1, 8, 6, 0.01, false);
+    let (gt, _) = read_fit(&dirs[0].join("fits/ground-truth")).unwrap();
+    write_axf(&dirs[0].join("mat0001_svfresnel.axf"), &gt, "mat0001").unwrap();
+    write_axf(&dirs[0].join("fits/other.axf"), &gt, "mat0001").unwrap();
+    let fits = svbrdf_inspector::io::ubofab::list_fits(&dirs[0]);
+    assert_eq!(fits, ["ground-truth", "mat0001_svfresnel.axf", "other.axf"]);
+    assert_eq!(
+        svbrdf_inspector::ui::app::fit_title("mat0001_svfresnel.axf"),
+        "REF (AxF)"
+    );
+    let roles = FitRoles {
+        reference: "mat0001_svfresnel.axf".into(),
+        learned: "other.axf".into(),
+    };
+    let r = evaluate_material(&dirs[0], &roles, &|_| true).unwrap();
+    assert!(r.problems.is_empty(), "{:?}", r.problems);
+    // Both are the ground truth: they agree exactly.
+    assert!(r.mad["learned_reference"] < 1e-9, "{:?}", r.mad);
+    assert!(r.mad["measured_reference"] > 0.0);
+}
+
+#[test]
+fn opening_an_axf_file_opens_its_material() {
+    let t = TempDir::new("axf-open");
+    let dirs = simulate(t.path(), 1, 8, 6, 0.01, false);
+    let (gt, _) = read_fit(&dirs[0].join("fits/ground-truth")).unwrap();
+    let beside = dirs[0].join("mat0001_svfresnel.axf");
+    write_axf(&beside, &gt, "mat0001").unwrap();
+    let list = svbrdf_inspector::ui::app::list_entries(&[beside]).unwrap();
+    assert_eq!(list[0].dir, dirs[0]);
+    assert!(list[0].fits.contains(&"mat0001_svfresnel.axf".to_string()));
+    let lone = t.path().join("lone.axf");
+    write_axf(&lone, &gt, "mat0001").unwrap();
+    let e = svbrdf_inspector::ui::app::list_entries(&[lone]).unwrap_err();
+    assert!(e.contains("an AxF file on its own"), "{e}");
+}

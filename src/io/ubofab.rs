@@ -504,13 +504,24 @@ impl Material {
 /// The names of the fits in `<material>/fits/` that hold a `fit.json`.
 #[must_use]
 pub fn list_fits(material_dir: &Path) -> Vec<String> {
+    let axf = |p: &Path| p.is_file() && super::axf::is_axf(p);
     let mut names: Vec<String> = std::fs::read_dir(material_dir.join("fits"))
         .into_iter()
         .flatten()
         .flatten()
-        .filter(|e| e.path().join("fit.json").is_file())
+        .filter(|e| e.path().join("fit.json").is_file() || axf(&e.path()))
         .map(|e| e.file_name().to_string_lossy().into_owned())
         .collect();
+    // AxF files beside the measurements (the Bonn release's vendor fits).
+    let beside: Vec<String> = std::fs::read_dir(material_dir)
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter(|e| axf(&e.path()))
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| !names.contains(n))
+        .collect();
+    names.extend(beside);
     names.sort();
     names
 }

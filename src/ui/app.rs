@@ -8,7 +8,6 @@ pub use view::{fit_title, nearest_observation};
 
 use super::jobs::Job;
 use crate::demo;
-use crate::io::maps_folder::read_fit;
 use crate::io::material_info::MaterialInfo;
 use crate::io::ubofab::{
     LoadOptions, Material, MaterialFiles, is_material_dir, list_fits, list_materials,
@@ -55,6 +54,25 @@ pub fn list_entries(paths: &[PathBuf]) -> Result<Vec<MaterialEntry>, String> {
     for p in paths {
         if is_material_dir(p) {
             out.push(entry(p));
+        } else if crate::io::axf::is_axf(p) && p.is_file() {
+            // An AxF fit: open the material it sits in (beside or in fits/).
+            let parent = p.parent().unwrap_or(Path::new("."));
+            let material = if is_material_dir(parent) {
+                Some(parent)
+            } else {
+                parent
+                    .parent()
+                    .filter(|m| parent.ends_with("fits") && is_material_dir(m))
+            };
+            match material {
+                Some(m) => out.push(entry(m)),
+                None => {
+                    return Err(format!(
+                        "{}: an AxF file on its own; the inspector compares fits with measurements, so put it in (or in fits/ of) its material folder and open that",
+                        p.display()
+                    ));
+                }
+            }
         } else if p.join("fit.json").is_file() {
             // A maps folder: open the material whose fits/ it is in.
             match p.parent().and_then(Path::parent) {
@@ -671,18 +689,19 @@ impl InspectorApp {
                     .fits
                     .iter()
                     .map(|name| {
-                        let r = read_fit(&e.dir.join("fits").join(name))
-                            .map_err(|err| err.to_string())
-                            .and_then(|(m, _)| {
-                                if (m.width, m.height) == (material.width, material.height) {
-                                    Ok(Arc::new(m))
-                                } else {
-                                    Err(format!(
-                                        "fit {name} is {} x {}, the material {} x {}",
-                                        m.width, m.height, material.width, material.height
-                                    ))
-                                }
-                            });
+                        let r =
+                            crate::io::axf::read_any_fit(&crate::io::axf::fit_path(&e.dir, name))
+                                .map_err(|err| err.to_string())
+                                .and_then(|m| {
+                                    if (m.width, m.height) == (material.width, material.height) {
+                                        Ok(Arc::new(m))
+                                    } else {
+                                        Err(format!(
+                                            "fit {name} is {} x {}, the material {} x {}",
+                                            m.width, m.height, material.width, material.height
+                                        ))
+                                    }
+                                });
                         (name.clone(), r)
                     })
                     .collect();

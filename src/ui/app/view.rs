@@ -23,6 +23,7 @@ pub fn fit_title(name: &str) -> String {
         "reference (fitting)" => "REF (fitting)".into(),
         "learned" => "OURS".into(),
         "ground-truth" => "GT".into(),
+        other if other.ends_with("_svfresnel.axf") => "REF (AxF)".into(),
         other => other.into(),
     }
 }
@@ -30,6 +31,7 @@ pub fn fit_title(name: &str) -> String {
 fn slot_rank(name: &str) -> usize {
     match name {
         "reference" | "reference (fitting)" => 0,
+        n if n.ends_with("_svfresnel.axf") => 0,
         "learned" => 1,
         "ground-truth" => 2,
         _ => 3,
@@ -655,7 +657,13 @@ impl InspectorApp {
                 .find(|(s, _)| s == n)
                 .map(|(s, m)| (s.clone(), m.clone()))
         };
-        let reference = find("reference").or_else(|| find("ground-truth"));
+        let vendor = slots
+            .iter()
+            .find(|(s, _)| s.ends_with("_svfresnel.axf"))
+            .map(|(s, m)| (s.clone(), m.clone()));
+        let reference = find("reference")
+            .or(vendor)
+            .or_else(|| find("ground-truth"));
         let learned = find("learned");
         let Some((reference_name, reference)) = reference else {
             self.numbers = Some(MaterialNumbers {
