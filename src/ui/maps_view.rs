@@ -45,7 +45,7 @@ impl MapKind {
     pub fn label(self) -> &'static str {
         match self {
             Self::Diffuse => "a_d",
-            Self::Specular => "a_s · F0",
+            Self::Specular => "a_s",
             Self::F0 => "F0",
             Self::SigmaX => "sigma_x",
             Self::SigmaY => "sigma_y",
@@ -59,7 +59,8 @@ impl MapKind {
     #[must_use]
     pub fn legend(self) -> &'static str {
         match self {
-            Self::Diffuse | Self::Specular => "linear RGB, sRGB-encoded",
+            Self::Diffuse => "linear RGB, sRGB-encoded",
+            Self::Specular => "shown as a_s x F0 (SPEC 3.1), sRGB-encoded",
             Self::F0 => "0 (black) .. 1 (white)",
             Self::SigmaX | Self::SigmaY => "log scale 0.005 (dark) .. 1 (bright)",
             Self::Normal => "RGB = (n + 1) / 2",
