@@ -30,6 +30,8 @@ pub mod io;
 pub mod learned;
 pub mod metrics;
 pub mod model;
+pub mod ranking;
 pub mod rerender;
 pub mod sim;
+pub mod triage;
 pub mod ui;

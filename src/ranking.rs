@@ -1,0 +1,170 @@
+//! Automatic failure ranking: where, per material and per region, the learned
+//! fit departs from the reference (re-rendered under the measured geometry, and
+//! in its parameters), or both fits miss the measurement.
+//!
+//! Per pixel, over every `stride`-th valid observation: the departure
+//! `|learned - reference|` and the miss `min(|meas - reference|, |meas -
+//! learned|)`, each a mean normalised by SPEC 5's N (the reference's largest
+//! diffuse albedo), so they read like Figure 2's MAD. A region's score is its
+//! mean departure plus its mean miss; a material's score is that of its worst
+//! region. Parameter differences (ln sigma, normal angle, a_d) are reported per
+//! region beside it, to say *why*.
+
+use crate::io::observations::is_valid;
+use crate::io::ubofab::Material;
+use crate::metrics::angle_diff_mod_pi;
+use crate::model::SvbrdfMaps;
+use crate::rerender::{Stack, observations};
+use rayon::prelude::*;
+
+/// One region of a material.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Region {
+    /// Grid cell (column, row).
+    pub cell: (usize, usize),
+    /// Pixel rectangle: x0, y0, x1, y1 (exclusive).
+    pub rect: (usize, usize, usize, usize),
+    /// Mean normalised |learned - reference| over observations.
+    pub departure: f64,
+    /// Mean normalised min(|meas - ref|, |meas - learned|).
+    pub miss: f64,
+    /// Mean |ln sigma_x| + |ln sigma_y| difference between the fits.
+    pub log_sigma: f64,
+    /// Mean normal angle between the fits, degrees.
+    pub normal_deg: f64,
+    /// Mean max-channel a_d difference.
+    pub diffuse: f64,
+    /// Mean alpha difference modulo pi, degrees.
+    pub alpha_deg: f64,
+    /// departure + miss.
+    pub score: f64,
+}
+
+/// A material's ranking.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Ranking {
+    /// Regions, worst first.
+    pub regions: Vec<Region>,
+    /// Per pixel departure + miss (row-major), for the heat map; -1 where a
+    /// fit is invalid or nothing was observed.
+    pub heat: Vec<f32>,
+    /// Width and height.
+    pub size: (usize, usize),
+}
+
+impl Ranking {
+    /// The worst region's score (0 for none).
+    #[must_use]
+    pub fn score(&self) -> f64 {
+        self.regions.first().map_or(0.0, |r| r.score)
+    }
+}
+
+/// Ranks one material's regions (a `grid` x `grid` partition) by how far the
+/// learned fit departs from the reference or both miss the measurement, over
+/// every `stride`-th point-lit observation.
+#[must_use]
+pub fn rank_material(
+    material: &Material,
+    reference: &SvbrdfMaps,
+    learned: &SvbrdfMaps,
+    grid: usize,
+    stride: usize,
+) -> Ranking {
+    let (w, h) = (material.width, material.height);
+    let grid = grid.max(1);
+    let obs: Vec<_> = observations(material)
+        .into_iter()
+        .step_by(stride.max(1))
+        .collect();
+    let n = f64::from(reference.max_diffuse()).max(1e-6);
+    // Per pixel: (departure, miss) means, or None.
+    let per_pixel: Vec<Option<(f64, f64)>> = (0..w * h)
+        .into_par_iter()
+        .map(|i| {
+            if !reference.is_valid(i) || !learned.is_valid(i) {
+                return None;
+            }
+            let (col, row) = (i % w, i / w);
+            let (sr, sl) = (reference.surface(i), learned.surface(i));
+            let p = material.xyz_mm[i];
+            let (mut dep, mut miss, mut count) = (0.0f64, 0.0f64, 0usize);
+            for (stack, k, o, _) in &obs {
+                let m = match stack {
+                    Stack::Pan => material.pan.get(*k, col, row),
+                    Stack::Poly => material.poly.get(*k, col, row),
+                };
+                if !is_valid(m) {
+                    continue;
+                }
+                let m = f64::from(m.to_f32());
+                let r = f64::from(o.predict(&sr, p));
+                let l = f64::from(o.predict(&sl, p));
+                dep += (l - r).abs();
+                miss += (m - r).abs().min((m - l).abs());
+                count += 1;
+            }
+            (count > 0).then(|| (dep / count as f64 / n, miss / count as f64 / n))
+        })
+        .collect();
+    let heat = per_pixel
+        .iter()
+        .map(|p| p.map_or(-1.0, |(d, m)| (d + m) as f32))
+        .collect();
+    let mut regions = Vec::with_capacity(grid * grid);
+    for gy in 0..grid {
+        for gx in 0..grid {
+            let (x0, x1) = (gx * w / grid, (gx + 1) * w / grid);
+            let (y0, y1) = (gy * h / grid, (gy + 1) * h / grid);
+            let mut sums = [0.0f64; 6];
+            let mut count = 0usize;
+            for y in y0..y1 {
+                for x in x0..x1 {
+                    let i = y * w + x;
+                    let Some((d, m)) = per_pixel[i] else { continue };
+                    let (a, b) = (reference, learned);
+                    let ls = (a.sigma[i][0].ln() - b.sigma[i][0].ln()).abs()
+                        + (a.sigma[i][1].ln() - b.sigma[i][1].ln()).abs();
+                    let (na, nb) = (a.normal[i], b.normal[i]);
+                    let dot = (na[0] * nb[0] + na[1] * nb[1] + na[2] * nb[2]).clamp(-1.0, 1.0);
+                    let ad = (0..3)
+                        .map(|c| (a.diffuse[i][c] - b.diffuse[i][c]).abs())
+                        .fold(0.0f32, f32::max);
+                    let al = angle_diff_mod_pi(a.alpha[i], b.alpha[i]).to_degrees();
+                    for (s, v) in sums.iter_mut().zip([
+                        d,
+                        m,
+                        f64::from(ls),
+                        f64::from(dot.acos().to_degrees()),
+                        f64::from(ad),
+                        f64::from(al),
+                    ]) {
+                        *s += v;
+                    }
+                    count += 1;
+                }
+            }
+            if count == 0 {
+                continue;
+            }
+            let k = 1.0 / count as f64;
+            regions.push(Region {
+                cell: (gx, gy),
+                rect: (x0, y0, x1, y1),
+                departure: sums[0] * k,
+                miss: sums[1] * k,
+                log_sigma: sums[2] * k,
+                normal_deg: sums[3] * k,
+                diffuse: sums[4] * k,
+                alpha_deg: sums[5] * k,
+                score: (sums[0] + sums[1]) * k,
+            });
+        }
+    }
+    regions.sort_by(|a, b| b.score.total_cmp(&a.score));
+    Ranking {
+        regions,
+        heat,
+        size: (w, h),
+    }
+}

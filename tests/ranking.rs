@@ -1,0 +1,59 @@
+//! The failure ranking finds a material made wrong on purpose, and where: a set
+//! whose learned fits equal the ground truth except one material, whose learned
+//! lobe is twice as wide in one quadrant.
+
+mod common;
+
+use common::{TempDir, simulate};
+use svbrdf_inspector::io::maps_folder::read_fit;
+use svbrdf_inspector::io::ubofab::{LoadOptions, Material};
+use svbrdf_inspector::ranking::rank_material;
+
+#[test]
+fn the_spoilt_material_and_its_quadrant_come_first() {
+    let t = TempDir::new("ranking");
+    let dirs = simulate(t.path(), 3, 32, 17, 0.01, false);
+    let mut scores = Vec::new();
+    for (k, dir) in dirs.iter().enumerate() {
+        let m = Material::load(dir, LoadOptions::default(), &mut |_| true).unwrap();
+        let (gt, _) = read_fit(&dir.join("fits/ground-truth")).unwrap();
+        let mut learned = gt.clone();
+        if k == 1 {
+            // Bottom-right quadrant: sigma doubled.
+            for y in 16..32 {
+                for x in 16..32 {
+                    let s = &mut learned.sigma[y * 32 + x];
+                    s[0] = (s[0] * 2.0).min(1.0);
+                    s[1] = (s[1] * 2.0).min(1.0);
+                }
+            }
+        }
+        let r = rank_material(&m, &gt, &learned, 4, 4);
+        println!(
+            "{}: score {:.4}, worst cell {:?} (departure {:.4}, miss {:.4}, ln sigma {:.3})",
+            dir.display(),
+            r.score(),
+            r.regions[0].cell,
+            r.regions[0].departure,
+            r.regions[0].miss,
+            r.regions[0].log_sigma
+        );
+        assert_eq!(r.regions.len(), 16);
+        assert_eq!(r.heat.len(), 32 * 32);
+        if k == 1 {
+            // The four cells of the spoilt quadrant lead, each with ln 2 per axis.
+            for reg in &r.regions[..4] {
+                assert!(reg.cell.0 >= 2 && reg.cell.1 >= 2, "{:?}", r.regions);
+                assert!((reg.log_sigma - 2.0 * 2f64.ln()).abs() < 0.2, "{reg:?}");
+            }
+            assert!(r.regions[4].log_sigma < 1e-9);
+        } else {
+            assert!(r.regions.iter().all(|reg| reg.departure == 0.0));
+        }
+        scores.push(r.score());
+    }
+    let worst = (0..3)
+        .max_by(|&a, &b| scores[a].total_cmp(&scores[b]))
+        .unwrap();
+    assert_eq!(worst, 1, "{scores:?}");
+}
