@@ -142,6 +142,7 @@ impl Triage {
     /// figure-2 numbers, the likely-failure score, the flag and the note.
     #[must_use]
     pub fn to_csv(&self, reports: &[(&MaterialReport, Option<f64>)]) -> String {
+        use std::fmt::Write as _;
         let mut out = String::from(
             "material,mad_learned_reference,mad_measured_reference,mad_measured_learned,rmse_learned_reference,rmse_measured_reference,rmse_measured_learned,worst_region_score,flag,note\n",
         );
@@ -151,8 +152,9 @@ impl Triage {
         for (r, score) in reports {
             let e = self.get(&r.name);
             let note = e.note.replace('"', "\"\"");
-            out.push_str(&format!(
-                "{},{},{},{},{},{},{},{},{},\"{note}\"\n",
+            let _ = writeln!(
+                out,
+                "{},{},{},{},{},{},{},{},{},\"{note}\"",
                 r.name,
                 num(&r.mad, "learned_reference"),
                 num(&r.mad, "measured_reference"),
@@ -162,7 +164,7 @@ impl Triage {
                 num(&r.rmse, "measured_learned"),
                 score.map_or_else(String::new, |s| format!("{s:.6}")),
                 e.flag.label(),
-            ));
+            );
         }
         out
     }
