@@ -100,6 +100,20 @@ fn load_fit(
     }
 }
 
+/// The order of Figure 2: by learned-vs-reference MAD, those without it last
+/// (by name).
+#[must_use]
+pub fn figure2_order(a: &MaterialReport, b: &MaterialReport) -> std::cmp::Ordering {
+    let ka = a.mad.get("learned_reference");
+    let kb = b.mad.get("learned_reference");
+    match (ka, kb) {
+        (Some(x), Some(y)) => x.total_cmp(y).then_with(|| a.name.cmp(&b.name)),
+        (Some(_), None) => std::cmp::Ordering::Less,
+        (None, Some(_)) => std::cmp::Ordering::Greater,
+        (None, None) => a.name.cmp(&b.name),
+    }
+}
+
 /// SPEC 5's normalised MAD and RMSE of each pair a comparison has:
 /// (`learned_reference` | `measured_reference` | `measured_learned`, MAD, RMSE).
 #[must_use]
@@ -215,16 +229,7 @@ pub fn evaluate_set(
             progress(k, dirs.len(), f)
         })?);
     }
-    materials.sort_by(|a, b| {
-        let ka = a.mad.get("learned_reference");
-        let kb = b.mad.get("learned_reference");
-        match (ka, kb) {
-            (Some(x), Some(y)) => x.total_cmp(y),
-            (Some(_), None) => std::cmp::Ordering::Less,
-            (None, Some(_)) => std::cmp::Ordering::Greater,
-            (None, None) => a.name.cmp(&b.name),
-        }
-    });
+    materials.sort_by(figure2_order);
     Ok(Report {
         format: REPORT_FORMAT.into(),
         version: REPORT_VERSION,

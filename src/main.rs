@@ -29,7 +29,7 @@ enum Command {
     Open {
         /// Folders to open.
         paths: Vec<PathBuf>,
-        /// Start on this tab: compare, errors or maps.
+        /// Start on this tab: compare, errors or maps; or `set` for the test-set view.
         #[arg(long, default_value = "compare")]
         tab: String,
         /// Start on this observation (index, 0 = the first).
@@ -601,11 +601,13 @@ fn main() -> Result<()> {
                     _ => anyhow::bail!("{what}: expected two numbers A,B, got {s:?}"),
                 }
             };
-            let tab = match tab.as_str() {
-                "compare" => ui::app::Tab::Compare,
+            let tab_kind = match tab.as_str() {
+                "compare" | "set" => ui::app::Tab::Compare,
                 "errors" => ui::app::Tab::Errors,
                 "maps" => ui::app::Tab::Maps,
-                other => anyhow::bail!("--tab: expected compare, errors or maps, got {other:?}"),
+                other => {
+                    anyhow::bail!("--tab: expected compare, errors, maps or set, got {other:?}")
+                }
             };
             let free_light = free_light.map(|s| pair(&s, "--free-light")).transpose()?;
             let probe = probe
@@ -619,7 +621,8 @@ fn main() -> Result<()> {
             ui::run(
                 paths,
                 ui::app::ViewOptions {
-                    tab,
+                    tab: tab_kind,
+                    set_view: tab == "set",
                     observation,
                     free_light_deg: free_light,
                     probe,

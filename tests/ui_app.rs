@@ -353,3 +353,89 @@ fn a_maps_folder_opens_its_material_and_a_lone_one_is_explained() {
     let e = svbrdf_inspector::ui::app::list_entries(&[lone]).unwrap_err();
     assert!(e.contains("a maps folder on its own"), "{e}");
 }
+
+/// A set of three materials whose reference and learned fits are the ground
+/// truth, except the second material's learned lobe: twice as wide in its
+/// bottom-right quadrant.
+fn set_with_a_spoilt_learned_fit(tag: &str) -> TempDir {
+    use svbrdf_inspector::io::maps_folder::{Producer, read_fit, write_fit};
+    let t = TempDir::new(tag);
+    let dirs = simulate(t.path(), 3, 16, 21, 0.01, false);
+    for (k, d) in dirs.iter().enumerate() {
+        let (gt, _) = read_fit(&d.join("fits/ground-truth")).unwrap();
+        let mut learned = gt.clone();
+        if k == 1 {
+            for y in 8..16 {
+                for x in 8..16 {
+                    let s = &mut learned.sigma[y * 16 + x];
+                    *s = [(s[0] * 2.0).min(1.0), (s[1] * 2.0).min(1.0)];
+                }
+            }
+        }
+        let p = |m: &str| Producer {
+            method: m.into(),
+            settings: serde_json::Value::Null,
+            seconds: 0.0,
+        };
+        write_fit(&d.join("fits/reference"), &gt, &p("reference")).unwrap();
+        write_fit(&d.join("fits/learned"), &learned, &p("learned")).unwrap();
+    }
+    t
+}
+
+#[test]
+fn the_test_set_view_lists_sorts_opens_and_keeps_flags() {
+    use svbrdf_inspector::eval::{FitRoles, evaluate_set};
+    use svbrdf_inspector::triage::Flag;
+    let t = set_with_a_spoilt_learned_fit("ui-set");
+    let mut h = harness(vec![t.path().to_path_buf()]);
+    wait_until(&mut h, "the first material", |a| {
+        a.loaded.is_some() && !a.busy()
+    });
+    h.get_by_label("Test set").click();
+    wait_until(&mut h, "the set's numbers", |a| {
+        a.set_complete() && !a.busy()
+    });
+    // Every material is listed (in the material list and in the set table).
+    for id in ["mat0001", "mat0002", "mat0003"] {
+        assert!(h.query_all_by_label_contains(id).count() >= 2, "{id}");
+    }
+    // The order is the report's.
+    let report = evaluate_set(t.path(), &FitRoles::default(), &|_, _, _| true).unwrap();
+    let want: Vec<String> = report.materials.iter().map(|m| m.name.clone()).collect();
+    let got: Vec<String> = h
+        .state()
+        .set_order()
+        .iter()
+        .map(|&k| h.state().materials[k].id.clone())
+        .collect();
+    assert_eq!(got, want);
+    // The spoilt material departs most: last in Figure 2's order, suggested as
+    // a likely failure, its worst region in the spoilt quadrant.
+    assert_eq!(got[2], "mat0002");
+    let r = h.state().set.results[1].as_ref().unwrap();
+    let worst = &r.ranking.as_ref().unwrap().regions[0];
+    assert!(worst.cell.0 >= 2 && worst.cell.1 >= 2, "{worst:?}");
+    h.get_by_label_contains("  likely failure");
+    // "Worst region" of the first row opens that material, zoomed in.
+    h.get_by_label("RMSE").click();
+    h.run_steps(2);
+    assert!(h.state().set.rmse);
+    h.query_all_by_label("Worst region")
+        .next()
+        .unwrap()
+        .click_accesskit();
+    wait_until(&mut h, "the opened material", |a| {
+        a.loaded.is_some() && !a.busy()
+    });
+    let first = h.state().set_order()[0];
+    assert_eq!(h.state().selected, Some(first));
+    assert_eq!(h.state().mode, svbrdf_inspector::ui::app::Mode::Material);
+    assert!(h.state().view.zoom > 1.5);
+    // A flag survives a restart.
+    h.state_mut().set_flag("mat0002", Flag::Failure);
+    drop(h);
+    assert!(t.path().join("triage.json").is_file());
+    let h2 = harness(vec![t.path().to_path_buf()]);
+    assert_eq!(h2.state().set.triage.get("mat0002").flag, Flag::Failure);
+}

@@ -2,7 +2,10 @@
 //! selected material's measured image beside the fits re-rendered under the same
 //! observation, and every running job in the status bar.
 
+mod set_view;
 mod view;
+
+pub use set_view::{SetResult, SetState};
 
 pub use view::{fit_title, nearest_observation};
 
@@ -113,6 +116,15 @@ pub struct Loaded {
     pub fits: Vec<(String, Result<Arc<SvbrdfMaps>, String>)>,
 }
 
+/// The two views of the window.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Mode {
+    /// One material: compare, errors, maps.
+    Material,
+    /// The whole set: Figure 2, Figure 3, ranking, triage.
+    Set,
+}
+
 /// The tabs of the material view.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Tab {
@@ -130,6 +142,8 @@ pub enum Tab {
 pub struct ViewOptions {
     /// The tab.
     pub tab: Tab,
+    /// Start in the test-set view.
+    pub set_view: bool,
     /// The observation index.
     pub observation: usize,
     /// Free light at (theta, phi) in degrees.
@@ -144,6 +158,7 @@ impl Default for ViewOptions {
     fn default() -> Self {
         Self {
             tab: Tab::Compare,
+            set_view: false,
             observation: 0,
             free_light_deg: None,
             probe: None,
@@ -233,6 +248,12 @@ pub struct InspectorApp {
     pub exposure: f32,
     /// The path field's text.
     pub path_text: String,
+    /// Material or test-set view.
+    pub mode: Mode,
+    /// The test-set view.
+    pub set: SetState,
+    /// Bumped whenever another list of materials is opened.
+    generation_of_list: u64,
     /// The tab shown.
     pub tab: Tab,
     /// Free light instead of the measured observation.
@@ -318,6 +339,9 @@ impl InspectorApp {
             observation: 0,
             exposure: 0.0,
             path_text: String::new(),
+            mode: Mode::Material,
+            set: SetState::default(),
+            generation_of_list: 0,
             tab: Tab::Compare,
             free_light: false,
             light: super::compare::FreeLightState::default(),
@@ -370,6 +394,9 @@ impl InspectorApp {
     #[must_use]
     pub fn with_view(mut self, v: ViewOptions) -> Self {
         self.tab = v.tab;
+        if v.set_view {
+            self.mode = Mode::Set;
+        }
         self.observation = v.observation;
         if let Some((theta, phi)) = v.free_light_deg {
             self.free_light = true;
@@ -533,9 +560,11 @@ impl InspectorApp {
                 self.fit_failures.clear();
                 self.materials = list;
                 self.list_error = None;
+                self.generation_of_list += 1;
                 let demo = paths.len() == 1 && paths[0] == demo::demo_dir();
                 self.sources = paths;
                 self.selected = None;
+                self.reset_set_view();
                 if !self.materials.is_empty() {
                     self.select(ctx, 0);
                 }
@@ -728,6 +757,7 @@ impl InspectorApp {
             || self.load_job.is_some()
             || self.numbers_job.is_some()
             || self.demo_fits_job.is_some()
+            || self.set_job().is_some()
             || self.maps_job.is_some()
             || self.fit_job.is_some()
             || self.learned_job.is_some()
@@ -1075,6 +1105,11 @@ impl InspectorApp {
             {
                 j.cancel();
             }
+            if let Some(j) = self.set_job()
+                && row(ui, j, "set")
+            {
+                j.cancel();
+            }
             if let Some(j) = &self.numbers_job
                 && row(ui, j, "numbers")
             {
@@ -1219,6 +1254,19 @@ impl eframe::App for InspectorApp {
         egui::Panel::left("materials")
             .default_size(260.0)
             .show(ui, |ui| self.list_ui(ui));
-        egui::CentralPanel::default().show(ui, |ui| self.material_ui(ui, rs.as_ref()));
+        egui::CentralPanel::default().show(ui, |ui| {
+            ui.horizontal(|ui| {
+                ui.selectable_value(&mut self.mode, Mode::Material, "Material");
+                ui.selectable_value(&mut self.mode, Mode::Set, "Test set");
+            });
+            ui.separator();
+            match self.mode {
+                Mode::Material => self.material_ui(ui, rs.as_ref()),
+                Mode::Set => {
+                    self.panels.clear();
+                    self.set_ui(ui);
+                }
+            }
+        });
     }
 }
