@@ -48,6 +48,10 @@ pub struct SetState {
     /// The observation of the overview crops.
     pub observation: usize,
     thumbs_for: usize,
+    /// The fit in the reference role (`reference`, or `ground-truth` on a
+    /// simulated set without reference fits).
+    pub reference_role: String,
+    roles_for: String,
     /// The set's triage and the folder it lives in.
     pub triage: Triage,
     /// Where triage.json is (a set folder), if the open folders are one set.
@@ -93,10 +97,14 @@ fn heat_image(r: &Ranking, scale: f64) -> egui::ColorImage {
 }
 
 /// Evaluates one material for the set view.
-fn evaluate(dir: &std::path::Path, observation: usize, metrics: bool) -> Result<SetResult, String> {
-    let roles = FitRoles::default();
+fn evaluate(
+    dir: &std::path::Path,
+    roles: &FitRoles,
+    observation: usize,
+    metrics: bool,
+) -> Result<SetResult, String> {
     let report = if metrics {
-        evaluate_material(dir, &roles, &|_| true).map_err(|e| e.to_string())?
+        evaluate_material(dir, roles, &|_| true).map_err(|e| e.to_string())?
     } else {
         MaterialReport {
             name: String::new(),
@@ -231,6 +239,11 @@ impl InspectorApp {
         self.set.results.resize_with(n, || None);
         self.set.textures.resize_with(n, || None);
         let observation = self.set.observation;
+        let roles = FitRoles {
+            reference: self.set.reference_role.clone(),
+            ..FitRoles::default()
+        };
+        self.set.roles_for = self.set.reference_role.clone();
         let todo: Vec<(usize, PathBuf, bool)> = self
             .materials
             .iter()
@@ -257,8 +270,8 @@ impl InspectorApp {
                     ) {
                         return Err("cancelled".into());
                     }
-                    let r =
-                        evaluate(&dir, observation, metrics).map_err(|e| format!("{name}: {e}"))?;
+                    let r = evaluate(&dir, &roles, observation, metrics)
+                        .map_err(|e| format!("{name}: {e}"))?;
                     // One slot per material: never blocks.
                     let _ = tx.try_send((k, r));
                     h.progress((done + 1) as f32 / n as f32, format!("{name} done"));
@@ -354,6 +367,25 @@ impl InspectorApp {
             self.set.key = Some(self.generation_of_list);
             self.set.results.clear();
             self.set.textures.clear();
+            // Ground truth as the reference where the set has no reference fits
+            // (a simulated set before anyone ran the reference fit).
+            let all = |name: &str| {
+                self.materials
+                    .iter()
+                    .all(|m| m.fits.iter().any(|f| f == name))
+            };
+            self.set.reference_role = if !all("reference") && all("ground-truth") {
+                "ground-truth".into()
+            } else {
+                "reference".into()
+            };
+        }
+        if self.set.roles_for != self.set.reference_role
+            && self.set.job.is_none()
+            && !self.set.roles_for.is_empty()
+        {
+            self.set.results.clear();
+            self.set.textures.clear();
         }
         self.poll_set(&ctx);
         let n = self.materials.len();
@@ -393,6 +425,17 @@ impl InspectorApp {
                 egui::Slider::new(&mut self.set.observation, 0..=count.saturating_sub(1))
                     .text("overview observation"),
             );
+            ui.separator();
+            ui.label("REF role");
+            egui::ComboBox::from_id_salt("reference role")
+                .selected_text(self.set.reference_role.clone())
+                .show_ui(ui, |ui| {
+                    for r in ["reference", "ground-truth"] {
+                        ui.selectable_value(&mut self.set.reference_role, r.to_string(), r);
+                    }
+                })
+                .response
+                .on_hover_text("Which fit plays REF in the figures: the reference fit, or the simulator's ground truth");
             if ui.button("Export CSV").on_hover_text("Writes triage.csv beside triage.json: the numbers, the scores, the flags and the notes").clicked() {
                 self.export_csv();
             }
