@@ -38,3 +38,4 @@ shot compare-free-light --free-light 40,150
 shot error-view --tab errors --observation 30
 shot probe --observation 30 --probe 64,64
 shot maps --tab maps
+shot test-set --tab set

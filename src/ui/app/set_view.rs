@@ -43,6 +43,8 @@ pub struct SetState {
     key: Option<u64>,
     /// RMSE instead of MAD in Figure 2.
     pub rmse: bool,
+    /// Figure 2's y axis linear instead of logarithmic.
+    pub linear: bool,
     /// Materials whose worst region scores above this are suggested as failures.
     pub threshold: f64,
     /// The observation of the overview crops.
@@ -405,11 +407,12 @@ impl InspectorApp {
             self.start_set_job(&ctx);
         }
         let done = self.set.results.iter().filter(|r| r.is_some()).count();
-        ui.horizontal(|ui| {
+        ui.horizontal_wrapped(|ui| {
             ui.strong(format!("Test set: {n} materials, {done} evaluated"));
             ui.separator();
             ui.selectable_value(&mut self.set.rmse, false, "MAD");
             ui.selectable_value(&mut self.set.rmse, true, "RMSE");
+            ui.checkbox(&mut self.set.linear, "linear axis");
             ui.separator();
             ui.add(
                 egui::Slider::new(&mut self.set.threshold, 0.001..=0.5)
@@ -452,7 +455,7 @@ impl InspectorApp {
         let mut open: Option<(usize, Option<PixelRect>)> = None;
         let mut flag_changes: Vec<(String, Flag)> = Vec::new();
         let mut notes_changed = false;
-        egui::ScrollArea::vertical().id_salt("set table").show(ui, |ui| {
+        egui::ScrollArea::both().id_salt("set table").show(ui, |ui| {
             egui::Grid::new("set grid").striped(true).spacing([10.0, 6.0]).show(ui, |ui| {
                 for h in ["#", "material", "OURS vs REF", "MEAS vs REF", "MEAS vs OURS", "worst region", "MEAS / REF / OURS", "heat", "flag", "note", ""] {
                     ui.strong(h);
@@ -509,7 +512,7 @@ impl InspectorApp {
                             ui.horizontal(|ui| {
                                 if let Some((thumbs, _)) = textures {
                                     for (title, t) in thumbs {
-                                        ui.image((t.id(), egui::vec2(56.0, 56.0))).on_hover_text(title);
+                                        ui.image((t.id(), egui::vec2(44.0, 44.0))).on_hover_text(title);
                                     }
                                 }
                             });
@@ -521,7 +524,7 @@ impl InspectorApp {
                     }
                     match textures.and_then(|t| t.1.as_ref()) {
                         Some(heat) => {
-                            ui.image((heat.id(), egui::vec2(56.0, 56.0)))
+                            ui.image((heat.id(), egui::vec2(44.0, 44.0)))
                                 .on_hover_text("departure + miss per pixel (bright = twice the threshold)");
                         }
                         None => {
@@ -613,6 +616,9 @@ impl InspectorApp {
             ),
         ];
         let rmse = self.set.rmse;
+        let linear = self.set.linear;
+        // Errors span decades (a failed lobe is 100 x a good one): log10 by default.
+        let y = move |v: f64| if linear { v } else { v.max(1e-6).log10() };
         let mut series: Vec<Vec<[f64; 2]>> = vec![Vec::new(); 3];
         let mut flagged = Vec::new();
         let mut suggested = Vec::new();
@@ -626,10 +632,10 @@ impl InspectorApp {
             let nums = if rmse { &r.report.rmse } else { &r.report.mad };
             for (j, (key, _, _)) in key_names.iter().enumerate() {
                 if let Some(v) = nums.get(*key) {
-                    series[j].push([pos as f64, *v]);
+                    series[j].push([pos as f64, y(*v)]);
                 }
             }
-            let top = nums.values().copied().fold(0.0f64, f64::max);
+            let top = y(nums.values().copied().fold(0.0f64, f64::max));
             if matches!(
                 self.set.triage.get(&id).flag,
                 Flag::Failure | Flag::NeedsALook
