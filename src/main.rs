@@ -165,9 +165,12 @@ enum Command {
         /// The fit used as learned.
         #[arg(long, default_value = "learned")]
         learned: String,
-        /// The report (.json; a .csv is written beside it).
+        /// The report (.json; a .csv and the Figure 2 and 3 PNGs are written beside it).
         #[arg(long)]
         out: PathBuf,
+        /// The observation (index) of Figure 3's crops.
+        #[arg(long, default_value_t = 0)]
+        observation: usize,
     },
     /// Measure simulation, loading and model speed; prints a table.
     Bench {
@@ -720,6 +723,7 @@ fn main() -> Result<()> {
             reference,
             learned,
             out,
+            observation,
         }) => {
             let roles = eval::FitRoles { reference, learned };
             let mut bar = progress_bar("evaluating");
@@ -744,7 +748,14 @@ fn main() -> Result<()> {
                     f("learned_reference")
                 );
             }
-            println!("wrote {} and {}", out.display(), csv.display());
+            let [f2, f3] = svbrdf_inspector::figures::write_figures(&report, &out, observation)?;
+            println!(
+                "wrote {}, {}, {} and {}",
+                out.display(),
+                csv.display(),
+                f2.display(),
+                f3.display()
+            );
             Ok(())
         }
         Some(Command::Bench {

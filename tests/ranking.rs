@@ -57,3 +57,41 @@ fn the_spoilt_material_and_its_quadrant_come_first() {
         .unwrap();
     assert_eq!(worst, 1, "{scores:?}");
 }
+
+#[test]
+fn eval_writes_figures_2_and_3_as_png() {
+    use svbrdf_inspector::eval::{FitRoles, evaluate_set};
+    let t = TempDir::new("figures");
+    simulate(t.path(), 3, 16, 5, 0.01, false);
+    let roles = FitRoles {
+        reference: "ground-truth".into(),
+        learned: "ground-truth".into(),
+    };
+    let report = evaluate_set(t.path(), &roles, &|_, _, _| true).unwrap();
+    let out = t.path().join("report.json");
+    let [f2, f3] = svbrdf_inspector::figures::write_figures(&report, &out, 10).unwrap();
+    for (p, min_w) in [(&f2, 700), (&f3, 1000)] {
+        let img = image::open(p).unwrap().to_rgb8();
+        assert!(img.width() >= min_w, "{}", p.display());
+        // Something was drawn: many distinct colours (text, lines, crops), not
+        // a blank panel.
+        let mut colours: Vec<[u8; 3]> = img.pixels().map(|p| p.0).collect();
+        colours.sort_unstable();
+        colours.dedup();
+        assert!(
+            colours.len() > 50,
+            "{}: {} colours",
+            p.display(),
+            colours.len()
+        );
+    }
+    // The three curves' colours are in Figure 2.
+    let img = image::open(&f2).unwrap().to_rgb8();
+    for want in [[60u8, 160, 240], [230, 120, 40], [120, 200, 90]] {
+        assert!(
+            img.pixels()
+                .any(|p| p.0.iter().zip(want).all(|(a, b)| a.abs_diff(b) < 8)),
+            "no {want:?} in figure 2"
+        );
+    }
+}

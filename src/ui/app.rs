@@ -5,7 +5,7 @@
 mod set_view;
 mod view;
 
-pub use set_view::{SetResult, SetState};
+pub use set_view::{SetResult, SetState, material_crops};
 
 pub use view::{fit_title, nearest_observation};
 

@@ -98,6 +98,50 @@ fn heat_image(r: &Ranking, scale: f64) -> egui::ColorImage {
     egui::ColorImage::from_rgb([w, h], &rgb)
 }
 
+/// MEAS, REF and OURS crops (the centre 64 x 64 pixels) of a material under
+/// observation `observation`; fits missing or of another size are left out.
+fn thumbs_of(
+    m: &Material,
+    reference: Option<&crate::model::SvbrdfMaps>,
+    learned: Option<&crate::model::SvbrdfMaps>,
+    observation: usize,
+) -> Vec<(String, egui::ColorImage)> {
+    let obs = rerender::observations(m);
+    let mut thumbs = Vec::new();
+    if let Some((stack, k, o, _)) = obs.get(observation.min(obs.len().saturating_sub(1))) {
+        let (w, h) = (m.width, m.height);
+        let mut values = vec![0.0; w * h];
+        match stack {
+            Stack::Pan => m.pan.image_into(*k, &mut values),
+            Stack::Poly => m.poly.image_into(*k, &mut values),
+        }
+        thumbs.push(("MEAS".to_string(), crop(&values, w, h, 0.0)));
+        for (title, maps) in [("REF", reference), ("OURS", learned)] {
+            if let Some(maps) = maps.filter(|f| (f.width, f.height) == (w, h)) {
+                rerender::render_observation(maps, &m.xyz_mm, o, &mut values);
+                thumbs.push((title.to_string(), crop(&values, w, h, 0.0)));
+            }
+        }
+    }
+    thumbs
+}
+
+/// The MEAS / REF / OURS crops of the material folder `dir` (Figure 3).
+pub fn material_crops(
+    dir: &std::path::Path,
+    roles: &FitRoles,
+    observation: usize,
+) -> Result<Vec<egui::ColorImage>, String> {
+    let m =
+        Material::load(dir, LoadOptions::default(), &mut |_| true).map_err(|e| e.to_string())?;
+    let fit = |name: &str| read_any_fit(&fit_path(dir, name)).ok();
+    let (r, l) = (fit(&roles.reference), fit(&roles.learned));
+    Ok(thumbs_of(&m, r.as_ref(), l.as_ref(), observation)
+        .into_iter()
+        .map(|(_, img)| img)
+        .collect())
+}
+
 /// Evaluates one material for the set view.
 fn evaluate(
     dir: &std::path::Path,
@@ -131,23 +175,7 @@ fn evaluate(
         }
         _ => None,
     };
-    let obs = rerender::observations(&m);
-    let mut thumbs = Vec::new();
-    if let Some((stack, k, o, _)) = obs.get(observation.min(obs.len().saturating_sub(1))) {
-        let (w, h) = (m.width, m.height);
-        let mut values = vec![0.0; w * h];
-        match stack {
-            Stack::Pan => m.pan.image_into(*k, &mut values),
-            Stack::Poly => m.poly.image_into(*k, &mut values),
-        }
-        thumbs.push(("MEAS".to_string(), crop(&values, w, h, 0.0)));
-        for (title, maps) in [("REF", &reference), ("OURS", &learned)] {
-            if let Some(maps) = maps.as_ref().filter(|f| (f.width, f.height) == (w, h)) {
-                rerender::render_observation(maps, &m.xyz_mm, o, &mut values);
-                thumbs.push((title.to_string(), crop(&values, w, h, 0.0)));
-            }
-        }
-    }
+    let thumbs = thumbs_of(&m, reference.as_ref(), learned.as_ref(), observation);
     Ok(SetResult {
         report,
         ranking,

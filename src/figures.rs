@@ -1,0 +1,342 @@
+//! The seed's Figures 2 and 3 as PNG files, for `eval` on machines without a
+//! display or GPU: the figures are laid out with egui and egui_plot exactly as
+//! on screen, and egui's triangles are rasterised here on the CPU (vertex
+//! colours, the font atlas and image textures, premultiplied alpha, clip
+//! rectangles).
+
+use crate::eval::Report;
+use crate::io::error::{FormatError, Result};
+use std::collections::HashMap;
+use std::path::Path;
+
+/// An RGBA8 canvas.
+struct Canvas {
+    w: usize,
+    h: usize,
+    px: Vec<[f32; 4]>,
+}
+
+fn sample(t: &egui::ColorImage, uv: egui::Pos2) -> [f32; 4] {
+    let (w, h) = (t.size[0], t.size[1]);
+    let x = ((uv.x * w as f32) as isize).clamp(0, w as isize - 1) as usize;
+    let y = ((uv.y * h as f32) as isize).clamp(0, h as isize - 1) as usize;
+    let c = t.pixels[y * w + x];
+    [
+        f32::from(c.r()) / 255.0,
+        f32::from(c.g()) / 255.0,
+        f32::from(c.b()) / 255.0,
+        f32::from(c.a()) / 255.0,
+    ]
+}
+
+impl Canvas {
+    fn new(w: usize, h: usize, background: egui::Color32) -> Self {
+        let b = [
+            f32::from(background.r()) / 255.0,
+            f32::from(background.g()) / 255.0,
+            f32::from(background.b()) / 255.0,
+            1.0,
+        ];
+        Self {
+            w,
+            h,
+            px: vec![b; w * h],
+        }
+    }
+
+    /// Rasterises one mesh (pixel coordinates) within `clip`.
+    fn mesh(&mut self, mesh: &egui::Mesh, texture: Option<&egui::ColorImage>, clip: egui::Rect) {
+        let x_lo = clip.min.x.max(0.0) as usize;
+        let y_lo = clip.min.y.max(0.0) as usize;
+        let x_hi = (clip.max.x.ceil() as usize).min(self.w);
+        let y_hi = (clip.max.y.ceil() as usize).min(self.h);
+        for tri in mesh.indices.chunks_exact(3) {
+            let v = [
+                &mesh.vertices[tri[0] as usize],
+                &mesh.vertices[tri[1] as usize],
+                &mesh.vertices[tri[2] as usize],
+            ];
+            let (p0, p1, p2) = (v[0].pos, v[1].pos, v[2].pos);
+            let area = (p1.x - p0.x) * (p2.y - p0.y) - (p2.x - p0.x) * (p1.y - p0.y);
+            if area.abs() < 1e-12 {
+                continue;
+            }
+            let minx = (p0.x.min(p1.x).min(p2.x).floor().max(0.0) as usize).max(x_lo);
+            let maxx = (p0.x.max(p1.x).max(p2.x).ceil() as usize).min(x_hi);
+            let miny = (p0.y.min(p1.y).min(p2.y).floor().max(0.0) as usize).max(y_lo);
+            let maxy = (p0.y.max(p1.y).max(p2.y).ceil() as usize).min(y_hi);
+            for y in miny..maxy {
+                for x in minx..maxx {
+                    let (px, py) = (x as f32 + 0.5, y as f32 + 0.5);
+                    let w0 = ((p1.x - px) * (p2.y - py) - (p2.x - px) * (p1.y - py)) / area;
+                    let w1 = ((p2.x - px) * (p0.y - py) - (p0.x - px) * (p2.y - py)) / area;
+                    let w2 = 1.0 - w0 - w1;
+                    if w0 < -1e-4 || w1 < -1e-4 || w2 < -1e-4 {
+                        continue;
+                    }
+                    let mut c = [0.0f32; 4];
+                    for (k, vert) in v.iter().enumerate() {
+                        let wk = [w0, w1, w2][k];
+                        let col = vert.color;
+                        c[0] += wk * f32::from(col.r()) / 255.0;
+                        c[1] += wk * f32::from(col.g()) / 255.0;
+                        c[2] += wk * f32::from(col.b()) / 255.0;
+                        c[3] += wk * f32::from(col.a()) / 255.0;
+                    }
+                    if let Some(t) = texture {
+                        let uv = egui::pos2(
+                            w0 * v[0].uv.x + w1 * v[1].uv.x + w2 * v[2].uv.x,
+                            w0 * v[0].uv.y + w1 * v[1].uv.y + w2 * v[2].uv.y,
+                        );
+                        let s = sample(t, uv);
+                        for j in 0..4 {
+                            c[j] *= s[j];
+                        }
+                    }
+                    // Premultiplied alpha over.
+                    let d = &mut self.px[y * self.w + x];
+                    for j in 0..3 {
+                        d[j] = c[j] + d[j] * (1.0 - c[3]);
+                    }
+                }
+            }
+        }
+    }
+
+    fn png(&self) -> Vec<u8> {
+        let mut rgb = Vec::with_capacity(self.w * self.h * 3);
+        for p in &self.px {
+            rgb.extend(
+                p[..3]
+                    .iter()
+                    .map(|c| (c.clamp(0.0, 1.0) * 255.0 + 0.5) as u8),
+            );
+        }
+        let mut out = Vec::new();
+        {
+            let mut enc = png::Encoder::new(&mut out, self.w as u32, self.h as u32);
+            enc.set_color(png::ColorType::Rgb);
+            enc.set_depth(png::BitDepth::Eight);
+            if let Ok(mut wr) = enc.write_header() {
+                let _ = wr.write_image_data(&rgb);
+            }
+        }
+        out
+    }
+}
+
+/// Lays out `build` in a `width` x `height` point window (dark theme, 1 pixel
+/// per point) and rasterises it to PNG bytes.
+#[must_use]
+pub fn render_ui_png(width: u32, height: u32, mut build: impl FnMut(&mut egui::Ui)) -> Vec<u8> {
+    let ctx = egui::Context::default();
+    ctx.set_visuals(egui::Visuals::dark());
+    let input = || egui::RawInput {
+        screen_rect: Some(egui::Rect::from_min_size(
+            egui::Pos2::ZERO,
+            egui::vec2(width as f32, height as f32),
+        )),
+        ..Default::default()
+    };
+    let mut textures: HashMap<egui::TextureId, egui::ColorImage> = HashMap::new();
+    let mut last = None;
+    // A few passes: layout settles (plots size themselves on the second).
+    for _ in 0..3 {
+        let mut out = ctx.run_ui(input(), |ui| {
+            egui::CentralPanel::default().show(ui, |ui| build(ui));
+        });
+        for (id, deltas) in &out.textures_delta.set {
+            for delta in deltas {
+                let egui::ImageData::Color(img) = &delta.image;
+                match delta.pos {
+                    None => {
+                        textures.insert(*id, (**img).clone());
+                    }
+                    Some([x0, y0]) => {
+                        if let Some(t) = textures.get_mut(id) {
+                            for y in 0..img.size[1] {
+                                for x in 0..img.size[0] {
+                                    let (tx, ty) = (x0 + x, y0 + y);
+                                    if tx < t.size[0] && ty < t.size[1] {
+                                        t.pixels[ty * t.size[0] + tx] =
+                                            img.pixels[y * img.size[0] + x];
+                                    }
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        // Applied above (the textures live in `textures`).
+        out.textures_delta.clear();
+        last = Some(out);
+    }
+    let out = last.expect("three passes ran");
+    let prims = ctx.tessellate(out.shapes, 1.0);
+    let mut canvas = Canvas::new(
+        width as usize,
+        height as usize,
+        egui::Visuals::dark().panel_fill,
+    );
+    for p in prims {
+        if let egui::epaint::Primitive::Mesh(mesh) = &p.primitive {
+            canvas.mesh(mesh, textures.get(&mesh.texture_id), p.clip_rect);
+        }
+    }
+    canvas.png()
+}
+
+const PAIRS: [(&str, &str, egui::Color32); 3] = [
+    (
+        "learned_reference",
+        "OURS vs REF",
+        egui::Color32::from_rgb(60, 160, 240),
+    ),
+    (
+        "measured_reference",
+        "MEAS vs REF",
+        egui::Color32::from_rgb(230, 120, 40),
+    ),
+    (
+        "measured_learned",
+        "MEAS vs OURS",
+        egui::Color32::from_rgb(120, 200, 90),
+    ),
+];
+
+/// Figure 2 of a report: MAD (top) and RMSE (bottom) per material in the
+/// report's order, log10 axis, material names along the bottom.
+#[must_use]
+pub fn figure2_png(report: &Report) -> Vec<u8> {
+    let n = report.materials.len();
+    let width = (220 + 60 * n).clamp(700, 2400) as u32;
+    render_ui_png(width, 720, |ui| {
+        ui.heading(format!(
+            "Figure 2: {} ({} materials, REF = {}, OURS = {})",
+            report.set, n, report.fits.reference, report.fits.learned
+        ));
+        for (rmse, title) in [
+            (false, "log10 normalised MAD"),
+            (true, "log10 normalised RMSE"),
+        ] {
+            ui.label(title);
+            egui_plot::Plot::new(("figure 2", rmse))
+                .height(300.0)
+                .legend(egui_plot::Legend::default())
+                .show_x(false)
+                .show_y(false)
+                .show(ui, |plot| {
+                    for (key, name, colour) in PAIRS {
+                        let pts: Vec<[f64; 2]> = report
+                            .materials
+                            .iter()
+                            .enumerate()
+                            .filter_map(|(i, m)| {
+                                let v = if rmse {
+                                    m.rmse.get(key)
+                                } else {
+                                    m.mad.get(key)
+                                };
+                                v.map(|v| [i as f64, v.max(1e-6).log10()])
+                            })
+                            .collect();
+                        plot.line(egui_plot::Line::new(name, pts.clone()).color(colour));
+                        plot.points(egui_plot::Points::new(name, pts).radius(3.0).color(colour));
+                    }
+                    for (i, m) in report.materials.iter().enumerate() {
+                        let y = m
+                            .mad
+                            .values()
+                            .chain(m.rmse.values())
+                            .fold(f64::INFINITY, |a, &b| a.min(b))
+                            .max(1e-6)
+                            .log10();
+                        if y.is_finite() && !rmse {
+                            plot.text(egui_plot::Text::new(
+                                "",
+                                egui_plot::PlotPoint::new(i as f64, y - 0.15),
+                                m.name.clone(),
+                            ));
+                        }
+                    }
+                });
+        }
+    })
+}
+
+/// Figure 3: MEAS / REF / OURS crops (`crops[k]`, in the report's order) of
+/// every material, with its name.
+#[must_use]
+pub fn figure3_png(report: &Report, crops: &[Vec<egui::ColorImage>]) -> Vec<u8> {
+    let n = report.materials.len();
+    let cols = 4usize;
+    let rows = n.div_ceil(cols).max(1);
+    let height = (60 + rows * 110) as u32;
+    let mut textures: Vec<Vec<egui::TextureHandle>> = Vec::new();
+    render_ui_png(4 * 260, height, |ui| {
+        if textures.is_empty() {
+            textures = crops
+                .iter()
+                .enumerate()
+                .map(|(k, imgs)| {
+                    imgs.iter()
+                        .enumerate()
+                        .map(|(j, img)| {
+                            ui.ctx().load_texture(
+                                format!("crop-{k}-{j}"),
+                                img.clone(),
+                                egui::TextureOptions::NEAREST,
+                            )
+                        })
+                        .collect()
+                })
+                .collect();
+        }
+        ui.heading(format!(
+            "Figure 3: MEAS / REF / OURS of {} ({n} materials)",
+            report.set
+        ));
+        egui::Grid::new("figure 3")
+            .spacing([12.0, 8.0])
+            .show(ui, |ui| {
+                for (k, m) in report.materials.iter().enumerate() {
+                    ui.vertical(|ui| {
+                        ui.label(&m.name);
+                        ui.horizontal(|ui| {
+                            for t in textures.get(k).into_iter().flatten() {
+                                ui.image((t.id(), egui::vec2(76.0, 76.0)));
+                            }
+                        });
+                    });
+                    if k % cols == cols - 1 {
+                        ui.end_row();
+                    }
+                }
+            });
+    })
+}
+
+/// Writes both figures beside a report (`REPORT.figure2.png`,
+/// `REPORT.figure3.png`), atomically; Figure 3's crops at observation
+/// `observation` (centre 64 x 64 pixels of each material).
+pub fn write_figures(
+    report: &Report,
+    report_path: &Path,
+    observation: usize,
+) -> Result<[std::path::PathBuf; 2]> {
+    let stem = report_path.with_extension("");
+    let p2 = stem.with_extension("figure2.png");
+    let p3 = stem.with_extension("figure3.png");
+    crate::io::atomic::write_bytes_atomically(&p2, &figure2_png(report))?;
+    let set = Path::new(&report.set);
+    let mut crops = Vec::with_capacity(report.materials.len());
+    for m in &report.materials {
+        crops.push(
+            crate::ui::app::material_crops(&set.join(&m.name), &report.fits, observation)
+                .map_err(|e| FormatError::invalid(set.join(&m.name), e))?,
+        );
+    }
+    crate::io::atomic::write_bytes_atomically(&p3, &figure3_png(report, &crops))?;
+    Ok([p2, p3])
+}
