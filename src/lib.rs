@@ -24,6 +24,7 @@
 pub mod bench;
 pub mod demo;
 pub mod eval;
+pub mod eval_cache;
 pub mod figures;
 pub mod fit;
 pub mod gpu;

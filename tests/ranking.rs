@@ -95,3 +95,40 @@ fn eval_writes_figures_2_and_3_as_png() {
         );
     }
 }
+
+#[test]
+fn the_evaluation_cache_misses_once_an_input_changes() {
+    use svbrdf_inspector::eval::{FitRoles, evaluate_material};
+    use svbrdf_inspector::eval_cache::{get, key, put};
+    use svbrdf_inspector::io::maps_folder::{Producer, write_fit};
+    let t = TempDir::new("eval-cache");
+    let dirs = simulate(t.path(), 1, 8, 5, 0.01, false);
+    let cache = t.path().join("cache");
+    let roles = FitRoles {
+        reference: "ground-truth".into(),
+        learned: "learned".into(),
+    };
+    let k1 = key(&dirs[0], &roles);
+    assert!(get(&cache, &k1).is_none());
+    let r = evaluate_material(&dirs[0], &roles, &|_| true).unwrap();
+    put(&cache, &k1, &r);
+    assert_eq!(get(&cache, &k1), Some(r.clone()));
+    assert_eq!(key(&dirs[0], &roles), k1, "the key is stable");
+    // A learned fit appears: another key, a miss.
+    let (gt, _) = read_fit(&dirs[0].join("fits/ground-truth")).unwrap();
+    let p = Producer {
+        method: "learned".into(),
+        settings: serde_json::Value::Null,
+        seconds: 0.0,
+    };
+    write_fit(&dirs[0].join("fits/learned"), &gt, &p).unwrap();
+    let k2 = key(&dirs[0], &roles);
+    assert_ne!(k2, k1);
+    assert!(get(&cache, &k2).is_none());
+    // Other roles: another key.
+    let other = FitRoles {
+        reference: "learned".into(),
+        learned: "ground-truth".into(),
+    };
+    assert_ne!(key(&dirs[0], &other), k2);
+}

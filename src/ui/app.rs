@@ -795,6 +795,14 @@ impl InspectorApp {
         }
     }
 
+    /// Caches test-set evaluations in `dir` (the real window; tests leave it
+    /// unset).
+    #[must_use]
+    pub fn with_cache_dir(mut self, dir: PathBuf) -> Self {
+        self.set.cache_dir = Some(dir);
+        self
+    }
+
     /// Remembers opened sets in `file` (the real window; tests leave it unset)
     /// and reads those remembered before.
     #[must_use]

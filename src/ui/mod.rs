@@ -27,7 +27,8 @@ pub fn run(paths: Vec<PathBuf>, view: app::ViewOptions) -> anyhow::Result<()> {
             Ok(Box::new(
                 app::InspectorApp::new(&cc.egui_ctx, paths)
                     .with_view(view)
-                    .with_recent_file(crate::demo::data_dir().join("recent.json")),
+                    .with_recent_file(crate::demo::data_dir().join("recent.json"))
+                    .with_cache_dir(crate::demo::data_dir().join("cache/metrics")),
             ))
         }),
     )

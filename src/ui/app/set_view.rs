@@ -54,6 +54,8 @@ pub struct SetState {
     /// simulated set without reference fits).
     pub reference_role: String,
     roles_for: String,
+    /// Where evaluation reports are cached by their inputs (the real window).
+    pub cache_dir: Option<PathBuf>,
     /// The set's triage and the folder it lives in.
     pub triage: Triage,
     /// Where triage.json is (a set folder), if the open folders are one set.
@@ -148,9 +150,19 @@ fn evaluate(
     roles: &FitRoles,
     observation: usize,
     metrics: bool,
+    cache: Option<&std::path::Path>,
 ) -> Result<SetResult, String> {
     let report = if metrics {
-        evaluate_material(dir, roles, &|_| true).map_err(|e| e.to_string())?
+        let key = crate::eval_cache::key(dir, roles);
+        if let Some(r) = cache.and_then(|c| crate::eval_cache::get(c, &key)) {
+            r
+        } else {
+            let r = evaluate_material(dir, roles, &|_| true).map_err(|e| e.to_string())?;
+            if let Some(c) = cache {
+                crate::eval_cache::put(c, &key, &r);
+            }
+            r
+        }
     } else {
         MaterialReport {
             name: String::new(),
@@ -241,10 +253,11 @@ impl InspectorApp {
         if let Some(j) = self.set.job.take() {
             j.cancel();
         }
-        let keep = (self.set.rmse, self.set.threshold);
+        let keep = (self.set.rmse, self.set.threshold, self.set.cache_dir.take());
         self.set = SetState {
             rmse: keep.0,
             threshold: if keep.1 > 0.0 { keep.1 } else { 0.05 },
+            cache_dir: keep.2,
             ..SetState::default()
         };
         let set_dir = (self.sources.len() == 1
@@ -282,6 +295,7 @@ impl InspectorApp {
             .collect();
         let (tx, rx) = std::sync::mpsc::sync_channel(n.max(1));
         self.set.rx = Some(rx);
+        let cache = self.set.cache_dir.clone();
         self.set.thumbs_for = observation;
         self.set.job = Some(Job::spawn(
             ctx,
@@ -300,7 +314,7 @@ impl InspectorApp {
                     ) {
                         return Err("cancelled".into());
                     }
-                    let r = evaluate(&dir, &roles, observation, metrics)
+                    let r = evaluate(&dir, &roles, observation, metrics, cache.as_deref())
                         .map_err(|e| format!("{name}: {e}"))?;
                     // One slot per material: never blocks.
                     let _ = tx.try_send((k, r));
@@ -517,10 +531,18 @@ impl InspectorApp {
                             } else {
                                 ui.label(text)
                             };
-                            label.on_hover_text(format!(
-                                "departure {:.4}, miss {:.4}; ln sigma {:.3}, normal {:.2}°, a_d {:.4}, alpha {:.1}°",
-                                reg.departure, reg.miss, reg.log_sigma, reg.normal_deg, reg.diffuse, reg.alpha_deg
-                            ));
+                            let worst: Vec<String> = r
+                                .ranking
+                                .iter()
+                                .flat_map(|rk| rk.regions.iter().take(3))
+                                .map(|g| {
+                                    format!(
+                                        "cell {:?} (px {}..{} x {}..{}): score {:.4} = departure {:.4} + miss {:.4}; ln sigma {:.3}, normal {:.2}°, a_d {:.4}, alpha {:.1}°",
+                                        g.cell, g.rect.0, g.rect.2, g.rect.1, g.rect.3, g.score, g.departure, g.miss, g.log_sigma, g.normal_deg, g.diffuse, g.alpha_deg
+                                    )
+                                })
+                                .collect();
+                            label.on_hover_text(format!("The worst regions:\n{}", worst.join("\n")));
                         }
                         None => {
                             ui.label("needs REF and OURS");
