@@ -1228,6 +1228,40 @@ impl InspectorApp {
     }
 }
 
+impl InspectorApp {
+    /// With `SVBRDF_INSPECTOR_FRAME_LOG=FILE`, appends one line per frame:
+    /// seconds since start, the time since the previous frame and the CPU time
+    /// of the previous frame's UI code (ms), and whether a job runs. For
+    /// measuring interactivity while background work runs.
+    fn log_frame(&mut self, ctx: &egui::Context, frame: &eframe::Frame) {
+        use std::io::Write as _;
+        static START: std::sync::OnceLock<(
+            std::time::Instant,
+            Option<std::sync::Mutex<std::fs::File>>,
+        )> = std::sync::OnceLock::new();
+        let (start, file) = START.get_or_init(|| {
+            let file = std::env::var_os("SVBRDF_INSPECTOR_FRAME_LOG")
+                .and_then(|p| std::fs::File::create(p).ok())
+                .map(std::sync::Mutex::new);
+            (std::time::Instant::now(), file)
+        });
+        if let Some(f) = file
+            && let Ok(mut f) = f.lock()
+        {
+            let dt = frame.info().cpu_usage.unwrap_or(0.0);
+            let _ = writeln!(
+                f,
+                "{:.3} {:.1} {}",
+                start.elapsed().as_secs_f64(),
+                1000.0 * dt,
+                u8::from(self.busy())
+            );
+            // Measuring: draw continuously, so the gaps are the frame times.
+            ctx.request_repaint();
+        }
+    }
+}
+
 /// The `fit.json` producer record of a reference fit.
 fn reference_producer(
     settings: &crate::fit::reference::ReferenceSettings,
@@ -1253,6 +1287,7 @@ pub fn observation_names(m: &Material) -> Vec<String> {
 impl eframe::App for InspectorApp {
     fn ui(&mut self, ui: &mut egui::Ui, frame: &mut eframe::Frame) {
         let ctx = ui.ctx().clone();
+        self.log_frame(&ctx, frame);
         self.poll_jobs(&ctx);
         self.apply_pending(&ctx);
         self.open_dropped(&ctx);

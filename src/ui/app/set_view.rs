@@ -303,6 +303,13 @@ impl InspectorApp {
             format!("Evaluating the test set ({n} materials)"),
             self.generation,
             move |h| {
+                // All cores but one: the window keeps one to stay interactive.
+                let threads = rayon::current_num_threads().saturating_sub(1).max(1);
+                let pool = rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .thread_name(|i| format!("set-metrics-{i}"))
+                    .build()
+                    .map_err(|e| format!("cannot start the metrics threads: {e}"))?;
                 for (done, (k, dir, metrics)) in todo.into_iter().enumerate() {
                     let name = dir
                         .file_name()
@@ -314,7 +321,8 @@ impl InspectorApp {
                     ) {
                         return Err("cancelled".into());
                     }
-                    let r = evaluate(&dir, &roles, observation, metrics, cache.as_deref())
+                    let r = pool
+                        .install(|| evaluate(&dir, &roles, observation, metrics, cache.as_deref()))
                         .map_err(|e| format!("{name}: {e}"))?;
                     // One slot per material: never blocks.
                     let _ = tx.try_send((k, r));
