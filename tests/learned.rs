@@ -337,8 +337,21 @@ fn encoder_weights(path: &std::path::Path) -> Vec<f32> {
 /// Training runs, writes a model and checkpoints, and a run stopped after two
 /// steps and resumed from its checkpoint ends with exactly the weights of an
 /// uninterrupted run.
+///
+/// Both runs use one thread: burn's parallel reductions sum in an order that
+/// depends on scheduling, and Adam's first steps (about lr times the sign of
+/// each gradient component) turn last-bit differences of tiny gradients into
+/// visible ones. With the arithmetic fixed, resuming must be bit-exact.
 #[test]
 fn training_resumes_exactly() {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap()
+        .install(training_resumes_exactly_on_this_thread);
+}
+
+fn training_resumes_exactly_on_this_thread() {
     use svbrdf_inspector::learned::train::{load_set, train};
     let dir = common::TempDir::new("train");
     common::simulate(&dir.path().join("set"), 2, 16, 5, 0.01, false);

@@ -120,7 +120,12 @@ pub fn load_model_bytes(
     let record =
         ModuleRecord::from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes[end..].to_vec()))
             .map_err(|e| FormatError::invalid(path, format!("weights do not read: {e:?}")))?;
-    let net = Net::new(&header.config, device)
+    // The initial weights are replaced by the record; `seeded` only because it
+    // draws from burn's process-global generator under the lock every
+    // initialisation shares, so loading a model never disturbs a reproducible
+    // initialisation running on another thread (it made training resume
+    // nondeterministic when tests ran in parallel).
+    let net = Net::seeded(&header.config, device, 0)
         .try_load_record(record)
         .map_err(|e| {
             FormatError::invalid(
