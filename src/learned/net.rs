@@ -121,6 +121,18 @@ fn conv(cin: usize, cout: usize, kernel: usize, dilation: usize, device: &Device
         .init(device)
 }
 
+/// Touches every float parameter, which makes burn initialise it now.
+struct ForceInit;
+
+impl burn::module::ModuleVisitor for ForceInit {
+    fn visit_float<const D: usize>(
+        &mut self,
+        param: &burn::module::Param<burn::tensor::Tensor<D>>,
+    ) {
+        let _ = param.val();
+    }
+}
+
 impl Net {
     /// A freshly initialised network from the device's random state (see
     /// [`Net::seeded`] for a reproducible one).
@@ -162,7 +174,12 @@ impl Net {
             .lock()
             .unwrap_or_else(std::sync::PoisonError::into_inner);
         device.seed(seed);
-        Self::new(config, device)
+        let net = Self::new(config, device);
+        // burn initialises parameters lazily, at first use: draw them now,
+        // under the lock, or another thread's use of the generator in between
+        // changes them.
+        net.visit(&mut ForceInit);
+        net
     }
 
     /// Encodes and pools tokens: `tokens` [B, K, P, P, F], `mask` [B, K, P, P]
