@@ -187,7 +187,9 @@ pub fn render_ui_png(width: u32, height: u32, mut build: impl FnMut(&mut egui::U
     canvas.png()
 }
 
-const PAIRS: [(&str, &str, egui::Color32); 3] = [
+/// Figure 2's curves: report key, label, colour (the window's figure uses them
+/// too).
+pub const PAIRS: [(&str, &str, egui::Color32); 3] = [
     (
         "learned_reference",
         "OURS vs REF",

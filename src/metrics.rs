@@ -5,7 +5,7 @@
 use crate::io::observations::is_valid;
 use crate::io::ubofab::Material;
 use crate::model::SvbrdfMaps;
-use crate::rerender::{Stack, observations};
+use crate::rerender::observations;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -101,10 +101,7 @@ pub fn compare_stacks(
                 }
                 let p = material.xyz_mm[i];
                 for (stack, k, o, _) in &obs {
-                    let m = match stack {
-                        Stack::Pan => material.pan.get(*k, col, row),
-                        Stack::Poly => material.poly.get(*k, col, row),
-                    };
+                    let m = stack.of(material).get(*k, col, row);
                     if !is_valid(m) {
                         continue;
                     }

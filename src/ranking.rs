@@ -14,7 +14,7 @@ use crate::io::observations::is_valid;
 use crate::io::ubofab::Material;
 use crate::metrics::angle_diff_mod_pi;
 use crate::model::SvbrdfMaps;
-use crate::rerender::{Stack, observations};
+use crate::rerender::observations;
 use rayon::prelude::*;
 
 /// One region of a material.
@@ -90,10 +90,7 @@ pub fn rank_material(
             let p = material.xyz_mm[i];
             let (mut dep, mut miss, mut count) = (0.0f64, 0.0f64, 0usize);
             for (stack, k, o, _) in &obs {
-                let m = match stack {
-                    Stack::Pan => material.pan.get(*k, col, row),
-                    Stack::Poly => material.poly.get(*k, col, row),
-                };
+                let m = stack.of(material).get(*k, col, row);
                 if !is_valid(m) {
                     continue;
                 }

@@ -45,6 +45,17 @@ pub enum Stack {
     Poly,
 }
 
+impl Stack {
+    /// The stack of `material` this names.
+    #[must_use]
+    pub fn of(self, material: &Material) -> &crate::io::observations::ObservationStack {
+        match self {
+            Self::Pan => &material.pan,
+            Self::Poly => &material.poly,
+        }
+    }
+}
+
 /// All point-lit observations of a material: (stack, image index in the stack,
 /// geometry, name), pan first, then every poly channel.
 #[must_use]

@@ -114,6 +114,15 @@ pub struct Loaded {
     pub material: Arc<Material>,
     /// Fits by name that could be read, with the errors of those that could not.
     pub fits: Vec<(String, Result<Arc<SvbrdfMaps>, String>)>,
+    /// Its point-lit observations (geometry and name), listed once at load.
+    pub observations: Arc<
+        Vec<(
+            rerender::Stack,
+            usize,
+            rerender::Observation,
+            crate::io::image_name::ImageName,
+        )>,
+    >,
 }
 
 /// The two views of the window.
@@ -482,12 +491,7 @@ impl InspectorApp {
             move |h| {
                 use crate::fit::observations::ScannerSource;
                 use crate::fit::reference::{ReferenceSettings, fit_source};
-                let threads = rayon::current_num_threads().saturating_sub(1).max(1);
-                let pool = rayon::ThreadPoolBuilder::new()
-                    .num_threads(threads)
-                    .thread_name(|i| format!("demo-fit-{i}"))
-                    .build()
-                    .map_err(|e| format!("cannot start the fitting threads: {e}"))?;
+                let pool = super::jobs::background_pool("demo-fit")?;
                 let settings = ReferenceSettings::default();
                 for (k, (id, dir)) in todo.iter().enumerate() {
                     let m = Material::load(dir, LoadOptions::default(), &mut |_| !h.cancelled())
@@ -735,6 +739,7 @@ impl InspectorApp {
                     })
                     .collect();
                 Ok(Loaded {
+                    observations: Arc::new(rerender::observations(&material)),
                     material: Arc::new(material),
                     fits,
                 })

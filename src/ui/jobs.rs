@@ -68,6 +68,17 @@ impl<T> JobHandle<T> {
     }
 }
 
+/// A rayon pool on all cores but one, for long background work: the window
+/// keeps a core to stay interactive. Threads are named `NAME-i`.
+pub fn background_pool(name: &'static str) -> Result<rayon::ThreadPool, String> {
+    let threads = rayon::current_num_threads().saturating_sub(1).max(1);
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .thread_name(move |i| format!("{name}-{i}"))
+        .build()
+        .map_err(|e| format!("cannot start the {name} threads: {e}"))
+}
+
 /// "N s left" after `elapsed` seconds at `progress` in [0, 1] ("" before 2 %).
 #[must_use]
 pub fn eta_text(elapsed: f32, progress: f32) -> String {

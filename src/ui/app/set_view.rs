@@ -8,7 +8,7 @@ use crate::eval::{FitRoles, MaterialReport, evaluate_material, figure2_order};
 use crate::io::axf::{fit_path, read_any_fit};
 use crate::io::ubofab::{LoadOptions, Material};
 use crate::ranking::{Ranking, rank_material};
-use crate::rerender::{self, Stack};
+use crate::rerender;
 use crate::triage::{Flag, Triage};
 use crate::ui::jobs::Job;
 use std::path::PathBuf;
@@ -113,10 +113,7 @@ fn thumbs_of(
     if let Some((stack, k, o, _)) = obs.get(observation.min(obs.len().saturating_sub(1))) {
         let (w, h) = (m.width, m.height);
         let mut values = vec![0.0; w * h];
-        match stack {
-            Stack::Pan => m.pan.image_into(*k, &mut values),
-            Stack::Poly => m.poly.image_into(*k, &mut values),
-        }
+        stack.of(m).image_into(*k, &mut values);
         thumbs.push(("MEAS".to_string(), crop(&values, w, h, 0.0)));
         for (title, maps) in [("REF", reference), ("OURS", learned)] {
             if let Some(maps) = maps.filter(|f| (f.width, f.height) == (w, h)) {
@@ -303,13 +300,7 @@ impl InspectorApp {
             format!("Evaluating the test set ({n} materials)"),
             self.generation,
             move |h| {
-                // All cores but one: the window keeps one to stay interactive.
-                let threads = rayon::current_num_threads().saturating_sub(1).max(1);
-                let pool = rayon::ThreadPoolBuilder::new()
-                    .num_threads(threads)
-                    .thread_name(|i| format!("set-metrics-{i}"))
-                    .build()
-                    .map_err(|e| format!("cannot start the metrics threads: {e}"))?;
+                let pool = crate::ui::jobs::background_pool("set-metrics")?;
                 for (done, (k, dir, metrics)) in todo.into_iter().enumerate() {
                     let name = dir
                         .file_name()
@@ -656,23 +647,7 @@ impl InspectorApp {
 
     /// Figure 2: three curves over the materials in `order`.
     fn figure2(&mut self, ui: &mut egui::Ui, order: &[usize]) {
-        let key_names = [
-            (
-                "learned_reference",
-                "OURS vs REF",
-                egui::Color32::from_rgb(60, 160, 240),
-            ),
-            (
-                "measured_reference",
-                "MEAS vs REF",
-                egui::Color32::from_rgb(230, 120, 40),
-            ),
-            (
-                "measured_learned",
-                "MEAS vs OURS",
-                egui::Color32::from_rgb(120, 200, 90),
-            ),
-        ];
+        let key_names = crate::figures::PAIRS;
         let rmse = self.set.rmse;
         let linear = self.set.linear;
         // Errors span decades (a failed lobe is 100 x a good one): log10 by default.

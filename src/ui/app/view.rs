@@ -5,7 +5,7 @@ use super::{InspectorApp, MaterialNumbers, PanelInfo, Source, Tab, Wipe};
 use crate::gpu::{self, Lighting, PanelCallback, PanelSpec, Show, Tone};
 use crate::io::image_name::ImageName;
 use crate::model::SvbrdfMaps;
-use crate::rerender::{self, FreeLight, Observation, Stack};
+use crate::rerender::{FreeLight, Observation, Stack};
 use crate::ui::compare::{self, ViewState};
 use crate::ui::jobs::Job;
 use crate::ui::maps_view::{MapKind, difference_image, map_image};
@@ -151,10 +151,7 @@ impl InspectorApp {
         if self.meas_cache.as_ref().map(|c| c.0) != Some(meas_key) {
             let mut values = vec![0.0; m.width * m.height];
             if let Some((stack, k, _, _)) = obs.get(shown) {
-                match stack {
-                    Stack::Pan => m.pan.image_into(*k, &mut values),
-                    Stack::Poly => m.poly.image_into(*k, &mut values),
-                }
+                stack.of(m).image_into(*k, &mut values);
             }
             self.meas_cache = Some((meas_key, values));
         }
@@ -172,7 +169,7 @@ impl InspectorApp {
     pub(super) fn panels_ui(&mut self, ui: &mut egui::Ui, rs: Option<&egui_wgpu::RenderState>) {
         let Some(loaded) = &self.loaded else { return };
         let material = loaded.material.clone();
-        let obs = rerender::observations(&material);
+        let obs = loaded.observations.clone();
         let slots = self.fit_slots();
         let count = obs.len();
         self.observation = self.observation.min(count.saturating_sub(1));
