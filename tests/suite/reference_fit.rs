@@ -2,7 +2,7 @@
 //! versions of SPEC 7's goals, so that a regression fails CI), marks pixels
 //! without observations invalid, and warm-starts from a fit.
 
-mod common;
+use crate::common;
 
 use common::{TempDir, simulate};
 use svbrdf_inspector::fit::accuracy::clean_accuracy;

@@ -2,7 +2,7 @@
 //! twin, range-safe heads, model files (versions, variants, damage), exact
 //! resume, and inference on a small simulated material.
 
-mod common;
+use crate::common;
 
 use burn::tensor::{Device, Tensor, TensorData};
 use svbrdf_inspector::learned::file::{

@@ -2,7 +2,7 @@
 //! whose learned fits equal the ground truth except one material, whose learned
 //! lobe is twice as wide in one quadrant.
 
-mod common;
+use crate::common;
 
 use common::{TempDir, simulate};
 use svbrdf_inspector::io::maps_folder::read_fit;

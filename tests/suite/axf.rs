@@ -5,7 +5,7 @@
 //! round-trips through our writer, our reader and (where installed) h5py, and
 //! renders the same from the AxF as from the maps folder.
 
-mod common;
+use crate::common;
 
 use common::{TempDir, simulate};
 use std::path::{Path, PathBuf};

@@ -1,7 +1,7 @@
 //! Bad input gets a typed error that names the file and says what was expected;
 //! nothing panics and nothing the user gave us is overwritten.
 
-mod common;
+use crate::common;
 
 use common::{TempDir, copy_tree, simulate, tree_bytes};
 use std::path::{Path, PathBuf};

@@ -2,7 +2,7 @@
 //! and our loader reads it back; the ground truth explains its own measurements
 //! to noise level; the report's numbers behave.
 
-mod common;
+use crate::common;
 
 use common::{TempDir, simulate, tree_bytes};
 use svbrdf_inspector::eval::{FitRoles, evaluate_material};

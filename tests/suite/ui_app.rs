@@ -5,7 +5,7 @@
 //! changes), opens the pixel probe on a click, shows heat maps with the
 //! material's numbers and the maps tab, and shows a failed load's error.
 
-mod common;
+use crate::common;
 
 use common::{TempDir, simulate};
 use egui_kittest::Harness;

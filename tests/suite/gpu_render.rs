@@ -8,7 +8,7 @@
 //! differences of `exp`/`pow`: relative 2e-3 or 2e-4 absolute, with at most 0.5 %
 //! of the pixels (grazing, narrow highlights) allowed up to 2 %.
 
-mod common;
+use crate::common;
 
 use common::{TempDir, simulate};
 use svbrdf_inspector::gpu::{

@@ -1,0 +1,20 @@
+//! The integration tests, in one test binary: each linked test binary carries the
+//! whole of egui, wgpu and burn, so one binary instead of ten keeps CI's build
+//! small and fast. `tests/openexr_images.rs` stays apart because it installs a
+//! counting global allocator to measure peak memory, which other tests running
+//! in the same process would disturb.
+//!
+//! Run one group with a filter, e.g. `cargo test --test suite learned::`.
+
+mod common;
+
+mod axf;
+mod bad_input;
+mod calibration_scipy;
+mod gpu_render;
+mod learned;
+mod ranking;
+mod reference_fit;
+mod scanner_layout;
+mod shaders;
+mod ui_app;
