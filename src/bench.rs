@@ -171,6 +171,7 @@ fn fit_rows(
     label: &str,
     rows: &mut Vec<Row>,
     evals_per_second: f64,
+    compare_finite_differences: bool,
 ) -> anyhow::Result<()> {
     use crate::fit::observations::ScannerSource;
     use crate::fit::reference::{ReferenceSettings, fit_source};
@@ -223,6 +224,29 @@ fn fit_rows(
         stats.iterations as f64 / px,
         "",
     ));
+    if compare_finite_differences {
+        // The same fit with every Jacobian column by forward differences (the
+        // solver before the exact columns), in the same run.
+        let t = Instant::now();
+        let settings = ReferenceSettings {
+            finite_differences: true,
+            ..ReferenceSettings::default()
+        };
+        let (fd_fit, fd_stats) = fit_source(&src, None, &settings, &|_| true, &|_| {})
+            .ok_or_else(|| anyhow::anyhow!("cancelled"))?;
+        let fd_secs = t.elapsed().as_secs_f64();
+        rows.push(row(
+            format!("{label}: reference fit, forward-difference Jacobian"),
+            fd_stats.pixels.max(1) as f64 / fd_secs,
+            "pixels/s",
+        ));
+        rows.push(row(
+            "    exact-column Jacobian speed-up",
+            fd_secs / secs,
+            "x",
+        ));
+        accuracy_rows(&m, &src, &fd_fit, &gt, "    forward differences", rows);
+    }
     // The solver's own cost shows as a lower evaluation rate inside LM than the
     // bare model's single-thread rate measured above.
     rows.push(row(
@@ -425,12 +449,13 @@ pub fn run(dir: &Path, large: bool, fit: bool) -> anyhow::Result<Vec<Row>> {
             "128 x 128 plain weave",
             &mut rows,
             evals,
+            true,
         )?;
         let mdir = dir.join("fit512/mat0001");
         if !mdir.join("fits/ground-truth/fit.json").exists() {
             scan_plain_weave(&mdir, &families::generate(Family::PlainWeave, 512, 3), 3)?;
         }
-        fit_rows(&mdir, "512 x 512 plain weave", &mut rows, evals)?;
+        fit_rows(&mdir, "512 x 512 plain weave", &mut rows, evals, false)?;
     }
 
     if large {

@@ -20,6 +20,10 @@ pub struct LmSettings {
     pub tolerance: f64,
     /// Initial damping.
     pub lambda0: f64,
+    /// The largest change of each parameter in one step (a step that would move
+    /// one further is shortened as a whole), or `None` for no limit. Keeps a
+    /// nearly singular first step from jumping into a far basin.
+    pub max_step: Option<[f64; MAX_PARAMS]>,
 }
 
 impl Default for LmSettings {
@@ -28,6 +32,7 @@ impl Default for LmSettings {
             max_iterations: 40,
             tolerance: 1e-7,
             lambda0: 1e-3,
+            max_step: None,
         }
     }
 }
@@ -57,18 +62,93 @@ fn cost(r: &[f64]) -> f64 {
     r.iter().map(|x| x * x).sum()
 }
 
-// Dense linear algebra on fixed-size arrays reads best with explicit indices.
-#[allow(clippy::needless_range_loop)]
-/// Solves `n`-parameter least squares in place. `residuals(params, out)` fills
-/// `out` (its length fixed by the first call via `count`); `project(params)`
-/// maps a trial point back into the feasible set (bounds).
+/// A least-squares problem: residuals, and optionally their Jacobian.
+pub trait Problem {
+    /// Fills `out` with the residuals at `params`.
+    fn residuals(&mut self, params: &[f64; MAX_PARAMS], out: &mut [f64]);
+
+    /// Fills `jac` (row-major, `out.len()` rows of `n`) with the Jacobian at
+    /// `params`, where `r` holds the residuals there; `scratch` has the length
+    /// of `r`. Returns the residual evaluations spent. The default is forward
+    /// differences, column by column (`n` evaluations).
+    fn jacobian(
+        &mut self,
+        params: &[f64; MAX_PARAMS],
+        n: usize,
+        r: &[f64],
+        jac: &mut [f64],
+        scratch: &mut [f64],
+    ) -> usize {
+        for j in 0..n {
+            forward_difference_column(self, params, j, n, r, jac, scratch);
+        }
+        n
+    }
+}
+
+/// Column `j` of the Jacobian by a forward difference (one evaluation), for
+/// [`Problem::jacobian`] implementations that know the other columns exactly.
+pub fn forward_difference_column<P: Problem + ?Sized>(
+    problem: &mut P,
+    params: &[f64; MAX_PARAMS],
+    j: usize,
+    n: usize,
+    r: &[f64],
+    jac: &mut [f64],
+    scratch: &mut [f64],
+) {
+    // About the square root of f32's epsilon: the models here evaluate in single
+    // precision, where a smaller step differences rounding, not the function.
+    let h = 3e-4 * params[j].abs().max(1.0);
+    let mut p = *params;
+    p[j] += h;
+    problem.residuals(&p, scratch);
+    for (i, (t, r)) in scratch.iter().zip(r).enumerate() {
+        jac[i * n + j] = (t - r) / h;
+    }
+}
+
+struct Closure<F>(F);
+
+impl<F: FnMut(&[f64; MAX_PARAMS], &mut [f64])> Problem for Closure<F> {
+    fn residuals(&mut self, params: &[f64; MAX_PARAMS], out: &mut [f64]) {
+        (self.0)(params, out);
+    }
+}
+
+/// Solves `n`-parameter least squares in place with a forward-difference
+/// Jacobian. `residuals(params, out)` fills `out` (`count` values);
+/// `project(params)` maps a trial point back into the feasible set (bounds).
 pub fn solve(
     params: &mut [f64; MAX_PARAMS],
     n: usize,
     count: usize,
     ws: &mut LmWorkspace,
     settings: &LmSettings,
-    mut residuals: impl FnMut(&[f64; MAX_PARAMS], &mut [f64]),
+    residuals: impl FnMut(&[f64; MAX_PARAMS], &mut [f64]),
+    project: impl Fn(&mut [f64; MAX_PARAMS]),
+) -> LmReport {
+    solve_problem(
+        params,
+        n,
+        count,
+        ws,
+        settings,
+        &mut Closure(residuals),
+        project,
+    )
+}
+
+// Dense linear algebra on fixed-size arrays reads best with explicit indices.
+#[allow(clippy::needless_range_loop)]
+/// Solves `problem` in place (see [`solve`]); its own Jacobian is used.
+pub fn solve_problem<P: Problem + ?Sized>(
+    params: &mut [f64; MAX_PARAMS],
+    n: usize,
+    count: usize,
+    ws: &mut LmWorkspace,
+    settings: &LmSettings,
+    problem: &mut P,
     project: impl Fn(&mut [f64; MAX_PARAMS]),
 ) -> LmReport {
     ws.r.resize(count, 0.0);
@@ -76,24 +156,14 @@ pub fn solve(
     ws.jac.resize(count * n, 0.0);
     project(params);
     let mut calls = 1;
-    residuals(params, &mut ws.r);
+    problem.residuals(params, &mut ws.r);
     let mut c = cost(&ws.r);
     let initial_cost = c;
     let mut lambda = settings.lambda0;
     let mut iterations = 0;
     while iterations < settings.max_iterations {
         iterations += 1;
-        // Forward-difference Jacobian, column by column.
-        for j in 0..n {
-            let h = 1e-4 * params[j].abs().max(1e-2);
-            let mut p = *params;
-            p[j] += h;
-            residuals(&p, &mut ws.r_trial);
-            calls += 1;
-            for i in 0..count {
-                ws.jac[i * n + j] = (ws.r_trial[i] - ws.r[i]) / h;
-            }
-        }
+        calls += problem.jacobian(params, n, &ws.r, &mut ws.jac, &mut ws.r_trial);
         // Normal equations J^T J and J^T r.
         let mut jtj = [[0.0f64; MAX_PARAMS]; MAX_PARAMS];
         let mut jtr = [0.0f64; MAX_PARAMS];
@@ -122,12 +192,21 @@ pub fn solve(
                 lambda *= 10.0;
                 continue;
             };
+            let shrink = settings.max_step.map_or(1.0, |m| {
+                (0..n).fold(1.0f64, |k, a| {
+                    if delta[a].abs() > m[a] {
+                        k.min(m[a] / delta[a].abs())
+                    } else {
+                        k
+                    }
+                })
+            });
             let mut trial = *params;
             for a in 0..n {
-                trial[a] -= delta[a];
+                trial[a] -= shrink * delta[a];
             }
             project(&mut trial);
-            residuals(&trial, &mut ws.r_trial);
+            problem.residuals(&trial, &mut ws.r_trial);
             calls += 1;
             let ct = cost(&ws.r_trial);
             if ct.is_finite() && ct < c {

@@ -19,10 +19,10 @@
 //! SPEC 3.4 and `s = 0.01 m + 0.002` the noise scale, passed through a Cauchy loss
 //! (scale 3) so that remaining shadows and inter-reflections do not pull the lobe.
 
-use super::lm::{self, LmSettings, LmWorkspace, MAX_PARAMS};
+use super::lm::{self, LmSettings, LmWorkspace, MAX_PARAMS, Problem};
 use super::observations::{ColourObs, GreyObs, ObservationSource, PixelObs};
 use crate::model::frame::LocalFrame;
-use crate::model::ward::{SIGMA_MAX, SIGMA_MIN, specular_lobe};
+use crate::model::ward::{SIGMA_MAX, SIGMA_MIN, specular_lobe, specular_lobe_gradient};
 use crate::model::{SvbrdfMaps, Vec3};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -41,6 +41,18 @@ pub struct ReferenceSettings {
     pub robust_scale: f64,
     /// Minimum usable grey observations for a pixel to be fitted.
     pub min_observations: usize,
+    /// LM stops when an accepted step lowers the cost by less than this
+    /// fraction.
+    #[serde(default = "default_tolerance")]
+    pub tolerance: f64,
+    /// Forward differences for every Jacobian column instead of the exact
+    /// ones (slower; for comparison in `bench`).
+    #[serde(default)]
+    pub finite_differences: bool,
+}
+
+fn default_tolerance() -> f64 {
+    LmSettings::default().tolerance
 }
 
 impl Default for ReferenceSettings {
@@ -50,6 +62,8 @@ impl Default for ReferenceSettings {
             max_iterations: 30,
             robust_scale: 3.0,
             min_observations: 12,
+            tolerance: default_tolerance(),
+            finite_differences: false,
         }
     }
 }
@@ -189,15 +203,20 @@ fn noise_scale(m: f32) -> f64 {
 /// Solves `min sum w (a d_k + b s_k - m_k)^2` over the box `0 <= a <= 1`,
 /// `0 <= b <= b_max` (the convex quadratic's minimum lies at the interior
 /// solution or on an edge: every candidate is tried). Also returns the specular
-/// basis energy `sum w s^2`, so callers can tell an unobserved lobe.
-fn two_term_nnls(rows: impl Iterator<Item = (f64, f64, f64, f64)>, b_max: f64) -> (f64, f64, f64) {
-    let (mut dd, mut ds, mut ss, mut dm, mut sm) = (0.0, 0.0, 0.0, 0.0, 0.0);
+/// basis energy `sum w s^2`, so callers can tell an unobserved lobe, and the
+/// cost at the solution.
+fn two_term_nnls(
+    rows: impl Iterator<Item = (f64, f64, f64, f64)>,
+    b_max: f64,
+) -> (f64, f64, f64, f64) {
+    let (mut dd, mut ds, mut ss, mut dm, mut sm, mut mm) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
     for (d, s, m, w) in rows {
         dd += w * d * d;
         ds += w * d * s;
         ss += w * s * s;
         dm += w * d * m;
         sm += w * s * m;
+        mm += w * m * m;
     }
     let det = dd * ss - ds * ds;
     let mut best = (0.0, 0.0);
@@ -227,7 +246,7 @@ fn two_term_nnls(rows: impl Iterator<Item = (f64, f64, f64, f64)>, b_max: f64) -
         consider(dm / dd, 0.0);
         consider((dm - b_max * ds) / dd, b_max);
     }
-    (best.0, best.1, ss)
+    (best.0, best.1, ss, (best_cost + mm).max(0.0))
 }
 
 fn grey_cost(lobe: &Lobe, tangent: Vec3, obs: &[GreyObs]) -> f64 {
@@ -313,10 +332,12 @@ fn coarse_search(px: &PixelObs, normal: Vec3, a_d0: f32, keep: usize) -> Vec<(f6
                         f64::from(o.weight) / (ns * ns),
                     )
                 });
-                let (a, b, _) = two_term_nnls(rows, 1.0 / f64::from(lobe.f0));
+                // The quadratic's value at the solution is the candidate's cost
+                // (the same sum as `grey_cost`), so one pass suffices.
+                let (a, b, _, cost) = two_term_nnls(rows, 1.0 / f64::from(lobe.f0));
                 lobe.a_d = a as f32;
                 lobe.a_s = b as f32;
-                cands.push((grey_cost(&lobe, px.tangent, &px.grey), lobe));
+                cands.push((cost, lobe));
             }
         }
     }
@@ -336,6 +357,103 @@ fn coarse_search(px: &PixelObs, normal: Vec3, a_d0: f32, keep: usize) -> Vec<(f6
     out
 }
 
+/// The achromatic stage's least-squares problem over the parameters of
+/// [`to_params`]. The Jacobian is exact for a_d, a_s, F0, sigma_x, sigma_y and
+/// alpha ([`specular_lobe_gradient`]) and a forward difference for the two normal
+/// parameters (the frame's dependence on the normal is not worth deriving): three
+/// model passes per iteration instead of the eight of a forward-difference
+/// Jacobian.
+struct GreyProblem<'a> {
+    obs: &'a [GreyObs],
+    tangent: Vec3,
+    /// Cauchy loss scale.
+    c: f64,
+    /// Use forward differences for every column (kept for the bench and the
+    /// test that checks the exact columns against them).
+    finite_differences: bool,
+}
+
+impl GreyProblem<'_> {
+    /// Cauchy loss as a residual, `sign(e) sqrt(rho(e))` with
+    /// `rho(e) = c^2 ln(1 + e^2 / c^2)`, and its derivative.
+    #[inline]
+    fn robust(&self, e: f64) -> (f64, f64) {
+        let c = self.c;
+        let q = e * e / (c * c);
+        let r = e.signum() * c * q.ln_1p().sqrt();
+        let dr = if q < 1e-12 {
+            1.0
+        } else {
+            e.abs() / ((1.0 + q) * r.abs())
+        };
+        (r, dr)
+    }
+}
+
+impl Problem for GreyProblem<'_> {
+    fn residuals(&mut self, p: &[f64; MAX_PARAMS], out: &mut [f64]) {
+        let lobe = from_params(p);
+        let frame = LocalFrame::new(self.tangent, lobe.normal, lobe.alpha);
+        for (o, r) in self.obs.iter().zip(out.iter_mut()) {
+            let (d, s) = basis(&lobe, &frame, o.l, o.v, o.norm);
+            let e = (f64::from(lobe.a_d * d + lobe.a_s * s) - f64::from(o.value))
+                / noise_scale(o.value);
+            *r = self.robust(e * f64::from(o.weight).sqrt()).0;
+        }
+    }
+
+    fn jacobian(
+        &mut self,
+        p: &[f64; MAX_PARAMS],
+        n: usize,
+        r: &[f64],
+        jac: &mut [f64],
+        scratch: &mut [f64],
+    ) -> usize {
+        if self.finite_differences {
+            for j in 0..n {
+                lm::forward_difference_column(self, p, j, n, r, jac, scratch);
+            }
+            return n;
+        }
+        let lobe = from_params(p);
+        let frame = LocalFrame::new(self.tangent, lobe.normal, lobe.alpha);
+        let (a_d, a_s, f0) = (f64::from(lobe.a_d), f64::from(lobe.a_s), f64::from(lobe.f0));
+        for (o, row) in self.obs.iter().zip(jac.chunks_exact_mut(n)) {
+            row[..6].fill(0.0);
+            let n_dot_l = frame.n.dot(o.l);
+            if n_dot_l <= 0.0 {
+                continue;
+            }
+            let (ll, vl) = (frame.to_local(o.l), frame.to_local(o.v));
+            if ll.z <= 0.0 || vl.z <= 0.0 {
+                continue;
+            }
+            let k = f64::from(n_dot_l * o.norm);
+            let g = specular_lobe_gradient(lobe.f0, lobe.sigma_x, lobe.sigma_y, ll, vl);
+            let s = std::f64::consts::PI * f64::from(g.value) * k;
+            let scale = f64::from(o.weight).sqrt() / noise_scale(o.value);
+            let e = (a_d * k + a_s * s - f64::from(o.value)) * scale;
+            let dm = self.robust(e).1 * scale;
+            let spec = dm * a_s * s;
+            row[0] = dm * k;
+            row[1] = spec;
+            row[2] = spec * f64::from(g.d_f0) * f0 * (1.0 - f0);
+            row[3] = spec * f64::from(g.d_ln_sigma_x);
+            row[4] = spec * f64::from(g.d_ln_sigma_y);
+            row[5] = spec * f64::from(g.d_alpha);
+        }
+        for j in 6..n {
+            lm::forward_difference_column(self, p, j, n, r, jac, scratch);
+        }
+        n - 6
+    }
+}
+
+/// The largest change per LM step of each parameter of [`to_params`]: a_d,
+/// ln a_s, logit F0, ln sigma_x, ln sigma_y, alpha, and the normal's slopes.
+const MAX_STEP: [f64; MAX_PARAMS] = [0.5, 2.0, 2.0, 1.0, 1.0, 0.5, 0.5, 0.5, 0.0];
+
 fn lm_fit(
     start: &Lobe,
     px: &PixelObs,
@@ -343,30 +461,24 @@ fn lm_fit(
     ws: &mut LmWorkspace,
 ) -> (Lobe, lm::LmReport) {
     let mut p = to_params(start);
-    let c = settings.robust_scale;
-    let obs = &px.grey;
-    let tangent = px.tangent;
-    let report = lm::solve(
+    let mut problem = GreyProblem {
+        obs: &px.grey,
+        tangent: px.tangent,
+        c: settings.robust_scale,
+        finite_differences: settings.finite_differences,
+    };
+    let report = lm::solve_problem(
         &mut p,
         8,
-        obs.len(),
+        px.grey.len(),
         ws,
         &LmSettings {
             max_iterations: settings.max_iterations,
+            tolerance: settings.tolerance,
+            max_step: Some(MAX_STEP),
             ..LmSettings::default()
         },
-        |p, out| {
-            let lobe = from_params(p);
-            let frame = LocalFrame::new(tangent, lobe.normal, lobe.alpha);
-            for (o, r) in obs.iter().zip(out.iter_mut()) {
-                let (d, s) = basis(&lobe, &frame, o.l, o.v, o.norm);
-                let e = (f64::from(lobe.a_d * d + lobe.a_s * s) - f64::from(o.value))
-                    / noise_scale(o.value);
-                let e = e * f64::from(o.weight).sqrt();
-                // Cauchy loss as a residual: rho(e) = c^2 ln(1 + e^2 / c^2).
-                *r = e.signum() * c * (e * e / (c * c)).ln_1p().sqrt();
-            }
-        },
+        &mut problem,
         project,
     );
     (from_params(&p), report)
@@ -417,11 +529,11 @@ fn colour_stage(lobe: &Lobe, px: &PixelObs) -> ([f32; 3], [f32; 3]) {
         }
         // a_s F0 <= 1 (SPEC 3.1).
         let b_max = 1.0 / f64::from(lobe.f0.max(1e-3));
-        let (a, b, spec_energy) = two_term_nnls(rows.clone(), b_max);
+        let (a, b, spec_energy, _) = two_term_nnls(rows.clone(), b_max);
         if spec_energy <= 1e-9 {
             // No colour observation sees the lobe: a_s is not observable in
             // colour, so keep the grey value and fit a_d alone.
-            let (a, _, _) = two_term_nnls(rows.map(|(d, _, m, w)| (d, 0.0, m, w)), 0.0);
+            let (a, _, _, _) = two_term_nnls(rows.map(|(d, _, m, w)| (d, 0.0, m, w)), 0.0);
             a_d[c] = a as f32;
             a_s[c] = lobe.a_s;
         } else {
@@ -691,13 +803,169 @@ mod tests {
                 (d, s, 0.3 * d + 2.0 * s, 1.0)
             })
             .collect();
-        let (a, b, e) = two_term_nnls(rows.iter().copied(), 10.0);
+        let (a, b, e, cost) = two_term_nnls(rows.iter().copied(), 10.0);
         assert!((a - 0.3).abs() < 1e-9 && (b - 2.0).abs() < 1e-9 && e > 0.0);
-        // The same data with b capped at 1: b sits on the bound, a compensates.
-        let (_, b, _) = two_term_nnls(rows.iter().copied(), 1.0);
+        assert!(cost < 1e-12, "exact data, cost {cost}");
+        // The same data with b capped at 1: b sits on the bound, a compensates;
+        // the reported cost is the sum of squares at that solution.
+        let (a, b, _, cost) = two_term_nnls(rows.iter().copied(), 1.0);
         assert_eq!(b, 1.0);
+        let direct: f64 = rows
+            .iter()
+            .map(|&(d, s, m, w)| w * (a * d + b * s - m).powi(2))
+            .sum();
+        assert!(
+            (cost - direct).abs() < 1e-9 * direct.max(1.0),
+            "{cost} vs {direct}"
+        );
         // A lobe no observation sees: zero energy reported, b stays bounded.
-        let (a, b, e) = two_term_nnls(rows.iter().map(|&(d, _, m, w)| (d, 1e-30, m, w)), 25.0);
+        let (a, b, e, _) = two_term_nnls(rows.iter().map(|&(d, _, m, w)| (d, 1e-30, m, w)), 25.0);
         assert!(e < 1e-9 && b <= 25.0 && (0.0..=1.0).contains(&a));
+    }
+
+    /// Observations of a tilted, anisotropic pixel over a hemisphere of lights
+    /// and views, some below the horizon, with a little model mismatch so the
+    /// Cauchy loss is away from its quadratic core.
+    fn synthetic_pixel(mismatch: f32) -> (Vec<GreyObs>, Lobe) {
+        let lobe = Lobe {
+            a_d: 0.3,
+            a_s: 2.0,
+            f0: 0.08,
+            sigma_x: 0.12,
+            sigma_y: 0.3,
+            alpha: 0.4,
+            normal: Vec3::new(0.1, -0.05, 1.0).normalize(),
+        };
+        let frame = LocalFrame::new(
+            Vec3::new(1.0, 0.0, 0.05).normalize(),
+            lobe.normal,
+            lobe.alpha,
+        );
+        let dir = |t: f32, p: f32| Vec3::new(t.sin() * p.cos(), t.sin() * p.sin(), t.cos());
+        let mut obs = Vec::new();
+        for i in 0..12 {
+            for j in 0..6 {
+                let l = dir(0.1 + 0.13 * i as f32, 0.7 * i as f32);
+                let v = dir(0.05 + 0.2 * j as f32, 3.0 + 1.1 * j as f32);
+                let norm = 1.0 / l.z.max(0.1);
+                let (d, s) = basis(&lobe, &frame, l, v, norm);
+                let value = (lobe.a_d * d + lobe.a_s * s) * (1.0 + mismatch * ((i * j) % 5) as f32);
+                obs.push(GreyObs {
+                    l,
+                    v,
+                    weights: [0.2, 0.7, 0.1],
+                    value,
+                    weight: 0.5 + 0.1 * (j as f32),
+                    norm,
+                });
+            }
+        }
+        (obs, lobe)
+    }
+
+    #[test]
+    fn exact_jacobian_columns_match_forward_differences() {
+        let (obs, lobe) = synthetic_pixel(0.05);
+        // Away from the data's own parameters, and at the start of the fit test.
+        let starts = [
+            Lobe {
+                sigma_x: 0.15,
+                sigma_y: 0.25,
+                alpha: 0.3,
+                f0: 0.1,
+                ..lobe
+            },
+            Lobe {
+                sigma_x: 0.2,
+                sigma_y: 0.2,
+                alpha: 0.0,
+                a_s: 1.0,
+                normal: Vec3::Z,
+                ..lobe
+            },
+        ];
+        let tangent = Vec3::new(1.0, 0.0, 0.05).normalize();
+        for start in starts {
+            let p = to_params(&start);
+            let jac = |fd: bool| {
+                let mut problem = GreyProblem {
+                    obs: &obs,
+                    tangent,
+                    c: 3.0,
+                    finite_differences: fd,
+                };
+                let mut r = vec![0.0; obs.len()];
+                let mut scratch = r.clone();
+                let mut jac = vec![0.0; obs.len() * 8];
+                problem.residuals(&p, &mut r);
+                let calls = problem.jacobian(&p, 8, &r, &mut jac, &mut scratch);
+                (jac, calls)
+            };
+            let ((exact, exact_calls), (fd, fd_calls)) = (jac(false), jac(true));
+            assert_eq!((exact_calls, fd_calls), (2, 8));
+            // Forward differences of a single-precision model carry noise of about
+            // 1e-4 of the Jacobian's largest entries (visible where a column is
+            // truly zero, e.g. alpha's of an isotropic lobe).
+            let overall = fd.iter().map(|x| x.abs()).fold(0.0, f64::max);
+            for j in 0..8 {
+                let col = |m: &[f64]| m.iter().skip(j).step_by(8).copied().collect::<Vec<_>>();
+                let (e, f) = (col(&exact), col(&fd));
+                let scale = f.iter().map(|x| x.abs()).fold(0.0, f64::max);
+                assert!(
+                    scale > 1e-2 * overall || start.sigma_x == start.sigma_y,
+                    "column {j} is all zero"
+                );
+                let worst = e
+                    .iter()
+                    .zip(&f)
+                    .map(|(a, b)| (a - b).abs())
+                    .fold(0.0, f64::max);
+                assert!(
+                    worst <= 2e-2 * scale + 1e-3 * overall,
+                    "column {j} at {start:?}: exact and forward differences differ by {worst} \
+                     (scale {scale})"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn exact_and_finite_difference_fits_agree() {
+        // Data the model explains exactly: both solvers must find the lobe.
+        let (obs, lobe) = synthetic_pixel(0.0);
+        let start = Lobe {
+            sigma_x: 0.2,
+            sigma_y: 0.2,
+            alpha: 0.0,
+            a_s: 1.0,
+            normal: Vec3::Z,
+            ..lobe
+        };
+        let px = PixelObs {
+            tangent: Vec3::new(1.0, 0.0, 0.05).normalize(),
+            grey: obs,
+            colour: Vec::new(),
+            height_mm: 0.0,
+        };
+        let fit = |fd: bool| {
+            let settings = ReferenceSettings {
+                finite_differences: fd,
+                max_iterations: 200,
+                ..ReferenceSettings::default()
+            };
+            lm_fit(&start, &px, &settings, &mut LmWorkspace::default())
+        };
+        let ((a, ra), (b, rb)) = (fit(false), fit(true));
+        for (fit, rep) in [(canonical(a), ra), (canonical(b), rb)] {
+            assert!(rep.cost < 1e-3 * rep.initial_cost, "{rep:?}");
+            assert!(
+                (fit.sigma_x - lobe.sigma_x).abs() < 2e-3
+                    && (fit.sigma_y - lobe.sigma_y).abs() < 2e-3
+                    && (fit.alpha - lobe.alpha).abs() < 1e-2
+                    && (fit.normal.dot(lobe.normal) - 1.0).abs() < 1e-5,
+                "{fit:?} vs {lobe:?}"
+            );
+        }
+        assert!(ra.residual_calls < rb.residual_calls, "{ra:?} vs {rb:?}");
     }
 }

@@ -61,6 +61,61 @@ pub fn specular_lobe(f0: f32, sigma_x: f32, sigma_y: f32, l_local: Vec3, v_local
     schlick(f0, v_dot_h) * hh / (PI * sigma_x * sigma_y * hz2 * hz2) * d.exp()
 }
 
+/// The specular lobe and the derivatives of its logarithm with respect to the
+/// parameters a fitter moves: what [`specular_lobe`] computes, plus the exact
+/// gradient, so a least-squares fit needs no finite differences for them.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct LobeGradient {
+    /// [`specular_lobe`]'s value.
+    pub value: f32,
+    /// d ln(lobe) / d F0.
+    pub d_f0: f32,
+    /// d ln(lobe) / d ln sigma_x.
+    pub d_ln_sigma_x: f32,
+    /// d ln(lobe) / d ln sigma_y.
+    pub d_ln_sigma_y: f32,
+    /// d ln(lobe) / d alpha, the tangent frame turning about the normal by alpha
+    /// ([`crate::model::frame::LocalFrame::new`]): the local half vector's x and y
+    /// change as `dh_x = h_y`, `dh_y = -h_x`.
+    pub d_alpha: f32,
+}
+
+/// [`specular_lobe`] with the gradient of its logarithm; all zero where the lobe
+/// is zero (below either horizon).
+#[inline]
+#[must_use]
+pub fn specular_lobe_gradient(
+    f0: f32,
+    sigma_x: f32,
+    sigma_y: f32,
+    l_local: Vec3,
+    v_local: Vec3,
+) -> LobeGradient {
+    if l_local.z <= 0.0 || v_local.z <= 0.0 {
+        return LobeGradient::default();
+    }
+    let h = l_local + v_local;
+    let hh = h.dot(h);
+    let hz2 = h.z * h.z;
+    if hz2 <= 0.0 || hh <= 0.0 {
+        return LobeGradient::default();
+    }
+    let (ix2, iy2) = (1.0 / (sigma_x * sigma_x), 1.0 / (sigma_y * sigma_y));
+    let (tx, ty) = (h.x * h.x * ix2 / hz2, h.y * h.y * iy2 / hz2);
+    let v_dot_h = (v_local.dot(h) / hh.sqrt()).clamp(0.0, 1.0);
+    let fresnel = schlick(f0, v_dot_h);
+    let value = fresnel * hh / (PI * sigma_x * sigma_y * hz2 * hz2) * (-(tx + ty)).exp();
+    let m = 1.0 - v_dot_h;
+    let m2 = m * m;
+    LobeGradient {
+        value,
+        d_f0: (1.0 - m2 * m2 * m) / fresnel,
+        d_ln_sigma_x: 2.0 * tx - 1.0,
+        d_ln_sigma_y: 2.0 * ty - 1.0,
+        d_alpha: -2.0 * h.x * h.y * (ix2 - iy2) / hz2,
+    }
+}
+
 /// The parameters of one pixel's BRDF (the 13 values of SPEC 3.1 less the frame,
 /// which [`crate::model::frame::LocalFrame`] carries).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -104,6 +159,66 @@ mod tests {
             theta.sin() * phi.sin(),
             theta.cos(),
         )
+    }
+
+    /// The local vector as seen by a frame turned further by `delta` about n.
+    fn turn(d: Vec3, delta: f32) -> Vec3 {
+        let (s, c) = delta.sin_cos();
+        Vec3::new(d.x * c + d.y * s, -d.x * s + d.y * c, d.z)
+    }
+
+    #[test]
+    fn lobe_gradient_matches_the_lobe_and_central_differences() {
+        let mut checked = 0;
+        for (f0, sx, sy) in [
+            (0.04_f32, 0.2_f32, 0.35_f32),
+            (0.6, 0.05, 0.12),
+            (0.1, 0.5, 0.5),
+        ] {
+            for (tl, pl, tv, pv) in [
+                (0.3_f32, 0.2_f32, 0.25_f32, 3.0_f32),
+                (0.9, 1.0, 0.5, 4.5),
+                (0.1, -2.0, 0.05, 1.0),
+                (1.2, 0.4, 1.1, 3.4),
+            ] {
+                let (l, v) = (dir(tl, pl), dir(tv, pv));
+                let g = specular_lobe_gradient(f0, sx, sy, l, v);
+                let value = specular_lobe(f0, sx, sy, l, v);
+                assert!(
+                    (g.value - value).abs() <= 1e-5 * value.max(1e-30),
+                    "{g:?} {value}"
+                );
+                if value < 1e-6 {
+                    continue;
+                }
+                let h = 1e-3_f32;
+                let ln = |f0: f32, sx: f32, sy: f32, da: f32| {
+                    f64::from(specular_lobe(f0, sx, sy, turn(l, da), turn(v, da))).ln()
+                };
+                let c = |plus: f64, minus: f64| ((plus - minus) / (2.0 * f64::from(h))) as f32;
+                let want = [
+                    c(ln(f0 + h, sx, sy, 0.0), ln(f0 - h, sx, sy, 0.0)),
+                    c(
+                        ln(f0, sx * h.exp(), sy, 0.0),
+                        ln(f0, sx * (-h).exp(), sy, 0.0),
+                    ),
+                    c(
+                        ln(f0, sx, sy * h.exp(), 0.0),
+                        ln(f0, sx, sy * (-h).exp(), 0.0),
+                    ),
+                    c(ln(f0, sx, sy, h), ln(f0, sx, sy, -h)),
+                ];
+                let got = [g.d_f0, g.d_ln_sigma_x, g.d_ln_sigma_y, g.d_alpha];
+                for (k, (g, w)) in got.iter().zip(want).enumerate() {
+                    assert!(
+                        (g - w).abs() <= 2e-2 * w.abs() + 2e-2,
+                        "derivative {k} of ({f0}, {sx}, {sy}) at {l:?}, {v:?}: {g} vs {w}"
+                    );
+                }
+                checked += 1;
+            }
+        }
+        assert!(checked >= 8, "only {checked} cases had a visible lobe");
     }
 
     #[test]
