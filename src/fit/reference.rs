@@ -22,7 +22,9 @@
 use super::lm::{self, LmSettings, LmWorkspace, MAX_PARAMS, Problem};
 use super::observations::{ColourObs, GreyObs, ObservationSource, PixelObs};
 use crate::model::frame::LocalFrame;
-use crate::model::ward::{SIGMA_MAX, SIGMA_MIN, specular_lobe, specular_lobe_gradient};
+use crate::model::ward::{
+    LobeGeometry, LobeWidths, SIGMA_MAX, SIGMA_MIN, specular_lobe, specular_lobe_gradient,
+};
 use crate::model::{SvbrdfMaps, Vec3};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -51,8 +53,11 @@ pub struct ReferenceSettings {
     pub finite_differences: bool,
 }
 
+/// 1e-4 of the cost: on the simulated sets a tighter tolerance (1e-7 was the
+/// default) spends 55 % more iterations without changing any accuracy figure of
+/// `bench --fit` in its third digit.
 fn default_tolerance() -> f64 {
-    LmSettings::default().tolerance
+    1e-4
 }
 
 impl Default for ReferenceSettings {
@@ -261,11 +266,14 @@ fn grey_cost(lobe: &Lobe, tangent: Vec3, obs: &[GreyObs]) -> f64 {
         .sum()
 }
 
-/// Lambertian photometric stereo on the darker 60 % of the observations.
-fn lambertian_init(obs: &[GreyObs]) -> (Vec3, f32) {
+/// The normal from Lambertian photometric stereo on the darker 60 % of the
+/// observations (which ones, not their order, matters: a selection, not a sort).
+fn lambertian_init(obs: &[GreyObs]) -> Vec3 {
     let mut usable: Vec<&GreyObs> = obs.iter().filter(|o| o.weight > 0.0).collect();
-    usable.sort_by(|a, b| a.value.total_cmp(&b.value));
     let keep = (usable.len() * 6 / 10).max(usable.len().min(6));
+    if keep > 0 && keep < usable.len() {
+        usable.select_nth_unstable_by(keep - 1, |a, b| a.value.total_cmp(&b.value));
+    }
     let mut ata = [[0.0f64; MAX_PARAMS]; MAX_PARAMS];
     let mut atb = [0.0f64; MAX_PARAMS];
     for o in &usable[..keep] {
@@ -285,59 +293,86 @@ fn lambertian_init(obs: &[GreyObs]) -> (Vec3, f32) {
     match lm::cholesky_solve(&ata, &atb, 3) {
         Some(b) if b[2] > 0.0 => {
             let v = Vec3::new(b[0] as f32, b[1] as f32, b[2] as f32);
-            let len = v.length();
-            let n = v * (1.0 / len);
-            let n = if n.z < 0.2 {
+            let n = v * (1.0 / v.length());
+            if n.z < 0.2 {
                 Vec3::new(n.x, n.y, 0.2).normalize()
             } else {
                 n
-            };
-            (n, len.clamp(0.0, 1.0))
+            }
         }
-        _ => (Vec3::Z, 0.5),
+        _ => Vec3::Z,
     }
 }
 
 const SIGMA_GRID: [f32; 5] = [0.02, 0.05, 0.1, 0.2, 0.4];
 const ALPHA_GRID: [f32; 4] = [0.0, FRAC_PI_4, -FRAC_PI_2, -FRAC_PI_4];
 
-/// Coarse candidates, best first.
-fn coarse_search(px: &PixelObs, normal: Vec3, a_d0: f32, keep: usize) -> Vec<(f64, Lobe)> {
+/// The coarse search's Fresnel F0 (a_s absorbs the rest).
+const COARSE_F0: f32 = 0.05;
+
+/// Coarse candidates, best first. For each alpha the lobe geometry of every
+/// observation is computed once ([`LobeGeometry`]), and each (sigma_x, sigma_y)
+/// then costs one exponential per observation; a_d and a_s are solved linearly
+/// for each candidate by [`two_term_nnls`], whose value at the solution is the
+/// candidate's cost (the sum of `grey_cost`).
+fn coarse_search(px: &PixelObs, normal: Vec3, keep: usize) -> Vec<(f64, Lobe)> {
+    struct Prepared {
+        geometry: LobeGeometry,
+        /// Diffuse basis `(n . l) norm` (the specular one is `pi lobe` times it).
+        d: f64,
+        m: f64,
+        /// Weight over the squared noise scale.
+        w: f64,
+    }
+    let mut prepared: Vec<Prepared> = Vec::with_capacity(px.grey.len());
     let mut cands: Vec<(f64, Lobe)> = Vec::new();
-    for (i, &sx) in SIGMA_GRID.iter().enumerate() {
-        for &sy in &SIGMA_GRID[i..] {
-            let alphas: &[f32] = if sx == sy {
-                &ALPHA_GRID[..1]
-            } else {
-                &ALPHA_GRID
-            };
-            for &alpha in alphas {
-                let mut lobe = Lobe {
-                    a_d: a_d0,
-                    a_s: 0.0,
-                    f0: 0.05,
-                    sigma_x: sx,
-                    sigma_y: sy,
-                    alpha,
-                    normal,
-                };
-                let frame = LocalFrame::new(px.tangent, normal, alpha);
-                let rows = px.grey.iter().map(|o| {
-                    let (d, s) = basis(&lobe, &frame, o.l, o.v, o.norm);
-                    let ns = noise_scale(o.value);
-                    (
-                        f64::from(d),
-                        f64::from(s),
-                        f64::from(o.value),
-                        f64::from(o.weight) / (ns * ns),
-                    )
+    for (ai, &alpha) in ALPHA_GRID.iter().enumerate() {
+        let frame = LocalFrame::new(px.tangent, normal, alpha);
+        prepared.clear();
+        prepared.extend(px.grey.iter().map(|o| {
+            let n_dot_l = frame.n.dot(o.l);
+            let (ll, vl) = (frame.to_local(o.l), frame.to_local(o.v));
+            let visible = n_dot_l > 0.0 && ll.z > 0.0 && vl.z > 0.0;
+            let ns = noise_scale(o.value);
+            Prepared {
+                geometry: if visible {
+                    LobeGeometry::of(COARSE_F0, ll, vl)
+                } else {
+                    LobeGeometry::default()
+                },
+                d: if visible {
+                    f64::from(n_dot_l * o.norm)
+                } else {
+                    0.0
+                },
+                m: f64::from(o.value),
+                w: f64::from(o.weight) / (ns * ns),
+            }
+        }));
+        for (i, &sx) in SIGMA_GRID.iter().enumerate() {
+            for &sy in &SIGMA_GRID[i..] {
+                // An isotropic lobe does not depend on alpha.
+                if sx == sy && ai > 0 {
+                    continue;
+                }
+                let widths = LobeWidths::new(sx, sy);
+                let rows = prepared.iter().map(|p| {
+                    let s = f64::from(PI * p.geometry.lobe_with(&widths)) * p.d;
+                    (p.d, s, p.m, p.w)
                 });
-                // The quadratic's value at the solution is the candidate's cost
-                // (the same sum as `grey_cost`), so one pass suffices.
-                let (a, b, _, cost) = two_term_nnls(rows, 1.0 / f64::from(lobe.f0));
-                lobe.a_d = a as f32;
-                lobe.a_s = b as f32;
-                cands.push((cost, lobe));
+                let (a, b, _, cost) = two_term_nnls(rows, 1.0 / f64::from(COARSE_F0));
+                cands.push((
+                    cost,
+                    Lobe {
+                        a_d: a as f32,
+                        a_s: b as f32,
+                        f0: COARSE_F0,
+                        sigma_x: sx,
+                        sigma_y: sy,
+                        alpha,
+                        normal,
+                    },
+                ));
             }
         }
     }
@@ -358,11 +393,10 @@ fn coarse_search(px: &PixelObs, normal: Vec3, a_d0: f32, keep: usize) -> Vec<(f6
 }
 
 /// The achromatic stage's least-squares problem over the parameters of
-/// [`to_params`]. The Jacobian is exact for a_d, a_s, F0, sigma_x, sigma_y and
-/// alpha ([`specular_lobe_gradient`]) and a forward difference for the two normal
-/// parameters (the frame's dependence on the normal is not worth deriving): three
-/// model passes per iteration instead of the eight of a forward-difference
-/// Jacobian.
+/// [`to_params`]. The Jacobian is exact ([`specular_lobe_gradient`] for the
+/// lobe's parameters and its local directions, [`LocalFrame::derivative`] for
+/// the normal's): one pass over the observations per iteration instead of the
+/// eight of a forward-difference Jacobian.
 struct GreyProblem<'a> {
     obs: &'a [GreyObs],
     tangent: Vec3,
@@ -375,18 +409,31 @@ struct GreyProblem<'a> {
 
 impl GreyProblem<'_> {
     /// Cauchy loss as a residual, `sign(e) sqrt(rho(e))` with
-    /// `rho(e) = c^2 ln(1 + e^2 / c^2)`, and its derivative.
+    /// `rho(e) = c^2 ln(1 + e^2 / c^2)`. libm's `ln_1p` was a third of the whole
+    /// fit's time; `ln(1 + q)` is as exact except for small `q`, where the
+    /// series takes over (its error there is below q^4 / 4).
     #[inline]
-    fn robust(&self, e: f64) -> (f64, f64) {
+    fn robust(&self, e: f64) -> f64 {
         let c = self.c;
         let q = e * e / (c * c);
-        let r = e.signum() * c * q.ln_1p().sqrt();
-        let dr = if q < 1e-12 {
-            1.0
+        let ln_1p = if q < 1e-3 {
+            q * (1.0 - q * (0.5 - q / 3.0))
+        } else {
+            (1.0 + q).ln()
+        };
+        e.signum() * c * ln_1p.sqrt()
+    }
+
+    /// d robust / d e, given the residual `r = robust(e)` already computed.
+    #[inline]
+    fn robust_derivative(&self, e: f64, r: f64) -> f64 {
+        let q = e * e / (self.c * self.c);
+        if q < 1e-6 {
+            // sqrt(ln(1 + q)) = sqrt(q) (1 - q / 4 + ...): the slope is 1 - 3q/4.
+            1.0 - 0.75 * q
         } else {
             e.abs() / ((1.0 + q) * r.abs())
-        };
-        (r, dr)
+        }
     }
 }
 
@@ -398,7 +445,7 @@ impl Problem for GreyProblem<'_> {
             let (d, s) = basis(&lobe, &frame, o.l, o.v, o.norm);
             let e = (f64::from(lobe.a_d * d + lobe.a_s * s) - f64::from(o.value))
                 / noise_scale(o.value);
-            *r = self.robust(e * f64::from(o.weight).sqrt()).0;
+            *r = self.robust(e * f64::from(o.weight).sqrt());
         }
     }
 
@@ -418,9 +465,17 @@ impl Problem for GreyProblem<'_> {
         }
         let lobe = from_params(p);
         let frame = LocalFrame::new(self.tangent, lobe.normal, lobe.alpha);
+        // The normal is normalize(p, q, 1): dn/dp = (x - n n_x) / |u|, likewise q.
+        let u_len = (p[6] * p[6] + p[7] * p[7] + 1.0).sqrt() as f32;
+        let nn = lobe.normal;
+        let d_frame = [
+            Vec3::new(1.0, 0.0, 0.0) - nn * nn.x,
+            Vec3::new(0.0, 1.0, 0.0) - nn * nn.y,
+        ]
+        .map(|dn| LocalFrame::derivative(self.tangent, nn, lobe.alpha, dn * (1.0 / u_len)));
         let (a_d, a_s, f0) = (f64::from(lobe.a_d), f64::from(lobe.a_s), f64::from(lobe.f0));
-        for (o, row) in self.obs.iter().zip(jac.chunks_exact_mut(n)) {
-            row[..6].fill(0.0);
+        for ((o, row), &r) in self.obs.iter().zip(jac.chunks_exact_mut(n)).zip(r) {
+            row.fill(0.0);
             let n_dot_l = frame.n.dot(o.l);
             if n_dot_l <= 0.0 {
                 continue;
@@ -434,7 +489,7 @@ impl Problem for GreyProblem<'_> {
             let s = std::f64::consts::PI * f64::from(g.value) * k;
             let scale = f64::from(o.weight).sqrt() / noise_scale(o.value);
             let e = (a_d * k + a_s * s - f64::from(o.value)) * scale;
-            let dm = self.robust(e).1 * scale;
+            let dm = self.robust_derivative(e, r) * scale;
             let spec = dm * a_s * s;
             row[0] = dm * k;
             row[1] = spec;
@@ -442,11 +497,18 @@ impl Problem for GreyProblem<'_> {
             row[3] = spec * f64::from(g.d_ln_sigma_x);
             row[4] = spec * f64::from(g.d_ln_sigma_y);
             row[5] = spec * f64::from(g.d_alpha);
+            // The normal moves the frame: the local directions and n . l change.
+            // m = (a_d + a_s pi lobe) k, so dm = (a_d + a_s pi lobe) dk + a_s s dln(lobe).
+            let through_k = dm * (a_d + a_s * std::f64::consts::PI * f64::from(g.value));
+            for (slot, df) in row[6..8].iter_mut().zip(&d_frame) {
+                let dll = Vec3::new(o.l.dot(df.t), o.l.dot(df.b), o.l.dot(df.n));
+                let dvl = Vec3::new(o.v.dot(df.t), o.v.dot(df.b), o.v.dot(df.n));
+                let dk = f64::from(dll.z * o.norm);
+                let dln = f64::from(g.d_l.dot(dll) + g.d_v.dot(dvl));
+                *slot = through_k * dk + spec * dln;
+            }
         }
-        for j in 6..n {
-            lm::forward_difference_column(self, p, j, n, r, jac, scratch);
-        }
-        n - 6
+        0
     }
 }
 
@@ -589,8 +651,7 @@ pub fn fit_pixel(
     let starts: Vec<(f64, Lobe)> = if let Some(l) = init {
         vec![(grey_cost(l, px.tangent, &px.grey), *l)]
     } else {
-        let (n, a_d) = lambertian_init(&px.grey);
-        coarse_search(px, n, a_d, settings.starts.max(1))
+        coarse_search(px, lambertian_init(&px.grey), settings.starts.max(1))
     };
 
     let t1 = Instant::now();
@@ -864,7 +925,7 @@ mod tests {
     }
 
     #[test]
-    fn exact_jacobian_columns_match_forward_differences() {
+    fn exact_jacobian_matches_central_differences() {
         let (obs, lobe) = synthetic_pixel(0.05);
         // Away from the data's own parameters, and at the start of the fit test.
         let starts = [
@@ -901,11 +962,33 @@ mod tests {
                 let calls = problem.jacobian(&p, 8, &r, &mut jac, &mut scratch);
                 (jac, calls)
             };
-            let ((exact, exact_calls), (fd, fd_calls)) = (jac(false), jac(true));
-            assert_eq!((exact_calls, fd_calls), (2, 8));
-            // Forward differences of a single-precision model carry noise of about
+            let ((exact, exact_calls), (_, fd_calls)) = (jac(false), jac(true));
+            assert_eq!((exact_calls, fd_calls), (0, 8));
+            // Central differences (second-order accurate, unlike the solver's
+            // forward ones) of the single-precision model carry noise of about
             // 1e-4 of the Jacobian's largest entries (visible where a column is
             // truly zero, e.g. alpha's of an isotropic lobe).
+            let mut problem = GreyProblem {
+                obs: &obs,
+                tangent,
+                c: 3.0,
+                finite_differences: true,
+            };
+            let mut fd = vec![0.0; obs.len() * 8];
+            let (mut plus, mut minus) = (vec![0.0; obs.len()], vec![0.0; obs.len()]);
+            for j in 0..8 {
+                // Small: a grazing light (n . l = 0.007) makes the residual
+                // strongly curved in the normal (h = 1e-3 is off by 5 % there).
+                let h = 2e-4;
+                let (mut pp, mut pm) = (p, p);
+                pp[j] += h;
+                pm[j] -= h;
+                problem.residuals(&pp, &mut plus);
+                problem.residuals(&pm, &mut minus);
+                for i in 0..obs.len() {
+                    fd[i * 8 + j] = (plus[i] - minus[i]) / (2.0 * h);
+                }
+            }
             let overall = fd.iter().map(|x| x.abs()).fold(0.0, f64::max);
             for j in 0..8 {
                 let col = |m: &[f64]| m.iter().skip(j).step_by(8).copied().collect::<Vec<_>>();
@@ -922,7 +1005,7 @@ mod tests {
                     .fold(0.0, f64::max);
                 assert!(
                     worst <= 2e-2 * scale + 1e-3 * overall,
-                    "column {j} at {start:?}: exact and forward differences differ by {worst} \
+                    "column {j} at {start:?}: exact and central differences differ by {worst} \
                      (scale {scale})"
                 );
             }

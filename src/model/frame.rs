@@ -45,6 +45,31 @@ impl LocalFrame {
         }
     }
 
+    /// The derivative of [`LocalFrame::new`]'s `t`, `b` and `n` when the shading
+    /// normal moves along `dn` (returned as a frame of derivative vectors; `dn`
+    /// itself is its `n`). For fitters that differentiate through the frame.
+    #[must_use]
+    pub fn derivative(tangent_geometric: Vec3, n_s: Vec3, alpha: f32, dn: Vec3) -> Self {
+        let along = tangent_geometric.dot(n_s);
+        let mut w = tangent_geometric - n_s * along;
+        let mut dw = (dn * along + n_s * tangent_geometric.dot(dn)) * -1.0;
+        if w.dot(w) < 1e-6 {
+            let y = Vec3::new(0.0, 1.0, 0.0);
+            w = y.cross(n_s);
+            dw = y.cross(dn);
+        }
+        let len = w.length();
+        let t0 = w * (1.0 / len);
+        let dt0 = (dw - t0 * t0.dot(dw)) * (1.0 / len);
+        let db0 = dn.cross(t0) + n_s.cross(dt0);
+        let (s, c) = alpha.sin_cos();
+        Self {
+            t: dt0 * c + db0 * s,
+            b: db0 * c - dt0 * s,
+            n: dn,
+        }
+    }
+
     /// The frame of a flat pixel: geometric tangent along x.
     #[inline]
     #[must_use]
@@ -132,6 +157,45 @@ pub fn normal_from_xy(x: f32, y: f32) -> Vec3 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn frame_derivative_matches_central_differences() {
+        for (tg, n, alpha, dn) in [
+            (
+                Vec3::new(1.0, 0.0, 0.1),
+                Vec3::new(0.1, -0.05, 1.0),
+                0.4,
+                Vec3::new(1.0, 0.0, -0.1),
+            ),
+            (
+                Vec3::new(0.9, 0.1, -0.3),
+                Vec3::new(-0.3, 0.2, 0.9),
+                -1.2,
+                Vec3::new(0.2, 0.7, 0.1),
+            ),
+        ] {
+            let (tg, n) = (tg.normalize(), n.normalize());
+            let d = LocalFrame::derivative(tg, n, alpha, dn);
+            let h = 1e-3;
+            let (plus, minus) = (
+                LocalFrame::new(tg, (n + dn * h).normalize(), alpha),
+                LocalFrame::new(tg, (n - dn * h).normalize(), alpha),
+            );
+            // The frame is built from a unit normal: differentiate along the
+            // part of dn that keeps it unit.
+            let dn_unit = dn - n * n.dot(dn);
+            let du = LocalFrame::derivative(tg, n, alpha, dn_unit);
+            for (got, p, m) in [
+                (du.t, plus.t, minus.t),
+                (du.b, plus.b, minus.b),
+                (du.n, plus.n, minus.n),
+            ] {
+                let want = (p - m) * (1.0 / (2.0 * h));
+                assert!((got - want).length() < 2e-3, "{got:?} vs {want:?}");
+            }
+            assert_eq!(d.n, dn);
+        }
+    }
 
     fn assert_orthonormal(f: &LocalFrame) {
         for (a, b) in [(f.t, f.b), (f.t, f.n), (f.b, f.n)] {

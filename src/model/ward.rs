@@ -47,18 +47,88 @@ pub fn schlick(f0: f32, c: f32) -> f32 {
 #[inline]
 #[must_use]
 pub fn specular_lobe(f0: f32, sigma_x: f32, sigma_y: f32, l_local: Vec3, v_local: Vec3) -> f32 {
-    if l_local.z <= 0.0 || v_local.z <= 0.0 {
-        return 0.0;
+    LobeGeometry::of(f0, l_local, v_local).lobe(sigma_x, sigma_y)
+}
+
+/// The part of the specular lobe that does not depend on the lobe widths, so
+/// that many (sigma_x, sigma_y) can be tried for one geometry at the cost of one
+/// exponential each: `lobe = scale / (sx sy) exp(-(x / sx^2 + y / sy^2))`.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct LobeGeometry {
+    /// `F(v.h) (h.h) / (pi h_z^4)` with the unnormalised half vector `h`; 0 below
+    /// either horizon.
+    pub scale: f32,
+    /// `h_x^2 / h_z^2`.
+    pub x: f32,
+    /// `h_y^2 / h_z^2`.
+    pub y: f32,
+}
+
+impl LobeGeometry {
+    /// The geometry of local directions `l_local`, `v_local` with Fresnel F0.
+    #[inline]
+    #[must_use]
+    pub fn of(f0: f32, l_local: Vec3, v_local: Vec3) -> Self {
+        if l_local.z <= 0.0 || v_local.z <= 0.0 {
+            return Self::default();
+        }
+        let h = l_local + v_local;
+        let hh = h.dot(h);
+        let hz2 = h.z * h.z;
+        if hz2 <= 0.0 || hh <= 0.0 {
+            return Self::default();
+        }
+        let v_dot_h = (v_local.dot(h) / hh.sqrt()).clamp(0.0, 1.0);
+        Self {
+            scale: schlick(f0, v_dot_h) * hh / (PI * hz2 * hz2),
+            x: h.x * h.x / hz2,
+            y: h.y * h.y / hz2,
+        }
     }
-    let h = l_local + v_local;
-    let hh = h.dot(h);
-    let hz2 = h.z * h.z;
-    if hz2 <= 0.0 || hh <= 0.0 {
-        return 0.0;
+
+    /// The lobe for widths `sigma_x`, `sigma_y`.
+    #[inline]
+    #[must_use]
+    pub fn lobe(&self, sigma_x: f32, sigma_y: f32) -> f32 {
+        self.lobe_with(&LobeWidths::new(sigma_x, sigma_y))
     }
-    let d = -((h.x * h.x) / (sigma_x * sigma_x) + (h.y * h.y) / (sigma_y * sigma_y)) / hz2;
-    let v_dot_h = (v_local.dot(h) / hh.sqrt()).clamp(0.0, 1.0);
-    schlick(f0, v_dot_h) * hh / (PI * sigma_x * sigma_y * hz2 * hz2) * d.exp()
+
+    /// The lobe for widths prepared once for many geometries.
+    #[inline]
+    #[must_use]
+    pub fn lobe_with(&self, w: &LobeWidths) -> f32 {
+        let d = -(self.x * w.inv_x2 + self.y * w.inv_y2);
+        // exp(-87) is below f32's smallest normal number: the lobe is zero
+        // there, and most observations of a narrow lobe are, so skip the exp.
+        if self.scale == 0.0 || d < -87.0 {
+            return 0.0;
+        }
+        self.scale * w.inv_xy * d.exp()
+    }
+}
+
+/// Reciprocals of the lobe widths for [`LobeGeometry::lobe_with`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LobeWidths {
+    /// `1 / sigma_x^2`.
+    pub inv_x2: f32,
+    /// `1 / sigma_y^2`.
+    pub inv_y2: f32,
+    /// `1 / (sigma_x sigma_y)`.
+    pub inv_xy: f32,
+}
+
+impl LobeWidths {
+    /// The reciprocals of `sigma_x`, `sigma_y`.
+    #[inline]
+    #[must_use]
+    pub fn new(sigma_x: f32, sigma_y: f32) -> Self {
+        Self {
+            inv_x2: 1.0 / (sigma_x * sigma_x),
+            inv_y2: 1.0 / (sigma_y * sigma_y),
+            inv_xy: 1.0 / (sigma_x * sigma_y),
+        }
+    }
 }
 
 /// The specular lobe and the derivatives of its logarithm with respect to the
@@ -78,6 +148,10 @@ pub struct LobeGradient {
     /// ([`crate::model::frame::LocalFrame::new`]): the local half vector's x and y
     /// change as `dh_x = h_y`, `dh_y = -h_x`.
     pub d_alpha: f32,
+    /// d ln(lobe) / d l_local (the local light direction's components).
+    pub d_l: Vec3,
+    /// d ln(lobe) / d v_local.
+    pub d_v: Vec3,
 }
 
 /// [`specular_lobe`] with the gradient of its logarithm; all zero where the lobe
@@ -107,12 +181,33 @@ pub fn specular_lobe_gradient(
     let value = fresnel * hh / (PI * sigma_x * sigma_y * hz2 * hz2) * (-(tx + ty)).exp();
     let m = 1.0 - v_dot_h;
     let m2 = m * m;
+    // Through h (both directions): ln(h.h) - 2 ln(h_z^2) - E, with
+    // E = (h_x^2 / sx^2 + h_y^2 / sy^2) / h_z^2.
+    let e = tx + ty;
+    let g_h = h * (2.0 / hh)
+        - Vec3::new(
+            2.0 * h.x * ix2 / hz2,
+            2.0 * h.y * iy2 / hz2,
+            (4.0 - 2.0 * e) / h.z,
+        );
+    // Through Fresnel's cosine v.h / |h| (zero where it is clamped).
+    let len = hh.sqrt();
+    let raw = v_local.dot(h) / len;
+    let kappa = if raw > 0.0 && raw < 1.0 {
+        -5.0 * (1.0 - f0) * m2 * m2 / fresnel
+    } else {
+        0.0
+    };
+    let d_cos_d_h = v_local * (1.0 / len) - h * (v_dot_h / hh);
+    let d_l = g_h + d_cos_d_h * kappa;
     LobeGradient {
         value,
         d_f0: (1.0 - m2 * m2 * m) / fresnel,
         d_ln_sigma_x: 2.0 * tx - 1.0,
         d_ln_sigma_y: 2.0 * ty - 1.0,
         d_alpha: -2.0 * h.x * h.y * (ix2 - iy2) / hz2,
+        d_l,
+        d_v: d_l + h * (kappa / len),
     }
 }
 
@@ -208,7 +303,20 @@ mod tests {
                     ),
                     c(ln(f0, sx, sy, h), ln(f0, sx, sy, -h)),
                 ];
-                let got = [g.d_f0, g.d_ln_sigma_x, g.d_ln_sigma_y, g.d_alpha];
+                let component = |d: Vec3, k: usize, by: f32| match k {
+                    0 => Vec3::new(d.x + by, d.y, d.z),
+                    1 => Vec3::new(d.x, d.y + by, d.z),
+                    _ => Vec3::new(d.x, d.y, d.z + by),
+                };
+                let lnv = |l: Vec3, v: Vec3| f64::from(specular_lobe(f0, sx, sy, l, v)).ln();
+                let mut want = want.to_vec();
+                let mut got = vec![g.d_f0, g.d_ln_sigma_x, g.d_ln_sigma_y, g.d_alpha];
+                for k in 0..3 {
+                    want.push(c(lnv(component(l, k, h), v), lnv(component(l, k, -h), v)));
+                    want.push(c(lnv(l, component(v, k, h)), lnv(l, component(v, k, -h))));
+                    got.push([g.d_l.x, g.d_l.y, g.d_l.z][k]);
+                    got.push([g.d_v.x, g.d_v.y, g.d_v.z][k]);
+                }
                 for (k, (g, w)) in got.iter().zip(want).enumerate() {
                     assert!(
                         (g - w).abs() <= 2e-2 * w.abs() + 2e-2,
