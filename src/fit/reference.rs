@@ -508,7 +508,8 @@ impl Problem for GreyProblem<'_> {
                 *slot = through_k * dk + spec * dln;
             }
         }
-        0
+        // One pass over the observations, counted as one evaluation.
+        1
     }
 }
 
@@ -963,7 +964,7 @@ mod tests {
                 (jac, calls)
             };
             let ((exact, exact_calls), (_, fd_calls)) = (jac(false), jac(true));
-            assert_eq!((exact_calls, fd_calls), (0, 8));
+            assert_eq!((exact_calls, fd_calls), (1, 8));
             // Central differences (second-order accurate, unlike the solver's
             // forward ones) of the single-precision model carry noise of about
             // 1e-4 of the Jacobian's largest entries (visible where a column is

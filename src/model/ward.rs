@@ -52,16 +52,17 @@ pub fn specular_lobe(f0: f32, sigma_x: f32, sigma_y: f32, l_local: Vec3, v_local
 
 /// The part of the specular lobe that does not depend on the lobe widths, so
 /// that many (sigma_x, sigma_y) can be tried for one geometry at the cost of one
-/// exponential each: `lobe = scale / (sx sy) exp(-(x / sx^2 + y / sy^2))`.
+/// exponential each: `lobe = scale / (sx sy) exp(-(u^2 / sx^2 + v^2 / sy^2))`
+/// with `(u, v)` the half vector's slopes.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct LobeGeometry {
     /// `F(v.h) (h.h) / (pi h_z^4)` with the unnormalised half vector `h`; 0 below
     /// either horizon.
     pub scale: f32,
-    /// `h_x^2 / h_z^2`.
-    pub x: f32,
-    /// `h_y^2 / h_z^2`.
-    pub y: f32,
+    /// `h_x / h_z`.
+    pub u: f32,
+    /// `h_y / h_z`.
+    pub v: f32,
 }
 
 impl LobeGeometry {
@@ -81,8 +82,8 @@ impl LobeGeometry {
         let v_dot_h = (v_local.dot(h) / hh.sqrt()).clamp(0.0, 1.0);
         Self {
             scale: schlick(f0, v_dot_h) * hh / (PI * hz2 * hz2),
-            x: h.x * h.x / hz2,
-            y: h.y * h.y / hz2,
+            u: h.x / h.z,
+            v: h.y / h.z,
         }
     }
 
@@ -97,7 +98,7 @@ impl LobeGeometry {
     #[inline]
     #[must_use]
     pub fn lobe_with(&self, w: &LobeWidths) -> f32 {
-        let d = -(self.x * w.inv_x2 + self.y * w.inv_y2);
+        let d = -(self.u * self.u * w.inv_x2 + self.v * self.v * w.inv_y2);
         // exp(-87) is below f32's smallest normal number: the lobe is zero
         // there, and most observations of a narrow lobe are, so skip the exp.
         if self.scale == 0.0 || d < -87.0 {
