@@ -55,7 +55,9 @@ pub struct ReferenceSettings {
 
 /// 1e-4 of the cost: on the simulated sets a tighter tolerance (1e-7 was the
 /// default) spends 55 % more iterations without changing any accuracy figure of
-/// `bench --fit` in its third digit.
+/// `bench --fit` in its third digit; a looser one (1e-3) saves 10-40 % of the
+/// iterations but stops early on narrow lobes (brushed metal: MAD to the
+/// measurements 0.90 -> 2.26, ln sigma error 0.026 -> 0.070).
 fn default_tolerance() -> f64 {
     1e-4
 }
