@@ -79,11 +79,24 @@ pub trait Problem {
         jac: &mut [f64],
         scratch: &mut [f64],
     ) -> usize {
-        for j in 0..n {
-            forward_difference_column(self, params, j, n, r, jac, scratch);
-        }
-        n
+        forward_difference_jacobian(self, params, n, r, jac, scratch)
     }
+}
+
+/// The whole Jacobian by forward differences ([`Problem::jacobian`]'s default);
+/// returns the `n` evaluations spent.
+pub fn forward_difference_jacobian<P: Problem + ?Sized>(
+    problem: &mut P,
+    params: &[f64; MAX_PARAMS],
+    n: usize,
+    r: &[f64],
+    jac: &mut [f64],
+    scratch: &mut [f64],
+) -> usize {
+    for j in 0..n {
+        forward_difference_column(problem, params, j, n, r, jac, scratch);
+    }
+    n
 }
 
 /// Column `j` of the Jacobian by a forward difference (one evaluation), for
@@ -164,10 +177,7 @@ pub fn solve_problem<P: Problem + ?Sized>(
     while iterations < settings.max_iterations {
         iterations += 1;
         calls += problem.jacobian(params, n, &ws.r, &mut ws.jac, &mut ws.r_trial);
-        let (jtj, jtr) = match n {
-            8 => normal_equations::<8>(&ws.jac, &ws.r),
-            _ => normal_equations_n(&ws.jac, &ws.r, n),
-        };
+        let (jtj, jtr) = normal_equations(&ws.jac, &ws.r, n);
         // Try steps with increasing damping until one lowers the cost.
         let mut accepted = false;
         for _ in 0..10 {
@@ -230,7 +240,7 @@ pub fn solve_problem<P: Problem + ?Sized>(
 /// The normal equations `J^T J` and `J^T r` of a row-major Jacobian with `n`
 /// columns.
 #[allow(clippy::needless_range_loop)]
-fn normal_equations_n(
+fn normal_equations(
     jac: &[f64],
     r: &[f64],
     n: usize,
@@ -249,33 +259,6 @@ fn normal_equations_n(
         for b in 0..a {
             jtj[a][b] = jtj[b][a];
         }
-    }
-    (jtj, jtr)
-}
-
-/// [`normal_equations_n`] for a column count known at compile time: full
-/// fixed-size products the compiler vectorises (the per-pixel fits have 8).
-#[allow(clippy::needless_range_loop)]
-fn normal_equations<const N: usize>(
-    jac: &[f64],
-    r: &[f64],
-) -> ([[f64; MAX_PARAMS]; MAX_PARAMS], [f64; MAX_PARAMS]) {
-    let mut acc = [[0.0f64; N]; N];
-    let mut acc_r = [0.0f64; N];
-    for (row, &ri) in jac.chunks_exact(N).zip(r) {
-        let row: &[f64; N] = row.try_into().unwrap_or(&[0.0; N]);
-        for a in 0..N {
-            acc_r[a] += row[a] * ri;
-            for b in 0..N {
-                acc[a][b] += row[a] * row[b];
-            }
-        }
-    }
-    let mut jtj = [[0.0f64; MAX_PARAMS]; MAX_PARAMS];
-    let mut jtr = [0.0f64; MAX_PARAMS];
-    for a in 0..N {
-        jtr[a] = acc_r[a];
-        jtj[a][..N].copy_from_slice(&acc[a]);
     }
     (jtj, jtr)
 }
@@ -356,22 +339,6 @@ mod tests {
             "{p:?} {rep:?}"
         );
         assert!(rep.cost < 1e-12 && rep.initial_cost > 1.0);
-    }
-
-    #[test]
-    fn fixed_size_normal_equations_equal_the_general_ones() {
-        let jac: Vec<f64> = (0..8 * 13)
-            .map(|k| ((k * 37 % 11) as f64 - 5.0) * 0.3)
-            .collect();
-        let r: Vec<f64> = (0..13).map(|k| f64::from(k) * 0.7 - 2.0).collect();
-        let (a, ar) = normal_equations::<8>(&jac, &r);
-        let (b, br) = normal_equations_n(&jac, &r, 8);
-        for i in 0..8 {
-            assert!((ar[i] - br[i]).abs() < 1e-12);
-            for j in 0..8 {
-                assert!((a[i][j] - b[i][j]).abs() < 1e-12, "{i} {j}");
-            }
-        }
     }
 
     #[test]

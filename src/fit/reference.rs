@@ -460,10 +460,7 @@ impl Problem for GreyProblem<'_> {
         scratch: &mut [f64],
     ) -> usize {
         if self.finite_differences {
-            for j in 0..n {
-                lm::forward_difference_column(self, p, j, n, r, jac, scratch);
-            }
-            return n;
+            return lm::forward_difference_jacobian(self, p, n, r, jac, scratch);
         }
         let lobe = from_params(p);
         let frame = LocalFrame::new(self.tangent, lobe.normal, lobe.alpha);
@@ -927,6 +924,18 @@ mod tests {
         (obs, lobe)
     }
 
+    /// A poor start for `lobe`'s data: isotropic, flat, the wrong a_s.
+    fn rough_start(lobe: &Lobe) -> Lobe {
+        Lobe {
+            sigma_x: 0.2,
+            sigma_y: 0.2,
+            alpha: 0.0,
+            a_s: 1.0,
+            normal: Vec3::Z,
+            ..*lobe
+        }
+    }
+
     #[test]
     fn exact_jacobian_matches_central_differences() {
         let (obs, lobe) = synthetic_pixel(0.05);
@@ -939,14 +948,7 @@ mod tests {
                 f0: 0.1,
                 ..lobe
             },
-            Lobe {
-                sigma_x: 0.2,
-                sigma_y: 0.2,
-                alpha: 0.0,
-                a_s: 1.0,
-                normal: Vec3::Z,
-                ..lobe
-            },
+            rough_start(&lobe),
         ];
         let tangent = Vec3::new(1.0, 0.0, 0.05).normalize();
         for start in starts {
@@ -1019,14 +1021,7 @@ mod tests {
     fn exact_and_finite_difference_fits_agree() {
         // Data the model explains exactly: both solvers must find the lobe.
         let (obs, lobe) = synthetic_pixel(0.0);
-        let start = Lobe {
-            sigma_x: 0.2,
-            sigma_y: 0.2,
-            alpha: 0.0,
-            a_s: 1.0,
-            normal: Vec3::Z,
-            ..lobe
-        };
+        let start = rough_start(&lobe);
         let px = PixelObs {
             tangent: Vec3::new(1.0, 0.0, 0.05).normalize(),
             grey: obs,

@@ -70,21 +70,7 @@ impl LobeGeometry {
     #[inline]
     #[must_use]
     pub fn of(f0: f32, l_local: Vec3, v_local: Vec3) -> Self {
-        if l_local.z <= 0.0 || v_local.z <= 0.0 {
-            return Self::default();
-        }
-        let h = l_local + v_local;
-        let hh = h.dot(h);
-        let hz2 = h.z * h.z;
-        if hz2 <= 0.0 || hh <= 0.0 {
-            return Self::default();
-        }
-        let v_dot_h = (v_local.dot(h) / hh.sqrt()).clamp(0.0, 1.0);
-        Self {
-            scale: schlick(f0, v_dot_h) * hh / (PI * hz2 * hz2),
-            u: h.x / h.z,
-            v: h.y / h.z,
-        }
+        HalfVector::of(f0, l_local, v_local).map_or_else(Self::default, |h| h.geometry())
     }
 
     /// The lobe for widths `sigma_x`, `sigma_y`.
@@ -105,6 +91,58 @@ impl LobeGeometry {
             return 0.0;
         }
         self.scale * w.inv_xy * d.exp()
+    }
+}
+
+/// The half-vector terms of the lobe, shared by [`LobeGeometry::of`] and
+/// [`specular_lobe_gradient`]; `None` below either horizon.
+#[derive(Clone, Copy, Debug)]
+struct HalfVector {
+    /// `l + v`, unnormalised.
+    h: Vec3,
+    /// `h . h`.
+    hh: f32,
+    /// `h_z^2`.
+    hz2: f32,
+    /// Fresnel's cosine `v . h / |h|` before clamping to [0, 1].
+    cos_raw: f32,
+    /// Schlick's Fresnel at the clamped cosine.
+    fresnel: f32,
+    /// 1 minus the clamped cosine.
+    one_minus_cos: f32,
+}
+
+impl HalfVector {
+    #[inline]
+    fn of(f0: f32, l_local: Vec3, v_local: Vec3) -> Option<Self> {
+        if l_local.z <= 0.0 || v_local.z <= 0.0 {
+            return None;
+        }
+        let h = l_local + v_local;
+        let hh = h.dot(h);
+        let hz2 = h.z * h.z;
+        if hz2 <= 0.0 || hh <= 0.0 {
+            return None;
+        }
+        let cos_raw = v_local.dot(h) / hh.sqrt();
+        let v_dot_h = cos_raw.clamp(0.0, 1.0);
+        Some(Self {
+            h,
+            hh,
+            hz2,
+            cos_raw,
+            fresnel: schlick(f0, v_dot_h),
+            one_minus_cos: 1.0 - v_dot_h,
+        })
+    }
+
+    #[inline]
+    fn geometry(&self) -> LobeGeometry {
+        LobeGeometry {
+            scale: self.fresnel * self.hh / (PI * self.hz2 * self.hz2),
+            u: self.h.x / self.h.z,
+            v: self.h.y / self.h.z,
+        }
     }
 }
 
@@ -166,21 +204,21 @@ pub fn specular_lobe_gradient(
     l_local: Vec3,
     v_local: Vec3,
 ) -> LobeGradient {
-    if l_local.z <= 0.0 || v_local.z <= 0.0 {
+    let Some(half) = HalfVector::of(f0, l_local, v_local) else {
         return LobeGradient::default();
-    }
-    let h = l_local + v_local;
-    let hh = h.dot(h);
-    let hz2 = h.z * h.z;
-    if hz2 <= 0.0 || hh <= 0.0 {
-        return LobeGradient::default();
-    }
-    let (ix2, iy2) = (1.0 / (sigma_x * sigma_x), 1.0 / (sigma_y * sigma_y));
+    };
+    let HalfVector {
+        h,
+        hh,
+        hz2,
+        fresnel,
+        ..
+    } = half;
+    let widths = LobeWidths::new(sigma_x, sigma_y);
+    let (ix2, iy2) = (widths.inv_x2, widths.inv_y2);
     let (tx, ty) = (h.x * h.x * ix2 / hz2, h.y * h.y * iy2 / hz2);
-    let v_dot_h = (v_local.dot(h) / hh.sqrt()).clamp(0.0, 1.0);
-    let fresnel = schlick(f0, v_dot_h);
-    let value = fresnel * hh / (PI * sigma_x * sigma_y * hz2 * hz2) * (-(tx + ty)).exp();
-    let m = 1.0 - v_dot_h;
+    let value = half.geometry().lobe_with(&widths);
+    let m = half.one_minus_cos;
     let m2 = m * m;
     // Through h (both directions): ln(h.h) - 2 ln(h_z^2) - E, with
     // E = (h_x^2 / sx^2 + h_y^2 / sy^2) / h_z^2.
@@ -193,13 +231,12 @@ pub fn specular_lobe_gradient(
         );
     // Through Fresnel's cosine v.h / |h| (zero where it is clamped).
     let len = hh.sqrt();
-    let raw = v_local.dot(h) / len;
-    let kappa = if raw > 0.0 && raw < 1.0 {
+    let kappa = if half.cos_raw > 0.0 && half.cos_raw < 1.0 {
         -5.0 * (1.0 - f0) * m2 * m2 / fresnel
     } else {
         0.0
     };
-    let d_cos_d_h = v_local * (1.0 / len) - h * (v_dot_h / hh);
+    let d_cos_d_h = v_local * (1.0 / len) - h * ((1.0 - m) / hh);
     let d_l = g_h + d_cos_d_h * kappa;
     LobeGradient {
         value,
