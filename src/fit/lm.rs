@@ -71,6 +71,24 @@ pub trait Problem {
     /// `params`, where `r` holds the residuals there; `scratch` has the length
     /// of `r`. Returns the residual evaluations spent. The default is forward
     /// differences, column by column (`n` evaluations).
+    /// Residuals at `params` into `r` together with the normal equations
+    /// `J^T J` and `J^T r` of the Jacobian there, in one pass, for problems whose
+    /// exact Jacobian shares most of its work with the residuals. Returns false
+    /// (the default) where the problem does not offer it; the solver then calls
+    /// [`Problem::residuals`] and [`Problem::jacobian`] separately. With it,
+    /// every trial point costs one such pass and an accepted step needs no
+    /// second pass for its Jacobian.
+    fn residuals_and_normal_equations(
+        &mut self,
+        _params: &[f64; MAX_PARAMS],
+        _n: usize,
+        _r: &mut [f64],
+        _jtj: &mut [[f64; MAX_PARAMS]; MAX_PARAMS],
+        _jtr: &mut [f64; MAX_PARAMS],
+    ) -> bool {
+        false
+    }
+
     fn jacobian(
         &mut self,
         params: &[f64; MAX_PARAMS],
@@ -169,15 +187,22 @@ pub fn solve_problem<P: Problem + ?Sized>(
     ws.jac.resize(count * n, 0.0);
     project(params);
     let mut calls = 1;
-    problem.residuals(params, &mut ws.r);
+    let (mut jtj, mut jtr) = ([[0.0f64; MAX_PARAMS]; MAX_PARAMS], [0.0f64; MAX_PARAMS]);
+    let fused = problem.residuals_and_normal_equations(params, n, &mut ws.r, &mut jtj, &mut jtr);
+    if !fused {
+        problem.residuals(params, &mut ws.r);
+    }
+    let (mut trial_jtj, mut trial_jtr) = (jtj, jtr);
     let mut c = cost(&ws.r);
     let initial_cost = c;
     let mut lambda = settings.lambda0;
     let mut iterations = 0;
     while iterations < settings.max_iterations {
         iterations += 1;
-        calls += problem.jacobian(params, n, &ws.r, &mut ws.jac, &mut ws.r_trial);
-        let (jtj, jtr) = normal_equations(&ws.jac, &ws.r, n);
+        if !fused {
+            calls += problem.jacobian(params, n, &ws.r, &mut ws.jac, &mut ws.r_trial);
+            (jtj, jtr) = normal_equations(&ws.jac, &ws.r, n);
+        }
         // Try steps with increasing damping until one lowers the cost.
         let mut accepted = false;
         for _ in 0..10 {
@@ -203,13 +228,27 @@ pub fn solve_problem<P: Problem + ?Sized>(
                 trial[a] -= shrink * delta[a];
             }
             project(&mut trial);
-            problem.residuals(&trial, &mut ws.r_trial);
+            if fused {
+                problem.residuals_and_normal_equations(
+                    &trial,
+                    n,
+                    &mut ws.r_trial,
+                    &mut trial_jtj,
+                    &mut trial_jtr,
+                );
+            } else {
+                problem.residuals(&trial, &mut ws.r_trial);
+            }
             calls += 1;
             let ct = cost(&ws.r_trial);
             if ct.is_finite() && ct < c {
                 let rel = (c - ct) / c.max(1e-300);
                 *params = trial;
                 std::mem::swap(&mut ws.r, &mut ws.r_trial);
+                if fused {
+                    jtj = trial_jtj;
+                    jtr = trial_jtr;
+                }
                 c = ct;
                 lambda = (lambda * 0.3).max(1e-9);
                 accepted = true;

@@ -317,7 +317,7 @@ const COARSE_F0: f32 = 0.05;
 /// then costs one exponential per observation; a_d and a_s are solved linearly
 /// for each candidate by [`two_term_nnls`], whose value at the solution is the
 /// candidate's cost (the sum of `grey_cost`).
-fn coarse_search(px: &PixelObs, normal: Vec3, keep: usize) -> Vec<(f64, Lobe)> {
+fn coarse_search(obs: &[GreyObs], tangent: Vec3, normal: Vec3, keep: usize) -> Vec<(f64, Lobe)> {
     struct Prepared {
         geometry: LobeGeometry,
         /// Diffuse basis `(n . l) norm` (the specular one is `pi lobe` times it).
@@ -326,12 +326,12 @@ fn coarse_search(px: &PixelObs, normal: Vec3, keep: usize) -> Vec<(f64, Lobe)> {
         /// Weight over the squared noise scale.
         w: f64,
     }
-    let mut prepared: Vec<Prepared> = Vec::with_capacity(px.grey.len());
+    let mut prepared: Vec<Prepared> = Vec::with_capacity(obs.len());
     let mut cands: Vec<(f64, Lobe)> = Vec::new();
     for (ai, &alpha) in ALPHA_GRID.iter().enumerate() {
-        let frame = LocalFrame::new(px.tangent, normal, alpha);
+        let frame = LocalFrame::new(tangent, normal, alpha);
         prepared.clear();
-        prepared.extend(px.grey.iter().map(|o| {
+        prepared.extend(obs.iter().map(|o| {
             let n_dot_l = frame.n.dot(o.l);
             let (ll, vl) = (frame.to_local(o.l), frame.to_local(o.v));
             let visible = n_dot_l > 0.0 && ll.z > 0.0 && vl.z > 0.0;
@@ -462,6 +462,64 @@ impl Problem for GreyProblem<'_> {
         if self.finite_differences {
             return lm::forward_difference_jacobian(self, p, n, r, jac, scratch);
         }
+        let mut rows = jac.chunks_exact_mut(n);
+        self.exact_pass(p, |_, _, row| {
+            if let Some(out) = rows.next() {
+                out.copy_from_slice(&row[..out.len()]);
+            }
+        });
+        // One pass over the observations, counted as one evaluation.
+        1
+    }
+
+    fn residuals_and_normal_equations(
+        &mut self,
+        p: &[f64; MAX_PARAMS],
+        n: usize,
+        r: &mut [f64],
+        jtj: &mut [[f64; MAX_PARAMS]; MAX_PARAMS],
+        jtr: &mut [f64; MAX_PARAMS],
+    ) -> bool {
+        if self.finite_differences || n != GREY_PARAMS {
+            return false;
+        }
+        let mut a = [[0.0f64; GREY_PARAMS]; GREY_PARAMS];
+        let mut g = [0.0f64; GREY_PARAMS];
+        self.exact_pass(p, |i, ri, row| {
+            r[i] = ri;
+            for j in 0..GREY_PARAMS {
+                g[j] += row[j] * ri;
+                for k in j..GREY_PARAMS {
+                    a[j][k] += row[j] * row[k];
+                }
+            }
+        });
+        for j in 0..GREY_PARAMS {
+            jtr[j] = g[j];
+            for k in j..GREY_PARAMS {
+                jtj[j][k] = a[j][k];
+                jtj[k][j] = a[j][k];
+            }
+        }
+        true
+    }
+}
+
+/// Parameters of the achromatic stage: a_d, ln a_s, logit F0, ln sigma_x,
+/// ln sigma_y, alpha and the normal's two slopes.
+const GREY_PARAMS: usize = 8;
+
+impl GreyProblem<'_> {
+    /// One pass over the observations at `p`: `visit(i, r_i, row_i)` with each
+    /// residual (as [`Problem::residuals`] computes it) and its exact Jacobian
+    /// row ([`specular_lobe_gradient`] for the lobe's parameters and its local
+    /// directions, [`LocalFrame::derivative`] for the normal's).
+    #[inline]
+    fn exact_pass(
+        &self,
+        p: &[f64; MAX_PARAMS],
+        mut visit: impl FnMut(usize, f64, &[f64; GREY_PARAMS]),
+    ) {
         let lobe = from_params(p);
         let frame = LocalFrame::new(self.tangent, lobe.normal, lobe.alpha);
         // The normal is normalize(p, q, 1): dn/dp = (x - n n_x) / |u|, likewise q.
@@ -473,21 +531,20 @@ impl Problem for GreyProblem<'_> {
         ]
         .map(|dn| LocalFrame::derivative(self.tangent, nn, lobe.alpha, dn * (1.0 / u_len)));
         let (a_d, a_s, f0) = (f64::from(lobe.a_d), f64::from(lobe.a_s), f64::from(lobe.f0));
-        for ((o, row), &r) in self.obs.iter().zip(jac.chunks_exact_mut(n)).zip(r) {
-            row.fill(0.0);
+        for (i, o) in self.obs.iter().enumerate() {
+            let scale = f64::from(o.weight).sqrt() / noise_scale(o.value);
+            let mut row = [0.0f64; GREY_PARAMS];
             let n_dot_l = frame.n.dot(o.l);
-            if n_dot_l <= 0.0 {
-                continue;
-            }
             let (ll, vl) = (frame.to_local(o.l), frame.to_local(o.v));
-            if ll.z <= 0.0 || vl.z <= 0.0 {
+            if n_dot_l <= 0.0 || ll.z <= 0.0 || vl.z <= 0.0 {
+                visit(i, self.robust(-f64::from(o.value) * scale), &row);
                 continue;
             }
             let k = f64::from(n_dot_l * o.norm);
             let g = specular_lobe_gradient(lobe.f0, lobe.sigma_x, lobe.sigma_y, ll, vl);
             let s = std::f64::consts::PI * f64::from(g.value) * k;
-            let scale = f64::from(o.weight).sqrt() / noise_scale(o.value);
             let e = (a_d * k + a_s * s - f64::from(o.value)) * scale;
+            let r = self.robust(e);
             let dm = self.robust_derivative(e, r) * scale;
             let spec = dm * a_s * s;
             row[0] = dm * k;
@@ -506,9 +563,8 @@ impl Problem for GreyProblem<'_> {
                 let dln = f64::from(g.d_l.dot(dll) + g.d_v.dot(dvl));
                 *slot = through_k * dk + spec * dln;
             }
+            visit(i, r, &row);
         }
-        // One pass over the observations, counted as one evaluation.
-        1
     }
 }
 
@@ -518,21 +574,22 @@ const MAX_STEP: [f64; MAX_PARAMS] = [0.5, 2.0, 2.0, 1.0, 1.0, 0.5, 0.5, 0.5, 0.0
 
 fn lm_fit(
     start: &Lobe,
-    px: &PixelObs,
+    obs: &[GreyObs],
+    tangent: Vec3,
     settings: &ReferenceSettings,
     ws: &mut LmWorkspace,
 ) -> (Lobe, lm::LmReport) {
     let mut p = to_params(start);
     let mut problem = GreyProblem {
-        obs: &px.grey,
-        tangent: px.tangent,
+        obs,
+        tangent,
         c: settings.robust_scale,
         finite_differences: settings.finite_differences,
     };
     let report = lm::solve_problem(
         &mut p,
-        8,
-        px.grey.len(),
+        GREY_PARAMS,
+        obs.len(),
         ws,
         &LmSettings {
             max_iterations: settings.max_iterations,
@@ -651,13 +708,18 @@ pub fn fit_pixel(
     let starts: Vec<(f64, Lobe)> = if let Some(l) = init {
         vec![(grey_cost(l, px.tangent, &px.grey), *l)]
     } else {
-        coarse_search(px, lambertian_init(&px.grey), settings.starts.max(1))
+        coarse_search(
+            &px.grey,
+            px.tangent,
+            lambertian_init(&px.grey),
+            settings.starts.max(1),
+        )
     };
 
     let t1 = Instant::now();
     let mut best: Option<(f64, Lobe, usize)> = None;
     for (k, (_, start)) in starts.iter().enumerate() {
-        let (lobe, rep) = lm_fit(start, px, settings, ws);
+        let (lobe, rep) = lm_fit(start, &px.grey, px.tangent, settings, ws);
         stats.iterations += rep.iterations as u64;
         stats.lm_evaluations += (rep.residual_calls * px.grey.len()) as u64;
         if best.as_ref().is_none_or(|b| rep.cost < b.0) {
@@ -1017,6 +1079,57 @@ mod tests {
         }
     }
 
+    /// The fused pass returns the residuals of `residuals` and the normal
+    /// equations of the Jacobian of `jacobian`.
+    #[test]
+    fn fused_pass_matches_residuals_and_jacobian() {
+        let (obs, lobe) = synthetic_pixel(0.05);
+        let tangent = Vec3::new(1.0, 0.0, 0.05).normalize();
+        let mut problem = GreyProblem {
+            obs: &obs,
+            tangent,
+            c: 3.0,
+            finite_differences: false,
+        };
+        let p = to_params(&rough_start(&lobe));
+        let n = GREY_PARAMS;
+        let mut r = vec![0.0; obs.len()];
+        problem.residuals(&p, &mut r);
+        let mut jac = vec![0.0; obs.len() * n];
+        let mut scratch = vec![0.0; obs.len()];
+        problem.jacobian(&p, n, &r, &mut jac, &mut scratch);
+        let mut fused_r = vec![0.0; obs.len()];
+        let mut jtj = [[0.0; MAX_PARAMS]; MAX_PARAMS];
+        let mut jtr = [0.0; MAX_PARAMS];
+        assert!(problem.residuals_and_normal_equations(&p, n, &mut fused_r, &mut jtj, &mut jtr));
+        for (a, b) in r.iter().zip(&fused_r) {
+            assert!((a - b).abs() <= 1e-5 * a.abs().max(1.0), "{a} vs {b}");
+        }
+        for a in 0..n {
+            let g: f64 = jac
+                .chunks_exact(n)
+                .zip(&r)
+                .map(|(row, ri)| row[a] * ri)
+                .sum();
+            assert!(
+                (g - jtr[a]).abs() <= 1e-5 * g.abs().max(1.0),
+                "J^T r {a}: {g} vs {}",
+                jtr[a]
+            );
+            for b in 0..n {
+                let m: f64 = jac.chunks_exact(n).map(|row| row[a] * row[b]).sum();
+                assert!(
+                    (m - jtj[a][b]).abs() <= 1e-5 * m.abs().max(1.0),
+                    "J^T J {a} {b}: {m} vs {}",
+                    jtj[a][b]
+                );
+            }
+        }
+        // The forward-difference mode does not offer the fused pass.
+        problem.finite_differences = true;
+        assert!(!problem.residuals_and_normal_equations(&p, n, &mut fused_r, &mut jtj, &mut jtr));
+    }
+
     #[test]
     fn exact_and_finite_difference_fits_agree() {
         // Data the model explains exactly: both solvers must find the lobe.
@@ -1034,7 +1147,13 @@ mod tests {
                 max_iterations: 200,
                 ..ReferenceSettings::default()
             };
-            lm_fit(&start, &px, &settings, &mut LmWorkspace::default())
+            lm_fit(
+                &start,
+                &px.grey,
+                px.tangent,
+                &settings,
+                &mut LmWorkspace::default(),
+            )
         };
         let ((a, ra), (b, rb)) = (fit(false), fit(true));
         for (fit, rep) in [(canonical(a), ra), (canonical(b), rb)] {
