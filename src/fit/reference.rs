@@ -23,7 +23,8 @@ use super::lm::{self, LmSettings, LmWorkspace, MAX_PARAMS, Problem};
 use super::observations::{ColourObs, GreyObs, ObservationSource, PixelObs};
 use crate::model::frame::LocalFrame;
 use crate::model::ward::{
-    LobeGeometry, LobeWidths, SIGMA_MAX, SIGMA_MIN, specular_lobe, specular_lobe_gradient,
+    LOBE_CUTOFF, LobeGeometry, LobeWidths, SIGMA_MAX, SIGMA_MIN, specular_lobe,
+    specular_lobe_gradient,
 };
 use crate::model::{SvbrdfMaps, Vec3};
 use rayon::prelude::*;
@@ -216,44 +217,82 @@ fn two_term_nnls(
     rows: impl Iterator<Item = (f64, f64, f64, f64)>,
     b_max: f64,
 ) -> (f64, f64, f64, f64) {
-    let (mut dd, mut ds, mut ss, mut dm, mut sm, mut mm) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+    let mut sums = NnlsSums::default();
     for (d, s, m, w) in rows {
-        dd += w * d * d;
-        ds += w * d * s;
-        ss += w * s * s;
-        dm += w * d * m;
-        sm += w * s * m;
-        mm += w * m * m;
+        sums.add_diffuse(d, m, w);
+        sums.add_specular(d, s, m, w);
     }
-    let det = dd * ss - ds * ds;
-    let mut best = (0.0, 0.0);
-    let mut best_cost = f64::INFINITY;
-    let mut consider = |a: f64, b: f64| {
-        if !a.is_finite() || !b.is_finite() {
-            return;
+    sums.solve(b_max)
+}
+
+/// The weighted sums [`two_term_nnls`] needs. The diffuse ones do not depend on
+/// the lobe, so a search over many lobes adds them once and only the specular
+/// ones per lobe, and only where the lobe is not zero.
+#[derive(Clone, Copy, Debug, Default)]
+struct NnlsSums {
+    dd: f64,
+    ds: f64,
+    ss: f64,
+    dm: f64,
+    sm: f64,
+    mm: f64,
+}
+
+impl NnlsSums {
+    #[inline]
+    fn add_diffuse(&mut self, d: f64, m: f64, w: f64) {
+        self.dd += w * d * d;
+        self.dm += w * d * m;
+        self.mm += w * m * m;
+    }
+
+    #[inline]
+    fn add_specular(&mut self, d: f64, s: f64, m: f64, w: f64) {
+        self.ds += w * d * s;
+        self.ss += w * s * s;
+        self.sm += w * s * m;
+    }
+
+    /// [`two_term_nnls`] from the sums.
+    fn solve(&self, b_max: f64) -> (f64, f64, f64, f64) {
+        let NnlsSums {
+            dd,
+            ds,
+            ss,
+            dm,
+            sm,
+            mm,
+        } = *self;
+        let det = dd * ss - ds * ds;
+        let mut best = (0.0, 0.0);
+        let mut best_cost = f64::INFINITY;
+        let mut consider = |a: f64, b: f64| {
+            if !a.is_finite() || !b.is_finite() {
+                return;
+            }
+            let (a, b) = (a.clamp(0.0, 1.0), b.clamp(0.0, b_max));
+            let c = a * a * dd + 2.0 * a * b * ds + b * b * ss - 2.0 * (a * dm + b * sm);
+            if c < best_cost {
+                best_cost = c;
+                best = (a, b);
+            }
+        };
+        if det > 1e-12 * dd.max(1e-30) * ss.max(1e-30) {
+            consider((dm * ss - sm * ds) / det, (sm * dd - dm * ds) / det);
         }
-        let (a, b) = (a.clamp(0.0, 1.0), b.clamp(0.0, b_max));
-        let c = a * a * dd + 2.0 * a * b * ds + b * b * ss - 2.0 * (a * dm + b * sm);
-        if c < best_cost {
-            best_cost = c;
-            best = (a, b);
+        for a in [0.0, 1.0] {
+            if ss > 0.0 {
+                consider(a, (sm - a * ds) / ss);
+            }
+            consider(a, 0.0);
+            consider(a, b_max);
         }
-    };
-    if det > 1e-12 * dd.max(1e-30) * ss.max(1e-30) {
-        consider((dm * ss - sm * ds) / det, (sm * dd - dm * ds) / det);
-    }
-    for a in [0.0, 1.0] {
-        if ss > 0.0 {
-            consider(a, (sm - a * ds) / ss);
+        if dd > 0.0 {
+            consider(dm / dd, 0.0);
+            consider((dm - b_max * ds) / dd, b_max);
         }
-        consider(a, 0.0);
-        consider(a, b_max);
+        (best.0, best.1, ss, (best_cost + mm).max(0.0))
     }
-    if dd > 0.0 {
-        consider(dm / dd, 0.0);
-        consider((dm - b_max * ds) / dd, b_max);
-    }
-    (best.0, best.1, ss, (best_cost + mm).max(0.0))
 }
 
 fn grey_cost(lobe: &Lobe, tangent: Vec3, obs: &[GreyObs]) -> f64 {
@@ -319,6 +358,9 @@ const COARSE_F0: f32 = 0.05;
 /// candidate's cost (the sum of `grey_cost`).
 fn coarse_search(obs: &[GreyObs], tangent: Vec3, normal: Vec3, keep: usize) -> Vec<(f64, Lobe)> {
     struct Prepared {
+        /// The lobe's geometry at alpha = 0; turning the frame by alpha about
+        /// the normal turns the half vector's slopes (u, v) by -alpha and
+        /// leaves the rest as it is.
         geometry: LobeGeometry,
         /// Diffuse basis `(n . l) norm` (the specular one is `pi lobe` times it).
         d: f64,
@@ -326,12 +368,10 @@ fn coarse_search(obs: &[GreyObs], tangent: Vec3, normal: Vec3, keep: usize) -> V
         /// Weight over the squared noise scale.
         w: f64,
     }
-    let mut prepared: Vec<Prepared> = Vec::with_capacity(obs.len());
-    let mut cands: Vec<(f64, Lobe)> = Vec::new();
-    for (ai, &alpha) in ALPHA_GRID.iter().enumerate() {
-        let frame = LocalFrame::new(tangent, normal, alpha);
-        prepared.clear();
-        prepared.extend(obs.iter().map(|o| {
+    let frame = LocalFrame::new(tangent, normal, 0.0);
+    let prepared: Vec<Prepared> = obs
+        .iter()
+        .map(|o| {
             let n_dot_l = frame.n.dot(o.l);
             let (ll, vl) = (frame.to_local(o.l), frame.to_local(o.v));
             let visible = n_dot_l > 0.0 && ll.z > 0.0 && vl.z > 0.0;
@@ -350,6 +390,24 @@ fn coarse_search(obs: &[GreyObs], tangent: Vec3, normal: Vec3, keep: usize) -> V
                 m: f64::from(o.value),
                 w: f64::from(o.weight) / (ns * ns),
             }
+        })
+        .collect();
+    let mut diffuse_sums = NnlsSums::default();
+    for p in &prepared {
+        diffuse_sums.add_diffuse(p.d, p.m, p.w);
+    }
+    let mut turned: Vec<LobeGeometry> = Vec::with_capacity(obs.len());
+    let mut cands: Vec<(f64, Lobe)> = Vec::new();
+    for (ai, &alpha) in ALPHA_GRID.iter().enumerate() {
+        let (sin, cos) = alpha.sin_cos();
+        turned.clear();
+        turned.extend(prepared.iter().map(|p| {
+            let g = p.geometry;
+            LobeGeometry {
+                scale: g.scale,
+                u: g.u * cos + g.v * sin,
+                v: g.v * cos - g.u * sin,
+            }
         }));
         for (i, &sx) in SIGMA_GRID.iter().enumerate() {
             for &sy in &SIGMA_GRID[i..] {
@@ -358,11 +416,14 @@ fn coarse_search(obs: &[GreyObs], tangent: Vec3, normal: Vec3, keep: usize) -> V
                     continue;
                 }
                 let widths = LobeWidths::new(sx, sy);
-                let rows = prepared.iter().map(|p| {
-                    let s = f64::from(PI * p.geometry.lobe_with(&widths)) * p.d;
-                    (p.d, s, p.m, p.w)
-                });
-                let (a, b, _, cost) = two_term_nnls(rows, 1.0 / f64::from(COARSE_F0));
+                let mut sums = diffuse_sums;
+                for (p, g) in prepared.iter().zip(&turned) {
+                    let lobe = g.lobe_with(&widths);
+                    if lobe != 0.0 {
+                        sums.add_specular(p.d, f64::from(PI * lobe) * p.d, p.m, p.w);
+                    }
+                }
+                let (a, b, _, cost) = sums.solve(1.0 / f64::from(COARSE_F0));
                 cands.push((
                     cost,
                     Lobe {
@@ -407,9 +468,25 @@ struct GreyProblem<'a> {
     /// Use forward differences for every column (kept for the bench and the
     /// test that checks the exact columns against them).
     finite_differences: bool,
+    /// Per observation `sqrt(weight) / noise_scale(value)`, which turns a model
+    /// error into the robust loss's argument (fixed for the whole fit).
+    scales: Vec<f64>,
 }
 
-impl GreyProblem<'_> {
+impl<'a> GreyProblem<'a> {
+    fn new(obs: &'a [GreyObs], tangent: Vec3, c: f64, finite_differences: bool) -> Self {
+        Self {
+            obs,
+            tangent,
+            c,
+            finite_differences,
+            scales: obs
+                .iter()
+                .map(|o| f64::from(o.weight).sqrt() / noise_scale(o.value))
+                .collect(),
+        }
+    }
+
     /// Cauchy loss as a residual, `sign(e) sqrt(rho(e))` with
     /// `rho(e) = c^2 ln(1 + e^2 / c^2)`. libm's `ln_1p` was a third of the whole
     /// fit's time; `ln(1 + q)` is as exact except for small `q`, where the
@@ -420,8 +497,12 @@ impl GreyProblem<'_> {
         let q = e * e / (c * c);
         let ln_1p = if q < 1e-3 {
             q * (1.0 - q * (0.5 - q / 3.0))
-        } else {
+        } else if q > 1e30 {
             (1.0 + q).ln()
+        } else {
+            // Single precision (relative error ~1e-7, far below the solver's
+            // tolerance of 1e-4 of the cost) at half the cost of f64's.
+            f64::from((1.0 + q as f32).ln())
         };
         e.signum() * c * ln_1p.sqrt()
     }
@@ -443,11 +524,10 @@ impl Problem for GreyProblem<'_> {
     fn residuals(&mut self, p: &[f64; MAX_PARAMS], out: &mut [f64]) {
         let lobe = from_params(p);
         let frame = LocalFrame::new(self.tangent, lobe.normal, lobe.alpha);
-        for (o, r) in self.obs.iter().zip(out.iter_mut()) {
+        for ((o, r), &scale) in self.obs.iter().zip(out.iter_mut()).zip(&self.scales) {
             let (d, s) = basis(&lobe, &frame, o.l, o.v, o.norm);
-            let e = (f64::from(lobe.a_d * d + lobe.a_s * s) - f64::from(o.value))
-                / noise_scale(o.value);
-            *r = self.robust(e * f64::from(o.weight).sqrt());
+            let e = (f64::from(lobe.a_d * d + lobe.a_s * s) - f64::from(o.value)) * scale;
+            *r = self.robust(e);
         }
     }
 
@@ -463,7 +543,7 @@ impl Problem for GreyProblem<'_> {
             return lm::forward_difference_jacobian(self, p, n, r, jac, scratch);
         }
         let mut rows = jac.chunks_exact_mut(n);
-        self.exact_pass(p, |_, _, row| {
+        self.exact_pass(p, |_, _, row, _| {
             if let Some(out) = rows.next() {
                 out.copy_from_slice(&row[..out.len()]);
             }
@@ -483,14 +563,70 @@ impl Problem for GreyProblem<'_> {
         if self.finite_differences || n != GREY_PARAMS {
             return false;
         }
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        {
+            // SAFETY: the CPU has AVX2 and FMA (checked just above), the only
+            // requirement of calling a function compiled for them.
+            #[allow(unsafe_code)]
+            unsafe {
+                self.normal_equations_avx2(p, r, jtj, jtr);
+            }
+            return true;
+        }
+        self.normal_equations_body(p, r, jtj, jtr);
+        true
+    }
+}
+
+/// Parameters of the achromatic stage: a_d, ln a_s, logit F0, ln sigma_x,
+/// ln sigma_y, alpha and the normal's two slopes.
+const GREY_PARAMS: usize = 8;
+
+impl GreyProblem<'_> {
+    /// [`Problem::residuals_and_normal_equations`] compiled with AVX2 and FMA.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    fn normal_equations_avx2(
+        &self,
+        p: &[f64; MAX_PARAMS],
+        r: &mut [f64],
+        jtj: &mut [[f64; MAX_PARAMS]; MAX_PARAMS],
+        jtr: &mut [f64; MAX_PARAMS],
+    ) {
+        self.normal_equations_body(p, r, jtj, jtr);
+    }
+
+    // Inlined into the AVX2 twin so that it is compiled with those features.
+    #[allow(clippy::inline_always, clippy::needless_range_loop)]
+    #[inline(always)]
+    fn normal_equations_body(
+        &self,
+        p: &[f64; MAX_PARAMS],
+        r: &mut [f64],
+        jtj: &mut [[f64; MAX_PARAMS]; MAX_PARAMS],
+        jtr: &mut [f64; MAX_PARAMS],
+    ) {
         let mut a = [[0.0f64; GREY_PARAMS]; GREY_PARAMS];
         let mut g = [0.0f64; GREY_PARAMS];
-        self.exact_pass(p, |i, ri, row| {
+        self.exact_pass(p, |i, ri, row, dense| {
             r[i] = ri;
-            for j in 0..GREY_PARAMS {
-                g[j] += row[j] * ri;
-                for k in j..GREY_PARAMS {
-                    a[j][k] += row[j] * row[k];
+            if dense {
+                // The whole square (not the triangle): fixed-length rows the
+                // compiler turns into vector multiply-adds.
+                for j in 0..GREY_PARAMS {
+                    g[j] += row[j] * ri;
+                    for k in 0..GREY_PARAMS {
+                        a[j][k] += row[j] * row[k];
+                    }
+                }
+            } else {
+                // Only a_d and the normal's columns (0, 6, 7) can be non-zero.
+                for (x, &j) in [0usize, 6, 7].iter().enumerate() {
+                    g[j] += row[j] * ri;
+                    for &k in &[0usize, 6, 7][x..] {
+                        a[j][k] += row[j] * row[k];
+                    }
                 }
             }
         });
@@ -501,24 +637,19 @@ impl Problem for GreyProblem<'_> {
                 jtj[k][j] = a[j][k];
             }
         }
-        true
     }
-}
 
-/// Parameters of the achromatic stage: a_d, ln a_s, logit F0, ln sigma_x,
-/// ln sigma_y, alpha and the normal's two slopes.
-const GREY_PARAMS: usize = 8;
-
-impl GreyProblem<'_> {
-    /// One pass over the observations at `p`: `visit(i, r_i, row_i)` with each
+    /// One pass over the observations at `p`: `visit(i, r_i, row_i, dense)` with each
     /// residual (as [`Problem::residuals`] computes it) and its exact Jacobian
     /// row ([`specular_lobe_gradient`] for the lobe's parameters and its local
-    /// directions, [`LocalFrame::derivative`] for the normal's).
-    #[inline]
+    /// directions, [`LocalFrame::derivative`] for the normal's); `dense` is false
+    /// where only the columns of a_d and the normal can be non-zero.
+    #[allow(clippy::inline_always)]
+    #[inline(always)]
     fn exact_pass(
         &self,
         p: &[f64; MAX_PARAMS],
-        mut visit: impl FnMut(usize, f64, &[f64; GREY_PARAMS]),
+        mut visit: impl FnMut(usize, f64, &[f64; GREY_PARAMS], bool),
     ) {
         let lobe = from_params(p);
         let frame = LocalFrame::new(self.tangent, lobe.normal, lobe.alpha);
@@ -531,16 +662,30 @@ impl GreyProblem<'_> {
         ]
         .map(|dn| LocalFrame::derivative(self.tangent, nn, lobe.alpha, dn * (1.0 / u_len)));
         let (a_d, a_s, f0) = (f64::from(lobe.a_d), f64::from(lobe.a_s), f64::from(lobe.f0));
-        for (i, o) in self.obs.iter().enumerate() {
-            let scale = f64::from(o.weight).sqrt() / noise_scale(o.value);
+        let widths = LobeWidths::new(lobe.sigma_x, lobe.sigma_y);
+        for (i, (o, &scale)) in self.obs.iter().zip(&self.scales).enumerate() {
             let mut row = [0.0f64; GREY_PARAMS];
             let n_dot_l = frame.n.dot(o.l);
             let (ll, vl) = (frame.to_local(o.l), frame.to_local(o.v));
             if n_dot_l <= 0.0 || ll.z <= 0.0 || vl.z <= 0.0 {
-                visit(i, self.robust(-f64::from(o.value) * scale), &row);
+                visit(i, self.robust(-f64::from(o.value) * scale), &row, false);
                 continue;
             }
             let k = f64::from(n_dot_l * o.norm);
+            let h = ll + vl;
+            if -(h.x * h.x * widths.inv_x2 + h.y * h.y * widths.inv_y2) < LOBE_CUTOFF * h.z * h.z {
+                // The lobe is exactly zero here (`LobeGeometry::lobe_with`), so
+                // are its derivatives: only the diffuse term and n . l move.
+                let e = (a_d * k - f64::from(o.value)) * scale;
+                let r = self.robust(e);
+                let dm = self.robust_derivative(e, r) * scale;
+                row[0] = dm * k;
+                for (slot, df) in row[6..8].iter_mut().zip(&d_frame) {
+                    *slot = dm * a_d * f64::from(o.l.dot(df.n) * o.norm);
+                }
+                visit(i, r, &row, false);
+                continue;
+            }
             let g = specular_lobe_gradient(lobe.f0, lobe.sigma_x, lobe.sigma_y, ll, vl);
             let s = std::f64::consts::PI * f64::from(g.value) * k;
             let e = (a_d * k + a_s * s - f64::from(o.value)) * scale;
@@ -563,7 +708,7 @@ impl GreyProblem<'_> {
                 let dln = f64::from(g.d_l.dot(dll) + g.d_v.dot(dvl));
                 *slot = through_k * dk + spec * dln;
             }
-            visit(i, r, &row);
+            visit(i, r, &row, true);
         }
     }
 }
@@ -580,12 +725,12 @@ fn lm_fit(
     ws: &mut LmWorkspace,
 ) -> (Lobe, lm::LmReport) {
     let mut p = to_params(start);
-    let mut problem = GreyProblem {
+    let mut problem = GreyProblem::new(
         obs,
         tangent,
-        c: settings.robust_scale,
-        finite_differences: settings.finite_differences,
-    };
+        settings.robust_scale,
+        settings.finite_differences,
+    );
     let report = lm::solve_problem(
         &mut p,
         GREY_PARAMS,
@@ -1011,17 +1156,19 @@ mod tests {
                 ..lobe
             },
             rough_start(&lobe),
+            // Narrow: most observations lie beyond the lobe's cutoff, where the
+            // pass skips the lobe's gradient.
+            Lobe {
+                sigma_x: 0.06,
+                sigma_y: 0.12,
+                ..lobe
+            },
         ];
         let tangent = Vec3::new(1.0, 0.0, 0.05).normalize();
         for start in starts {
             let p = to_params(&start);
             let jac = |fd: bool| {
-                let mut problem = GreyProblem {
-                    obs: &obs,
-                    tangent,
-                    c: 3.0,
-                    finite_differences: fd,
-                };
+                let mut problem = GreyProblem::new(&obs, tangent, 3.0, fd);
                 let mut r = vec![0.0; obs.len()];
                 let mut scratch = r.clone();
                 let mut jac = vec![0.0; obs.len() * 8];
@@ -1035,12 +1182,7 @@ mod tests {
             // forward ones) of the single-precision model carry noise of about
             // 1e-4 of the Jacobian's largest entries (visible where a column is
             // truly zero, e.g. alpha's of an isotropic lobe).
-            let mut problem = GreyProblem {
-                obs: &obs,
-                tangent,
-                c: 3.0,
-                finite_differences: true,
-            };
+            let mut problem = GreyProblem::new(&obs, tangent, 3.0, true);
             let mut fd = vec![0.0; obs.len() * 8];
             let (mut plus, mut minus) = (vec![0.0; obs.len()], vec![0.0; obs.len()]);
             for j in 0..8 {
@@ -1085,12 +1227,7 @@ mod tests {
     fn fused_pass_matches_residuals_and_jacobian() {
         let (obs, lobe) = synthetic_pixel(0.05);
         let tangent = Vec3::new(1.0, 0.0, 0.05).normalize();
-        let mut problem = GreyProblem {
-            obs: &obs,
-            tangent,
-            c: 3.0,
-            finite_differences: false,
-        };
+        let mut problem = GreyProblem::new(&obs, tangent, 3.0, false);
         let p = to_params(&rough_start(&lobe));
         let n = GREY_PARAMS;
         let mut r = vec![0.0; obs.len()];

@@ -22,6 +22,11 @@
 use super::vec3::Vec3;
 use std::f32::consts::PI;
 
+/// Where the lobe's exponent `d` falls below this, the lobe is zero (exp(-87)
+/// is below f32's smallest normal number): [`LobeGeometry::lobe_with`] skips the
+/// exponential there, and fitters skip the gradient.
+pub const LOBE_CUTOFF: f32 = -87.0;
+
 /// The lowest Ward slope deviation of SPEC 3.1's range.
 pub const SIGMA_MIN: f32 = 0.01;
 /// The highest Ward slope deviation of SPEC 3.1's range.
@@ -85,9 +90,8 @@ impl LobeGeometry {
     #[must_use]
     pub fn lobe_with(&self, w: &LobeWidths) -> f32 {
         let d = -(self.u * self.u * w.inv_x2 + self.v * self.v * w.inv_y2);
-        // exp(-87) is below f32's smallest normal number: the lobe is zero
-        // there, and most observations of a narrow lobe are, so skip the exp.
-        if self.scale == 0.0 || d < -87.0 {
+        // Most observations of a narrow lobe are beyond the cutoff: skip the exp.
+        if self.scale == 0.0 || d < LOBE_CUTOFF {
             return 0.0;
         }
         self.scale * w.inv_xy * d.exp()
@@ -195,7 +199,10 @@ pub struct LobeGradient {
 
 /// [`specular_lobe`] with the gradient of its logarithm; all zero where the lobe
 /// is zero (below either horizon).
-#[inline]
+// Always inlined: fitters call it once per observation, inside loops compiled
+// for wider vector units.
+#[allow(clippy::inline_always)]
+#[inline(always)]
 #[must_use]
 pub fn specular_lobe_gradient(
     f0: f32,
