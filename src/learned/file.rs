@@ -13,7 +13,7 @@ use std::path::Path;
 
 const MAGIC: &[u8] = b"svbrdf-net\n";
 /// The model file format this program writes and reads.
-pub const MODEL_FORMAT_VERSION: u32 = 3;
+pub const MODEL_FORMAT_VERSION: u32 = 4;
 
 /// What a model file says about itself.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

@@ -269,7 +269,8 @@ pub fn fit_learned_tiled(
                         .encoder
                         .pool(toks.iter().map(|t| &t.features), total_obs, buf)
                         as u32;
-                    ext[col] = pixel_inputs(source.slopes(col, row), toks);
+                    ext[col] =
+                        pixel_inputs(source.slopes(col, row), source.tangent(col, row), toks);
                     for (o, &v) in out[col * c..(col + 1) * c].iter_mut().zip(buf.iter()) {
                         *o = f16::from_f32(v);
                     }

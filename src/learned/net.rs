@@ -87,9 +87,9 @@ impl NetConfig {
 /// written for it; model files with another width are refused).
 pub const ENCODER_WIDTH: usize = 32;
 
-/// Per-pixel inputs besides the pooled tokens: dH/dx, dH/dy and the Lambertian
-/// estimate of [`super::tokens::pixel_inputs`].
-pub const EXTRA_INPUTS: usize = 2 + super::tokens::LAMBERT_FEATURES;
+/// Per-pixel inputs besides the pooled tokens: dH/dx, dH/dy, the Lambertian
+/// and the lobe estimates of [`super::tokens::pixel_inputs`].
+pub const EXTRA_INPUTS: usize = super::tokens::PIXEL_INPUTS;
 /// Raw output channels (see [`heads`]).
 pub const RAW_OUTPUTS: usize = 13;
 
@@ -212,28 +212,38 @@ impl Net {
     }
 }
 
-/// The raw outputs that the Lambertian per-pixel inputs imply (albedo through
-/// the inverse sigmoid, the normal as slopes `n_x / n_z`, `n_y / n_z`; zero for
-/// the other channels). The network's head adds its correction to these, so it
-/// starts from photometric stereo and learns what that misses (speculars,
-/// shadows, the lobe).
+/// The raw outputs that the analytic per-pixel inputs imply: the Lambertian
+/// albedo through the inverse sigmoid, the normal as slopes `n_x / n_z`,
+/// `n_y / n_z`, and the lobe estimate's a_s F0 (grey), ln sigma and anisotropy
+/// angle through the inverses of [`heads`]' activations (F0 raw 0). The
+/// network's head adds its correction to these, so it starts from photometric
+/// stereo plus the closed-form lobe and learns what they miss (shadows,
+/// masking, Fresnel, the lobes the closed form cannot see).
 #[must_use]
 pub fn prior_raw(extra: &Tensor<4>) -> Tensor<4> {
     let [b, _, h, w] = extra.dims();
     let device = extra.device();
+    let logit = |x: Tensor<4>| (x.clone() / (x.neg() + 1.0)).log();
     let albedo = ch(extra, 2, 3).clamp(0.01, 0.99);
-    let logit = (albedo.clone() / (albedo.neg() + 1.0)).log();
     let (nx, ny) = (ch(extra, 5, 1), ch(extra, 6, 1));
     let nz = ((nx.clone().square() + ny.clone().square()).neg() + 1.0)
         .clamp_min(0.04)
         .sqrt();
+    let lobe = 2 + super::tokens::LAMBERT_FEATURES;
+    let spec = logit(ch(extra, lobe, 1).exp().clamp(1e-4, 0.99));
+    let (lo, hi) = (SIGMA_MIN.ln(), SIGMA_MAX.ln());
+    let sigma = logit(((ch(extra, lobe + 1, 2) - lo) / (hi - lo)).clamp(0.02, 0.98));
     Tensor::cat(
         vec![
-            logit,
-            Tensor::zeros([b, 6, h, w], &device),
+            logit(albedo),
+            spec.clone(),
+            spec.clone(),
+            spec,
+            Tensor::zeros([b, 1, h, w], &device),
+            sigma,
             nx / nz.clone(),
             ny / nz,
-            Tensor::zeros([b, 2, h, w], &device),
+            ch(extra, lobe + 3, 2),
         ],
         1,
     )

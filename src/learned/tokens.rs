@@ -5,6 +5,7 @@
 //! [`token_features`] is the one definition of a token; training batches and
 //! inference both call it.
 
+use crate::fit::lm::{MAX_PARAMS, cholesky_solve};
 use crate::io::directional::{DirectionalCapture, VIEW_DIR};
 use crate::io::observations::is_valid;
 use crate::io::ubofab::Material;
@@ -398,30 +399,43 @@ impl<'a> TokenSource<'a> {
     }
 }
 
-/// Values of the analytic per-pixel inputs.
+/// Values of the Lambertian estimate among the per-pixel inputs.
 pub const LAMBERT_FEATURES: usize = 5;
+/// Values of the specular-lobe estimate among the per-pixel inputs
+/// ([`lobe_estimate`]).
+pub const LOBE_FEATURES: usize = 8;
+/// All per-pixel inputs of [`pixel_inputs`].
+pub const PIXEL_INPUTS: usize = 2 + LAMBERT_FEATURES + LOBE_FEATURES;
+
+#[inline]
+fn grey_of(t: &PixelToken) -> f32 {
+    if t.colour {
+        LUMINANCE_WEIGHTS[0] * t.target[0]
+            + LUMINANCE_WEIGHTS[1] * t.target[1]
+            + LUMINANCE_WEIGHTS[2] * t.target[2]
+    } else {
+        t.target[0]
+    }
+}
 
 /// The per-pixel inputs the network gets beside the pooled tokens: the height
-/// slopes dH/dx, dH/dy (unitless), then a Lambertian photometric-stereo estimate
-/// from the darker 60 % of the tokens (`m z.l = a_d n . l` solved for `a_d n` by
+/// slopes dH/dx, dH/dy (unitless); a Lambertian photometric-stereo estimate from
+/// the darker 60 % of the tokens (`m z.l = a_d n . l` solved for `a_d n` by
 /// least squares on the grey values, colour from the ratio of the colour tokens'
-/// channels to their luminance): RGB albedo and the normal's x and y. One
-/// definition for training (on the sampled tokens) and inference (on all).
+/// channels to their luminance): RGB albedo and the normal's x and y; then the
+/// specular lobe that the brighter tokens imply ([`lobe_estimate`], in the
+/// frame of that normal and the geometric `tangent`). One definition for
+/// training (on the sampled tokens) and inference (on all).
 #[must_use]
-pub fn pixel_inputs(slopes: [f32; 2], tokens: &mut [PixelToken]) -> [f32; 2 + LAMBERT_FEATURES] {
-    let grey = |t: &PixelToken| {
-        if t.colour {
-            LUMINANCE_WEIGHTS[0] * t.target[0]
-                + LUMINANCE_WEIGHTS[1] * t.target[1]
-                + LUMINANCE_WEIGHTS[2] * t.target[2]
-        } else {
-            t.target[0]
-        }
-    };
+pub fn pixel_inputs(
+    slopes: [f32; 2],
+    tangent: Vec3,
+    tokens: &mut [PixelToken],
+) -> [f32; PIXEL_INPUTS] {
     let n = tokens.len();
     let keep = (n * 6 / 10).max(n.min(6));
     if keep > 0 && keep < n {
-        tokens.select_nth_unstable_by(keep, |a, b| grey(a).total_cmp(&grey(b)));
+        tokens.select_nth_unstable_by(keep, |a, b| grey_of(a).total_cmp(&grey_of(b)));
     }
     let kept = &tokens[..keep];
     let mut ata = [[0.0f64; 3]; 3];
@@ -429,7 +443,7 @@ pub fn pixel_inputs(slopes: [f32; 2], tokens: &mut [PixelToken]) -> [f32; 2 + LA
     let (mut rgb, mut lum) = ([0.0f64; 3], 0.0f64);
     for t in kept {
         let l = [f64::from(t.l.x), f64::from(t.l.y), f64::from(t.l.z)];
-        let y = f64::from(grey(t)) * l[2].max(f64::from(crate::model::measurement::MIN_Z_DOT_L));
+        let y = f64::from(grey_of(t)) * l[2].max(f64::from(crate::model::measurement::MIN_Z_DOT_L));
         for a in 0..3 {
             atb[a] += l[a] * y;
             for b in 0..3 {
@@ -440,7 +454,7 @@ pub fn pixel_inputs(slopes: [f32; 2], tokens: &mut [PixelToken]) -> [f32; 2 + LA
             for (acc, &x) in rgb.iter_mut().zip(&t.target) {
                 *acc += f64::from(x);
             }
-            lum += f64::from(grey(t));
+            lum += f64::from(grey_of(t));
         }
     }
     for (a, row) in ata.iter_mut().enumerate() {
@@ -451,10 +465,14 @@ pub fn pixel_inputs(slopes: [f32; 2], tokens: &mut [PixelToken]) -> [f32; 2 + LA
             let len = (b[0] * b[0] + b[1] * b[1] + b[2] * b[2]).sqrt();
             (
                 len.min(2.0) as f32,
-                [(b[0] / len) as f32, (b[1] / len) as f32],
+                Vec3::new(
+                    (b[0] / len) as f32,
+                    (b[1] / len) as f32,
+                    (b[2] / len) as f32,
+                ),
             )
         }
-        _ => (0.0, [0.0, 0.0]),
+        _ => (0.0, Vec3::Z),
     };
     let chroma = |c: usize| {
         if lum > 1e-6 {
@@ -463,15 +481,179 @@ pub fn pixel_inputs(slopes: [f32; 2], tokens: &mut [PixelToken]) -> [f32; 2 + LA
             1.0
         }
     };
-    [
+    let lobe = lobe_estimate(tokens, albedo, normal, tangent);
+    let mut out = [0.0; PIXEL_INPUTS];
+    out[..2 + LAMBERT_FEATURES].copy_from_slice(&[
         slopes[0],
         slopes[1],
         albedo * chroma(0),
         albedo * chroma(1),
         albedo * chroma(2),
-        normal[0],
-        normal[1],
-    ]
+        normal.x,
+        normal.y,
+    ]);
+    out[2 + LAMBERT_FEATURES..].copy_from_slice(&lobe);
+    out
+}
+
+/// What [`lobe_estimate`] returns where the tokens imply no lobe: a faint
+/// (a_s F0 = 0.001), mid-width (sigma = 0.1) isotropic lobe, flagged not found.
+pub const NO_LOBE: [f32; LOBE_FEATURES] = [
+    -6.907_755,               // ln 0.001
+    -std::f32::consts::LN_10, // ln 0.1
+    -std::f32::consts::LN_10,
+    1.0,
+    0.0,
+    0.0,
+    0.0,
+    0.0,
+];
+
+/// A closed-form estimate of the specular lobe of one pixel, given the grey
+/// diffuse albedo `albedo` and the normal `n`: the part of each token that the
+/// diffuse term does not explain, `r = y z.l / (n.l) - a_d`, is the Ward lobe
+/// `a_s F0 (h.h) / (h_z^4 sx sy) exp(-(u^2 / sx^2 + v^2 / sy^2))` (Fresnel taken
+/// as F0, right near the lobe's peak), so `ln(r h_z^4 / h.h)` is a quadratic in
+/// the half vector's slopes (p, q) in the frame (t0, b0, n) of the normal and
+/// the geometric tangent. A weighted least-squares fit of that quadratic (weights
+/// r^2, which undo the logarithm's amplification of noise; tokens above 5 % of
+/// the brightest residual) gives the lobe's quadratic form `A = R(alpha)
+/// diag(1/sx^2, 1/sy^2) R(alpha)^T` and its centre (the normal's error in slopes).
+///
+/// Returns `[ln(a_s F0), ln sx, ln sy, cos 2 alpha, sin 2 alpha, p0, q0, found]`
+/// with sx <= sy, inside SPEC 3.1's ranges; [`NO_LOBE`] where fewer than eight
+/// tokens carry a residual or the quadratic is not a lobe.
+#[must_use]
+pub fn lobe_estimate(
+    tokens: &[PixelToken],
+    albedo: f32,
+    n: Vec3,
+    tangent: Vec3,
+) -> [f32; LOBE_FEATURES] {
+    LobeQuadratic::fit(tokens, albedo, n, tangent).map_or(NO_LOBE, |q| q.features())
+}
+
+/// The fitted quadratic of [`lobe_estimate`]: `ln(r h_z^4 / h.h) = c0 + c1 p +
+/// c2 q + c3 p^2 + c4 p q + c5 q^2`.
+struct LobeQuadratic {
+    c: [f64; 6],
+    frame: crate::model::frame::LocalFrame,
+}
+
+impl LobeQuadratic {
+    /// The slopes of the half vector and `h_z^4 / h.h` of a token, `None` below
+    /// the horizons of `n` (or too near them to trust `1 / n.l`).
+    #[inline]
+    fn geometry(&self, t: &PixelToken) -> Option<(f32, f32, f32, f32)> {
+        let nl = self.frame.n.dot(t.l);
+        if nl < 0.05 || self.frame.n.dot(t.v) < 0.05 {
+            return None;
+        }
+        let h = self.frame.to_local(t.l + t.v);
+        if h.z <= 1e-3 {
+            return None;
+        }
+        let hz2 = h.z * h.z;
+        Some((nl, h.x / h.z, h.y / h.z, hz2 * hz2 / h.dot(h)))
+    }
+
+    // Dense linear algebra on fixed-size arrays reads best with explicit indices.
+    #[allow(clippy::needless_range_loop)]
+    fn fit(tokens: &[PixelToken], albedo: f32, n: Vec3, tangent: Vec3) -> Option<Self> {
+        let mut q = Self {
+            c: [0.0; 6],
+            frame: crate::model::frame::LocalFrame::new(tangent, n, 0.0),
+        };
+        // The residual alone first (cheap); the half vector's slopes only for
+        // the tokens above the floor.
+        let n_ = q.frame.n;
+        let residual = |t: &PixelToken| {
+            let nl = n_.dot(t.l);
+            (nl >= 0.05 && n_.dot(t.v) >= 0.05).then(|| {
+                grey_of(t) * t.l.z.max(crate::model::measurement::MIN_Z_DOT_L) / nl - albedo
+            })
+        };
+        let r_max = tokens.iter().filter_map(residual).fold(0.0f32, f32::max);
+        let floor = (0.05 * r_max).max(1e-3);
+        let mut ata = [[0.0f64; 6]; 6];
+        let mut atb = [0.0f64; 6];
+        let mut used = 0usize;
+        for t in tokens {
+            let Some(r) = residual(t) else {
+                continue;
+            };
+            if r <= floor {
+                continue;
+            }
+            let Some((_, p, qq, g)) = q.geometry(t) else {
+                continue;
+            };
+            used += 1;
+            let (p, qq) = (f64::from(p), f64::from(qq));
+            let z = f64::from((r * g).ln());
+            let w = f64::from(r) * f64::from(r);
+            let x = [1.0, p, qq, p * p, p * qq, qq * qq];
+            for a in 0..6 {
+                atb[a] += w * x[a] * z;
+                for b in a..6 {
+                    ata[a][b] += w * x[a] * x[b];
+                }
+            }
+        }
+        if used < 8 {
+            return None;
+        }
+        for a in 0..6 {
+            for b in 0..a {
+                ata[a][b] = ata[b][a];
+            }
+        }
+
+        let mut m = [[0.0f64; MAX_PARAMS]; MAX_PARAMS];
+        let mut rhs = [0.0f64; MAX_PARAMS];
+        for a in 0..6 {
+            m[a][..6].copy_from_slice(&ata[a]);
+            rhs[a] = atb[a];
+        }
+        let c = cholesky_solve(&m, &rhs, 6)?;
+        q.c.copy_from_slice(&c[..6]);
+        let (a11, a12, a22) = q.form();
+        (a11 > 0.0 && a22 > 0.0 && a11 * a22 - a12 * a12 > 0.0).then_some(q)
+    }
+
+    /// The quadratic form `A` (z = c0 + b.s - s^T A s): (A11, A12, A22).
+    fn form(&self) -> (f64, f64, f64) {
+        (-self.c[3], -0.5 * self.c[4], -self.c[5])
+    }
+
+    fn features(&self) -> [f32; LOBE_FEATURES] {
+        use crate::model::ward::{SIGMA_MAX, SIGMA_MIN};
+        let (a11, a12, a22) = self.form();
+        let det = a11 * a22 - a12 * a12;
+        let mean = 0.5 * (a11 + a22);
+        let spread = (0.25 * (a11 - a22) * (a11 - a22) + a12 * a12).sqrt();
+        let (k1, k2) = (mean + spread, (mean - spread).max(1e-12));
+        let two_alpha = (2.0 * a12).atan2(a11 - a22);
+        let clamp_sigma =
+            |k: f64| (1.0 / k.sqrt()).clamp(f64::from(SIGMA_MIN), f64::from(SIGMA_MAX));
+        let (sx, sy) = (clamp_sigma(k1), clamp_sigma(k2));
+        // Centre s* = A^-1 b / 2 and the peak's logarithm c0 + b.s* / 2.
+        let (b1, b2) = (self.c[1], self.c[2]);
+        let p0 = 0.5 * (a22 * b1 - a12 * b2) / det;
+        let q0 = 0.5 * (a11 * b2 - a12 * b1) / det;
+        let peak = self.c[0] + 0.5 * (b1 * p0 + b2 * q0);
+        let spec = (peak.min(5.0).exp() * sx * sy).clamp(1e-4, 1.0);
+        [
+            spec.ln() as f32,
+            sx.ln() as f32,
+            sy.ln() as f32,
+            two_alpha.cos() as f32,
+            two_alpha.sin() as f32,
+            p0.clamp(-1.0, 1.0) as f32,
+            q0.clamp(-1.0, 1.0) as f32,
+            1.0,
+        ]
+    }
 }
 
 /// Solves a symmetric positive 3 x 3 system by Cramer's rule (None if singular).

@@ -278,7 +278,11 @@ fn model_files_round_trip_and_refuse_bad_ones() {
 
     let err = parse_header(
         &path,
-        &replace(&bytes, b"\"format_version\": 3", b"\"format_version\": 7"),
+        &replace(
+            &bytes,
+            format!("\"format_version\": {MODEL_FORMAT_VERSION}").as_bytes(),
+            b"\"format_version\": 7",
+        ),
     )
     .unwrap_err()
     .to_string();
@@ -571,7 +575,7 @@ fn lambertian_inputs_recover_a_lambertian_pixel() {
             colour,
         });
     }
-    let x = pixel_inputs([0.1, -0.2], &mut tokens);
+    let x = pixel_inputs([0.1, -0.2], Vec3::new(1.0, 0.0, 0.0), &mut tokens);
     assert_eq!(&x[..2], &[0.1, -0.2]);
     for c in 0..3 {
         assert!(
@@ -586,8 +590,71 @@ fn lambertian_inputs_recover_a_lambertian_pixel() {
     );
     // No tokens: defined, finite values.
     assert!(
-        pixel_inputs([0.0, 0.0], &mut [])
+        pixel_inputs([0.0, 0.0], Vec3::new(1.0, 0.0, 0.0), &mut [])
             .iter()
             .all(|v| v.is_finite())
     );
+}
+
+/// The closed-form lobe estimate recovers an anisotropic Ward lobe from clean
+/// tokens: widths, angle (sx <= sy, so the narrow axis), a_s F0, and the centre
+/// where the normal it is given is off.
+#[test]
+fn lobe_estimate_recovers_an_anisotropic_lobe() {
+    use svbrdf_inspector::learned::tokens::{PixelToken, lobe_estimate, token_features};
+    use svbrdf_inspector::model::measurement::LUMINANCE_WEIGHTS;
+    let tangent = Vec3::new(1.0, 0.0, 0.1).normalize();
+    for (sx, sy, alpha, tilt) in [
+        (0.08f32, 0.3f32, 0.4f32, 0.0f32),
+        (0.12, 0.12, 0.0, 0.0),
+        (0.1, 0.45, -1.2, 0.03),
+    ] {
+        let n_true = Vec3::new(0.15, -0.1, 1.0).normalize();
+        let f0 = 0.9;
+        let surface = Surface {
+            brdf: WardParams {
+                diffuse: [0.3; 3],
+                specular: [0.5; 3],
+                f0,
+                sigma_x: sx,
+                sigma_y: sy,
+            },
+            frame: LocalFrame::new(tangent, n_true, alpha),
+        };
+        let mut rng = Rng::new(5);
+        let tokens: Vec<PixelToken> = (0..800)
+            .map(|_| {
+                let (l, v) = (unit(&mut rng, 0.2), unit(&mut rng, 0.3));
+                let m = surface.reflectance_factor(l, v);
+                let y = LUMINANCE_WEIGHTS.iter().zip(&m).map(|(w, x)| w * x).sum();
+                PixelToken {
+                    features: token_features(y, None, l, v),
+                    l,
+                    v,
+                    target: [y, 0.0, 0.0],
+                    weights: LUMINANCE_WEIGHTS,
+                    colour: false,
+                }
+            })
+            .collect();
+        // The estimate is told a normal `tilt` off in x.
+        let n_told = (n_true + Vec3::new(tilt, 0.0, 0.0)).normalize();
+        let e = lobe_estimate(&tokens, 0.3, n_told, tangent);
+        assert_eq!(e[7], 1.0, "{e:?}");
+        let (ex, ey) = (e[1].exp(), e[2].exp());
+        assert!((ex / sx - 1.0).abs() < 0.1, "sx {ex} vs {sx}: {e:?}");
+        assert!((ey / sy - 1.0).abs() < 0.1, "sy {ey} vs {sy}: {e:?}");
+        if sx != sy {
+            let d = (e[4].atan2(e[3]) - 2.0 * alpha).sin().abs();
+            assert!(d < 0.1, "2 alpha {} vs {}", e[4].atan2(e[3]), 2.0 * alpha);
+        }
+        let spec = e[0].exp();
+        assert!(
+            (spec / (0.5 * f0) - 1.0).abs() < 0.15,
+            "a_s F0 {spec}: {e:?}"
+        );
+        if tilt != 0.0 {
+            assert!(e[5].abs() > 0.5 * tilt, "centre {e:?}");
+        }
+    }
 }
