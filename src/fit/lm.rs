@@ -1,6 +1,10 @@
 //! A small dense Levenberg-Marquardt solver for per-pixel problems of up to
 //! [`MAX_PARAMS`] parameters, with fixed-size arrays and no allocation per
-//! iteration (the residual buffers are reused). Forward-difference Jacobians.
+//! iteration (the residual buffers are reused). Jacobians by forward differences
+//! unless the problem supplies its own ([`Problem::jacobian`]), or one pass that
+//! returns the residuals with the normal equations at each trial point
+//! ([`Problem::residuals_and_normal_equations`]), which the reference fit uses:
+//! there an accepted step costs one pass over the observations, not two.
 //!
 //! A maintained crate (`levenberg-marquardt` on nalgebra) was the alternative; its
 //! generic matrix types allocate per problem and its residual trait wants a whole

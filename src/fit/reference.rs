@@ -458,8 +458,9 @@ fn coarse_search(obs: &[GreyObs], tangent: Vec3, normal: Vec3, keep: usize) -> V
 /// The achromatic stage's least-squares problem over the parameters of
 /// [`to_params`]. The Jacobian is exact ([`specular_lobe_gradient`] for the
 /// lobe's parameters and its local directions, [`LocalFrame::derivative`] for
-/// the normal's): one pass over the observations per iteration instead of the
-/// eight of a forward-difference Jacobian.
+/// the normal's) and comes with the residuals in one pass per trial point
+/// ([`GreyProblem::exact_pass`]), instead of a residual pass plus the eight of a
+/// forward-difference Jacobian.
 struct GreyProblem<'a> {
     obs: &'a [GreyObs],
     tangent: Vec3,
