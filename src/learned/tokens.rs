@@ -537,39 +537,19 @@ pub fn lobe_estimate(
 /// c2 q + c3 p^2 + c4 p q + c5 q^2`.
 struct LobeQuadratic {
     c: [f64; 6],
-    frame: crate::model::frame::LocalFrame,
 }
 
 impl LobeQuadratic {
-    /// The slopes of the half vector and `h_z^4 / h.h` of a token, `None` below
-    /// the horizons of `n` (or too near them to trust `1 / n.l`).
-    #[inline]
-    fn geometry(&self, t: &PixelToken) -> Option<(f32, f32, f32, f32)> {
-        let nl = self.frame.n.dot(t.l);
-        if nl < 0.05 || self.frame.n.dot(t.v) < 0.05 {
-            return None;
-        }
-        let h = self.frame.to_local(t.l + t.v);
-        if h.z <= 1e-3 {
-            return None;
-        }
-        let hz2 = h.z * h.z;
-        Some((nl, h.x / h.z, h.y / h.z, hz2 * hz2 / h.dot(h)))
-    }
-
     // Dense linear algebra on fixed-size arrays reads best with explicit indices.
     #[allow(clippy::needless_range_loop)]
     fn fit(tokens: &[PixelToken], albedo: f32, n: Vec3, tangent: Vec3) -> Option<Self> {
-        let mut q = Self {
-            c: [0.0; 6],
-            frame: crate::model::frame::LocalFrame::new(tangent, n, 0.0),
-        };
-        // The residual alone first (cheap); the half vector's slopes only for
+        let frame = crate::model::frame::LocalFrame::new(tangent, n, 0.0);
+        // The residual alone first (cheap; `None` below the horizons of `n` or
+        // too near them to trust `1 / n.l`); the half vector's slopes only for
         // the tokens above the floor.
-        let n_ = q.frame.n;
         let residual = |t: &PixelToken| {
-            let nl = n_.dot(t.l);
-            (nl >= 0.05 && n_.dot(t.v) >= 0.05).then(|| {
+            let nl = n.dot(t.l);
+            (nl >= 0.05 && n.dot(t.v) >= 0.05).then(|| {
                 grey_of(t) * t.l.z.max(crate::model::measurement::MIN_Z_DOT_L) / nl - albedo
             })
         };
@@ -585,12 +565,15 @@ impl LobeQuadratic {
             if r <= floor {
                 continue;
             }
-            let Some((_, p, qq, g)) = q.geometry(t) else {
+            let h = frame.to_local(t.l + t.v);
+            if h.z <= 1e-3 {
                 continue;
-            };
+            }
             used += 1;
-            let (p, qq) = (f64::from(p), f64::from(qq));
-            let z = f64::from((r * g).ln());
+            // ln(r h_z^4 / h.h) against the slopes (p, q).
+            let hz2 = h.z * h.z;
+            let (p, qq) = (f64::from(h.x / h.z), f64::from(h.y / h.z));
+            let z = f64::from((r * hz2 * hz2 / h.dot(h)).ln());
             let w = f64::from(r) * f64::from(r);
             let x = [1.0, p, qq, p * p, p * qq, qq * qq];
             for a in 0..6 {
@@ -608,7 +591,6 @@ impl LobeQuadratic {
                 ata[a][b] = ata[b][a];
             }
         }
-
         let mut m = [[0.0f64; MAX_PARAMS]; MAX_PARAMS];
         let mut rhs = [0.0f64; MAX_PARAMS];
         for a in 0..6 {
@@ -616,7 +598,9 @@ impl LobeQuadratic {
             rhs[a] = atb[a];
         }
         let c = cholesky_solve(&m, &rhs, 6)?;
-        q.c.copy_from_slice(&c[..6]);
+        let q = Self {
+            c: std::array::from_fn(|i| c[i]),
+        };
         let (a11, a12, a22) = q.form();
         (a11 > 0.0 && a22 > 0.0 && a11 * a22 - a12 * a12 > 0.0).then_some(q)
     }
