@@ -8,6 +8,7 @@ use crate::io::observations::is_valid;
 use crate::io::ubofab::Material;
 use crate::model::Vec3;
 use crate::model::frame::geometric_normal;
+use crate::model::measurement::LUMINANCE_WEIGHTS;
 use crate::model::visibility::HeightField;
 use crate::rerender::{Stack, observations};
 
@@ -90,6 +91,9 @@ fn confidence(n_g: Vec3, l: Vec3, v: Vec3, visible: bool) -> f32 {
 pub struct ScannerSource<'a> {
     material: &'a Material,
     obs: Vec<(Stack, usize, crate::rerender::Observation)>,
+    /// Per pan image: the colour image of the same capture where the pan
+    /// image's grey weights are not luminance (a colour-filtered LED, SPEC 2.1).
+    filtered_colour: Vec<Option<usize>>,
     height_mm: Vec<f32>,
     pitch: (f32, f32),
     max_height_mm: f32,
@@ -109,9 +113,21 @@ impl<'a> ScannerSource<'a> {
             material.info.size_mm.1 / material.height as f32,
         );
         let max_height_mm = crate::model::visibility::max_height(&height_mm);
+        let mut filtered_colour = vec![None; material.pan_names.len()];
+        for (k, &idx) in material.calibration.poly2pan_indices.iter().enumerate() {
+            // The loader checked that index and colour image agree (same
+            // camera, LED and rotation); only images with other weights matter.
+            if k < material.poly_names.len()
+                && let Some(slot) = idx.checked_sub(1).and_then(|j| filtered_colour.get_mut(j))
+                && material.pan_weights[idx - 1] != LUMINANCE_WEIGHTS
+            {
+                *slot = Some(k);
+            }
+        }
         Self {
             material,
             obs,
+            filtered_colour,
             height_mm,
             pitch,
             max_height_mm,
@@ -183,12 +199,32 @@ impl ObservationSource for ScannerSource<'_> {
                     if !is_valid(value) {
                         continue;
                     }
+                    // The grey stage fits luminance. A pan image taken under a
+                    // colour-filtered LED holds its filter's weighted sum of
+                    // RGB instead, which on a coloured material differs from
+                    // luminance by a factor (0.58 on a reddish stone under a
+                    // blue filter): take the luminance of its colour image.
+                    let (value, weights) = match self.filtered_colour[*k] {
+                        None => (value.to_f32(), o.weights),
+                        Some(c) => {
+                            let rgb = [0, 1, 2].map(|ch| m.poly.get(3 * c + ch, col, row));
+                            if !rgb.iter().all(|&x| is_valid(x)) {
+                                continue;
+                            }
+                            let lum = LUMINANCE_WEIGHTS
+                                .iter()
+                                .zip(rgb)
+                                .map(|(w, x)| w * x.to_f32())
+                                .sum();
+                            (lum, LUMINANCE_WEIGHTS)
+                        }
+                    };
                     let weight = confidence(n_g, l, v, field.visible(col, row, l));
                     out.grey.push(GreyObs {
                         l,
                         v,
-                        weights: o.weights,
-                        value: value.to_f32(),
+                        weights,
+                        value,
                         weight,
                         norm: scanner_norm(l),
                     });

@@ -20,7 +20,7 @@
 //! (scale 3) so that remaining shadows and inter-reflections do not pull the lobe.
 
 use super::lm::{self, LmSettings, LmWorkspace, MAX_PARAMS, Problem};
-use super::observations::{ColourObs, GreyObs, ObservationSource, PixelObs};
+use super::observations::{GreyObs, ObservationSource, PixelObs};
 use crate::model::frame::LocalFrame;
 use crate::model::ward::{
     LOBE_CUTOFF, LobeGeometry, LobeWidths, SIGMA_MAX, SIGMA_MIN, specular_lobe,
@@ -213,6 +213,7 @@ fn noise_scale(m: f32) -> f64 {
 /// solution or on an edge: every candidate is tried). Also returns the specular
 /// basis energy `sum w s^2`, so callers can tell an unobserved lobe, and the
 /// cost at the solution.
+#[cfg(test)]
 fn two_term_nnls(
     rows: impl Iterator<Item = (f64, f64, f64, f64)>,
     b_max: f64,
@@ -761,52 +762,185 @@ pub fn canonical(mut l: Lobe) -> Lobe {
     l
 }
 
-/// The colour stage: RGB a_d and a_s given the lobe.
+/// The colour stage: RGB a_d and a_s given the lobe, by one linear least-squares
+/// solve over all six albedos and every observation: a colour observation's
+/// channel `c` is `a_d[c] d + a_s[c] s`, a grey one the weighted sum
+/// `sum_c w_c (a_d[c] d + a_s[c] s)` with its image's RGB-to-grey weights. The
+/// grey images (most of them, and most of those that see the lobe) thus pin the
+/// albedos' luminance, the colour images their chroma. A narrow lobe is often
+/// seen by no colour image, or by one or two whose value a small error of the
+/// lobe's width changes by a factor: a weak ridge ([`COLOUR_RIDGE`]) towards the
+/// grey stage's albedos (white) keeps what the colour images cannot tell.
+/// Bounds: `0 <= a_d <= 1`, `0 <= a_s F0 <= 1` (SPEC 3.1).
 fn colour_stage(lobe: &Lobe, px: &PixelObs) -> ([f32; 3], [f32; 3]) {
     if px.colour.is_empty() {
         return ([lobe.a_d; 3], [lobe.a_s; 3]);
     }
     let frame = LocalFrame::new(px.tangent, lobe.normal, lobe.alpha);
-    let bases: Vec<(f32, f32, &ColourObs)> = px
-        .colour
-        .iter()
-        .map(|o| {
-            let (d, s) = basis(lobe, &frame, o.l, o.v, o.norm);
-            (d, s, o)
-        })
-        .collect();
-    let mut a_d = [0.0; 3];
-    let mut a_s = [0.0; 3];
-    for c in 0..3 {
-        let rows = bases.iter().map(|(d, s, o)| {
+    let mut m = [[0.0f64; MAX_PARAMS]; MAX_PARAMS];
+    let mut b = [0.0f64; MAX_PARAMS];
+    let mut add = |row: &[f64; 6], value: f64, w: f64| {
+        for i in 0..6 {
+            if row[i] == 0.0 {
+                continue;
+            }
+            b[i] += w * row[i] * value;
+            for j in 0..6 {
+                m[i][j] += w * row[i] * row[j];
+            }
+        }
+    };
+    for o in &px.grey {
+        let (d, s) = basis(lobe, &frame, o.l, o.v, o.norm);
+        let (d, s) = (f64::from(d), f64::from(s));
+        let ns = noise_scale(o.value);
+        let wt = o.weights.map(f64::from);
+        let row = [
+            wt[0] * d,
+            wt[1] * d,
+            wt[2] * d,
+            wt[0] * s,
+            wt[1] * s,
+            wt[2] * s,
+        ];
+        add(&row, f64::from(o.value), f64::from(o.weight) / (ns * ns));
+    }
+    for o in &px.colour {
+        let (d, s) = basis(lobe, &frame, o.l, o.v, o.norm);
+        let (d, s) = (f64::from(d), f64::from(s));
+        for c in 0..3 {
+            if o.weight[c] <= 0.0 {
+                continue;
+            }
             let ns = noise_scale(o.rgb[c]);
-            (
-                f64::from(*d),
-                f64::from(*s),
+            let mut row = [0.0; 6];
+            row[c] = d;
+            row[3 + c] = s;
+            add(
+                &row,
                 f64::from(o.rgb[c]),
                 f64::from(o.weight[c]) / (ns * ns),
-            )
-        });
-        if bases.iter().all(|(_, _, o)| o.weight[c] <= 0.0) {
-            a_d[c] = lobe.a_d;
-            a_s[c] = lobe.a_s;
-            continue;
-        }
-        // a_s F0 <= 1 (SPEC 3.1).
-        let b_max = 1.0 / f64::from(lobe.f0.max(1e-3));
-        let (a, b, spec_energy, _) = two_term_nnls(rows.clone(), b_max);
-        if spec_energy <= 1e-9 {
-            // No colour observation sees the lobe: a_s is not observable in
-            // colour, so keep the grey value and fit a_d alone.
-            let (a, _, _, _) = two_term_nnls(rows.map(|(d, _, m, w)| (d, 0.0, m, w)), 0.0);
-            a_d[c] = a as f32;
-            a_s[c] = lobe.a_s;
-        } else {
-            a_d[c] = a as f32;
-            a_s[c] = b as f32;
+            );
         }
     }
-    (a_d, a_s)
+    let prior = [
+        f64::from(lobe.a_d),
+        f64::from(lobe.a_d),
+        f64::from(lobe.a_d),
+        f64::from(lobe.a_s),
+        f64::from(lobe.a_s),
+        f64::from(lobe.a_s),
+    ];
+    // The diffuse albedo is seen by every colour image: its ridge only keeps
+    // the system definite.
+    for (block, strength) in [(0, 1e-6), (3, COLOUR_RIDGE)] {
+        let scale = (0..3).map(|c| m[block + c][block + c]).sum::<f64>() / 3.0;
+        let ridge = strength * scale + 1e-12;
+        for c in block..block + 3 {
+            m[c][c] += ridge;
+            b[c] += ridge * prior[c];
+        }
+    }
+    let upper = [
+        1.0,
+        1.0,
+        1.0,
+        1.0 / f64::from(lobe.f0.max(1e-3)),
+        1.0 / f64::from(lobe.f0.max(1e-3)),
+        1.0 / f64::from(lobe.f0.max(1e-3)),
+    ];
+    let x = box_least_squares(&m, &b, &upper).unwrap_or(prior);
+    let f = |i: usize| x[i] as f32;
+    ([f(0), f(1), f(2)], [f(3), f(4), f(5)])
+}
+
+/// Strength of the colour stage's ridge on the specular albedo, as a fraction of
+/// the mean diagonal of its block of the normal equations.
+const COLOUR_RIDGE: f64 = 1e-3;
+
+/// Minimises `x^T M x / 2 - b^T x` (M positive definite, 6 x 6) over the box
+/// `0 <= x <= upper` by a primal active-set method: from a feasible point, solve
+/// for the free variables with the others on their bounds; step towards that
+/// solution as far as the box allows (fixing the variable that stops the step),
+/// and when the free solution is inside, release the bound variable whose
+/// gradient points most into the box, until none does.
+fn box_least_squares(
+    m: &[[f64; MAX_PARAMS]; MAX_PARAMS],
+    b: &[f64; MAX_PARAMS],
+    upper: &[f64; 6],
+) -> Option<[f64; 6]> {
+    const N: usize = 6;
+    // Start from the unconstrained solution clamped into the box, with the
+    // clamped variables on their bounds.
+    let full = lm::cholesky_solve(m, b, N)?;
+    let mut x = [0.0f64; N];
+    let mut free = [true; N];
+    for i in 0..N {
+        if !full[i].is_finite() {
+            return None;
+        }
+        x[i] = full[i].clamp(0.0, upper[i]);
+        free[i] = x[i] == full[i];
+    }
+    for _ in 0..8 * N {
+        let idx: Vec<usize> = (0..N).filter(|&i| free[i]).collect();
+        let mut mr = [[0.0f64; MAX_PARAMS]; MAX_PARAMS];
+        let mut br = [0.0f64; MAX_PARAMS];
+        for (a, &i) in idx.iter().enumerate() {
+            br[a] = b[i];
+            for j in (0..N).filter(|&j| !free[j]) {
+                br[a] -= m[i][j] * x[j];
+            }
+            for (c, &j) in idx.iter().enumerate() {
+                mr[a][c] = m[i][j];
+            }
+        }
+        let sol = lm::cholesky_solve(&mr, &br, idx.len())?;
+        // The longest step towards the free solution that stays in the box.
+        let mut t = 1.0f64;
+        let mut stop = None;
+        for (a, &i) in idx.iter().enumerate() {
+            let d = sol[a] - x[i];
+            let limit = if d < 0.0 {
+                x[i] / -d
+            } else if d > 0.0 {
+                (upper[i] - x[i]) / d
+            } else {
+                f64::INFINITY
+            };
+            if limit < t {
+                t = limit;
+                stop = Some(i);
+            }
+        }
+        for (a, &i) in idx.iter().enumerate() {
+            x[i] += t * (sol[a] - x[i]);
+        }
+        if let Some(i) = stop {
+            x[i] = if sol[idx.iter().position(|&j| j == i)?] < x[i] {
+                0.0
+            } else {
+                upper[i]
+            };
+            x[i] = x[i].clamp(0.0, upper[i]);
+            free[i] = false;
+            continue;
+        }
+        // Inside: release the bound variable that most wants to move inwards.
+        let mut release: Option<(usize, f64)> = None;
+        for i in (0..N).filter(|&i| !free[i]) {
+            let g: f64 = (0..N).map(|j| m[i][j] * x[j]).sum::<f64>() - b[i];
+            let inwards = if x[i] <= 0.0 { -g } else { g };
+            if inwards > 1e-12 * (1.0 + b[i].abs()) && release.is_none_or(|(_, r)| inwards > r) {
+                release = Some((i, inwards));
+            }
+        }
+        match release {
+            Some((i, _)) => free[i] = true,
+            None => break,
+        }
+    }
+    Some(x)
 }
 
 /// The fit of one pixel.
@@ -1062,6 +1196,53 @@ pub fn check_init(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The six-albedo solve meets the box's optimality (KKT) conditions: the
+    /// gradient vanishes at free variables and points outwards at bound ones.
+    #[test]
+    fn six_albedo_box_solve_meets_the_optimality_conditions() {
+        let mut rng = 0x2545_f491_u64;
+        let mut next = || {
+            rng ^= rng << 13;
+            rng ^= rng >> 7;
+            rng ^= rng << 17;
+            (rng >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for _ in 0..200 {
+            // M = A^T A + eps I from random rows; b from a target outside the box
+            // in some coordinates.
+            let mut m = [[0.0; MAX_PARAMS]; MAX_PARAMS];
+            let mut b = [0.0; MAX_PARAMS];
+            let target: Vec<f64> = (0..6).map(|_| 3.0 * next() - 1.0).collect();
+            for _ in 0..10 {
+                let row: Vec<f64> = (0..6).map(|_| next() - 0.3).collect();
+                let y: f64 = row.iter().zip(&target).map(|(a, t)| a * t).sum();
+                for i in 0..6 {
+                    b[i] += row[i] * y;
+                    for j in 0..6 {
+                        m[i][j] += row[i] * row[j];
+                    }
+                }
+            }
+            for (i, row) in m.iter_mut().enumerate().take(6) {
+                row[i] += 1e-3;
+            }
+            let upper = [1.0, 1.0, 1.0, 1.5, 1.5, 1.5];
+            let x = box_least_squares(&m, &b, &upper).unwrap();
+            for i in 0..6 {
+                let g: f64 = (0..6).map(|j| m[i][j] * x[j]).sum::<f64>() - b[i];
+                assert!((0.0..=upper[i]).contains(&x[i]), "{x:?}");
+                let tol = 1e-6 * (1.0 + b.iter().map(|v| v.abs()).sum::<f64>());
+                if x[i] <= 0.0 {
+                    assert!(g >= -tol, "lower bound {i}: gradient {g}");
+                } else if x[i] >= upper[i] {
+                    assert!(g <= tol, "upper bound {i}: gradient {g}");
+                } else {
+                    assert!(g.abs() <= tol, "free {i}: gradient {g} at {x:?}");
+                }
+            }
+        }
+    }
 
     #[test]
     fn box_least_squares_respects_bounds_and_finds_the_interior() {

@@ -194,3 +194,65 @@ fn fits_a_directional_light_capture() {
         }
     }
 }
+
+/// The onyx: a coloured stone with a narrow lobe (sigma 0.02, seen by few
+/// images). Its grey stage needs the colour-filtered pan images read as
+/// luminance, and its colour stage the grey images' luminance of the lobe
+/// (before both, its MAD was 33x the ground truth's).
+#[test]
+fn fits_a_coloured_narrow_lobe() {
+    use svbrdf_inspector::sim::families::{Family, generate};
+    use svbrdf_inspector::sim::scanner::{ScanSettings, scan_material};
+    let t = TempDir::new("ref-fit-onyx");
+    let dir = t.path().join("mat0001");
+    let maps = generate(Family::Onyx, 16, 7);
+    scan_material(
+        &dir,
+        "mat0001",
+        Family::Onyx,
+        &maps,
+        7,
+        &ScanSettings {
+            lls: false,
+            ..ScanSettings::default()
+        },
+        &mut |_| true,
+    )
+    .unwrap();
+    let m = Material::load(&dir, LoadOptions::default(), &mut |_| true).unwrap();
+    let (gt, _) = read_fit(&dir.join("fits/ground-truth")).unwrap();
+    let src = ScannerSource::new(&m);
+    let (fit, _) = fit_source(
+        &src,
+        None,
+        &ReferenceSettings::default(),
+        &|_| true,
+        &|_| {},
+    )
+    .unwrap();
+    let acc = clean_accuracy(&src, &fit, &gt);
+    let cmp_fit = compare_stacks(&m, Some(&fit), None, &|_| true).unwrap();
+    let cmp_gt = compare_stacks(&m, Some(&gt), None, &|_| true).unwrap();
+    let (mad_fit, mad_gt) = (
+        cmp_fit.measured_reference.unwrap().mad(1.0),
+        cmp_gt.measured_reference.unwrap().mad(1.0),
+    );
+    println!(
+        "onyx: normal {:.3} deg, a_d MAE {:.4}, log sigma MAE {:.4}, MAD fit/GT {:.3}",
+        acc.normal_deg,
+        acc.diffuse_mae,
+        acc.log_sigma_mae,
+        mad_fit / mad_gt
+    );
+    assert!(acc.normal_deg < 1.0, "normal error {}", acc.normal_deg);
+    assert!(acc.diffuse_mae < 0.005, "a_d MAE {}", acc.diffuse_mae);
+    assert!(
+        acc.log_sigma_mae < 0.2,
+        "log sigma MAE {}",
+        acc.log_sigma_mae
+    );
+    assert!(
+        mad_fit <= 1.2 * mad_gt,
+        "MAD {mad_fit} vs ground truth {mad_gt}"
+    );
+}
