@@ -4,5 +4,6 @@
 
 pub mod accuracy;
 pub mod lm;
+pub mod lobe;
 pub mod observations;
 pub mod reference;

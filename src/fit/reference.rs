@@ -20,6 +20,7 @@
 //! (scale 3) so that remaining shadows and inter-reflections do not pull the lobe.
 
 use super::lm::{self, LmSettings, LmWorkspace, MAX_PARAMS, Problem};
+use super::lobe::LobeQuadratic;
 use super::observations::{GreyObs, ObservationSource, PixelObs};
 use crate::model::frame::LocalFrame;
 use crate::model::ward::{
@@ -454,6 +455,50 @@ fn coarse_search(obs: &[GreyObs], tangent: Vec3, normal: Vec3, keep: usize) -> V
         }
     }
     out
+}
+
+/// A start from the closed-form lobe estimate ([`LobeQuadratic`]) given the best
+/// coarse candidate's albedo and normal: the lobe's widths and orientation as the
+/// quadratic implies them (any alpha, any anisotropy, where the grid has four
+/// alphas and five widths), the normal moved to the lobe's centre, and a_d, a_s
+/// solved for that lobe; with its cost, or `None` where no lobe is implied.
+fn lobe_estimate_start(obs: &[GreyObs], tangent: Vec3, coarse: &Lobe) -> Option<(f64, Lobe)> {
+    let n = coarse.normal;
+    let q = LobeQuadratic::fit(
+        obs,
+        |o| (o.l, o.v, o.value / o.norm),
+        coarse.a_d,
+        n,
+        tangent,
+    )?;
+    let [_, ln_sx, ln_sy, cos2, sin2, p0, q0, _] = q.features();
+    let frame = LocalFrame::new(tangent, n, 0.0);
+    let normal = (frame.t * p0 + frame.b * q0 + n).normalize();
+    if normal.z <= 0.05 {
+        return None;
+    }
+    let mut lobe = Lobe {
+        a_d: coarse.a_d,
+        a_s: 1.0,
+        f0: COARSE_F0,
+        sigma_x: ln_sx.exp(),
+        sigma_y: ln_sy.exp(),
+        alpha: 0.5 * sin2.atan2(cos2),
+        normal,
+    };
+    let frame = LocalFrame::new(tangent, normal, lobe.alpha);
+    let mut sums = NnlsSums::default();
+    for o in obs {
+        let (d, s) = basis(&lobe, &frame, o.l, o.v, o.norm);
+        let ns = noise_scale(o.value);
+        let w = f64::from(o.weight) / (ns * ns);
+        sums.add_diffuse(f64::from(d), f64::from(o.value), w);
+        sums.add_specular(f64::from(d), f64::from(s), f64::from(o.value), w);
+    }
+    let (a, b, _, cost) = sums.solve(1.0 / f64::from(COARSE_F0));
+    lobe.a_d = a as f32;
+    lobe.a_s = b as f32;
+    Some((cost, lobe))
 }
 
 /// The achromatic stage's least-squares problem over the parameters of
@@ -996,6 +1041,13 @@ pub fn fit_pixel(
         )
     };
 
+    let mut starts = starts;
+    if init.is_none()
+        && let Some(start) = lobe_estimate_start(&px.grey, px.tangent, &starts[0].1)
+    {
+        let at = starts.partition_point(|(c, _)| *c <= start.0);
+        starts.insert(at, start);
+    }
     let t1 = Instant::now();
     let mut best: Option<(f64, Lobe, usize)> = None;
     for (k, (_, start)) in starts.iter().enumerate() {

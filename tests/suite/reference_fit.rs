@@ -195,23 +195,23 @@ fn fits_a_directional_light_capture() {
     }
 }
 
-/// The onyx: a coloured stone with a narrow lobe (sigma 0.02, seen by few
-/// images). Its grey stage needs the colour-filtered pan images read as
-/// luminance, and its colour stage the grey images' luminance of the lobe
-/// (before both, its MAD was 33x the ground truth's).
-#[test]
-fn fits_a_coloured_narrow_lobe() {
-    use svbrdf_inspector::sim::families::{Family, generate};
+/// Simulates a 16 x 16 material of `family`, fits it and returns
+/// (clean-pixel accuracy, MAD(measured, fit) / MAD(measured, ground truth)).
+fn fit_family(
+    family: svbrdf_inspector::sim::families::Family,
+    seed: u64,
+) -> (svbrdf_inspector::fit::accuracy::CleanAccuracy, f64) {
+    use svbrdf_inspector::sim::families::generate;
     use svbrdf_inspector::sim::scanner::{ScanSettings, scan_material};
-    let t = TempDir::new("ref-fit-onyx");
+    let t = TempDir::new("ref-fit-family");
     let dir = t.path().join("mat0001");
-    let maps = generate(Family::Onyx, 16, 7);
+    let maps = generate(family, 16, seed);
     scan_material(
         &dir,
         "mat0001",
-        Family::Onyx,
+        family,
         &maps,
-        7,
+        seed,
         &ScanSettings {
             lls: false,
             ..ScanSettings::default()
@@ -233,17 +233,25 @@ fn fits_a_coloured_narrow_lobe() {
     let acc = clean_accuracy(&src, &fit, &gt);
     let cmp_fit = compare_stacks(&m, Some(&fit), None, &|_| true).unwrap();
     let cmp_gt = compare_stacks(&m, Some(&gt), None, &|_| true).unwrap();
-    let (mad_fit, mad_gt) = (
-        cmp_fit.measured_reference.unwrap().mad(1.0),
-        cmp_gt.measured_reference.unwrap().mad(1.0),
-    );
+    let ratio =
+        cmp_fit.measured_reference.unwrap().mad(1.0) / cmp_gt.measured_reference.unwrap().mad(1.0);
     println!(
-        "onyx: normal {:.3} deg, a_d MAE {:.4}, log sigma MAE {:.4}, MAD fit/GT {:.3}",
+        "{}: normal {:.3} deg, a_d MAE {:.4}, log sigma MAE {:.4}, MAD fit/GT {ratio:.3}",
+        family.name(),
         acc.normal_deg,
         acc.diffuse_mae,
         acc.log_sigma_mae,
-        mad_fit / mad_gt
     );
+    (acc, ratio)
+}
+
+/// The onyx: a coloured stone with a narrow lobe (sigma 0.02, seen by few
+/// images). Its grey stage needs the colour-filtered pan images read as
+/// luminance, and its colour stage the grey images' luminance of the lobe
+/// (before both, its MAD was 24x the ground truth's here).
+#[test]
+fn fits_a_coloured_narrow_lobe() {
+    let (acc, ratio) = fit_family(svbrdf_inspector::sim::families::Family::Onyx, 7);
     assert!(acc.normal_deg < 1.0, "normal error {}", acc.normal_deg);
     assert!(acc.diffuse_mae < 0.005, "a_d MAE {}", acc.diffuse_mae);
     assert!(
@@ -251,8 +259,20 @@ fn fits_a_coloured_narrow_lobe() {
         "log sigma MAE {}",
         acc.log_sigma_mae
     );
+    assert!(ratio <= 1.2, "MAD ratio {ratio}");
+}
+
+/// Brushed metal: a narrow anisotropic lobe (0.02 x 0.15) whose orientation lies
+/// between the coarse grid's four alphas; the closed-form lobe estimate starts
+/// LM at it (without that start, this material's MAD ratio is 5.0).
+#[test]
+fn fits_a_narrow_anisotropic_lobe_off_the_grid() {
+    let (acc, ratio) = fit_family(svbrdf_inspector::sim::families::Family::BrushedMetal, 6);
+    assert!(acc.normal_deg < 1.0, "normal error {}", acc.normal_deg);
     assert!(
-        mad_fit <= 1.2 * mad_gt,
-        "MAD {mad_fit} vs ground truth {mad_gt}"
+        acc.log_sigma_mae < 0.1,
+        "log sigma MAE {}",
+        acc.log_sigma_mae
     );
+    assert!(ratio <= 1.2, "MAD ratio {ratio}");
 }
