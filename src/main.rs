@@ -120,6 +120,10 @@ enum Command {
         /// Worker threads (default: all cores).
         #[arg(long)]
         threads: Option<usize>,
+        /// With --method reference: weight of the isotropy prior in noise units per
+        /// factor e between sigma_x and sigma_y (0 turns it off).
+        #[arg(long)]
+        isotropy: Option<f64>,
     },
     /// Train the learned fit's network on a set with label fits (simulated ground truth or reference fits).
     Train {
@@ -359,11 +363,17 @@ fn render(
     Ok(())
 }
 
-fn fit_command(material: &Path, out: &Path, init: Option<&Path>, compare_cold: bool) -> Result<()> {
+fn fit_command(
+    material: &Path,
+    out: &Path,
+    init: Option<&Path>,
+    compare_cold: bool,
+    settings: &svbrdf_inspector::fit::reference::ReferenceSettings,
+) -> Result<()> {
     use svbrdf_inspector::fit::observations::{
         DirectionalSource, ObservationSource, ScannerSource,
     };
-    use svbrdf_inspector::fit::reference::{ReferenceSettings, fit_source};
+    use svbrdf_inspector::fit::reference::fit_source;
     use svbrdf_inspector::io::directional::DirectionalCapture;
     use svbrdf_inspector::io::maps_folder::{Producer, write_fit};
     let t_load = std::time::Instant::now();
@@ -385,7 +395,6 @@ fn fit_command(material: &Path, out: &Path, init: Option<&Path>, compare_cold: b
         }
         None => None,
     };
-    let settings = ReferenceSettings::default();
     let total = source.width() * source.height();
     let last = std::sync::atomic::AtomicUsize::new(0);
     let progress = |p: svbrdf_inspector::fit::reference::FitProgress| {
@@ -399,7 +408,7 @@ fn fit_command(material: &Path, out: &Path, init: Option<&Path>, compare_cold: b
     let (maps, stats) = fit_source(
         source.as_ref(),
         init_maps.as_ref(),
-        &settings,
+        settings,
         &progress,
         &|_| {},
     )
@@ -426,9 +435,11 @@ fn fit_command(material: &Path, out: &Path, init: Option<&Path>, compare_cold: b
         stats.pixels as f64 / seconds
     );
     println!(
-        "iterations per pixel {:.1}; best coarse start won {:.1} %; final/initial cost {:.3}",
+        "iterations per pixel {:.1}; lowest-cost start won {:.1} %; lobe-estimate start won {:.1} % (lowest-cost in {:.1} %); final/initial cost {:.3}",
         stats.iterations as f64 / px,
         100.0 * stats.first_start_won as f64 / px,
+        100.0 * stats.lobe_start_won as f64 / px,
+        100.0 * stats.lobe_start_first as f64 / px,
         stats.cost_ratio_sum / px
     );
     println!(
@@ -437,8 +448,8 @@ fn fit_command(material: &Path, out: &Path, init: Option<&Path>, compare_cold: b
     );
     if compare_cold {
         let t = std::time::Instant::now();
-        let (cold, cold_stats) = fit_source(source.as_ref(), None, &settings, &|_| true, &|_| {})
-            .context("cancelled")?;
+        let (cold, cold_stats) =
+            fit_source(source.as_ref(), None, settings, &|_| true, &|_| {}).context("cancelled")?;
         let cold_seconds = t.elapsed().as_secs_f64();
         let moved = svbrdf_inspector::metrics::param_errors(&maps, &cold).context("sizes")?;
         println!("{:<8} {:>12} {:>10}", "start", "iterations", "seconds");
@@ -702,6 +713,7 @@ fn main() -> Result<()> {
             init,
             compare_cold,
             threads,
+            isotropy,
         }) => {
             if method == "learned" {
                 if init.is_some() {
@@ -716,7 +728,14 @@ fn main() -> Result<()> {
                 .num_threads(threads.unwrap_or(0))
                 .thread_name(|i| format!("fit-{i}"))
                 .build()?;
-            pool.install(|| fit_command(&material, &out, init.as_deref(), compare_cold))
+            let mut settings = svbrdf_inspector::fit::reference::ReferenceSettings::default();
+            if let Some(w) = isotropy {
+                if !(w.is_finite() && w >= 0.0) {
+                    bail!("--isotropy {w}: expected a weight >= 0");
+                }
+                settings.isotropy = w;
+            }
+            pool.install(|| fit_command(&material, &out, init.as_deref(), compare_cold, &settings))
         }
         Some(Command::Eval {
             set,

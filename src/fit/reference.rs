@@ -53,6 +53,26 @@ pub struct ReferenceSettings {
     /// ones (slower; for comparison in `bench`).
     #[serde(default)]
     pub finite_differences: bool,
+    /// Weight of the isotropy prior, a residual `w (ln sigma_x - ln sigma_y)` in
+    /// noise units beside the observations' ([`default_isotropy`]); 0 turns it
+    /// off.
+    #[serde(default = "default_isotropy")]
+    pub isotropy: f64,
+}
+
+/// The isotropy prior's weight: three noise units (the robust loss's scale) per
+/// factor e between the widths. Where the images pin the lobe's shape (its
+/// curvature is seen along both axes), changing it costs the data hundreds of
+/// noise units and the prior is nothing beside that (brushed metal, 0.02 x 0.15:
+/// ln sigma error 0.001 with or without it). Where a narrow lobe is seen by one
+/// or two LEDs (the onyx, sigma 0.02), the data fix only the lobe's area and
+/// peak, and without the prior LM drifts along that valley towards the range's
+/// edge (0.010 x 0.045 for a true 0.02 x 0.02). Onyx ln sigma MAE on two sets
+/// (seed 11 at 128^2, seed 23 at 96^2): 0.077 / 0.079 without, 0.063 / 0.064 at
+/// weight 1, 0.041 / 0.041 at 3; no other family's figures moved beyond the
+/// third digit.
+fn default_isotropy() -> f64 {
+    3.0
 }
 
 /// 1e-4 of the cost: on the simulated sets a tighter tolerance (1e-7 was the
@@ -73,6 +93,7 @@ impl Default for ReferenceSettings {
             min_observations: 12,
             tolerance: default_tolerance(),
             finite_differences: false,
+            isotropy: default_isotropy(),
         }
     }
 }
@@ -111,8 +132,15 @@ pub struct FitStats {
     pub lm_seconds: f64,
     /// Seconds in the colour stage.
     pub colour_seconds: f64,
-    /// How often the best coarse candidate's LM won over the later starts.
+    /// How often LM from the lowest-cost start (coarse candidate or lobe
+    /// estimate) won over the later starts.
     pub first_start_won: u64,
+    /// Pixels whose winning start was the closed-form lobe estimate.
+    #[serde(default)]
+    pub lobe_start_won: u64,
+    /// Pixels where the lobe estimate was the lowest-cost start.
+    #[serde(default)]
+    pub lobe_start_first: u64,
     /// Model evaluations (observations x residual calls) inside LM.
     pub lm_evaluations: u64,
     /// Sum over pixels of the final cost relative to the best coarse candidate's
@@ -129,6 +157,8 @@ impl FitStats {
         self.lm_seconds += o.lm_seconds;
         self.colour_seconds += o.colour_seconds;
         self.first_start_won += o.first_start_won;
+        self.lobe_start_won += o.lobe_start_won;
+        self.lobe_start_first += o.lobe_start_first;
         self.cost_ratio_sum += o.cost_ratio_sum;
         self.lm_evaluations += o.lm_evaluations;
         self
@@ -510,6 +540,8 @@ fn lobe_estimate_start(obs: &[GreyObs], tangent: Vec3, coarse: &Lobe) -> Option<
 struct GreyProblem<'a> {
     obs: &'a [GreyObs],
     tangent: Vec3,
+    /// Weight of the isotropy prior, the residual after the observations'.
+    isotropy: f64,
     /// Cauchy loss scale.
     c: f64,
     /// Use forward differences for every column (kept for the bench and the
@@ -521,10 +553,17 @@ struct GreyProblem<'a> {
 }
 
 impl<'a> GreyProblem<'a> {
-    fn new(obs: &'a [GreyObs], tangent: Vec3, c: f64, finite_differences: bool) -> Self {
+    fn new(
+        obs: &'a [GreyObs],
+        tangent: Vec3,
+        c: f64,
+        isotropy: f64,
+        finite_differences: bool,
+    ) -> Self {
         Self {
             obs,
             tangent,
+            isotropy,
             c,
             finite_differences,
             scales: obs
@@ -532,6 +571,11 @@ impl<'a> GreyProblem<'a> {
                 .map(|o| f64::from(o.weight).sqrt() / noise_scale(o.value))
                 .collect(),
         }
+    }
+
+    /// Residuals: one per observation, then the isotropy prior's.
+    fn residual_count(&self) -> usize {
+        self.obs.len() + 1
     }
 
     /// Cauchy loss as a residual, `sign(e) sqrt(rho(e))` with
@@ -575,6 +619,9 @@ impl Problem for GreyProblem<'_> {
             let (d, s) = basis(&lobe, &frame, o.l, o.v, o.norm);
             let e = (f64::from(lobe.a_d * d + lobe.a_s * s) - f64::from(o.value)) * scale;
             *r = self.robust(e);
+        }
+        if let Some(r) = out.get_mut(self.obs.len()) {
+            *r = self.isotropy * (p[3] - p[4]);
         }
     }
 
@@ -757,6 +804,11 @@ impl GreyProblem<'_> {
             }
             visit(i, r, &row, true);
         }
+        // The isotropy prior, dense so that the solver sees its two columns.
+        let mut row = [0.0f64; GREY_PARAMS];
+        row[3] = self.isotropy;
+        row[4] = -self.isotropy;
+        visit(self.obs.len(), self.isotropy * (p[3] - p[4]), &row, true);
     }
 }
 
@@ -776,12 +828,13 @@ fn lm_fit(
         obs,
         tangent,
         settings.robust_scale,
+        settings.isotropy,
         settings.finite_differences,
     );
     let report = lm::solve_problem(
         &mut p,
         GREY_PARAMS,
-        obs.len(),
+        problem.residual_count(),
         ws,
         &LmSettings {
             max_iterations: settings.max_iterations,
@@ -1042,11 +1095,14 @@ pub fn fit_pixel(
     };
 
     let mut starts = starts;
+    let mut lobe_start = None;
     if init.is_none()
         && let Some(start) = lobe_estimate_start(&px.grey, px.tangent, &starts[0].1)
     {
         let at = starts.partition_point(|(c, _)| *c <= start.0);
         starts.insert(at, start);
+        lobe_start = Some(at);
+        stats.lobe_start_first += u64::from(at == 0);
     }
     let t1 = Instant::now();
     let mut best: Option<(f64, Lobe, usize)> = None;
@@ -1067,6 +1123,9 @@ pub fn fit_pixel(
     let lobe = canonical(lobe);
     if winner == 0 {
         stats.first_start_won += 1;
+    }
+    if lobe_start == Some(winner) {
+        stats.lobe_start_won += 1;
     }
     let init_cost = starts[0].0.max(1e-30);
     stats.cost_ratio_sum += grey_cost(&lobe, px.tangent, &px.grey) / init_cost;
@@ -1380,6 +1439,8 @@ mod tests {
     #[test]
     fn exact_jacobian_matches_central_differences() {
         let (obs, lobe) = synthetic_pixel(0.05);
+        // The observations' residuals and the isotropy prior's.
+        let m = obs.len() + 1;
         // Away from the data's own parameters, and at the start of the fit test.
         let starts = [
             Lobe {
@@ -1402,10 +1463,10 @@ mod tests {
         for start in starts {
             let p = to_params(&start);
             let jac = |fd: bool| {
-                let mut problem = GreyProblem::new(&obs, tangent, 3.0, fd);
-                let mut r = vec![0.0; obs.len()];
+                let mut problem = GreyProblem::new(&obs, tangent, 3.0, 1.0, fd);
+                let mut r = vec![0.0; m];
                 let mut scratch = r.clone();
-                let mut jac = vec![0.0; obs.len() * 8];
+                let mut jac = vec![0.0; m * 8];
                 problem.residuals(&p, &mut r);
                 let calls = problem.jacobian(&p, 8, &r, &mut jac, &mut scratch);
                 (jac, calls)
@@ -1416,9 +1477,9 @@ mod tests {
             // forward ones) of the single-precision model carry noise of about
             // 1e-4 of the Jacobian's largest entries (visible where a column is
             // truly zero, e.g. alpha's of an isotropic lobe).
-            let mut problem = GreyProblem::new(&obs, tangent, 3.0, true);
-            let mut fd = vec![0.0; obs.len() * 8];
-            let (mut plus, mut minus) = (vec![0.0; obs.len()], vec![0.0; obs.len()]);
+            let mut problem = GreyProblem::new(&obs, tangent, 3.0, 1.0, true);
+            let mut fd = vec![0.0; m * 8];
+            let (mut plus, mut minus) = (vec![0.0; m], vec![0.0; m]);
             for j in 0..8 {
                 // Small: a grazing light (n . l = 0.007) makes the residual
                 // strongly curved in the normal (h = 1e-3 is off by 5 % there).
@@ -1428,7 +1489,7 @@ mod tests {
                 pm[j] -= h;
                 problem.residuals(&pp, &mut plus);
                 problem.residuals(&pm, &mut minus);
-                for i in 0..obs.len() {
+                for i in 0..m {
                     fd[i * 8 + j] = (plus[i] - minus[i]) / (2.0 * h);
                 }
             }
@@ -1460,16 +1521,18 @@ mod tests {
     #[test]
     fn fused_pass_matches_residuals_and_jacobian() {
         let (obs, lobe) = synthetic_pixel(0.05);
+        // The observations' residuals and the isotropy prior's.
+        let m = obs.len() + 1;
         let tangent = Vec3::new(1.0, 0.0, 0.05).normalize();
-        let mut problem = GreyProblem::new(&obs, tangent, 3.0, false);
+        let mut problem = GreyProblem::new(&obs, tangent, 3.0, 1.0, false);
         let p = to_params(&rough_start(&lobe));
         let n = GREY_PARAMS;
-        let mut r = vec![0.0; obs.len()];
+        let mut r = vec![0.0; m];
         problem.residuals(&p, &mut r);
-        let mut jac = vec![0.0; obs.len() * n];
-        let mut scratch = vec![0.0; obs.len()];
+        let mut jac = vec![0.0; m * n];
+        let mut scratch = vec![0.0; m];
         problem.jacobian(&p, n, &r, &mut jac, &mut scratch);
-        let mut fused_r = vec![0.0; obs.len()];
+        let mut fused_r = vec![0.0; m];
         let mut jtj = [[0.0; MAX_PARAMS]; MAX_PARAMS];
         let mut jtr = [0.0; MAX_PARAMS];
         assert!(problem.residuals_and_normal_equations(&p, n, &mut fused_r, &mut jtj, &mut jtr));
@@ -1512,10 +1575,12 @@ mod tests {
             colour: Vec::new(),
             height_mm: 0.0,
         };
-        let fit = |fd: bool| {
+        let fit = |fd: bool, isotropy: f64| {
             let settings = ReferenceSettings {
                 finite_differences: fd,
                 max_iterations: 200,
+                // Exact data: no prior, so that the data's own minimum is found.
+                isotropy,
                 ..ReferenceSettings::default()
             };
             lm_fit(
@@ -1526,7 +1591,7 @@ mod tests {
                 &mut LmWorkspace::default(),
             )
         };
-        let ((a, ra), (b, rb)) = (fit(false), fit(true));
+        let ((a, ra), (b, rb)) = (fit(false, 0.0), fit(true, 0.0));
         for (fit, rep) in [(canonical(a), ra), (canonical(b), rb)] {
             assert!(rep.cost < 1e-3 * rep.initial_cost, "{rep:?}");
             assert!(
@@ -1538,5 +1603,13 @@ mod tests {
             );
         }
         assert!(ra.residual_calls < rb.residual_calls, "{ra:?} vs {rb:?}");
+        // The default isotropy prior moves a lobe that the images see (0.12 x
+        // 0.3 here) by little.
+        let (c, _) = fit(false, ReferenceSettings::default().isotropy);
+        let c = canonical(c);
+        let moved =
+            ((c.sigma_x / lobe.sigma_x).ln().abs()).max((c.sigma_y / lobe.sigma_y).ln().abs());
+        println!("isotropy prior: {c:?} vs {lobe:?}, ln sigma moved {moved:.4}");
+        assert!(moved < 0.02, "{c:?} vs {lobe:?}");
     }
 }
