@@ -7,10 +7,16 @@
 //! there an accepted step costs one pass over the observations, not two.
 //!
 //! A maintained crate (`levenberg-marquardt` on nalgebra) was the alternative; its
-//! generic matrix types allocate per problem and its residual trait wants a whole
-//! Jacobian matrix object per evaluation, which for hundreds of thousands of tiny
-//! 8-parameter problems costs more than the model itself. This solver keeps the
-//! inner loop in one place where the numbers can be measured (see `bench`).
+//! generic matrix types allocate per problem, its residual trait returns a whole
+//! Jacobian matrix per evaluation and it solves each step by a QR decomposition
+//! of that 388 x 8 matrix (MINPACK's method). Measured on one problem for both
+//! (8 parameters, 388 residuals, the same exact Jacobian, the same starts; a probe
+//! program outside this crate, one thread, 4000 pixels): `levenberg-marquardt`
+//! 0.14 took 1363 us per pixel, this solver 379 us (3.6x less), both to the same
+//! mean cost (1.3791e-3), where one pass of the model with its Jacobian costs
+//! 9 us. The crate also cannot take the fused residuals-and-normal-equations pass
+//! below. This solver keeps the inner loop in one place where the numbers can be
+//! measured (see `bench`).
 
 /// The most parameters a problem may have.
 pub const MAX_PARAMS: usize = 9;
