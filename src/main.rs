@@ -120,8 +120,9 @@ enum Command {
         /// Worker threads (default: all cores).
         #[arg(long)]
         threads: Option<usize>,
-        /// With --method reference: weight of the isotropy prior in noise units per
-        /// factor e between sigma_x and sigma_y (0 turns it off).
+        /// With --method reference: weight of the isotropy prior (noise units per
+        /// factor e between sigma_x and sigma_y) on pixels whose lobe fewer than 4
+        /// observations see; default 2, 0 turns it off.
         #[arg(long)]
         isotropy: Option<f64>,
     },
@@ -441,6 +442,10 @@ fn fit_command(
         100.0 * stats.lobe_start_won as f64 / px,
         100.0 * stats.lobe_start_first as f64 / px,
         stats.cost_ratio_sum / px
+    );
+    println!(
+        "isotropy prior on {:.1} % of the pixels (fewer than 4 observations see their lobe)",
+        100.0 * stats.isotropy_prior as f64 / px
     );
     println!(
         "cpu seconds: init {:.2}, LM {:.2}, colour {:.2}",

@@ -60,19 +60,20 @@ pub struct ReferenceSettings {
     pub isotropy: f64,
 }
 
-/// The isotropy prior's weight: three noise units (the robust loss's scale) per
-/// factor e between the widths. Where the images pin the lobe's shape (its
-/// curvature is seen along both axes), changing it costs the data hundreds of
-/// noise units and the prior is nothing beside that (brushed metal, 0.02 x 0.15:
-/// ln sigma error 0.001 with or without it). Where a narrow lobe is seen by one
-/// or two LEDs (the onyx, sigma 0.02), the data fix only the lobe's area and
-/// peak, and without the prior LM drifts along that valley towards the range's
-/// edge (0.010 x 0.045 for a true 0.02 x 0.02). Onyx ln sigma MAE on two sets
-/// (seed 11 at 128^2, seed 23 at 96^2): 0.077 / 0.079 without, 0.063 / 0.064 at
-/// weight 1, 0.041 / 0.041 at 3; no other family's figures moved beyond the
-/// third digit.
+/// The isotropy prior's weight: two noise units per factor e between the
+/// widths, applied only to pixels whose lobe fewer than [`LOBE_PARAMS`]
+/// observations see ([`lobe_support`]). A narrow lobe that one or two LEDs see
+/// (the onyx, sigma 0.02) fixes only its area and peak, and without a prior LM
+/// drifts along that valley to the range's edge (0.010 x 0.045 for a true 0.02 x
+/// 0.02). The prior is not free where the lobe is seen: it trades fit for
+/// isotropy, which a fabric's thread lobes do not have. Measured (onyx ln sigma
+/// MAE on test sets of seed 11 and 23; MAD(measured, fit) / MAD(measured, truth)
+/// of `bench --fit`'s 512^2 plain weave): no prior 0.077 / 0.079 / 1.013; weight 3
+/// on every pixel 0.041 / 0.041 / 1.116; gated as here, weight 1: 0.063 / - /
+/// 1.031, weight 2: 0.049 / 0.050 / 1.064, weight 3: 0.041 / - / 1.100. No other
+/// family's figures moved beyond the third digit.
 fn default_isotropy() -> f64 {
-    3.0
+    2.0
 }
 
 /// 1e-4 of the cost: on the simulated sets a tighter tolerance (1e-7 was the
@@ -141,6 +142,10 @@ pub struct FitStats {
     /// Pixels where the lobe estimate was the lowest-cost start.
     #[serde(default)]
     pub lobe_start_first: u64,
+    /// Pixels fitted with the isotropy prior (too few observations see the
+    /// lobe to fix its shape).
+    #[serde(default)]
+    pub isotropy_prior: u64,
     /// Model evaluations (observations x residual calls) inside LM.
     pub lm_evaluations: u64,
     /// Sum over pixels of the final cost relative to the best coarse candidate's
@@ -159,6 +164,7 @@ impl FitStats {
         self.first_start_won += o.first_start_won;
         self.lobe_start_won += o.lobe_start_won;
         self.lobe_start_first += o.lobe_start_first;
+        self.isotropy_prior += o.isotropy_prior;
         self.cost_ratio_sum += o.cost_ratio_sum;
         self.lm_evaluations += o.lm_evaluations;
         self
@@ -485,6 +491,23 @@ fn coarse_search(obs: &[GreyObs], tangent: Vec3, normal: Vec3, keep: usize) -> V
         }
     }
     out
+}
+
+/// Parameters of the lobe's height and shape (a_s, sigma_x, sigma_y, alpha):
+/// with fewer observations above the diffuse term than this, the lobe is not
+/// determined by them.
+const LOBE_PARAMS: usize = 4;
+
+/// Observations brighter than `start`'s diffuse term by more than three noise
+/// units: those that see the lobe.
+fn lobe_support(obs: &[GreyObs], tangent: Vec3, start: &Lobe) -> usize {
+    let frame = LocalFrame::new(tangent, start.normal, start.alpha);
+    obs.iter()
+        .filter(|o| {
+            let (d, _) = basis(start, &frame, o.l, o.v, o.norm);
+            f64::from(o.value - start.a_d * d) > 3.0 * noise_scale(o.value)
+        })
+        .count()
 }
 
 /// A start from the closed-form lobe estimate ([`LobeQuadratic`]) given the best
@@ -821,6 +844,7 @@ fn lm_fit(
     obs: &[GreyObs],
     tangent: Vec3,
     settings: &ReferenceSettings,
+    isotropy: f64,
     ws: &mut LmWorkspace,
 ) -> (Lobe, lm::LmReport) {
     let mut p = to_params(start);
@@ -828,7 +852,7 @@ fn lm_fit(
         obs,
         tangent,
         settings.robust_scale,
-        settings.isotropy,
+        isotropy,
         settings.finite_differences,
     );
     let report = lm::solve_problem(
@@ -1104,10 +1128,18 @@ pub fn fit_pixel(
         lobe_start = Some(at);
         stats.lobe_start_first += u64::from(at == 0);
     }
+    // The isotropy prior only where too few observations see the lobe to fix
+    // its shape.
+    let isotropy = if lobe_support(&px.grey, px.tangent, &starts[0].1) < LOBE_PARAMS {
+        stats.isotropy_prior += 1;
+        settings.isotropy
+    } else {
+        0.0
+    };
     let t1 = Instant::now();
     let mut best: Option<(f64, Lobe, usize)> = None;
     for (k, (_, start)) in starts.iter().enumerate() {
-        let (lobe, rep) = lm_fit(start, &px.grey, px.tangent, settings, ws);
+        let (lobe, rep) = lm_fit(start, &px.grey, px.tangent, settings, isotropy, ws);
         stats.iterations += rep.iterations as u64;
         stats.lm_evaluations += (rep.residual_calls * px.grey.len()) as u64;
         if best.as_ref().is_none_or(|b| rep.cost < b.0) {
@@ -1588,6 +1620,7 @@ mod tests {
                 &px.grey,
                 px.tangent,
                 &settings,
+                settings.isotropy,
                 &mut LmWorkspace::default(),
             )
         };

@@ -249,7 +249,7 @@ fn fit_family(
 /// images). Its grey stage needs the colour-filtered pan images read as
 /// luminance, its colour stage the grey images' luminance of the lobe (before
 /// both, its MAD was 24x the ground truth's here), and its widths the isotropy
-/// prior (ln sigma error 0.082 without, 0.044 with).
+/// prior (ln sigma error 0.082 without).
 #[test]
 fn fits_a_coloured_narrow_lobe() {
     let (acc, ratio) = fit_family(svbrdf_inspector::sim::families::Family::Onyx, 7);
