@@ -423,14 +423,26 @@ fn grey_of(t: &PixelToken) -> f32 {
 /// least squares on the grey values, colour from the ratio of the colour tokens'
 /// channels to their luminance): RGB albedo and the normal's x and y; then the
 /// specular lobe that the brighter tokens imply ([`lobe_estimate`], in the
-/// frame of that normal and the geometric `tangent`). One definition for
-/// training (on the sampled tokens) and inference (on all).
+/// frame of that normal and the geometric `tangent`). Pan tokens of a
+/// colour-filtered LED are left out of both: their value is the filter's
+/// weighted sum of RGB, not luminance (the colour token of the same capture
+/// carries it). One definition for training (on the sampled tokens) and
+/// inference (on all).
 #[must_use]
 pub fn pixel_inputs(
     slopes: [f32; 2],
     tangent: Vec3,
     tokens: &mut [PixelToken],
 ) -> [f32; PIXEL_INPUTS] {
+    // Luminance tokens first (order does not matter to the estimates).
+    let mut usable = 0;
+    for i in 0..tokens.len() {
+        if tokens[i].colour || tokens[i].weights == LUMINANCE_WEIGHTS {
+            tokens.swap(usable, i);
+            usable += 1;
+        }
+    }
+    let tokens = &mut tokens[..usable];
     let n = tokens.len();
     let keep = (n * 6 / 10).max(n.min(6));
     if keep > 0 && keep < n {
