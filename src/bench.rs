@@ -281,6 +281,11 @@ fn learned_rows(m: &Material, label: &str, rows: &mut Vec<Row>) -> anyhow::Resul
     ));
     rows.push(row("    CNN tiles and heads", stats.network_seconds, "s"));
     rows.push(row(
+        "    albedo solve (given the network's lobe)",
+        stats.albedo_seconds,
+        "s",
+    ));
+    rows.push(row(
         "    learned fit",
         (m.width * m.height) as f64 / secs,
         "pixels/s",

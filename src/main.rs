@@ -120,6 +120,10 @@ enum Command {
         /// Worker threads (default: all cores).
         #[arg(long)]
         threads: Option<usize>,
+        /// With --method learned: keep the network's own albedo maps instead of
+        /// solving them from the measurements given its lobe and normal.
+        #[arg(long)]
+        network_albedos: bool,
         /// With --method reference: weight of the isotropy prior (noise units per
         /// factor e between sigma_x and sigma_y) on pixels whose lobe fewer than 4
         /// observations see; default 2, 0 turns it off.
@@ -542,7 +546,12 @@ fn train_command(
     Ok(())
 }
 
-fn learned_fit_command(material: &Path, out: &Path, model: Option<&Path>) -> Result<()> {
+fn learned_fit_command(
+    material: &Path,
+    out: &Path,
+    model: Option<&Path>,
+    network_albedos: bool,
+) -> Result<()> {
     use svbrdf_inspector::io::maps_folder::write_fit;
     use svbrdf_inspector::learned::tokens::TokenSource;
     use svbrdf_inspector::learned::{LearnedModel, Variant, fit_learned};
@@ -552,6 +561,8 @@ fn learned_fit_command(material: &Path, out: &Path, model: Option<&Path>) -> Res
         Some(p) if p.as_os_str() == "patch" => LearnedModel::shipped(Variant::Patch)?,
         Some(p) => LearnedModel::load(p)?,
     };
+    let mut model = model;
+    model.solve_albedos = !network_albedos;
     let t_load = std::time::Instant::now();
     let (mat, capture);
     let source = if material.join("filenames.txt").is_file() {
@@ -587,11 +598,12 @@ fn learned_fit_command(material: &Path, out: &Path, model: Option<&Path>) -> Res
     let producer = svbrdf_inspector::learned::producer(&model, &stats, seconds);
     write_fit(out, &maps, &producer)?;
     println!(
-        "loaded in {load_seconds:.2} s; learned fit of {} x {} in {seconds:.2} s (encoder {:.2} s, network {:.2} s); wrote {}",
+        "loaded in {load_seconds:.2} s; learned fit of {} x {} in {seconds:.2} s (encoder {:.2} s, network {:.2} s, albedo solve {:.2} s); wrote {}",
         maps.width,
         maps.height,
         stats.encode_seconds,
         stats.network_seconds,
+        stats.albedo_seconds,
         out.display()
     );
     Ok(())
@@ -718,13 +730,17 @@ fn main() -> Result<()> {
             init,
             compare_cold,
             threads,
+            network_albedos,
             isotropy,
         }) => {
             if method == "learned" {
                 if init.is_some() {
                     bail!("--init applies to --method reference only");
                 }
-                return learned_fit_command(&material, &out, model.as_deref());
+                return learned_fit_command(&material, &out, model.as_deref(), network_albedos);
+            }
+            if network_albedos {
+                bail!("--network-albedos applies to --method learned only");
             }
             if method != "reference" {
                 bail!("unknown --method {method:?}: expected \"reference\" or \"learned\"");

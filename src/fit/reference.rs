@@ -894,56 +894,67 @@ pub fn canonical(mut l: Lobe) -> Lobe {
 /// lobe's width changes by a factor: a weak ridge ([`COLOUR_RIDGE`]) towards the
 /// grey stage's albedos (white) keeps what the colour images cannot tell.
 /// Bounds: `0 <= a_d <= 1`, `0 <= a_s F0 <= 1` (SPEC 3.1).
-fn colour_stage(lobe: &Lobe, px: &PixelObs) -> ([f32; 3], [f32; 3]) {
+#[must_use]
+pub fn colour_stage(lobe: &Lobe, px: &PixelObs) -> ([f32; 3], [f32; 3]) {
     if px.colour.is_empty() {
         return ([lobe.a_d; 3], [lobe.a_s; 3]);
     }
     let frame = LocalFrame::new(px.tangent, lobe.normal, lobe.alpha);
-    let mut m = [[0.0f64; MAX_PARAMS]; MAX_PARAMS];
-    let mut b = [0.0f64; MAX_PARAMS];
-    let mut add = |row: &[f64; 6], value: f64, w: f64| {
-        for i in 0..6 {
-            if row[i] == 0.0 {
-                continue;
-            }
-            b[i] += w * row[i] * value;
-            for j in 0..6 {
-                m[i][j] += w * row[i] * row[j];
-            }
-        }
-    };
+    // Each row is (d, s) times the image's weights (grey) or one channel's
+    // unit vector (colour), so the normal equations are sums of 2 x 2 blocks
+    // `[dd ds; ds ss]` (and `[dm; sm]`) times fixed 3 x 3 patterns: the sums are
+    // gathered per distinct weight vector and per channel, then expanded once.
+    // Grey images: in practice one weight vector (luminance), a few at most.
+    let mut groups: Vec<([f32; 3], Sums)> = Vec::with_capacity(2);
     for o in &px.grey {
         let (d, s) = basis(lobe, &frame, o.l, o.v, o.norm);
-        let (d, s) = (f64::from(d), f64::from(s));
         let ns = noise_scale(o.value);
-        let wt = o.weights.map(f64::from);
-        let row = [
-            wt[0] * d,
-            wt[1] * d,
-            wt[2] * d,
-            wt[0] * s,
-            wt[1] * s,
-            wt[2] * s,
-        ];
-        add(&row, f64::from(o.value), f64::from(o.weight) / (ns * ns));
+        let w = f64::from(o.weight) / (ns * ns);
+        let k = if let Some(k) = groups.iter().position(|(g, _)| *g == o.weights) {
+            k
+        } else {
+            groups.push((o.weights, Sums::default()));
+            groups.len() - 1
+        };
+        groups[k]
+            .1
+            .add(f64::from(d), f64::from(s), f64::from(o.value), w);
     }
+    let mut channels = [Sums::default(); 3];
     for o in &px.colour {
         let (d, s) = basis(lobe, &frame, o.l, o.v, o.norm);
-        let (d, s) = (f64::from(d), f64::from(s));
-        for c in 0..3 {
+        for (c, sums) in channels.iter_mut().enumerate() {
             if o.weight[c] <= 0.0 {
                 continue;
             }
             let ns = noise_scale(o.rgb[c]);
-            let mut row = [0.0; 6];
-            row[c] = d;
-            row[3 + c] = s;
-            add(
-                &row,
-                f64::from(o.rgb[c]),
-                f64::from(o.weight[c]) / (ns * ns),
-            );
+            let w = f64::from(o.weight[c]) / (ns * ns);
+            sums.add(f64::from(d), f64::from(s), f64::from(o.rgb[c]), w);
         }
+    }
+    let mut m = [[0.0f64; MAX_PARAMS]; MAX_PARAMS];
+    let mut b = [0.0f64; MAX_PARAMS];
+    for (weights, g) in &groups {
+        let wt = weights.map(f64::from);
+        for i in 0..3 {
+            b[i] += wt[i] * g.dm;
+            b[3 + i] += wt[i] * g.sm;
+            for j in 0..3 {
+                let ww = wt[i] * wt[j];
+                m[i][j] += ww * g.dd;
+                m[i][3 + j] += ww * g.ds;
+                m[3 + i][j] += ww * g.ds;
+                m[3 + i][3 + j] += ww * g.ss;
+            }
+        }
+    }
+    for (c, g) in channels.iter().enumerate() {
+        m[c][c] += g.dd;
+        m[c][3 + c] += g.ds;
+        m[3 + c][c] += g.ds;
+        m[3 + c][3 + c] += g.ss;
+        b[c] += g.dm;
+        b[3 + c] += g.sm;
     }
     let prior = [
         f64::from(lobe.a_d),
@@ -974,6 +985,27 @@ fn colour_stage(lobe: &Lobe, px: &PixelObs) -> ([f32; 3], [f32; 3]) {
     let x = box_least_squares(&m, &b, &upper).unwrap_or(prior);
     let f = |i: usize| x[i] as f32;
     ([f(0), f(1), f(2)], [f(3), f(4), f(5)])
+}
+
+/// Weighted sums of one 2 x 2 block of the colour stage's normal equations.
+#[derive(Clone, Copy, Default)]
+struct Sums {
+    dd: f64,
+    ds: f64,
+    ss: f64,
+    dm: f64,
+    sm: f64,
+}
+
+impl Sums {
+    #[inline]
+    fn add(&mut self, d: f64, s: f64, m: f64, w: f64) {
+        self.dd += w * d * d;
+        self.ds += w * d * s;
+        self.ss += w * s * s;
+        self.dm += w * d * m;
+        self.sm += w * s * m;
+    }
 }
 
 /// Strength of the colour stage's ridge on the specular albedo, as a fraction of

@@ -58,6 +58,12 @@ pub fn producer(
             "warning": stats.warning,
             "encode_seconds": stats.encode_seconds,
             "network_seconds": stats.network_seconds,
+            "albedos": if model.solve_albedos {
+                "solved from the measurements given the network's lobe and normal"
+            } else {
+                "the network's"
+            },
+            "albedo_seconds": stats.albedo_seconds,
         }),
         seconds,
     }

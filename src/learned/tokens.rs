@@ -160,6 +160,16 @@ pub struct TokenSource<'a> {
 }
 
 impl<'a> TokenSource<'a> {
+    /// The same material or capture as the reference fit sees it (per-pixel
+    /// observations with confidence weights).
+    #[must_use]
+    pub fn observation_source(&self) -> Box<dyn crate::fit::observations::ObservationSource + 'a> {
+        match self.values {
+            Values::Scanner(m) => Box::new(crate::fit::observations::ScannerSource::new(m)),
+            Values::Directional(c) => Box::new(crate::fit::observations::DirectionalSource::new(c)),
+        }
+    }
+
     /// Prepares a material.
     #[must_use]
     pub fn new(material: &'a Material) -> Self {

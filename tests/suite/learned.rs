@@ -658,3 +658,38 @@ fn lobe_estimate_recovers_an_anisotropic_lobe() {
         }
     }
 }
+
+/// Solving the albedos from the measurements given the network's lobe and
+/// normal (the default) brings the re-renderings closer to the measurements
+/// than the network's own albedo heads.
+#[test]
+fn solved_albedos_fit_the_measurements_better() {
+    use svbrdf_inspector::io::ubofab::{LoadOptions, Material};
+    use svbrdf_inspector::learned::infer::{LearnedModel, fit_learned};
+    use svbrdf_inspector::learned::tokens::TokenSource;
+    use svbrdf_inspector::metrics::compare_stacks;
+    let dir = common::TempDir::new("albedo-solve");
+    let dirs = common::simulate(dir.path(), 1, 24, 12, 0.01, false);
+    let m = Material::load(&dirs[0], LoadOptions::default(), &mut |_| true).unwrap();
+    let src = TokenSource::new(&m);
+    let mut model = LearnedModel::shipped(Variant::Patch).unwrap();
+    let (solved, stats) = fit_learned(&src, &model, &mut |_, _| true).unwrap();
+    assert!(stats.albedo_seconds > 0.0);
+    model.solve_albedos = false;
+    let (network, stats) = fit_learned(&src, &model, &mut |_, _| true).unwrap();
+    assert_eq!(stats.albedo_seconds, 0.0);
+    assert_eq!(solved.check(), Ok(()));
+    // Only the albedos differ.
+    assert_eq!(solved.sigma, network.sigma);
+    assert_eq!(solved.normal, network.normal);
+    let mad = |f| {
+        compare_stacks(&m, Some(f), None, &|_| true)
+            .unwrap()
+            .measured_reference
+            .unwrap()
+            .mad(1.0)
+    };
+    let (a, b) = (mad(&solved), mad(&network));
+    println!("MAD to the measurements: solved albedos {a:.5}, network albedos {b:.5}");
+    assert!(a < 0.97 * b, "{a} vs {b}");
+}
