@@ -94,18 +94,39 @@ pub struct ScannerSource<'a> {
     /// Per pan image: the colour image of the same capture where the pan
     /// image's grey weights are not luminance (a colour-filtered LED, SPEC 2.1).
     filtered_colour: Vec<Option<usize>>,
+    /// Per observation: which distinct LED position it is lit from. Visibility
+    /// depends on the light's direction only, and the four cameras (and the
+    /// colour images) share each LED, so a pixel traces each LED once.
+    led_slot: Vec<usize>,
+    /// Distinct LED positions.
+    leds: usize,
     height_mm: Vec<f32>,
     pitch: (f32, f32),
     max_height_mm: f32,
 }
 
+/// The most distinct LEDs whose visibility [`ScannerSource::gather`] caches (the
+/// scanner has 24 per rotation and five rotations).
+const MAX_CACHED_LEDS: usize = 256;
+
 impl<'a> ScannerSource<'a> {
     /// Prepares a material (its heights come from the position map's z).
     #[must_use]
     pub fn new(material: &'a Material) -> Self {
-        let obs = observations(material)
+        let obs: Vec<(Stack, usize, crate::rerender::Observation)> = observations(material)
             .into_iter()
             .map(|(s, k, o, _)| (s, k, o))
+            .collect();
+        let mut positions: Vec<[u32; 3]> = Vec::new();
+        let led_slot = obs
+            .iter()
+            .map(|(_, _, o)| {
+                let key = o.led_mm.to_array().map(f32::to_bits);
+                positions.iter().position(|p| *p == key).unwrap_or_else(|| {
+                    positions.push(key);
+                    positions.len() - 1
+                })
+            })
             .collect();
         let height_mm: Vec<f32> = material.xyz_mm.iter().map(|p| p.z).collect();
         let pitch = (
@@ -128,6 +149,8 @@ impl<'a> ScannerSource<'a> {
             material,
             obs,
             filtered_colour,
+            led_slot,
+            leds: positions.len(),
             height_mm,
             pitch,
             max_height_mm,
@@ -190,7 +213,19 @@ impl ObservationSource for ScannerSource<'_> {
             crate::model::frame::geometric_tangent(&self.height_mm, w, col, row, self.pitch.0);
         out.height_mm = self.height_mm[i];
         let mut colour_slot: Option<(usize, usize)> = None; // (colour image, index in out.colour)
-        for (stack, k, o) in &self.obs {
+        // Visibility per distinct LED: 0 not traced yet, 1 visible, 2 blocked.
+        let mut traced = [0u8; MAX_CACHED_LEDS];
+        let cache = self.leds <= MAX_CACHED_LEDS;
+        let mut visible = |slot: usize, l: Vec3| {
+            if !cache {
+                return field.visible(col, row, l);
+            }
+            if traced[slot] == 0 {
+                traced[slot] = if field.visible(col, row, l) { 1 } else { 2 };
+            }
+            traced[slot] == 1
+        };
+        for ((stack, k, o), &slot) in self.obs.iter().zip(&self.led_slot) {
             let l = (o.led_mm - p).normalize();
             let v = (o.camera_mm - p).normalize();
             match stack {
@@ -219,7 +254,7 @@ impl ObservationSource for ScannerSource<'_> {
                             (lum, LUMINANCE_WEIGHTS)
                         }
                     };
-                    let weight = confidence(n_g, l, v, field.visible(col, row, l));
+                    let weight = confidence(n_g, l, v, visible(slot, l));
                     out.grey.push(GreyObs {
                         l,
                         v,
@@ -236,7 +271,7 @@ impl ObservationSource for ScannerSource<'_> {
                     let idx = match colour_slot {
                         Some((img, idx)) if img == image => idx,
                         _ => {
-                            let vis = field.visible(col, row, l);
+                            let vis = visible(slot, l);
                             let wgt = confidence(n_g, l, v, vis);
                             out.colour.push(ColourObs {
                                 l,
