@@ -277,3 +277,54 @@ fn fits_a_narrow_anisotropic_lobe_off_the_grid() {
     );
     assert!(ratio <= 1.2, "MAD ratio {ratio}");
 }
+
+/// The gather's weights are SPEC 3.4's confidence with the visibility traced
+/// towards each observation's own light: the per-LED visibility cache changes
+/// none of them (checked against a fresh trace per observation, on a woven
+/// material whose heightmap casts shadows).
+#[test]
+fn gathered_weights_match_a_trace_per_observation() {
+    use svbrdf_inspector::fit::observations::{ObservationSource, PixelObs};
+    use svbrdf_inspector::model::frame::geometric_normal;
+    use svbrdf_inspector::model::visibility::HeightField;
+    // Fine enough that the threads' relief casts shadows.
+    const N: usize = 64;
+    let t = TempDir::new("gather-vis");
+    let dirs = simulate(t.path(), 1, N, 5, 0.01, false);
+    let m = Material::load(&dirs[0], LoadOptions::default(), &mut |_| true).unwrap();
+    let src = ScannerSource::new(&m);
+    let heights = src.height_map_mm();
+    let (px, py) = (m.info.size_mm.0 / N as f32, m.info.size_mm.1 / N as f32);
+    let field = HeightField::new(&heights, N, px, py);
+    let mut obs = PixelObs::default();
+    let (mut shadowed, mut checked) = (0, 0);
+    for row in 0..N {
+        for col in 0..N {
+            src.gather(col, row, &mut obs);
+            let n_g = geometric_normal(&heights, N, col, row, px, py);
+            let expected = |l: Vec3, v: Vec3| {
+                if field.visible(col, row, l) {
+                    (n_g.dot(l) * n_g.dot(v)).clamp(0.0, 1.0)
+                } else {
+                    0.0
+                }
+            };
+            for o in &obs.grey {
+                let e = expected(o.l, o.v);
+                assert_eq!(o.weight, e, "pixel ({col}, {row})");
+                shadowed += usize::from(e == 0.0 && n_g.dot(o.l) * n_g.dot(o.v) > 0.0);
+                checked += 1;
+            }
+            for o in &obs.colour {
+                let e = expected(o.l, o.v);
+                for c in 0..3 {
+                    if o.weight[c] > 0.0 || e == 0.0 {
+                        assert_eq!(o.weight[c], e, "pixel ({col}, {row}), colour {c}");
+                    }
+                }
+            }
+        }
+    }
+    println!("{checked} grey observations, {shadowed} in cast shadows");
+    assert!(shadowed > 0, "the test material casts no shadow");
+}
