@@ -555,13 +555,12 @@ fn learned_fit_command(
     use svbrdf_inspector::io::maps_folder::write_fit;
     use svbrdf_inspector::learned::tokens::TokenSource;
     use svbrdf_inspector::learned::{LearnedModel, Variant, fit_learned};
-    let model = match model {
+    let mut model = match model {
         None => LearnedModel::shipped(Variant::Patch)?,
         Some(p) if p.as_os_str() == "pixel" => LearnedModel::shipped(Variant::Pixel)?,
         Some(p) if p.as_os_str() == "patch" => LearnedModel::shipped(Variant::Patch)?,
         Some(p) => LearnedModel::load(p)?,
     };
-    let mut model = model;
     model.solve_albedos = !network_albedos;
     let t_load = std::time::Instant::now();
     let (mat, capture);

@@ -250,7 +250,6 @@ fn noise_scale(m: f32) -> f64 {
 /// solution or on an edge: every candidate is tried). Also returns the specular
 /// basis energy `sum w s^2`, so callers can tell an unobserved lobe, and the
 /// cost at the solution.
-#[cfg(test)]
 fn two_term_nnls(
     rows: impl Iterator<Item = (f64, f64, f64, f64)>,
     b_max: f64,
@@ -540,15 +539,13 @@ fn lobe_estimate_start(obs: &[GreyObs], tangent: Vec3, coarse: &Lobe) -> Option<
         normal,
     };
     let frame = LocalFrame::new(tangent, normal, lobe.alpha);
-    let mut sums = NnlsSums::default();
-    for o in obs {
+    let rows = obs.iter().map(|o| {
         let (d, s) = basis(&lobe, &frame, o.l, o.v, o.norm);
         let ns = noise_scale(o.value);
         let w = f64::from(o.weight) / (ns * ns);
-        sums.add_diffuse(f64::from(d), f64::from(o.value), w);
-        sums.add_specular(f64::from(d), f64::from(s), f64::from(o.value), w);
-    }
-    let (a, b, _, cost) = sums.solve(1.0 / f64::from(COARSE_F0));
+        (f64::from(d), f64::from(s), f64::from(o.value), w)
+    });
+    let (a, b, _, cost) = two_term_nnls(rows, 1.0 / f64::from(COARSE_F0));
     lobe.a_d = a as f32;
     lobe.a_s = b as f32;
     Some((cost, lobe))
@@ -1139,7 +1136,7 @@ pub fn fit_pixel(
         };
     }
     let t0 = Instant::now();
-    let starts: Vec<(f64, Lobe)> = if let Some(l) = init {
+    let mut starts: Vec<(f64, Lobe)> = if let Some(l) = init {
         vec![(grey_cost(l, px.tangent, &px.grey), *l)]
     } else {
         coarse_search(
@@ -1150,7 +1147,6 @@ pub fn fit_pixel(
         )
     };
 
-    let mut starts = starts;
     let mut lobe_start = None;
     if init.is_none()
         && let Some(start) = lobe_estimate_start(&px.grey, px.tangent, &starts[0].1)
