@@ -281,7 +281,7 @@ fn learned_rows(m: &Material, label: &str, rows: &mut Vec<Row>) -> anyhow::Resul
     ));
     rows.push(row("    CNN tiles and heads", stats.network_seconds, "s"));
     rows.push(row(
-        "    albedo solve (given the network's lobe)",
+        "    lobe search and albedo solve",
         stats.albedo_seconds,
         "s",
     ));

@@ -124,6 +124,11 @@ enum Command {
         /// solving them from the measurements given its lobe and normal.
         #[arg(long)]
         network_albedos: bool,
+        /// With --method learned: keep the network's lobe widths and angle
+        /// instead of searching them around it for the measurements (the
+        /// albedos are still solved unless --network-albedos).
+        #[arg(long)]
+        network_lobe: bool,
         /// With --method reference: weight of the isotropy prior (noise units per
         /// factor e between sigma_x and sigma_y) on pixels whose lobe fewer than 4
         /// observations see; default 2, 0 turns it off.
@@ -551,6 +556,7 @@ fn learned_fit_command(
     out: &Path,
     model: Option<&Path>,
     network_albedos: bool,
+    network_lobe: bool,
 ) -> Result<()> {
     use svbrdf_inspector::io::maps_folder::write_fit;
     use svbrdf_inspector::learned::tokens::TokenSource;
@@ -562,6 +568,7 @@ fn learned_fit_command(
         Some(p) => LearnedModel::load(p)?,
     };
     model.solve_albedos = !network_albedos;
+    model.search_lobe = !network_lobe;
     let t_load = std::time::Instant::now();
     let (mat, capture);
     let source = if material.join("filenames.txt").is_file() {
@@ -597,7 +604,7 @@ fn learned_fit_command(
     let producer = svbrdf_inspector::learned::producer(&model, &stats, seconds);
     write_fit(out, &maps, &producer)?;
     println!(
-        "loaded in {load_seconds:.2} s; learned fit of {} x {} in {seconds:.2} s (encoder {:.2} s, network {:.2} s, albedo solve {:.2} s); wrote {}",
+        "loaded in {load_seconds:.2} s; learned fit of {} x {} in {seconds:.2} s (encoder {:.2} s, network {:.2} s, lobe search and albedo solve {:.2} s); wrote {}",
         maps.width,
         maps.height,
         stats.encode_seconds,
@@ -730,16 +737,23 @@ fn main() -> Result<()> {
             compare_cold,
             threads,
             network_albedos,
+            network_lobe,
             isotropy,
         }) => {
             if method == "learned" {
                 if init.is_some() {
                     bail!("--init applies to --method reference only");
                 }
-                return learned_fit_command(&material, &out, model.as_deref(), network_albedos);
+                return learned_fit_command(
+                    &material,
+                    &out,
+                    model.as_deref(),
+                    network_albedos,
+                    network_lobe,
+                );
             }
-            if network_albedos {
-                bail!("--network-albedos applies to --method learned only");
+            if network_albedos || network_lobe {
+                bail!("--network-albedos and --network-lobe apply to --method learned only");
             }
             if method != "reference" {
                 bail!("unknown --method {method:?}: expected \"reference\" or \"learned\"");

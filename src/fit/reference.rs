@@ -388,24 +388,24 @@ const ALPHA_GRID: [f32; 4] = [0.0, FRAC_PI_4, -FRAC_PI_2, -FRAC_PI_4];
 /// The coarse search's Fresnel F0 (a_s absorbs the rest).
 const COARSE_F0: f32 = 0.05;
 
-/// Coarse candidates, best first. For each alpha the lobe geometry of every
-/// observation is computed once ([`LobeGeometry`]), and each (sigma_x, sigma_y)
-/// then costs one exponential per observation; a_d and a_s are solved linearly
-/// for each candidate by [`two_term_nnls`], whose value at the solution is the
-/// candidate's cost (the sum of `grey_cost`).
-fn coarse_search(obs: &[GreyObs], tangent: Vec3, normal: Vec3, keep: usize) -> Vec<(f64, Lobe)> {
-    struct Prepared {
-        /// The lobe's geometry at alpha = 0; turning the frame by alpha about
-        /// the normal turns the half vector's slopes (u, v) by -alpha and
-        /// leaves the rest as it is.
-        geometry: LobeGeometry,
-        /// Diffuse basis `(n . l) norm` (the specular one is `pi lobe` times it).
-        d: f64,
-        m: f64,
-        /// Weight over the squared noise scale.
-        w: f64,
-    }
-    let frame = LocalFrame::new(tangent, normal, 0.0);
+/// One observation prepared for the linear (a_d, a_s) solves of the coarse
+/// search and the width search.
+struct Prepared {
+    /// The lobe's geometry in the frame it was prepared in; the coarse search
+    /// prepares at alpha = 0, and turning the frame by alpha about the normal
+    /// turns the half vector's slopes (u, v) by -alpha and leaves the rest as it
+    /// is.
+    geometry: LobeGeometry,
+    /// Diffuse basis `(n . l) norm` (the specular one is `pi lobe` times it).
+    d: f64,
+    m: f64,
+    /// Weight over the squared noise scale.
+    w: f64,
+}
+
+/// Prepares `obs` in `frame` with Fresnel `f0`, and the diffuse sums of the
+/// two-term NNLS (the same for every lobe).
+fn prepare_linear(obs: &[GreyObs], frame: &LocalFrame, f0: f32) -> (Vec<Prepared>, NnlsSums) {
     let prepared: Vec<Prepared> = obs
         .iter()
         .map(|o| {
@@ -415,7 +415,7 @@ fn coarse_search(obs: &[GreyObs], tangent: Vec3, normal: Vec3, keep: usize) -> V
             let ns = noise_scale(o.value);
             Prepared {
                 geometry: if visible {
-                    LobeGeometry::of(COARSE_F0, ll, vl)
+                    LobeGeometry::of(f0, ll, vl)
                 } else {
                     LobeGeometry::default()
                 },
@@ -433,6 +433,147 @@ fn coarse_search(obs: &[GreyObs], tangent: Vec3, normal: Vec3, keep: usize) -> V
     for p in &prepared {
         diffuse_sums.add_diffuse(p.d, p.m, p.w);
     }
+    (prepared, diffuse_sums)
+}
+
+/// The best grey a_d, a_s (a_s F0 <= 1) for a lobe of `widths` whose geometry
+/// per observation is `geometry`, and the cost there (the sum of `grey_cost`).
+fn linear_cost<'g>(
+    prepared: &[Prepared],
+    geometry: impl Iterator<Item = &'g LobeGeometry>,
+    diffuse_sums: NnlsSums,
+    widths: &LobeWidths,
+    f0: f32,
+) -> (f64, f64, f64) {
+    let mut sums = diffuse_sums;
+    for (p, g) in prepared.iter().zip(geometry) {
+        let lobe = g.lobe_with(widths);
+        if lobe != 0.0 {
+            sums.add_specular(p.d, f64::from(PI * lobe) * p.d, p.m, p.w);
+        }
+    }
+    let (a, b, _, cost) = sums.solve(1.0 / f64::from(f0));
+    (a, b, cost)
+}
+
+/// The steps of [`lobe_search`]'s one-dimensional searches, in units of its
+/// step sizes.
+const SEARCH_STEPS: [f32; 7] = [-3.0, -2.0, -1.0, 0.0, 1.0, 2.0, 3.0];
+
+/// The best of `eval` at `x0 + step * k` for k in [`SEARCH_STEPS`], refined by
+/// the vertex of the parabola through the best and its neighbours; `current`
+/// (the value at `x0`) where nothing is better. Returns the point and its value.
+fn line_search<T: Copy>(
+    x0: f32,
+    step: f32,
+    current: (f64, T),
+    eval: &dyn Fn(f32) -> (f64, T),
+) -> (f32, (f64, T)) {
+    let costs: Vec<(f64, T)> = SEARCH_STEPS
+        .iter()
+        .map(|&k| {
+            if k == 0.0 {
+                current
+            } else {
+                eval(x0 + step * k)
+            }
+        })
+        .collect();
+    let k = (0..costs.len())
+        .min_by(|&i, &j| costs[i].0.total_cmp(&costs[j].0))
+        .unwrap_or(0);
+    let mut best = (x0 + step * SEARCH_STEPS[k], costs[k]);
+    if k > 0 && k + 1 < costs.len() {
+        let (c0, c1, c2) = (costs[k - 1].0, costs[k].0, costs[k + 1].0);
+        let curvature = c0 - 2.0 * c1 + c2;
+        if curvature > 0.0 {
+            let x = best.0 + step * (0.5 * (c0 - c2) / curvature) as f32;
+            let refined = eval(x);
+            if refined.0 < best.1.0 {
+                best = (x, refined);
+            }
+        }
+    }
+    best
+}
+
+/// A search over the lobe's size, aspect and orientation with its F0 and
+/// normal kept: two rounds of one-dimensional searches ([`line_search`]) over
+/// the log of both widths together (steps of 0.3, then 0.09), the log of their
+/// ratio (0.2, 0.06) and the angle (0.12 rad, 0.036), with a_d and a_s solved
+/// linearly at every point (within SPEC 3.1's ranges): about 40 evaluations of
+/// the linear cost for one preparation of the observations. Returns the best
+/// lobe with its grey cost (`start`'s own widths and orientation where nothing
+/// is better). The learned fit runs it on the network's lobe before the colour
+/// stage: it fixes most of the lobe's size and shape error (ln sigma MAE of the
+/// test set's fabrics 0.5-0.6 -> 0.08-0.22; one round: 0.13-0.23, a median
+/// MAD ratio of 2.84 instead of 2.70), adding about half to the learned fit's
+/// time. (Searching the normal the same way, which needs a
+/// preparation per point, halved the fabrics' normal error but doubled the
+/// learned fit's time; a few LM iterations spend that time better.)
+#[must_use]
+pub fn lobe_search(obs: &[GreyObs], tangent: Vec3, start: &Lobe) -> (f64, Lobe) {
+    let frame = LocalFrame::new(tangent, start.normal, start.alpha);
+    let f0 = start.f0.clamp(0.001, 0.999);
+    let (prepared, diffuse_sums) = prepare_linear(obs, &frame, f0);
+    // (ln size, ln aspect, angle) relative to the start.
+    let eval = |t: f32, a: f32, d: f32| {
+        let sx = (start.sigma_x * (t - a).exp()).clamp(SIGMA_MIN, SIGMA_MAX);
+        let sy = (start.sigma_y * (t + a).exp()).clamp(SIGMA_MIN, SIGMA_MAX);
+        let widths = LobeWidths::new(sx, sy);
+        let (a_d, a_s, cost) = if d == 0.0 {
+            linear_cost(
+                &prepared,
+                prepared.iter().map(|p| &p.geometry),
+                diffuse_sums,
+                &widths,
+                f0,
+            )
+        } else {
+            let (sin, cos) = d.sin_cos();
+            let turned: Vec<LobeGeometry> = prepared
+                .iter()
+                .map(|p| {
+                    let g = p.geometry;
+                    LobeGeometry {
+                        scale: g.scale,
+                        u: g.u * cos + g.v * sin,
+                        v: g.v * cos - g.u * sin,
+                    }
+                })
+                .collect();
+            linear_cost(&prepared, turned.iter(), diffuse_sums, &widths, f0)
+        };
+        (
+            cost,
+            Lobe {
+                a_d: a_d as f32,
+                a_s: a_s as f32,
+                sigma_x: sx,
+                sigma_y: sy,
+                alpha: start.alpha + d,
+                ..*start
+            },
+        )
+    };
+    let (mut t, mut a, mut d) = (0.0f32, 0.0f32, 0.0f32);
+    let mut best = eval(0.0, 0.0, 0.0);
+    for scale in [1.0, 0.3] {
+        (t, best) = line_search(t, 0.3 * scale, best, &|x| eval(x, a, d));
+        (a, best) = line_search(a, 0.2 * scale, best, &|x| eval(t, x, d));
+        (d, best) = line_search(d, 0.12 * scale, best, &|x| eval(t, a, x));
+    }
+    (best.0, canonical(best.1))
+}
+
+/// Coarse candidates, best first. For each alpha the lobe geometry of every
+/// observation is computed once ([`LobeGeometry`]), and each (sigma_x, sigma_y)
+/// then costs one exponential per observation; a_d and a_s are solved linearly
+/// for each candidate by [`two_term_nnls`], whose value at the solution is the
+/// candidate's cost (the sum of `grey_cost`).
+fn coarse_search(obs: &[GreyObs], tangent: Vec3, normal: Vec3, keep: usize) -> Vec<(f64, Lobe)> {
+    let frame = LocalFrame::new(tangent, normal, 0.0);
+    let (prepared, diffuse_sums) = prepare_linear(obs, &frame, COARSE_F0);
     let mut turned: Vec<LobeGeometry> = Vec::with_capacity(obs.len());
     let mut cands: Vec<(f64, Lobe)> = Vec::new();
     for (ai, &alpha) in ALPHA_GRID.iter().enumerate() {
@@ -452,15 +593,13 @@ fn coarse_search(obs: &[GreyObs], tangent: Vec3, normal: Vec3, keep: usize) -> V
                 if sx == sy && ai > 0 {
                     continue;
                 }
-                let widths = LobeWidths::new(sx, sy);
-                let mut sums = diffuse_sums;
-                for (p, g) in prepared.iter().zip(&turned) {
-                    let lobe = g.lobe_with(&widths);
-                    if lobe != 0.0 {
-                        sums.add_specular(p.d, f64::from(PI * lobe) * p.d, p.m, p.w);
-                    }
-                }
-                let (a, b, _, cost) = sums.solve(1.0 / f64::from(COARSE_F0));
+                let (a, b, cost) = linear_cost(
+                    &prepared,
+                    turned.iter(),
+                    diffuse_sums,
+                    &LobeWidths::new(sx, sy),
+                    COARSE_F0,
+                );
                 cands.push((
                     cost,
                     Lobe {
@@ -1482,6 +1621,54 @@ mod tests {
             }
         }
         (obs, lobe)
+    }
+
+    /// The lobe search moves a start with the right normal and F0 but widths
+    /// off by factors 1.8 and 1.26 and the angle by 0.25 rad most of the way to
+    /// the truth (measured: ln sigma error 0.41 -> 0.105, angle error 0.25 ->
+    /// 0.03; coordinate searches zigzag along the size-aspect valley), and
+    /// does not move a start that is right.
+    #[test]
+    fn lobe_search_recovers_size_aspect_and_angle() {
+        let (obs, truth) = synthetic_pixel(0.0);
+        let tangent = Vec3::new(1.0, 0.0, 0.05).normalize();
+        let ln_err = |l: &Lobe| {
+            let l = canonical(*l);
+            0.5 * ((l.sigma_x / truth.sigma_x).ln().abs() + (l.sigma_y / truth.sigma_y).ln().abs())
+        };
+        let start = Lobe {
+            sigma_x: truth.sigma_x * 1.8,
+            sigma_y: truth.sigma_y * 0.7 * 1.8,
+            alpha: truth.alpha + 0.25,
+            a_d: 0.5,
+            a_s: 1.0,
+            ..truth
+        };
+        let (cost, found) = lobe_search(&obs, tangent, &start);
+        let start_cost = grey_cost(&start, tangent, &obs);
+        println!(
+            "ln sigma error {:.3} -> {:.3}, alpha {:.3} -> {:.3} (truth {:.3}), cost {start_cost:.1} -> {cost:.3}",
+            ln_err(&start),
+            ln_err(&found),
+            start.alpha,
+            found.alpha,
+            truth.alpha
+        );
+        assert!(ln_err(&found) < 0.3 * ln_err(&start), "{found:?}");
+        assert!(
+            crate::metrics::angle_diff_mod_pi(found.alpha, truth.alpha) < 0.05,
+            "{found:?}"
+        );
+        assert!((found.a_d - truth.a_d).abs() < 0.01, "{found:?}");
+        assert!(cost < 1e-2 * start_cost);
+        // The reported cost is the lobe's cost.
+        let direct = grey_cost(&found, tangent, &obs);
+        assert!(
+            (cost - direct).abs() < 1e-3 * direct.max(1.0),
+            "{cost} vs {direct}"
+        );
+        let (_, same) = lobe_search(&obs, tangent, &truth);
+        assert!(ln_err(&same) < 0.01, "{same:?}");
     }
 
     /// A poor start for `lobe`'s data: isotropic, flat, the wrong a_s.

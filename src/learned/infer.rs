@@ -133,6 +133,12 @@ pub struct LearnedModel {
     /// and normal (the default; [`solve_albedos`]) instead of keeping the
     /// network's own albedo heads.
     pub solve_albedos: bool,
+    /// With `solve_albedos`: first search the lobe's size, aspect and angle
+    /// around the network's for the best fit to the measurements
+    /// ([`lobe_search`], the default) instead of keeping the network's.
+    ///
+    /// [`lobe_search`]: crate::fit::reference::lobe_search
+    pub search_lobe: bool,
     encoder: EncoderWeights,
     device: Device,
 }
@@ -150,6 +156,7 @@ impl LearnedModel {
             header,
             source,
             solve_albedos: true,
+            search_lobe: true,
             encoder,
             device,
         }
@@ -200,7 +207,8 @@ pub struct LearnedStats {
     pub encode_seconds: f64,
     /// Seconds for the CNN and heads.
     pub network_seconds: f64,
-    /// Seconds for solving the albedos (0 where the network's are kept).
+    /// Seconds for the lobe search and the albedo solve (0 where the network's
+    /// maps are kept).
     pub albedo_seconds: f64,
     /// Mean valid observations per pixel.
     pub mean_tokens: f64,
@@ -216,15 +224,20 @@ pub struct LearnedStats {
 /// SPEC 3.1). The albedos enter the model linearly, so for the network's
 /// geometry they have one best value, which the network's heads only
 /// approximate: on the test set this halves the MAD to the measurements of most
-/// materials for about a quarter of the fit's time. `row_done()` is called once
-/// per row and returns false to cancel (then false is returned).
+/// materials for about a quarter of the fit's time. With `search_lobe` the
+/// lobe's size, aspect and angle are first searched around the network's
+/// ([`lobe_search`]) and written back. `row_done()` is called once per row and
+/// returns false to cancel (then false is returned).
+///
+/// [`lobe_search`]: crate::fit::reference::lobe_search
 pub fn solve_albedos(
     source: &dyn crate::fit::observations::ObservationSource,
     maps: &mut SvbrdfMaps,
+    search_lobe: bool,
     row_done: &(dyn Fn() -> bool + Sync),
 ) -> bool {
     use crate::fit::observations::PixelObs;
-    use crate::fit::reference::{Lobe, colour_stage};
+    use crate::fit::reference::{Lobe, colour_stage, lobe_search};
     let w = maps.width;
     let stop = std::sync::atomic::AtomicBool::new(false);
     let SvbrdfMaps {
@@ -237,7 +250,7 @@ pub fn solve_albedos(
         validity,
         ..
     } = maps;
-    let (f0, sigma, alpha, normal, validity) = (&*f0, &*sigma, &*alpha, &*normal, &*validity);
+    let (f0, validity) = (&*f0, &*validity);
     let lum = |x: [f32; 3]| {
         crate::model::measurement::LUMINANCE_WEIGHTS
             .iter()
@@ -248,35 +261,50 @@ pub fn solve_albedos(
     diffuse
         .par_chunks_mut(w)
         .zip(specular.par_chunks_mut(w))
+        .zip(sigma.par_chunks_mut(w))
+        .zip(alpha.par_chunks_mut(w))
+        .zip(normal.par_chunks_mut(w))
         .enumerate()
-        .for_each_init(PixelObs::default, |px, (row, (d_row, s_row))| {
-            if stop.load(std::sync::atomic::Ordering::Relaxed) {
-                return;
-            }
-            for col in 0..w {
-                let i = row * w + col;
-                if validity.as_ref().is_some_and(|v| v[i] < 0.5) {
-                    continue;
+        .for_each_init(
+            PixelObs::default,
+            |px, (row, ((((d_row, s_row), sigma_row), alpha_row), normal_row))| {
+                if stop.load(std::sync::atomic::Ordering::Relaxed) {
+                    return;
                 }
-                source.gather(col, row, px);
-                px.grey.retain(|o| o.weight > 0.0);
-                let lobe = Lobe {
-                    a_d: lum(d_row[col]),
-                    a_s: lum(s_row[col]),
-                    f0: f0[i],
-                    sigma_x: sigma[i][0],
-                    sigma_y: sigma[i][1],
-                    alpha: alpha[i],
-                    normal: crate::model::Vec3::from_array(normal[i]).normalize(),
-                };
-                let (d, s) = colour_stage(&lobe, px);
-                d_row[col] = d;
-                s_row[col] = s;
-            }
-            if !row_done() {
-                stop.store(true, std::sync::atomic::Ordering::Relaxed);
-            }
-        });
+                for col in 0..w {
+                    let i = row * w + col;
+                    if validity.as_ref().is_some_and(|v| v[i] < 0.5) {
+                        continue;
+                    }
+                    source.gather(col, row, px);
+                    px.grey.retain(|o| o.weight > 0.0);
+                    let lobe = Lobe {
+                        a_d: lum(d_row[col]),
+                        a_s: lum(s_row[col]),
+                        f0: f0[i],
+                        sigma_x: sigma_row[col][0],
+                        sigma_y: sigma_row[col][1],
+                        alpha: alpha_row[col],
+                        normal: crate::model::Vec3::from_array(normal_row[col]).normalize(),
+                    };
+                    let lobe = if search_lobe {
+                        let (_, searched) = lobe_search(&px.grey, px.tangent, &lobe);
+                        sigma_row[col] = [searched.sigma_x, searched.sigma_y];
+                        alpha_row[col] = searched.alpha;
+                        normal_row[col] = searched.normal.to_array();
+                        searched
+                    } else {
+                        lobe
+                    };
+                    let (d, s) = colour_stage(&lobe, px);
+                    d_row[col] = d;
+                    s_row[col] = s;
+                }
+                if !row_done() {
+                    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+                }
+            },
+        );
     !stop.load(std::sync::atomic::Ordering::Relaxed)
 }
 
@@ -456,7 +484,7 @@ pub fn fit_learned_tiled(
         let base = h + tiles_x * tiles_y;
         let progress = std::sync::Mutex::new(progress);
         let rows = std::sync::atomic::AtomicUsize::new(0);
-        let finished = solve_albedos(obs.as_ref(), &mut maps, &|| {
+        let finished = solve_albedos(obs.as_ref(), &mut maps, model.search_lobe, &|| {
             let d = rows.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
             progress
                 .try_lock()

@@ -58,8 +58,13 @@ pub fn producer(
             "warning": stats.warning,
             "encode_seconds": stats.encode_seconds,
             "network_seconds": stats.network_seconds,
+            "lobe": if model.solve_albedos && model.search_lobe {
+                "the network's, then its size, aspect and angle searched for the measurements"
+            } else {
+                "the network's"
+            },
             "albedos": if model.solve_albedos {
-                "solved from the measurements given the network's lobe and normal"
+                "solved from the measurements given the lobe and the network's normal"
             } else {
                 "the network's"
             },

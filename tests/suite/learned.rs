@@ -660,8 +660,9 @@ fn lobe_estimate_recovers_an_anisotropic_lobe() {
 }
 
 /// Solving the albedos from the measurements given the network's lobe and
-/// normal (the default) brings the re-renderings closer to the measurements
-/// than the network's own albedo heads.
+/// normal brings the re-renderings closer to the measurements than the
+/// network's own albedo heads, and searching the lobe's size, aspect and angle
+/// first (the default) closer still; neither moves the normal.
 #[test]
 fn solved_albedos_fit_the_measurements_better() {
     use svbrdf_inspector::io::ubofab::{LoadOptions, Material};
@@ -673,15 +674,20 @@ fn solved_albedos_fit_the_measurements_better() {
     let m = Material::load(&dirs[0], LoadOptions::default(), &mut |_| true).unwrap();
     let src = TokenSource::new(&m);
     let mut model = LearnedModel::shipped(Variant::Patch).unwrap();
-    let (solved, stats) = fit_learned(&src, &model, &mut |_, _| true).unwrap();
+    assert!(model.solve_albedos && model.search_lobe);
+    let (searched, stats) = fit_learned(&src, &model, &mut |_, _| true).unwrap();
     assert!(stats.albedo_seconds > 0.0);
+    model.search_lobe = false;
+    let (solved, _) = fit_learned(&src, &model, &mut |_, _| true).unwrap();
     model.solve_albedos = false;
     let (network, stats) = fit_learned(&src, &model, &mut |_, _| true).unwrap();
     assert_eq!(stats.albedo_seconds, 0.0);
     assert_eq!(solved.check(), Ok(()));
-    // Only the albedos differ.
+    assert_eq!(searched.check(), Ok(()));
+    // The albedo solve changes only the albedos; the search also the lobe.
     assert_eq!(solved.sigma, network.sigma);
     assert_eq!(solved.normal, network.normal);
+    assert_ne!(searched.sigma, network.sigma);
     let mad = |f| {
         compare_stacks(&m, Some(f), None, &|_| true)
             .unwrap()
@@ -689,7 +695,10 @@ fn solved_albedos_fit_the_measurements_better() {
             .unwrap()
             .mad(1.0)
     };
-    let (a, b) = (mad(&solved), mad(&network));
-    println!("MAD to the measurements: solved albedos {a:.5}, network albedos {b:.5}");
+    let (a, b, c) = (mad(&searched), mad(&solved), mad(&network));
+    println!(
+        "MAD to the measurements: lobe searched {a:.5}, albedos solved {b:.5}, network albedos {c:.5}"
+    );
+    assert!(b < 0.97 * c, "{b} vs {c}");
     assert!(a < 0.97 * b, "{a} vs {b}");
 }
