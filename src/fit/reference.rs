@@ -24,7 +24,7 @@ use super::lobe::LobeQuadratic;
 use super::observations::{GreyObs, ObservationSource, PixelObs};
 use crate::model::frame::LocalFrame;
 use crate::model::ward::{
-    LOBE_CUTOFF, LobeGeometry, LobeWidths, SIGMA_MAX, SIGMA_MIN, specular_lobe,
+    LOBE_CUTOFF, LobeGeometry, LobeWidths, SIGMA_MAX, SIGMA_MIN, lobe_from_columns, specular_lobe,
     specular_lobe_gradient,
 };
 use crate::model::{SvbrdfMaps, Vec3};
@@ -388,72 +388,172 @@ const ALPHA_GRID: [f32; 4] = [0.0, FRAC_PI_4, -FRAC_PI_2, -FRAC_PI_4];
 /// The coarse search's Fresnel F0 (a_s absorbs the rest).
 const COARSE_F0: f32 = 0.05;
 
-/// One observation prepared for the linear (a_d, a_s) solves of the coarse
-/// search and the width search.
+/// A pixel's observations prepared for the linear (a_d, a_s) solves of the
+/// coarse search and the lobe search, as columns so that the lobe's sums
+/// vectorise ([`linear_cost`]).
+#[derive(Default)]
 struct Prepared {
-    /// The lobe's geometry in the frame it was prepared in; the coarse search
-    /// prepares at alpha = 0, and turning the frame by alpha about the normal
-    /// turns the half vector's slopes (u, v) by -alpha and leaves the rest as it
-    /// is.
-    geometry: LobeGeometry,
+    /// The lobe's geometry ([`LobeGeometry`]) in the frame it was prepared in;
+    /// the coarse search prepares at alpha = 0, and turning the frame by alpha
+    /// about the normal turns the half vector's slopes (u, v) by -alpha and
+    /// leaves the rest as it is.
+    scale: Vec<f32>,
+    u: Vec<f32>,
+    v: Vec<f32>,
     /// Diffuse basis `(n . l) norm` (the specular one is `pi lobe` times it).
-    d: f64,
-    m: f64,
-    /// Weight over the squared noise scale.
-    w: f64,
+    d: Vec<f64>,
+    /// Weight over the squared noise scale, times d and times the measurement.
+    wd: Vec<f64>,
+    w: Vec<f64>,
+    wm: Vec<f64>,
+}
+
+impl Prepared {
+    /// The slopes turned by `-angle` (the frame turned by `angle`) into `u`, `v`.
+    fn turned(&self, angle: f32, u: &mut Vec<f32>, v: &mut Vec<f32>) {
+        let (sin, cos) = angle.sin_cos();
+        u.clear();
+        v.clear();
+        u.extend(self.u.iter().zip(&self.v).map(|(&a, &b)| a * cos + b * sin));
+        v.extend(self.u.iter().zip(&self.v).map(|(&a, &b)| b * cos - a * sin));
+    }
 }
 
 /// Prepares `obs` in `frame` with Fresnel `f0`, and the diffuse sums of the
 /// two-term NNLS (the same for every lobe).
-fn prepare_linear(obs: &[GreyObs], frame: &LocalFrame, f0: f32) -> (Vec<Prepared>, NnlsSums) {
-    let prepared: Vec<Prepared> = obs
-        .iter()
-        .map(|o| {
-            let n_dot_l = frame.n.dot(o.l);
-            let (ll, vl) = (frame.to_local(o.l), frame.to_local(o.v));
-            let visible = n_dot_l > 0.0 && ll.z > 0.0 && vl.z > 0.0;
-            let ns = noise_scale(o.value);
-            Prepared {
-                geometry: if visible {
-                    LobeGeometry::of(f0, ll, vl)
-                } else {
-                    LobeGeometry::default()
-                },
-                d: if visible {
-                    f64::from(n_dot_l * o.norm)
-                } else {
-                    0.0
-                },
-                m: f64::from(o.value),
-                w: f64::from(o.weight) / (ns * ns),
-            }
-        })
-        .collect();
+fn prepare_linear(obs: &[GreyObs], frame: &LocalFrame, f0: f32) -> (Prepared, NnlsSums) {
+    let mut p = Prepared::default();
     let mut diffuse_sums = NnlsSums::default();
-    for p in &prepared {
-        diffuse_sums.add_diffuse(p.d, p.m, p.w);
+    for o in obs {
+        let n_dot_l = frame.n.dot(o.l);
+        let (ll, vl) = (frame.to_local(o.l), frame.to_local(o.v));
+        let visible = n_dot_l > 0.0 && ll.z > 0.0 && vl.z > 0.0;
+        let ns = noise_scale(o.value);
+        let g = if visible {
+            LobeGeometry::of(f0, ll, vl)
+        } else {
+            LobeGeometry::default()
+        };
+        let d = if visible {
+            f64::from(n_dot_l * o.norm)
+        } else {
+            0.0
+        };
+        let (m, w) = (f64::from(o.value), f64::from(o.weight) / (ns * ns));
+        diffuse_sums.add_diffuse(d, m, w);
+        p.scale.push(g.scale);
+        p.u.push(g.u);
+        p.v.push(g.v);
+        p.d.push(d);
+        p.wd.push(w * d);
+        p.w.push(w);
+        p.wm.push(w * m);
     }
-    (prepared, diffuse_sums)
+    (p, diffuse_sums)
 }
 
-/// The best grey a_d, a_s (a_s F0 <= 1) for a lobe of `widths` whose geometry
-/// per observation is `geometry`, and the cost there (the sum of `grey_cost`).
-fn linear_cost<'g>(
-    prepared: &[Prepared],
-    geometry: impl Iterator<Item = &'g LobeGeometry>,
+/// The best grey a_d, a_s (a_s F0 <= 1) for a lobe of `widths` whose slopes
+/// per observation are `u`, `v` (with `prepared`'s scales), and the cost there
+/// (the sum of `grey_cost`).
+fn linear_cost(
+    prepared: &Prepared,
+    u: &[f32],
+    v: &[f32],
     diffuse_sums: NnlsSums,
     widths: &LobeWidths,
     f0: f32,
 ) -> (f64, f64, f64) {
-    let mut sums = diffuse_sums;
-    for (p, g) in prepared.iter().zip(geometry) {
-        let lobe = g.lobe_with(widths);
-        if lobe != 0.0 {
-            sums.add_specular(p.d, f64::from(PI * lobe) * p.d, p.m, p.w);
-        }
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+        // SAFETY: the CPU has AVX2 and FMA (checked just above), the only
+        // requirement of calling a function compiled for them.
+        #[allow(unsafe_code)]
+        return unsafe { linear_cost_avx2(prepared, u, v, diffuse_sums, widths, f0) };
     }
+    linear_cost_body(prepared, u, v, diffuse_sums, widths, f0)
+}
+
+/// [`linear_cost`] compiled with AVX2 and FMA.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn linear_cost_avx2(
+    prepared: &Prepared,
+    u: &[f32],
+    v: &[f32],
+    diffuse_sums: NnlsSums,
+    widths: &LobeWidths,
+    f0: f32,
+) -> (f64, f64, f64) {
+    linear_cost_body(prepared, u, v, diffuse_sums, widths, f0)
+}
+
+// Inlined into the AVX2 twin so that it is compiled with those features.
+#[allow(clippy::inline_always)]
+#[inline(always)]
+fn linear_cost_body(
+    prepared: &Prepared,
+    u: &[f32],
+    v: &[f32],
+    diffuse_sums: NnlsSums,
+    widths: &LobeWidths,
+    f0: f32,
+) -> (f64, f64, f64) {
+    // Eight lanes of sums, added up at the end: the loop has no branch and no
+    // library call, so it vectorises.
+    const LANES: usize = 8;
+    let n = prepared.d.len().min(u.len()).min(v.len());
+    let (mut ds, mut ss, mut sm) = ([0.0f64; LANES], [0.0f64; LANES], [0.0f64; LANES]);
+    let p = prepared;
+    // Whole chunks of LANES observations (fixed trip counts vectorise), then
+    // the rest in the first lanes.
+    let whole = n / LANES * LANES;
+    for start in (0..whole).step_by(LANES) {
+        lobe_sums::<LANES>(p, u, v, widths, start, LANES, [&mut ds, &mut ss, &mut sm]);
+    }
+    lobe_sums::<LANES>(
+        p,
+        u,
+        v,
+        widths,
+        whole,
+        n - whole,
+        [&mut ds, &mut ss, &mut sm],
+    );
+    let mut sums = diffuse_sums;
+    sums.ds += ds.iter().sum::<f64>();
+    sums.ss += ss.iter().sum::<f64>();
+    sums.sm += sm.iter().sum::<f64>();
     let (a, b, _, cost) = sums.solve(1.0 / f64::from(f0));
     (a, b, cost)
+}
+
+/// Adds observations `start..start + len` (`len <= L`) of the lobe's sums
+/// (d s, s s, s m, weighted) to the lanes `sums`.
+#[allow(clippy::inline_always)]
+#[inline(always)]
+fn lobe_sums<const L: usize>(
+    p: &Prepared,
+    u: &[f32],
+    v: &[f32],
+    widths: &LobeWidths,
+    start: usize,
+    len: usize,
+    sums: [&mut [f64; L]; 3],
+) {
+    let [ds, ss, sm] = sums;
+    let r = start..start + len;
+    let (scale, u, v) = (&p.scale[r.clone()], &u[r.clone()], &v[r.clone()]);
+    let (d, wd, w, wm) = (&p.d[r.clone()], &p.wd[r.clone()], &p.w[r.clone()], &p.wm[r]);
+    let mut lobe = [0.0f32; L];
+    for (((l, &sc), &u), &v) in lobe.iter_mut().zip(scale).zip(u).zip(v) {
+        *l = lobe_from_columns(sc, u, v, widths);
+    }
+    for k in 0..len.min(L) {
+        let s = f64::from(PI * lobe[k]) * d[k];
+        ds[k] += wd[k] * s;
+        ss[k] += w[k] * s * s;
+        sm[k] += wm[k] * s;
+    }
 }
 
 /// The steps of [`lobe_search`]'s one-dimensional searches, in units of its
@@ -516,6 +616,7 @@ pub fn lobe_search(obs: &[GreyObs], tangent: Vec3, start: &Lobe) -> (f64, Lobe) 
     let frame = LocalFrame::new(tangent, start.normal, start.alpha);
     let f0 = start.f0.clamp(0.001, 0.999);
     let (prepared, diffuse_sums) = prepare_linear(obs, &frame, f0);
+    let scratch = std::cell::RefCell::new((Vec::new(), Vec::new()));
     // (ln size, ln aspect, angle) relative to the start.
     let eval = |t: f32, a: f32, d: f32| {
         let sx = (start.sigma_x * (t - a).exp()).clamp(SIGMA_MIN, SIGMA_MAX);
@@ -524,25 +625,17 @@ pub fn lobe_search(obs: &[GreyObs], tangent: Vec3, start: &Lobe) -> (f64, Lobe) 
         let (a_d, a_s, cost) = if d == 0.0 {
             linear_cost(
                 &prepared,
-                prepared.iter().map(|p| &p.geometry),
+                &prepared.u,
+                &prepared.v,
                 diffuse_sums,
                 &widths,
                 f0,
             )
         } else {
-            let (sin, cos) = d.sin_cos();
-            let turned: Vec<LobeGeometry> = prepared
-                .iter()
-                .map(|p| {
-                    let g = p.geometry;
-                    LobeGeometry {
-                        scale: g.scale,
-                        u: g.u * cos + g.v * sin,
-                        v: g.v * cos - g.u * sin,
-                    }
-                })
-                .collect();
-            linear_cost(&prepared, turned.iter(), diffuse_sums, &widths, f0)
+            let mut turned = scratch.borrow_mut();
+            let (tu, tv) = &mut *turned;
+            prepared.turned(d, tu, tv);
+            linear_cost(&prepared, tu, tv, diffuse_sums, &widths, f0)
         };
         (
             cost,
@@ -574,19 +667,10 @@ pub fn lobe_search(obs: &[GreyObs], tangent: Vec3, start: &Lobe) -> (f64, Lobe) 
 fn coarse_search(obs: &[GreyObs], tangent: Vec3, normal: Vec3, keep: usize) -> Vec<(f64, Lobe)> {
     let frame = LocalFrame::new(tangent, normal, 0.0);
     let (prepared, diffuse_sums) = prepare_linear(obs, &frame, COARSE_F0);
-    let mut turned: Vec<LobeGeometry> = Vec::with_capacity(obs.len());
+    let (mut u, mut v) = (Vec::with_capacity(obs.len()), Vec::with_capacity(obs.len()));
     let mut cands: Vec<(f64, Lobe)> = Vec::new();
     for (ai, &alpha) in ALPHA_GRID.iter().enumerate() {
-        let (sin, cos) = alpha.sin_cos();
-        turned.clear();
-        turned.extend(prepared.iter().map(|p| {
-            let g = p.geometry;
-            LobeGeometry {
-                scale: g.scale,
-                u: g.u * cos + g.v * sin,
-                v: g.v * cos - g.u * sin,
-            }
-        }));
+        prepared.turned(alpha, &mut u, &mut v);
         for (i, &sx) in SIGMA_GRID.iter().enumerate() {
             for &sy in &SIGMA_GRID[i..] {
                 // An isotropic lobe does not depend on alpha.
@@ -595,7 +679,8 @@ fn coarse_search(obs: &[GreyObs], tangent: Vec3, normal: Vec3, keep: usize) -> V
                 }
                 let (a, b, cost) = linear_cost(
                     &prepared,
-                    turned.iter(),
+                    &u,
+                    &v,
                     diffuse_sums,
                     &LobeWidths::new(sx, sy),
                     COARSE_F0,

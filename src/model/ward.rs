@@ -98,6 +98,43 @@ impl LobeGeometry {
     }
 }
 
+/// `exp(x)` for `x` in `[LOBE_CUTOFF, 0]` by range reduction to `2^k exp(r)`,
+/// `|r| <= ln 2 / 2`, and Cephes' degree-7 polynomial (relative error below
+/// 2e-7 there; a test checks it against `f32::exp`), written without branches
+/// or library calls so that loops over many lobes vectorise.
+#[allow(clippy::inline_always)]
+#[inline(always)]
+#[must_use]
+pub fn exp_in_lobe_range(x: f32) -> f32 {
+    let x = x.clamp(LOBE_CUTOFF, 0.0);
+    let k = (x * std::f32::consts::LOG2_E + 0.5).floor();
+    // ln 2 in two parts, so that k ln 2 is exact in the first.
+    let r = x - k * 0.693_359_4 + k * 2.121_944_4e-4;
+    let mut p = 1.987_569_1e-4_f32;
+    p = p * r + 1.398_199_9e-3;
+    p = p * r + 8.333_452e-3;
+    p = p * r + 4.166_579_6e-2;
+    p = p * r + 1.666_666_5e-1;
+    p = p * r + 0.5;
+    let e = p * r * r + r + 1.0;
+    // 2^k for k in [-126, 0]: the exponent field k + 127, an integer in
+    // [1, 127], read from the low bits of k + 127 + 2^23 (no float-to-int
+    // conversion, which would not vectorise).
+    let biased = (k + (127.0 + 8_388_608.0)).to_bits() & 0x7f_ffff;
+    e * f32::from_bits(biased << 23)
+}
+
+/// [`LobeGeometry::lobe_with`] from the geometry's columns, without branches
+/// (see [`exp_in_lobe_range`]): the lobe sums of the fitters' linear solves.
+#[allow(clippy::inline_always)]
+#[inline(always)]
+#[must_use]
+pub fn lobe_from_columns(scale: f32, u: f32, v: f32, w: &LobeWidths) -> f32 {
+    let d = -(u * u * w.inv_x2 + v * v * w.inv_y2);
+    let lobe = scale * w.inv_xy * exp_in_lobe_range(d);
+    if d < LOBE_CUTOFF { 0.0 } else { lobe }
+}
+
 /// The half-vector terms of the lobe, shared by [`LobeGeometry::of`] and
 /// [`specular_lobe_gradient`]; `None` below either horizon.
 #[derive(Clone, Copy, Debug)]
@@ -292,6 +329,38 @@ impl WardParams {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn branch_free_lobe_matches_lobe_with() {
+        let mut worst = 0.0f32;
+        for i in 0..=20_000 {
+            let x = LOBE_CUTOFF * i as f32 / 20_000.0;
+            let (a, b) = (exp_in_lobe_range(x), x.exp());
+            worst = worst.max((a / b - 1.0).abs());
+        }
+        assert!(worst < 2e-7, "exp: relative error {worst}");
+        assert_eq!(exp_in_lobe_range(0.0), 1.0);
+        let mut worst = 0.0f32;
+        for (sx, sy) in [(0.01, 0.01), (0.02, 0.3), (0.3, 0.3), (1.0, 0.5)] {
+            let w = LobeWidths::new(sx, sy);
+            for i in 0..200 {
+                for j in 0..50 {
+                    let g = LobeGeometry {
+                        scale: 0.1 + 0.01 * j as f32,
+                        u: -1.5 + 0.015 * i as f32,
+                        v: -0.4 + 0.02 * j as f32,
+                    };
+                    let (a, b) = (lobe_from_columns(g.scale, g.u, g.v, &w), g.lobe_with(&w));
+                    if b == 0.0 {
+                        assert_eq!(a, 0.0, "{g:?} {sx} {sy}");
+                    } else {
+                        worst = worst.max((a / b - 1.0).abs());
+                    }
+                }
+            }
+        }
+        assert!(worst < 5e-7, "lobe: relative error {worst}");
+    }
 
     fn dir(theta: f32, phi: f32) -> Vec3 {
         Vec3::new(
