@@ -607,10 +607,11 @@ fn line_search<T: Copy>(
 /// is better). The learned fit runs it on the network's lobe before the colour
 /// stage: it fixes most of the lobe's size and shape error (ln sigma MAE of the
 /// test set's fabrics 0.5-0.6 -> 0.08-0.22; one round: 0.13-0.23, a median
-/// MAD ratio of 2.84 instead of 2.70), adding about half to the learned fit's
-/// time. (Searching the normal the same way, which needs a
-/// preparation per point, halved the fabrics' normal error but doubled the
-/// learned fit's time; a few LM iterations spend that time better.)
+/// MAD ratio of 2.84 instead of 2.70), adding 40 % (the test set, 128^2) to
+/// 110 % (`bench --fit`'s 512^2 plain weave) to the learned fit's time.
+/// (Searching the normal the same way, which needs a preparation per point,
+/// halved the fabrics' normal error but doubled the learned fit's time; a few
+/// LM iterations spend that time better.)
 #[must_use]
 pub fn lobe_search(obs: &[GreyObs], tangent: Vec3, start: &Lobe) -> (f64, Lobe) {
     let frame = LocalFrame::new(tangent, start.normal, start.alpha);
