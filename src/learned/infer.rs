@@ -226,7 +226,7 @@ pub struct LearnedStats {
 /// approximate: on the test set this halves the MAD to the measurements of most
 /// materials for about a quarter of the fit's time. With `search_lobe` the
 /// lobe's size, aspect and angle are first searched around the network's
-/// ([`lobe_search`]) and written back. `row_done()` is called once per row and
+/// ([`lobe_search`]) and written back (the normal and F0 stay the network's). `row_done()` is called once per row and
 /// returns false to cancel (then false is returned).
 ///
 /// [`lobe_search`]: crate::fit::reference::lobe_search
@@ -250,7 +250,7 @@ pub fn solve_albedos(
         validity,
         ..
     } = maps;
-    let (f0, validity) = (&*f0, &*validity);
+    let (f0, normal, validity) = (&*f0, &*normal, &*validity);
     let lum = |x: [f32; 3]| {
         crate::model::measurement::LUMINANCE_WEIGHTS
             .iter()
@@ -263,11 +263,10 @@ pub fn solve_albedos(
         .zip(specular.par_chunks_mut(w))
         .zip(sigma.par_chunks_mut(w))
         .zip(alpha.par_chunks_mut(w))
-        .zip(normal.par_chunks_mut(w))
         .enumerate()
         .for_each_init(
             PixelObs::default,
-            |px, (row, ((((d_row, s_row), sigma_row), alpha_row), normal_row))| {
+            |px, (row, (((d_row, s_row), sigma_row), alpha_row))| {
                 if stop.load(std::sync::atomic::Ordering::Relaxed) {
                     return;
                 }
@@ -285,13 +284,12 @@ pub fn solve_albedos(
                         sigma_x: sigma_row[col][0],
                         sigma_y: sigma_row[col][1],
                         alpha: alpha_row[col],
-                        normal: crate::model::Vec3::from_array(normal_row[col]).normalize(),
+                        normal: crate::model::Vec3::from_array(normal[i]).normalize(),
                     };
                     let lobe = if search_lobe {
                         let (_, searched) = lobe_search(&px.grey, px.tangent, &lobe);
                         sigma_row[col] = [searched.sigma_x, searched.sigma_y];
                         alpha_row[col] = searched.alpha;
-                        normal_row[col] = searched.normal.to_array();
                         searched
                     } else {
                         lobe
