@@ -189,12 +189,44 @@ fn fit_rows(
     let secs = t.elapsed().as_secs_f64();
     let (gt, _) = crate::io::maps_folder::read_fit(&dir.join("fits/ground-truth"))?;
     accuracy_rows(&m, &src, &fit, &gt, label, rows);
-    let learned_secs = learned_rows(&m, label, rows)?;
-    rows.push(row(
-        format!("{label}: reference fit time / learned fit time"),
-        secs / learned_secs,
-        "x",
-    ));
+    // The learned fit as shipped (network, lobe search, LM polish on a
+    // subset, albedo solve) and the network with only the albedos solved
+    // (`fit --network-lobe`), each against this reference fit: the issue's
+    // accuracy ratios (SPEC 5's MAD over every point-lit observation) and speed.
+    for (what, refinement) in [
+        ("learned fit", crate::learned::infer::Refinement::default()),
+        (
+            "learned fit, network's lobe and normal (--network-lobe)",
+            crate::learned::infer::Refinement::ALBEDOS_ONLY,
+        ),
+    ] {
+        let (learned_secs, learned) =
+            learned_rows(&m, &format!("{label}: {what}"), refinement, rows)?;
+        if let Some(c) = crate::metrics::compare_stacks(&m, Some(&fit), Some(&learned), &|_| true)
+            && let (Some(mr), Some(ml), Some(lr)) = (
+                c.measured_reference,
+                c.measured_learned,
+                c.learned_reference,
+            )
+        {
+            let base = mr.mad(1.0);
+            rows.push(row(
+                "    MAD(meas, learned) / MAD(meas, reference) (goal <= 1.2)",
+                ml.mad(1.0) / base,
+                "x",
+            ));
+            rows.push(row(
+                "    MAD(learned, reference) / MAD(meas, reference) (goal <= 1)",
+                lr.mad(1.0) / base,
+                "x",
+            ));
+        }
+        rows.push(row(
+            "    reference fit time / learned fit time (goal >= 100)",
+            secs / learned_secs,
+            "x",
+        ));
+    }
     let px = stats.pixels.max(1) as f64;
     rows.push(row(format!("{label}: reference fit wall time"), secs, "s"));
     rows.push(row(
@@ -262,18 +294,24 @@ fn fit_rows(
     Ok(())
 }
 
-/// Times the shipped patch model's learned fit of a loaded material (and its
-/// peak memory); returns the seconds.
-fn learned_rows(m: &Material, label: &str, rows: &mut Vec<Row>) -> anyhow::Result<f64> {
+/// Times the shipped patch model's learned fit of a loaded material with a
+/// refinement (and its peak memory); returns the seconds and the fit.
+fn learned_rows(
+    m: &Material,
+    label: &str,
+    refinement: crate::learned::infer::Refinement,
+    rows: &mut Vec<Row>,
+) -> anyhow::Result<(f64, crate::model::SvbrdfMaps)> {
     use crate::learned::{LearnedModel, Variant, fit_learned, tokens::TokenSource};
-    let model = LearnedModel::shipped(Variant::Patch)?;
+    let mut model = LearnedModel::shipped(Variant::Patch)?;
+    model.refinement = refinement;
     let src = TokenSource::new(m);
     let rss0 = rss_bytes().unwrap_or(0);
     reset_peak_rss();
     let t = Instant::now();
-    let (_, stats) = fit_learned(&src, &model, &mut |_, _| true)?;
+    let (maps, stats) = fit_learned(&src, &model, &mut |_, _| true)?;
     let secs = t.elapsed().as_secs_f64();
-    rows.push(row(format!("{label}: learned fit wall time"), secs, "s"));
+    rows.push(row(format!("{label}: wall time"), secs, "s"));
     rows.push(row(
         "    set encoder (fused, all observations)",
         stats.encode_seconds,
@@ -281,10 +319,21 @@ fn learned_rows(m: &Material, label: &str, rows: &mut Vec<Row>) -> anyhow::Resul
     ));
     rows.push(row("    CNN tiles and heads", stats.network_seconds, "s"));
     rows.push(row(
-        "    lobe search and albedo solve",
+        if refinement.polish_iterations > 0 {
+            "    lobe search, LM polish (subset), albedo solve"
+        } else {
+            "    albedo solve"
+        },
         stats.albedo_seconds,
         "s",
     ));
+    if refinement.polish_iterations > 0 {
+        rows.push(row(
+            "    LM iterations per pixel (polish)",
+            stats.polish_iterations,
+            "",
+        ));
+    }
     rows.push(row(
         "    learned fit",
         (m.width * m.height) as f64 / secs,
@@ -297,7 +346,7 @@ fn learned_rows(m: &Material, label: &str, rows: &mut Vec<Row>) -> anyhow::Resul
             "MB",
         ));
     }
-    Ok(secs)
+    Ok((secs, maps))
 }
 
 /// The compare view's GPU cost: frames per second of three panels (MEAS, a fit
@@ -446,7 +495,12 @@ pub fn run(dir: &Path, large: bool, fit: bool) -> anyhow::Result<Vec<Row>> {
             LoadOptions::default(),
             &mut |_| true,
         )?;
-        learned_rows(&m, "128 x 128", &mut rows)?;
+        learned_rows(
+            &m,
+            "128 x 128: learned fit",
+            crate::learned::infer::Refinement::default(),
+            &mut rows,
+        )?;
     }
     if fit {
         fit_rows(
@@ -492,7 +546,12 @@ pub fn run(dir: &Path, large: bool, fit: bool) -> anyhow::Result<Vec<Row>> {
             },
             &mut |_| true,
         )?;
-        learned_rows(&m, "1306 x 1199", &mut rows)?;
+        learned_rows(
+            &m,
+            "1306 x 1199: learned fit",
+            crate::learned::infer::Refinement::default(),
+            &mut rows,
+        )?;
     }
     Ok(rows)
 }

@@ -124,11 +124,21 @@ enum Command {
         /// solving them from the measurements given its lobe and normal.
         #[arg(long)]
         network_albedos: bool,
-        /// With --method learned: keep the network's lobe widths and angle
-        /// instead of searching them around it for the measurements (the
-        /// albedos are still solved unless --network-albedos).
+        /// With --method learned: keep the network's lobe and normal instead
+        /// of refining them for the measurements (no lobe search, no LM
+        /// polish; the albedos are still solved unless --network-albedos).
         #[arg(long)]
         network_lobe: bool,
+        /// With --method learned: Levenberg-Marquardt iterations that polish
+        /// the network's normal, F0 and lobe after the lobe search (default 8;
+        /// 0 keeps the network's normal and F0).
+        #[arg(long)]
+        polish: Option<usize>,
+        /// With --method learned: the lobe search and the polish use the 48
+        /// brightest observations and one in N of the rest, reweighted
+        /// (default 8; 1 uses all).
+        #[arg(long)]
+        polish_stride: Option<usize>,
         /// With --method reference: weight of the isotropy prior (noise units per
         /// factor e between sigma_x and sigma_y) on pixels whose lobe fewer than 4
         /// observations see; default 2, 0 turns it off.
@@ -556,7 +566,7 @@ fn learned_fit_command(
     out: &Path,
     model: Option<&Path>,
     network_albedos: bool,
-    network_lobe: bool,
+    refinement: svbrdf_inspector::learned::infer::Refinement,
 ) -> Result<()> {
     use svbrdf_inspector::io::maps_folder::write_fit;
     use svbrdf_inspector::learned::tokens::TokenSource;
@@ -568,7 +578,7 @@ fn learned_fit_command(
         Some(p) => LearnedModel::load(p)?,
     };
     model.solve_albedos = !network_albedos;
-    model.search_lobe = !network_lobe;
+    model.refinement = refinement;
     let t_load = std::time::Instant::now();
     let (mat, capture);
     let source = if material.join("filenames.txt").is_file() {
@@ -604,12 +614,13 @@ fn learned_fit_command(
     let producer = svbrdf_inspector::learned::producer(&model, &stats, seconds);
     write_fit(out, &maps, &producer)?;
     println!(
-        "loaded in {load_seconds:.2} s; learned fit of {} x {} in {seconds:.2} s (encoder {:.2} s, network {:.2} s, lobe search and albedo solve {:.2} s); wrote {}",
+        "loaded in {load_seconds:.2} s; learned fit of {} x {} in {seconds:.2} s (encoder {:.2} s, network {:.2} s, refinement {:.2} s: lobe search, {:.1} LM iterations per pixel, albedo solve); wrote {}",
         maps.width,
         maps.height,
         stats.encode_seconds,
         stats.network_seconds,
         stats.albedo_seconds,
+        stats.polish_iterations,
         out.display()
     );
     Ok(())
@@ -738,22 +749,41 @@ fn main() -> Result<()> {
             threads,
             network_albedos,
             network_lobe,
+            polish,
+            polish_stride,
             isotropy,
         }) => {
             if method == "learned" {
                 if init.is_some() {
                     bail!("--init applies to --method reference only");
                 }
+                let refinement = if network_lobe {
+                    if polish.is_some() || polish_stride.is_some() {
+                        bail!(
+                            "--network-lobe keeps the network's lobe: it takes no --polish or --polish-stride"
+                        );
+                    }
+                    svbrdf_inspector::learned::infer::Refinement::ALBEDOS_ONLY
+                } else {
+                    let d = svbrdf_inspector::learned::infer::Refinement::default();
+                    svbrdf_inspector::learned::infer::Refinement {
+                        polish_iterations: polish.unwrap_or(d.polish_iterations),
+                        stride: polish_stride.unwrap_or(d.stride).max(1),
+                        ..d
+                    }
+                };
                 return learned_fit_command(
                     &material,
                     &out,
                     model.as_deref(),
                     network_albedos,
-                    network_lobe,
+                    refinement,
                 );
             }
-            if network_albedos || network_lobe {
-                bail!("--network-albedos and --network-lobe apply to --method learned only");
+            if network_albedos || network_lobe || polish.is_some() || polish_stride.is_some() {
+                bail!(
+                    "--network-albedos, --network-lobe, --polish and --polish-stride apply to --method learned only"
+                );
             }
             if method != "reference" {
                 bail!("unknown --method {method:?}: expected \"reference\" or \"learned\"");

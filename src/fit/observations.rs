@@ -59,6 +59,82 @@ pub struct PixelObs {
     pub height_mm: f32,
 }
 
+/// The golden ratio's fractional part: consecutive multiples mod 1 spread
+/// evenly over [0, 1) for any length, with no period.
+const GOLDEN: f32 = 0.618_034;
+
+impl PixelObs {
+    /// An importance-weighted subset of the grey observations for the cheap
+    /// stages of a fit (the learned fit's lobe search and polish): the
+    /// `keep_brightest` brightest (a narrow highlight lives in a few of them)
+    /// always, and about one in `stride` of the rest, chosen by a golden-ratio
+    /// sequence started at `phase` (in [0, 1); vary it per pixel) so that no
+    /// periodic order of the images (cameras, LED rings) aliases with the
+    /// choice, their weights scaled so that the subset's total weight equals the
+    /// rest's: a weighted least-squares cost over the subset estimates the cost
+    /// over all of them. Colour observations, tangent and height are copied.
+    /// With `stride <= 1`, or too few observations to gain, `out` is a copy.
+    pub fn subsample_into(&self, keep_brightest: usize, stride: usize, phase: f32, out: &mut Self) {
+        out.colour.clone_from(&self.colour);
+        out.tangent = self.tangent;
+        out.height_mm = self.height_mm;
+        out.grey.clear();
+        let n = self.grey.len();
+        if stride <= 1 || n <= keep_brightest + 2 * stride {
+            out.grey.extend_from_slice(&self.grey);
+            return;
+        }
+        // The value below which an observation is not among the brightest.
+        let mut values: Vec<f32> = self.grey.iter().map(|o| o.value).collect();
+        let cut = if keep_brightest == 0 {
+            f32::INFINITY
+        } else {
+            let (_, v, _) = values.select_nth_unstable_by(n - keep_brightest, f32::total_cmp);
+            *v
+        };
+        let fraction = 1.0 / stride as f32;
+        // Pass 1 decides (brightest, chosen from the rest) and sums the rest's
+        // weights; pass 2 writes, with the chosen ones' weights scaled.
+        let mut brightest = 0usize;
+        let mut rest = 0usize;
+        let (mut rest_weight, mut chosen_weight) = (0.0f64, 0.0f64);
+        let role: Vec<u8> = self
+            .grey
+            .iter()
+            .map(|o| {
+                if o.value >= cut && brightest < keep_brightest {
+                    brightest += 1;
+                    return 2;
+                }
+                rest_weight += f64::from(o.weight);
+                let u = (phase + rest as f32 * GOLDEN).fract();
+                rest += 1;
+                if u < fraction {
+                    chosen_weight += f64::from(o.weight);
+                    1
+                } else {
+                    0
+                }
+            })
+            .collect();
+        let scale = if chosen_weight > 0.0 {
+            (rest_weight / chosen_weight) as f32
+        } else {
+            0.0
+        };
+        for (o, r) in self.grey.iter().zip(role) {
+            match r {
+                2 => out.grey.push(*o),
+                1 => out.grey.push(GreyObs {
+                    weight: o.weight * scale,
+                    ..*o
+                }),
+                _ => {}
+            }
+        }
+    }
+}
+
 /// Where the observations come from: a scanner material or a directional capture.
 pub trait ObservationSource: Sync {
     /// Width in pixels.
@@ -374,5 +450,101 @@ impl ObservationSource for DirectionalSource<'_> {
                 norm: 1.0,
             });
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// 400 observations in the order of a rig with 8 cameras per LED: camera
+    /// `k % 8`, value rising with a highlight on a few LEDs.
+    fn rig() -> PixelObs {
+        let grey = (0..400)
+            .map(|k| {
+                let led = k / 8;
+                let camera = k % 8;
+                let highlight = if (20..26).contains(&led) { 5.0 } else { 0.0 };
+                GreyObs {
+                    l: Vec3::new(0.1 * led as f32, 0.0, 1.0).normalize(),
+                    v: Vec3::new(0.0, 0.1 * camera as f32, 1.0).normalize(),
+                    weights: LUMINANCE_WEIGHTS,
+                    value: 0.2 + 0.001 * k as f32 + highlight,
+                    weight: 0.5 + 0.05 * camera as f32,
+                    norm: 1.0,
+                }
+            })
+            .collect();
+        PixelObs {
+            grey,
+            colour: Vec::new(),
+            tangent: Vec3::new(1.0, 0.0, 0.0),
+            height_mm: 0.0,
+        }
+    }
+
+    #[test]
+    fn subsample_keeps_the_brightest_and_the_rest_weight() {
+        let px = rig();
+        let mut sub = PixelObs::default();
+        px.subsample_into(48, 8, 0.3, &mut sub);
+        // 48 brightest (the 48 highlight observations) and about 352 / 8 more.
+        let n = sub.grey.len();
+        assert!((48 + 40..=48 + 48).contains(&n), "{n}");
+        let bright: Vec<_> = sub.grey.iter().filter(|o| o.value > 4.0).collect();
+        assert_eq!(bright.len(), 48);
+        for o in &bright {
+            assert!(px.grey.contains(o), "a brightest observation changed");
+        }
+        // The rest's total weight is preserved by the scaling.
+        let rest = |p: &PixelObs| {
+            p.grey
+                .iter()
+                .filter(|o| o.value <= 4.0)
+                .map(|o| f64::from(o.weight))
+                .sum::<f64>()
+        };
+        assert!((rest(&sub) / rest(&px) - 1.0).abs() < 1e-5);
+        // No camera is left out (the choice does not alias with the order).
+        for camera in 0..8 {
+            let seen = sub
+                .grey
+                .iter()
+                .filter(|o| o.value <= 4.0)
+                .filter(|o| (o.v.y / o.v.z / 0.1 - camera as f32).abs() < 0.01)
+                .count();
+            assert!((2..=10).contains(&seen), "camera {camera}: {seen}");
+        }
+        // A weighted sum over the subset estimates the sum over all.
+        let sum = |p: &PixelObs| {
+            p.grey
+                .iter()
+                .map(|o| f64::from(o.weight) * f64::from(o.l.x).powi(2))
+                .sum::<f64>()
+        };
+        assert!(
+            (sum(&sub) / sum(&px) - 1.0).abs() < 0.05,
+            "{} vs {}",
+            sum(&sub),
+            sum(&px)
+        );
+        // Another phase picks another subset.
+        let mut other = PixelObs::default();
+        px.subsample_into(48, 8, 0.8, &mut other);
+        assert_ne!(other.grey, sub.grey);
+    }
+
+    #[test]
+    fn subsample_with_stride_one_or_few_observations_copies() {
+        let px = rig();
+        let mut sub = PixelObs::default();
+        px.subsample_into(48, 1, 0.3, &mut sub);
+        assert_eq!(sub, px);
+        let few = PixelObs {
+            grey: px.grey[..60].to_vec(),
+            ..px.clone()
+        };
+        few.subsample_into(48, 8, 0.3, &mut sub);
+        assert_eq!(sub, few);
     }
 }

@@ -154,7 +154,9 @@ pub struct FitStats {
 }
 
 impl FitStats {
-    fn merge(mut self, o: &Self) -> Self {
+    /// The sum of two records.
+    #[must_use]
+    pub fn merge(mut self, o: &Self) -> Self {
         self.pixels += o.pixels;
         self.invalid += o.invalid;
         self.iterations += o.iterations;
@@ -604,14 +606,15 @@ fn line_search<T: Copy>(
 /// linearly at every point (within SPEC 3.1's ranges): about 40 evaluations of
 /// the linear cost for one preparation of the observations. Returns the best
 /// lobe with its grey cost (`start`'s own widths and orientation where nothing
-/// is better). The learned fit runs it on the network's lobe before the colour
-/// stage: it fixes most of the lobe's size and shape error (ln sigma MAE of the
-/// test set's fabrics 0.5-0.6 -> 0.08-0.22; one round: 0.13-0.23, a median
-/// MAD ratio of 2.84 instead of 2.70), adding 40 % (the test set, 128^2) to
-/// 110 % (`bench --fit`'s 512^2 plain weave) to the learned fit's time.
+/// is better). The learned fit runs it on the network's lobe, on a subset of the
+/// observations, before its LM polish ([`polish`]): alone, on all observations,
+/// it fixed most of the lobe's size and shape error (ln sigma MAE of the test
+/// set's fabrics 0.5-0.6 -> 0.08-0.22; median MAD ratio 4.01 -> 2.70) at 40 %
+/// (128^2) to 110 % (512^2) of the learned fit's time; before the polish it
+/// brings the median from 1.23 to 1.14 (see `learned::infer::Refinement`).
 /// (Searching the normal the same way, which needs a preparation per point,
-/// halved the fabrics' normal error but doubled the learned fit's time; a few
-/// LM iterations spend that time better.)
+/// halved the fabrics' normal error but doubled the learned fit's time; the
+/// LM polish spends that time better.)
 #[must_use]
 pub fn lobe_search(obs: &[GreyObs], tangent: Vec3, start: &Lobe) -> (f64, Lobe) {
     let frame = LocalFrame::new(tangent, start.normal, start.alpha);
@@ -1426,6 +1429,42 @@ pub fn fit_pixel(
         specular,
         valid: true,
     }
+}
+
+/// At most `max_iterations` of the grey stage's Levenberg-Marquardt from
+/// `start` (one start, no coarse search; the isotropy prior gated as in
+/// [`fit_pixel`]), returned in canonical form (sigma_x <= sigma_y). The learned
+/// fit polishes the network's lobe and normal with it on a subset of the
+/// observations ([`PixelObs::subsample_into`]); `stats` counts pixels,
+/// iterations and LM seconds.
+pub fn polish(
+    px: &PixelObs,
+    start: &Lobe,
+    max_iterations: usize,
+    ws: &mut LmWorkspace,
+    stats: &mut FitStats,
+) -> Lobe {
+    let settings = ReferenceSettings {
+        starts: 1,
+        max_iterations,
+        ..ReferenceSettings::default()
+    };
+    stats.pixels += 1;
+    if max_iterations == 0 || px.grey.len() < settings.min_observations {
+        return *start;
+    }
+    let t = Instant::now();
+    let isotropy = if lobe_support(&px.grey, px.tangent, start) < LOBE_PARAMS {
+        stats.isotropy_prior += 1;
+        settings.isotropy
+    } else {
+        0.0
+    };
+    let (lobe, rep) = lm_fit(start, &px.grey, px.tangent, &settings, isotropy, ws);
+    stats.iterations += rep.iterations as u64;
+    stats.lm_evaluations += (rep.residual_calls * px.grey.len()) as u64;
+    stats.lm_seconds += t.elapsed().as_secs_f64();
+    canonical(lobe)
 }
 
 /// Progress of a running fit.

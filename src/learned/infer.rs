@@ -129,16 +129,12 @@ pub struct LearnedModel {
     pub header: ModelHeader,
     /// Where it came from (a file, or the name of the built-in model).
     pub source: PathBuf,
-    /// Solve the RGB albedos from the measurements given the network's lobe
-    /// and normal (the default; [`solve_albedos`]) instead of keeping the
-    /// network's own albedo heads.
+    /// Refine the network's maps against the measurements ([`refine`], the
+    /// default) instead of keeping the network's own maps.
     pub solve_albedos: bool,
-    /// With `solve_albedos`: first search the lobe's size, aspect and angle
-    /// around the network's for the best fit to the measurements
-    /// ([`lobe_search`], the default) instead of keeping the network's.
-    ///
-    /// [`lobe_search`]: crate::fit::reference::lobe_search
-    pub search_lobe: bool,
+    /// With `solve_albedos`: how ([`Refinement::default`]: lobe search, then
+    /// LM polish on a subset, then the albedos).
+    pub refinement: Refinement,
     encoder: EncoderWeights,
     device: Device,
 }
@@ -156,7 +152,7 @@ impl LearnedModel {
             header,
             source,
             solve_albedos: true,
-            search_lobe: true,
+            refinement: Refinement::default(),
             encoder,
             device,
         }
@@ -207,9 +203,11 @@ pub struct LearnedStats {
     pub encode_seconds: f64,
     /// Seconds for the CNN and heads.
     pub network_seconds: f64,
-    /// Seconds for the lobe search and the albedo solve (0 where the network's
-    /// maps are kept).
+    /// Seconds for the refinement: lobe search, LM polish and albedo solve (0
+    /// where the network's maps are kept).
     pub albedo_seconds: f64,
+    /// Mean LM iterations per pixel of the polish.
+    pub polish_iterations: f64,
     /// Mean valid observations per pixel.
     pub mean_tokens: f64,
     /// Pixels without any valid observation (marked invalid).
@@ -218,26 +216,81 @@ pub struct LearnedStats {
     pub warning: Option<String>,
 }
 
-/// Solves the RGB diffuse and specular albedos of every valid pixel of `maps`
-/// from the measurements, given its lobe, F0 and normal (the reference fit's
-/// colour stage: one linear least-squares solve over every image, in the box of
-/// SPEC 3.1). The albedos enter the model linearly, so for the network's
-/// geometry they have one best value, which the network's heads only
-/// approximate: on the test set this halves the MAD to the measurements of most
-/// materials for about a quarter of the fit's time. With `search_lobe` the
-/// lobe's size, aspect and angle are first searched around the network's
-/// ([`lobe_search`]) and written back (the normal and F0 stay the network's). `row_done()` is called once per row and
-/// returns false to cancel (then false is returned).
-///
-/// [`lobe_search`]: crate::fit::reference::lobe_search
-pub fn solve_albedos(
+/// How the learned fit refines the network's maps against the measurements
+/// ([`refine`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Refinement {
+    /// Search the lobe's size, aspect and angle around the network's
+    /// ([`lobe_search`]) before the polish.
+    ///
+    /// [`lobe_search`]: crate::fit::reference::lobe_search
+    pub search_lobe: bool,
+    /// Levenberg-Marquardt iterations of the reference fit's grey stage from
+    /// there ([`polish`]): the normal, F0 and lobe together; 0 keeps the
+    /// network's normal and F0.
+    ///
+    /// [`polish`]: crate::fit::reference::polish
+    pub polish_iterations: usize,
+    /// The search and the polish see the brightest `keep_brightest` grey
+    /// observations and one in `stride` of the rest, reweighted
+    /// ([`PixelObs::subsample_into`]); the albedo solve sees all of them.
+    ///
+    /// [`PixelObs::subsample_into`]: crate::fit::observations::PixelObs::subsample_into
+    pub keep_brightest: usize,
+    /// See `keep_brightest`; 1 uses every observation.
+    pub stride: usize,
+}
+
+impl Default for Refinement {
+    /// The product's setting, measured on the test set of seed 11 (nine
+    /// families, 128^2; median over materials of MAD(measured, learned) /
+    /// MAD(measured, reference), then MAD(learned, reference) / MAD(measured,
+    /// reference)): the network alone 6.53 / 6.05; albedos solved 4.01 / 3.60;
+    /// lobe searched on all observations 2.70 / 2.11; then 3 LM iterations on
+    /// all 1.44 / 0.54, 6 on all 1.18 / 0.23, 8 on the brightest 48 and one in
+    /// 4 of the rest 1.13 / 0.20, the same with one in 8 (this) 1.14 / 0.26, and
+    /// without the search 1.23 / 0.35.
+    fn default() -> Self {
+        Self {
+            search_lobe: true,
+            polish_iterations: 8,
+            keep_brightest: 48,
+            stride: 8,
+        }
+    }
+}
+
+impl Refinement {
+    /// Only the albedos are solved: the network's lobe and normal are kept.
+    pub const ALBEDOS_ONLY: Self = Self {
+        search_lobe: false,
+        polish_iterations: 0,
+        keep_brightest: 0,
+        stride: 1,
+    };
+}
+
+/// Refines the network's maps of every valid pixel against the measurements:
+/// optionally the lobe's size, aspect and angle searched around the network's,
+/// then a few Levenberg-Marquardt iterations over the whole grey parameter set
+/// (normal, F0, lobe), both on an importance-weighted subset of the
+/// observations (see [`Refinement`]), and last the RGB diffuse and specular
+/// albedos solved over every observation for that geometry (the reference
+/// fit's colour stage: one linear least-squares solve in the box of SPEC 3.1;
+/// the albedos enter the model linearly, so for a given geometry they have one
+/// best value, which the network's heads only approximate). What the steps
+/// bring is measured in [`Refinement::default`]'s documentation.
+/// `row_done()` is called once per row and returns false to cancel (then
+/// `None` is returned); otherwise the polish's statistics.
+pub fn refine(
     source: &dyn crate::fit::observations::ObservationSource,
     maps: &mut SvbrdfMaps,
-    search_lobe: bool,
+    how: &Refinement,
     row_done: &(dyn Fn() -> bool + Sync),
-) -> bool {
+) -> Option<crate::fit::reference::FitStats> {
+    use crate::fit::lm::LmWorkspace;
     use crate::fit::observations::PixelObs;
-    use crate::fit::reference::{Lobe, colour_stage, lobe_search};
+    use crate::fit::reference::{FitStats, Lobe, colour_stage, lobe_search, polish};
     let w = maps.width;
     let stop = std::sync::atomic::AtomicBool::new(false);
     let SvbrdfMaps {
@@ -250,7 +303,7 @@ pub fn solve_albedos(
         validity,
         ..
     } = maps;
-    let (f0, normal, validity) = (&*f0, &*normal, &*validity);
+    let validity = &*validity;
     let lum = |x: [f32; 3]| {
         crate::model::measurement::LUMINANCE_WEIGHTS
             .iter()
@@ -258,17 +311,27 @@ pub fn solve_albedos(
             .map(|(a, b)| a * b)
             .sum::<f32>()
     };
-    diffuse
+    let changes_geometry = how.search_lobe || how.polish_iterations > 0;
+    let stats = diffuse
         .par_chunks_mut(w)
         .zip(specular.par_chunks_mut(w))
+        .zip(f0.par_chunks_mut(w))
         .zip(sigma.par_chunks_mut(w))
         .zip(alpha.par_chunks_mut(w))
+        .zip(normal.par_chunks_mut(w))
         .enumerate()
-        .for_each_init(
-            PixelObs::default,
-            |px, (row, (((d_row, s_row), sigma_row), alpha_row))| {
+        .map_init(
+            || {
+                (
+                    PixelObs::default(),
+                    PixelObs::default(),
+                    LmWorkspace::default(),
+                )
+            },
+            |(px, sub, ws), (row, (((((d_row, s_row), f0_row), sigma_row), alpha_row), n_row))| {
+                let mut stats = FitStats::default();
                 if stop.load(std::sync::atomic::Ordering::Relaxed) {
-                    return;
+                    return stats;
                 }
                 for col in 0..w {
                     let i = row * w + col;
@@ -277,23 +340,34 @@ pub fn solve_albedos(
                     }
                     source.gather(col, row, px);
                     px.grey.retain(|o| o.weight > 0.0);
-                    let lobe = Lobe {
+                    let mut lobe = Lobe {
                         a_d: lum(d_row[col]),
                         a_s: lum(s_row[col]),
-                        f0: f0[i],
+                        f0: f0_row[col],
                         sigma_x: sigma_row[col][0],
                         sigma_y: sigma_row[col][1],
                         alpha: alpha_row[col],
-                        normal: crate::model::Vec3::from_array(normal[i]).normalize(),
+                        normal: crate::model::Vec3::from_array(n_row[col]).normalize(),
                     };
-                    let lobe = if search_lobe {
-                        let (_, searched) = lobe_search(&px.grey, px.tangent, &lobe);
-                        sigma_row[col] = [searched.sigma_x, searched.sigma_y];
-                        alpha_row[col] = searched.alpha;
-                        searched
-                    } else {
-                        lobe
-                    };
+                    if changes_geometry {
+                        // A different subset per pixel, so that no image's
+                        // absence shows as a pattern across the map.
+                        let phase = ((i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 40) as f32
+                            / (1u64 << 24) as f32;
+                        px.subsample_into(how.keep_brightest, how.stride, phase, sub);
+                        if how.search_lobe {
+                            lobe = lobe_search(&sub.grey, sub.tangent, &lobe).1;
+                        }
+                        sigma_row[col] = [lobe.sigma_x, lobe.sigma_y];
+                        alpha_row[col] = lobe.alpha;
+                        if how.polish_iterations > 0 {
+                            lobe = polish(sub, &lobe, how.polish_iterations, ws, &mut stats);
+                            f0_row[col] = lobe.f0;
+                            sigma_row[col] = [lobe.sigma_x, lobe.sigma_y];
+                            alpha_row[col] = lobe.alpha;
+                            n_row[col] = lobe.normal.to_array();
+                        }
+                    }
                     let (d, s) = colour_stage(&lobe, px);
                     d_row[col] = d;
                     s_row[col] = s;
@@ -301,9 +375,11 @@ pub fn solve_albedos(
                 if !row_done() {
                     stop.store(true, std::sync::atomic::Ordering::Relaxed);
                 }
+                stats
             },
-        );
-    !stop.load(std::sync::atomic::Ordering::Relaxed)
+        )
+        .reduce(FitStats::default, |a, b| a.merge(&b));
+    (!stop.load(std::sync::atomic::Ordering::Relaxed)).then_some(stats)
 }
 
 /// Core tile edge of the CNN pass (pixels).
@@ -474,6 +550,7 @@ pub fn fit_learned_tiled(
     }
     let network_seconds = t1.elapsed().as_secs_f64();
     let t2 = std::time::Instant::now();
+    let mut polish_iterations = 0.0;
     if model.solve_albedos {
         let obs = source.observation_source();
         let progress = progress
@@ -482,15 +559,16 @@ pub fn fit_learned_tiled(
         let base = h + tiles_x * tiles_y;
         let progress = std::sync::Mutex::new(progress);
         let rows = std::sync::atomic::AtomicUsize::new(0);
-        let finished = solve_albedos(obs.as_ref(), &mut maps, model.search_lobe, &|| {
+        let refined = refine(obs.as_ref(), &mut maps, &model.refinement, &|| {
             let d = rows.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
             progress
                 .try_lock()
                 .map_or(true, |mut p| p(base + d.min(h), total))
         });
-        if !finished {
+        let Some(polish) = refined else {
             return Err(cancelled());
-        }
+        };
+        polish_iterations = polish.iterations as f64 / polish.pixels.max(1) as f64;
     }
     let albedo_seconds = if model.solve_albedos {
         t2.elapsed().as_secs_f64()
@@ -510,6 +588,7 @@ pub fn fit_learned_tiled(
             encode_seconds,
             network_seconds,
             albedo_seconds,
+            polish_iterations,
             mean_tokens,
             empty_pixels,
             warning,

@@ -58,13 +58,28 @@ pub fn producer(
             "warning": stats.warning,
             "encode_seconds": stats.encode_seconds,
             "network_seconds": stats.network_seconds,
-            "lobe": if model.solve_albedos && model.search_lobe {
-                "the network's, then its size, aspect and angle searched for the measurements"
+            "refinement": if model.solve_albedos {
+                let r = &model.refinement;
+                serde_json::json!({
+                    "lobe_search": r.search_lobe,
+                    "polish_lm_iterations": r.polish_iterations,
+                    "polish_mean_iterations": stats.polish_iterations,
+                    "subset": format!("the {} brightest grey observations and one in {} of the rest", r.keep_brightest, r.stride),
+                })
             } else {
+                serde_json::Value::Null
+            },
+            "lobe_and_normal": if !model.solve_albedos
+                || (!model.refinement.search_lobe && model.refinement.polish_iterations == 0)
+            {
                 "the network's"
+            } else if model.refinement.polish_iterations == 0 {
+                "the network's normal and F0; the lobe's size, aspect and angle searched for the measurements"
+            } else {
+                "the network's, refined for the measurements (lobe search, then LM)"
             },
             "albedos": if model.solve_albedos {
-                "solved from the measurements given the lobe and the network's normal"
+                "solved from the measurements given the lobe and normal"
             } else {
                 "the network's"
             },

@@ -661,12 +661,13 @@ fn lobe_estimate_recovers_an_anisotropic_lobe() {
 
 /// Solving the albedos from the measurements given the network's lobe and
 /// normal brings the re-renderings closer to the measurements than the
-/// network's own albedo heads, and searching the lobe's size, aspect and angle
-/// first (the default) closer still; neither moves the normal.
+/// network's own albedo heads, searching the lobe's size, aspect and angle
+/// first closer still (neither moves the normal), and polishing normal, F0 and
+/// lobe by LM on a subset of the observations (the default) closer again.
 #[test]
 fn solved_albedos_fit_the_measurements_better() {
     use svbrdf_inspector::io::ubofab::{LoadOptions, Material};
-    use svbrdf_inspector::learned::infer::{LearnedModel, fit_learned};
+    use svbrdf_inspector::learned::infer::{LearnedModel, Refinement, fit_learned};
     use svbrdf_inspector::learned::tokens::TokenSource;
     use svbrdf_inspector::metrics::compare_stacks;
     let dir = common::TempDir::new("albedo-solve");
@@ -674,20 +675,29 @@ fn solved_albedos_fit_the_measurements_better() {
     let m = Material::load(&dirs[0], LoadOptions::default(), &mut |_| true).unwrap();
     let src = TokenSource::new(&m);
     let mut model = LearnedModel::shipped(Variant::Patch).unwrap();
-    assert!(model.solve_albedos && model.search_lobe);
-    let (searched, stats) = fit_learned(&src, &model, &mut |_, _| true).unwrap();
+    assert!(model.solve_albedos && model.refinement == Refinement::default());
+    let (polished, stats) = fit_learned(&src, &model, &mut |_, _| true).unwrap();
     assert!(stats.albedo_seconds > 0.0);
-    model.search_lobe = false;
+    assert!(stats.polish_iterations > 1.0, "{stats:?}");
+    model.refinement.polish_iterations = 0;
+    let (searched, _) = fit_learned(&src, &model, &mut |_, _| true).unwrap();
+    model.refinement = Refinement::ALBEDOS_ONLY;
     let (solved, _) = fit_learned(&src, &model, &mut |_, _| true).unwrap();
     model.solve_albedos = false;
     let (network, stats) = fit_learned(&src, &model, &mut |_, _| true).unwrap();
     assert_eq!(stats.albedo_seconds, 0.0);
     assert_eq!(solved.check(), Ok(()));
     assert_eq!(searched.check(), Ok(()));
-    // The albedo solve changes only the albedos; the search also the lobe.
+    assert_eq!(polished.check(), Ok(()));
+    // The albedo solve changes only the albedos; the search also the lobe;
+    // the polish also the normal and F0.
     assert_eq!(solved.sigma, network.sigma);
     assert_eq!(solved.normal, network.normal);
     assert_ne!(searched.sigma, network.sigma);
+    assert_eq!(searched.normal, network.normal);
+    assert_eq!(searched.f0, network.f0);
+    assert_ne!(polished.normal, network.normal);
+    assert_ne!(polished.f0, network.f0);
     let mad = |f| {
         compare_stacks(&m, Some(f), None, &|_| true)
             .unwrap()
@@ -695,10 +705,11 @@ fn solved_albedos_fit_the_measurements_better() {
             .unwrap()
             .mad(1.0)
     };
-    let (a, b, c) = (mad(&searched), mad(&solved), mad(&network));
+    let (p, a, b, c) = (mad(&polished), mad(&searched), mad(&solved), mad(&network));
     println!(
-        "MAD to the measurements: lobe searched {a:.5}, albedos solved {b:.5}, network albedos {c:.5}"
+        "MAD to the measurements: polished {p:.5}, lobe searched {a:.5}, albedos solved {b:.5}, network albedos {c:.5}"
     );
     assert!(b < 0.97 * c, "{b} vs {c}");
     assert!(a < 0.97 * b, "{a} vs {b}");
+    assert!(p < 0.9 * a, "{p} vs {a}");
 }
