@@ -78,7 +78,7 @@ pub fn ensure_demo(
                 &mut |_| true,
             )?;
             let out = material.files.fit_dir("learned");
-            crate::learned::write_learned_fit(&material, &out, &|_, _| true)
+            crate::learned::write_learned_fit(&material, &out, false, &|_, _| true)
                 .map_err(|e| FormatError::invalid(d, format!("learned fit of the demo: {e}")))?;
         }
         crate::io::atomic::write_bytes_atomically(

@@ -18,15 +18,23 @@ pub mod train;
 pub use infer::{LearnedModel, LearnedStats, fit_learned};
 pub use net::Variant;
 
+/// The fit folder of the network's own maps (no refinement), which the
+/// inspector's "Fit network only" writes beside `fits/learned`.
+pub const NETWORK_FIT: &str = "learned-network";
+
 /// Runs the shipped patch model on `material` and writes the maps folder `out`
 /// (the inspector's learned-fit job and the demo set; `progress(done, total)` returns false to
-/// cancel, which gives the error "cancelled").
+/// cancel, which gives the error "cancelled"). With `network_only` the
+/// network's own maps are written, without the refinement against the
+/// measurements (`fit --network-albedos`): what the network alone gets wrong.
 pub fn write_learned_fit(
     material: &crate::io::ubofab::Material,
     out: &std::path::Path,
+    network_only: bool,
     progress: &(dyn Fn(usize, usize) -> bool + Sync),
 ) -> Result<(), String> {
-    let model = LearnedModel::shipped(Variant::Patch).map_err(|e| e.to_string())?;
+    let mut model = LearnedModel::shipped(Variant::Patch).map_err(|e| e.to_string())?;
+    model.solve_albedos = !network_only;
     let source = tokens::TokenSource::new(material);
     let t = std::time::Instant::now();
     let (maps, stats) =

@@ -644,9 +644,10 @@ impl InspectorApp {
     }
 
     /// Starts the learned fit (the shipped patch model) of the loaded material on
-    /// a worker thread; the result is written to `fits/learned` and the material
-    /// reloaded.
-    pub fn start_learned_fit(&mut self, ctx: &egui::Context) {
+    /// a worker thread; the result is written to `fits/learned` (with
+    /// `network_only`: the network's own maps, to `fits/learned-network`) and
+    /// the material reloaded.
+    pub fn start_learned_fit(&mut self, ctx: &egui::Context, network_only: bool) {
         let (Some(index), Some(loaded)) = (self.selected, &self.loaded) else {
             return;
         };
@@ -655,15 +656,24 @@ impl InspectorApp {
         }
         self.learned_error = None;
         let material = loaded.material.clone();
-        let out = material.files.fit_dir("learned");
+        let out = material.files.fit_dir(if network_only {
+            crate::learned::NETWORK_FIT
+        } else {
+            "learned"
+        });
         let id = self.materials[index].id.clone();
+        let what = if network_only {
+            "Network-only fit"
+        } else {
+            "Learned fit"
+        };
         let job = Job::spawn(
             ctx,
             "learned-fit",
-            format!("Learned fit of {id}"),
+            format!("{what} of {id}"),
             self.generation,
             move |h| {
-                crate::learned::write_learned_fit(&material, &out, &|d, n| {
+                crate::learned::write_learned_fit(&material, &out, network_only, &|d, n| {
                     h.progress(d as f32 / n.max(1) as f32, format!("{d} / {n}"))
                 })
                 .map(|()| out)
@@ -1040,13 +1050,28 @@ impl InspectorApp {
             }
         });
         let has_learned = loaded.fits.iter().any(|(n, r)| n == "learned" && r.is_ok());
-        let mut start_learned = false;
+        let has_network = loaded
+            .fits
+            .iter()
+            .any(|(n, r)| n == crate::learned::NETWORK_FIT && r.is_ok());
+        let mut start_learned = None;
         ui.horizontal(|ui| {
             let label = if has_learned { "Refit learned" } else { "Fit learned" };
-            start_learned = ui
+            if ui
                 .add_enabled(self.learned_job.is_none(), egui::Button::new(label))
-                .on_hover_text("Run the shipped patch network in the background (seconds) and save it as fits/learned (OURS)")
-                .clicked();
+                .on_hover_text("Run the shipped patch network in the background, refine its prediction for the measurements (lobe search, a few LM iterations, albedo solve; seconds) and save it as fits/learned (OURS)")
+                .clicked()
+            {
+                start_learned = Some(false);
+            }
+            let label = if has_network { "Refit network only" } else { "Fit network only" };
+            if ui
+                .add_enabled(self.learned_job.is_none(), egui::Button::new(label))
+                .on_hover_text("The shipped patch network's own maps, without the refinement, saved as fits/learned-network and shown as OURS (network): where the network alone fails")
+                .clicked()
+            {
+                start_learned = Some(true);
+            }
             if let Some(e) = &self.learned_error {
                 ui.colored_label(ui.visuals().error_fg_color, format!("Learned fit failed: {e}"));
             }
@@ -1054,8 +1079,8 @@ impl InspectorApp {
         if start_fit {
             self.start_reference_fit(ui.ctx());
         }
-        if start_learned {
-            self.start_learned_fit(ui.ctx());
+        if let Some(network_only) = start_learned {
+            self.start_learned_fit(ui.ctx(), network_only);
         }
         ui.horizontal(|ui| {
             ui.selectable_value(&mut self.tab, Tab::Compare, "Compare");

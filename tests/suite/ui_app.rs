@@ -178,6 +178,24 @@ fn fits_the_learned_model_in_the_background_and_shows_ours() {
         vec!["ground-truth".to_string(), "learned".to_string()]
     );
     h.get_by_label("Refit learned");
+    // The network's own maps go beside it, as a panel of their own.
+    h.get_by_label("Fit network only").click();
+    h.run_steps(1);
+    wait_until(&mut h, "the network-only fit and the reload", |a| {
+        !a.learned_fitting() && a.panel_titles().iter().any(|t| t == "OURS (network)") && !a.busy()
+    });
+    assert!(
+        h.state().learned_error.is_none(),
+        "{:?}",
+        h.state().learned_error
+    );
+    let json =
+        std::fs::read_to_string(t.path().join("mat0001/fits/learned-network/fit.json")).unwrap();
+    assert!(json.contains("\"albedos\": \"the network's\""), "{json}");
+    let titles = h.state().panel_titles();
+    let at = |name: &str| titles.iter().position(|t| t == name).unwrap();
+    assert!(at("OURS") < at("OURS (network)"), "{titles:?}");
+    h.get_by_label("Refit network only");
 }
 
 /// The panel's pixels in a rendered frame (1 point = 1 pixel in these tests).

@@ -22,6 +22,7 @@ pub fn fit_title(name: &str) -> String {
         "reference" => "REF".into(),
         "reference (fitting)" => "REF (fitting)".into(),
         "learned" => "OURS".into(),
+        crate::learned::NETWORK_FIT => "OURS (network)".into(),
         "ground-truth" => "GT".into(),
         other if other.ends_with("_svfresnel.axf") => "REF (AxF)".into(),
         other => other.into(),
@@ -32,7 +33,7 @@ fn slot_rank(name: &str) -> usize {
     match name {
         "reference" | "reference (fitting)" => 0,
         n if n.ends_with("_svfresnel.axf") => 0,
-        "learned" => 1,
+        "learned" | crate::learned::NETWORK_FIT => 1,
         "ground-truth" => 2,
         _ => 3,
     }
