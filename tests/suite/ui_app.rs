@@ -457,3 +457,61 @@ fn the_test_set_view_lists_sorts_opens_and_keeps_flags() {
     let h2 = harness(vec![t.path().to_path_buf()]);
     assert_eq!(h2.state().set.triage.get("mat0002").flag, Flag::Failure);
 }
+
+/// The OURS role picks which fit the test-set view compares: the learned fit
+/// or the network's own maps. Here only the network's maps of the second
+/// material are spoilt, so it is last in Figure 2's order only in that role.
+#[test]
+fn the_ours_role_switches_the_set_view_to_the_network_fit() {
+    use svbrdf_inspector::io::maps_folder::{Producer, read_fit, write_fit};
+    use svbrdf_inspector::learned::NETWORK_FIT;
+    let t = set_with_a_spoilt_learned_fit("ui-set-role");
+    let p = Producer {
+        method: "learned".into(),
+        settings: serde_json::Value::Null,
+        seconds: 0.0,
+    };
+    for (k, id) in ["mat0001", "mat0002", "mat0003"].iter().enumerate() {
+        let d = t.path().join(id);
+        let (spoilt, _) = read_fit(&d.join("fits/learned")).unwrap();
+        let (gt, _) = read_fit(&d.join("fits/ground-truth")).unwrap();
+        // learned: the truth everywhere; the network's maps: the spoilt ones.
+        write_fit(&d.join("fits").join(NETWORK_FIT), &spoilt, &p).unwrap();
+        std::fs::remove_dir_all(d.join("fits/learned")).unwrap();
+        write_fit(&d.join("fits/learned"), &gt, &p).unwrap();
+        assert_eq!(k == 1, spoilt != gt);
+    }
+    let mut h = harness(vec![t.path().to_path_buf()]);
+    wait_until(&mut h, "the first material", |a| {
+        a.loaded.is_some() && !a.busy()
+    });
+    h.get_by_label("Test set").click();
+    wait_until(&mut h, "the set's numbers", |a| {
+        a.set_complete() && !a.busy()
+    });
+    assert_eq!(h.state().set.learned_role(), "learned");
+    let ours_vs_ref = |h: &Harness<'_, InspectorApp>| -> Vec<f64> {
+        h.state()
+            .set
+            .results
+            .iter()
+            .map(|r| {
+                r.as_ref()
+                    .and_then(|r| r.report.mad.get("learned_reference").copied())
+                    .unwrap_or(f64::NAN)
+            })
+            .collect()
+    };
+    let before = ours_vs_ref(&h);
+    assert!(before.iter().all(|&v| v < 1e-3), "{before:?}");
+    h.state_mut().set.learned_role = NETWORK_FIT.into();
+    h.run_steps(2);
+    wait_until(&mut h, "the set's numbers in the new role", |a| {
+        a.set_complete() && !a.busy()
+    });
+    let after = ours_vs_ref(&h);
+    println!("OURS vs REF MAD: learned {before:?}, network {after:?}");
+    assert!(after[1] > 10.0 * after[0].max(1e-6), "{after:?}");
+    let last = *h.state().set_order().last().unwrap();
+    assert_eq!(h.state().materials[last].id, "mat0002");
+}

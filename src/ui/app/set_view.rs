@@ -53,7 +53,11 @@ pub struct SetState {
     /// The fit in the reference role (`reference`, or `ground-truth` on a
     /// simulated set without reference fits).
     pub reference_role: String,
-    roles_for: String,
+    /// The fit in the learned role (OURS): `learned`, or the network's own
+    /// maps ([`crate::learned::NETWORK_FIT`]); empty means `learned`.
+    pub learned_role: String,
+    /// The roles the results were computed for (reference, learned).
+    roles_for: Option<(String, String)>,
     /// Where evaluation reports are cached by their inputs (the real window).
     pub cache_dir: Option<PathBuf>,
     /// The set's triage and the folder it lives in.
@@ -62,6 +66,18 @@ pub struct SetState {
     pub triage_dir: Option<PathBuf>,
     /// The last triage or export problem (or success) message.
     pub message: Option<String>,
+}
+
+impl SetState {
+    /// The fit in the learned role.
+    #[must_use]
+    pub fn learned_role(&self) -> &str {
+        if self.learned_role.is_empty() {
+            "learned"
+        } else {
+            &self.learned_role
+        }
+    }
 }
 
 /// x0, y0, x1, y1 in pixels.
@@ -281,9 +297,9 @@ impl InspectorApp {
         let observation = self.set.observation;
         let roles = FitRoles {
             reference: self.set.reference_role.clone(),
-            ..FitRoles::default()
+            learned: self.set.learned_role().to_string(),
         };
-        self.set.roles_for = self.set.reference_role.clone();
+        self.set.roles_for = Some((roles.reference.clone(), roles.learned.clone()));
         let todo: Vec<(usize, PathBuf, bool)> = self
             .materials
             .iter()
@@ -423,9 +439,16 @@ impl InspectorApp {
                 "reference".into()
             };
         }
-        if self.set.roles_for != self.set.reference_role
+        let roles = (
+            self.set.reference_role.clone(),
+            self.set.learned_role().to_string(),
+        );
+        if self
+            .set
+            .roles_for
+            .as_ref()
+            .is_some_and(|done| *done != roles)
             && self.set.job.is_none()
-            && !self.set.roles_for.is_empty()
         {
             self.set.results.clear();
             self.set.textures.clear();
@@ -480,6 +503,18 @@ impl InspectorApp {
                 })
                 .response
                 .on_hover_text("Which fit plays REF in the figures: the reference fit, or the simulator's ground truth");
+            ui.label("OURS role");
+            let mut learned = self.set.learned_role().to_string();
+            egui::ComboBox::from_id_salt("learned role")
+                .selected_text(learned.clone())
+                .show_ui(ui, |ui| {
+                    for r in ["learned", crate::learned::NETWORK_FIT] {
+                        ui.selectable_value(&mut learned, r.to_string(), r);
+                    }
+                })
+                .response
+                .on_hover_text("Which fit plays OURS: the learned fit (network and refinement), or the network's own maps (\"Fit network only\")");
+            self.set.learned_role = learned;
             if ui.button("Export CSV").on_hover_text("Writes triage.csv beside triage.json: the numbers, the scores, the flags and the notes").clicked() {
                 self.export_csv();
             }
