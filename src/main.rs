@@ -177,6 +177,11 @@ enum Command {
         /// Weight of the rendering loss against the parameter loss.
         #[arg(long, default_value_t = 0.3)]
         render_weight: f32,
+        /// Replace one training material by a freshly simulated one every N
+        /// steps (0: train on the set as it is). The fresh materials live in
+        /// OUT.ckpt/fresh/.
+        #[arg(long, default_value_t = 0)]
+        fresh_every: usize,
     },
     /// Evaluate a test set: SPEC 5's MAD, RMSE and parameter errors per material.
     Eval {
@@ -504,7 +509,7 @@ fn train_command(
     seed: u64,
     resume: Option<&Path>,
     labels: &str,
-    (patch, learning_rate, render_weight): (usize, f64, f32),
+    (patch, learning_rate, render_weight, fresh_every): (usize, f64, f32, usize),
 ) -> Result<()> {
     use svbrdf_inspector::learned::train::{TrainSettings, load_set, train};
     let variant = svbrdf_inspector::learned::Variant::parse(variant)
@@ -520,6 +525,7 @@ fn train_command(
         learning_rate,
         render_weight,
         labels: labels.into(),
+        fresh_every,
         ..TrainSettings::default()
     };
     let t = std::time::Instant::now();
@@ -729,6 +735,7 @@ fn main() -> Result<()> {
             patch,
             lr,
             render_weight,
+            fresh_every,
         }) => train_command(
             &set,
             &out,
@@ -737,7 +744,7 @@ fn main() -> Result<()> {
             seed,
             resume.as_deref(),
             &labels,
-            (patch, lr, render_weight),
+            (patch, lr, render_weight, fresh_every),
         ),
         Some(Command::Fit {
             method,

@@ -50,6 +50,13 @@ pub struct TrainSettings {
     /// The fit used as labels (`ground-truth` for simulated sets, `reference`
     /// for real scans).
     pub labels: String,
+    /// Every this many steps one material of the training pool is replaced by a
+    /// freshly simulated one (the simulator's families in turn, labelled by its
+    /// ground truth, the size of the material it replaces), so that a long run
+    /// sees far more materials than the set holds; 0 (the default) keeps the
+    /// set. Deterministic from the seed: a resumed run rebuilds the pool it had.
+    #[serde(default)]
+    pub fresh_every: usize,
 }
 
 impl Default for TrainSettings {
@@ -65,6 +72,7 @@ impl Default for TrainSettings {
             render_weight: 0.3,
             checkpoint_every: 25,
             labels: "ground-truth".into(),
+            fresh_every: 0,
         }
     }
 }
@@ -504,13 +512,44 @@ pub fn train(
             },
         ),
     };
-    let sources: Vec<TokenSource<'_>> =
-        data.iter().map(|d| TokenSource::new(&d.material)).collect();
-    let labels: Vec<&SvbrdfMaps> = data.iter().map(|d| &d.labels).collect();
+    // The pool: the set's materials, some replaced by fresh ones. A resumed
+    // run rebuilds the replacements made before its step.
+    let mut fresh: Vec<Option<TrainMaterial>> = (0..data.len()).map(|_| None).collect();
+    if settings.fresh_every > 0 {
+        for (slot, f) in fresh.iter_mut().enumerate() {
+            if let Some(r) = last_fresh_step(settings.fresh_every, data.len(), slot, state.step) {
+                *f = Some(fresh_material(
+                    settings,
+                    r,
+                    slot,
+                    data[slot].material.width,
+                    ckpt,
+                )?);
+            }
+        }
+    }
     let mut window = (0.0f32, 0.0f32, 0usize);
     while state.step < settings.steps {
         let t0 = std::time::Instant::now();
         let step = state.step;
+        if settings.fresh_every > 0 && step > 0 && step.is_multiple_of(settings.fresh_every) {
+            let slot = fresh_slot(settings.fresh_every, data.len(), step);
+            fresh[slot] = Some(fresh_material(
+                settings,
+                step,
+                slot,
+                data[slot].material.width,
+                ckpt,
+            )?);
+        }
+        let pool: Vec<&TrainMaterial> = fresh
+            .iter()
+            .zip(data)
+            .map(|(f, d)| f.as_ref().unwrap_or(d))
+            .collect();
+        let sources: Vec<TokenSource<'_>> =
+            pool.iter().map(|d| TokenSource::new(&d.material)).collect();
+        let labels: Vec<&SvbrdfMaps> = pool.iter().map(|d| &d.labels).collect();
         let batch = make_batch(&sources, &labels, settings, step);
         let t = batch.to_tensors(&device);
         let losses = forward_losses(&net, &t);
@@ -542,6 +581,63 @@ pub fn train(
     save_model(out, net, &header_for(settings, &state))?;
     plot_losses(&state.losses, &out.with_extension("loss.png"))?;
     Ok(state)
+}
+
+/// Which pool slot the fresh material of `step` (a multiple of `every`)
+/// replaces: the slots in turn.
+fn fresh_slot(every: usize, slots: usize, step: usize) -> usize {
+    (step / every - 1) % slots.max(1)
+}
+
+/// The last step before `before` whose fresh material went into `slot`, if any.
+fn last_fresh_step(every: usize, slots: usize, slot: usize, before: usize) -> Option<usize> {
+    // Replacement j (j = 0, 1, ...) happens at step every (j + 1) into slot
+    // j mod slots.
+    let last_j = before.checked_sub(1)? / every;
+    let last_j = last_j.checked_sub(1)?;
+    if last_j < slot {
+        return None;
+    }
+    let j = slot + (last_j - slot) / slots * slots;
+    Some(every * (j + 1))
+}
+
+/// Simulates the fresh material of `step` into `ckpt/fresh/slotNNN/` (our own
+/// folder, replaced each time) and loads it, its ground truth as the labels.
+fn fresh_material(
+    settings: &TrainSettings,
+    step: usize,
+    slot: usize,
+    size: usize,
+    ckpt: &Path,
+) -> Result<TrainMaterial> {
+    use crate::sim::{Family, ScanSettings, families, material_seed, scanner};
+    const SALT: u64 = 0xF4E5_A11E_D5E7_0001;
+    let family = Family::ALL[(step / settings.fresh_every.max(1)) % Family::ALL.len()];
+    let seed = material_seed(settings.seed ^ SALT, step);
+    let maps = families::generate(family, size.max(8), seed);
+    let dir = ckpt.join("fresh").join(format!("slot{slot:03}"));
+    if dir.exists() {
+        std::fs::remove_dir_all(&dir)
+            .map_err(|e| FormatError::io(&dir, "cannot clear the fresh material's folder", e))?;
+    }
+    let scan = ScanSettings {
+        lls: false,
+        ..ScanSettings::default()
+    };
+    scanner::scan_material(&dir, "fresh", family, &maps, seed, &scan, &mut |_| true)?;
+    let material = Material::load(
+        &dir,
+        LoadOptions {
+            measurements: true,
+            lls: false,
+        },
+        &mut |_| true,
+    )?;
+    Ok(TrainMaterial {
+        material,
+        labels: maps,
+    })
 }
 
 /// Warm-up over the first 5 % of the steps, then cosine decay to 1/20.
@@ -612,4 +708,30 @@ pub fn plot_losses(losses: &[(usize, f32, f32)], path: &Path) -> Result<()> {
         )
         .map_err(|e| FormatError::invalid(path, format!("cannot encode the plot: {e}")))?;
     write_bytes_atomically(path, &bytes)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The rebuild on resume finds exactly the replacements the loop made.
+    #[test]
+    fn last_fresh_step_matches_the_loop() {
+        for (every, slots) in [(1, 1), (2, 3), (5, 2), (3, 7)] {
+            let mut last = vec![None; slots];
+            for before in 0..60 {
+                for (slot, &want) in last.iter().enumerate() {
+                    assert_eq!(
+                        last_fresh_step(every, slots, slot, before),
+                        want,
+                        "every {every}, slots {slots}, slot {slot}, before {before}"
+                    );
+                }
+                // The loop at step `before`.
+                if before > 0 && before % every == 0 {
+                    last[fresh_slot(every, slots, before)] = Some(before);
+                }
+            }
+        }
+    }
 }

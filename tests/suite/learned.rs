@@ -423,6 +423,75 @@ fn training_resumes_exactly_on_this_thread() {
     assert!(err.contains("patch") && err.contains("pixel"), "{err}");
 }
 
+/// With fresh materials (one of the pool replaced by a newly simulated one
+/// every few steps) a run stopped and resumed still ends with exactly the
+/// weights of an uninterrupted run (the resumed run rebuilds its pool), and
+/// the fresh materials change what is learned.
+#[test]
+fn training_with_fresh_materials_resumes_exactly() {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap()
+        .install(|| {
+            use svbrdf_inspector::learned::train::{load_set, train};
+            let dir = common::TempDir::new("train-fresh");
+            let set = dir.path().join("set");
+            common::simulate(&set, 2, 16, 5, 0.01, false);
+            let data = load_set(&set, "ground-truth", &mut |_, _| {}).unwrap();
+            let s = svbrdf_inspector::learned::train::TrainSettings {
+                fresh_every: 2,
+                ..tiny_settings(Variant::Patch, 7)
+            };
+            let run = |name: &str,
+                       s: &svbrdf_inspector::learned::train::TrainSettings,
+                       stop: usize| {
+                let out = dir.path().join(format!("{name}.svbrdfnet"));
+                let ckpt = dir.path().join(format!("{name}.ckpt"));
+                if stop < s.steps {
+                    let err = train(
+                        &set,
+                        &data,
+                        s,
+                        &out,
+                        &ckpt,
+                        None,
+                        &mut |step, _, _, _, _| step < stop,
+                    )
+                    .unwrap_err();
+                    assert!(err.to_string().contains("cancelled"), "{err}");
+                    train(
+                        &set,
+                        &data,
+                        s,
+                        &out,
+                        &ckpt,
+                        Some(&ckpt),
+                        &mut |_, _, _, _, _| true,
+                    )
+                    .unwrap();
+                } else {
+                    train(&set, &data, s, &out, &ckpt, None, &mut |_, _, _, _, _| true).unwrap();
+                }
+                (out, ckpt)
+            };
+            let (straight, ckpt) = run("straight", &s, 7);
+            // Replacements at steps 2, 4 and 6 went into slots 0, 1, 0.
+            assert!(ckpt.join("fresh/slot000").is_dir());
+            assert!(ckpt.join("fresh/slot001").is_dir());
+            // Stopped after step 5 (slot 0 holds step 2's material, slot 1
+            // step 4's), resumed to 7.
+            let (resumed, _) = run("resumed", &s, 5);
+            assert_eq!(encoder_weights(&straight), encoder_weights(&resumed));
+            let plain = svbrdf_inspector::learned::train::TrainSettings {
+                fresh_every: 0,
+                ..s.clone()
+            };
+            let (without, _) = run("without", &plain, 7);
+            assert_ne!(encoder_weights(&straight), encoder_weights(&without));
+        });
+}
+
 /// Inference on a whole material: maps in range, fully masked pixels marked
 /// invalid (not NaN), identical results for any tile size (no seams), and a
 /// coverage warning for a material with far fewer observations than training.
