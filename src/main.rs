@@ -182,6 +182,11 @@ enum Command {
         /// OUT.ckpt/fresh/.
         #[arg(long, default_value_t = 0)]
         fresh_every: usize,
+        /// Fine-tune: start from this model's weights (a model file, or
+        /// `patch` / `pixel` for the shipped ones) with a new optimiser and
+        /// schedule, e.g. on real scans with --labels reference.
+        #[arg(long)]
+        init_model: Option<PathBuf>,
     },
     /// Evaluate a test set: SPEC 5's MAD, RMSE and parameter errors per material.
     Eval {
@@ -510,6 +515,7 @@ fn train_command(
     resume: Option<&Path>,
     labels: &str,
     (patch, learning_rate, render_weight, fresh_every): (usize, f64, f32, usize),
+    init_model: Option<PathBuf>,
 ) -> Result<()> {
     use svbrdf_inspector::learned::train::{TrainSettings, load_set, train};
     let variant = svbrdf_inspector::learned::Variant::parse(variant)
@@ -526,6 +532,7 @@ fn train_command(
         render_weight,
         labels: labels.into(),
         fresh_every,
+        init_model,
         ..TrainSettings::default()
     };
     let t = std::time::Instant::now();
@@ -736,6 +743,7 @@ fn main() -> Result<()> {
             lr,
             render_weight,
             fresh_every,
+            init_model,
         }) => train_command(
             &set,
             &out,
@@ -745,6 +753,7 @@ fn main() -> Result<()> {
             resume.as_deref(),
             &labels,
             (patch, lr, render_weight, fresh_every),
+            init_model,
         ),
         Some(Command::Fit {
             method,

@@ -57,6 +57,11 @@ pub struct TrainSettings {
     /// set. Deterministic from the seed: a resumed run rebuilds the pool it had.
     #[serde(default)]
     pub fresh_every: usize,
+    /// Start from this model's weights instead of a fresh initialisation (a
+    /// fine-tune: new optimiser state, the schedule from step 0); `patch` and
+    /// `pixel` name the shipped models. Ignored when resuming a checkpoint.
+    #[serde(default)]
+    pub init_model: Option<PathBuf>,
 }
 
 impl Default for TrainSettings {
@@ -73,6 +78,7 @@ impl Default for TrainSettings {
             checkpoint_every: 25,
             labels: "ground-truth".into(),
             fresh_every: 0,
+            init_model: None,
         }
     }
 }
@@ -501,7 +507,10 @@ pub fn train(
             )
         }
         None => (
-            Net::seeded(&config, &device, settings.seed),
+            match &settings.init_model {
+                None => Net::seeded(&config, &device, settings.seed),
+                Some(p) => initial_model(p, settings.variant, &device)?,
+            },
             AdamConfig::new().init(),
             TrainState {
                 step: 0,
@@ -581,6 +590,23 @@ pub fn train(
     save_model(out, net, &header_for(settings, &state))?;
     plot_losses(&state.losses, &out.with_extension("loss.png"))?;
     Ok(state)
+}
+
+/// The weights a fine-tune starts from: a model file, or a shipped model by
+/// name (`patch`, `pixel`); of the run's variant, else a typed error naming both.
+fn initial_model(path: &Path, variant: Variant, device: &Device) -> Result<Net> {
+    use super::file::load_model_bytes;
+    use super::infer::{SHIPPED_PATCH, SHIPPED_PIXEL};
+    let shipped = match path.to_str() {
+        Some("patch") => Some(SHIPPED_PATCH),
+        Some("pixel") => Some(SHIPPED_PIXEL),
+        _ => None,
+    };
+    let (net, _) = match shipped {
+        Some(bytes) => load_model_bytes(path, bytes, Some(variant), device)?,
+        None => load_model(path, Some(variant), device)?,
+    };
+    Ok(net)
 }
 
 /// Which pool slot the fresh material of `step` (a multiple of `every`)

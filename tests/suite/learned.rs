@@ -492,6 +492,61 @@ fn training_with_fresh_materials_resumes_exactly() {
         });
 }
 
+/// A fine-tune starts from a model's weights (a file, or a shipped model by
+/// name): one step moves them a little; a model of the other variant is
+/// refused with both named.
+#[test]
+fn training_fine_tunes_from_a_model() {
+    use svbrdf_inspector::learned::train::{TrainSettings, load_set, train};
+    let dir = common::TempDir::new("train-init");
+    let set = dir.path().join("set");
+    common::simulate(&set, 1, 16, 5, 0.01, false);
+    let data = load_set(&set, "ground-truth", &mut |_, _| {}).unwrap();
+    let shipped = dir.path().join("shipped.svbrdfnet");
+    std::fs::write(&shipped, svbrdf_inspector::learned::infer::SHIPPED_PATCH).unwrap();
+    let tuned = dir.path().join("tuned.svbrdfnet");
+    for init in [shipped.clone(), std::path::PathBuf::from("patch")] {
+        let s = TrainSettings {
+            init_model: Some(init),
+            ..tiny_settings(Variant::Patch, 1)
+        };
+        train(
+            &set,
+            &data,
+            &s,
+            &tuned,
+            &dir.path().join("t.ckpt"),
+            None,
+            &mut |_, _, _, _, _| true,
+        )
+        .unwrap();
+        let (a, b) = (encoder_weights(&shipped), encoder_weights(&tuned));
+        let moved = a
+            .iter()
+            .zip(&b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0f32, f32::max);
+        // Adam's first step moves each weight by about the learning rate.
+        assert!(moved > 0.0 && moved < 0.01, "{moved}");
+    }
+    let s = TrainSettings {
+        init_model: Some(shipped),
+        ..tiny_settings(Variant::Pixel, 1)
+    };
+    let err = train(
+        &set,
+        &data,
+        &s,
+        &tuned,
+        &dir.path().join("u.ckpt"),
+        None,
+        &mut |_, _, _, _, _| true,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(err.contains("patch") && err.contains("pixel"), "{err}");
+}
+
 /// Inference on a whole material: maps in range, fully masked pixels marked
 /// invalid (not NaN), identical results for any tile size (no seams), and a
 /// coverage warning for a material with far fewer observations than training.
