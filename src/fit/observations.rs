@@ -23,8 +23,14 @@ pub struct GreyObs {
     pub weights: [f32; 3],
     /// Measured reflectance factor.
     pub value: f32,
-    /// Confidence weight.
+    /// Weight in least-squares sums: the confidence (SPEC 3.4) times `count`.
     pub weight: f32,
+    /// How many observations this one stands for: 1, or more in a subset
+    /// ([`PixelObs::subsample_into`]). Weighted sums use `weight` as it is;
+    /// the reference fit's robust loss takes the confidence (`weight / count`)
+    /// inside its argument and `count` outside, so a subset's robust cost
+    /// estimates the full one too.
+    pub count: f32,
     /// The measurement model's normalisation: `1 / max(eps, z . l)` for the
     /// white-frame calibrated scanner, 1 for directional captures (which hold
     /// `pi f (n . l)` once the intensities are divided out).
@@ -70,9 +76,9 @@ impl PixelObs {
     /// always, and about one in `stride` of the rest, chosen by a golden-ratio
     /// sequence started at `phase` (in [0, 1); vary it per pixel) so that no
     /// periodic order of the images (cameras, LED rings) aliases with the
-    /// choice, their weights scaled so that the subset's total weight equals the
-    /// rest's: a weighted least-squares cost over the subset estimates the cost
-    /// over all of them. Colour observations, tangent and height are copied.
+    /// choice, their weights and counts scaled so that the subset's total weight
+    /// equals the rest's: a weighted least-squares cost over the subset, or the
+    /// reference fit's robust cost, estimates the cost over all of them. Colour observations, tangent and height are copied.
     /// With `stride <= 1`, or too few observations to gain, `out` is a copy.
     pub fn subsample_into(&self, keep_brightest: usize, stride: usize, phase: f32, out: &mut Self) {
         out.colour.clone_from(&self.colour);
@@ -127,6 +133,7 @@ impl PixelObs {
                 2 => out.grey.push(*o),
                 1 => out.grey.push(GreyObs {
                     weight: o.weight * scale,
+                    count: o.count * scale,
                     ..*o
                 }),
                 _ => {}
@@ -337,6 +344,7 @@ impl ObservationSource for ScannerSource<'_> {
                         weights,
                         value,
                         weight,
+                        count: 1.0,
                         norm: scanner_norm(l),
                     });
                 }
@@ -439,6 +447,7 @@ impl ObservationSource for DirectionalSource<'_> {
                     weights: lum,
                     value,
                     weight: w0,
+                    count: 1.0,
                     norm: 1.0,
                 });
             }
@@ -471,6 +480,7 @@ mod tests {
                     weights: LUMINANCE_WEIGHTS,
                     value: 0.2 + 0.001 * k as f32 + highlight,
                     weight: 0.5 + 0.05 * camera as f32,
+                    count: 1.0,
                     norm: 1.0,
                 }
             })

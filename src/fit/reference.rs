@@ -795,9 +795,12 @@ struct GreyProblem<'a> {
     /// Use forward differences for every column (kept for the bench and the
     /// test that checks the exact columns against them).
     finite_differences: bool,
-    /// Per observation `sqrt(weight) / noise_scale(value)`, which turns a model
-    /// error into the robust loss's argument (fixed for the whole fit).
+    /// Per observation `sqrt(weight / count) / noise_scale(value)`, which turns a
+    /// model error into the robust loss's argument (fixed for the whole fit).
     scales: Vec<f64>,
+    /// Per observation `sqrt(count)`, the factor on its robust residual (1
+    /// except in a subset, [`GreyObs::count`]).
+    root_counts: Vec<f64>,
 }
 
 impl<'a> GreyProblem<'a> {
@@ -816,8 +819,12 @@ impl<'a> GreyProblem<'a> {
             finite_differences,
             scales: obs
                 .iter()
-                .map(|o| f64::from(o.weight).sqrt() / noise_scale(o.value))
+                .map(|o| {
+                    (f64::from(o.weight) / f64::from(o.count.max(1e-6))).sqrt()
+                        / noise_scale(o.value)
+                })
                 .collect(),
+            root_counts: obs.iter().map(|o| f64::from(o.count).sqrt()).collect(),
         }
     }
 
@@ -863,10 +870,16 @@ impl Problem for GreyProblem<'_> {
     fn residuals(&mut self, p: &[f64; MAX_PARAMS], out: &mut [f64]) {
         let lobe = from_params(p);
         let frame = LocalFrame::new(self.tangent, lobe.normal, lobe.alpha);
-        for ((o, r), &scale) in self.obs.iter().zip(out.iter_mut()).zip(&self.scales) {
+        for (((o, r), &scale), &root_count) in self
+            .obs
+            .iter()
+            .zip(out.iter_mut())
+            .zip(&self.scales)
+            .zip(&self.root_counts)
+        {
             let (d, s) = basis(&lobe, &frame, o.l, o.v, o.norm);
             let e = (f64::from(lobe.a_d * d + lobe.a_s * s) - f64::from(o.value)) * scale;
-            *r = self.robust(e);
+            *r = self.robust(e) * root_count;
         }
         if let Some(r) = out.get_mut(self.obs.len()) {
             *r = self.isotropy * (p[3] - p[4]);
@@ -1005,7 +1018,22 @@ impl GreyProblem<'_> {
         .map(|dn| LocalFrame::derivative(self.tangent, nn, lobe.alpha, dn * (1.0 / u_len)));
         let (a_d, a_s, f0) = (f64::from(lobe.a_d), f64::from(lobe.a_s), f64::from(lobe.f0));
         let widths = LobeWidths::new(lobe.sigma_x, lobe.sigma_y);
-        for (i, (o, &scale)) in self.obs.iter().zip(&self.scales).enumerate() {
+        for (i, ((o, &scale), &root_count)) in self
+            .obs
+            .iter()
+            .zip(&self.scales)
+            .zip(&self.root_counts)
+            .enumerate()
+        {
+            // A subset's observation stands for `count` of them: its residual
+            // and row scale by sqrt(count) (1 almost always: no work then).
+            let mut visit = |i: usize, r: f64, row: &[f64; GREY_PARAMS], dense: bool| {
+                if root_count == 1.0 {
+                    visit(i, r, row, dense);
+                } else {
+                    visit(i, r * root_count, &row.map(|x| x * root_count), dense);
+                }
+            };
             let mut row = [0.0f64; GREY_PARAMS];
             let n_dot_l = frame.n.dot(o.l);
             let (ll, vl) = (frame.to_local(o.l), frame.to_local(o.v));
@@ -1741,6 +1769,7 @@ mod tests {
                     weights: [0.2, 0.7, 0.1],
                     value,
                     weight: 0.5 + 0.1 * (j as f32),
+                    count: 1.0,
                     norm,
                 });
             }
@@ -1934,6 +1963,68 @@ mod tests {
         // The forward-difference mode does not offer the fused pass.
         problem.finite_differences = true;
         assert!(!problem.residuals_and_normal_equations(&p, n, &mut fused_r, &mut jtj, &mut jtr));
+    }
+
+    /// An observation that stands for `count` of them (a subset's) weighs in
+    /// the robust cost and the normal equations exactly as that many copies.
+    #[test]
+    fn a_counted_observation_equals_its_copies() {
+        let (obs, lobe) = synthetic_pixel(0.05);
+        let tangent = Vec3::new(1.0, 0.0, 0.05).normalize();
+        // Every third observation tripled, against three copies of it.
+        let mut counted = Vec::new();
+        let mut copies = Vec::new();
+        for (i, o) in obs.iter().enumerate() {
+            if i % 3 == 0 {
+                counted.push(GreyObs {
+                    weight: o.weight * 3.0,
+                    count: 3.0,
+                    ..*o
+                });
+                copies.extend([*o; 3]);
+            } else {
+                counted.push(*o);
+                copies.push(*o);
+            }
+        }
+        let p = to_params(&rough_start(&lobe));
+        let normal_equations = |obs: &[GreyObs]| {
+            let mut problem = GreyProblem::new(obs, tangent, 3.0, 1.0, false);
+            let mut r = vec![0.0; obs.len() + 1];
+            let mut jtj = [[0.0; MAX_PARAMS]; MAX_PARAMS];
+            let mut jtr = [0.0; MAX_PARAMS];
+            assert!(problem.residuals_and_normal_equations(
+                &p,
+                GREY_PARAMS,
+                &mut r,
+                &mut jtj,
+                &mut jtr
+            ));
+            let mut plain = vec![0.0; obs.len() + 1];
+            problem.residuals(&p, &mut plain);
+            let cost: f64 = plain.iter().map(|x| x * x).sum();
+            (cost, jtj, jtr)
+        };
+        let (c1, a1, g1) = normal_equations(&counted);
+        let (c2, a2, g2) = normal_equations(&copies);
+        assert!((c1 - c2).abs() <= 1e-7 * c2, "{c1} vs {c2}");
+        for j in 0..GREY_PARAMS {
+            assert!((g1[j] - g2[j]).abs() <= 1e-7 * g2[j].abs().max(1.0));
+            for k in 0..GREY_PARAMS {
+                assert!(
+                    (a1[j][k] - a2[j][k]).abs() <= 1e-6 * a2[j][k].abs().max(1.0),
+                    "J^T J {j} {k}: {} vs {}",
+                    a1[j][k],
+                    a2[j][k]
+                );
+            }
+        }
+        // The weighted sums see the same (`weight` already holds the count).
+        let (w1, w2) = (
+            grey_cost(&lobe, tangent, &counted),
+            grey_cost(&lobe, tangent, &copies),
+        );
+        assert!((w1 - w2).abs() <= 1e-6 * w2.max(1.0), "{w1} vs {w2}");
     }
 
     #[test]

@@ -247,9 +247,13 @@ impl Default for Refinement {
     /// MAD(measured, reference), then MAD(learned, reference) / MAD(measured,
     /// reference)): the network alone 6.53 / 6.05; albedos solved 4.01 / 3.60;
     /// lobe searched on all observations 2.70 / 2.11; then 3 LM iterations on
-    /// all 1.44 / 0.54, 6 on all 1.18 / 0.23, 8 on the brightest 48 and one in
-    /// 4 of the rest 1.13 / 0.20, the same with one in 8 (this) 1.14 / 0.26, and
-    /// without the search 1.23 / 0.35.
+    /// all 1.44 / 0.54, 6 on all 1.18 / 0.23; 8 on the brightest 48 and one in
+    /// 8 of the rest, each standing for its count ([`GreyObs::count`]; this)
+    /// 1.11 / 0.22, one in 16 1.12 / 0.26. (Before the count, with the weights
+    /// scaled inside the robust loss: one in 4 1.13 / 0.20, one in 8 1.13 /
+    /// 0.25, one in 4 without the search 1.23 / 0.35.)
+    ///
+    /// [`GreyObs::count`]: crate::fit::observations::GreyObs::count
     fn default() -> Self {
         Self {
             search_lobe: true,
