@@ -626,14 +626,29 @@ fn learned_fit_command(
     }
     let producer = svbrdf_inspector::learned::producer(&model, &stats, seconds);
     write_fit(out, &maps, &producer)?;
+    let r = &model.refinement;
+    let refinement = if model.solve_albedos {
+        let mut steps = Vec::new();
+        if r.search_lobe {
+            steps.push("lobe search".to_string());
+        }
+        if r.polish_iterations > 0 {
+            steps.push(format!(
+                "{:.1} LM iterations per pixel",
+                stats.polish_iterations
+            ));
+        }
+        steps.push("albedo solve".to_string());
+        format!("{:.2} s: {}", stats.albedo_seconds, steps.join(", "))
+    } else {
+        "none: the network's maps".to_string()
+    };
     println!(
-        "loaded in {load_seconds:.2} s; learned fit of {} x {} in {seconds:.2} s (encoder {:.2} s, network {:.2} s, refinement {:.2} s: lobe search, {:.1} LM iterations per pixel, albedo solve); wrote {}",
+        "loaded in {load_seconds:.2} s; learned fit of {} x {} in {seconds:.2} s (encoder {:.2} s, network {:.2} s, refinement {refinement}); wrote {}",
         maps.width,
         maps.height,
         stats.encode_seconds,
         stats.network_seconds,
-        stats.albedo_seconds,
-        stats.polish_iterations,
         out.display()
     );
     Ok(())
