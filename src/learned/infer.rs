@@ -362,15 +362,16 @@ pub fn refine(
                         if how.search_lobe {
                             lobe = lobe_search(&sub.grey, sub.tangent, &lobe).1;
                         }
-                        sigma_row[col] = [lobe.sigma_x, lobe.sigma_y];
-                        alpha_row[col] = lobe.alpha;
+                        // Only the polish moves F0 and the normal (written back
+                        // only then, so that the search alone keeps them bit
+                        // for bit).
                         if how.polish_iterations > 0 {
                             lobe = polish(sub, &lobe, how.polish_iterations, ws, &mut stats);
                             f0_row[col] = lobe.f0;
-                            sigma_row[col] = [lobe.sigma_x, lobe.sigma_y];
-                            alpha_row[col] = lobe.alpha;
                             n_row[col] = lobe.normal.to_array();
                         }
+                        sigma_row[col] = [lobe.sigma_x, lobe.sigma_y];
+                        alpha_row[col] = lobe.alpha;
                     }
                     let (d, s) = colour_stage(&lobe, px);
                     d_row[col] = d;

@@ -155,6 +155,21 @@ fn cancelling_a_fit_stops_it_and_writes_nothing() {
     h.get_by_label("Fit reference");
 }
 
+/// Clicks `button` (a learned-fit job) and waits until it is done, the material
+/// reloaded and a panel titled `panel` shown; the job must not have failed.
+fn run_learned_job(h: &mut Harness<'_, InspectorApp>, button: &str, panel: &str) {
+    h.get_by_label(button).click();
+    h.run_steps(1);
+    wait_until(h, &format!("the {button} job and the reload"), |a| {
+        !a.learned_fitting() && a.panel_titles().iter().any(|t| t == panel) && !a.busy()
+    });
+    assert!(
+        h.state().learned_error.is_none(),
+        "{:?}",
+        h.state().learned_error
+    );
+}
+
 #[test]
 fn fits_the_learned_model_in_the_background_and_shows_ours() {
     let t = TempDir::new("ui-learned");
@@ -162,16 +177,7 @@ fn fits_the_learned_model_in_the_background_and_shows_ours() {
     let mut h = harness(vec![t.path().to_path_buf()]);
     wait_until(&mut h, "the material", |a| a.loaded.is_some() && !a.busy());
     assert!(!h.state().panel_titles().iter().any(|t| t == "OURS"));
-    h.get_by_label("Fit learned").click();
-    h.run_steps(1);
-    wait_until(&mut h, "the learned fit and the reload", |a| {
-        !a.learned_fitting() && a.panel_titles().iter().any(|t| t == "OURS") && !a.busy()
-    });
-    assert!(
-        h.state().learned_error.is_none(),
-        "{:?}",
-        h.state().learned_error
-    );
+    run_learned_job(&mut h, "Fit learned", "OURS");
     assert!(t.path().join("mat0001/fits/learned/fit.json").exists());
     assert_eq!(
         h.state().materials[0].fits,
@@ -179,16 +185,7 @@ fn fits_the_learned_model_in_the_background_and_shows_ours() {
     );
     h.get_by_label("Refit learned");
     // The network's own maps go beside it, as a panel of their own.
-    h.get_by_label("Fit network only").click();
-    h.run_steps(1);
-    wait_until(&mut h, "the network-only fit and the reload", |a| {
-        !a.learned_fitting() && a.panel_titles().iter().any(|t| t == "OURS (network)") && !a.busy()
-    });
-    assert!(
-        h.state().learned_error.is_none(),
-        "{:?}",
-        h.state().learned_error
-    );
+    run_learned_job(&mut h, "Fit network only", "OURS (network)");
     let json =
         std::fs::read_to_string(t.path().join("mat0001/fits/learned-network/fit.json")).unwrap();
     assert!(json.contains("\"albedos\": \"the network's\""), "{json}");
