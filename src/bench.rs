@@ -472,7 +472,19 @@ fn scan_plain_weave(
 /// material, which is kept in `dir/large` and reused by a later run.
 pub fn run(dir: &Path, large: bool, fit: bool) -> anyhow::Result<Vec<Row>> {
     let mut rows = Vec::new();
-    let _ = std::fs::remove_dir_all(dir.join("set"));
+    // The simulation is timed from scratch: an earlier run's set goes, but only
+    // a set this program simulated (a folder of the user's is never removed).
+    let set = dir.join("set");
+    if set.exists() {
+        if crate::io::output::ours(&set, crate::io::output::OutputKind::SimulatedSet).is_none() {
+            anyhow::bail!(
+                "{}: holds {}, not a benchmark set of this program; choose another --dir",
+                set.display(),
+                crate::io::output::describe(&set)
+            );
+        }
+        std::fs::remove_dir_all(&set)?;
+    }
     std::fs::create_dir_all(dir)?;
     rows.push(row("threads", rayon::current_num_threads() as f64, ""));
     let evals = model_evals_per_second();

@@ -2,7 +2,6 @@
 //! the three pairs where both fits exist, and parameter errors against the
 //! reference and against ground truth. Written as JSON with a CSV beside it.
 
-use crate::io::atomic::write_bytes_atomically;
 use crate::io::error::{FormatError, Result};
 use crate::io::ubofab::{LoadOptions, Material, list_materials};
 use crate::metrics::{ParamErrors, compare_stacks, param_errors};
@@ -250,6 +249,9 @@ const PARAM_PAIRS: [&str; 3] = [
     "learned_vs_reference",
 ];
 
+/// How the CSV's header row starts (how an earlier report table of ours is recognised).
+pub const CSV_HEADER_START: &str = "material,observations,mad_";
+
 /// The CSV of a report: one row per material, empty cells where a pair is missing.
 #[must_use]
 pub fn to_csv(report: &Report) -> String {
@@ -298,12 +300,39 @@ pub fn to_csv(report: &Report) -> String {
     out
 }
 
-/// Writes `report` as JSON at `path` and CSV beside it (same stem), atomically.
-pub fn write_report(report: &Report, path: &Path) -> Result<PathBuf> {
+impl Report {
+    /// Every problem of every material, named by material: a report with any is
+    /// incomplete (the `eval` command exits 2).
+    #[must_use]
+    pub fn problems(&self) -> Vec<String> {
+        self.materials
+            .iter()
+            .flat_map(|m| m.problems.iter().map(move |p| format!("{}: {p}", m.name)))
+            .collect()
+    }
+}
+
+/// The report's files for `path`: the JSON itself and the CSV beside it (same stem).
+pub fn report_files(report: &Report, path: &Path) -> Result<Vec<(PathBuf, Vec<u8>)>> {
     let json = serde_json::to_string_pretty(report)
         .map_err(|e| FormatError::invalid(path, e.to_string()))?;
-    write_bytes_atomically(path, json.as_bytes())?;
-    let csv = path.with_extension("csv");
-    write_bytes_atomically(&csv, to_csv(report).as_bytes())?;
+    Ok(vec![
+        (path.to_path_buf(), json.into_bytes()),
+        (path.with_extension("csv"), to_csv(report).into_bytes()),
+    ])
+}
+
+/// Writes `report` as JSON at `path` and CSV beside it (same stem), by the
+/// output rules (SPEC 10; `opts` says whether an earlier report is replaced),
+/// all or nothing. Returns the CSV's path.
+pub fn write_report(
+    report: &Report,
+    path: &Path,
+    opts: &crate::io::output::OutputOptions,
+) -> Result<PathBuf> {
+    let files = report_files(report, path)?;
+    let csv = files[1].0.clone();
+    crate::io::output::prepare(path, crate::io::output::OutputKind::Report, opts)?
+        .write_files(&files)?;
     Ok(csv)
 }

@@ -112,16 +112,7 @@ impl Canvas {
                     .map(|c| (c.clamp(0.0, 1.0) * 255.0 + 0.5) as u8),
             );
         }
-        let mut out = Vec::new();
-        {
-            let mut enc = png::Encoder::new(&mut out, self.w as u32, self.h as u32);
-            enc.set_color(png::ColorType::Rgb);
-            enc.set_depth(png::BitDepth::Eight);
-            if let Ok(mut wr) = enc.write_header() {
-                let _ = wr.write_image_data(&rgb);
-            }
-        }
-        out
+        crate::io::output::png_bytes(self.w, self.h, &rgb)
     }
 }
 
@@ -319,18 +310,18 @@ pub fn figure3_png(report: &Report, crops: &[Vec<egui::ColorImage>]) -> Vec<u8> 
     })
 }
 
-/// Writes both figures beside a report (`REPORT.figure2.png`,
-/// `REPORT.figure3.png`), atomically; Figure 3's crops at observation
-/// `observation` (centre 64 x 64 pixels of each material).
-pub fn write_figures(
+/// Both figures of a report as files beside it (`REPORT.figure2.png`,
+/// `REPORT.figure3.png`); Figure 3's crops at observation `observation`
+/// (centre 64 x 64 pixels of each material).
+pub fn figure_files(
     report: &Report,
     report_path: &Path,
     observation: usize,
-) -> Result<[std::path::PathBuf; 2]> {
+) -> Result<[(std::path::PathBuf, Vec<u8>); 2]> {
     let stem = report_path.with_extension("");
     let p2 = stem.with_extension("figure2.png");
     let p3 = stem.with_extension("figure3.png");
-    crate::io::atomic::write_bytes_atomically(&p2, &figure2_png(report))?;
+    let f2 = figure2_png(report);
     let set = Path::new(&report.set);
     let mut crops = Vec::with_capacity(report.materials.len());
     for m in &report.materials {
@@ -339,6 +330,23 @@ pub fn write_figures(
                 .map_err(|e| FormatError::invalid(set.join(&m.name), e))?,
         );
     }
-    crate::io::atomic::write_bytes_atomically(&p3, &figure3_png(report, &crops))?;
-    Ok([p2, p3])
+    Ok([(p2, f2), (p3, figure3_png(report, &crops))])
+}
+
+/// Writes both figures beside a report (see [`figure_files`]) by the output
+/// rules, as a replacement of our own earlier figures.
+pub fn write_figures(
+    report: &Report,
+    report_path: &Path,
+    observation: usize,
+) -> Result<[std::path::PathBuf; 2]> {
+    let [f2, f3] = figure_files(report, report_path, observation)?;
+    let paths = [f2.0.clone(), f3.0.clone()];
+    crate::io::output::prepare(
+        &f2.0,
+        crate::io::output::OutputKind::Report,
+        &crate::io::output::OutputOptions::replace_own(),
+    )?
+    .write_files(&[f2, f3])?;
+    Ok(paths)
 }

@@ -86,6 +86,9 @@ enum Command {
         /// Exposure in stops for PNG output.
         #[arg(long, default_value_t = 0.0)]
         exposure: f32,
+        /// Replace an earlier output of this program at the output path (never anything else).
+        #[arg(long)]
+        force: bool,
     },
     /// Convert a fit between a maps folder and an AxF file (either direction).
     Convert {
@@ -96,6 +99,9 @@ enum Command {
         /// The material id written into an AxF file (default: the input's material folder name, else mat0001).
         #[arg(long)]
         id: Option<String>,
+        /// Replace an earlier output of this program at the output path (never anything else).
+        #[arg(long)]
+        force: bool,
     },
     /// Fit SVBRDF parameter maps to a material's measurements (or a directional-light capture).
     Fit {
@@ -144,6 +150,9 @@ enum Command {
         /// observations see; default 2, 0 turns it off.
         #[arg(long)]
         isotropy: Option<f64>,
+        /// Replace an earlier output of this program at the output path (never anything else).
+        #[arg(long)]
+        force: bool,
     },
     /// Train the learned fit's network on a set with label fits (simulated ground truth or reference fits).
     Train {
@@ -187,6 +196,9 @@ enum Command {
         /// schedule, e.g. on real scans with --labels reference.
         #[arg(long)]
         init_model: Option<PathBuf>,
+        /// Replace an earlier output of this program at the output path (never anything else).
+        #[arg(long)]
+        force: bool,
     },
     /// Evaluate a test set: SPEC 5's MAD, RMSE and parameter errors per material.
     Eval {
@@ -205,6 +217,9 @@ enum Command {
         /// The observation (index) of Figure 3's crops.
         #[arg(long, default_value_t = 0)]
         observation: usize,
+        /// Replace an earlier output of this program at the output path (never anything else).
+        #[arg(long)]
+        force: bool,
     },
     /// Measure simulation, loading and model speed; prints a table.
     Bench {
@@ -223,15 +238,26 @@ enum Command {
     },
 }
 
-/// `convert`: maps folder <-> AxF. Never replaces an existing output.
-fn convert(input: &std::path::Path, output: &std::path::Path, id: Option<String>) -> Result<()> {
+/// `convert`: maps folder <-> AxF, by the output rules (SPEC 10).
+fn convert(
+    input: &std::path::Path,
+    output: &std::path::Path,
+    id: Option<String>,
+    force: bool,
+) -> Result<()> {
     use svbrdf_inspector::io::axf::{is_axf, write_axf};
-    if output.exists() {
-        bail!(
-            "{}: exists; choose a new name (convert never replaces a file or folder)",
-            output.display()
-        );
-    }
+    use svbrdf_inspector::io::output::{OutputKind, OutputOptions, prepare};
+    let kind = if is_axf(output) {
+        OutputKind::Axf
+    } else {
+        OutputKind::MapsFolder
+    };
+    let opts = OutputOptions {
+        force,
+        inputs: vec![input.to_path_buf()],
+    };
+    let prepared = prepare(output, kind, &opts)?;
+    print_notes(&prepared.notes);
     let maps = read_any_fit(input)?;
     if is_axf(output) {
         // The material folder a maps folder sits in: matXXXX/fits/NAME.
@@ -244,14 +270,14 @@ fn convert(input: &std::path::Path, output: &std::path::Path, id: Option<String>
                 })
                 .unwrap_or_else(|| "mat0001".into())
         });
-        write_axf(output, &maps, &id)?;
+        prepared.write_file(|tmp| write_axf(tmp, &maps, &id))?;
     } else {
         let producer = svbrdf_inspector::io::maps_folder::Producer {
             method: "converted".into(),
             settings: serde_json::json!({ "from": input.display().to_string() }),
             seconds: 0.0,
         };
-        svbrdf_inspector::io::maps_folder::write_fit(output, &maps, &producer)?;
+        svbrdf_inspector::io::maps_folder::write_fit_prepared(prepared, &maps, &producer)?;
     }
     println!(
         "{} -> {} ({} x {} px)",
@@ -261,6 +287,13 @@ fn convert(input: &std::path::Path, output: &std::path::Path, id: Option<String>
         maps.height
     );
     Ok(())
+}
+
+/// Prints what recovery of killed runs did (restored or removed leftovers).
+fn print_notes(notes: &[String]) {
+    for n in notes {
+        eprintln!("note: {n}");
+    }
 }
 
 fn parse_vec3(s: &str) -> Result<Vec3, String> {
@@ -300,7 +333,25 @@ fn render(
     light: Option<Vec3>,
     out: &Path,
     exposure: f32,
+    force: bool,
 ) -> Result<()> {
+    use svbrdf_inspector::io::output::{OutputKind, OutputOptions, prepare};
+    let ext = out
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase);
+    if !matches!(ext.as_deref(), Some("exr" | "png")) {
+        bail!("{}: output must end in .exr or .png", out.display());
+    }
+    let prepared = prepare(
+        out,
+        OutputKind::Image,
+        &OutputOptions {
+            force,
+            inputs: vec![material.to_path_buf(), fit.to_path_buf()],
+        },
+    )?;
+    print_notes(&prepared.notes);
     let mat = Material::load(material, LoadOptions::geometry_only(), &mut |_| true)?;
     let maps = read_any_fit(fit)?;
     if (maps.width, maps.height) != (mat.width, mat.height) {
@@ -355,10 +406,6 @@ fn render(
         let rad = rerender::render_free_light(&maps, &mat.xyz_mm, &fl);
         (0..3).map(|c| rad.iter().map(|p| p[c]).collect()).collect()
     };
-    let ext = out
-        .extension()
-        .and_then(|e| e.to_str())
-        .map(str::to_ascii_lowercase);
     match ext.as_deref() {
         Some("exr") => {
             let names: &[&str] = if channels.len() == 1 {
@@ -367,7 +414,9 @@ fn render(
                 &["R", "G", "B"]
             };
             let specs: Vec<ChannelSpec> = names.iter().map(|n| ChannelSpec::float(*n)).collect();
-            exr_io::write_planes(out, w, h, &specs, &channels)?;
+            prepared.write_file(|tmp| {
+                exr_io::write_planes_marked(tmp, w, h, &specs, &channels, true)
+            })?;
         }
         Some("png") => {
             let mut rgb = Vec::with_capacity(w * h * 3);
@@ -379,13 +428,8 @@ fn render(
                 };
                 rgb.extend(rerender::tonemap_srgb8(px.map(|v| v.max(0.0)), exposure));
             }
-            let img = image::RgbImage::from_raw(w as u32, h as u32, rgb).context("image buffer")?;
-            let mut bytes = Vec::new();
-            img.write_to(
-                &mut std::io::Cursor::new(&mut bytes),
-                image::ImageFormat::Png,
-            )?;
-            svbrdf_inspector::io::atomic::write_bytes_atomically(out, &bytes)?;
+            let bytes = svbrdf_inspector::io::output::png_bytes(w, h, &rgb);
+            prepared.write_files(&[(out.to_path_buf(), bytes)])?;
         }
         _ => bail!("{}: output must end in .exr or .png", out.display()),
     }
@@ -399,13 +443,17 @@ fn fit_command(
     init: Option<&Path>,
     compare_cold: bool,
     settings: &svbrdf_inspector::fit::reference::ReferenceSettings,
+    force: bool,
 ) -> Result<()> {
     use svbrdf_inspector::fit::observations::{
         DirectionalSource, ObservationSource, ScannerSource,
     };
     use svbrdf_inspector::fit::reference::fit_source;
     use svbrdf_inspector::io::directional::DirectionalCapture;
-    use svbrdf_inspector::io::maps_folder::{Producer, write_fit};
+    use svbrdf_inspector::io::maps_folder::{Producer, write_fit_prepared};
+    let mut inputs = vec![material.to_path_buf()];
+    inputs.extend(init.map(Path::to_path_buf));
+    let prepared = prepare_fit_output(out, force, inputs)?;
     let t_load = std::time::Instant::now();
     let capture;
     let mat;
@@ -456,7 +504,8 @@ fn fit_command(
         }),
         seconds,
     };
-    write_fit(out, &maps, &producer)?;
+    check_valid_pixels(material, &maps)?;
+    write_fit_prepared(prepared, &maps, &producer)?;
     let px = stats.pixels.max(1) as f64;
     println!(
         "loaded in {load_seconds:.2} s; fitted {} pixels ({} invalid) in {seconds:.2} s = {:.0} pixels/s",
@@ -516,7 +565,21 @@ fn train_command(
     labels: &str,
     (patch, learning_rate, render_weight, fresh_every): (usize, f64, f32, usize),
     init_model: Option<PathBuf>,
+    force: bool,
 ) -> Result<()> {
+    use svbrdf_inspector::io::output::{OutputKind, OutputOptions, prepare};
+    // A resumed run rewrites the model it is resuming.
+    let mut inputs = vec![set.to_path_buf()];
+    inputs.extend(init_model.clone());
+    let prepared = prepare(
+        out,
+        OutputKind::Model,
+        &OutputOptions {
+            force: force || resume.is_some(),
+            inputs,
+        },
+    )?;
+    print_notes(&prepared.notes);
     use svbrdf_inspector::learned::train::{TrainSettings, load_set, train};
     let variant = svbrdf_inspector::learned::Variant::parse(variant)
         .with_context(|| format!("unknown --variant {variant:?}: expected patch or pixel"))?;
@@ -571,6 +634,37 @@ fn train_command(
         out.display(),
         ckpt.display()
     );
+    drop(prepared);
+    Ok(())
+}
+
+/// Checks and locks a fit's output before the fit runs (a refusal costs nothing,
+/// and a second writer of the same output is refused at once).
+fn prepare_fit_output(
+    out: &Path,
+    force: bool,
+    inputs: Vec<PathBuf>,
+) -> Result<svbrdf_inspector::io::output::Prepared> {
+    use svbrdf_inspector::io::output::{OutputKind, OutputOptions, prepare};
+    let prepared = prepare(
+        out,
+        OutputKind::MapsFolder,
+        &OutputOptions { force, inputs },
+    )?;
+    print_notes(&prepared.notes);
+    Ok(prepared)
+}
+
+/// A fit in which no pixel is valid is a failure, not an output.
+fn check_valid_pixels(material: &Path, maps: &svbrdf_inspector::model::SvbrdfMaps) -> Result<()> {
+    if let Some(v) = &maps.validity
+        && !v.iter().any(|&x| x > 0.5)
+    {
+        bail!(
+            "{}: no pixel has enough valid observations to fit; nothing written",
+            material.display()
+        );
+    }
     Ok(())
 }
 
@@ -580,8 +674,16 @@ fn learned_fit_command(
     model: Option<&Path>,
     network_albedos: bool,
     refinement: svbrdf_inspector::learned::infer::Refinement,
+    force: bool,
 ) -> Result<()> {
-    use svbrdf_inspector::io::maps_folder::write_fit;
+    use svbrdf_inspector::io::maps_folder::write_fit_prepared;
+    let mut inputs = vec![material.to_path_buf()];
+    inputs.extend(
+        model
+            .filter(|m| !matches!(m.to_str(), Some("patch" | "pixel")))
+            .map(Path::to_path_buf),
+    );
+    let prepared = prepare_fit_output(out, force, inputs)?;
     use svbrdf_inspector::learned::tokens::TokenSource;
     use svbrdf_inspector::learned::{LearnedModel, Variant, fit_learned};
     let mut model = match model {
@@ -625,7 +727,8 @@ fn learned_fit_command(
         eprintln!("warning: {w}");
     }
     let producer = svbrdf_inspector::learned::producer(&model, &stats, seconds);
-    write_fit(out, &maps, &producer)?;
+    check_valid_pixels(material, &maps)?;
+    write_fit_prepared(prepared, &maps, &producer)?;
     let r = &model.refinement;
     let refinement = if model.solve_albedos {
         let mut steps = Vec::new();
@@ -727,8 +830,27 @@ fn main() -> Result<()> {
                     ..ScanSettings::default()
                 },
             };
+            use svbrdf_inspector::io::output::{OutputKind, OutputOptions, prepare};
+            let prepared = prepare(&out, OutputKind::SimulatedSet, &OutputOptions::default())?;
+            print_notes(&prepared.notes);
+            // Leftovers of a killed run (half-built materials) go first, and are named.
+            for k in 0..materials {
+                print_notes(&svbrdf_inspector::io::output::recover(
+                    &out.join(format!("mat{:04}", k + 1)),
+                )?);
+            }
+            let before = (0..materials)
+                .filter(|k| out.join(format!("mat{:04}", k + 1)).is_dir())
+                .count();
+            if before > 0 {
+                eprintln!(
+                    "resuming: {before} of {materials} materials exist in {}; simulating the rest",
+                    out.display()
+                );
+            }
             let t = std::time::Instant::now();
             let dirs = simulate_set(&out, &spec, &mut progress_bar("simulating"))?;
+            drop(prepared);
             println!(
                 "wrote {} materials to {} in {:.1} s",
                 dirs.len(),
@@ -737,7 +859,12 @@ fn main() -> Result<()> {
             );
             Ok(())
         }
-        Some(Command::Convert { input, output, id }) => convert(&input, &output, id),
+        Some(Command::Convert {
+            input,
+            output,
+            id,
+            force,
+        }) => convert(&input, &output, id, force),
         Some(Command::Render {
             material,
             fit,
@@ -745,7 +872,16 @@ fn main() -> Result<()> {
             light,
             out,
             exposure,
-        }) => render(&material, &fit, image.as_deref(), light, &out, exposure),
+            force,
+        }) => render(
+            &material,
+            &fit,
+            image.as_deref(),
+            light,
+            &out,
+            exposure,
+            force,
+        ),
         Some(Command::Train {
             set,
             out,
@@ -759,6 +895,7 @@ fn main() -> Result<()> {
             render_weight,
             fresh_every,
             init_model,
+            force,
         }) => train_command(
             &set,
             &out,
@@ -769,6 +906,7 @@ fn main() -> Result<()> {
             &labels,
             (patch, lr, render_weight, fresh_every),
             init_model,
+            force,
         ),
         Some(Command::Fit {
             method,
@@ -783,6 +921,7 @@ fn main() -> Result<()> {
             polish,
             polish_stride,
             isotropy,
+            force,
         }) => {
             if method == "learned" {
                 if init.is_some() {
@@ -809,6 +948,7 @@ fn main() -> Result<()> {
                     model.as_deref(),
                     network_albedos,
                     refinement,
+                    force,
                 );
             }
             if network_albedos || network_lobe || polish.is_some() || polish_stride.is_some() {
@@ -830,7 +970,16 @@ fn main() -> Result<()> {
                 }
                 settings.isotropy = w;
             }
-            pool.install(|| fit_command(&material, &out, init.as_deref(), compare_cold, &settings))
+            pool.install(|| {
+                fit_command(
+                    &material,
+                    &out,
+                    init.as_deref(),
+                    compare_cold,
+                    &settings,
+                    force,
+                )
+            })
         }
         Some(Command::Eval {
             set,
@@ -838,14 +987,27 @@ fn main() -> Result<()> {
             learned,
             out,
             observation,
+            force,
         }) => {
+            use svbrdf_inspector::io::output::{OutputKind, OutputOptions, prepare};
+            let prepared = prepare(
+                &out,
+                OutputKind::Report,
+                &OutputOptions {
+                    force,
+                    inputs: vec![set.clone()],
+                },
+            )?;
+            print_notes(&prepared.notes);
+            for d in svbrdf_inspector::io::ubofab::list_materials(&set)? {
+                print_notes(&svbrdf_inspector::io::output::recover_fits(&d));
+            }
             let roles = eval::FitRoles { reference, learned };
             let mut bar = progress_bar("evaluating");
             let bar = std::sync::Mutex::new(&mut bar);
             let report = eval::evaluate_set(&set, &roles, &|d, t, f| {
                 bar.lock().map_or(true, |mut b| b(d, t, f))
             })?;
-            let csv = eval::write_report(&report, &out)?;
             eprintln!();
             println!(
                 "{:<12} {:>12} {:>14} {:>14} {:>14}",
@@ -862,14 +1024,27 @@ fn main() -> Result<()> {
                     f("learned_reference")
                 );
             }
-            let [f2, f3] = svbrdf_inspector::figures::write_figures(&report, &out, observation)?;
-            println!(
-                "wrote {}, {}, {} and {}",
-                out.display(),
-                csv.display(),
-                f2.display(),
-                f3.display()
-            );
+            // The report, its table and both figures appear together or not at all.
+            let mut files = eval::report_files(&report, &out)?;
+            files.extend(svbrdf_inspector::figures::figure_files(
+                &report,
+                &out,
+                observation,
+            )?);
+            let names: Vec<String> = files.iter().map(|(p, _)| p.display().to_string()).collect();
+            prepared.write_files(&files)?;
+            println!("wrote {}", names.join(", "));
+            let problems = report.problems();
+            if !problems.is_empty() {
+                eprintln!(
+                    "error: the report is incomplete ({} problems):",
+                    problems.len()
+                );
+                for p in &problems {
+                    eprintln!("  {p}");
+                }
+                std::process::exit(2);
+            }
             Ok(())
         }
         Some(Command::Bench {

@@ -4,7 +4,9 @@
 //! "unsupported" error, and every damaged file gives an error without a panic, a
 //! hang or an allocation the file cannot justify.
 //!
-//! A counting allocator measures the peak allocation of each damaged-file read.
+//! A counting allocator measures the peak allocation of each damaged-file read,
+//! and of every mutant of the mutation test (`bounded/mutants.rs`: every format
+//! we read, not only EXR).
 #![allow(unsafe_code)] // The global allocator below must implement an unsafe trait.
 
 use std::alloc::{GlobalAlloc, Layout, System};
@@ -13,13 +15,28 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use svbrdf_inspector::io::FormatError;
 use svbrdf_inspector::io::exr_io;
 
+#[path = "bounded/mutants.rs"]
+mod mutants;
+
 struct Counting;
 static CURRENT: AtomicUsize = AtomicUsize::new(0);
 static PEAK: AtomicUsize = AtomicUsize::new(0);
+/// The mutant being loaded (1-based; 0 outside the mutation test), named when
+/// an allocation is refused.
+static CASE: AtomicUsize = AtomicUsize::new(0);
+
+/// No single allocation of a test here may exceed this: a larger request is a
+/// header's claim believed, and is refused (the process then aborts with the
+/// mutant's number) instead of taking the machine's memory.
+const REFUSED_ALLOCATION: usize = 1 << 30;
 
 // SAFETY: forwards to the system allocator unchanged and only counts bytes.
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        if layout.size() > REFUSED_ALLOCATION {
+            report_refused(layout.size());
+            return std::ptr::null_mut();
+        }
         // SAFETY: same contract as the caller's.
         let p = unsafe { System.alloc(layout) };
         if !p.is_null() {
@@ -33,6 +50,31 @@ unsafe impl GlobalAlloc for Counting {
         // SAFETY: same contract as the caller's.
         unsafe { System.dealloc(ptr, layout) }
     }
+}
+
+/// Writes "refused allocation of N bytes (mutant K)" to stderr without
+/// allocating.
+fn report_refused(size: usize) {
+    use std::io::Write;
+    fn digits(mut v: usize, buf: &mut [u8; 24]) -> &[u8] {
+        let mut i = buf.len();
+        loop {
+            i -= 1;
+            buf[i] = b'0' + (v % 10) as u8;
+            v /= 10;
+            if v == 0 {
+                return &buf[i..];
+            }
+        }
+    }
+    let mut a = [0u8; 24];
+    let mut b = [0u8; 24];
+    let mut err = std::io::stderr().lock();
+    let _ = err.write_all(b"refused allocation of ");
+    let _ = err.write_all(digits(size, &mut a));
+    let _ = err.write_all(b" bytes (mutant ");
+    let _ = err.write_all(digits(CASE.load(Ordering::Relaxed), &mut b));
+    let _ = err.write_all(b")\n");
 }
 
 #[global_allocator]

@@ -1,7 +1,8 @@
-//! Atomic writes: outputs appear complete or not at all. Files are written to a
-//! temporary sibling and renamed; folders are built as a temporary sibling and
-//! swapped in. Nothing is ever written through a path that already holds a user's
-//! measurement file.
+//! Atomic file writes: a file appears complete or not at all (written to a
+//! temporary sibling `.NAME.tmp-PID`, synced and renamed). The program's own
+//! state files (triage, caches, checkpoints) use this directly; outputs a user
+//! names go through [`super::output`], which adds the rules, the lock and the
+//! folder swap.
 
 use super::error::{FormatError, Result};
 use std::fs;
@@ -51,41 +52,6 @@ pub fn write_bytes_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
     })
 }
 
-/// Builds a folder atomically: `fill` writes into a fresh temporary sibling folder,
-/// which then replaces `dir` (a previous version of it is removed only after the
-/// new one is in place).
-pub fn write_dir_atomically(dir: &Path, fill: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
-    if let Some(parent) = dir.parent().filter(|p| !p.as_os_str().is_empty()) {
-        fs::create_dir_all(parent)
-            .map_err(|e| FormatError::io(parent, "cannot create folder", e))?;
-    }
-    let tmp = temp_sibling(dir, "tmp");
-    let _ = fs::remove_dir_all(&tmp);
-    fs::create_dir(&tmp).map_err(|e| FormatError::io(&tmp, "cannot create folder", e))?;
-    if let Err(e) = fill(&tmp) {
-        let _ = fs::remove_dir_all(&tmp);
-        return Err(e);
-    }
-    let old = temp_sibling(dir, "old");
-    let had_old = dir.exists();
-    if had_old {
-        let _ = fs::remove_dir_all(&old);
-        fs::rename(dir, &old)
-            .map_err(|e| FormatError::io(dir, "cannot move the previous version aside", e))?;
-    }
-    if let Err(e) = fs::rename(&tmp, dir) {
-        if had_old {
-            let _ = fs::rename(&old, dir);
-        }
-        let _ = fs::remove_dir_all(&tmp);
-        return Err(FormatError::io(dir, "cannot rename into place", e));
-    }
-    if had_old {
-        let _ = fs::remove_dir_all(&old);
-    }
-    Ok(())
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -101,14 +67,6 @@ mod tests {
         assert!(r.is_err());
         assert_eq!(fs::read(&p).unwrap(), b"one");
         assert_eq!(fs::read_dir(&dir).unwrap().count(), 1);
-        let d = dir.join("fit");
-        write_dir_atomically(&d, |t| write_bytes_atomically(&t.join("x"), b"1")).unwrap();
-        let r = write_dir_atomically(&d, |_| Err(FormatError::invalid(&d, "boom")));
-        assert!(r.is_err());
-        assert_eq!(fs::read(d.join("x")).unwrap(), b"1");
-        write_dir_atomically(&d, |t| write_bytes_atomically(&t.join("y"), b"2")).unwrap();
-        assert!(!d.join("x").exists() && d.join("y").exists());
-        assert_eq!(fs::read_dir(&dir).unwrap().count(), 2);
         fs::remove_dir_all(&dir).unwrap();
     }
 }

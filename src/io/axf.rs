@@ -134,6 +134,24 @@ fn resource(
         .dataset(&format!("{base}/{name}/Data"))
         .map_err(|e| h5err(path, &format!("{name}/Data"), e))?;
     let shape = ds.shape();
+    // Nothing is allocated from the dataset's claimed shape before the file's
+    // size can back it (deflate cannot expand more than 1032:1; values widen to
+    // at most 8 bytes while read).
+    let claimed = shape
+        .iter()
+        .try_fold(1u64, |a, &d| a.checked_mul(d as u64))
+        .and_then(|n| n.checked_mul(8))
+        .unwrap_or(u64::MAX);
+    let file_len = std::fs::metadata(path).map_or(0, |m| m.len());
+    let possible = file_len.saturating_mul(1100).saturating_add(1 << 16);
+    if claimed > possible {
+        return Err(FormatError::Implausible {
+            path: path.into(),
+            what: format!(
+                "{name}/Data claims shape {shape:?} ({claimed} bytes as read), but a {file_len}-byte file can hold at most {possible}"
+            ),
+        });
+    }
     let values = dataset_f32(&ds).map_err(|e| h5err(path, &format!("{name}/Data"), e))?;
     let shape = match shape.as_slice() {
         [h, w, c] => (*h, *w, *c),
@@ -164,8 +182,23 @@ fn resource(
     }))
 }
 
-/// Reads the SVBRDF of the first material in an AxF file.
+/// Reads the SVBRDF of the first material in an AxF file. A decoder panic on
+/// damaged data becomes an error naming the file.
 pub fn read_axf(path: &Path) -> Result<SvbrdfMaps> {
+    std::panic::catch_unwind(|| read_axf_inner(path)).unwrap_or_else(|payload| {
+        let msg = payload
+            .downcast_ref::<&str>()
+            .map(ToString::to_string)
+            .or_else(|| payload.downcast_ref::<String>().cloned())
+            .unwrap_or_else(|| "unknown".into());
+        Err(FormatError::invalid(
+            path,
+            format!("not a readable AxF (HDF5) file: the decoder failed on damaged data ({msg})"),
+        ))
+    })
+}
+
+fn read_axf_inner(path: &Path) -> Result<SvbrdfMaps> {
     if !path.is_file() {
         return Err(FormatError::invalid(path, "no such AxF file"));
     }
@@ -423,6 +456,8 @@ fn write_to(path: &Path, maps: &SvbrdfMaps, id: &str) -> Result<()> {
         .map_err(|err| e("version", err))?;
     file.set_attr_numeric("axf.version.revision", &VERSION.2)
         .map_err(|err| e("version", err))?;
+    file.set_attr_string(PRODUCER_ATTRIBUTE, &producer_string())
+        .map_err(|err| e("producer", err))?;
     let m = file
         .create_group(MATERIALS)
         .and_then(|g| g.create_group(id))
@@ -488,6 +523,39 @@ fn write_to(path: &Path, maps: &SvbrdfMaps, id: &str) -> Result<()> {
     }
     file.close().map_err(|err| e("close", err))?;
     Ok(())
+}
+
+/// The root attribute that names the program that wrote an AxF file.
+pub const PRODUCER_ATTRIBUTE: &str = "svbrdf-inspector.producer";
+
+fn producer_string() -> String {
+    format!(
+        "{} {}",
+        crate::io::output::MARKER,
+        env!("CARGO_PKG_VERSION")
+    )
+}
+
+/// The producer an AxF file of ours records (None for anyone else's, or for
+/// what is not a readable HDF5 file).
+#[must_use]
+pub fn producer(path: &Path) -> Option<String> {
+    std::panic::catch_unwind(|| producer_inner(path))
+        .ok()
+        .flatten()
+}
+
+fn producer_inner(path: &Path) -> Option<String> {
+    let file = H5File::open(path).ok()?;
+    if !file
+        .attr_names()
+        .ok()?
+        .iter()
+        .any(|n| n == PRODUCER_ATTRIBUTE)
+    {
+        return None;
+    }
+    file.attr(PRODUCER_ATTRIBUTE).ok()?.read_string().ok()
 }
 
 /// True when `path` names an AxF file (by its extension).

@@ -60,6 +60,22 @@ fn decode_png(path: &Path) -> Result<Decoded> {
     let size = reader
         .output_buffer_size()
         .ok_or_else(|| FormatError::invalid(path, "PNG too large"))?;
+    // PNG pixels are deflated: a file cannot decode to more than 1032 times
+    // its size. A header that claims more is damaged; refuse it before
+    // allocating from it.
+    let file_len = std::fs::metadata(path)
+        .map_err(|e| FormatError::io(path, "cannot stat", e))?
+        .len();
+    let possible = file_len.saturating_mul(1100).saturating_add(1 << 16);
+    if size as u64 > possible {
+        let (w, h) = (reader.info().width, reader.info().height);
+        return Err(FormatError::Implausible {
+            path: path.into(),
+            what: format!(
+                "{w} x {h} pixels claim {size} decoded bytes, but a {file_len}-byte PNG can hold at most {possible}"
+            ),
+        });
+    }
     let mut buf = vec![0u8; size];
     let info = reader
         .next_frame(&mut buf)

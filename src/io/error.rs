@@ -118,6 +118,22 @@ pub enum FormatError {
         /// A measurement file found there.
         found: String,
     },
+    /// The output rules (SPEC 10) refuse this output path.
+    #[error("{path}: refusing to write: {reason}")]
+    OutputRefused {
+        /// The output path as given.
+        path: PathBuf,
+        /// What is there and why it is refused.
+        reason: String,
+    },
+    /// Another process holds the output's lock.
+    #[error("{path}: output in use by process {pid}")]
+    OutputInUse {
+        /// The output path.
+        path: PathBuf,
+        /// The lock holder's process id (0 if unknown).
+        pid: u32,
+    },
     /// The user cancelled the operation.
     #[error("{path}: cancelled")]
     Cancelled {

@@ -19,10 +19,33 @@ use std::io::{BufReader, BufWriter};
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::path::{Path, PathBuf};
 
-/// The largest ratio of decoded pixel bytes to file bytes we believe. Deflate
-/// cannot exceed 1032:1 and the other codecs stay far below; a header that claims
-/// more is damaged, and we refuse it before allocating.
-const MAX_EXPANSION: u64 = 2048;
+/// The largest ratio of decoded pixel bytes to file bytes a compression method
+/// can reach: deflate (ZIP, ZIPS, and inside PXR24 and DWA) cannot exceed 1032:1,
+/// PIZ's Huffman runs stay below that, RLE writes at most 128 samples per two
+/// bytes, B44 at least 3 bytes per 32, uncompressed data 1:1. A header that
+/// claims more than its file can decode to is damaged, and is refused before
+/// anything is allocated from it.
+fn max_expansion(compression: &str) -> u64 {
+    match compression {
+        "Uncompressed" => 1,
+        "RLE" => 64,
+        "B44" | "B44A" => 11,
+        // PXR24 deflates 24-bit floats: a 32-bit sample is 4/3 of its bytes.
+        "PXR24" => 1400,
+        _ => 1100,
+    }
+}
+
+/// Header bytes and per-chunk overhead are not pixels; allow a little slack.
+const PLAUSIBLE_SLACK: u64 = 1 << 16;
+
+/// The most pixel bytes a file of `file_len` bytes can decode to with `part`'s
+/// compression.
+fn possible_bytes(part: &PartInfo, file_len: u64) -> u64 {
+    file_len
+        .saturating_mul(max_expansion(&part.compression))
+        .saturating_add(PLAUSIBLE_SLACK)
+}
 
 /// The sample type of a channel.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -86,6 +109,9 @@ pub struct PartInfo {
     pub compression: String,
     /// Number of chunks in the offset table.
     pub chunk_count: usize,
+    /// The output marker attribute, on images this program rendered
+    /// ([`crate::io::output::EXR_MARKER_ATTRIBUTE`]).
+    pub marker: Option<String>,
 }
 
 impl PartInfo {
@@ -233,6 +259,14 @@ fn part_info(h: &Header) -> PartInfo {
         tiled: matches!(h.blocks, BlockDescription::Tiles(_)),
         compression: format!("{:?}", h.compression),
         chunk_count: h.chunk_count,
+        marker: h
+            .own_attributes
+            .other
+            .get(&Text::from(super::output::EXR_MARKER_ATTRIBUTE))
+            .and_then(|v| match v {
+                exr::meta::attribute::AttributeValue::Text(t) => Some(t.to_string()),
+                _ => None,
+            }),
     }
 }
 
@@ -253,6 +287,22 @@ fn check_plausible(path: &Path, file_len: u64, parts: &[PartInfo]) -> Result<()>
             what: format!("{chunks} chunks claimed, but the file has only {file_len} bytes"),
         });
     }
+    for p in parts.iter().filter(|p| !p.deep) {
+        let possible = possible_bytes(p, file_len);
+        if p.decoded_bytes() > possible {
+            return Err(FormatError::Implausible {
+                path: path.into(),
+                what: format!(
+                    "{} x {} pixels x {} channels claim {} decoded bytes, but a {file_len}-byte file with {} compression can hold at most {possible}",
+                    p.width,
+                    p.height,
+                    p.channels.len(),
+                    p.decoded_bytes(),
+                    p.compression
+                ),
+            });
+        }
+    }
     Ok(())
 }
 
@@ -271,8 +321,20 @@ fn read_headers_unvalidated(path: &Path) -> Result<exr::meta::Headers> {
     .map_err(|e| exr_error(path, &e))
 }
 
+/// Reads the headers alone and checks their claims against the file's size,
+/// before the decoder reads offset tables or anything else sized by them.
+fn precheck(path: &Path) -> Result<()> {
+    let file_len = std::fs::metadata(path)
+        .map_err(|e| FormatError::io(path, "cannot stat", e))?
+        .len();
+    let headers = read_headers_unvalidated(path)?;
+    let parts: Vec<PartInfo> = headers.iter().map(part_info).collect();
+    check_plausible(path, file_len, &parts)
+}
+
 /// Reads the headers of a file (all parts) without decoding pixels.
 pub fn read_info(path: &Path) -> Result<ExrInfo> {
+    precheck(path)?;
     let (reader, file_len) = open(path)?;
     let meta = catch_unwind(AssertUnwindSafe(|| {
         exr::block::read(reader, false).map(exr::block::reader::Reader::into_meta_data)
@@ -302,6 +364,7 @@ pub fn read_part(
     part: usize,
     mut visit: impl FnMut(&PartInfo, Line<'_>) -> Result<()>,
 ) -> Result<ExrInfo> {
+    precheck(path)?;
     let (reader, file_len) = open(path)?;
     let mut visit_error: Option<FormatError> = None;
     let mut info_out: Option<ExrInfo> = None;
@@ -325,18 +388,6 @@ pub fn read_part(
             return Err(FormatError::Unsupported {
                 path: path.into(),
                 what: "subsampled channels (luminance/chroma images)".into(),
-            });
-        }
-        if p.decoded_bytes() > file_len.saturating_mul(MAX_EXPANSION).saturating_add(65536) {
-            return Err(FormatError::Implausible {
-                path: path.into(),
-                what: format!(
-                    "{} x {} pixels x {} channels would decode to {} bytes from a {file_len}-byte file",
-                    p.width,
-                    p.height,
-                    p.channels.len(),
-                    p.decoded_bytes()
-                ),
             });
         }
         info_out = Some(ExrInfo {
@@ -441,6 +492,20 @@ pub fn read_channels_f32(path: &Path, names: &[&str]) -> Result<(usize, usize, V
         wanted.push(idx);
     }
     let (w, h) = (part.width, part.height);
+    // read_info checked the pixels against the file's size; the f32 copies of
+    // the wanted channels are at most twice that (half floats widen).
+    let wanted_bytes = (w as u64 * h as u64).saturating_mul(4 * names.len() as u64);
+    let possible = 2 * possible_bytes(part, info.file_len);
+    if wanted_bytes > possible {
+        return Err(FormatError::Implausible {
+            path: path.into(),
+            what: format!(
+                "{w} x {h} pixels x {} channels as floats claim {wanted_bytes} bytes, but a {}-byte file can hold at most {possible}",
+                names.len(),
+                info.file_len
+            ),
+        });
+    }
     let mut images = vec![vec![0.0f32; w * h]; names.len()];
     read_part(path, 0, |_, line| {
         if let Some(k) = wanted.iter().position(|&c| c == line.channel) {
@@ -492,13 +557,26 @@ pub fn write_planes(
     channels: &[ChannelSpec],
     planes: &[Vec<f32>],
 ) -> Result<()> {
+    write_planes_marked(path, width, height, channels, planes, false)
+}
+
+/// [`write_planes`], with the output marker when `marked` (a rendered image,
+/// recognised as ours later).
+pub fn write_planes_marked(
+    path: &Path,
+    width: usize,
+    height: usize,
+    channels: &[ChannelSpec],
+    planes: &[Vec<f32>],
+    marked: bool,
+) -> Result<()> {
     if planes.len() != channels.len() || planes.iter().any(|p| p.len() != width * height) {
         return Err(FormatError::invalid(
             path,
             "image planes do not match the channels and size",
         ));
     }
-    write_exr(path, width, height, channels, |row0, rows, out| {
+    write_exr_marked(path, width, height, channels, marked, |row0, rows, out| {
         for (c, v) in planes.iter().enumerate() {
             out[c * rows * width..(c + 1) * rows * width]
                 .copy_from_slice(&v[row0 * width..(row0 + rows) * width]);
@@ -516,6 +594,17 @@ pub fn write_exr(
     width: usize,
     height: usize,
     channels: &[ChannelSpec],
+    fill: impl FnMut(usize, usize, &mut [f32]) -> Result<()>,
+) -> Result<()> {
+    write_exr_marked(path, width, height, channels, false, fill)
+}
+
+fn write_exr_marked(
+    path: &Path,
+    width: usize,
+    height: usize,
+    channels: &[ChannelSpec],
+    marked: bool,
     mut fill: impl FnMut(usize, usize, &mut [f32]) -> Result<()>,
 ) -> Result<()> {
     if width == 0 || height == 0 || channels.is_empty() {
@@ -548,11 +637,18 @@ pub fn write_exr(
         };
         list.push(ChannelDescription::new(name, t, false));
     }
-    let header = Header::new(Text::from("svbrdf-inspector"), (width, height), list).with_encoding(
-        Compression::ZIP16,
-        BlockDescription::ScanLines,
-        LineOrder::Increasing,
-    );
+    let mut header = Header::new(Text::from("svbrdf-inspector"), (width, height), list)
+        .with_encoding(
+            Compression::ZIP16,
+            BlockDescription::ScanLines,
+            LineOrder::Increasing,
+        );
+    if marked {
+        header.own_attributes.other.insert(
+            Text::from(super::output::EXR_MARKER_ATTRIBUTE),
+            exr::meta::attribute::AttributeValue::Text(Text::from(super::output::MARKER)),
+        );
+    }
     let mut fill_error: Option<FormatError> = None;
     write_file_atomically(path, |file| {
         let out = BufWriter::new(file);
@@ -588,6 +684,11 @@ pub fn write_exr(
         if let Some(e) = fill_error.take() {
             return Err(e);
         }
-        result.map_err(|e| exr_error(path, &e))
+        result.map_err(|e| match e {
+            // A failed write is a write error ("No space left on device"), not a
+            // damaged file.
+            exr::error::Error::Io(io) => FormatError::io(path, "cannot write", io),
+            other => exr_error(path, &other),
+        })
     })
 }

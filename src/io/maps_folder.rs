@@ -1,9 +1,10 @@
 //! The program's own fit format (SPEC 4.2): a folder with `fit.json` and one EXR
 //! per map. Written atomically; never written into a folder of measurements.
 
-use super::atomic::{write_bytes_atomically, write_dir_atomically};
+use super::atomic::write_bytes_atomically;
 use super::error::{FormatError, Result};
 use super::exr_io::{self, ChannelSpec};
+use super::output::{OutputKind, OutputOptions, prepare};
 use super::ubofab::find_measurement_file;
 use crate::model::SvbrdfMaps;
 use serde::{Deserialize, Serialize};
@@ -99,10 +100,61 @@ pub fn check_output(dir: &Path, maps: &SvbrdfMaps) -> Result<()> {
     })
 }
 
-/// Writes a fit atomically into `dir` (replacing an earlier fit there).
-pub fn write_fit(dir: &Path, maps: &SvbrdfMaps, producer: &Producer) -> Result<()> {
+/// Writes a fit atomically into `dir`, replacing an earlier fit of ours there
+/// (the window's refit); anything else at `dir` is refused (SPEC 10). Returns
+/// what recovery of killed runs did there, in words.
+pub fn write_fit(dir: &Path, maps: &SvbrdfMaps, producer: &Producer) -> Result<Vec<String>> {
+    write_fit_with(dir, maps, producer, &OutputOptions::replace_own())
+}
+
+/// [`write_fit`] under the given output options (the CLI's `--force` and the
+/// command's inputs).
+pub fn write_fit_with(
+    dir: &Path,
+    maps: &SvbrdfMaps,
+    producer: &Producer,
+    opts: &OutputOptions,
+) -> Result<Vec<String>> {
+    let prepared = prepare(dir, OutputKind::MapsFolder, opts)?;
+    write_fit_prepared(prepared, maps, producer)
+}
+
+/// Writes a fit into an output prepared (checked and locked) before the fit ran.
+pub fn write_fit_prepared(
+    prepared: super::output::Prepared,
+    maps: &SvbrdfMaps,
+    producer: &Producer,
+) -> Result<Vec<String>> {
+    let dir = prepared.path().to_path_buf();
+    let dir = dir.as_path();
     check_output(dir, maps)?;
-    let mut json = FitJson {
+    check_sizes_mm(&dir.join("fit.json"), maps.width_mm, maps.height_mm)?;
+    let notes = prepared.notes.clone();
+    let mut json = fit_json(maps, producer);
+    prepared.replace_dir(|tmp| write_fit_files(tmp, maps, &mut json))?;
+    Ok(notes)
+}
+
+/// Writes the files of a fit (the maps, then fit.json) into the folder `tmp`,
+/// which the caller swaps into place.
+pub fn write_fit_files(tmp: &Path, maps: &SvbrdfMaps, json: &mut FitJson) -> Result<()> {
+    for (name, file, channels) in FILES {
+        let Some(values) = map_values(maps, name) else {
+            continue;
+        };
+        let specs: Vec<ChannelSpec> = channels.iter().map(|c| ChannelSpec::float(*c)).collect();
+        exr_io::write_planes(&tmp.join(file), maps.width, maps.height, &specs, &values)?;
+        json.maps.insert(name.into(), file.into());
+    }
+    let text = serde_json::to_string_pretty(&json)
+        .map_err(|e| FormatError::invalid(tmp, e.to_string()))?;
+    write_bytes_atomically(&tmp.join("fit.json"), text.as_bytes())
+}
+
+/// The fit.json of `maps` by `producer` (its map list is filled while writing).
+#[must_use]
+pub fn fit_json(maps: &SvbrdfMaps, producer: &Producer) -> FitJson {
+    FitJson {
         format: FIT_FORMAT.into(),
         version: FIT_VERSION,
         model: MODEL_NAME.into(),
@@ -112,25 +164,43 @@ pub fn write_fit(dir: &Path, maps: &SvbrdfMaps, producer: &Producer) -> Result<(
         height_mm: maps.height_mm,
         producer: producer.clone(),
         maps: BTreeMap::new(),
-    };
-    write_dir_atomically(dir, |tmp| {
-        for (name, file, channels) in FILES {
-            let Some(values) = map_values(maps, name) else {
-                continue;
-            };
-            let specs: Vec<ChannelSpec> = channels.iter().map(|c| ChannelSpec::float(*c)).collect();
-            exr_io::write_planes(&tmp.join(file), maps.width, maps.height, &specs, &values)?;
-            json.maps.insert(name.into(), file.into());
+    }
+}
+
+/// The plausible physical size of a map, per side (SPEC 4.2: mm): 0.1 mm to 10 m.
+pub const SIZE_MM_RANGE: (f32, f32) = (0.1, 10_000.0);
+
+/// Checks a map's physical size (a zero or absurd size would make every
+/// position, and so every rendering, wrong).
+pub fn check_sizes_mm(path: &Path, width_mm: f32, height_mm: f32) -> Result<()> {
+    for (what, v) in [("width_mm", width_mm), ("height_mm", height_mm)] {
+        if !(v.is_finite() && (SIZE_MM_RANGE.0..=SIZE_MM_RANGE.1).contains(&v)) {
+            return Err(FormatError::invalid(
+                path,
+                format!(
+                    "{what} is {v}, expected a physical size from {} mm to {} mm",
+                    SIZE_MM_RANGE.0, SIZE_MM_RANGE.1
+                ),
+            ));
         }
-        let text = serde_json::to_string_pretty(&json)
-            .map_err(|e| FormatError::invalid(dir, e.to_string()))?;
-        write_bytes_atomically(&tmp.join("fit.json"), text.as_bytes())
-    })
+    }
+    Ok(())
 }
 
 /// Reads `fit.json` alone.
 pub fn read_fit_json(dir: &Path) -> Result<FitJson> {
     let path = dir.join("fit.json");
+    // fit.json is a few hundred bytes; a huge one is not ours (and is not read
+    // whole into memory).
+    let len = std::fs::metadata(&path)
+        .map_err(|e| FormatError::io(&path, "cannot read", e))?
+        .len();
+    if len > 1 << 20 {
+        return Err(FormatError::Implausible {
+            path,
+            what: format!("fit.json of {len} bytes; expected a small JSON file"),
+        });
+    }
     let text =
         std::fs::read_to_string(&path).map_err(|e| FormatError::io(&path, "cannot read", e))?;
     let value: serde_json::Value = serde_json::from_str(&text)
@@ -165,9 +235,25 @@ pub fn read_fit_json(dir: &Path) -> Result<FitJson> {
             supported: MODEL_NAME.into(),
         });
     }
-    serde_json::from_value(value)
-        .map_err(|e| FormatError::invalid(&path, format!("fit.json does not match version 1: {e}")))
+    let json: FitJson = serde_json::from_value(value).map_err(|e| {
+        FormatError::invalid(&path, format!("fit.json does not match version 1: {e}"))
+    })?;
+    check_sizes_mm(&path, json.width_mm, json.height_mm)?;
+    if json.width == 0 || json.height == 0 || json.width > MAX_EDGE || json.height > MAX_EDGE {
+        return Err(FormatError::Implausible {
+            path,
+            what: format!(
+                "{} x {} pixels claimed; expected 1 to {MAX_EDGE} per side",
+                json.width, json.height
+            ),
+        });
+    }
+    Ok(json)
 }
+
+/// The largest map edge in pixels this program reads (a 1306 x 1199 scan is
+/// normal; 65536 leaves room and keeps a hostile claim from sizing allocations).
+pub const MAX_EDGE: usize = 65_536;
 
 /// Reads a fit: checks every map's size, finiteness and range.
 pub fn read_fit(dir: &Path) -> Result<(SvbrdfMaps, FitJson)> {

@@ -346,7 +346,7 @@ pub fn parse(bytes: &[u8]) -> Result<Vec<(String, MatValue)>, MatError> {
         match ty {
             MI_MATRIX => out.push(parse_matrix(payload, at + 8, big, 0)?),
             MI_COMPRESSED => {
-                let limit = payload.len().saturating_mul(MAX_INFLATE_RATIO).min(1 << 30);
+                let limit = payload.len().saturating_mul(MAX_INFLATE_RATIO).min(1 << 28);
                 let mut inflated = Vec::new();
                 flate2::read::ZlibDecoder::new(payload)
                     .take(limit as u64 + 1)

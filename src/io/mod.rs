@@ -1,5 +1,5 @@
 //! File formats (SPEC 2 and 4.2). Every EXR goes through [`exr_io`]; every output
-//! is written through [`atomic`]. Knows the model's types, nothing of egui or wgpu.
+//! follows the rules of [`output`] (SPEC 10) and is written atomically. Knows the model's types, nothing of egui or wgpu.
 
 pub mod atomic;
 pub mod axf;
@@ -12,6 +12,7 @@ pub mod maps_folder;
 pub mod material_info;
 pub mod matv5;
 pub mod observations;
+pub mod output;
 pub mod ubofab;
 
 pub use error::FormatError;

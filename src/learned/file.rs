@@ -11,7 +11,8 @@ use burn::tensor::Device;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
-const MAGIC: &[u8] = b"svbrdf-net\n";
+/// The first bytes of every model file.
+pub const MAGIC: &[u8] = b"svbrdf-net\n";
 /// The model file format this program writes and reads.
 pub const MODEL_FORMAT_VERSION: u32 = 4;
 
@@ -95,6 +96,41 @@ pub fn parse_header(path: &Path, bytes: &[u8]) -> Result<(ModelHeader, usize)> {
     let header: ModelHeader = serde_json::from_value(value).map_err(|e| {
         FormatError::invalid(path, format!("header does not describe a network: {e}"))
     })?;
+    // The network is built from the header's shape before the weights are read:
+    // a shape the weights in this file cannot fill is refused before anything
+    // is allocated from it.
+    let c = &header.config;
+    if c.encoder_width != super::net::ENCODER_WIDTH
+        || !(1..=256).contains(&c.channels)
+        || c.blocks > 64
+    {
+        return Err(FormatError::Implausible {
+            path: path.into(),
+            what: format!(
+                "network shape encoder {} x channels {} x blocks {}: expected encoder {}, 1-256 channels, at most 64 blocks",
+                c.encoder_width,
+                c.channels,
+                c.blocks,
+                super::net::ENCODER_WIDTH
+            ),
+        });
+    }
+    let weights_f32 = (c.channels * c.channels * 9 * (2 * c.blocks + 2)) as u64 * 4;
+    if weights_f32
+        > (bytes.len() as u64)
+            .saturating_mul(4)
+            .saturating_add(1 << 20)
+    {
+        return Err(FormatError::Implausible {
+            path: path.into(),
+            what: format!(
+                "a network of {} channels and {} blocks needs about {weights_f32} bytes of weights; the file has {}",
+                c.channels,
+                c.blocks,
+                bytes.len()
+            ),
+        });
+    }
     Ok((header, end))
 }
 
@@ -117,22 +153,33 @@ pub fn load_model_bytes(
             supported: v.name().into(),
         });
     }
-    let record =
-        ModuleRecord::from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes[end..].to_vec()))
-            .map_err(|e| FormatError::invalid(path, format!("weights do not read: {e:?}")))?;
+    // burn's reader may panic on damaged weights; that is an error naming the file.
+    let weights = bytes[end..].to_vec();
+    let record = std::panic::catch_unwind(move || {
+        ModuleRecord::from_bytes(burn::tensor::Bytes::from_bytes_vec(weights))
+    })
+    .map_err(|_| FormatError::invalid(path, "weights do not read: damaged data"))?
+    .map_err(|e| FormatError::invalid(path, format!("weights do not read: {e:?}")))?;
     // The initial weights are replaced by the record; `seeded` only because it
     // draws from burn's process-global generator under the lock every
     // initialisation shares, so loading a model never disturbs a reproducible
     // initialisation running on another thread (it made training resume
     // nondeterministic when tests ran in parallel).
-    let net = Net::seeded(&header.config, device, 0)
-        .try_load_record(record)
-        .map_err(|e| {
-            FormatError::invalid(
-                path,
-                format!("weights do not fit the network of the header: {e:?}"),
-            )
-        })?;
+    let net = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        Net::seeded(&header.config, device, 0).try_load_record(record)
+    }))
+    .map_err(|_| {
+        FormatError::invalid(
+            path,
+            "weights do not fit the network of the header: damaged data",
+        )
+    })?
+    .map_err(|e| {
+        FormatError::invalid(
+            path,
+            format!("weights do not fit the network of the header: {e:?}"),
+        )
+    })?;
     Ok((net, header))
 }
 

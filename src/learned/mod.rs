@@ -43,7 +43,9 @@ pub fn write_learned_fit(
             other => other.to_string(),
         })?;
     let producer = producer(&model, &stats, t.elapsed().as_secs_f64());
-    crate::io::maps_folder::write_fit(out, &maps, &producer).map_err(|e| e.to_string())
+    crate::io::maps_folder::write_fit(out, &maps, &producer)
+        .map(|_| ())
+        .map_err(|e| e.to_string())
 }
 
 /// The `producer` record of a learned fit's `fit.json`: the model, its training

@@ -49,24 +49,83 @@ pub fn material_seed(seed: u64, index: usize) -> u64 {
     rng::mix(seed.wrapping_mul(1_000_003).wrapping_add(index as u64))
 }
 
+/// What `simulate.json` records: the settings that decide a material's bytes
+/// (the number of materials is not among them: a rerun may add more).
+fn set_marker(spec: &SetSpec) -> serde_json::Value {
+    serde_json::json!({
+        "format": "svbrdf-inspector-simulated-set",
+        "size": spec.size,
+        "seed": spec.seed,
+        "settings": format!("{:?}", spec.settings),
+    })
+}
+
 /// Simulates a whole set into `out/matNNNN/`; `progress(done, total, fraction)`
 /// reports materials done and the current one's progress, and returns false to
 /// cancel. Returns the material folders.
+///
+/// Each material is built in a temporary folder beside its name and renamed into
+/// place when complete, so a killed run never leaves half a material; a rerun
+/// with the same settings keeps the materials that exist and simulates the
+/// missing ones (the same seed gives the same bytes). `out/simulate.json` records
+/// the settings; a folder simulated with others is refused.
 pub fn simulate_set(
     out: &Path,
     spec: &SetSpec,
     progress: &mut dyn FnMut(usize, usize, f32) -> bool,
 ) -> Result<Vec<PathBuf>> {
+    use crate::io::error::FormatError;
+    let marker_path = out.join(crate::io::output::SET_MARKER);
+    let marker = set_marker(spec);
+    match std::fs::read_to_string(&marker_path) {
+        Ok(text) => {
+            let found: serde_json::Value = serde_json::from_str(&text).unwrap_or_default();
+            if found != marker {
+                return Err(FormatError::OutputRefused {
+                    path: out.into(),
+                    reason: format!(
+                        "it holds a set simulated with other settings ({}); choose a new folder",
+                        found
+                    ),
+                });
+            }
+        }
+        Err(_) => {
+            std::fs::create_dir_all(out)
+                .map_err(|e| FormatError::io(out, "cannot create folder", e))?;
+            let text = serde_json::to_string_pretty(&marker)
+                .map_err(|e| FormatError::invalid(&marker_path, e.to_string()))?;
+            crate::io::atomic::write_bytes_atomically(&marker_path, text.as_bytes())?;
+        }
+    }
     let mut dirs = Vec::new();
     for k in 0..spec.materials {
         let id = format!("mat{:04}", k + 1);
         let dir = out.join(&id);
+        // Leftovers of a killed run (its half-built material) go first.
+        crate::io::output::recover(&dir)?;
+        if dir.exists() {
+            // Renamed into place only when complete: this one is done.
+            dirs.push(dir);
+            continue;
+        }
+        let tmp = out.join(format!(".{id}.tmp-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&tmp);
         let family = family_of(k);
         let seed = material_seed(spec.seed, k);
         let maps = families::generate(family, spec.size, seed);
-        scanner::scan_material(&dir, &id, family, &maps, seed, &spec.settings, &mut |f| {
-            progress(k, spec.materials, f)
-        })?;
+        let built =
+            scanner::scan_material(&tmp, &id, family, &maps, seed, &spec.settings, &mut |f| {
+                progress(k, spec.materials, f)
+            })
+            .and_then(|()| {
+                std::fs::rename(&tmp, &dir)
+                    .map_err(|e| FormatError::io(&dir, "cannot move the material into place", e))
+            });
+        if let Err(e) = built {
+            let _ = std::fs::remove_dir_all(&tmp);
+            return Err(e);
+        }
         dirs.push(dir);
     }
     progress(spec.materials, spec.materials, 1.0);

@@ -43,6 +43,10 @@ fn entry(dir: &Path) -> MaterialEntry {
         .and_then(|f| MaterialInfo::read(&f.info).ok())
         .map(|i| i.name)
         .unwrap_or_default();
+    // A fit a killed run left parked comes back before the fits are listed.
+    for note in crate::io::output::recover_fits(dir) {
+        eprintln!("note: {note}");
+    }
     MaterialEntry {
         dir: dir.into(),
         id,

@@ -273,7 +273,7 @@ fn convert_goes_both_ways_and_never_replaces() {
     let before = std::fs::read(&axf).unwrap();
     let o = run(&[&gt_dir, &axf]);
     assert!(!o.status.success());
-    assert!(String::from_utf8_lossy(&o.stderr).contains("never replaces"));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("pass --force"));
     assert_eq!(std::fs::read(&axf).unwrap(), before);
 }
 

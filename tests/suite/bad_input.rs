@@ -241,7 +241,11 @@ fn never_writes_a_fit_into_a_folder_of_measurements() {
         },
     )
     .unwrap_err();
-    assert!(matches!(e, FormatError::WouldOverwriteInput { .. }), "{e}");
+    assert!(
+        matches!(e, FormatError::OutputRefused { .. })
+            && e.to_string().contains("measurement files"),
+        "{e}"
+    );
     assert_eq!(tree_bytes(&f.dir), before);
 }
 

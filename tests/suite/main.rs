@@ -11,6 +11,7 @@ mod common;
 mod axf;
 mod bad_input;
 mod calibration_scipy;
+mod data_safety;
 mod gpu_render;
 mod learned;
 mod ranking;

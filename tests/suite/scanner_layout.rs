@@ -216,10 +216,10 @@ fn refuses_to_simulate_over_measurements() {
     let err =
         svbrdf_inspector::sim::simulate_set(d.path(), &spec, &mut |_, _, _| true).unwrap_err();
     assert!(
-        matches!(err, FormatError::WouldOverwriteInput { .. }),
+        matches!(err, FormatError::OutputRefused { .. })
+            && err.to_string().contains("other settings"),
         "{err}"
     );
-    assert!(err.to_string().contains("mat0001"), "{err}");
     assert_eq!(tree_bytes(d.path()), before, "inputs were touched");
 }
 
@@ -259,7 +259,12 @@ fn set_report_sorts_by_learned_vs_reference_and_omits_missing_pairs() {
         "{row3}"
     );
     let out = d.path().join("report.json");
-    let csv_path = write_report(&report, &out).unwrap();
+    let csv_path = write_report(
+        &report,
+        &out,
+        &svbrdf_inspector::io::output::OutputOptions::default(),
+    )
+    .unwrap();
     let back: svbrdf_inspector::eval::Report =
         serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
     assert_eq!(back, report);
