@@ -493,3 +493,47 @@ fn fit_json_sizes_must_be_physical() {
         );
     }
 }
+
+#[test]
+fn a_fit_killed_with_sigkill_at_any_moment_leaves_a_whole_fit() {
+    let (_t, set) = copy_set("safety-sigkill");
+    let mat = set.join("mat0001");
+    let out = mat.join("fits/reference");
+    copy_tree(&mat.join("fits/ground-truth"), &out);
+    let args = ["fit", "--material", s(&mat), "--out", s(&out), "--force"];
+    // How long a whole run takes, to spread the kills over it.
+    let t = std::time::Instant::now();
+    let (code, text) = run(&args);
+    assert_eq!(code, 0, "{text}");
+    let whole = t.elapsed();
+    copy_tree(&mat.join("fits/ground-truth"), &out);
+    let mut states = std::collections::BTreeMap::new();
+    for k in 0..12u32 {
+        let mut child = bin()
+            .args(args)
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .unwrap();
+        std::thread::sleep(whole * k / 10);
+        let _ = child.kill();
+        let _ = child.wait();
+        let _ = recover(&out).unwrap();
+        let method = read_fit(&out)
+            .map(|(_, j)| j.producer.method)
+            .unwrap_or_else(|e| panic!("kill at {k}/10 of a run: {e}"));
+        assert!(
+            method == "ground-truth" || method == "reference",
+            "{method}"
+        );
+        *states.entry(method).or_insert(0) += 1;
+        let left: Vec<String> = std::fs::read_dir(mat.join("fits"))
+            .unwrap()
+            .flatten()
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .filter(|n| n.starts_with(".reference.") && !n.ends_with(".lock"))
+            .collect();
+        assert!(left.is_empty(), "{left:?}");
+    }
+    println!("after SIGKILL at 0-110 % of a {whole:?} run: {states:?}");
+}
