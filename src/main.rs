@@ -568,6 +568,7 @@ fn train_command(
     force: bool,
 ) -> Result<()> {
     use svbrdf_inspector::io::output::{OutputKind, OutputOptions, prepare};
+    use svbrdf_inspector::learned::train::{TrainSettings, load_set, train};
     // A resumed run rewrites the model it is resuming.
     let mut inputs = vec![set.to_path_buf()];
     inputs.extend(init_model.clone());
@@ -580,7 +581,6 @@ fn train_command(
         },
     )?;
     print_notes(&prepared.notes);
-    use svbrdf_inspector::learned::train::{TrainSettings, load_set, train};
     let variant = svbrdf_inspector::learned::Variant::parse(variant)
         .with_context(|| format!("unknown --variant {variant:?}: expected patch or pixel"))?;
     if patch < 8 || steps == 0 {
@@ -677,6 +677,8 @@ fn learned_fit_command(
     force: bool,
 ) -> Result<()> {
     use svbrdf_inspector::io::maps_folder::write_fit_prepared;
+    use svbrdf_inspector::learned::tokens::TokenSource;
+    use svbrdf_inspector::learned::{LearnedModel, Variant, fit_learned};
     let mut inputs = vec![material.to_path_buf()];
     inputs.extend(
         model
@@ -684,8 +686,6 @@ fn learned_fit_command(
             .map(Path::to_path_buf),
     );
     let prepared = prepare_fit_output(out, force, inputs)?;
-    use svbrdf_inspector::learned::tokens::TokenSource;
-    use svbrdf_inspector::learned::{LearnedModel, Variant, fit_learned};
     let mut model = match model {
         None => LearnedModel::shipped(Variant::Patch)?,
         Some(p) if p.as_os_str() == "pixel" => LearnedModel::shipped(Variant::Pixel)?,
@@ -817,6 +817,7 @@ fn main() -> Result<()> {
             noise,
             no_lls,
         }) => {
+            use svbrdf_inspector::io::output::{OutputKind, OutputOptions, prepare};
             if size < 8 || materials == 0 {
                 bail!("--size must be at least 8 and --materials at least 1");
             }
@@ -830,7 +831,6 @@ fn main() -> Result<()> {
                     ..ScanSettings::default()
                 },
             };
-            use svbrdf_inspector::io::output::{OutputKind, OutputOptions, prepare};
             let prepared = prepare(&out, OutputKind::SimulatedSet, &OutputOptions::default())?;
             print_notes(&prepared.notes);
             // Leftovers of a killed run (half-built materials) go first, and are named.

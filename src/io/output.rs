@@ -663,6 +663,7 @@ pub fn recover(path: &Path) -> Result<Vec<String>> {
 /// written in `<material>/fits/` (a missing fit whose old version was parked is
 /// restored); for the window and the commands that read fits. Returns what was
 /// done, in words.
+#[must_use]
 pub fn recover_fits(material_dir: &Path) -> Vec<String> {
     let fits = material_dir.join("fits");
     let mut names: Vec<String> = Vec::new();

@@ -77,26 +77,22 @@ pub fn simulate_set(
     use crate::io::error::FormatError;
     let marker_path = out.join(crate::io::output::SET_MARKER);
     let marker = set_marker(spec);
-    match std::fs::read_to_string(&marker_path) {
-        Ok(text) => {
-            let found: serde_json::Value = serde_json::from_str(&text).unwrap_or_default();
-            if found != marker {
-                return Err(FormatError::OutputRefused {
-                    path: out.into(),
-                    reason: format!(
-                        "it holds a set simulated with other settings ({}); choose a new folder",
-                        found
-                    ),
-                });
-            }
+    if let Ok(text) = std::fs::read_to_string(&marker_path) {
+        let found: serde_json::Value = serde_json::from_str(&text).unwrap_or_default();
+        if found != marker {
+            return Err(FormatError::OutputRefused {
+                path: out.into(),
+                reason: format!(
+                    "it holds a set simulated with other settings ({found}); choose a new folder"
+                ),
+            });
         }
-        Err(_) => {
-            std::fs::create_dir_all(out)
-                .map_err(|e| FormatError::io(out, "cannot create folder", e))?;
-            let text = serde_json::to_string_pretty(&marker)
-                .map_err(|e| FormatError::invalid(&marker_path, e.to_string()))?;
-            crate::io::atomic::write_bytes_atomically(&marker_path, text.as_bytes())?;
-        }
+    } else {
+        std::fs::create_dir_all(out)
+            .map_err(|e| FormatError::io(out, "cannot create folder", e))?;
+        let text = serde_json::to_string_pretty(&marker)
+            .map_err(|e| FormatError::invalid(&marker_path, e.to_string()))?;
+        crate::io::atomic::write_bytes_atomically(&marker_path, text.as_bytes())?;
     }
     let mut dirs = Vec::new();
     for k in 0..spec.materials {

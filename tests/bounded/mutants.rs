@@ -118,6 +118,9 @@ fn mutants_per_format() -> usize {
         .unwrap_or(250)
 }
 
+/// Loads the file under test (and whatever belongs with it).
+type Loader = dyn Fn() -> Result<(), String>;
+
 struct Outcome {
     ok: usize,
     errors: usize,
@@ -127,7 +130,7 @@ struct Outcome {
 
 /// Runs `mutants_per_format()` mutants of `file` through `load`, restoring the
 /// file afterwards.
-fn fuzz(format: &str, file: &Path, load: &dyn Fn() -> Result<(), String>) -> Outcome {
+fn fuzz(format: &str, file: &Path, load: &Loader) -> Outcome {
     let original = std::fs::read(file).unwrap();
     let seed = std::env::var("SVBRDF_MUTANT_SEED")
         .ok()
@@ -220,6 +223,7 @@ fn load_material(dir: &Path) -> Result<(), String> {
 
 /// A tiny directional capture: 6 lights, 6 x 5 px, 16-bit RGB PNGs, a mask.
 fn capture(dir: &Path) {
+    use std::fmt::Write as _;
     let (w, h) = (6u32, 5u32);
     let mut names = String::new();
     let mut dirs = String::new();
@@ -245,8 +249,8 @@ fn capture(dir: &Path) {
             png::BitDepth::Sixteen,
             &data,
         );
-        names += &format!("{name}\n");
-        dirs += &format!("{x} {y} {z}\n");
+        writeln!(names, "{name}").unwrap();
+        writeln!(dirs, "{x} {y} {z}").unwrap();
         ints += "1 0.9 0.8\n";
     }
     let mask: Vec<u8> = (0..w * h)
@@ -318,7 +322,7 @@ fn mutants_of_every_format_end_in_typed_errors_within_bounded_memory() {
             .map(|_| ())
             .map_err(|e| e.to_string())
     };
-    let cases: Vec<(&str, PathBuf, &dyn Fn() -> Result<(), String>)> = vec![
+    let cases: Vec<(&str, PathBuf, &Loader)> = vec![
         ("pan EXR", mat.join(format!("{id}_pan.exr")), &load_mat),
         ("poly EXR", mat.join(format!("{id}_poly.exr")), &load_mat),
         (

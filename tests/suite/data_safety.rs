@@ -300,7 +300,9 @@ fn a_replacement_killed_at_any_step_leaves_the_old_or_the_new_fit() {
                 .unwrap()
                 .flatten()
                 .map(|e| e.file_name().to_string_lossy().into_owned())
-                .filter(|n| n.starts_with(".reference.") && !n.ends_with(".lock"))
+                .filter(|n| {
+                    n.starts_with(".reference.") && !n.to_ascii_lowercase().ends_with(".lock")
+                })
                 .collect();
             assert!(left.is_empty(), "leftovers after recovery: {left:?}");
             if killed && kill_after > 0 {
@@ -349,7 +351,7 @@ fn a_second_writer_is_refused_and_a_parked_fit_is_restored() {
     let (code, text) = run(&["fit", "--material", s(&mat), "--out", s(&out)]);
     // The restored fit is ours: without --force the command stops there.
     assert_ne!(code, 0, "{text}");
-    assert!(text.contains(&format!("restored")), "{text}");
+    assert!(text.contains("restored"), "{text}");
     assert!(text.contains("pass --force"), "{text}");
     assert_eq!(
         tree_bytes(&out),
@@ -519,9 +521,10 @@ fn a_fit_killed_with_sigkill_at_any_moment_leaves_a_whole_fit() {
         let _ = child.kill();
         let _ = child.wait();
         let _ = recover(&out).unwrap();
-        let method = read_fit(&out)
-            .map(|(_, j)| j.producer.method)
-            .unwrap_or_else(|e| panic!("kill at {k}/10 of a run: {e}"));
+        let method = read_fit(&out).map_or_else(
+            |e| panic!("kill at {k}/10 of a run: {e}"),
+            |(_, j)| j.producer.method,
+        );
         assert!(
             method == "ground-truth" || method == "reference",
             "{method}"
@@ -531,7 +534,7 @@ fn a_fit_killed_with_sigkill_at_any_moment_leaves_a_whole_fit() {
             .unwrap()
             .flatten()
             .map(|e| e.file_name().to_string_lossy().into_owned())
-            .filter(|n| n.starts_with(".reference.") && !n.ends_with(".lock"))
+            .filter(|n| n.starts_with(".reference.") && !n.to_ascii_lowercase().ends_with(".lock"))
             .collect();
         assert!(left.is_empty(), "{left:?}");
     }
