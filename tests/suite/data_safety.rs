@@ -540,3 +540,61 @@ fn a_fit_killed_with_sigkill_at_any_moment_leaves_a_whole_fit() {
     }
     println!("after SIGKILL at 0-110 % of a {whole:?} run: {states:?}");
 }
+
+/// Unmounts a test's tmpfs on drop.
+struct Unmount(PathBuf);
+
+impl Drop for Unmount {
+    fn drop(&mut self) {
+        let _ = Command::new("umount").arg(&self.0).status();
+    }
+}
+
+#[test]
+fn a_full_disk_is_named_as_a_write_error_and_leaves_nothing() {
+    let (t, set) = copy_set("safety-full");
+    let mnt = t.path().join("full");
+    std::fs::create_dir_all(&mnt).unwrap();
+    let mounted = Command::new("mount")
+        .args(["-t", "tmpfs", "-o", "size=64k", "tmpfs"])
+        .arg(&mnt)
+        .stderr(std::process::Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success());
+    if !mounted {
+        println!("note: cannot mount a small tmpfs here (needs root); full-disk check skipped");
+        return;
+    }
+    let _unmount = Unmount(mnt.clone());
+    // Fill the file system but for a few kilobytes.
+    let filler = vec![0u8; 4096];
+    let mut f = std::fs::File::create(mnt.join("filler")).unwrap();
+    let mut written = 0;
+    while std::io::Write::write_all(&mut f, &filler).is_ok() && written < 1 << 20 {
+        written += filler.len();
+    }
+    drop(f);
+    let keep = std::fs::metadata(mnt.join("filler")).unwrap().len();
+    std::fs::OpenOptions::new()
+        .write(true)
+        .open(mnt.join("filler"))
+        .unwrap()
+        .set_len(keep.saturating_sub(6000))
+        .unwrap();
+    let gt = set.join("mat0001/fits/ground-truth");
+    for out in [mnt.join("copy"), mnt.join("copy.axf")] {
+        let (code, text) = run(&["convert", s(&gt), s(&out)]);
+        assert_ne!(code, 0, "{text}");
+        assert!(
+            text.contains("No space left on device") && !text.contains("not a readable"),
+            "{text}"
+        );
+        let left: Vec<_> = std::fs::read_dir(&mnt)
+            .unwrap()
+            .flatten()
+            .map(|e| e.file_name())
+            .filter(|n| n != "filler")
+            .collect();
+        assert!(left.is_empty(), "a failed write left {left:?}");
+    }
+}
