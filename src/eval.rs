@@ -249,6 +249,55 @@ const PARAM_PAIRS: [&str; 3] = [
     "learned_vs_reference",
 ];
 
+/// `format` of a normal-error report (`eval --normals`).
+pub const NORMALS_FORMAT: &str = "svbrdf-inspector-normal-errors";
+
+/// A fit's normals against a directional capture's ground truth.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct NormalsReport {
+    /// Always [`NORMALS_FORMAT`].
+    pub format: String,
+    /// The capture folder.
+    pub capture: String,
+    /// The fit.
+    pub fit: String,
+    /// The ground-truth normal map.
+    pub truth: String,
+    /// The errors, overall and by the true normal's zenith.
+    pub errors: crate::metrics::NormalErrors,
+}
+
+/// Compares the normals of the fit at `fit` with the ground truth `truth` over
+/// the mask of the capture at `capture` (SPEC 2.2).
+pub fn evaluate_normals(capture: &Path, fit: &Path, truth: &Path) -> Result<NormalsReport> {
+    let cap = crate::io::directional::DirectionalCapture::read(capture, &mut |_| true)?;
+    let maps = crate::io::axf::read_any_fit(fit)?;
+    if (maps.width, maps.height) != (cap.width, cap.height) {
+        return Err(FormatError::SizeMismatch {
+            path: fit.into(),
+            what: "fit".into(),
+            found_width: maps.width,
+            found_height: maps.height,
+            expected_width: cap.width,
+            expected_height: cap.height,
+        });
+    }
+    let t = crate::io::normal_map::read_normal_map(truth, cap.width, cap.height, &cap.mask)?;
+    let errors = crate::metrics::normal_errors(
+        &t.normals,
+        &maps.normal,
+        &cap.mask,
+        maps.validity.as_deref(),
+    );
+    Ok(NormalsReport {
+        format: NORMALS_FORMAT.into(),
+        capture: capture.display().to_string(),
+        fit: fit.display().to_string(),
+        truth: truth.display().to_string(),
+        errors,
+    })
+}
+
 /// How the CSV's header row starts (how an earlier report table of ours is recognised).
 pub const CSV_HEADER_START: &str = "material,observations,mad_";
 

@@ -65,6 +65,17 @@ enum Command {
         /// Skip the linear-light-source images.
         #[arg(long)]
         no_lls: bool,
+        /// Instead of a scanner set: a directional-light capture of this shape
+        /// (`sphere`: every normal of the visible hemisphere), with 16-bit PNGs,
+        /// a mask and per-light colours and strengths, into OUT itself.
+        #[arg(long, value_name = "SHAPE")]
+        capture: Option<String>,
+        /// With --capture: the number of lights.
+        #[arg(long, default_value_t = 96)]
+        lights: usize,
+        /// With --capture: the lights' largest zenith angle in degrees.
+        #[arg(long, default_value_t = 70.0)]
+        max_zenith: f32,
     },
     /// Re-render a fit under a measured observation or a free point light.
     Render {
@@ -203,17 +214,29 @@ enum Command {
     /// Evaluate a test set: SPEC 5's MAD, RMSE and parameter errors per material.
     Eval {
         /// The test-set folder.
+        #[arg(long, required_unless_present = "normals")]
+        set: Option<PathBuf>,
+        /// Instead of a set: compare a fit's normals with this ground-truth normal
+        /// map (.mat H x W x 3, .exr X/Y/Z or an RGB .png) over a directional
+        /// capture's mask (with --capture and --fit).
+        #[arg(long, conflicts_with = "set", requires_all = ["capture", "fit"])]
+        normals: Option<PathBuf>,
+        /// With --normals: the directional-light capture folder (its mask).
         #[arg(long)]
-        set: PathBuf,
+        capture: Option<PathBuf>,
+        /// With --normals: the fit (a maps folder or an AxF).
+        #[arg(long)]
+        fit: Option<PathBuf>,
         /// The fit used as reference.
         #[arg(long, default_value = "reference")]
         reference: String,
         /// The fit used as learned.
         #[arg(long, default_value = "learned")]
         learned: String,
-        /// The report (.json; a .csv and the Figure 2 and 3 PNGs are written beside it).
-        #[arg(long)]
-        out: PathBuf,
+        /// The report (.json; a .csv and the Figure 2 and 3 PNGs are written beside
+        /// it). With --normals the default is FIT.normals.json beside the fit.
+        #[arg(long, required_unless_present = "normals")]
+        out: Option<PathBuf>,
         /// The observation (index) of Figure 3's crops.
         #[arg(long, default_value_t = 0)]
         observation: usize,
@@ -286,6 +309,112 @@ fn convert(
         maps.width,
         maps.height
     );
+    Ok(())
+}
+
+/// `simulate --capture`: a directional-light capture, built in a temporary
+/// folder and swapped into place.
+fn capture_command(
+    out: &Path,
+    shape: &str,
+    size: usize,
+    lights: usize,
+    max_zenith: f32,
+    seed: u64,
+    noise: f32,
+) -> Result<()> {
+    use svbrdf_inspector::io::output::{CAPTURE_FORMAT, OutputKind, OutputOptions, prepare};
+    use svbrdf_inspector::sim::capture::{CaptureSpec, write_capture};
+    if shape != "sphere" {
+        bail!("--capture {shape:?}: the shapes are: sphere");
+    }
+    if !(8..=2048).contains(&size) || lights == 0 || !(0.0..90.0).contains(&max_zenith) {
+        bail!("--capture needs --size 8-2048, --lights >= 1 and --max-zenith below 90");
+    }
+    let spec = CaptureSpec {
+        size,
+        lights,
+        max_zenith_deg: max_zenith,
+        noise,
+        seed,
+        ..CaptureSpec::default()
+    };
+    let prepared = prepare(out, OutputKind::SimulatedCapture, &OutputOptions::default())?;
+    print_notes(&prepared.notes);
+    let t = std::time::Instant::now();
+    prepared.replace_dir(|tmp| {
+        write_capture(tmp, &spec)?;
+        let marker = serde_json::json!({
+            "format": CAPTURE_FORMAT,
+            "shape": shape,
+            "size": size,
+            "lights": lights,
+            "max_zenith_deg": max_zenith,
+            "seed": seed,
+            "noise": noise,
+        });
+        svbrdf_inspector::io::atomic::write_bytes_atomically(
+            &tmp.join(svbrdf_inspector::io::output::SET_MARKER),
+            marker.to_string().as_bytes(),
+        )
+    })?;
+    println!(
+        "wrote a {size} x {size} {shape} capture with {lights} lights to {} in {:.1} s (ground truth in fits/ground-truth)",
+        out.display(),
+        t.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
+
+/// `eval --normals`: a fit's normals against a capture's ground truth.
+fn normals_command(
+    truth: &Path,
+    capture: &Path,
+    fit: &Path,
+    out: Option<PathBuf>,
+    force: bool,
+) -> Result<()> {
+    use svbrdf_inspector::io::output::{OutputKind, OutputOptions, prepare};
+    let out = out.unwrap_or_else(|| {
+        let name = fit
+            .file_name()
+            .map_or_else(|| "fit".to_string(), |n| n.to_string_lossy().into_owned());
+        fit.with_file_name(format!("{name}.normals.json"))
+    });
+    let prepared = prepare(
+        &out,
+        OutputKind::Report,
+        &OutputOptions {
+            force,
+            inputs: vec![truth.into(), capture.into(), fit.into()],
+        },
+    )?;
+    print_notes(&prepared.notes);
+    let report = eval::evaluate_normals(capture, fit, truth)?;
+    let e = &report.errors;
+    let f = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.2}"));
+    println!(
+        "{:<14} {:>8} {:>10} {:>12}",
+        "true zenith", "pixels", "mean deg", "median deg"
+    );
+    for b in e.bands.iter().chain(std::iter::once(&e.all)) {
+        println!(
+            "{:<14} {:>8} {:>10} {:>12}",
+            format!("{:.0}-{:.0}", b.zenith_deg.0, b.zenith_deg.1),
+            b.pixels,
+            f(b.mean_deg),
+            f(b.median_deg)
+        );
+    }
+    if e.invalid > 0 {
+        println!(
+            "{} pixels of the mask are invalid in the fit (not counted)",
+            e.invalid
+        );
+    }
+    let json = serde_json::to_string_pretty(&report)?;
+    prepared.write_files(&[(out.clone(), json.into_bytes())])?;
+    println!("wrote {}", out.display());
     Ok(())
 }
 
@@ -816,8 +945,14 @@ fn main() -> Result<()> {
             seed,
             noise,
             no_lls,
+            capture,
+            lights,
+            max_zenith,
         }) => {
             use svbrdf_inspector::io::output::{OutputKind, OutputOptions, prepare};
+            if let Some(shape) = capture {
+                return capture_command(&out, &shape, size, lights, max_zenith, seed, noise);
+            }
             if size < 8 || materials == 0 {
                 bail!("--size must be at least 8 and --materials at least 1");
             }
@@ -982,12 +1117,21 @@ fn main() -> Result<()> {
             })
         }
         Some(Command::Eval {
-            set,
+            normals: Some(truth),
+            capture: Some(capture),
+            fit: Some(fit),
+            out,
+            force,
+            ..
+        }) => normals_command(&truth, &capture, &fit, out, force),
+        Some(Command::Eval {
+            set: Some(set),
             reference,
             learned,
-            out,
+            out: Some(out),
             observation,
             force,
+            ..
         }) => {
             use svbrdf_inspector::io::output::{OutputKind, OutputOptions, prepare};
             let prepared = prepare(
@@ -1046,6 +1190,9 @@ fn main() -> Result<()> {
                 std::process::exit(2);
             }
             Ok(())
+        }
+        Some(Command::Eval { .. }) => {
+            bail!("eval needs --set and --out, or --normals with --capture and --fit")
         }
         Some(Command::Bench {
             large,

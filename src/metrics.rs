@@ -273,3 +273,125 @@ mod tests {
         assert_eq!(e.specular_mae, 0.0);
     }
 }
+
+/// Zenith bands (degrees, of the true normal) of [`normal_errors`].
+pub const ZENITH_BANDS: [(f32, f32); 5] = [
+    (0.0, 30.0),
+    (30.0, 60.0),
+    (60.0, 75.0),
+    (75.0, 85.0),
+    (85.0, 90.0),
+];
+
+/// Angular errors of normals in one set of pixels.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct AngleStats {
+    /// Lower and upper bound of the band (true zenith, degrees); 0-90 for all.
+    pub zenith_deg: (f32, f32),
+    /// Pixels counted.
+    pub pixels: usize,
+    /// Mean angular error in degrees (None without pixels).
+    pub mean_deg: Option<f64>,
+    /// Median angular error in degrees.
+    pub median_deg: Option<f64>,
+}
+
+/// The angular error between fitted and true normals over a mask, overall and by
+/// the true normal's zenith ([`ZENITH_BANDS`]).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct NormalErrors {
+    /// Over every pixel of the mask where the fit is valid.
+    pub all: AngleStats,
+    /// By band.
+    pub bands: Vec<AngleStats>,
+    /// Mask pixels the fit marks invalid (not counted above).
+    pub invalid: usize,
+}
+
+fn angle_stats(zenith_deg: (f32, f32), mut errors: Vec<f64>) -> AngleStats {
+    errors.sort_by(f64::total_cmp);
+    let n = errors.len();
+    let median = match n {
+        0 => None,
+        _ if n % 2 == 1 => Some(errors[n / 2]),
+        _ => Some(0.5 * (errors[n / 2 - 1] + errors[n / 2])),
+    };
+    AngleStats {
+        zenith_deg,
+        pixels: n,
+        mean_deg: (n > 0).then(|| errors.iter().sum::<f64>() / n as f64),
+        median_deg: median,
+    }
+}
+
+/// Angular errors (degrees) of `fit` against `truth` (unit normals, row-major)
+/// where `mask` holds and `valid` (the fit's validity, if any) is set.
+#[must_use]
+pub fn normal_errors(
+    truth: &[[f32; 3]],
+    fit: &[[f32; 3]],
+    mask: &[bool],
+    valid: Option<&[f32]>,
+) -> NormalErrors {
+    let mut all = Vec::new();
+    let mut bands: Vec<Vec<f64>> = vec![Vec::new(); ZENITH_BANDS.len()];
+    let mut invalid = 0;
+    for i in 0..truth.len().min(fit.len()).min(mask.len()) {
+        if !mask[i] {
+            continue;
+        }
+        if valid.is_some_and(|v| v[i] <= 0.5) {
+            invalid += 1;
+            continue;
+        }
+        let t = crate::model::Vec3::from_array(truth[i]).normalize();
+        let f = crate::model::Vec3::from_array(fit[i]).normalize();
+        let err = f64::from(t.dot(f).clamp(-1.0, 1.0)).acos().to_degrees();
+        let zenith = t.z.clamp(-1.0, 1.0).acos().to_degrees();
+        all.push(err);
+        if let Some(b) = ZENITH_BANDS
+            .iter()
+            .position(|&(lo, hi)| zenith >= lo && (zenith < hi || hi >= 90.0))
+        {
+            bands[b].push(err);
+        }
+    }
+    NormalErrors {
+        all: angle_stats((0.0, 90.0), all),
+        bands: ZENITH_BANDS
+            .iter()
+            .zip(bands)
+            .map(|(&z, e)| angle_stats(z, e))
+            .collect(),
+        invalid,
+    }
+}
+
+#[cfg(test)]
+mod normal_tests {
+    use super::*;
+
+    #[test]
+    fn normal_errors_by_band_with_known_angles() {
+        // Truth: zenith 10, 50 and 80 degrees; fits off by 1, 2 and 4 degrees
+        // about the y axis (in the zenith direction), one pixel masked, one invalid.
+        let at = |deg: f32| {
+            let r = deg.to_radians();
+            [r.sin(), 0.0, r.cos()]
+        };
+        let truth = [at(10.0), at(50.0), at(80.0), at(20.0), at(30.0)];
+        let fit = [at(11.0), at(48.0), at(84.0), at(60.0), at(0.0)];
+        let mask = [true, true, true, false, true];
+        let valid = [1.0, 1.0, 1.0, 1.0, 0.0];
+        let e = normal_errors(&truth, &fit, &mask, Some(&valid));
+        assert_eq!(e.all.pixels, 3);
+        assert_eq!(e.invalid, 1);
+        assert!((e.all.mean_deg.unwrap() - 7.0 / 3.0).abs() < 1e-3);
+        assert!((e.all.median_deg.unwrap() - 2.0).abs() < 1e-3);
+        assert!((e.bands[0].mean_deg.unwrap() - 1.0).abs() < 1e-3);
+        assert!((e.bands[1].mean_deg.unwrap() - 2.0).abs() < 1e-3);
+        assert_eq!(e.bands[2].pixels, 0);
+        assert!((e.bands[3].mean_deg.unwrap() - 4.0).abs() < 1e-3);
+        assert_eq!(e.bands[4].mean_deg, None);
+    }
+}

@@ -34,8 +34,13 @@ pub struct DirectionalCapture {
     /// True where the mask marks the pixel valid.
     pub mask: Vec<bool>,
     /// Image `3 k + c` is colour `c` of image `k`, intensity-normalised; `-1`
-    /// outside the mask.
+    /// outside the mask, where the sensor clipped (a clipped value is only a
+    /// lower bound, never a measurement) and for skipped images.
     pub rgb: ObservationStack,
+    /// Samples dropped because they were clipped at the sensor's maximum.
+    pub clipped: usize,
+    /// What was skipped and why (an image whose intensity row is all zeros).
+    pub warnings: Vec<String>,
 }
 
 /// The view direction of every pixel (orthographic camera looking down -z).
@@ -47,6 +52,8 @@ struct Decoded {
     height: usize,
     channels: usize,
     data: Vec<f32>,
+    /// The sensor's maximum (1 for PNG's largest code); None for HDR EXR.
+    saturation: Option<f32>,
 }
 
 fn decode_png(path: &Path) -> Result<Decoded> {
@@ -97,7 +104,15 @@ fn decode_png(path: &Path) -> Result<Decoded> {
         height,
         channels,
         data,
+        saturation: Some(1.0),
     })
+}
+
+/// Decodes a PNG to (width, height, channels, values in [0, 1]), bounded by
+/// the file's size; for other readers of PNG data (normal maps).
+pub(crate) fn decode_png_public(path: &Path) -> Result<(usize, usize, usize, Vec<f32>)> {
+    let d = decode_png(path)?;
+    Ok((d.width, d.height, d.channels, d.data))
 }
 
 fn decode(path: &Path) -> Result<Decoded> {
@@ -128,6 +143,7 @@ fn decode(path: &Path) -> Result<Decoded> {
                 height: h,
                 channels: ch.len(),
                 data,
+                saturation: None,
             })
         }
         _ => Err(FormatError::invalid(path, "expected a .png or .exr image")),
@@ -208,14 +224,30 @@ impl DirectionalCapture {
                 ));
             }
         }
+        let mut warnings = Vec::new();
+        let mut skipped = vec![false; n];
         for (k, i) in intensities.iter().enumerate() {
-            if i.iter().any(|&x| x <= 0.0) {
+            if i.iter().all(|&x| x == 0.0) {
+                // A light that did not fire (or was switched off): its image
+                // holds no measurement.
+                skipped[k] = true;
+                warnings.push(format!(
+                    "{}: line {}: intensity 0 0 0, image {} skipped",
+                    int_path.display(),
+                    k + 1,
+                    image_names[k]
+                ));
+            } else if i.iter().any(|&x| !(x.is_finite() && x > 0.0)) {
                 return Err(FormatError::invalid(
                     &int_path,
-                    format!("line {}: intensities must be positive", k + 1),
+                    format!(
+                        "line {}: intensities must be positive (or all 0 to skip the image)",
+                        k + 1
+                    ),
                 ));
             }
         }
+        let mut clipped = 0usize;
         let mask_path = dir.join("mask.png");
         let mask_img = if mask_path.exists() {
             Some(decode(&mask_path)?)
@@ -268,15 +300,20 @@ impl DirectionalCapture {
                 };
             }
             let inten = intensities[k];
+            let saturation = img.saturation.unwrap_or(f32::INFINITY);
             for row in 0..height {
                 for (c, &scale) in inten.iter().enumerate() {
                     let ch = if img.channels >= 3 { c } else { 0 };
                     let run = (0..width).map(|col| {
                         let i = row * width + col;
-                        if mask[i] {
-                            f16::from_f32(img.data[i * img.channels + ch] / scale)
-                        } else {
+                        let raw = img.data[i * img.channels + ch];
+                        if !mask[i] || skipped[k] {
                             INVALID
+                        } else if raw >= saturation {
+                            clipped += 1;
+                            INVALID
+                        } else {
+                            f16::from_f32(raw / scale)
                         }
                     });
                     s.set_run(3 * k + c, row, 0, run);
@@ -296,6 +333,8 @@ impl DirectionalCapture {
             intensities,
             mask,
             rgb,
+            clipped,
+            warnings,
         })
     }
 }

@@ -11,6 +11,7 @@ pub mod image_name;
 pub mod maps_folder;
 pub mod material_info;
 pub mod matv5;
+pub mod normal_map;
 pub mod observations;
 pub mod output;
 pub mod ubofab;

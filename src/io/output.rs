@@ -41,6 +41,8 @@ pub enum OutputKind {
     Model,
     /// A simulated test set (a folder of materials).
     SimulatedSet,
+    /// A simulated directional-light capture (a folder).
+    SimulatedCapture,
 }
 
 impl OutputKind {
@@ -52,11 +54,15 @@ impl OutputKind {
             Self::Image => "image",
             Self::Model => "model file",
             Self::SimulatedSet => "simulated set",
+            Self::SimulatedCapture => "simulated capture",
         }
     }
 
     fn is_folder(self) -> bool {
-        matches!(self, Self::MapsFolder | Self::SimulatedSet)
+        matches!(
+            self,
+            Self::MapsFolder | Self::SimulatedSet | Self::SimulatedCapture
+        )
     }
 }
 
@@ -197,7 +203,11 @@ fn our_maps_folder(dir: &Path) -> Option<String> {
 fn our_report(path: &Path) -> Option<String> {
     let text = String::from_utf8(head(path, 64 << 20)).ok()?;
     let v: serde_json::Value = serde_json::from_str(&text).ok()?;
-    (v.get("format")?.as_str()? == crate::eval::REPORT_FORMAT).then(|| {
+    let format = v.get("format")?.as_str()?;
+    if format == crate::eval::NORMALS_FORMAT {
+        return Some("a normal-error report written by this program".into());
+    }
+    (format == crate::eval::REPORT_FORMAT).then(|| {
         format!(
             "a report written by this program ({} materials)",
             v.get("materials")
@@ -238,12 +248,24 @@ fn our_axf(path: &Path) -> Option<String> {
         .map(|p| format!("an AxF file written by this program ({p})"))
 }
 
-fn our_set(dir: &Path) -> Option<String> {
+fn marker_format(dir: &Path) -> Option<String> {
     let text = fs::read_to_string(dir.join(SET_MARKER)).ok()?;
     let v: serde_json::Value = serde_json::from_str(&text).ok()?;
-    (v.get("format")?.as_str()? == "svbrdf-inspector-simulated-set")
+    Some(v.get("format")?.as_str()?.to_string())
+}
+
+fn our_set(dir: &Path) -> Option<String> {
+    (marker_format(dir)? == "svbrdf-inspector-simulated-set")
         .then(|| "a simulated set written by this program".to_string())
 }
+
+fn our_capture(dir: &Path) -> Option<String> {
+    (marker_format(dir)? == CAPTURE_FORMAT)
+        .then(|| "a directional capture simulated by this program".to_string())
+}
+
+/// `format` of a simulated capture's `simulate.json`.
+pub const CAPTURE_FORMAT: &str = "svbrdf-inspector-simulated-capture";
 
 /// If `path` holds an output of this program of `kind`, says what it is.
 #[must_use]
@@ -259,6 +281,7 @@ pub fn ours(path: &Path, kind: OutputKind) -> Option<String> {
     match kind {
         OutputKind::MapsFolder if meta.is_dir() => our_maps_folder(path),
         OutputKind::SimulatedSet if meta.is_dir() => our_set(path),
+        OutputKind::SimulatedCapture if meta.is_dir() => our_capture(path),
         OutputKind::Axf if meta.is_file() => our_axf(path),
         OutputKind::Report if meta.is_file() => match ext.as_deref() {
             Some("json") => our_report(path),
@@ -318,6 +341,9 @@ pub fn describe(path: &Path) -> String {
     }
     if !meta.is_dir() {
         return "something that is neither a file nor a folder".into();
+    }
+    if let Some(d) = our_capture(path) {
+        return d;
     }
     if let Some(found) = measurement_file_in(path) {
         return format!("a material folder with measurement files ({found})");

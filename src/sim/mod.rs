@@ -2,6 +2,7 @@
 //! with their ground-truth fits. A stand-in for a real TAC7-class device; every
 //! other module reads the geometry it used from the calibration files it writes.
 
+pub mod capture;
 pub mod families;
 pub mod rig;
 pub mod rng;

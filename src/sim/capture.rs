@@ -1,0 +1,222 @@
+//! Simulated directional-light captures of steep geometry (SPEC 2.2's layout, as
+//! photometric-stereo benchmarks ship them): an orthographic camera looking down
+//! `-z`, distant lights on the hemisphere (a Fibonacci spiral over a cap), 16-bit
+//! linear PNGs clipped at the sensor's maximum, `mask.png`, and
+//! `light_intensities.txt` with a colour and strength per light that the images
+//! carry and the reader divides out.
+//!
+//! The shape is a sphere filling the frame: every normal of the visible
+//! hemisphere up to the rim, where attached shadows and grazing light decide the
+//! fit. The ground truth (`fits/ground-truth`: normal, albedos, lobe; validity =
+//! the mask) is written where it is defined, i.e. for the Ward truth.
+
+use super::rng::Rng;
+use crate::io::error::{FormatError, Result};
+use crate::model::{LocalFrame, SvbrdfMaps, Vec3, WardParams};
+use std::fmt::Write as _;
+use std::path::Path;
+
+/// What to simulate.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CaptureSpec {
+    /// Image edge in pixels (the sphere's diameter is the edge).
+    pub size: usize,
+    /// Number of lights.
+    pub lights: usize,
+    /// The lights' largest zenith angle in degrees.
+    pub max_zenith_deg: f32,
+    /// The material (uniform over the sphere).
+    pub brdf: WardParams,
+    /// Relative sensor noise (plus a tenth of it additive, of the sensor's range).
+    pub noise: f32,
+    /// The brightest diffuse value's share of the sensor's range (highlights
+    /// above the maximum are clipped, as a real sensor clips them).
+    pub exposure: f32,
+    /// Seed of the noise and the lights' colours and strengths.
+    pub seed: u64,
+}
+
+impl Default for CaptureSpec {
+    fn default() -> Self {
+        Self {
+            size: 64,
+            lights: 96,
+            max_zenith_deg: 70.0,
+            brdf: WardParams {
+                diffuse: [0.55, 0.4, 0.3],
+                specular: [0.5, 0.5, 0.5],
+                f0: 0.05,
+                sigma_x: 0.15,
+                sigma_y: 0.15,
+            },
+            noise: 0.005,
+            exposure: 0.5,
+            seed: 96,
+        }
+    }
+}
+
+/// `n` unit directions on the cap of zenith up to `max_zenith_deg`, evenly
+/// spread (a Fibonacci spiral in the cap's area).
+#[must_use]
+pub fn light_directions(n: usize, max_zenith_deg: f32) -> Vec<Vec3> {
+    let z_min = max_zenith_deg.to_radians().cos();
+    let golden = std::f32::consts::PI * (3.0 - 5f32.sqrt());
+    (0..n)
+        .map(|k| {
+            let z = 1.0 - (1.0 - z_min) * (k as f32 + 0.5) / n as f32;
+            let r = (1.0 - z * z).max(0.0).sqrt();
+            let phi = golden * k as f32;
+            Vec3::new(r * phi.cos(), r * phi.sin(), z)
+        })
+        .collect()
+}
+
+/// The sphere's normal at pixel (`col`, `row`) of a `size` image (x right, y up,
+/// z towards the camera), or None off the sphere (and on its last 1.5 % of
+/// radius, where a pixel straddles the rim).
+#[must_use]
+pub fn sphere_normal(col: usize, row: usize, size: usize) -> Option<Vec3> {
+    let c = size as f32 / 2.0;
+    let x = (col as f32 + 0.5 - c) / c;
+    let y = (c - row as f32 - 0.5) / c;
+    let r2 = x * x + y * y;
+    (r2 < 0.985 * 0.985).then(|| Vec3::new(x, y, (1.0 - r2).sqrt()))
+}
+
+fn png16(path: &Path, w: usize, h: usize, channels: usize, data: &[u16]) -> Result<()> {
+    let bytes: Vec<u8> = data.iter().flat_map(|v| v.to_be_bytes()).collect();
+    let mut out = Vec::new();
+    {
+        let mut enc = png::Encoder::new(&mut out, w as u32, h as u32);
+        enc.set_color(if channels == 3 {
+            png::ColorType::Rgb
+        } else {
+            png::ColorType::Grayscale
+        });
+        enc.set_depth(png::BitDepth::Sixteen);
+        enc.write_header()
+            .and_then(|mut wr| wr.write_image_data(&bytes))
+            .map_err(|e| FormatError::invalid(path, format!("cannot encode PNG: {e}")))?;
+    }
+    crate::io::atomic::write_bytes_atomically(path, &out)
+}
+
+/// The ground truth of a capture: the sphere's normals with the material, the
+/// mask as validity.
+#[must_use]
+pub fn ground_truth(spec: &CaptureSpec) -> SvbrdfMaps {
+    let n = spec.size;
+    let mut maps = SvbrdfMaps::uniform(n, n, n as f32, n as f32, &spec.brdf);
+    let mut validity = vec![0.0; n * n];
+    for row in 0..n {
+        for col in 0..n {
+            if let Some(nrm) = sphere_normal(col, row, n) {
+                maps.normal[row * n + col] = [nrm.x, nrm.y, nrm.z];
+                validity[row * n + col] = 1.0;
+            }
+        }
+    }
+    maps.validity = Some(validity);
+    maps
+}
+
+/// Writes the capture into `dir` (which must exist and be empty, or be a
+/// temporary folder the caller swaps into place).
+pub fn write_capture(dir: &Path, spec: &CaptureSpec) -> Result<()> {
+    let n = spec.size;
+    if n < 4 || spec.lights == 0 {
+        return Err(FormatError::invalid(
+            dir,
+            "a capture needs at least 4 x 4 pixels and one light",
+        ));
+    }
+    let lights = light_directions(spec.lights, spec.max_zenith_deg);
+    let mut rng = Rng::new(spec.seed);
+    // Each light's colour and strength (divided out by the reader).
+    let intensities: Vec<[f32; 3]> = (0..spec.lights)
+        .map(|_| {
+            let s = rng.range(0.7, 1.3);
+            [
+                s * rng.range(0.92, 1.08),
+                s * rng.range(0.92, 1.08),
+                s * rng.range(0.92, 1.08),
+            ]
+        })
+        .collect();
+    // The brightest diffuse value (a_d at normal incidence, strongest light)
+    // at `exposure` of the sensor's range.
+    let max_d = spec
+        .brdf
+        .diffuse
+        .iter()
+        .copied()
+        .fold(0.0, f32::max)
+        .max(1e-3);
+    let max_i = intensities
+        .iter()
+        .flat_map(|i| i.iter().copied())
+        .fold(0.0, f32::max);
+    let gain = spec.exposure / (max_d * max_i);
+    let maps = ground_truth(spec);
+    let noise_seed = rng.seed();
+    let (mut names, mut dirs, mut ints) = (String::new(), String::new(), String::new());
+    let mut pixels = vec![0u16; n * n * 3];
+    for (k, &l) in lights.iter().enumerate() {
+        for row in 0..n {
+            for col in 0..n {
+                let i = row * n + col;
+                let value = match sphere_normal(col, row, n) {
+                    Some(nrm) => {
+                        let frame = LocalFrame::flat(nrm, 0.0);
+                        let f = spec.brdf.eval(frame.to_local(l), frame.to_local(Vec3::Z));
+                        let cos = nrm.dot(l).max(0.0);
+                        f.map(|fc| std::f32::consts::PI * fc * cos)
+                    }
+                    None => [0.0; 3],
+                };
+                for c in 0..3 {
+                    let clean = value[c] * intensities[k][c] * gain;
+                    let key = ((k * n * n + i) * 3 + c) as u64;
+                    let e = super::rng::normal(noise_seed, key);
+                    let e2 = super::rng::normal(noise_seed, key ^ 0x5555_5555_5555);
+                    let noisy = clean * (1.0 + spec.noise * e) + 0.1 * spec.noise * e2;
+                    pixels[i * 3 + c] = (noisy.clamp(0.0, 1.0) * 65535.0).round() as u16;
+                }
+            }
+        }
+        let name = format!("{k:03}.png");
+        png16(&dir.join(&name), n, n, 3, &pixels)?;
+        let _ = writeln!(names, "{name}");
+        let _ = writeln!(dirs, "{:.7} {:.7} {:.7}", l.x, l.y, l.z);
+        let i = intensities[k].map(|v| v * gain);
+        let _ = writeln!(ints, "{:.7} {:.7} {:.7}", i[0], i[1], i[2]);
+    }
+    let mask: Vec<u16> = (0..n * n)
+        .map(|i| {
+            if sphere_normal(i % n, i / n, n).is_some() {
+                65535
+            } else {
+                0
+            }
+        })
+        .collect();
+    png16(&dir.join("mask.png"), n, n, 1, &mask)?;
+    crate::io::atomic::write_bytes_atomically(&dir.join("filenames.txt"), names.as_bytes())?;
+    crate::io::atomic::write_bytes_atomically(&dir.join("light_directions.txt"), dirs.as_bytes())?;
+    crate::io::atomic::write_bytes_atomically(&dir.join("light_intensities.txt"), ints.as_bytes())?;
+    let producer = crate::io::maps_folder::Producer {
+        method: "ground-truth".into(),
+        settings: serde_json::json!({
+            "simulator": "svbrdf-inspector directional capture",
+            "shape": "sphere",
+            "lights": spec.lights,
+            "max_zenith_deg": spec.max_zenith_deg,
+            "noise": spec.noise,
+            "seed": spec.seed,
+        }),
+        seconds: 0.0,
+    };
+    crate::io::maps_folder::write_fit(&dir.join("fits/ground-truth"), &maps, &producer)?;
+    Ok(())
+}
