@@ -156,6 +156,11 @@ enum Command {
         /// (default 8; 1 uses all).
         #[arg(long)]
         polish_stride: Option<usize>,
+        /// With --method reference: fewest usable observations for the full fit
+        /// (default 12); pixels with fewer (but at least 3) get the constrained
+        /// fit (Lambertian normal, isotropic lobe), validity 0.75.
+        #[arg(long)]
+        min_observations: Option<usize>,
         /// With --method reference: weight of the isotropy prior (noise units per
         /// factor e between sigma_x and sigma_y) on pixels whose lobe fewer than 4
         /// observations see; default 2, 0 turns it off.
@@ -418,6 +423,19 @@ fn normals_command(
     Ok(())
 }
 
+/// Says what reading a directional capture dropped or skipped.
+fn report_capture(c: &svbrdf_inspector::io::directional::DirectionalCapture) {
+    for w in &c.warnings {
+        eprintln!("warning: {w}");
+    }
+    if c.clipped > 0 {
+        eprintln!(
+            "note: {} samples clipped at the sensor's maximum were dropped (a clipped value is a lower bound, not a measurement)",
+            c.clipped
+        );
+    }
+}
+
 /// Prints what recovery of killed runs did (restored or removed leftovers).
 fn print_notes(notes: &[String]) {
     for n in notes {
@@ -588,6 +606,7 @@ fn fit_command(
     let mat;
     let source: Box<dyn ObservationSource> = if material.join("filenames.txt").is_file() {
         capture = DirectionalCapture::read(material, &mut |_| true)?;
+        report_capture(&capture);
         Box::new(DirectionalSource::new(&capture))
     } else {
         mat = Material::load(material, LoadOptions::default(), &mut |_| true)?;
@@ -633,13 +652,23 @@ fn fit_command(
         }),
         seconds,
     };
-    check_valid_pixels(material, &maps)?;
+    if stats.invalid == stats.pixels {
+        bail!(
+            "{}: no pixel can be fitted: the most usable observations any pixel has is {}; the full fit needs {} (--min-observations) and the constrained fit {}; nothing written",
+            material.display(),
+            stats.most_observations,
+            settings.min_observations,
+            svbrdf_inspector::fit::reference::CONSTRAINED_MIN_OBSERVATIONS
+        );
+    }
     write_fit_prepared(prepared, &maps, &producer)?;
     let px = stats.pixels.max(1) as f64;
     println!(
-        "loaded in {load_seconds:.2} s; fitted {} pixels ({} invalid) in {seconds:.2} s = {:.0} pixels/s",
+        "loaded in {load_seconds:.2} s; fitted {} pixels ({} invalid, {} constrained: fewer than {} observations) in {seconds:.2} s = {:.0} pixels/s",
         stats.pixels,
         stats.invalid,
+        stats.constrained,
+        settings.min_observations,
         stats.pixels as f64 / seconds
     );
     println!(
@@ -828,6 +857,7 @@ fn learned_fit_command(
     let source = if material.join("filenames.txt").is_file() {
         capture =
             svbrdf_inspector::io::directional::DirectionalCapture::read(material, &mut |_| true)?;
+        report_capture(&capture);
         TokenSource::directional(&capture)
     } else {
         mat = Material::load(
@@ -1056,11 +1086,12 @@ fn main() -> Result<()> {
             polish,
             polish_stride,
             isotropy,
+            min_observations,
             force,
         }) => {
             if method == "learned" {
-                if init.is_some() {
-                    bail!("--init applies to --method reference only");
+                if init.is_some() || min_observations.is_some() {
+                    bail!("--init and --min-observations apply to --method reference only");
                 }
                 let refinement = if network_lobe {
                     if polish.is_some() || polish_stride.is_some() {
@@ -1104,6 +1135,15 @@ fn main() -> Result<()> {
                     bail!("--isotropy {w}: expected a weight >= 0");
                 }
                 settings.isotropy = w;
+            }
+            if let Some(n) = min_observations {
+                if n < svbrdf_inspector::fit::reference::CONSTRAINED_MIN_OBSERVATIONS {
+                    bail!(
+                        "--min-observations {n}: expected at least {}",
+                        svbrdf_inspector::fit::reference::CONSTRAINED_MIN_OBSERVATIONS
+                    );
+                }
+                settings.min_observations = n;
             }
             pool.install(|| {
                 fit_command(

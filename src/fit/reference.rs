@@ -10,7 +10,8 @@
 //!    squares given the lobe (non-negative, a_d <= 1).
 //!
 //! Initialisation: normal and diffuse albedo from a Lambertian (photometric
-//! stereo) solve on the darker 60 % of the observations, then a coarse search over
+//! stereo) solve on the darker 60 % of the lit observations, repeated on those the
+//! normal sees lit (attached shadows out), then a coarse search over
 //! sigma_x, sigma_y and alpha with a_d and a_s solved linearly for each candidate;
 //! LM starts from the best few candidates (the cost is multimodal in alpha and in
 //! the sigma_x/sigma_y swap) and the lowest final cost wins.
@@ -123,8 +124,16 @@ pub struct Lobe {
 pub struct FitStats {
     /// Pixels fitted.
     pub pixels: u64,
-    /// Pixels marked invalid (too few observations).
+    /// Pixels marked invalid (fewer than [`CONSTRAINED_MIN_OBSERVATIONS`]).
     pub invalid: u64,
+    /// Pixels with fewer than `min_observations` but at least
+    /// [`CONSTRAINED_MIN_OBSERVATIONS`]: given the constrained fit (a Lambertian
+    /// normal and an isotropic lobe, no LM), validity [`CONSTRAINED_VALIDITY`].
+    #[serde(default)]
+    pub constrained: u64,
+    /// The most usable observations any pixel had (what a capture offers).
+    #[serde(default)]
+    pub most_observations: u64,
     /// LM iterations, all starts.
     pub iterations: u64,
     /// Seconds in initialisation (all threads).
@@ -159,6 +168,8 @@ impl FitStats {
     pub fn merge(mut self, o: &Self) -> Self {
         self.pixels += o.pixels;
         self.invalid += o.invalid;
+        self.constrained += o.constrained;
+        self.most_observations = self.most_observations.max(o.most_observations);
         self.iterations += o.iterations;
         self.init_seconds += o.init_seconds;
         self.lm_seconds += o.lm_seconds;
@@ -184,6 +195,10 @@ fn logit(p: f64) -> f64 {
 
 const LN_SIGMA_MIN: f64 = -4.595; // ln(0.0101): just inside (0.01, 1]
 
+/// The largest slope `n_x / n_z`, `n_y / n_z` of a fitted normal (zenith 87.1
+/// degrees along an axis).
+const NORMAL_SLOPE_MAX: f64 = 20.0;
+
 fn project(p: &mut [f64; MAX_PARAMS]) {
     p[0] = p[0].clamp(0.0, 1.0);
     p[2] = p[2].clamp(-7.0, 7.0);
@@ -191,8 +206,10 @@ fn project(p: &mut [f64; MAX_PARAMS]) {
     p[1] = p[1].clamp(-14.0, -logistic(p[2]).ln());
     p[3] = p[3].clamp(LN_SIGMA_MIN, f64::from(SIGMA_MAX).ln());
     p[4] = p[4].clamp(LN_SIGMA_MIN, f64::from(SIGMA_MAX).ln());
-    p[6] = p[6].clamp(-5.0, 5.0);
-    p[7] = p[7].clamp(-5.0, 5.0);
+    // Normal slopes up to 20 (87 degrees): a sphere's rim and a thread's flank
+    // are normals, not outliers.
+    p[6] = p[6].clamp(-NORMAL_SLOPE_MAX, NORMAL_SLOPE_MAX);
+    p[7] = p[7].clamp(-NORMAL_SLOPE_MAX, NORMAL_SLOPE_MAX);
 }
 
 fn to_params(l: &Lobe) -> [f64; MAX_PARAMS] {
@@ -346,13 +363,59 @@ fn grey_cost(lobe: &Lobe, tangent: Vec3, obs: &[GreyObs]) -> f64 {
         .sum()
 }
 
-/// The normal from Lambertian photometric stereo on the darker 60 % of the
-/// observations (which ones, not their order, matters: a selection, not a sort).
+/// The normal from Lambertian photometric stereo that attached shadows and
+/// highlights cannot fool: a first solve on the darker 60 % of the lit
+/// observations (those above a shadow floor), then two solves on the darker
+/// 60 % of those the current normal sees lit (`n . l > 0.05`), so that at a
+/// grazing normal the lights behind it, whose zeros pull a plain solve towards
+/// the camera, drop out.
 fn lambertian_init(obs: &[GreyObs]) -> Vec3 {
-    let mut usable: Vec<&GreyObs> = obs.iter().filter(|o| o.weight > 0.0).collect();
+    let usable: Vec<&GreyObs> = obs.iter().filter(|o| o.weight > 0.0).collect();
+    if usable.is_empty() {
+        return Vec3::Z;
+    }
+    let brightest = usable
+        .iter()
+        .map(|o| o.value / o.norm)
+        .fold(0.0f32, f32::max);
+    // Shadowed observations hold noise about zero.
+    let floor = 0.02 * brightest;
+    let lit: Vec<&GreyObs> = usable
+        .iter()
+        .copied()
+        .filter(|o| o.value / o.norm > floor)
+        .collect();
+    let first = if lit.len() >= 3 { &lit } else { &usable };
+    let mut n = lambertian_solve(first).unwrap_or(Vec3::Z);
+    for _ in 0..2 {
+        let seen: Vec<&GreyObs> = usable
+            .iter()
+            .copied()
+            .filter(|o| n.dot(o.l) > 0.05 && o.value / o.norm > floor)
+            .collect();
+        if seen.len() < 3 {
+            break;
+        }
+        match lambertian_solve(&seen) {
+            Some(m) => n = m,
+            None => break,
+        }
+    }
+    if n.z < 0.05 {
+        Vec3::new(n.x, n.y, 0.05).normalize()
+    } else {
+        n
+    }
+}
+
+/// Least squares `b = a_d n` on the darker 60 % of `obs` (highlights out).
+fn lambertian_solve(obs: &[&GreyObs]) -> Option<Vec3> {
+    let mut usable: Vec<&GreyObs> = obs.to_vec();
     let keep = (usable.len() * 6 / 10).max(usable.len().min(6));
     if keep > 0 && keep < usable.len() {
-        usable.select_nth_unstable_by(keep - 1, |a, b| a.value.total_cmp(&b.value));
+        usable.select_nth_unstable_by(keep - 1, |a, b| {
+            (a.value / a.norm).total_cmp(&(b.value / b.norm))
+        });
     }
     let mut ata = [[0.0f64; MAX_PARAMS]; MAX_PARAMS];
     let mut atb = [0.0f64; MAX_PARAMS];
@@ -373,14 +436,9 @@ fn lambertian_init(obs: &[GreyObs]) -> Vec3 {
     match lm::cholesky_solve(&ata, &atb, 3) {
         Some(b) if b[2] > 0.0 => {
             let v = Vec3::new(b[0] as f32, b[1] as f32, b[2] as f32);
-            let n = v * (1.0 / v.length());
-            if n.z < 0.2 {
-                Vec3::new(n.x, n.y, 0.2).normalize()
-            } else {
-                n
-            }
+            Some(v * (1.0 / v.length()))
         }
-        _ => Vec3::Z,
+        _ => None,
     }
 }
 
@@ -1361,6 +1419,49 @@ pub struct PixelFit {
     pub specular: [f32; 3],
     /// False if the pixel had too few observations.
     pub valid: bool,
+    /// True if it had too few for the full fit and got the constrained one.
+    pub constrained: bool,
+}
+
+/// Fewest usable observations for the constrained fit (three determine a
+/// Lambertian normal); below it a pixel is invalid.
+pub const CONSTRAINED_MIN_OBSERVATIONS: usize = 3;
+
+/// The validity of a pixel given the constrained fit: valid (above 0.5), and
+/// told apart from a full fit (1).
+pub const CONSTRAINED_VALIDITY: f32 = 0.75;
+
+/// The fit of a pixel with too few observations for the full model: the
+/// Lambertian normal (attached shadows out), and of the coarse search's
+/// candidates the best isotropic lobe no narrower than 0.1 (a prior: a few
+/// observations cannot tell a narrow lobe from noise), albedos solved linearly.
+fn constrained_fit(px: &PixelObs) -> PixelFit {
+    let normal = lambertian_init(&px.grey);
+    let candidates = coarse_search(&px.grey, px.tangent, normal, usize::MAX);
+    let lobe = candidates
+        .iter()
+        .find(|(_, l)| l.sigma_x == l.sigma_y && l.sigma_x >= 0.1)
+        .map_or(
+            Lobe {
+                a_d: 0.0,
+                a_s: 0.0,
+                f0: COARSE_F0,
+                sigma_x: 0.3,
+                sigma_y: 0.3,
+                alpha: 0.0,
+                normal,
+            },
+            |(_, l)| *l,
+        );
+    let lobe = canonical(lobe);
+    let (diffuse, specular) = colour_stage(&lobe, px);
+    PixelFit {
+        lobe,
+        diffuse,
+        specular,
+        valid: true,
+        constrained: true,
+    }
 }
 
 /// Fits one pixel; `init` replaces the initialisation (warm start).
@@ -1373,6 +1474,11 @@ pub fn fit_pixel(
 ) -> PixelFit {
     let usable = px.grey.iter().filter(|o| o.weight > 0.0).count();
     stats.pixels += 1;
+    stats.most_observations = stats.most_observations.max(usable as u64);
+    if usable < settings.min_observations && usable >= CONSTRAINED_MIN_OBSERVATIONS {
+        stats.constrained += 1;
+        return constrained_fit(px);
+    }
     if usable < settings.min_observations {
         stats.invalid += 1;
         let lobe = Lobe {
@@ -1389,6 +1495,7 @@ pub fn fit_pixel(
             diffuse: [0.0; 3],
             specular: [0.0; 3],
             valid: false,
+            constrained: false,
         };
     }
     let t0 = Instant::now();
@@ -1456,6 +1563,7 @@ pub fn fit_pixel(
         diffuse,
         specular,
         valid: true,
+        constrained: false,
     }
 }
 
@@ -1528,7 +1636,11 @@ impl TileResult {
             maps.normal[i] = p.lobe.normal.to_array();
             maps.alpha[i] = p.lobe.alpha;
             if let Some(v) = &mut maps.validity {
-                v[i] = if p.valid { 1.0 } else { 0.0 };
+                v[i] = match (p.valid, p.constrained) {
+                    (true, false) => 1.0,
+                    (true, true) => CONSTRAINED_VALIDITY,
+                    (false, _) => 0.0,
+                };
             }
         }
     }
@@ -1632,7 +1744,8 @@ pub fn fit_source(
         tile.apply_to(&mut maps);
     }
     let validity = maps.validity.take().unwrap_or_default();
-    maps.validity = validity.iter().any(|&v| v < 0.5).then_some(validity);
+    // Kept where any pixel is invalid or constrained.
+    maps.validity = validity.iter().any(|&v| v < 1.0).then_some(validity);
     Some((maps, stats))
 }
 

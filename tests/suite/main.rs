@@ -15,6 +15,7 @@ mod data_safety;
 mod gpu_render;
 mod learned;
 mod ranking;
+mod real_materials;
 mod reference_fit;
 mod scanner_layout;
 mod shaders;

@@ -1,0 +1,255 @@
+//! Fits outside the closed loop (issue 15, first part): steep geometry in the
+//! directional-capture layout, clipped highlights, captures with few
+//! observations, and the normal evaluation against ground truth. Tiny versions
+//! of the goals, so that a regression fails CI.
+
+use crate::common::TempDir;
+use std::path::Path;
+use svbrdf_inspector::fit::observations::DirectionalSource;
+use svbrdf_inspector::fit::reference::{CONSTRAINED_VALIDITY, ReferenceSettings, fit_source};
+use svbrdf_inspector::io::FormatError;
+use svbrdf_inspector::io::directional::DirectionalCapture;
+use svbrdf_inspector::metrics::{NormalErrors, normal_errors};
+use svbrdf_inspector::sim::capture::{CaptureSpec, ground_truth, write_capture};
+
+fn fit_sphere(dir: &Path, spec: &CaptureSpec) -> (NormalErrors, DirectionalCapture, Vec<f32>) {
+    write_capture(dir, spec).unwrap();
+    let cap = DirectionalCapture::read(dir, &mut |_| true).unwrap();
+    let (maps, _) = fit_source(
+        &DirectionalSource::new(&cap),
+        None,
+        &ReferenceSettings::default(),
+        &|_| true,
+        &|_| {},
+    )
+    .unwrap();
+    let truth = ground_truth(spec);
+    let e = normal_errors(
+        &truth.normal,
+        &maps.normal,
+        &cap.mask,
+        maps.validity.as_deref(),
+    );
+    let validity = maps
+        .validity
+        .unwrap_or_else(|| vec![1.0; maps.width * maps.height]);
+    (e, cap, validity)
+}
+
+fn band(e: &NormalErrors, k: usize) -> f64 {
+    e.bands[k].mean_deg.unwrap_or(0.0)
+}
+
+#[test]
+fn a_sphere_under_96_lights_gives_every_normal_up_to_the_rim() {
+    let t = TempDir::new("sphere");
+    let spec = CaptureSpec {
+        size: 40,
+        ..CaptureSpec::default()
+    };
+    let (e, cap, _) = fit_sphere(t.path(), &spec);
+    println!("sphere, Ward truth, 96 lights: {e:?}");
+    assert!(e.bands[3].pixels >= 20, "too few rim pixels: {e:?}");
+    // Goals: < 1 degree up to zenith 75, < 3 degrees at 75-85 (before: 2.0 and
+    // 20.9 degrees, the rim stuck near n_z = 0.96).
+    for k in 0..3 {
+        assert!(band(&e, k) < 1.0, "band {k}: {e:?}");
+    }
+    assert!(band(&e, 3) < 3.0, "rim: {e:?}");
+    assert_eq!(e.invalid, 0);
+    // The highlights of the strongest lights clip and are dropped, not fitted.
+    assert!(cap.clipped == 0 || e.all.mean_deg.unwrap() < 1.0);
+}
+
+#[test]
+fn clipped_highlights_are_dropped_not_fitted() {
+    let t = TempDir::new("clipped");
+    // Four times the exposure: every highlight and the brightest diffuse
+    // values clip at the sensor's maximum.
+    let spec = CaptureSpec {
+        size: 32,
+        exposure: 2.0,
+        ..CaptureSpec::default()
+    };
+    let (e, cap, _) = fit_sphere(t.path(), &spec);
+    println!("clipped: {} samples; {e:?}", cap.clipped);
+    assert!(cap.clipped > 1000, "{} clipped", cap.clipped);
+    // Every sample at the sensor's maximum (read from the PNGs here) is
+    // dropped, and only those.
+    let mut saturated = 0;
+    for (k, name) in cap.image_names.iter().enumerate() {
+        let dec = png::Decoder::new(std::io::BufReader::new(
+            std::fs::File::open(t.path().join(name)).unwrap(),
+        ));
+        let mut r = dec.read_info().unwrap();
+        let mut buf = vec![0u8; r.output_buffer_size().unwrap()];
+        r.next_frame(&mut buf).unwrap();
+        for row in 0..cap.height {
+            for col in 0..cap.width {
+                for c in 0..3 {
+                    let at = ((row * cap.width + col) * 3 + c) * 2;
+                    let raw = u16::from_be_bytes([buf[at], buf[at + 1]]);
+                    let stored = cap.rgb.get(3 * k + c, col, row);
+                    let valid = svbrdf_inspector::io::observations::is_valid(stored);
+                    let inside = cap.mask[row * cap.width + col];
+                    if inside && raw == u16::MAX {
+                        saturated += 1;
+                        assert!(!valid, "image {k} ({col}, {row}) clipped but kept");
+                    } else if inside {
+                        assert!(valid, "image {k} ({col}, {row}) dropped");
+                    }
+                }
+            }
+        }
+    }
+    assert_eq!(saturated, cap.clipped);
+    for k in 0..3 {
+        assert!(band(&e, k) < 1.0, "band {k}: {e:?}");
+    }
+}
+
+#[test]
+fn nine_observations_give_a_constrained_fit_and_two_an_error() {
+    let t = TempDir::new("nine");
+    let spec = CaptureSpec {
+        size: 24,
+        lights: 9,
+        ..CaptureSpec::default()
+    };
+    let (e, cap, validity) = fit_sphere(&t.path().join("nine"), &spec);
+    println!("9 lights: {e:?}");
+    // Every pixel of the mask is fitted (constrained), none invalid.
+    assert_eq!(e.invalid, 0);
+    for (i, &m) in cap.mask.iter().enumerate() {
+        let want = if m { CONSTRAINED_VALIDITY } else { 0.0 };
+        assert_eq!(validity[i], want, "pixel {i}");
+    }
+    assert!(e.all.mean_deg.unwrap() < 1.0, "{e:?}");
+    // Two lights: nothing can be fitted; the command says what it has and needs.
+    let two = t.path().join("two");
+    write_capture(
+        &two,
+        &CaptureSpec {
+            size: 12,
+            lights: 2,
+            ..CaptureSpec::default()
+        },
+    )
+    .unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_svbrdf-inspector"))
+        .args(["fit", "--material"])
+        .arg(&two)
+        .arg("--out")
+        .arg(two.join("fits/reference"))
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{text}");
+    assert!(
+        text.contains("any pixel has is 2") && text.contains("needs 12"),
+        "{text}"
+    );
+    assert!(!two.join("fits/reference").exists());
+}
+
+#[test]
+fn an_image_whose_light_did_not_fire_is_skipped_with_a_warning() {
+    let t = TempDir::new("dark-light");
+    let spec = CaptureSpec {
+        size: 12,
+        lights: 20,
+        ..CaptureSpec::default()
+    };
+    write_capture(t.path(), &spec).unwrap();
+    let p = t.path().join("light_intensities.txt");
+    let text = std::fs::read_to_string(&p).unwrap();
+    let mut lines: Vec<String> = text.lines().map(String::from).collect();
+    lines[4] = "0 0 0".into();
+    std::fs::write(&p, lines.join("\n") + "\n").unwrap();
+    let cap = DirectionalCapture::read(t.path(), &mut |_| true).unwrap();
+    assert_eq!(cap.warnings.len(), 1, "{:?}", cap.warnings);
+    assert!(
+        cap.warnings[0].contains("004.png") && cap.warnings[0].contains("line 5"),
+        "{:?}",
+        cap.warnings
+    );
+    for c in 0..3 {
+        assert!(!svbrdf_inspector::io::observations::is_valid(cap.rgb.get(
+            3 * 4 + c,
+            6,
+            6
+        )));
+    }
+    // A negative intensity is still an error naming the file.
+    lines[4] = "1 -1 1".into();
+    std::fs::write(&p, lines.join("\n") + "\n").unwrap();
+    let e = DirectionalCapture::read(t.path(), &mut |_| true).unwrap_err();
+    assert!(e.to_string().contains("light_intensities.txt"), "{e}");
+}
+
+#[test]
+fn normal_truth_of_another_size_or_with_nan_is_refused_naming_the_file() {
+    use svbrdf_inspector::io::exr_io::{ChannelSpec, write_planes};
+    let t = TempDir::new("normal-truth");
+    let cap_dir = t.path().join("cap");
+    std::fs::create_dir_all(&cap_dir).unwrap();
+    let spec = CaptureSpec {
+        size: 16,
+        lights: 12,
+        ..CaptureSpec::default()
+    };
+    write_capture(&cap_dir, &spec).unwrap();
+    let gt = cap_dir.join("fits/ground-truth");
+    // The ground truth against itself: zero error.
+    let r =
+        svbrdf_inspector::eval::evaluate_normals(&cap_dir, &gt, &gt.join("normal.exr")).unwrap();
+    assert!(r.errors.all.mean_deg.unwrap() < 1e-3, "{r:?}");
+    let xyz = [
+        ChannelSpec::float("X"),
+        ChannelSpec::float("Y"),
+        ChannelSpec::float("Z"),
+    ];
+    let small = t.path().join("small.exr");
+    write_planes(
+        &small,
+        8,
+        8,
+        &xyz,
+        &[vec![0.0; 64], vec![0.0; 64], vec![1.0; 64]],
+    )
+    .unwrap();
+    let e = svbrdf_inspector::eval::evaluate_normals(&cap_dir, &gt, &small).unwrap_err();
+    assert!(
+        matches!(&e, FormatError::SizeMismatch { .. }) && e.to_string().contains("small.exr"),
+        "{e}"
+    );
+    let mut z = vec![1.0; 256];
+    z[8 * 16 + 8] = f32::NAN;
+    let nan = t.path().join("nan.exr");
+    write_planes(&nan, 16, 16, &xyz, &[vec![0.0; 256], vec![0.0; 256], z]).unwrap();
+    let e = svbrdf_inspector::eval::evaluate_normals(&cap_dir, &gt, &nan).unwrap_err();
+    assert!(
+        e.to_string().contains("nan.exr") && e.to_string().contains("col 8, row 8"),
+        "{e}"
+    );
+    // A 16-bit PNG normal map ((n + 1) / 2) of the truth reads back within its
+    // quantisation.
+    let truth = ground_truth(&spec);
+    let png_path = t.path().join("normals.png");
+    let bytes: Vec<u8> = truth
+        .normal
+        .iter()
+        .flat_map(|n| n.map(|c| (((c + 1.0) / 2.0) * 65535.0).round() as u16))
+        .flat_map(u16::to_be_bytes)
+        .collect();
+    let f = std::fs::File::create(&png_path).unwrap();
+    let mut enc = png::Encoder::new(std::io::BufWriter::new(f), 16, 16);
+    enc.set_color(png::ColorType::Rgb);
+    enc.set_depth(png::BitDepth::Sixteen);
+    enc.write_header()
+        .unwrap()
+        .write_image_data(&bytes)
+        .unwrap();
+    let r = svbrdf_inspector::eval::evaluate_normals(&cap_dir, &gt, &png_path).unwrap();
+    assert!(r.errors.all.mean_deg.unwrap() < 0.01, "{r:?}");
+}
