@@ -365,7 +365,7 @@ fn grey_cost(lobe: &Lobe, tangent: Vec3, obs: &[GreyObs]) -> f64 {
 
 /// The normal from Lambertian photometric stereo that attached shadows and
 /// highlights cannot fool: a first solve on the darker 60 % of the lit
-/// observations (those above a shadow floor), then two solves on the darker
+/// observations (above 5 % of the upper quartile), then two solves on the darker
 /// 60 % of those the current normal sees lit (`n . l > 0.05`), so that at a
 /// grazing normal the lights behind it, whose zeros pull a plain solve towards
 /// the camera, drop out.
@@ -374,12 +374,13 @@ fn lambertian_init(obs: &[GreyObs]) -> Vec3 {
     if usable.is_empty() {
         return Vec3::Z;
     }
-    let brightest = usable
-        .iter()
-        .map(|o| o.value / o.norm)
-        .fold(0.0f32, f32::max);
-    // Shadowed observations hold noise about zero.
-    let floor = 0.02 * brightest;
+    // Shadowed observations hold noise about zero; the floor is a fraction of
+    // the upper quartile (not of the brightest, which a narrow highlight can
+    // make a hundred times the diffuse level).
+    let mut values: Vec<f32> = usable.iter().map(|o| o.value / o.norm).collect();
+    let q = (values.len() * 3 / 4).min(values.len() - 1);
+    values.select_nth_unstable_by(q, f32::total_cmp);
+    let floor = 0.05 * values[q];
     let lit: Vec<&GreyObs> = usable
         .iter()
         .copied()

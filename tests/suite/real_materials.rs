@@ -239,7 +239,7 @@ fn normal_truth_of_another_size_or_with_nan_is_refused_naming_the_file() {
     let bytes: Vec<u8> = truth
         .normal
         .iter()
-        .flat_map(|n| n.map(|c| (((c + 1.0) / 2.0) * 65535.0).round() as u16))
+        .flat_map(|n| n.map(|c| (f32::midpoint(c, 1.0) * 65535.0).round() as u16))
         .flat_map(u16::to_be_bytes)
         .collect();
     let f = std::fs::File::create(&png_path).unwrap();
