@@ -76,6 +76,11 @@ enum Command {
         /// With --capture: the lights' largest zenith angle in degrees.
         #[arg(long, default_value_t = 70.0)]
         max_zenith: f32,
+        /// With --capture: the material's true BRDF: ward (the fitted model),
+        /// ggx, ggx-aniso, beckmann (microfacet lobes with Smith masking) or
+        /// sheen (a fabric sheen lobe on GGX).
+        #[arg(long, default_value = "ward")]
+        brdf: String,
     },
     /// Re-render a fit under a measured observation or a free point light.
     Render {
@@ -161,6 +166,11 @@ enum Command {
         /// fit (Lambertian normal, isotropic lobe), validity 0.75.
         #[arg(long)]
         min_observations: Option<usize>,
+        /// With --method reference: keep the Cauchy scale in sensor-noise units
+        /// everywhere (by default a pixel whose residuals spread wider than twice
+        /// the noise, i.e. model error, is refitted at a scale from that spread).
+        #[arg(long)]
+        fixed_robust_scale: bool,
         /// With --method reference: weight of the isotropy prior (noise units per
         /// factor e between sigma_x and sigma_y) on pixels whose lobe fewer than 4
         /// observations see; default 2, 0 turns it off.
@@ -322,9 +332,8 @@ fn convert(
 fn capture_command(
     out: &Path,
     shape: &str,
-    size: usize,
-    lights: usize,
-    max_zenith: f32,
+    brdf: &str,
+    (size, lights, max_zenith): (usize, usize, f32),
     seed: u64,
     noise: f32,
 ) -> Result<()> {
@@ -336,12 +345,19 @@ fn capture_command(
     if !(8..=2048).contains(&size) || lights == 0 || !(0.0..90.0).contains(&max_zenith) {
         bail!("--capture needs --size 8-2048, --lights >= 1 and --max-zenith below 90");
     }
+    let Some(truth) = svbrdf_inspector::sim::truth::TruthBrdf::named(brdf) else {
+        bail!(
+            "--brdf {brdf:?}: expected one of {}",
+            svbrdf_inspector::sim::truth::TruthBrdf::NAMES.join(", ")
+        );
+    };
     let spec = CaptureSpec {
         size,
         lights,
         max_zenith_deg: max_zenith,
         noise,
         seed,
+        brdf: truth,
         ..CaptureSpec::default()
     };
     let prepared = prepare(out, OutputKind::SimulatedCapture, &OutputOptions::default())?;
@@ -352,6 +368,7 @@ fn capture_command(
         let marker = serde_json::json!({
             "format": CAPTURE_FORMAT,
             "shape": shape,
+            "brdf": brdf,
             "size": size,
             "lights": lights,
             "max_zenith_deg": max_zenith,
@@ -364,7 +381,7 @@ fn capture_command(
         )
     })?;
     println!(
-        "wrote a {size} x {size} {shape} capture with {lights} lights to {} in {:.1} s (ground truth in fits/ground-truth)",
+        "wrote a {size} x {size} {shape} capture ({brdf}) with {lights} lights to {} in {:.1} s (true normals in truth/normal.exr)",
         out.display(),
         t.elapsed().as_secs_f64()
     );
@@ -680,8 +697,9 @@ fn fit_command(
         stats.cost_ratio_sum / px
     );
     println!(
-        "isotropy prior on {:.1} % of the pixels (fewer than 4 observations see their lobe)",
-        100.0 * stats.isotropy_prior as f64 / px
+        "isotropy prior on {:.1} % of the pixels (fewer than 4 observations see their lobe); Cauchy scale from the residuals on {:.1} % (model error above twice the noise)",
+        100.0 * stats.isotropy_prior as f64 / px,
+        100.0 * stats.adapted as f64 / px
     );
     println!(
         "cpu seconds: init {:.2}, LM {:.2}, colour {:.2}",
@@ -978,10 +996,18 @@ fn main() -> Result<()> {
             capture,
             lights,
             max_zenith,
+            brdf,
         }) => {
             use svbrdf_inspector::io::output::{OutputKind, OutputOptions, prepare};
             if let Some(shape) = capture {
-                return capture_command(&out, &shape, size, lights, max_zenith, seed, noise);
+                return capture_command(
+                    &out,
+                    &shape,
+                    &brdf,
+                    (size, lights, max_zenith),
+                    seed,
+                    noise,
+                );
             }
             if size < 8 || materials == 0 {
                 bail!("--size must be at least 8 and --materials at least 1");
@@ -1087,11 +1113,14 @@ fn main() -> Result<()> {
             polish_stride,
             isotropy,
             min_observations,
+            fixed_robust_scale,
             force,
         }) => {
             if method == "learned" {
-                if init.is_some() || min_observations.is_some() {
-                    bail!("--init and --min-observations apply to --method reference only");
+                if init.is_some() || min_observations.is_some() || fixed_robust_scale {
+                    bail!(
+                        "--init, --min-observations and --fixed-robust-scale apply to --method reference only"
+                    );
                 }
                 let refinement = if network_lobe {
                     if polish.is_some() || polish_stride.is_some() {
@@ -1136,6 +1165,7 @@ fn main() -> Result<()> {
                 }
                 settings.isotropy = w;
             }
+            settings.adaptive_scale = !fixed_robust_scale;
             if let Some(n) = min_observations {
                 if n < svbrdf_inspector::fit::reference::CONSTRAINED_MIN_OBSERVATIONS {
                     bail!(

@@ -59,6 +59,14 @@ pub struct ReferenceSettings {
     /// off.
     #[serde(default = "default_isotropy")]
     pub isotropy: f64,
+    /// Where the best fit's residuals spread wider than twice the sensor noise
+    /// (model error), refit once with the Cauchy scale times that spread.
+    #[serde(default = "default_adaptive")]
+    pub adaptive_scale: bool,
+}
+
+fn default_adaptive() -> bool {
+    true
 }
 
 /// The isotropy prior's weight: two noise units per factor e between the
@@ -96,6 +104,7 @@ impl Default for ReferenceSettings {
             tolerance: default_tolerance(),
             finite_differences: false,
             isotropy: default_isotropy(),
+            adaptive_scale: default_adaptive(),
         }
     }
 }
@@ -134,6 +143,9 @@ pub struct FitStats {
     /// The most usable observations any pixel had (what a capture offers).
     #[serde(default)]
     pub most_observations: u64,
+    /// Pixels refitted with a Cauchy scale from their residuals' spread.
+    #[serde(default)]
+    pub adapted: u64,
     /// LM iterations, all starts.
     pub iterations: u64,
     /// Seconds in initialisation (all threads).
@@ -169,6 +181,7 @@ impl FitStats {
         self.pixels += o.pixels;
         self.invalid += o.invalid;
         self.constrained += o.constrained;
+        self.adapted += o.adapted;
         self.most_observations = self.most_observations.max(o.most_observations);
         self.iterations += o.iterations;
         self.init_seconds += o.init_seconds;
@@ -1428,6 +1441,31 @@ pub struct PixelFit {
 /// Lambertian normal); below it a pixel is invalid.
 pub const CONSTRAINED_MIN_OBSERVATIONS: usize = 3;
 
+/// The residual spread (in noise units) above which a pixel's Cauchy scale
+/// follows its residuals ([`ReferenceSettings::adaptive_scale`]).
+const ADAPT_ABOVE: f64 = 2.0;
+
+/// A robust spread of a lobe's residuals in noise units: 1.4826 times the median
+/// absolute normalised residual (the standard deviation for Gaussian noise).
+fn residual_spread(lobe: &Lobe, tangent: Vec3, obs: &[GreyObs]) -> f64 {
+    let frame = LocalFrame::new(tangent, lobe.normal, lobe.alpha);
+    let mut r: Vec<f64> = obs
+        .iter()
+        .filter(|o| o.weight > 0.0)
+        .map(|o| {
+            let (d, s) = basis(lobe, &frame, o.l, o.v, o.norm);
+            ((f64::from(lobe.a_d * d + lobe.a_s * s) - f64::from(o.value)) / noise_scale(o.value))
+                .abs()
+        })
+        .collect();
+    if r.is_empty() {
+        return 0.0;
+    }
+    let mid = r.len() / 2;
+    r.select_nth_unstable_by(mid, f64::total_cmp);
+    1.4826 * r[mid]
+}
+
 /// The validity of a pixel given the constrained fit: valid (above 0.5), and
 /// told apart from a full fit (1).
 pub const CONSTRAINED_VALIDITY: f32 = 0.75;
@@ -1543,7 +1581,26 @@ pub fn fit_pixel(
             break;
         }
     }
-    let (_, lobe, winner) = best.unwrap_or((0.0, starts[0].1, 0));
+    let (_, mut lobe, winner) = best.unwrap_or((0.0, starts[0].1, 0));
+    // The Cauchy scale is in sensor-noise units; where the model cannot
+    // explain the pixel to the noise (a real material is not the Ward model),
+    // the residuals' own robust spread sets it, so that model error is fitted
+    // and only what lies far beyond it (shadows, inter-reflections) loses
+    // weight. One more LM from the winner at the wider scale.
+    if settings.adaptive_scale {
+        let spread = residual_spread(&lobe, px.tangent, &px.grey);
+        if spread > ADAPT_ABOVE {
+            stats.adapted += 1;
+            let wide = ReferenceSettings {
+                robust_scale: settings.robust_scale * spread,
+                ..settings.clone()
+            };
+            let (l, rep) = lm_fit(&lobe, &px.grey, px.tangent, &wide, isotropy, ws);
+            stats.iterations += rep.iterations as u64;
+            stats.lm_evaluations += (rep.residual_calls * px.grey.len()) as u64;
+            lobe = l;
+        }
+    }
     let lobe = canonical(lobe);
     if winner == 0 {
         stats.first_start_won += 1;

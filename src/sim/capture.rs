@@ -7,10 +7,14 @@
 //!
 //! The shape is a sphere filling the frame: every normal of the visible
 //! hemisphere up to the rim, where attached shadows and grazing light decide the
-//! fit. The ground truth (`fits/ground-truth`: normal, albedos, lobe; validity =
-//! the mask) is written where it is defined, i.e. for the Ward truth.
+//! fit. The material is the fitted Ward model or one that is not (GGX, Beckmann,
+//! sheen: [`super::truth`]). What is true is written where it is defined:
+//! `truth/normal.exr` and `truth/diffuse_albedo.exr` always, the whole fit
+//! (`fits/ground-truth`: normal, albedos, lobe; validity = the mask) only for the
+//! Ward truth, the one the fit's other maps mean something for.
 
 use super::rng::Rng;
+use super::truth::TruthBrdf;
 use crate::io::error::{FormatError, Result};
 use crate::model::{LocalFrame, SvbrdfMaps, Vec3, WardParams};
 use std::fmt::Write as _;
@@ -25,8 +29,9 @@ pub struct CaptureSpec {
     pub lights: usize,
     /// The lights' largest zenith angle in degrees.
     pub max_zenith_deg: f32,
-    /// The material (uniform over the sphere).
-    pub brdf: WardParams,
+    /// The material (uniform over the sphere): the fitted model or one that is
+    /// not ([`TruthBrdf`]).
+    pub brdf: TruthBrdf,
     /// Relative sensor noise (plus a tenth of it additive, of the sensor's range).
     pub noise: f32,
     /// The brightest diffuse value's share of the sensor's range (highlights
@@ -42,13 +47,13 @@ impl Default for CaptureSpec {
             size: 64,
             lights: 96,
             max_zenith_deg: 70.0,
-            brdf: WardParams {
+            brdf: TruthBrdf::named("ward").unwrap_or(TruthBrdf::Ward(WardParams {
                 diffuse: [0.55, 0.4, 0.3],
                 specular: [0.5, 0.5, 0.5],
                 f0: 0.05,
                 sigma_x: 0.15,
                 sigma_y: 0.15,
-            },
+            })),
             noise: 0.005,
             exposure: 0.5,
             seed: 96,
@@ -103,11 +108,19 @@ fn png16(path: &Path, w: usize, h: usize, channels: usize, data: &[u16]) -> Resu
 }
 
 /// The ground truth of a capture: the sphere's normals with the material, the
-/// mask as validity.
+/// mask as validity. For a truth that is not the Ward model, only the normals
+/// and the diffuse albedo are true (the lobe maps hold a neutral stand-in).
 #[must_use]
 pub fn ground_truth(spec: &CaptureSpec) -> SvbrdfMaps {
     let n = spec.size;
-    let mut maps = SvbrdfMaps::uniform(n, n, n as f32, n as f32, &spec.brdf);
+    let ward = spec.brdf.as_ward().copied().unwrap_or(WardParams {
+        diffuse: spec.brdf.diffuse(),
+        specular: [0.0; 3],
+        f0: 0.04,
+        sigma_x: 0.3,
+        sigma_y: 0.3,
+    });
+    let mut maps = SvbrdfMaps::uniform(n, n, n as f32, n as f32, &ward);
     let mut validity = vec![0.0; n * n];
     for row in 0..n {
         for col in 0..n {
@@ -148,7 +161,7 @@ pub fn write_capture(dir: &Path, spec: &CaptureSpec) -> Result<()> {
     // at `exposure` of the sensor's range.
     let max_d = spec
         .brdf
-        .diffuse
+        .diffuse()
         .iter()
         .copied()
         .fold(0.0, f32::max)
@@ -205,18 +218,37 @@ pub fn write_capture(dir: &Path, spec: &CaptureSpec) -> Result<()> {
     crate::io::atomic::write_bytes_atomically(&dir.join("filenames.txt"), names.as_bytes())?;
     crate::io::atomic::write_bytes_atomically(&dir.join("light_directions.txt"), dirs.as_bytes())?;
     crate::io::atomic::write_bytes_atomically(&dir.join("light_intensities.txt"), ints.as_bytes())?;
-    let producer = crate::io::maps_folder::Producer {
-        method: "ground-truth".into(),
-        settings: serde_json::json!({
-            "simulator": "svbrdf-inspector directional capture",
-            "shape": "sphere",
-            "lights": spec.lights,
-            "max_zenith_deg": spec.max_zenith_deg,
-            "noise": spec.noise,
-            "seed": spec.seed,
-        }),
-        seconds: 0.0,
+    // What is true for every material: the normals and the diffuse albedo.
+    let truth = dir.join("truth");
+    std::fs::create_dir_all(&truth)
+        .map_err(|e| FormatError::io(&truth, "cannot create folder", e))?;
+    let xyz = ["X", "Y", "Z"].map(crate::io::exr_io::ChannelSpec::float);
+    let rgb = ["R", "G", "B"].map(crate::io::exr_io::ChannelSpec::float);
+    let planes = |v: &[[f32; 3]]| -> Vec<Vec<f32>> {
+        (0..3).map(|c| v.iter().map(|p| p[c]).collect()).collect()
     };
-    crate::io::maps_folder::write_fit(&dir.join("fits/ground-truth"), &maps, &producer)?;
+    crate::io::exr_io::write_planes(&truth.join("normal.exr"), n, n, &xyz, &planes(&maps.normal))?;
+    crate::io::exr_io::write_planes(
+        &truth.join("diffuse_albedo.exr"),
+        n,
+        n,
+        &rgb,
+        &planes(&maps.diffuse),
+    )?;
+    if spec.brdf.as_ward().is_some() {
+        let producer = crate::io::maps_folder::Producer {
+            method: "ground-truth".into(),
+            settings: serde_json::json!({
+                "simulator": "svbrdf-inspector directional capture",
+                "shape": "sphere",
+                "lights": spec.lights,
+                "max_zenith_deg": spec.max_zenith_deg,
+                "noise": spec.noise,
+                "seed": spec.seed,
+            }),
+            seconds: 0.0,
+        };
+        crate::io::maps_folder::write_fit(&dir.join("fits/ground-truth"), &maps, &producer)?;
+    }
     Ok(())
 }

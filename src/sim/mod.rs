@@ -8,6 +8,7 @@ pub mod rig;
 pub mod rng;
 pub mod scanner;
 pub mod texture_sets;
+pub mod truth;
 
 use crate::io::error::Result;
 pub use families::Family;

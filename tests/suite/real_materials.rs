@@ -62,6 +62,22 @@ fn a_sphere_under_96_lights_gives_every_normal_up_to_the_rim() {
 }
 
 #[test]
+fn a_ggx_sphere_keeps_its_normals() {
+    let t = TempDir::new("sphere-ggx");
+    let spec = CaptureSpec {
+        size: 32,
+        brdf: svbrdf_inspector::sim::truth::TruthBrdf::named("ggx").unwrap(),
+        ..CaptureSpec::default()
+    };
+    let (e, _, _) = fit_sphere(t.path(), &spec);
+    println!("sphere, GGX truth: {e:?}");
+    // Goal: < 2 degrees up to zenith 75 with a truth that is not the model.
+    for k in 0..3 {
+        assert!(band(&e, k) < 2.0, "band {k}: {e:?}");
+    }
+}
+
+#[test]
 fn clipped_highlights_are_dropped_not_fitted() {
     let t = TempDir::new("clipped");
     // Four times the exposure: every highlight and the brightest diffuse
@@ -252,4 +268,101 @@ fn normal_truth_of_another_size_or_with_nan_is_refused_naming_the_file() {
         .unwrap();
     let r = svbrdf_inspector::eval::evaluate_normals(&cap_dir, &gt, &png_path).unwrap();
     assert!(r.errors.all.mean_deg.unwrap() < 0.01, "{r:?}");
+}
+
+/// Mean |measured - re-rendered| over every valid RGB observation of the mask
+/// (the measurement model of a directional capture: `pi f (n . l)`).
+fn capture_mad(cap: &DirectionalCapture, maps: &svbrdf_inspector::model::SvbrdfMaps) -> f64 {
+    use svbrdf_inspector::io::observations::is_valid;
+    use svbrdf_inspector::model::Vec3;
+    let (mut sum, mut n) = (0.0f64, 0u64);
+    for row in 0..cap.height {
+        for col in 0..cap.width {
+            let i = row * cap.width + col;
+            if !cap.mask[i] || !maps.is_valid(i) {
+                continue;
+            }
+            let (brdf, frame) = (maps.ward(i), maps.frame(i));
+            for (k, &l) in cap.light_dirs.iter().enumerate() {
+                let f = brdf.eval(frame.to_local(l), frame.to_local(Vec3::Z));
+                let cos = frame.n.dot(l).max(0.0);
+                for (c, fc) in f.iter().enumerate() {
+                    let m = cap.rgb.get(3 * k + c, col, row);
+                    if is_valid(m) {
+                        let pred = std::f32::consts::PI * fc * cos;
+                        sum += f64::from((pred - m.to_f32()).abs());
+                        n += 1;
+                    }
+                }
+            }
+        }
+    }
+    sum / n.max(1) as f64
+}
+
+/// The L2 oracle: a brute-force multi-start least-squares fit of the Ward
+/// model (16 coarse starts, 200 iterations, no robust loss) at the same pixels.
+fn l2_oracle() -> ReferenceSettings {
+    ReferenceSettings {
+        starts: 16,
+        max_iterations: 200,
+        robust_scale: 1e6,
+        adaptive_scale: false,
+        tolerance: 1e-7,
+        ..ReferenceSettings::default()
+    }
+}
+
+#[test]
+fn on_materials_that_are_not_ward_the_fit_explains_its_inputs_as_well_as_l2() {
+    let t = TempDir::new("mismatch");
+    for name in ["ggx-aniso", "sheen"] {
+        let dir = t.path().join(name);
+        std::fs::create_dir_all(&dir).unwrap();
+        let spec = CaptureSpec {
+            size: 20,
+            brdf: svbrdf_inspector::sim::truth::TruthBrdf::named(name).unwrap(),
+            ..CaptureSpec::default()
+        };
+        write_capture(&dir, &spec).unwrap();
+        let cap = DirectionalCapture::read(&dir, &mut |_| true).unwrap();
+        let src = DirectionalSource::new(&cap);
+        let fit = |s: &ReferenceSettings| fit_source(&src, None, s, &|_| true, &|_| {}).unwrap();
+        let fixed = ReferenceSettings {
+            adaptive_scale: false,
+            ..ReferenceSettings::default()
+        };
+        let (m_fixed, _) = fit(&fixed);
+        let (m_adapt, stats) = fit(&ReferenceSettings::default());
+        let (m_oracle, _) = fit(&l2_oracle());
+        let (a, b, o) = (
+            capture_mad(&cap, &m_fixed),
+            capture_mad(&cap, &m_adapt),
+            capture_mad(&cap, &m_oracle),
+        );
+        println!(
+            "{name}: MAD fixed Cauchy scale {a:.5} ({:.3} x L2 oracle), adaptive {b:.5} ({:.3} x; {} of {} pixels adapted), L2 oracle {o:.5}",
+            a / o,
+            b / o,
+            stats.adapted,
+            stats.pixels
+        );
+        let truth = ground_truth(&spec);
+        for (what, m) in [
+            ("fixed", &m_fixed),
+            ("adaptive", &m_adapt),
+            ("L2", &m_oracle),
+        ] {
+            let e = normal_errors(&truth.normal, &m.normal, &cap.mask, m.validity.as_deref());
+            println!(
+                "  {what}: normal error {:.2} deg (bands {:?})",
+                e.all.mean_deg.unwrap(),
+                e.bands
+                    .iter()
+                    .map(|b| b.mean_deg.map(|x| (x * 100.0).round() / 100.0))
+                    .collect::<Vec<_>>()
+            );
+        }
+        assert!(b <= 1.02 * o, "{name}: {b} vs oracle {o}");
+    }
 }
