@@ -146,6 +146,10 @@ pub struct FitStats {
     /// Pixels refitted with a Cauchy scale from their residuals' spread.
     #[serde(default)]
     pub adapted: u64,
+    /// Learned fit: pixels whose refinement started from the Lambertian normal
+    /// instead of the network's (it explained the observations better).
+    #[serde(default)]
+    pub lambertian_start: u64,
     /// LM iterations, all starts.
     pub iterations: u64,
     /// Seconds in initialisation (all threads).
@@ -182,6 +186,7 @@ impl FitStats {
         self.invalid += o.invalid;
         self.constrained += o.constrained;
         self.adapted += o.adapted;
+        self.lambertian_start += o.lambertian_start;
         self.most_observations = self.most_observations.max(o.most_observations);
         self.iterations += o.iterations;
         self.init_seconds += o.init_seconds;
@@ -364,7 +369,19 @@ impl NnlsSums {
     }
 }
 
-fn grey_cost(lobe: &Lobe, tangent: Vec3, obs: &[GreyObs]) -> f64 {
+/// The lowest cost of the coarse search (lobe widths and angles on the grid,
+/// albedos solved linearly) for the normal `normal`: how well a normal can
+/// explain the observations, whatever the lobe.
+#[must_use]
+pub fn best_coarse_cost(obs: &[GreyObs], tangent: Vec3, normal: Vec3) -> f64 {
+    coarse_search(obs, tangent, normal, 1)
+        .first()
+        .map_or(f64::INFINITY, |c| c.0)
+}
+
+/// The grey stage's weighted squared cost (noise units) of `lobe` on `obs`.
+#[must_use]
+pub fn grey_cost(lobe: &Lobe, tangent: Vec3, obs: &[GreyObs]) -> f64 {
     let frame = LocalFrame::new(tangent, lobe.normal, lobe.alpha);
     obs.iter()
         .map(|o| {
@@ -382,7 +399,8 @@ fn grey_cost(lobe: &Lobe, tangent: Vec3, obs: &[GreyObs]) -> f64 {
 /// 60 % of those the current normal sees lit (`n . l > 0.05`), so that at a
 /// grazing normal the lights behind it, whose zeros pull a plain solve towards
 /// the camera, drop out.
-fn lambertian_init(obs: &[GreyObs]) -> Vec3 {
+#[must_use]
+pub fn lambertian_init(obs: &[GreyObs]) -> Vec3 {
     let usable: Vec<&GreyObs> = obs.iter().filter(|o| o.weight > 0.0).collect();
     if usable.is_empty() {
         return Vec3::Z;

@@ -294,7 +294,9 @@ pub fn refine(
 ) -> Option<crate::fit::reference::FitStats> {
     use crate::fit::lm::LmWorkspace;
     use crate::fit::observations::PixelObs;
-    use crate::fit::reference::{FitStats, Lobe, colour_stage, lobe_search, polish};
+    use crate::fit::reference::{
+        FitStats, Lobe, best_coarse_cost, colour_stage, lambertian_init, lobe_search, polish,
+    };
     let w = maps.width;
     let stop = std::sync::atomic::AtomicBool::new(false);
     let SvbrdfMaps {
@@ -353,6 +355,22 @@ pub fn refine(
                         alpha: alpha_row[col],
                         normal: crate::model::Vec3::from_array(n_row[col]).normalize(),
                     };
+                    if how.polish_iterations > 0 {
+                        // The network has seen few steep normals (a sphere's
+                        // rim, a thread's flank): where the shadow-robust
+                        // Lambertian normal explains the pixel better, the
+                        // refinement starts from it.
+                        // Compared where they disagree by more than 2 degrees,
+                        // each with its best coarse lobe and linear albedos.
+                        let n_lambert = lambertian_init(&px.grey);
+                        if n_lambert.dot(lobe.normal) < 2f32.to_radians().cos()
+                            && best_coarse_cost(&px.grey, px.tangent, n_lambert)
+                                < best_coarse_cost(&px.grey, px.tangent, lobe.normal)
+                        {
+                            lobe.normal = n_lambert;
+                            stats.lambertian_start += 1;
+                        }
+                    }
                     if changes_geometry {
                         // A different subset per pixel, so that no image's
                         // absence shows as a pattern across the map.

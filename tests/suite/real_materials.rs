@@ -366,3 +366,33 @@ fn on_materials_that_are_not_ward_the_fit_explains_its_inputs_as_well_as_l2() {
         assert!(b <= 1.02 * o, "{name}: {b} vs oracle {o}");
     }
 }
+
+#[test]
+fn the_learned_fit_of_a_sphere_reaches_the_rim() {
+    use svbrdf_inspector::learned::tokens::TokenSource;
+    use svbrdf_inspector::learned::{LearnedModel, Variant, fit_learned};
+    let t = TempDir::new("sphere-learned");
+    let spec = CaptureSpec {
+        size: 40,
+        ..CaptureSpec::default()
+    };
+    write_capture(t.path(), &spec).unwrap();
+    let cap = DirectionalCapture::read(t.path(), &mut |_| true).unwrap();
+    let model = LearnedModel::shipped(Variant::Patch).unwrap();
+    let (maps, stats) =
+        fit_learned(&TokenSource::directional(&cap), &model, &mut |_, _| true).unwrap();
+    let e = normal_errors(
+        &ground_truth(&spec).normal,
+        &maps.normal,
+        &cap.mask,
+        maps.validity.as_deref(),
+    );
+    println!("learned fit of the sphere: {e:?}; {stats:?}");
+    // The network alone misses steep normals (26-34 degrees at zenith 60-85);
+    // the refinement starts from the shadow-robust Lambertian normal where it
+    // explains the pixel better (before: 24 and 33 degrees in these bands).
+    for k in 0..3 {
+        assert!(band(&e, k) < 1.0, "band {k}: {e:?}");
+    }
+    assert!(band(&e, 3) < 3.0, "rim: {e:?}");
+}
