@@ -268,27 +268,31 @@ pub struct NormalsReport {
 }
 
 /// Compares the normals of the fit at `fit` with the ground truth `truth` over
-/// the mask of the capture at `capture` (SPEC 2.2).
+/// the mask of the directional capture at `capture` (SPEC 2.2), or over every
+/// pixel of a scanner material there.
 pub fn evaluate_normals(capture: &Path, fit: &Path, truth: &Path) -> Result<NormalsReport> {
-    let cap = crate::io::directional::DirectionalCapture::read(capture, &mut |_| true)?;
+    // A directional capture has a mask; a scanner material counts every pixel.
+    let (width, height, mask) = if capture.join("filenames.txt").is_file() {
+        let cap = crate::io::directional::DirectionalCapture::read(capture, &mut |_| true)?;
+        (cap.width, cap.height, cap.mask)
+    } else {
+        let m = Material::load(capture, LoadOptions::geometry_only(), &mut |_| true)?;
+        (m.width, m.height, vec![true; m.width * m.height])
+    };
     let maps = crate::io::axf::read_any_fit(fit)?;
-    if (maps.width, maps.height) != (cap.width, cap.height) {
+    if (maps.width, maps.height) != (width, height) {
         return Err(FormatError::SizeMismatch {
             path: fit.into(),
             what: "fit".into(),
             found_width: maps.width,
             found_height: maps.height,
-            expected_width: cap.width,
-            expected_height: cap.height,
+            expected_width: width,
+            expected_height: height,
         });
     }
-    let t = crate::io::normal_map::read_normal_map(truth, cap.width, cap.height, &cap.mask)?;
-    let errors = crate::metrics::normal_errors(
-        &t.normals,
-        &maps.normal,
-        &cap.mask,
-        maps.validity.as_deref(),
-    );
+    let t = crate::io::normal_map::read_normal_map(truth, width, height, &mask)?;
+    let errors =
+        crate::metrics::normal_errors(&t.normals, &maps.normal, &mask, maps.validity.as_deref());
     Ok(NormalsReport {
         format: NORMALS_FORMAT.into(),
         capture: capture.display().to_string(),

@@ -76,11 +76,22 @@ enum Command {
         /// With --capture: the lights' largest zenith angle in degrees.
         #[arg(long, default_value_t = 70.0)]
         max_zenith: f32,
-        /// With --capture: the material's true BRDF: ward (the fitted model),
-        /// ggx, ggx-aniso, beckmann (microfacet lobes with Smith masking) or
-        /// sheen (a fabric sheen lobe on GGX).
+        /// The material's true BRDF: ward (the fitted model), ggx (microfacet
+        /// lobe with Smith masking, the Ward widths as roughness) or sheen (a
+        /// fabric sheen lobe on GGX); with --capture also ggx-aniso and beckmann.
         #[arg(long, default_value = "ward")]
         brdf: String,
+        /// Clip reflectance factors above this value (stored as -1, as a
+        /// saturated sensor pixel).
+        #[arg(long)]
+        saturation: Option<f32>,
+        /// Calibration error: render every LED up to this many mm away from
+        /// where the calibration file says it is.
+        #[arg(long, default_value_t = 0.0)]
+        led_error: f32,
+        /// Intensity drift: each LED up to this fraction brighter or darker.
+        #[arg(long, default_value_t = 0.0)]
+        drift: f32,
     },
     /// Re-render a fit under a measured observation or a free point light.
     Render {
@@ -997,6 +1008,9 @@ fn main() -> Result<()> {
             lights,
             max_zenith,
             brdf,
+            saturation,
+            led_error,
+            drift,
         }) => {
             use svbrdf_inspector::io::output::{OutputKind, OutputOptions, prepare};
             if let Some(shape) = capture {
@@ -1012,6 +1026,15 @@ fn main() -> Result<()> {
             if size < 8 || materials == 0 {
                 bail!("--size must be at least 8 and --materials at least 1");
             }
+            let Some(truth) = svbrdf_inspector::sim::scanner::ScanTruth::parse(&brdf) else {
+                bail!("--brdf {brdf:?}: a scanner set takes ward, ggx or sheen");
+            };
+            if saturation.is_some_and(|s| !(s.is_finite() && s > 0.0))
+                || !(led_error.is_finite() && led_error >= 0.0)
+                || !(0.0..1.0).contains(&drift)
+            {
+                bail!("--saturation must be positive, --led-error >= 0 and --drift in [0, 1)");
+            }
             let spec = SetSpec {
                 materials,
                 size,
@@ -1019,6 +1042,10 @@ fn main() -> Result<()> {
                 settings: ScanSettings {
                     noise,
                     lls: !no_lls,
+                    truth,
+                    saturation,
+                    led_error_mm: led_error,
+                    drift,
                     ..ScanSettings::default()
                 },
             };

@@ -6,7 +6,7 @@
 
 use super::families::Family;
 use super::rig;
-use super::rng::{mix, normal};
+use super::rng::{mix, normal, uniform};
 use crate::io::calibration::Calibration;
 use crate::io::error::{FormatError, Result};
 use crate::io::exr_io::{self, ChannelSpec};
@@ -30,6 +30,65 @@ pub struct ScanSettings {
     pub shadow_residual: f32,
     /// Write the LLS images too.
     pub lls: bool,
+    /// The true BRDF family: the fitted Ward model, or one that is not, built
+    /// per pixel from the material's maps (same albedos, F0 and frame; the Ward
+    /// widths as the microfacet roughness): [`ScanTruth`].
+    pub truth: ScanTruth,
+    /// Values above this reflectance factor are clipped: stored as `-1` (SPEC
+    /// 2: no measurement), as a saturated sensor pixel. None: no clipping.
+    pub saturation: Option<f32>,
+    /// Calibration error: every LED is rendered this many mm (at most) away from
+    /// where the calibration file says it is (a fixed offset per LED).
+    pub led_error_mm: f32,
+    /// Intensity drift between lights: each LED's brightness is off by up to
+    /// this fraction (fixed per LED).
+    pub drift: f32,
+}
+
+/// The true BRDF family of a simulated scan.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ScanTruth {
+    /// The fitted model (SPEC 3.3).
+    Ward,
+    /// GGX with Smith masking, roughness = the Ward widths.
+    Ggx,
+    /// A fabric sheen lobe on top of the GGX lobe.
+    Sheen,
+}
+
+impl ScanTruth {
+    /// By name (`ward`, `ggx`, `sheen`).
+    #[must_use]
+    pub fn parse(s: &str) -> Option<Self> {
+        match s {
+            "ward" => Some(Self::Ward),
+            "ggx" => Some(Self::Ggx),
+            "sheen" => Some(Self::Sheen),
+            _ => None,
+        }
+    }
+
+    /// The truth of one pixel with Ward parameters `p`.
+    #[must_use]
+    pub fn brdf(self, p: &crate::model::WardParams) -> super::truth::TruthBrdf {
+        use super::truth::{Microfacet, TruthBrdf};
+        let ggx = TruthBrdf::Microfacet {
+            kind: Microfacet::Ggx,
+            diffuse: p.diffuse,
+            specular: p.specular,
+            f0: p.f0,
+            alpha: (p.sigma_x, p.sigma_y),
+        };
+        match self {
+            Self::Ward => TruthBrdf::Ward(*p),
+            Self::Ggx => ggx,
+            Self::Sheen => TruthBrdf::Sheen {
+                base: Box::new(ggx),
+                colour: p.diffuse.map(|d| 0.5 * d),
+                roughness: 0.4,
+            },
+        }
+    }
 }
 
 impl Default for ScanSettings {
@@ -38,6 +97,10 @@ impl Default for ScanSettings {
             noise: 0.01,
             shadow_residual: 0.03,
             lls: true,
+            truth: ScanTruth::Ward,
+            saturation: None,
+            led_error_mm: 0.0,
+            drift: 0.0,
         }
     }
 }
@@ -106,6 +169,8 @@ fn resolve(cal: &Calibration, names: &[ImageName], weights: &[[f32; 3]]) -> Vec<
 struct Scene<'a> {
     maps: &'a SvbrdfMaps,
     surfaces: Vec<Surface>,
+    /// The true BRDF per pixel where it is not the model (None: Ward).
+    truths: Option<Vec<super::truth::TruthBrdf>>,
     positions: Vec<Vec3>,
     field: HeightField<'a>,
     settings: &'a ScanSettings,
@@ -140,8 +205,36 @@ impl Scene<'_> {
         let s = &self.surfaces[i];
         let m = match ch.light {
             LightGeometry::Point(led) => {
+                // Where the LED really is (calibration error) and how bright
+                // it really is (drift): fixed per LED, unknown to the fit.
+                let slot = ch.light_slot as u64;
+                let err = self.settings.led_error_mm;
+                let led = if err > 0.0 {
+                    led + Vec3::new(
+                        err * (2.0 * uniform(self.seed ^ 0x1ed, slot * 3) - 1.0),
+                        err * (2.0 * uniform(self.seed ^ 0x1ed, slot * 3 + 1) - 1.0),
+                        err * (2.0 * uniform(self.seed ^ 0x1ed, slot * 3 + 2) - 1.0),
+                    )
+                } else {
+                    led
+                };
+                let gain =
+                    1.0 + self.settings.drift * (2.0 * uniform(self.seed ^ 0xd81f7, slot) - 1.0);
                 let l = (led - p).normalize();
-                let rgb = s.reflectance_factor(l, v);
+                let rgb = match &self.truths {
+                    None => s.reflectance_factor(l, v),
+                    Some(t) => {
+                        let n_dot_l = s.frame.n.dot(l);
+                        if n_dot_l <= 0.0 {
+                            [0.0; 3]
+                        } else {
+                            let f = t[i].eval(s.frame.to_local(l), s.frame.to_local(v));
+                            let k = std::f32::consts::PI * n_dot_l / l.z.max(MIN_Z_DOT_L);
+                            f.map(|x| x * k)
+                        }
+                    }
+                }
+                .map(|x| x * gain);
                 let lit = self.visible(
                     &mut vis.lights[ch.light_slot % vis.lights.len()],
                     col,
@@ -183,7 +276,10 @@ impl Scene<'_> {
                     white += l.z.max(MIN_Z_DOT_L) / (std::f32::consts::PI * d2);
                     let n_dot_l = s.frame.n.dot(l);
                     if n_dot_l > 0.0 {
-                        let f = s.brdf.eval(s.frame.to_local(l), lv);
+                        let f = match &self.truths {
+                            None => s.brdf.eval(s.frame.to_local(l), lv),
+                            Some(t) => t[i].eval(s.frame.to_local(l), lv),
+                        };
                         let g = LUMINANCE_WEIGHTS[0] * f[0]
                             + LUMINANCE_WEIGHTS[1] * f[1]
                             + LUMINANCE_WEIGHTS[2] * f[2];
@@ -200,7 +296,13 @@ impl Scene<'_> {
         };
         let n1 = normal(self.seed, key);
         let n2 = normal(self.seed ^ 0x5bd1_e995, key);
-        (m * (1.0 + self.settings.noise * n1) + 0.1 * self.settings.noise * n2).max(0.0)
+        let value =
+            (m * (1.0 + self.settings.noise * n1) + 0.1 * self.settings.noise * n2).max(0.0);
+        match self.settings.saturation {
+            // A saturated pixel is no measurement (SPEC 2: -1), never a value.
+            Some(max) if value >= max => -1.0,
+            _ => value,
+        }
     }
 
     fn write_file(
@@ -327,6 +429,11 @@ pub fn scan_material(
     let scene = Scene {
         maps,
         surfaces: (0..w * h).map(|i| maps.surface(i)).collect(),
+        truths: (settings.truth != ScanTruth::Ward).then(|| {
+            (0..w * h)
+                .map(|i| settings.truth.brdf(&maps.ward(i)))
+                .collect()
+        }),
         positions: positions.clone(),
         field: HeightField::new(&maps.height_map_mm, w, maps.pitch_x_mm(), maps.pitch_y_mm()),
         settings,
@@ -364,6 +471,38 @@ pub fn scan_material(
         settings: serde_json::json!({"simulator": "svbrdf-inspector virtual scanner", "family": family.name(), "seed": seed, "noise": settings.noise}),
         seconds: 0.0,
     };
-    write_fit(&files.fit_dir("ground-truth"), maps, &producer)?;
+    if settings.truth == ScanTruth::Ward {
+        write_fit(&files.fit_dir("ground-truth"), maps, &producer)?;
+    } else {
+        // Only the normal, the diffuse albedo and the height are true of a
+        // material that is not the Ward model.
+        let truth = dir.join("truth");
+        std::fs::create_dir_all(&truth)
+            .map_err(|e| FormatError::io(&truth, "cannot create folder", e))?;
+        let planes3 = |v: &[[f32; 3]]| -> Vec<Vec<f32>> {
+            (0..3).map(|c| v.iter().map(|p| p[c]).collect()).collect()
+        };
+        exr_io::write_planes(
+            &truth.join("normal.exr"),
+            w,
+            h,
+            &["X", "Y", "Z"].map(ChannelSpec::float),
+            &planes3(&maps.normal),
+        )?;
+        exr_io::write_planes(
+            &truth.join("diffuse_albedo.exr"),
+            w,
+            h,
+            &["R", "G", "B"].map(ChannelSpec::float),
+            &planes3(&maps.diffuse),
+        )?;
+        exr_io::write_planes(
+            &truth.join("height.exr"),
+            w,
+            h,
+            &[ChannelSpec::float("Y")],
+            std::slice::from_ref(&maps.height_map_mm),
+        )?;
+    }
     Ok(())
 }

@@ -396,3 +396,68 @@ fn the_learned_fit_of_a_sphere_reaches_the_rim() {
     }
     assert!(band(&e, 3) < 3.0, "rim: {e:?}");
 }
+
+#[test]
+fn scanner_sets_whose_truth_is_not_ward_keep_their_normals() {
+    use svbrdf_inspector::fit::observations::ScannerSource;
+    use svbrdf_inspector::io::normal_map::read_normal_map;
+    use svbrdf_inspector::io::ubofab::{LoadOptions, Material};
+    use svbrdf_inspector::sim::scanner::{ScanSettings, ScanTruth};
+    use svbrdf_inspector::sim::{SetSpec, simulate_set};
+    let t = TempDir::new("scanner-truths");
+    for (name, settings) in [
+        (
+            "ggx, clipped at 0.8",
+            ScanSettings {
+                truth: ScanTruth::Ggx,
+                saturation: Some(0.8),
+                lls: false,
+                ..ScanSettings::default()
+            },
+        ),
+        (
+            "sheen, LEDs 3 mm off, 5 % drift",
+            ScanSettings {
+                truth: ScanTruth::Sheen,
+                led_error_mm: 3.0,
+                drift: 0.05,
+                lls: false,
+                ..ScanSettings::default()
+            },
+        ),
+    ] {
+        let dir = t.path().join(name.split(',').next().unwrap());
+        let spec = SetSpec {
+            materials: 1,
+            size: 16,
+            seed: 4,
+            settings: settings.clone(),
+        };
+        let d = simulate_set(&dir, &spec, &mut |_, _, _| true).unwrap()[0].clone();
+        assert!(
+            !d.join("fits/ground-truth").exists(),
+            "no Ward truth to write"
+        );
+        let m = Material::load(&d, LoadOptions::default(), &mut |_| true).unwrap();
+        if settings.saturation.is_some() {
+            let clipped = (0..m.pan.images())
+                .flat_map(|k| (0..16).map(move |c| (k, c)))
+                .filter(|&(k, c)| m.pan.get(k, c, 8).to_f32() == -1.0)
+                .count();
+            assert!(clipped > 0, "{name}: nothing clipped");
+        }
+        let (fit, _) = fit_source(
+            &ScannerSource::new(&m),
+            None,
+            &ReferenceSettings::default(),
+            &|_| true,
+            &|_| {},
+        )
+        .unwrap();
+        let mask = vec![true; 256];
+        let truth = read_normal_map(&d.join("truth/normal.exr"), 16, 16, &mask).unwrap();
+        let e = normal_errors(&truth.normals, &fit.normal, &mask, fit.validity.as_deref());
+        println!("scanner, {name}: normal error {:?} deg", e.all.mean_deg);
+        assert!(e.all.mean_deg.unwrap() < 1.0, "{name}: {e:?}");
+    }
+}
