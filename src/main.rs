@@ -66,13 +66,17 @@ enum Command {
         #[arg(long)]
         no_lls: bool,
         /// Instead of a scanner set: a directional-light capture of this shape
-        /// (`sphere`: every normal of the visible hemisphere), with 16-bit PNGs,
-        /// a mask and per-light colours and strengths, into OUT itself.
+        /// (`sphere`: every normal of the visible hemisphere; `ridges`: a height
+        /// field whose flanks reach 80 degrees and shadow each other), with 16-bit
+        /// PNGs, a mask and per-light colours and strengths, into OUT itself.
         #[arg(long, value_name = "SHAPE")]
         capture: Option<String>,
         /// With --capture: the number of lights.
         #[arg(long, default_value_t = 96)]
         lights: usize,
+        /// With --capture ridges: no cast shadows (only attached ones).
+        #[arg(long)]
+        no_shadows: bool,
         /// With --capture: the lights' largest zenith angle in degrees.
         #[arg(long, default_value_t = 70.0)]
         max_zenith: f32,
@@ -346,13 +350,13 @@ fn capture_command(
     brdf: &str,
     (size, lights, max_zenith): (usize, usize, f32),
     seed: u64,
-    noise: f32,
+    (noise, shadows): (f32, bool),
 ) -> Result<()> {
     use svbrdf_inspector::io::output::{CAPTURE_FORMAT, OutputKind, OutputOptions, prepare};
     use svbrdf_inspector::sim::capture::{CaptureSpec, write_capture};
-    if shape != "sphere" {
-        bail!("--capture {shape:?}: the shapes are: sphere");
-    }
+    let Some(shape_kind) = svbrdf_inspector::sim::capture::CaptureShape::parse(shape) else {
+        bail!("--capture {shape:?}: the shapes are: sphere, ridges");
+    };
     if !(8..=2048).contains(&size) || lights == 0 || !(0.0..90.0).contains(&max_zenith) {
         bail!("--capture needs --size 8-2048, --lights >= 1 and --max-zenith below 90");
     }
@@ -363,12 +367,14 @@ fn capture_command(
         );
     };
     let spec = CaptureSpec {
+        shape: shape_kind,
         size,
         lights,
         max_zenith_deg: max_zenith,
         noise,
         seed,
         brdf: truth,
+        shadows,
         ..CaptureSpec::default()
     };
     let prepared = prepare(out, OutputKind::SimulatedCapture, &OutputOptions::default())?;
@@ -385,6 +391,7 @@ fn capture_command(
             "max_zenith_deg": max_zenith,
             "seed": seed,
             "noise": noise,
+            "shadows": shadows,
         });
         svbrdf_inspector::io::atomic::write_bytes_atomically(
             &tmp.join(svbrdf_inspector::io::output::SET_MARKER),
@@ -1007,6 +1014,7 @@ fn main() -> Result<()> {
             capture,
             lights,
             max_zenith,
+            no_shadows,
             brdf,
             saturation,
             led_error,
@@ -1020,7 +1028,7 @@ fn main() -> Result<()> {
                     &brdf,
                     (size, lights, max_zenith),
                     seed,
-                    noise,
+                    (noise, !no_shadows),
                 );
             }
             if size < 8 || materials == 0 {

@@ -393,12 +393,12 @@ pub fn grey_cost(lobe: &Lobe, tangent: Vec3, obs: &[GreyObs]) -> f64 {
         .sum()
 }
 
-/// The normal from Lambertian photometric stereo that attached shadows and
-/// highlights cannot fool: a first solve on the darker 60 % of the lit
-/// observations (above 5 % of the upper quartile), then two solves on the darker
-/// 60 % of those the current normal sees lit (`n . l > 0.05`), so that at a
-/// grazing normal the lights behind it, whose zeros pull a plain solve towards
-/// the camera, drop out.
+/// The normal from Lambertian photometric stereo that shadows and highlights
+/// cannot fool: a first solve on the darker 60 % of the lit observations (above
+/// 5 % of the upper quartile), then three solves on the darker 60 % of those the
+/// current solution sees lit (`n . l > 0.05`: at a grazing normal the lights
+/// behind it, whose zeros pull a plain solve towards the camera, drop out) and
+/// does not predict 2.5 times brighter than measured (cast shadows drop out).
 #[must_use]
 pub fn lambertian_init(obs: &[GreyObs]) -> Vec3 {
     let usable: Vec<&GreyObs> = obs.iter().filter(|o| o.weight > 0.0).collect();
@@ -418,21 +418,31 @@ pub fn lambertian_init(obs: &[GreyObs]) -> Vec3 {
         .filter(|o| o.value / o.norm > floor)
         .collect();
     let first = if lit.len() >= 3 { &lit } else { &usable };
-    let mut n = lambertian_solve(first).unwrap_or(Vec3::Z);
-    for _ in 0..2 {
+    let Some(mut b) = lambertian_solve(first) else {
+        return Vec3::Z;
+    };
+    for _ in 0..3 {
+        // Seen lit by the current solution, and not much darker than it
+        // predicts: a cast shadow (a neighbouring thread between the light and
+        // the pixel) keeps only what inter-reflection brings.
+        let n = b * (1.0 / b.length());
         let seen: Vec<&GreyObs> = usable
             .iter()
             .copied()
-            .filter(|o| n.dot(o.l) > 0.05 && o.value / o.norm > floor)
+            .filter(|o| {
+                let y = o.value / o.norm;
+                n.dot(o.l) > 0.05 && y > floor && y >= 0.4 * b.dot(o.l)
+            })
             .collect();
         if seen.len() < 3 {
             break;
         }
         match lambertian_solve(&seen) {
-            Some(m) => n = m,
+            Some(m) => b = m,
             None => break,
         }
     }
+    let n = b * (1.0 / b.length());
     if n.z < 0.05 {
         Vec3::new(n.x, n.y, 0.05).normalize()
     } else {
@@ -440,7 +450,8 @@ pub fn lambertian_init(obs: &[GreyObs]) -> Vec3 {
     }
 }
 
-/// Least squares `b = a_d n` on the darker 60 % of `obs` (highlights out).
+/// Least squares `b = a_d n` on the darker 60 % of `obs` (highlights out);
+/// `b` itself (its length is the albedo).
 fn lambertian_solve(obs: &[&GreyObs]) -> Option<Vec3> {
     let mut usable: Vec<&GreyObs> = obs.to_vec();
     let keep = (usable.len() * 6 / 10).max(usable.len().min(6));
@@ -466,10 +477,7 @@ fn lambertian_solve(obs: &[&GreyObs]) -> Option<Vec3> {
         row[a] += 1e-9;
     }
     match lm::cholesky_solve(&ata, &atb, 3) {
-        Some(b) if b[2] > 0.0 => {
-            let v = Vec3::new(b[0] as f32, b[1] as f32, b[2] as f32);
-            Some(v * (1.0 / v.length()))
-        }
+        Some(b) if b[2] > 0.0 => Some(Vec3::new(b[0] as f32, b[1] as f32, b[2] as f32)),
         _ => None,
     }
 }

@@ -20,9 +20,37 @@ use crate::model::{LocalFrame, SvbrdfMaps, Vec3, WardParams};
 use std::fmt::Write as _;
 use std::path::Path;
 
+/// The geometry in front of the camera.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CaptureShape {
+    /// A sphere filling the frame: every normal of the visible hemisphere.
+    Sphere,
+    /// A height field of threads along y (three across the frame), each a
+    /// cylinder's cross-section whose flanks reach 80 degrees, casting shadows
+    /// on each other where they meet.
+    Ridges,
+}
+
+impl CaptureShape {
+    /// By name (`sphere`, `ridges`).
+    #[must_use]
+    pub fn parse(s: &str) -> Option<Self> {
+        match s {
+            "sphere" => Some(Self::Sphere),
+            "ridges" => Some(Self::Ridges),
+            _ => None,
+        }
+    }
+}
+
+/// The ridges' steepest flank in degrees.
+pub const RIDGE_FLANK_DEG: f32 = 80.0;
+
 /// What to simulate.
 #[derive(Clone, Debug, PartialEq)]
 pub struct CaptureSpec {
+    /// The geometry.
+    pub shape: CaptureShape,
     /// Image edge in pixels (the sphere's diameter is the edge).
     pub size: usize,
     /// Number of lights.
@@ -39,11 +67,14 @@ pub struct CaptureSpec {
     pub exposure: f32,
     /// Seed of the noise and the lights' colours and strengths.
     pub seed: u64,
+    /// Cast shadows of a height field (the ridges' flanks on each other).
+    pub shadows: bool,
 }
 
 impl Default for CaptureSpec {
     fn default() -> Self {
         Self {
+            shape: CaptureShape::Sphere,
             size: 64,
             lights: 96,
             max_zenith_deg: 70.0,
@@ -57,6 +88,7 @@ impl Default for CaptureSpec {
             noise: 0.005,
             exposure: 0.5,
             seed: 96,
+            shadows: true,
         }
     }
 }
@@ -87,6 +119,43 @@ pub fn sphere_normal(col: usize, row: usize, size: usize) -> Option<Vec3> {
     let y = (c - row as f32 - 0.5) / c;
     let r2 = x * x + y * y;
     (r2 < 0.985 * 0.985).then(|| Vec3::new(x, y, (1.0 - r2).sqrt()))
+}
+
+/// The ridges' height (in pixels, the capture's unit) at column `col` of a
+/// `size` image, and its slope dh/dx: threads side by side, each a cylinder's
+/// cross-section cut where its flank reaches [`RIDGE_FLANK_DEG`] (three threads
+/// across the frame).
+fn ridge(col: usize, size: usize) -> (f32, f32) {
+    let period = (size as f32 / 3.0).max(8.0);
+    let r = period / (2.0 * RIDGE_FLANK_DEG.to_radians().sin());
+    let x = col as f32 + 0.5;
+    let d = x - period * (x / period).floor() - period / 2.0;
+    let h = (r * r - d * d).max(1e-6).sqrt();
+    (h, -d / h)
+}
+
+/// The normal at pixel (`col`, `row`) of the shape (None off the shape).
+#[must_use]
+pub fn shape_normal(shape: CaptureShape, col: usize, row: usize, size: usize) -> Option<Vec3> {
+    match shape {
+        CaptureShape::Sphere => sphere_normal(col, row, size),
+        CaptureShape::Ridges => {
+            let (_, slope) = ridge(col, size);
+            Some(Vec3::new(-slope, 0.0, 1.0).normalize())
+        }
+    }
+}
+
+/// The shape's height map in pixel units (zero for the sphere, which casts no
+/// shadow on itself under these lights).
+#[must_use]
+pub fn shape_heights(shape: CaptureShape, size: usize) -> Vec<f32> {
+    (0..size * size)
+        .map(|i| match shape {
+            CaptureShape::Sphere => 0.0,
+            CaptureShape::Ridges => ridge(i % size, size).0,
+        })
+        .collect()
 }
 
 fn png16(path: &Path, w: usize, h: usize, channels: usize, data: &[u16]) -> Result<()> {
@@ -124,7 +193,7 @@ pub fn ground_truth(spec: &CaptureSpec) -> SvbrdfMaps {
     let mut validity = vec![0.0; n * n];
     for row in 0..n {
         for col in 0..n {
-            if let Some(nrm) = sphere_normal(col, row, n) {
+            if let Some(nrm) = shape_normal(spec.shape, col, row, n) {
                 maps.normal[row * n + col] = [nrm.x, nrm.y, nrm.z];
                 validity[row * n + col] = 1.0;
             }
@@ -172,6 +241,8 @@ pub fn write_capture(dir: &Path, spec: &CaptureSpec) -> Result<()> {
         .fold(0.0, f32::max);
     let gain = spec.exposure / (max_d * max_i);
     let maps = ground_truth(spec);
+    let heights = shape_heights(spec.shape, n);
+    let field = crate::model::visibility::HeightField::new(&heights, n, 1.0, 1.0);
     let noise_seed = rng.seed();
     let (mut names, mut dirs, mut ints) = (String::new(), String::new(), String::new());
     let mut pixels = vec![0u16; n * n * 3];
@@ -179,12 +250,21 @@ pub fn write_capture(dir: &Path, spec: &CaptureSpec) -> Result<()> {
         for row in 0..n {
             for col in 0..n {
                 let i = row * n + col;
-                let value = match sphere_normal(col, row, n) {
+                let value = match shape_normal(spec.shape, col, row, n) {
                     Some(nrm) => {
                         let frame = LocalFrame::flat(nrm, 0.0);
                         let f = spec.brdf.eval(frame.to_local(l), frame.to_local(Vec3::Z));
                         let cos = nrm.dot(l).max(0.0);
-                        f.map(|fc| std::f32::consts::PI * fc * cos)
+                        // A cast shadow keeps 3 % (light from the lit flanks).
+                        let lit = if !spec.shadows
+                            || spec.shape == CaptureShape::Sphere
+                            || field.visible(col, row, Vec3::new(l.x, -l.y, l.z))
+                        {
+                            1.0
+                        } else {
+                            0.03
+                        };
+                        f.map(|fc| std::f32::consts::PI * fc * cos * lit)
                     }
                     None => [0.0; 3],
                 };
@@ -207,7 +287,7 @@ pub fn write_capture(dir: &Path, spec: &CaptureSpec) -> Result<()> {
     }
     let mask: Vec<u16> = (0..n * n)
         .map(|i| {
-            if sphere_normal(i % n, i / n, n).is_some() {
+            if shape_normal(spec.shape, i % n, i / n, n).is_some() {
                 65535
             } else {
                 0
@@ -235,12 +315,19 @@ pub fn write_capture(dir: &Path, spec: &CaptureSpec) -> Result<()> {
         &rgb,
         &planes(&maps.diffuse),
     )?;
+    crate::io::exr_io::write_planes(
+        &truth.join("height.exr"),
+        n,
+        n,
+        &[crate::io::exr_io::ChannelSpec::float("Y")],
+        std::slice::from_ref(&heights),
+    )?;
     if spec.brdf.as_ward().is_some() {
         let producer = crate::io::maps_folder::Producer {
             method: "ground-truth".into(),
             settings: serde_json::json!({
                 "simulator": "svbrdf-inspector directional capture",
-                "shape": "sphere",
+                "shape": format!("{:?}", spec.shape),
                 "lights": spec.lights,
                 "max_zenith_deg": spec.max_zenith_deg,
                 "noise": spec.noise,

@@ -461,3 +461,23 @@ fn scanner_sets_whose_truth_is_not_ward_keep_their_normals() {
         assert!(e.all.mean_deg.unwrap() < 1.0, "{name}: {e:?}");
     }
 }
+
+#[test]
+fn threads_that_shadow_each_other_keep_their_normals() {
+    use svbrdf_inspector::sim::capture::CaptureShape;
+    let t = TempDir::new("ridges");
+    for (name, brdf) in [("ward", "ward"), ("ggx", "ggx")] {
+        let spec = CaptureSpec {
+            shape: CaptureShape::Ridges,
+            size: 48,
+            brdf: svbrdf_inspector::sim::truth::TruthBrdf::named(brdf).unwrap(),
+            ..CaptureSpec::default()
+        };
+        let (e, _, _) = fit_sphere(&t.path().join(name), &spec);
+        println!("threads with cast shadows, {name}: {e:?}");
+        // Before the Lambertian start dropped cast shadows: 36 degrees at 60-75.
+        for k in 0..3 {
+            assert!(band(&e, k) < 1.0, "{name}, band {k}: {e:?}");
+        }
+    }
+}
