@@ -77,6 +77,10 @@ enum Command {
         /// With --capture ridges: no cast shadows (only attached ones).
         #[arg(long)]
         no_shadows: bool,
+        /// With --capture: shift each image by up to this many pixels against
+        /// the mask and the truth (registration error).
+        #[arg(long, default_value_t = 0.0)]
+        misregister: f32,
         /// With --capture: the lights' largest zenith angle in degrees.
         #[arg(long, default_value_t = 70.0)]
         max_zenith: f32,
@@ -350,15 +354,21 @@ fn capture_command(
     brdf: &str,
     (size, lights, max_zenith): (usize, usize, f32),
     seed: u64,
-    (noise, shadows): (f32, bool),
+    (noise, shadows, misregister): (f32, bool, f32),
 ) -> Result<()> {
     use svbrdf_inspector::io::output::{CAPTURE_FORMAT, OutputKind, OutputOptions, prepare};
     use svbrdf_inspector::sim::capture::{CaptureSpec, write_capture};
     let Some(shape_kind) = svbrdf_inspector::sim::capture::CaptureShape::parse(shape) else {
         bail!("--capture {shape:?}: the shapes are: sphere, ridges");
     };
-    if !(8..=2048).contains(&size) || lights == 0 || !(0.0..90.0).contains(&max_zenith) {
-        bail!("--capture needs --size 8-2048, --lights >= 1 and --max-zenith below 90");
+    if !(8..=2048).contains(&size)
+        || lights == 0
+        || !(0.0..90.0).contains(&max_zenith)
+        || !(0.0..=4.0).contains(&misregister)
+    {
+        bail!(
+            "--capture needs --size 8-2048, --lights >= 1, --max-zenith below 90 and --misregister 0-4 px"
+        );
     }
     let Some(truth) = svbrdf_inspector::sim::truth::TruthBrdf::named(brdf) else {
         bail!(
@@ -375,6 +385,7 @@ fn capture_command(
         seed,
         brdf: truth,
         shadows,
+        misregistration_px: misregister,
         ..CaptureSpec::default()
     };
     let prepared = prepare(out, OutputKind::SimulatedCapture, &OutputOptions::default())?;
@@ -392,6 +403,7 @@ fn capture_command(
             "seed": seed,
             "noise": noise,
             "shadows": shadows,
+            "misregister_px": misregister,
         });
         svbrdf_inspector::io::atomic::write_bytes_atomically(
             &tmp.join(svbrdf_inspector::io::output::SET_MARKER),
@@ -1015,6 +1027,7 @@ fn main() -> Result<()> {
             lights,
             max_zenith,
             no_shadows,
+            misregister,
             brdf,
             saturation,
             led_error,
@@ -1028,7 +1041,7 @@ fn main() -> Result<()> {
                     &brdf,
                     (size, lights, max_zenith),
                     seed,
-                    (noise, !no_shadows),
+                    (noise, !no_shadows, misregister),
                 );
             }
             if size < 8 || materials == 0 {

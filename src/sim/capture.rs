@@ -69,6 +69,9 @@ pub struct CaptureSpec {
     pub seed: u64,
     /// Cast shadows of a height field (the ridges' flanks on each other).
     pub shadows: bool,
+    /// Registration error: each image is shifted by up to this many pixels in
+    /// x and y (a fixed random offset per image) against the mask and the truth.
+    pub misregistration_px: f32,
 }
 
 impl Default for CaptureSpec {
@@ -89,6 +92,7 @@ impl Default for CaptureSpec {
             exposure: 0.5,
             seed: 96,
             shadows: true,
+            misregistration_px: 0.0,
         }
     }
 }
@@ -114,9 +118,14 @@ pub fn light_directions(n: usize, max_zenith_deg: f32) -> Vec<Vec3> {
 /// radius, where a pixel straddles the rim).
 #[must_use]
 pub fn sphere_normal(col: usize, row: usize, size: usize) -> Option<Vec3> {
+    sphere_normal_at(col as f32 + 0.5, row as f32 + 0.5, size)
+}
+
+/// [`sphere_normal`] at image position (`px`, `py`) (pixel centres at k + 0.5).
+fn sphere_normal_at(px: f32, py: f32, size: usize) -> Option<Vec3> {
     let c = size as f32 / 2.0;
-    let x = (col as f32 + 0.5 - c) / c;
-    let y = (c - row as f32 - 0.5) / c;
+    let x = (px - c) / c;
+    let y = (c - py) / c;
     let r2 = x * x + y * y;
     (r2 < 0.985 * 0.985).then(|| Vec3::new(x, y, (1.0 - r2).sqrt()))
 }
@@ -126,9 +135,13 @@ pub fn sphere_normal(col: usize, row: usize, size: usize) -> Option<Vec3> {
 /// cross-section cut where its flank reaches [`RIDGE_FLANK_DEG`] (three threads
 /// across the frame).
 fn ridge(col: usize, size: usize) -> (f32, f32) {
+    ridge_at(col as f32 + 0.5, size)
+}
+
+/// [`ridge`] at image position `x` (pixel centres at k + 0.5).
+fn ridge_at(x: f32, size: usize) -> (f32, f32) {
     let period = (size as f32 / 3.0).max(8.0);
     let r = period / (2.0 * RIDGE_FLANK_DEG.to_radians().sin());
-    let x = col as f32 + 0.5;
     let d = x - period * (x / period).floor() - period / 2.0;
     let h = (r * r - d * d).max(1e-6).sqrt();
     (h, -d / h)
@@ -137,10 +150,15 @@ fn ridge(col: usize, size: usize) -> (f32, f32) {
 /// The normal at pixel (`col`, `row`) of the shape (None off the shape).
 #[must_use]
 pub fn shape_normal(shape: CaptureShape, col: usize, row: usize, size: usize) -> Option<Vec3> {
+    shape_normal_at(shape, col as f32 + 0.5, row as f32 + 0.5, size)
+}
+
+/// The normal at image position (`x`, `y`) (pixel centres at k + 0.5).
+fn shape_normal_at(shape: CaptureShape, x: f32, y: f32, size: usize) -> Option<Vec3> {
     match shape {
-        CaptureShape::Sphere => sphere_normal(col, row, size),
+        CaptureShape::Sphere => sphere_normal_at(x, y, size),
         CaptureShape::Ridges => {
-            let (_, slope) = ridge(col, size);
+            let (_, slope) = ridge_at(x, size);
             Some(Vec3::new(-slope, 0.0, 1.0).normalize())
         }
     }
@@ -246,11 +264,23 @@ pub fn write_capture(dir: &Path, spec: &CaptureSpec) -> Result<()> {
     let noise_seed = rng.seed();
     let (mut names, mut dirs, mut ints) = (String::new(), String::new(), String::new());
     let mut pixels = vec![0u16; n * n * 3];
+    let shifts: Vec<(f32, f32)> = (0..spec.lights)
+        .map(|_| {
+            let m = spec.misregistration_px;
+            if m > 0.0 {
+                (rng.range(-m, m), rng.range(-m, m))
+            } else {
+                (0.0, 0.0)
+            }
+        })
+        .collect();
     for (k, &l) in lights.iter().enumerate() {
+        let (dx, dy) = shifts[k];
         for row in 0..n {
             for col in 0..n {
                 let i = row * n + col;
-                let value = match shape_normal(spec.shape, col, row, n) {
+                let at = (col as f32 + 0.5 + dx, row as f32 + 0.5 + dy);
+                let value = match shape_normal_at(spec.shape, at.0, at.1, n) {
                     Some(nrm) => {
                         let frame = LocalFrame::flat(nrm, 0.0);
                         let f = spec.brdf.eval(frame.to_local(l), frame.to_local(Vec3::Z));
