@@ -315,55 +315,78 @@ fn l2_oracle() -> ReferenceSettings {
 
 #[test]
 fn on_materials_that_are_not_ward_the_fit_explains_its_inputs_as_well_as_l2() {
+    use svbrdf_inspector::sim::capture::CaptureShape;
+    use svbrdf_inspector::sim::truth::TruthBrdf;
     let t = TempDir::new("mismatch");
-    for name in ["ggx-aniso", "sheen"] {
-        let dir = t.path().join(name);
+    // (name, truth, shape, exposure): the threads cast shadows; an exposure of 2
+    // clips every highlight.
+    let cases = [
+        ("ward sphere", "ward", CaptureShape::Sphere, 0.5),
+        ("ggx sphere", "ggx", CaptureShape::Sphere, 0.5),
+        ("ggx-aniso sphere", "ggx-aniso", CaptureShape::Sphere, 0.5),
+        ("sheen sphere", "sheen", CaptureShape::Sphere, 0.5),
+        ("sheen sphere, clipped", "sheen", CaptureShape::Sphere, 2.0),
+        ("ggx threads, shadows", "ggx", CaptureShape::Ridges, 0.5),
+        ("sheen threads, shadows", "sheen", CaptureShape::Ridges, 0.5),
+    ];
+    println!(
+        "{:<24} {:>9} {:>9} {:>9} {:>10} {:>10} {:>10}",
+        "capture", "MAD fit", "MAD L2", "ratio", "normal fit", "normal L2", "a_d MAE"
+    );
+    for (k, (name, brdf, shape, exposure)) in cases.into_iter().enumerate() {
+        let dir = t.path().join(format!("c{k}"));
         std::fs::create_dir_all(&dir).unwrap();
         let spec = CaptureSpec {
+            shape,
             size: 20,
-            brdf: svbrdf_inspector::sim::truth::TruthBrdf::named(name).unwrap(),
+            exposure,
+            brdf: TruthBrdf::named(brdf).unwrap(),
             ..CaptureSpec::default()
         };
         write_capture(&dir, &spec).unwrap();
         let cap = DirectionalCapture::read(&dir, &mut |_| true).unwrap();
         let src = DirectionalSource::new(&cap);
-        let fit = |s: &ReferenceSettings| fit_source(&src, None, s, &|_| true, &|_| {}).unwrap();
-        let fixed = ReferenceSettings {
-            adaptive_scale: false,
-            ..ReferenceSettings::default()
-        };
-        let (m_fixed, _) = fit(&fixed);
-        let (m_adapt, stats) = fit(&ReferenceSettings::default());
-        let (m_oracle, _) = fit(&l2_oracle());
-        let (a, b, o) = (
-            capture_mad(&cap, &m_fixed),
-            capture_mad(&cap, &m_adapt),
-            capture_mad(&cap, &m_oracle),
-        );
-        println!(
-            "{name}: MAD fixed Cauchy scale {a:.5} ({:.3} x L2 oracle), adaptive {b:.5} ({:.3} x; {} of {} pixels adapted), L2 oracle {o:.5}",
-            a / o,
-            b / o,
-            stats.adapted,
-            stats.pixels
-        );
+        let fit = |s: &ReferenceSettings| fit_source(&src, None, s, &|_| true, &|_| {}).unwrap().0;
+        let ours = fit(&ReferenceSettings::default());
+        let oracle = fit(&l2_oracle());
+        let (b, o) = (capture_mad(&cap, &ours), capture_mad(&cap, &oracle));
         let truth = ground_truth(&spec);
-        for (what, m) in [
-            ("fixed", &m_fixed),
-            ("adaptive", &m_adapt),
-            ("L2", &m_oracle),
-        ] {
-            let e = normal_errors(&truth.normal, &m.normal, &cap.mask, m.validity.as_deref());
-            println!(
-                "  {what}: normal error {:.2} deg (bands {:?})",
-                e.all.mean_deg.unwrap(),
-                e.bands
-                    .iter()
-                    .map(|b| b.mean_deg.map(|x| (x * 100.0).round() / 100.0))
-                    .collect::<Vec<_>>()
-            );
+        let ne = |m: &svbrdf_inspector::model::SvbrdfMaps| {
+            normal_errors(&truth.normal, &m.normal, &cap.mask, m.validity.as_deref())
+                .all
+                .mean_deg
+                .unwrap()
+        };
+        let (mut ad, mut n) = (0.0f64, 0);
+        for (i, &m) in cap.mask.iter().enumerate() {
+            if m && ours.is_valid(i) {
+                for c in 0..3 {
+                    ad += f64::from((ours.diffuse[i][c] - truth.diffuse[i][c]).abs());
+                    n += 1;
+                }
+            }
         }
-        assert!(b <= 1.02 * o, "{name}: {b} vs oracle {o}");
+        println!(
+            "{name:<24} {b:>9.5} {o:>9.5} {:>9.3} {:>10.2} {:>10.2} {:>10.4}",
+            b / o,
+            ne(&ours),
+            ne(&oracle),
+            ad / f64::from(n.max(1))
+        );
+        // Goals: where nothing is an outlier, the measurements explained as well
+        // as by the L2 optimum of the same model; where cast shadows are (which
+        // L2 bends the fit to explain, lowering its residuals there), a truer
+        // fit than L2's.
+        if shape == CaptureShape::Ridges {
+            assert!(
+                ne(&ours) < 0.75 * ne(&oracle),
+                "{name}: normal {} vs L2's {}",
+                ne(&ours),
+                ne(&oracle)
+            );
+        } else {
+            assert!(b <= 1.02 * o, "{name}: MAD {b} vs the L2 oracle's {o}");
+        }
     }
 }
 
