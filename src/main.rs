@@ -241,6 +241,11 @@ enum Command {
         /// schedule, e.g. on real scans with --labels reference.
         #[arg(long)]
         init_model: Option<PathBuf>,
+        /// With --fresh-every: the fresh materials are rendered in turn with the
+        /// Ward model, GGX and sheen on GGX, every other one with clipping, LED
+        /// position error and drift (labelled by the maps they came from).
+        #[arg(long, requires = "fresh_every")]
+        fresh_truths: bool,
         /// Replace an earlier output of this program at the output path (never anything else).
         #[arg(long)]
         force: bool,
@@ -770,7 +775,7 @@ fn train_command(
     resume: Option<&Path>,
     labels: &str,
     (patch, learning_rate, render_weight, fresh_every): (usize, f64, f32, usize),
-    init_model: Option<PathBuf>,
+    (init_model, fresh_truths): (Option<PathBuf>, bool),
     force: bool,
 ) -> Result<()> {
     use svbrdf_inspector::io::output::{OutputKind, OutputOptions, prepare};
@@ -802,6 +807,7 @@ fn train_command(
         labels: labels.into(),
         fresh_every,
         init_model,
+        fresh_truths,
         ..TrainSettings::default()
     };
     let t = std::time::Instant::now();
@@ -1134,6 +1140,7 @@ fn main() -> Result<()> {
             render_weight,
             fresh_every,
             init_model,
+            fresh_truths,
             force,
         }) => train_command(
             &set,
@@ -1144,7 +1151,7 @@ fn main() -> Result<()> {
             resume.as_deref(),
             &labels,
             (patch, lr, render_weight, fresh_every),
-            init_model,
+            (init_model, fresh_truths),
             force,
         ),
         Some(Command::Fit {

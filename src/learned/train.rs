@@ -62,6 +62,33 @@ pub struct TrainSettings {
     /// `pixel` name the shipped models. Ignored when resuming a checkpoint.
     #[serde(default)]
     pub init_model: Option<PathBuf>,
+    /// With `fresh_every`: the fresh materials leave the closed loop in turn:
+    /// rendered with the Ward model, then GGX, then sheen on GGX ([`fresh_truth`]),
+    /// every other one with clipping at 2.0, LEDs up to 2 mm off and 3 % drift;
+    /// labelled by the maps they were built from (the Ward equivalent).
+    #[serde(default)]
+    pub fresh_truths: bool,
+}
+
+/// The true BRDF and capture effects of the fresh material of `step` when the
+/// fresh materials leave the loop ([`TrainSettings::fresh_truths`]).
+#[must_use]
+pub fn fresh_truth(settings: &TrainSettings, step: usize) -> crate::sim::ScanSettings {
+    use crate::sim::scanner::ScanTruth;
+    let k = step / settings.fresh_every.max(1);
+    let mut scan = crate::sim::ScanSettings {
+        lls: false,
+        ..crate::sim::ScanSettings::default()
+    };
+    if settings.fresh_truths {
+        scan.truth = [ScanTruth::Ward, ScanTruth::Ggx, ScanTruth::Sheen][k % 3];
+        if k % 2 == 1 {
+            scan.saturation = Some(2.0);
+            scan.led_error_mm = 2.0;
+            scan.drift = 0.03;
+        }
+    }
+    scan
 }
 
 impl Default for TrainSettings {
@@ -79,6 +106,7 @@ impl Default for TrainSettings {
             labels: "ground-truth".into(),
             fresh_every: 0,
             init_model: None,
+            fresh_truths: false,
         }
     }
 }
@@ -637,7 +665,7 @@ fn fresh_material(
     size: usize,
     ckpt: &Path,
 ) -> Result<TrainMaterial> {
-    use crate::sim::{Family, ScanSettings, families, material_seed, scanner};
+    use crate::sim::{Family, families, material_seed, scanner};
     const SALT: u64 = 0xF4E5_A11E_D5E7_0001;
     let family = Family::ALL[(step / settings.fresh_every.max(1)) % Family::ALL.len()];
     let seed = material_seed(settings.seed ^ SALT, step);
@@ -647,10 +675,7 @@ fn fresh_material(
         std::fs::remove_dir_all(&dir)
             .map_err(|e| FormatError::io(&dir, "cannot clear the fresh material's folder", e))?;
     }
-    let scan = ScanSettings {
-        lls: false,
-        ..ScanSettings::default()
-    };
+    let scan = fresh_truth(settings, step);
     scanner::scan_material(&dir, "fresh", family, &maps, seed, &scan, &mut |_| true)?;
     let material = Material::load(
         &dir,
@@ -741,6 +766,31 @@ mod tests {
     use super::*;
 
     /// The rebuild on resume finds exactly the replacements the loop made.
+    #[test]
+    fn fresh_truths_cycle_through_the_families_and_effects() {
+        use crate::sim::scanner::ScanTruth;
+        let mut s = TrainSettings {
+            fresh_every: 10,
+            ..TrainSettings::default()
+        };
+        assert_eq!(fresh_truth(&s, 30).truth, ScanTruth::Ward);
+        s.fresh_truths = true;
+        let t: Vec<_> = (1..=6).map(|k| fresh_truth(&s, 10 * k)).collect();
+        assert_eq!(
+            t.iter().map(|x| x.truth).collect::<Vec<_>>(),
+            [
+                ScanTruth::Ggx,
+                ScanTruth::Sheen,
+                ScanTruth::Ward,
+                ScanTruth::Ggx,
+                ScanTruth::Sheen,
+                ScanTruth::Ward
+            ]
+        );
+        assert!(t[0].saturation.is_some() && t[1].saturation.is_none());
+        assert!(t.iter().all(|x| !x.lls));
+    }
+
     #[test]
     fn last_fresh_step_matches_the_loop() {
         for (every, slots) in [(1, 1), (2, 3), (5, 2), (3, 7)] {
