@@ -506,21 +506,56 @@ fn parse_vec3(s: &str) -> Result<Vec3, String> {
     }
 }
 
+/// Progress on stderr, in order whatever thread reports it: on a terminal one
+/// line updated in place, in a log a line per 10 %.
+struct Progress {
+    label: String,
+    last: std::sync::atomic::AtomicI32,
+    tty: bool,
+}
+
+impl Progress {
+    fn new(label: impl Into<String>) -> Self {
+        use std::io::IsTerminal;
+        Self {
+            label: label.into(),
+            last: std::sync::atomic::AtomicI32::new(-1),
+            tty: std::io::stderr().is_terminal(),
+        }
+    }
+
+    /// Reports `pct` percent (and `detail`); a value at or below one already
+    /// shown is dropped.
+    fn update(&self, pct: i32, detail: &str) {
+        let pct = pct.clamp(0, 100);
+        let step = if self.tty { 1 } else { 10 };
+        let shown = pct / step * step;
+        let before = self
+            .last
+            .fetch_max(shown, std::sync::atomic::Ordering::Relaxed);
+        if shown <= before {
+            return;
+        }
+        if self.tty {
+            eprint!("\r{}: {pct:3}%{detail}", self.label);
+            if pct == 100 {
+                eprintln!();
+            }
+        } else {
+            eprintln!("{}: {shown:3}%{detail}", self.label);
+        }
+    }
+}
+
 fn progress_bar(label: &str) -> impl FnMut(usize, usize, f32) -> bool + '_ {
-    let mut last = -1i32;
+    let p = Progress::new(label);
     move |done, total, f| {
         let pct = if done >= total {
             100
         } else {
             (((done as f32 + f.clamp(0.0, 1.0)) / total.max(1) as f32) * 100.0) as i32
         };
-        if pct != last {
-            last = pct;
-            eprint!("\r{label}: {pct:3}% ({done}/{total})");
-            if done == total {
-                eprintln!();
-            }
-        }
+        p.update(pct, &format!(" ({done}/{total})"));
         true
     }
 }
@@ -674,12 +709,9 @@ fn fit_command(
         None => None,
     };
     let total = source.width() * source.height();
-    let last = std::sync::atomic::AtomicUsize::new(0);
+    let bar = Progress::new(format!("fitting {total} pixels"));
     let progress = |p: svbrdf_inspector::fit::reference::FitProgress| {
-        let pct = p.done * 100 / p.total.max(1);
-        if last.swap(pct, std::sync::atomic::Ordering::Relaxed) != pct {
-            eprint!("\rfitting {total} pixels: {pct:3}%");
-        }
+        bar.update((p.done * 100 / p.total.max(1)) as i32, "");
         true
     };
     let t = std::time::Instant::now();
@@ -692,7 +724,6 @@ fn fit_command(
     )
     .context("cancelled")?;
     let seconds = t.elapsed().as_secs_f64();
-    eprintln!();
     let producer = Producer {
         method: "reference".into(),
         settings: serde_json::json!({
@@ -926,16 +957,12 @@ fn learned_fit_command(
     };
     let load_seconds = t_load.elapsed().as_secs_f64();
     let t = std::time::Instant::now();
-    let last = std::sync::atomic::AtomicUsize::new(0);
+    let bar = Progress::new("learned fit");
     let (maps, stats) = fit_learned(&source, &model, &mut |d, n| {
-        let pct = d * 100 / n.max(1);
-        if last.swap(pct, std::sync::atomic::Ordering::Relaxed) != pct {
-            eprint!("\rlearned fit: {pct:3}%");
-        }
+        bar.update((d * 100 / n.max(1)) as i32, "");
         true
     })?;
     let seconds = t.elapsed().as_secs_f64();
-    eprintln!();
     if let Some(w) = &stats.warning {
         eprintln!("warning: {w}");
     }
@@ -1277,7 +1304,6 @@ fn main() -> Result<()> {
             let report = eval::evaluate_set(&set, &roles, &|d, t, f| {
                 bar.lock().map_or(true, |mut b| b(d, t, f))
             })?;
-            eprintln!();
             println!(
                 "{:<12} {:>12} {:>14} {:>14} {:>14}",
                 "material", "observations", "MAD meas-ref", "MAD meas-lrn", "MAD lrn-ref"

@@ -598,11 +598,14 @@ pub fn fit_learned_tiled(
     } else {
         0.0
     };
-    let mean_tokens = counts.iter().map(|&n| f64::from(n)).sum::<f64>() / (w * h).max(1) as f64;
+    // Over the pixels that have observations: a capture's masked background
+    // (none at all) says nothing about what the model sees where it fits.
+    let observed = counts.iter().filter(|&&n| n > 0).count();
+    let mean_tokens = counts.iter().map(|&n| f64::from(n)).sum::<f64>() / observed.max(1) as f64;
     let (lo, hi) = model.header.training_tokens;
     let warning = (mean_tokens < 0.5 * lo as f64 || mean_tokens > 2.0 * hi as f64).then(|| {
         format!(
-            "{mean_tokens:.0} valid observations per pixel on average, far outside the {lo}..{hi} this model was trained with; expect lower accuracy"
+            "{mean_tokens:.0} valid observations per observed pixel on average, far outside the {lo}..{hi} this model was trained with; expect lower accuracy"
         )
     });
     Ok((
