@@ -11,7 +11,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 /// `format` of the report.
-pub const REPORT_FORMAT: &str = "svbrdf-inspector-report";
+pub const REPORT_FORMAT: &str = crate::io::output::REPORT_FORMAT;
 /// Its version.
 pub const REPORT_VERSION: u32 = 1;
 /// The fit name of the simulator's ground truth.
@@ -250,7 +250,7 @@ const PARAM_PAIRS: [&str; 3] = [
 ];
 
 /// `format` of a normal-error report (`eval --normals`).
-pub const NORMALS_FORMAT: &str = "svbrdf-inspector-normal-errors";
+pub const NORMALS_FORMAT: &str = crate::io::output::NORMALS_FORMAT;
 
 /// A fit's normals against a directional capture's ground truth.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -303,7 +303,7 @@ pub fn evaluate_normals(capture: &Path, fit: &Path, truth: &Path) -> Result<Norm
 }
 
 /// How the CSV's header row starts (how an earlier report table of ours is recognised).
-pub const CSV_HEADER_START: &str = "material,observations,mad_";
+pub const CSV_HEADER_START: &str = crate::io::output::REPORT_CSV_START;
 
 /// The CSV of a report: one row per material, empty cells where a pair is missing.
 #[must_use]

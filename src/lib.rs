@@ -8,10 +8,16 @@
 //!   visibility. Pure f32 maths, no allocation per evaluation, no I/O.
 //! - [`io`]: file formats. The one OpenEXR loader every EXR read goes through, the
 //!   UBOFAB19 scanner layout (channel names, calibration `.mat`, `matXXXX.txt`),
-//!   the f16 observation store, directional-light captures, the maps folder, and
-//!   atomic writes. Typed errors that name the file.
+//!   the f16 observation store, directional-light captures, the maps folder,
+//!   ground-truth normal maps, and the output rules of SPEC 10 (`io::output`:
+//!   what may be written where, locks, atomic replacement and recovery; the
+//!   identifiers outputs are recognised by in `io::markers`). Typed errors that
+//!   name the file; every read bounded by the file's size.
 //! - [`sim`]: the virtual scanner (SPEC 6): a TAC7-like rig, procedural and
-//!   texture-derived material families, shadows, masking, noise, f16 output.
+//!   texture-derived material families, shadows, masking, noise, f16 output;
+//!   truths that are not the fitted model (GGX, Beckmann, sheen), capture
+//!   effects (clipping, LED position error, drift), and directional-light
+//!   captures of steep geometry (a sphere, shadowing threads).
 //! - [`rerender`]: re-renders a fit under measured geometries or a free light on
 //!   the CPU; [`metrics`]: SPEC 5's MAD, RMSE and parameter errors; [`eval`]: the
 //!   report over a test set.

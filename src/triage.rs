@@ -87,6 +87,10 @@ impl Default for Triage {
     }
 }
 
+/// The header row of the exported `triage.csv` (how an earlier export of ours
+/// is recognised).
+pub const CSV_HEADER: &str = crate::io::output::TRIAGE_CSV_HEADER;
+
 impl Triage {
     /// The file of a set folder.
     #[must_use]
@@ -143,9 +147,7 @@ impl Triage {
     #[must_use]
     pub fn to_csv(&self, reports: &[(&MaterialReport, Option<f64>)]) -> String {
         use std::fmt::Write as _;
-        let mut out = String::from(
-            "material,mad_learned_reference,mad_measured_reference,mad_measured_learned,rmse_learned_reference,rmse_measured_reference,rmse_measured_learned,worst_region_score,flag,note\n",
-        );
+        let mut out = String::from(CSV_HEADER);
         let num = |m: &BTreeMap<String, f64>, k: &str| {
             m.get(k).map_or_else(String::new, |v| format!("{v:.6}"))
         };

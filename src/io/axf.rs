@@ -529,11 +529,7 @@ fn write_to(path: &Path, maps: &SvbrdfMaps, id: &str) -> Result<()> {
 pub const PRODUCER_ATTRIBUTE: &str = "svbrdf-inspector.producer";
 
 fn producer_string() -> String {
-    format!(
-        "{} {}",
-        crate::io::output::MARKER,
-        env!("CARGO_PKG_VERSION")
-    )
+    format!("{} {}", super::markers::MARKER, env!("CARGO_PKG_VERSION"))
 }
 
 /// The producer an AxF file of ours records (None for anyone else's, or for

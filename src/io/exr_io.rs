@@ -110,7 +110,7 @@ pub struct PartInfo {
     /// Number of chunks in the offset table.
     pub chunk_count: usize,
     /// The output marker attribute, on images this program rendered
-    /// ([`crate::io::output::EXR_MARKER_ATTRIBUTE`]).
+    /// ([`super::markers::EXR_MARKER_ATTRIBUTE`]).
     pub marker: Option<String>,
 }
 
@@ -262,7 +262,7 @@ fn part_info(h: &Header) -> PartInfo {
         marker: h
             .own_attributes
             .other
-            .get(&Text::from(super::output::EXR_MARKER_ATTRIBUTE))
+            .get(&Text::from(super::markers::EXR_MARKER_ATTRIBUTE))
             .and_then(|v| match v {
                 exr::meta::attribute::AttributeValue::Text(t) => Some(t.to_string()),
                 _ => None,
@@ -645,8 +645,8 @@ fn write_exr_marked(
         );
     if marked {
         header.own_attributes.other.insert(
-            Text::from(super::output::EXR_MARKER_ATTRIBUTE),
-            exr::meta::attribute::AttributeValue::Text(Text::from(super::output::MARKER)),
+            Text::from(super::markers::EXR_MARKER_ATTRIBUTE),
+            exr::meta::attribute::AttributeValue::Text(Text::from(super::markers::MARKER)),
         );
     }
     let mut fill_error: Option<FormatError> = None;

@@ -12,7 +12,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 /// `format` of fit.json.
-pub const FIT_FORMAT: &str = "svbrdf-inspector-fit";
+pub use super::markers::FIT_FORMAT;
 /// The fit.json version this program writes and reads.
 pub const FIT_VERSION: u32 = 1;
 /// The one model variant implemented.

@@ -9,6 +9,7 @@ pub mod error;
 pub mod exr_io;
 pub mod image_name;
 pub mod maps_folder;
+pub mod markers;
 pub mod material_info;
 pub mod matv5;
 pub mod normal_map;

@@ -95,12 +95,7 @@ impl OutputOptions {
     }
 }
 
-/// The marker our PNG (tEXt `Software`) and EXR (string attribute) outputs carry.
-pub const MARKER: &str = "svbrdf-inspector";
-/// The EXR attribute that holds [`MARKER`] on our rendered images.
-pub const EXR_MARKER_ATTRIBUTE: &str = "svbrdfInspectorOutput";
-/// The file in a simulated set's folder that records how it was made.
-pub const SET_MARKER: &str = "simulate.json";
+pub use super::markers::*;
 
 fn refused(path: &Path, reason: impl Into<String>) -> FormatError {
     FormatError::OutputRefused {
@@ -193,10 +188,20 @@ fn our_maps_folder(dir: &Path) -> Option<String> {
     if fs::symlink_metadata(&fit).ok()?.file_type().is_symlink() {
         return None;
     }
-    let json = super::maps_folder::read_fit_json(dir).ok()?;
+    let text = String::from_utf8(head(&fit, 1 << 20)).ok()?;
+    let v: serde_json::Value = serde_json::from_str(&text).ok()?;
+    if v.get("format")?.as_str()? != FIT_FORMAT {
+        return None;
+    }
+    let method = v
+        .pointer("/producer/method")
+        .and_then(|m| m.as_str())
+        .unwrap_or("?");
+    let size = |k: &str| v.get(k).and_then(serde_json::Value::as_u64).unwrap_or(0);
     Some(format!(
-        "a maps folder written by this program ({} fit, {} x {} px)",
-        json.producer.method, json.width, json.height
+        "a maps folder written by this program ({method} fit, {} x {} px)",
+        size("width"),
+        size("height")
     ))
 }
 
@@ -204,10 +209,10 @@ fn our_report(path: &Path) -> Option<String> {
     let text = String::from_utf8(head(path, 64 << 20)).ok()?;
     let v: serde_json::Value = serde_json::from_str(&text).ok()?;
     let format = v.get("format")?.as_str()?;
-    if format == crate::eval::NORMALS_FORMAT {
+    if format == NORMALS_FORMAT {
         return Some("a normal-error report written by this program".into());
     }
-    (format == crate::eval::REPORT_FORMAT).then(|| {
+    (format == REPORT_FORMAT).then(|| {
         format!(
             "a report written by this program ({} materials)",
             v.get("materials")
@@ -235,11 +240,12 @@ fn our_exr(path: &Path) -> bool {
 
 fn our_csv(path: &Path) -> bool {
     let bytes = head(path, 4096);
-    bytes.starts_with(crate::eval::CSV_HEADER_START.as_bytes())
+    bytes.starts_with(REPORT_CSV_START.as_bytes())
+        || bytes.starts_with(TRIAGE_CSV_HEADER.as_bytes())
 }
 
 fn our_model(path: &Path) -> bool {
-    head(path, 64).starts_with(crate::learned::file::MAGIC)
+    head(path, 64).starts_with(MODEL_MAGIC)
 }
 
 fn our_axf(path: &Path) -> Option<String> {
@@ -263,9 +269,6 @@ fn our_capture(dir: &Path) -> Option<String> {
     (marker_format(dir)? == CAPTURE_FORMAT)
         .then(|| "a directional capture simulated by this program".to_string())
 }
-
-/// `format` of a simulated capture's `simulate.json`.
-pub const CAPTURE_FORMAT: &str = "svbrdf-inspector-simulated-capture";
 
 /// If `path` holds an output of this program of `kind`, says what it is.
 #[must_use]

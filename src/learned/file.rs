@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 use std::path::Path;
 
 /// The first bytes of every model file.
-pub const MAGIC: &[u8] = b"svbrdf-net\n";
+pub const MAGIC: &[u8] = crate::io::output::MODEL_MAGIC;
 /// The model file format this program writes and reads.
 pub const MODEL_FORMAT_VERSION: u32 = 4;
 

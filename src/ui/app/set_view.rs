@@ -672,12 +672,18 @@ impl InspectorApp {
             .collect();
         let csv = self.set.triage.to_csv(&rows);
         let path = dir.join("triage.csv");
-        self.set.message = Some(
-            match crate::io::atomic::write_bytes_atomically(&path, csv.as_bytes()) {
-                Ok(()) => format!("Wrote {}", path.display()),
-                Err(e) => format!("Could not export: {e}"),
-            },
-        );
+        // By the output rules: an earlier export of ours is replaced, a
+        // triage.csv of anyone else's never.
+        let written = crate::io::output::prepare(
+            &path,
+            crate::io::output::OutputKind::Report,
+            &crate::io::output::OutputOptions::replace_own(),
+        )
+        .and_then(|p| p.write_files(&[(path.clone(), csv.into_bytes())]));
+        self.set.message = Some(match written {
+            Ok(()) => format!("Wrote {}", path.display()),
+            Err(e) => format!("Could not export: {e}"),
+        });
     }
 
     /// Figure 2: three curves over the materials in `order`.

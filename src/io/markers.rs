@@ -1,0 +1,26 @@
+//! The identifiers this program writes into its outputs and recognises them by
+//! (SPEC 10: by content, never by name). A leaf: the writers (`maps_folder`,
+//! `axf`, `exr_io`, `eval`, `triage`, the model file) and the output rules
+//! ([`super::output`]) both use it, so neither imports the other for it.
+
+/// `format` of a maps folder's fit.json.
+pub const FIT_FORMAT: &str = "svbrdf-inspector-fit";
+/// `format` of an evaluation report (`eval --out`).
+pub const REPORT_FORMAT: &str = "svbrdf-inspector-report";
+/// `format` of a normal-error report (`eval --normals`).
+pub const NORMALS_FORMAT: &str = "svbrdf-inspector-normal-errors";
+/// How a report's CSV header row starts.
+pub const REPORT_CSV_START: &str = "material,observations,mad_";
+/// The header row of the window's `triage.csv` export.
+pub const TRIAGE_CSV_HEADER: &str = "material,mad_learned_reference,mad_measured_reference,mad_measured_learned,rmse_learned_reference,rmse_measured_reference,rmse_measured_learned,worst_region_score,flag,note\n";
+/// The first bytes of every learned-fit model file.
+pub const MODEL_MAGIC: &[u8] = b"svbrdf-net\n";
+
+/// The marker our PNG (tEXt `Software`) and EXR (string attribute) outputs carry.
+pub const MARKER: &str = "svbrdf-inspector";
+/// The EXR attribute that holds [`MARKER`] on our rendered images.
+pub const EXR_MARKER_ATTRIBUTE: &str = "svbrdfInspectorOutput";
+/// The file in a simulated set's (or capture's) folder that records how it was made.
+pub const SET_MARKER: &str = "simulate.json";
+/// `format` of a simulated capture's `simulate.json`.
+pub const CAPTURE_FORMAT: &str = "svbrdf-inspector-simulated-capture";
