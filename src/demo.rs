@@ -86,7 +86,19 @@ pub fn ensure_demo(
             b"svbrdf-inspector demo set\n",
         )?;
         if dir.exists() {
-            // An incomplete earlier attempt: it is ours, replace it.
+            // An incomplete earlier attempt is ours (its simulate.json says so)
+            // and is replaced; a folder of anyone else's under that name never.
+            if crate::io::output::ours(dir, crate::io::output::OutputKind::SimulatedSet).is_none()
+                && std::fs::read_dir(dir).is_ok_and(|mut d| d.next().is_some())
+            {
+                return Err(FormatError::OutputRefused {
+                    path: dir.into(),
+                    reason: format!(
+                        "it holds {}, not a demo set of this program; move it or set SVBRDF_INSPECTOR_DATA",
+                        crate::io::output::describe(dir)
+                    ),
+                });
+            }
             std::fs::remove_dir_all(dir)
                 .map_err(|e| FormatError::io(dir, "cannot remove incomplete demo set", e))?;
         }
