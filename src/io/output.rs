@@ -608,11 +608,18 @@ impl Drop for OutputLock {
 /// Leftovers of earlier runs beside `path`: (file, tag, pid).
 fn leftovers(path: &Path) -> Vec<(PathBuf, String, u32)> {
     let prefix = format!(".{}.", name_of(path));
+    // A writer that itself writes atomically into our temporary leaves
+    // `..NAME.tmp-PID.tmp-PID`: a temporary too.
+    let nested = format!("..{}.tmp-", name_of(path));
     let dir = path.parent().unwrap_or(Path::new("."));
     let mut out = Vec::new();
     for e in fs::read_dir(dir).into_iter().flatten().flatten() {
         let name = e.file_name().to_string_lossy().into_owned();
-        let Some(rest) = name.strip_prefix(&prefix) else {
+        let Some(rest) = name.strip_prefix(&prefix).or_else(|| {
+            name.strip_prefix(&nested)
+                .and_then(|r| r.split_once('.'))
+                .map(|(_, inner)| inner)
+        }) else {
             continue;
         };
         let Some((tag, pid)) = rest.rsplit_once('-') else {
@@ -972,6 +979,9 @@ impl Prepared {
         };
         for (p, _) in files.iter().skip(1) {
             let (_, _) = check(p, self.kind, &opts)?;
+            // The primary's lock covers its group: a killed run's temporaries
+            // of the other files go too.
+            let _ = recover_locked(p)?;
         }
         let mut temps: Vec<PathBuf> = Vec::with_capacity(files.len());
         let result = (|| -> Result<()> {
@@ -1025,4 +1035,44 @@ pub fn png_bytes(width: usize, height: usize, rgb: &[u8]) -> Vec<u8> {
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn nested_and_group_temporaries_of_dead_runs_are_removed() {
+        let dir = std::env::temp_dir().join(format!("svbrdf-output-{}", std::process::id()));
+        let _ = fs::remove_dir_all(&dir);
+        fs::create_dir_all(&dir).unwrap();
+        // A pid no process has: a child that ran and was reaped.
+        let mut child = std::process::Command::new("true").spawn().unwrap();
+        let pid = child.id();
+        child.wait().unwrap();
+        let out = dir.join("fit.axf");
+        fs::write(dir.join(format!("..fit.axf.tmp-{pid}.tmp-{pid}")), b"half").unwrap();
+        fs::write(dir.join(format!(".fit.axf.tmp-{pid}")), b"half").unwrap();
+        fs::write(dir.join("unrelated.txt"), b"mine").unwrap();
+        let notes = recover(&out).unwrap();
+        assert_eq!(notes.len(), 2, "{notes:?}");
+        let left: Vec<_> = fs::read_dir(&dir)
+            .unwrap()
+            .flatten()
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .collect();
+        assert_eq!(left, ["unrelated.txt"]);
+        // A report's group: the CSV's temporary goes when the report is written.
+        let report = dir.join("r.json");
+        fs::write(dir.join(format!(".r.csv.tmp-{pid}")), b"half").unwrap();
+        prepare(&report, OutputKind::Report, &OutputOptions::default())
+            .unwrap()
+            .write_files(&[
+                (report.clone(), b"{}".to_vec()),
+                (dir.join("r.csv"), b"material,observations,mad_x\n".to_vec()),
+            ])
+            .unwrap();
+        assert!(!dir.join(format!(".r.csv.tmp-{pid}")).exists());
+        fs::remove_dir_all(&dir).unwrap();
+    }
 }
