@@ -273,8 +273,7 @@ pub struct NormalsReport {
 pub fn evaluate_normals(capture: &Path, fit: &Path, truth: &Path) -> Result<NormalsReport> {
     // A directional capture has a mask; a scanner material counts every pixel.
     let (width, height, mask) = if capture.join("filenames.txt").is_file() {
-        let cap = crate::io::directional::DirectionalCapture::read(capture, &mut |_| true)?;
-        (cap.width, cap.height, cap.mask)
+        crate::io::directional::DirectionalCapture::read_mask(capture)?
     } else {
         let m = Material::load(capture, LoadOptions::geometry_only(), &mut |_| true)?;
         (m.width, m.height, vec![true; m.width * m.height])

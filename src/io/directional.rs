@@ -181,7 +181,58 @@ fn read_triples(path: &Path) -> Result<Vec<[f32; 3]>> {
         .collect()
 }
 
+/// The valid pixels of a `width` x `height` capture: non-zero in `mask.png`,
+/// every pixel without one.
+fn mask_of(
+    mask_img: Option<&Decoded>,
+    mask_path: &Path,
+    width: usize,
+    height: usize,
+) -> Result<Vec<bool>> {
+    match mask_img {
+        Some(m) if (m.width, m.height) != (width, height) => Err(FormatError::SizeMismatch {
+            path: mask_path.into(),
+            what: "mask".into(),
+            found_width: m.width,
+            found_height: m.height,
+            expected_width: width,
+            expected_height: height,
+        }),
+        Some(m) => Ok((0..width * height)
+            .map(|i| m.data[i * m.channels] > 0.0)
+            .collect()),
+        None => Ok(vec![true; width * height]),
+    }
+}
+
 impl DirectionalCapture {
+    /// The size and mask of a capture folder, without reading its images
+    /// (only the first, for its size): for comparing a fit with ground truth.
+    pub fn read_mask(dir: &Path) -> Result<(usize, usize, Vec<bool>)> {
+        let names = read_lines(&dir.join("filenames.txt"))?;
+        let Some(first) = names.first() else {
+            return Err(FormatError::invalid(
+                dir.join("filenames.txt"),
+                "lists no images",
+            ));
+        };
+        if first.contains("..") || Path::new(first).is_absolute() {
+            return Err(FormatError::invalid(
+                dir.join("filenames.txt"),
+                format!("{first:?} must be a file inside the capture folder"),
+            ));
+        }
+        let img = decode(&dir.join(first))?;
+        let mask_path = dir.join("mask.png");
+        let mask_img = if mask_path.exists() {
+            Some(decode(&mask_path)?)
+        } else {
+            None
+        };
+        let mask = mask_of(mask_img.as_ref(), &mask_path, img.width, img.height)?;
+        Ok((img.width, img.height, mask))
+    }
+
     /// Reads a capture folder. `progress(fraction)` returns false to cancel.
     pub fn read(dir: &Path, progress: &mut dyn FnMut(f32) -> bool) -> Result<Self> {
         let image_names = read_lines(&dir.join("filenames.txt"))?;
@@ -282,22 +333,7 @@ impl DirectionalCapture {
                 });
             }
             if mask.is_empty() {
-                mask = match &mask_img {
-                    Some(m) if (m.width, m.height) != (width, height) => {
-                        return Err(FormatError::SizeMismatch {
-                            path: mask_path,
-                            what: "mask".into(),
-                            found_width: m.width,
-                            found_height: m.height,
-                            expected_width: width,
-                            expected_height: height,
-                        });
-                    }
-                    Some(m) => (0..width * height)
-                        .map(|i| m.data[i * m.channels] > 0.0)
-                        .collect(),
-                    None => vec![true; width * height],
-                };
+                mask = mask_of(mask_img.as_ref(), &mask_path, width, height)?;
             }
             let inten = intensities[k];
             let saturation = img.saturation.unwrap_or(f32::INFINITY);
