@@ -160,7 +160,13 @@ fn h5py_reads_our_file_exactly() {
     let script = r#"
 import sys, json, h5py, numpy as np
 f = h5py.File(sys.argv[1], "r")
-out = {"root": {k: int(v) for k, v in f.attrs.items()}}
+def attr(v):
+    if isinstance(v, bytes):
+        return v.decode()
+    if isinstance(v, str):
+        return v
+    return int(v)
+out = {"root": {k: attr(v) for k, v in f.attrs.items()}}
 m = f["com.xrite.Materials/mat0001"]
 out["material"] = {k: (v.decode() if isinstance(v, bytes) else str(v)) for k, v in m.attrs.items()}
 res = {}
@@ -190,6 +196,14 @@ print(json.dumps(out))
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(v["root"]["axf.version.major"], 1);
+    // Our producer mark (SPEC 10) is a string attribute beside the version numbers.
+    assert!(
+        v["root"]["svbrdf-inspector.producer"]
+            .as_str()
+            .is_some_and(|p| p.starts_with("svbrdf-inspector")),
+        "{}",
+        v["root"]
+    );
     assert_eq!(
         v["material"]["com.xrite.SpecularModel"],
         "com.xrite.WardSpecularModel"
