@@ -16,8 +16,9 @@
 //! - [`sim`]: the virtual scanner (SPEC 6): a TAC7-like rig, procedural and
 //!   texture-derived material families, shadows, masking, noise, f16 output;
 //!   truths that are not the fitted model (GGX, Beckmann, sheen), capture
-//!   effects (clipping, LED position error, drift), and directional-light
-//!   captures of steep geometry (a sphere, shadowing threads).
+//!   effects (clipping, LED position error, drift), steep geometry (ridges with
+//!   80 degree flanks, a dome) in the scanner layout and directional-light
+//!   captures of it (a sphere, shadowing threads, one bounce between them).
 //! - [`rerender`]: re-renders a fit under measured geometries or a free light on
 //!   the CPU; [`metrics`]: SPEC 5's MAD, RMSE and parameter errors; [`eval`]: the
 //!   report over a test set.

@@ -77,6 +77,17 @@ enum Command {
         /// With --capture ridges: no cast shadows (only attached ones).
         #[arg(long)]
         no_shadows: bool,
+        /// With --capture ridges: one bounce of diffuse light between the
+        /// flanks (a lit flank lights its shadowed neighbour) instead of a
+        /// constant 3 % in cast shadows.
+        #[arg(long)]
+        interreflection: bool,
+        /// A scanner set's relief: family (each family's own threads, grain or
+        /// brushing), ridges (threads whose flanks reach 80 degrees and shadow
+        /// each other) or dome (a hemisphere on the sample: every normal up to
+        /// the rim); the reflectance maps stay the family's.
+        #[arg(long, default_value = "family")]
+        geometry: String,
         /// With --capture: shift each image by up to this many pixels against
         /// the mask and the truth (registration error).
         #[arg(long, default_value_t = 0.0)]
@@ -359,7 +370,7 @@ fn capture_command(
     brdf: &str,
     (size, lights, max_zenith): (usize, usize, f32),
     seed: u64,
-    (noise, shadows, misregister): (f32, bool, f32),
+    (noise, shadows, misregister, interreflection): (f32, bool, f32, bool),
 ) -> Result<()> {
     use svbrdf_inspector::io::output::{CAPTURE_FORMAT, OutputKind, OutputOptions, prepare};
     use svbrdf_inspector::sim::capture::{CaptureSpec, write_capture};
@@ -391,6 +402,7 @@ fn capture_command(
         brdf: truth,
         shadows,
         misregistration_px: misregister,
+        interreflection,
         ..CaptureSpec::default()
     };
     let prepared = prepare(out, OutputKind::SimulatedCapture, &OutputOptions::default())?;
@@ -409,6 +421,7 @@ fn capture_command(
             "noise": noise,
             "shadows": shadows,
             "misregister_px": misregister,
+            "interreflection": interreflection,
         });
         svbrdf_inspector::io::atomic::write_bytes_atomically(
             &tmp.join(svbrdf_inspector::io::output::SET_MARKER),
@@ -1060,7 +1073,9 @@ fn main() -> Result<()> {
             lights,
             max_zenith,
             no_shadows,
+            interreflection,
             misregister,
+            geometry,
             brdf,
             saturation,
             led_error,
@@ -1074,12 +1089,19 @@ fn main() -> Result<()> {
                     &brdf,
                     (size, lights, max_zenith),
                     seed,
-                    (noise, !no_shadows, misregister),
+                    (noise, !no_shadows, misregister, interreflection),
                 );
             }
             if size < 8 || materials == 0 {
                 bail!("--size must be at least 8 and --materials at least 1");
             }
+            let Some(geometry_kind) = svbrdf_inspector::sim::steep::Geometry::parse(&geometry)
+            else {
+                bail!(
+                    "--geometry {geometry:?}: expected one of {}",
+                    svbrdf_inspector::sim::steep::Geometry::NAMES.join(", ")
+                );
+            };
             let Some(truth) = svbrdf_inspector::sim::scanner::ScanTruth::parse(&brdf) else {
                 bail!("--brdf {brdf:?}: a scanner set takes ward, ggx or sheen");
             };
@@ -1102,6 +1124,7 @@ fn main() -> Result<()> {
                     drift,
                     ..ScanSettings::default()
                 },
+                geometry: geometry_kind,
             };
             let prepared = prepare(&out, OutputKind::SimulatedSet, &OutputOptions::default())?;
             print_notes(&prepared.notes);

@@ -43,8 +43,7 @@ impl CaptureShape {
     }
 }
 
-/// The ridges' steepest flank in degrees.
-pub const RIDGE_FLANK_DEG: f32 = 80.0;
+pub use super::steep::RIDGE_FLANK_DEG;
 
 /// What to simulate.
 #[derive(Clone, Debug, PartialEq)]
@@ -72,6 +71,10 @@ pub struct CaptureSpec {
     /// Registration error: each image is shifted by up to this many pixels in
     /// x and y (a fixed random offset per image) against the mask and the truth.
     pub misregistration_px: f32,
+    /// One bounce of diffuse light between the ridges' flanks ([`RidgeBounce`]):
+    /// the light a lit flank sends into the groove, which lights its shadowed
+    /// neighbour. Without it a cast shadow keeps a constant 3 %.
+    pub interreflection: bool,
 }
 
 impl Default for CaptureSpec {
@@ -93,6 +96,7 @@ impl Default for CaptureSpec {
             seed: 96,
             shadows: true,
             misregistration_px: 0.0,
+            interreflection: false,
         }
     }
 }
@@ -140,11 +144,130 @@ fn ridge(col: usize, size: usize) -> (f32, f32) {
 
 /// [`ridge`] at image position `x` (pixel centres at k + 0.5).
 fn ridge_at(x: f32, size: usize) -> (f32, f32) {
-    let period = (size as f32 / 3.0).max(8.0);
-    let r = period / (2.0 * RIDGE_FLANK_DEG.to_radians().sin());
-    let d = x - period * (x / period).floor() - period / 2.0;
-    let h = (r * r - d * d).max(1e-6).sqrt();
-    (h, -d / h)
+    super::steep::ridge(x, ridge_period(size))
+}
+
+/// Whether the ridges' point above image position `x` sees the distant light
+/// `l` (the profile is the same along y, so the ray's shadow is decided in the
+/// x-z plane): marched in quarter pixels until the ray clears the ridges' tops.
+fn ridge_lit(x: f32, size: usize, l: Vec3) -> bool {
+    if l.z <= 0.0 {
+        return false;
+    }
+    if l.x.abs() < 1e-6 {
+        return true;
+    }
+    let (h0, _) = ridge_at(x, size);
+    let top = ridge_at(ridge_period(size) * 0.5, size).0;
+    let rise = l.z / l.x.abs();
+    let step = 0.25f32;
+    let mut t = step;
+    loop {
+        let z = h0 + 1e-3 + rise * t;
+        if z >= top {
+            return true;
+        }
+        if ridge_at(x + l.x.signum() * t, size).0 > z {
+            return false;
+        }
+        t += step;
+    }
+}
+
+fn ridge_period(size: usize) -> f32 {
+    (size as f32 / 3.0).max(8.0)
+}
+
+/// One bounce of diffuse light between the ridges' flanks.
+///
+/// The ridges are the same along y, so light is exchanged between strips of
+/// the profile: a strip `q` of albedo a_d(q) under irradiance E(q) leaves with
+/// radiosity a_d(q) E(q), and the strip `p` receives from it
+/// `E2(p) = sum_q a_d(q) E(q) F(p <- q)`, F the form factor between infinite
+/// strips where they see each other (`cos(t_p) cos(t_q) / (2 r) ds_q` for a
+/// narrow strip; computed exactly for each one-pixel segment of the profile,
+/// whose flanks are up to six pixels long). The receiving
+/// point reflects `E2` diffusely: its reflectance factor gains `a_d(p) E2(p)`.
+/// Only the diffuse part bounces (a glossy lobe's share is ignored), and only
+/// once (the next bounce is smaller by another factor of a_d times the form
+/// factor).
+#[derive(Clone, Debug)]
+pub struct RidgeBounce {
+    /// Per column: the strips it sees, as (x, form factor, normal).
+    pub seen: Vec<Vec<(f32, f32, Vec3)>>,
+}
+
+impl RidgeBounce {
+    /// The kernel of a `size`-pixel ridges capture (strips one pixel wide in
+    /// x, within one period either side, wrapping periodically like the ridges).
+    #[must_use]
+    pub fn new(size: usize) -> Self {
+        let period = ridge_period(size);
+        let reach = period.ceil() as i32;
+        let normal = |slope: f32| Vec3::new(-slope, 0.0, 1.0).normalize();
+        let seen = (0..size)
+            .map(|col| {
+                let xp = col as f32 + 0.5;
+                let (hp, sp) = ridge_at(xp, size);
+                let np = normal(sp);
+                let mut out = Vec::new();
+                for k in -reach..=reach {
+                    if k == 0 {
+                        continue;
+                    }
+                    let xq = xp + k as f32;
+                    let (hq, sq) = ridge_at(xq, size);
+                    let nq = normal(sq);
+                    let d = Vec3::new(xq - xp, 0.0, hq - hp);
+                    let r = d.dot(d).sqrt();
+                    let (cp, cq) = (np.dot(d) / r, -nq.dot(d) / r);
+                    if cp <= 0.0 || cq <= 0.0 {
+                        continue;
+                    }
+                    // The segment between them must pass above the profile.
+                    let steps = (r * 4.0).ceil() as usize;
+                    let blocked = (1..steps).any(|s| {
+                        let t = s as f32 / steps as f32;
+                        ridge_at(xp + t * d.x, size).0 > hp + t * d.z + 1e-3
+                    });
+                    if blocked {
+                        continue;
+                    }
+                    // The exact form factor of the strip's segment of the
+                    // profile seen from p: (sin a - sin b) / 2, the angles of
+                    // its ends from p's normal (an end behind p's tangent
+                    // plane counts as 90 degrees).
+                    let tp = Vec3::new(1.0, 0.0, sp).normalize();
+                    let sin_of = |x: f32| {
+                        let e = Vec3::new(x - xp, 0.0, ridge_at(x, size).0 - hp).normalize();
+                        let st = e.dot(tp);
+                        if e.dot(np) > 0.0 { st } else { st.signum() }
+                    };
+                    let f = 0.5 * (sin_of(xq + 0.5) - sin_of(xq - 0.5)).abs();
+                    out.push((xq, f, nq));
+                }
+                out
+            })
+            .collect();
+        Self { seen }
+    }
+
+    /// The irradiance column `col` receives from one bounce of the distant
+    /// light `l` (unit strength), per unit albedo of the sending strips.
+    #[must_use]
+    pub fn irradiance(&self, col: usize, size: usize, l: Vec3) -> f32 {
+        self.seen[col]
+            .iter()
+            .map(|&(xq, g, nq)| {
+                let e = nq.dot(l).max(0.0);
+                if e > 0.0 && ridge_lit(xq, size, l) {
+                    g * e
+                } else {
+                    0.0
+                }
+            })
+            .sum()
+    }
 }
 
 /// The normal at pixel (`col`, `row`) of the shape (None off the shape).
@@ -261,6 +384,9 @@ pub fn write_capture(dir: &Path, spec: &CaptureSpec) -> Result<()> {
     let maps = ground_truth(spec);
     let heights = shape_heights(spec.shape, n);
     let field = crate::model::visibility::HeightField::new(&heights, n, 1.0, 1.0);
+    let bounce =
+        (spec.interreflection && spec.shape == CaptureShape::Ridges).then(|| RidgeBounce::new(n));
+    let albedo = spec.brdf.diffuse();
     let noise_seed = rng.seed();
     let (mut names, mut dirs, mut ints) = (String::new(), String::new(), String::new());
     let mut pixels = vec![0u16; n * n * 3];
@@ -276,6 +402,11 @@ pub fn write_capture(dir: &Path, spec: &CaptureSpec) -> Result<()> {
         .collect();
     for (k, &l) in lights.iter().enumerate() {
         let (dx, dy) = shifts[k];
+        // The light the ridges send each other (the same for every row).
+        let bounced: Vec<f32> = match &bounce {
+            Some(b) => (0..n).map(|col| b.irradiance(col, n, l)).collect(),
+            None => Vec::new(),
+        };
         for row in 0..n {
             for col in 0..n {
                 let i = row * n + col;
@@ -285,16 +416,24 @@ pub fn write_capture(dir: &Path, spec: &CaptureSpec) -> Result<()> {
                         let frame = LocalFrame::flat(nrm, 0.0);
                         let f = spec.brdf.eval(frame.to_local(l), frame.to_local(Vec3::Z));
                         let cos = nrm.dot(l).max(0.0);
-                        // A cast shadow keeps 3 % (light from the lit flanks).
+                        // A cast shadow keeps 3 % (light from the lit flanks),
+                        // or what one bounce between the flanks brings.
                         let lit = if !spec.shadows
                             || spec.shape == CaptureShape::Sphere
                             || field.visible(col, row, Vec3::new(l.x, -l.y, l.z))
                         {
                             1.0
+                        } else if bounce.is_some() {
+                            0.0
                         } else {
                             0.03
                         };
-                        f.map(|fc| std::f32::consts::PI * fc * cos * lit)
+                        let e2 = bounced.get(col).copied().unwrap_or(0.0);
+                        let mut v = f.map(|fc| std::f32::consts::PI * fc * cos * lit);
+                        for c in 0..3 {
+                            v[c] += albedo[c] * albedo[c] * e2;
+                        }
+                        v
                     }
                     None => [0.0; 3],
                 };
@@ -362,10 +501,123 @@ pub fn write_capture(dir: &Path, spec: &CaptureSpec) -> Result<()> {
                 "max_zenith_deg": spec.max_zenith_deg,
                 "noise": spec.noise,
                 "seed": spec.seed,
+                "interreflection": spec.interreflection,
             }),
             seconds: 0.0,
         };
         crate::io::maps_folder::write_fit(&dir.join("fits/ground-truth"), &maps, &producer)?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_bounce_kernel_is_reciprocal_and_sees_at_most_the_whole_hemisphere() {
+        let n = 96;
+        let b = RidgeBounce::new(n);
+        let ds = |x: f32| {
+            let (_, s) = ridge_at(x, n);
+            (1.0 + s * s).sqrt()
+        };
+        let period = ridge_period(n);
+        let mut pairs = 0;
+        let mut mismatch = Vec::new();
+        for (col, seen) in b.seen.iter().enumerate() {
+            let total: f32 = seen.iter().map(|s| s.1).sum();
+            // Form factors of what a strip sees add up to at most 1 (the rest
+            // is sky).
+            assert!((0.0..=1.0 + 1e-4).contains(&total), "column {col}: {total}");
+            let xp = col as f32 + 0.5;
+            for &(xq, w, _) in seen {
+                let q = (xq - 0.5).round();
+                if !(0.0..n as f32).contains(&q) {
+                    continue;
+                }
+                let back = b.seen[q as usize]
+                    .iter()
+                    .find(|s| (s.0 - xp).abs() < 1e-3)
+                    .unwrap_or_else(|| panic!("{xq} sees {xp} but not the other way"));
+                // Reciprocity: F(p <- q) / ds_q == F(q <- p) / ds_p, for strips
+                // far enough apart to be narrow.
+                let r = (xq - xp).hypot(ridge_at(xq, n).0 - ridge_at(xp, n).0);
+                if r > 4.0 * ds(xq).max(ds(xp)) && w > 1e-3 {
+                    let (a, c) = (w / ds(xq), back.1 / ds(xp));
+                    let off = (a - c).abs() / a.max(c);
+                    assert!(off < 0.25, "{xp} {xq}: {a} vs {c}");
+                    mismatch.push(off);
+                    pairs += 1;
+                }
+            }
+        }
+        assert!(pairs > n / 2, "{pairs}");
+        // Curved strips with a visibility test at their centre: reciprocal to a
+        // few per cent (the largest where a strip is half hidden).
+        mismatch.sort_by(f32::total_cmp);
+        assert!(mismatch[mismatch.len() / 2] < 0.03, "{mismatch:?}");
+        // A ridge's top sees only sky; the strip beside a groove sees mostly
+        // the opposite flank (the flanks meet at 2 x 10 degrees).
+        let top = (period * 0.5) as usize;
+        assert!(b.seen[top].iter().map(|s| s.1).sum::<f32>() < 0.02);
+        let groove: f32 = b.seen[0].iter().map(|s| s.1).sum();
+        assert!(groove > 0.5, "{groove}");
+    }
+
+    #[test]
+    fn the_profile_shadow_agrees_with_the_height_field() {
+        let n = 64;
+        let heights = shape_heights(CaptureShape::Ridges, n);
+        let field = crate::model::visibility::HeightField::new(&heights, n, 1.0, 1.0);
+        let (mut agree, mut total) = (0, 0);
+        for l in light_directions(48, 80.0) {
+            for col in 2..n - 2 {
+                let a = ridge_lit(col as f32 + 0.5, n, l);
+                let b = field.visible(col, n / 2, Vec3::new(l.x, -l.y, l.z));
+                agree += usize::from(a == b);
+                total += 1;
+            }
+        }
+        // They differ only where the height field's bilinear profile grazes.
+        assert!(agree as f32 > 0.97 * total as f32, "{agree} of {total}");
+    }
+
+    #[test]
+    fn interreflection_lights_the_grooves_and_leaves_the_tops() {
+        let t = std::env::temp_dir().join(format!("capture-bounce-{}", std::process::id()));
+        let read = |bounce: bool| {
+            let _ = std::fs::remove_dir_all(&t);
+            std::fs::create_dir_all(&t).unwrap();
+            let spec = CaptureSpec {
+                shape: CaptureShape::Ridges,
+                size: 48,
+                lights: 12,
+                noise: 0.0,
+                interreflection: bounce,
+                ..CaptureSpec::default()
+            };
+            write_capture(&t, &spec).unwrap();
+            let png = std::fs::read(t.join("000.png")).unwrap();
+            let mut dec = png::Decoder::new(std::io::Cursor::new(png))
+                .read_info()
+                .unwrap();
+            let mut buf = vec![0; dec.output_buffer_size().unwrap()];
+            dec.next_frame(&mut buf).unwrap();
+            buf.chunks(2)
+                .map(|b| f32::from(u16::from_be_bytes([b[0], b[1]])))
+                .collect::<Vec<_>>()
+        };
+        let (plain, bounced) = (read(false), read(true));
+        let _ = std::fs::remove_dir_all(&t);
+        let at = |v: &[f32], col: usize| v[(24 * 48 + col) * 3];
+        // Column 0 is beside a groove (brighter), the ridge's top is unchanged.
+        assert!(
+            at(&bounced, 0) > at(&plain, 0) * 1.05,
+            "{} {}",
+            at(&bounced, 0),
+            at(&plain, 0)
+        );
+        assert!((at(&bounced, 8) - at(&plain, 8)).abs() <= 0.01 * at(&plain, 8) + 2.0);
+    }
 }

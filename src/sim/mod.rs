@@ -7,6 +7,7 @@ pub mod families;
 pub mod rig;
 pub mod rng;
 pub mod scanner;
+pub mod steep;
 pub mod texture_sets;
 pub mod truth;
 
@@ -26,6 +27,8 @@ pub struct SetSpec {
     pub seed: u64,
     /// Scanner settings.
     pub settings: ScanSettings,
+    /// The materials' relief: their family's, or steep geometry in its place.
+    pub geometry: steep::Geometry,
 }
 
 impl Default for SetSpec {
@@ -35,6 +38,7 @@ impl Default for SetSpec {
             size: 128,
             seed: 2019,
             settings: ScanSettings::default(),
+            geometry: steep::Geometry::Family,
         }
     }
 }
@@ -54,12 +58,18 @@ pub fn material_seed(seed: u64, index: usize) -> u64 {
 /// What `simulate.json` records: the settings that decide a material's bytes
 /// (the number of materials is not among them: a rerun may add more).
 fn set_marker(spec: &SetSpec) -> serde_json::Value {
-    serde_json::json!({
+    let mut marker = serde_json::json!({
         "format": "svbrdf-inspector-simulated-set",
         "size": spec.size,
         "seed": spec.seed,
         "settings": format!("{:?}", spec.settings),
-    })
+    });
+    // Recorded only where it is not the family's, so sets simulated before the
+    // option existed still resume.
+    if spec.geometry != steep::Geometry::Family {
+        marker["geometry"] = format!("{:?}", spec.geometry).into();
+    }
+    marker
 }
 
 /// Simulates a whole set into `out/matNNNN/`; `progress(done, total, fraction)`
@@ -111,7 +121,8 @@ pub fn simulate_set(
         let _ = std::fs::remove_dir_all(&tmp);
         let family = family_of(k);
         let seed = material_seed(spec.seed, k);
-        let maps = families::generate(family, spec.size, seed);
+        let mut maps = families::generate(family, spec.size, seed);
+        steep::apply(&mut maps, spec.geometry);
         let built =
             scanner::scan_material(&tmp, &id, family, &maps, seed, &spec.settings, &mut |f| {
                 progress(k, spec.materials, f)

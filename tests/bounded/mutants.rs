@@ -204,6 +204,7 @@ fn material(dir: &Path) -> PathBuf {
             lls: false,
             ..ScanSettings::default()
         },
+        ..SetSpec::default()
     };
     simulate_set(&dir.join("set"), &spec, &mut |_, _, _| true).unwrap()[0].clone()
 }

@@ -455,6 +455,7 @@ fn scanner_sets_whose_truth_is_not_ward_keep_their_normals() {
             size: 16,
             seed: 4,
             settings: settings.clone(),
+            ..SetSpec::default()
         };
         let d = simulate_set(&dir, &spec, &mut |_, _, _| true).unwrap()[0].clone();
         assert!(
@@ -501,6 +502,71 @@ fn threads_that_shadow_each_other_keep_their_normals() {
         // Before the Lambertian start dropped cast shadows: 36 degrees at 60-75.
         for k in 0..3 {
             assert!(band(&e, k) < 1.0, "{name}, band {k}: {e:?}");
+        }
+    }
+}
+
+#[test]
+fn inter_reflection_between_threads_is_measured_and_bounded() {
+    use svbrdf_inspector::sim::capture::CaptureShape;
+    let t = TempDir::new("ridges-bounce");
+    let spec = CaptureSpec {
+        shape: CaptureShape::Ridges,
+        size: 48,
+        interreflection: true,
+        ..CaptureSpec::default()
+    };
+    let (e, _, _) = fit_sphere(t.path(), &spec);
+    println!("threads with one bounce between them, ward: {e:?}");
+    // The ridges' tops see no other thread and keep their normals. The fit does
+    // not model the bounce, which biases the flanks (64 px, closing note: 7.0
+    // degrees at 30-60 and 31 at 60-75, against 0.06 and 0.2 without it); the
+    // bounds fail CI if that gets worse.
+    assert!(band(&e, 0) < 1.0, "tops: {e:?}");
+    assert!(band(&e, 1) < 12.0, "flanks: {e:?}");
+    assert!(e.all.mean_deg.unwrap() < 12.0, "{e:?}");
+}
+
+#[test]
+fn steep_scanner_geometry_keeps_its_normals_to_the_rim() {
+    use svbrdf_inspector::fit::observations::ScannerSource;
+    use svbrdf_inspector::io::maps_folder::read_fit;
+    use svbrdf_inspector::io::ubofab::{LoadOptions, Material};
+    use svbrdf_inspector::sim::scanner::ScanSettings;
+    use svbrdf_inspector::sim::steep::Geometry;
+    use svbrdf_inspector::sim::{SetSpec, simulate_set};
+    let t = TempDir::new("steep-scanner");
+    // The ridges need 64 px for pixel centres on their flanks beyond 75 degrees.
+    for (geometry, n) in [(Geometry::Ridges, 64), (Geometry::Dome, 32)] {
+        let spec = SetSpec {
+            materials: 1,
+            size: n,
+            seed: 9,
+            settings: ScanSettings {
+                lls: false,
+                ..ScanSettings::default()
+            },
+            geometry,
+        };
+        let dir = t.path().join(format!("{geometry:?}"));
+        let d = simulate_set(&dir, &spec, &mut |_, _, _| true).unwrap()[0].clone();
+        let (truth, _) = read_fit(&d.join("fits/ground-truth")).unwrap();
+        let m = Material::load(&d, LoadOptions::default(), &mut |_| true).unwrap();
+        let (fit, _) = fit_source(
+            &ScannerSource::new(&m),
+            None,
+            &ReferenceSettings::default(),
+            &|_| true,
+            &|_| {},
+        )
+        .unwrap();
+        let mask = vec![true; n * n];
+        let e = normal_errors(&truth.normal, &fit.normal, &mask, fit.validity.as_deref());
+        println!("scanner, {geometry:?}, Ward truth: {e:?}");
+        assert!(e.bands[3].pixels > 0, "{geometry:?}: nothing steep: {e:?}");
+        // 64 px (closing note): at most 0.09 degrees in any band.
+        for k in 0..4 {
+            assert!(band(&e, k) < 1.0, "{geometry:?}, band {k}: {e:?}");
         }
     }
 }

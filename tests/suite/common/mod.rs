@@ -47,6 +47,7 @@ pub fn simulate(
             lls,
             ..ScanSettings::default()
         },
+        ..SetSpec::default()
     };
     simulate_set(dir, &spec, &mut |_, _, _| true).unwrap()
 }
