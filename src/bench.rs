@@ -353,7 +353,8 @@ fn learned_rows(
 /// under a measured observation, a second fit) each `size` x `size` pixels at
 /// one texel per pixel, off screen, waiting for the GPU after every frame.
 fn gpu_rows(rows: &mut Vec<Row>) {
-    use crate::gpu::{self, ErrorMeasure, Lighting, PanelSpec, Renderer, Show, Target, Tone};
+    use crate::gpu::{self, ErrorMeasure, PanelSpec, Renderer, Show, Target, Tone};
+    use crate::model::Lighting;
     let state = match gpu::headless() {
         Ok(s) => s,
         Err(e) => {
@@ -392,7 +393,7 @@ fn gpu_rows(rows: &mut Vec<Row>) {
         let targets: Vec<Target> = (0..3)
             .map(|_| Target::new(device, size as u32, size as u32, format))
             .collect();
-        let o = crate::rerender::Observation {
+        let o = crate::model::Observation {
             led_mm: crate::model::Vec3::new(250.0, 120.0, 500.0),
             camera_mm: crate::model::Vec3::new(0.0, -150.0, 600.0),
             weights: crate::model::measurement::LUMINANCE_WEIGHTS,

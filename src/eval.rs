@@ -79,11 +79,11 @@ fn load_fit(
     h: usize,
     problems: &mut Vec<String>,
 ) -> Option<SvbrdfMaps> {
-    let fit_dir = crate::io::axf::fit_path(dir, name);
+    let fit_dir = crate::io::fits::fit_path(dir, name);
     if !fit_dir.join("fit.json").exists() && !fit_dir.is_file() {
         return None;
     }
-    match crate::io::axf::read_any_fit(&fit_dir) {
+    match crate::io::fits::read_any_fit(&fit_dir) {
         Ok(m) if m.width == w && m.height == h => Some(m),
         Ok(m) => {
             problems.push(format!(
@@ -278,7 +278,7 @@ pub fn evaluate_normals(capture: &Path, fit: &Path, truth: &Path) -> Result<Norm
         let m = Material::load(capture, LoadOptions::geometry_only(), &mut |_| true)?;
         (m.width, m.height, vec![true; m.width * m.height])
     };
-    let maps = crate::io::axf::read_any_fit(fit)?;
+    let maps = crate::io::fits::read_any_fit(fit)?;
     if (maps.width, maps.height) != (width, height) {
         return Err(FormatError::SizeMismatch {
             path: fit.into(),

@@ -5,7 +5,7 @@
 //! JSON files, written atomically; an unreadable entry is a miss.
 
 use crate::eval::{FitRoles, MaterialReport};
-use crate::io::axf::fit_path;
+use crate::io::fits::fit_path;
 use serde::{Deserialize, Serialize};
 use std::hash::{Hash, Hasher};
 use std::path::{Path, PathBuf};

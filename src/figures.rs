@@ -6,6 +6,9 @@
 
 use crate::eval::Report;
 use crate::io::error::{FormatError, Result};
+use crate::io::fits::{fit_path, read_any_fit};
+use crate::io::ubofab::{LoadOptions, Material};
+use crate::rerender;
 use std::collections::HashMap;
 use std::path::Path;
 
@@ -310,6 +313,68 @@ pub fn figure3_png(report: &Report, crops: &[Vec<egui::ColorImage>]) -> Vec<u8> 
     })
 }
 
+/// The overview crop size (pixels).
+const THUMB: usize = 64;
+
+fn crop(values: &[f32], w: usize, h: usize, exposure: f32) -> egui::ColorImage {
+    let (cw, ch) = (w.min(THUMB), h.min(THUMB));
+    let (x0, y0) = ((w - cw) / 2, (h - ch) / 2);
+    let mut rgb = Vec::with_capacity(cw * ch * 3);
+    for y in y0..y0 + ch {
+        for x in x0..x0 + cw {
+            let v = values[y * w + x];
+            if v < 0.0 {
+                rgb.extend(rerender::INVALID_SRGB8);
+            } else {
+                rgb.extend(rerender::tonemap_srgb8([v; 3], exposure));
+            }
+        }
+    }
+    egui::ColorImage::from_rgb([cw, ch], &rgb)
+}
+
+/// MEAS, REF and OURS crops (the centre 64 x 64 pixels) of a material under
+/// observation `observation`; fits missing or of another size are left out.
+#[must_use]
+pub fn crops(
+    m: &Material,
+    reference: Option<&crate::model::SvbrdfMaps>,
+    learned: Option<&crate::model::SvbrdfMaps>,
+    observation: usize,
+) -> Vec<(String, egui::ColorImage)> {
+    let obs = rerender::observations(m);
+    let mut thumbs = Vec::new();
+    if let Some(image) = obs.get(observation.min(obs.len().saturating_sub(1))) {
+        let (w, h) = (m.width, m.height);
+        let mut values = vec![0.0; w * h];
+        image.values_into(m, &mut values);
+        thumbs.push(("MEAS".to_string(), crop(&values, w, h, 0.0)));
+        for (title, maps) in [("REF", reference), ("OURS", learned)] {
+            if let Some(maps) = maps.filter(|f| (f.width, f.height) == (w, h)) {
+                rerender::render_observation(maps, &m.xyz_mm, &image.geometry, &mut values);
+                thumbs.push((title.to_string(), crop(&values, w, h, 0.0)));
+            }
+        }
+    }
+    thumbs
+}
+
+/// The MEAS / REF / OURS crops of the material folder `dir` (Figure 3).
+pub fn material_crops(
+    dir: &std::path::Path,
+    roles: &crate::eval::FitRoles,
+    observation: usize,
+) -> Result<Vec<egui::ColorImage>, String> {
+    let m =
+        Material::load(dir, LoadOptions::default(), &mut |_| true).map_err(|e| e.to_string())?;
+    let fit = |name: &str| read_any_fit(&fit_path(dir, name)).ok();
+    let (r, l) = (fit(&roles.reference), fit(&roles.learned));
+    Ok(crops(&m, r.as_ref(), l.as_ref(), observation)
+        .into_iter()
+        .map(|(_, img)| img)
+        .collect())
+}
+
 /// Both figures of a report as files beside it (`REPORT.figure2.png`,
 /// `REPORT.figure3.png`); Figure 3's crops at observation `observation`
 /// (centre 64 x 64 pixels of each material).
@@ -326,7 +391,7 @@ pub fn figure_files(
     let mut crops = Vec::with_capacity(report.materials.len());
     for m in &report.materials {
         crops.push(
-            crate::ui::app::material_crops(&set.join(&m.name), &report.fits, observation)
+            material_crops(&set.join(&m.name), &report.fits, observation)
                 .map_err(|e| FormatError::invalid(set.join(&m.name), e))?,
         );
     }

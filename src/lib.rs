@@ -19,14 +19,28 @@
 //!   effects (clipping, LED position error, drift), steep geometry (ridges with
 //!   80 degree flanks, a dome) in the scanner layout and directional-light
 //!   captures of it (a sphere, shadowing threads, one bounce between them).
-//! - [`rerender`]: re-renders a fit under measured geometries or a free light on
-//!   the CPU; [`metrics`]: SPEC 5's MAD, RMSE and parameter errors; [`eval`]: the
-//!   report over a test set.
+//! - [`rerender`]: re-renders a fit under measured geometries (the measurement
+//!   model) or a free light on the CPU; the reference the GPU renderer and the
+//!   metrics follow.
+//! - [`fit`]: the reference fit (SPEC 4: Lambertian start, lobe search, robust
+//!   Levenberg-Marquardt, colour stage) and the observation sources it and the
+//!   learned fit read (scanner layout, directional captures).
+//! - [`learned`]: the learned fit (SPEC 7): tokens, the set encoder and CNN,
+//!   inference with refinement, training, the model file.
+//! - [`metrics`]: SPEC 5's MAD, RMSE, parameter and normal errors;
+//!   [`ranking`]: where a material fails (heat map, worst regions).
+//! - [`eval`]: the report over a test set; [`eval_cache`]: its per-material
+//!   cache keyed by the inputs; [`triage`]: flags and notes, their CSV.
+//! - [`figures`]: the seed's Figures 2 and 3 as on screen, rasterised on the CPU
+//!   for `eval --out`, and the Figure 3 crops the window shows.
 //! - [`gpu`]: the GPU twin of [`rerender`] for the compare view (WGSL in
 //!   `shaders/`, drawn through egui-wgpu paint callbacks or off screen).
 //! - [`demo`]: the built-in demo set in the user's data directory.
 //! - [`bench`]: the `bench` command's measurements.
 //! - [`ui`]: the eframe application; reads the store, sends commands to workers.
+//!
+//! `tests/suite/architecture.rs` checks the order and that no modules import
+//! each other round a circle.
 
 pub mod bench;
 pub mod demo;

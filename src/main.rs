@@ -4,11 +4,11 @@
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 use std::path::{Path, PathBuf};
-use svbrdf_inspector::io::axf::read_any_fit;
 use svbrdf_inspector::io::exr_io::{self, ChannelSpec};
+use svbrdf_inspector::io::fits::read_any_fit;
 use svbrdf_inspector::io::ubofab::{LoadOptions, Material};
 use svbrdf_inspector::model::Vec3;
-use svbrdf_inspector::rerender::{self, FreeLight};
+use svbrdf_inspector::rerender::{self, MeasuredImage};
 use svbrdf_inspector::sim::{ScanSettings, SetSpec, simulate_set};
 use svbrdf_inspector::{bench, eval, ui};
 
@@ -123,7 +123,9 @@ enum Command {
         /// A measured image: a pan channel, a poly channel, or a poly image name without colour (RGB).
         #[arg(long, conflicts_with = "light", required_unless_present = "light")]
         image: Option<String>,
-        /// A free point light at X,Y,Z mm (radiance, seen from the top camera).
+        /// A free point light at X,Y,Z mm: radiance, irradiance 1 at 500 mm, seen
+        /// from the camera of observation 0 (as the window's free light, which
+        /// opens on it).
         #[arg(long, value_parser = parse_vec3)]
         light: Option<Vec3>,
         /// Output .exr (linear) or .png (exposure, sRGB).
@@ -615,14 +617,16 @@ fn render(
     let (w, h) = (mat.width, mat.height);
     let channels: Vec<Vec<f32>> = if let Some(name) = image {
         let obs = rerender::observations(&mat);
-        if let Some((_, _, o, _)) = obs.iter().find(|(_, _, _, n)| n.to_string() == name) {
+        if let Some(MeasuredImage { geometry: o, .. }) =
+            obs.iter().find(|o| o.name.to_string() == name)
+        {
             let mut img = vec![0.0; w * h];
             rerender::render_observation(&maps, &mat.xyz_mm, o, &mut img);
             vec![img]
         } else {
             let rgb: Vec<_> = obs
                 .iter()
-                .filter(|(_, _, _, n)| n.without_colour().to_string() == name && n.colour.is_some())
+                .filter(|o| o.name.without_colour().to_string() == name && o.name.colour.is_some())
                 .collect();
             if rgb.len() != 3 {
                 bail!(
@@ -631,7 +635,7 @@ fn render(
                 );
             }
             rgb.iter()
-                .map(|(_, _, o, _)| {
+                .map(|MeasuredImage { geometry: o, .. }| {
                     let mut img = vec![0.0; w * h];
                     rerender::render_observation(&maps, &mat.xyz_mm, o, &mut img);
                     img
@@ -640,16 +644,9 @@ fn render(
         }
     } else {
         let light_mm = light.context("--light or --image is required")?;
-        let camera_mm = mat
-            .calibration
-            .rotation(0)
-            .and_then(|r| r.cameras_mm.get(&1).copied())
-            .unwrap_or(Vec3::new(0.0, 0.0, 640.0));
-        let fl = FreeLight {
-            light_mm,
-            camera_mm,
-            reference_distance_mm: light_mm.length().max(1.0),
-        };
+        // The window's rule: seen from the camera of the observation it
+        // opens on (observation 0), irradiance 1 at 500 mm.
+        let fl = rerender::free_light(&rerender::observations(&mat), 0, light_mm);
         let rad = rerender::render_free_light(&maps, &mat.xyz_mm, &fl);
         (0..3).map(|c| rad.iter().map(|p| p[c]).collect()).collect()
     };
@@ -697,7 +694,6 @@ fn fit_command(
     };
     use svbrdf_inspector::fit::reference::fit_source;
     use svbrdf_inspector::io::directional::DirectionalCapture;
-    use svbrdf_inspector::io::maps_folder::{Producer, write_fit_prepared};
     let mut inputs = vec![material.to_path_buf()];
     inputs.extend(init.map(Path::to_path_buf));
     let prepared = prepare_fit_output(out, force, inputs)?;
@@ -727,37 +723,16 @@ fn fit_command(
         bar.update((p.done * 100 / p.total.max(1)) as i32, "");
         true
     };
-    let t = std::time::Instant::now();
-    let (maps, stats) = fit_source(
+    let run = svbrdf_inspector::fit::run::fit_and_write(
+        material,
         source.as_ref(),
-        init_maps.as_ref(),
+        init.zip(init_maps.as_ref()),
         settings,
+        prepared,
         &progress,
         &|_| {},
-    )
-    .context("cancelled")?;
-    let seconds = t.elapsed().as_secs_f64();
-    let producer = Producer {
-        method: "reference".into(),
-        settings: serde_json::json!({
-            "fitter": "svbrdf-inspector reference (Levenberg-Marquardt)",
-            "settings": settings,
-            "init": init.map(|p| p.display().to_string()),
-            "threads": rayon::current_num_threads(),
-            "stats": stats,
-        }),
-        seconds,
-    };
-    if stats.invalid == stats.pixels {
-        bail!(
-            "{}: no pixel can be fitted: the most usable observations any pixel has is {}; the full fit needs {} (--min-observations) and the constrained fit {}; nothing written",
-            material.display(),
-            stats.most_observations,
-            settings.min_observations,
-            svbrdf_inspector::fit::reference::CONSTRAINED_MIN_OBSERVATIONS
-        );
-    }
-    write_fit_prepared(prepared, &maps, &producer)?;
+    )?;
+    let (stats, seconds) = (&run.stats, run.seconds);
     let px = stats.pixels.max(1) as f64;
     println!(
         "loaded in {load_seconds:.2} s; fitted {} pixels ({} invalid, {} constrained: fewer than {} observations) in {seconds:.2} s = {:.0} pixels/s",
@@ -789,7 +764,7 @@ fn fit_command(
         let (cold, cold_stats) =
             fit_source(source.as_ref(), None, settings, &|_| true, &|_| {}).context("cancelled")?;
         let cold_seconds = t.elapsed().as_secs_f64();
-        let moved = svbrdf_inspector::metrics::param_errors(&maps, &cold).context("sizes")?;
+        let moved = svbrdf_inspector::metrics::param_errors(&run.maps, &cold).context("sizes")?;
         println!("{:<8} {:>12} {:>10}", "start", "iterations", "seconds");
         println!("{:<8} {:>12} {:>10.2}", "warm", stats.iterations, seconds);
         println!(

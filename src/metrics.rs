@@ -5,7 +5,7 @@
 use crate::io::observations::is_valid;
 use crate::io::ubofab::Material;
 use crate::model::SvbrdfMaps;
-use crate::rerender::observations;
+use crate::rerender::{MeasuredImage, observations};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -100,7 +100,13 @@ pub fn compare_stacks(
                     continue;
                 }
                 let p = material.xyz_mm[i];
-                for (stack, k, o, _) in &obs {
+                for MeasuredImage {
+                    stack,
+                    index: k,
+                    geometry: o,
+                    ..
+                } in &obs
+                {
                     let m = stack.of(material).get(*k, col, row);
                     if !is_valid(m) {
                         continue;

@@ -14,7 +14,7 @@ use crate::io::observations::is_valid;
 use crate::io::ubofab::Material;
 use crate::metrics::angle_diff_mod_pi;
 use crate::model::SvbrdfMaps;
-use crate::rerender::observations;
+use crate::rerender::{MeasuredImage, observations};
 use rayon::prelude::*;
 
 /// One region of a material.
@@ -89,7 +89,13 @@ pub fn rank_material(
             let (sr, sl) = (reference.surface(i), learned.surface(i));
             let p = material.xyz_mm[i];
             let (mut dep, mut miss, mut count) = (0.0f64, 0.0f64, 0usize);
-            for (stack, k, o, _) in &obs {
+            for MeasuredImage {
+                stack,
+                index: k,
+                geometry: o,
+                ..
+            } in &obs
+            {
                 let m = stack.of(material).get(*k, col, row);
                 if !is_valid(m) {
                     continue;

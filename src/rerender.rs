@@ -6,35 +6,7 @@
 use crate::io::image_name::ImageName;
 use crate::io::ubofab::Material;
 use crate::model::measurement::LUMINANCE_WEIGHTS;
-use crate::model::{SvbrdfMaps, Vec3};
-
-/// The geometry of one measured image (one channel of the stack).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Observation {
-    /// LED position in mm.
-    pub led_mm: Vec3,
-    /// Camera position in mm.
-    pub camera_mm: Vec3,
-    /// RGB-to-grey weights (pan images).
-    pub weights: [f32; 3],
-    /// Colour channel (poly images), or `None` for grey.
-    pub colour: Option<usize>,
-}
-
-impl Observation {
-    /// The predicted value for a pixel at `pos_mm` with surface `s`.
-    #[inline]
-    #[must_use]
-    pub fn predict(&self, s: &crate::model::Surface, pos_mm: Vec3) -> f32 {
-        let l = (self.led_mm - pos_mm).normalize();
-        let v = (self.camera_mm - pos_mm).normalize();
-        let m = s.reflectance_factor(l, v);
-        match self.colour {
-            Some(c) => m[c],
-            None => self.weights[0] * m[0] + self.weights[1] * m[1] + self.weights[2] * m[2],
-        }
-    }
-}
+use crate::model::{FreeLight, Observation, SvbrdfMaps, Vec3};
 
 /// Which stack an observation lives in.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -56,24 +28,52 @@ impl Stack {
     }
 }
 
-/// All point-lit observations of a material: (stack, image index in the stack,
-/// geometry, name), pan first, then every poly channel.
+/// One measured image of a material: where its values are, its geometry and
+/// its name.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MeasuredImage {
+    /// The stack that holds it.
+    pub stack: Stack,
+    /// Its index in the stack (a poly channel counts as one image).
+    pub index: usize,
+    /// Its LED, camera and grey weights or colour channel.
+    pub geometry: Observation,
+    /// Its name (a poly channel's with its colour).
+    pub name: ImageName,
+}
+
+impl MeasuredImage {
+    /// Its values (row-major reflectance factors, `-1` where none) into `out`.
+    pub fn values_into(&self, material: &Material, out: &mut [f32]) {
+        self.stack.of(material).image_into(self.index, out);
+    }
+}
+
+/// The free light at `light_mm` as the window shows it with `images[shown]`
+/// on screen ([`FreeLight::seen_from`] its camera); `render --light` passes
+/// observation 0, the one the window opens on.
 #[must_use]
-pub fn observations(material: &Material) -> Vec<(Stack, usize, Observation, ImageName)> {
+pub fn free_light(images: &[MeasuredImage], shown: usize, light_mm: Vec3) -> FreeLight {
+    FreeLight::seen_from(light_mm, images.get(shown).map(|o| o.geometry.camera_mm))
+}
+
+/// All point-lit images of a material, pan first, then every poly channel.
+#[must_use]
+pub fn observations(material: &Material) -> Vec<MeasuredImage> {
     let mut out = Vec::with_capacity(material.pan.images() + material.poly.images());
     for (k, n) in material.pan_names.iter().enumerate() {
         if let Some((led_mm, camera_mm)) = material.led_and_camera(n) {
-            out.push((
-                Stack::Pan,
-                k,
-                Observation {
+            out.push(MeasuredImage {
+                stack: Stack::Pan,
+                index: k,
+                geometry: Observation {
                     led_mm,
                     camera_mm,
                     weights: material.pan_weights[k],
                     colour: None,
                 },
-                *n,
-            ));
+                name: *n,
+            });
         }
     }
     for (k, n) in material.poly_names.iter().enumerate() {
@@ -89,17 +89,17 @@ pub fn observations(material: &Material) -> Vec<(Stack, usize, Observation, Imag
                     ),
                     ..*n
                 };
-                out.push((
-                    Stack::Poly,
-                    3 * k + c,
-                    Observation {
+                out.push(MeasuredImage {
+                    stack: Stack::Poly,
+                    index: 3 * k + c,
+                    geometry: Observation {
                         led_mm,
                         camera_mm,
                         weights: LUMINANCE_WEIGHTS,
                         colour: Some(c),
                     },
                     name,
-                ));
+                });
             }
         }
     }
@@ -119,18 +119,6 @@ pub fn render_observation(maps: &SvbrdfMaps, xyz_mm: &[Vec3], obs: &Observation,
     });
 }
 
-/// A free point light for the viewer.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct FreeLight {
-    /// Light position in mm.
-    pub light_mm: Vec3,
-    /// Camera (viewer) position in mm.
-    pub camera_mm: Vec3,
-    /// Irradiance is `(reference_distance_mm / d)^2`, so a light at that distance
-    /// gives unit irradiance.
-    pub reference_distance_mm: f32,
-}
-
 /// Renders radiance (RGB, linear) under a free light.
 #[must_use]
 pub fn render_free_light(maps: &SvbrdfMaps, xyz_mm: &[Vec3], light: &FreeLight) -> Vec<[f32; 3]> {
@@ -141,10 +129,7 @@ pub fn render_free_light(maps: &SvbrdfMaps, xyz_mm: &[Vec3], light: &FreeLight) 
             if !maps.is_valid(i) {
                 return [0.0; 3];
             }
-            let p = xyz_mm[i];
-            let v = (light.camera_mm - p).normalize();
-            maps.surface(i)
-                .point_light_radiance(p, light.light_mm, v, light.reference_distance_mm)
+            light.radiance(&maps.surface(i), xyz_mm[i])
         })
         .collect()
 }
@@ -169,6 +154,10 @@ pub fn linear_to_srgb(x: f32) -> f32 {
         1.055 * x.powf(1.0 / 2.4) - 0.055
     }
 }
+
+/// The colour of a pixel with no value (masked, invalid, not fitted) in 8-bit
+/// sRGB; `shaders/panel.wgsl` draws the same (0.27, 0, 0.27).
+pub const INVALID_SRGB8: [u8; 3] = [70, 0, 70];
 
 /// Tone maps linear RGB with an exposure in stops to 8-bit sRGB.
 #[must_use]

@@ -7,3 +7,4 @@ pub mod lm;
 pub mod lobe;
 pub mod observations;
 pub mod reference;
+pub mod run;

@@ -9,8 +9,9 @@ use crate::io::ubofab::Material;
 use crate::model::Vec3;
 use crate::model::frame::geometric_normal;
 use crate::model::measurement::LUMINANCE_WEIGHTS;
+use crate::model::measurement::{confidence, white_frame_scale};
 use crate::model::visibility::HeightField;
-use crate::rerender::{Stack, observations};
+use crate::rerender::{MeasuredImage, Stack, observations};
 
 /// One grey observation.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -159,21 +160,10 @@ pub trait ObservationSource: Sync {
     fn clean(&self, col: usize, row: usize) -> bool;
 }
 
-fn scanner_norm(l: Vec3) -> f32 {
-    1.0 / l.z.max(crate::model::measurement::MIN_Z_DOT_L)
-}
-
-fn confidence(n_g: Vec3, l: Vec3, v: Vec3, visible: bool) -> f32 {
-    if !visible {
-        return 0.0;
-    }
-    (n_g.dot(l) * n_g.dot(v)).clamp(0.0, 1.0)
-}
-
 /// A scanner material prepared for fitting: geometry resolved once.
 pub struct ScannerSource<'a> {
     material: &'a Material,
-    obs: Vec<(Stack, usize, crate::rerender::Observation)>,
+    obs: Vec<MeasuredImage>,
     /// Per pan image: the colour image of the same capture where the pan
     /// image's grey weights are not luminance (a colour-filtered LED, SPEC 2.1).
     filtered_colour: Vec<Option<usize>>,
@@ -196,15 +186,12 @@ impl<'a> ScannerSource<'a> {
     /// Prepares a material (its heights come from the position map's z).
     #[must_use]
     pub fn new(material: &'a Material) -> Self {
-        let obs: Vec<(Stack, usize, crate::rerender::Observation)> = observations(material)
-            .into_iter()
-            .map(|(s, k, o, _)| (s, k, o))
-            .collect();
+        let obs = observations(material);
         let mut positions: Vec<[u32; 3]> = Vec::new();
         let led_slot = obs
             .iter()
-            .map(|(_, _, o)| {
-                let key = o.led_mm.to_array().map(f32::to_bits);
+            .map(|o| {
+                let key = o.geometry.led_mm.to_array().map(f32::to_bits);
                 positions.iter().position(|p| *p == key).unwrap_or_else(|| {
                     positions.push(key);
                     positions.len() - 1
@@ -256,12 +243,9 @@ impl ObservationSource for ScannerSource<'_> {
             self.pitch.1,
             self.max_height_mm,
         );
-        self.obs.iter().all(|(stack, k, o)| {
-            let value = match stack {
-                Stack::Pan => m.pan.get(*k, col, row),
-                Stack::Poly => m.poly.get(*k, col, row),
-            };
-            is_valid(value) && field.visible(col, row, (o.led_mm - p).normalize())
+        self.obs.iter().all(|o| {
+            let value = o.stack.of(m).get(o.index, col, row);
+            is_valid(value) && field.visible(col, row, (o.geometry.led_mm - p).normalize())
         })
     }
 
@@ -308,7 +292,8 @@ impl ObservationSource for ScannerSource<'_> {
             }
             traced[slot] == 1
         };
-        for ((stack, k, o), &slot) in self.obs.iter().zip(&self.led_slot) {
+        for (image, &slot) in self.obs.iter().zip(&self.led_slot) {
+            let (stack, k, o) = (image.stack, &image.index, &image.geometry);
             let l = (o.led_mm - p).normalize();
             let v = (o.camera_mm - p).normalize();
             match stack {
@@ -345,7 +330,7 @@ impl ObservationSource for ScannerSource<'_> {
                         value,
                         weight,
                         count: 1.0,
-                        norm: scanner_norm(l),
+                        norm: white_frame_scale(l),
                     });
                 }
                 Stack::Poly => {
@@ -362,7 +347,7 @@ impl ObservationSource for ScannerSource<'_> {
                                 v,
                                 rgb: [0.0; 3],
                                 weight: [wgt; 3],
-                                norm: scanner_norm(l),
+                                norm: white_frame_scale(l),
                             });
                             let idx = out.colour.len() - 1;
                             colour_slot = Some((image, idx));

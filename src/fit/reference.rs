@@ -1231,7 +1231,7 @@ pub fn canonical(mut l: Lobe) -> Lobe {
         std::mem::swap(&mut l.sigma_x, &mut l.sigma_y);
         l.alpha += FRAC_PI_2;
     }
-    l.alpha = crate::sim::families::wrap_alpha(l.alpha);
+    l.alpha = crate::model::frame::wrap_alpha(l.alpha);
     l
 }
 

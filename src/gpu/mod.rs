@@ -10,8 +10,8 @@
 //! f32. The same [`Renderer`] draws inside egui (through [`PanelCallback`], an
 //! egui-wgpu paint callback) and off screen (tests, `bench`).
 
+use crate::model::Lighting;
 use crate::model::{SvbrdfMaps, Vec3};
-use crate::rerender::{FreeLight, Observation};
 use eframe::egui_wgpu;
 pub use eframe::wgpu;
 use half::f16;
@@ -89,15 +89,6 @@ impl ErrorMeasure {
             Self::Relative => d / b.abs().max(1e-3),
         }
     }
-}
-
-/// The light of a panel.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum Lighting {
-    /// A measured observation: fits give what its calibrated pixel would hold.
-    Observation(Observation),
-    /// A free point light: fits give radiance.
-    Free(FreeLight),
 }
 
 /// Everything that decides one panel's pixels.

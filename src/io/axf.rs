@@ -554,31 +554,4 @@ fn producer_inner(path: &Path) -> Option<String> {
     file.attr(PRODUCER_ATTRIBUTE).ok()?.read_string().ok()
 }
 
-/// True when `path` names an AxF file (by its extension).
-#[must_use]
-pub fn is_axf(path: &Path) -> bool {
-    path.extension()
-        .is_some_and(|e| e.eq_ignore_ascii_case("axf"))
-}
-
-/// Reads a fit from a maps folder or an AxF file (by extension).
-pub fn read_any_fit(path: &Path) -> Result<SvbrdfMaps> {
-    if is_axf(path) {
-        read_axf(path)
-    } else {
-        super::maps_folder::read_fit(path).map(|(m, _)| m)
-    }
-}
-
-/// Where the fit called `name` of a material lives: `fits/NAME` (a maps folder
-/// or an `.axf` file there), or an `.axf` file in the material folder itself
-/// (the Bonn release's `matXXXX_svfresnel.axf`).
-#[must_use]
-pub fn fit_path(material_dir: &Path, name: &str) -> std::path::PathBuf {
-    let in_fits = material_dir.join("fits").join(name);
-    if is_axf(Path::new(name)) && !in_fits.exists() && material_dir.join(name).is_file() {
-        material_dir.join(name)
-    } else {
-        in_fits
-    }
-}
+pub use super::markers::is_axf;

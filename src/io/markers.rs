@@ -24,3 +24,12 @@ pub const EXR_MARKER_ATTRIBUTE: &str = "svbrdfInspectorOutput";
 pub const SET_MARKER: &str = "simulate.json";
 /// `format` of a simulated capture's `simulate.json`.
 pub const CAPTURE_FORMAT: &str = "svbrdf-inspector-simulated-capture";
+
+/// True when `path` names an AxF file (by its extension: AxF files are
+/// recognised by name, whoever wrote them; whether it is ours is
+/// [`super::axf::producer`]'s question).
+#[must_use]
+pub fn is_axf(path: &std::path::Path) -> bool {
+    path.extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("axf"))
+}

@@ -7,6 +7,7 @@ pub mod calibration;
 pub mod directional;
 pub mod error;
 pub mod exr_io;
+pub mod fits;
 pub mod image_name;
 pub mod maps_folder;
 pub mod markers;

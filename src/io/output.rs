@@ -363,7 +363,7 @@ pub fn describe(path: &Path) -> String {
         if p.is_dir() && measurement_file_in(&p).is_some() {
             materials += 1;
         }
-        if p.is_dir() && p.join("fit.json").is_file() || super::axf::is_axf(&p) {
+        if p.is_dir() && p.join("fit.json").is_file() || super::markers::is_axf(&p) {
             fits += 1;
         }
     }

@@ -493,37 +493,6 @@ impl Material {
     pub fn measurement_bytes(&self) -> usize {
         self.pan.bytes() + self.poly.bytes() + self.lls.as_ref().map_or(0, ObservationStack::bytes)
     }
-
-    /// The fits found under `fits/`, by name.
-    #[must_use]
-    pub fn fit_names(&self) -> Vec<String> {
-        list_fits(&self.files.dir)
-    }
-}
-
-/// The names of the fits in `<material>/fits/` that hold a `fit.json`.
-#[must_use]
-pub fn list_fits(material_dir: &Path) -> Vec<String> {
-    let axf = |p: &Path| p.is_file() && super::axf::is_axf(p);
-    let mut names: Vec<String> = std::fs::read_dir(material_dir.join("fits"))
-        .into_iter()
-        .flatten()
-        .flatten()
-        .filter(|e| e.path().join("fit.json").is_file() || axf(&e.path()))
-        .map(|e| e.file_name().to_string_lossy().into_owned())
-        .collect();
-    // AxF files beside the measurements (the Bonn release's vendor fits).
-    let beside: Vec<String> = std::fs::read_dir(material_dir)
-        .into_iter()
-        .flatten()
-        .flatten()
-        .filter(|e| axf(&e.path()))
-        .map(|e| e.file_name().to_string_lossy().into_owned())
-        .filter(|n| !names.contains(n))
-        .collect();
-    names.extend(beside);
-    names.sort();
-    names
 }
 
 /// The material folders of a test set, sorted by name.

@@ -281,7 +281,7 @@ impl<'a> TokenSource<'a> {
             }
             ImageKind::Colour { .. } | ImageKind::Directional { .. } => {
                 let scale = if matches!(g.kind, ImageKind::Directional { .. }) {
-                    1.0 / l.z.max(crate::model::measurement::MIN_Z_DOT_L)
+                    crate::model::measurement::white_frame_scale(l)
                 } else {
                     1.0
                 };
@@ -393,9 +393,6 @@ impl<'a> TokenSource<'a> {
             self.pitch_mm.1,
             self.max_height_mm,
         );
-        if !field.visible(col, row, l) {
-            return 0.0;
-        }
         let n_g = crate::model::frame::geometric_normal(
             &self.height_mm,
             self.width(),
@@ -404,7 +401,7 @@ impl<'a> TokenSource<'a> {
             self.pitch_mm.0,
             self.pitch_mm.1,
         );
-        (n_g.dot(l) * n_g.dot(v)).clamp(0.0, 1.0)
+        crate::model::measurement::confidence(n_g, l, v, field.visible(col, row, l))
     }
 }
 

@@ -154,6 +154,19 @@ pub fn normal_from_xy(x: f32, y: f32) -> Vec3 {
     }
 }
 
+/// Wraps an anisotropy angle into [-pi/2, pi/2): alpha and alpha + pi are the
+/// same lobe (SPEC 3.3).
+#[must_use]
+pub fn wrap_alpha(a: f32) -> f32 {
+    let w = (a + std::f32::consts::FRAC_PI_2).rem_euclid(std::f32::consts::PI)
+        - std::f32::consts::FRAC_PI_2;
+    if w >= std::f32::consts::FRAC_PI_2 {
+        w - std::f32::consts::PI
+    } else {
+        w
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

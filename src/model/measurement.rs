@@ -14,6 +14,28 @@ use std::f32::consts::PI;
 /// The smallest `z . l` the white-frame division uses, so grazing lights stay finite.
 pub const MIN_Z_DOT_L: f32 = 1e-3;
 
+/// The white-frame scale of SPEC 3.4: a calibrated value is the sample's
+/// radiance over that of a white Lambertian frame lit from `l`, i.e. its
+/// reflectance times `1 / (z . l)`. A directional capture, which holds
+/// `pi f (n . l)`, becomes a scanner-like value when multiplied by it.
+#[inline]
+#[must_use]
+pub fn white_frame_scale(l: Vec3) -> f32 {
+    1.0 / l.z.max(MIN_Z_DOT_L)
+}
+
+/// The confidence weight of SPEC 3.4 of an observation: 0 where the light is
+/// hidden (`visible` false), else `(n_g . l)(n_g . v)` clamped to [0, 1], with
+/// `n_g` the heightmap's geometric normal.
+#[inline]
+#[must_use]
+pub fn confidence(n_g: Vec3, l: Vec3, v: Vec3, visible: bool) -> f32 {
+    if !visible {
+        return 0.0;
+    }
+    (n_g.dot(l) * n_g.dot(v)).clamp(0.0, 1.0)
+}
+
 /// Rec. 709 luminance weights: the RGB-to-grey weights of a pan image whose
 /// calibration gives none (white LEDs).
 pub const LUMINANCE_WEIGHTS: [f32; 3] = [0.2126, 0.7152, 0.0722];

@@ -1,8 +1,10 @@
 //! The reflectance model (SPEC 3): vectors, frames, the Ward BRDF, the
-//! measurement model, parameter maps and heightmap visibility. Knows nothing of
+//! measurement model, how a pixel is lit (a measured observation or a free
+//! light), parameter maps and heightmap visibility. Knows nothing of
 //! files, egui or wgpu.
 
 pub mod frame;
+pub mod lighting;
 pub mod maps;
 pub mod measurement;
 pub mod vec3;
@@ -10,6 +12,7 @@ pub mod visibility;
 pub mod ward;
 
 pub use frame::LocalFrame;
+pub use lighting::{FreeLight, Lighting, Observation};
 pub use maps::SvbrdfMaps;
 pub use measurement::Surface;
 pub use vec3::Vec3;

@@ -77,8 +77,7 @@ impl Family {
     }
 }
 
-/// Physical edge of a simulated sample in mm (the scanner's 3.5 cm field).
-pub const SAMPLE_MM: f32 = 35.0;
+pub use super::rig::SAMPLE_MM;
 
 fn hsv(h: f32, s: f32, v: f32) -> [f32; 3] {
     let h6 = (h.rem_euclid(1.0)) * 6.0;
@@ -114,12 +113,7 @@ struct Texel {
     height_mm: f32,
 }
 
-/// Wraps an angle into [-pi/2, pi/2).
-#[must_use]
-pub fn wrap_alpha(a: f32) -> f32 {
-    let w = (a + FRAC_PI_2).rem_euclid(PI) - FRAC_PI_2;
-    if w >= FRAC_PI_2 { w - PI } else { w }
-}
+pub use crate::model::frame::wrap_alpha;
 
 fn build(
     size: usize,

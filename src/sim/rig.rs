@@ -22,6 +22,9 @@ use crate::io::image_name::{Colour, ImageKind, ImageName, Light};
 use crate::model::Vec3;
 use std::collections::BTreeMap;
 
+/// Physical edge of a simulated sample in mm (the scanner's 3.5 cm field).
+pub const SAMPLE_MM: f32 = 35.0;
+
 /// Turntable rotations in degrees.
 pub const ROTATIONS: [u16; 5] = [0, 45, 90, 135, 180];
 /// Rotations at which white LEDs are recorded.

@@ -126,8 +126,8 @@ pub fn maps(set: TextureSet, size: usize, rng: &mut Rng) -> SvbrdfMaps {
     let mut m = SvbrdfMaps::uniform(
         size,
         size,
-        super::families::SAMPLE_MM,
-        super::families::SAMPLE_MM,
+        super::rig::SAMPLE_MM,
+        super::rig::SAMPLE_MM,
         &crate::model::WardParams {
             diffuse: [0.0; 3],
             specular: [1.0; 3],

@@ -5,16 +5,15 @@
 mod set_view;
 mod view;
 
-pub use set_view::{SetResult, SetState, material_crops};
+pub use set_view::{SetResult, SetState};
 
 pub use view::{fit_title, nearest_observation};
 
 use super::jobs::Job;
 use crate::demo;
+use crate::io::fits::list_fits;
 use crate::io::material_info::MaterialInfo;
-use crate::io::ubofab::{
-    LoadOptions, Material, MaterialFiles, is_material_dir, list_fits, list_materials,
-};
+use crate::io::ubofab::{LoadOptions, Material, MaterialFiles, is_material_dir, list_materials};
 use crate::model::SvbrdfMaps;
 use crate::rerender;
 use std::path::{Path, PathBuf};
@@ -61,7 +60,7 @@ pub fn list_entries(paths: &[PathBuf]) -> Result<Vec<MaterialEntry>, String> {
     for p in paths {
         if is_material_dir(p) {
             out.push(entry(p));
-        } else if crate::io::axf::is_axf(p) && p.is_file() {
+        } else if crate::io::fits::is_axf(p) && p.is_file() {
             // An AxF fit: open the material it sits in (beside or in fits/).
             let parent = p.parent().unwrap_or(Path::new("."));
             let material = if is_material_dir(parent) {
@@ -119,14 +118,7 @@ pub struct Loaded {
     /// Fits by name that could be read, with the errors of those that could not.
     pub fits: Vec<(String, Result<Arc<SvbrdfMaps>, String>)>,
     /// Its point-lit observations (geometry and name), listed once at load.
-    pub observations: Arc<
-        Vec<(
-            rerender::Stack,
-            usize,
-            rerender::Observation,
-            crate::io::image_name::ImageName,
-        )>,
-    >,
+    pub observations: Arc<Vec<rerender::MeasuredImage>>,
 }
 
 /// The two views of the window.
@@ -494,38 +486,31 @@ impl InspectorApp {
             0,
             move |h| {
                 use crate::fit::observations::ScannerSource;
-                use crate::fit::reference::{ReferenceSettings, fit_source};
+                use crate::fit::reference::ReferenceSettings;
                 let pool = super::jobs::background_pool("demo-fit")?;
                 let settings = ReferenceSettings::default();
                 for (k, (id, dir)) in todo.iter().enumerate() {
                     let m = Material::load(dir, LoadOptions::default(), &mut |_| !h.cancelled())
                         .map_err(|e| e.to_string())?;
                     let src = ScannerSource::new(&m);
-                    let t = std::time::Instant::now();
-                    let (maps, stats) = pool
-                        .install(|| {
-                            fit_source(
-                                &src,
-                                None,
-                                &settings,
-                                &|p| {
-                                    h.progress(
-                                        (k as f32 + p.done as f32 / p.total.max(1) as f32)
-                                            / n as f32,
-                                        format!("{id} ({} of {n})", k + 1),
-                                    )
-                                },
-                                &|_| {},
-                            )
-                        })
-                        .ok_or_else(|| "cancelled".to_string())?;
-                    let producer = reference_producer(&settings, &stats, t.elapsed().as_secs_f64());
-                    crate::io::maps_folder::write_fit(
-                        &m.files.fit_dir("reference"),
-                        &maps,
-                        &producer,
-                    )
-                    .map_err(|e| e.to_string())?;
+                    let out = prepare_own_fit(&m.files.fit_dir("reference"))?;
+                    pool.install(|| {
+                        crate::fit::run::fit_and_write(
+                            dir,
+                            &src,
+                            None,
+                            &settings,
+                            out,
+                            &|p| {
+                                h.progress(
+                                    (k as f32 + p.done as f32 / p.total.max(1) as f32) / n as f32,
+                                    format!("{id} ({} of {n})", k + 1),
+                                )
+                            },
+                            &|_| {},
+                        )
+                    })
+                    .map_err(job_error)?;
                 }
                 Ok(())
             },
@@ -618,14 +603,16 @@ impl InspectorApp {
             self.generation,
             move |h| {
                 use crate::fit::observations::ScannerSource;
-                use crate::fit::reference::{ReferenceSettings, fit_source};
+                use crate::fit::reference::ReferenceSettings;
                 let settings = ReferenceSettings::default();
                 let source = ScannerSource::new(&material);
-                let t = std::time::Instant::now();
-                let (maps, stats) = fit_source(
+                let prepared = prepare_own_fit(&out)?;
+                crate::fit::run::fit_and_write(
+                    &material.files.dir,
                     &source,
                     None,
                     &settings,
+                    prepared,
                     &|p| {
                         h.progress(
                             p.done as f32 / p.total.max(1) as f32,
@@ -637,10 +624,7 @@ impl InspectorApp {
                         repaint.request_repaint();
                     },
                 )
-                .ok_or_else(|| "cancelled".to_string())?;
-                let producer = reference_producer(&settings, &stats, t.elapsed().as_secs_f64());
-                crate::io::maps_folder::write_fit(&out, &maps, &producer)
-                    .map_err(|e| e.to_string())?;
+                .map_err(job_error)?;
                 Ok(out)
             },
         );
@@ -737,7 +721,7 @@ impl InspectorApp {
                     .iter()
                     .map(|name| {
                         let r =
-                            crate::io::axf::read_any_fit(&crate::io::axf::fit_path(&e.dir, name))
+                            crate::io::fits::read_any_fit(&crate::io::fits::fit_path(&e.dir, name))
                                 .map_err(|err| err.to_string())
                                 .and_then(|m| {
                                     if (m.width, m.height) == (material.width, material.height) {
@@ -1296,17 +1280,22 @@ impl InspectorApp {
     }
 }
 
-/// The `fit.json` producer record of a reference fit.
-fn reference_producer(
-    settings: &crate::fit::reference::ReferenceSettings,
-    stats: &crate::fit::reference::FitStats,
-    seconds: f64,
-) -> crate::io::maps_folder::Producer {
-    crate::io::maps_folder::Producer {
-        method: "reference".into(),
-        settings: serde_json::json!({"fitter": "svbrdf-inspector reference (Levenberg-Marquardt)", "settings": settings, "stats": stats}),
-        seconds,
+/// A window job's error as it shows it ("cancelled" is not shown).
+fn job_error(e: crate::io::error::FormatError) -> String {
+    match e {
+        crate::io::error::FormatError::Cancelled { .. } => "cancelled".to_string(),
+        other => other.to_string(),
     }
+}
+
+/// Checks and locks a fit folder the window writes (ours may be replaced).
+fn prepare_own_fit(out: &Path) -> Result<crate::io::output::Prepared, String> {
+    crate::io::output::prepare(
+        out,
+        crate::io::output::OutputKind::MapsFolder,
+        &crate::io::output::OutputOptions::replace_own(),
+    )
+    .map_err(|e| e.to_string())
 }
 
 #[must_use]
@@ -1314,7 +1303,7 @@ fn reference_producer(
 pub fn observation_names(m: &Material) -> Vec<String> {
     rerender::observations(m)
         .into_iter()
-        .map(|(_, _, _, n)| n.to_string())
+        .map(|o| o.name.to_string())
         .collect()
 }
 

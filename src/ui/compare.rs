@@ -65,7 +65,7 @@ impl Default for FreeLightState {
         Self {
             theta: 30f32.to_radians(),
             phi: 45f32.to_radians(),
-            distance_mm: 500.0,
+            distance_mm: crate::model::FreeLight::REFERENCE_DISTANCE_MM,
         }
     }
 }

@@ -109,7 +109,7 @@ impl MapKind {
     }
 }
 
-const INVALID: [u8; 3] = [70, 0, 70];
+const INVALID: [u8; 3] = crate::rerender::INVALID_SRGB8;
 
 /// `kind` of `maps` as an RGB image (invalid pixels dim magenta).
 #[must_use]
@@ -219,7 +219,7 @@ mod tests {
             let img = map_image(&m, kind);
             assert_eq!(
                 img.pixels[1],
-                egui::Color32::from_rgb(70, 0, 70),
+                egui::Color32::from_rgb(INVALID[0], INVALID[1], INVALID[2]),
                 "{kind:?}"
             );
             assert_ne!(img.pixels[0], img.pixels[1]);

@@ -5,7 +5,7 @@
 use crate::io::observations::is_valid;
 use crate::io::ubofab::Material;
 use crate::model::SvbrdfMaps;
-use crate::rerender::{Stack, observations};
+use crate::rerender::{MeasuredImage, Stack, observations};
 use half::f16;
 use std::sync::Arc;
 
@@ -73,7 +73,13 @@ pub fn probe(
     let mut names = Vec::with_capacity(obs.len());
     let mut measured = Vec::with_capacity(obs.len());
     let mut half = Vec::with_capacity(obs.len());
-    for (stack, k, o, name) in &obs {
+    for MeasuredImage {
+        stack,
+        index: k,
+        geometry: o,
+        name,
+    } in &obs
+    {
         let v = match stack {
             Stack::Pan => pan[*k],
             Stack::Poly => poly[*k],
@@ -90,7 +96,7 @@ pub fn probe(
         .map(|(title, maps)| {
             let series = maps.is_valid(i).then(|| {
                 let s = maps.surface(i);
-                obs.iter().map(|(_, _, o, _)| o.predict(&s, p)).collect()
+                obs.iter().map(|o| o.geometry.predict(&s, p)).collect()
             });
             (title.clone(), series)
         })

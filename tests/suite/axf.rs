@@ -124,7 +124,7 @@ fn ground_truth_round_trips_and_renders_the_same() {
     let m = Material::load(&dirs[0], LoadOptions::default(), &mut |_| true).unwrap();
     let obs = rerender::observations(&m);
     for k in [0, 100, 400] {
-        let o = obs[k].2;
+        let o = obs[k].geometry;
         let mut a = vec![0.0; m.width * m.height];
         let mut b = a.clone();
         rerender::render_observation(&gt, &m.xyz_mm, &o, &mut a);
@@ -299,7 +299,7 @@ fn axf_fits_are_listed_and_evaluated_like_maps_folders() {
     let (gt, _) = read_fit(&dirs[0].join("fits/ground-truth")).unwrap();
     write_axf(&dirs[0].join("mat0001_svfresnel.axf"), &gt, "mat0001").unwrap();
     write_axf(&dirs[0].join("fits/other.axf"), &gt, "mat0001").unwrap();
-    let fits = svbrdf_inspector::io::ubofab::list_fits(&dirs[0]);
+    let fits = svbrdf_inspector::io::fits::list_fits(&dirs[0]);
     assert_eq!(fits, ["ground-truth", "mat0001_svfresnel.axf", "other.axf"]);
     assert_eq!(
         svbrdf_inspector::ui::app::fit_title("mat0001_svfresnel.axf"),

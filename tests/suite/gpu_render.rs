@@ -11,13 +11,11 @@
 use crate::common;
 
 use common::{TempDir, simulate};
-use svbrdf_inspector::gpu::{
-    ErrorMeasure, Lighting, PanelSpec, Renderer, Show, Target, Tone, headless,
-};
+use svbrdf_inspector::gpu::{ErrorMeasure, PanelSpec, Renderer, Show, Target, Tone, headless};
 use svbrdf_inspector::io::maps_folder::read_fit;
 use svbrdf_inspector::io::ubofab::{LoadOptions, Material};
-use svbrdf_inspector::model::Vec3;
-use svbrdf_inspector::rerender::{self, FreeLight, Stack};
+use svbrdf_inspector::model::{FreeLight, Lighting, Vec3};
+use svbrdf_inspector::rerender::{self, MeasuredImage, Stack};
 
 fn spec(left: Show, lighting: Lighting) -> PanelSpec {
     PanelSpec {
@@ -92,7 +90,12 @@ fn panels_match_the_cpu_renderer() {
         let mut worst = 0.0f32;
         // Pan and poly observations from every camera.
         for k in (0..obs.len()).step_by(37) {
-            let (stack, index, o, name) = obs[k];
+            let MeasuredImage {
+                stack,
+                index,
+                geometry: o,
+                name,
+            } = obs[k];
             let mut meas = vec![0.0; w * h];
             match stack {
                 Stack::Pan => m.pan.image_into(index, &mut meas),

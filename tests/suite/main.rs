@@ -8,6 +8,7 @@
 
 mod common;
 
+mod architecture;
 mod axf;
 mod bad_input;
 mod calibration_scipy;

@@ -300,6 +300,65 @@ fn dragging_the_free_light_changes_the_ref_panel() {
 }
 
 #[test]
+fn the_free_light_gives_the_same_pixels_in_the_window_and_in_render() {
+    use svbrdf_inspector::io::maps_folder::read_fit;
+    use svbrdf_inspector::io::ubofab::{LoadOptions, Material};
+    use svbrdf_inspector::rerender;
+    let t = set_with_reference("ui-light-rule");
+    let mut h = harness(vec![t.path().to_path_buf()]);
+    wait_until(&mut h, "the panels", |a| {
+        a.loaded.is_some() && !a.busy() && a.panels.len() == 3
+    });
+    h.get_by_label("Free light").click();
+    h.run_steps(3);
+    let app = h.state();
+    assert_eq!(app.observation, 0, "the window opens on observation 0");
+    let obs = app.loaded.as_ref().unwrap().observations.clone();
+    let window = app.free_light_geometry(&obs);
+    let light = app.light.light_mm();
+    let dir = t.path().join("mat0001");
+    // The command line's free light, at the same position.
+    let out = t.path().join("free.exr");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_svbrdf-inspector"))
+        .arg("render")
+        .arg("--material")
+        .arg(&dir)
+        .arg("--fit")
+        .arg(dir.join("fits/reference"))
+        .arg(format!("--light={},{},{}", light.x, light.y, light.z))
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (w, hgt, planes) =
+        svbrdf_inspector::io::exr_io::read_channels_f32(&out, &["R", "G", "B"]).unwrap();
+    // The window's pixels: its free light through the CPU renderer (the GPU
+    // twin is held to it in gpu_render.rs).
+    let m = Material::load(&dir, LoadOptions::geometry_only(), &mut |_| true).unwrap();
+    let (maps, _) = read_fit(&dir.join("fits/reference")).unwrap();
+    assert_eq!((w, hgt), (maps.width, maps.height));
+    assert_eq!(
+        window,
+        rerender::free_light(&rerender::observations(&m), 0, light)
+    );
+    let expected = rerender::render_free_light(&maps, &m.xyz_mm, &window);
+    let mut lit = 0;
+    for (i, e) in expected.iter().enumerate() {
+        for c in 0..3 {
+            let got = planes[c][i];
+            assert!(
+                (got - e[c]).abs() <= 1e-6 * e[c].abs().max(1e-3),
+                "pixel {i} channel {c}: render {got}, window {}",
+                e[c]
+            );
+        }
+        lit += usize::from(e[0] > 0.0);
+    }
+    assert!(lit > expected.len() / 2, "{lit} lit pixels");
+}
+
+#[test]
 fn clicking_a_pixel_opens_the_probe_plot() {
     let t = set_with_reference("ui-probe");
     let mut h = harness(vec![t.path().to_path_buf()]);

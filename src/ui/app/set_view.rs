@@ -5,7 +5,7 @@
 
 use super::InspectorApp;
 use crate::eval::{FitRoles, MaterialReport, evaluate_material, figure2_order};
-use crate::io::axf::{fit_path, read_any_fit};
+use crate::io::fits::{fit_path, read_any_fit};
 use crate::io::ubofab::{LoadOptions, Material};
 use crate::ranking::{Ranking, rank_material};
 use crate::rerender;
@@ -83,78 +83,17 @@ impl SetState {
 /// x0, y0, x1, y1 in pixels.
 type PixelRect = (usize, usize, usize, usize);
 
-/// The overview crop size (pixels).
-const THUMB: usize = 64;
-
-fn crop(values: &[f32], w: usize, h: usize, exposure: f32) -> egui::ColorImage {
-    let (cw, ch) = (w.min(THUMB), h.min(THUMB));
-    let (x0, y0) = ((w - cw) / 2, (h - ch) / 2);
-    let mut rgb = Vec::with_capacity(cw * ch * 3);
-    for y in y0..y0 + ch {
-        for x in x0..x0 + cw {
-            let v = values[y * w + x];
-            if v < 0.0 {
-                rgb.extend([70, 0, 70]);
-            } else {
-                rgb.extend(rerender::tonemap_srgb8([v; 3], exposure));
-            }
-        }
-    }
-    egui::ColorImage::from_rgb([cw, ch], &rgb)
-}
-
 fn heat_image(r: &Ranking, scale: f64) -> egui::ColorImage {
     let (w, h) = r.size;
     let mut rgb = Vec::with_capacity(w * h * 3);
     for &v in &r.heat {
         if v < 0.0 {
-            rgb.extend([70, 0, 70]);
+            rgb.extend(rerender::INVALID_SRGB8);
         } else {
             rgb.extend(crate::gpu::inferno8((f64::from(v) / scale) as f32));
         }
     }
     egui::ColorImage::from_rgb([w, h], &rgb)
-}
-
-/// MEAS, REF and OURS crops (the centre 64 x 64 pixels) of a material under
-/// observation `observation`; fits missing or of another size are left out.
-fn thumbs_of(
-    m: &Material,
-    reference: Option<&crate::model::SvbrdfMaps>,
-    learned: Option<&crate::model::SvbrdfMaps>,
-    observation: usize,
-) -> Vec<(String, egui::ColorImage)> {
-    let obs = rerender::observations(m);
-    let mut thumbs = Vec::new();
-    if let Some((stack, k, o, _)) = obs.get(observation.min(obs.len().saturating_sub(1))) {
-        let (w, h) = (m.width, m.height);
-        let mut values = vec![0.0; w * h];
-        stack.of(m).image_into(*k, &mut values);
-        thumbs.push(("MEAS".to_string(), crop(&values, w, h, 0.0)));
-        for (title, maps) in [("REF", reference), ("OURS", learned)] {
-            if let Some(maps) = maps.filter(|f| (f.width, f.height) == (w, h)) {
-                rerender::render_observation(maps, &m.xyz_mm, o, &mut values);
-                thumbs.push((title.to_string(), crop(&values, w, h, 0.0)));
-            }
-        }
-    }
-    thumbs
-}
-
-/// The MEAS / REF / OURS crops of the material folder `dir` (Figure 3).
-pub fn material_crops(
-    dir: &std::path::Path,
-    roles: &FitRoles,
-    observation: usize,
-) -> Result<Vec<egui::ColorImage>, String> {
-    let m =
-        Material::load(dir, LoadOptions::default(), &mut |_| true).map_err(|e| e.to_string())?;
-    let fit = |name: &str| read_any_fit(&fit_path(dir, name)).ok();
-    let (r, l) = (fit(&roles.reference), fit(&roles.learned));
-    Ok(thumbs_of(&m, r.as_ref(), l.as_ref(), observation)
-        .into_iter()
-        .map(|(_, img)| img)
-        .collect())
 }
 
 /// Evaluates one material for the set view.
@@ -200,7 +139,7 @@ fn evaluate(
         }
         _ => None,
     };
-    let thumbs = thumbs_of(&m, reference.as_ref(), learned.as_ref(), observation);
+    let thumbs = crate::figures::crops(&m, reference.as_ref(), learned.as_ref(), observation);
     Ok(SetResult {
         report,
         ranking,

@@ -2,18 +2,15 @@
 //! pan, read-outs, free light, wipe, heat maps), the pixel probe and the maps.
 
 use super::{InspectorApp, MaterialNumbers, PanelInfo, Source, Tab, Wipe};
-use crate::gpu::{self, Lighting, PanelCallback, PanelSpec, Show, Tone};
-use crate::io::image_name::ImageName;
+use crate::gpu::{self, PanelCallback, PanelSpec, Show, Tone};
 use crate::model::SvbrdfMaps;
-use crate::rerender::{FreeLight, Observation, Stack};
+use crate::model::{FreeLight, Lighting};
+use crate::rerender::{MeasuredImage, Stack};
 use crate::ui::compare::{self, ViewState};
 use crate::ui::jobs::Job;
 use crate::ui::maps_view::{MapKind, difference_image, map_image};
 use eframe::egui_wgpu;
 use std::sync::Arc;
-
-/// The free light's irradiance is 1 at this distance (the default distance).
-const FREE_LIGHT_REFERENCE_MM: f32 = 500.0;
 
 /// The panel title of a fit folder name.
 #[must_use]
@@ -44,15 +41,17 @@ fn slot_rank(name: &str) -> usize {
 /// angle in degrees. Pan observations only.
 #[must_use]
 pub fn nearest_observation(
-    obs: &[(Stack, usize, Observation, ImageName)],
+    obs: &[MeasuredImage],
     camera_mm: crate::model::Vec3,
     light_mm: crate::model::Vec3,
 ) -> Option<(usize, f32)> {
     let dir = light_mm.normalize();
     obs.iter()
         .enumerate()
-        .filter(|(_, (s, _, o, _))| *s == Stack::Pan && (o.camera_mm - camera_mm).length() < 1e-3)
-        .map(|(k, (_, _, o, _))| {
+        .filter(|(_, o)| {
+            o.stack == Stack::Pan && (o.geometry.camera_mm - camera_mm).length() < 1e-3
+        })
+        .map(|(k, MeasuredImage { geometry: o, .. })| {
             (
                 k,
                 o.led_mm
@@ -92,28 +91,20 @@ impl InspectorApp {
     /// The observation whose measurement MEAS shows: the chosen one, or under
     /// the free light the nearest LED of the same camera. With its angle to the
     /// free light.
-    fn shown_observation(
-        &self,
-        obs: &[(Stack, usize, Observation, ImageName)],
-    ) -> Option<(usize, Option<f32>)> {
+    fn shown_observation(&self, obs: &[MeasuredImage]) -> Option<(usize, Option<f32>)> {
         let chosen = obs.get(self.observation)?;
         if !self.free_light {
             return Some((self.observation, None));
         }
-        nearest_observation(obs, chosen.2.camera_mm, self.light.light_mm())
+        nearest_observation(obs, chosen.geometry.camera_mm, self.light.light_mm())
             .map(|(k, a)| (k, Some(a)))
     }
 
-    /// The free light of the panels (camera of the chosen observation).
-    fn free_light_geometry(&self, obs: &[(Stack, usize, Observation, ImageName)]) -> FreeLight {
-        let camera_mm = obs
-            .get(self.observation)
-            .map_or(crate::model::Vec3::new(0.0, 0.0, 640.0), |o| o.2.camera_mm);
-        FreeLight {
-            light_mm: self.light.light_mm(),
-            camera_mm,
-            reference_distance_mm: FREE_LIGHT_REFERENCE_MM,
-        }
+    /// The free light of the panels: [`crate::rerender::free_light`] with the
+    /// chosen observation on screen.
+    #[must_use]
+    pub fn free_light_geometry(&self, obs: &[MeasuredImage]) -> FreeLight {
+        crate::rerender::free_light(obs, self.observation, self.light.light_mm())
     }
 
     /// Uploads what changed to the GPU renderer kept in egui's callback
@@ -122,7 +113,7 @@ impl InspectorApp {
         &mut self,
         rs: &egui_wgpu::RenderState,
         slots: &[(String, Arc<SvbrdfMaps>)],
-        obs: &[(Stack, usize, Observation, ImageName)],
+        obs: &[MeasuredImage],
         shown: usize,
     ) -> Result<(), String> {
         let Some(loaded) = &self.loaded else {
@@ -151,8 +142,8 @@ impl InspectorApp {
         let meas_key = (self.generation, shown);
         if self.meas_cache.as_ref().map(|c| c.0) != Some(meas_key) {
             let mut values = vec![0.0; m.width * m.height];
-            if let Some((stack, k, _, _)) = obs.get(shown) {
-                stack.of(m).image_into(*k, &mut values);
+            if let Some(image) = obs.get(shown) {
+                image.values_into(m, &mut values);
             }
             self.meas_cache = Some((meas_key, values));
         }
@@ -200,7 +191,7 @@ impl InspectorApp {
         let lighting = if free {
             Lighting::Free(self.free_light_geometry(&obs))
         } else {
-            Lighting::Observation(obs[self.observation].2)
+            Lighting::Observation(obs[self.observation].geometry)
         };
         let meas_title = match angle {
             Some(a) if free => format!("MEAS (nearest LED, {a:.0}° away)"),
@@ -450,12 +441,7 @@ impl InspectorApp {
     }
 
     /// Observation or free light.
-    fn geometry_ui(
-        &mut self,
-        ui: &mut egui::Ui,
-        obs: &[(Stack, usize, Observation, ImageName)],
-        errors: bool,
-    ) {
+    fn geometry_ui(&mut self, ui: &mut egui::Ui, obs: &[MeasuredImage], errors: bool) {
         let count = obs.len();
         ui.horizontal(|ui| {
             if errors {
@@ -475,14 +461,14 @@ impl InspectorApp {
             }
             let name = obs
                 .get(self.observation)
-                .map(|o| o.3.to_string())
+                .map(|o| o.name.to_string())
                 .unwrap_or_default();
             egui::ComboBox::from_id_salt("observation")
                 .selected_text(name)
                 .height(400.0)
                 .show_ui(ui, |ui| {
                     for (k, o) in obs.iter().enumerate() {
-                        ui.selectable_value(&mut self.observation, k, o.3.to_string());
+                        ui.selectable_value(&mut self.observation, k, o.name.to_string());
                     }
                 });
             if ui.button("Next >").clicked() {
@@ -505,7 +491,8 @@ impl InspectorApp {
                             .text("distance (mm)"),
                     );
                     ui.small(format!(
-                        "Radiance; irradiance 1 at {FREE_LIGHT_REFERENCE_MM:.0} mm. Drag on an image to move the light, right-drag to pan."
+                        "Radiance; irradiance 1 at {:.0} mm. Drag on an image to move the light, right-drag to pan.",
+                        FreeLight::REFERENCE_DISTANCE_MM
                     ));
                 });
             });

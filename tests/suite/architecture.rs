@@ -1,0 +1,309 @@
+//! The house rules, checked on the source (issue 17): the top-level modules form
+//! layers in the order the `lib.rs` tour lists them, each importing only those
+//! above it; no two source modules import each other, directly or round a
+//! circle; the tour names every module.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::{Path, PathBuf};
+
+/// The layers, lowest first: the order of the `lib.rs` tour.
+const LAYERS: [&str; 16] = [
+    "model",
+    "io",
+    "sim",
+    "rerender",
+    "fit",
+    "learned",
+    "metrics",
+    "ranking",
+    "eval",
+    "eval_cache",
+    "triage",
+    "figures",
+    "gpu",
+    "demo",
+    "bench",
+    "ui",
+];
+
+fn sources(dir: &Path, out: &mut Vec<PathBuf>) {
+    for e in std::fs::read_dir(dir).unwrap().flatten() {
+        let p = e.path();
+        if p.is_dir() {
+            sources(&p, out);
+        } else if p.extension().is_some_and(|x| x == "rs") {
+            out.push(p);
+        }
+    }
+}
+
+/// The source without comments and without its unit tests.
+fn code(path: &Path) -> String {
+    let text = std::fs::read_to_string(path).unwrap();
+    let text = match text.find("#[cfg(test)]\nmod tests") {
+        Some(i) => &text[..i],
+        None => &text[..],
+    };
+    text.lines()
+        .map(|l| match l.find("//") {
+            Some(i) => &l[..i],
+            None => l,
+        })
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+/// The module path of a source file (`src/io/axf.rs` -> `io::axf`).
+fn module_of(src: &Path, path: &Path) -> String {
+    let rel = path.strip_prefix(src).unwrap().with_extension("");
+    let mut parts: Vec<String> = rel
+        .components()
+        .map(|c| c.as_os_str().to_string_lossy().into_owned())
+        .collect();
+    if matches!(
+        parts.last().map(String::as_str),
+        Some("mod" | "lib" | "main")
+    ) {
+        parts.pop();
+    }
+    parts.join("::")
+}
+
+/// Every path the code names that starts with `crate::` or `super::`, braces
+/// expanded one level (`crate::io::{axf, fits::read_any_fit}`).
+fn named_paths(code: &str) -> Vec<String> {
+    let bytes = code.as_bytes();
+    let mut out = Vec::new();
+    let word = |b: u8| b.is_ascii_alphanumeric() || b == b'_';
+    let mut i = 0;
+    while i < bytes.len() {
+        let rest = &bytes[i..];
+        let starts = (rest.starts_with(b"crate::") || rest.starts_with(b"super::"))
+            && (i == 0 || !word(bytes[i - 1]));
+        if !starts {
+            i += 1;
+            continue;
+        }
+        let mut j = i;
+        while j < bytes.len() && (word(bytes[j]) || bytes[j] == b':') {
+            j += 1;
+        }
+        let head = code[i..j].trim_end_matches(':').to_string();
+        if code[j..].starts_with('{') && code[i..j].ends_with("::") {
+            let end = code[j..].find('}').map_or(code.len(), |k| j + k);
+            for item in code[j + 1..end].split(',') {
+                let item = item.split_whitespace().next().unwrap_or("");
+                if !item.is_empty() && item != "self" {
+                    out.push(format!("{head}::{item}"));
+                }
+            }
+            out.push(head);
+            i = end;
+        } else {
+            out.push(head);
+            i = j;
+        }
+    }
+    out
+}
+
+/// The longest module of `modules` that `path` (as named in module `current`)
+/// lies in.
+fn resolve(path: &str, current: &str, modules: &BTreeSet<String>) -> Option<String> {
+    let mut segs: Vec<&str> = path.split("::").collect();
+    let mut base: Vec<&str> = if current.is_empty() {
+        Vec::new()
+    } else {
+        current.split("::").collect()
+    };
+    match segs.first() {
+        Some(&"crate") => {
+            base.clear();
+            segs.remove(0);
+        }
+        Some(&"super") => {
+            while segs.first() == Some(&"super") {
+                base.pop();
+                segs.remove(0);
+            }
+        }
+        _ => return None,
+    }
+    (0..=segs.len()).rev().find_map(|k| {
+        let mut m = base.clone();
+        m.extend(&segs[..k]);
+        let m = m.join("::");
+        modules.contains(&m).then_some(m)
+    })
+}
+
+/// module -> the modules it names (its ancestors left out: a child may use its
+/// parent), plus parent -> child for every module (a parent contains it).
+fn module_graph() -> BTreeMap<String, BTreeSet<String>> {
+    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
+    let mut files = Vec::new();
+    sources(&src, &mut files);
+    let modules: BTreeSet<String> = files
+        .iter()
+        .map(|f| module_of(&src, f))
+        .filter(|m| !m.is_empty())
+        .collect();
+    let mut graph: BTreeMap<String, BTreeSet<String>> = BTreeMap::new();
+    for f in &files {
+        let m = module_of(&src, f);
+        if m.is_empty() {
+            continue;
+        }
+        let deps = graph.entry(m.clone()).or_default();
+        for p in named_paths(&code(f)) {
+            if let Some(d) = resolve(&p, &m, &modules)
+                && d != m
+                && !m.starts_with(&format!("{d}::"))
+            {
+                deps.insert(d);
+            }
+        }
+    }
+    for m in &modules {
+        if let Some((parent, _)) = m.rsplit_once("::") {
+            graph
+                .entry(parent.to_string())
+                .or_default()
+                .insert(m.clone());
+        }
+    }
+    graph
+}
+
+/// The strongly connected components of more than one module (Tarjan).
+fn circles(graph: &BTreeMap<String, BTreeSet<String>>) -> Vec<Vec<String>> {
+    struct State<'a> {
+        graph: &'a BTreeMap<String, BTreeSet<String>>,
+        index: BTreeMap<&'a str, usize>,
+        low: BTreeMap<&'a str, usize>,
+        stack: Vec<&'a str>,
+        on: BTreeSet<&'a str>,
+        out: Vec<Vec<String>>,
+    }
+    fn visit<'a>(s: &mut State<'a>, v: &'a str) {
+        let n = s.index.len();
+        s.index.insert(v, n);
+        s.low.insert(v, n);
+        s.stack.push(v);
+        s.on.insert(v);
+        let graph = s.graph;
+        for w in graph.get(v).into_iter().flatten() {
+            let w = w.as_str();
+            if !s.index.contains_key(w) {
+                visit(s, w);
+                let lw = s.low[w];
+                let lv = s.low.get_mut(v).unwrap();
+                *lv = (*lv).min(lw);
+            } else if s.on.contains(w) {
+                let iw = s.index[w];
+                let lv = s.low.get_mut(v).unwrap();
+                *lv = (*lv).min(iw);
+            }
+        }
+        if s.low[v] == s.index[v] {
+            let mut comp = Vec::new();
+            while let Some(w) = s.stack.pop() {
+                s.on.remove(w);
+                comp.push(w.to_string());
+                if w == v {
+                    break;
+                }
+            }
+            if comp.len() > 1 {
+                comp.sort();
+                s.out.push(comp);
+            }
+        }
+    }
+    let mut s = State {
+        graph,
+        index: BTreeMap::new(),
+        low: BTreeMap::new(),
+        stack: Vec::new(),
+        on: BTreeSet::new(),
+        out: Vec::new(),
+    };
+    for v in graph.keys() {
+        if !s.index.contains_key(v.as_str()) {
+            visit(&mut s, v);
+        }
+    }
+    s.out
+}
+
+#[test]
+fn no_module_imports_round_a_circle() {
+    let graph = module_graph();
+    assert!(graph.len() > 40, "{} modules found", graph.len());
+    let found = circles(&graph);
+    assert!(found.is_empty(), "import circles: {found:?}");
+    // The checker finds a circle where there is one.
+    let mut planted = graph.clone();
+    planted
+        .entry("model::ward".into())
+        .or_default()
+        .insert("io::axf".into());
+    planted
+        .entry("io::axf".into())
+        .or_default()
+        .insert("model::ward".into());
+    assert!(!circles(&planted).is_empty());
+}
+
+#[test]
+fn every_layer_imports_only_the_layers_below_it() {
+    let graph = module_graph();
+    let rank = |m: &str| {
+        let top = m.split("::").next().unwrap();
+        LAYERS.iter().position(|l| *l == top)
+    };
+    let mut wrong = Vec::new();
+    for (m, deps) in &graph {
+        let Some(r) = rank(m) else {
+            panic!("module {m} is in no layer: add it to LAYERS and the lib.rs tour");
+        };
+        for d in deps {
+            let rd = rank(d).unwrap_or(usize::MAX);
+            if rd > r {
+                wrong.push(format!("{m} imports {d}"));
+            }
+        }
+    }
+    assert!(wrong.is_empty(), "imports from a higher layer: {wrong:#?}");
+}
+
+#[test]
+fn the_lib_tour_lists_every_module_in_layer_order() {
+    let lib =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("src/lib.rs")).unwrap();
+    let tour: String = lib
+        .lines()
+        .filter(|l| l.starts_with("//!"))
+        .collect::<Vec<_>>()
+        .join("\n");
+    let mut named = Vec::new();
+    let mut rest = tour.as_str();
+    while let Some(i) = rest.find("[`") {
+        let after = &rest[i + 2..];
+        let end = after.find("`]").unwrap();
+        let name = &after[..end];
+        if LAYERS.contains(&name) && !named.contains(&name) {
+            named.push(name);
+        }
+        rest = &after[end..];
+    }
+    assert_eq!(named, LAYERS, "the tour's order");
+    let declared: Vec<&str> = lib
+        .lines()
+        .filter_map(|l| l.strip_prefix("pub mod "))
+        .map(|l| l.trim_end_matches(';'))
+        .collect();
+    let mut sorted = LAYERS.to_vec();
+    sorted.sort_unstable();
+    assert_eq!(declared, sorted, "lib.rs declares these modules");
+}
