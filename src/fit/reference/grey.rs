@@ -1,0 +1,459 @@
+//! The grey stage: the parameterisation that keeps every value in SPEC 3.1's
+//! ranges, the robust least-squares problem of a pixel's grey observations
+//! (residuals, exact Jacobian, fused normal equations with their AVX2 twin) and
+//! its Levenberg-Marquardt driver.
+
+#[allow(clippy::wildcard_imports)]
+use super::*;
+
+pub(super) fn logistic(x: f64) -> f64 {
+    1.0 / (1.0 + (-x).exp())
+}
+
+pub(super) fn logit(p: f64) -> f64 {
+    let p = p.clamp(1e-6, 1.0 - 1e-6);
+    (p / (1.0 - p)).ln()
+}
+
+pub(super) const LN_SIGMA_MIN: f64 = -4.595; // ln(0.0101): just inside (0.01, 1]
+
+/// The largest slope `n_x / n_z`, `n_y / n_z` of a fitted normal (zenith 87.1
+/// degrees along an axis).
+pub(super) const NORMAL_SLOPE_MAX: f64 = 20.0;
+
+pub(super) fn project(p: &mut [f64; MAX_PARAMS]) {
+    p[0] = p[0].clamp(0.0, 1.0);
+    p[2] = p[2].clamp(-7.0, 7.0);
+    // a_s F0 <= 1 (SPEC 3.1): ln a_s <= -ln F0.
+    p[1] = p[1].clamp(-14.0, -logistic(p[2]).ln());
+    p[3] = p[3].clamp(LN_SIGMA_MIN, f64::from(SIGMA_MAX).ln());
+    p[4] = p[4].clamp(LN_SIGMA_MIN, f64::from(SIGMA_MAX).ln());
+    // Normal slopes up to 20 (87 degrees): a sphere's rim and a thread's flank
+    // are normals, not outliers.
+    p[6] = p[6].clamp(-NORMAL_SLOPE_MAX, NORMAL_SLOPE_MAX);
+    p[7] = p[7].clamp(-NORMAL_SLOPE_MAX, NORMAL_SLOPE_MAX);
+}
+
+pub(super) fn to_params(l: &Lobe) -> [f64; MAX_PARAMS] {
+    let n = l.normal;
+    let nz = f64::from(n.z.max(0.05));
+    let mut p = [0.0; MAX_PARAMS];
+    p[0] = f64::from(l.a_d);
+    p[1] = f64::from(l.a_s.max(1e-6)).ln();
+    p[2] = logit(f64::from(l.f0));
+    p[3] = f64::from(l.sigma_x.max(SIGMA_MIN)).ln();
+    p[4] = f64::from(l.sigma_y.max(SIGMA_MIN)).ln();
+    p[5] = f64::from(l.alpha);
+    p[6] = f64::from(n.x) / nz;
+    p[7] = f64::from(n.y) / nz;
+    project(&mut p);
+    p
+}
+
+pub(super) fn from_params(p: &[f64; MAX_PARAMS]) -> Lobe {
+    Lobe {
+        a_d: p[0] as f32,
+        a_s: p[1].exp() as f32,
+        f0: logistic(p[2]) as f32,
+        sigma_x: p[3].exp() as f32,
+        sigma_y: p[4].exp() as f32,
+        alpha: p[5] as f32,
+        normal: Vec3::new(p[6] as f32, p[7] as f32, 1.0).normalize(),
+    }
+}
+
+/// Diffuse and specular basis values of an observation: the model is
+/// `a_d * d + a_s * s`.
+#[inline]
+pub(super) fn basis(lobe: &Lobe, frame: &LocalFrame, l: Vec3, v: Vec3, norm: f32) -> (f32, f32) {
+    let n_dot_l = frame.n.dot(l);
+    if n_dot_l <= 0.0 {
+        return (0.0, 0.0);
+    }
+    let (ll, vl) = (frame.to_local(l), frame.to_local(v));
+    if ll.z <= 0.0 || vl.z <= 0.0 {
+        return (0.0, 0.0);
+    }
+    let k = n_dot_l * norm;
+    (
+        k,
+        PI * specular_lobe(lobe.f0, lobe.sigma_x, lobe.sigma_y, ll, vl) * k,
+    )
+}
+
+#[inline]
+pub(super) fn noise_scale(m: f32) -> f64 {
+    f64::from(0.01 * m.abs() + 0.002)
+}
+
+/// The grey stage's weighted squared cost (noise units) of `lobe` on `obs`.
+#[must_use]
+pub fn grey_cost(lobe: &Lobe, tangent: Vec3, obs: &[GreyObs]) -> f64 {
+    let frame = LocalFrame::new(tangent, lobe.normal, lobe.alpha);
+    obs.iter()
+        .map(|o| {
+            let (d, s) = basis(lobe, &frame, o.l, o.v, o.norm);
+            let r = (f64::from(lobe.a_d * d + lobe.a_s * s) - f64::from(o.value))
+                / noise_scale(o.value);
+            f64::from(o.weight) * r * r
+        })
+        .sum()
+}
+
+/// The achromatic stage's least-squares problem over the parameters of
+/// [`to_params`]. The Jacobian is exact ([`specular_lobe_gradient`] for the
+/// lobe's parameters and its local directions, [`LocalFrame::derivative`] for
+/// the normal's) and comes with the residuals in one pass per trial point
+/// ([`GreyProblem::exact_pass`]), instead of a residual pass plus the eight of a
+/// forward-difference Jacobian.
+pub(super) struct GreyProblem<'a> {
+    pub(super) obs: &'a [GreyObs],
+    pub(super) tangent: Vec3,
+    /// Weight of the isotropy prior, the residual after the observations'.
+    pub(super) isotropy: f64,
+    /// Cauchy loss scale.
+    pub(super) c: f64,
+    /// Use forward differences for every column (kept for the bench and the
+    /// test that checks the exact columns against them).
+    pub(super) finite_differences: bool,
+    /// Per observation `sqrt(weight / count) / noise_scale(value)`, which turns a
+    /// model error into the robust loss's argument (fixed for the whole fit).
+    pub(super) scales: Vec<f64>,
+    /// Per observation `sqrt(count)`, the factor on its robust residual (1
+    /// except in a subset, [`GreyObs::count`]).
+    pub(super) root_counts: Vec<f64>,
+}
+
+impl<'a> GreyProblem<'a> {
+    pub(super) fn new(
+        obs: &'a [GreyObs],
+        tangent: Vec3,
+        c: f64,
+        isotropy: f64,
+        finite_differences: bool,
+    ) -> Self {
+        Self {
+            obs,
+            tangent,
+            isotropy,
+            c,
+            finite_differences,
+            scales: obs
+                .iter()
+                .map(|o| {
+                    (f64::from(o.weight) / f64::from(o.count.max(1e-6))).sqrt()
+                        / noise_scale(o.value)
+                })
+                .collect(),
+            root_counts: obs.iter().map(|o| f64::from(o.count).sqrt()).collect(),
+        }
+    }
+
+    /// Residuals: one per observation, then the isotropy prior's.
+    pub(super) fn residual_count(&self) -> usize {
+        self.obs.len() + 1
+    }
+
+    /// Cauchy loss as a residual, `sign(e) sqrt(rho(e))` with
+    /// `rho(e) = c^2 ln(1 + e^2 / c^2)`. libm's `ln_1p` was a third of the whole
+    /// fit's time; `ln(1 + q)` is as exact except for small `q`, where the
+    /// series takes over (its error there is below q^4 / 4).
+    #[inline]
+    pub(super) fn robust(&self, e: f64) -> f64 {
+        let c = self.c;
+        let q = e * e / (c * c);
+        let ln_1p = if q < 1e-3 {
+            q * (1.0 - q * (0.5 - q / 3.0))
+        } else if q > 1e30 {
+            (1.0 + q).ln()
+        } else {
+            // Single precision (relative error ~1e-7, far below the solver's
+            // tolerance of 1e-4 of the cost) at half the cost of f64's.
+            f64::from((1.0 + q as f32).ln())
+        };
+        e.signum() * c * ln_1p.sqrt()
+    }
+
+    /// d robust / d e, given the residual `r = robust(e)` already computed.
+    #[inline]
+    pub(super) fn robust_derivative(&self, e: f64, r: f64) -> f64 {
+        let q = e * e / (self.c * self.c);
+        if q < 1e-6 {
+            // sqrt(ln(1 + q)) = sqrt(q) (1 - q / 4 + ...): the slope is 1 - 3q/4.
+            1.0 - 0.75 * q
+        } else {
+            e.abs() / ((1.0 + q) * r.abs())
+        }
+    }
+}
+
+impl Problem for GreyProblem<'_> {
+    fn residuals(&mut self, p: &[f64; MAX_PARAMS], out: &mut [f64]) {
+        let lobe = from_params(p);
+        let frame = LocalFrame::new(self.tangent, lobe.normal, lobe.alpha);
+        for (((o, r), &scale), &root_count) in self
+            .obs
+            .iter()
+            .zip(out.iter_mut())
+            .zip(&self.scales)
+            .zip(&self.root_counts)
+        {
+            let (d, s) = basis(&lobe, &frame, o.l, o.v, o.norm);
+            let e = (f64::from(lobe.a_d * d + lobe.a_s * s) - f64::from(o.value)) * scale;
+            *r = self.robust(e) * root_count;
+        }
+        if let Some(r) = out.get_mut(self.obs.len()) {
+            *r = self.isotropy * (p[3] - p[4]);
+        }
+    }
+
+    fn jacobian(
+        &mut self,
+        p: &[f64; MAX_PARAMS],
+        n: usize,
+        r: &[f64],
+        jac: &mut [f64],
+        scratch: &mut [f64],
+    ) -> usize {
+        if self.finite_differences {
+            return lm::forward_difference_jacobian(self, p, n, r, jac, scratch);
+        }
+        let mut rows = jac.chunks_exact_mut(n);
+        self.exact_pass(p, |_, _, row, _| {
+            if let Some(out) = rows.next() {
+                out.copy_from_slice(&row[..out.len()]);
+            }
+        });
+        // One pass over the observations, counted as one evaluation.
+        1
+    }
+
+    fn residuals_and_normal_equations(
+        &mut self,
+        p: &[f64; MAX_PARAMS],
+        n: usize,
+        r: &mut [f64],
+        jtj: &mut [[f64; MAX_PARAMS]; MAX_PARAMS],
+        jtr: &mut [f64; MAX_PARAMS],
+    ) -> bool {
+        if self.finite_differences || n != GREY_PARAMS {
+            return false;
+        }
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        {
+            // SAFETY: the CPU has AVX2 and FMA (checked just above), the only
+            // requirement of calling a function compiled for them.
+            #[allow(unsafe_code)]
+            unsafe {
+                self.normal_equations_avx2(p, r, jtj, jtr);
+            }
+            return true;
+        }
+        self.normal_equations_body(p, r, jtj, jtr);
+        true
+    }
+}
+
+/// Parameters of the achromatic stage: a_d, ln a_s, logit F0, ln sigma_x,
+/// ln sigma_y, alpha and the normal's two slopes.
+pub(super) const GREY_PARAMS: usize = 8;
+
+impl GreyProblem<'_> {
+    /// [`Problem::residuals_and_normal_equations`] compiled with AVX2 and FMA.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) fn normal_equations_avx2(
+        &self,
+        p: &[f64; MAX_PARAMS],
+        r: &mut [f64],
+        jtj: &mut [[f64; MAX_PARAMS]; MAX_PARAMS],
+        jtr: &mut [f64; MAX_PARAMS],
+    ) {
+        self.normal_equations_body(p, r, jtj, jtr);
+    }
+
+    // Inlined into the AVX2 twin so that it is compiled with those features.
+    #[allow(clippy::inline_always, clippy::needless_range_loop)]
+    #[inline(always)]
+    pub(super) fn normal_equations_body(
+        &self,
+        p: &[f64; MAX_PARAMS],
+        r: &mut [f64],
+        jtj: &mut [[f64; MAX_PARAMS]; MAX_PARAMS],
+        jtr: &mut [f64; MAX_PARAMS],
+    ) {
+        let mut a = [[0.0f64; GREY_PARAMS]; GREY_PARAMS];
+        let mut g = [0.0f64; GREY_PARAMS];
+        self.exact_pass(p, |i, ri, row, dense| {
+            r[i] = ri;
+            if dense {
+                // The whole square (not the triangle): fixed-length rows the
+                // compiler turns into vector multiply-adds.
+                for j in 0..GREY_PARAMS {
+                    g[j] += row[j] * ri;
+                    for k in 0..GREY_PARAMS {
+                        a[j][k] += row[j] * row[k];
+                    }
+                }
+            } else {
+                // Only a_d and the normal's columns (0, 6, 7) can be non-zero.
+                for (x, &j) in [0usize, 6, 7].iter().enumerate() {
+                    g[j] += row[j] * ri;
+                    for &k in &[0usize, 6, 7][x..] {
+                        a[j][k] += row[j] * row[k];
+                    }
+                }
+            }
+        });
+        for j in 0..GREY_PARAMS {
+            jtr[j] = g[j];
+            for k in j..GREY_PARAMS {
+                jtj[j][k] = a[j][k];
+                jtj[k][j] = a[j][k];
+            }
+        }
+    }
+
+    /// One pass over the observations at `p`: `visit(i, r_i, row_i, dense)` with each
+    /// residual (as [`Problem::residuals`] computes it) and its exact Jacobian
+    /// row ([`specular_lobe_gradient`] for the lobe's parameters and its local
+    /// directions, [`LocalFrame::derivative`] for the normal's); `dense` is false
+    /// where only the columns of a_d and the normal can be non-zero.
+    #[allow(clippy::inline_always)]
+    #[inline(always)]
+    pub(super) fn exact_pass(
+        &self,
+        p: &[f64; MAX_PARAMS],
+        mut visit: impl FnMut(usize, f64, &[f64; GREY_PARAMS], bool),
+    ) {
+        let lobe = from_params(p);
+        let frame = LocalFrame::new(self.tangent, lobe.normal, lobe.alpha);
+        // The normal is normalize(p, q, 1): dn/dp = (x - n n_x) / |u|, likewise q.
+        let u_len = (p[6] * p[6] + p[7] * p[7] + 1.0).sqrt() as f32;
+        let nn = lobe.normal;
+        let d_frame = [
+            Vec3::new(1.0, 0.0, 0.0) - nn * nn.x,
+            Vec3::new(0.0, 1.0, 0.0) - nn * nn.y,
+        ]
+        .map(|dn| LocalFrame::derivative(self.tangent, nn, lobe.alpha, dn * (1.0 / u_len)));
+        let (a_d, a_s, f0) = (f64::from(lobe.a_d), f64::from(lobe.a_s), f64::from(lobe.f0));
+        let widths = LobeWidths::new(lobe.sigma_x, lobe.sigma_y);
+        for (i, ((o, &scale), &root_count)) in self
+            .obs
+            .iter()
+            .zip(&self.scales)
+            .zip(&self.root_counts)
+            .enumerate()
+        {
+            // A subset's observation stands for `count` of them: its residual
+            // and row scale by sqrt(count) (1 almost always: no work then).
+            let mut visit = |i: usize, r: f64, row: &[f64; GREY_PARAMS], dense: bool| {
+                if root_count == 1.0 {
+                    visit(i, r, row, dense);
+                } else {
+                    visit(i, r * root_count, &row.map(|x| x * root_count), dense);
+                }
+            };
+            let mut row = [0.0f64; GREY_PARAMS];
+            let n_dot_l = frame.n.dot(o.l);
+            let (ll, vl) = (frame.to_local(o.l), frame.to_local(o.v));
+            if n_dot_l <= 0.0 || ll.z <= 0.0 || vl.z <= 0.0 {
+                visit(i, self.robust(-f64::from(o.value) * scale), &row, false);
+                continue;
+            }
+            let k = f64::from(n_dot_l * o.norm);
+            let h = ll + vl;
+            if -(h.x * h.x * widths.inv_x2 + h.y * h.y * widths.inv_y2) < LOBE_CUTOFF * h.z * h.z {
+                // The lobe is exactly zero here (`LobeGeometry::lobe_with`), so
+                // are its derivatives: only the diffuse term and n . l move.
+                let e = (a_d * k - f64::from(o.value)) * scale;
+                let r = self.robust(e);
+                let dm = self.robust_derivative(e, r) * scale;
+                row[0] = dm * k;
+                for (slot, df) in row[6..8].iter_mut().zip(&d_frame) {
+                    *slot = dm * a_d * f64::from(o.l.dot(df.n) * o.norm);
+                }
+                visit(i, r, &row, false);
+                continue;
+            }
+            let g = specular_lobe_gradient(lobe.f0, lobe.sigma_x, lobe.sigma_y, ll, vl);
+            let s = std::f64::consts::PI * f64::from(g.value) * k;
+            let e = (a_d * k + a_s * s - f64::from(o.value)) * scale;
+            let r = self.robust(e);
+            let dm = self.robust_derivative(e, r) * scale;
+            let spec = dm * a_s * s;
+            row[0] = dm * k;
+            row[1] = spec;
+            row[2] = spec * f64::from(g.d_f0) * f0 * (1.0 - f0);
+            row[3] = spec * f64::from(g.d_ln_sigma_x);
+            row[4] = spec * f64::from(g.d_ln_sigma_y);
+            row[5] = spec * f64::from(g.d_alpha);
+            // The normal moves the frame: the local directions and n . l change.
+            // m = (a_d + a_s pi lobe) k, so dm = (a_d + a_s pi lobe) dk + a_s s dln(lobe).
+            let through_k = dm * (a_d + a_s * std::f64::consts::PI * f64::from(g.value));
+            for (slot, df) in row[6..8].iter_mut().zip(&d_frame) {
+                let dll = Vec3::new(o.l.dot(df.t), o.l.dot(df.b), o.l.dot(df.n));
+                let dvl = Vec3::new(o.v.dot(df.t), o.v.dot(df.b), o.v.dot(df.n));
+                let dk = f64::from(dll.z * o.norm);
+                let dln = f64::from(g.d_l.dot(dll) + g.d_v.dot(dvl));
+                *slot = through_k * dk + spec * dln;
+            }
+            visit(i, r, &row, true);
+        }
+        // The isotropy prior, dense so that the solver sees its two columns.
+        let mut row = [0.0f64; GREY_PARAMS];
+        row[3] = self.isotropy;
+        row[4] = -self.isotropy;
+        visit(self.obs.len(), self.isotropy * (p[3] - p[4]), &row, true);
+    }
+}
+
+/// The largest change per LM step of each parameter of [`to_params`]: a_d,
+/// ln a_s, logit F0, ln sigma_x, ln sigma_y, alpha, and the normal's slopes.
+pub(super) const MAX_STEP: [f64; MAX_PARAMS] = [0.5, 2.0, 2.0, 1.0, 1.0, 0.5, 0.5, 0.5, 0.0];
+
+pub(super) fn lm_fit(
+    start: &Lobe,
+    obs: &[GreyObs],
+    tangent: Vec3,
+    settings: &ReferenceSettings,
+    isotropy: f64,
+    ws: &mut LmWorkspace,
+) -> (Lobe, lm::LmReport) {
+    let mut p = to_params(start);
+    let mut problem = GreyProblem::new(
+        obs,
+        tangent,
+        settings.robust_scale,
+        isotropy,
+        settings.finite_differences,
+    );
+    let report = lm::solve_problem(
+        &mut p,
+        GREY_PARAMS,
+        problem.residual_count(),
+        ws,
+        &LmSettings {
+            max_iterations: settings.max_iterations,
+            tolerance: settings.tolerance,
+            max_step: Some(MAX_STEP),
+            ..LmSettings::default()
+        },
+        &mut problem,
+        project,
+    );
+    (from_params(&p), report)
+}
+
+/// Swaps sigma_x and sigma_y (turning alpha by pi/2) so that sigma_x <= sigma_y,
+/// and wraps alpha into [-pi/2, pi/2).
+#[must_use]
+pub fn canonical(mut l: Lobe) -> Lobe {
+    if l.sigma_x > l.sigma_y {
+        std::mem::swap(&mut l.sigma_x, &mut l.sigma_y);
+        l.alpha += FRAC_PI_2;
+    }
+    l.alpha = crate::model::frame::wrap_alpha(l.alpha);
+    l
+}
