@@ -318,22 +318,85 @@ fn on_materials_that_are_not_ward_the_fit_explains_its_inputs_as_well_as_l2() {
     use svbrdf_inspector::sim::capture::CaptureShape;
     use svbrdf_inspector::sim::truth::TruthBrdf;
     let t = TempDir::new("mismatch");
-    // (name, truth, shape, exposure): the threads cast shadows; an exposure of 2
-    // clips every highlight.
+    // (name, truth, shape, exposure, bounce, misregistration px): the threads
+    // cast shadows; an exposure of 2 clips every highlight; the bounce is one
+    // bounce of light between the threads; misregistered images are shifted by
+    // up to 0.5 px against the mask and the truth.
     let cases = [
-        ("ward sphere", "ward", CaptureShape::Sphere, 0.5),
-        ("ggx sphere", "ggx", CaptureShape::Sphere, 0.5),
-        ("ggx-aniso sphere", "ggx-aniso", CaptureShape::Sphere, 0.5),
-        ("sheen sphere", "sheen", CaptureShape::Sphere, 0.5),
-        ("sheen sphere, clipped", "sheen", CaptureShape::Sphere, 2.0),
-        ("ggx threads, shadows", "ggx", CaptureShape::Ridges, 0.5),
-        ("sheen threads, shadows", "sheen", CaptureShape::Ridges, 0.5),
+        ("ward sphere", "ward", CaptureShape::Sphere, 0.5, false, 0.0),
+        ("ggx sphere", "ggx", CaptureShape::Sphere, 0.5, false, 0.0),
+        (
+            "ggx-aniso sphere",
+            "ggx-aniso",
+            CaptureShape::Sphere,
+            0.5,
+            false,
+            0.0,
+        ),
+        (
+            "sheen sphere",
+            "sheen",
+            CaptureShape::Sphere,
+            0.5,
+            false,
+            0.0,
+        ),
+        (
+            "sheen sphere, clipped",
+            "sheen",
+            CaptureShape::Sphere,
+            2.0,
+            false,
+            0.0,
+        ),
+        (
+            "ggx sphere, misregistered",
+            "ggx",
+            CaptureShape::Sphere,
+            0.5,
+            false,
+            0.5,
+        ),
+        (
+            "ggx threads, shadows",
+            "ggx",
+            CaptureShape::Ridges,
+            0.5,
+            false,
+            0.0,
+        ),
+        (
+            "sheen threads, shadows",
+            "sheen",
+            CaptureShape::Ridges,
+            0.5,
+            false,
+            0.0,
+        ),
+        (
+            "ward threads, bounce",
+            "ward",
+            CaptureShape::Ridges,
+            0.5,
+            true,
+            0.0,
+        ),
+        (
+            "sheen threads, bounce",
+            "sheen",
+            CaptureShape::Ridges,
+            0.5,
+            true,
+            0.0,
+        ),
     ];
     println!(
         "{:<24} {:>9} {:>9} {:>9} {:>10} {:>10} {:>10}",
         "capture", "MAD fit", "MAD L2", "ratio", "normal fit", "normal L2", "a_d MAE"
     );
-    for (k, (name, brdf, shape, exposure)) in cases.into_iter().enumerate() {
+    for (k, (name, brdf, shape, exposure, bounce, misregistration_px)) in
+        cases.into_iter().enumerate()
+    {
         let dir = t.path().join(format!("c{k}"));
         std::fs::create_dir_all(&dir).unwrap();
         let spec = CaptureSpec {
@@ -341,6 +404,8 @@ fn on_materials_that_are_not_ward_the_fit_explains_its_inputs_as_well_as_l2() {
             size: 20,
             exposure,
             brdf: TruthBrdf::named(brdf).unwrap(),
+            interreflection: bounce,
+            misregistration_px,
             ..CaptureSpec::default()
         };
         write_capture(&dir, &spec).unwrap();
@@ -377,7 +442,18 @@ fn on_materials_that_are_not_ward_the_fit_explains_its_inputs_as_well_as_l2() {
         // as by the L2 optimum of the same model; where cast shadows are (which
         // L2 bends the fit to explain, lowering its residuals there), a truer
         // fit than L2's.
-        if shape == CaptureShape::Ridges {
+        if bounce {
+            // Modelled by neither fit (20 px: 8.0 and 5.6 degrees against L2's
+            // 10.5 and 10.7): still truer than L2.
+            assert!(
+                ne(&ours) < ne(&oracle),
+                "{name}: normal {} vs L2's {}",
+                ne(&ours),
+                ne(&oracle)
+            );
+        } else if shape == CaptureShape::Ridges || misregistration_px > 0.0 {
+            // Misregistration mixes the background into the rim's pixels: an
+            // outlier like a shadow.
             assert!(
                 ne(&ours) < 0.75 * ne(&oracle),
                 "{name}: normal {} vs L2's {}",
