@@ -68,6 +68,25 @@ pub struct TrainSettings {
     /// labelled by the maps they were built from (the Ward equivalent).
     #[serde(default)]
     pub fresh_truths: bool,
+    /// With `fresh_every`: the fresh materials' relief is in turn (every three
+    /// fresh materials) the family's, ridges with 80 degree flanks and a dome
+    /// ([`fresh_geometry`]), so that the network sees steep normals.
+    #[serde(default)]
+    pub fresh_geometry: bool,
+}
+
+/// The relief of the fresh material of `step` ([`TrainSettings::fresh_geometry`]):
+/// the family's for three fresh materials, then ridges for three, then a dome
+/// for three (so that each relief meets every truth of [`fresh_truth`]).
+#[must_use]
+pub fn fresh_geometry(settings: &TrainSettings, step: usize) -> crate::sim::steep::Geometry {
+    use crate::sim::steep::Geometry;
+    let k = step / settings.fresh_every.max(1);
+    if settings.fresh_geometry {
+        [Geometry::Family, Geometry::Ridges, Geometry::Dome][(k / 3) % 3]
+    } else {
+        Geometry::Family
+    }
 }
 
 /// The true BRDF and capture effects of the fresh material of `step` when the
@@ -107,6 +126,7 @@ impl Default for TrainSettings {
             fresh_every: 0,
             init_model: None,
             fresh_truths: false,
+            fresh_geometry: false,
         }
     }
 }
@@ -669,7 +689,8 @@ fn fresh_material(
     const SALT: u64 = 0xF4E5_A11E_D5E7_0001;
     let family = Family::ALL[(step / settings.fresh_every.max(1)) % Family::ALL.len()];
     let seed = material_seed(settings.seed ^ SALT, step);
-    let maps = families::generate(family, size.max(8), seed);
+    let mut maps = families::generate(family, size.max(8), seed);
+    crate::sim::steep::apply(&mut maps, fresh_geometry(settings, step));
     let dir = ckpt.join("fresh").join(format!("slot{slot:03}"));
     if dir.exists() {
         std::fs::remove_dir_all(&dir)
@@ -789,6 +810,41 @@ mod tests {
         );
         assert!(t[0].saturation.is_some() && t[1].saturation.is_none());
         assert!(t.iter().all(|x| !x.lls));
+    }
+
+    #[test]
+    fn fresh_geometry_cycles_the_reliefs_across_the_truths() {
+        use crate::sim::steep::Geometry;
+        let mut s = TrainSettings {
+            fresh_every: 10,
+            fresh_truths: true,
+            ..TrainSettings::default()
+        };
+        assert_eq!(fresh_geometry(&s, 40), Geometry::Family);
+        s.fresh_geometry = true;
+        let g: Vec<_> = (0..9).map(|k| fresh_geometry(&s, 10 * k)).collect();
+        assert_eq!(
+            &g[..4],
+            [
+                Geometry::Family,
+                Geometry::Family,
+                Geometry::Family,
+                Geometry::Ridges
+            ]
+        );
+        assert_eq!(g[6], Geometry::Dome);
+        // Every relief meets every truth.
+        let mut pairs: Vec<_> = (0..9)
+            .map(|k| {
+                (
+                    format!("{:?}", fresh_truth(&s, 10 * k).truth),
+                    format!("{:?}", g[k]),
+                )
+            })
+            .collect();
+        pairs.sort();
+        pairs.dedup();
+        assert_eq!(pairs.len(), 9);
     }
 
     #[test]

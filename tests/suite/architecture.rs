@@ -1,7 +1,8 @@
 //! The house rules, checked on the source (issue 17): the top-level modules form
 //! layers in the order the `lib.rs` tour lists them, each importing only those
 //! above it; no two source modules import each other, directly or round a
-//! circle; the tour names every module.
+//! circle; the tour names every module. The binary's command line (`src/cli/`)
+//! stands above all of them.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
@@ -258,8 +259,12 @@ fn no_module_imports_round_a_circle() {
 #[test]
 fn every_layer_imports_only_the_layers_below_it() {
     let graph = module_graph();
+    // The binary's command-line modules (`src/cli/`) sit above every layer.
     let rank = |m: &str| {
         let top = m.split("::").next().unwrap();
+        if top == "cli" {
+            return Some(LAYERS.len());
+        }
         LAYERS.iter().position(|l| *l == top)
     };
     let mut wrong = Vec::new();

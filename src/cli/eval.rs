@@ -1,0 +1,170 @@
+//! `eval`: SPEC 5's report over a test set, or a fit's normals against ground
+//! truth.
+
+#[allow(clippy::wildcard_imports)]
+use super::*;
+
+#[derive(clap::Args)]
+#[allow(clippy::struct_excessive_bools)]
+pub(crate) struct EvalArgs {
+    /// The test-set folder.
+    #[arg(long, required_unless_present = "normals")]
+    pub(crate) set: Option<PathBuf>,
+    /// Instead of a set: compare a fit's normals with this ground-truth normal
+    /// map (.mat H x W x 3, .exr X/Y/Z or an RGB .png) over a directional
+    /// capture's mask (with --capture and --fit).
+    #[arg(long, conflicts_with = "set", requires_all = ["capture", "fit"])]
+    pub(crate) normals: Option<PathBuf>,
+    /// With --normals: the directional-light capture folder (its mask).
+    #[arg(long)]
+    pub(crate) capture: Option<PathBuf>,
+    /// With --normals: the fit (a maps folder or an AxF).
+    #[arg(long)]
+    pub(crate) fit: Option<PathBuf>,
+    /// The fit used as reference.
+    #[arg(long, default_value = "reference")]
+    pub(crate) reference: String,
+    /// The fit used as learned.
+    #[arg(long, default_value = "learned")]
+    pub(crate) learned: String,
+    /// The report (.json; a .csv and the Figure 2 and 3 PNGs are written beside
+    /// it). With --normals the default is FIT.normals.json beside the fit.
+    #[arg(long, required_unless_present = "normals")]
+    pub(crate) out: Option<PathBuf>,
+    /// The observation (index) of Figure 3's crops.
+    #[arg(long, default_value_t = 0)]
+    pub(crate) observation: usize,
+    /// Replace an earlier output of this program at the output path (never anything else).
+    #[arg(long)]
+    pub(crate) force: bool,
+}
+
+pub(crate) fn run(a: EvalArgs) -> Result<()> {
+    let EvalArgs {
+        set,
+        normals,
+        capture,
+        fit,
+        reference,
+        learned,
+        out,
+        observation,
+        force,
+    } = a;
+    match (set, normals, capture, fit, out) {
+        (_, Some(truth), Some(capture), Some(fit), out) => {
+            normals_command(&truth, &capture, &fit, out, force)
+        }
+        (Some(set), None, _, _, Some(out)) => {
+            use svbrdf_inspector::io::output::{OutputKind, OutputOptions, prepare};
+            let prepared = prepare(
+                &out,
+                OutputKind::Report,
+                &OutputOptions {
+                    force,
+                    inputs: vec![set.clone()],
+                },
+            )?;
+            print_notes(&prepared.notes);
+            for d in svbrdf_inspector::io::ubofab::list_materials(&set)? {
+                print_notes(&svbrdf_inspector::io::output::recover_fits(&d));
+            }
+            let roles = svbrdf_inspector::eval::FitRoles { reference, learned };
+            let mut bar = progress_bar("evaluating");
+            let bar = std::sync::Mutex::new(&mut bar);
+            let report = svbrdf_inspector::eval::evaluate_set(&set, &roles, &|d, t, f| {
+                bar.lock().map_or(true, |mut b| b(d, t, f))
+            })?;
+            println!(
+                "{:<12} {:>12} {:>14} {:>14} {:>14}",
+                "material", "observations", "MAD meas-ref", "MAD meas-lrn", "MAD lrn-ref"
+            );
+            for m in &report.materials {
+                let f = |k: &str| m.mad.get(k).map_or("-".to_string(), |v| format!("{v:.5}"));
+                println!(
+                    "{:<12} {:>12} {:>14} {:>14} {:>14}",
+                    m.name,
+                    m.observations,
+                    f("measured_reference"),
+                    f("measured_learned"),
+                    f("learned_reference")
+                );
+            }
+            // The report, its table and both figures appear together or not at all.
+            let mut files = svbrdf_inspector::eval::report_files(&report, &out)?;
+            files.extend(svbrdf_inspector::figures::figure_files(
+                &report,
+                &out,
+                observation,
+            )?);
+            let names: Vec<String> = files.iter().map(|(p, _)| p.display().to_string()).collect();
+            prepared.write_files(&files)?;
+            println!("wrote {}", names.join(", "));
+            let problems = report.problems();
+            if !problems.is_empty() {
+                eprintln!(
+                    "error: the report is incomplete ({} problems):",
+                    problems.len()
+                );
+                for p in &problems {
+                    eprintln!("  {p}");
+                }
+                std::process::exit(2);
+            }
+            Ok(())
+        }
+        _ => bail!("eval needs --set and --out, or --normals with --capture and --fit"),
+    }
+}
+
+/// `eval --normals`: a fit's normals against a capture's ground truth.
+fn normals_command(
+    truth: &Path,
+    capture: &Path,
+    fit: &Path,
+    out: Option<PathBuf>,
+    force: bool,
+) -> Result<()> {
+    use svbrdf_inspector::io::output::{OutputKind, OutputOptions, prepare};
+    let out = out.unwrap_or_else(|| {
+        let name = fit
+            .file_name()
+            .map_or_else(|| "fit".to_string(), |n| n.to_string_lossy().into_owned());
+        fit.with_file_name(format!("{name}.normals.json"))
+    });
+    let prepared = prepare(
+        &out,
+        OutputKind::Report,
+        &OutputOptions {
+            force,
+            inputs: vec![truth.into(), capture.into(), fit.into()],
+        },
+    )?;
+    print_notes(&prepared.notes);
+    let report = svbrdf_inspector::eval::evaluate_normals(capture, fit, truth)?;
+    let e = &report.errors;
+    let f = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.2}"));
+    println!(
+        "{:<14} {:>8} {:>10} {:>12}",
+        "true zenith", "pixels", "mean deg", "median deg"
+    );
+    for b in e.bands.iter().chain(std::iter::once(&e.all)) {
+        println!(
+            "{:<14} {:>8} {:>10} {:>12}",
+            format!("{:.0}-{:.0}", b.zenith_deg.0, b.zenith_deg.1),
+            b.pixels,
+            f(b.mean_deg),
+            f(b.median_deg)
+        );
+    }
+    if e.invalid > 0 {
+        println!(
+            "{} pixels of the mask are invalid in the fit (not counted)",
+            e.invalid
+        );
+    }
+    let json = serde_json::to_string_pretty(&report)?;
+    prepared.write_files(&[(out.clone(), json.into_bytes())])?;
+    println!("wrote {}", out.display());
+    Ok(())
+}

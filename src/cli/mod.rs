@@ -1,0 +1,107 @@
+//! The command line: one module per subcommand, each with its arguments (clap
+//! `Args`) and a `run`; the shared helpers (progress, notes, argument
+//! parsers) here. Part of the binary, not the library: it calls the library's
+//! use cases and prints.
+
+pub(crate) mod bench;
+pub(crate) mod eval;
+pub(crate) mod fit;
+pub(crate) mod open;
+pub(crate) mod render;
+pub(crate) mod simulate;
+pub(crate) mod train;
+
+use anyhow::{Context, Result, bail};
+use std::path::{Path, PathBuf};
+use svbrdf_inspector::io::exr_io::{self, ChannelSpec};
+use svbrdf_inspector::io::fits::read_any_fit;
+use svbrdf_inspector::io::ubofab::{LoadOptions, Material};
+use svbrdf_inspector::model::Vec3;
+use svbrdf_inspector::rerender::{self, MeasuredImage};
+use svbrdf_inspector::sim::{ScanSettings, SetSpec, simulate_set};
+use svbrdf_inspector::ui;
+
+/// Says what reading a directional capture dropped or skipped.
+fn report_capture(c: &svbrdf_inspector::io::directional::DirectionalCapture) {
+    for w in &c.warnings {
+        eprintln!("warning: {w}");
+    }
+    if c.clipped > 0 {
+        eprintln!(
+            "note: {} samples clipped at the sensor's maximum were dropped (a clipped value is a lower bound, not a measurement)",
+            c.clipped
+        );
+    }
+}
+
+/// Prints what recovery of killed runs did (restored or removed leftovers).
+fn print_notes(notes: &[String]) {
+    for n in notes {
+        eprintln!("note: {n}");
+    }
+}
+
+fn parse_vec3(s: &str) -> Result<Vec3, String> {
+    let v: Vec<f32> = s
+        .split(',')
+        .map(|x| x.trim().parse::<f32>().map_err(|e| format!("{x:?}: {e}")))
+        .collect::<Result<_, _>>()?;
+    match v.as_slice() {
+        [x, y, z] if v.iter().all(|c| c.is_finite()) => Ok(Vec3::new(*x, *y, *z)),
+        _ => Err(format!("expected X,Y,Z in mm, got {s:?}")),
+    }
+}
+
+/// Progress on stderr, in order whatever thread reports it: on a terminal one
+/// line updated in place, in a log a line per 10 %.
+struct Progress {
+    label: String,
+    last: std::sync::atomic::AtomicI32,
+    tty: bool,
+}
+
+impl Progress {
+    fn new(label: impl Into<String>) -> Self {
+        use std::io::IsTerminal;
+        Self {
+            label: label.into(),
+            last: std::sync::atomic::AtomicI32::new(-1),
+            tty: std::io::stderr().is_terminal(),
+        }
+    }
+
+    /// Reports `pct` percent (and `detail`); a value at or below one already
+    /// shown is dropped.
+    fn update(&self, pct: i32, detail: &str) {
+        let pct = pct.clamp(0, 100);
+        let step = if self.tty { 1 } else { 10 };
+        let shown = pct / step * step;
+        let before = self
+            .last
+            .fetch_max(shown, std::sync::atomic::Ordering::Relaxed);
+        if shown <= before {
+            return;
+        }
+        if self.tty {
+            eprint!("\r{}: {pct:3}%{detail}", self.label);
+            if pct == 100 {
+                eprintln!();
+            }
+        } else {
+            eprintln!("{}: {shown:3}%{detail}", self.label);
+        }
+    }
+}
+
+fn progress_bar(label: &str) -> impl FnMut(usize, usize, f32) -> bool + '_ {
+    let p = Progress::new(label);
+    move |done, total, f| {
+        let pct = if done >= total {
+            100
+        } else {
+            (((done as f32 + f.clamp(0.0, 1.0)) / total.max(1) as f32) * 100.0) as i32
+        };
+        p.update(pct, &format!(" ({done}/{total})"));
+        true
+    }
+}
