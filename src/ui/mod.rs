@@ -5,6 +5,7 @@ pub mod app;
 pub mod compare;
 pub mod jobs;
 pub mod maps_view;
+pub mod panel_callback;
 pub mod probe;
 pub mod recent;
 

@@ -2,13 +2,14 @@
 //! pan, read-outs, free light, wipe, heat maps), the pixel probe and the maps.
 
 use super::{InspectorApp, MaterialNumbers, PanelInfo, Source, Tab, Wipe};
-use crate::gpu::{self, PanelCallback, PanelSpec, Show, Tone};
+use crate::gpu::{self, PanelSpec, Show, Tone};
 use crate::model::SvbrdfMaps;
 use crate::model::{FreeLight, Lighting};
 use crate::rerender::{MeasuredImage, Stack};
 use crate::ui::compare::{self, ViewState};
 use crate::ui::jobs::Job;
 use crate::ui::maps_view::{MapKind, difference_image, map_image};
+use crate::ui::panel_callback::PanelCallback;
 use eframe::egui_wgpu;
 use std::sync::Arc;
 
