@@ -1,0 +1,250 @@
+//! The window around the views: the material list, the status line, opening
+//! folders (dialog, typed path, drag and drop) and the frame log.
+
+#[allow(clippy::wildcard_imports)]
+use super::*;
+
+impl InspectorApp {
+    pub(super) fn list_ui(&mut self, ui: &mut egui::Ui) {
+        ui.heading("Materials");
+        if let Some(e) = &self.list_error {
+            ui.colored_label(ui.visuals().error_fg_color, e);
+        }
+        if self.demo_job.is_some() {
+            ui.label("Creating the demo set...");
+        }
+        let mut clicked = None;
+        egui::ScrollArea::vertical().show(ui, |ui| {
+            for (k, m) in self.materials.iter().enumerate() {
+                let text = format!("{}  {}", m.id, m.name);
+                if ui
+                    .selectable_label(self.selected == Some(k), text)
+                    .clicked()
+                {
+                    clicked = Some(k);
+                }
+                let fits = if m.fits.is_empty() {
+                    "no fits".to_string()
+                } else {
+                    format!("fits: {}", m.fits.join(", "))
+                };
+                ui.small(fits);
+                if let Some((_, _, j)) = self.fit_job.as_ref().filter(|(i, _, _)| *i == k) {
+                    ui.add(
+                        egui::ProgressBar::new(j.progress)
+                            .desired_height(8.0)
+                            .text(format!("reference fitting {:.0} %", 100.0 * j.progress)),
+                    );
+                }
+                if let Some((_, j)) = self.learned_job.as_ref().filter(|(i, _)| *i == k) {
+                    ui.add(
+                        egui::ProgressBar::new(j.progress)
+                            .desired_height(8.0)
+                            .text(format!("learned fitting {:.0} %", 100.0 * j.progress)),
+                    );
+                }
+                for (_, fit, e) in self.fit_failures.iter().filter(|(i, _, _)| *i == k) {
+                    ui.colored_label(ui.visuals().error_fg_color, format!("{fit} failed: {e}"))
+                        .on_hover_text(e);
+                }
+            }
+        });
+        if let Some(k) = clicked {
+            self.select(ui.ctx(), k);
+        }
+    }
+
+    pub(super) fn status_ui(&mut self, ui: &mut egui::Ui) {
+        /// One job in the status bar: label, progress with status and ETA,
+        /// cancel. Returns true when cancel was clicked.
+        fn row<T: Send + 'static>(ui: &mut egui::Ui, j: &Job<T>, id: &str) -> bool {
+            ui.label(&j.label);
+            let eta = j.eta();
+            let text = match (j.status.is_empty(), eta.is_empty()) {
+                (true, true) => format!("{:.0} %", 100.0 * j.progress),
+                (true, false) => format!("{:.0} %, {eta}", 100.0 * j.progress),
+                (false, true) => j.status.clone(),
+                (false, false) => format!("{}, {eta}", j.status),
+            };
+            ui.add(
+                egui::ProgressBar::new(j.progress)
+                    .desired_width(200.0)
+                    .text(text),
+            );
+            let label = if id == "fit" { "Cancel fit" } else { "Cancel" };
+            ui.push_id(id, |ui| ui.button(label).clicked()).inner
+        }
+        ui.horizontal(|ui| {
+            if let Some(j) = &self.demo_job
+                && row(ui, j, "demo")
+            {
+                j.cancel();
+            }
+            if let Some(j) = &self.load_job
+                && row(ui, j, "load")
+            {
+                j.cancel();
+            }
+            if let Some((_, _, j)) = &self.fit_job
+                && row(ui, j, "fit")
+            {
+                j.cancel();
+            }
+            if let Some((_, j)) = &self.learned_job
+                && row(ui, j, "learned")
+            {
+                j.cancel();
+            }
+            if let Some(j) = &self.demo_fits_job
+                && row(ui, j, "demo fits")
+            {
+                j.cancel();
+            }
+            if let Some(j) = self.set_job()
+                && row(ui, j, "set")
+            {
+                j.cancel();
+            }
+            if let Some(j) = &self.numbers_job
+                && row(ui, j, "numbers")
+            {
+                j.cancel();
+            }
+            if let Some(j) = &self.maps_job
+                && row(ui, j, "maps")
+            {
+                j.cancel();
+            }
+            if !self.busy() {
+                ui.label("Ready");
+            }
+        });
+    }
+
+    /// Folders dropped onto the window open as a set.
+    pub(super) fn open_dropped(&mut self, ctx: &egui::Context) {
+        let dropped: Vec<PathBuf> = ctx.input(|i| {
+            i.raw
+                .dropped_files
+                .iter()
+                .map(|f| f.path().to_path_buf())
+                .filter(|p| !p.as_os_str().is_empty())
+                .collect()
+        });
+        if !dropped.is_empty() {
+            self.open(ctx, dropped);
+        }
+    }
+
+    pub(super) fn open_ui(&mut self, ui: &mut egui::Ui) {
+        ui.horizontal(|ui| {
+            ui.label("Folder");
+            let edit = ui.add(
+                egui::TextEdit::singleline(&mut self.path_text)
+                    .desired_width(ui.available_width() - 270.0)
+                    .hint_text("material or test-set folder"),
+            );
+            let enter = edit.lost_focus() && ui.input(|i| i.key_pressed(egui::Key::Enter));
+            let mut chosen = None;
+            ui.add_enabled_ui(!self.recent.sets.is_empty(), |ui| {
+                ui.menu_button("Recent", |ui| {
+                    for set in &self.recent.sets {
+                        let label = set
+                            .iter()
+                            .map(|p| p.display().to_string())
+                            .collect::<Vec<_>>()
+                            .join(" ");
+                        if ui.button(label).clicked() {
+                            chosen = Some(set.clone());
+                        }
+                    }
+                });
+            });
+            if ui
+                .button("Demo")
+                .on_hover_text("The built-in simulated demo set")
+                .clicked()
+            {
+                self.open_demo(ui.ctx());
+            }
+            let browse = ui
+                .add_enabled(self.dialog.is_none(), egui::Button::new("Browse…"))
+                .on_hover_text("Choose folders with the desktop's dialog (xdg portal); where none is available, type the path instead");
+            if browse.clicked() {
+                let (tx, rx) = std::sync::mpsc::sync_channel(1);
+                let ctx = ui.ctx().clone();
+                let spawned = std::thread::Builder::new()
+                    .name("file-dialog".into())
+                    .spawn(move || {
+                        let picked = rfd::FileDialog::new()
+                            .set_title("Open material, test-set or maps folders")
+                            .pick_folders();
+                        let _ = tx.send(picked);
+                        ctx.request_repaint();
+                    });
+                if spawned.is_ok() {
+                    self.dialog = Some(rx);
+                }
+            }
+            if let Some(rx) = &self.dialog {
+                match rx.try_recv() {
+                    Ok(picked) => {
+                        self.dialog = None;
+                        if let Some(paths) = picked.filter(|p| !p.is_empty()) {
+                            chosen = Some(paths);
+                        }
+                    }
+                    Err(std::sync::mpsc::TryRecvError::Disconnected) => self.dialog = None,
+                    Err(std::sync::mpsc::TryRecvError::Empty) => {}
+                }
+            }
+            if let Some(paths) = chosen {
+                self.open(ui.ctx(), paths);
+            }
+            if ui.button("Open").clicked() || enter {
+                let paths: Vec<PathBuf> = self
+                    .path_text
+                    .split_whitespace()
+                    .map(PathBuf::from)
+                    .collect();
+                if !paths.is_empty() {
+                    self.open(ui.ctx(), paths);
+                }
+            }
+        });
+    }
+}
+
+impl InspectorApp {
+    /// With `SVBRDF_INSPECTOR_FRAME_LOG=FILE`, appends one line per frame:
+    /// seconds since start, the time since the previous frame and the CPU time
+    /// of the previous frame's UI code (ms), and whether a job runs. For
+    /// measuring interactivity while background work runs.
+    pub(super) fn log_frame(&mut self, ctx: &egui::Context, frame: &eframe::Frame) {
+        use std::io::Write as _;
+        static START: std::sync::OnceLock<(
+            std::time::Instant,
+            Option<std::sync::Mutex<std::fs::File>>,
+        )> = std::sync::OnceLock::new();
+        let (start, file) = START.get_or_init(|| {
+            let file = std::env::var_os("SVBRDF_INSPECTOR_FRAME_LOG")
+                .and_then(|p| std::fs::File::create(p).ok())
+                .map(std::sync::Mutex::new);
+            (std::time::Instant::now(), file)
+        });
+        if let Some(f) = file
+            && let Ok(mut f) = f.lock()
+        {
+            let dt = frame.info().cpu_usage.unwrap_or(0.0);
+            let _ = writeln!(
+                f,
+                "{:.3} {:.1} {}",
+                start.elapsed().as_secs_f64(),
+                1000.0 * dt,
+                u8::from(self.busy())
+            );
+            // Measuring: draw continuously, so the gaps are the frame times.
+            ctx.request_repaint();
+        }
+    }
+}

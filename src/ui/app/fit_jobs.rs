@@ -1,0 +1,391 @@
+//! The window's fit jobs: the demo set and its fits, the reference and learned
+//! fits of the shown material on worker threads, their progress, tiles as they
+//! land and results (stale ones dropped).
+
+#[allow(clippy::wildcard_imports)]
+use super::*;
+
+impl InspectorApp {
+    /// Opens the built-in demo set, creating it in the background on first run.
+    pub fn open_demo(&mut self, ctx: &egui::Context) {
+        if self.demo_job.is_some() {
+            return;
+        }
+        let dir = demo::demo_dir();
+        if demo::demo_ready(&dir) {
+            self.open(ctx, vec![dir]);
+        } else {
+            self.demo_job = Some(Job::spawn(
+                ctx,
+                "demo-builder",
+                "Creating the demo set (first run)",
+                0,
+                move |h| {
+                    let spec = demo::demo_spec();
+                    demo::ensure_demo(&dir, &spec, &mut |done, total, f| {
+                        h.progress(
+                            (done as f32 + f) / total as f32,
+                            format!("material {} of {total}", (done + 1).min(total)),
+                        )
+                    })
+                    .map_err(|e| e.to_string())
+                },
+            ));
+        }
+    }
+
+    /// Fits the reference of every demo material that has none, in the
+    /// background on all cores but one, one material after another, each saved
+    /// as `fits/reference` as it finishes (so the next start has them).
+    pub(super) fn start_demo_fits(&mut self, ctx: &egui::Context) {
+        if self.demo_fits_job.is_some() {
+            return;
+        }
+        let todo: Vec<(String, PathBuf)> = self
+            .materials
+            .iter()
+            .filter(|m| !m.fits.iter().any(|f| f == "reference"))
+            .map(|m| (m.id.clone(), m.dir.clone()))
+            .collect();
+        if todo.is_empty() {
+            return;
+        }
+        let n = todo.len();
+        self.demo_fits_job = Some(Job::spawn(
+            ctx,
+            "demo-reference-fits",
+            format!("Reference fits of the demo set ({n} to do)"),
+            0,
+            move |h| {
+                use crate::fit::observations::ScannerSource;
+                use crate::fit::reference::ReferenceSettings;
+                let pool = crate::ui::jobs::background_pool("demo-fit")?;
+                let settings = ReferenceSettings::default();
+                for (k, (id, dir)) in todo.iter().enumerate() {
+                    let m = Material::load(dir, LoadOptions::default(), &mut |_| !h.cancelled())
+                        .map_err(|e| e.to_string())?;
+                    let src = ScannerSource::new(&m);
+                    let out = prepare_own_fit(&m.files.fit_dir("reference"))?;
+                    pool.install(|| {
+                        crate::fit::run::fit_and_write(
+                            dir,
+                            &src,
+                            None,
+                            &settings,
+                            out,
+                            &|p| {
+                                h.progress(
+                                    (k as f32 + p.done as f32 / p.total.max(1) as f32) / n as f32,
+                                    format!("{id} ({} of {n})", k + 1),
+                                )
+                            },
+                            &|_| {},
+                        )
+                    })
+                    .map_err(job_error)?;
+                }
+                Ok(())
+            },
+        ));
+    }
+
+    /// Lists every material's fits again; reloads the shown one if its changed.
+    pub(super) fn refresh_fit_lists(&mut self, ctx: &egui::Context) {
+        let mut reload = None;
+        for (k, m) in self.materials.iter_mut().enumerate() {
+            let fits = list_fits(&m.dir);
+            if fits != m.fits {
+                m.fits = fits;
+                if self.selected == Some(k) {
+                    reload = Some(k);
+                }
+            }
+        }
+        if let Some(k) = reload {
+            self.reload(ctx, k);
+        }
+    }
+
+    /// Starts the reference fit of the loaded material on a worker thread; the
+    /// result is written to `fits/reference` and the material reloaded.
+    pub fn start_reference_fit(&mut self, ctx: &egui::Context) {
+        let (Some(index), Some(loaded)) = (self.selected, &self.loaded) else {
+            return;
+        };
+        if self.fit_job.is_some() {
+            return;
+        }
+        self.fit_error = None;
+        let material = loaded.material.clone();
+        let out = material.files.fit_dir("reference");
+        let id = self.materials[index].id.clone();
+        // One slot per tile: the channel is bounded and a worker never blocks.
+        let tiles = material.width.div_ceil(crate::fit::reference::FIT_TILE)
+            * material.height.div_ceil(crate::fit::reference::FIT_TILE);
+        let (tile_tx, tile_rx) = std::sync::mpsc::sync_channel(tiles.max(1));
+        self.fit_tiles = Some(tile_rx);
+        let mut partial = SvbrdfMaps::unfitted(
+            material.width,
+            material.height,
+            material.info.size_mm.0,
+            material.info.size_mm.1,
+        );
+        partial.height_map_mm = material.xyz_mm.iter().map(|p| p.z).collect();
+        self.partial = Some((self.generation, Arc::new(partial)));
+        let repaint = ctx.clone();
+        let job = Job::spawn(
+            ctx,
+            "reference-fit",
+            format!("Reference fit of {id}"),
+            self.generation,
+            move |h| {
+                use crate::fit::observations::ScannerSource;
+                use crate::fit::reference::ReferenceSettings;
+                let settings = ReferenceSettings::default();
+                let source = ScannerSource::new(&material);
+                let prepared = prepare_own_fit(&out)?;
+                crate::fit::run::fit_and_write(
+                    &material.files.dir,
+                    &source,
+                    None,
+                    &settings,
+                    prepared,
+                    &|p| {
+                        h.progress(
+                            p.done as f32 / p.total.max(1) as f32,
+                            format!("{} / {} pixels", p.done, p.total),
+                        )
+                    },
+                    &|t| {
+                        let _ = tile_tx.try_send(t.clone());
+                        repaint.request_repaint();
+                    },
+                )
+                .map_err(job_error)?;
+                Ok(out)
+            },
+        );
+        self.fit_job = Some((index, std::time::Instant::now(), job));
+    }
+
+    /// Starts the learned fit (the shipped patch model) of the loaded material on
+    /// a worker thread; the result is written to `fits/learned` (with
+    /// `network_only`: the network's own maps, to `fits/learned-network`) and
+    /// the material reloaded.
+    pub fn start_learned_fit(&mut self, ctx: &egui::Context, network_only: bool) {
+        let (Some(index), Some(loaded)) = (self.selected, &self.loaded) else {
+            return;
+        };
+        if self.learned_job.is_some() {
+            return;
+        }
+        self.learned_error = None;
+        let material = loaded.material.clone();
+        let out = material.files.fit_dir(if network_only {
+            crate::learned::NETWORK_FIT
+        } else {
+            "learned"
+        });
+        let id = self.materials[index].id.clone();
+        let what = if network_only {
+            "Network-only fit"
+        } else {
+            "Learned fit"
+        };
+        let job = Job::spawn(
+            ctx,
+            "learned-fit",
+            format!("{what} of {id}"),
+            self.generation,
+            move |h| {
+                crate::learned::write_learned_fit(&material, &out, network_only, &|d, n| {
+                    h.progress(d as f32 / n.max(1) as f32, format!("{d} / {n}"))
+                })
+                .map(|()| out)
+            },
+        );
+        self.learned_job = Some((index, job));
+    }
+
+    /// True while a learned fit runs.
+    #[must_use]
+    pub fn learned_fitting(&self) -> bool {
+        self.learned_job.is_some()
+    }
+
+    /// True while a reference fit runs.
+    #[must_use]
+    pub fn fitting(&self) -> bool {
+        self.fit_job.is_some()
+    }
+
+    pub(super) fn drain_tiles(&mut self) {
+        let Some(rx) = &self.fit_tiles else { return };
+        let Some((_, maps)) = &mut self.partial else {
+            return;
+        };
+        let maps = Arc::make_mut(maps);
+        let mut any = false;
+        while let Ok(t) = rx.try_recv() {
+            any = true;
+            t.apply_to(maps);
+        }
+        // Re-render the partial fit at most twice a second.
+        if any && self.partial_shown.elapsed().as_secs_f32() > 0.5 {
+            self.fits_version += 1;
+            self.partial_shown = std::time::Instant::now();
+        }
+    }
+
+    pub(super) fn note_failure(&mut self, index: usize, fit: &str, error: Option<String>) {
+        self.fit_failures
+            .retain(|(k, f, _)| !(*k == index && f == fit));
+        if let Some(e) = error {
+            self.fit_failures.push((index, fit.to_string(), e));
+        }
+    }
+
+    /// A fit job of material `index` ended: on success its fits are listed
+    /// again and the material reloaded if shown. Returns the error to show
+    /// (none for success or cancel).
+    pub(super) fn fit_finished(
+        &mut self,
+        ctx: &egui::Context,
+        index: usize,
+        result: Result<PathBuf, String>,
+    ) -> Option<String> {
+        match result {
+            Ok(_) => {
+                let dir = self.materials[index].dir.clone();
+                self.materials[index].fits = list_fits(&dir);
+                if self.selected == Some(index) {
+                    self.reload(ctx, index);
+                }
+                None
+            }
+            // A cancelled fit is no error.
+            Err(e) if e == "cancelled" => None,
+            Err(e) => Some(e),
+        }
+    }
+
+    pub(super) fn poll_jobs(&mut self, ctx: &egui::Context) {
+        self.drain_tiles();
+        if let Some(j) = &mut self.demo_fits_job {
+            let done = j.poll();
+            if j.status != self.demo_fits_status || done.is_some() {
+                // A material finished (or the job ended): show its new fit.
+                self.demo_fits_status = j.status.clone();
+                if let Some(Err(e)) = &done
+                    && e != "cancelled"
+                {
+                    self.list_error = Some(format!("Reference fits of the demo set: {e}"));
+                }
+                if done.is_some() {
+                    self.demo_fits_job = None;
+                }
+                self.refresh_fit_lists(ctx);
+            }
+        }
+        if let Some((index, j)) = &mut self.learned_job
+            && let Some(r) = j.poll()
+        {
+            let index = *index;
+            self.learned_job = None;
+            self.learned_error = self.fit_finished(ctx, index, r);
+            self.note_failure(index, "learned", self.learned_error.clone());
+        }
+        if let Some((index, _, j)) = &mut self.fit_job
+            && let Some(r) = j.poll()
+        {
+            let index = *index;
+            self.fit_job = None;
+            self.fit_tiles = None;
+            self.partial = None;
+            self.fit_error = self.fit_finished(ctx, index, r);
+            self.note_failure(index, "reference", self.fit_error.clone());
+        }
+        if let Some(j) = &mut self.demo_job
+            && let Some(r) = j.poll()
+        {
+            self.demo_job = None;
+            match r {
+                Ok(dir) => self.open(ctx, vec![dir]),
+                Err(e) => self.list_error = Some(format!("Could not create the demo set: {e}")),
+            }
+        }
+        if let Some(j) = &mut self.load_job
+            && let Some(r) = j.poll()
+        {
+            let current = j.generation == self.generation;
+            self.load_job = None;
+            if current {
+                match r {
+                    Ok(l) => {
+                        self.observation = self.observation.min(
+                            (l.material.pan.images() + l.material.poly.images()).saturating_sub(1),
+                        );
+                        self.loaded = Some(l);
+                    }
+                    Err(e) => self.load_error = Some(e),
+                }
+            }
+        }
+        if let Some(j) = &mut self.numbers_job
+            && let Some(r) = j.poll()
+        {
+            let current = j.generation == self.generation;
+            self.numbers_job = None;
+            if current {
+                self.numbers = Some(r.unwrap_or_else(|e| MaterialNumbers {
+                    reference: String::new(),
+                    rows: Vec::new(),
+                    observations: 0,
+                    note: format!("Not computed ({e}); reopen the material to try again."),
+                }));
+            }
+        }
+        if let Some(j) = &mut self.maps_job
+            && let Some(r) = j.poll()
+        {
+            let current = j.generation == self.fits_version;
+            self.maps_job = None;
+            if current && let Ok(images) = r {
+                let tex = |name: String, img: egui::ColorImage| {
+                    ctx.load_texture(name, img, egui::TextureOptions::NEAREST)
+                };
+                self.maps_textures = images
+                    .into_iter()
+                    .map(|(kind, per_fit, diff)| {
+                        let per_fit = per_fit
+                            .into_iter()
+                            .enumerate()
+                            .map(|(k, img)| tex(format!("map-{kind:?}-{k}"), img))
+                            .collect();
+                        let diff =
+                            diff.map(|(img, mean)| (tex(format!("map-{kind:?}-diff"), img), mean));
+                        (kind, per_fit, diff)
+                    })
+                    .collect();
+            }
+        }
+    }
+}
+
+/// A window job's error as it shows it ("cancelled" is not shown).
+pub(super) fn job_error(e: crate::io::error::FormatError) -> String {
+    match e {
+        crate::io::error::FormatError::Cancelled { .. } => "cancelled".to_string(),
+        other => other.to_string(),
+    }
+}
+
+/// Checks and locks a fit folder the window writes (ours may be replaced).
+pub(super) fn prepare_own_fit(out: &Path) -> Result<crate::io::output::Prepared, String> {
+    crate::io::output::prepare(
+        out,
+        crate::io::output::OutputKind::MapsFolder,
+        &crate::io::output::OutputOptions::replace_own(),
+    )
+    .map_err(|e| e.to_string())
+}
