@@ -3,7 +3,7 @@
 // model (SPEC 3.4) or under a free point light as radiance, or an error heat map
 // between two of these; optionally two of them split by a wipe line. The Rust
 // side is src/gpu/mod.rs (bind groups, uniform layout) and its CPU twin
-// src/rerender.rs; tests/gpu_render.rs compares the two.
+// src/rerender.rs; tests/suite/gpu_render.rs compares the two.
 
 // What a panel shows is fixed per pipeline (override constants), so that the
 // shader compiler removes every other path: a CPU rasteriser (lavapipe) would

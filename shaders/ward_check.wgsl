@@ -1,5 +1,5 @@
 // A compute pass that evaluates shaders/ward.wgsl on test cases (appended to it
-// by tests/shaders.rs). Keep the Case layout in sync with that test.
+// by tests/suite/shaders.rs). Keep the Case layout in sync with that test.
 
 struct Case {
     diffuse: vec4<f32>,
