@@ -61,15 +61,10 @@ impl EncoderWeights {
         total: usize,
         out: &mut [f32],
     ) -> usize {
-        #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
-        {
-            // SAFETY: the CPU has AVX2 and FMA (checked just above), the only
-            // requirement of calling a function compiled for them.
-            #[allow(unsafe_code)]
-            return unsafe { self.pool_avx2(tokens, total, out) };
-        }
-        self.pool_body(tokens, total, out)
+        crate::simd_dispatch!(
+            self.pool_avx2(tokens, total, out),
+            self.pool_body(tokens, total, out)
+        )
     }
 
     /// [`EncoderWeights::pool`] compiled with AVX2 and FMA (8-wide fused

@@ -7,6 +7,7 @@ pub mod frame;
 pub mod lighting;
 pub mod maps;
 pub mod measurement;
+pub mod simd;
 pub mod vec3;
 pub mod visibility;
 pub mod ward;

@@ -239,18 +239,10 @@ impl Problem for GreyProblem<'_> {
         if self.finite_differences || n != GREY_PARAMS {
             return false;
         }
-        #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
-        {
-            // SAFETY: the CPU has AVX2 and FMA (checked just above), the only
-            // requirement of calling a function compiled for them.
-            #[allow(unsafe_code)]
-            unsafe {
-                self.normal_equations_avx2(p, r, jtj, jtr);
-            }
-            return true;
-        }
-        self.normal_equations_body(p, r, jtj, jtr);
+        crate::simd_dispatch!(
+            self.normal_equations_avx2(p, r, jtj, jtr),
+            self.normal_equations_body(p, r, jtj, jtr)
+        );
         true
     }
 }

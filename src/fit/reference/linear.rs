@@ -167,14 +167,10 @@ pub(super) fn linear_cost(
     widths: &LobeWidths,
     f0: f32,
 ) -> (f64, f64, f64) {
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
-        // SAFETY: the CPU has AVX2 and FMA (checked just above), the only
-        // requirement of calling a function compiled for them.
-        #[allow(unsafe_code)]
-        return unsafe { linear_cost_avx2(prepared, u, v, diffuse_sums, widths, f0) };
-    }
-    linear_cost_body(prepared, u, v, diffuse_sums, widths, f0)
+    crate::simd_dispatch!(
+        linear_cost_avx2(prepared, u, v, diffuse_sums, widths, f0),
+        linear_cost_body(prepared, u, v, diffuse_sums, widths, f0)
+    )
 }
 
 /// [`linear_cost`] compiled with AVX2 and FMA.
