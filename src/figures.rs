@@ -201,62 +201,166 @@ pub const PAIRS: [(&str, &str, egui::Color32); 3] = [
     ),
 ];
 
-/// Figure 2 of a report: MAD (top) and RMSE (bottom) per material in the
-/// report's order, log10 axis, material names along the bottom.
+/// One material's column of Figure 2.
+#[derive(Clone, Debug, Default)]
+pub struct Figure2Column {
+    /// Its id (`matXXXX`), on the x axis.
+    pub id: String,
+    /// Its name, shown on hover.
+    pub name: String,
+    /// Its numbers by report key ([`PAIRS`]), or `None` while not evaluated.
+    pub values: Option<std::collections::BTreeMap<String, f64>>,
+    /// Flagged in triage (a red diamond).
+    pub flagged: bool,
+    /// Ranked above the failure threshold (an orange ring).
+    pub suspected: bool,
+}
+
+/// How Figure 2 is drawn.
+#[derive(Clone, Copy, Debug)]
+pub struct Figure2Style {
+    /// RMSE instead of MAD (the y label).
+    pub rmse: bool,
+    /// A linear y axis instead of log10 (errors span decades: a failed lobe is
+    /// 100 x a good one).
+    pub linear: bool,
+    /// Plot height in points.
+    pub height: f32,
+}
+
+/// Figure 2, as the window shows it and the file holds it: the three curves of
+/// [`PAIRS`] over `columns` in their order, material ids along the x axis,
+/// flagged and suspected materials marked. Returns the pointer's plot
+/// coordinate (the window opens the material under a click).
+pub fn figure2_plot(
+    ui: &mut egui::Ui,
+    id_salt: impl std::hash::Hash + std::fmt::Debug,
+    columns: &[Figure2Column],
+    style: Figure2Style,
+) -> egui_plot::PlotResponse<Option<egui_plot::PlotPoint>> {
+    let linear = style.linear;
+    let y = move |v: f64| if linear { v } else { v.max(1e-6).log10() };
+    let mut series: Vec<Vec<[f64; 2]>> = vec![Vec::new(); PAIRS.len()];
+    let (mut flagged, mut suspected) = (Vec::new(), Vec::new());
+    for (pos, c) in columns.iter().enumerate() {
+        let Some(nums) = &c.values else {
+            continue;
+        };
+        for (j, (key, _, _)) in PAIRS.iter().enumerate() {
+            if let Some(v) = nums.get(*key) {
+                series[j].push([pos as f64, y(*v)]);
+            }
+        }
+        let top = y(nums.values().copied().fold(0.0f64, f64::max));
+        if c.flagged {
+            flagged.push([pos as f64, top]);
+        }
+        if c.suspected {
+            suspected.push([pos as f64, top]);
+        }
+    }
+    let ids: Vec<String> = columns.iter().map(|c| c.id.clone()).collect();
+    let hover: Vec<Figure2Column> = columns.to_vec();
+    let what = if style.rmse { "RMSE" } else { "MAD" };
+    egui_plot::Plot::new(id_salt)
+        .height(style.height)
+        .legend(egui_plot::Legend::default())
+        .x_axis_label("material (sorted by OURS vs REF MAD)")
+        .y_axis_label(if linear {
+            format!("normalised {what}")
+        } else {
+            format!("log10 normalised {what}")
+        })
+        .x_axis_formatter(move |mark, _range| {
+            let k = mark.value.round();
+            if (mark.value - k).abs() < 1e-6 && k >= 0.0 {
+                ids.get(k as usize).cloned().unwrap_or_default()
+            } else {
+                String::new()
+            }
+        })
+        .label_formatter(move |hovered| {
+            let p = match hovered {
+                egui_plot::HoverPosition::NearDataPoint { position, .. }
+                | egui_plot::HoverPosition::Elsewhere { position } => *position,
+            };
+            let c = hover.get(p.x.round().max(0.0) as usize)?;
+            let nums = c.values.as_ref()?;
+            let f = |k: &str| nums.get(k).map_or("-".to_string(), |v| format!("{v:.4}"));
+            Some(format!(
+                "{} {}\nOURS vs REF {}\nMEAS vs REF {}\nMEAS vs OURS {}",
+                c.id,
+                c.name,
+                f("learned_reference"),
+                f("measured_reference"),
+                f("measured_learned")
+            ))
+        })
+        .show(ui, |plot| {
+            for (j, (_, name, colour)) in PAIRS.iter().enumerate() {
+                plot.line(egui_plot::Line::new(*name, series[j].clone()).color(*colour));
+                plot.points(
+                    egui_plot::Points::new(*name, series[j].clone())
+                        .color(*colour)
+                        .radius(3.0),
+                );
+            }
+            if !flagged.is_empty() {
+                plot.points(
+                    egui_plot::Points::new("flagged", flagged)
+                        .shape(egui_plot::MarkerShape::Diamond)
+                        .radius(6.0)
+                        .color(egui::Color32::from_rgb(230, 60, 60)),
+                );
+            }
+            if !suspected.is_empty() {
+                plot.points(
+                    egui_plot::Points::new("likely failure", suspected)
+                        .shape(egui_plot::MarkerShape::Circle)
+                        .filled(false)
+                        .radius(8.0)
+                        .color(egui::Color32::from_rgb(255, 160, 40)),
+                );
+            }
+            plot.pointer_coordinate()
+        })
+}
+
+/// Figure 2 of a report as a PNG: MAD (top) and RMSE (bottom) per material in
+/// the report's order, drawn by [`figure2_plot`] as in the window.
 #[must_use]
 pub fn figure2_png(report: &Report) -> Vec<u8> {
     let n = report.materials.len();
     let width = (220 + 60 * n).clamp(700, 2400) as u32;
+    let columns = |rmse: bool| -> Vec<Figure2Column> {
+        report
+            .materials
+            .iter()
+            .map(|m| Figure2Column {
+                id: m.name.clone(),
+                name: String::new(),
+                values: Some(if rmse { m.rmse.clone() } else { m.mad.clone() }),
+                flagged: false,
+                suspected: false,
+            })
+            .collect()
+    };
     render_ui_png(width, 720, |ui| {
         ui.heading(format!(
             "Figure 2: {} ({} materials, REF = {}, OURS = {})",
             report.set, n, report.fits.reference, report.fits.learned
         ));
-        for (rmse, title) in [
-            (false, "log10 normalised MAD"),
-            (true, "log10 normalised RMSE"),
-        ] {
-            ui.label(title);
-            egui_plot::Plot::new(("figure 2", rmse))
-                .height(300.0)
-                .legend(egui_plot::Legend::default())
-                .show_x(false)
-                .show_y(false)
-                .show(ui, |plot| {
-                    for (key, name, colour) in PAIRS {
-                        let pts: Vec<[f64; 2]> = report
-                            .materials
-                            .iter()
-                            .enumerate()
-                            .filter_map(|(i, m)| {
-                                let v = if rmse {
-                                    m.rmse.get(key)
-                                } else {
-                                    m.mad.get(key)
-                                };
-                                v.map(|v| [i as f64, v.max(1e-6).log10()])
-                            })
-                            .collect();
-                        plot.line(egui_plot::Line::new(name, pts.clone()).color(colour));
-                        plot.points(egui_plot::Points::new(name, pts).radius(3.0).color(colour));
-                    }
-                    for (i, m) in report.materials.iter().enumerate() {
-                        let y = m
-                            .mad
-                            .values()
-                            .chain(m.rmse.values())
-                            .fold(f64::INFINITY, |a, &b| a.min(b))
-                            .max(1e-6)
-                            .log10();
-                        if y.is_finite() && !rmse {
-                            plot.text(egui_plot::Text::new(
-                                "",
-                                egui_plot::PlotPoint::new(i as f64, y - 0.15),
-                                m.name.clone(),
-                            ));
-                        }
-                    }
-                });
+        for rmse in [false, true] {
+            figure2_plot(
+                ui,
+                ("figure 2", rmse),
+                &columns(rmse),
+                Figure2Style {
+                    rmse,
+                    linear: false,
+                    height: 300.0,
+                },
+            );
         }
     })
 }

@@ -625,119 +625,47 @@ impl InspectorApp {
         });
     }
 
-    /// Figure 2: three curves over the materials in `order`.
+    /// Figure 2: three curves over the materials in `order`
+    /// ([`crate::figures::figure2_plot`], as in `eval`'s file).
     fn figure2(&mut self, ui: &mut egui::Ui, order: &[usize]) {
-        let key_names = crate::figures::PAIRS;
         let rmse = self.set.rmse;
-        let linear = self.set.linear;
-        // Errors span decades (a failed lobe is 100 x a good one): log10 by default.
-        let y = move |v: f64| if linear { v } else { v.max(1e-6).log10() };
-        let mut series: Vec<Vec<[f64; 2]>> = vec![Vec::new(); 3];
-        let mut flagged = Vec::new();
-        let mut suggested = Vec::new();
-        let mut labels: Vec<String> = Vec::new();
-        for (pos, &k) in order.iter().enumerate() {
-            let id = self.materials[k].id.clone();
-            labels.push(id.clone());
-            let Some(r) = self.set.results.get(k).and_then(Option::as_ref) else {
-                continue;
-            };
-            let nums = if rmse { &r.report.rmse } else { &r.report.mad };
-            for (j, (key, _, _)) in key_names.iter().enumerate() {
-                if let Some(v) = nums.get(*key) {
-                    series[j].push([pos as f64, y(*v)]);
-                }
-            }
-            let top = y(nums.values().copied().fold(0.0f64, f64::max));
-            if matches!(
-                self.set.triage.get(&id).flag,
-                Flag::Failure | Flag::NeedsALook
-            ) {
-                flagged.push([pos as f64, top]);
-            }
-            if r.ranking
-                .as_ref()
-                .is_some_and(|rk| rk.score() > self.set.threshold)
-            {
-                suggested.push([pos as f64, top]);
-            }
-        }
-        let labels_for_hover = labels.clone();
-        let results: Vec<Option<(std::collections::BTreeMap<String, f64>, String)>> = order
+        let columns: Vec<crate::figures::Figure2Column> = order
             .iter()
             .map(|&k| {
-                self.set.results.get(k).and_then(Option::as_ref).map(|r| {
-                    (
+                let id = self.materials[k].id.clone();
+                let r = self.set.results.get(k).and_then(Option::as_ref);
+                crate::figures::Figure2Column {
+                    flagged: matches!(
+                        self.set.triage.get(&id).flag,
+                        Flag::Failure | Flag::NeedsALook
+                    ),
+                    suspected: r.is_some_and(|r| {
+                        r.ranking
+                            .as_ref()
+                            .is_some_and(|rk| rk.score() > self.set.threshold)
+                    }),
+                    values: r.map(|r| {
                         if rmse {
                             r.report.rmse.clone()
                         } else {
                             r.report.mad.clone()
-                        },
-                        self.materials[k].name.clone(),
-                    )
-                })
+                        }
+                    }),
+                    name: self.materials[k].name.clone(),
+                    id,
+                }
             })
             .collect();
-        let response = egui_plot::Plot::new("figure 2")
-            .height(220.0)
-            .legend(egui_plot::Legend::default())
-            .x_axis_label("material (sorted by OURS vs REF MAD)")
-            .y_axis_label(if rmse {
-                "normalised RMSE"
-            } else {
-                "normalised MAD"
-            })
-            .label_formatter(move |hover| {
-                let p = match hover {
-                    egui_plot::HoverPosition::NearDataPoint { position, .. }
-                    | egui_plot::HoverPosition::Elsewhere { position } => *position,
-                };
-                let pos = p.x.round().max(0.0) as usize;
-                match (
-                    labels_for_hover.get(pos),
-                    results.get(pos).and_then(Option::as_ref),
-                ) {
-                    (Some(id), Some((nums, name))) => {
-                        let f =
-                            |k: &str| nums.get(k).map_or("-".to_string(), |v| format!("{v:.4}"));
-                        Some(format!(
-                            "{id} {name}\nOURS vs REF {}\nMEAS vs REF {}\nMEAS vs OURS {}",
-                            f("learned_reference"),
-                            f("measured_reference"),
-                            f("measured_learned")
-                        ))
-                    }
-                    _ => None,
-                }
-            })
-            .show(ui, |plot| {
-                for (j, (_, name, colour)) in key_names.iter().enumerate() {
-                    plot.line(egui_plot::Line::new(*name, series[j].clone()).color(*colour));
-                    plot.points(
-                        egui_plot::Points::new(*name, series[j].clone())
-                            .color(*colour)
-                            .radius(3.0),
-                    );
-                }
-                if !flagged.is_empty() {
-                    plot.points(
-                        egui_plot::Points::new("flagged", flagged)
-                            .shape(egui_plot::MarkerShape::Diamond)
-                            .radius(6.0)
-                            .color(egui::Color32::from_rgb(230, 60, 60)),
-                    );
-                }
-                if !suggested.is_empty() {
-                    plot.points(
-                        egui_plot::Points::new("likely failure", suggested)
-                            .shape(egui_plot::MarkerShape::Circle)
-                            .filled(false)
-                            .radius(8.0)
-                            .color(egui::Color32::from_rgb(255, 160, 40)),
-                    );
-                }
-                plot.pointer_coordinate()
-            });
+        let response = crate::figures::figure2_plot(
+            ui,
+            "figure 2",
+            &columns,
+            crate::figures::Figure2Style {
+                rmse,
+                linear: self.set.linear,
+                height: 220.0,
+            },
+        );
         if response.response.clicked()
             && let Some(p) = response.inner
         {
