@@ -14,6 +14,14 @@ use crate::ui::jobs::Job;
 use std::path::PathBuf;
 use std::sync::mpsc::Receiver;
 
+/// What the user did in the set table: the material to open (and the region
+/// to zoom to), the flags changed, whether a note was edited.
+type TableActions = (
+    Option<(usize, Option<PixelRect>)>,
+    Vec<(String, Flag)>,
+    bool,
+);
+
 /// What the set view has for one material.
 pub struct SetResult {
     /// Its SPEC 5 numbers.
@@ -361,6 +369,50 @@ impl InspectorApp {
     /// The test-set view.
     pub(super) fn set_ui(&mut self, ui: &mut egui::Ui) {
         let ctx = ui.ctx().clone();
+        self.sync_set_roles();
+        self.poll_set(&ctx);
+        let n = self.materials.len();
+        if n == 0 {
+            ui.label("Open a test-set folder (a folder of materials) to see its figures.");
+            return;
+        }
+        let incomplete =
+            self.set.results.len() != n || self.set.results.iter().any(Option::is_none);
+        if self.set.job.is_none() && (incomplete || self.set.thumbs_for != self.set.observation) {
+            if self.set.thumbs_for != self.set.observation {
+                // New overview observation: thumbs again, numbers kept.
+                for r in self.set.results.iter_mut().flatten() {
+                    r.thumbs.clear();
+                }
+            }
+            self.start_set_job(&ctx);
+        }
+        let done = self.set.results.iter().filter(|r| r.is_some()).count();
+        self.set_toolbar(ui, n, done);
+        if let Some(m) = &self.set.message {
+            ui.label(m);
+        }
+        if self.set.triage_dir.is_none() {
+            ui.small("Flags and notes are kept only for a single test-set folder (they live in its triage.json).");
+        }
+        let order = self.set_order();
+        self.figure2(ui, &order);
+        ui.separator();
+        let (open, flag_changes, notes_changed) = self.set_table(ui, &order);
+        for (id, f) in flag_changes {
+            self.set_flag(&id, f);
+        }
+        if notes_changed {
+            self.save_triage();
+        }
+        if let Some((k, region)) = open {
+            self.open_from_set(&ctx, k, region);
+        }
+    }
+
+    /// Starts over when the list changed (the REF role: ground truth where the
+    /// set has no reference fits), and drops results of other roles.
+    fn sync_set_roles(&mut self) {
         if self.set.key != Some(self.generation_of_list) {
             self.set.key = Some(self.generation_of_list);
             self.set.results.clear();
@@ -392,24 +444,11 @@ impl InspectorApp {
             self.set.results.clear();
             self.set.textures.clear();
         }
-        self.poll_set(&ctx);
-        let n = self.materials.len();
-        if n == 0 {
-            ui.label("Open a test-set folder (a folder of materials) to see its figures.");
-            return;
-        }
-        let incomplete =
-            self.set.results.len() != n || self.set.results.iter().any(Option::is_none);
-        if self.set.job.is_none() && (incomplete || self.set.thumbs_for != self.set.observation) {
-            if self.set.thumbs_for != self.set.observation {
-                // New overview observation: thumbs again, numbers kept.
-                for r in self.set.results.iter_mut().flatten() {
-                    r.thumbs.clear();
-                }
-            }
-            self.start_set_job(&ctx);
-        }
-        let done = self.set.results.iter().filter(|r| r.is_some()).count();
+    }
+
+    /// The figures' settings: measure, axis, threshold, overview observation,
+    /// roles, CSV export.
+    fn set_toolbar(&mut self, ui: &mut egui::Ui, n: usize, done: usize) {
         ui.horizontal_wrapped(|ui| {
             ui.strong(format!("Test set: {n} materials, {done} evaluated"));
             ui.separator();
@@ -458,15 +497,11 @@ impl InspectorApp {
                 self.export_csv();
             }
         });
-        if let Some(m) = &self.set.message {
-            ui.label(m);
-        }
-        if self.set.triage_dir.is_none() {
-            ui.small("Flags and notes are kept only for a single test-set folder (they live in its triage.json).");
-        }
-        let order = self.set_order();
-        self.figure2(ui, &order);
-        ui.separator();
+    }
+
+    /// The table of materials in Figure 2's order, with the material to open
+    /// (and the region to zoom to), the flags changed and whether a note was.
+    fn set_table(&mut self, ui: &mut egui::Ui, order: &[usize]) -> TableActions {
         let mut open: Option<(usize, Option<PixelRect>)> = None;
         let mut flag_changes: Vec<(String, Flag)> = Vec::new();
         let mut notes_changed = false;
@@ -587,15 +622,7 @@ impl InspectorApp {
                 }
             });
         });
-        for (id, f) in flag_changes {
-            self.set_flag(&id, f);
-        }
-        if notes_changed {
-            self.save_triage();
-        }
-        if let Some((k, region)) = open {
-            self.open_from_set(&ctx, k, region);
-        }
+        (open, flag_changes, notes_changed)
     }
 
     fn export_csv(&mut self) {
