@@ -1,0 +1,174 @@
+//! The compare view's controls: the geometry (observation or free light) and
+//! the display (exposure, tone mapping, view, wipe, heat-map settings).
+
+#[allow(clippy::wildcard_imports)]
+use super::*;
+
+impl InspectorApp {
+    /// Observation or free light.
+    pub(in crate::ui::app) fn geometry_ui(
+        &mut self,
+        ui: &mut egui::Ui,
+        obs: &[MeasuredImage],
+        errors: bool,
+    ) {
+        let count = obs.len();
+        ui.horizontal(|ui| {
+            if errors {
+                ui.label("Geometry: measured observation (heat maps compare with it)");
+            } else {
+                ui.selectable_value(&mut self.free_light, false, "Observation");
+                ui.selectable_value(&mut self.free_light, true, "Free light");
+            }
+            ui.separator();
+            ui.label(if self.free_light && !errors {
+                "Camera of"
+            } else {
+                "Observation"
+            });
+            if ui.button("< Prev").clicked() {
+                self.observation = self.observation.saturating_sub(1);
+            }
+            let name = obs
+                .get(self.observation)
+                .map(|o| o.name.to_string())
+                .unwrap_or_default();
+            egui::ComboBox::from_id_salt("observation")
+                .selected_text(name)
+                .height(400.0)
+                .show_ui(ui, |ui| {
+                    for (k, o) in obs.iter().enumerate() {
+                        ui.selectable_value(&mut self.observation, k, o.name.to_string());
+                    }
+                });
+            if ui.button("Next >").clicked() {
+                self.observation = (self.observation + 1).min(count.saturating_sub(1));
+            }
+            ui.label(format!("{} / {count}", self.observation + 1));
+        });
+        if self.free_light && !errors {
+            ui.horizontal(|ui| {
+                compare::hemisphere(ui, &mut self.light, 84.0);
+                ui.vertical(|ui| {
+                    ui.label(format!(
+                        "light: theta {:.1}°, phi {:.1}°",
+                        self.light.theta.to_degrees(),
+                        self.light.phi.to_degrees()
+                    ));
+                    ui.add(
+                        egui::Slider::new(&mut self.light.distance_mm, 100.0..=2000.0)
+                            .logarithmic(true)
+                            .text("distance (mm)"),
+                    );
+                    ui.small(format!(
+                        "Radiance; irradiance 1 at {:.0} mm. Drag on an image to move the light, right-drag to pan.",
+                        FreeLight::REFERENCE_DISTANCE_MM
+                    ));
+                });
+            });
+        }
+    }
+
+    /// Exposure, tone mapping, view, wipe or heat-map settings.
+    pub(in crate::ui::app) fn display_ui(
+        &mut self,
+        ui: &mut egui::Ui,
+        slots: &[(String, Arc<SvbrdfMaps>)],
+        errors: bool,
+    ) {
+        ui.horizontal(|ui| {
+            if errors {
+                ui.label("Error");
+                egui::ComboBox::from_id_salt("error measure")
+                    .selected_text(match self.error_measure {
+                        gpu::ErrorMeasure::Absolute => "absolute",
+                        gpu::ErrorMeasure::Squared => "squared",
+                        gpu::ErrorMeasure::Relative => "relative",
+                    })
+                    .show_ui(ui, |ui| {
+                        ui.selectable_value(
+                            &mut self.error_measure,
+                            gpu::ErrorMeasure::Absolute,
+                            "absolute",
+                        );
+                        ui.selectable_value(
+                            &mut self.error_measure,
+                            gpu::ErrorMeasure::Squared,
+                            "squared",
+                        );
+                        ui.selectable_value(
+                            &mut self.error_measure,
+                            gpu::ErrorMeasure::Relative,
+                            "relative",
+                        );
+                    });
+                ui.add(
+                    egui::Slider::new(&mut self.error_scale, 1e-4..=2.0)
+                        .logarithmic(true)
+                        .text("scale"),
+                );
+                compare::colour_bar(ui, self.error_scale, "");
+            } else {
+                ui.add(egui::Slider::new(&mut self.exposure, -8.0..=8.0).text("exposure (stops)"));
+                egui::ComboBox::from_id_salt("tone")
+                    .selected_text(match self.tone {
+                        Tone::FalseColour => "false colour",
+                        _ => "sRGB",
+                    })
+                    .show_ui(ui, |ui| {
+                        ui.selectable_value(&mut self.tone, Tone::Srgb, "sRGB");
+                        ui.selectable_value(&mut self.tone, Tone::FalseColour, "false colour");
+                    });
+                ui.separator();
+                let mut on = self.wipe.is_some();
+                if ui
+                    .checkbox(&mut on, "Wipe")
+                    .on_hover_text(
+                        "Split one large panel between two sources; drag to move the line",
+                    )
+                    .changed()
+                {
+                    self.wipe = on.then_some(Wipe {
+                        left: Source::Measured,
+                        right: Source::Fit(0),
+                        position: 0.5,
+                    });
+                }
+                if let Some(w) = &mut self.wipe {
+                    let names: Vec<(Source, String)> =
+                        std::iter::once((Source::Measured, "MEAS".to_string()))
+                            .chain(
+                                slots
+                                    .iter()
+                                    .enumerate()
+                                    .map(|(k, (n, _))| (Source::Fit(k), fit_title(n))),
+                            )
+                            .collect();
+                    for (id, side) in [("wipe left", &mut w.left), ("wipe right", &mut w.right)] {
+                        let current = names
+                            .iter()
+                            .find(|(s, _)| s == side)
+                            .map(|(_, n)| n.clone())
+                            .unwrap_or_default();
+                        egui::ComboBox::from_id_salt(id)
+                            .selected_text(current)
+                            .show_ui(ui, |ui| {
+                                for (s, n) in &names {
+                                    ui.selectable_value(side, *s, n);
+                                }
+                            });
+                    }
+                }
+            }
+            ui.separator();
+            if ui
+                .button("Reset view")
+                .on_hover_text("Fit the image (or double-click a panel); scroll to zoom")
+                .clicked()
+            {
+                self.view = ViewState::default();
+            }
+            ui.label(format!("zoom {:.1}x", self.view.zoom));
+        });
+    }
+}

@@ -1,0 +1,111 @@
+//! The maps tab: every parameter map of the fits, side by side.
+
+#[allow(clippy::wildcard_imports)]
+use super::*;
+
+impl InspectorApp {
+    /// How many map rows the maps tab has ready.
+    #[must_use]
+    pub fn maps_shown(&self) -> usize {
+        self.maps_textures.len()
+    }
+
+    /// The maps tab: every map of every fit, and the difference of a pair.
+    pub(in crate::ui::app) fn maps_ui(&mut self, ui: &mut egui::Ui) {
+        let slots = self.fit_slots();
+        if slots.is_empty() {
+            ui.label("This material has no fit yet: run a fit to see its maps.");
+            return;
+        }
+        let n = slots.len();
+        self.maps_pair = (self.maps_pair.0.min(n - 1), self.maps_pair.1.min(n - 1));
+        ui.horizontal(|ui| {
+            ui.label("Difference of");
+            for (id, side) in [
+                ("maps a", &mut self.maps_pair.0),
+                ("maps b", &mut self.maps_pair.1),
+            ] {
+                egui::ComboBox::from_id_salt(id)
+                    .selected_text(fit_title(&slots[*side].0))
+                    .show_ui(ui, |ui| {
+                        for (k, (name, _)) in slots.iter().enumerate() {
+                            ui.selectable_value(side, k, fit_title(name));
+                        }
+                    });
+            }
+        });
+        let key = (self.fits_version, self.maps_pair);
+        if self.maps_key != Some(key) {
+            self.maps_key = Some(key);
+            if let Some(j) = self.maps_job.take() {
+                j.cancel();
+            }
+            let pair = self.maps_pair;
+            let fits: Vec<Arc<SvbrdfMaps>> = slots.iter().map(|(_, m)| m.clone()).collect();
+            self.maps_job = Some(Job::spawn(
+                ui.ctx(),
+                "maps-images",
+                "Drawing the maps",
+                self.fits_version,
+                move |h| {
+                    let mut out = Vec::new();
+                    for (k, kind) in MapKind::ALL.into_iter().enumerate() {
+                        if !h.progress(k as f32 / 8.0, kind.label()) {
+                            return Err("cancelled".into());
+                        }
+                        let per_fit = fits.iter().map(|m| map_image(m, kind)).collect();
+                        let diff = (pair.0 != pair.1)
+                            .then(|| difference_image(&fits[pair.0], &fits[pair.1], kind));
+                        out.push((kind, per_fit, diff));
+                    }
+                    Ok(out)
+                },
+            ));
+        }
+        if self.maps_textures.is_empty() {
+            ui.spinner();
+            return;
+        }
+        let columns = self.maps_textures.first().map_or(0, |t| t.1.len()) + 1;
+        let side = ((ui.available_width() - 140.0) / columns as f32 - 8.0).clamp(48.0, 256.0);
+        let titles: Vec<String> = slots.iter().map(|(n, _)| fit_title(n)).collect();
+        let pair = self.maps_pair;
+        egui::ScrollArea::vertical().show(ui, |ui| {
+            egui::Grid::new("maps grid")
+                .spacing([8.0, 8.0])
+                .show(ui, |ui| {
+                    ui.label("");
+                    for t in &titles {
+                        ui.strong(t);
+                    }
+                    ui.strong(format!(
+                        "|{} − {}|",
+                        titles[pair.0.min(titles.len() - 1)],
+                        titles[pair.1.min(titles.len() - 1)]
+                    ));
+                    ui.end_row();
+                    for (kind, per_fit, diff) in &self.maps_textures {
+                        ui.vertical(|ui| {
+                            ui.strong(kind.label());
+                            ui.small(kind.legend());
+                        });
+                        for t in per_fit {
+                            let aspect = t.size()[1] as f32 / t.size()[0] as f32;
+                            ui.image((t.id(), egui::vec2(side, side * aspect)));
+                        }
+                        if let Some((t, mean)) = diff {
+                            let aspect = t.size()[1] as f32 / t.size()[0] as f32;
+                            let (scale, unit) = kind.difference_scale();
+                            ui.vertical(|ui| {
+                                ui.image((t.id(), egui::vec2(side, side * aspect)));
+                                ui.small(format!("mean {mean:.4} {unit}; bright = {scale} {unit}"));
+                            });
+                        } else {
+                            ui.small("choose two different fits");
+                        }
+                        ui.end_row();
+                    }
+                });
+        });
+    }
+}
