@@ -14,6 +14,9 @@ use crate::ui::jobs::Job;
 use std::path::PathBuf;
 use std::sync::mpsc::Receiver;
 
+mod jobs;
+mod table;
+
 /// What the user did in the set table: the material to open (and the region
 /// to zoom to), the flags changed, whether a note was edited.
 type TableActions = (
@@ -91,70 +94,6 @@ impl SetState {
 /// x0, y0, x1, y1 in pixels.
 type PixelRect = (usize, usize, usize, usize);
 
-fn heat_image(r: &Ranking, scale: f64) -> egui::ColorImage {
-    let (w, h) = r.size;
-    let mut rgb = Vec::with_capacity(w * h * 3);
-    for &v in &r.heat {
-        if v < 0.0 {
-            rgb.extend(rerender::INVALID_SRGB8);
-        } else {
-            rgb.extend(crate::gpu::inferno8((f64::from(v) / scale) as f32));
-        }
-    }
-    egui::ColorImage::from_rgb([w, h], &rgb)
-}
-
-/// Evaluates one material for the set view.
-fn evaluate(
-    dir: &std::path::Path,
-    roles: &FitRoles,
-    observation: usize,
-    metrics: bool,
-    cache: Option<&std::path::Path>,
-) -> Result<SetResult, String> {
-    let report = if metrics {
-        let key = crate::eval_cache::key(dir, roles);
-        if let Some(r) = cache.and_then(|c| crate::eval_cache::get(c, &key)) {
-            r
-        } else {
-            let r = evaluate_material(dir, roles, &|_| true).map_err(|e| e.to_string())?;
-            if let Some(c) = cache {
-                crate::eval_cache::put(c, &key, &r);
-            }
-            r
-        }
-    } else {
-        MaterialReport {
-            name: String::new(),
-            observations: 0,
-            normaliser: None,
-            mad: std::collections::BTreeMap::default(),
-            rmse: std::collections::BTreeMap::default(),
-            params: std::collections::BTreeMap::default(),
-            problems: Vec::new(),
-        }
-    };
-    let m =
-        Material::load(dir, LoadOptions::default(), &mut |_| true).map_err(|e| e.to_string())?;
-    let fit = |name: &str| read_any_fit(&fit_path(dir, name)).ok();
-    let (reference, learned) = (fit(&roles.reference), fit(&roles.learned));
-    let ranking = match (&reference, &learned) {
-        (Some(r), Some(l))
-            if (r.width, r.height) == (m.width, m.height)
-                && (l.width, l.height) == (m.width, m.height) =>
-        {
-            Some(rank_material(&m, r, l, 4, 8))
-        }
-        _ => None,
-    };
-    let thumbs = crate::figures::crops(&m, reference.as_ref(), learned.as_ref(), observation);
-    Ok(SetResult {
-        report,
-        ranking,
-        thumbs,
-    })
-}
-
 impl InspectorApp {
     /// The materials in Figure 2's order (indices into the list; those not yet
     /// evaluated last).
@@ -189,25 +128,6 @@ impl InspectorApp {
             && self.set.results.iter().all(Option::is_some)
     }
 
-    /// Sets a material's flag and saves the triage.
-    pub fn set_flag(&mut self, id: &str, flag: Flag) {
-        self.set
-            .triage
-            .materials
-            .entry(id.to_string())
-            .or_default()
-            .flag = flag;
-        self.save_triage();
-    }
-
-    fn save_triage(&mut self) {
-        if let Some(dir) = &self.set.triage_dir
-            && let Err(e) = self.set.triage.save(dir)
-        {
-            self.set.message = Some(format!("Could not save the triage: {e}"));
-        }
-    }
-
     /// Called when a new list of materials is open.
     pub(super) fn reset_set_view(&mut self) {
         if let Some(j) = self.set.job.take() {
@@ -235,107 +155,6 @@ impl InspectorApp {
             }
         }
         self.set.triage_dir = set_dir;
-    }
-
-    fn start_set_job(&mut self, ctx: &egui::Context) {
-        let n = self.materials.len();
-        self.set.results.resize_with(n, || None);
-        self.set.textures.resize_with(n, || None);
-        let observation = self.set.observation;
-        let roles = FitRoles {
-            reference: self.set.reference_role.clone(),
-            learned: self.set.learned_role().to_string(),
-        };
-        self.set.roles_for = Some((roles.reference.clone(), roles.learned.clone()));
-        let todo: Vec<(usize, PathBuf, bool)> = self
-            .materials
-            .iter()
-            .enumerate()
-            .map(|(k, m)| (k, m.dir.clone(), self.set.results[k].is_none()))
-            .collect();
-        let (tx, rx) = std::sync::mpsc::sync_channel(n.max(1));
-        self.set.rx = Some(rx);
-        let cache = self.set.cache_dir.clone();
-        self.set.thumbs_for = observation;
-        self.set.job = Some(Job::spawn(
-            ctx,
-            "set-metrics",
-            format!("Evaluating the test set ({n} materials)"),
-            self.generation,
-            move |h| {
-                let pool = crate::ui::jobs::background_pool("set-metrics")?;
-                for (done, (k, dir, metrics)) in todo.into_iter().enumerate() {
-                    let name = dir
-                        .file_name()
-                        .map(|f| f.to_string_lossy().into_owned())
-                        .unwrap_or_default();
-                    if !h.progress(
-                        done as f32 / n as f32,
-                        format!("{name} ({} of {n})", done + 1),
-                    ) {
-                        return Err("cancelled".into());
-                    }
-                    let r = pool
-                        .install(|| evaluate(&dir, &roles, observation, metrics, cache.as_deref()))
-                        .map_err(|e| format!("{name}: {e}"))?;
-                    // One slot per material: never blocks.
-                    let _ = tx.try_send((k, r));
-                    h.progress((done + 1) as f32 / n as f32, format!("{name} done"));
-                }
-                Ok(())
-            },
-        ));
-    }
-
-    fn poll_set(&mut self, ctx: &egui::Context) {
-        if let Some(rx) = &self.set.rx {
-            while let Ok((k, mut r)) = rx.try_recv() {
-                if k >= self.set.results.len() {
-                    continue;
-                }
-                // Thumbs only: keep the numbers computed before.
-                if let Some(old) = self.set.results[k].take()
-                    && r.report.name.is_empty()
-                {
-                    r.report = old.report;
-                    r.ranking = r.ranking.or(old.ranking);
-                }
-                let thumbs = r
-                    .thumbs
-                    .iter()
-                    .enumerate()
-                    .map(|(j, (t, img))| {
-                        (
-                            t.clone(),
-                            ctx.load_texture(
-                                format!("set-thumb-{k}-{j}"),
-                                img.clone(),
-                                egui::TextureOptions::NEAREST,
-                            ),
-                        )
-                    })
-                    .collect();
-                let heat = r.ranking.as_ref().map(|rk| {
-                    ctx.load_texture(
-                        format!("set-heat-{k}"),
-                        heat_image(rk, 2.0 * self.set.threshold),
-                        egui::TextureOptions::NEAREST,
-                    )
-                });
-                self.set.textures[k] = Some((thumbs, heat));
-                self.set.results[k] = Some(r);
-            }
-        }
-        if let Some(j) = &mut self.set.job
-            && let Some(r) = j.poll()
-        {
-            self.set.job = None;
-            if let Err(e) = r
-                && e != "cancelled"
-            {
-                self.set.message = Some(format!("Evaluation stopped: {e}"));
-            }
-        }
     }
 
     /// Opens material `k` in the compare view, optionally zoomed to a region.
@@ -496,159 +315,6 @@ impl InspectorApp {
             if ui.button("Export CSV").on_hover_text("Writes triage.csv beside triage.json: the numbers, the scores, the flags and the notes").clicked() {
                 self.export_csv();
             }
-        });
-    }
-
-    /// The table of materials in Figure 2's order, with the material to open
-    /// (and the region to zoom to), the flags changed and whether a note was.
-    fn set_table(&mut self, ui: &mut egui::Ui, order: &[usize]) -> TableActions {
-        let mut open: Option<(usize, Option<PixelRect>)> = None;
-        let mut flag_changes: Vec<(String, Flag)> = Vec::new();
-        let mut notes_changed = false;
-        egui::ScrollArea::both().id_salt("set table").show(ui, |ui| {
-            egui::Grid::new("set grid").striped(true).spacing([10.0, 6.0]).show(ui, |ui| {
-                for h in ["#", "material", "OURS vs REF", "MEAS vs REF", "MEAS vs OURS", "worst region", "MEAS / REF / OURS", "heat", "flag", "note", ""] {
-                    ui.strong(h);
-                }
-                ui.end_row();
-                for (pos, &k) in order.iter().enumerate() {
-                    let m = &self.materials[k];
-                    ui.label(format!("{}", pos + 1));
-                    ui.label(format!("{}  {}", m.id, m.name));
-                    let Some(r) = self.set.results.get(k).and_then(Option::as_ref) else {
-                        ui.spinner();
-                        ui.end_row();
-                        continue;
-                    };
-                    let nums = if self.set.rmse { &r.report.rmse } else { &r.report.mad };
-                    for key in ["learned_reference", "measured_reference", "measured_learned"] {
-                        ui.label(nums.get(key).map_or("-".to_string(), |v| format!("{v:.4}")));
-                    }
-                    let entry = self.set.triage.get(&m.id);
-                    let suggested = r.ranking.as_ref().is_some_and(|rk| rk.score() > self.set.threshold);
-                    match r.ranking.as_ref().and_then(|rk| rk.regions.first()) {
-                        Some(reg) => {
-                            let text = format!(
-                                "{:.4} at cell {:?}{}",
-                                reg.score,
-                                reg.cell,
-                                if suggested { "  likely failure" } else { "" }
-                            );
-                            let label = if suggested {
-                                ui.colored_label(egui::Color32::from_rgb(255, 160, 40), text)
-                            } else {
-                                ui.label(text)
-                            };
-                            let worst: Vec<String> = r
-                                .ranking
-                                .iter()
-                                .flat_map(|rk| rk.regions.iter().take(3))
-                                .map(|g| {
-                                    format!(
-                                        "cell {:?} (px {}..{} x {}..{}): score {:.4} = departure {:.4} + miss {:.4}; ln sigma {:.3}, normal {:.2}°, a_d {:.4}, alpha {:.1}°",
-                                        g.cell, g.rect.0, g.rect.2, g.rect.1, g.rect.3, g.score, g.departure, g.miss, g.log_sigma, g.normal_deg, g.diffuse, g.alpha_deg
-                                    )
-                                })
-                                .collect();
-                            label.on_hover_text(format!("The worst regions:\n{}", worst.join("\n")));
-                        }
-                        None => {
-                            ui.label("needs REF and OURS");
-                        }
-                    }
-                    let frame_colour = match entry.flag {
-                        Flag::Failure => egui::Color32::from_rgb(230, 60, 60),
-                        Flag::NeedsALook => egui::Color32::from_rgb(255, 160, 40),
-                        Flag::Ok => egui::Color32::from_rgb(80, 180, 90),
-                        Flag::Unchecked => egui::Color32::TRANSPARENT,
-                    };
-                    let textures = self.set.textures.get(k).and_then(Option::as_ref);
-                    let thumbs = egui::Frame::new()
-                        .stroke(egui::Stroke::new(2.0, frame_colour))
-                        .inner_margin(2.0)
-                        .show(ui, |ui| {
-                            ui.horizontal(|ui| {
-                                if let Some((thumbs, _)) = textures {
-                                    for (title, t) in thumbs {
-                                        ui.image((t.id(), egui::vec2(44.0, 44.0))).on_hover_text(title);
-                                    }
-                                }
-                            });
-                        })
-                        .response
-                        .interact(egui::Sense::click());
-                    if thumbs.clicked() {
-                        open = Some((k, None));
-                    }
-                    match textures.and_then(|t| t.1.as_ref()) {
-                        Some(heat) => {
-                            ui.image((heat.id(), egui::vec2(44.0, 44.0)))
-                                .on_hover_text("departure + miss per pixel (bright = twice the threshold)");
-                        }
-                        None => {
-                            ui.label("");
-                        }
-                    }
-                    let mut flag = entry.flag;
-                    egui::ComboBox::from_id_salt(("flag", k))
-                        .selected_text(flag.label())
-                        .show_ui(ui, |ui| {
-                            for f in Flag::ALL {
-                                ui.selectable_value(&mut flag, f, f.label());
-                            }
-                        });
-                    if flag != entry.flag {
-                        flag_changes.push((m.id.clone(), flag));
-                    }
-                    let note = &mut self.set.triage.materials.entry(m.id.clone()).or_default().note;
-                    let edit = ui.add(egui::TextEdit::singleline(note).hint_text("note").desired_width(160.0));
-                    if edit.lost_focus() && edit.changed() || edit.lost_focus() {
-                        notes_changed |= edit.lost_focus();
-                    }
-                    ui.horizontal(|ui| {
-                        if ui.button("Open").clicked() {
-                            open = Some((k, None));
-                        }
-                        let region = r.ranking.as_ref().and_then(|rk| rk.regions.first()).map(|reg| reg.rect);
-                        if ui
-                            .add_enabled(region.is_some(), egui::Button::new("Worst region"))
-                            .on_hover_text("Open in the compare view zoomed to the worst region")
-                            .clicked()
-                        {
-                            open = Some((k, region));
-                        }
-                    });
-                    ui.end_row();
-                }
-            });
-        });
-        (open, flag_changes, notes_changed)
-    }
-
-    fn export_csv(&mut self) {
-        let Some(dir) = self.set.triage_dir.clone() else {
-            self.set.message = Some("Export needs a single test-set folder.".into());
-            return;
-        };
-        let order = self.set_order();
-        let rows: Vec<(&MaterialReport, Option<f64>)> = order
-            .iter()
-            .filter_map(|&k| self.set.results[k].as_ref())
-            .map(|r| (&r.report, r.ranking.as_ref().map(Ranking::score)))
-            .collect();
-        let csv = self.set.triage.to_csv(&rows);
-        let path = dir.join("triage.csv");
-        // By the output rules: an earlier export of ours is replaced, a
-        // triage.csv of anyone else's never.
-        let written = crate::io::output::prepare(
-            &path,
-            crate::io::output::OutputKind::Report,
-            &crate::io::output::OutputOptions::replace_own(),
-        )
-        .and_then(|p| p.write_files(&[(path.clone(), csv.into_bytes())]));
-        self.set.message = Some(match written {
-            Ok(()) => format!("Wrote {}", path.display()),
-            Err(e) => format!("Could not export: {e}"),
         });
     }
 

@@ -1,0 +1,183 @@
+//! The set table and triage: numbers, worst regions, crops, heat maps, flags
+//! and notes per material (kept in the set's triage.json), the CSV export.
+
+#[allow(clippy::wildcard_imports)]
+use super::*;
+
+impl InspectorApp {
+    /// Sets a material's flag and saves the triage.
+    pub fn set_flag(&mut self, id: &str, flag: Flag) {
+        self.set
+            .triage
+            .materials
+            .entry(id.to_string())
+            .or_default()
+            .flag = flag;
+        self.save_triage();
+    }
+
+    pub(in crate::ui::app) fn save_triage(&mut self) {
+        if let Some(dir) = &self.set.triage_dir
+            && let Err(e) = self.set.triage.save(dir)
+        {
+            self.set.message = Some(format!("Could not save the triage: {e}"));
+        }
+    }
+
+    /// The table of materials in Figure 2's order, with the material to open
+    /// (and the region to zoom to), the flags changed and whether a note was.
+    pub(in crate::ui::app) fn set_table(
+        &mut self,
+        ui: &mut egui::Ui,
+        order: &[usize],
+    ) -> TableActions {
+        let mut open: Option<(usize, Option<PixelRect>)> = None;
+        let mut flag_changes: Vec<(String, Flag)> = Vec::new();
+        let mut notes_changed = false;
+        egui::ScrollArea::both().id_salt("set table").show(ui, |ui| {
+            egui::Grid::new("set grid").striped(true).spacing([10.0, 6.0]).show(ui, |ui| {
+                for h in ["#", "material", "OURS vs REF", "MEAS vs REF", "MEAS vs OURS", "worst region", "MEAS / REF / OURS", "heat", "flag", "note", ""] {
+                    ui.strong(h);
+                }
+                ui.end_row();
+                for (pos, &k) in order.iter().enumerate() {
+                    let m = &self.materials[k];
+                    ui.label(format!("{}", pos + 1));
+                    ui.label(format!("{}  {}", m.id, m.name));
+                    let Some(r) = self.set.results.get(k).and_then(Option::as_ref) else {
+                        ui.spinner();
+                        ui.end_row();
+                        continue;
+                    };
+                    let nums = if self.set.rmse { &r.report.rmse } else { &r.report.mad };
+                    for key in ["learned_reference", "measured_reference", "measured_learned"] {
+                        ui.label(nums.get(key).map_or("-".to_string(), |v| format!("{v:.4}")));
+                    }
+                    let entry = self.set.triage.get(&m.id);
+                    let suggested = r.ranking.as_ref().is_some_and(|rk| rk.score() > self.set.threshold);
+                    match r.ranking.as_ref().and_then(|rk| rk.regions.first()) {
+                        Some(reg) => {
+                            let text = format!(
+                                "{:.4} at cell {:?}{}",
+                                reg.score,
+                                reg.cell,
+                                if suggested { "  likely failure" } else { "" }
+                            );
+                            let label = if suggested {
+                                ui.colored_label(egui::Color32::from_rgb(255, 160, 40), text)
+                            } else {
+                                ui.label(text)
+                            };
+                            let worst: Vec<String> = r
+                                .ranking
+                                .iter()
+                                .flat_map(|rk| rk.regions.iter().take(3))
+                                .map(|g| {
+                                    format!(
+                                        "cell {:?} (px {}..{} x {}..{}): score {:.4} = departure {:.4} + miss {:.4}; ln sigma {:.3}, normal {:.2}°, a_d {:.4}, alpha {:.1}°",
+                                        g.cell, g.rect.0, g.rect.2, g.rect.1, g.rect.3, g.score, g.departure, g.miss, g.log_sigma, g.normal_deg, g.diffuse, g.alpha_deg
+                                    )
+                                })
+                                .collect();
+                            label.on_hover_text(format!("The worst regions:\n{}", worst.join("\n")));
+                        }
+                        None => {
+                            ui.label("needs REF and OURS");
+                        }
+                    }
+                    let frame_colour = match entry.flag {
+                        Flag::Failure => egui::Color32::from_rgb(230, 60, 60),
+                        Flag::NeedsALook => egui::Color32::from_rgb(255, 160, 40),
+                        Flag::Ok => egui::Color32::from_rgb(80, 180, 90),
+                        Flag::Unchecked => egui::Color32::TRANSPARENT,
+                    };
+                    let textures = self.set.textures.get(k).and_then(Option::as_ref);
+                    let thumbs = egui::Frame::new()
+                        .stroke(egui::Stroke::new(2.0, frame_colour))
+                        .inner_margin(2.0)
+                        .show(ui, |ui| {
+                            ui.horizontal(|ui| {
+                                if let Some((thumbs, _)) = textures {
+                                    for (title, t) in thumbs {
+                                        ui.image((t.id(), egui::vec2(44.0, 44.0))).on_hover_text(title);
+                                    }
+                                }
+                            });
+                        })
+                        .response
+                        .interact(egui::Sense::click());
+                    if thumbs.clicked() {
+                        open = Some((k, None));
+                    }
+                    match textures.and_then(|t| t.1.as_ref()) {
+                        Some(heat) => {
+                            ui.image((heat.id(), egui::vec2(44.0, 44.0)))
+                                .on_hover_text("departure + miss per pixel (bright = twice the threshold)");
+                        }
+                        None => {
+                            ui.label("");
+                        }
+                    }
+                    let mut flag = entry.flag;
+                    egui::ComboBox::from_id_salt(("flag", k))
+                        .selected_text(flag.label())
+                        .show_ui(ui, |ui| {
+                            for f in Flag::ALL {
+                                ui.selectable_value(&mut flag, f, f.label());
+                            }
+                        });
+                    if flag != entry.flag {
+                        flag_changes.push((m.id.clone(), flag));
+                    }
+                    let note = &mut self.set.triage.materials.entry(m.id.clone()).or_default().note;
+                    let edit = ui.add(egui::TextEdit::singleline(note).hint_text("note").desired_width(160.0));
+                    if edit.lost_focus() && edit.changed() || edit.lost_focus() {
+                        notes_changed |= edit.lost_focus();
+                    }
+                    ui.horizontal(|ui| {
+                        if ui.button("Open").clicked() {
+                            open = Some((k, None));
+                        }
+                        let region = r.ranking.as_ref().and_then(|rk| rk.regions.first()).map(|reg| reg.rect);
+                        if ui
+                            .add_enabled(region.is_some(), egui::Button::new("Worst region"))
+                            .on_hover_text("Open in the compare view zoomed to the worst region")
+                            .clicked()
+                        {
+                            open = Some((k, region));
+                        }
+                    });
+                    ui.end_row();
+                }
+            });
+        });
+        (open, flag_changes, notes_changed)
+    }
+
+    pub(in crate::ui::app) fn export_csv(&mut self) {
+        let Some(dir) = self.set.triage_dir.clone() else {
+            self.set.message = Some("Export needs a single test-set folder.".into());
+            return;
+        };
+        let order = self.set_order();
+        let rows: Vec<(&MaterialReport, Option<f64>)> = order
+            .iter()
+            .filter_map(|&k| self.set.results[k].as_ref())
+            .map(|r| (&r.report, r.ranking.as_ref().map(Ranking::score)))
+            .collect();
+        let csv = self.set.triage.to_csv(&rows);
+        let path = dir.join("triage.csv");
+        // By the output rules: an earlier export of ours is replaced, a
+        // triage.csv of anyone else's never.
+        let written = crate::io::output::prepare(
+            &path,
+            crate::io::output::OutputKind::Report,
+            &crate::io::output::OutputOptions::replace_own(),
+        )
+        .and_then(|p| p.write_files(&[(path.clone(), csv.into_bytes())]));
+        self.set.message = Some(match written {
+            Ok(()) => format!("Wrote {}", path.display()),
+            Err(e) => format!("Could not export: {e}"),
+        });
+    }
+}
