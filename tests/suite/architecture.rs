@@ -315,33 +315,39 @@ fn the_lib_tour_lists_every_module_in_layer_order() {
 
 #[test]
 fn paths_named_in_comments_exist() {
-    // Shader and source comments point newcomers at tests and fixtures: the
-    // paths must be true.
+    // Comments and docs point newcomers at files (tests, sources, shaders):
+    // the paths must be true.
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let mut files = Vec::new();
     sources(&root.join("src"), &mut files);
     for e in std::fs::read_dir(root.join("shaders")).unwrap().flatten() {
         files.push(e.path());
     }
+    files.push(root.join("README.md"));
+    files.push(root.join("assets/models/README.md"));
     let (mut missing, mut checked) = (Vec::new(), 0);
     for f in &files {
         let text = std::fs::read_to_string(f).unwrap();
-        for (i, _) in text.match_indices("tests/") {
-            if i > 0 && text.as_bytes()[i - 1].is_ascii_alphanumeric() {
-                continue;
-            }
-            let end = text[i..]
-                .find(|c: char| !(c.is_ascii_alphanumeric() || "/_.-".contains(c)))
-                .map_or(text.len(), |k| i + k);
-            let p = text[i..end].trim_end_matches(['.', '/']);
-            if p.len() > "tests/".len() {
-                checked += 1;
-                if !root.join(p).exists() {
-                    missing.push(format!("{}: {p}", f.display()));
+        for prefix in ["tests/", "src/", "shaders/"] {
+            for (i, _) in text.match_indices(prefix) {
+                let before = if i > 0 { text.as_bytes()[i - 1] } else { b' ' };
+                if before.is_ascii_alphanumeric() || b"/._-".contains(&before) {
+                    continue;
+                }
+                let end = text[i..]
+                    .find(|c: char| !(c.is_ascii_alphanumeric() || "/_.-".contains(c)))
+                    .map_or(text.len(), |k| i + k);
+                let p = text[i..end].trim_end_matches(['.', '/']);
+                // Only file paths (with an extension) and folders we name.
+                if p.len() > prefix.len() && p.contains('.') {
+                    checked += 1;
+                    if !root.join(p).exists() {
+                        missing.push(format!("{}: {p}", f.display()));
+                    }
                 }
             }
         }
     }
-    assert!(checked >= 3, "only {checked} paths found");
+    assert!(checked >= 10, "only {checked} paths found");
     assert!(missing.is_empty(), "paths that do not exist: {missing:#?}");
 }

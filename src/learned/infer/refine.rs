@@ -1,0 +1,195 @@
+//! The refinement of the network's maps against the measurements: the
+//! Lambertian restart, the lobe search, the LM polish on a subset and the
+//! albedo solve.
+
+#[allow(clippy::wildcard_imports)]
+use super::*;
+
+/// How the learned fit refines the network's maps against the measurements
+/// ([`refine`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Refinement {
+    /// Search the lobe's size, aspect and angle around the network's
+    /// ([`lobe_search`]) before the polish.
+    ///
+    /// [`lobe_search`]: crate::fit::reference::lobe_search
+    pub search_lobe: bool,
+    /// Levenberg-Marquardt iterations of the reference fit's grey stage from
+    /// there ([`polish`]): the normal, F0 and lobe together; 0 keeps the
+    /// network's normal and F0.
+    ///
+    /// [`polish`]: crate::fit::reference::polish
+    pub polish_iterations: usize,
+    /// The search and the polish see the brightest `keep_brightest` grey
+    /// observations and one in `stride` of the rest, reweighted
+    /// ([`PixelObs::subsample_into`]); the albedo solve sees all of them.
+    ///
+    /// [`PixelObs::subsample_into`]: crate::fit::observations::PixelObs::subsample_into
+    pub keep_brightest: usize,
+    /// See `keep_brightest`; 1 uses every observation.
+    pub stride: usize,
+}
+
+impl Default for Refinement {
+    /// The product's setting, measured on the test set of seed 11 (nine
+    /// families, 128^2; median over materials of MAD(measured, learned) /
+    /// MAD(measured, reference), then MAD(learned, reference) / MAD(measured,
+    /// reference)): the network alone 6.53 / 6.05; albedos solved 4.01 / 3.60;
+    /// lobe searched on all observations 2.70 / 2.11; then 3 LM iterations on
+    /// all 1.44 / 0.54, 6 on all 1.18 / 0.23; 8 on the brightest 48 and one in
+    /// 8 of the rest, each standing for its count ([`GreyObs::count`]; this)
+    /// 1.11 / 0.22, one in 16 1.12 / 0.26. (Before the count, with the weights
+    /// scaled inside the robust loss: one in 4 1.13 / 0.20, one in 8 1.13 /
+    /// 0.25, one in 4 without the search 1.23 / 0.35.)
+    ///
+    /// [`GreyObs::count`]: crate::fit::observations::GreyObs::count
+    fn default() -> Self {
+        Self {
+            search_lobe: true,
+            polish_iterations: 8,
+            keep_brightest: 48,
+            stride: 8,
+        }
+    }
+}
+
+impl Refinement {
+    /// Only the albedos are solved: the network's lobe and normal are kept.
+    pub const ALBEDOS_ONLY: Self = Self {
+        search_lobe: false,
+        polish_iterations: 0,
+        keep_brightest: 0,
+        stride: 1,
+    };
+}
+
+/// Refines the network's maps of every valid pixel against the measurements:
+/// optionally the lobe's size, aspect and angle searched around the network's,
+/// then a few Levenberg-Marquardt iterations over the whole grey parameter set
+/// (normal, F0, lobe), both on an importance-weighted subset of the
+/// observations (see [`Refinement`]), and last the RGB diffuse and specular
+/// albedos solved over every observation for that geometry (the reference
+/// fit's colour stage: one linear least-squares solve in the box of SPEC 3.1;
+/// the albedos enter the model linearly, so for a given geometry they have one
+/// best value, which the network's heads only approximate). What the steps
+/// bring is measured in [`Refinement::default`]'s documentation.
+/// `row_done()` is called once per row and returns false to cancel (then
+/// `None` is returned); otherwise the polish's statistics.
+pub fn refine(
+    source: &dyn crate::fit::observations::ObservationSource,
+    maps: &mut SvbrdfMaps,
+    how: &Refinement,
+    row_done: &(dyn Fn() -> bool + Sync),
+) -> Option<crate::fit::reference::FitStats> {
+    use crate::fit::lm::LmWorkspace;
+    use crate::fit::observations::PixelObs;
+    use crate::fit::reference::{
+        FitStats, Lobe, best_coarse_cost, colour_stage, lambertian_init, lobe_search, polish,
+    };
+    let w = maps.width;
+    let stop = std::sync::atomic::AtomicBool::new(false);
+    let SvbrdfMaps {
+        diffuse,
+        specular,
+        f0,
+        sigma,
+        alpha,
+        normal,
+        validity,
+        ..
+    } = maps;
+    let validity = &*validity;
+    let lum = |x: [f32; 3]| {
+        crate::model::measurement::LUMINANCE_WEIGHTS
+            .iter()
+            .zip(x)
+            .map(|(a, b)| a * b)
+            .sum::<f32>()
+    };
+    let changes_geometry = how.search_lobe || how.polish_iterations > 0;
+    let stats = diffuse
+        .par_chunks_mut(w)
+        .zip(specular.par_chunks_mut(w))
+        .zip(f0.par_chunks_mut(w))
+        .zip(sigma.par_chunks_mut(w))
+        .zip(alpha.par_chunks_mut(w))
+        .zip(normal.par_chunks_mut(w))
+        .enumerate()
+        .map_init(
+            || {
+                (
+                    PixelObs::default(),
+                    PixelObs::default(),
+                    LmWorkspace::default(),
+                )
+            },
+            |(px, sub, ws), (row, (((((d_row, s_row), f0_row), sigma_row), alpha_row), n_row))| {
+                let mut stats = FitStats::default();
+                if stop.load(std::sync::atomic::Ordering::Relaxed) {
+                    return stats;
+                }
+                for col in 0..w {
+                    let i = row * w + col;
+                    if validity.as_ref().is_some_and(|v| v[i] < 0.5) {
+                        continue;
+                    }
+                    source.gather(col, row, px);
+                    px.grey.retain(|o| o.weight > 0.0);
+                    let mut lobe = Lobe {
+                        a_d: lum(d_row[col]),
+                        a_s: lum(s_row[col]),
+                        f0: f0_row[col],
+                        sigma_x: sigma_row[col][0],
+                        sigma_y: sigma_row[col][1],
+                        alpha: alpha_row[col],
+                        normal: crate::model::Vec3::from_array(n_row[col]).normalize(),
+                    };
+                    if how.polish_iterations > 0 {
+                        // The network has seen few steep normals (a sphere's
+                        // rim, a thread's flank): where the shadow-robust
+                        // Lambertian normal explains the pixel better, the
+                        // refinement starts from it.
+                        // Compared where they disagree by more than 2 degrees,
+                        // each with its best coarse lobe and linear albedos.
+                        let n_lambert = lambertian_init(&px.grey);
+                        if n_lambert.dot(lobe.normal) < 2f32.to_radians().cos()
+                            && best_coarse_cost(&px.grey, px.tangent, n_lambert)
+                                < best_coarse_cost(&px.grey, px.tangent, lobe.normal)
+                        {
+                            lobe.normal = n_lambert;
+                            stats.lambertian_start += 1;
+                        }
+                    }
+                    if changes_geometry {
+                        // A different subset per pixel, so that no image's
+                        // absence shows as a pattern across the map.
+                        let phase = ((i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 40) as f32
+                            / (1u64 << 24) as f32;
+                        px.subsample_into(how.keep_brightest, how.stride, phase, sub);
+                        if how.search_lobe {
+                            lobe = lobe_search(&sub.grey, sub.tangent, &lobe).1;
+                        }
+                        // Only the polish moves F0 and the normal (written back
+                        // only then, so that the search alone keeps them bit
+                        // for bit).
+                        if how.polish_iterations > 0 {
+                            lobe = polish(sub, &lobe, how.polish_iterations, ws, &mut stats);
+                            f0_row[col] = lobe.f0;
+                            n_row[col] = lobe.normal.to_array();
+                        }
+                        sigma_row[col] = [lobe.sigma_x, lobe.sigma_y];
+                        alpha_row[col] = lobe.alpha;
+                    }
+                    let (d, s) = colour_stage(&lobe, px);
+                    d_row[col] = d;
+                    s_row[col] = s;
+                }
+                if !row_done() {
+                    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+                }
+                stats
+            },
+        )
+        .reduce(FitStats::default, |a, b| a.merge(&b));
+    (!stop.load(std::sync::atomic::Ordering::Relaxed)).then_some(stats)
+}
