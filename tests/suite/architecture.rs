@@ -351,3 +351,21 @@ fn paths_named_in_comments_exist() {
     assert!(checked >= 10, "only {checked} paths found");
     assert!(missing.is_empty(), "paths that do not exist: {missing:#?}");
 }
+
+#[test]
+fn no_source_file_is_over_600_lines_before_its_tests() {
+    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
+    let mut files = Vec::new();
+    sources(&src, &mut files);
+    let mut long: Vec<String> = files
+        .iter()
+        .filter_map(|f| {
+            let text = std::fs::read_to_string(f).unwrap();
+            let code = text.split("#[cfg(test)]\nmod tests").next().unwrap_or("");
+            let n = code.lines().count();
+            (n > 600).then(|| format!("{}: {n} lines", f.display()))
+        })
+        .collect();
+    long.sort();
+    assert!(long.is_empty(), "split these by responsibility: {long:#?}");
+}
