@@ -7,10 +7,9 @@ use crate::io::directional::{DirectionalCapture, VIEW_DIR};
 use crate::io::observations::is_valid;
 use crate::io::ubofab::Material;
 use crate::model::Vec3;
-use crate::model::frame::geometric_normal;
 use crate::model::measurement::LUMINANCE_WEIGHTS;
 use crate::model::measurement::{confidence, white_frame_scale};
-use crate::model::visibility::HeightField;
+use crate::model::visibility::Relief;
 use crate::rerender::{MeasuredImage, Stack, observations};
 
 /// One grey observation.
@@ -173,9 +172,7 @@ pub struct ScannerSource<'a> {
     led_slot: Vec<usize>,
     /// Distinct LED positions.
     leds: usize,
-    height_mm: Vec<f32>,
-    pitch: (f32, f32),
-    max_height_mm: f32,
+    relief: Relief,
 }
 
 /// The most distinct LEDs whose visibility [`ScannerSource::gather`] caches (the
@@ -198,12 +195,6 @@ impl<'a> ScannerSource<'a> {
                 })
             })
             .collect();
-        let height_mm: Vec<f32> = material.xyz_mm.iter().map(|p| p.z).collect();
-        let pitch = (
-            material.info.size_mm.0 / material.width as f32,
-            material.info.size_mm.1 / material.height as f32,
-        );
-        let max_height_mm = crate::model::visibility::max_height(&height_mm);
         let mut filtered_colour = vec![None; material.pan_names.len()];
         for (k, &idx) in material.calibration.poly2pan_indices.iter().enumerate() {
             // The loader checked that index and colour image agree (same
@@ -221,28 +212,20 @@ impl<'a> ScannerSource<'a> {
             filtered_colour,
             led_slot,
             leds: positions.len(),
-            height_mm,
-            pitch,
-            max_height_mm,
+            relief: material.relief(),
         }
     }
 }
 
 impl ObservationSource for ScannerSource<'_> {
     fn height_map_mm(&self) -> Vec<f32> {
-        self.height_mm.clone()
+        self.relief.height_mm.clone()
     }
 
     fn clean(&self, col: usize, row: usize) -> bool {
         let m = self.material;
         let p = m.xyz_mm[row * m.width + col];
-        let field = HeightField::with_max(
-            &self.height_mm,
-            m.width,
-            self.pitch.0,
-            self.pitch.1,
-            self.max_height_mm,
-        );
+        let field = self.relief.field();
         self.obs.iter().all(|o| {
             let value = o.stack.of(m).get(o.index, col, row);
             is_valid(value) && field.visible(col, row, (o.geometry.led_mm - p).normalize())
@@ -268,17 +251,10 @@ impl ObservationSource for ScannerSource<'_> {
         let w = m.width;
         let i = row * w + col;
         let p = m.xyz_mm[i];
-        let field = HeightField::with_max(
-            &self.height_mm,
-            w,
-            self.pitch.0,
-            self.pitch.1,
-            self.max_height_mm,
-        );
-        let n_g = geometric_normal(&self.height_mm, w, col, row, self.pitch.0, self.pitch.1);
-        out.tangent =
-            crate::model::frame::geometric_tangent(&self.height_mm, w, col, row, self.pitch.0);
-        out.height_mm = self.height_mm[i];
+        let field = self.relief.field();
+        let n_g = self.relief.normal(col, row);
+        out.tangent = self.relief.tangent(col, row);
+        out.height_mm = self.relief.height_mm[i];
         let mut colour_slot: Option<(usize, usize)> = None; // (colour image, index in out.colour)
         // Visibility per distinct LED: 0 not traced yet, 1 visible, 2 blocked.
         let mut traced = [0u8; MAX_CACHED_LEDS];

@@ -488,6 +488,20 @@ impl Material {
         ))
     }
 
+    /// The sample's relief: the position map's heights at the pitch of the
+    /// material's physical size.
+    #[must_use]
+    pub fn relief(&self) -> crate::model::visibility::Relief {
+        crate::model::visibility::Relief::new(
+            self.xyz_mm.iter().map(|p| p.z).collect(),
+            self.width,
+            (
+                self.info.size_mm.0 / self.width as f32,
+                self.info.size_mm.1 / self.height as f32,
+            ),
+        )
+    }
+
     /// Bytes of measurement data held.
     #[must_use]
     pub fn measurement_bytes(&self) -> usize {

@@ -9,9 +9,8 @@ use crate::io::directional::{DirectionalCapture, VIEW_DIR};
 use crate::io::observations::is_valid;
 use crate::io::ubofab::Material;
 use crate::model::Vec3;
-use crate::model::frame::{geometric_tangent, height_gradient};
 use crate::model::measurement::{LUMINANCE_WEIGHTS, MIN_Z_DOT_L};
-use crate::model::visibility::HeightField;
+use crate::model::visibility::Relief;
 use half::f16;
 
 /// Values per token.
@@ -152,11 +151,8 @@ pub struct TokenSource<'a> {
     positions: Option<&'a [Vec3]>,
     /// Every point-lit image: pan first, then colour images.
     pub images: Vec<ImageGeom>,
-    /// Heights in mm (the z of the position map), row-major.
-    pub height_mm: Vec<f32>,
-    /// Pixel pitch in mm (x, y).
-    pub pitch_mm: (f32, f32),
-    max_height_mm: f32,
+    /// The relief (heights, pitch): flat for a directional capture.
+    pub relief: Relief,
 }
 
 impl<'a> TokenSource<'a> {
@@ -199,12 +195,6 @@ impl<'a> TokenSource<'a> {
                 });
             }
         }
-        let height_mm: Vec<f32> = material.xyz_mm.iter().map(|p| p.z).collect();
-        let pitch_mm = (
-            material.info.size_mm.0 / material.width as f32,
-            material.info.size_mm.1 / material.height as f32,
-        );
-        let max_height_mm = crate::model::visibility::max_height(&height_mm);
         Self {
             values: Values::Scanner(material),
             dir: material.files.dir.clone(),
@@ -212,9 +202,7 @@ impl<'a> TokenSource<'a> {
             size_mm: material.info.size_mm,
             positions: Some(&material.xyz_mm),
             images,
-            height_mm,
-            pitch_mm,
-            max_height_mm,
+            relief: material.relief(),
         }
     }
 
@@ -240,9 +228,7 @@ impl<'a> TokenSource<'a> {
             size_mm: (w as f32, h as f32),
             positions: None,
             images,
-            height_mm: vec![0.0; w * h],
-            pitch_mm: (1.0, 1.0),
-            max_height_mm: 0.0,
+            relief: Relief::flat(w, h),
         }
     }
 
@@ -365,43 +351,21 @@ impl<'a> TokenSource<'a> {
     /// (dH/dx, dH/dy), unitless.
     #[must_use]
     pub fn slopes(&self, col: usize, row: usize) -> [f32; 2] {
-        let (hx, hy) = height_gradient(
-            &self.height_mm,
-            self.width(),
-            col,
-            row,
-            self.pitch_mm.0,
-            self.pitch_mm.1,
-        );
-        [hx, hy]
+        self.relief.slopes(col, row)
     }
 
     /// The geometric tangent of a pixel.
     #[must_use]
     pub fn tangent(&self, col: usize, row: usize) -> Vec3 {
-        geometric_tangent(&self.height_mm, self.width(), col, row, self.pitch_mm.0)
+        self.relief.tangent(col, row)
     }
 
     /// The confidence weight of SPEC 3.4 for a token: visibility traced through
     /// the heightmap times `(n_g . l)(n_g . v)`, clamped to [0, 1].
     #[must_use]
     pub fn confidence(&self, col: usize, row: usize, l: Vec3, v: Vec3) -> f32 {
-        let field = HeightField::with_max(
-            &self.height_mm,
-            self.width(),
-            self.pitch_mm.0,
-            self.pitch_mm.1,
-            self.max_height_mm,
-        );
-        let n_g = crate::model::frame::geometric_normal(
-            &self.height_mm,
-            self.width(),
-            col,
-            row,
-            self.pitch_mm.0,
-            self.pitch_mm.1,
-        );
-        crate::model::measurement::confidence(n_g, l, v, field.visible(col, row, l))
+        let visible = self.relief.field().visible(col, row, l);
+        crate::model::measurement::confidence(self.relief.normal(col, row), l, v, visible)
     }
 }
 

@@ -119,6 +119,87 @@ impl<'a> HeightField<'a> {
     }
 }
 
+/// A sample's relief as both fits see it: heights in mm (row-major, the z of
+/// the position map), the pixel pitch and the highest point; the geometric
+/// normal and tangent, the slopes and the shadow field come from here, so the
+/// reference fit's observations and the network's tokens share them.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Relief {
+    /// Heights in mm, row-major.
+    pub height_mm: Vec<f32>,
+    /// Pixels per row.
+    pub width: usize,
+    /// Pixel pitch in mm (x, y).
+    pub pitch_mm: (f32, f32),
+    /// The highest point (where a shadow ray can stop marching).
+    pub max_height_mm: f32,
+}
+
+impl Relief {
+    /// The relief of `height_mm` (`width` pixels per row) at `pitch_mm`.
+    #[must_use]
+    pub fn new(height_mm: Vec<f32>, width: usize, pitch_mm: (f32, f32)) -> Self {
+        let max_height_mm = max_height(&height_mm);
+        Self {
+            height_mm,
+            width,
+            pitch_mm,
+            max_height_mm,
+        }
+    }
+
+    /// A flat relief of `width` x `rows` pixels, one mm apart.
+    #[must_use]
+    pub fn flat(width: usize, rows: usize) -> Self {
+        Self::new(vec![0.0; width * rows], width, (1.0, 1.0))
+    }
+
+    /// The shadow field.
+    #[must_use]
+    pub fn field(&self) -> HeightField<'_> {
+        HeightField::with_max(
+            &self.height_mm,
+            self.width,
+            self.pitch_mm.0,
+            self.pitch_mm.1,
+            self.max_height_mm,
+        )
+    }
+
+    /// The geometric normal of pixel (`col`, `row`).
+    #[must_use]
+    pub fn normal(&self, col: usize, row: usize) -> Vec3 {
+        super::frame::geometric_normal(
+            &self.height_mm,
+            self.width,
+            col,
+            row,
+            self.pitch_mm.0,
+            self.pitch_mm.1,
+        )
+    }
+
+    /// The geometric tangent of pixel (`col`, `row`).
+    #[must_use]
+    pub fn tangent(&self, col: usize, row: usize) -> Vec3 {
+        super::frame::geometric_tangent(&self.height_mm, self.width, col, row, self.pitch_mm.0)
+    }
+
+    /// The height slopes (dH/dx, dH/dy) of pixel (`col`, `row`), unitless.
+    #[must_use]
+    pub fn slopes(&self, col: usize, row: usize) -> [f32; 2] {
+        let (hx, hy) = super::frame::height_gradient(
+            &self.height_mm,
+            self.width,
+            col,
+            row,
+            self.pitch_mm.0,
+            self.pitch_mm.1,
+        );
+        [hx, hy]
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -211,7 +211,7 @@ pub fn fit_learned_tiled(
     let (w_mm, h_mm) = source.size_mm;
     let mut maps = SvbrdfMaps::unfitted(w, h, w_mm, h_mm);
     maps.validity = None;
-    maps.height_map_mm.clone_from(&source.height_mm);
+    maps.height_map_mm.clone_from(&source.relief.height_mm);
     let mut validity = vec![1.0f32; w * h];
     let mut tile_index = 0;
     for ty in 0..tiles_y {
