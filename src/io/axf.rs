@@ -198,6 +198,94 @@ pub fn read_axf(path: &Path) -> Result<SvbrdfMaps> {
     })
 }
 
+/// Refuses what this program does not model: another representation, specular
+/// model, Ward or Fresnel variant, or a colour space it cannot convert exactly.
+fn check_model(path: &Path, m: &H5Group, id: &str) -> Result<()> {
+    let representation = attr_string(m, "com.xrite.RepresentationType");
+    if let Some(r) = &representation
+        && r != SVBRDF
+    {
+        return Err(unsupported(
+            path,
+            id,
+            format!("representation {r:?} (car paint, BTF, ...); this program reads {SVBRDF}"),
+        ));
+    }
+    match attr_string(m, "com.xrite.SpecularModel") {
+        Some(s) if s == WARD => {}
+        Some(s) => {
+            return Err(unsupported(
+                path,
+                id,
+                format!("specular model {s:?}; this program models {WARD} only (SPEC 3.3)"),
+            ));
+        }
+        None => {
+            return Err(unsupported(
+                path,
+                id,
+                "no specular model recorded (com.xrite.SpecularModel)",
+            ));
+        }
+    }
+    let variant = attr_string(m, "com.xrite.SpecularModelVariant").unwrap_or_default();
+    if variant != WARD_VARIANT {
+        return Err(unsupported(
+            path,
+            id,
+            format!("Ward variant {variant:?}; this program implements {WARD_VARIANT}"),
+        ));
+    }
+    if let Some(f) = attr_string(m, "com.xrite.FresnelVariant")
+        && f != FRESNEL_VARIANT
+    {
+        return Err(unsupported(
+            path,
+            id,
+            format!("Fresnel variant {f:?}; this program implements {FRESNEL_VARIANT}"),
+        ));
+    }
+    if let Some(c) = attr_string(m, "com.xrite.ColorSpace")
+        && c != LINEAR_SRGB
+        && c != "LINEAR_SRGB_E"
+    {
+        return Err(unsupported(
+            path,
+            id,
+            format!(
+                "colour space {c:?}; this program converts nothing it cannot convert exactly and reads linear sRGB only"
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// The normal map as unit vectors; the first one that is not a direction above
+/// the surface is an error naming its pixel.
+fn unit_normals(path: &Path, id: &str, values: &[f32], w: usize) -> Result<Vec<[f32; 3]>> {
+    let mut problems = Vec::new();
+    let normals = values
+        .chunks_exact(3)
+        .enumerate()
+        .map(|(i, c)| {
+            let len = (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt();
+            if !(len > 1e-6 && c[2] > 0.0) && problems.is_empty() {
+                problems.push(format!(
+                    "normal at pixel ({}, {}) is {c:?}: not a unit vector above the surface",
+                    i % w,
+                    i / w
+                ));
+            }
+            let len = len.max(1e-6);
+            [c[0] / len, c[1] / len, c[2] / len]
+        })
+        .collect();
+    if let Some(p) = problems.pop() {
+        return Err(FormatError::invalid(path, format!("material {id}: {p}")));
+    }
+    Ok(normals)
+}
+
 fn read_axf_inner(path: &Path) -> Result<SvbrdfMaps> {
     if !path.is_file() {
         return Err(FormatError::invalid(path, "no such AxF file"));
@@ -229,62 +317,7 @@ fn read_axf_inner(path: &Path) -> Result<SvbrdfMaps> {
         ));
     };
     let m = materials.group(&id).map_err(|e| h5err(path, &id, e))?;
-    let representation = attr_string(&m, "com.xrite.RepresentationType");
-    if let Some(r) = &representation
-        && r != SVBRDF
-    {
-        return Err(unsupported(
-            path,
-            &id,
-            format!("representation {r:?} (car paint, BTF, ...); this program reads {SVBRDF}"),
-        ));
-    }
-    match attr_string(&m, "com.xrite.SpecularModel") {
-        Some(s) if s == WARD => {}
-        Some(s) => {
-            return Err(unsupported(
-                path,
-                &id,
-                format!("specular model {s:?}; this program models {WARD} only (SPEC 3.3)"),
-            ));
-        }
-        None => {
-            return Err(unsupported(
-                path,
-                &id,
-                "no specular model recorded (com.xrite.SpecularModel)",
-            ));
-        }
-    }
-    let variant = attr_string(&m, "com.xrite.SpecularModelVariant").unwrap_or_default();
-    if variant != WARD_VARIANT {
-        return Err(unsupported(
-            path,
-            &id,
-            format!("Ward variant {variant:?}; this program implements {WARD_VARIANT}"),
-        ));
-    }
-    if let Some(f) = attr_string(&m, "com.xrite.FresnelVariant")
-        && f != FRESNEL_VARIANT
-    {
-        return Err(unsupported(
-            path,
-            &id,
-            format!("Fresnel variant {f:?}; this program implements {FRESNEL_VARIANT}"),
-        ));
-    }
-    if let Some(c) = attr_string(&m, "com.xrite.ColorSpace")
-        && c != LINEAR_SRGB
-        && c != "LINEAR_SRGB_E"
-    {
-        return Err(unsupported(
-            path,
-            &id,
-            format!(
-                "colour space {c:?}; this program converts nothing it cannot convert exactly and reads linear sRGB only"
-            ),
-        ));
-    }
+    check_model(path, &m, &id)?;
     let res = m
         .group(RESOURCES)
         .map_err(|e| h5err(path, &format!("{id}/{RESOURCES}"), e))?;
@@ -358,27 +391,7 @@ fn read_axf_inner(path: &Path) -> Result<SvbrdfMaps> {
             .map(|c| [c[0], c[1], c[2]])
             .collect()
     };
-    let mut problems = Vec::new();
-    let normals = normal
-        .values
-        .chunks_exact(3)
-        .enumerate()
-        .map(|(i, c)| {
-            let len = (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt();
-            if !(len > 1e-6 && c[2] > 0.0) && problems.is_empty() {
-                problems.push(format!(
-                    "normal at pixel ({}, {}) is {c:?}: not a unit vector above the surface",
-                    i % w,
-                    i / w
-                ));
-            }
-            let len = len.max(1e-6);
-            [c[0] / len, c[1] / len, c[2] / len]
-        })
-        .collect();
-    if let Some(p) = problems.pop() {
-        return Err(FormatError::invalid(path, format!("material {id}: {p}")));
-    }
+    let normals = unit_normals(path, &id, &normal.values, w)?;
     let sigma = if lobes.shape.2 == 2 {
         lobes.values.chunks_exact(2).map(|c| [c[0], c[1]]).collect()
     } else {
