@@ -137,6 +137,77 @@ pub fn fit_learned(
     fit_learned_tiled(source, model, TILE, progress)
 }
 
+/// The network on one tile of `tile` pixels at (`cx0`, `cy0`) with a halo of
+/// [`HALO`] pixels (the pooled features and per-pixel inputs of the whole
+/// material in, the tile's core written to `maps`; pixels without
+/// observations become invalid).
+fn network_tile(
+    model: &LearnedModel,
+    (pooled, extra, counts): (&[f16], &[[f32; EXTRA_INPUTS]], &[u32]),
+    (w, h, c): (usize, usize, usize),
+    core: (usize, usize, usize),
+    maps: &mut SvbrdfMaps,
+    validity: &mut [f32],
+) {
+    let (cx0, cy0, tile) = core;
+    let (cx1, cy1) = ((cx0 + tile).min(w), (cy0 + tile).min(h));
+    let (x0, y0) = (cx0.saturating_sub(HALO), cy0.saturating_sub(HALO));
+    let (x1, y1) = ((cx1 + HALO).min(w), (cy1 + HALO).min(h));
+    let (tw, th) = (x1 - x0, y1 - y0);
+    let mut input = vec![0.0f32; (c + EXTRA_INPUTS) * tw * th];
+    for y in 0..th {
+        for x in 0..tw {
+            let i = (y0 + y) * w + (x0 + x);
+            for k in 0..c {
+                input[(k * th + y) * tw + x] = pooled[i * c + k].to_f32();
+            }
+            for k in 0..EXTRA_INPUTS {
+                input[((c + k) * th + y) * tw + x] = extra[i][k];
+            }
+        }
+    }
+    let input = Tensor::<4>::from_data(
+        TensorData::new(input, [1, c + EXTRA_INPUTS, th, tw]),
+        &model.device,
+    );
+    let pooled_t = input.clone().narrow(1, 0, c);
+    let extra_t = input.narrow(1, c, EXTRA_INPUTS);
+    let raw = model.net.forward_pooled(pooled_t, extra_t);
+    debug_assert_eq!(raw.dims()[1], RAW_OUTPUTS);
+    let p = heads(&raw);
+    let get = |t: Tensor<4>| t.into_data().try_to_vec::<f32>().unwrap_or_default();
+    let (diffuse, spec, f0, ls, normal, rot) = (
+        get(p.diffuse),
+        get(p.spec_f0),
+        get(p.f0),
+        get(p.log_sigma),
+        get(p.normal),
+        get(p.rot),
+    );
+    let plane = tw * th;
+    for y in cy0..cy1 {
+        for x in cx0..cx1 {
+            let i = y * w + x;
+            let j = (y - y0) * tw + (x - x0);
+            if counts[i] == 0 {
+                validity[i] = 0.0;
+                continue;
+            }
+            let f0v = f0[j];
+            maps.diffuse[i] = [diffuse[j], diffuse[plane + j], diffuse[2 * plane + j]];
+            maps.specular[i] = [
+                spec[j] / f0v,
+                spec[plane + j] / f0v,
+                spec[2 * plane + j] / f0v,
+            ];
+            maps.f0[i] = f0v;
+            maps.sigma[i] = [ls[j].exp(), ls[plane + j].exp()];
+            maps.normal[i] = [normal[j], normal[plane + j], normal[2 * plane + j]];
+            maps.alpha[i] = crate::model::frame::wrap_alpha(0.5 * rot[plane + j].atan2(rot[j]));
+        }
+    }
+}
+
 /// [`fit_learned`] with a chosen core tile edge (tests check that the result
 /// does not depend on it).
 pub fn fit_learned_tiled(
@@ -216,64 +287,14 @@ pub fn fit_learned_tiled(
     let mut tile_index = 0;
     for ty in 0..tiles_y {
         for tx in 0..tiles_x {
-            let (cx0, cy0) = (tx * tile, ty * tile);
-            let (cx1, cy1) = ((cx0 + tile).min(w), (cy0 + tile).min(h));
-            let (x0, y0) = (cx0.saturating_sub(HALO), cy0.saturating_sub(HALO));
-            let (x1, y1) = ((cx1 + HALO).min(w), (cy1 + HALO).min(h));
-            let (tw, th) = (x1 - x0, y1 - y0);
-            let mut input = vec![0.0f32; (c + EXTRA_INPUTS) * tw * th];
-            for y in 0..th {
-                for x in 0..tw {
-                    let i = (y0 + y) * w + (x0 + x);
-                    for k in 0..c {
-                        input[(k * th + y) * tw + x] = pooled[i * c + k].to_f32();
-                    }
-                    for k in 0..EXTRA_INPUTS {
-                        input[((c + k) * th + y) * tw + x] = extra[i][k];
-                    }
-                }
-            }
-            let input = Tensor::<4>::from_data(
-                TensorData::new(input, [1, c + EXTRA_INPUTS, th, tw]),
-                &model.device,
+            network_tile(
+                model,
+                (&pooled, &extra, &counts),
+                (w, h, c),
+                (tx * tile, ty * tile, tile),
+                &mut maps,
+                &mut validity,
             );
-            let pooled_t = input.clone().narrow(1, 0, c);
-            let extra_t = input.narrow(1, c, EXTRA_INPUTS);
-            let raw = model.net.forward_pooled(pooled_t, extra_t);
-            debug_assert_eq!(raw.dims()[1], RAW_OUTPUTS);
-            let p = heads(&raw);
-            let get = |t: Tensor<4>| t.into_data().try_to_vec::<f32>().unwrap_or_default();
-            let (diffuse, spec, f0, ls, normal, rot) = (
-                get(p.diffuse),
-                get(p.spec_f0),
-                get(p.f0),
-                get(p.log_sigma),
-                get(p.normal),
-                get(p.rot),
-            );
-            let plane = tw * th;
-            for y in cy0..cy1 {
-                for x in cx0..cx1 {
-                    let i = y * w + x;
-                    let j = (y - y0) * tw + (x - x0);
-                    if counts[i] == 0 {
-                        validity[i] = 0.0;
-                        continue;
-                    }
-                    let f0v = f0[j];
-                    maps.diffuse[i] = [diffuse[j], diffuse[plane + j], diffuse[2 * plane + j]];
-                    maps.specular[i] = [
-                        spec[j] / f0v,
-                        spec[plane + j] / f0v,
-                        spec[2 * plane + j] / f0v,
-                    ];
-                    maps.f0[i] = f0v;
-                    maps.sigma[i] = [ls[j].exp(), ls[plane + j].exp()];
-                    maps.normal[i] = [normal[j], normal[plane + j], normal[2 * plane + j]];
-                    maps.alpha[i] =
-                        crate::sim::families::wrap_alpha(0.5 * rot[plane + j].atan2(rot[j]));
-                }
-            }
             tile_index += 1;
             let mut p = progress
                 .lock()
