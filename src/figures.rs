@@ -259,8 +259,9 @@ pub fn figure2_plot(
             suspected.push([pos as f64, top]);
         }
     }
-    let ids: Vec<String> = columns.iter().map(|c| c.id.clone()).collect();
-    let hover: Vec<Figure2Column> = columns.to_vec();
+    // Both formatters outlive this call: they share one copy of the columns.
+    let axis = std::sync::Arc::new(columns.to_vec());
+    let hover = std::sync::Arc::clone(&axis);
     let what = if style.rmse { "RMSE" } else { "MAD" };
     egui_plot::Plot::new(id_salt)
         .height(style.height)
@@ -274,7 +275,9 @@ pub fn figure2_plot(
         .x_axis_formatter(move |mark, _range| {
             let k = mark.value.round();
             if (mark.value - k).abs() < 1e-6 && k >= 0.0 {
-                ids.get(k as usize).cloned().unwrap_or_default()
+                axis.get(k as usize)
+                    .map(|c| c.id.clone())
+                    .unwrap_or_default()
             } else {
                 String::new()
             }

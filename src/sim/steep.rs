@@ -55,6 +55,9 @@ const MIN_NORMAL_Z: f32 = 0.05;
 /// Replaces the relief of `maps` (heights and normals) by `geometry`; the
 /// reflectance maps stay. The normals are the shape's own (no fibre jitter).
 pub fn apply(maps: &mut SvbrdfMaps, geometry: Geometry) {
+    if geometry == Geometry::Family {
+        return;
+    }
     let (w, h) = (maps.width, maps.height);
     let (px, py) = (maps.pitch_x_mm(), maps.pitch_y_mm());
     for row in 0..h {
