@@ -5,11 +5,14 @@
 mod chrome;
 mod entries;
 mod fit_jobs;
+mod material_view;
 mod options;
 mod set_view;
 mod view;
 
 pub use entries::{MaterialEntry, list_entries};
+pub use fit_jobs::FitJobs;
+pub use material_view::MaterialView;
 
 pub use set_view::{SetResult, SetState};
 
@@ -66,10 +69,8 @@ pub struct InspectorApp {
     pub loaded: Option<Loaded>,
     /// Error of the last load.
     pub load_error: Option<String>,
-    /// The observation shown (index into the point-lit observations).
-    pub observation: usize,
-    /// Exposure in stops.
-    pub exposure: f32,
+    /// What the material view shows.
+    pub view: MaterialView,
     /// The path field's text.
     pub path_text: String,
     /// Material or test-set view.
@@ -78,37 +79,10 @@ pub struct InspectorApp {
     pub set: SetState,
     /// Bumped whenever another list of materials is opened.
     generation_of_list: u64,
-    /// The tab shown.
-    pub tab: Tab,
-    /// Free light instead of the measured observation.
-    pub free_light: bool,
-    /// The free light.
-    pub light: super::compare::FreeLightState,
-    /// Shared zoom and pan.
-    pub view: super::compare::ViewState,
-    /// Tone mapping of values.
-    pub tone: crate::gpu::Tone,
-    /// Error measure of heat maps.
-    pub error_measure: crate::gpu::ErrorMeasure,
-    /// The error at the top of the colour bar.
-    pub error_scale: f32,
-    /// The wipe, when on.
-    pub wipe: Option<Wipe>,
-    /// The probed pixel's series.
-    pub probe: Option<super::probe::ProbeData>,
-    /// Probe plot ordered by half-angle instead of observation.
-    pub probe_by_half_angle: bool,
-    /// The pixel under the cursor.
-    pub hover: Option<(usize, usize)>,
-    /// The panels drawn in the last frame.
-    pub panels: Vec<PanelInfo>,
     /// A problem of the GPU renderer (shown instead of the panels).
     pub gpu_error: Option<String>,
-    /// Fits that failed, per material index: (fit name, error).
-    pub fit_failures: Vec<(usize, String, String)>,
-    /// Reference fits of the demo set's materials, one after another.
-    demo_fits_job: Option<Job<()>>,
-    demo_fits_status: String,
+    /// The running fits and their results.
+    pub fit_jobs: FitJobs,
     /// The folder dialog running on its own thread, if one is open.
     dialog: Option<std::sync::mpsc::Receiver<Option<Vec<PathBuf>>>>,
     /// Where recently opened sets are remembered (the real window only).
@@ -118,8 +92,6 @@ pub struct InspectorApp {
     pending_probe: Option<(usize, usize)>,
     /// The material to select once the set is listed.
     pending_material: usize,
-    /// The maps tab's difference pair (fit slots).
-    pub maps_pair: (usize, usize),
     /// This material's numbers, once computed.
     pub numbers: Option<MaterialNumbers>,
     generation: u64,
@@ -133,19 +105,6 @@ pub struct InspectorApp {
     maps_textures: Vec<MapTextures>,
     /// The measured image on the CPU (for read-outs): (generation, observation).
     meas_cache: Option<((u64, usize), Vec<f32>)>,
-    /// The running reference fit: material index, start time, job.
-    fit_job: Option<(usize, std::time::Instant, Job<PathBuf>)>,
-    /// Tiles of the running fit as they finish, and the partial maps they fill
-    /// (pixels not yet fitted are invalid), shown as "REF (fitting)".
-    fit_tiles: Option<std::sync::mpsc::Receiver<crate::fit::reference::TileResult>>,
-    partial: Option<(u64, Arc<SvbrdfMaps>)>,
-    partial_shown: std::time::Instant,
-    /// Error of the last fit.
-    pub fit_error: Option<String>,
-    /// The running learned fit: material index and job.
-    learned_job: Option<(usize, Job<PathBuf>)>,
-    /// Error of the last learned fit.
-    pub learned_error: Option<String>,
 }
 
 impl InspectorApp {
@@ -155,38 +114,22 @@ impl InspectorApp {
     pub fn new(ctx: &egui::Context, paths: Vec<PathBuf>) -> Self {
         let mut app = Self {
             sources: Vec::new(),
+            view: MaterialView::default(),
+            fit_jobs: FitJobs::default(),
             materials: Vec::new(),
             list_error: None,
             selected: None,
             loaded: None,
             load_error: None,
-            observation: 0,
-            exposure: 0.0,
             path_text: String::new(),
             mode: Mode::Material,
             set: SetState::default(),
             generation_of_list: 0,
-            tab: Tab::Compare,
-            free_light: false,
-            light: super::compare::FreeLightState::default(),
-            view: super::compare::ViewState::default(),
-            tone: crate::gpu::Tone::Srgb,
-            error_measure: crate::gpu::ErrorMeasure::Absolute,
-            error_scale: 0.05,
-            wipe: None,
-            probe: None,
-            probe_by_half_angle: false,
-            hover: None,
-            panels: Vec::new(),
             gpu_error: None,
-            maps_pair: (0, 1),
             pending_probe: None,
             pending_material: 0,
-            fit_failures: Vec::new(),
             recent_file: None,
             dialog: None,
-            demo_fits_job: None,
-            demo_fits_status: String::new(),
             recent: super::recent::Recent::default(),
             numbers: None,
             generation: 0,
@@ -198,13 +141,6 @@ impl InspectorApp {
             maps_key: None,
             maps_textures: Vec::new(),
             meas_cache: None,
-            fit_job: None,
-            fit_error: None,
-            learned_job: None,
-            learned_error: None,
-            fit_tiles: None,
-            partial: None,
-            partial_shown: std::time::Instant::now(),
         };
         if paths.is_empty() {
             app.open_demo(ctx);
@@ -217,17 +153,18 @@ impl InspectorApp {
     /// Starts in the state `v` names (a material and probe apply once loaded).
     #[must_use]
     pub fn with_view(mut self, v: ViewOptions) -> Self {
-        self.tab = v.tab;
+        self.view.tab = v.tab;
         if v.set_view {
             self.mode = Mode::Set;
         }
-        self.observation = v.observation;
+        self.view.observation = v.observation;
         if let Some((theta, phi)) = v.free_light_deg {
-            self.free_light = true;
-            self.light.theta = theta
+            let mut light = self.view.last_free_light;
+            light.theta = theta
                 .to_radians()
                 .clamp(0.0, super::compare::FreeLightState::MAX_THETA);
-            self.light.phi = phi.to_radians();
+            light.phi = phi.to_radians();
+            self.view.free_light = Some(light);
         }
         self.pending_probe = v.probe;
         self.pending_material = v.material;
@@ -249,7 +186,7 @@ impl InspectorApp {
                 .into_iter()
                 .map(|(n, m)| (fit_title(&n), m))
                 .collect();
-            self.probe = super::probe::probe(&loaded.material, &slots, c, r);
+            self.view.probe = super::probe::probe(&loaded.material, &slots, c, r);
         }
     }
 
@@ -269,7 +206,7 @@ impl InspectorApp {
                     // Remembering is a convenience: a read-only data folder is no error.
                     let _ = self.recent.save(file);
                 }
-                self.fit_failures.clear();
+                self.fit_jobs.fit_failures.clear();
                 self.materials = list;
                 self.list_error = None;
                 self.generation_of_list += 1;
@@ -365,17 +302,17 @@ impl InspectorApp {
         self.demo_job.is_some()
             || self.load_job.is_some()
             || self.numbers_job.is_some()
-            || self.demo_fits_job.is_some()
+            || self.fit_jobs.demo_fits_job.is_some()
             || self.set_job().is_some()
             || self.maps_job.is_some()
-            || self.fit_job.is_some()
-            || self.learned_job.is_some()
+            || self.fit_jobs.fit_job.is_some()
+            || self.fit_jobs.learned_job.is_some()
     }
 
     /// The titles of the panels drawn in the last frame.
     #[must_use]
     pub fn panel_titles(&self) -> Vec<String> {
-        self.panels.iter().map(|p| p.title.clone()).collect()
+        self.view.panels.iter().map(|p| p.title.clone()).collect()
     }
 
     /// Caches test-set evaluations in `dir` (the real window; tests leave it
@@ -437,8 +374,8 @@ impl InspectorApp {
         let mut start_fit = false;
         ui.horizontal(|ui| {
             let label = if has_reference { "Refit reference" } else { "Fit reference" };
-            start_fit = ui.add_enabled(self.fit_job.is_none(), egui::Button::new(label)).on_hover_text("Run the classical per-pixel optimiser in the background and save it as fits/reference").clicked();
-            if let Some(e) = &self.fit_error {
+            start_fit = ui.add_enabled(self.fit_jobs.fit_job.is_none(), egui::Button::new(label)).on_hover_text("Run the classical per-pixel optimiser in the background and save it as fits/reference").clicked();
+            if let Some(e) = &self.fit_jobs.fit_error {
                 ui.colored_label(ui.visuals().error_fg_color, format!("Reference fit failed: {e}"));
             }
         });
@@ -451,7 +388,7 @@ impl InspectorApp {
         ui.horizontal(|ui| {
             let label = if has_learned { "Refit learned" } else { "Fit learned" };
             if ui
-                .add_enabled(self.learned_job.is_none(), egui::Button::new(label))
+                .add_enabled(self.fit_jobs.learned_job.is_none(), egui::Button::new(label))
                 .on_hover_text("Run the shipped patch network in the background, refine its prediction for the measurements (lobe search, a few LM iterations, albedo solve; seconds) and save it as fits/learned (OURS)")
                 .clicked()
             {
@@ -459,13 +396,13 @@ impl InspectorApp {
             }
             let label = if has_network { "Refit network only" } else { "Fit network only" };
             if ui
-                .add_enabled(self.learned_job.is_none(), egui::Button::new(label))
+                .add_enabled(self.fit_jobs.learned_job.is_none(), egui::Button::new(label))
                 .on_hover_text("The shipped patch network's own maps, without the refinement, saved as fits/learned-network and shown as OURS (network): where the network alone fails")
                 .clicked()
             {
                 start_learned = Some(true);
             }
-            if let Some(e) = &self.learned_error {
+            if let Some(e) = &self.fit_jobs.learned_error {
                 ui.colored_label(ui.visuals().error_fg_color, format!("Learned fit failed: {e}"));
             }
         });
@@ -476,15 +413,15 @@ impl InspectorApp {
             self.start_learned_fit(ui.ctx(), network_only);
         }
         ui.horizontal(|ui| {
-            ui.selectable_value(&mut self.tab, Tab::Compare, "Compare");
-            ui.selectable_value(&mut self.tab, Tab::Errors, "Errors");
-            ui.selectable_value(&mut self.tab, Tab::Maps, "Maps");
+            ui.selectable_value(&mut self.view.tab, Tab::Compare, "Compare");
+            ui.selectable_value(&mut self.view.tab, Tab::Errors, "Errors");
+            ui.selectable_value(&mut self.view.tab, Tab::Maps, "Maps");
         });
         ui.separator();
-        match self.tab {
+        match self.view.tab {
             Tab::Compare | Tab::Errors => self.panels_ui(ui, rs),
             Tab::Maps => {
-                self.panels.clear();
+                self.view.panels.clear();
                 self.maps_ui(ui);
             }
         }
@@ -522,7 +459,7 @@ impl eframe::App for InspectorApp {
             match self.mode {
                 Mode::Material => self.material_ui(ui, rs.as_ref()),
                 Mode::Set => {
-                    self.panels.clear();
+                    self.view.panels.clear();
                     self.set_ui(ui);
                 }
             }

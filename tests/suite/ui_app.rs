@@ -64,7 +64,7 @@ fn lists_materials_loads_and_steps_observations() {
     assert_eq!(h.state().observation_count(), 688);
     h.get_by_label("Next >").click();
     h.run_steps(2);
-    assert_eq!(h.state().observation, 1);
+    assert_eq!(h.state().view.observation, 1);
     // Selecting another material loads it.
     h.get_by_label_contains("mat0003").click();
     wait_until(&mut h, "the third material", |a| {
@@ -126,7 +126,7 @@ fn fits_the_reference_in_the_background_and_shows_it() {
     wait_until(&mut h, "the reference fit and the reload", |a| {
         !a.fitting() && a.panel_titles().iter().any(|t| t == "REF") && !a.busy()
     });
-    assert!(h.state().fit_error.is_none());
+    assert!(h.state().fit_jobs.fit_error.is_none());
     assert!(t.path().join("mat0001/fits/reference/fit.json").exists());
     assert_eq!(
         h.state().materials[0].fits,
@@ -147,7 +147,11 @@ fn cancelling_a_fit_stops_it_and_writes_nothing() {
     });
     h.get_by_label("Cancel fit").click();
     wait_until(&mut h, "the fit to stop", |a| !a.fitting());
-    assert!(h.state().fit_error.is_none(), "{:?}", h.state().fit_error);
+    assert!(
+        h.state().fit_jobs.fit_error.is_none(),
+        "{:?}",
+        h.state().fit_jobs.fit_error
+    );
     assert!(
         !t.path().join("mat0001/fits/reference").exists(),
         "a cancelled fit must write nothing"
@@ -164,9 +168,9 @@ fn run_learned_job(h: &mut Harness<'_, InspectorApp>, button: &str, panel: &str)
         !a.learned_fitting() && a.panel_titles().iter().any(|t| t == panel) && !a.busy()
     });
     assert!(
-        h.state().learned_error.is_none(),
+        h.state().fit_jobs.learned_error.is_none(),
         "{:?}",
-        h.state().learned_error
+        h.state().fit_jobs.learned_error
     );
 }
 
@@ -208,6 +212,7 @@ fn crop(img: &image::RgbaImage, rect: egui::Rect) -> Vec<u8> {
 
 fn panel(h: &Harness<'_, InspectorApp>, title: &str) -> egui::Rect {
     h.state()
+        .view
         .panels
         .iter()
         .find(|p| p.title.starts_with(title))
@@ -250,7 +255,7 @@ fn another_observation_changes_the_meas_panel() {
         h.run_steps(1);
     }
     h.run_steps(2);
-    assert_eq!(h.state().observation, 5);
+    assert_eq!(h.state().view.observation, 5);
     let after = crop(&h.render().unwrap(), panel(&h, "MEAS"));
     let d = mean_abs_difference(&before, &after);
     println!("MEAS panel: mean |difference| {d:.2} of 255");
@@ -262,14 +267,14 @@ fn dragging_the_free_light_changes_the_ref_panel() {
     let t = set_with_reference("ui-light");
     let mut h = harness(vec![t.path().to_path_buf()]);
     wait_until(&mut h, "the panels", |a| {
-        a.loaded.is_some() && !a.busy() && a.panels.len() == 3
+        a.loaded.is_some() && !a.busy() && a.view.panels.len() == 3
     });
     h.get_by_label("Free light").click();
     h.run_steps(3);
-    assert!(h.state().free_light);
+    assert!(h.state().view.free_light.is_some());
     let rect = panel(&h, "REF");
     let before = crop(&h.render().unwrap(), rect);
-    let light_before = h.state().light;
+    let light_before = h.state().view.free_light_or_last();
     // Drag on the REF image from its centre to the lower left.
     let from = rect.center();
     let to = rect.left_bottom() + egui::vec2(10.0, -10.0);
@@ -283,7 +288,7 @@ fn dragging_the_free_light_changes_the_ref_panel() {
     }
     h.drop_at(to);
     h.run_steps(2);
-    let light = h.state().light;
+    let light = h.state().view.free_light_or_last();
     assert_ne!(light, light_before);
     // Lower left of the image = light towards -x, -y.
     assert!(
@@ -307,15 +312,15 @@ fn the_free_light_gives_the_same_pixels_in_the_window_and_in_render() {
     let t = set_with_reference("ui-light-rule");
     let mut h = harness(vec![t.path().to_path_buf()]);
     wait_until(&mut h, "the panels", |a| {
-        a.loaded.is_some() && !a.busy() && a.panels.len() == 3
+        a.loaded.is_some() && !a.busy() && a.view.panels.len() == 3
     });
     h.get_by_label("Free light").click();
     h.run_steps(3);
     let app = h.state();
-    assert_eq!(app.observation, 0, "the window opens on observation 0");
+    assert_eq!(app.view.observation, 0, "the window opens on observation 0");
     let obs = app.loaded.as_ref().unwrap().observations.clone();
     let window = app.free_light_geometry(&obs);
-    let light = app.light.light_mm();
+    let light = app.view.free_light_or_last().light_mm();
     let dir = t.path().join("mat0001");
     // The command line's free light, at the same position.
     let out = t.path().join("free.exr");
@@ -363,7 +368,7 @@ fn clicking_a_pixel_opens_the_probe_plot() {
     let t = set_with_reference("ui-probe");
     let mut h = harness(vec![t.path().to_path_buf()]);
     wait_until(&mut h, "the panels", |a| {
-        a.loaded.is_some() && !a.busy() && a.panels.len() == 3
+        a.loaded.is_some() && !a.busy() && a.view.panels.len() == 3
     });
     let rect = panel(&h, "MEAS");
     // The centre of a 32 px image.
@@ -382,7 +387,7 @@ fn clicking_a_pixel_opens_the_probe_plot() {
         modifiers: egui::Modifiers::NONE,
     });
     h.run_steps(3);
-    let probe = h.state().probe.clone().expect("the probe opened");
+    let probe = h.state().view.probe.clone().expect("the probe opened");
     assert_eq!(probe.pixel, (16, 16));
     assert_eq!(probe.names.len(), h.state().observation_count());
     // REF and GT are the same maps: the same predictions.
@@ -397,7 +402,7 @@ fn the_errors_tab_shows_heat_maps_and_numbers_and_the_maps_tab_every_map() {
     let t = set_with_reference("ui-errors");
     let mut h = harness(vec![t.path().to_path_buf()]);
     wait_until(&mut h, "the panels", |a| {
-        a.loaded.is_some() && !a.busy() && a.panels.len() == 3
+        a.loaded.is_some() && !a.busy() && a.view.panels.len() == 3
     });
     h.get_by_label("Errors").click();
     wait_until(&mut h, "the numbers", |a| a.numbers.is_some() && !a.busy());
@@ -505,7 +510,7 @@ fn the_test_set_view_lists_sorts_opens_and_keeps_flags() {
     let first = h.state().set_order()[0];
     assert_eq!(h.state().selected, Some(first));
     assert_eq!(h.state().mode, svbrdf_inspector::ui::app::Mode::Material);
-    assert!(h.state().view.zoom > 1.5);
+    assert!(h.state().view.zoom_pan.zoom > 1.5);
     // A flag survives a restart.
     h.state_mut().set_flag("mat0002", Flag::Failure);
     drop(h);

@@ -29,21 +29,27 @@ impl InspectorApp {
                     format!("fits: {}", m.fits.join(", "))
                 };
                 ui.small(fits);
-                if let Some((_, _, j)) = self.fit_job.as_ref().filter(|(i, _, _)| *i == k) {
+                if let Some((_, _, j)) = self.fit_jobs.fit_job.as_ref().filter(|(i, _, _)| *i == k)
+                {
                     ui.add(
                         egui::ProgressBar::new(j.progress)
                             .desired_height(8.0)
                             .text(format!("reference fitting {:.0} %", 100.0 * j.progress)),
                     );
                 }
-                if let Some((_, j)) = self.learned_job.as_ref().filter(|(i, _)| *i == k) {
+                if let Some((_, j)) = self.fit_jobs.learned_job.as_ref().filter(|(i, _)| *i == k) {
                     ui.add(
                         egui::ProgressBar::new(j.progress)
                             .desired_height(8.0)
                             .text(format!("learned fitting {:.0} %", 100.0 * j.progress)),
                     );
                 }
-                for (_, fit, e) in self.fit_failures.iter().filter(|(i, _, _)| *i == k) {
+                for (_, fit, e) in self
+                    .fit_jobs
+                    .fit_failures
+                    .iter()
+                    .filter(|(i, _, _)| *i == k)
+                {
                     ui.colored_label(ui.visuals().error_fg_color, format!("{fit} failed: {e}"))
                         .on_hover_text(e);
                 }
@@ -85,17 +91,17 @@ impl InspectorApp {
             {
                 j.cancel();
             }
-            if let Some((_, _, j)) = &self.fit_job
+            if let Some((_, _, j)) = &self.fit_jobs.fit_job
                 && row(ui, j, "fit")
             {
                 j.cancel();
             }
-            if let Some((_, j)) = &self.learned_job
+            if let Some((_, j)) = &self.fit_jobs.learned_job
                 && row(ui, j, "learned")
             {
                 j.cancel();
             }
-            if let Some(j) = &self.demo_fits_job
+            if let Some(j) = &self.fit_jobs.demo_fits_job
                 && row(ui, j, "demo fits")
             {
                 j.cancel();

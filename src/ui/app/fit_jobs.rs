@@ -5,6 +5,46 @@
 #[allow(clippy::wildcard_imports)]
 use super::*;
 
+/// The window's fits: the demo set's reference fits, and the shown
+/// material's reference and learned fits with their progress and errors.
+pub struct FitJobs {
+    /// Fits that failed, per material index: (fit name, error).
+    pub fit_failures: Vec<(usize, String, String)>,
+    /// Reference fits of the demo set's materials, one after another.
+    pub(super) demo_fits_job: Option<Job<()>>,
+    pub(super) demo_fits_status: String,
+    /// The running reference fit: material index, start time, job.
+    pub(super) fit_job: Option<(usize, std::time::Instant, Job<PathBuf>)>,
+    /// Tiles of the running fit as they finish, and the partial maps they fill
+    /// (pixels not yet fitted are invalid), shown as "REF (fitting)".
+    pub(super) fit_tiles: Option<std::sync::mpsc::Receiver<crate::fit::reference::TileResult>>,
+    pub(super) partial: Option<(u64, Arc<SvbrdfMaps>)>,
+    pub(super) partial_shown: std::time::Instant,
+    /// Error of the last fit.
+    pub fit_error: Option<String>,
+    /// The running learned fit: material index and job.
+    pub(super) learned_job: Option<(usize, Job<PathBuf>)>,
+    /// Error of the last learned fit.
+    pub learned_error: Option<String>,
+}
+
+impl Default for FitJobs {
+    fn default() -> Self {
+        Self {
+            fit_failures: Vec::new(),
+            demo_fits_job: None,
+            demo_fits_status: String::new(),
+            fit_job: None,
+            fit_tiles: None,
+            partial: None,
+            partial_shown: std::time::Instant::now(),
+            fit_error: None,
+            learned_job: None,
+            learned_error: None,
+        }
+    }
+}
+
 impl InspectorApp {
     /// Opens the built-in demo set, creating it in the background on first run.
     pub fn open_demo(&mut self, ctx: &egui::Context) {
@@ -38,7 +78,7 @@ impl InspectorApp {
     /// background on all cores but one, one material after another, each saved
     /// as `fits/reference` as it finishes (so the next start has them).
     pub(super) fn start_demo_fits(&mut self, ctx: &egui::Context) {
-        if self.demo_fits_job.is_some() {
+        if self.fit_jobs.demo_fits_job.is_some() {
             return;
         }
         let todo: Vec<(String, PathBuf)> = self
@@ -51,7 +91,7 @@ impl InspectorApp {
             return;
         }
         let n = todo.len();
-        self.demo_fits_job = Some(Job::spawn(
+        self.fit_jobs.demo_fits_job = Some(Job::spawn(
             ctx,
             "demo-reference-fits",
             format!("Reference fits of the demo set ({n} to do)"),
@@ -112,10 +152,10 @@ impl InspectorApp {
         let (Some(index), Some(loaded)) = (self.selected, &self.loaded) else {
             return;
         };
-        if self.fit_job.is_some() {
+        if self.fit_jobs.fit_job.is_some() {
             return;
         }
-        self.fit_error = None;
+        self.fit_jobs.fit_error = None;
         let material = loaded.material.clone();
         let out = material.files.fit_dir("reference");
         let id = self.materials[index].id.clone();
@@ -123,7 +163,7 @@ impl InspectorApp {
         let tiles = material.width.div_ceil(crate::fit::reference::FIT_TILE)
             * material.height.div_ceil(crate::fit::reference::FIT_TILE);
         let (tile_tx, tile_rx) = std::sync::mpsc::sync_channel(tiles.max(1));
-        self.fit_tiles = Some(tile_rx);
+        self.fit_jobs.fit_tiles = Some(tile_rx);
         let mut partial = SvbrdfMaps::unfitted(
             material.width,
             material.height,
@@ -131,7 +171,7 @@ impl InspectorApp {
             material.info.size_mm.1,
         );
         partial.height_map_mm = material.xyz_mm.iter().map(|p| p.z).collect();
-        self.partial = Some((self.generation, Arc::new(partial)));
+        self.fit_jobs.partial = Some((self.generation, Arc::new(partial)));
         let repaint = ctx.clone();
         let job = Job::spawn(
             ctx,
@@ -165,7 +205,7 @@ impl InspectorApp {
                 Ok(out)
             },
         );
-        self.fit_job = Some((index, std::time::Instant::now(), job));
+        self.fit_jobs.fit_job = Some((index, std::time::Instant::now(), job));
     }
 
     /// Starts the learned fit (the shipped patch model) of the loaded material on
@@ -176,10 +216,10 @@ impl InspectorApp {
         let (Some(index), Some(loaded)) = (self.selected, &self.loaded) else {
             return;
         };
-        if self.learned_job.is_some() {
+        if self.fit_jobs.learned_job.is_some() {
             return;
         }
-        self.learned_error = None;
+        self.fit_jobs.learned_error = None;
         let material = loaded.material.clone();
         let out = material.files.fit_dir(if network_only {
             crate::learned::NETWORK_FIT
@@ -204,24 +244,26 @@ impl InspectorApp {
                 .map(|()| out)
             },
         );
-        self.learned_job = Some((index, job));
+        self.fit_jobs.learned_job = Some((index, job));
     }
 
     /// True while a learned fit runs.
     #[must_use]
     pub fn learned_fitting(&self) -> bool {
-        self.learned_job.is_some()
+        self.fit_jobs.learned_job.is_some()
     }
 
     /// True while a reference fit runs.
     #[must_use]
     pub fn fitting(&self) -> bool {
-        self.fit_job.is_some()
+        self.fit_jobs.fit_job.is_some()
     }
 
     pub(super) fn drain_tiles(&mut self) {
-        let Some(rx) = &self.fit_tiles else { return };
-        let Some((_, maps)) = &mut self.partial else {
+        let Some(rx) = &self.fit_jobs.fit_tiles else {
+            return;
+        };
+        let Some((_, maps)) = &mut self.fit_jobs.partial else {
             return;
         };
         let maps = Arc::make_mut(maps);
@@ -231,17 +273,18 @@ impl InspectorApp {
             t.apply_to(maps);
         }
         // Re-render the partial fit at most twice a second.
-        if any && self.partial_shown.elapsed().as_secs_f32() > 0.5 {
+        if any && self.fit_jobs.partial_shown.elapsed().as_secs_f32() > 0.5 {
             self.fits_version += 1;
-            self.partial_shown = std::time::Instant::now();
+            self.fit_jobs.partial_shown = std::time::Instant::now();
         }
     }
 
     pub(super) fn note_failure(&mut self, index: usize, fit: &str, error: Option<String>) {
-        self.fit_failures
+        self.fit_jobs
+            .fit_failures
             .retain(|(k, f, _)| !(*k == index && f == fit));
         if let Some(e) = error {
-            self.fit_failures.push((index, fit.to_string(), e));
+            self.fit_jobs.fit_failures.push((index, fit.to_string(), e));
         }
     }
 
@@ -271,39 +314,39 @@ impl InspectorApp {
 
     pub(super) fn poll_jobs(&mut self, ctx: &egui::Context) {
         self.drain_tiles();
-        if let Some(j) = &mut self.demo_fits_job {
+        if let Some(j) = &mut self.fit_jobs.demo_fits_job {
             let done = j.poll();
-            if j.status != self.demo_fits_status || done.is_some() {
+            if j.status != self.fit_jobs.demo_fits_status || done.is_some() {
                 // A material finished (or the job ended): show its new fit.
-                self.demo_fits_status = j.status.clone();
+                self.fit_jobs.demo_fits_status = j.status.clone();
                 if let Some(Err(e)) = &done
                     && e != "cancelled"
                 {
                     self.list_error = Some(format!("Reference fits of the demo set: {e}"));
                 }
                 if done.is_some() {
-                    self.demo_fits_job = None;
+                    self.fit_jobs.demo_fits_job = None;
                 }
                 self.refresh_fit_lists(ctx);
             }
         }
-        if let Some((index, j)) = &mut self.learned_job
+        if let Some((index, j)) = &mut self.fit_jobs.learned_job
             && let Some(r) = j.poll()
         {
             let index = *index;
-            self.learned_job = None;
-            self.learned_error = self.fit_finished(ctx, index, r);
-            self.note_failure(index, "learned", self.learned_error.clone());
+            self.fit_jobs.learned_job = None;
+            self.fit_jobs.learned_error = self.fit_finished(ctx, index, r);
+            self.note_failure(index, "learned", self.fit_jobs.learned_error.clone());
         }
-        if let Some((index, _, j)) = &mut self.fit_job
+        if let Some((index, _, j)) = &mut self.fit_jobs.fit_job
             && let Some(r) = j.poll()
         {
             let index = *index;
-            self.fit_job = None;
-            self.fit_tiles = None;
-            self.partial = None;
-            self.fit_error = self.fit_finished(ctx, index, r);
-            self.note_failure(index, "reference", self.fit_error.clone());
+            self.fit_jobs.fit_job = None;
+            self.fit_jobs.fit_tiles = None;
+            self.fit_jobs.partial = None;
+            self.fit_jobs.fit_error = self.fit_finished(ctx, index, r);
+            self.note_failure(index, "reference", self.fit_jobs.fit_error.clone());
         }
         if let Some(j) = &mut self.demo_job
             && let Some(r) = j.poll()
@@ -322,7 +365,7 @@ impl InspectorApp {
             if current {
                 match r {
                     Ok(l) => {
-                        self.observation = self.observation.min(
+                        self.view.observation = self.view.observation.min(
                             (l.material.pan.images() + l.material.poly.images()).saturating_sub(1),
                         );
                         self.loaded = Some(l);

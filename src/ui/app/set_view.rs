@@ -165,9 +165,9 @@ impl InspectorApp {
         region: Option<(usize, usize, usize, usize)>,
     ) {
         self.mode = super::Mode::Material;
-        self.tab = super::Tab::Compare;
+        self.view.tab = super::Tab::Compare;
         self.select(ctx, k);
-        self.view = crate::ui::compare::ViewState::default();
+        self.view.zoom_pan = crate::ui::compare::ViewState::default();
         if let (Some((x0, y0, x1, y1)), Some(m)) = (
             region,
             self.materials
@@ -176,11 +176,11 @@ impl InspectorApp {
         ) && let Some(rk) = &m.ranking
         {
             let (w, h) = rk.size;
-            self.view.centre = (
+            self.view.zoom_pan.centre = (
                 (x0 + x1) as f32 * 0.5 / w as f32,
                 (y0 + y1) as f32 * 0.5 / h as f32,
             );
-            self.view.zoom =
+            self.view.zoom_pan.zoom =
                 (w as f32 / (x1 - x0).max(1) as f32).min(h as f32 / (y1 - y0).max(1) as f32);
         }
     }

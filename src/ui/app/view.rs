@@ -83,7 +83,7 @@ impl InspectorApp {
             .iter()
             .filter_map(|(n, r)| r.as_ref().ok().map(|m| (n.clone(), m.clone())))
             .collect();
-        if let Some((generation, partial)) = &self.partial
+        if let Some((generation, partial)) = &self.fit_jobs.partial
             && *generation == self.generation
         {
             out.retain(|(n, _)| n != "reference");
@@ -97,19 +97,20 @@ impl InspectorApp {
     /// the free light the nearest LED of the same camera. With its angle to the
     /// free light.
     fn shown_observation(&self, obs: &[MeasuredImage]) -> Option<(usize, Option<f32>)> {
-        let chosen = obs.get(self.observation)?;
-        if !self.free_light {
-            return Some((self.observation, None));
-        }
-        nearest_observation(obs, chosen.geometry.camera_mm, self.light.light_mm())
+        let chosen = obs.get(self.view.observation)?;
+        let Some(light) = &self.view.free_light else {
+            return Some((self.view.observation, None));
+        };
+        nearest_observation(obs, chosen.geometry.camera_mm, light.light_mm())
             .map(|(k, a)| (k, Some(a)))
     }
 
-    /// The free light of the panels: [`crate::rerender::free_light`] with the
-    /// chosen observation on screen.
+    /// The free light of the panels (the one in use, or the one last used):
+    /// [`crate::rerender::free_light`] with the chosen observation on screen.
     #[must_use]
     pub fn free_light_geometry(&self, obs: &[MeasuredImage]) -> FreeLight {
-        crate::rerender::free_light(obs, self.observation, self.light.light_mm())
+        let light = self.view.free_light_or_last();
+        crate::rerender::free_light(obs, self.view.observation, light.light_mm())
     }
 
     /// Uploads what changed to the GPU renderer kept in egui's callback
@@ -169,10 +170,10 @@ impl InspectorApp {
         let obs = loaded.observations.clone();
         let slots = self.fit_slots();
         let count = obs.len();
-        self.observation = self.observation.min(count.saturating_sub(1));
-        let errors = self.tab == Tab::Errors;
+        self.view.observation = self.view.observation.min(count.saturating_sub(1));
+        let errors = self.view.tab == Tab::Errors;
         // Heat maps against the measurement need its geometry.
-        let free = self.free_light && !errors;
+        let free = self.view.free_light.is_some() && !errors;
         self.geometry_ui(ui, &obs, errors);
         self.display_ui(ui, &slots, errors);
         let Some((shown, angle)) = self.shown_observation(&obs) else {
@@ -196,7 +197,7 @@ impl InspectorApp {
         let lighting = if free {
             Lighting::Free(self.free_light_geometry(&obs))
         } else {
-            Lighting::Observation(obs[self.observation].geometry)
+            Lighting::Observation(obs[self.view.observation].geometry)
         };
         let meas_title = match angle {
             Some(a) if free => format!("MEAS (nearest LED, {a:.0}° away)"),
@@ -224,6 +225,7 @@ impl InspectorApp {
                 defs.push((title_of(s), s, s, None));
             }
         } else if let Some(w) = self
+            .view
             .wipe
             .filter(|w| valid_source(w.left, slots.len()) && valid_source(w.right, slots.len()))
         {
@@ -257,7 +259,13 @@ impl InspectorApp {
         let ph = (avail.y - 46.0)
             .min(pw * h as f32 / w as f32 * 1.0)
             .max(48.0);
-        let view = gpu::view_rect((pw, ph), w, h, self.view.centre, self.view.zoom);
+        let view = gpu::view_rect(
+            (pw, ph),
+            w,
+            h,
+            self.view.zoom_pan.centre,
+            self.view.zoom_pan.zoom,
+        );
         let mut drawn = Vec::with_capacity(defs.len());
         let mut interaction: Option<(egui::Response, egui::Rect)> = None;
         let mut hover = None;
@@ -273,10 +281,10 @@ impl InspectorApp {
                         right: rs_,
                         wipe: *wipe,
                         lighting,
-                        exposure_stops: self.exposure,
-                        tone: self.tone,
-                        error: self.error_measure,
-                        error_scale: self.error_scale,
+                        exposure_stops: self.view.exposure,
+                        tone: self.view.tone,
+                        error: self.view.error_measure,
+                        error_scale: self.view.error_scale,
                         view,
                     };
                     ui.painter().add(egui_wgpu::Callback::new_paint_callback(
@@ -292,7 +300,7 @@ impl InspectorApp {
                         let frag = ((p.x - rect.left()) / pw, (p.y - rect.top()) / ph);
                         hover = gpu::pixel_at(view, frag, w, h);
                     }
-                    let readout = self.hover.map_or_else(String::new, |(c, r)| {
+                    let readout = self.view.hover.map_or_else(String::new, |(c, r)| {
                         let side = if wipe.is_some() { *right } else { *left };
                         self.readout(side, &slots, &material.xyz_mm, lighting, c, r)
                     });
@@ -307,16 +315,16 @@ impl InspectorApp {
                 });
             }
         });
-        self.panels = drawn;
-        self.hover = hover;
+        self.view.panels = drawn;
+        self.view.hover = hover;
         if let Some((response, rect)) = interaction {
             self.interact(ui, &response, rect, view, &material, &slots);
         }
         if ui.input(|i| i.key_pressed(egui::Key::ArrowRight)) {
-            self.observation = (self.observation + 1).min(count.saturating_sub(1));
+            self.view.observation = (self.view.observation + 1).min(count.saturating_sub(1));
         }
         if ui.input(|i| i.key_pressed(egui::Key::ArrowLeft)) {
-            self.observation = self.observation.saturating_sub(1);
+            self.view.observation = self.view.observation.saturating_sub(1);
         }
         if errors {
             self.numbers_ui(ui, &slots);
@@ -347,36 +355,39 @@ impl InspectorApp {
             if (factor - 1.0).abs() > 1e-4
                 && let Some(p) = response.hover_pos()
             {
-                self.view.zoom_about(view, frag_of(p), factor);
+                self.view.zoom_pan.zoom_about(view, frag_of(p), factor);
             }
         }
         if response.double_clicked() {
-            self.view = ViewState::default();
+            self.view.zoom_pan = ViewState::default();
         }
         let primary = response.dragged_by(egui::PointerButton::Primary);
         let other = response.dragged_by(egui::PointerButton::Secondary)
             || response.dragged_by(egui::PointerButton::Middle);
-        let free = self.free_light && self.tab == Tab::Compare;
+        let compare = self.view.tab == Tab::Compare;
         if primary && let Some(p) = response.interact_pointer_pos() {
             let frag = frag_of(p);
-            if let Some(wipe) = &mut self.wipe
-                && self.tab == Tab::Compare
+            if let Some(wipe) = &mut self.view.wipe
+                && self.view.tab == Tab::Compare
             {
                 wipe.position = frag.0.clamp(0.0, 1.0);
-            } else if free {
-                self.light
-                    .set_from_disc(2.0 * frag.0 - 1.0, 1.0 - 2.0 * frag.1);
+            } else if compare && let Some(light) = &mut self.view.free_light {
+                light.set_from_disc(2.0 * frag.0 - 1.0, 1.0 - 2.0 * frag.1);
             } else {
-                self.view.pan(view, response.drag_delta(), rect.size());
+                self.view
+                    .zoom_pan
+                    .pan(view, response.drag_delta(), rect.size());
             }
         } else if other {
-            self.view.pan(view, response.drag_delta(), rect.size());
+            self.view
+                .zoom_pan
+                .pan(view, response.drag_delta(), rect.size());
         }
         if response.clicked()
             && let Some(p) = response.interact_pointer_pos()
             && let Some((c, r)) = gpu::pixel_at(view, frag_of(p), w, h)
         {
-            self.probe = crate::ui::probe::probe(
+            self.view.probe = crate::ui::probe::probe(
                 material,
                 &slots
                     .iter()
@@ -434,11 +445,11 @@ impl InspectorApp {
             Source::Measured => meas.map_or("masked".to_string(), |m| format!("{m:.4}")),
             Source::Fit(k) => value(predict(k), grey),
             Source::ErrorMeasured(k) => match (predict(k), meas) {
-                (Some(p), Some(m)) => format!("{:.4}", self.error_measure.of(p[0], m)),
+                (Some(p), Some(m)) => format!("{:.4}", self.view.error_measure.of(p[0], m)),
                 _ => "invalid".into(),
             },
             Source::ErrorFits(a, b) => match (predict(a), predict(b)) {
-                (Some(p), Some(q)) => format!("{:.4}", self.error_measure.of(p[0], q[0])),
+                (Some(p), Some(q)) => format!("{:.4}", self.view.error_measure.of(p[0], q[0])),
                 _ => "invalid".into(),
             },
         };

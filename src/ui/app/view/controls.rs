@@ -17,20 +17,25 @@ impl InspectorApp {
             if errors {
                 ui.label("Geometry: measured observation (heat maps compare with it)");
             } else {
-                ui.selectable_value(&mut self.free_light, false, "Observation");
-                ui.selectable_value(&mut self.free_light, true, "Free light");
+                let free = self.view.free_light.is_some();
+                if ui.selectable_label(!free, "Observation").clicked() {
+                    self.view.set_free_light(false);
+                }
+                if ui.selectable_label(free, "Free light").clicked() {
+                    self.view.set_free_light(true);
+                }
             }
             ui.separator();
-            ui.label(if self.free_light && !errors {
+            ui.label(if self.view.free_light.is_some() && !errors {
                 "Camera of"
             } else {
                 "Observation"
             });
             if ui.button("< Prev").clicked() {
-                self.observation = self.observation.saturating_sub(1);
+                self.view.observation = self.view.observation.saturating_sub(1);
             }
             let name = obs
-                .get(self.observation)
+                .get(self.view.observation)
                 .map(|o| o.name.to_string())
                 .unwrap_or_default();
             egui::ComboBox::from_id_salt("observation")
@@ -38,25 +43,27 @@ impl InspectorApp {
                 .height(400.0)
                 .show_ui(ui, |ui| {
                     for (k, o) in obs.iter().enumerate() {
-                        ui.selectable_value(&mut self.observation, k, o.name.to_string());
+                        ui.selectable_value(&mut self.view.observation, k, o.name.to_string());
                     }
                 });
             if ui.button("Next >").clicked() {
-                self.observation = (self.observation + 1).min(count.saturating_sub(1));
+                self.view.observation = (self.view.observation + 1).min(count.saturating_sub(1));
             }
-            ui.label(format!("{} / {count}", self.observation + 1));
+            ui.label(format!("{} / {count}", self.view.observation + 1));
         });
-        if self.free_light && !errors {
+        if let Some(light) = &mut self.view.free_light
+            && !errors
+        {
             ui.horizontal(|ui| {
-                compare::hemisphere(ui, &mut self.light, 84.0);
+                compare::hemisphere(ui, light, 84.0);
                 ui.vertical(|ui| {
                     ui.label(format!(
                         "light: theta {:.1}°, phi {:.1}°",
-                        self.light.theta.to_degrees(),
-                        self.light.phi.to_degrees()
+                        light.theta.to_degrees(),
+                        light.phi.to_degrees()
                     ));
                     ui.add(
-                        egui::Slider::new(&mut self.light.distance_mm, 100.0..=2000.0)
+                        egui::Slider::new(&mut light.distance_mm, 100.0..=2000.0)
                             .logarithmic(true)
                             .text("distance (mm)"),
                     );
@@ -80,47 +87,49 @@ impl InspectorApp {
             if errors {
                 ui.label("Error");
                 egui::ComboBox::from_id_salt("error measure")
-                    .selected_text(match self.error_measure {
+                    .selected_text(match self.view.error_measure {
                         gpu::ErrorMeasure::Absolute => "absolute",
                         gpu::ErrorMeasure::Squared => "squared",
                         gpu::ErrorMeasure::Relative => "relative",
                     })
                     .show_ui(ui, |ui| {
                         ui.selectable_value(
-                            &mut self.error_measure,
+                            &mut self.view.error_measure,
                             gpu::ErrorMeasure::Absolute,
                             "absolute",
                         );
                         ui.selectable_value(
-                            &mut self.error_measure,
+                            &mut self.view.error_measure,
                             gpu::ErrorMeasure::Squared,
                             "squared",
                         );
                         ui.selectable_value(
-                            &mut self.error_measure,
+                            &mut self.view.error_measure,
                             gpu::ErrorMeasure::Relative,
                             "relative",
                         );
                     });
                 ui.add(
-                    egui::Slider::new(&mut self.error_scale, 1e-4..=2.0)
+                    egui::Slider::new(&mut self.view.error_scale, 1e-4..=2.0)
                         .logarithmic(true)
                         .text("scale"),
                 );
-                compare::colour_bar(ui, self.error_scale, "");
+                compare::colour_bar(ui, self.view.error_scale, "");
             } else {
-                ui.add(egui::Slider::new(&mut self.exposure, -8.0..=8.0).text("exposure (stops)"));
+                ui.add(
+                    egui::Slider::new(&mut self.view.exposure, -8.0..=8.0).text("exposure (stops)"),
+                );
                 egui::ComboBox::from_id_salt("tone")
-                    .selected_text(match self.tone {
+                    .selected_text(match self.view.tone {
                         Tone::FalseColour => "false colour",
                         _ => "sRGB",
                     })
                     .show_ui(ui, |ui| {
-                        ui.selectable_value(&mut self.tone, Tone::Srgb, "sRGB");
-                        ui.selectable_value(&mut self.tone, Tone::FalseColour, "false colour");
+                        ui.selectable_value(&mut self.view.tone, Tone::Srgb, "sRGB");
+                        ui.selectable_value(&mut self.view.tone, Tone::FalseColour, "false colour");
                     });
                 ui.separator();
-                let mut on = self.wipe.is_some();
+                let mut on = self.view.wipe.is_some();
                 if ui
                     .checkbox(&mut on, "Wipe")
                     .on_hover_text(
@@ -128,13 +137,13 @@ impl InspectorApp {
                     )
                     .changed()
                 {
-                    self.wipe = on.then_some(Wipe {
+                    self.view.wipe = on.then_some(Wipe {
                         left: Source::Measured,
                         right: Source::Fit(0),
                         position: 0.5,
                     });
                 }
-                if let Some(w) = &mut self.wipe {
+                if let Some(w) = &mut self.view.wipe {
                     let names: Vec<(Source, String)> =
                         std::iter::once((Source::Measured, "MEAS".to_string()))
                             .chain(
@@ -166,9 +175,9 @@ impl InspectorApp {
                 .on_hover_text("Fit the image (or double-click a panel); scroll to zoom")
                 .clicked()
             {
-                self.view = ViewState::default();
+                self.view.zoom_pan = ViewState::default();
             }
-            ui.label(format!("zoom {:.1}x", self.view.zoom));
+            ui.label(format!("zoom {:.1}x", self.view.zoom_pan.zoom));
         });
     }
 }

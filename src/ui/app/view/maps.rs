@@ -18,12 +18,15 @@ impl InspectorApp {
             return;
         }
         let n = slots.len();
-        self.maps_pair = (self.maps_pair.0.min(n - 1), self.maps_pair.1.min(n - 1));
+        self.view.maps_pair = (
+            self.view.maps_pair.0.min(n - 1),
+            self.view.maps_pair.1.min(n - 1),
+        );
         ui.horizontal(|ui| {
             ui.label("Difference of");
             for (id, side) in [
-                ("maps a", &mut self.maps_pair.0),
-                ("maps b", &mut self.maps_pair.1),
+                ("maps a", &mut self.view.maps_pair.0),
+                ("maps b", &mut self.view.maps_pair.1),
             ] {
                 egui::ComboBox::from_id_salt(id)
                     .selected_text(fit_title(&slots[*side].0))
@@ -34,13 +37,13 @@ impl InspectorApp {
                     });
             }
         });
-        let key = (self.fits_version, self.maps_pair);
+        let key = (self.fits_version, self.view.maps_pair);
         if self.maps_key != Some(key) {
             self.maps_key = Some(key);
             if let Some(j) = self.maps_job.take() {
                 j.cancel();
             }
-            let pair = self.maps_pair;
+            let pair = self.view.maps_pair;
             let fits: Vec<Arc<SvbrdfMaps>> = slots.iter().map(|(_, m)| m.clone()).collect();
             self.maps_job = Some(Job::spawn(
                 ui.ctx(),
@@ -69,7 +72,7 @@ impl InspectorApp {
         let columns = self.maps_textures.first().map_or(0, |t| t.1.len()) + 1;
         let side = ((ui.available_width() - 140.0) / columns as f32 - 8.0).clamp(48.0, 256.0);
         let titles: Vec<String> = slots.iter().map(|(n, _)| fit_title(n)).collect();
-        let pair = self.maps_pair;
+        let pair = self.view.maps_pair;
         egui::ScrollArea::vertical().show(ui, |ui| {
             egui::Grid::new("maps grid")
                 .spacing([8.0, 8.0])

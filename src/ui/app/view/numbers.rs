@@ -115,9 +115,9 @@ impl InspectorApp {
 
     /// The probe plot in its own window.
     pub(in crate::ui::app) fn probe_window(&mut self, ctx: &egui::Context) {
-        let Some(p) = &self.probe else { return };
+        let Some(p) = &self.view.probe else { return };
         let mut open = true;
-        let mut by_half = self.probe_by_half_angle;
+        let mut by_half = self.view.probe_by_half_angle;
         egui::Window::new(format!("Pixel probe ({}, {})", p.pixel.0, p.pixel.1))
             .id(egui::Id::unique("pixel probe"))
             .open(&mut open)
@@ -201,9 +201,9 @@ impl InspectorApp {
                         }
                     });
             });
-        self.probe_by_half_angle = by_half;
+        self.view.probe_by_half_angle = by_half;
         if !open {
-            self.probe = None;
+            self.view.probe = None;
         }
     }
 }

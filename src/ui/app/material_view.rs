@@ -1,0 +1,81 @@
+//! What the material view shows: the observation or free light, zoom, tone,
+//! wipe and probe. Plain state; the drawing is in `view`.
+
+use super::options::{PanelInfo, Tab, Wipe};
+use crate::ui::compare::{FreeLightState, ViewState};
+
+/// The material view's state.
+pub struct MaterialView {
+    /// The observation shown (index into the point-lit observations).
+    pub observation: usize,
+    /// Exposure in stops.
+    pub exposure: f32,
+    /// The tab shown.
+    pub tab: Tab,
+    /// The free light, when it replaces the measured observation's light.
+    pub free_light: Option<FreeLightState>,
+    /// The free light last used, restored when the user switches it on again.
+    pub last_free_light: FreeLightState,
+    /// Shared zoom and pan.
+    pub zoom_pan: ViewState,
+    /// Tone mapping of values.
+    pub tone: crate::gpu::Tone,
+    /// Error measure of heat maps.
+    pub error_measure: crate::gpu::ErrorMeasure,
+    /// The error at the top of the colour bar.
+    pub error_scale: f32,
+    /// The wipe, when on.
+    pub wipe: Option<Wipe>,
+    /// The probed pixel's series.
+    pub probe: Option<crate::ui::probe::ProbeData>,
+    /// Probe plot ordered by half-angle instead of observation.
+    pub probe_by_half_angle: bool,
+    /// The pixel under the cursor.
+    pub hover: Option<(usize, usize)>,
+    /// The panels drawn in the last frame.
+    pub panels: Vec<PanelInfo>,
+    /// The maps tab's difference pair (fit slots).
+    pub maps_pair: (usize, usize),
+}
+
+impl Default for MaterialView {
+    fn default() -> Self {
+        Self {
+            observation: 0,
+            exposure: 0.0,
+            tab: Tab::Compare,
+            free_light: None,
+            last_free_light: FreeLightState::default(),
+            zoom_pan: ViewState::default(),
+            tone: crate::gpu::Tone::Srgb,
+            error_measure: crate::gpu::ErrorMeasure::Absolute,
+            error_scale: 0.05,
+            wipe: None,
+            probe: None,
+            probe_by_half_angle: false,
+            hover: None,
+            panels: Vec::new(),
+            maps_pair: (0, 1),
+        }
+    }
+}
+
+impl MaterialView {
+    /// Switches the free light on (where it was last) or off (remembering it).
+    pub fn set_free_light(&mut self, on: bool) {
+        match (on, self.free_light) {
+            (true, None) => self.free_light = Some(self.last_free_light),
+            (false, Some(light)) => {
+                self.last_free_light = light;
+                self.free_light = None;
+            }
+            _ => {}
+        }
+    }
+
+    /// The free light in use, or the one last used.
+    #[must_use]
+    pub fn free_light_or_last(&self) -> FreeLightState {
+        self.free_light.unwrap_or(self.last_free_light)
+    }
+}
