@@ -1,6 +1,6 @@
 //! The renderer: the material's and fits' textures on the GPU, the pipelines
-//! per target format, one uniform buffer per panel, and the keys that say when
-//! an upload is stale.
+//! per target format, one uniform buffer per panel, and the record of what the
+//! textures hold (the caller's ids), so that `sync_*` upload only what changed.
 
 #[allow(clippy::wildcard_imports)]
 use super::*;
@@ -113,10 +113,19 @@ pub struct Renderer {
     fits: Vec<wgpu::BindGroup>,
     empty_fit: wgpu::BindGroup,
     panels: Vec<(wgpu::Buffer, wgpu::BindGroup, PipelineKey)>,
-    /// What the caller uploaded (material generation, fits), to skip uploads.
-    pub key: Option<(u64, u64)>,
-    /// Which observation the measured texture holds.
-    pub measured_key: Option<(u64, usize)>,
+    /// What the textures hold, so that `sync_*` upload only what changed.
+    uploaded: Uploaded,
+}
+
+/// The caller's names for what the renderer's textures hold.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+struct Uploaded {
+    /// The material (an id the caller changes when it loads another).
+    material: Option<u64>,
+    /// The version of its fits.
+    fits: Option<u64>,
+    /// The observation in the measured texture.
+    measured: Option<usize>,
 }
 
 /// The override constants of one panel pipeline: left mode, right mode, tone,
@@ -225,8 +234,7 @@ impl Renderer {
             fits: Vec::new(),
             empty_fit,
             panels: Vec::new(),
-            key: None,
-            measured_key: None,
+            uploaded: Uploaded::default(),
         }
     }
 
@@ -364,9 +372,59 @@ impl Renderer {
             bind_group,
         });
         self.fits.clear();
-        self.key = None;
-        self.measured_key = None;
+        self.uploaded = Uploaded::default();
         Ok(())
+    }
+
+    /// Uploads the material `id` names unless it is the one uploaded (which
+    /// keeps its fits and measured image). True when it uploaded.
+    pub fn sync_material(
+        &mut self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        id: u64,
+        (width, height): (usize, usize),
+        positions_mm: &[Vec3],
+    ) -> Result<bool, GpuError> {
+        if self.uploaded.material == Some(id) {
+            return Ok(false);
+        }
+        self.set_material(device, queue, width, height, positions_mm)?;
+        self.uploaded.material = Some(id);
+        Ok(true)
+    }
+
+    /// Uploads the fits unless `version` of this material's fits is the one
+    /// uploaded. True when it uploaded.
+    pub fn sync_fits(
+        &mut self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        version: u64,
+        fits: &[&SvbrdfMaps],
+    ) -> Result<bool, GpuError> {
+        if self.uploaded.fits == Some(version) {
+            return Ok(false);
+        }
+        self.set_fits(device, queue, fits)?;
+        self.uploaded.fits = Some(version);
+        Ok(true)
+    }
+
+    /// Uploads the measured image of `observation` unless it is the one
+    /// uploaded for this material. True when it uploaded.
+    pub fn sync_measured(
+        &mut self,
+        queue: &wgpu::Queue,
+        observation: usize,
+        values: &[f32],
+    ) -> Result<bool, GpuError> {
+        if self.uploaded.measured == Some(observation) {
+            return Ok(false);
+        }
+        self.set_measured(queue, values)?;
+        self.uploaded.measured = Some(observation);
+        Ok(true)
     }
 
     /// The size of the uploaded material.
@@ -377,6 +435,7 @@ impl Renderer {
 
     /// Replaces the measured image shown (row-major, -1 for masked).
     pub fn set_measured(&mut self, queue: &wgpu::Queue, values: &[f32]) -> Result<(), GpuError> {
+        self.uploaded.measured = None;
         let Some(m) = &self.material else {
             return Ok(());
         };
@@ -417,6 +476,7 @@ impl Renderer {
         queue: &wgpu::Queue,
         fits: &[&SvbrdfMaps],
     ) -> Result<(), GpuError> {
+        self.uploaded.fits = None;
         let size = self.size().unwrap_or((0, 0));
         let mut groups = Vec::with_capacity(fits.len());
         for f in fits {

@@ -209,3 +209,42 @@ fn a_fit_of_another_size_is_refused() {
     assert!(r.set_measured(queue, &[0.0; 3]).is_err());
     assert!(r.set_material(device, queue, 4, 4, &pos[..3]).is_err());
 }
+
+/// The renderer keeps what it uploaded: the same material, fits version and
+/// observation upload nothing; another material drops its fits and measured
+/// image, so they are uploaded again even under the same names.
+#[test]
+fn the_renderer_uploads_only_what_changed() {
+    let state = headless().expect("a wgpu adapter");
+    let (device, queue) = (&state.device, &state.queue);
+    let mut r = Renderer::new(
+        device,
+        queue,
+        svbrdf_inspector::gpu::wgpu::TextureFormat::Rgba8Unorm,
+    );
+    let p = svbrdf_inspector::model::WardParams {
+        diffuse: [0.5; 3],
+        specular: [0.0; 3],
+        f0: 0.04,
+        sigma_x: 0.2,
+        sigma_y: 0.2,
+    };
+    let maps = svbrdf_inspector::model::SvbrdfMaps::uniform(4, 4, 4.0, 4.0, &p);
+    let pos = rerender::nominal_positions(&maps);
+    let meas = [0.25f32; 16];
+    let sync = |r: &mut Renderer, id: u64, fits: u64, obs: usize| {
+        [
+            r.sync_material(device, queue, id, (4, 4), &pos).unwrap(),
+            r.sync_fits(device, queue, fits, &[&maps]).unwrap(),
+            r.sync_measured(queue, obs, &meas).unwrap(),
+        ]
+    };
+    assert_eq!(sync(&mut r, 1, 0, 0), [true; 3]);
+    assert_eq!(sync(&mut r, 1, 0, 0), [false; 3]);
+    assert_eq!(sync(&mut r, 1, 1, 0), [false, true, false]);
+    assert_eq!(sync(&mut r, 1, 1, 3), [false, false, true]);
+    assert_eq!(sync(&mut r, 2, 1, 3), [true; 3]);
+    // A failed upload leaves nothing recorded: the next sync tries again.
+    assert!(r.sync_measured(queue, 4, &meas[..3]).is_err());
+    assert!(r.sync_measured(queue, 4, &meas).unwrap());
+}

@@ -134,17 +134,17 @@ impl InspectorApp {
         let r = resources
             .get_mut::<gpu::Renderer>()
             .expect("inserted above");
-        if r.key.map(|k| k.0) != Some(self.generation) {
-            r.set_material(&rs.device, &rs.queue, m.width, m.height, &m.xyz_mm)
-                .map_err(|e| e.to_string())?;
-        }
-        let key = (self.generation, self.fits_version);
-        if r.key != Some(key) {
-            let maps: Vec<&SvbrdfMaps> = slots.iter().map(|(_, m)| m.as_ref()).collect();
-            r.set_fits(&rs.device, &rs.queue, &maps)
-                .map_err(|e| e.to_string())?;
-            r.key = Some(key);
-        }
+        r.sync_material(
+            &rs.device,
+            &rs.queue,
+            self.generation,
+            (m.width, m.height),
+            &m.xyz_mm,
+        )
+        .map_err(|e| e.to_string())?;
+        let maps: Vec<&SvbrdfMaps> = slots.iter().map(|(_, m)| m.as_ref()).collect();
+        r.sync_fits(&rs.device, &rs.queue, self.fits_version, &maps)
+            .map_err(|e| e.to_string())?;
         let meas_key = (self.generation, shown);
         if self.meas_cache.as_ref().map(|c| c.0) != Some(meas_key) {
             let mut values = vec![0.0; m.width * m.height];
@@ -153,12 +153,9 @@ impl InspectorApp {
             }
             self.meas_cache = Some((meas_key, values));
         }
-        if r.measured_key != Some(meas_key)
-            && let Some((_, values)) = &self.meas_cache
-        {
-            r.set_measured(&rs.queue, values)
+        if let Some((_, values)) = &self.meas_cache {
+            r.sync_measured(&rs.queue, shown, values)
                 .map_err(|e| e.to_string())?;
-            r.measured_key = Some(meas_key);
         }
         Ok(())
     }
