@@ -259,6 +259,101 @@ fn check_geometry(cal_path: &Path, cal: &Calibration, names: &[ImageName]) -> Re
     Ok(())
 }
 
+/// The colour images of a poly file: distinct names without colour (sorted),
+/// and for every channel its slot `3 * image + colour`. Each image needs its R,
+/// G and B channels.
+fn colour_images(poly: &Path, poly_channels: &[ImageName]) -> Result<(Vec<ImageName>, Vec<usize>)> {
+    let mut poly_names: Vec<ImageName> = Vec::new();
+    let mut keys: Vec<String> = Vec::new();
+    for n in poly_channels {
+        let key = n.without_colour().to_string();
+        if !keys.contains(&key) {
+            keys.push(key);
+            poly_names.push(n.without_colour());
+        }
+    }
+    let mut order: Vec<usize> = (0..keys.len()).collect();
+    order.sort_by(|&a, &b| keys[a].cmp(&keys[b]));
+    let poly_names: Vec<ImageName> = order.iter().map(|&i| poly_names[i]).collect();
+    let keys: Vec<String> = order.iter().map(|&i| keys[i].clone()).collect();
+    let mut poly_slot = Vec::with_capacity(poly_channels.len());
+    for n in poly_channels {
+        let k = keys
+            .binary_search(&n.without_colour().to_string())
+            .unwrap_or(0);
+        poly_slot.push(3 * k + n.colour.map_or(0, Colour::index));
+    }
+    for (k, key) in keys.iter().enumerate() {
+        for c in [Colour::R, Colour::G, Colour::B] {
+            if !poly_slot.contains(&(3 * k + c.index())) {
+                return Err(FormatError::MissingChannel {
+                    path: poly.to_path_buf(),
+                    channel: format!("{key}_{}", c.letter()),
+                    expected: "R, G and B channels for every colour image".into(),
+                });
+            }
+        }
+    }
+    Ok((poly_names, poly_slot))
+}
+
+/// The grey weights of each pan image: from poly2panIndices/Weights where the
+/// calibration has them (each index must name the pan image of the same
+/// camera, LED and rotation), else the luminance weights.
+fn pan_weights(
+    files: &MaterialFiles,
+    cal: &Calibration,
+    pan_names: &[ImageName],
+    poly_names: &[ImageName],
+) -> Result<Vec<[f32; 3]>> {
+    let mut pan_weights = vec![LUMINANCE_WEIGHTS; pan_names.len()];
+    if !cal.poly2pan_indices.is_empty() {
+        if cal.poly2pan_indices.len() != poly_names.len() {
+            return Err(FormatError::invalid(
+                &files.calibration,
+                format!(
+                    "poly2panIndices has {} entries, expected one per colour image ({})",
+                    cal.poly2pan_indices.len(),
+                    poly_names.len()
+                ),
+            ));
+        }
+        for (k, &idx) in cal.poly2pan_indices.iter().enumerate() {
+            if idx == 0 || idx > pan_names.len() {
+                return Err(FormatError::invalid(
+                    &files.calibration,
+                    format!(
+                        "poly2panIndices[{k}] = {idx}, but there are {} pan images",
+                        pan_names.len()
+                    ),
+                ));
+            }
+            // The index must point at the pan image of the same camera, LED
+            // and rotation: a pan file missing channels shifts every index
+            // after the gap, and that must not pass silently.
+            let (pan, poly) = (&pan_names[idx - 1], &poly_names[k]);
+            if (pan.camera, pan.led(), pan.rotation_deg)
+                != (poly.camera, poly.led(), poly.rotation_deg)
+            {
+                return Err(FormatError::MissingChannel {
+                    path: files.pan.clone(),
+                    channel: ImageName {
+                        kind: ImageKind::Pan,
+                        colour: None,
+                        ..*poly
+                    }
+                    .to_string(),
+                    expected: format!(
+                        "the pan image of colour image {poly} at poly2panIndices[{k}] = {idx}, found {pan} there (a pan channel is missing or out of order)"
+                    ),
+                });
+            }
+            pan_weights[idx - 1] = cal.poly2pan_weights[k];
+        }
+    }
+    Ok(pan_weights)
+}
+
 /// Streams a measurement EXR into a stack; `slot(channel)` maps a file channel to
 /// a stack image.
 fn load_stack(
@@ -318,86 +413,8 @@ impl Material {
         check_geometry(&files.calibration, &calibration, &pan_names)?;
         check_geometry(&files.calibration, &calibration, &poly_channels)?;
 
-        // Colour images: distinct names without colour, each needing R, G and B.
-        let mut poly_names: Vec<ImageName> = Vec::new();
-        let mut keys: Vec<String> = Vec::new();
-        for n in &poly_channels {
-            let key = n.without_colour().to_string();
-            if !keys.contains(&key) {
-                keys.push(key);
-                poly_names.push(n.without_colour());
-            }
-        }
-        let mut order: Vec<usize> = (0..keys.len()).collect();
-        order.sort_by(|&a, &b| keys[a].cmp(&keys[b]));
-        let poly_names: Vec<ImageName> = order.iter().map(|&i| poly_names[i]).collect();
-        let keys: Vec<String> = order.iter().map(|&i| keys[i].clone()).collect();
-        let mut poly_slot = Vec::with_capacity(poly_channels.len());
-        for n in &poly_channels {
-            let k = keys
-                .binary_search(&n.without_colour().to_string())
-                .unwrap_or(0);
-            poly_slot.push(3 * k + n.colour.map_or(0, Colour::index));
-        }
-        for (k, key) in keys.iter().enumerate() {
-            for c in [Colour::R, Colour::G, Colour::B] {
-                if !poly_slot.contains(&(3 * k + c.index())) {
-                    return Err(FormatError::MissingChannel {
-                        path: files.poly.clone(),
-                        channel: format!("{key}_{}", c.letter()),
-                        expected: "R, G and B channels for every colour image".into(),
-                    });
-                }
-            }
-        }
-
-        // Grey weights of each pan image, from poly2panIndices/Weights.
-        let mut pan_weights = vec![LUMINANCE_WEIGHTS; pan_names.len()];
-        let cal = &calibration;
-        if !cal.poly2pan_indices.is_empty() {
-            if cal.poly2pan_indices.len() != poly_names.len() {
-                return Err(FormatError::invalid(
-                    &files.calibration,
-                    format!(
-                        "poly2panIndices has {} entries, expected one per colour image ({})",
-                        cal.poly2pan_indices.len(),
-                        poly_names.len()
-                    ),
-                ));
-            }
-            for (k, &idx) in cal.poly2pan_indices.iter().enumerate() {
-                if idx == 0 || idx > pan_names.len() {
-                    return Err(FormatError::invalid(
-                        &files.calibration,
-                        format!(
-                            "poly2panIndices[{k}] = {idx}, but there are {} pan images",
-                            pan_names.len()
-                        ),
-                    ));
-                }
-                // The index must point at the pan image of the same camera, LED
-                // and rotation: a pan file missing channels shifts every index
-                // after the gap, and that must not pass silently.
-                let (pan, poly) = (&pan_names[idx - 1], &poly_names[k]);
-                if (pan.camera, pan.led(), pan.rotation_deg)
-                    != (poly.camera, poly.led(), poly.rotation_deg)
-                {
-                    return Err(FormatError::MissingChannel {
-                        path: files.pan.clone(),
-                        channel: ImageName {
-                            kind: ImageKind::Pan,
-                            colour: None,
-                            ..*poly
-                        }
-                        .to_string(),
-                        expected: format!(
-                            "the pan image of colour image {poly} at poly2panIndices[{k}] = {idx}, found {pan} there (a pan channel is missing or out of order)"
-                        ),
-                    });
-                }
-                pan_weights[idx - 1] = cal.poly2pan_weights[k];
-            }
-        }
+        let (poly_names, poly_slot) = colour_images(&files.poly, &poly_channels)?;
+        let pan_weights = pan_weights(&files, &calibration, &pan_names, &poly_names)?;
 
         let (xw, xh, xyz) = exr_io::read_channels_f32(&files.xyz, &["X", "Y", "Z"])?;
         check_size(&files.xyz, "position map", (xw, xh), size)?;

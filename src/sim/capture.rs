@@ -467,7 +467,14 @@ pub fn write_capture(dir: &Path, spec: &CaptureSpec) -> Result<()> {
     crate::io::atomic::write_bytes_atomically(&dir.join("filenames.txt"), names.as_bytes())?;
     crate::io::atomic::write_bytes_atomically(&dir.join("light_directions.txt"), dirs.as_bytes())?;
     crate::io::atomic::write_bytes_atomically(&dir.join("light_intensities.txt"), ints.as_bytes())?;
-    // What is true for every material: the normals and the diffuse albedo.
+    write_truth(dir, spec, &maps, &heights)
+}
+
+/// Writes what is true for every material (the normals, the diffuse albedo,
+/// the height under `truth/`) and, where the truth is Ward, the ground-truth
+/// fit.
+fn write_truth(dir: &Path, spec: &CaptureSpec, maps: &SvbrdfMaps, heights: &[f32]) -> Result<()> {
+    let n = spec.size;
     let truth = dir.join("truth");
     std::fs::create_dir_all(&truth)
         .map_err(|e| FormatError::io(&truth, "cannot create folder", e))?;
@@ -489,7 +496,7 @@ pub fn write_capture(dir: &Path, spec: &CaptureSpec) -> Result<()> {
         n,
         n,
         &[crate::io::exr_io::ChannelSpec::float("Y")],
-        std::slice::from_ref(&heights),
+        &[heights.to_vec()],
     )?;
     if spec.brdf.as_ward().is_some() {
         let producer = crate::io::maps_folder::Producer {
@@ -505,7 +512,7 @@ pub fn write_capture(dir: &Path, spec: &CaptureSpec) -> Result<()> {
             }),
             seconds: 0.0,
         };
-        crate::io::maps_folder::write_fit(&dir.join("fits/ground-truth"), &maps, &producer)?;
+        crate::io::maps_folder::write_fit(&dir.join("fits/ground-truth"), maps, &producer)?;
     }
     Ok(())
 }

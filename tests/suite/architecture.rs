@@ -369,3 +369,58 @@ fn no_source_file_is_over_600_lines_before_its_tests() {
     long.sort();
     assert!(long.is_empty(), "split these by responsibility: {long:#?}");
 }
+
+/// The functions of `code` with their lengths in lines: from the line that
+/// opens `fn name` to the closing brace at the same indentation.
+fn function_lengths(code: &str) -> Vec<(String, usize)> {
+    let lines: Vec<&str> = code.lines().collect();
+    let mut out = Vec::new();
+    for (i, l) in lines.iter().enumerate() {
+        let t = l.trim_start();
+        let indent = &l[..l.len() - t.len()];
+        let t = t
+            .trim_start_matches("pub(crate) ")
+            .trim_start_matches("pub(super) ")
+            .trim_start_matches("pub ")
+            .trim_start_matches("const ")
+            .trim_start_matches("unsafe ");
+        let Some(rest) = t.strip_prefix("fn ") else {
+            continue;
+        };
+        let name: String = rest
+            .chars()
+            .take_while(|c| c.is_alphanumeric() || *c == '_')
+            .collect();
+        let close = format!("{indent}}}");
+        if let Some(j) = lines[i + 1..].iter().position(|m| *m == close) {
+            out.push((name, j + 2));
+        }
+    }
+    out
+}
+
+#[test]
+fn no_function_is_over_150_lines_before_its_tests() {
+    let planted = format!(
+        "    pub fn long() {{\n{}    }}\n",
+        "        x();\n".repeat(160)
+    );
+    assert_eq!(function_lengths(&planted), vec![("long".to_string(), 162)]);
+    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
+    let mut files = Vec::new();
+    sources(&src, &mut files);
+    let mut long: Vec<String> = files
+        .iter()
+        .flat_map(|f| {
+            let text = std::fs::read_to_string(f).unwrap();
+            let code = text.split("#[cfg(test)]\nmod tests").next().unwrap_or("");
+            function_lengths(code)
+                .into_iter()
+                .filter(|(_, n)| *n > 150)
+                .map(|(name, n)| format!("{}: fn {name}, {n} lines", f.display()))
+                .collect::<Vec<_>>()
+        })
+        .collect();
+    long.sort();
+    assert!(long.is_empty(), "split these into named steps: {long:#?}");
+}

@@ -68,99 +68,7 @@ pub fn make_batch(
     let pp = p * p;
     let parts: Vec<Batch> = picks
         .par_iter()
-        .map(|&(m, x0, y0, subset_seed)| {
-            let src = &sources[m];
-            let lab = labels[m];
-            // The images of this patch: a partial Fisher-Yates shuffle.
-            let mut order: Vec<usize> = (0..src.images.len()).collect();
-            let mut r = Rng::new(subset_seed);
-            for i in 0..k {
-                let j = i
-                    + ((r.next_f32() * (order.len() - i) as f32) as usize).min(order.len() - i - 1);
-                order.swap(i, j);
-            }
-            let mut part = Batch {
-                tokens: vec![0.0; k * pp * TOKEN_FEATURES],
-                mask: vec![0.0; k * pp],
-                geometry: vec![0.0; 12 * k * pp],
-                colour: vec![0.0; k * pp],
-                confidence: vec![0.0; k * pp],
-                tangent: vec![0.0; 3 * pp],
-                extra: vec![0.0; EXTRA_INPUTS * pp],
-                labels: vec![0.0; LABELS * pp],
-                ..Batch::default()
-            };
-            let mut toks: Vec<PixelToken> = Vec::with_capacity(k);
-            for y in 0..p {
-                for x in 0..p {
-                    let (col, row) = (x0 + x, y0 + y);
-                    let q = y * p + x;
-                    toks.clear();
-                    for (slot, &image) in order[..k].iter().enumerate() {
-                        let i = slot * pp + q;
-                        let plane = k * pp;
-                        if let Some(t) = src.token(image, col, row) {
-                            toks.push(t);
-                            part.tokens[i * TOKEN_FEATURES..(i + 1) * TOKEN_FEATURES]
-                                .copy_from_slice(&t.features);
-                            part.mask[i] = 1.0;
-                            let g = [
-                                t.l.x,
-                                t.l.y,
-                                t.l.z,
-                                t.v.x,
-                                t.v.y,
-                                t.v.z,
-                                t.target[0],
-                                t.target[1],
-                                t.target[2],
-                                t.weights[0],
-                                t.weights[1],
-                                t.weights[2],
-                            ];
-                            for (c, &gv) in g.iter().enumerate() {
-                                part.geometry[c * plane + i] = gv;
-                            }
-                            part.colour[i] = f32::from(u8::from(t.colour));
-                            part.confidence[i] = src.confidence(col, row, t.l, t.v);
-                        } else {
-                            // Harmless geometry for masked tokens (weight 0).
-                            part.geometry[2 * plane + i] = 1.0;
-                            part.geometry[5 * plane + i] = 1.0;
-                        }
-                    }
-                    let tg = src.tangent(col, row);
-                    part.tangent[q] = tg.x;
-                    part.tangent[pp + q] = tg.y;
-                    part.tangent[2 * pp + q] = tg.z;
-                    let extra = pixel_inputs(src.slopes(col, row), tg, &mut toks);
-                    for (c, &e) in extra.iter().enumerate() {
-                        part.extra[c * pp + q] = e;
-                    }
-                    let j = row * src.width() + col;
-                    let f0 = lab.f0[j];
-                    let l = [
-                        lab.diffuse[j][0],
-                        lab.diffuse[j][1],
-                        lab.diffuse[j][2],
-                        lab.specular[j][0] * f0,
-                        lab.specular[j][1] * f0,
-                        lab.specular[j][2] * f0,
-                        f0,
-                        lab.sigma[j][0].ln(),
-                        lab.sigma[j][1].ln(),
-                        lab.normal[j][0],
-                        lab.normal[j][1],
-                        lab.normal[j][2],
-                        lab.alpha[j],
-                    ];
-                    for (c, &lv) in l.iter().enumerate() {
-                        part.labels[c * pp + q] = lv;
-                    }
-                }
-            }
-            part
-        })
+        .map(|&(m, x0, y0, subset_seed)| patch(&sources[m], labels[m], (x0, y0), k, p, subset_seed))
         .collect();
     // Concatenate; geometry planes are [12][B][K][P][P].
     let mut out = Batch {
@@ -186,6 +94,112 @@ pub fn make_batch(
         }
     }
     out
+}
+
+/// One patch of a batch: `k` images of `src` (a partial Fisher-Yates shuffle
+/// seeded by `subset_seed`) at every pixel of the `p` x `p` patch at `(x0, y0)`,
+/// with the labels of `lab`.
+fn patch(
+    src: &TokenSource<'_>,
+    lab: &SvbrdfMaps,
+    (x0, y0): (usize, usize),
+    k: usize,
+    p: usize,
+    subset_seed: u64,
+) -> Batch {
+    let pp = p * p;
+    // The images of this patch: a partial Fisher-Yates shuffle.
+    let mut order: Vec<usize> = (0..src.images.len()).collect();
+    let mut r = Rng::new(subset_seed);
+    for i in 0..k {
+        let j = i + ((r.next_f32() * (order.len() - i) as f32) as usize).min(order.len() - i - 1);
+        order.swap(i, j);
+    }
+    let mut part = Batch {
+        tokens: vec![0.0; k * pp * TOKEN_FEATURES],
+        mask: vec![0.0; k * pp],
+        geometry: vec![0.0; 12 * k * pp],
+        colour: vec![0.0; k * pp],
+        confidence: vec![0.0; k * pp],
+        tangent: vec![0.0; 3 * pp],
+        extra: vec![0.0; EXTRA_INPUTS * pp],
+        labels: vec![0.0; LABELS * pp],
+        ..Batch::default()
+    };
+    let mut toks: Vec<PixelToken> = Vec::with_capacity(k);
+    for y in 0..p {
+        for x in 0..p {
+            let (col, row) = (x0 + x, y0 + y);
+            let q = y * p + x;
+            toks.clear();
+            for (slot, &image) in order[..k].iter().enumerate() {
+                let i = slot * pp + q;
+                let plane = k * pp;
+                if let Some(t) = src.token(image, col, row) {
+                    toks.push(t);
+                    part.tokens[i * TOKEN_FEATURES..(i + 1) * TOKEN_FEATURES]
+                        .copy_from_slice(&t.features);
+                    part.mask[i] = 1.0;
+                    let g = [
+                        t.l.x,
+                        t.l.y,
+                        t.l.z,
+                        t.v.x,
+                        t.v.y,
+                        t.v.z,
+                        t.target[0],
+                        t.target[1],
+                        t.target[2],
+                        t.weights[0],
+                        t.weights[1],
+                        t.weights[2],
+                    ];
+                    for (c, &gv) in g.iter().enumerate() {
+                        part.geometry[c * plane + i] = gv;
+                    }
+                    part.colour[i] = f32::from(u8::from(t.colour));
+                    part.confidence[i] = src.confidence(col, row, t.l, t.v);
+                } else {
+                    // Harmless geometry for masked tokens (weight 0).
+                    part.geometry[2 * plane + i] = 1.0;
+                    part.geometry[5 * plane + i] = 1.0;
+                }
+            }
+            let tg = src.tangent(col, row);
+            part.tangent[q] = tg.x;
+            part.tangent[pp + q] = tg.y;
+            part.tangent[2 * pp + q] = tg.z;
+            let extra = pixel_inputs(src.slopes(col, row), tg, &mut toks);
+            for (c, &e) in extra.iter().enumerate() {
+                part.extra[c * pp + q] = e;
+            }
+            let l = label_values(lab, row * src.width() + col);
+            for (c, &lv) in l.iter().enumerate() {
+                part.labels[c * pp + q] = lv;
+            }
+        }
+    }
+    part
+}
+
+/// The labels of pixel `j`: diffuse, specular x F0, F0, ln sigma, normal, alpha.
+fn label_values(lab: &SvbrdfMaps, j: usize) -> [f32; LABELS] {
+    let f0 = lab.f0[j];
+    [
+        lab.diffuse[j][0],
+        lab.diffuse[j][1],
+        lab.diffuse[j][2],
+        lab.specular[j][0] * f0,
+        lab.specular[j][1] * f0,
+        lab.specular[j][2] * f0,
+        f0,
+        lab.sigma[j][0].ln(),
+        lab.sigma[j][1].ln(),
+        lab.normal[j][0],
+        lab.normal[j][1],
+        lab.normal[j][2],
+        lab.alpha[j],
+    ]
 }
 
 /// The tensors of a batch.

@@ -70,6 +70,9 @@ pub fn nearest_observation(
         .min_by(|a, b| a.1.total_cmp(&b.1))
 }
 
+/// A panel: its title, left and right source, and the wipe's position.
+type PanelDef = (String, Source, Source, Option<f32>);
+
 impl InspectorApp {
     /// The fits panels can show, in display order (REF, OURS, GT, others):
     /// (folder name, maps). A running reference fit shows as its partial maps.
@@ -200,54 +203,7 @@ impl InspectorApp {
             Some(a) if free => format!("MEAS (nearest LED, {a:.0}° away)"),
             _ => "MEAS".to_string(),
         };
-        let title_of = |s: Source| match s {
-            Source::Measured => meas_title.clone(),
-            Source::Fit(k) => fit_title(&slots[k].0),
-            Source::ErrorMeasured(k) => format!("|{} − MEAS|", fit_title(&slots[k].0)),
-            Source::ErrorFits(a, b) => {
-                format!("|{} − {}|", fit_title(&slots[a].0), fit_title(&slots[b].0))
-            }
-        };
-        // The panels: (title, left, right, wipe).
-        let mut defs: Vec<(String, Source, Source, Option<f32>)> = Vec::new();
-        if errors {
-            for k in 0..slots.len() {
-                let s = Source::ErrorMeasured(k);
-                defs.push((title_of(s), s, s, None));
-            }
-            let find = |n: &str| slots.iter().position(|(s, _)| s == n);
-            let reference = find("reference").or_else(|| find("reference (fitting)"));
-            if let (Some(l), Some(r)) = (find("learned"), reference) {
-                let s = Source::ErrorFits(l, r);
-                defs.push((title_of(s), s, s, None));
-            }
-        } else if let Some(w) = self
-            .view
-            .wipe
-            .filter(|w| valid_source(w.left, slots.len()) && valid_source(w.right, slots.len()))
-        {
-            defs.push((
-                format!("{}  |  {}", title_of(w.left), title_of(w.right)),
-                w.left,
-                w.right,
-                Some(w.position),
-            ));
-        } else {
-            defs.push((
-                title_of(Source::Measured),
-                Source::Measured,
-                Source::Measured,
-                None,
-            ));
-            for k in 0..slots.len() {
-                defs.push((
-                    title_of(Source::Fit(k)),
-                    Source::Fit(k),
-                    Source::Fit(k),
-                    None,
-                ));
-            }
-        }
+        let defs = self.panel_defs(&slots, errors, &meas_title);
         let (w, h) = (material.width, material.height);
         let n = defs.len().max(1) as f32;
         let avail = ui.available_size();
@@ -327,6 +283,65 @@ impl InspectorApp {
             self.numbers_ui(ui, &slots);
         }
         self.probe_window(ui.ctx());
+    }
+
+    /// The panels of the tab: the errors tab's heat maps, the wipe's one
+    /// panel, or MEAS beside every fit.
+    fn panel_defs(
+        &self,
+        slots: &[(String, Arc<SvbrdfMaps>)],
+        errors: bool,
+        meas_title: &str,
+    ) -> Vec<PanelDef> {
+        let title_of = |s: Source| match s {
+            Source::Measured => meas_title.to_string(),
+            Source::Fit(k) => fit_title(&slots[k].0),
+            Source::ErrorMeasured(k) => format!("|{} − MEAS|", fit_title(&slots[k].0)),
+            Source::ErrorFits(a, b) => {
+                format!("|{} − {}|", fit_title(&slots[a].0), fit_title(&slots[b].0))
+            }
+        };
+        // The panels: (title, left, right, wipe).
+        let mut defs: Vec<PanelDef> = Vec::new();
+        if errors {
+            for k in 0..slots.len() {
+                let s = Source::ErrorMeasured(k);
+                defs.push((title_of(s), s, s, None));
+            }
+            let find = |n: &str| slots.iter().position(|(s, _)| s == n);
+            let reference = find("reference").or_else(|| find("reference (fitting)"));
+            if let (Some(l), Some(r)) = (find("learned"), reference) {
+                let s = Source::ErrorFits(l, r);
+                defs.push((title_of(s), s, s, None));
+            }
+        } else if let Some(w) = self
+            .view
+            .wipe
+            .filter(|w| valid_source(w.left, slots.len()) && valid_source(w.right, slots.len()))
+        {
+            defs.push((
+                format!("{}  |  {}", title_of(w.left), title_of(w.right)),
+                w.left,
+                w.right,
+                Some(w.position),
+            ));
+        } else {
+            defs.push((
+                title_of(Source::Measured),
+                Source::Measured,
+                Source::Measured,
+                None,
+            ));
+            for k in 0..slots.len() {
+                defs.push((
+                    title_of(Source::Fit(k)),
+                    Source::Fit(k),
+                    Source::Fit(k),
+                    None,
+                ));
+            }
+        }
+        defs
     }
 
     /// Zoom, pan, light drag, wipe drag and probe clicks on a panel.
