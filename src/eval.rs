@@ -3,12 +3,15 @@
 //! reference and against ground truth. Written as JSON with a CSV beside it.
 
 use crate::io::error::{FormatError, Result};
-use crate::io::ubofab::{LoadOptions, Material, list_materials};
+use crate::io::ubofab::{LoadOptions, Material};
 use crate::metrics::{ParamErrors, compare_stacks, param_errors};
 use crate::model::SvbrdfMaps;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+
+mod parts;
+pub use parts::{REPORT_PART_FORMAT, ReportPart, evaluate_shard, merge_parts};
 
 /// `format` of the report.
 pub const REPORT_FORMAT: &str = crate::io::output::REPORT_FORMAT;
@@ -215,19 +218,8 @@ pub fn evaluate_set(
     roles: &FitRoles,
     progress: &(dyn Fn(usize, usize, f32) -> bool + Sync),
 ) -> Result<Report> {
-    let dirs: Vec<PathBuf> = list_materials(set)?;
-    if dirs.is_empty() {
-        return Err(FormatError::invalid(
-            set,
-            "no material folders (matXXXX with a _pan.exr) in this set",
-        ));
-    }
-    let mut materials = Vec::with_capacity(dirs.len());
-    for (k, d) in dirs.iter().enumerate() {
-        materials.push(evaluate_material(d, roles, &|f| {
-            progress(k, dirs.len(), f)
-        })?);
-    }
+    let dirs = crate::io::shard::shard_materials(set, crate::io::shard::Shard::ALL)?;
+    let mut materials = evaluate_materials(&dirs, roles, progress)?;
     materials.sort_by(figure2_order);
     Ok(Report {
         format: REPORT_FORMAT.into(),
@@ -236,6 +228,21 @@ pub fn evaluate_set(
         fits: roles.clone(),
         materials,
     })
+}
+
+/// Evaluates the materials in `dirs`, in order.
+fn evaluate_materials(
+    dirs: &[PathBuf],
+    roles: &FitRoles,
+    progress: &(dyn Fn(usize, usize, f32) -> bool + Sync),
+) -> Result<Vec<MaterialReport>> {
+    let mut materials = Vec::with_capacity(dirs.len());
+    for (k, d) in dirs.iter().enumerate() {
+        materials.push(evaluate_material(d, roles, &|f| {
+            progress(k, dirs.len(), f)
+        })?);
+    }
+    Ok(materials)
 }
 
 const PAIRS: [&str; 3] = [

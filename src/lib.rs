@@ -31,6 +31,9 @@
 //!   [`ranking`]: where a material fails (heat map, worst regions).
 //! - [`eval`]: the report over a test set; [`eval_cache`]: its per-material
 //!   cache keyed by the inputs; [`triage`]: flags and notes, their CSV.
+//! - [`batch`]: a set's fits in shards (`batch fit --shard K/N`), skipping
+//!   fits whose recorded inputs are unchanged, and the Slurm job array that
+//!   runs them and merges their evaluation.
 //! - [`figures`]: the seed's Figures 2 and 3 as on screen, rasterised on the CPU
 //!   for `eval --out`, and the Figure 3 crops the window shows.
 //! - [`gpu`]: the GPU twin of [`rerender`] for the compare view (WGSL in
@@ -42,6 +45,7 @@
 //! `tests/suite/architecture.rs` checks the order and that no modules import
 //! each other round a circle.
 
+pub mod batch;
 pub mod bench;
 pub mod demo;
 pub mod eval;

@@ -1,5 +1,5 @@
 //! The `svbrdf-inspector` binary: the inspector window (default) and the
-//! command-line tools (simulate, render, eval, bench).
+//! command-line tools (simulate, render, fit, train, eval, batch, bench).
 
 mod cli;
 
@@ -32,6 +32,8 @@ enum Command {
     Train(cli::train::TrainArgs),
     /// Evaluate a test set: SPEC 5's MAD, RMSE and parameter errors per material.
     Eval(cli::eval::EvalArgs),
+    /// Fit a whole set, or one shard of it, resumably; or print the Slurm job array that does.
+    Batch(cli::batch::BatchArgs),
     /// Measure simulation, loading and model speed; prints a table.
     Bench(cli::bench::BenchArgs),
 }
@@ -49,6 +51,7 @@ fn main() -> anyhow::Result<()> {
         Some(Command::Fit(a)) => cli::fit::run(a),
         Some(Command::Train(a)) => cli::train::run(a),
         Some(Command::Eval(a)) => cli::eval::run(a),
+        Some(Command::Batch(a)) => cli::batch::run(a),
         Some(Command::Bench(a)) => cli::bench::run(a),
     }
 }

@@ -8,8 +8,16 @@ use super::*;
 #[allow(clippy::struct_excessive_bools)]
 pub(crate) struct EvalArgs {
     /// The test-set folder.
-    #[arg(long, required_unless_present = "normals")]
+    #[arg(long, required_unless_present_any = ["normals", "merge"])]
     pub(crate) set: Option<PathBuf>,
+    /// With --set: evaluate only shard K of N (every N-th material by name,
+    /// from the K-th) and write a part (JSON only) for `--merge`.
+    #[arg(long, requires = "set")]
+    pub(crate) shard: Option<svbrdf_inspector::io::shard::Shard>,
+    /// Instead of --set: merge the parts of every shard (`eval --shard`) into
+    /// the report of the whole set (the same JSON, CSV and figures).
+    #[arg(long, num_args = 1.., conflicts_with_all = ["set", "normals"])]
+    pub(crate) merge: Vec<PathBuf>,
     /// Instead of a set: compare a fit's normals with this ground-truth normal
     /// map (.mat H x W x 3, .exr X/Y/Z or an RGB .png) over a directional
     /// capture's mask (with --capture and --fit).
@@ -42,6 +50,8 @@ pub(crate) struct EvalArgs {
 pub(crate) fn run(a: EvalArgs) -> Result<()> {
     let EvalArgs {
         set,
+        shard,
+        merge,
         normals,
         capture,
         fit,
@@ -51,10 +61,21 @@ pub(crate) fn run(a: EvalArgs) -> Result<()> {
         observation,
         force,
     } = a;
+    let roles = svbrdf_inspector::eval::FitRoles { reference, learned };
     match (set, normals, capture, fit, out) {
         (_, Some(truth), Some(capture), Some(fit), out) => {
             normals_command(&truth, &capture, &fit, out, force)
         }
+        (None, None, _, _, Some(out)) if !merge.is_empty() => {
+            merge_command(&merge, &out, observation, force)
+        }
+        (Some(set), None, _, _, Some(out)) if shard.is_some() => shard_command(
+            &set,
+            shard.unwrap_or(svbrdf_inspector::io::shard::Shard::ALL),
+            &roles,
+            &out,
+            force,
+        ),
         (Some(set), None, _, _, Some(out)) => {
             use svbrdf_inspector::io::output::{OutputKind, OutputOptions, prepare};
             let prepared = prepare(
@@ -69,52 +90,112 @@ pub(crate) fn run(a: EvalArgs) -> Result<()> {
             for d in svbrdf_inspector::io::ubofab::list_materials(&set)? {
                 print_notes(&svbrdf_inspector::io::output::recover_fits(&d));
             }
-            let roles = svbrdf_inspector::eval::FitRoles { reference, learned };
             let mut bar = progress_bar("evaluating");
             let bar = std::sync::Mutex::new(&mut bar);
             let report = svbrdf_inspector::eval::evaluate_set(&set, &roles, &|d, t, f| {
                 bar.lock().map_or(true, |mut b| b(d, t, f))
             })?;
-            println!(
-                "{:<12} {:>12} {:>14} {:>14} {:>14}",
-                "material", "observations", "MAD meas-ref", "MAD meas-lrn", "MAD lrn-ref"
-            );
-            for m in &report.materials {
-                let f = |k: &str| m.mad.get(k).map_or("-".to_string(), |v| format!("{v:.5}"));
-                println!(
-                    "{:<12} {:>12} {:>14} {:>14} {:>14}",
-                    m.name,
-                    m.observations,
-                    f("measured_reference"),
-                    f("measured_learned"),
-                    f("learned_reference")
-                );
-            }
-            // The report, its table and both figures appear together or not at all.
-            let mut files = svbrdf_inspector::eval::report_files(&report, &out)?;
-            files.extend(svbrdf_inspector::figures::figure_files(
-                &report,
-                &out,
-                observation,
-            )?);
-            let names: Vec<String> = files.iter().map(|(p, _)| p.display().to_string()).collect();
-            prepared.write_files(&files)?;
-            println!("wrote {}", names.join(", "));
-            let problems = report.problems();
-            if !problems.is_empty() {
-                eprintln!(
-                    "error: the report is incomplete ({} problems):",
-                    problems.len()
-                );
-                for p in &problems {
-                    eprintln!("  {p}");
-                }
-                std::process::exit(2);
-            }
-            Ok(())
+            write_report(&report, &out, observation, prepared)
         }
         _ => bail!("eval needs --set and --out, or --normals with --capture and --fit"),
     }
+}
+
+/// Prints the report's table and writes it (JSON, CSV and both figures, all
+/// or nothing) into `prepared`; exits 2 where the report is incomplete.
+fn write_report(
+    report: &svbrdf_inspector::eval::Report,
+    out: &Path,
+    observation: usize,
+    prepared: svbrdf_inspector::io::output::Prepared,
+) -> Result<()> {
+    println!(
+        "{:<12} {:>12} {:>14} {:>14} {:>14}",
+        "material", "observations", "MAD meas-ref", "MAD meas-lrn", "MAD lrn-ref"
+    );
+    for m in &report.materials {
+        let f = |k: &str| m.mad.get(k).map_or("-".to_string(), |v| format!("{v:.5}"));
+        println!(
+            "{:<12} {:>12} {:>14} {:>14} {:>14}",
+            m.name,
+            m.observations,
+            f("measured_reference"),
+            f("measured_learned"),
+            f("learned_reference")
+        );
+    }
+    // The report, its table and both figures appear together or not at all.
+    let mut files = svbrdf_inspector::eval::report_files(report, out)?;
+    files.extend(svbrdf_inspector::figures::figure_files(
+        report,
+        out,
+        observation,
+    )?);
+    let names: Vec<String> = files.iter().map(|(p, _)| p.display().to_string()).collect();
+    prepared.write_files(&files)?;
+    println!("wrote {}", names.join(", "));
+    let problems = report.problems();
+    if !problems.is_empty() {
+        eprintln!(
+            "error: the report is incomplete ({} problems):",
+            problems.len()
+        );
+        for p in &problems {
+            eprintln!("  {p}");
+        }
+        std::process::exit(2);
+    }
+    Ok(())
+}
+
+/// `eval --shard K/N`: one shard's part of the report.
+fn shard_command(
+    set: &Path,
+    shard: svbrdf_inspector::io::shard::Shard,
+    roles: &svbrdf_inspector::eval::FitRoles,
+    out: &Path,
+    force: bool,
+) -> Result<()> {
+    use svbrdf_inspector::io::output::{OutputKind, OutputOptions, prepare};
+    let prepared = prepare(
+        out,
+        OutputKind::Report,
+        &OutputOptions {
+            force,
+            inputs: vec![set.to_path_buf()],
+        },
+    )?;
+    print_notes(&prepared.notes);
+    let mut bar = progress_bar("evaluating");
+    let bar = std::sync::Mutex::new(&mut bar);
+    let part = svbrdf_inspector::eval::evaluate_shard(set, roles, shard, &|d, t, f| {
+        bar.lock().map_or(true, |mut b| b(d, t, f))
+    })?;
+    let json = serde_json::to_string_pretty(&part)?;
+    prepared.write_files(&[(out.to_path_buf(), json.into_bytes())])?;
+    println!(
+        "wrote {} (shard {shard}: {} of {} materials)",
+        out.display(),
+        part.materials.len(),
+        part.set_materials.len()
+    );
+    Ok(())
+}
+
+/// `eval --merge PARTS`: the parts of every shard into the whole report.
+fn merge_command(parts: &[PathBuf], out: &Path, observation: usize, force: bool) -> Result<()> {
+    use svbrdf_inspector::io::output::{OutputKind, OutputOptions, prepare};
+    let report = svbrdf_inspector::eval::merge_parts(parts)?;
+    let mut inputs = parts.to_vec();
+    inputs.push(PathBuf::from(&report.set));
+    let prepared = prepare(out, OutputKind::Report, &OutputOptions { force, inputs })?;
+    print_notes(&prepared.notes);
+    println!(
+        "merged {} parts: {} materials",
+        parts.len(),
+        report.materials.len()
+    );
+    write_report(&report, out, observation, prepared)
 }
 
 /// `eval --normals`: a fit's normals against a capture's ground truth.

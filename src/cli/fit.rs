@@ -272,9 +272,7 @@ fn learned_fit_command(
     refinement: svbrdf_inspector::learned::infer::Refinement,
     force: bool,
 ) -> Result<()> {
-    use svbrdf_inspector::io::maps_folder::write_fit_prepared;
-    use svbrdf_inspector::learned::tokens::TokenSource;
-    use svbrdf_inspector::learned::{LearnedModel, Variant, fit_learned};
+    use svbrdf_inspector::learned::{LearnedModel, Variant};
     let mut inputs = vec![material.to_path_buf()];
     inputs.extend(
         model
@@ -290,38 +288,18 @@ fn learned_fit_command(
     };
     model.solve_albedos = !network_albedos;
     model.refinement = refinement;
-    let t_load = std::time::Instant::now();
-    let (mat, capture);
-    let source = if material.join("filenames.txt").is_file() {
-        capture =
-            svbrdf_inspector::io::directional::DirectionalCapture::read(material, &mut |_| true)?;
-        report_capture(&capture);
-        TokenSource::directional(&capture)
-    } else {
-        mat = Material::load(
-            material,
-            LoadOptions {
-                measurements: true,
-                lls: false,
-            },
-            &mut |_| true,
-        )?;
-        TokenSource::new(&mat)
-    };
-    let load_seconds = t_load.elapsed().as_secs_f64();
-    let t = std::time::Instant::now();
     let bar = Progress::new("learned fit");
-    let (maps, stats) = fit_learned(&source, &model, &mut |d, n| {
-        bar.update((d * 100 / n.max(1)) as i32, "");
-        true
-    })?;
-    let seconds = t.elapsed().as_secs_f64();
+    let run =
+        svbrdf_inspector::learned::run::fit_and_write(material, &model, prepared, &mut |d, n| {
+            bar.update((d * 100 / n.max(1)) as i32, "");
+            true
+        })?;
+    print_notes(&run.notes);
+    let (maps, stats, seconds, load_seconds) =
+        (&run.maps, &run.stats, run.seconds, run.load_seconds);
     if let Some(w) = &stats.warning {
         eprintln!("warning: {w}");
     }
-    let producer = svbrdf_inspector::learned::producer(&model, &stats, seconds);
-    check_valid_pixels(material, &maps)?;
-    write_fit_prepared(prepared, &maps, &producer)?;
     let r = &model.refinement;
     let refinement = if model.solve_albedos {
         let mut steps = Vec::new();
@@ -365,17 +343,4 @@ fn prepare_fit_output(
     )?;
     print_notes(&prepared.notes);
     Ok(prepared)
-}
-
-/// A fit in which no pixel is valid is a failure, not an output.
-fn check_valid_pixels(material: &Path, maps: &svbrdf_inspector::model::SvbrdfMaps) -> Result<()> {
-    if let Some(v) = &maps.validity
-        && !v.iter().any(|&x| x > 0.5)
-    {
-        bail!(
-            "{}: no pixel has enough valid observations to fit; nothing written",
-            material.display()
-        );
-    }
-    Ok(())
 }

@@ -3,6 +3,7 @@
 //! parsers) here. Part of the binary, not the library: it calls the library's
 //! use cases and prints.
 
+pub(crate) mod batch;
 pub(crate) mod bench;
 pub(crate) mod eval;
 pub(crate) mod fit;

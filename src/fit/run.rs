@@ -47,7 +47,8 @@ pub struct FitRun {
 
 /// Fits `source` (the measurements of `material`, which errors name) with the
 /// reference fit, warm-started from `init` (its path and maps) if given, and
-/// writes the maps folder into `out`, an output prepared (checked and locked)
+/// writes the maps folder into `out` (recording the inputs' sizes and times),
+/// an output prepared (checked and locked)
 /// before the fit ran. `progress` returns false to cancel: the error is
 /// [`FormatError::Cancelled`] and nothing is written; a fit in which no pixel
 /// has enough observations is an error naming the counts, and nothing is
@@ -76,7 +77,8 @@ pub fn fit_and_write(
             ),
         ));
     }
-    let producer = reference_producer(settings, &stats, init.map(|i| i.0), seconds);
+    let producer = reference_producer(settings, &stats, init.map(|i| i.0), seconds)
+        .with_inputs(&crate::io::stamp::material_inputs(material)?);
     write_fit_prepared(out, &maps, &producer)?;
     Ok(FitRun {
         maps,

@@ -31,6 +31,29 @@ pub struct Producer {
     pub seconds: f64,
 }
 
+impl Producer {
+    /// Records the inputs the fit was made from as `settings.inputs` (a batch
+    /// rerun skips a fit whose inputs are unchanged).
+    #[must_use]
+    pub fn with_inputs(mut self, inputs: &[super::stamp::FileStamp]) -> Self {
+        if !self.settings.is_object() {
+            let old = std::mem::take(&mut self.settings);
+            self.settings = serde_json::json!({});
+            if !old.is_null() {
+                self.settings["settings"] = old;
+            }
+        }
+        self.settings["inputs"] = serde_json::to_value(inputs).unwrap_or_default();
+        self
+    }
+
+    /// The inputs recorded by [`Producer::with_inputs`], if any.
+    #[must_use]
+    pub fn inputs(&self) -> Option<Vec<super::stamp::FileStamp>> {
+        serde_json::from_value(self.settings.get("inputs")?.clone()).ok()
+    }
+}
+
 /// The content of `fit.json`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct FitJson {

@@ -7,6 +7,8 @@
 pub const FIT_FORMAT: &str = "svbrdf-inspector-fit";
 /// `format` of an evaluation report (`eval --out`).
 pub const REPORT_FORMAT: &str = "svbrdf-inspector-report";
+/// `format` of one shard's part of a report (`eval --shard`).
+pub const REPORT_PART_FORMAT: &str = "svbrdf-inspector-report-part";
 /// `format` of a normal-error report (`eval --normals`).
 pub const NORMALS_FORMAT: &str = "svbrdf-inspector-normal-errors";
 /// How a report's CSV header row starts.

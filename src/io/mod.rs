@@ -16,6 +16,8 @@ pub mod matv5;
 pub mod normal_map;
 pub mod observations;
 pub mod output;
+pub mod shard;
+pub mod stamp;
 pub mod ubofab;
 
 pub use error::FormatError;

@@ -8,10 +8,12 @@
 //! - [`train`]: the `train` command's loop, checkpoints and exact resume.
 //! - [`infer`]: whole materials, fused CPU encoder, CNN tiles without seams.
 //! - [`file`]: the versioned model file.
+//! - [`run`]: load, fit and write a material (the CLI and `batch fit`).
 
 pub mod file;
 pub mod infer;
 pub mod net;
+pub mod run;
 pub mod tokens;
 pub mod train;
 
@@ -42,7 +44,8 @@ pub fn write_learned_fit(
             crate::io::error::FormatError::Cancelled { .. } => "cancelled".to_string(),
             other => other.to_string(),
         })?;
-    let producer = producer(&model, &stats, t.elapsed().as_secs_f64());
+    let inputs = run::learned_inputs(&material.files.dir, &model).map_err(|e| e.to_string())?;
+    let producer = producer(&model, &stats, t.elapsed().as_secs_f64()).with_inputs(&inputs);
     crate::io::maps_folder::write_fit(out, &maps, &producer)
         .map(|_| ())
         .map_err(|e| e.to_string())

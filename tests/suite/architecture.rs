@@ -8,7 +8,7 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
 /// The layers, lowest first: the order of the `lib.rs` tour.
-const LAYERS: [&str; 16] = [
+const LAYERS: [&str; 17] = [
     "model",
     "io",
     "sim",
@@ -20,6 +20,7 @@ const LAYERS: [&str; 16] = [
     "eval",
     "eval_cache",
     "triage",
+    "batch",
     "figures",
     "gpu",
     "demo",

@@ -11,6 +11,7 @@ mod common;
 mod architecture;
 mod axf;
 mod bad_input;
+mod batch;
 mod calibration_scipy;
 mod data_safety;
 mod gpu_render;

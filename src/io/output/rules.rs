@@ -119,6 +119,9 @@ pub(super) fn our_report(path: &Path) -> Option<String> {
     if format == NORMALS_FORMAT {
         return Some("a normal-error report written by this program".into());
     }
+    if format == REPORT_PART_FORMAT {
+        return Some("a shard of a report written by this program".into());
+    }
     (format == REPORT_FORMAT).then(|| {
         format!(
             "a report written by this program ({} materials)",

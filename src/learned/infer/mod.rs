@@ -38,6 +38,9 @@ pub struct LearnedModel {
     /// With `solve_albedos`: how ([`Refinement::default`]: lobe search, then
     /// LM polish on a subset, then the albedos).
     pub refinement: Refinement,
+    /// The model file as loaded (size and time; the built-in models by name and
+    /// size), recorded among a fit's inputs.
+    pub stamp: crate::io::stamp::FileStamp,
     encoder: EncoderWeights,
     device: Device,
 }
@@ -49,12 +52,19 @@ pub const SHIPPED_PATCH: &[u8] = include_bytes!("../../../assets/models/patch.sv
 pub const SHIPPED_PIXEL: &[u8] = include_bytes!("../../../assets/models/pixel.svbrdfnet");
 
 impl LearnedModel {
-    fn wrap(net: Net, header: ModelHeader, source: PathBuf, device: Device) -> Self {
+    fn wrap(
+        net: Net,
+        header: ModelHeader,
+        source: PathBuf,
+        stamp: crate::io::stamp::FileStamp,
+        device: Device,
+    ) -> Self {
         let encoder = EncoderWeights::of(&net);
         Self {
             net,
             header,
             source,
+            stamp,
             solve_albedos: true,
             refinement: Refinement::default(),
             encoder,
@@ -65,8 +75,9 @@ impl LearnedModel {
     /// Loads a model file.
     pub fn load(path: &Path) -> Result<Self> {
         let device = Device::flex();
+        let stamp = crate::io::stamp::FileStamp::of(path, path.display().to_string())?;
         let (net, header) = load_model(path, None, &device)?;
-        Ok(Self::wrap(net, header, path.to_path_buf(), device))
+        Ok(Self::wrap(net, header, path.to_path_buf(), stamp, device))
     }
 
     /// The model shipped inside the program.
@@ -77,7 +88,15 @@ impl LearnedModel {
             Variant::Pixel => (SHIPPED_PIXEL, "assets/models/pixel.svbrdfnet"),
         };
         let (net, header) = load_model_bytes(Path::new(name), bytes, Some(variant), &device)?;
-        Ok(Self::wrap(net, header, PathBuf::from(name), device))
+        let stamp = crate::io::stamp::FileStamp {
+            file: format!(
+                "built-in {name} of svbrdf-inspector {}",
+                env!("CARGO_PKG_VERSION")
+            ),
+            bytes: bytes.len() as u64,
+            modified_ns: 0,
+        };
+        Ok(Self::wrap(net, header, PathBuf::from(name), stamp, device))
     }
 
     /// Wraps a network being trained (for validation during training).
@@ -90,7 +109,12 @@ impl LearnedModel {
             training_tokens,
             training: serde_json::Value::Null,
         };
-        Self::wrap(net, header, PathBuf::from("(training)"), device)
+        let stamp = crate::io::stamp::FileStamp {
+            file: "(a network in training)".into(),
+            bytes: 0,
+            modified_ns: 0,
+        };
+        Self::wrap(net, header, PathBuf::from("(training)"), stamp, device)
     }
 
     /// The variant.

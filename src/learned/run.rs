@@ -1,0 +1,95 @@
+//! The learned fit as a use case: load a material (or capture), run the
+//! network with its refinement, and write the maps folder with its producer
+//! record and inputs. The CLI's `fit --method learned`, `batch fit` and the
+//! window's learned-fit job call these.
+
+use super::infer::{LearnedModel, LearnedStats, fit_learned};
+use super::tokens::TokenSource;
+use crate::io::error::{FormatError, Result};
+use crate::io::maps_folder::write_fit_prepared;
+use crate::io::output::Prepared;
+use crate::io::stamp::{FileStamp, material_inputs};
+use crate::io::ubofab::{LoadOptions, Material};
+use crate::model::SvbrdfMaps;
+use std::path::Path;
+
+/// What a finished learned fit reports.
+#[derive(Clone, Debug)]
+pub struct LearnedRun {
+    /// The fitted maps (as written).
+    pub maps: SvbrdfMaps,
+    /// The network's and the refinement's statistics.
+    pub stats: LearnedStats,
+    /// Seconds the load took.
+    pub load_seconds: f64,
+    /// Seconds the fit took (not counting load and write).
+    pub seconds: f64,
+    /// What reading a directional capture dropped or skipped.
+    pub notes: Vec<String>,
+}
+
+/// The inputs of a learned fit of `material`: its files and the model.
+pub fn learned_inputs(material: &Path, model: &LearnedModel) -> Result<Vec<FileStamp>> {
+    let mut inputs = material_inputs(material)?;
+    inputs.push(model.stamp.clone());
+    Ok(inputs)
+}
+
+/// Loads `material` (a scanner material, or a directional capture with
+/// `filenames.txt`), fits it with `model` and writes the maps folder into
+/// `out`, prepared (checked and locked) before. `progress(done, total)`
+/// returns false to cancel ([`FormatError::Cancelled`], nothing written). A
+/// fit in which no pixel is valid is an error, and nothing is written.
+pub fn fit_and_write(
+    material: &Path,
+    model: &LearnedModel,
+    out: Prepared,
+    progress: &mut (dyn FnMut(usize, usize) -> bool + Send),
+) -> Result<LearnedRun> {
+    let t_load = std::time::Instant::now();
+    let (mat, capture);
+    let mut notes = Vec::new();
+    let source = if material.join("filenames.txt").is_file() {
+        capture = crate::io::directional::DirectionalCapture::read(material, &mut |_| true)?;
+        notes.extend(capture.warnings.iter().cloned());
+        if capture.clipped > 0 {
+            notes.push(format!(
+                "{} samples clipped at the sensor's maximum were dropped (a clipped value is a lower bound, not a measurement)",
+                capture.clipped
+            ));
+        }
+        TokenSource::directional(&capture)
+    } else {
+        mat = Material::load(
+            material,
+            LoadOptions {
+                measurements: true,
+                lls: false,
+            },
+            &mut |_| true,
+        )?;
+        TokenSource::new(&mat)
+    };
+    let load_seconds = t_load.elapsed().as_secs_f64();
+    let t = std::time::Instant::now();
+    let (maps, stats) = fit_learned(&source, model, progress)?;
+    let seconds = t.elapsed().as_secs_f64();
+    if let Some(v) = &maps.validity
+        && !v.iter().any(|&x| x > 0.5)
+    {
+        return Err(FormatError::invalid(
+            material,
+            "no pixel has enough valid observations to fit; nothing written",
+        ));
+    }
+    let producer =
+        super::producer(model, &stats, seconds).with_inputs(&learned_inputs(material, model)?);
+    write_fit_prepared(out, &maps, &producer)?;
+    Ok(LearnedRun {
+        maps,
+        stats,
+        load_seconds,
+        seconds,
+        notes,
+    })
+}

@@ -1,0 +1,442 @@
+//! Issue 19: a set's fits in shards and their evaluation merged, as the real
+//! binary runs them: shards together equal one process, a rerun skips fits
+//! whose inputs are unchanged, a killed batch resumes without refitting what
+//! finished, one failing material does not stop the others (exit 2), the
+//! merged report equals one `eval` of the whole set byte for byte, and the
+//! generated Slurm script runs on a real single-node cluster where `.ci/run`
+//! started one (`.ci/slurm-up`; elsewhere its commands run one after another).
+
+use crate::common::{TempDir, copy_tree, simulate};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use svbrdf_inspector::io::maps_folder::read_fit;
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_svbrdf-inspector"))
+}
+
+/// Runs the binary; returns (exit code, stdout + stderr).
+fn run(args: &[&str]) -> (i32, String) {
+    let out = bin().args(args).output().unwrap();
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    (out.status.code().unwrap_or(-1), text)
+}
+
+fn ok(args: &[&str]) -> String {
+    let (code, text) = run(args);
+    assert_eq!(code, 0, "{args:?}:\n{text}");
+    text
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+fn materials(set: &Path) -> Vec<PathBuf> {
+    svbrdf_inspector::io::ubofab::list_materials(set).unwrap()
+}
+
+fn fit_json(set: &Path, m: &str, method: &str) -> Vec<u8> {
+    std::fs::read(set.join(m).join("fits").join(method).join("fit.json")).unwrap()
+}
+
+/// The maps of a fit folder, byte for byte (`fit.json` records times, and
+/// invalid pixels hold NaN, which no `==` on values equals).
+fn maps_bytes(fit: &Path) -> Vec<(PathBuf, Vec<u8>)> {
+    let files: Vec<_> = crate::common::tree_bytes(fit)
+        .into_iter()
+        .filter(|(p, _)| p.extension().is_some_and(|e| e == "exr"))
+        .collect();
+    assert!(files.len() >= 7, "{}: {} maps", fit.display(), files.len());
+    files
+}
+
+/// The report files `eval` writes beside `report`, with their bytes.
+fn report_bytes(report: &Path) -> Vec<(String, Vec<u8>)> {
+    ["json", "csv", "figure2.png", "figure3.png"]
+        .iter()
+        .map(|ext| {
+            let p = report.with_extension(ext);
+            let bytes = std::fs::read(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+            ((*ext).to_string(), bytes)
+        })
+        .collect()
+}
+
+#[test]
+fn shards_equal_one_process_and_a_rerun_fits_only_what_changed() {
+    let tmp = TempDir::new("batch-shards");
+    let (a, b) = (tmp.path().join("a"), tmp.path().join("b"));
+    simulate(&a, 4, 16, 19, 0.01, false);
+    copy_tree(&a, &b);
+    let first = ok(&["batch", "fit", "--set", s(&a), "--shard", "1/2"]);
+    assert!(
+        first.contains("mat0001: fitted") && first.contains("mat0003: fitted"),
+        "{first}"
+    );
+    assert!(
+        !first.contains("mat0002"),
+        "shard 1/2 holds mat0001 and mat0003: {first}"
+    );
+    ok(&["batch", "fit", "--set", s(&a), "--shard", "2/2"]);
+    ok(&["batch", "fit", "--set", s(&b)]);
+    for (ma, mb) in materials(&a).iter().zip(materials(&b).iter()) {
+        assert_eq!(
+            maps_bytes(&ma.join("fits/reference")),
+            maps_bytes(&mb.join("fits/reference")),
+            "{}: the shard's fit differs from one process's",
+            ma.display()
+        );
+    }
+
+    // A rerun finds every fit current and writes nothing.
+    let before: Vec<Vec<u8>> = ["mat0001", "mat0003"]
+        .iter()
+        .map(|m| fit_json(&a, m, "reference"))
+        .collect();
+    let t = std::time::Instant::now();
+    let again = ok(&["batch", "fit", "--set", s(&a), "--shard", "1/2"]);
+    println!(
+        "rerun of a finished shard: {:.2} s",
+        t.elapsed().as_secs_f64()
+    );
+    assert!(
+        again.contains("0 fitted, 2 current (skipped), 0 failed"),
+        "{again}"
+    );
+    for (m, old) in ["mat0001", "mat0003"].iter().zip(&before) {
+        assert_eq!(&fit_json(&a, m, "reference"), old, "{m} was rewritten");
+    }
+
+    // A changed input refits that material only, and says why.
+    let info = a.join("mat0001/mat0001.txt");
+    let text = std::fs::read(&info).unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(20));
+    std::fs::write(&info, &text).unwrap();
+    let changed = ok(&["batch", "fit", "--set", s(&a), "--shard", "1/2"]);
+    assert!(
+        changed.contains("mat0001: fitted")
+            && changed.contains("inputs changed since: mat0001.txt"),
+        "{changed}"
+    );
+    assert!(changed.contains("mat0003: current, skipped"), "{changed}");
+
+    // A damaged material fails, the others go on, and the exit status is 2.
+    let pan = b.join("mat0003/mat0003_pan.exr");
+    let bytes = std::fs::read(&pan).unwrap();
+    std::fs::write(&pan, &bytes[..bytes.len() / 3]).unwrap();
+    std::fs::remove_dir_all(b.join("mat0004/fits/reference")).unwrap();
+    let (code, text) = run(&["batch", "fit", "--set", s(&b)]);
+    assert_eq!(code, 2, "{text}");
+    assert!(
+        text.contains("mat0003: FAILED") && text.contains("mat0003_pan.exr"),
+        "{text}"
+    );
+    assert!(
+        text.contains("mat0004: fitted in"),
+        "the material after the failure: {text}"
+    );
+    assert!(text.contains("2 current (skipped), 1 failed"), "{text}");
+    assert!(b.join("mat0004/fits/reference/fit.json").is_file());
+}
+
+#[test]
+fn a_killed_batch_resumes_without_refitting_finished_materials() {
+    let tmp = TempDir::new("batch-kill");
+    let set = tmp.path().join("set");
+    simulate(&set, 3, 48, 7, 0.01, false);
+    let mut child = bin()
+        .args(["batch", "fit", "--set", s(&set), "--threads", "1"])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let first = set.join("mat0001/fits/reference/fit.json");
+    let t = std::time::Instant::now();
+    while !first.is_file() && t.elapsed().as_secs() < 120 {
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert!(first.is_file(), "the first material's fit never landed");
+    let done_before: Vec<bool> = materials(&set)
+        .iter()
+        .map(|m| m.join("fits/reference/fit.json").is_file())
+        .collect();
+    assert!(
+        !done_before.iter().all(|d| *d),
+        "the batch finished before it was killed; use a larger material"
+    );
+    let old = fit_json(&set, "mat0001", "reference");
+    let t = std::time::Instant::now();
+    let text = ok(&["batch", "fit", "--set", s(&set), "--threads", "1"]);
+    println!(
+        "resumed after SIGKILL in {:.2} s: {}",
+        t.elapsed().as_secs_f64(),
+        text.lines().last().unwrap_or("")
+    );
+    assert!(text.contains("mat0001: current, skipped"), "{text}");
+    assert_eq!(fit_json(&set, "mat0001", "reference"), old);
+    for m in materials(&set) {
+        read_fit(&m.join("fits/reference")).unwrap();
+        let fits = std::fs::read_dir(m.join("fits")).unwrap();
+        for e in fits.flatten() {
+            let n = e.file_name().to_string_lossy().into_owned();
+            assert!(
+                !n.starts_with('.') || Path::new(&n).extension().is_some_and(|x| x == "lock"),
+                "leftover {n} in {}",
+                m.display()
+            );
+        }
+    }
+}
+
+/// Fits both roles of `set` in one process.
+fn fit_set(set: &Path) {
+    ok(&["batch", "fit", "--set", s(set)]);
+    ok(&["batch", "fit", "--set", s(set), "--method", "learned"]);
+}
+
+#[test]
+fn merged_shards_equal_one_eval_of_the_whole_set() {
+    let tmp = TempDir::new("batch-merge");
+    let set = tmp.path().join("set");
+    simulate(&set, 5, 16, 23, 0.01, false);
+    fit_set(&set);
+    let whole = tmp.path().join("whole/REPORT.json");
+    ok(&["eval", "--set", s(&set), "--out", s(&whole)]);
+    let parts: Vec<PathBuf> = (1..=3)
+        .map(|k| {
+            let p = tmp.path().join(format!("part-{k}.json"));
+            let shard = format!("{k}/3");
+            ok(&["eval", "--set", s(&set), "--shard", &shard, "--out", s(&p)]);
+            p
+        })
+        .collect();
+    let merged = tmp.path().join("merged/REPORT.json");
+    let mut args = vec!["eval", "--merge"];
+    args.extend(parts.iter().map(|p| s(p)));
+    args.extend(["--out", s(&merged)]);
+    ok(&args);
+    let (w, m) = (report_bytes(&whole), report_bytes(&merged));
+    for ((ext, wb), (_, mb)) in w.iter().zip(&m) {
+        assert!(wb == mb, "REPORT.{ext} of the merge differs from one eval");
+    }
+    let report: svbrdf_inspector::eval::Report =
+        serde_json::from_slice(&std::fs::read(&merged).unwrap()).unwrap();
+    assert_eq!(report.materials.len(), 5);
+    assert!(
+        report
+            .materials
+            .iter()
+            .all(|m| m.mad.contains_key("learned_reference"))
+    );
+
+    // Parts that do not make a whole are refused, naming what is wrong.
+    let bad = tmp.path().join("bad/REPORT.json");
+    let (code, text) = run(&[
+        "eval",
+        "--merge",
+        s(&parts[0]),
+        s(&parts[2]),
+        "--out",
+        s(&bad),
+    ]);
+    assert_ne!(code, 0);
+    assert!(text.contains("shard 2/3 is missing"), "{text}");
+    let (code, text) = run(&[
+        "eval",
+        "--merge",
+        s(&parts[0]),
+        s(&parts[1]),
+        s(&parts[1]),
+        s(&parts[2]),
+        "--out",
+        s(&bad),
+    ]);
+    assert_ne!(code, 0);
+    assert!(text.contains("shard 2/3 is also in"), "{text}");
+    assert!(!bad.exists());
+}
+
+/// Whether a Slurm cluster answers here (`.ci/slurm-up` started one).
+fn slurm_up() -> bool {
+    Command::new("sinfo")
+        .args(["-h", "-o", "%T"])
+        .output()
+        .is_ok_and(|o| {
+            o.status.success()
+                && String::from_utf8_lossy(&o.stdout)
+                    .lines()
+                    .any(|l| ["idle", "mixed", "allocated"].contains(&l.trim()))
+        })
+}
+
+/// Waits until Slurm no longer lists `jobs`; returns each job's final state.
+fn wait_for_jobs(jobs: &[&str], limit: std::time::Duration) -> Vec<String> {
+    let t = std::time::Instant::now();
+    loop {
+        let out = Command::new("squeue")
+            .args(["-h", "-j", &jobs.join(","), "-o", "%i %T"])
+            .output()
+            .unwrap();
+        let listed = String::from_utf8_lossy(&out.stdout).trim().to_string();
+        if listed.is_empty() {
+            break;
+        }
+        assert!(t.elapsed() < limit, "Slurm jobs still queued: {listed}");
+        std::thread::sleep(std::time::Duration::from_millis(500));
+    }
+    jobs.iter()
+        .map(|j| {
+            let out = Command::new("scontrol")
+                .args(["show", "job", j])
+                .output()
+                .unwrap();
+            let text = String::from_utf8_lossy(&out.stdout).into_owned();
+            text.split_whitespace()
+                .filter_map(|w| w.strip_prefix("JobState="))
+                .map(str::to_string)
+                .collect::<Vec<_>>()
+                .join(",")
+        })
+        .collect()
+}
+
+#[test]
+fn the_slurm_job_array_fits_and_evaluates_the_set() {
+    let tmp = TempDir::new("batch-slurm");
+    let set = tmp.path().join("set");
+    simulate(&set, 4, 16, 31, 0.01, false);
+    let single = tmp.path().join("single");
+    copy_tree(&set, &single);
+    ok(&["batch", "fit", "--set", s(&single)]);
+    let single_report = tmp.path().join("single-report/REPORT.json");
+    ok(&["eval", "--set", s(&single), "--out", s(&single_report)]);
+
+    let report = tmp.path().join("report/REPORT.json");
+    let script = ok(&[
+        "batch",
+        "slurm",
+        "--set",
+        s(&set),
+        "--method",
+        "reference",
+        "--shards",
+        "2",
+        "--cpus",
+        "1",
+        "--mem",
+        "1",
+        "--time",
+        "00:10:00",
+        "--out",
+        s(&report),
+    ]);
+    assert!(
+        script.contains("--array=1-2") && script.contains("afterok"),
+        "{script}"
+    );
+    let script_path = tmp.path().join("submit.sh");
+    std::fs::write(&script_path, &script).unwrap();
+    let required = std::env::var_os("SVBRDF_SLURM_REQUIRED").is_some();
+    if slurm_up() {
+        let t = std::time::Instant::now();
+        let out = Command::new("bash").arg(&script_path).output().unwrap();
+        let text = String::from_utf8_lossy(&out.stdout).into_owned();
+        assert!(
+            out.status.success(),
+            "{text}{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        // "submitted: fits A (array 1-2), merge B (after A)"
+        let words: Vec<&str> = text.split_whitespace().collect();
+        let id_after = |w: &str| {
+            let k = words.iter().position(|x| *x == w).unwrap();
+            words[k + 1].trim_matches(',').to_string()
+        };
+        let (array, merge) = (id_after("fits"), id_after("merge"));
+        let states = wait_for_jobs(&[&array, &merge], std::time::Duration::from_mins(5));
+        let logs = crate::common::tree_bytes(&report.with_file_name("REPORT.parts"));
+        let mut log_text = String::new();
+        for (p, b) in logs
+            .iter()
+            .filter(|(p, _)| p.extension().is_some_and(|e| e == "log"))
+        {
+            log_text.push_str("--- ");
+            log_text.push_str(&p.display().to_string());
+            log_text.push('\n');
+            log_text.push_str(&String::from_utf8_lossy(b));
+        }
+        println!(
+            "Slurm: fit array job {array} and merge job {merge} ({states:?}) in {:.1} s",
+            t.elapsed().as_secs_f64()
+        );
+        assert!(
+            states
+                .iter()
+                .all(|s| s.split(',').all(|t| t == "COMPLETED")),
+            "{states:?}\n{log_text}"
+        );
+    } else {
+        assert!(
+            !required,
+            "SVBRDF_SLURM_REQUIRED is set but no Slurm cluster answers (sinfo)"
+        );
+        eprintln!(
+            "note: no Slurm cluster answers here (bash .ci/slurm-up starts one); running the script's commands one after another instead"
+        );
+        let parts = report.with_file_name("REPORT.parts");
+        std::fs::create_dir_all(&parts).unwrap();
+        let mut merge = vec!["eval".to_string(), "--merge".to_string()];
+        for k in 1..=2 {
+            let shard = format!("{k}/2");
+            let part = parts.join(format!("part-{k}.json"));
+            ok(&[
+                "batch",
+                "fit",
+                "--set",
+                s(&set),
+                "--method",
+                "reference",
+                "--shard",
+                &shard,
+            ]);
+            ok(&[
+                "eval",
+                "--set",
+                s(&set),
+                "--shard",
+                &shard,
+                "--force",
+                "--out",
+                s(&part),
+            ]);
+            merge.push(s(&part).to_string());
+        }
+        merge.extend(["--force".into(), "--out".into(), s(&report).into()]);
+        ok(&merge.iter().map(String::as_str).collect::<Vec<_>>());
+    }
+    for (m, n) in materials(&set).iter().zip(materials(&single).iter()) {
+        assert_eq!(
+            maps_bytes(&m.join("fits/reference")),
+            maps_bytes(&n.join("fits/reference")),
+            "{}: the job's fit differs from one process's",
+            m.display()
+        );
+    }
+    // The reports name their set, which differs; the numbers must not.
+    let read = |p: &Path| -> svbrdf_inspector::eval::Report {
+        serde_json::from_slice(&std::fs::read(p).unwrap()).unwrap()
+    };
+    let (job, one) = (read(&report), read(&single_report));
+    assert_eq!(job.materials, one.materials);
+    assert_eq!(
+        std::fs::read(report.with_extension("csv")).unwrap(),
+        std::fs::read(single_report.with_extension("csv")).unwrap()
+    );
+}
