@@ -55,3 +55,23 @@ pub fn list_fits(material_dir: &Path) -> Vec<String> {
     names.sort();
     names
 }
+
+/// When each fit of [`list_fits`] was last written (its `fit.json`, or the AxF
+/// file), nanoseconds since the Unix epoch: a fit another process replaced
+/// (a batch job) shows as a change although its name stays.
+#[must_use]
+pub fn fit_versions(material_dir: &Path) -> Vec<(String, u64)> {
+    list_fits(material_dir)
+        .into_iter()
+        .map(|name| {
+            let p = fit_path(material_dir, &name);
+            let file = if p.is_dir() { p.join("fit.json") } else { p };
+            let t = std::fs::metadata(&file)
+                .and_then(|m| m.modified())
+                .ok()
+                .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
+                .map_or(0, |d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX));
+            (name, t)
+        })
+        .collect()
+}

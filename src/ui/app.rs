@@ -5,6 +5,7 @@
 mod chrome;
 mod entries;
 mod fit_jobs;
+mod fit_watch;
 mod material_view;
 mod options;
 mod set_view;

@@ -576,3 +576,35 @@ fn the_ours_role_switches_the_set_view_to_the_network_fit() {
     let last = *h.state().set_order().last().unwrap();
     assert_eq!(h.state().materials[last].id, "mat0002");
 }
+
+/// Issue 19: fits another process writes (here `batch fit`, the real binary)
+/// show in the open window as they land, without reopening: the list names
+/// them and the shown material gains its REF panel.
+#[test]
+fn fits_a_batch_job_writes_show_as_they_land() {
+    let t = TempDir::new("ui-watch");
+    simulate(t.path(), 2, 16, 12, 0.01, false);
+    let mut h = harness(vec![t.path().to_path_buf()]);
+    wait_until(&mut h, "the first material and its panels", |a| {
+        a.loaded.is_some() && a.panel_titles().len() == 2
+    });
+    assert_eq!(h.state().panel_titles(), vec!["MEAS", "GT"]);
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_svbrdf-inspector"))
+        .args(["batch", "fit", "--set", t.path().to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    wait_until(&mut h, "the batch job's REF panel", |a| {
+        a.loaded.is_some() && a.panel_titles().iter().any(|p| p == "REF")
+    });
+    assert!(
+        h.state()
+            .materials
+            .iter()
+            .all(|m| m.fits.iter().any(|f| f == "reference"))
+    );
+}

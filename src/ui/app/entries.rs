@@ -14,6 +14,8 @@ pub struct MaterialEntry {
     pub name: String,
     /// Fits found under `fits/`.
     pub fits: Vec<String>,
+    /// When each of them was written ([`crate::io::fits::fit_versions`]).
+    pub fit_versions: Vec<(String, u64)>,
 }
 
 pub(super) fn entry(dir: &Path) -> MaterialEntry {
@@ -35,6 +37,7 @@ pub(super) fn entry(dir: &Path) -> MaterialEntry {
         id,
         name,
         fits: list_fits(dir),
+        fit_versions: crate::io::fits::fit_versions(dir),
     }
 }
 

@@ -26,6 +26,8 @@ pub struct FitJobs {
     pub(super) learned_job: Option<(usize, Job<PathBuf>)>,
     /// Error of the last learned fit.
     pub learned_error: Option<String>,
+    /// The watcher of fits other processes write.
+    pub(super) watch: Option<super::fit_watch::FitWatch>,
 }
 
 impl Default for FitJobs {
@@ -41,6 +43,7 @@ impl Default for FitJobs {
             fit_error: None,
             learned_job: None,
             learned_error: None,
+            watch: None,
         }
     }
 }
@@ -129,13 +132,16 @@ impl InspectorApp {
         ));
     }
 
-    /// Lists every material's fits again; reloads the shown one if its changed.
+    /// Lists every material's fits again (names and when they were written:
+    /// fits another process writes, e.g. a batch job, show as they land);
+    /// reloads the shown one if its changed.
     pub(super) fn refresh_fit_lists(&mut self, ctx: &egui::Context) {
         let mut reload = None;
         for (k, m) in self.materials.iter_mut().enumerate() {
-            let fits = list_fits(&m.dir);
-            if fits != m.fits {
-                m.fits = fits;
+            let versions = crate::io::fits::fit_versions(&m.dir);
+            if versions != m.fit_versions {
+                m.fits = versions.iter().map(|(n, _)| n.clone()).collect();
+                m.fit_versions = versions;
                 if self.selected == Some(k) {
                     reload = Some(k);
                 }
@@ -301,6 +307,7 @@ impl InspectorApp {
             Ok(_) => {
                 let dir = self.materials[index].dir.clone();
                 self.materials[index].fits = list_fits(&dir);
+                self.materials[index].fit_versions = crate::io::fits::fit_versions(&dir);
                 if self.selected == Some(index) {
                     self.reload(ctx, index);
                 }
@@ -314,6 +321,7 @@ impl InspectorApp {
 
     pub(super) fn poll_jobs(&mut self, ctx: &egui::Context) {
         self.drain_tiles();
+        self.poll_fit_watch(ctx);
         if let Some(j) = &mut self.fit_jobs.demo_fits_job {
             let done = j.poll();
             if j.status != self.fit_jobs.demo_fits_status || done.is_some() {
