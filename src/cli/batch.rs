@@ -25,17 +25,33 @@ enum BatchCommand {
     Slurm(SlurmArgs),
 }
 
+/// The fit a batch makes.
 #[derive(clap::Args)]
-struct FitArgs {
-    /// The test-set folder (a folder of material folders).
-    #[arg(long)]
-    set: PathBuf,
+struct WhichFit {
     /// Which fit.
     #[arg(long, value_enum, default_value_t = super::fit::Method::Reference)]
     method: super::fit::Method,
     /// With --method learned: a model file (default: the shipped patch model).
     #[arg(long)]
     model: Option<PathBuf>,
+}
+
+impl WhichFit {
+    fn check(&self) -> Result<()> {
+        if self.model.is_some() && self.method != super::fit::Method::Learned {
+            bail!("--model applies to --method learned only");
+        }
+        Ok(())
+    }
+}
+
+#[derive(clap::Args)]
+struct FitArgs {
+    /// The test-set folder (a folder of material folders).
+    #[arg(long)]
+    set: PathBuf,
+    #[command(flatten)]
+    fit: WhichFit,
     /// Only shard K of N: every N-th material by name, from the K-th.
     #[arg(long, default_value = "1/1")]
     shard: Shard,
@@ -49,12 +65,8 @@ struct SlurmArgs {
     /// The test-set folder, as every node sees it.
     #[arg(long)]
     set: PathBuf,
-    /// Which fit.
-    #[arg(long, value_enum, default_value_t = super::fit::Method::Reference)]
-    method: super::fit::Method,
-    /// With --method learned: a model file (default: the shipped patch model).
-    #[arg(long)]
-    model: Option<PathBuf>,
+    #[command(flatten)]
+    fit: WhichFit,
     /// Array tasks.
     #[arg(long)]
     shards: usize,
@@ -89,18 +101,16 @@ pub(crate) fn run(a: BatchArgs) -> Result<()> {
 
 fn fit(a: &FitArgs) -> Result<()> {
     use svbrdf_inspector::learned::{LearnedModel, Variant};
-    let method = match a.method {
+    let method = match a.fit.method {
         super::fit::Method::Reference => {
             BatchMethod::Reference(svbrdf_inspector::fit::reference::ReferenceSettings::default())
         }
-        super::fit::Method::Learned => BatchMethod::Learned(Box::new(match &a.model {
+        super::fit::Method::Learned => BatchMethod::Learned(Box::new(match &a.fit.model {
             None => LearnedModel::shipped(Variant::Patch)?,
             Some(p) => LearnedModel::load(p)?,
         })),
     };
-    if a.model.is_some() && a.method != super::fit::Method::Learned {
-        bail!("--model applies to --method learned only");
-    }
+    a.fit.check()?;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(a.threads.unwrap_or(0))
         .thread_name(|i| format!("batch-{i}"))
@@ -162,9 +172,7 @@ fn slurm(a: &SlurmArgs) -> Result<()> {
     if a.shards == 0 {
         bail!("--shards 0: expected at least one");
     }
-    if a.model.is_some() && a.method != super::fit::Method::Learned {
-        bail!("--model applies to --method learned only");
-    }
+    a.fit.check()?;
     let set = absolute(&a.set)?;
     if !set.is_dir() {
         bail!("{}: not a folder", set.display());
@@ -173,8 +181,8 @@ fn slurm(a: &SlurmArgs) -> Result<()> {
     let job = SlurmJob {
         program: std::env::current_exe().context("the program's own path")?,
         set,
-        method: method_name(a.method).into(),
-        model: a.model.as_deref().map(absolute).transpose()?,
+        method: method_name(a.fit.method).into(),
+        model: a.fit.model.as_deref().map(absolute).transpose()?,
         shards: a.shards,
         time: a.time.clone(),
         cpus: a.cpus.max(1),

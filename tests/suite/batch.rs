@@ -6,25 +6,10 @@
 //! generated Slurm script runs on a real single-node cluster where `.ci/run`
 //! started one (`.ci/slurm-up`; elsewhere its commands run one after another).
 
-use crate::common::{TempDir, copy_tree, simulate};
+use crate::common::{TempDir, bin, copy_tree, run, simulate};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use svbrdf_inspector::io::maps_folder::read_fit;
-
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_svbrdf-inspector"))
-}
-
-/// Runs the binary; returns (exit code, stdout + stderr).
-fn run(args: &[&str]) -> (i32, String) {
-    let out = bin().args(args).output().unwrap();
-    let text = format!(
-        "{}{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    (out.status.code().unwrap_or(-1), text)
-}
 
 fn ok(args: &[&str]) -> String {
     let (code, text) = run(args);

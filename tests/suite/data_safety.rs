@@ -5,27 +5,12 @@
 //! interrupted `simulate` resumes, and `eval` exits 2 on an incomplete report.
 //! The commands run as the real binary.
 
-use crate::common::{TempDir, copy_tree, simulate, tree_bytes};
+use crate::common::{TempDir, bin, copy_tree, run, simulate, tree_bytes};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use svbrdf_inspector::io::FormatError;
 use svbrdf_inspector::io::maps_folder::{fit_json, read_fit, write_fit, write_fit_files};
 use svbrdf_inspector::io::output::{FaultPlan, OutputKind, OutputOptions, prepare, recover};
-
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_svbrdf-inspector"))
-}
-
-/// Runs the binary; returns (exit code, stdout + stderr).
-fn run(args: &[&str]) -> (i32, String) {
-    let out = bin().args(args).output().unwrap();
-    let text = format!(
-        "{}{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    (out.status.code().unwrap_or(-1), text)
-}
 
 fn s(p: &Path) -> &str {
     p.to_str().unwrap()

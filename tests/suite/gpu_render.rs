@@ -184,6 +184,17 @@ fn panels_match_the_cpu_renderer() {
     }
 }
 
+/// A matte grey Ward material for the renderer's bookkeeping tests.
+fn grey_ward() -> svbrdf_inspector::model::WardParams {
+    svbrdf_inspector::model::WardParams {
+        diffuse: [0.5; 3],
+        specular: [0.0; 3],
+        f0: 0.04,
+        sigma_x: 0.2,
+        sigma_y: 0.2,
+    }
+}
+
 #[test]
 fn a_fit_of_another_size_is_refused() {
     let state = headless().expect("a wgpu adapter");
@@ -193,13 +204,7 @@ fn a_fit_of_another_size_is_refused() {
         queue,
         svbrdf_inspector::gpu::wgpu::TextureFormat::Rgba8Unorm,
     );
-    let p = svbrdf_inspector::model::WardParams {
-        diffuse: [0.5; 3],
-        specular: [0.0; 3],
-        f0: 0.04,
-        sigma_x: 0.2,
-        sigma_y: 0.2,
-    };
+    let p = grey_ward();
     let maps = svbrdf_inspector::model::SvbrdfMaps::uniform(4, 4, 4.0, 4.0, &p);
     let pos = rerender::nominal_positions(&maps);
     r.set_material(device, queue, 4, 4, &pos).unwrap();
@@ -222,13 +227,7 @@ fn the_renderer_uploads_only_what_changed() {
         queue,
         svbrdf_inspector::gpu::wgpu::TextureFormat::Rgba8Unorm,
     );
-    let p = svbrdf_inspector::model::WardParams {
-        diffuse: [0.5; 3],
-        specular: [0.0; 3],
-        f0: 0.04,
-        sigma_x: 0.2,
-        sigma_y: 0.2,
-    };
+    let p = grey_ward();
     let maps = svbrdf_inspector::model::SvbrdfMaps::uniform(4, 4, 4.0, 4.0, &p);
     let pos = rerender::nominal_positions(&maps);
     let meas = [0.25f32; 16];

@@ -160,3 +160,19 @@ pub fn write_directional_capture(
     std::fs::write(t.join("light_directions.txt"), dirs_txt).unwrap();
     std::fs::write(t.join("light_intensities.txt"), ints).unwrap();
 }
+
+/// The program itself, as a command.
+pub fn bin() -> std::process::Command {
+    std::process::Command::new(env!("CARGO_BIN_EXE_svbrdf-inspector"))
+}
+
+/// Runs the program; returns (exit code, stdout + stderr).
+pub fn run(args: &[&str]) -> (i32, String) {
+    let out = bin().args(args).output().unwrap();
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    (out.status.code().unwrap_or(-1), text)
+}
