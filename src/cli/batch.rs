@@ -133,16 +133,16 @@ fn fit(a: &FitArgs) -> Result<()> {
                     || dir.display().to_string(),
                     |n| n.to_string_lossy().into_owned(),
                 );
-                match outcome {
-                    Outcome::Skipped => eprintln!("[{}/{n}] {name}: current, skipped", k + 1),
+                bar.line(&match outcome {
+                    Outcome::Skipped => format!("[{}/{n}] {name}: current, skipped", k + 1),
                     Outcome::Fitted { reason, seconds } => {
-                        eprintln!(
+                        format!(
                             "[{}/{n}] {name}: fitted in {seconds:.1} s ({reason})",
                             k + 1
-                        );
+                        )
                     }
-                    Outcome::Failed(e) => eprintln!("[{}/{n}] {name}: FAILED: {e}", k + 1),
-                }
+                    Outcome::Failed(e) => format!("[{}/{n}] {name}: FAILED: {e}", k + 1),
+                });
             },
         )
     })?;

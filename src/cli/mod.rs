@@ -54,20 +54,43 @@ fn parse_vec3(s: &str) -> Result<Vec3, String> {
 }
 
 /// Progress on stderr, in order whatever thread reports it: on a terminal one
-/// line updated in place, in a log a line per 10 %.
+/// indicatif bar (with ETA) updated in place, in a log a plain line per 10 %.
+/// Percentages only rise.
 struct Progress {
     label: String,
     last: std::sync::atomic::AtomicI32,
-    tty: bool,
+    bar: Option<indicatif::ProgressBar>,
 }
 
 impl Progress {
     fn new(label: impl Into<String>) -> Self {
         use std::io::IsTerminal;
+        let label = label.into();
+        let bar = std::io::stderr().is_terminal().then(|| {
+            let bar = indicatif::ProgressBar::with_draw_target(
+                Some(100),
+                indicatif::ProgressDrawTarget::stderr(),
+            );
+            if let Ok(style) = indicatif::ProgressStyle::with_template(
+                "{prefix}: [{bar:24}] {pos:>3}% ETA {eta:>3} {wide_msg}",
+            ) {
+                bar.set_style(style.progress_chars("=> "));
+            }
+            bar.set_prefix(label.clone());
+            bar
+        });
         Self {
-            label: label.into(),
+            label,
             last: std::sync::atomic::AtomicI32::new(-1),
-            tty: std::io::stderr().is_terminal(),
+            bar,
+        }
+    }
+
+    /// Prints a line of its own (above the bar on a terminal).
+    fn line(&self, text: &str) {
+        match &self.bar {
+            Some(bar) => bar.suspend(|| eprintln!("{text}")),
+            None => eprintln!("{text}"),
         }
     }
 
@@ -75,7 +98,7 @@ impl Progress {
     /// shown is dropped.
     fn update(&self, pct: i32, detail: &str) {
         let pct = pct.clamp(0, 100);
-        let step = if self.tty { 1 } else { 10 };
+        let step = if self.bar.is_some() { 1 } else { 10 };
         let shown = pct / step * step;
         let before = self
             .last
@@ -83,13 +106,15 @@ impl Progress {
         if shown <= before {
             return;
         }
-        if self.tty {
-            eprint!("\r{}: {pct:3}%{detail}", self.label);
-            if pct == 100 {
-                eprintln!();
+        match &self.bar {
+            Some(bar) => {
+                bar.set_message(detail.trim().to_string());
+                bar.set_position(u64::try_from(pct).unwrap_or(0));
+                if pct == 100 {
+                    bar.finish();
+                }
             }
-        } else {
-            eprintln!("{}: {shown:3}%{detail}", self.label);
+            None => eprintln!("{}: {shown:3}%{detail}", self.label),
         }
     }
 }
