@@ -29,6 +29,29 @@ pub struct FitRoles {
     pub learned: String,
 }
 
+impl FitRoles {
+    /// What the reference role is called in panels, legends and figures: PANT
+    /// for the vendor's fit (Pantora's `matXXXX_svfresnel.axf`), GT for the
+    /// simulator's ground truth, REF for our reference fit (or any other).
+    #[must_use]
+    pub fn reference_label(&self) -> &'static str {
+        role_label(&self.reference)
+    }
+}
+
+/// The short name of a fit in the reference role (see
+/// [`FitRoles::reference_label`]).
+#[must_use]
+pub fn role_label(fit: &str) -> &'static str {
+    if fit.ends_with("_svfresnel.axf") {
+        "PANT"
+    } else if fit == GROUND_TRUTH {
+        "GT"
+    } else {
+        "REF"
+    }
+}
+
 impl Default for FitRoles {
     fn default() -> Self {
         Self {

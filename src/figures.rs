@@ -124,7 +124,8 @@ impl Canvas {
 #[must_use]
 pub fn render_ui_png(width: u32, height: u32, mut build: impl FnMut(&mut egui::Ui)) -> Vec<u8> {
     let ctx = egui::Context::default();
-    ctx.set_visuals(egui::Visuals::dark());
+    // Figures for papers: the light theme.
+    ctx.set_visuals(egui::Visuals::light());
     let input = || egui::RawInput {
         screen_rect: Some(egui::Rect::from_min_size(
             egui::Pos2::ZERO,
@@ -226,6 +227,31 @@ pub struct Figure2Style {
     pub linear: bool,
     /// Plot height in points.
     pub height: f32,
+    /// What the reference role is called: REF (our reference fit), PANT (the
+    /// vendor's AxF fit) or GT ([`crate::eval::FitRoles::reference_label`]).
+    pub reference_label: &'static str,
+    /// The failure threshold, drawn as a dashed line (the set view's worst-
+    /// region threshold, in the same normalised units).
+    pub threshold: Option<f64>,
+}
+
+/// A curve's label with the reference role's name (`OURS vs REF` becomes
+/// `OURS vs PANT` for a vendor fit).
+#[must_use]
+pub fn pair_label(label: &str, reference_label: &str) -> String {
+    label.replace("REF", reference_label)
+}
+
+/// The label of a tick on Figure 2's log10 axis: `10^-2` at whole exponents,
+/// nothing between them (plain ASCII: every font has it, and SVG text stays
+/// searchable).
+#[must_use]
+pub fn log_tick_label(exponent: f64) -> String {
+    let k = exponent.round();
+    if (exponent - k).abs() > 1e-6 || !k.is_finite() {
+        return String::new();
+    }
+    format!("10^{}", k as i64)
 }
 
 /// Figure 2, as the window shows it and the file holds it: the three curves of
@@ -263,14 +289,37 @@ pub fn figure2_plot(
     let axis = std::sync::Arc::new(columns.to_vec());
     let hover = std::sync::Arc::clone(&axis);
     let what = if style.rmse { "RMSE" } else { "MAD" };
+    let r = style.reference_label;
+    // The legend above the plot, outside the data.
+    ui.horizontal_wrapped(|ui| {
+        for (_, name, colour) in PAIRS {
+            ui.colored_label(colour, format!("— {}", pair_label(name, r)));
+        }
+        if columns.iter().any(|c| c.flagged) {
+            ui.colored_label(egui::Color32::from_rgb(230, 60, 60), "red diamond: flagged");
+        }
+        if columns.iter().any(|c| c.suspected) {
+            ui.colored_label(egui::Color32::from_rgb(255, 160, 40), "orange ring: likely failure");
+        }
+        if style.threshold.is_some() {
+            ui.colored_label(egui::Color32::from_rgb(255, 160, 40), "- - failure threshold");
+        }
+    });
+    let hover_r = r;
     egui_plot::Plot::new(id_salt)
         .height(style.height)
-        .legend(egui_plot::Legend::default())
-        .x_axis_label("material (sorted by OURS vs REF MAD)")
+        .x_axis_label(format!("material (sorted by OURS vs {r} {what})"))
         .y_axis_label(if linear {
             format!("normalised {what}")
         } else {
-            format!("log10 normalised {what}")
+            format!("normalised {what} (log scale)")
+        })
+        .y_axis_formatter(move |mark, _range| {
+            if linear {
+                format!("{:.3}", mark.value)
+            } else {
+                log_tick_label(mark.value)
+            }
         })
         .x_axis_formatter(move |mark, _range| {
             let k = mark.value.round();
@@ -291,7 +340,7 @@ pub fn figure2_plot(
             let nums = c.values.as_ref()?;
             let f = |k: &str| nums.get(k).map_or("-".to_string(), |v| format!("{v:.4}"));
             Some(format!(
-                "{} {}\nOURS vs REF {}\nMEAS vs REF {}\nMEAS vs OURS {}",
+                "{} {}\nOURS vs {hover_r} {}\nMEAS vs {hover_r} {}\nMEAS vs OURS {}",
                 c.id,
                 c.name,
                 f("learned_reference"),
@@ -300,10 +349,18 @@ pub fn figure2_plot(
             ))
         })
         .show(ui, |plot| {
+            if let Some(t) = style.threshold {
+                plot.hline(
+                    egui_plot::HLine::new("failure threshold", y(t))
+                        .color(egui::Color32::from_rgb(255, 160, 40))
+                        .style(egui_plot::LineStyle::dashed_loose()),
+                );
+            }
             for (j, (_, name, colour)) in PAIRS.iter().enumerate() {
-                plot.line(egui_plot::Line::new(*name, series[j].clone()).color(*colour));
+                let name = pair_label(name, r);
+                plot.line(egui_plot::Line::new(name.clone(), series[j].clone()).color(*colour));
                 plot.points(
-                    egui_plot::Points::new(*name, series[j].clone())
+                    egui_plot::Points::new(name, series[j].clone())
                         .color(*colour)
                         .radius(3.0),
                 );
@@ -350,8 +407,12 @@ pub fn figure2_png(report: &Report) -> Vec<u8> {
     };
     render_ui_png(width, 720, |ui| {
         ui.heading(format!(
-            "Figure 2: {} ({} materials, REF = {}, OURS = {})",
-            report.set, n, report.fits.reference, report.fits.learned
+            "Figure 2: {} ({} materials, {} = {}, OURS = {})",
+            report.set,
+            n,
+            report.fits.reference_label(),
+            report.fits.reference,
+            report.fits.learned
         ));
         for rmse in [false, true] {
             figure2_plot(
@@ -359,6 +420,8 @@ pub fn figure2_png(report: &Report) -> Vec<u8> {
                 ("figure 2", rmse),
                 &columns(rmse),
                 Figure2Style {
+                    reference_label: report.fits.reference_label(),
+                    threshold: None,
                     rmse,
                     linear: false,
                     height: 300.0,
@@ -397,7 +460,8 @@ pub fn figure3_png(report: &Report, crops: &[Vec<egui::ColorImage>]) -> Vec<u8> 
                 .collect();
         }
         ui.heading(format!(
-            "Figure 3: MEAS / REF / OURS of {} ({n} materials)",
+            "Figure 3: MEAS / {} / OURS of {} ({n} materials)",
+            report.fits.reference_label(),
             report.set
         ));
         egui::Grid::new("figure 3")
@@ -440,12 +504,12 @@ fn crop(values: &[f32], w: usize, h: usize, exposure: f32) -> egui::ColorImage {
     egui::ColorImage::from_rgb([cw, ch], &rgb)
 }
 
-/// MEAS, REF and OURS crops (the centre 64 x 64 pixels) of a material under
+/// MEAS, REF (or PANT, GT: `reference_label`) and OURS crops (the centre 64 x 64 pixels) of a material under
 /// observation `observation`; fits missing or of another size are left out.
 #[must_use]
 pub fn crops(
     m: &Material,
-    reference: Option<&crate::model::SvbrdfMaps>,
+    (reference_label, reference): (&str, Option<&crate::model::SvbrdfMaps>),
     learned: Option<&crate::model::SvbrdfMaps>,
     observation: usize,
 ) -> Vec<(String, egui::ColorImage)> {
@@ -456,7 +520,7 @@ pub fn crops(
         let mut values = vec![0.0; w * h];
         image.values_into(m, &mut values);
         thumbs.push(("MEAS".to_string(), crop(&values, w, h, 0.0)));
-        for (title, maps) in [("REF", reference), ("OURS", learned)] {
+        for (title, maps) in [(reference_label, reference), ("OURS", learned)] {
             if let Some(maps) = maps.filter(|f| (f.width, f.height) == (w, h)) {
                 rerender::render_observation(maps, &m.xyz_mm, &image.geometry, &mut values);
                 thumbs.push((title.to_string(), crop(&values, w, h, 0.0)));
@@ -476,10 +540,15 @@ pub fn material_crops(
         Material::load(dir, LoadOptions::default(), &mut |_| true).map_err(|e| e.to_string())?;
     let fit = |name: &str| read_any_fit(&fit_path(dir, name)).ok();
     let (r, l) = (fit(&roles.reference), fit(&roles.learned));
-    Ok(crops(&m, r.as_ref(), l.as_ref(), observation)
-        .into_iter()
-        .map(|(_, img)| img)
-        .collect())
+    Ok(crops(
+        &m,
+        (roles.reference_label(), r.as_ref()),
+        l.as_ref(),
+        observation,
+    )
+    .into_iter()
+    .map(|(_, img)| img)
+    .collect())
 }
 
 /// Both figures of a report as files beside it (`REPORT.figure2.png`,
@@ -521,4 +590,20 @@ pub fn write_figures(
     )?
     .write_files(&[f2, f3])?;
     Ok(paths)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn log_ticks_are_powers_of_ten() {
+        assert_eq!(log_tick_label(-2.0), "10^-2");
+        assert_eq!(log_tick_label(0.0), "10^0");
+        assert_eq!(log_tick_label(1.0), "10^1");
+        assert_eq!(log_tick_label(-12.0), "10^-12");
+        assert_eq!(log_tick_label(-2.5), "");
+        assert_eq!(log_tick_label(f64::NAN), "");
+        assert_eq!(pair_label("OURS vs REF", "PANT"), "OURS vs PANT");
+    }
 }

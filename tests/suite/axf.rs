@@ -303,7 +303,7 @@ fn axf_fits_are_listed_and_evaluated_like_maps_folders() {
     assert_eq!(fits, ["ground-truth", "mat0001_svfresnel.axf", "other.axf"]);
     assert_eq!(
         svbrdf_inspector::ui::app::fit_title("mat0001_svfresnel.axf"),
-        "REF (AxF)"
+        "PANT"
     );
     let roles = FitRoles {
         reference: "mat0001_svfresnel.axf".into(),

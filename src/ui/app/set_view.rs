@@ -354,6 +354,8 @@ impl InspectorApp {
             "figure 2",
             &columns,
             crate::figures::Figure2Style {
+                reference_label: crate::eval::role_label(&self.set.reference_role),
+                threshold: Some(self.set.threshold),
                 rmse,
                 linear: self.set.linear,
                 height: 220.0,

@@ -26,7 +26,7 @@ pub fn fit_title(name: &str) -> String {
         "learned" => "OURS".into(),
         crate::learned::NETWORK_FIT => "OURS (network)".into(),
         "ground-truth" => "GT".into(),
-        other if other.ends_with("_svfresnel.axf") => "REF (AxF)".into(),
+        other if other.ends_with("_svfresnel.axf") => "PANT".into(),
         other => other.into(),
     }
 }

@@ -60,7 +60,12 @@ pub(super) fn evaluate(
         }
         _ => None,
     };
-    let thumbs = crate::figures::crops(&m, reference.as_ref(), learned.as_ref(), observation);
+    let thumbs = crate::figures::crops(
+        &m,
+        (roles.reference_label(), reference.as_ref()),
+        learned.as_ref(),
+        observation,
+    );
     Ok(SetResult {
         report,
         ranking,
