@@ -9,178 +9,13 @@ use crate::io::error::{FormatError, Result};
 use crate::io::fits::{fit_path, read_any_fit};
 use crate::io::ubofab::{LoadOptions, Material};
 use crate::rerender;
-use std::collections::HashMap;
 use std::path::Path;
 
-/// An RGBA8 canvas.
-struct Canvas {
-    w: usize,
-    h: usize,
-    px: Vec<[f32; 4]>,
-}
+mod render;
+mod svg;
 
-fn sample(t: &egui::ColorImage, uv: egui::Pos2) -> [f32; 4] {
-    let (w, h) = (t.size[0], t.size[1]);
-    let x = ((uv.x * w as f32) as isize).clamp(0, w as isize - 1) as usize;
-    let y = ((uv.y * h as f32) as isize).clamp(0, h as isize - 1) as usize;
-    let c = t.pixels[y * w + x];
-    [
-        f32::from(c.r()) / 255.0,
-        f32::from(c.g()) / 255.0,
-        f32::from(c.b()) / 255.0,
-        f32::from(c.a()) / 255.0,
-    ]
-}
-
-impl Canvas {
-    fn new(w: usize, h: usize, background: egui::Color32) -> Self {
-        let b = [
-            f32::from(background.r()) / 255.0,
-            f32::from(background.g()) / 255.0,
-            f32::from(background.b()) / 255.0,
-            1.0,
-        ];
-        Self {
-            w,
-            h,
-            px: vec![b; w * h],
-        }
-    }
-
-    /// Rasterises one mesh (pixel coordinates) within `clip`.
-    fn mesh(&mut self, mesh: &egui::Mesh, texture: Option<&egui::ColorImage>, clip: egui::Rect) {
-        let x_lo = clip.min.x.max(0.0) as usize;
-        let y_lo = clip.min.y.max(0.0) as usize;
-        let x_hi = (clip.max.x.ceil() as usize).min(self.w);
-        let y_hi = (clip.max.y.ceil() as usize).min(self.h);
-        for tri in mesh.indices.chunks_exact(3) {
-            let v = [
-                &mesh.vertices[tri[0] as usize],
-                &mesh.vertices[tri[1] as usize],
-                &mesh.vertices[tri[2] as usize],
-            ];
-            let (p0, p1, p2) = (v[0].pos, v[1].pos, v[2].pos);
-            let area = (p1.x - p0.x) * (p2.y - p0.y) - (p2.x - p0.x) * (p1.y - p0.y);
-            if area.abs() < 1e-12 {
-                continue;
-            }
-            let minx = (p0.x.min(p1.x).min(p2.x).floor().max(0.0) as usize).max(x_lo);
-            let maxx = (p0.x.max(p1.x).max(p2.x).ceil() as usize).min(x_hi);
-            let miny = (p0.y.min(p1.y).min(p2.y).floor().max(0.0) as usize).max(y_lo);
-            let maxy = (p0.y.max(p1.y).max(p2.y).ceil() as usize).min(y_hi);
-            for y in miny..maxy {
-                for x in minx..maxx {
-                    let (px, py) = (x as f32 + 0.5, y as f32 + 0.5);
-                    let w0 = ((p1.x - px) * (p2.y - py) - (p2.x - px) * (p1.y - py)) / area;
-                    let w1 = ((p2.x - px) * (p0.y - py) - (p0.x - px) * (p2.y - py)) / area;
-                    let w2 = 1.0 - w0 - w1;
-                    if w0 < -1e-4 || w1 < -1e-4 || w2 < -1e-4 {
-                        continue;
-                    }
-                    let mut c = [0.0f32; 4];
-                    for (k, vert) in v.iter().enumerate() {
-                        let wk = [w0, w1, w2][k];
-                        let col = vert.color;
-                        c[0] += wk * f32::from(col.r()) / 255.0;
-                        c[1] += wk * f32::from(col.g()) / 255.0;
-                        c[2] += wk * f32::from(col.b()) / 255.0;
-                        c[3] += wk * f32::from(col.a()) / 255.0;
-                    }
-                    if let Some(t) = texture {
-                        let uv = egui::pos2(
-                            w0 * v[0].uv.x + w1 * v[1].uv.x + w2 * v[2].uv.x,
-                            w0 * v[0].uv.y + w1 * v[1].uv.y + w2 * v[2].uv.y,
-                        );
-                        let s = sample(t, uv);
-                        for j in 0..4 {
-                            c[j] *= s[j];
-                        }
-                    }
-                    // Premultiplied alpha over.
-                    let d = &mut self.px[y * self.w + x];
-                    for j in 0..3 {
-                        d[j] = c[j] + d[j] * (1.0 - c[3]);
-                    }
-                }
-            }
-        }
-    }
-
-    fn png(&self) -> Vec<u8> {
-        let mut rgb = Vec::with_capacity(self.w * self.h * 3);
-        for p in &self.px {
-            rgb.extend(
-                p[..3]
-                    .iter()
-                    .map(|c| (c.clamp(0.0, 1.0) * 255.0 + 0.5) as u8),
-            );
-        }
-        crate::io::output::png_bytes(self.w, self.h, &rgb)
-    }
-}
-
-/// Lays out `build` in a `width` x `height` point window (dark theme, 1 pixel
-/// per point) and rasterises it to PNG bytes.
-#[must_use]
-pub fn render_ui_png(width: u32, height: u32, mut build: impl FnMut(&mut egui::Ui)) -> Vec<u8> {
-    let ctx = egui::Context::default();
-    // Figures for papers: the light theme.
-    ctx.set_visuals(egui::Visuals::light());
-    let input = || egui::RawInput {
-        screen_rect: Some(egui::Rect::from_min_size(
-            egui::Pos2::ZERO,
-            egui::vec2(width as f32, height as f32),
-        )),
-        ..Default::default()
-    };
-    let mut textures: HashMap<egui::TextureId, egui::ColorImage> = HashMap::new();
-    let mut last = None;
-    // A few passes: layout settles (plots size themselves on the second).
-    for _ in 0..3 {
-        let mut out = ctx.run_ui(input(), |ui| {
-            egui::CentralPanel::default().show(ui, |ui| build(ui));
-        });
-        for (id, deltas) in &out.textures_delta.set {
-            for delta in deltas {
-                let egui::ImageData::Color(img) = &delta.image;
-                match delta.pos {
-                    None => {
-                        textures.insert(*id, (**img).clone());
-                    }
-                    Some([x0, y0]) => {
-                        if let Some(t) = textures.get_mut(id) {
-                            for y in 0..img.size[1] {
-                                for x in 0..img.size[0] {
-                                    let (tx, ty) = (x0 + x, y0 + y);
-                                    if tx < t.size[0] && ty < t.size[1] {
-                                        t.pixels[ty * t.size[0] + tx] =
-                                            img.pixels[y * img.size[0] + x];
-                                    }
-                                }
-                            }
-                        }
-                    }
-                }
-            }
-        }
-        // Applied above (the textures live in `textures`).
-        out.textures_delta.clear();
-        last = Some(out);
-    }
-    let out = last.expect("three passes ran");
-    let prims = ctx.tessellate(out.shapes, 1.0);
-    let mut canvas = Canvas::new(
-        width as usize,
-        height as usize,
-        egui::Visuals::dark().panel_fill,
-    );
-    for p in prims {
-        if let egui::epaint::Primitive::Mesh(mesh) = &p.primitive {
-            canvas.mesh(mesh, textures.get(&mesh.texture_id), p.clip_rect);
-        }
-    }
-    canvas.png()
-}
+pub use render::render_ui_png;
+pub use svg::render_ui_svg;
 
 /// Figure 2's curves: report key, label, colour (the window's figure uses them
 /// too).
@@ -299,10 +134,16 @@ pub fn figure2_plot(
             ui.colored_label(egui::Color32::from_rgb(230, 60, 60), "red diamond: flagged");
         }
         if columns.iter().any(|c| c.suspected) {
-            ui.colored_label(egui::Color32::from_rgb(255, 160, 40), "orange ring: likely failure");
+            ui.colored_label(
+                egui::Color32::from_rgb(255, 160, 40),
+                "orange ring: likely failure",
+            );
         }
         if style.threshold.is_some() {
-            ui.colored_label(egui::Color32::from_rgb(255, 160, 40), "- - failure threshold");
+            ui.colored_label(
+                egui::Color32::from_rgb(255, 160, 40),
+                "- - failure threshold",
+            );
         }
     });
     let hover_r = r;
@@ -386,10 +227,49 @@ pub fn figure2_plot(
         })
 }
 
-/// Figure 2 of a report as a PNG: MAD (top) and RMSE (bottom) per material in
-/// the report's order, drawn by [`figure2_plot`] as in the window.
+/// The file formats of the figures.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FigureFormat {
+    /// A raster image.
+    Png,
+    /// A vector image whose text stays text.
+    Svg,
+}
+
+impl FigureFormat {
+    /// Both, in the order `eval` writes them.
+    pub const ALL: [Self; 2] = [Self::Png, Self::Svg];
+
+    /// The file extension.
+    #[must_use]
+    pub fn extension(self) -> &'static str {
+        match self {
+            Self::Png => "png",
+            Self::Svg => "svg",
+        }
+    }
+
+    /// Lays out `build` in a `width` x `height` page and writes it.
+    #[must_use]
+    pub fn render(self, width: u32, height: u32, build: impl FnMut(&mut egui::Ui)) -> Vec<u8> {
+        match self {
+            Self::Png => render_ui_png(width, height, build),
+            Self::Svg => render_ui_svg(width, height, build),
+        }
+    }
+}
+
+/// Figure 2 of a report as a PNG (see [`figure2`]).
 #[must_use]
 pub fn figure2_png(report: &Report) -> Vec<u8> {
+    figure2(report, FigureFormat::Png)
+}
+
+/// Figure 2 of a report: MAD (top) and RMSE (bottom) per material in the
+/// report's order, drawn by [`figure2_plot`] as in the window, in the light
+/// theme.
+#[must_use]
+pub fn figure2(report: &Report, format: FigureFormat) -> Vec<u8> {
     let n = report.materials.len();
     let width = (220 + 60 * n).clamp(700, 2400) as u32;
     let columns = |rmse: bool| -> Vec<Figure2Column> {
@@ -405,7 +285,7 @@ pub fn figure2_png(report: &Report) -> Vec<u8> {
             })
             .collect()
     };
-    render_ui_png(width, 720, |ui| {
+    format.render(width, 720, |ui| {
         ui.heading(format!(
             "Figure 2: {} ({} materials, {} = {}, OURS = {})",
             report.set,
@@ -431,16 +311,22 @@ pub fn figure2_png(report: &Report) -> Vec<u8> {
     })
 }
 
+/// Figure 3 as a PNG (see [`figure3`]).
+#[must_use]
+pub fn figure3_png(report: &Report, crops: &[Vec<egui::ColorImage>]) -> Vec<u8> {
+    figure3(report, crops, FigureFormat::Png)
+}
+
 /// Figure 3: MEAS / REF / OURS crops (`crops[k]`, in the report's order) of
 /// every material, with its name.
 #[must_use]
-pub fn figure3_png(report: &Report, crops: &[Vec<egui::ColorImage>]) -> Vec<u8> {
+pub fn figure3(report: &Report, crops: &[Vec<egui::ColorImage>], format: FigureFormat) -> Vec<u8> {
     let n = report.materials.len();
     let cols = 4usize;
     let rows = n.div_ceil(cols).max(1);
     let height = (60 + rows * 110) as u32;
     let mut textures: Vec<Vec<egui::TextureHandle>> = Vec::new();
-    render_ui_png(4 * 260, height, |ui| {
+    format.render(4 * 260, height, |ui| {
         if textures.is_empty() {
             textures = crops
                 .iter()
@@ -551,18 +437,14 @@ pub fn material_crops(
     .collect())
 }
 
-/// Both figures of a report as files beside it (`REPORT.figure2.png`,
-/// `REPORT.figure3.png`); Figure 3's crops at observation `observation`
-/// (centre 64 x 64 pixels of each material).
+/// Figures 2 and 3 of a report as files beside `report_path` (same stem):
+/// `.figure2.png`, `.figure2.svg`, `.figure3.png`, `.figure3.svg`.
 pub fn figure_files(
     report: &Report,
     report_path: &Path,
     observation: usize,
-) -> Result<[(std::path::PathBuf, Vec<u8>); 2]> {
+) -> Result<Vec<(std::path::PathBuf, Vec<u8>)>> {
     let stem = report_path.with_extension("");
-    let p2 = stem.with_extension("figure2.png");
-    let p3 = stem.with_extension("figure3.png");
-    let f2 = figure2_png(report);
     let set = Path::new(&report.set);
     let mut crops = Vec::with_capacity(report.materials.len());
     for m in &report.materials {
@@ -571,24 +453,39 @@ pub fn figure_files(
                 .map_err(|e| FormatError::invalid(set.join(&m.name), e))?,
         );
     }
-    Ok([(p2, f2), (p3, figure3_png(report, &crops))])
+    let mut out = Vec::with_capacity(4);
+    for f in FigureFormat::ALL {
+        let ext = f.extension();
+        out.push((
+            stem.with_extension(format!("figure2.{ext}")),
+            figure2(report, f),
+        ));
+    }
+    for f in FigureFormat::ALL {
+        let ext = f.extension();
+        out.push((
+            stem.with_extension(format!("figure3.{ext}")),
+            figure3(report, &crops, f),
+        ));
+    }
+    Ok(out)
 }
 
-/// Writes both figures beside a report (see [`figure_files`]) by the output
-/// rules, as a replacement of our own earlier figures.
+/// Writes the figures beside a report (see [`figure_files`]) by the output
+/// rules, as a replacement of our own earlier figures. Returns their paths.
 pub fn write_figures(
     report: &Report,
     report_path: &Path,
     observation: usize,
-) -> Result<[std::path::PathBuf; 2]> {
-    let [f2, f3] = figure_files(report, report_path, observation)?;
-    let paths = [f2.0.clone(), f3.0.clone()];
+) -> Result<Vec<std::path::PathBuf>> {
+    let files = figure_files(report, report_path, observation)?;
+    let paths = files.iter().map(|f| f.0.clone()).collect();
     crate::io::output::prepare(
-        &f2.0,
+        &files[0].0,
         crate::io::output::OutputKind::Report,
         &crate::io::output::OutputOptions::replace_own(),
     )?
-    .write_files(&[f2, f3])?;
+    .write_files(&files)?;
     Ok(paths)
 }
 

@@ -42,14 +42,21 @@ fn maps_bytes(fit: &Path) -> Vec<(PathBuf, Vec<u8>)> {
 
 /// The report files `eval` writes beside `report`, with their bytes.
 fn report_bytes(report: &Path) -> Vec<(String, Vec<u8>)> {
-    ["json", "csv", "figure2.png", "figure3.png"]
-        .iter()
-        .map(|ext| {
-            let p = report.with_extension(ext);
-            let bytes = std::fs::read(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
-            ((*ext).to_string(), bytes)
-        })
-        .collect()
+    [
+        "json",
+        "csv",
+        "figure2.png",
+        "figure2.svg",
+        "figure3.png",
+        "figure3.svg",
+    ]
+    .iter()
+    .map(|ext| {
+        let p = report.with_extension(ext);
+        let bytes = std::fs::read(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+        ((*ext).to_string(), bytes)
+    })
+    .collect()
 }
 
 #[test]

@@ -430,7 +430,13 @@ fn eval_exits_2_when_a_fit_cannot_be_read_and_writes_whole_reports() {
         s(&report),
     ]);
     assert_eq!(code, 0, "{text}");
-    for f in ["report.csv", "report.figure2.png", "report.figure3.png"] {
+    for f in [
+        "report.csv",
+        "report.figure2.png",
+        "report.figure2.svg",
+        "report.figure3.png",
+        "report.figure3.svg",
+    ] {
         assert!(set.parent().unwrap().join(f).is_file(), "{f}");
     }
     // A damaged learned fit: the report is written, with the problem, and the

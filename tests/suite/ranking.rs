@@ -59,7 +59,7 @@ fn the_spoilt_material_and_its_quadrant_come_first() {
 }
 
 #[test]
-fn eval_writes_figures_2_and_3_as_png() {
+fn eval_writes_figures_2_and_3_as_png_and_svg() {
     use svbrdf_inspector::eval::{FitRoles, evaluate_set};
     let t = TempDir::new("figures");
     simulate(t.path(), 3, 16, 5, 0.01, false);
@@ -69,7 +69,51 @@ fn eval_writes_figures_2_and_3_as_png() {
     };
     let report = evaluate_set(t.path(), &roles, &|_, _, _| true).unwrap();
     let out = t.path().join("report.json");
-    let [f2, f3] = svbrdf_inspector::figures::write_figures(&report, &out, 10).unwrap();
+    let files = svbrdf_inspector::figures::write_figures(&report, &out, 10).unwrap();
+    let name = |p: &std::path::PathBuf| p.file_name().unwrap().to_string_lossy().into_owned();
+    let names: Vec<String> = files.iter().map(name).collect();
+    assert_eq!(
+        names,
+        [
+            "report.figure2.png",
+            "report.figure2.svg",
+            "report.figure3.png",
+            "report.figure3.svg"
+        ]
+    );
+    // The SVGs are XML whose text stays text: every material's name is there.
+    for svg in [&files[1], &files[3]] {
+        let text = std::fs::read_to_string(svg).unwrap();
+        let doc = roxmltree::Document::parse(&text)
+            .unwrap_or_else(|e| panic!("{}: not valid XML: {e}", svg.display()));
+        assert_eq!(doc.root_element().tag_name().name(), "svg");
+        let texts: Vec<&str> = doc
+            .descendants()
+            .filter(|n| n.has_tag_name("text"))
+            .filter_map(|n| n.text())
+            .collect();
+        for m in &report.materials {
+            assert!(
+                texts.iter().any(|t| t.contains(&m.name)),
+                "{}: no text names {}",
+                svg.display(),
+                m.name
+            );
+        }
+    }
+    let f2_text = std::fs::read_to_string(&files[1]).unwrap();
+    let doc = roxmltree::Document::parse(&f2_text).unwrap();
+    let ticks: Vec<&str> = doc
+        .descendants()
+        .filter(|n| n.has_tag_name("text"))
+        .filter_map(|n| n.text().map(str::trim))
+        .filter(|t| t.starts_with("10^"))
+        .collect();
+    assert!(
+        ticks.len() >= 2 && ticks.iter().all(|t| t[3..].parse::<i32>().is_ok()),
+        "Figure 2's log axis is labelled in powers of ten: {ticks:?}"
+    );
+    let (f2, f3) = (files[0].clone(), files[2].clone());
     for (p, min_w) in [(&f2, 700), (&f3, 1000)] {
         let img = image::open(p).unwrap().to_rgb8();
         assert!(img.width() >= min_w, "{}", p.display());

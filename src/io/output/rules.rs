@@ -132,6 +132,12 @@ pub(super) fn our_report(path: &Path) -> Option<String> {
     })
 }
 
+/// An SVG figure of ours: the root element carries our producer mark.
+pub(super) fn our_svg(path: &Path) -> bool {
+    let head = String::from_utf8_lossy(&head(path, 4096)).into_owned();
+    head.trim_start().starts_with("<svg") && head.contains(&format!("data-producer=\"{MARKER}\""))
+}
+
 pub(super) fn our_png(path: &Path) -> bool {
     // Our encoder writes the tEXt chunk right after IHDR.
     let bytes = head(path, 4096);
@@ -200,6 +206,7 @@ pub fn ours(path: &Path, kind: OutputKind) -> Option<String> {
             Some("json") => our_report(path),
             Some("csv") => our_csv(path).then(|| "a report table written by this program".into()),
             Some("png") => our_png(path).then(|| "a figure written by this program".into()),
+            Some("svg") => our_svg(path).then(|| "a figure written by this program".into()),
             _ => None,
         },
         OutputKind::Image if meta.is_file() => match ext.as_deref() {
