@@ -608,3 +608,50 @@ fn fits_a_batch_job_writes_show_as_they_land() {
             .all(|m| m.fits.iter().any(|f| f == "reference"))
     );
 }
+
+/// Issue 18: "Export figures" writes Figures 2 and 3 of the set view as SVG
+/// (valid XML naming every material) and PNG into the set folder.
+#[test]
+fn the_set_view_exports_both_figures_as_svg_and_png() {
+    let t = TempDir::new("ui-export");
+    simulate(t.path(), 3, 16, 21, 0.01, false);
+    let mut h = harness(vec![t.path().to_path_buf()]);
+    wait_until(&mut h, "the first material", |a| {
+        a.loaded.is_some() && !a.busy()
+    });
+    h.get_by_label("Test set").click();
+    wait_until(&mut h, "the set's numbers", |a| {
+        a.set_complete() && !a.busy()
+    });
+    h.get_by_label("Export figures").click();
+    wait_until(&mut h, "the export", |a| {
+        a.set
+            .message
+            .as_deref()
+            .is_some_and(|m| m.starts_with("Wrote"))
+    });
+    for f in ["figure2.png", "figure3.png"] {
+        image::open(t.path().join(f)).unwrap();
+    }
+    for f in ["figure2.svg", "figure3.svg"] {
+        let text = std::fs::read_to_string(t.path().join(f)).unwrap();
+        let doc = roxmltree::Document::parse(&text).unwrap();
+        for id in ["mat0001", "mat0002", "mat0003"] {
+            assert!(
+                doc.descendants()
+                    .filter(|n| n.has_tag_name("text"))
+                    .any(|n| n.text().is_some_and(|s| s.contains(id))),
+                "{f} does not name {id}"
+            );
+        }
+    }
+    // A second export replaces our own files.
+    h.get_by_label("Export figures").click();
+    h.run_steps(2);
+    wait_until(&mut h, "the second export", |a| {
+        a.set
+            .message
+            .as_deref()
+            .is_some_and(|m| m.starts_with("Wrote"))
+    });
+}

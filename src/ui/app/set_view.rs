@@ -77,6 +77,8 @@ pub struct SetState {
     pub triage_dir: Option<PathBuf>,
     /// The last triage or export problem (or success) message.
     pub message: Option<String>,
+    /// Figures 2 and 3 being written (the files, once written).
+    export_job: Option<Job<Vec<PathBuf>>>,
 }
 
 impl SetState {
@@ -314,6 +316,15 @@ impl InspectorApp {
             self.set.learned_role = learned;
             if ui.button("Export CSV").on_hover_text("Writes triage.csv beside triage.json: the numbers, the scores, the flags and the notes").clicked() {
                 self.export_csv();
+            }
+            let exporting = self.set.export_job.is_some();
+            if ui
+                .add_enabled(!exporting, egui::Button::new("Export figures"))
+                .on_hover_text("Writes Figures 2 and 3 as SVG (text stays text) and PNG into the set folder, in the light theme of eval's files")
+                .clicked()
+            {
+                let ctx = ui.ctx().clone();
+                self.export_figures(&ctx);
             }
         });
     }

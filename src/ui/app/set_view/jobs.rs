@@ -125,6 +125,7 @@ impl InspectorApp {
     }
 
     pub(in crate::ui::app) fn poll_set(&mut self, ctx: &egui::Context) {
+        self.poll_export();
         if let Some(rx) = &self.set.rx {
             while let Ok((k, mut r)) = rx.try_recv() {
                 if k >= self.set.results.len() {

@@ -180,4 +180,96 @@ impl InspectorApp {
             Err(e) => format!("Could not export: {e}"),
         });
     }
+
+    /// The set's report as the table orders it (the evaluated materials).
+    fn set_report(
+        &self,
+        dir: &std::path::Path,
+    ) -> (crate::eval::Report, Vec<Vec<egui::ColorImage>>) {
+        let order = self.set_order();
+        let done: Vec<&super::SetResult> = order
+            .iter()
+            .filter_map(|&k| self.set.results.get(k).and_then(Option::as_ref))
+            .collect();
+        let report = crate::eval::Report {
+            format: crate::eval::REPORT_FORMAT.into(),
+            version: crate::eval::REPORT_VERSION,
+            set: dir.display().to_string(),
+            fits: crate::eval::FitRoles {
+                reference: self.set.reference_role.clone(),
+                learned: self.set.learned_role().to_string(),
+            },
+            materials: done.iter().map(|r| r.report.clone()).collect(),
+        };
+        let crops = done
+            .iter()
+            .map(|r| r.thumbs.iter().map(|(_, img)| img.clone()).collect())
+            .collect();
+        (report, crops)
+    }
+
+    /// Writes Figures 2 and 3 (SVG and PNG) into the set folder on a worker
+    /// thread, by the output rules (an earlier export of ours is replaced,
+    /// anyone else's file never).
+    pub(in crate::ui::app) fn export_figures(&mut self, ctx: &egui::Context) {
+        use crate::figures::{FigureFormat, figure2, figure3};
+        let Some(dir) = self.set.triage_dir.clone() else {
+            self.set.message = Some("Export needs a single test-set folder.".into());
+            return;
+        };
+        let (report, crops) = self.set_report(&dir);
+        if report.materials.is_empty() {
+            self.set.message = Some("Nothing to export yet: no material is evaluated.".into());
+            return;
+        }
+        self.set.message = None;
+        self.set.export_job = Some(Job::spawn(
+            ctx,
+            "figure-export",
+            "Exporting Figures 2 and 3",
+            self.generation_of_list,
+            move |h| {
+                let mut files = Vec::new();
+                for f in FigureFormat::ALL {
+                    let ext = f.extension();
+                    h.progress(files.len() as f32 / 4.0, format!("Figure 2 ({ext})"));
+                    files.push((dir.join(format!("figure2.{ext}")), figure2(&report, f)));
+                    h.progress(files.len() as f32 / 4.0, format!("Figure 3 ({ext})"));
+                    files.push((
+                        dir.join(format!("figure3.{ext}")),
+                        figure3(&report, &crops, f),
+                    ));
+                }
+                let paths: Vec<PathBuf> = files.iter().map(|f| f.0.clone()).collect();
+                crate::io::output::prepare(
+                    &paths[0],
+                    crate::io::output::OutputKind::Report,
+                    &crate::io::output::OutputOptions::replace_own(),
+                )
+                .and_then(|p| p.write_files(&files))
+                .map_err(|e| e.to_string())?;
+                Ok(paths)
+            },
+        ));
+    }
+
+    /// Takes the export's result once it is done.
+    pub(in crate::ui::app) fn poll_export(&mut self) {
+        if let Some(j) = &mut self.set.export_job
+            && let Some(r) = j.poll()
+        {
+            self.set.export_job = None;
+            self.set.message = Some(match r {
+                Ok(paths) => format!(
+                    "Wrote {}",
+                    paths
+                        .iter()
+                        .map(|p| p.display().to_string())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ),
+                Err(e) => format!("Could not export the figures: {e}"),
+            });
+        }
+    }
 }
