@@ -655,3 +655,47 @@ fn the_set_view_exports_both_figures_as_svg_and_png() {
             .is_some_and(|m| m.starts_with("Wrote"))
     });
 }
+
+/// Issue 18: at 1280 x 800 the test-set view shows every column of its table
+/// (flag, note and the buttons included) inside the window: no widget lies
+/// outside it.
+#[test]
+fn the_test_set_view_fits_a_1280_by_800_window() {
+    use egui_kittest::kittest::NodeT;
+    let t = set_with_a_spoilt_learned_fit("ui-fit");
+    let paths = vec![t.path().to_path_buf()];
+    let mut h = Harness::builder()
+        .with_size(egui::vec2(1280.0, 800.0))
+        .wgpu()
+        .build_eframe(move |cc| InspectorApp::new(&cc.egui_ctx, paths));
+    wait_until(&mut h, "the first material", |a| {
+        a.loaded.is_some() && !a.busy()
+    });
+    h.get_by_label("Test set").click();
+    wait_until(&mut h, "the set's numbers", |a| {
+        a.set_complete() && !a.busy()
+    });
+    let window = egui::Rect::from_min_size(egui::Pos2::ZERO, egui::vec2(1280.0, 800.0));
+    let outside: Vec<String> = h
+        .root()
+        .children_recursive()
+        .filter_map(|n| {
+            let b = n.accesskit_node().bounding_box()?;
+            let r = egui::Rect::from_min_max(
+                egui::pos2(b.x0 as f32, b.y0 as f32),
+                egui::pos2(b.x1 as f32, b.y1 as f32),
+            );
+            (r.is_positive() && !window.expand(1.0).contains_rect(r)).then(|| {
+                format!(
+                    "{:?} {:?} at {r:?}",
+                    n.accesskit_node().role(),
+                    n.accesskit_node().label()
+                )
+            })
+        })
+        .collect();
+    assert!(outside.is_empty(), "outside the window: {outside:#?}");
+    for label in ["flag", "note", "Worst region"] {
+        assert!(h.query_all_by_label(label).next().is_some(), "{label}");
+    }
+}

@@ -277,20 +277,21 @@ impl InspectorApp {
             ui.selectable_value(&mut self.set.rmse, true, "RMSE");
             ui.checkbox(&mut self.set.linear, "linear axis");
             ui.separator();
-            ui.add(
-                egui::Slider::new(&mut self.set.threshold, 0.001..=0.5)
-                    .logarithmic(true)
-                    .text("likely failure above (worst-region score)"),
-            );
-            ui.separator();
+            // Labels apart from their sliders (a slider and its value do not
+            // wrap), in two rows that fit a 1280 px window.
+            ui.label("likely failure above (worst-region score)");
+            ui.add(egui::Slider::new(&mut self.set.threshold, 0.001..=0.5).logarithmic(true));
+        });
+        ui.horizontal_wrapped(|ui| {
             let count = self
                 .loaded
                 .as_ref()
                 .map_or(688, |l| l.material.pan.images() + l.material.poly.images());
-            ui.add(
-                egui::Slider::new(&mut self.set.observation, 0..=count.saturating_sub(1))
-                    .text("overview observation"),
-            );
+            ui.label("overview observation");
+            ui.add(egui::Slider::new(
+                &mut self.set.observation,
+                0..=count.saturating_sub(1),
+            ));
             ui.separator();
             ui.label("REF role");
             egui::ComboBox::from_id_salt("reference role")

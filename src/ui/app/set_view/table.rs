@@ -34,123 +34,173 @@ impl InspectorApp {
         let mut open: Option<(usize, Option<PixelRect>)> = None;
         let mut flag_changes: Vec<(String, Flag)> = Vec::new();
         let mut notes_changed = false;
-        egui::ScrollArea::both().id_salt("set table").show(ui, |ui| {
-            egui::Grid::new("set grid").striped(true).spacing([10.0, 6.0]).show(ui, |ui| {
-                for h in ["#", "material", "OURS vs REF", "MEAS vs REF", "MEAS vs OURS", "worst region", "MEAS / REF / OURS", "heat", "flag", "note", ""] {
-                    ui.strong(h);
+        let r_label = crate::eval::role_label(&self.set.reference_role);
+        let headers = [
+            "#".to_string(),
+            "material".into(),
+            format!("OURS vs {r_label}"),
+            format!("MEAS vs {r_label}"),
+            "MEAS vs OURS".into(),
+            "worst region".into(),
+            format!("MEAS / {r_label} / OURS"),
+            "heat".into(),
+            "flag".into(),
+            "note".into(),
+            String::new(),
+        ];
+        // Widths that fit the central panel of a 1280 x 800 window; every
+        // column resizes (drag its edge), text columns clip with the whole
+        // text on hover.
+        egui_extras::TableBuilder::new(ui)
+            .id_salt("set table")
+            .striped(true)
+            .resizable(true)
+            .cell_layout(egui::Layout::left_to_right(egui::Align::Center))
+            .column(egui_extras::Column::exact(26.0))
+            .column(egui_extras::Column::initial(96.0).at_least(60.0).clip(true))
+            .columns(egui_extras::Column::initial(60.0).at_least(44.0).clip(true), 3)
+            .column(egui_extras::Column::initial(96.0).at_least(60.0).clip(true))
+            .column(egui_extras::Column::initial(150.0).at_least(60.0).clip(true))
+            .column(egui_extras::Column::initial(48.0).at_least(30.0).clip(true))
+            .column(egui_extras::Column::initial(90.0).at_least(60.0).clip(true))
+            .column(egui_extras::Column::initial(86.0).at_least(40.0).clip(true))
+            .column(egui_extras::Column::remainder().at_least(80.0).clip(true))
+            .header(20.0, |mut header| {
+                for h in &headers {
+                    header.col(|ui| {
+                        ui.strong(h);
+                    });
                 }
-                ui.end_row();
+            })
+            .body(|mut body| {
                 for (pos, &k) in order.iter().enumerate() {
-                    let m = &self.materials[k];
-                    ui.label(format!("{}", pos + 1));
-                    ui.label(format!("{}  {}", m.id, m.name));
-                    let Some(r) = self.set.results.get(k).and_then(Option::as_ref) else {
-                        ui.spinner();
-                        ui.end_row();
-                        continue;
-                    };
-                    let nums = if self.set.rmse { &r.report.rmse } else { &r.report.mad };
-                    for key in ["learned_reference", "measured_reference", "measured_learned"] {
-                        ui.label(nums.get(key).map_or("-".to_string(), |v| format!("{v:.4}")));
-                    }
-                    let entry = self.set.triage.get(&m.id);
-                    let suggested = r.ranking.as_ref().is_some_and(|rk| rk.score() > self.set.threshold);
-                    match r.ranking.as_ref().and_then(|rk| rk.regions.first()) {
-                        Some(reg) => {
-                            let text = format!(
-                                "{:.4} at cell {:?}{}",
-                                reg.score,
-                                reg.cell,
-                                if suggested { "  likely failure" } else { "" }
-                            );
-                            let label = if suggested {
-                                ui.colored_label(egui::Color32::from_rgb(255, 160, 40), text)
-                            } else {
-                                ui.label(text)
-                            };
-                            let worst: Vec<String> = r
-                                .ranking
-                                .iter()
-                                .flat_map(|rk| rk.regions.iter().take(3))
-                                .map(|g| {
-                                    format!(
-                                        "cell {:?} (px {}..{} x {}..{}): score {:.4} = departure {:.4} + miss {:.4}; ln sigma {:.3}, normal {:.2}°, a_d {:.4}, alpha {:.1}°",
-                                        g.cell, g.rect.0, g.rect.2, g.rect.1, g.rect.3, g.score, g.departure, g.miss, g.log_sigma, g.normal_deg, g.diffuse, g.alpha_deg
-                                    )
-                                })
-                                .collect();
-                            label.on_hover_text(format!("The worst regions:\n{}", worst.join("\n")));
-                        }
-                        None => {
-                            ui.label("needs REF and OURS");
-                        }
-                    }
-                    let frame_colour = match entry.flag {
-                        Flag::Failure => egui::Color32::from_rgb(230, 60, 60),
-                        Flag::NeedsALook => egui::Color32::from_rgb(255, 160, 40),
-                        Flag::Ok => egui::Color32::from_rgb(80, 180, 90),
-                        Flag::Unchecked => egui::Color32::TRANSPARENT,
-                    };
-                    let textures = self.set.textures.get(k).and_then(Option::as_ref);
-                    let thumbs = egui::Frame::new()
-                        .stroke(egui::Stroke::new(2.0, frame_colour))
-                        .inner_margin(2.0)
-                        .show(ui, |ui| {
-                            ui.horizontal(|ui| {
-                                if let Some((thumbs, _)) = textures {
-                                    for (title, t) in thumbs {
-                                        ui.image((t.id(), egui::vec2(44.0, 44.0))).on_hover_text(title);
-                                    }
-                                }
+                    body.row(54.0, |mut row| {
+                        let m = &self.materials[k];
+                        row.col(|ui| {
+                            ui.label(format!("{}", pos + 1));
+                        });
+                        row.col(|ui| {
+                            ui.label(format!("{}  {}", m.id, m.name))
+                                .on_hover_text(format!("{}  {}", m.id, m.name));
+                        });
+                        let Some(r) = self.set.results.get(k).and_then(Option::as_ref) else {
+                            row.col(|ui| {
+                                ui.spinner();
                             });
-                        })
-                        .response
-                        .interact(egui::Sense::click());
-                    if thumbs.clicked() {
-                        open = Some((k, None));
-                    }
-                    match textures.and_then(|t| t.1.as_ref()) {
-                        Some(heat) => {
-                            ui.image((heat.id(), egui::vec2(44.0, 44.0)))
-                                .on_hover_text("departure + miss per pixel (bright = twice the threshold)");
+                            return;
+                        };
+                        let nums = if self.set.rmse { &r.report.rmse } else { &r.report.mad };
+                        for key in ["learned_reference", "measured_reference", "measured_learned"] {
+                            row.col(|ui| {
+                                ui.label(nums.get(key).map_or("-".to_string(), |v| format!("{v:.4}")));
+                            });
                         }
-                        None => {
-                            ui.label("");
-                        }
-                    }
-                    let mut flag = entry.flag;
-                    egui::ComboBox::from_id_salt(("flag", k))
-                        .selected_text(flag.label())
-                        .show_ui(ui, |ui| {
-                            for f in Flag::ALL {
-                                ui.selectable_value(&mut flag, f, f.label());
+                        let entry = self.set.triage.get(&m.id);
+                        let suggested = r.ranking.as_ref().is_some_and(|rk| rk.score() > self.set.threshold);
+                        row.col(|ui| match r.ranking.as_ref().and_then(|rk| rk.regions.first()) {
+                            Some(reg) => {
+                                let text = format!(
+                                    "{:.4} at cell {:?}{}",
+                                    reg.score,
+                                    reg.cell,
+                                    if suggested { "  likely failure" } else { "" }
+                                );
+                                let label = if suggested {
+                                    ui.colored_label(egui::Color32::from_rgb(255, 160, 40), text)
+                                } else {
+                                    ui.label(text)
+                                };
+                                let worst: Vec<String> = r
+                                    .ranking
+                                    .iter()
+                                    .flat_map(|rk| rk.regions.iter().take(3))
+                                    .map(|g| {
+                                        format!(
+                                            "cell {:?} (px {}..{} x {}..{}): score {:.4} = departure {:.4} + miss {:.4}; ln sigma {:.3}, normal {:.2}°, a_d {:.4}, alpha {:.1}°",
+                                            g.cell, g.rect.0, g.rect.2, g.rect.1, g.rect.3, g.score, g.departure, g.miss, g.log_sigma, g.normal_deg, g.diffuse, g.alpha_deg
+                                        )
+                                    })
+                                    .collect();
+                                label.on_hover_text(format!("The worst regions:\n{}", worst.join("\n")));
+                            }
+                            None => {
+                                ui.label(format!("needs {r_label} and OURS"));
                             }
                         });
-                    if flag != entry.flag {
-                        flag_changes.push((m.id.clone(), flag));
-                    }
-                    let note = &mut self.set.triage.materials.entry(m.id.clone()).or_default().note;
-                    let edit = ui.add(egui::TextEdit::singleline(note).hint_text("note").desired_width(160.0));
-                    if edit.lost_focus() && edit.changed() || edit.lost_focus() {
-                        notes_changed |= edit.lost_focus();
-                    }
-                    ui.horizontal(|ui| {
-                        if ui.button("Open").clicked() {
-                            open = Some((k, None));
+                        let frame_colour = match entry.flag {
+                            Flag::Failure => egui::Color32::from_rgb(230, 60, 60),
+                            Flag::NeedsALook => egui::Color32::from_rgb(255, 160, 40),
+                            Flag::Ok => egui::Color32::from_rgb(80, 180, 90),
+                            Flag::Unchecked => egui::Color32::TRANSPARENT,
+                        };
+                        let textures = self.set.textures.get(k).and_then(Option::as_ref);
+                        row.col(|ui| {
+                            let thumbs = egui::Frame::new()
+                                .stroke(egui::Stroke::new(2.0, frame_colour))
+                                .inner_margin(2.0)
+                                .show(ui, |ui| {
+                                    ui.horizontal(|ui| {
+                                        if let Some((thumbs, _)) = textures {
+                                            for (title, t) in thumbs {
+                                                ui.image((t.id(), egui::vec2(44.0, 44.0))).on_hover_text(title);
+                                            }
+                                        }
+                                    });
+                                })
+                                .response
+                                .interact(egui::Sense::click());
+                            if thumbs.clicked() {
+                                open = Some((k, None));
+                            }
+                        });
+                        row.col(|ui| {
+                            if let Some(heat) = textures.and_then(|t| t.1.as_ref()) {
+                                ui.image((heat.id(), egui::vec2(44.0, 44.0)))
+                                    .on_hover_text("departure + miss per pixel (bright = twice the threshold)");
+                            }
+                        });
+                        let mut flag = entry.flag;
+                        row.col(|ui| {
+                            egui::ComboBox::from_id_salt(("flag", k))
+                                .selected_text(flag.label())
+                                .width(84.0)
+                                .show_ui(ui, |ui| {
+                                    for f in Flag::ALL {
+                                        ui.selectable_value(&mut flag, f, f.label());
+                                    }
+                                });
+                        });
+                        if flag != entry.flag {
+                            flag_changes.push((m.id.clone(), flag));
                         }
-                        let region = r.ranking.as_ref().and_then(|rk| rk.regions.first()).map(|reg| reg.rect);
-                        if ui
-                            .add_enabled(region.is_some(), egui::Button::new("Worst region"))
-                            .on_hover_text("Open in the compare view zoomed to the worst region")
-                            .clicked()
-                        {
-                            open = Some((k, region));
-                        }
+                        let id = m.id.clone();
+                        row.col(|ui| {
+                            let note = &mut self.set.triage.materials.entry(id).or_default().note;
+                            let edit = ui.add(
+                                egui::TextEdit::singleline(note)
+                                    .hint_text("note")
+                                    .desired_width(ui.available_width()),
+                            );
+                            notes_changed |= edit.lost_focus();
+                        });
+                        row.col(|ui| {
+                            ui.vertical(|ui| {
+                            if ui.small_button("Open").clicked() {
+                                open = Some((k, None));
+                            }
+                            let region = r.ranking.as_ref().and_then(|rk| rk.regions.first()).map(|reg| reg.rect);
+                            if ui
+                                .add_enabled(region.is_some(), egui::Button::new("Worst region").small())
+                                .on_hover_text("Open in the compare view zoomed to the worst region")
+                                .clicked()
+                            {
+                                open = Some((k, region));
+                            }
+                            });
+                        });
                     });
-                    ui.end_row();
                 }
             });
-        });
         (open, flag_changes, notes_changed)
     }
 
