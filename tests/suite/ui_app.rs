@@ -304,6 +304,37 @@ fn dragging_the_free_light_changes_the_ref_panel() {
     assert!(h.state().panel_titles()[0].starts_with("MEAS (nearest LED"));
 }
 
+/// Issue 18: "Snap to nearest LED" turns the free light into the measured
+/// observation of the shown camera whose LED is nearest it, shown in every
+/// panel: MEAS is the measurement itself and the fits are rendered under the
+/// same LED with the measurement model (not a free-light radiance).
+#[test]
+fn snap_to_nearest_led_shows_one_observation_in_every_panel() {
+    let t = set_with_reference("ui-snap");
+    let mut h = harness(vec![t.path().to_path_buf()]);
+    wait_until(&mut h, "the panels", |a| {
+        a.loaded.is_some() && !a.busy() && a.view.panels.len() == 3
+    });
+    h.get_by_label("Free light").click();
+    h.run_steps(3);
+    let obs = h.state().loaded.as_ref().unwrap().observations.clone();
+    let camera = obs[h.state().view.observation].geometry.camera_mm;
+    let light = h.state().view.free_light_or_last().light_mm();
+    let (want, angle) =
+        svbrdf_inspector::ui::app::nearest_observation(&obs, camera, light).unwrap();
+    assert!(h.state().panel_titles()[0].starts_with("MEAS (nearest LED"));
+    h.get_by_label_contains("Snap to nearest LED").click();
+    h.run_steps(3);
+    let app = h.state();
+    assert!(app.view.free_light.is_none(), "still under the free light");
+    assert_eq!(app.view.observation, want, "{angle:.1} degrees away");
+    assert_eq!(app.panel_titles(), vec!["MEAS", "REF", "GT"]);
+    // Switching the free light on again puts it back where it was.
+    h.get_by_label("Free light").click();
+    h.run_steps(3);
+    assert_eq!(h.state().view.free_light_or_last().light_mm(), light);
+}
+
 #[test]
 fn the_free_light_gives_the_same_pixels_in_the_window_and_in_render() {
     use svbrdf_inspector::io::maps_folder::read_fit;

@@ -200,7 +200,7 @@ impl InspectorApp {
             Lighting::Observation(obs[self.view.observation].geometry)
         };
         let meas_title = match angle {
-            Some(a) if free => format!("MEAS (nearest LED, {a:.0}° away)"),
+            Some(a) if free => format!("MEAS (nearest LED, {a:.0}° away, its own light)"),
             _ => "MEAS".to_string(),
         };
         let defs = self.panel_defs(&slots, errors, &meas_title);

@@ -51,6 +51,8 @@ impl InspectorApp {
             }
             ui.label(format!("{} / {count}", self.view.observation + 1));
         });
+        let nearest = self.shown_observation(obs);
+        let mut snap = false;
         if let Some(light) = &mut self.view.free_light
             && !errors
         {
@@ -71,8 +73,34 @@ impl InspectorApp {
                         "Radiance; irradiance 1 at {:.0} mm. Drag on an image to move the light, right-drag to pan.",
                         FreeLight::REFERENCE_DISTANCE_MM
                     ));
+                    if let Some((k, Some(angle))) = nearest {
+                        let name = obs.get(k).map(|o| o.name.to_string()).unwrap_or_default();
+                        snap = ui
+                            .button(format!("Snap to nearest LED ({angle:.0}° away)"))
+                            .on_hover_text(format!(
+                                "Shows {name} in every panel, the measurement and the fits under the same LED (measurement model): MEAS is then exact and the panels compare like for like (key N)"
+                            ))
+                            .clicked();
+                    }
                 });
             });
+        }
+        // N snaps too, unless a text field has the keyboard.
+        let typing = ui.memory(|m| m.focused().is_some());
+        if !errors && (snap || !typing && ui.input(|i| i.key_pressed(egui::Key::N))) {
+            self.snap_to_nearest_led(obs);
+        }
+    }
+
+    /// Under the free light: jumps to the measured observation of the shown
+    /// camera whose LED is nearest the light, and shows it in every panel.
+    pub fn snap_to_nearest_led(&mut self, obs: &[MeasuredImage]) {
+        if self.view.free_light.is_none() {
+            return;
+        }
+        if let Some((k, _)) = self.shown_observation(obs) {
+            self.view.observation = k;
+            self.view.set_free_light(false);
         }
     }
 
