@@ -9,6 +9,7 @@ mod fit_watch;
 mod material_view;
 mod options;
 mod set_view;
+mod shortcuts;
 mod view;
 
 pub use entries::{MaterialEntry, list_entries};
@@ -16,6 +17,7 @@ pub use fit_jobs::FitJobs;
 pub use material_view::MaterialView;
 
 pub use set_view::{SetResult, SetState};
+pub use shortcuts::SHORTCUTS;
 
 pub use view::{fit_title, nearest_observation};
 
@@ -74,6 +76,8 @@ pub struct InspectorApp {
     pub view: MaterialView,
     /// The path field's text.
     pub path_text: String,
+    /// The shortcuts overlay is shown.
+    pub show_shortcuts: bool,
     /// Material or test-set view.
     pub mode: Mode,
     /// The test-set view.
@@ -123,6 +127,7 @@ impl InspectorApp {
             loaded: None,
             load_error: None,
             path_text: String::new(),
+            show_shortcuts: false,
             mode: Mode::Material,
             set: SetState::default(),
             generation_of_list: 0,
@@ -447,6 +452,7 @@ impl eframe::App for InspectorApp {
         self.open_dropped(&ctx);
         let rs = frame.wgpu_render_state().cloned();
         egui::Panel::top("open").show(ui, |ui| self.open_ui(ui));
+        self.shortcuts_ui(&ctx);
         egui::Panel::bottom("status").show(ui, |ui| self.status_ui(ui));
         egui::Panel::left("materials")
             .default_size(260.0)

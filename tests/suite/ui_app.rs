@@ -730,3 +730,25 @@ fn the_test_set_view_fits_a_1280_by_800_window() {
         assert!(h.query_all_by_label(label).next().is_some(), "{label}");
     }
 }
+
+/// Issue 18: `?` shows every key and mouse gesture; `?` again hides them.
+#[test]
+fn question_mark_lists_every_shortcut() {
+    let t = TempDir::new("ui-keys");
+    simulate(t.path(), 1, 16, 3, 0.01, false);
+    let mut h = harness(vec![t.path().to_path_buf()]);
+    wait_until(&mut h, "the material", |a| a.loaded.is_some() && !a.busy());
+    assert!(h.query_by_label("Shortcuts").is_none());
+    h.key_press(egui::Key::Questionmark);
+    h.run_steps(2);
+    assert!(h.state().show_shortcuts);
+    h.get_by_label("Shortcuts");
+    for (key, what) in svbrdf_inspector::ui::app::SHORTCUTS {
+        assert!(h.query_all_by_label(key).next().is_some(), "{key}");
+        h.get_by_label(what);
+    }
+    h.key_press(egui::Key::Questionmark);
+    h.run_steps(2);
+    assert!(!h.state().show_shortcuts);
+    assert!(h.query_by_label("Shortcuts").is_none());
+}

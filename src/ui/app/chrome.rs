@@ -147,7 +147,7 @@ impl InspectorApp {
             ui.label("Folder");
             let edit = ui.add(
                 egui::TextEdit::singleline(&mut self.path_text)
-                    .desired_width(ui.available_width() - 270.0)
+                    .desired_width(ui.available_width() - 300.0)
                     .hint_text("material or test-set folder"),
             );
             let enter = edit.lost_focus() && ui.input(|i| i.key_pressed(egui::Key::Enter));
@@ -206,6 +206,13 @@ impl InspectorApp {
             }
             if let Some(paths) = chosen {
                 self.open(ui.ctx(), paths);
+            }
+            if ui
+                .button("?")
+                .on_hover_text("Every key and mouse gesture (key ?)")
+                .clicked()
+            {
+                self.show_shortcuts = !self.show_shortcuts;
             }
             if ui.button("Open").clicked() || enter {
                 let paths: Vec<PathBuf> = self
