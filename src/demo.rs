@@ -1,7 +1,8 @@
 //! The built-in demo set: a small simulated test set created on first run in the
-//! user's data directory (never in the source tree, never downloaded). Created in
-//! a temporary sibling folder and renamed into place, so an interrupted first run
-//! leaves nothing half-made behind.
+//! user's data directory (never in the source tree, never downloaded). Each
+//! material is built beside its name and renamed into place, so the window can
+//! show the first one while the rest are made and an interrupted first run
+//! resumes; `.complete` says the set is done.
 
 use crate::io::error::{FormatError, Result};
 use crate::sim::{SetSpec, simulate_set};
@@ -45,68 +46,66 @@ pub fn demo_ready(dir: &Path) -> bool {
     dir.join(".complete").is_file()
 }
 
-/// Creates the demo set at `dir` unless it is already there. `progress(done,
-/// total, fraction)` returns false to cancel.
+/// Creates the demo set at `dir` unless it is already there: each material
+/// lands in `dir` complete, one after another (renamed into place, so a viewer
+/// can open the set while the rest follow, and a killed first run resumes),
+/// then each gets its learned fit (OURS), then `.complete` marks the set done.
+/// `progress(fraction, what)` returns false to cancel.
 pub fn ensure_demo(
     dir: &Path,
     spec: &SetSpec,
-    progress: &mut dyn FnMut(usize, usize, f32) -> bool,
+    progress: &mut dyn FnMut(f32, String) -> bool,
 ) -> Result<PathBuf> {
     if demo_ready(dir) {
         return Ok(dir.to_path_buf());
     }
-    let parent = dir.parent().unwrap_or(Path::new("."));
-    std::fs::create_dir_all(parent)
-        .map_err(|e| FormatError::io(parent, "cannot create folder", e))?;
-    let tmp = dir.with_file_name(format!(
-        ".{}.creating-{}",
-        dir.file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_default(),
-        std::process::id()
-    ));
-    let _ = std::fs::remove_dir_all(&tmp);
-    let result = simulate_set(&tmp, spec, progress).and_then(|dirs| {
-        // The learned fit (OURS) of every material: seconds for the whole set.
-        for d in &dirs {
-            let material = crate::io::ubofab::Material::load(
-                d,
-                crate::io::ubofab::LoadOptions {
-                    measurements: true,
-                    lls: false,
-                },
-                &mut |_| true,
-            )?;
-            let out = material.files.fit_dir("learned");
-            crate::learned::write_learned_fit(&material, &out, false, &|_, _| true)
-                .map_err(|e| FormatError::invalid(d, format!("learned fit of the demo: {e}")))?;
-        }
-        crate::io::atomic::write_bytes_atomically(
-            &tmp.join(".complete"),
-            b"svbrdf-inspector demo set\n",
-        )?;
-        if dir.exists() {
-            // An incomplete earlier attempt is ours (its simulate.json says so)
-            // and is replaced; a folder of anyone else's under that name never.
-            if crate::io::output::ours(dir, crate::io::output::OutputKind::SimulatedSet).is_none()
-                && std::fs::read_dir(dir).is_ok_and(|mut d| d.next().is_some())
-            {
-                return Err(FormatError::OutputRefused {
-                    path: dir.into(),
-                    reason: format!(
-                        "it holds {}, not a demo set of this program; move it or set SVBRDF_INSPECTOR_DATA",
-                        crate::io::output::describe(dir)
-                    ),
-                });
-            }
-            std::fs::remove_dir_all(dir)
-                .map_err(|e| FormatError::io(dir, "cannot remove incomplete demo set", e))?;
-        }
-        std::fs::rename(&tmp, dir)
-            .map_err(|e| FormatError::io(dir, "cannot move demo set into place", e))
-    });
-    if result.is_err() {
-        let _ = std::fs::remove_dir_all(&tmp);
+    // An earlier attempt is ours (its simulate.json says so) and is resumed;
+    // a folder of anyone else's under that name is never touched.
+    if crate::io::output::ours(dir, crate::io::output::OutputKind::SimulatedSet).is_none()
+        && std::fs::read_dir(dir).is_ok_and(|mut d| d.next().is_some())
+    {
+        return Err(FormatError::OutputRefused {
+            path: dir.into(),
+            reason: format!(
+                "it holds {}, not a demo set of this program; move it or set SVBRDF_INSPECTOR_DATA",
+                crate::io::output::describe(dir)
+            ),
+        });
     }
-    result.map(|()| dir.to_path_buf())
+    let n = spec.materials.max(1);
+    // Simulation is most of the work; the learned fits take the last 20 %.
+    let dirs = simulate_set(dir, spec, &mut |done, total, f| {
+        progress(
+            0.8 * (done as f32 + f) / total.max(1) as f32,
+            format!("simulating material {} of {total}", (done + 1).min(total)),
+        )
+    })?;
+    for (k, d) in dirs.iter().enumerate() {
+        let out = d.join("fits").join("learned");
+        if out.join("fit.json").is_file() {
+            continue;
+        }
+        if !progress(
+            0.8 + 0.2 * k as f32 / n as f32,
+            format!("learned fit of material {} of {n}", k + 1),
+        ) {
+            return Err(FormatError::Cancelled { path: d.clone() });
+        }
+        let material = crate::io::ubofab::Material::load(
+            d,
+            crate::io::ubofab::LoadOptions {
+                measurements: true,
+                lls: false,
+            },
+            &mut |_| true,
+        )?;
+        crate::learned::write_learned_fit(&material, &out, false, &|_, _| true)
+            .map_err(|e| FormatError::invalid(d, format!("learned fit of the demo: {e}")))?;
+    }
+    crate::io::atomic::write_bytes_atomically(
+        &dir.join(".complete"),
+        b"svbrdf-inspector demo set\n",
+    )?;
+    progress(1.0, "done".into());
+    Ok(dir.to_path_buf())
 }

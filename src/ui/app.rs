@@ -78,6 +78,9 @@ pub struct InspectorApp {
     pub path_text: String,
     /// The shortcuts overlay is shown.
     pub show_shortcuts: bool,
+    /// Where the demo set is (made on first run) and what it holds.
+    demo_dir: PathBuf,
+    demo_spec: crate::sim::SetSpec,
     /// Material or test-set view.
     pub mode: Mode,
     /// The test-set view.
@@ -117,6 +120,21 @@ impl InspectorApp {
     /// on first run) when `paths` is empty.
     #[must_use]
     pub fn new(ctx: &egui::Context, paths: Vec<PathBuf>) -> Self {
+        Self::build(ctx, paths, None)
+    }
+
+    /// Creates the app on a demo set of `spec` at `dir` (made there in the
+    /// background unless complete) instead of the user's.
+    #[must_use]
+    pub fn with_demo_at(ctx: &egui::Context, dir: PathBuf, spec: crate::sim::SetSpec) -> Self {
+        Self::build(ctx, Vec::new(), Some((dir, spec)))
+    }
+
+    fn build(
+        ctx: &egui::Context,
+        paths: Vec<PathBuf>,
+        demo_at: Option<(PathBuf, crate::sim::SetSpec)>,
+    ) -> Self {
         let mut app = Self {
             sources: Vec::new(),
             view: MaterialView::default(),
@@ -128,6 +146,8 @@ impl InspectorApp {
             load_error: None,
             path_text: String::new(),
             show_shortcuts: false,
+            demo_dir: demo::demo_dir(),
+            demo_spec: demo::demo_spec(),
             mode: Mode::Material,
             set: SetState::default(),
             generation_of_list: 0,
@@ -148,6 +168,10 @@ impl InspectorApp {
             maps_textures: Vec::new(),
             meas_cache: None,
         };
+        if let Some((dir, spec)) = demo_at {
+            app.demo_dir = dir;
+            app.demo_spec = spec;
+        }
         if paths.is_empty() {
             app.open_demo(ctx);
         } else {
@@ -206,7 +230,7 @@ impl InspectorApp {
         match list_entries(&paths) {
             Ok(list) => {
                 if let Some(file) = &self.recent_file
-                    && paths.iter().all(|p| p != &demo::demo_dir())
+                    && paths.iter().all(|p| p != &self.demo_dir)
                 {
                     self.recent.push(&paths);
                     // Remembering is a convenience: a read-only data folder is no error.
@@ -216,14 +240,16 @@ impl InspectorApp {
                 self.materials = list;
                 self.list_error = None;
                 self.generation_of_list += 1;
-                let demo = paths.len() == 1 && paths[0] == demo::demo_dir();
+                let demo = paths.len() == 1 && paths[0] == self.demo_dir;
                 self.sources = paths;
                 self.selected = None;
                 self.reset_set_view();
                 if !self.materials.is_empty() {
                     self.select(ctx, 0);
                 }
-                if demo {
+                // The demo's reference fits start once the set is complete
+                // (a first run shows each material as it lands).
+                if demo && demo::demo_ready(&self.demo_dir) {
                     self.start_demo_fits(ctx);
                 }
             }
@@ -334,7 +360,7 @@ impl InspectorApp {
     #[must_use]
     pub fn with_recent_file(mut self, file: PathBuf) -> Self {
         self.recent = super::recent::Recent::load(&file);
-        if !self.sources.is_empty() && self.sources.iter().all(|p| p != &demo::demo_dir()) {
+        if !self.sources.is_empty() && self.sources.iter().all(|p| p != &self.demo_dir) {
             self.recent.push(&self.sources);
             let _ = self.recent.save(&file);
         }

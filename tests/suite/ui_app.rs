@@ -752,3 +752,42 @@ fn question_mark_lists_every_shortcut() {
     assert!(!h.state().show_shortcuts);
     assert!(h.query_by_label("Shortcuts").is_none());
 }
+
+/// Issue 18: on a first start the demo's first material opens as soon as it
+/// is written, while the rest of the set (and its learned fits) are still
+/// being made; the others join the list as they land.
+#[test]
+fn the_first_demo_material_opens_before_the_set_is_complete() {
+    let t = TempDir::new("ui-demo");
+    let dir = t.path().join("demo");
+    let spec = svbrdf_inspector::sim::SetSpec {
+        materials: 5,
+        size: 48,
+        ..svbrdf_inspector::sim::SetSpec::default()
+    };
+    let (d, s) = (dir.clone(), spec.clone());
+    let mut h = Harness::builder()
+        .with_size(egui::vec2(1100.0, 700.0))
+        .wgpu()
+        .build_eframe(move |cc| InspectorApp::with_demo_at(&cc.egui_ctx, d.clone(), s.clone()));
+    let start = std::time::Instant::now();
+    wait_until(&mut h, "the first demo material's panels", |a| {
+        a.loaded.is_some() && a.panel_titles().first().is_some_and(|t| t == "MEAS")
+    });
+    println!(
+        "first demo material on screen after {:.1} s",
+        start.elapsed().as_secs_f64()
+    );
+    assert!(
+        !svbrdf_inspector::demo::demo_ready(&dir),
+        "the set was complete before its first material was shown"
+    );
+    wait_until(&mut h, "the whole demo set", |a| {
+        a.materials.len() == 5 && svbrdf_inspector::demo::demo_ready(&dir)
+    });
+    assert_eq!(
+        h.state().selected,
+        Some(0),
+        "the shown material stayed selected"
+    );
+}

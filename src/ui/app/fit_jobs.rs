@@ -13,6 +13,8 @@ pub struct FitJobs {
     /// Reference fits of the demo set's materials, one after another.
     pub(super) demo_fits_job: Option<Job<()>>,
     pub(super) demo_fits_status: String,
+    /// The demo builder's last status (a change may mean a material landed).
+    pub(super) demo_status: String,
     /// The running reference fit: material index, start time, job.
     pub(super) fit_job: Option<(usize, std::time::Instant, Job<PathBuf>)>,
     /// Tiles of the running fit as they finish, and the partial maps they fill
@@ -36,6 +38,7 @@ impl Default for FitJobs {
             fit_failures: Vec::new(),
             demo_fits_job: None,
             demo_fits_status: String::new(),
+            demo_status: String::new(),
             fit_job: None,
             fit_tiles: None,
             partial: None,
@@ -54,26 +57,48 @@ impl InspectorApp {
         if self.demo_job.is_some() {
             return;
         }
-        let dir = demo::demo_dir();
+        let dir = self.demo_dir.clone();
         if demo::demo_ready(&dir) {
             self.open(ctx, vec![dir]);
         } else {
+            let spec = self.demo_spec.clone();
             self.demo_job = Some(Job::spawn(
                 ctx,
                 "demo-builder",
                 "Creating the demo set (first run)",
                 0,
                 move |h| {
-                    let spec = demo::demo_spec();
-                    demo::ensure_demo(&dir, &spec, &mut |done, total, f| {
-                        h.progress(
-                            (done as f32 + f) / total as f32,
-                            format!("material {} of {total}", (done + 1).min(total)),
-                        )
-                    })
-                    .map_err(|e| e.to_string())
+                    demo::ensure_demo(&dir, &spec, &mut |f, what| h.progress(f, what))
+                        .map_err(|e| e.to_string())
                 },
             ));
+        }
+    }
+
+    /// Lists the demo materials that have landed so far: opens the demo set at
+    /// the first, appends the next ones to the list as they come (the shown
+    /// material stays selected).
+    pub(super) fn list_landed_demo_materials(&mut self, ctx: &egui::Context) {
+        let dir = self.demo_dir.clone();
+        let landed = list_materials(&dir).unwrap_or_default();
+        if landed.is_empty() {
+            return;
+        }
+        let showing_demo = self.sources.len() == 1 && self.sources[0] == dir;
+        if !showing_demo || self.materials.is_empty() {
+            if self.sources.is_empty() || showing_demo {
+                self.open(ctx, vec![dir]);
+            }
+            return;
+        }
+        if landed.len() > self.materials.len() {
+            let new: Vec<MaterialEntry> = landed
+                .iter()
+                .filter(|d| !self.materials.iter().any(|m| &m.dir == *d))
+                .map(|d| entries::entry(d))
+                .collect();
+            self.materials.extend(new);
+            self.generation_of_list += 1;
         }
     }
 
@@ -356,13 +381,25 @@ impl InspectorApp {
             self.fit_jobs.fit_error = self.fit_finished(ctx, index, r);
             self.note_failure(index, "reference", self.fit_jobs.fit_error.clone());
         }
-        if let Some(j) = &mut self.demo_job
-            && let Some(r) = j.poll()
-        {
-            self.demo_job = None;
-            match r {
-                Ok(dir) => self.open(ctx, vec![dir]),
-                Err(e) => self.list_error = Some(format!("Could not create the demo set: {e}")),
+        if let Some(j) = &mut self.demo_job {
+            let status = j.status.clone();
+            match j.poll() {
+                Some(Ok(_)) => {
+                    self.demo_job = None;
+                    self.list_landed_demo_materials(ctx);
+                    self.start_demo_fits(ctx);
+                }
+                Some(Err(e)) => {
+                    self.demo_job = None;
+                    self.list_landed_demo_materials(ctx);
+                    self.list_error = Some(format!("Could not create the demo set: {e}"));
+                }
+                None if status != self.fit_jobs.demo_status => {
+                    // A material may have landed: show it while the rest follow.
+                    self.fit_jobs.demo_status = status;
+                    self.list_landed_demo_materials(ctx);
+                }
+                None => {}
             }
         }
         if let Some(j) = &mut self.load_job
