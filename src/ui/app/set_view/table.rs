@@ -63,12 +63,12 @@ impl InspectorApp {
             .column(egui_extras::Column::initial(150.0).at_least(60.0).clip(true))
             .column(egui_extras::Column::initial(48.0).at_least(30.0).clip(true))
             .column(egui_extras::Column::initial(90.0).at_least(60.0).clip(true))
-            .column(egui_extras::Column::initial(86.0).at_least(40.0).clip(true))
             .column(egui_extras::Column::remainder().at_least(80.0).clip(true))
+            .column(egui_extras::Column::exact(96.0).clip(true))
             .header(20.0, |mut header| {
                 for h in &headers {
                     header.col(|ui| {
-                        ui.strong(h);
+                        ui.strong(h).on_hover_text(h);
                     });
                 }
             })
