@@ -210,6 +210,17 @@ fn crop(img: &image::RgbaImage, rect: egui::Rect) -> Vec<u8> {
     out
 }
 
+/// A set with a reference fit, opened, its first material showing MEAS, REF
+/// and GT.
+fn three_panels(tag: &str) -> (TempDir, Harness<'static, InspectorApp>) {
+    let t = set_with_reference(tag);
+    let mut h = harness(vec![t.path().to_path_buf()]);
+    wait_until(&mut h, "the panels", |a| {
+        a.loaded.is_some() && !a.busy() && a.view.panels.len() == 3
+    });
+    (t, h)
+}
+
 fn panel(h: &Harness<'_, InspectorApp>, title: &str) -> egui::Rect {
     h.state()
         .view
@@ -264,11 +275,7 @@ fn another_observation_changes_the_meas_panel() {
 
 #[test]
 fn dragging_the_free_light_changes_the_ref_panel() {
-    let t = set_with_reference("ui-light");
-    let mut h = harness(vec![t.path().to_path_buf()]);
-    wait_until(&mut h, "the panels", |a| {
-        a.loaded.is_some() && !a.busy() && a.view.panels.len() == 3
-    });
+    let (_t, mut h) = three_panels("ui-light");
     h.get_by_label("Free light").click();
     h.run_steps(3);
     assert!(h.state().view.free_light.is_some());
@@ -310,11 +317,7 @@ fn dragging_the_free_light_changes_the_ref_panel() {
 /// same LED with the measurement model (not a free-light radiance).
 #[test]
 fn snap_to_nearest_led_shows_one_observation_in_every_panel() {
-    let t = set_with_reference("ui-snap");
-    let mut h = harness(vec![t.path().to_path_buf()]);
-    wait_until(&mut h, "the panels", |a| {
-        a.loaded.is_some() && !a.busy() && a.view.panels.len() == 3
-    });
+    let (_t, mut h) = three_panels("ui-snap");
     h.get_by_label("Free light").click();
     h.run_steps(3);
     let obs = h.state().loaded.as_ref().unwrap().observations.clone();
@@ -340,11 +343,7 @@ fn the_free_light_gives_the_same_pixels_in_the_window_and_in_render() {
     use svbrdf_inspector::io::maps_folder::read_fit;
     use svbrdf_inspector::io::ubofab::{LoadOptions, Material};
     use svbrdf_inspector::rerender;
-    let t = set_with_reference("ui-light-rule");
-    let mut h = harness(vec![t.path().to_path_buf()]);
-    wait_until(&mut h, "the panels", |a| {
-        a.loaded.is_some() && !a.busy() && a.view.panels.len() == 3
-    });
+    let (t, mut h) = three_panels("ui-light-rule");
     h.get_by_label("Free light").click();
     h.run_steps(3);
     let app = h.state();
@@ -396,11 +395,7 @@ fn the_free_light_gives_the_same_pixels_in_the_window_and_in_render() {
 
 #[test]
 fn clicking_a_pixel_opens_the_probe_plot() {
-    let t = set_with_reference("ui-probe");
-    let mut h = harness(vec![t.path().to_path_buf()]);
-    wait_until(&mut h, "the panels", |a| {
-        a.loaded.is_some() && !a.busy() && a.view.panels.len() == 3
-    });
+    let (_t, mut h) = three_panels("ui-probe");
     let rect = panel(&h, "MEAS");
     // The centre of a 32 px image.
     h.hover_at(rect.center());
@@ -430,11 +425,7 @@ fn clicking_a_pixel_opens_the_probe_plot() {
 
 #[test]
 fn the_errors_tab_shows_heat_maps_and_numbers_and_the_maps_tab_every_map() {
-    let t = set_with_reference("ui-errors");
-    let mut h = harness(vec![t.path().to_path_buf()]);
-    wait_until(&mut h, "the panels", |a| {
-        a.loaded.is_some() && !a.busy() && a.view.panels.len() == 3
-    });
+    let (_t, mut h) = three_panels("ui-errors");
     h.get_by_label("Errors").click();
     wait_until(&mut h, "the numbers", |a| a.numbers.is_some() && !a.busy());
     assert_eq!(h.state().panel_titles(), ["|REF − MEAS|", "|GT − MEAS|"]);

@@ -230,9 +230,10 @@ impl InspectorApp {
 
 impl InspectorApp {
     /// With `SVBRDF_INSPECTOR_FRAME_LOG=FILE`, appends one line per frame:
-    /// seconds since start, the time since the previous frame and the CPU time
-    /// of the previous frame's UI code (ms), and whether a job runs. For
-    /// measuring interactivity while background work runs.
+    /// seconds since start, the CPU time of the previous frame's UI code (ms),
+    /// whether a job runs, the panels drawn in the previous frame and the
+    /// observation shown. For measuring interactivity while background work
+    /// runs, and the time to the first panels.
     pub(super) fn log_frame(&mut self, ctx: &egui::Context, frame: &eframe::Frame) {
         use std::io::Write as _;
         static START: std::sync::OnceLock<(
@@ -251,10 +252,12 @@ impl InspectorApp {
             let dt = frame.info().cpu_usage.unwrap_or(0.0);
             let _ = writeln!(
                 f,
-                "{:.3} {:.1} {}",
+                "{:.3} {:.1} {} {} {}",
                 start.elapsed().as_secs_f64(),
                 1000.0 * dt,
-                u8::from(self.busy())
+                u8::from(self.busy()),
+                self.view.panels.len(),
+                self.view.observation
             );
             // Measuring: draw continuously, so the gaps are the frame times.
             ctx.request_repaint();
