@@ -139,28 +139,30 @@ impl ObservationStack {
         }
     }
 
-    /// Copies image `image` into `out` (row-major, `width * height` f32 values).
+    /// Copies image `image` into `out` (row-major, `width * height` f32 values):
+    /// one band of tile rows per task on rayon's pool, each tile row converted
+    /// as a slice (F16C where the CPU has it). Stepping through a full-size
+    /// scan's observations in the window calls this once per step.
     pub fn image_into(&self, image: usize, out: &mut [f32]) {
+        use half::slice::HalfFloatSliceExt as _;
+        use rayon::prelude::*;
         assert_eq!(out.len(), self.width * self.height);
-        for ty in 0..self.tiles_y {
-            for tx in 0..self.tiles_x {
-                let base = ((ty * self.tiles_x + tx) * self.images + image) * TILE_PIXELS;
-                let block = &self.data[base..base + TILE_PIXELS];
-                for r in 0..TILE {
-                    let row = ty * TILE + r;
-                    if row >= self.height {
-                        break;
-                    }
-                    for c in 0..TILE {
-                        let col = tx * TILE + c;
-                        if col >= self.width {
-                            break;
-                        }
-                        out[row * self.width + col] = block[r * TILE + c].to_f32();
+        let width = self.width;
+        out.par_chunks_mut(TILE * width)
+            .enumerate()
+            .for_each(|(ty, band)| {
+                let rows = band.len() / width;
+                for tx in 0..self.tiles_x {
+                    let base = ((ty * self.tiles_x + tx) * self.images + image) * TILE_PIXELS;
+                    let block = &self.data[base..base + TILE_PIXELS];
+                    let c0 = tx * TILE;
+                    let cols = TILE.min(width - c0);
+                    for r in 0..rows {
+                        block[r * TILE..r * TILE + cols]
+                            .convert_to_f32_slice(&mut band[r * width + c0..r * width + c0 + cols]);
                     }
                 }
-            }
-        }
+            });
     }
 
     /// Copies all observations of one pixel into `out` (`images` values).
