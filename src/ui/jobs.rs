@@ -68,15 +68,30 @@ impl<T> JobHandle<T> {
     }
 }
 
-/// A rayon pool on all cores but one, for long background work: the window
-/// keeps a core to stay interactive. Threads are named `NAME-i`.
+/// How much lower than the UI thread background workers run (Linux `nice`).
+pub const BACKGROUND_NICE: i32 = 10;
+
+/// A rayon pool on every core for long background work, its threads at a
+/// lower priority ([`BACKGROUND_NICE`]) so the UI thread preempts them and the
+/// window stays interactive while no core idles. Threads are named `NAME-i`.
 pub fn background_pool(name: &'static str) -> Result<rayon::ThreadPool, String> {
-    let threads = rayon::current_num_threads().saturating_sub(1).max(1);
     rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
+        .num_threads(rayon::current_num_threads().max(1))
         .thread_name(move |i| format!("{name}-{i}"))
+        .start_handler(|_| lower_this_threads_priority())
         .build()
         .map_err(|e| format!("cannot start the {name} threads: {e}"))
+}
+
+/// Lowers the calling thread's priority by [`BACKGROUND_NICE`] (Linux sets
+/// niceness per thread); elsewhere, or where refused, it keeps its priority.
+pub fn lower_this_threads_priority() {
+    #[cfg(target_os = "linux")]
+    {
+        let tid = rustix::thread::gettid();
+        let now = rustix::process::getpriority_process(Some(tid)).unwrap_or(0);
+        let _ = rustix::process::setpriority_process(Some(tid), now + BACKGROUND_NICE);
+    }
 }
 
 /// "N s left" after `elapsed` seconds at `progress` in [0, 1] ("" before 2 %).
@@ -112,6 +127,8 @@ impl<T: Send + 'static> Job<T> {
         let spawned = std::thread::Builder::new()
             .name(thread_name.into())
             .spawn(move || {
+                // Background work gives way to the UI thread.
+                lower_this_threads_priority();
                 let event = match work(&handle) {
                     Ok(v) => JobEvent::Done(v),
                     Err(e) => JobEvent::Failed(e),
@@ -171,6 +188,19 @@ impl<T: Send + 'static> Job<T> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[cfg(target_os = "linux")]
+    #[test]
+    fn background_threads_run_below_the_callers_priority() {
+        let tid = rustix::thread::gettid();
+        let mine = rustix::process::getpriority_process(Some(tid)).unwrap();
+        let pool = background_pool("test-bg").unwrap();
+        assert_eq!(pool.current_num_threads(), rayon::current_num_threads());
+        let theirs = pool.install(|| {
+            rustix::process::getpriority_process(Some(rustix::thread::gettid())).unwrap()
+        });
+        assert_eq!(theirs, (mine + BACKGROUND_NICE).min(19));
+    }
 
     #[test]
     fn eta_extrapolates_the_progress() {

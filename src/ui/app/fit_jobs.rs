@@ -215,23 +215,26 @@ impl InspectorApp {
                 let settings = ReferenceSettings::default();
                 let source = ScannerSource::new(&material);
                 let prepared = prepare_own_fit(&out)?;
-                crate::fit::run::fit_and_write(
-                    &material.files.dir,
-                    &source,
-                    None,
-                    &settings,
-                    prepared,
-                    &|p| {
-                        h.progress(
-                            p.done as f32 / p.total.max(1) as f32,
-                            format!("{} / {} pixels", p.done, p.total),
-                        )
-                    },
-                    &|t| {
-                        let _ = tile_tx.try_send(t.clone());
-                        repaint.request_repaint();
-                    },
-                )
+                let pool = crate::ui::jobs::background_pool("reference-fit")?;
+                pool.install(|| {
+                    crate::fit::run::fit_and_write(
+                        &material.files.dir,
+                        &source,
+                        None,
+                        &settings,
+                        prepared,
+                        &|p| {
+                            h.progress(
+                                p.done as f32 / p.total.max(1) as f32,
+                                format!("{} / {} pixels", p.done, p.total),
+                            )
+                        },
+                        &|t| {
+                            let _ = tile_tx.try_send(t.clone());
+                            repaint.request_repaint();
+                        },
+                    )
+                })
                 .map_err(job_error)?;
                 Ok(out)
             },
@@ -269,8 +272,11 @@ impl InspectorApp {
             format!("{what} of {id}"),
             self.generation,
             move |h| {
-                crate::learned::write_learned_fit(&material, &out, network_only, &|d, n| {
-                    h.progress(d as f32 / n.max(1) as f32, format!("{d} / {n}"))
+                let pool = crate::ui::jobs::background_pool("learned-fit")?;
+                pool.install(|| {
+                    crate::learned::write_learned_fit(&material, &out, network_only, &|d, n| {
+                        h.progress(d as f32 / n.max(1) as f32, format!("{d} / {n}"))
+                    })
                 })
                 .map(|()| out)
             },
