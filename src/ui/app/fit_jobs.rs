@@ -103,7 +103,7 @@ impl InspectorApp {
     }
 
     /// Fits the reference of every demo material that has none, in the
-    /// background on all cores but one, one material after another, each saved
+    /// background on every core at low priority, one material after another, each saved
     /// as `fits/reference` as it finishes (so the next start has them).
     pub(super) fn start_demo_fits(&mut self, ctx: &egui::Context) {
         if self.fit_jobs.demo_fits_job.is_some() {
