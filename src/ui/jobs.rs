@@ -33,6 +33,10 @@ pub struct Job<T> {
     rx: Receiver<JobEvent<T>>,
 }
 
+/// How soon the window shows a job's progress: at most about 5 redraws a
+/// second come from progress (results and errors repaint at once).
+pub const PROGRESS_REPAINT: std::time::Duration = std::time::Duration::from_millis(200);
+
 /// The worker side: report progress and check for cancellation.
 #[derive(Clone)]
 pub struct JobHandle<T> {
@@ -42,14 +46,17 @@ pub struct JobHandle<T> {
 }
 
 impl<T> JobHandle<T> {
-    /// Reports progress (dropped if the UI is behind: progress is not precious).
+    /// Reports progress (dropped if the UI is behind: progress is not precious)
+    /// and asks for a repaint within [`PROGRESS_REPAINT`], so that frequent
+    /// progress does not redraw the panels at full rate while the job needs
+    /// the cores (on a CPU renderer the drawing competes with the job).
     /// Returns false once cancelled.
     pub fn progress(&self, fraction: f32, status: impl Into<String>) -> bool {
         match self
             .tx
             .try_send(JobEvent::Progress(fraction, status.into()))
         {
-            Ok(()) => self.ctx.request_repaint(),
+            Ok(()) => self.ctx.request_repaint_after(PROGRESS_REPAINT),
             Err(TrySendError::Full(_) | TrySendError::Disconnected(_)) => {}
         }
         !self.cancelled()
