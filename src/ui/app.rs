@@ -58,6 +58,31 @@ pub type MapImages = Vec<(
     Option<(egui::ColorImage, f32)>,
 )>;
 
+/// Reads the fits the entry lists; each must have the material's size.
+fn read_fits(
+    e: &MaterialEntry,
+    (w, h): (usize, usize),
+) -> Vec<(String, Result<Arc<SvbrdfMaps>, String>)> {
+    e.fits
+        .iter()
+        .map(|name| {
+            let r = crate::io::fits::read_any_fit(&crate::io::fits::fit_path(&e.dir, name))
+                .map_err(|err| err.to_string())
+                .and_then(|m| {
+                    if (m.width, m.height) == (w, h) {
+                        Ok(Arc::new(m))
+                    } else {
+                        Err(format!(
+                            "fit {name} is {} x {}, the material {w} x {h}",
+                            m.width, m.height
+                        ))
+                    }
+                });
+            (name.clone(), r)
+        })
+        .collect()
+}
+
 /// The application state.
 pub struct InspectorApp {
     /// Folders the user opened (empty: the demo set).
@@ -265,22 +290,46 @@ impl InspectorApp {
         self.reload(ctx, index);
     }
 
-    /// Loads material `index` (again) in the background.
+    /// Loads material `index` (again) in the background. Where it is the
+    /// material shown, only its fits are read again (a fit finished or another
+    /// process wrote one): the measurements and the panels stay meanwhile.
     pub fn reload(&mut self, ctx: &egui::Context, index: usize) {
+        let e = self.materials[index].clone();
+        let shown = self
+            .loaded
+            .as_ref()
+            .filter(|l| self.selected == Some(index) && l.material.files.dir == e.dir)
+            .map(|l| (l.material.clone(), l.observations.clone()));
         self.selected = Some(index);
-        self.generation += 1;
-        self.loaded = None;
         self.load_error = None;
-        self.fits_version += 1;
         self.numbers = None;
-        self.meas_cache = None;
         if let Some(j) = self.numbers_job.take() {
             j.cancel();
         }
         if let Some(j) = self.load_job.take() {
             j.cancel();
         }
-        let e = self.materials[index].clone();
+        if let Some((material, observations)) = shown {
+            self.load_job = Some(Job::spawn(
+                ctx,
+                "fit-loader",
+                format!("Reading the fits of {}", e.id),
+                self.generation,
+                move |_| {
+                    let fits = read_fits(&e, (material.width, material.height));
+                    Ok(Loaded {
+                        material,
+                        fits,
+                        observations,
+                    })
+                },
+            ));
+            return;
+        }
+        self.generation += 1;
+        self.loaded = None;
+        self.fits_version += 1;
+        self.meas_cache = None;
         self.load_job = Some(Job::spawn(
             ctx,
             "material-loader",
@@ -291,26 +340,7 @@ impl InspectorApp {
                     h.progress(f, "reading measurements")
                 })
                 .map_err(|err| err.to_string())?;
-                let fits = e
-                    .fits
-                    .iter()
-                    .map(|name| {
-                        let r =
-                            crate::io::fits::read_any_fit(&crate::io::fits::fit_path(&e.dir, name))
-                                .map_err(|err| err.to_string())
-                                .and_then(|m| {
-                                    if (m.width, m.height) == (material.width, material.height) {
-                                        Ok(Arc::new(m))
-                                    } else {
-                                        Err(format!(
-                                            "fit {name} is {} x {}, the material {} x {}",
-                                            m.width, m.height, material.width, material.height
-                                        ))
-                                    }
-                                });
-                        (name.clone(), r)
-                    })
-                    .collect();
+                let fits = read_fits(&e, (material.width, material.height));
                 Ok(Loaded {
                     observations: Arc::new(rerender::observations(&material)),
                     material: Arc::new(material),

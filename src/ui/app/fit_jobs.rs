@@ -419,6 +419,9 @@ impl InspectorApp {
                         self.view.observation = self.view.observation.min(
                             (l.material.pan.images() + l.material.poly.images()).saturating_sub(1),
                         );
+                        // New fits (a full load or the fits alone): the
+                        // renderer and the maps tab take them.
+                        self.fits_version += 1;
                         self.loaded = Some(l);
                     }
                     Err(e) => self.load_error = Some(e),
