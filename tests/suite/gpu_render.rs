@@ -184,28 +184,37 @@ fn panels_match_the_cpu_renderer() {
     }
 }
 
-/// A matte grey Ward material for the renderer's bookkeeping tests.
-fn grey_ward() -> svbrdf_inspector::model::WardParams {
-    svbrdf_inspector::model::WardParams {
+/// A renderer for the bookkeeping tests, with a matte grey Ward material and
+/// its 4 x 4 maps.
+fn small_renderer(
+    device: &svbrdf_inspector::gpu::wgpu::Device,
+    queue: &svbrdf_inspector::gpu::wgpu::Queue,
+) -> (
+    Renderer,
+    svbrdf_inspector::model::WardParams,
+    svbrdf_inspector::model::SvbrdfMaps,
+) {
+    let r = Renderer::new(
+        device,
+        queue,
+        svbrdf_inspector::gpu::wgpu::TextureFormat::Rgba8Unorm,
+    );
+    let p = svbrdf_inspector::model::WardParams {
         diffuse: [0.5; 3],
         specular: [0.0; 3],
         f0: 0.04,
         sigma_x: 0.2,
         sigma_y: 0.2,
-    }
+    };
+    let maps = svbrdf_inspector::model::SvbrdfMaps::uniform(4, 4, 4.0, 4.0, &p);
+    (r, p, maps)
 }
 
 #[test]
 fn a_fit_of_another_size_is_refused() {
     let state = headless().expect("a wgpu adapter");
     let (device, queue) = (&state.device, &state.queue);
-    let mut r = Renderer::new(
-        device,
-        queue,
-        svbrdf_inspector::gpu::wgpu::TextureFormat::Rgba8Unorm,
-    );
-    let p = grey_ward();
-    let maps = svbrdf_inspector::model::SvbrdfMaps::uniform(4, 4, 4.0, 4.0, &p);
+    let (mut r, p, maps) = small_renderer(device, queue);
     let pos = rerender::nominal_positions(&maps);
     r.set_material(device, queue, 4, 4, &pos).unwrap();
     let other = svbrdf_inspector::model::SvbrdfMaps::uniform(5, 4, 5.0, 4.0, &p);
@@ -222,13 +231,7 @@ fn a_fit_of_another_size_is_refused() {
 fn the_renderer_uploads_only_what_changed() {
     let state = headless().expect("a wgpu adapter");
     let (device, queue) = (&state.device, &state.queue);
-    let mut r = Renderer::new(
-        device,
-        queue,
-        svbrdf_inspector::gpu::wgpu::TextureFormat::Rgba8Unorm,
-    );
-    let p = grey_ward();
-    let maps = svbrdf_inspector::model::SvbrdfMaps::uniform(4, 4, 4.0, 4.0, &p);
+    let (mut r, _, maps) = small_renderer(device, queue);
     let pos = rerender::nominal_positions(&maps);
     let meas = [0.25f32; 16];
     let sync = |r: &mut Renderer, id: u64, fits: u64, obs: usize| {

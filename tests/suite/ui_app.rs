@@ -33,10 +33,20 @@ fn snapshot_options() -> egui_kittest::SnapshotOptions {
 }
 
 fn harness(paths: Vec<std::path::PathBuf>) -> Harness<'static, InspectorApp> {
+    harness_of(egui::vec2(1100.0, 700.0), move |ctx| {
+        InspectorApp::new(ctx, paths)
+    })
+}
+
+/// A window of `size` (wgpu on lavapipe) on the app `make` builds.
+fn harness_of(
+    size: egui::Vec2,
+    make: impl FnOnce(&egui::Context) -> InspectorApp + 'static,
+) -> Harness<'static, InspectorApp> {
     Harness::builder()
-        .with_size(egui::vec2(1100.0, 700.0))
+        .with_size(size)
         .wgpu()
-        .build_eframe(move |cc| InspectorApp::new(&cc.egui_ctx, paths))
+        .build_eframe(move |cc| make(&cc.egui_ctx))
 }
 
 #[test]
@@ -686,10 +696,9 @@ fn the_test_set_view_fits_a_1280_by_800_window() {
     use egui_kittest::kittest::NodeT;
     let t = set_with_a_spoilt_learned_fit("ui-fit");
     let paths = vec![t.path().to_path_buf()];
-    let mut h = Harness::builder()
-        .with_size(egui::vec2(1280.0, 800.0))
-        .wgpu()
-        .build_eframe(move |cc| InspectorApp::new(&cc.egui_ctx, paths));
+    let mut h = harness_of(egui::vec2(1280.0, 800.0), move |ctx| {
+        InspectorApp::new(ctx, paths)
+    });
     wait_until(&mut h, "the first material", |a| {
         a.loaded.is_some() && !a.busy()
     });
@@ -756,11 +765,10 @@ fn the_first_demo_material_opens_before_the_set_is_complete() {
         size: 48,
         ..svbrdf_inspector::sim::SetSpec::default()
     };
-    let (d, s) = (dir.clone(), spec.clone());
-    let mut h = Harness::builder()
-        .with_size(egui::vec2(1100.0, 700.0))
-        .wgpu()
-        .build_eframe(move |cc| InspectorApp::with_demo_at(&cc.egui_ctx, d.clone(), s.clone()));
+    let d = dir.clone();
+    let mut h = harness_of(egui::vec2(1100.0, 700.0), move |ctx| {
+        InspectorApp::with_demo_at(ctx, d, spec)
+    });
     let start = std::time::Instant::now();
     wait_until(&mut h, "the first demo material's panels", |a| {
         a.loaded.is_some() && a.panel_titles().first().is_some_and(|t| t == "MEAS")
