@@ -26,6 +26,18 @@ fn paint(c: Color32) -> (String, f32) {
     )
 }
 
+/// Sets `node`'s fill and stroke from egui's colours (and opacities).
+fn painted<N: svg::Node>(mut node: N, fill: Color32, stroke: Color32, width: f32) -> N {
+    let (f, fo) = paint(fill);
+    let (sc, so) = paint(stroke);
+    node.assign("fill", f);
+    node.assign("fill-opacity", fo);
+    node.assign("stroke", sc);
+    node.assign("stroke-opacity", so);
+    node.assign("stroke-width", width);
+    node
+}
+
 fn points(ps: &[Pos2]) -> String {
     ps.iter()
         .map(|p| format!("{:.2},{:.2}", p.x, p.y))
@@ -81,73 +93,47 @@ impl Writer<'_> {
                 }
             }
             Shape::Rect(r) => {
-                let (fill, fo) = paint(r.fill);
-                let (stroke, so) = paint(r.stroke.color);
                 let node = Rectangle::new()
                     .set("x", r.rect.min.x)
                     .set("y", r.rect.min.y)
                     .set("width", r.rect.width())
                     .set("height", r.rect.height())
-                    .set("rx", f32::from(r.corner_radius.nw))
-                    .set("fill", fill)
-                    .set("fill-opacity", fo)
-                    .set("stroke", stroke)
-                    .set("stroke-opacity", so)
-                    .set("stroke-width", r.stroke.width);
-                self.add(clip, node);
+                    .set("rx", f32::from(r.corner_radius.nw));
+                self.add(clip, painted(node, r.fill, r.stroke.color, r.stroke.width));
             }
             Shape::Circle(c) => {
-                let (fill, fo) = paint(c.fill);
-                let (stroke, so) = paint(c.stroke.color);
                 let node = Circle::new()
                     .set("cx", c.center.x)
                     .set("cy", c.center.y)
-                    .set("r", c.radius)
-                    .set("fill", fill)
-                    .set("fill-opacity", fo)
-                    .set("stroke", stroke)
-                    .set("stroke-opacity", so)
-                    .set("stroke-width", c.stroke.width);
-                self.add(clip, node);
+                    .set("r", c.radius);
+                self.add(clip, painted(node, c.fill, c.stroke.color, c.stroke.width));
             }
             Shape::LineSegment { points: p, stroke } => {
-                let (colour, o) = paint(stroke.color);
                 let node = Line::new()
                     .set("x1", p[0].x)
                     .set("y1", p[0].y)
                     .set("x2", p[1].x)
-                    .set("y2", p[1].y)
-                    .set("stroke", colour)
-                    .set("stroke-opacity", o)
-                    .set("stroke-width", stroke.width);
-                self.add(clip, node);
+                    .set("y2", p[1].y);
+                self.add(
+                    clip,
+                    painted(node, Color32::TRANSPARENT, stroke.color, stroke.width),
+                );
             }
             Shape::Path(path) => {
                 let stroke = match &path.stroke.color {
                     ColorMode::Solid(c) => *c,
                     ColorMode::UV(_) => Color32::GRAY,
                 };
-                let (sc, so) = paint(stroke);
-                let (fc, fo) = paint(path.fill);
                 let pts = points(&path.points);
+                let w = path.stroke.width;
                 if path.closed {
-                    let node = Polygon::new()
-                        .set("points", pts)
-                        .set("fill", fc)
-                        .set("fill-opacity", fo)
-                        .set("stroke", sc)
-                        .set("stroke-opacity", so)
-                        .set("stroke-width", path.stroke.width);
-                    self.add(clip, node);
+                    let node = Polygon::new().set("points", pts);
+                    self.add(clip, painted(node, path.fill, stroke, w));
                 } else {
                     let node = Polyline::new()
                         .set("points", pts)
-                        .set("fill", "none")
-                        .set("stroke", sc)
-                        .set("stroke-opacity", so)
-                        .set("stroke-width", path.stroke.width)
                         .set("stroke-linejoin", "round");
-                    self.add(clip, node);
+                    self.add(clip, painted(node, Color32::TRANSPARENT, stroke, w));
                 }
             }
             Shape::Text(t) => self.text(clip, t),
