@@ -294,6 +294,9 @@ fn learned_fit_command(
             bar.update((d * 100 / n.max(1)) as i32, "");
             true
         })?;
+    for w in &run.warnings {
+        eprintln!("warning: {w}");
+    }
     print_notes(&run.notes);
     let (maps, stats, seconds, load_seconds) =
         (&run.maps, &run.stats, run.seconds, run.load_seconds);

@@ -27,11 +27,8 @@ fn report_capture(c: &svbrdf_inspector::io::directional::DirectionalCapture) {
     for w in &c.warnings {
         eprintln!("warning: {w}");
     }
-    if c.clipped > 0 {
-        eprintln!(
-            "note: {} samples clipped at the sensor's maximum were dropped (a clipped value is a lower bound, not a measurement)",
-            c.clipped
-        );
+    if let Some(n) = c.clipped_note() {
+        eprintln!("note: {n}");
     }
 }
 

@@ -206,6 +206,17 @@ fn mask_of(
 }
 
 impl DirectionalCapture {
+    /// What reading dropped: the samples clipped at the sensor's maximum, if any.
+    #[must_use]
+    pub fn clipped_note(&self) -> Option<String> {
+        (self.clipped > 0).then(|| {
+            format!(
+                "{} samples clipped at the sensor's maximum were dropped (a clipped value is a lower bound, not a measurement)",
+                self.clipped
+            )
+        })
+    }
+
     /// The size and mask of a capture folder, without reading its images
     /// (only the first, for its size): for comparing a fit with ground truth.
     pub fn read_mask(dir: &Path) -> Result<(usize, usize, Vec<bool>)> {

@@ -24,7 +24,10 @@ pub struct LearnedRun {
     pub load_seconds: f64,
     /// Seconds the fit took (not counting load and write).
     pub seconds: f64,
-    /// What reading a directional capture dropped or skipped.
+    /// What reading a directional capture skipped (warnings) and dropped
+    /// (notes).
+    pub warnings: Vec<String>,
+    /// See `warnings`.
     pub notes: Vec<String>,
 }
 
@@ -48,16 +51,11 @@ pub fn fit_and_write(
 ) -> Result<LearnedRun> {
     let t_load = std::time::Instant::now();
     let (mat, capture);
-    let mut notes = Vec::new();
+    let (mut warnings, mut notes) = (Vec::new(), Vec::new());
     let source = if material.join("filenames.txt").is_file() {
         capture = crate::io::directional::DirectionalCapture::read(material, &mut |_| true)?;
-        notes.extend(capture.warnings.iter().cloned());
-        if capture.clipped > 0 {
-            notes.push(format!(
-                "{} samples clipped at the sensor's maximum were dropped (a clipped value is a lower bound, not a measurement)",
-                capture.clipped
-            ));
-        }
+        warnings.extend(capture.warnings.iter().cloned());
+        notes.extend(capture.clipped_note());
         TokenSource::directional(&capture)
     } else {
         mat = Material::load(
@@ -90,6 +88,7 @@ pub fn fit_and_write(
         stats,
         load_seconds,
         seconds,
+        warnings,
         notes,
     })
 }
