@@ -157,19 +157,40 @@ impl InspectorApp {
         ));
     }
 
-    /// Lists every material's fits again (names and when they were written:
-    /// fits another process writes, e.g. a batch job, show as they land);
-    /// reloads the shown one if its changed.
+    /// Lists every material's fits again ([`Self::take_fit_versions`]).
     pub(super) fn refresh_fit_lists(&mut self, ctx: &egui::Context) {
+        let changes: Vec<_> = self
+            .materials
+            .iter()
+            .enumerate()
+            .map(|(k, m)| (k, crate::io::fits::fit_versions(&m.dir)))
+            .collect();
+        self.take_fit_versions(ctx, changes);
+    }
+
+    /// Takes the fits materials have now (index, [`crate::io::fits::fit_versions`]):
+    /// where they changed, the list shows them, the set view evaluates that row
+    /// again and the shown material reloads its fits.
+    pub(super) fn take_fit_versions(
+        &mut self,
+        ctx: &egui::Context,
+        changes: impl IntoIterator<Item = (usize, Vec<(String, u64)>)>,
+    ) {
         let mut reload = None;
-        for (k, m) in self.materials.iter_mut().enumerate() {
-            let versions = crate::io::fits::fit_versions(&m.dir);
-            if versions != m.fit_versions {
-                m.fits = versions.iter().map(|(n, _)| n.clone()).collect();
-                m.fit_versions = versions;
-                if self.selected == Some(k) {
-                    reload = Some(k);
-                }
+        for (k, versions) in changes {
+            let Some(m) = self.materials.get_mut(k) else {
+                continue;
+            };
+            if m.fit_versions == versions {
+                continue;
+            }
+            m.fits = versions.iter().map(|(n, _)| n.clone()).collect();
+            m.fit_versions = versions;
+            if let Some(r) = self.set.results.get_mut(k) {
+                *r = None;
+            }
+            if self.selected == Some(k) {
+                reload = Some(k);
             }
         }
         if let Some(k) = reload {

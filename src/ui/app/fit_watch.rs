@@ -116,23 +116,7 @@ impl InspectorApp {
                 || self.fit_jobs.fit_job.as_ref().is_some_and(|j| j.0 == k)
                 || self.fit_jobs.learned_job.as_ref().is_some_and(|j| j.0 == k)
         };
-        let mut reload = None;
-        for (k, versions) in w.changes() {
-            if own(k) || k >= self.materials.len() || self.materials[k].fit_versions == versions {
-                continue;
-            }
-            let m = &mut self.materials[k];
-            m.fits = versions.iter().map(|(n, _)| n.clone()).collect();
-            m.fit_versions = versions;
-            if let Some(r) = self.set.results.get_mut(k) {
-                *r = None;
-            }
-            if self.selected == Some(k) {
-                reload = Some(k);
-            }
-        }
-        if let Some(k) = reload {
-            self.reload(ctx, k);
-        }
+        let changes: Vec<_> = w.changes().into_iter().filter(|(k, _)| !own(*k)).collect();
+        self.take_fit_versions(ctx, changes);
     }
 }
