@@ -62,21 +62,17 @@ pub(crate) fn run(a: EvalArgs) -> Result<()> {
         force,
     } = a;
     let roles = svbrdf_inspector::eval::FitRoles { reference, learned };
-    match (set, normals, capture, fit, out) {
-        (_, Some(truth), Some(capture), Some(fit), out) => {
+    match (set, normals, capture, fit, out, shard) {
+        (_, Some(truth), Some(capture), Some(fit), out, _) => {
             normals_command(&truth, &capture, &fit, out, force)
         }
-        (None, None, _, _, Some(out)) if !merge.is_empty() => {
+        (None, None, _, _, Some(out), _) if !merge.is_empty() => {
             merge_command(&merge, &out, observation, force)
         }
-        (Some(set), None, _, _, Some(out)) if shard.is_some() => shard_command(
-            &set,
-            shard.unwrap_or(svbrdf_inspector::io::shard::Shard::ALL),
-            &roles,
-            &out,
-            force,
-        ),
-        (Some(set), None, _, _, Some(out)) => {
+        (Some(set), None, _, _, Some(out), Some(shard)) => {
+            shard_command(&set, shard, &roles, &out, force)
+        }
+        (Some(set), None, _, _, Some(out), None) => {
             use svbrdf_inspector::io::output::{OutputKind, OutputOptions, prepare};
             let prepared = prepare(
                 &out,
