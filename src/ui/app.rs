@@ -336,10 +336,16 @@ impl InspectorApp {
             format!("Loading {}", e.id),
             self.generation,
             move |h| {
-                let material = Material::load(&e.dir, LoadOptions::default(), &mut |f| {
-                    h.progress(f, "reading measurements")
-                })
-                .map_err(|err| err.to_string())?;
+                // Decoding on a low-priority pool of its own, not rayon's
+                // global pool, which the UI thread uses.
+                let pool = super::jobs::background_pool("material-decode")?;
+                let material = pool
+                    .install(|| {
+                        Material::load(&e.dir, LoadOptions::default(), &mut |f| {
+                            h.progress(f, "reading measurements")
+                        })
+                    })
+                    .map_err(|err| err.to_string())?;
                 let fits = read_fits(&e, (material.width, material.height));
                 Ok(Loaded {
                     observations: Arc::new(rerender::observations(&material)),

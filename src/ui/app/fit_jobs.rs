@@ -68,8 +68,13 @@ impl InspectorApp {
                 "Creating the demo set (first run)",
                 0,
                 move |h| {
-                    demo::ensure_demo(&dir, &spec, &mut |f, what| h.progress(f, what))
-                        .map_err(|e| e.to_string())
+                    // On its own low-priority pool: rayon's global pool stays
+                    // free for the UI thread's work (e.g. stepping images).
+                    let pool = crate::ui::jobs::background_pool("demo-builder")?;
+                    pool.install(|| {
+                        demo::ensure_demo(&dir, &spec, &mut |f, what| h.progress(f, what))
+                    })
+                    .map_err(|e| e.to_string())
                 },
             ));
         }
