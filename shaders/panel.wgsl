@@ -41,12 +41,17 @@ struct Panel {
     // Camera position in mm; w: free light's reference distance in mm.
     camera: vec4<f32>,
     // Grey weights of a pan image (rgb); w: colour channel 0..2 of a poly
-    // image, or -1 for grey.
+    // image, -1 for grey, -2 for RGB (a free light without like for like).
     weights: vec4<f32>,
     // x: exposure factor 2^stops, y: the error that maps to the top of the
     // colour bar, z: wipe position in [0, 1] (> 1: no wipe), w: 1 when the
     // target encodes sRGB itself.
     tone: vec4<f32>,
+    // Under a free light, like for like: the LED (mm) of the observation MEAS
+    // shows, and in w the free light's reference distance (mm), so that MEAS
+    // becomes the radiance its value stands for under that LED; w = 0: MEAS
+    // as its reflectance factor.
+    meas: vec4<f32>,
     // x: left mode, y: right mode, z: tone mapping, w: error measure.
     modes: vec4<u32>,
     // Image width and height in pixels.
@@ -107,11 +112,19 @@ fn shade(t: Texel, p: vec2<i32>) -> vec4<f32> {
     let v = normalize(panel.camera.xyz - pos);
     if (panel.light.w > 0.5) {
         let rad = point_light_radiance(params, frame, pos, panel.light.xyz, v, panel.camera.w);
-        return vec4<f32>(rad, 1.0);
+        return as_observed(rad);
     }
     let l = normalize(panel.light.xyz - pos);
-    let m = reflectance_factor(params, frame, l, v);
+    return as_observed(reflectance_factor(params, frame, l, v));
+}
+
+// RGB values as the observation of panel.weights sees them: its grey weights,
+// one colour channel, or (w = -2) RGB as they are.
+fn as_observed(m: vec3<f32>) -> vec4<f32> {
     let c = i32(panel.weights.w);
+    if (c < -1) {
+        return vec4<f32>(m, 1.0);
+    }
     var value = dot(panel.weights.xyz, m);
     if (c == 0) {
         value = m.x;
@@ -146,6 +159,11 @@ fn measured_value(p: vec2<i32>) -> vec4<f32> {
     let m = textureLoad(measured, p, 0).x;
     if (m < 0.0) {
         return vec4<f32>(0.0);
+    }
+    if (panel.meas.w > 0.0) {
+        let pos = textureLoad(positions, p, 0).xyz;
+        let r = measured_radiance(m, pos, panel.meas.xyz, panel.meas.w);
+        return vec4<f32>(r, r, r, 1.0);
     }
     return vec4<f32>(m, m, m, 1.0);
 }

@@ -89,3 +89,13 @@ fn point_light_radiance(
     let e = (distance_scale_mm / d) * (distance_scale_mm / d);
     return brdf * (n_dot_l * e);
 }
+
+// measured_radiance in src/model/measurement.rs: the radiance a measured
+// reflectance factor m stands for under the LED at led_mm it was taken with.
+fn measured_radiance(m: f32, pos_mm: vec3<f32>, led_mm: vec3<f32>, distance_scale_mm: f32) -> f32 {
+    let to_led = led_mm - pos_mm;
+    let d = max(length(to_led), 1e-6);
+    let z_dot_l = max(to_led.z / d, MIN_Z_DOT_L);
+    let e = (distance_scale_mm / d) * (distance_scale_mm / d);
+    return m * z_dot_l / PI * e;
+}

@@ -409,6 +409,7 @@ fn gpu_rows(rows: &mut Vec<Row>) {
                     right: *show,
                     wipe: None,
                     lighting: Lighting::Observation(o),
+                    like_for_like: None,
                     // A different exposure every frame: nothing can be cached.
                     exposure_stops: (k % 5) as f32 * 0.1,
                     tone: Tone::Srgb,

@@ -99,7 +99,7 @@ pub fn ensure_demo(
             },
             &mut |_| true,
         )?;
-        crate::learned::write_learned_fit(&material, &out, false, &|_, _| true)
+        crate::learned::write_learned_fit(&material, &out, false, &|_, _| true, &|_| {})
             .map_err(|e| FormatError::invalid(d, format!("learned fit of the demo: {e}")))?;
     }
     crate::io::atomic::write_bytes_atomically(

@@ -316,7 +316,17 @@ fn learned_fit_command(
             ));
         }
         steps.push("albedo solve".to_string());
-        format!("{:.2} s: {}", stats.albedo_seconds, steps.join(", "))
+        let f = &stats.refinement;
+        format!(
+            "{:.2} s: {}; CPU s gather {:.1}, restart check {:.1}, search {:.1}, polish {:.1}, albedos {:.1}",
+            stats.albedo_seconds,
+            steps.join(", "),
+            f.gather_seconds,
+            f.init_seconds,
+            f.search_seconds,
+            f.lm_seconds,
+            f.colour_seconds
+        )
     } else {
         "none: the network's maps".to_string()
     };

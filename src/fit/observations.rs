@@ -90,8 +90,30 @@ impl PixelObs {
             out.grey.extend_from_slice(&self.grey);
             return;
         }
+        // Per-thread buffers: this runs once per pixel of the learned fit.
+        thread_local! {
+            static SCRATCH: std::cell::RefCell<(Vec<f32>, Vec<u8>)> =
+                const { std::cell::RefCell::new((Vec::new(), Vec::new())) };
+        }
+        SCRATCH.with(|s| {
+            let (values, role) = &mut *s.borrow_mut();
+            self.subsample_with(keep_brightest, stride, phase, out, values, role);
+        });
+    }
+
+    fn subsample_with(
+        &self,
+        keep_brightest: usize,
+        stride: usize,
+        phase: f32,
+        out: &mut Self,
+        values: &mut Vec<f32>,
+        role: &mut Vec<u8>,
+    ) {
+        let n = self.grey.len();
         // The value below which an observation is not among the brightest.
-        let mut values: Vec<f32> = self.grey.iter().map(|o| o.value).collect();
+        values.clear();
+        values.extend(self.grey.iter().map(|o| o.value));
         let cut = if keep_brightest == 0 {
             f32::INFINITY
         } else {
@@ -104,31 +126,28 @@ impl PixelObs {
         let mut brightest = 0usize;
         let mut rest = 0usize;
         let (mut rest_weight, mut chosen_weight) = (0.0f64, 0.0f64);
-        let role: Vec<u8> = self
-            .grey
-            .iter()
-            .map(|o| {
-                if o.value >= cut && brightest < keep_brightest {
-                    brightest += 1;
-                    return 2;
-                }
-                rest_weight += f64::from(o.weight);
-                let u = (phase + rest as f32 * GOLDEN).fract();
-                rest += 1;
-                if u < fraction {
-                    chosen_weight += f64::from(o.weight);
-                    1
-                } else {
-                    0
-                }
-            })
-            .collect();
+        role.clear();
+        role.extend(self.grey.iter().map(|o| {
+            if o.value >= cut && brightest < keep_brightest {
+                brightest += 1;
+                return 2;
+            }
+            rest_weight += f64::from(o.weight);
+            let u = (phase + rest as f32 * GOLDEN).fract();
+            rest += 1;
+            if u < fraction {
+                chosen_weight += f64::from(o.weight);
+                1
+            } else {
+                0
+            }
+        }));
         let scale = if chosen_weight > 0.0 {
             (rest_weight / chosen_weight) as f32
         } else {
             0.0
         };
-        for (o, r) in self.grey.iter().zip(role) {
+        for (o, &r) in self.grey.iter().zip(role.iter()) {
             match r {
                 2 => out.grey.push(*o),
                 1 => out.grey.push(GreyObs {

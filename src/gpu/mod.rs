@@ -10,7 +10,7 @@
 //! f32. The same [`Renderer`] draws inside egui (through `ui::panel_callback::PanelCallback`, an
 //! egui-wgpu paint callback in `ui`) and off screen (tests, `bench`).
 
-use crate::model::Lighting;
+use crate::model::{Lighting, Observation};
 use crate::model::{SvbrdfMaps, Vec3};
 use eframe::egui_wgpu;
 pub use eframe::wgpu;
@@ -42,8 +42,8 @@ mod tests {
 
     #[test]
     fn the_uniform_block_matches_the_wgsl_layout() {
-        // 7 vec4 of 16 bytes, in the order of `struct Panel`.
-        assert_eq!(std::mem::size_of::<PanelUniform>(), 7 * 16);
+        // 8 vec4 of 16 bytes, in the order of `struct Panel`.
+        assert_eq!(std::mem::size_of::<PanelUniform>(), 8 * 16);
         let module = naga::front::wgsl::parse_str(SHADER).expect("panel shader parses");
         let panel = module
             .types
@@ -57,7 +57,7 @@ mod tests {
                 assert_eq!(
                     names,
                     [
-                        "view", "light", "camera", "weights", "tone", "modes", "size"
+                        "view", "light", "camera", "weights", "tone", "meas", "modes", "size"
                     ]
                 );
             }

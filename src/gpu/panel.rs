@@ -83,6 +83,15 @@ pub struct PanelSpec {
     pub wipe: Option<f32>,
     /// The light.
     pub lighting: Lighting,
+    /// Under a free light: the measured observation MEAS shows, to compare
+    /// like for like (SPEC 3.4): MEAS becomes the radiance its value stands
+    /// for under its own LED ([`measured_radiance`]) and the fits' radiance
+    /// is reduced to that observation's grey weights or colour channel.
+    /// `None`: MEAS as its reflectance factor, the fits in RGB. Ignored under
+    /// a measured observation.
+    ///
+    /// [`measured_radiance`]: crate::model::measurement::measured_radiance
+    pub like_for_like: Option<Observation>,
     /// Exposure in stops.
     pub exposure_stops: f32,
     /// Tone mapping.
@@ -96,6 +105,21 @@ pub struct PanelSpec {
     pub view: [f32; 4],
 }
 
+/// `Panel.weights.w` for RGB values (a free light without a like-for-like
+/// observation).
+const RGB_CHANNELS: f32 = -2.0;
+
+/// `Panel.weights` of an observation: its grey weights, and its colour channel
+/// (or -1 for grey).
+fn observation_weights(o: &Observation) -> [f32; 4] {
+    [
+        o.weights[0],
+        o.weights[1],
+        o.weights[2],
+        o.colour.map_or(-1.0, |c| c as f32),
+    ]
+}
+
 /// The uniform block of `shaders/panel.wgsl` (`struct Panel`).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
@@ -105,6 +129,7 @@ pub struct PanelUniform {
     camera: [f32; 4],
     weights: [f32; 4],
     tone: [f32; 4],
+    meas: [f32; 4],
     pub(super) modes: [u32; 4],
     size: [u32; 4],
 }
@@ -118,12 +143,7 @@ impl PanelSpec {
             Lighting::Observation(o) => (
                 [o.led_mm.x, o.led_mm.y, o.led_mm.z, 0.0],
                 [o.camera_mm.x, o.camera_mm.y, o.camera_mm.z, 0.0],
-                [
-                    o.weights[0],
-                    o.weights[1],
-                    o.weights[2],
-                    o.colour.map_or(-1.0, |c| c as f32),
-                ],
+                observation_weights(&o),
             ),
             Lighting::Free(f) => (
                 [f.light_mm.x, f.light_mm.y, f.light_mm.z, 1.0],
@@ -133,8 +153,15 @@ impl PanelSpec {
                     f.camera_mm.z,
                     f.reference_distance_mm,
                 ],
-                [0.0, 0.0, 0.0, -1.0],
+                self.like_for_like
+                    .map_or([0.0, 0.0, 0.0, RGB_CHANNELS], |o| observation_weights(&o)),
             ),
+        };
+        let meas = match (self.lighting, self.like_for_like) {
+            (Lighting::Free(f), Some(o)) => {
+                [o.led_mm.x, o.led_mm.y, o.led_mm.z, f.reference_distance_mm]
+            }
+            _ => [0.0; 4],
         };
         PanelUniform {
             view: self.view,
@@ -147,6 +174,7 @@ impl PanelSpec {
                 self.wipe.map_or(2.0, |w| w.clamp(0.0, 1.0)),
                 if srgb_target { 1.0 } else { 0.0 },
             ],
+            meas,
             modes: [
                 self.left.code(),
                 self.right.code(),

@@ -29,21 +29,30 @@ pub const NETWORK_FIT: &str = "learned-network";
 /// cancel, which gives the error "cancelled"). With `network_only` the
 /// network's own maps are written, without the refinement against the
 /// measurements (`fit --network-albedos`): what the network alone gets wrong.
+/// Otherwise `on_network` sees the network's maps before the refinement
+/// starts.
 pub fn write_learned_fit(
     material: &crate::io::ubofab::Material,
     out: &std::path::Path,
     network_only: bool,
     progress: &(dyn Fn(usize, usize) -> bool + Sync),
+    on_network: &dyn Fn(&crate::model::SvbrdfMaps),
 ) -> Result<(), String> {
     let mut model = LearnedModel::shipped(Variant::Patch).map_err(|e| e.to_string())?;
     model.solve_albedos = !network_only;
     let source = tokens::TokenSource::new(material);
     let t = std::time::Instant::now();
-    let (maps, stats) =
-        fit_learned(&source, &model, &mut |d, n| progress(d, n)).map_err(|e| match e {
-            crate::io::error::FormatError::Cancelled { .. } => "cancelled".to_string(),
-            other => other.to_string(),
-        })?;
+    let (maps, stats) = infer::fit_learned_showing(
+        &source,
+        &model,
+        infer::TILE,
+        &mut |d, n| progress(d, n),
+        on_network,
+    )
+    .map_err(|e| match e {
+        crate::io::error::FormatError::Cancelled { .. } => "cancelled".to_string(),
+        other => other.to_string(),
+    })?;
     let inputs = run::learned_inputs(&material.files.dir, &model).map_err(|e| e.to_string())?;
     let producer = producer(&model, &stats, t.elapsed().as_secs_f64()).with_inputs(&inputs);
     crate::io::maps_folder::write_fit(out, &maps, &producer)
@@ -78,6 +87,16 @@ pub fn producer(
                     "polish_lm_iterations": r.polish_iterations,
                     "polish_mean_iterations": stats.polish_iterations,
                     "subset": format!("the {} brightest grey observations and one in {} of the rest", r.keep_brightest, r.stride),
+                    "pixels": stats.refinement.pixels,
+                    "lambertian_restart_checked": stats.refinement.restart_checks,
+                    "lambertian_restarts": stats.refinement.lambertian_start,
+                    "cpu_seconds": {
+                        "gather": stats.refinement.gather_seconds,
+                        "lambertian_restart_check": stats.refinement.init_seconds,
+                        "lobe_search": stats.refinement.search_seconds,
+                        "polish": stats.refinement.lm_seconds,
+                        "albedo_solve": stats.refinement.colour_seconds,
+                    },
                 })
             } else {
                 serde_json::Value::Null

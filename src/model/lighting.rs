@@ -27,7 +27,16 @@ impl Observation {
     pub fn predict(&self, s: &Surface, pos_mm: Vec3) -> f32 {
         let l = (self.led_mm - pos_mm).normalize();
         let v = (self.camera_mm - pos_mm).normalize();
-        let m = s.reflectance_factor(l, v);
+        self.as_observed(s.reflectance_factor(l, v))
+    }
+
+    /// RGB values as this image sees them: its colour channel, or its grey
+    /// weights (the `as_observed` of `shaders/panel.wgsl`). The compare view
+    /// reduces the fits' radiance under a free light this way to compare them
+    /// like for like with a measured image.
+    #[inline]
+    #[must_use]
+    pub fn as_observed(&self, m: [f32; 3]) -> f32 {
         match self.colour {
             Some(c) => m[c],
             None => self.weights[0] * m[0] + self.weights[1] * m[1] + self.weights[2] * m[2],

@@ -100,6 +100,23 @@ impl Surface {
     }
 }
 
+/// The radiance that a measured reflectance factor `m` stands for under the
+/// LED it was taken with: SPEC 3.4 read backwards, `m max(eps, z . l) / pi`
+/// times that LED's irradiance `(distance_scale_mm / d)^2` at `pos_mm` (the
+/// free light's rule, so an LED and a free light at the same place give the
+/// same radiance). The compare view shows MEAS this way under a free light,
+/// beside the fits' [`Surface::point_light_radiance`]; for a fit's own
+/// prediction it returns exactly that radiance (tested).
+#[inline]
+#[must_use]
+pub fn measured_radiance(m: f32, pos_mm: Vec3, led_mm: Vec3, distance_scale_mm: f32) -> f32 {
+    let to_led = led_mm - pos_mm;
+    let d = to_led.length().max(1e-6);
+    let z_dot_l = (to_led.z / d).max(MIN_Z_DOT_L);
+    let e = (distance_scale_mm / d) * (distance_scale_mm / d);
+    m * z_dot_l / PI * e
+}
+
 /// The unit direction from a surface point to a position (LED or camera), both mm.
 #[inline]
 #[must_use]
@@ -173,5 +190,49 @@ mod tests {
             s.point_light_radiance(Vec3::default(), Vec3::new(0.0, 0.0, 200.0), Vec3::Z, 100.0)[0];
         assert!((a - 0.5 / PI).abs() < 1e-6);
         assert!((a / b - 4.0).abs() < 1e-4);
+    }
+
+    #[test]
+    fn measured_radiance_undoes_the_measurement_model() {
+        // A glossy, tilted, anisotropic pixel off the sample's centre, under
+        // LEDs at several places: the radiance read back from the reflectance
+        // factor its LED gives equals the point-light radiance of the same
+        // surface under that LED, channel by channel.
+        let n = Vec3::new(0.25, -0.15, 0.95).normalize();
+        let s = Surface {
+            brdf: WardParams {
+                diffuse: [0.3, 0.12, 0.05],
+                specular: [0.9, 0.8, 0.7],
+                f0: 0.3,
+                sigma_x: 0.08,
+                sigma_y: 0.25,
+            },
+            frame: LocalFrame::flat(n, 0.6),
+        };
+        let pos = Vec3::new(12.0, -7.0, 0.4);
+        let camera = Vec3::new(30.0, 40.0, 640.0);
+        for led in [
+            Vec3::new(0.0, 0.0, 500.0),
+            Vec3::new(300.0, -120.0, 380.0),
+            Vec3::new(-420.0, 200.0, 90.0),
+        ] {
+            let l = direction_to(pos, led);
+            let v = direction_to(pos, camera);
+            let m = s.reflectance_factor(l, v);
+            let want = s.point_light_radiance(pos, led, v, 500.0);
+            for c in 0..3 {
+                let got = measured_radiance(m[c], pos, led, 500.0);
+                assert!(
+                    (got - want[c]).abs() <= 1e-5 * want[c].abs().max(1e-3),
+                    "{led:?} channel {c}: {got} vs {want:?}"
+                );
+            }
+        }
+        // An LED at the reference distance straight above a flat Lambertian
+        // pixel: a_d / pi.
+        let flat = lambertian([0.5; 3]);
+        let m = flat.reflectance_factor(Vec3::Z, Vec3::Z)[0];
+        let r = measured_radiance(m, Vec3::default(), Vec3::new(0.0, 0.0, 500.0), 500.0);
+        assert!((r - 0.5 / PI).abs() < 1e-6);
     }
 }

@@ -14,6 +14,7 @@ use common::{TempDir, simulate};
 use svbrdf_inspector::gpu::{ErrorMeasure, PanelSpec, Renderer, Show, Target, Tone, headless};
 use svbrdf_inspector::io::maps_folder::read_fit;
 use svbrdf_inspector::io::ubofab::{LoadOptions, Material};
+use svbrdf_inspector::model::measurement::measured_radiance;
 use svbrdf_inspector::model::{FreeLight, Lighting, Vec3};
 use svbrdf_inspector::rerender::{self, MeasuredImage, Stack};
 
@@ -23,6 +24,7 @@ fn spec(left: Show, lighting: Lighting) -> PanelSpec {
         right: left,
         wipe: None,
         lighting,
+        like_for_like: None,
         exposure_stops: 0.0,
         tone: Tone::Raw,
         error: ErrorMeasure::Absolute,
@@ -178,6 +180,61 @@ fn panels_match_the_cpu_renderer() {
                     c,
                     &channel,
                 ));
+            }
+        }
+        // Like for like under a free light: MEAS as the radiance under its own
+        // LED, the fits' radiance as that image sees it (a pan image's grey
+        // weights, a poly image's channel).
+        let light = FreeLight {
+            light_mm: Vec3::new(120.0, -60.0, 380.0),
+            camera_mm: Vec3::new(10.0, -20.0, 640.0),
+            reference_distance_mm: 450.0,
+        };
+        let rgb = rerender::render_free_light(&gt, &m.xyz_mm, &light);
+        let pan = obs.iter().position(|o| o.stack == Stack::Pan);
+        let poly = obs.iter().position(|o| o.stack == Stack::Poly);
+        for k in [pan, poly].into_iter().flatten() {
+            let MeasuredImage {
+                stack,
+                index,
+                geometry: o,
+                name,
+            } = obs[k];
+            let mut meas = vec![0.0; w * h];
+            match stack {
+                Stack::Pan => m.pan.image_into(index, &mut meas),
+                Stack::Poly => m.poly.image_into(index, &mut meas),
+            }
+            renderer.set_measured(queue, &meas).unwrap();
+            let want_meas: Vec<f32> = meas
+                .iter()
+                .zip(&m.xyz_mm)
+                .map(|(&v, &p)| {
+                    if v < 0.0 {
+                        0.0
+                    } else {
+                        measured_radiance(v, p, o.led_mm, light.reference_distance_mm)
+                    }
+                })
+                .collect();
+            let want_fit: Vec<f32> = rgb.iter().map(|&c| o.as_observed(c)).collect();
+            for (slot, show, want) in [(0, Show::Measured, &want_meas), (1, Show::FitA, &want_fit)]
+            {
+                let mut s = spec(show, Lighting::Free(light));
+                s.like_for_like = Some(o);
+                renderer.prepare_panel(device, queue, slot, &s);
+                let mut enc = device.create_command_encoder(
+                    &svbrdf_inspector::gpu::wgpu::CommandEncoderDescriptor::default(),
+                );
+                target.draw(&mut enc, &renderer, slot, Some(0), None);
+                queue.submit([enc.finish()]);
+                let gpu = floats(&target.read(device, queue));
+                let what = format!("like for like, {name} {show:?}");
+                worst = worst.max(compare(&what, &gpu, want, 0, want));
+                // Grey: all three channels carry the one value.
+                for i in 0..w * h {
+                    assert_eq!(gpu[4 * i], gpu[4 * i + 2], "{what}: pixel {i}");
+                }
             }
         }
         println!("{}: worst relative difference {worst:.2e}", dir.display());

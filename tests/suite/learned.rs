@@ -554,7 +554,9 @@ fn training_fine_tunes_from_a_model() {
 fn inference_covers_material_and_marks_empty_pixels() {
     use svbrdf_inspector::io::observations::INVALID;
     use svbrdf_inspector::io::ubofab::{LoadOptions, Material};
-    use svbrdf_inspector::learned::infer::{LearnedModel, fit_learned_tiled};
+    use svbrdf_inspector::learned::infer::{
+        CNN_SHARE_PERCENT, ENCODER_ROW, LearnedModel, REFINE_ROW, fit_learned_tiled,
+    };
     use svbrdf_inspector::learned::tokens::TokenSource;
     let dir = common::TempDir::new("infer");
     let dirs = common::simulate(dir.path(), 1, 40, 8, 0.01, false);
@@ -591,8 +593,23 @@ fn inference_covers_material_and_marks_empty_pixels() {
     assert_eq!(stats.empty_pixels, 1);
     assert!(stats.mean_tokens > 400.0, "{}", stats.mean_tokens);
     assert!(stats.warning.is_none());
-    // Small tiles (several per axis, halos clipped at borders) give the same maps.
-    let (tiled, _) = fit_learned_tiled(&src, &model, 12, &mut |_, _| true).unwrap();
+    // Small tiles (several per axis, halos clipped at borders) give the same
+    // maps; progress over the three phases never goes back and ends at its
+    // total, the refinement holding most of it (it takes most of the time).
+    let mut seen: Vec<(usize, usize)> = Vec::new();
+    let (tiled, _) = fit_learned_tiled(&src, &model, 12, &mut |d, n| {
+        seen.push((d, n));
+        true
+    })
+    .unwrap();
+    let total = seen[0].1;
+    assert!(seen.iter().all(|&(_, n)| n == total));
+    assert!(seen.windows(2).all(|p| p[0].0 <= p[1].0), "{seen:?}");
+    assert_eq!(seen.last().unwrap().0, total);
+    assert_eq!(
+        total,
+        40 * ENCODER_ROW + 40 * ENCODER_ROW * CNN_SHARE_PERCENT / 100 + 40 * REFINE_ROW
+    );
     for i in 0..40 * 40 {
         for c in 0..3 {
             assert!(

@@ -209,11 +209,45 @@ fn fits_the_learned_model_in_the_background_and_shows_ours() {
     h.get_by_label("Refit network only");
 }
 
+/// Issue 20: while the learned fit refines, the network's own maps are
+/// already on screen as "OURS (network; refining)"; the refined fit replaces
+/// them when it lands.
+#[test]
+fn the_network_maps_show_while_the_learned_fit_refines() {
+    let t = TempDir::new("ui-learned-early");
+    simulate(t.path(), 1, 64, 8, 0.01, false);
+    let mut h = harness(vec![t.path().to_path_buf()]);
+    wait_until(&mut h, "the material", |a| a.loaded.is_some() && !a.busy());
+    h.get_by_label("Fit learned").click();
+    h.run_steps(1);
+    let start = std::time::Instant::now();
+    let mut seen_while_fitting = false;
+    while h.state().learned_fitting() {
+        assert!(start.elapsed().as_secs() < 120, "timed out");
+        h.step();
+        let titles = h.state().panel_titles();
+        if titles.iter().any(|t| t == "OURS (network; refining)") {
+            assert!(!titles.iter().any(|t| t == "OURS"), "{titles:?}");
+            seen_while_fitting |= h.state().learned_fitting();
+        }
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    wait_until(&mut h, "OURS", |a| {
+        a.panel_titles().iter().any(|t| t == "OURS") && !a.busy()
+    });
+    assert!(seen_while_fitting, "the network's maps never showed");
+    let titles = h.state().panel_titles();
+    assert!(!titles.iter().any(|t| t.contains("refining")), "{titles:?}");
+    assert!(h.state().fit_jobs.learned_error.is_none());
+}
+
 /// The panel's pixels in a rendered frame (1 point = 1 pixel in these tests).
 fn crop(img: &image::RgbaImage, rect: egui::Rect) -> Vec<u8> {
     let mut out = Vec::new();
-    for y in rect.top().ceil() as u32..rect.bottom().floor() as u32 {
-        for x in rect.left().ceil() as u32..rect.right().floor() as u32 {
+    // The last panel may end on the window's edge.
+    let (w, h) = (img.width(), img.height());
+    for y in rect.top().ceil() as u32..(rect.bottom().floor() as u32).min(h) {
+        for x in rect.left().ceil() as u32..(rect.right().floor() as u32).min(w) {
             out.extend_from_slice(&img.get_pixel(x, y).0);
         }
     }
@@ -346,6 +380,46 @@ fn snap_to_nearest_led_shows_one_observation_in_every_panel() {
     h.get_by_label("Free light").click();
     h.run_steps(3);
     assert_eq!(h.state().view.free_light_or_last().light_mm(), light);
+}
+
+/// Issue 18: under the free light, like for like (the default) shows every
+/// panel as radiance in one quantity: MEAS as the radiance under its own LED,
+/// the fits as that (grey) image sees their radiance; off, MEAS is its
+/// reflectance factor and the fits RGB.
+#[test]
+fn like_for_like_shows_every_panel_in_one_quantity() {
+    let (_t, mut h) = three_panels("ui-like");
+    h.get_by_label("Free light").click();
+    h.run_steps(3);
+    assert!(h.state().view.like_for_like, "like for like is the default");
+    let obs = h.state().loaded.as_ref().unwrap().observations.clone();
+    let camera = obs[h.state().view.observation].geometry.camera_mm;
+    let light = h.state().view.free_light_or_last().light_mm();
+    let (k, _) = svbrdf_inspector::ui::app::nearest_observation(&obs, camera, light).unwrap();
+    let title = h.state().panel_titles()[0].clone();
+    assert!(
+        title.contains("radiance under its own LED"),
+        "MEAS title: {title}"
+    );
+    let grey = |img: &[u8]| img.chunks_exact(4).all(|p| p[0] == p[1] && p[1] == p[2]);
+    let rgb = h.render().unwrap();
+    for name in ["MEAS", "REF", "GT"] {
+        let pixels = crop(&rgb, panel(&h, name));
+        assert!(
+            pixels.chunks_exact(4).any(|p| p[0] > 8),
+            "{name} is dark under like for like"
+        );
+        // The nearest image is a grey (pan) or a single-channel one: every
+        // panel shows one value per pixel.
+        assert!(grey(&pixels), "{name} is not grey like {}", obs[k].name);
+    }
+    h.get_by_label("Like for like").click();
+    h.run_steps(3);
+    assert!(!h.state().view.like_for_like);
+    let title = h.state().panel_titles()[0].clone();
+    assert!(title.contains("reflectance factor"), "MEAS title: {title}");
+    let after = crop(&h.render().unwrap(), panel(&h, "REF"));
+    assert!(!grey(&after), "REF in RGB is grey");
 }
 
 #[test]

@@ -170,6 +170,10 @@ pub struct FitStats {
     /// instead of the network's (it explained the observations better).
     #[serde(default)]
     pub lambertian_start: u64,
+    /// Learned fit: pixels whose network and Lambertian normals disagreed
+    /// enough to compare them (see `lambertian_start`).
+    #[serde(default)]
+    pub restart_checks: u64,
     /// LM iterations, all starts.
     pub iterations: u64,
     /// Seconds in initialisation (all threads).
@@ -178,6 +182,12 @@ pub struct FitStats {
     pub lm_seconds: f64,
     /// Seconds in the colour stage.
     pub colour_seconds: f64,
+    /// Seconds gathering the observations (values, directions, visibility).
+    #[serde(default)]
+    pub gather_seconds: f64,
+    /// Learned fit: seconds in the lobe search (and choosing its subset).
+    #[serde(default)]
+    pub search_seconds: f64,
     /// How often LM from the lowest-cost start (coarse candidate or lobe
     /// estimate) won over the later starts.
     pub first_start_won: u64,
@@ -207,11 +217,14 @@ impl FitStats {
         self.constrained += o.constrained;
         self.adapted += o.adapted;
         self.lambertian_start += o.lambertian_start;
+        self.restart_checks += o.restart_checks;
         self.most_observations = self.most_observations.max(o.most_observations);
         self.iterations += o.iterations;
         self.init_seconds += o.init_seconds;
         self.lm_seconds += o.lm_seconds;
         self.colour_seconds += o.colour_seconds;
+        self.gather_seconds += o.gather_seconds;
+        self.search_seconds += o.search_seconds;
         self.first_start_won += o.first_start_won;
         self.lobe_start_won += o.lobe_start_won;
         self.lobe_start_first += o.lobe_start_first;

@@ -136,6 +136,10 @@ pub struct LearnedStats {
     pub albedo_seconds: f64,
     /// Mean LM iterations per pixel of the polish.
     pub polish_iterations: f64,
+    /// The refinement's record: CPU seconds (all threads) per step
+    /// (`gather_seconds`, `init_seconds` for the Lambertian restart check,
+    /// `search_seconds`, `lm_seconds`, `colour_seconds`) and iterations.
+    pub refinement: crate::fit::reference::FitStats,
     /// Mean valid observations per pixel.
     pub mean_tokens: f64,
     /// Pixels without any valid observation (marked invalid).
@@ -143,6 +147,16 @@ pub struct LearnedStats {
     /// A warning when the observations per pixel are far outside training.
     pub warning: Option<String>,
 }
+
+/// Progress units of one encoder row ([`fit_learned`]): the phases' units are
+/// in proportion to their time, measured on a 256^2 scanner material (688
+/// images; encoder 2.1 s, CNN 0.5 s, refinement 7.9 s on 2 cores), so that
+/// progress, and the ETA the window derives from it, hold across the phases.
+pub const ENCODER_ROW: usize = 2;
+/// The CNN's share of the encoder's time, in percent (see [`ENCODER_ROW`]).
+pub const CNN_SHARE_PERCENT: usize = 25;
+/// Progress units of one refinement row (see [`ENCODER_ROW`]).
+pub const REFINE_ROW: usize = 8;
 
 /// Core tile edge of the CNN pass (pixels).
 pub const TILE: usize = 192;
@@ -152,7 +166,8 @@ pub const HALO: usize = 16;
 
 /// Runs the learned fit on a material. `progress(done, total)` counts pixel rows
 /// of the encoder, tiles of the CNN, then (with [`LearnedModel::solve_albedos`])
-/// pixel rows of the albedo solve, and returns false to cancel.
+/// pixel rows of the refinement, each phase in units in proportion to its time
+/// ([`ENCODER_ROW`]), and returns false to cancel.
 pub fn fit_learned(
     source: &TokenSource<'_>,
     model: &LearnedModel,
@@ -240,24 +255,26 @@ pub fn fit_learned_tiled(
     tile: usize,
     progress: &mut (dyn FnMut(usize, usize) -> bool + Send),
 ) -> Result<(SvbrdfMaps, LearnedStats)> {
-    let tile = tile.max(1);
+    fit_learned_showing(source, model, tile, progress, &|_| {})
+}
+
+/// The set encoder over every pixel, rows in parallel: the pooled features
+/// (in f16), the valid token counts and the per-pixel inputs. `row_done(rows
+/// done)` returns false to cancel (then `None`).
+#[allow(clippy::type_complexity)]
+fn encode(
+    source: &TokenSource<'_>,
+    model: &LearnedModel,
+    row_done: &(dyn Fn(usize) -> bool + Sync),
+) -> Option<(Vec<f16>, Vec<u32>, Vec<[f32; EXTRA_INPUTS]>)> {
     let (w, h) = (source.width(), source.height());
     let c = model.header.config.pooled();
     let total_obs = source.images.len();
-    let tiles_x = w.div_ceil(tile);
-    let tiles_y = h.div_ceil(tile);
-    let total = h + tiles_x * tiles_y + if model.solve_albedos { h } else { 0 };
-    let cancelled = || FormatError::Cancelled {
-        path: source.dir.clone(),
-    };
-    let t0 = std::time::Instant::now();
-    // 1. Fused encoder, rows in parallel, pooled features in f16.
     let mut pooled = vec![f16::ZERO; c * w * h];
     let mut counts = vec![0u32; w * h];
     let mut extra = vec![[0.0f32; EXTRA_INPUTS]; w * h];
     let done = std::sync::atomic::AtomicUsize::new(0);
     let stop = std::sync::atomic::AtomicBool::new(false);
-    let progress = std::sync::Mutex::new(progress);
     pooled
         .par_chunks_mut(c * w)
         .zip(counts.par_chunks_mut(w))
@@ -289,16 +306,62 @@ pub fn fit_learned_tiled(
                     }
                 }
                 let d = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
-                if let Ok(mut p) = progress.try_lock()
-                    && !p(d, total)
-                {
+                if !row_done(d) {
                     stop.store(true, std::sync::atomic::Ordering::Relaxed);
                 }
             },
         );
-    if stop.load(std::sync::atomic::Ordering::Relaxed) {
+    (!stop.load(std::sync::atomic::Ordering::Relaxed)).then_some((pooled, counts, extra))
+}
+
+/// [`fit_learned_tiled`] that hands the network's own maps to `on_network`
+/// before the refinement starts (the window shows them while it runs).
+pub fn fit_learned_showing(
+    source: &TokenSource<'_>,
+    model: &LearnedModel,
+    tile: usize,
+    progress: &mut (dyn FnMut(usize, usize) -> bool + Send),
+    on_network: &dyn Fn(&SvbrdfMaps),
+) -> Result<(SvbrdfMaps, LearnedStats)> {
+    let tile = tile.max(1);
+    let (w, h) = (source.width(), source.height());
+    let c = model.header.config.pooled();
+    let tiles_x = w.div_ceil(tile);
+    let tiles_y = h.div_ceil(tile);
+    // Progress in units of about equal time, so that an ETA holds across the
+    // phases: an encoder row is ENCODER_ROW units, the CNN CNN_SHARE of the
+    // encoder's units spread over its tiles, a refinement row REFINE_ROW.
+    let tiles = tiles_x * tiles_y;
+    let cnn_units = (h * ENCODER_ROW * CNN_SHARE_PERCENT / 100).max(tiles);
+    let tile_units = |k: usize| k * cnn_units / tiles;
+    let enc_total = h * ENCODER_ROW;
+    let total = enc_total
+        + cnn_units
+        + if model.solve_albedos {
+            h * REFINE_ROW
+        } else {
+            0
+        };
+    let cancelled = || FormatError::Cancelled {
+        path: source.dir.clone(),
+    };
+    let t0 = std::time::Instant::now();
+    // Rows finish in parallel and report in any order: what is reported
+    // never goes back.
+    let mut last = 0usize;
+    let mut monotone = |d: usize, n: usize| {
+        last = last.max(d);
+        progress(last, n)
+    };
+    let progress = std::sync::Mutex::new(&mut monotone);
+    // 1. Fused encoder, rows in parallel, pooled features in f16.
+    let Some((pooled, counts, extra)) = encode(source, model, &|d| {
+        progress
+            .try_lock()
+            .map_or(true, |mut p| p(d * ENCODER_ROW, total))
+    }) else {
         return Err(cancelled());
-    }
+    };
     let encode_seconds = t0.elapsed().as_secs_f64();
     let t1 = std::time::Instant::now();
 
@@ -323,7 +386,7 @@ pub fn fit_learned_tiled(
             let mut p = progress
                 .lock()
                 .unwrap_or_else(std::sync::PoisonError::into_inner);
-            if !p(h + tile_index, total) {
+            if !p(enc_total + tile_units(tile_index), total) {
                 return Err(cancelled());
             }
         }
@@ -335,24 +398,32 @@ pub fn fit_learned_tiled(
     let network_seconds = t1.elapsed().as_secs_f64();
     let t2 = std::time::Instant::now();
     let mut polish_iterations = 0.0;
+    let mut refinement = crate::fit::reference::FitStats::default();
     if model.solve_albedos {
+        on_network(&maps);
         let obs = source.observation_source();
         let progress = progress
             .into_inner()
             .unwrap_or_else(std::sync::PoisonError::into_inner);
-        let base = h + tiles_x * tiles_y;
+        let base = enc_total + cnn_units;
         let progress = std::sync::Mutex::new(progress);
         let rows = std::sync::atomic::AtomicUsize::new(0);
         let refined = refine(obs.as_ref(), &mut maps, &model.refinement, &|| {
             let d = rows.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
             progress
                 .try_lock()
-                .map_or(true, |mut p| p(base + d.min(h), total))
+                .map_or(true, |mut p| p(base + d.min(h) * REFINE_ROW, total))
         });
         let Some(polish) = refined else {
             return Err(cancelled());
         };
+        // The last row's report may have met a busy lock: done is done.
+        let mut p = progress
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        p(total, total);
         polish_iterations = polish.iterations as f64 / polish.pixels.max(1) as f64;
+        refinement = polish;
     }
     let albedo_seconds = if model.solve_albedos {
         t2.elapsed().as_secs_f64()
@@ -376,6 +447,7 @@ pub fn fit_learned_tiled(
             network_seconds,
             albedo_seconds,
             polish_iterations,
+            refinement,
             mean_tokens,
             empty_pixels,
             warning,

@@ -133,8 +133,11 @@ pub fn refine(
                     if validity.as_ref().is_some_and(|v| v[i] < 0.5) {
                         continue;
                     }
+                    let t = std::time::Instant::now();
                     source.gather(col, row, px);
                     px.grey.retain(|o| o.weight > 0.0);
+                    stats.gather_seconds += t.elapsed().as_secs_f64();
+                    let t = std::time::Instant::now();
                     let mut lobe = Lobe {
                         a_d: lum(d_row[col]),
                         a_s: lum(s_row[col]),
@@ -144,31 +147,40 @@ pub fn refine(
                         alpha: alpha_row[col],
                         normal: crate::model::Vec3::from_array(n_row[col]).normalize(),
                     };
+                    // A different subset per pixel, so that no image's
+                    // absence shows as a pattern across the map.
+                    if changes_geometry {
+                        let phase = ((i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 40) as f32
+                            / (1u64 << 24) as f32;
+                        px.subsample_into(how.keep_brightest, how.stride, phase, sub);
+                    }
                     if how.polish_iterations > 0 {
                         // The network has seen few steep normals (a sphere's
                         // rim, a thread's flank): where the shadow-robust
                         // Lambertian normal explains the pixel better, the
                         // refinement starts from it.
                         // Compared where they disagree by more than 2 degrees,
-                        // each with its best coarse lobe and linear albedos.
+                        // each with its best coarse lobe and linear albedos,
+                        // on the subset of the search and the polish (its
+                        // weights make its cost estimate the full one).
                         let n_lambert = lambertian_init(&px.grey);
-                        if n_lambert.dot(lobe.normal) < 2f32.to_radians().cos()
-                            && best_coarse_cost(&px.grey, px.tangent, n_lambert)
-                                < best_coarse_cost(&px.grey, px.tangent, lobe.normal)
+                        let disagree = n_lambert.dot(lobe.normal) < 2f32.to_radians().cos();
+                        stats.restart_checks += u64::from(disagree);
+                        if disagree
+                            && best_coarse_cost(&sub.grey, px.tangent, n_lambert)
+                                < best_coarse_cost(&sub.grey, px.tangent, lobe.normal)
                         {
                             lobe.normal = n_lambert;
                             stats.lambertian_start += 1;
                         }
                     }
+                    stats.init_seconds += t.elapsed().as_secs_f64();
                     if changes_geometry {
-                        // A different subset per pixel, so that no image's
-                        // absence shows as a pattern across the map.
-                        let phase = ((i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 40) as f32
-                            / (1u64 << 24) as f32;
-                        px.subsample_into(how.keep_brightest, how.stride, phase, sub);
+                        let t = std::time::Instant::now();
                         if how.search_lobe {
                             lobe = lobe_search(&sub.grey, sub.tangent, &lobe).1;
                         }
+                        stats.search_seconds += t.elapsed().as_secs_f64();
                         // Only the polish moves F0 and the normal (written back
                         // only then, so that the search alone keeps them bit
                         // for bit).
@@ -180,9 +192,11 @@ pub fn refine(
                         sigma_row[col] = [lobe.sigma_x, lobe.sigma_y];
                         alpha_row[col] = lobe.alpha;
                     }
+                    let t = std::time::Instant::now();
                     let (d, s) = colour_stage(&lobe, px);
                     d_row[col] = d;
                     s_row[col] = s;
+                    stats.colour_seconds += t.elapsed().as_secs_f64();
                 }
                 if !row_done() {
                     stop.store(true, std::sync::atomic::Ordering::Relaxed);

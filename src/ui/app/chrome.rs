@@ -231,9 +231,11 @@ impl InspectorApp {
 impl InspectorApp {
     /// With `SVBRDF_INSPECTOR_FRAME_LOG=FILE`, appends one line per frame:
     /// seconds since start, the CPU time of the previous frame's UI code (ms),
-    /// whether a job runs, the panels drawn in the previous frame and the
-    /// observation shown. For measuring interactivity while background work
-    /// runs, and the time to the first panels.
+    /// whether a job runs, the panels drawn in the previous frame, the
+    /// observation shown and OURS (0 none, 1 the network's maps while the
+    /// learned fit refines, 2 the learned fit). For measuring interactivity
+    /// while background work runs, and the time to the first panels and to
+    /// OURS.
     pub(super) fn log_frame(&mut self, ctx: &egui::Context, frame: &eframe::Frame) {
         use std::io::Write as _;
         static START: std::sync::OnceLock<(
@@ -250,9 +252,15 @@ impl InspectorApp {
             && let Ok(mut f) = f.lock()
         {
             let dt = frame.info().cpu_usage.unwrap_or(0.0);
+            let titles = self.panel_titles();
+            let ours = if titles.iter().any(|t| t == "OURS") {
+                2
+            } else {
+                u8::from(titles.iter().any(|t| t.contains("refining")))
+            };
             let _ = writeln!(
                 f,
-                "{:.3} {:.1} {} {} {}",
+                "{:.3} {:.1} {} {} {} {ours}",
                 start.elapsed().as_secs_f64(),
                 1000.0 * dt,
                 u8::from(self.busy()),

@@ -28,6 +28,11 @@ pub struct FitJobs {
     pub(super) learned_job: Option<(usize, Job<PathBuf>)>,
     /// Error of the last learned fit.
     pub learned_error: Option<String>,
+    /// The running learned fit's network maps (sent once, before its
+    /// refinement), and them for the material generation they belong to,
+    /// shown as "OURS (network; refining)" until the refined fit lands.
+    pub(super) learned_network_rx: Option<std::sync::mpsc::Receiver<SvbrdfMaps>>,
+    pub(super) learned_partial: Option<(u64, Arc<SvbrdfMaps>)>,
     /// The watcher of fits other processes write.
     pub(super) watch: Option<super::fit_watch::FitWatch>,
 }
@@ -46,6 +51,8 @@ impl Default for FitJobs {
             fit_error: None,
             learned_job: None,
             learned_error: None,
+            learned_network_rx: None,
+            learned_partial: None,
             watch: None,
         }
     }
@@ -292,6 +299,11 @@ impl InspectorApp {
         } else {
             "Learned fit"
         };
+        // One slot: the network's maps are sent once, and a worker never blocks.
+        let (network_tx, network_rx) = std::sync::mpsc::sync_channel(1);
+        self.fit_jobs.learned_network_rx = Some(network_rx);
+        self.fit_jobs.learned_partial = None;
+        let repaint = ctx.clone();
         let job = Job::spawn(
             ctx,
             "learned-fit",
@@ -300,9 +312,16 @@ impl InspectorApp {
             move |h| {
                 let pool = crate::ui::jobs::background_pool("learned-fit")?;
                 pool.install(|| {
-                    crate::learned::write_learned_fit(&material, &out, network_only, &|d, n| {
-                        h.progress(d as f32 / n.max(1) as f32, format!("{d} / {n}"))
-                    })
+                    crate::learned::write_learned_fit(
+                        &material,
+                        &out,
+                        network_only,
+                        &|d, n| h.progress(d as f32 / n.max(1) as f32, format!("{d} / {n}")),
+                        &|maps| {
+                            let _ = network_tx.try_send(maps.clone());
+                            repaint.request_repaint();
+                        },
+                    )
                 })
                 .map(|()| out)
             },
@@ -320,6 +339,24 @@ impl InspectorApp {
     #[must_use]
     pub fn fitting(&self) -> bool {
         self.fit_jobs.fit_job.is_some()
+    }
+
+    /// Takes the running learned fit's network maps when they arrive.
+    pub(super) fn take_learned_network_maps(&mut self) {
+        if let Some(maps) = self
+            .fit_jobs
+            .learned_network_rx
+            .as_ref()
+            .and_then(|rx| rx.try_recv().ok())
+        {
+            let generation = self
+                .fit_jobs
+                .learned_job
+                .as_ref()
+                .map_or(self.generation, |(_, j)| j.generation);
+            self.fit_jobs.learned_partial = Some((generation, Arc::new(maps)));
+            self.fits_version += 1;
+        }
     }
 
     pub(super) fn drain_tiles(&mut self) {
@@ -378,6 +415,7 @@ impl InspectorApp {
 
     pub(super) fn poll_jobs(&mut self, ctx: &egui::Context) {
         self.drain_tiles();
+        self.take_learned_network_maps();
         self.poll_fit_watch(ctx);
         if let Some(j) = &mut self.fit_jobs.demo_fits_job {
             let done = j.poll();
@@ -400,6 +438,10 @@ impl InspectorApp {
         {
             let index = *index;
             self.fit_jobs.learned_job = None;
+            self.fit_jobs.learned_network_rx = None;
+            if self.fit_jobs.learned_partial.take().is_some() {
+                self.fits_version += 1;
+            }
             self.fit_jobs.learned_error = self.fit_finished(ctx, index, r);
             self.note_failure(index, "learned", self.fit_jobs.learned_error.clone());
         }

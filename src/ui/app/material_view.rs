@@ -16,6 +16,11 @@ pub struct MaterialView {
     pub free_light: Option<FreeLightState>,
     /// The free light last used, restored when the user switches it on again.
     pub last_free_light: FreeLightState,
+    /// Under the free light, every panel in one quantity: MEAS as the
+    /// radiance under its own LED and the fits' radiance as that image sees
+    /// it (grey weights or channel), instead of MEAS as its reflectance
+    /// factor beside RGB fits.
+    pub like_for_like: bool,
     /// Shared zoom and pan.
     pub zoom_pan: ViewState,
     /// Tone mapping of values.
@@ -46,6 +51,7 @@ impl Default for MaterialView {
             tab: Tab::Compare,
             free_light: None,
             last_free_light: FreeLightState::default(),
+            like_for_like: true,
             zoom_pan: ViewState::default(),
             tone: crate::gpu::Tone::Srgb,
             error_measure: crate::gpu::ErrorMeasure::Absolute,

@@ -17,6 +17,10 @@ mod controls;
 mod maps;
 mod numbers;
 
+/// The slot of a running learned fit's network maps, shown until its refined
+/// fit lands.
+pub const LEARNED_REFINING: &str = "learned (refining)";
+
 /// The panel title of a fit folder name.
 #[must_use]
 pub fn fit_title(name: &str) -> String {
@@ -24,6 +28,7 @@ pub fn fit_title(name: &str) -> String {
         "reference" => "REF".into(),
         "reference (fitting)" => "REF (fitting)".into(),
         "learned" => "OURS".into(),
+        LEARNED_REFINING => "OURS (network; refining)".into(),
         crate::learned::NETWORK_FIT => "OURS (network)".into(),
         "ground-truth" => "GT".into(),
         other if other.ends_with("_svfresnel.axf") => "PANT".into(),
@@ -35,7 +40,7 @@ fn slot_rank(name: &str) -> usize {
     match name {
         "reference" | "reference (fitting)" => 0,
         n if n.ends_with("_svfresnel.axf") => 0,
-        "learned" | crate::learned::NETWORK_FIT => 1,
+        "learned" | LEARNED_REFINING | crate::learned::NETWORK_FIT => 1,
         "ground-truth" => 2,
         _ => 3,
     }
@@ -91,6 +96,12 @@ impl InspectorApp {
         {
             out.retain(|(n, _)| n != "reference");
             out.push(("reference (fitting)".to_string(), partial.clone()));
+        }
+        if let Some((generation, partial)) = &self.fit_jobs.learned_partial
+            && *generation == self.generation
+        {
+            out.retain(|(n, _)| n != "learned");
+            out.push((LEARNED_REFINING.to_string(), partial.clone()));
         }
         out.sort_by_key(|(n, _)| slot_rank(n));
         out
@@ -199,8 +210,16 @@ impl InspectorApp {
         } else {
             Lighting::Observation(obs[self.view.observation].geometry)
         };
+        // Like for like: MEAS as radiance under its own LED, the fits as that
+        // image sees their radiance under the free light.
+        let like_for_like = (free && self.view.like_for_like).then(|| obs[shown].geometry);
         let meas_title = match angle {
-            Some(a) if free => format!("MEAS (nearest LED, {a:.0}° away, its own light)"),
+            Some(a) if free && like_for_like.is_some() => {
+                format!("MEAS (nearest LED, {a:.0}° away: radiance under its own LED)")
+            }
+            Some(a) if free => {
+                format!("MEAS (nearest LED, {a:.0}° away: reflectance factor)")
+            }
             _ => "MEAS".to_string(),
         };
         let defs = self.panel_defs(&slots, errors, &meas_title);
@@ -234,6 +253,7 @@ impl InspectorApp {
                         right: rs_,
                         wipe: *wipe,
                         lighting,
+                        like_for_like,
                         exposure_stops: self.view.exposure,
                         tone: self.view.tone,
                         error: self.view.error_measure,
@@ -255,7 +275,8 @@ impl InspectorApp {
                     }
                     let readout = self.view.hover.map_or_else(String::new, |(c, r)| {
                         let side = if wipe.is_some() { *right } else { *left };
-                        self.readout(side, &slots, &material.xyz_mm, lighting, c, r)
+                        let light = (lighting, like_for_like);
+                        self.readout(side, &slots, &material.xyz_mm, light, c, r)
                     });
                     ui.small(readout);
                     if response.hovered() || response.dragged() || response.clicked() {
@@ -310,7 +331,8 @@ impl InspectorApp {
             }
             let find = |n: &str| slots.iter().position(|(s, _)| s == n);
             let reference = find("reference").or_else(|| find("reference (fitting)"));
-            if let (Some(l), Some(r)) = (find("learned"), reference) {
+            let learned = find("learned").or_else(|| find(LEARNED_REFINING));
+            if let (Some(l), Some(r)) = (learned, reference) {
                 let s = Source::ErrorFits(l, r);
                 defs.push((title_of(s), s, s, None));
             }
@@ -417,7 +439,7 @@ impl InspectorApp {
         side: Source,
         slots: &[(String, Arc<SvbrdfMaps>)],
         xyz_mm: &[crate::model::Vec3],
-        lighting: Lighting,
+        (lighting, like_for_like): (Lighting, Option<crate::model::Observation>),
         c: usize,
         r: usize,
     ) -> String {
@@ -430,7 +452,16 @@ impl InspectorApp {
             .meas_cache
             .as_ref()
             .and_then(|(_, v)| v.get(i).copied())
-            .filter(|v| *v >= 0.0);
+            .filter(|v| *v >= 0.0)
+            .map(|m| match (lighting, like_for_like) {
+                (Lighting::Free(f), Some(o)) => crate::model::measurement::measured_radiance(
+                    m,
+                    xyz_mm[i],
+                    o.led_mm,
+                    f.reference_distance_mm,
+                ),
+                _ => m,
+            });
         let predict = |k: usize| -> Option<[f32; 3]> {
             let maps = &slots.get(k)?.1;
             if !maps.is_valid(i) {
@@ -439,12 +470,15 @@ impl InspectorApp {
             let s = maps.surface(i);
             Some(match lighting {
                 Lighting::Observation(o) => [o.predict(&s, xyz_mm[i]); 3],
-                Lighting::Free(f) => s.point_light_radiance(
-                    xyz_mm[i],
-                    f.light_mm,
-                    (f.camera_mm - xyz_mm[i]).normalize(),
-                    f.reference_distance_mm,
-                ),
+                Lighting::Free(f) => {
+                    let rgb = s.point_light_radiance(
+                        xyz_mm[i],
+                        f.light_mm,
+                        (f.camera_mm - xyz_mm[i]).normalize(),
+                        f.reference_distance_mm,
+                    );
+                    like_for_like.map_or(rgb, |o| [o.as_observed(rgb); 3])
+                }
             })
         };
         let value = |v: Option<[f32; 3]>, grey: bool| match v {
@@ -452,7 +486,7 @@ impl InspectorApp {
             Some(v) if grey => format!("{:.4}", v[0]),
             Some(v) => format!("{:.4} {:.4} {:.4}", v[0], v[1], v[2]),
         };
-        let grey = matches!(lighting, Lighting::Observation(_));
+        let grey = matches!(lighting, Lighting::Observation(_)) || like_for_like.is_some();
         let text = match side {
             Source::Measured => meas.map_or("masked".to_string(), |m| format!("{m:.4}")),
             Source::Fit(k) => value(predict(k), grey),

@@ -73,6 +73,17 @@ impl InspectorApp {
                         "Radiance; irradiance 1 at {:.0} mm. Drag on an image to move the light, right-drag to pan.",
                         FreeLight::REFERENCE_DISTANCE_MM
                     ));
+                    let seen = nearest
+                        .and_then(|(k, _)| obs.get(k))
+                        .map(|o| match o.geometry.colour {
+                            Some(c) => format!("its {} channel", ["red", "green", "blue"][c.min(2)]),
+                            None => "its grey weights".to_string(),
+                        })
+                        .unwrap_or_default();
+                    ui.checkbox(&mut self.view.like_for_like, "Like for like")
+                        .on_hover_text(format!(
+                            "On: every panel is radiance in one quantity. MEAS shows the nearest LED's image as the radiance under that LED, the fits their radiance under the free light as that image sees it ({seen}). Off: MEAS as its reflectance factor, the fits in RGB."
+                        ));
                     if let Some((k, Some(angle))) = nearest {
                         let name = obs.get(k).map(|o| o.name.to_string()).unwrap_or_default();
                         snap = ui
