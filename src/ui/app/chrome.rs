@@ -267,8 +267,16 @@ impl InspectorApp {
                 self.view.panels.len(),
                 self.view.observation
             );
-            // Measuring: draw continuously, so the gaps are the frame times.
-            ctx.request_repaint();
+            // Measuring: draw continuously, so the gaps are the frame times;
+            // with SVBRDF_INSPECTOR_FRAME_LOG_ON_DEMAND=1 only when the window
+            // would anyway (continuous drawing competes with background jobs
+            // for the CPU where the GPU is a CPU rasteriser, lavapipe).
+            static ON_DEMAND: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+            if !*ON_DEMAND.get_or_init(|| {
+                std::env::var_os("SVBRDF_INSPECTOR_FRAME_LOG_ON_DEMAND").is_some_and(|v| v == "1")
+            }) {
+                ctx.request_repaint();
+            }
         }
     }
 }
