@@ -16,7 +16,7 @@ use svbrdf_inspector::io::maps_folder::read_fit;
 use svbrdf_inspector::io::ubofab::{LoadOptions, Material};
 use svbrdf_inspector::model::measurement::measured_radiance;
 use svbrdf_inspector::model::{FreeLight, Lighting, Vec3};
-use svbrdf_inspector::rerender::{self, MeasuredImage, Stack};
+use svbrdf_inspector::rerender::{self, Stack};
 
 fn spec(left: Show, lighting: Lighting) -> PanelSpec {
     PanelSpec {
@@ -38,6 +38,23 @@ fn floats(bytes: &[u8]) -> Vec<f32> {
         .chunks_exact(4)
         .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
         .collect()
+}
+
+/// Draws panel `slot` of `spec` into `target` and reads it back (RGBA floats).
+fn draw_panel(
+    state: &egui_wgpu::RenderState,
+    renderer: &mut Renderer,
+    target: &Target,
+    slot: usize,
+    spec: &PanelSpec,
+) -> Vec<f32> {
+    let (device, queue) = (&state.device, &state.queue);
+    renderer.prepare_panel(device, queue, slot, spec);
+    let mut enc = device
+        .create_command_encoder(&svbrdf_inspector::gpu::wgpu::CommandEncoderDescriptor::default());
+    target.draw(&mut enc, renderer, slot, Some(0), None);
+    queue.submit([enc.finish()]);
+    floats(&target.read(device, queue))
 }
 
 /// Checks `gpu` (RGBA per pixel) channel `c` against `cpu`, relative to the
@@ -92,17 +109,9 @@ fn panels_match_the_cpu_renderer() {
         let mut worst = 0.0f32;
         // Pan and poly observations from every camera.
         for k in (0..obs.len()).step_by(37) {
-            let MeasuredImage {
-                stack,
-                index,
-                geometry: o,
-                name,
-            } = obs[k];
+            let (o, name) = (obs[k].geometry, obs[k].name);
             let mut meas = vec![0.0; w * h];
-            match stack {
-                Stack::Pan => m.pan.image_into(index, &mut meas),
-                Stack::Poly => m.poly.image_into(index, &mut meas),
-            }
+            obs[k].values_into(&m, &mut meas);
             renderer.set_measured(queue, &meas).unwrap();
             let mut cpu = vec![0.0; w * h];
             rerender::render_observation(&gt, &m.xyz_mm, &o, &mut cpu);
@@ -110,13 +119,8 @@ fn panels_match_the_cpu_renderer() {
                 .into_iter()
                 .enumerate()
             {
-                renderer.prepare_panel(device, queue, slot, &spec(show, Lighting::Observation(o)));
-                let mut enc = device.create_command_encoder(
-                    &svbrdf_inspector::gpu::wgpu::CommandEncoderDescriptor::default(),
-                );
-                target.draw(&mut enc, &renderer, slot, Some(0), None);
-                queue.submit([enc.finish()]);
-                let gpu = floats(&target.read(device, queue));
+                let lit = spec(show, Lighting::Observation(o));
+                let gpu = draw_panel(&state, &mut renderer, &target, slot, &lit);
                 let what = format!("{name} {show:?}");
                 match show {
                     Show::Measured => {
@@ -163,13 +167,8 @@ fn panels_match_the_cpu_renderer() {
                 camera_mm: Vec3::new(10.0, -20.0, 640.0),
                 reference_distance_mm: 300.0,
             };
-            renderer.prepare_panel(device, queue, 0, &spec(Show::FitA, Lighting::Free(light)));
-            let mut enc = device.create_command_encoder(
-                &svbrdf_inspector::gpu::wgpu::CommandEncoderDescriptor::default(),
-            );
-            target.draw(&mut enc, &renderer, 0, Some(0), None);
-            queue.submit([enc.finish()]);
-            let gpu = floats(&target.read(device, queue));
+            let lit = spec(Show::FitA, Lighting::Free(light));
+            let gpu = draw_panel(&state, &mut renderer, &target, 0, &lit);
             let cpu = rerender::render_free_light(&gt, &m.xyz_mm, &light);
             for c in 0..3 {
                 let channel: Vec<f32> = cpu.iter().map(|p| p[c]).collect();
@@ -194,17 +193,9 @@ fn panels_match_the_cpu_renderer() {
         let pan = obs.iter().position(|o| o.stack == Stack::Pan);
         let poly = obs.iter().position(|o| o.stack == Stack::Poly);
         for k in [pan, poly].into_iter().flatten() {
-            let MeasuredImage {
-                stack,
-                index,
-                geometry: o,
-                name,
-            } = obs[k];
+            let (o, name) = (obs[k].geometry, obs[k].name);
             let mut meas = vec![0.0; w * h];
-            match stack {
-                Stack::Pan => m.pan.image_into(index, &mut meas),
-                Stack::Poly => m.poly.image_into(index, &mut meas),
-            }
+            obs[k].values_into(&m, &mut meas);
             renderer.set_measured(queue, &meas).unwrap();
             let want_meas: Vec<f32> = meas
                 .iter()
@@ -222,13 +213,7 @@ fn panels_match_the_cpu_renderer() {
             {
                 let mut s = spec(show, Lighting::Free(light));
                 s.like_for_like = Some(o);
-                renderer.prepare_panel(device, queue, slot, &s);
-                let mut enc = device.create_command_encoder(
-                    &svbrdf_inspector::gpu::wgpu::CommandEncoderDescriptor::default(),
-                );
-                target.draw(&mut enc, &renderer, slot, Some(0), None);
-                queue.submit([enc.finish()]);
-                let gpu = floats(&target.read(device, queue));
+                let gpu = draw_panel(&state, &mut renderer, &target, slot, &s);
                 let what = format!("like for like, {name} {show:?}");
                 worst = worst.max(compare(&what, &gpu, want, 0, want));
                 // Grey: all three channels carry the one value.
