@@ -24,21 +24,46 @@ impl FitPack {
     /// (the one implementation of SPEC 3.2).
     #[must_use]
     pub fn new(maps: &SvbrdfMaps) -> Self {
+        use rayon::prelude::*;
         let n = maps.len();
-        let mut diffuse = Vec::with_capacity(4 * n);
-        let mut specular = Vec::with_capacity(4 * n);
-        let mut lobe = Vec::with_capacity(4 * n);
-        let mut normal = Vec::with_capacity(4 * n);
-        for i in 0..n {
-            let d = maps.diffuse[i];
-            let valid = if maps.is_valid(i) { 1.0 } else { 0.0 };
-            diffuse.extend([d[0], d[1], d[2], valid].map(f16::from_f32));
-            let s = maps.specular[i];
-            specular.extend([s[0], s[1], s[2], maps.f0[i]].map(f16::from_f32));
-            let f = maps.frame(i);
-            lobe.extend([f.t.x, f.t.y, f.t.z, maps.sigma[i][0]]);
-            normal.extend([f.n.x, f.n.y, f.n.z, maps.sigma[i][1]]);
-        }
+        let mut diffuse = vec![f16::ZERO; 4 * n];
+        let mut specular = vec![f16::ZERO; 4 * n];
+        let mut lobe = vec![0.0f32; 4 * n];
+        let mut normal = vec![0.0f32; 4 * n];
+        // In parallel bands of rows: a 1024^2 fit is a million frames.
+        let band = 4 * maps.width.max(1) * 16;
+        diffuse
+            .par_chunks_mut(band)
+            .zip(specular.par_chunks_mut(band))
+            .zip(lobe.par_chunks_mut(band))
+            .zip(normal.par_chunks_mut(band))
+            .enumerate()
+            .for_each(|(b, (((d_out, s_out), l_out), n_out))| {
+                let i0 = b * band / 4;
+                for k in 0..d_out.len() / 4 {
+                    let i = i0 + k;
+                    let d = maps.diffuse[i];
+                    let valid = if maps.is_valid(i) { 1.0 } else { 0.0 };
+                    d_out[4 * k..4 * k + 4]
+                        .copy_from_slice(&[d[0], d[1], d[2], valid].map(f16::from_f32));
+                    let s = maps.specular[i];
+                    s_out[4 * k..4 * k + 4]
+                        .copy_from_slice(&[s[0], s[1], s[2], maps.f0[i]].map(f16::from_f32));
+                    let f = maps.frame(i);
+                    l_out[4 * k..4 * k + 4].copy_from_slice(&[
+                        f.t.x,
+                        f.t.y,
+                        f.t.z,
+                        maps.sigma[i][0],
+                    ]);
+                    n_out[4 * k..4 * k + 4].copy_from_slice(&[
+                        f.n.x,
+                        f.n.y,
+                        f.n.z,
+                        maps.sigma[i][1],
+                    ]);
+                }
+            });
         Self {
             size: (maps.width, maps.height),
             diffuse,
@@ -96,6 +121,19 @@ pub(super) struct MaterialTextures {
     bind_group: wgpu::BindGroup,
 }
 
+/// A fit must have the material's size.
+fn check_fit_size(f: &SvbrdfMaps, size: (usize, usize)) -> Result<(), GpuError> {
+    if (f.width, f.height) == size {
+        Ok(())
+    } else {
+        Err(GpuError::Size {
+            what: "a fit",
+            got: f.len(),
+            want: size.0 * size.1,
+        })
+    }
+}
+
 /// The most panels drawn in one frame.
 pub const MAX_PANELS: usize = 8;
 
@@ -111,6 +149,12 @@ pub struct Renderer {
     srgb_target: bool,
     material: Option<MaterialTextures>,
     fits: Vec<wgpu::BindGroup>,
+    /// The fits [`Renderer::sync_fits`] uploaded, with their bind groups: a
+    /// fit passed again (the same `Arc`, kept alive here, so the pointer
+    /// names it) is not packed and uploaded again.
+    kept_fits: Vec<(std::sync::Arc<SvbrdfMaps>, wgpu::BindGroup)>,
+    /// Fits packed and uploaded so far (for tests and the frame log).
+    fits_packed: u64,
     empty_fit: wgpu::BindGroup,
     panels: Vec<(wgpu::Buffer, wgpu::BindGroup, PipelineKey)>,
     /// What the textures hold, so that `sync_*` upload only what changed.
@@ -232,6 +276,8 @@ impl Renderer {
             srgb_target: format.is_srgb(),
             material: None,
             fits: Vec::new(),
+            kept_fits: Vec::new(),
+            fits_packed: 0,
             empty_fit,
             panels: Vec::new(),
             uploaded: Uploaded::default(),
@@ -372,6 +418,7 @@ impl Renderer {
             bind_group,
         });
         self.fits.clear();
+        self.kept_fits.clear();
         self.uploaded = Uploaded::default();
         Ok(())
     }
@@ -401,14 +448,40 @@ impl Renderer {
         device: &wgpu::Device,
         queue: &wgpu::Queue,
         version: u64,
-        fits: &[&SvbrdfMaps],
+        fits: &[std::sync::Arc<SvbrdfMaps>],
     ) -> Result<bool, GpuError> {
         if self.uploaded.fits == Some(version) {
             return Ok(false);
         }
-        self.set_fits(device, queue, fits)?;
+        self.uploaded.fits = None;
+        let size = self.size().unwrap_or((0, 0));
+        let mut kept = Vec::with_capacity(fits.len());
+        for f in fits {
+            check_fit_size(f, size)?;
+            let group = match self
+                .kept_fits
+                .iter()
+                .find(|(k, _)| std::sync::Arc::ptr_eq(k, f))
+            {
+                Some((_, g)) => g.clone(),
+                None => {
+                    self.fits_packed += 1;
+                    Self::fit_group(device, queue, &self.layouts[1], &FitPack::new(f))
+                }
+            };
+            kept.push((f.clone(), group));
+        }
+        self.fits = kept.iter().map(|(_, g)| g.clone()).collect();
+        self.kept_fits = kept;
         self.uploaded.fits = Some(version);
         Ok(true)
+    }
+
+    /// How many fits were packed and uploaded so far: [`Renderer::sync_fits`]
+    /// does not count a fit it already holds.
+    #[must_use]
+    pub fn fits_packed(&self) -> u64 {
+        self.fits_packed
     }
 
     /// Uploads the measured image of `observation` unless it is the one
@@ -477,16 +550,12 @@ impl Renderer {
         fits: &[&SvbrdfMaps],
     ) -> Result<(), GpuError> {
         self.uploaded.fits = None;
+        self.kept_fits.clear();
         let size = self.size().unwrap_or((0, 0));
         let mut groups = Vec::with_capacity(fits.len());
         for f in fits {
-            if (f.width, f.height) != size {
-                return Err(GpuError::Size {
-                    what: "a fit",
-                    got: f.len(),
-                    want: size.0 * size.1,
-                });
-            }
+            check_fit_size(f, size)?;
+            self.fits_packed += 1;
             groups.push(Self::fit_group(
                 device,
                 queue,

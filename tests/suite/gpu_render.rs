@@ -275,11 +275,13 @@ fn the_renderer_uploads_only_what_changed() {
     let (device, queue) = (&state.device, &state.queue);
     let (mut r, _, maps) = small_renderer(device, queue);
     let pos = rerender::nominal_positions(&maps);
+    let maps = std::sync::Arc::new(maps);
     let meas = [0.25f32; 16];
     let sync = |r: &mut Renderer, id: u64, fits: u64, obs: usize| {
         [
             r.sync_material(device, queue, id, (4, 4), &pos).unwrap(),
-            r.sync_fits(device, queue, fits, &[&maps]).unwrap(),
+            r.sync_fits(device, queue, fits, std::slice::from_ref(&maps))
+                .unwrap(),
             r.sync_measured(queue, obs, &meas).unwrap(),
         ]
     };
@@ -291,4 +293,22 @@ fn the_renderer_uploads_only_what_changed() {
     // A failed upload leaves nothing recorded: the next sync tries again.
     assert!(r.sync_measured(queue, 4, &meas[..3]).is_err());
     assert!(r.sync_measured(queue, 4, &meas).unwrap());
+    // A new list of fits packs only those it did not hold: the same fit
+    // (the same Arc) is reused, an equal copy is packed.
+    let packed = r.fits_packed();
+    let copy = std::sync::Arc::new((*maps).clone());
+    assert!(
+        r.sync_fits(device, queue, 7, &[maps.clone(), copy.clone()])
+            .unwrap()
+    );
+    assert_eq!(r.fits_packed(), packed + 1);
+    assert!(
+        r.sync_fits(device, queue, 8, &[copy, maps.clone()])
+            .unwrap()
+    );
+    assert_eq!(r.fits_packed(), packed + 1);
+    // Another material drops them all.
+    assert!(r.sync_material(device, queue, 3, (4, 4), &pos).unwrap());
+    assert!(r.sync_fits(device, queue, 9, &[maps]).unwrap());
+    assert_eq!(r.fits_packed(), packed + 2);
 }

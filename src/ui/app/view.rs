@@ -156,7 +156,7 @@ impl InspectorApp {
             &m.xyz_mm,
         )
         .map_err(|e| e.to_string())?;
-        let maps: Vec<&SvbrdfMaps> = slots.iter().map(|(_, m)| m.as_ref()).collect();
+        let maps: Vec<Arc<SvbrdfMaps>> = slots.iter().map(|(_, m)| m.clone()).collect();
         r.sync_fits(&rs.device, &rs.queue, self.fits_version, &maps)
             .map_err(|e| e.to_string())?;
         let meas_key = (self.generation, shown);
