@@ -25,15 +25,17 @@ pub const SHADER: &str = concat!(
 );
 
 mod display;
+mod fit_pack;
 mod panel;
 mod renderer;
 mod target;
 
 pub use display::{inferno, inferno8, pixel_at, view_rect};
+pub use fit_pack::FitPack;
 pub use panel::{ErrorMeasure, PanelSpec, PanelUniform, Show, Tone};
 #[allow(clippy::wildcard_imports)]
 use renderer::*;
-pub use renderer::{FitPack, GpuError, MAX_PANELS, Renderer};
+pub use renderer::{GpuError, MAX_PANELS, Renderer};
 pub use target::{Target, headless, wait};
 
 #[cfg(test)]

@@ -39,6 +39,11 @@ pub struct Loaded {
     pub material: Arc<Material>,
     /// Fits by name that could be read, with the errors of those that could not.
     pub fits: Vec<(String, Result<Arc<SvbrdfMaps>, String>)>,
+    /// When each fit file was written as it was read
+    /// ([`crate::io::fits::fit_versions`]): a fits-only reload keeps the fits
+    /// that did not change (the same `Arc`, which the GPU renderer does not
+    /// upload again).
+    pub fit_versions: Vec<(String, u64)>,
     /// Its point-lit observations (geometry and name), listed once at load.
     pub observations: Arc<Vec<rerender::MeasuredImage>>,
 }
@@ -59,13 +64,29 @@ pub type MapImages = Vec<(
 )>;
 
 /// Reads the fits the entry lists; each must have the material's size.
+/// The fits of `e` and the versions they were read at; a fit of `previous`
+/// whose version is the same is kept as it is instead of being read again.
+#[allow(clippy::type_complexity)]
 fn read_fits(
     e: &MaterialEntry,
     (w, h): (usize, usize),
-) -> Vec<(String, Result<Arc<SvbrdfMaps>, String>)> {
-    e.fits
+    previous: &[(String, Arc<SvbrdfMaps>, u64)],
+) -> (
+    Vec<(String, Result<Arc<SvbrdfMaps>, String>)>,
+    Vec<(String, u64)>,
+) {
+    let versions = crate::io::fits::fit_versions(&e.dir);
+    let version = |name: &str| versions.iter().find(|(n, _)| n == name).map(|v| v.1);
+    let fits = e
+        .fits
         .iter()
         .map(|name| {
+            if let Some((_, m, _)) = previous
+                .iter()
+                .find(|(n, _, v)| n == name && Some(*v) == version(name))
+            {
+                return (name.clone(), Ok(m.clone()));
+            }
             let r = crate::io::fits::read_any_fit(&crate::io::fits::fit_path(&e.dir, name))
                 .map_err(|err| err.to_string())
                 .and_then(|m| {
@@ -80,7 +101,8 @@ fn read_fits(
                 });
             (name.clone(), r)
         })
-        .collect()
+        .collect();
+    (fits, versions)
 }
 
 /// The application state.
@@ -299,7 +321,18 @@ impl InspectorApp {
             .loaded
             .as_ref()
             .filter(|l| self.selected == Some(index) && l.material.files.dir == e.dir)
-            .map(|l| (l.material.clone(), l.observations.clone()));
+            .map(|l| {
+                // The fits read before, with the versions they were read at.
+                let previous: Vec<(String, Arc<SvbrdfMaps>, u64)> = l
+                    .fits
+                    .iter()
+                    .filter_map(|(n, r)| {
+                        let v = l.fit_versions.iter().find(|(m, _)| m == n)?.1;
+                        Some((n.clone(), r.as_ref().ok()?.clone(), v))
+                    })
+                    .collect();
+                (l.material.clone(), l.observations.clone(), previous)
+            });
         self.selected = Some(index);
         self.load_error = None;
         self.numbers = None;
@@ -309,17 +342,19 @@ impl InspectorApp {
         if let Some(j) = self.load_job.take() {
             j.cancel();
         }
-        if let Some((material, observations)) = shown {
+        if let Some((material, observations, previous)) = shown {
             self.load_job = Some(Job::spawn(
                 ctx,
                 "fit-loader",
                 format!("Reading the fits of {}", e.id),
                 self.generation,
                 move |_| {
-                    let fits = read_fits(&e, (material.width, material.height));
+                    let (fits, fit_versions) =
+                        read_fits(&e, (material.width, material.height), &previous);
                     Ok(Loaded {
                         material,
                         fits,
+                        fit_versions,
                         observations,
                     })
                 },
@@ -346,11 +381,12 @@ impl InspectorApp {
                         })
                     })
                     .map_err(|err| err.to_string())?;
-                let fits = read_fits(&e, (material.width, material.height));
+                let (fits, fit_versions) = read_fits(&e, (material.width, material.height), &[]);
                 Ok(Loaded {
                     observations: Arc::new(rerender::observations(&material)),
                     material: Arc::new(material),
                     fits,
+                    fit_versions,
                 })
             },
         ));

@@ -238,6 +238,7 @@ impl InspectorApp {
     /// OURS.
     pub(super) fn log_frame(&mut self, ctx: &egui::Context, frame: &eframe::Frame) {
         use std::io::Write as _;
+        static START_ON_DEMAND: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
         static START: std::sync::OnceLock<(
             std::time::Instant,
             Option<std::sync::Mutex<std::fs::File>>,
@@ -271,8 +272,7 @@ impl InspectorApp {
             // with SVBRDF_INSPECTOR_FRAME_LOG_ON_DEMAND=1 only when the window
             // would anyway (continuous drawing competes with background jobs
             // for the CPU where the GPU is a CPU rasteriser, lavapipe).
-            static ON_DEMAND: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-            if !*ON_DEMAND.get_or_init(|| {
+            if !*START_ON_DEMAND.get_or_init(|| {
                 std::env::var_os("SVBRDF_INSPECTOR_FRAME_LOG_ON_DEMAND").is_some_and(|v| v == "1")
             }) {
                 ctx.request_repaint();
