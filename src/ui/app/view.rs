@@ -244,7 +244,10 @@ impl InspectorApp {
         ui.horizontal_top(|ui| {
             for (index, (title, left, right, wipe)) in defs.iter().enumerate() {
                 ui.vertical(|ui| {
-                    ui.strong(title);
+                    // A long title (MEAS under the free light) is cut to the
+                    // panel's width, whole on hover, so the panels keep theirs.
+                    ui.set_max_width(pw);
+                    ui.add(egui::Label::new(egui::RichText::new(title).strong()).truncate());
                     let (rect, response) =
                         ui.allocate_exact_size(egui::vec2(pw, ph), egui::Sense::click_and_drag());
                     let (ls, rs_, fit_a, fit_b) = resolve(*left, *right);
