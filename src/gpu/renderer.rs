@@ -74,6 +74,8 @@ pub struct Renderer {
     kept_fits: Vec<(std::sync::Arc<SvbrdfMaps>, wgpu::BindGroup)>,
     /// Fits packed and uploaded so far (for tests and the frame log).
     fits_packed: u64,
+    /// Packs made elsewhere (a worker thread) for fits about to be synced.
+    offered: Vec<(std::sync::Arc<SvbrdfMaps>, FitPack)>,
     empty_fit: wgpu::BindGroup,
     panels: Vec<(wgpu::Buffer, wgpu::BindGroup, PipelineKey)>,
     /// What the textures hold, so that `sync_*` upload only what changed.
@@ -197,6 +199,7 @@ impl Renderer {
             fits: Vec::new(),
             kept_fits: Vec::new(),
             fits_packed: 0,
+            offered: Vec::new(),
             empty_fit,
             panels: Vec::new(),
             uploaded: Uploaded::default(),
@@ -385,14 +388,32 @@ impl Renderer {
                 g.clone()
             } else {
                 self.fits_packed += 1;
-                Self::fit_group(device, queue, &self.layouts[1], &FitPack::new(f))
+                let pack = match self
+                    .offered
+                    .iter()
+                    .position(|(k, _)| std::sync::Arc::ptr_eq(k, f))
+                {
+                    Some(k) => self.offered.swap_remove(k).1,
+                    None => FitPack::new(f),
+                };
+                Self::fit_group(device, queue, &self.layouts[1], &pack)
             };
             kept.push((f.clone(), group));
         }
         self.fits = kept.iter().map(|(_, g)| g.clone()).collect();
         self.kept_fits = kept;
+        self.offered.clear();
         self.uploaded.fits = Some(version);
         Ok(true)
+    }
+
+    /// Offers the pack of `maps` made elsewhere (`FitPack::new` on a worker
+    /// thread), so that the next [`Renderer::sync_fits`] that meets this fit
+    /// (the same `Arc`) uploads it without packing on the caller's thread.
+    pub fn offer_pack(&mut self, maps: std::sync::Arc<SvbrdfMaps>, pack: FitPack) {
+        if pack.size == (maps.width, maps.height) {
+            self.offered.push((maps, pack));
+        }
     }
 
     /// How many fits were packed and uploaded so far: [`Renderer::sync_fits`]

@@ -44,6 +44,8 @@ pub struct Loaded {
     /// that did not change (the same `Arc`, which the GPU renderer does not
     /// upload again).
     pub fit_versions: Vec<(String, u64)>,
+    /// GPU packs of the fits read from disk, made on the loader's thread.
+    pub packs: Vec<(Arc<SvbrdfMaps>, crate::gpu::FitPack)>,
     /// Its point-lit observations (geometry and name), listed once at load.
     pub observations: Arc<Vec<rerender::MeasuredImage>>,
 }
@@ -74,8 +76,10 @@ fn read_fits(
 ) -> (
     Vec<(String, Result<Arc<SvbrdfMaps>, String>)>,
     Vec<(String, u64)>,
+    Vec<(Arc<SvbrdfMaps>, crate::gpu::FitPack)>,
 ) {
     let versions = crate::io::fits::fit_versions(&e.dir);
+    let mut packs = Vec::new();
     let version = |name: &str| versions.iter().find(|(n, _)| n == name).map(|v| v.1);
     let fits = e
         .fits
@@ -91,7 +95,9 @@ fn read_fits(
                 .map_err(|err| err.to_string())
                 .and_then(|m| {
                     if (m.width, m.height) == (w, h) {
-                        Ok(Arc::new(m))
+                        let m = Arc::new(m);
+                        packs.push((m.clone(), crate::gpu::FitPack::new(&m)));
+                        Ok(m)
                     } else {
                         Err(format!(
                             "fit {name} is {} x {}, the material {w} x {h}",
@@ -102,7 +108,7 @@ fn read_fits(
             (name.clone(), r)
         })
         .collect();
-    (fits, versions)
+    (fits, versions, packs)
 }
 
 /// The application state.
@@ -160,6 +166,9 @@ pub struct InspectorApp {
     maps_textures: Vec<MapTextures>,
     /// The measured image on the CPU (for read-outs): (generation, observation).
     meas_cache: Option<((u64, usize), Vec<f32>)>,
+    /// GPU packs of fits that worker threads made, for the renderer to take
+    /// on its next sync (so the UI thread does not pack a large fit).
+    pending_packs: Vec<(Arc<SvbrdfMaps>, crate::gpu::FitPack)>,
 }
 
 impl InspectorApp {
@@ -214,6 +223,7 @@ impl InspectorApp {
             maps_key: None,
             maps_textures: Vec::new(),
             meas_cache: None,
+            pending_packs: Vec::new(),
         };
         if let Some((dir, spec)) = demo_at {
             app.demo_dir = dir;
@@ -349,12 +359,15 @@ impl InspectorApp {
                 format!("Reading the fits of {}", e.id),
                 self.generation,
                 move |_| {
-                    let (fits, fit_versions) =
-                        read_fits(&e, (material.width, material.height), &previous);
+                    // Packing the fits runs on a low-priority pool of its own.
+                    let pool = super::jobs::background_pool("fit-loader")?;
+                    let (fits, fit_versions, packs) = pool
+                        .install(|| read_fits(&e, (material.width, material.height), &previous));
                     Ok(Loaded {
                         material,
                         fits,
                         fit_versions,
+                        packs,
                         observations,
                     })
                 },
@@ -365,6 +378,7 @@ impl InspectorApp {
         self.loaded = None;
         self.fits_version += 1;
         self.meas_cache = None;
+        self.pending_packs.clear();
         self.load_job = Some(Job::spawn(
             ctx,
             "material-loader",
@@ -381,12 +395,14 @@ impl InspectorApp {
                         })
                     })
                     .map_err(|err| err.to_string())?;
-                let (fits, fit_versions) = read_fits(&e, (material.width, material.height), &[]);
+                let (fits, fit_versions, packs) =
+                    pool.install(|| read_fits(&e, (material.width, material.height), &[]));
                 Ok(Loaded {
                     observations: Arc::new(rerender::observations(&material)),
                     material: Arc::new(material),
                     fits,
                     fit_versions,
+                    packs,
                 })
             },
         ));

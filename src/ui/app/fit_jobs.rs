@@ -31,7 +31,8 @@ pub struct FitJobs {
     /// The running learned fit's network maps (sent once, before its
     /// refinement), and them for the material generation they belong to,
     /// shown as "OURS (network; refining)" until the refined fit lands.
-    pub(super) learned_network_rx: Option<std::sync::mpsc::Receiver<SvbrdfMaps>>,
+    pub(super) learned_network_rx:
+        Option<std::sync::mpsc::Receiver<(SvbrdfMaps, crate::gpu::FitPack)>>,
     pub(super) learned_partial: Option<(u64, Arc<SvbrdfMaps>)>,
     /// The watcher of fits other processes write.
     pub(super) watch: Option<super::fit_watch::FitWatch>,
@@ -318,7 +319,9 @@ impl InspectorApp {
                         network_only,
                         &|d, n| h.progress(d as f32 / n.max(1) as f32, format!("{d} / {n}")),
                         &|maps| {
-                            let _ = network_tx.try_send(maps.clone());
+                            // Packed for the GPU here, not on the UI thread.
+                            let pack = crate::gpu::FitPack::new(maps);
+                            let _ = network_tx.try_send((maps.clone(), pack));
                             repaint.request_repaint();
                         },
                     )
@@ -343,18 +346,20 @@ impl InspectorApp {
 
     /// Takes the running learned fit's network maps when they arrive.
     pub(super) fn take_learned_network_maps(&mut self) {
-        if let Some(maps) = self
+        if let Some((maps, pack)) = self
             .fit_jobs
             .learned_network_rx
             .as_ref()
             .and_then(|rx| rx.try_recv().ok())
         {
+            let maps = Arc::new(maps);
+            self.pending_packs.push((maps.clone(), pack));
             let generation = self
                 .fit_jobs
                 .learned_job
                 .as_ref()
                 .map_or(self.generation, |(_, j)| j.generation);
-            self.fit_jobs.learned_partial = Some((generation, Arc::new(maps)));
+            self.fit_jobs.learned_partial = Some((generation, maps));
             self.fits_version += 1;
         }
     }
@@ -483,13 +488,14 @@ impl InspectorApp {
             self.load_job = None;
             if current {
                 match r {
-                    Ok(l) => {
+                    Ok(mut l) => {
                         self.view.observation = self.view.observation.min(
                             (l.material.pan.images() + l.material.poly.images()).saturating_sub(1),
                         );
                         // New fits (a full load or the fits alone): the
                         // renderer and the maps tab take them.
                         self.fits_version += 1;
+                        self.pending_packs = std::mem::take(&mut l.packs);
                         self.loaded = Some(l);
                     }
                     Err(e) => self.load_error = Some(e),

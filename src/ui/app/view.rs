@@ -157,6 +157,9 @@ impl InspectorApp {
         )
         .map_err(|e| e.to_string())?;
         let maps: Vec<Arc<SvbrdfMaps>> = slots.iter().map(|(_, m)| m.clone()).collect();
+        for (m, pack) in self.pending_packs.drain(..) {
+            r.offer_pack(m, pack);
+        }
         r.sync_fits(&rs.device, &rs.queue, self.fits_version, &maps)
             .map_err(|e| e.to_string())?;
         let meas_key = (self.generation, shown);
