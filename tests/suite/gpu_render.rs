@@ -312,3 +312,51 @@ fn the_renderer_uploads_only_what_changed() {
     assert!(r.sync_fits(device, queue, 9, &[maps]).unwrap());
     assert_eq!(r.fits_packed(), packed + 2);
 }
+
+/// A pack offered by a worker thread (`Renderer::offer_pack`) is the one the
+/// next sync uploads for that fit: here a pack of a brighter fit, offered for
+/// the darker one, shows the brighter fit's pixels; after the sync the offer
+/// is used up, and a pack of another size is not taken.
+#[test]
+fn an_offered_pack_is_what_the_sync_uploads() {
+    use svbrdf_inspector::gpu::FitPack;
+    use svbrdf_inspector::model::{Observation, SvbrdfMaps, Vec3};
+    let state = headless().expect("a wgpu adapter");
+    let (device, queue) = (&state.device, &state.queue);
+    let format = svbrdf_inspector::gpu::wgpu::TextureFormat::Rgba32Float;
+    let mut r = Renderer::new(device, queue, format);
+    let (_, p, dark) = small_renderer(device, queue);
+    let bright = SvbrdfMaps::uniform(
+        4,
+        4,
+        4.0,
+        4.0,
+        &svbrdf_inspector::model::WardParams {
+            diffuse: [0.9; 3],
+            ..p
+        },
+    );
+    r.set_material(device, queue, 4, 4, &rerender::nominal_positions(&dark))
+        .unwrap();
+    let target = Target::new(device, 4, 4, format);
+    let o = Observation {
+        led_mm: Vec3::new(0.0, 0.0, 500.0),
+        camera_mm: Vec3::new(0.0, 0.0, 640.0),
+        weights: svbrdf_inspector::model::measurement::LUMINANCE_WEIGHTS,
+        colour: None,
+    };
+    let lit = spec(Show::FitA, Lighting::Observation(o));
+    let dark = std::sync::Arc::new(dark);
+    // A pack of another size is refused; the right size is taken.
+    r.offer_pack(dark.clone(), FitPack::empty());
+    r.offer_pack(dark.clone(), FitPack::new(&bright));
+    r.sync_fits(device, queue, 1, std::slice::from_ref(&dark))
+        .unwrap();
+    let shown = draw_panel(&state, &mut r, &target, 0, &lit)[0];
+    assert!((shown - 0.9).abs() < 2e-3, "offered pack not used: {shown}");
+    // Used up: the next upload of the same maps packs them itself.
+    let copy = std::sync::Arc::new((*dark).clone());
+    r.sync_fits(device, queue, 2, &[copy]).unwrap();
+    let shown = draw_panel(&state, &mut r, &target, 0, &lit)[0];
+    assert!((shown - 0.5).abs() < 2e-3, "{shown}");
+}
