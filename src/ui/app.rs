@@ -463,7 +463,10 @@ impl InspectorApp {
         }
         let Some(loaded) = &self.loaded else {
             if self.load_job.is_some() {
-                ui.spinner();
+                // No spinner: it repaints every frame, which on a CPU
+                // rasteriser (lavapipe) takes the cores from the load; the
+                // status bar shows its progress.
+                ui.weak("Loading…");
             } else if self.materials.is_empty() && self.demo_job.is_none() {
                 ui.label("Open a material or test-set folder.");
             }

@@ -85,7 +85,7 @@ impl InspectorApp {
                         });
                         let Some(r) = self.set.results.get(k).and_then(Option::as_ref) else {
                             row.col(|ui| {
-                                ui.spinner();
+                                ui.weak("evaluating…");
                             });
                             return;
                         };

@@ -66,7 +66,7 @@ impl InspectorApp {
             ));
         }
         if self.maps_textures.is_empty() {
-            ui.spinner();
+            ui.weak("Drawing the maps…");
             return;
         }
         let columns = self.maps_textures.first().map_or(0, |t| t.1.len()) + 1;

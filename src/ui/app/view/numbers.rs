@@ -38,10 +38,7 @@ impl InspectorApp {
                 });
             }
             None => {
-                ui.horizontal(|ui| {
-                    ui.spinner();
-                    ui.label("computing this material's MAD and RMSE...");
-                });
+                ui.weak("computing this material's MAD and RMSE…");
             }
         }
     }
