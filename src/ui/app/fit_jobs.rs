@@ -28,9 +28,10 @@ pub struct FitJobs {
     pub(super) learned_job: Option<(usize, Job<PathBuf>)>,
     /// Error of the last learned fit.
     pub learned_error: Option<String>,
-    /// The running learned fit's network maps (sent once, before its
-    /// refinement), and them for the material generation they belong to,
-    /// shown as "OURS (network; refining)" until the refined fit lands.
+    /// The running learned fit's network maps with their GPU pack (sent once,
+    /// before its refinement), and the maps taken from it with the material
+    /// generation they belong to, shown as "OURS (network; refining)" until
+    /// the refined fit is read.
     pub(super) learned_network_rx:
         Option<std::sync::mpsc::Receiver<(SvbrdfMaps, crate::gpu::FitPack)>>,
     pub(super) learned_partial: Option<(u64, Arc<SvbrdfMaps>)>,
@@ -444,7 +445,9 @@ impl InspectorApp {
             let index = *index;
             self.fit_jobs.learned_job = None;
             self.fit_jobs.learned_network_rx = None;
-            if self.fit_jobs.learned_partial.take().is_some() {
+            // On success the network's maps stay until the refined fit is
+            // read (the reload below), so OURS does not blink out meanwhile.
+            if r.is_err() && self.fit_jobs.learned_partial.take().is_some() {
                 self.fits_version += 1;
             }
             self.fit_jobs.learned_error = self.fit_finished(ctx, index, r);
@@ -496,6 +499,9 @@ impl InspectorApp {
                         // renderer and the maps tab take them.
                         self.fits_version += 1;
                         self.pending_packs = std::mem::take(&mut l.packs);
+                        if self.fit_jobs.learned_job.is_none() {
+                            self.fit_jobs.learned_partial = None;
+                        }
                         self.loaded = Some(l);
                     }
                     Err(e) => self.load_error = Some(e),
