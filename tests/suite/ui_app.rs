@@ -23,6 +23,11 @@ fn wait_until(h: &mut Harness<'_, InspectorApp>, what: &str, done: impl Fn(&Insp
         std::thread::sleep(std::time::Duration::from_millis(10));
     }
     h.run_steps(2);
+    // Every control on screen at this point is reachable by name (what the
+    // harness checks whenever a `run` settles, which a slow loader may not
+    // reach before the material is shown).
+    let unnamed = h.unnamed_widgets();
+    assert!(unnamed.is_empty(), "after {what}, unnamed: {unnamed:#?}");
 }
 
 /// One tolerance for every snapshot: lavapipe renders deterministically, so the

@@ -279,19 +279,21 @@ impl InspectorApp {
             ui.separator();
             // Labels apart from their sliders (a slider and its value do not
             // wrap), in two rows that fit a 1280 px window.
-            ui.label("likely failure above (worst-region score)");
-            ui.add(egui::Slider::new(&mut self.set.threshold, 0.001..=0.5).logarithmic(true));
+            let label = ui.label("likely failure above (worst-region score)");
+            ui.add(egui::Slider::new(&mut self.set.threshold, 0.001..=0.5).logarithmic(true))
+                .labelled_by(label.id);
         });
         ui.horizontal_wrapped(|ui| {
             let count = self
                 .loaded
                 .as_ref()
                 .map_or(688, |l| l.material.pan.images() + l.material.poly.images());
-            ui.label("overview observation");
+            let label = ui.label("overview observation");
             ui.add(egui::Slider::new(
                 &mut self.set.observation,
                 0..=count.saturating_sub(1),
-            ));
+            ))
+            .labelled_by(label.id);
             ui.separator();
             ui.label("REF role");
             egui::ComboBox::from_id_salt("reference role")

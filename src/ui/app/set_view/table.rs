@@ -168,7 +168,9 @@ impl InspectorApp {
                                     for f in Flag::ALL {
                                         ui.selectable_value(&mut flag, f, f.label());
                                     }
-                                });
+                                })
+                                .response
+                                .accessible_name(format!("flag of {}", m.id));
                         });
                         if flag != entry.flag {
                             flag_changes.push((m.id.clone(), flag));

@@ -45,7 +45,9 @@ impl InspectorApp {
                     for (k, o) in obs.iter().enumerate() {
                         ui.selectable_value(&mut self.view.observation, k, o.name.to_string());
                     }
-                });
+                })
+                .response
+                .accessible_name("Observation");
             if ui.button("Next >").clicked() {
                 self.view.observation = (self.view.observation + 1).min(count.saturating_sub(1));
             }
@@ -147,7 +149,9 @@ impl InspectorApp {
                             gpu::ErrorMeasure::Relative,
                             "relative",
                         );
-                    });
+                    })
+                    .response
+                    .accessible_name("Error measure");
                 ui.add(
                     egui::Slider::new(&mut self.view.error_scale, 1e-4..=2.0)
                         .logarithmic(true)
@@ -166,7 +170,9 @@ impl InspectorApp {
                     .show_ui(ui, |ui| {
                         ui.selectable_value(&mut self.view.tone, Tone::Srgb, "sRGB");
                         ui.selectable_value(&mut self.view.tone, Tone::FalseColour, "false colour");
-                    });
+                    })
+                    .response
+                    .accessible_name("Tone mapping");
                 ui.separator();
                 let mut on = self.view.wipe.is_some();
                 if ui
@@ -204,7 +210,9 @@ impl InspectorApp {
                                 for (s, n) in &names {
                                     ui.selectable_value(side, *s, n);
                                 }
-                            });
+                            })
+                            .response
+                            .accessible_name(id);
                     }
                 }
             }

@@ -25,8 +25,8 @@ impl InspectorApp {
         ui.horizontal(|ui| {
             ui.label("Difference of");
             for (id, side) in [
-                ("maps a", &mut self.view.maps_pair.0),
-                ("maps b", &mut self.view.maps_pair.1),
+                ("first fit of the difference", &mut self.view.maps_pair.0),
+                ("second fit of the difference", &mut self.view.maps_pair.1),
             ] {
                 egui::ComboBox::from_id_salt(id)
                     .selected_text(fit_title(&slots[*side].0))
@@ -34,7 +34,9 @@ impl InspectorApp {
                         for (k, (name, _)) in slots.iter().enumerate() {
                             ui.selectable_value(side, k, fit_title(name));
                         }
-                    });
+                    })
+                    .response
+                    .accessible_name(id);
             }
         });
         let key = (self.fits_version, self.view.maps_pair);
