@@ -55,6 +55,12 @@ pub(crate) struct FitArgs {
     /// (default 8; 1 uses all).
     #[arg(long)]
     pub(crate) polish_stride: Option<usize>,
+    /// With --method learned: where the set encoder and the CNN run: `auto`
+    /// (a real GPU where there is one, else the CPU), `cpu`, or `gpu` (any
+    /// adapter, a software one included). Default: $SVBRDF_INSPECTOR_NETWORK,
+    /// else auto.
+    #[arg(long)]
+    pub(crate) network_device: Option<String>,
     /// With --method reference: fewest usable observations for the full fit
     /// (default 12); pixels with fewer (but at least 3) get the constrained
     /// fit (Lambertian normal, isotropic lobe), validity 0.75.
@@ -88,6 +94,7 @@ pub(crate) fn run(a: FitArgs) -> Result<()> {
         network_lobe,
         polish,
         polish_stride,
+        network_device,
         min_observations,
         fixed_robust_scale,
         isotropy,
@@ -114,18 +121,29 @@ pub(crate) fn run(a: FitArgs) -> Result<()> {
                 ..d
             }
         };
+        let device = network_device
+            .map(|d| {
+                svbrdf_inspector::learned::gpu::NetworkDevice::parse(&d)
+                    .with_context(|| format!("--network-device {d:?}: expected auto, cpu or gpu"))
+            })
+            .transpose()?;
         return learned_fit_command(
             &material,
             &out,
-            model.as_deref(),
+            (model.as_deref(), device),
             network_albedos,
             refinement,
             force,
         );
     }
-    if network_albedos || network_lobe || polish.is_some() || polish_stride.is_some() {
+    if network_albedos
+        || network_lobe
+        || polish.is_some()
+        || polish_stride.is_some()
+        || network_device.is_some()
+    {
         bail!(
-            "--network-albedos, --network-lobe, --polish and --polish-stride apply to --method learned only"
+            "--network-albedos, --network-lobe, --polish, --polish-stride and --network-device apply to --method learned only"
         );
     }
     let pool = rayon::ThreadPoolBuilder::new()
@@ -267,7 +285,10 @@ fn fit_command(
 fn learned_fit_command(
     material: &Path,
     out: &Path,
-    model: Option<&Path>,
+    (model, device): (
+        Option<&Path>,
+        Option<svbrdf_inspector::learned::gpu::NetworkDevice>,
+    ),
     network_albedos: bool,
     refinement: svbrdf_inspector::learned::infer::Refinement,
     force: bool,
@@ -288,6 +309,7 @@ fn learned_fit_command(
     };
     model.solve_albedos = !network_albedos;
     model.refinement = refinement;
+    model.network_device = device;
     let bar = Progress::new("learned fit");
     let run =
         svbrdf_inspector::learned::run::fit_and_write(material, &model, prepared, &mut |d, n| {
@@ -331,11 +353,12 @@ fn learned_fit_command(
         "none: the network's maps".to_string()
     };
     println!(
-        "loaded in {load_seconds:.2} s; learned fit of {} x {} in {seconds:.2} s (encoder {:.2} s, network {:.2} s, refinement {refinement}); wrote {}",
+        "loaded in {load_seconds:.2} s; learned fit of {} x {} in {seconds:.2} s (encoder {:.2} s, network {:.2} s on {}, refinement {refinement}); wrote {}",
         maps.width,
         maps.height,
         stats.encode_seconds,
         stats.network_seconds,
+        stats.network_device,
         out.display()
     );
     Ok(())

@@ -181,6 +181,15 @@ impl ObservationStack {
         let base = (ty * self.tiles_x + tx) * self.images * TILE_PIXELS;
         &self.data[base..base + self.images * TILE_PIXELS]
     }
+
+    /// The raw blocks of tile rows `ty0 .. ty1` (every tile of each, in the
+    /// layout of [`ObservationStack::tile`]): one contiguous slice, what the
+    /// GPU encoder uploads per band.
+    #[must_use]
+    pub fn tile_rows(&self, ty0: usize, ty1: usize) -> &[f16] {
+        let per_row = self.tiles_x * self.images * TILE_PIXELS;
+        &self.data[ty0.min(self.tiles_y) * per_row..ty1.min(self.tiles_y) * per_row]
+    }
 }
 
 #[cfg(test)]

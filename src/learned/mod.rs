@@ -7,10 +7,13 @@
 //!   heads) and its losses (parameters; rendering through SPEC 3.4's model).
 //! - [`train`]: the `train` command's loop, checkpoints and exact resume.
 //! - [`infer`]: whole materials, fused CPU encoder, CNN tiles without seams.
+//! - [`gpu`]: the encoder and the CNN as WGSL compute shaders, where the
+//!   adapter is a real GPU (or when asked for).
 //! - [`file`]: the versioned model file.
 //! - [`run`]: load, fit and write a material (the CLI and `batch fit`).
 
 pub mod file;
+pub mod gpu;
 pub mod infer;
 pub mod net;
 pub mod run;
@@ -80,6 +83,7 @@ pub fn producer(
             "warning": stats.warning,
             "encode_seconds": stats.encode_seconds,
             "network_seconds": stats.network_seconds,
+            "network_device": stats.network_device,
             "refinement": if model.solve_albedos {
                 let r = &model.refinement;
                 serde_json::json!({

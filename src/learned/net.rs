@@ -212,6 +212,69 @@ impl Net {
     }
 }
 
+/// One convolution's weights and shape as plain arrays (the GPU path's
+/// input, `learned::gpu`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ConvWeights {
+    /// Input and output channels.
+    pub cin: usize,
+    /// Output channels.
+    pub cout: usize,
+    /// Kernel edge (1 or 3).
+    pub k: usize,
+    /// Dilation.
+    pub dilation: usize,
+    /// Zero padding on every side (the output has the input's size).
+    pub pad: usize,
+    /// `[cout][cin][k][k]`, then one bias per output channel.
+    pub weights: Vec<f32>,
+}
+
+impl ConvWeights {
+    fn of(conv: &Conv2d) -> Self {
+        let [cout, cin, k, _] = conv.weight.val().dims();
+        let mut weights = conv
+            .weight
+            .val()
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap_or_default();
+        match &conv.bias {
+            Some(b) => weights.extend(b.val().into_data().try_to_vec::<f32>().unwrap_or_default()),
+            None => weights.extend(std::iter::repeat_n(0.0, cout)),
+        }
+        let pad = match conv.padding {
+            PaddingConfig2d::Explicit(p, ..) => p,
+            _ => 0,
+        };
+        Self {
+            cin,
+            cout,
+            k,
+            dilation: conv.dilation[0],
+            pad,
+            weights,
+        }
+    }
+}
+
+impl Net {
+    /// The CNN's convolutions in the order [`Net::forward_pooled`] applies them:
+    /// the stem (then ReLU), each block's two (ReLU after the first, the
+    /// residual and ReLU after the second), the head (plus [`prior_raw`]).
+    #[must_use]
+    pub fn conv_weights(&self) -> (ConvWeights, Vec<[ConvWeights; 2]>, ConvWeights) {
+        (
+            ConvWeights::of(&self.stem),
+            self.blocks
+                .iter()
+                .map(|b| [ConvWeights::of(&b.a), ConvWeights::of(&b.b)])
+                .collect(),
+            ConvWeights::of(&self.head),
+        )
+    }
+}
+
 /// The raw outputs that the analytic per-pixel inputs imply: the Lambertian
 /// albedo through the inverse sigmoid, the normal as slopes `n_x / n_z`,
 /// `n_y / n_z`, and the lobe estimate's a_s F0 (grey), ln sigma and anisotropy

@@ -360,6 +360,23 @@ impl<'a> TokenSource<'a> {
         self.relief.tangent(col, row)
     }
 
+    /// What the GPU encoder reads (`learned::gpu`): the first stack (pan
+    /// images, or a directional capture's RGB), the second (colour images;
+    /// `None` for a capture) and the positions in mm (`None`: far field).
+    #[must_use]
+    pub fn stacks(
+        &self,
+    ) -> (
+        &crate::io::observations::ObservationStack,
+        Option<&crate::io::observations::ObservationStack>,
+        Option<&[Vec3]>,
+    ) {
+        match self.values {
+            Values::Scanner(m) => (&m.pan, Some(&m.poly), self.positions),
+            Values::Directional(d) => (&d.rgb, None, self.positions),
+        }
+    }
+
     /// The confidence weight of SPEC 3.4 for a token: visibility traced through
     /// the heightmap times `(n_g . l)(n_g . v)`, clamped to [0, 1].
     #[must_use]

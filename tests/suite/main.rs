@@ -16,6 +16,7 @@ mod calibration_scipy;
 mod data_safety;
 mod gpu_render;
 mod learned;
+mod learned_gpu;
 mod ranking;
 mod real_materials;
 mod reference_fit;

@@ -9,6 +9,8 @@
 //! result equals one pass over the whole material.
 
 use super::file::{ModelHeader, load_model, load_model_bytes};
+use super::gpu::{GpuNetwork, NetworkDevice};
+use super::net::prior_raw;
 use super::net::{ENCODER_WIDTH, EXTRA_INPUTS, Net, NetConfig, RAW_OUTPUTS, Variant, heads};
 use super::tokens::{PixelScratch, PixelToken, TOKEN_FEATURES, TokenSource, pixel_inputs};
 use crate::io::error::{FormatError, Result};
@@ -41,6 +43,9 @@ pub struct LearnedModel {
     /// The model file as loaded (size and time; the built-in models by name and
     /// size), recorded among a fit's inputs.
     pub stamp: crate::io::stamp::FileStamp,
+    /// Where the encoder and the CNN run ([`NetworkDevice`]); `None` reads
+    /// [`NetworkDevice::ENV`] at each fit (auto where unset).
+    pub network_device: Option<NetworkDevice>,
     encoder: EncoderWeights,
     device: Device,
 }
@@ -67,6 +72,7 @@ impl LearnedModel {
             stamp,
             solve_albedos: true,
             refinement: Refinement::default(),
+            network_device: None,
             encoder,
             device,
         }
@@ -146,6 +152,8 @@ pub struct LearnedStats {
     pub empty_pixels: usize,
     /// A warning when the observations per pixel are far outside training.
     pub warning: Option<String>,
+    /// Where the encoder and the CNN ran: `cpu`, or `gpu: ` and the adapter.
+    pub network_device: String,
 }
 
 /// Progress units of one encoder row ([`fit_learned`]): the phases' units are
@@ -181,13 +189,13 @@ pub fn fit_learned(
 /// material in, the tile's core written to `maps`; pixels without
 /// observations become invalid).
 fn network_tile(
-    model: &LearnedModel,
+    (model, gpu): (&LearnedModel, Option<&GpuNetwork>),
     (pooled, extra, counts): (&[f16], &[[f32; EXTRA_INPUTS]], &[u32]),
     (w, h, c): (usize, usize, usize),
     core: (usize, usize, usize),
     maps: &mut SvbrdfMaps,
     validity: &mut [f32],
-) {
+) -> std::result::Result<(), String> {
     let (cx0, cy0, tile) = core;
     let (cx1, cy1) = ((cx0 + tile).min(w), (cy0 + tile).min(h));
     let (x0, y0) = (cx0.saturating_sub(HALO), cy0.saturating_sub(HALO));
@@ -205,13 +213,22 @@ fn network_tile(
             }
         }
     }
+    let head = gpu.map(|g| g.cnn(&input, tw, th)).transpose()?;
     let input = Tensor::<4>::from_data(
         TensorData::new(input, [1, c + EXTRA_INPUTS, th, tw]),
         &model.device,
     );
     let pooled_t = input.clone().narrow(1, 0, c);
     let extra_t = input.narrow(1, c, EXTRA_INPUTS);
-    let raw = model.net.forward_pooled(pooled_t, extra_t);
+    let raw = match head {
+        None => model.net.forward_pooled(pooled_t, extra_t),
+        Some(head) => {
+            Tensor::<4>::from_data(
+                TensorData::new(head, [1, RAW_OUTPUTS, th, tw]),
+                &model.device,
+            ) + prior_raw(&extra_t)
+        }
+    };
     debug_assert_eq!(raw.dims()[1], RAW_OUTPUTS);
     let p = heads(&raw);
     let get = |t: Tensor<4>| t.into_data().try_to_vec::<f32>().unwrap_or_default();
@@ -245,6 +262,7 @@ fn network_tile(
             maps.alpha[i] = crate::model::frame::wrap_alpha(0.5 * rot[plane + j].atan2(rot[j]));
         }
     }
+    Ok(())
 }
 
 /// [`fit_learned`] with a chosen core tile edge (tests check that the result
@@ -259,20 +277,80 @@ pub fn fit_learned_tiled(
 }
 
 /// The set encoder over every pixel, rows in parallel: the pooled features
-/// (in f16), the valid token counts and the per-pixel inputs. `row_done(rows
-/// done)` returns false to cancel (then `None`).
+/// (in f16), the valid token counts and the per-pixel inputs. With `gpu` the
+/// pooling runs there, band by band, while the CPU computes the same band's
+/// per-pixel inputs. `row_done(rows done)` returns false to cancel (then
+/// `Ok(None)`).
 #[allow(clippy::type_complexity)]
 fn encode(
     source: &TokenSource<'_>,
     model: &LearnedModel,
+    gpu: Option<&GpuNetwork>,
     row_done: &(dyn Fn(usize) -> bool + Sync),
-) -> Option<(Vec<f16>, Vec<u32>, Vec<[f32; EXTRA_INPUTS]>)> {
+) -> std::result::Result<Option<(Vec<f16>, Vec<u32>, Vec<[f32; EXTRA_INPUTS]>)>, String> {
     let (w, h) = (source.width(), source.height());
     let c = model.header.config.pooled();
-    let total_obs = source.images.len();
     let mut pooled = vec![f16::ZERO; c * w * h];
     let mut counts = vec![0u32; w * h];
     let mut extra = vec![[0.0f32; EXTRA_INPUTS]; w * h];
+    let Some(gpu) = gpu else {
+        let done = encode_rows(
+            source,
+            model,
+            0,
+            true,
+            (&mut pooled, &mut counts, &mut extra),
+            row_done,
+        );
+        return Ok(done.then_some((pooled, counts, extra)));
+    };
+    let band = gpu.band_rows(source);
+    let bands = pooled
+        .chunks_mut(c * w * band)
+        .zip(counts.chunks_mut(w * band))
+        .zip(extra.chunks_mut(w * band));
+    for (k, ((p, n), e)) in bands.enumerate() {
+        let (row0, rows) = (k * band, n.len() / w);
+        let (on_gpu, done) = std::thread::scope(|s| {
+            let job = std::thread::Builder::new()
+                .name("gpu-encoder".into())
+                .spawn_scoped(s, || gpu.encode_band(source, row0, rows));
+            let done = encode_rows(source, model, row0, false, (p, n, e), &|d| {
+                row_done(row0 + d)
+            });
+            let on_gpu = match job {
+                Ok(j) => j
+                    .join()
+                    .unwrap_or_else(|_| Err("the GPU encoder's thread panicked".into())),
+                Err(e) => Err(e.to_string()),
+            };
+            (on_gpu, done)
+        });
+        let (values, _) = on_gpu?;
+        if !done {
+            return Ok(None);
+        }
+        for (o, v) in p.iter_mut().zip(values) {
+            *o = f16::from_f32(v);
+        }
+    }
+    Ok(Some((pooled, counts, extra)))
+}
+
+/// [`encode`] on the CPU for the rows from `row0` that the slices hold: with
+/// `pool` the tokens are pooled into `pooled` too (else it is left alone).
+/// Returns false where `row_done(rows done)` cancelled.
+fn encode_rows(
+    source: &TokenSource<'_>,
+    model: &LearnedModel,
+    row0: usize,
+    pool: bool,
+    (pooled, counts, extra): (&mut [f16], &mut [u32], &mut [[f32; EXTRA_INPUTS]]),
+    row_done: &(dyn Fn(usize) -> bool + Sync),
+) -> bool {
+    let w = source.width();
+    let c = model.header.config.pooled();
+    let total_obs = source.images.len();
     let done = std::sync::atomic::AtomicUsize::new(0);
     let stop = std::sync::atomic::AtomicBool::new(false);
     pooled
@@ -288,22 +366,27 @@ fn encode(
                     vec![0.0f32; c],
                 )
             },
-            |(scratch, toks, buf), (row, ((out, cnt), ext))| {
+            |(scratch, toks, buf), (k, ((out, cnt), ext))| {
                 if stop.load(std::sync::atomic::Ordering::Relaxed) {
                     return;
                 }
+                let row = row0 + k;
                 for col in 0..w {
                     toks.clear();
                     source.for_each_token(col, row, scratch, |t| toks.push(*t));
-                    cnt[col] = model
-                        .encoder
-                        .pool(toks.iter().map(|t| &t.features), total_obs, buf)
-                        as u32;
+                    // Pooled before `pixel_inputs` reorders the tokens (the
+                    // sums' order is the CPU path's, bit for bit).
+                    if pool {
+                        model
+                            .encoder
+                            .pool(toks.iter().map(|t| &t.features), total_obs, buf);
+                        for (o, &v) in out[col * c..(col + 1) * c].iter_mut().zip(buf.iter()) {
+                            *o = f16::from_f32(v);
+                        }
+                    }
+                    cnt[col] = toks.len() as u32;
                     ext[col] =
                         pixel_inputs(source.slopes(col, row), source.tangent(col, row), toks);
-                    for (o, &v) in out[col * c..(col + 1) * c].iter_mut().zip(buf.iter()) {
-                        *o = f16::from_f32(v);
-                    }
                 }
                 let d = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
                 if !row_done(d) {
@@ -311,7 +394,7 @@ fn encode(
                 }
             },
         );
-    (!stop.load(std::sync::atomic::Ordering::Relaxed)).then_some((pooled, counts, extra))
+    !stop.load(std::sync::atomic::Ordering::Relaxed)
 }
 
 /// [`fit_learned_tiled`] that hands the network's own maps to `on_network`
@@ -345,7 +428,16 @@ pub fn fit_learned_showing(
     let cancelled = || FormatError::Cancelled {
         path: source.dir.clone(),
     };
+    let gpu_error = |e: String| FormatError::invalid(&source.dir, e);
+    let choice = match model.network_device {
+        Some(c) => c,
+        None => NetworkDevice::from_env().map_err(gpu_error)?,
+    };
     let t0 = std::time::Instant::now();
+    let gpu = GpuNetwork::open(choice, &model.net, &model.encoder).map_err(gpu_error)?;
+    let network_device = gpu
+        .as_ref()
+        .map_or_else(|| "cpu".to_string(), |g| format!("gpu: {}", g.adapter));
     // Rows finish in parallel and report in any order: what is reported
     // never goes back.
     let mut last = 0usize;
@@ -355,11 +447,13 @@ pub fn fit_learned_showing(
     };
     let progress = std::sync::Mutex::new(&mut monotone);
     // 1. Fused encoder, rows in parallel, pooled features in f16.
-    let Some((pooled, counts, extra)) = encode(source, model, &|d| {
+    let encoded = encode(source, model, gpu.as_ref(), &|d| {
         progress
             .try_lock()
             .map_or(true, |mut p| p(d * ENCODER_ROW, total))
-    }) else {
+    })
+    .map_err(gpu_error)?;
+    let Some((pooled, counts, extra)) = encoded else {
         return Err(cancelled());
     };
     let encode_seconds = t0.elapsed().as_secs_f64();
@@ -375,13 +469,14 @@ pub fn fit_learned_showing(
     for ty in 0..tiles_y {
         for tx in 0..tiles_x {
             network_tile(
-                model,
+                (model, gpu.as_ref()),
                 (&pooled, &extra, &counts),
                 (w, h, c),
                 (tx * tile, ty * tile, tile),
                 &mut maps,
                 &mut validity,
-            );
+            )
+            .map_err(gpu_error)?;
             tile_index += 1;
             let mut p = progress
                 .lock()
@@ -451,6 +546,7 @@ pub fn fit_learned_showing(
             mean_tokens,
             empty_pixels,
             warning,
+            network_device,
         },
     ))
 }
