@@ -1,6 +1,6 @@
 // The learned fit's CNN on the GPU, one convolution per dispatch: the twin
 // of burn's Conv2d as src/learned/net.rs configures it (host:
-// src/learned/gpu.rs, checked against burn on lavapipe).
+// src/learned/infer/gpu.rs, checked against burn on lavapipe).
 
 // One convolution of a [cin, h, w] tile, zero-padded by `pad` (same size
 // out): weights [cout, cin, k, k], then a bias per output channel; the

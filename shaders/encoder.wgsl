@@ -1,7 +1,7 @@
 // The learned fit's set encoder on the GPU (appended to shaders/ward.wgsl):
 // every observation of a pixel becomes a token, through the shared layer, then
 // mean and max pooling. The twin of `token_features` and `EncoderWeights::pool`
-// in src/learned; the host is src/learned/gpu.rs, whose test on lavapipe
+// in src/learned; the host is src/learned/infer/gpu.rs, whose test on lavapipe
 // checks it against the CPU. The CNN is shaders/cnn.wgsl.
 
 // Values per token and the encoder's width (TOKEN_FEATURES, ENCODER_WIDTH).

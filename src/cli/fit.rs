@@ -123,7 +123,7 @@ pub(crate) fn run(a: FitArgs) -> Result<()> {
         };
         let device = network_device
             .map(|d| {
-                svbrdf_inspector::learned::gpu::NetworkDevice::parse(&d)
+                svbrdf_inspector::learned::infer::gpu::NetworkDevice::parse(&d)
                     .with_context(|| format!("--network-device {d:?}: expected auto, cpu or gpu"))
             })
             .transpose()?;
@@ -287,7 +287,7 @@ fn learned_fit_command(
     out: &Path,
     (model, device): (
         Option<&Path>,
-        Option<svbrdf_inspector::learned::gpu::NetworkDevice>,
+        Option<svbrdf_inspector::learned::infer::gpu::NetworkDevice>,
     ),
     network_albedos: bool,
     refinement: svbrdf_inspector::learned::infer::Refinement,

@@ -6,14 +6,13 @@
 //! - [`net`]: the burn network (set encoder, patch CNN or pixel MLP, range-safe
 //!   heads) and its losses (parameters; rendering through SPEC 3.4's model).
 //! - [`train`]: the `train` command's loop, checkpoints and exact resume.
-//! - [`infer`]: whole materials, fused CPU encoder, CNN tiles without seams.
-//! - [`gpu`]: the encoder and the CNN as WGSL compute shaders, where the
-//!   adapter is a real GPU (or when asked for).
+//! - [`infer`]: whole materials, fused CPU encoder, CNN tiles without seams;
+//!   [`infer::gpu`] the encoder and the CNN as WGSL compute shaders, where
+//!   the adapter is a real GPU (or when asked for).
 //! - [`file`]: the versioned model file.
 //! - [`run`]: load, fit and write a material (the CLI and `batch fit`).
 
 pub mod file;
-pub mod gpu;
 pub mod infer;
 pub mod net;
 pub mod run;

@@ -213,7 +213,7 @@ impl Net {
 }
 
 /// One convolution's weights and shape as plain arrays (the GPU path's
-/// input, `learned::gpu`).
+/// input, `learned::infer::gpu`).
 #[derive(Clone, Debug, PartialEq)]
 pub struct ConvWeights {
     /// Input and output channels.

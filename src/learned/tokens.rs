@@ -360,7 +360,7 @@ impl<'a> TokenSource<'a> {
         self.relief.tangent(col, row)
     }
 
-    /// What the GPU encoder reads (`learned::gpu`): the first stack (pan
+    /// What the GPU encoder reads (`learned::infer::gpu`): the first stack (pan
     /// images, or a directional capture's RGB), the second (colour images;
     /// `None` for a capture) and the positions in mm (`None`: far field).
     #[must_use]

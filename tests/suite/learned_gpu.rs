@@ -7,8 +7,8 @@ use burn::tensor::{Device, Tensor, TensorData};
 use svbrdf_inspector::io::observations::INVALID;
 use svbrdf_inspector::io::ubofab::{LoadOptions, Material};
 use svbrdf_inspector::learned::Variant;
-use svbrdf_inspector::learned::gpu::{GpuNetwork, NetworkDevice};
 use svbrdf_inspector::learned::infer::{EncoderWeights, LearnedModel, fit_learned};
+use svbrdf_inspector::learned::infer::{GpuNetwork, NetworkDevice};
 use svbrdf_inspector::learned::net::{EXTRA_INPUTS, RAW_OUTPUTS, prior_raw};
 use svbrdf_inspector::learned::tokens::{PixelScratch, TokenSource};
 

@@ -9,7 +9,6 @@
 //! result equals one pass over the whole material.
 
 use super::file::{ModelHeader, load_model, load_model_bytes};
-use super::gpu::{GpuNetwork, NetworkDevice};
 use super::net::prior_raw;
 use super::net::{ENCODER_WIDTH, EXTRA_INPUTS, Net, NetConfig, RAW_OUTPUTS, Variant, heads};
 use super::tokens::{PixelScratch, PixelToken, TOKEN_FEATURES, TokenSource, pixel_inputs};
@@ -21,9 +20,11 @@ use rayon::prelude::*;
 use std::path::{Path, PathBuf};
 
 mod encoder;
+pub mod gpu;
 mod refine;
 
 pub use encoder::EncoderWeights;
+pub use gpu::{GpuNetwork, NetworkDevice};
 pub use refine::{Refinement, refine};
 
 /// A loaded network ready for inference.
@@ -397,6 +398,20 @@ fn encode_rows(
     !stop.load(std::sync::atomic::Ordering::Relaxed)
 }
 
+/// The GPU for `model`'s network where its [`LearnedModel::network_device`]
+/// (or the environment's) asks for one, and where it ran, in words.
+fn open_network(model: &LearnedModel) -> std::result::Result<(Option<GpuNetwork>, String), String> {
+    let choice = match model.network_device {
+        Some(c) => c,
+        None => NetworkDevice::from_env()?,
+    };
+    let gpu = GpuNetwork::open(choice, &model.net, &model.encoder)?;
+    let name = gpu
+        .as_ref()
+        .map_or_else(|| "cpu".to_string(), |g| format!("gpu: {}", g.adapter));
+    Ok((gpu, name))
+}
+
 /// [`fit_learned_tiled`] that hands the network's own maps to `on_network`
 /// before the refinement starts (the window shows them while it runs).
 pub fn fit_learned_showing(
@@ -429,15 +444,8 @@ pub fn fit_learned_showing(
         path: source.dir.clone(),
     };
     let gpu_error = |e: String| FormatError::invalid(&source.dir, e);
-    let choice = match model.network_device {
-        Some(c) => c,
-        None => NetworkDevice::from_env().map_err(gpu_error)?,
-    };
     let t0 = std::time::Instant::now();
-    let gpu = GpuNetwork::open(choice, &model.net, &model.encoder).map_err(gpu_error)?;
-    let network_device = gpu
-        .as_ref()
-        .map_or_else(|| "cpu".to_string(), |g| format!("gpu: {}", g.adapter));
+    let (gpu, network_device) = open_network(model).map_err(gpu_error)?;
     // Rows finish in parallel and report in any order: what is reported
     // never goes back.
     let mut last = 0usize;

@@ -17,22 +17,22 @@
 //! storage buffer; the CPU's pass over the same band (the per-pixel inputs)
 //! runs while the GPU pools.
 
-use super::infer::EncoderWeights;
-use super::net::{ConvWeights, ENCODER_WIDTH, Net, RAW_OUTPUTS};
-use super::tokens::{ImageKind, Place, TOKEN_FEATURES, TokenSource};
-use crate::gpu::wgpu;
+use super::EncoderWeights;
 use crate::io::observations::{ObservationStack, TILE as STACK_TILE};
+use crate::learned::net::{ConvWeights, ENCODER_WIDTH, Net, RAW_OUTPUTS};
+use crate::learned::tokens::{ImageKind, Place, TOKEN_FEATURES, TokenSource};
+use eframe::wgpu;
 use wgpu::util::DeviceExt;
 
 /// The encoder's WGSL: the model library, then the encoder.
 pub const ENCODER_SHADER: &str = concat!(
-    include_str!("../../shaders/ward.wgsl"),
+    include_str!("../../../shaders/ward.wgsl"),
     "\n",
-    include_str!("../../shaders/encoder.wgsl")
+    include_str!("../../../shaders/encoder.wgsl")
 );
 
 /// The CNN's WGSL.
-pub const CNN_SHADER: &str = include_str!("../../shaders/cnn.wgsl");
+pub const CNN_SHADER: &str = include_str!("../../../shaders/cnn.wgsl");
 
 /// Where the learned fit runs its network (set encoder and CNN).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -246,8 +246,9 @@ impl GpuNetwork {
             })
             .collect();
         let limits = device.limits();
-        let max_binding =
-            limits.max_storage_buffer_binding_size.min(limits.max_buffer_size);
+        let max_binding = limits
+            .max_storage_buffer_binding_size
+            .min(limits.max_buffer_size);
         Self {
             encode: pipeline(&device, "set encoder", ENCODER_SHADER, "encode"),
             conv: pipeline(&device, "cnn", CNN_SHADER, "conv"),
@@ -268,7 +269,10 @@ impl GpuNetwork {
     #[must_use]
     pub fn band_rows(&self, source: &TokenSource<'_>) -> usize {
         let (first, second, _) = source.stacks();
-        let images = first.images().max(second.map_or(0, ObservationStack::images)).max(1);
+        let images = first
+            .images()
+            .max(second.map_or(0, ObservationStack::images))
+            .max(1);
         let tile_row_bytes = (first.tiles().0 * STACK_TILE * STACK_TILE * images * 2) as u64;
         let budget = self.max_binding.min(64 << 20);
         let by_bytes = (budget / tile_row_bytes.max(1)).max(1) as usize;
