@@ -96,7 +96,7 @@ pub(super) fn fit_rows(
             ));
         }
         rows.push(row(
-            "    reference fit time / learned fit time (goal >= 100)",
+            "    reference fit time / learned fit time (goal >= 5 at 512^2)",
             secs / learned_secs,
             "x",
         ));

@@ -137,6 +137,14 @@ fn gpu_cnn_agrees_with_burn() {
         assert!(err <= 1e-4 + 1e-4 * e.abs(), "output {i}: gpu {g} burn {e}");
     }
     println!("cnn: worst relative difference {worst:.2e}");
+    // A tile too large for one dispatch, and an input of the wrong size, are
+    // errors (wgpu would panic on the first).
+    let err = gpu
+        .cnn(&vec![0.0; channels * 4000 * 40], 4000, 40)
+        .unwrap_err();
+    assert!(err.contains("refused"), "{err}");
+    let err = gpu.cnn(&[0.0; 10], w, h).unwrap_err();
+    assert!(err.contains("expected"), "{err}");
 }
 
 /// The whole learned fit with its network on the GPU gives the CPU's maps

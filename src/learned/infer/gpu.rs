@@ -289,6 +289,15 @@ impl GpuNetwork {
         row0: usize,
         rows: usize,
     ) -> Result<(Vec<f32>, Vec<u32>), String> {
+        self.guarded(|| self.encode_band_unguarded(source, row0, rows))
+    }
+
+    fn encode_band_unguarded(
+        &self,
+        source: &TokenSource<'_>,
+        row0: usize,
+        rows: usize,
+    ) -> Result<(Vec<f32>, Vec<u32>), String> {
         let (first, second, positions) = source.stacks();
         let w = source.width();
         let (ty0, ty1) = (row0 / STACK_TILE, (row0 + rows).div_ceil(STACK_TILE));
@@ -374,9 +383,20 @@ impl GpuNetwork {
     /// then the per-pixel inputs) -> the head's output [`RAW_OUTPUTS`][h][w],
     /// without the prior that [`Net::forward_pooled`] adds.
     pub fn cnn(&self, input: &[f32], w: usize, h: usize) -> Result<Vec<f32>, String> {
+        self.guarded(|| self.cnn_unguarded(input, w, h))
+    }
+
+    fn cnn_unguarded(&self, input: &[f32], w: usize, h: usize) -> Result<Vec<f32>, String> {
         let d = &self.device;
         let plane = w * h;
         let width = self.layers.first().map_or(0, |l| l.shape.cout);
+        let cin = self.layers.first().map_or(0, |l| l.shape.cin);
+        if input.len() != cin * plane {
+            return Err(format!(
+                "the CNN's input holds {} values, expected {cin} channels of {w} x {h}",
+                input.len()
+            ));
+        }
         let x_in = storage(d, "cnn input", bytemuck::cast_slice(input));
         let bufs: Vec<wgpu::Buffer> = (0..3)
             .map(|_| output(d, "cnn activations", (plane * width * 4) as u64))
@@ -445,6 +465,24 @@ impl GpuNetwork {
         );
         let bytes = self.read_back(enc, &out, (plane * RAW_OUTPUTS * 4) as u64)?;
         Ok(bytemuck::cast_slice::<u8, f32>(&bytes).to_vec())
+    }
+
+    /// Runs `work` with the device's validation and out-of-memory errors
+    /// captured (wgpu would panic on them): a work too large for the adapter
+    /// becomes an error.
+    fn guarded<T>(&self, work: impl FnOnce() -> Result<T, String>) -> Result<T, String> {
+        let memory = self.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
+        let validation = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let result = work();
+        let refused = pollster::block_on(validation.pop());
+        let out_of_memory = pollster::block_on(memory.pop());
+        match refused.or(out_of_memory) {
+            Some(e) => Err(format!(
+                "the GPU ({}) refused the network's work: {e}",
+                self.adapter
+            )),
+            None => result,
+        }
     }
 
     /// Submits `enc` with a copy of `buffer` and reads the copy back.
