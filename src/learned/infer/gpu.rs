@@ -50,6 +50,9 @@ impl NetworkDevice {
     /// The environment variable that sets the default (`auto`, `cpu`, `gpu`).
     pub const ENV: &'static str = "SVBRDF_INSPECTOR_NETWORK";
 
+    /// What a GPU failure's message adds: how to run on the CPU instead.
+    pub const CPU_HINT: &'static str = "to run the network on the CPU, pass --network-device cpu or set SVBRDF_INSPECTOR_NETWORK=cpu";
+
     /// Parses `auto`, `cpu` or `gpu`.
     #[must_use]
     pub fn parse(s: &str) -> Option<Self> {

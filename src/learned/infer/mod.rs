@@ -443,9 +443,11 @@ pub fn fit_learned_showing(
     let cancelled = || FormatError::Cancelled {
         path: source.dir.clone(),
     };
-    let gpu_error = |e: String| FormatError::invalid(&source.dir, e);
+    let gpu_error =
+        |e: String| FormatError::invalid(&source.dir, format!("{e}; {}", NetworkDevice::CPU_HINT));
     let t0 = std::time::Instant::now();
-    let (gpu, network_device) = open_network(model).map_err(gpu_error)?;
+    let (gpu, network_device) =
+        open_network(model).map_err(|e| FormatError::invalid(&source.dir, e))?;
     // Rows finish in parallel and report in any order: what is reported
     // never goes back.
     let mut last = 0usize;
