@@ -552,30 +552,13 @@ fn training_fine_tunes_from_a_model() {
 /// coverage warning for a material with far fewer observations than training.
 #[test]
 fn inference_covers_material_and_marks_empty_pixels() {
-    use svbrdf_inspector::io::observations::INVALID;
-    use svbrdf_inspector::io::ubofab::{LoadOptions, Material};
     use svbrdf_inspector::learned::infer::{
         CNN_SHARE_PERCENT, ENCODER_ROW, LearnedModel, REFINE_ROW, fit_learned_tiled,
     };
     use svbrdf_inspector::learned::tokens::TokenSource;
     let dir = common::TempDir::new("infer");
-    let dirs = common::simulate(dir.path(), 1, 40, 8, 0.01, false);
-    let mut m = Material::load(
-        &dirs[0],
-        LoadOptions {
-            measurements: true,
-            lls: false,
-        },
-        &mut |_| true,
-    )
-    .unwrap();
-    // Mask every observation of pixel (3, 5).
-    for k in 0..m.pan.images() {
-        m.pan.set(k, 3, 5, INVALID);
-    }
-    for k in 0..m.poly.images() {
-        m.poly.set(k, 3, 5, INVALID);
-    }
+    // Every observation of pixel (3, 5) masked.
+    let m = common::material_with_an_empty_pixel(dir.path(), 40, 8);
     let device = Device::flex();
     let config = NetConfig::standard(Variant::Patch);
     let net = Net::seeded(&config, &device, 5);

@@ -5,7 +5,7 @@
 use super::common;
 use burn::tensor::{Device, Tensor, TensorData};
 use svbrdf_inspector::io::observations::INVALID;
-use svbrdf_inspector::io::ubofab::{LoadOptions, Material};
+use svbrdf_inspector::io::ubofab::Material;
 use svbrdf_inspector::learned::Variant;
 use svbrdf_inspector::learned::infer::{EncoderWeights, LearnedModel, fit_learned};
 use svbrdf_inspector::learned::infer::{GpuNetwork, NetworkDevice};
@@ -14,26 +14,11 @@ use svbrdf_inspector::learned::tokens::{PixelScratch, TokenSource};
 
 fn material(size: usize) -> (common::TempDir, Material) {
     let dir = common::TempDir::new("learned-gpu");
-    let dirs = common::simulate(dir.path(), 1, size, 21, 0.01, false);
-    let mut m = Material::load(
-        &dirs[0],
-        LoadOptions {
-            measurements: true,
-            lls: false,
-        },
-        &mut |_| true,
-    )
-    .unwrap();
     // Pixel (3, 5) has no observation at all, pixel (6, 9) only its colour
     // images' first channel masked (that colour token drops out).
-    for k in 0..m.pan.images() {
-        m.pan.set(k, 3, 5, INVALID);
-    }
-    for k in 0..m.poly.images() {
-        m.poly.set(k, 3, 5, INVALID);
-        if k % 3 == 0 {
-            m.poly.set(k, 6, 9, INVALID);
-        }
+    let mut m = common::material_with_an_empty_pixel(dir.path(), size, 21);
+    for k in (0..m.poly.images()).step_by(3) {
+        m.poly.set(k, 6, 9, INVALID);
     }
     (dir, m)
 }

@@ -52,6 +52,35 @@ pub fn simulate(
     simulate_set(dir, &spec, &mut |_, _, _| true).unwrap()
 }
 
+/// Simulates one material of `size` px (seed `seed`, no LLS) into `dir` and
+/// loads its measurements, with every observation of pixel (3, 5) masked (a
+/// pixel the fits must mark invalid).
+pub fn material_with_an_empty_pixel(
+    dir: &Path,
+    size: usize,
+    seed: u64,
+) -> svbrdf_inspector::io::ubofab::Material {
+    use svbrdf_inspector::io::observations::INVALID;
+    use svbrdf_inspector::io::ubofab::{LoadOptions, Material};
+    let dirs = simulate(dir, 1, size, seed, 0.01, false);
+    let mut m = Material::load(
+        &dirs[0],
+        LoadOptions {
+            measurements: true,
+            lls: false,
+        },
+        &mut |_| true,
+    )
+    .unwrap();
+    for k in 0..m.pan.images() {
+        m.pan.set(k, 3, 5, INVALID);
+    }
+    for k in 0..m.poly.images() {
+        m.poly.set(k, 3, 5, INVALID);
+    }
+    m
+}
+
 /// Copies a folder tree.
 pub fn copy_tree(from: &Path, to: &Path) {
     std::fs::create_dir_all(to).unwrap();
