@@ -149,10 +149,35 @@ pub struct TokenSource<'a> {
     pub size_mm: (f32, f32),
     /// Positions in mm (scanner) or `None` (directional: far field).
     positions: Option<&'a [Vec3]>,
-    /// Every point-lit image: pan first, then colour images.
+    /// Every point-lit image: pan first, then colour images (to read: their
+    /// places are indexed when the source is made).
     pub images: Vec<ImageGeom>,
     /// The relief (heights, pitch): flat for a directional capture.
     pub relief: Relief,
+    /// Every distinct light and camera place of `images`, and each image's
+    /// light and camera as indices into it: a pixel's directions are computed
+    /// once per place, not once per image (many images share an LED or a
+    /// camera).
+    places: Vec<Place>,
+    image_places: Vec<[u32; 2]>,
+}
+
+/// The distinct places of `images` (exact equality) and each image's light
+/// and camera index among them.
+fn index_places(images: &[ImageGeom]) -> (Vec<Place>, Vec<[u32; 2]>) {
+    let mut places: Vec<Place> = Vec::new();
+    let mut index = |p: Place| {
+        let k = places.iter().position(|&q| q == p).unwrap_or_else(|| {
+            places.push(p);
+            places.len() - 1
+        });
+        k as u32
+    };
+    let image_places = images
+        .iter()
+        .map(|g| [index(g.light), index(g.camera)])
+        .collect();
+    (places, image_places)
 }
 
 impl<'a> TokenSource<'a> {
@@ -195,6 +220,7 @@ impl<'a> TokenSource<'a> {
                 });
             }
         }
+        let (places, image_places) = index_places(&images);
         Self {
             values: Values::Scanner(material),
             dir: material.files.dir.clone(),
@@ -203,6 +229,8 @@ impl<'a> TokenSource<'a> {
             positions: Some(&material.xyz_mm),
             images,
             relief: material.relief(),
+            places,
+            image_places,
         }
     }
 
@@ -210,7 +238,7 @@ impl<'a> TokenSource<'a> {
     /// from above, a flat heightmap, one mm per pixel (as the reference fit).
     #[must_use]
     pub fn directional(capture: &'a DirectionalCapture) -> Self {
-        let images = capture
+        let images: Vec<ImageGeom> = capture
             .light_dirs
             .iter()
             .enumerate()
@@ -221,6 +249,7 @@ impl<'a> TokenSource<'a> {
             })
             .collect();
         let (w, h) = (capture.width, capture.height);
+        let (places, image_places) = index_places(&images);
         Self {
             values: Values::Directional(capture),
             dir: capture.dir.clone(),
@@ -229,6 +258,8 @@ impl<'a> TokenSource<'a> {
             positions: None,
             images,
             relief: Relief::flat(w, h),
+            places,
+            image_places,
         }
     }
 
@@ -332,8 +363,18 @@ impl<'a> TokenSource<'a> {
         }
         let p = self.position(col, row);
         let read = |x: f16| if is_valid(x) { Some(x.to_f32()) } else { None };
-        for g in &self.images {
-            let (l, v) = (g.light.towards(p), g.camera.towards(p));
+        scratch.dirs.clear();
+        scratch
+            .dirs
+            .extend(self.places.iter().map(|q| q.towards(p)));
+        let indexed = self.image_places.len() == self.images.len();
+        for (k, g) in self.images.iter().enumerate() {
+            let (l, v) = if indexed {
+                let [li, ci] = self.image_places[k];
+                (scratch.dirs[li as usize], scratch.dirs[ci as usize])
+            } else {
+                (g.light.towards(p), g.camera.towards(p))
+            };
             let values = match g.kind {
                 ImageKind::Pan { k, .. } => [read(scratch.pan[k]), None, None],
                 ImageKind::Colour { k } => std::array::from_fn(|c| read(scratch.poly[3 * k + c])),
@@ -417,30 +458,41 @@ fn grey_of(t: &PixelToken) -> f32 {
 /// carries it). One definition for training (on the sampled tokens) and
 /// inference (on all).
 #[must_use]
-pub fn pixel_inputs(
+pub fn pixel_inputs(slopes: [f32; 2], tangent: Vec3, tokens: &[PixelToken]) -> [f32; PIXEL_INPUTS] {
+    // The selection runs on (grey, index) keys, not on the tokens (a token is
+    // 100 bytes); per-thread buffer, this runs once per pixel.
+    thread_local! {
+        static KEYS: std::cell::RefCell<Vec<(f32, u32)>> = const { std::cell::RefCell::new(Vec::new()) };
+    }
+    KEYS.with(|k| pixel_inputs_with(slopes, tangent, tokens, &mut k.borrow_mut()))
+}
+
+fn pixel_inputs_with(
     slopes: [f32; 2],
     tangent: Vec3,
-    tokens: &mut [PixelToken],
+    tokens: &[PixelToken],
+    keys: &mut Vec<(f32, u32)>,
 ) -> [f32; PIXEL_INPUTS] {
-    // Luminance tokens first (order does not matter to the estimates).
-    let mut usable = 0;
-    for i in 0..tokens.len() {
-        if tokens[i].colour || tokens[i].weights == LUMINANCE_WEIGHTS {
-            tokens.swap(usable, i);
-            usable += 1;
-        }
-    }
-    let tokens = &mut tokens[..usable];
-    let n = tokens.len();
+    // Luminance tokens only (pan tokens of a colour-filtered LED are left out).
+    keys.clear();
+    keys.extend(
+        tokens
+            .iter()
+            .enumerate()
+            .filter(|(_, t)| t.colour || t.weights == LUMINANCE_WEIGHTS)
+            .map(|(i, t)| (grey_of(t), i as u32)),
+    );
+    let n = keys.len();
     let keep = (n * 6 / 10).max(n.min(6));
     if keep > 0 && keep < n {
-        tokens.select_nth_unstable_by(keep, |a, b| grey_of(a).total_cmp(&grey_of(b)));
+        keys.select_nth_unstable_by(keep, |a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
     }
-    let kept = &tokens[..keep];
+    let token = |k: &(f32, u32)| &tokens[k.1 as usize];
+    let kept = &keys[..keep];
     let mut ata = [[0.0f64; 3]; 3];
     let mut atb = [0.0f64; 3];
     let (mut rgb, mut lum) = ([0.0f64; 3], 0.0f64);
-    for t in kept {
+    for t in kept.iter().map(token) {
         let l = [f64::from(t.l.x), f64::from(t.l.y), f64::from(t.l.z)];
         let y = f64::from(grey_of(t)) * l[2].max(f64::from(crate::model::measurement::MIN_Z_DOT_L));
         for a in 0..3 {
@@ -480,7 +532,17 @@ pub fn pixel_inputs(
             1.0
         }
     };
-    let lobe = lobe_estimate(tokens, albedo, normal, tangent);
+    let lobe = crate::fit::lobe::LobeQuadratic::fit(
+        keys,
+        |k| {
+            let t = token(k);
+            (t.l, t.v, grey_of(t) * t.l.z.max(MIN_Z_DOT_L))
+        },
+        albedo,
+        normal,
+        tangent,
+    )
+    .map_or(NO_LOBE, |q| q.features());
     let mut out = [0.0; PIXEL_INPUTS];
     out[..2 + LAMBERT_FEATURES].copy_from_slice(&[
         slopes[0],
@@ -559,4 +621,5 @@ fn solve3(a: [[f64; 3]; 3], b: [f64; 3]) -> Option<[f64; 3]> {
 pub struct PixelScratch {
     pan: Vec<f16>,
     poly: Vec<f16>,
+    dirs: Vec<Vec3>,
 }

@@ -699,7 +699,7 @@ fn lambertian_inputs_recover_a_lambertian_pixel() {
             colour,
         });
     }
-    let x = pixel_inputs([0.1, -0.2], Vec3::new(1.0, 0.0, 0.0), &mut tokens);
+    let x = pixel_inputs([0.1, -0.2], Vec3::new(1.0, 0.0, 0.0), &tokens);
     assert_eq!(&x[..2], &[0.1, -0.2]);
     for c in 0..3 {
         assert!(
@@ -714,7 +714,7 @@ fn lambertian_inputs_recover_a_lambertian_pixel() {
     );
     // No tokens: defined, finite values.
     assert!(
-        pixel_inputs([0.0, 0.0], Vec3::new(1.0, 0.0, 0.0), &mut [])
+        pixel_inputs([0.0, 0.0], Vec3::new(1.0, 0.0, 0.0), &[])
             .iter()
             .all(|v| v.is_finite())
     );

@@ -711,13 +711,17 @@ fn fits_a_batch_job_writes_show_as_they_land() {
     );
     // The shown material's panel and the list's entries update as the
     // watcher sees each fit land, not in one frame: wait for both.
-    wait_until(&mut h, "the batch job's REF panel and both list entries", |a| {
-        a.loaded.is_some()
-            && a.panel_titles().iter().any(|p| p == "REF")
-            && a.materials
-                .iter()
-                .all(|m| m.fits.iter().any(|f| f == "reference"))
-    });
+    wait_until(
+        &mut h,
+        "the batch job's REF panel and both list entries",
+        |a| {
+            a.loaded.is_some()
+                && a.panel_titles().iter().any(|p| p == "REF")
+                && a.materials
+                    .iter()
+                    .all(|m| m.fits.iter().any(|f| f == "reference"))
+        },
+    );
 }
 
 /// Issue 18: "Export figures" writes Figures 2 and 3 of the set view as SVG

@@ -375,8 +375,6 @@ fn encode_rows(
                 for col in 0..w {
                     toks.clear();
                     source.for_each_token(col, row, scratch, |t| toks.push(*t));
-                    // Pooled before `pixel_inputs` reorders the tokens (the
-                    // sums' order is the CPU path's, bit for bit).
                     if pool {
                         model
                             .encoder

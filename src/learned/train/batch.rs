@@ -169,7 +169,7 @@ fn patch(
             part.tangent[q] = tg.x;
             part.tangent[pp + q] = tg.y;
             part.tangent[2 * pp + q] = tg.z;
-            let extra = pixel_inputs(src.slopes(col, row), tg, &mut toks);
+            let extra = pixel_inputs(src.slopes(col, row), tg, &toks);
             for (c, &e) in extra.iter().enumerate() {
                 part.extra[c * pp + q] = e;
             }
