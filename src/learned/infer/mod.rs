@@ -19,10 +19,12 @@ use half::f16;
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
 
+mod cnn;
 mod encoder;
 pub mod gpu;
 mod refine;
 
+pub use cnn::CpuCnn;
 pub use encoder::EncoderWeights;
 pub use gpu::{GpuNetwork, NetworkDevice};
 pub use refine::{Refinement, refine};
@@ -48,6 +50,7 @@ pub struct LearnedModel {
     /// [`NetworkDevice::ENV`] at each fit (auto where unset).
     pub network_device: Option<NetworkDevice>,
     encoder: EncoderWeights,
+    cnn: Option<CpuCnn>,
     device: Device,
 }
 
@@ -66,6 +69,7 @@ impl LearnedModel {
         device: Device,
     ) -> Self {
         let encoder = EncoderWeights::of(&net);
+        let cnn = CpuCnn::new(&net);
         Self {
             net,
             header,
@@ -75,6 +79,7 @@ impl LearnedModel {
             refinement: Refinement::default(),
             network_device: None,
             encoder,
+            cnn,
             device,
         }
     }
@@ -214,7 +219,10 @@ fn network_tile(
             }
         }
     }
-    let head = gpu.map(|g| g.cnn(&input, tw, th)).transpose()?;
+    let head = match gpu {
+        Some(g) => Some(g.cnn(&input, tw, th)?),
+        None => model.cnn.as_ref().map(|c| c.forward(&input, tw, th)),
+    };
     let input = Tensor::<4>::from_data(
         TensorData::new(input, [1, c + EXTRA_INPUTS, th, tw]),
         &model.device,
