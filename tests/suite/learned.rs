@@ -844,41 +844,12 @@ fn solved_albedos_fit_the_measurements_better() {
 #[test]
 fn cpu_inference_cnn_agrees_with_burn() {
     use svbrdf_inspector::learned::infer::{CpuCnn, LearnedModel};
-    use svbrdf_inspector::learned::net::{EXTRA_INPUTS, RAW_OUTPUTS, prior_raw};
     for variant in [Variant::Patch, Variant::Pixel] {
         let model = LearnedModel::shipped(variant).unwrap();
         let cnn = CpuCnn::new(&model.net).expect("the shipped width");
-        let c = model.header.config.pooled();
         let (w, h) = (21usize, 18usize);
-        let channels = c + EXTRA_INPUTS;
-        let input: Vec<f32> = (0..channels * w * h)
-            .map(|i| {
-                let x = ((i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 40) as f32
-                    / (1u64 << 24) as f32;
-                match (i / (w * h)).checked_sub(c) {
-                    None => 1.5 * x,
-                    Some(k) if k < 7 => 0.05 + 0.4 * x,
-                    Some(_) => -3.0 + 2.0 * x,
-                }
-            })
-            .collect();
-        let head = cnn.forward(&input, w, h);
-        let device = Device::flex();
-        let t = Tensor::<4>::from_data(TensorData::new(input, [1, channels, h, w]), &device);
-        let extra = t.clone().narrow(1, c, EXTRA_INPUTS);
-        let want = model
-            .net
-            .forward_pooled(t.narrow(1, 0, c), extra.clone())
-            .into_data()
-            .try_to_vec::<f32>()
-            .unwrap();
-        let got = (Tensor::<4>::from_data(TensorData::new(head, [1, RAW_OUTPUTS, h, w]), &device)
-            + prior_raw(&extra))
-        .into_data()
-        .try_to_vec::<f32>()
-        .unwrap();
-        assert_eq!(got.len(), want.len());
-        for (i, (&g, &e)) in got.iter().zip(&want).enumerate() {
+        let pairs = common::cnn_against_burn(&model, (w, h), |input| cnn.forward(input, w, h));
+        for (i, (g, e)) in pairs.into_iter().enumerate() {
             assert!(
                 (g - e).abs() <= 1e-4 + 1e-4 * e.abs(),
                 "{variant:?} output {i}: cpu pass {g} burn {e}"

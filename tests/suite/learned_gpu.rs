@@ -3,13 +3,12 @@
 //! device at run time.
 
 use super::common;
-use burn::tensor::{Device, Tensor, TensorData};
 use svbrdf_inspector::io::observations::INVALID;
 use svbrdf_inspector::io::ubofab::Material;
 use svbrdf_inspector::learned::Variant;
 use svbrdf_inspector::learned::infer::{EncoderWeights, LearnedModel, fit_learned};
 use svbrdf_inspector::learned::infer::{GpuNetwork, NetworkDevice};
-use svbrdf_inspector::learned::net::{EXTRA_INPUTS, RAW_OUTPUTS, prior_raw};
+use svbrdf_inspector::learned::net::EXTRA_INPUTS;
 use svbrdf_inspector::learned::tokens::{PixelScratch, TokenSource};
 
 fn material(size: usize) -> (common::TempDir, Material) {
@@ -82,41 +81,11 @@ fn gpu_encoder_agrees_with_the_cpu_encoder() {
 fn gpu_cnn_agrees_with_burn() {
     let model = LearnedModel::shipped(Variant::Patch).unwrap();
     let gpu = gpu_of(&model);
-    let c = model.header.config.pooled();
     let (w, h) = (23usize, 17usize);
-    let channels = c + EXTRA_INPUTS;
-    // Pooled features in [0, 1.5), per-pixel inputs in the ranges the prior
-    // reads (albedos and slopes small, log-lobe values negative).
-    let input: Vec<f32> = (0..channels * w * h)
-        .map(|i| {
-            let x =
-                ((i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 40) as f32 / (1u64 << 24) as f32;
-            let ch = i / (w * h);
-            match ch.checked_sub(c) {
-                None => 1.5 * x,
-                Some(k) if k < 7 => 0.05 + 0.4 * x,
-                Some(_) => -3.0 + 2.0 * x,
-            }
-        })
-        .collect();
-    let head = gpu.cnn(&input, w, h).unwrap();
-    let device = Device::flex();
-    let t = Tensor::<4>::from_data(TensorData::new(input, [1, channels, h, w]), &device);
-    let extra = t.clone().narrow(1, c, EXTRA_INPUTS);
-    let want = model
-        .net
-        .forward_pooled(t.narrow(1, 0, c), extra.clone())
-        .into_data()
-        .try_to_vec::<f32>()
-        .unwrap();
-    let got = (Tensor::<4>::from_data(TensorData::new(head, [1, RAW_OUTPUTS, h, w]), &device)
-        + prior_raw(&extra))
-    .into_data()
-    .try_to_vec::<f32>()
-    .unwrap();
-    assert_eq!(got.len(), RAW_OUTPUTS * w * h);
+    let channels = model.header.config.pooled() + EXTRA_INPUTS;
+    let pairs = common::cnn_against_burn(&model, (w, h), |input| gpu.cnn(input, w, h).unwrap());
     let mut worst = 0.0f32;
-    for (i, (&g, &e)) in got.iter().zip(&want).enumerate() {
+    for (i, (g, e)) in pairs.into_iter().enumerate() {
         let err = (g - e).abs();
         worst = worst.max(err / e.abs().max(1e-3));
         assert!(err <= 1e-4 + 1e-4 * e.abs(), "output {i}: gpu {g} burn {e}");

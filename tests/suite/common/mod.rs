@@ -81,6 +81,50 @@ pub fn material_with_an_empty_pixel(
     m
 }
 
+/// A `w` x `h` CNN tile for `model` (pooled features in [0, 1.5), per-pixel
+/// inputs in the ranges the prior reads), run through `head` (a CNN twin:
+/// `[channels][h][w]` in, the head's `[RAW_OUTPUTS][h][w]` out, without the
+/// prior) plus the prior, and through burn's forward pass: the pairs (twin,
+/// burn) of every output.
+pub fn cnn_against_burn(
+    model: &svbrdf_inspector::learned::infer::LearnedModel,
+    (w, h): (usize, usize),
+    head: impl FnOnce(&[f32]) -> Vec<f32>,
+) -> Vec<(f32, f32)> {
+    use burn::tensor::{Device, Tensor, TensorData};
+    use svbrdf_inspector::learned::net::{EXTRA_INPUTS, RAW_OUTPUTS, prior_raw};
+    let c = model.header.config.pooled();
+    let channels = c + EXTRA_INPUTS;
+    let input: Vec<f32> = (0..channels * w * h)
+        .map(|i| {
+            let x =
+                ((i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 40) as f32 / (1u64 << 24) as f32;
+            match (i / (w * h)).checked_sub(c) {
+                None => 1.5 * x,
+                Some(k) if k < 7 => 0.05 + 0.4 * x,
+                Some(_) => -3.0 + 2.0 * x,
+            }
+        })
+        .collect();
+    let out = head(&input);
+    assert_eq!(out.len(), RAW_OUTPUTS * w * h);
+    let device = Device::flex();
+    let t = Tensor::<4>::from_data(TensorData::new(input, [1, channels, h, w]), &device);
+    let extra = t.clone().narrow(1, c, EXTRA_INPUTS);
+    let want = model
+        .net
+        .forward_pooled(t.narrow(1, 0, c), extra.clone())
+        .into_data()
+        .try_to_vec::<f32>()
+        .unwrap();
+    let got = (Tensor::<4>::from_data(TensorData::new(out, [1, RAW_OUTPUTS, h, w]), &device)
+        + prior_raw(&extra))
+    .into_data()
+    .try_to_vec::<f32>()
+    .unwrap();
+    got.into_iter().zip(want).collect()
+}
+
 /// Copies a folder tree.
 pub fn copy_tree(from: &Path, to: &Path) {
     std::fs::create_dir_all(to).unwrap();
