@@ -373,12 +373,16 @@ impl GpuNetwork {
             pass.set_bind_group(0, &group, &[]);
             pass.dispatch_workgroups(groups(pixels), 1, 1);
         }
-        let pooled = self.read_back(enc, &pooled, (pixels * c * 4) as u64)?;
-        let enc = d.create_command_encoder(&wgpu::CommandEncoderDescriptor::default());
-        let counts = self.read_back(enc, &counts, (pixels * 4) as u64)?;
+        let parts = self.read_back(
+            enc,
+            &[
+                (&pooled, (pixels * c * 4) as u64),
+                (&counts, (pixels * 4) as u64),
+            ],
+        )?;
         Ok((
-            bytemuck::cast_slice::<u8, f32>(&pooled).to_vec(),
-            bytemuck::cast_slice::<u8, u32>(&counts).to_vec(),
+            bytemuck::pod_collect_to_vec::<u8, f32>(&parts[0]),
+            bytemuck::pod_collect_to_vec::<u8, u32>(&parts[1]),
         ))
     }
 
@@ -466,8 +470,8 @@ impl GpuNetwork {
             false,
             &out,
         );
-        let bytes = self.read_back(enc, &out, (plane * RAW_OUTPUTS * 4) as u64)?;
-        Ok(bytemuck::cast_slice::<u8, f32>(&bytes).to_vec())
+        let parts = self.read_back(enc, &[(&out, (plane * RAW_OUTPUTS * 4) as u64)])?;
+        Ok(bytemuck::pod_collect_to_vec::<u8, f32>(&parts[0]))
     }
 
     /// Runs `work` with the device's validation and out-of-memory errors
@@ -488,20 +492,26 @@ impl GpuNetwork {
         }
     }
 
-    /// Submits `enc` with a copy of `buffer` and reads the copy back.
+    /// Submits `enc` with a copy of each of `buffers` (buffer, bytes; bytes a
+    /// multiple of 4) into one read-back buffer, waits once, and returns
+    /// their bytes.
     fn read_back(
         &self,
         mut enc: wgpu::CommandEncoder,
-        buffer: &wgpu::Buffer,
-        bytes: u64,
-    ) -> Result<Vec<u8>, String> {
+        buffers: &[(&wgpu::Buffer, u64)],
+    ) -> Result<Vec<Vec<u8>>, String> {
+        let total: u64 = buffers.iter().map(|b| b.1).sum();
         let readback = self.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("network readback"),
-            size: bytes.max(4),
+            size: total.max(4),
             usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
-        enc.copy_buffer_to_buffer(buffer, 0, &readback, 0, bytes.max(4));
+        let mut at = 0;
+        for &(buffer, bytes) in buffers {
+            enc.copy_buffer_to_buffer(buffer, 0, &readback, at, bytes);
+            at += bytes;
+        }
         self.queue.submit([enc.finish()]);
         let slice = readback.slice(..);
         let (tx, rx) = std::sync::mpsc::channel();
@@ -519,8 +529,15 @@ impl GpuNetwork {
             .map_err(|e| format!("the GPU network's result could not be read: {e}"))?;
         let data = slice
             .get_mapped_range()
-            .map_err(|e| format!("the GPU network's result could not be read: {e:?}"))?
-            .to_vec();
-        Ok(data[..bytes as usize].to_vec())
+            .map_err(|e| format!("the GPU network's result could not be read: {e:?}"))?;
+        let mut at = 0;
+        Ok(buffers
+            .iter()
+            .map(|&(_, bytes)| {
+                let part = data[at..at + bytes as usize].to_vec();
+                at += bytes as usize;
+                part
+            })
+            .collect())
     }
 }

@@ -109,17 +109,7 @@ fn pixel_inputs_with(
             1.0
         }
     };
-    let lobe = crate::fit::lobe::LobeQuadratic::fit(
-        keys,
-        |k| {
-            let t = token(k);
-            (t.l, t.v, grey_of(t) * t.l.z.max(MIN_Z_DOT_L))
-        },
-        albedo,
-        normal,
-        tangent,
-    )
-    .map_or(NO_LOBE, |q| q.features());
+    let lobe = lobe_estimate_of(keys, |k| lobe_sample(token(k)), albedo, normal, tangent);
     let mut out = [0.0; PIXEL_INPUTS];
     out[..2 + LAMBERT_FEATURES].copy_from_slice(&[
         slopes[0],
@@ -161,14 +151,27 @@ pub fn lobe_estimate(
     n: Vec3,
     tangent: Vec3,
 ) -> [f32; LOBE_FEATURES] {
-    crate::fit::lobe::LobeQuadratic::fit(
-        tokens,
-        |t| (t.l, t.v, grey_of(t) * t.l.z.max(MIN_Z_DOT_L)),
-        albedo,
-        n,
-        tangent,
-    )
-    .map_or(NO_LOBE, |q| q.features())
+    lobe_estimate_of(tokens, lobe_sample, albedo, n, tangent)
+}
+
+/// [`lobe_estimate`] over `items`, each read as a token's sample
+/// ([`lobe_sample`]).
+fn lobe_estimate_of<T>(
+    items: &[T],
+    sample: impl Fn(&T) -> (Vec3, Vec3, f32),
+    albedo: f32,
+    n: Vec3,
+    tangent: Vec3,
+) -> [f32; LOBE_FEATURES] {
+    crate::fit::lobe::LobeQuadratic::fit(items, sample, albedo, n, tangent)
+        .map_or(NO_LOBE, |q| q.features())
+}
+
+/// What the lobe estimate reads of a token: its directions and its grey value
+/// times `z . l` (the measurement model's normalisation undone).
+#[inline]
+fn lobe_sample(t: &PixelToken) -> (Vec3, Vec3, f32) {
+    (t.l, t.v, grey_of(t) * t.l.z.max(MIN_Z_DOT_L))
 }
 
 /// Solves a symmetric positive 3 x 3 system by Cramer's rule (None if singular).
