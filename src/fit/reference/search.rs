@@ -70,8 +70,10 @@ pub(super) fn line_search<T: Copy>(
 /// linearly at every point (within SPEC 3.1's ranges): about 40 evaluations of
 /// the linear cost for one preparation of the observations. Returns the best
 /// lobe with its grey cost (`start`'s own widths and orientation where nothing
-/// is better). The learned fit runs it on the network's lobe, on a subset of the
-/// observations, before its LM polish ([`polish`]): alone, on all observations,
+/// is better). The learned fit runs it on the network's lobe (and on the
+/// Lambertian normal's, where the two normals disagree, to choose between
+/// them), on a subset of the observations, before its LM polish ([`polish`]):
+/// alone, on all observations,
 /// it fixed most of the lobe's size and shape error (ln sigma MAE of the test
 /// set's fabrics 0.5-0.6 -> 0.08-0.22; median MAD ratio 4.01 -> 2.70) at 40 %
 /// (128^2) to 110 % (512^2) of the learned fit's time; before the polish it

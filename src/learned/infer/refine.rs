@@ -38,7 +38,11 @@ impl Default for Refinement {
     /// lobe searched on all observations 2.70 / 2.11; then 3 LM iterations on
     /// all 1.44 / 0.54, 6 on all 1.18 / 0.23; 8 on the brightest 48 and one in
     /// 8 of the rest, each standing for its count ([`GreyObs::count`]; this)
-    /// 1.11 / 0.22, one in 16 1.12 / 0.26. (Before the count, with the weights
+    /// 1.11 / 0.22, one in 16 1.12 / 0.26. Where the network's and the
+    /// Lambertian normal disagree, comparing their searched lobes instead of
+    /// their best coarse ones ([`searched_start`]): 1.074 / 0.194 -> 1.072 /
+    /// 0.194, the hardest material (onyx) 1.297 -> 1.261, in the same time; the
+    /// GGX- and sheen-truth sets of that seed unchanged (1.034, 1.036). (Before the count, with the weights
     /// scaled inside the robust loss: one in 4 1.13 / 0.20, one in 8 1.13 /
     /// 0.25, one in 4 without the search 1.23 / 0.35.)
     ///
@@ -83,9 +87,7 @@ pub fn refine(
 ) -> Option<crate::fit::reference::FitStats> {
     use crate::fit::lm::LmWorkspace;
     use crate::fit::observations::PixelObs;
-    use crate::fit::reference::{
-        FitStats, Lobe, best_coarse_cost, colour_stage, lambertian_init, lobe_search, polish,
-    };
+    use crate::fit::reference::{FitStats, Lobe, colour_stage, polish};
     let w = maps.width;
     let stop = std::sync::atomic::AtomicBool::new(false);
     let SvbrdfMaps {
@@ -154,33 +156,9 @@ pub fn refine(
                             / (1u64 << 24) as f32;
                         px.subsample_into(how.keep_brightest, how.stride, phase, sub);
                     }
-                    if how.polish_iterations > 0 {
-                        // The network has seen few steep normals (a sphere's
-                        // rim, a thread's flank): where the shadow-robust
-                        // Lambertian normal explains the pixel better, the
-                        // refinement starts from it.
-                        // Compared where they disagree by more than 2 degrees,
-                        // each with its best coarse lobe and linear albedos,
-                        // on the subset of the search and the polish (its
-                        // weights make its cost estimate the full one).
-                        let n_lambert = lambertian_init(&px.grey);
-                        let disagree = n_lambert.dot(lobe.normal) < 2f32.to_radians().cos();
-                        stats.restart_checks += u64::from(disagree);
-                        if disagree
-                            && best_coarse_cost(&sub.grey, px.tangent, n_lambert)
-                                < best_coarse_cost(&sub.grey, px.tangent, lobe.normal)
-                        {
-                            lobe.normal = n_lambert;
-                            stats.lambertian_start += 1;
-                        }
-                    }
                     stats.init_seconds += t.elapsed().as_secs_f64();
                     if changes_geometry {
-                        let t = std::time::Instant::now();
-                        if how.search_lobe {
-                            lobe = lobe_search(&sub.grey, sub.tangent, &lobe).1;
-                        }
-                        stats.search_seconds += t.elapsed().as_secs_f64();
+                        lobe = searched_start(px, sub, lobe, how, &mut stats);
                         // Only the polish moves F0 and the normal (written back
                         // only then, so that the search alone keeps them bit
                         // for bit).
@@ -206,4 +184,60 @@ pub fn refine(
         )
         .reduce(FitStats::default, |a, b| a.merge(&b));
     (!stop.load(std::sync::atomic::Ordering::Relaxed)).then_some(stats)
+}
+
+/// The start of the polish: the lobe searched around the network's
+/// ([`lobe_search`], when `how.search_lobe`), from the network's normal or,
+/// where the shadow-robust Lambertian normal disagrees with it by more than 2
+/// degrees and explains the pixel better, from that one: the network has seen
+/// few steep normals (a sphere's rim, a thread's flank). Both compare on the
+/// subset `sub` (its weights make its cost estimate the full one): each
+/// normal's searched lobe with linear albedos, or, without the search, each
+/// normal's best coarse lobe. Records the check's time as `init_seconds`, the
+/// searches' as `search_seconds`.
+///
+/// [`lobe_search`]: crate::fit::reference::lobe_search
+fn searched_start(
+    px: &crate::fit::observations::PixelObs,
+    sub: &crate::fit::observations::PixelObs,
+    lobe: crate::fit::reference::Lobe,
+    how: &Refinement,
+    stats: &mut crate::fit::reference::FitStats,
+) -> crate::fit::reference::Lobe {
+    use crate::fit::reference::{Lobe, best_coarse_cost, lambertian_init, lobe_search};
+    let t = std::time::Instant::now();
+    let n_lambert = if how.polish_iterations > 0 {
+        Some(lambertian_init(&px.grey)).filter(|n| n.dot(lobe.normal) < 2f32.to_radians().cos())
+    } else {
+        None
+    };
+    stats.restart_checks += u64::from(n_lambert.is_some());
+    let restarted = Lobe {
+        normal: n_lambert.unwrap_or(lobe.normal),
+        ..lobe
+    };
+    if !how.search_lobe {
+        let better = n_lambert.is_some()
+            && best_coarse_cost(&sub.grey, px.tangent, restarted.normal)
+                < best_coarse_cost(&sub.grey, px.tangent, lobe.normal);
+        stats.lambertian_start += u64::from(better);
+        stats.init_seconds += t.elapsed().as_secs_f64();
+        return if better { restarted } else { lobe };
+    }
+    stats.init_seconds += t.elapsed().as_secs_f64();
+    let t = std::time::Instant::now();
+    let kept = lobe_search(&sub.grey, sub.tangent, &lobe);
+    let best = if n_lambert.is_some() {
+        let other = lobe_search(&sub.grey, sub.tangent, &restarted);
+        if other.0 < kept.0 {
+            stats.lambertian_start += 1;
+            other.1
+        } else {
+            kept.1
+        }
+    } else {
+        kept.1
+    };
+    stats.search_seconds += t.elapsed().as_secs_f64();
+    best
 }
