@@ -38,13 +38,13 @@ impl Default for Refinement {
     /// lobe searched on all observations 2.70 / 2.11; then 3 LM iterations on
     /// all 1.44 / 0.54, 6 on all 1.18 / 0.23; 8 on the brightest 48 and one in
     /// 8 of the rest, each standing for its count ([`GreyObs::count`]; this)
-    /// 1.11 / 0.22, one in 16 1.12 / 0.26. Where the network's and the
-    /// Lambertian normal disagree, comparing their searched lobes instead of
-    /// their best coarse ones ([`searched_start`]): 1.074 / 0.194 -> 1.072 /
-    /// 0.194, the hardest material (onyx) 1.297 -> 1.261, in the same time; the
-    /// GGX- and sheen-truth sets of that seed unchanged (1.034, 1.036). (Before the count, with the weights
+    /// 1.11 / 0.22, one in 16 1.12 / 0.26. (Before the count, with the weights
     /// scaled inside the robust loss: one in 4 1.13 / 0.20, one in 8 1.13 /
-    /// 0.25, one in 4 without the search 1.23 / 0.35.)
+    /// 0.25, one in 4 without the search 1.23 / 0.35.) Where the network's and
+    /// the Lambertian normal disagree, comparing their searched lobes instead
+    /// of their best coarse ones ([`searched_start`]): 1.074 / 0.194 -> 1.072
+    /// / 0.194, the hardest material (onyx) 1.297 -> 1.261, in the same time;
+    /// the GGX- and sheen-truth sets of that seed unchanged (1.034, 1.036).
     ///
     /// [`GreyObs::count`]: crate::fit::observations::GreyObs::count
     fn default() -> Self {
@@ -206,37 +206,31 @@ fn searched_start(
 ) -> crate::fit::reference::Lobe {
     use crate::fit::reference::{Lobe, best_coarse_cost, lambertian_init, lobe_search};
     let t = std::time::Instant::now();
-    let n_lambert = if how.polish_iterations > 0 {
+    let restart = if how.polish_iterations > 0 {
         Some(lambertian_init(&px.grey)).filter(|n| n.dot(lobe.normal) < 2f32.to_radians().cos())
     } else {
         None
-    };
-    stats.restart_checks += u64::from(n_lambert.is_some());
-    let restarted = Lobe {
-        normal: n_lambert.unwrap_or(lobe.normal),
-        ..lobe
-    };
+    }
+    .map(|normal| Lobe { normal, ..lobe });
+    stats.restart_checks += u64::from(restart.is_some());
     if !how.search_lobe {
-        let better = n_lambert.is_some()
-            && best_coarse_cost(&sub.grey, px.tangent, restarted.normal)
-                < best_coarse_cost(&sub.grey, px.tangent, lobe.normal);
-        stats.lambertian_start += u64::from(better);
+        let better = restart.filter(|r| {
+            best_coarse_cost(&sub.grey, px.tangent, r.normal)
+                < best_coarse_cost(&sub.grey, px.tangent, lobe.normal)
+        });
+        stats.lambertian_start += u64::from(better.is_some());
         stats.init_seconds += t.elapsed().as_secs_f64();
-        return if better { restarted } else { lobe };
+        return better.unwrap_or(lobe);
     }
     stats.init_seconds += t.elapsed().as_secs_f64();
     let t = std::time::Instant::now();
     let kept = lobe_search(&sub.grey, sub.tangent, &lobe);
-    let best = if n_lambert.is_some() {
-        let other = lobe_search(&sub.grey, sub.tangent, &restarted);
-        if other.0 < kept.0 {
+    let best = match restart.map(|r| lobe_search(&sub.grey, sub.tangent, &r)) {
+        Some(other) if other.0 < kept.0 => {
             stats.lambertian_start += 1;
             other.1
-        } else {
-            kept.1
         }
-    } else {
-        kept.1
+        _ => kept.1,
     };
     stats.search_seconds += t.elapsed().as_secs_f64();
     best
