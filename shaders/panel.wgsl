@@ -1,6 +1,6 @@
 // One panel of the compare view (appended to shaders/ward.wgsl): the measured
 // image, a fit re-rendered under a measured observation with the measurement
-// model (SPEC 3.4) or under a free point light as radiance, or an error heat map
+// model (docs/model.md#measurement-model) or under a free point light as radiance, or an error heat map
 // between two of these; optionally two of them split by a wipe line. The Rust
 // side is src/gpu/renderer.rs and src/gpu/panel.rs (bind groups, uniform layout) and its CPU twin
 // src/rerender.rs; tests/suite/gpu_render.rs compares the two.

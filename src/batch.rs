@@ -6,6 +6,7 @@
 //! missing; [`slurm_script`] writes the job array that runs the shards and
 //! merges their evaluations.
 
+use crate::fit::holdout::{HeldOut, HoldOutRule};
 use crate::fit::observations::ScannerSource;
 use crate::fit::reference::ReferenceSettings;
 use crate::io::error::Result;
@@ -124,19 +125,30 @@ impl BatchSummary {
     }
 }
 
-/// Fits one material into `fits/<method>` unless its fit is current.
+/// Fits one material into `fits/<method>` unless its fit is current (same
+/// method, same inputs, same hold-out rule), holding out what `hold_out`
+/// chooses.
 pub fn fit_material(
     dir: &Path,
     method: &BatchMethod,
+    hold_out: Option<&HoldOutRule>,
     progress: &(dyn Fn(f32) + Sync),
 ) -> Result<Outcome> {
     let out = dir.join("fits").join(method.name());
     let inputs = method.inputs(dir)?;
-    let Some(reason) = stale_because(&out, method.name(), &inputs) else {
-        return Ok(Outcome::Skipped);
+    let recorded_rule = crate::fit::holdout::recorded(&out).map(|h| h.rule);
+    let wanted_rule = hold_out.map(ToString::to_string);
+    let reason = match stale_because(&out, method.name(), &inputs) {
+        Some(r) => r,
+        None if recorded_rule != wanted_rule => format!(
+            "the fit there holds out {}, this batch {}",
+            recorded_rule.as_deref().unwrap_or("nothing"),
+            wanted_rule.as_deref().unwrap_or("nothing")
+        ),
+        None => return Ok(Outcome::Skipped),
     };
     let t = std::time::Instant::now();
-    // A batch replaces its own fits (never anything else, SPEC 10).
+    // A batch replaces its own fits (never anything else, docs/outputs.md).
     let prepared = prepare(
         &out,
         OutputKind::MapsFolder,
@@ -147,13 +159,17 @@ pub fn fit_material(
     )?;
     match method {
         BatchMethod::Reference(settings) => {
-            let material = Material::load(dir, LoadOptions::default(), &mut |_| true)?;
+            let mut material = Material::load(dir, LoadOptions::default(), &mut |_| true)?;
+            let held = hold_out
+                .map(|rule| HeldOut::apply_to_material(&mut material, rule))
+                .transpose()?;
             let source = ScannerSource::new(&material);
             crate::fit::run::fit_and_write(
                 dir,
                 &source,
                 None,
                 settings,
+                held.as_ref(),
                 prepared,
                 &|p| {
                     progress(p.done as f32 / p.total.max(1) as f32);
@@ -163,7 +179,7 @@ pub fn fit_material(
             )?;
         }
         BatchMethod::Learned(model) => {
-            crate::learned::run::fit_and_write(dir, model, prepared, &mut |d, n| {
+            crate::learned::run::fit_and_write(dir, model, hold_out, prepared, &mut |d, n| {
                 progress(d as f32 / n.max(1) as f32);
                 true
             })?;
@@ -182,6 +198,7 @@ pub fn fit_material(
 pub fn fit_shard(
     set: &Path,
     method: &BatchMethod,
+    hold_out: Option<&HoldOutRule>,
     shard: Shard,
     progress: &(dyn Fn(usize, usize, f32) + Sync),
     report: &mut dyn FnMut(usize, usize, &Path, &Outcome),
@@ -190,8 +207,23 @@ pub fn fit_shard(
     let mut summary = BatchSummary::default();
     for (k, dir) in dirs.iter().enumerate() {
         summary.notes.extend(recover_fits(dir));
-        let outcome = fit_material(dir, method, &|f| progress(k, dirs.len(), f))
-            .unwrap_or_else(|e| Outcome::Failed(e.to_string()));
+        // A failure, even a panic in a fit, is this material's: reported, and
+        // the batch goes on.
+        let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            fit_material(dir, method, hold_out, &|f| progress(k, dirs.len(), f))
+        }))
+        .unwrap_or_else(|payload| {
+            let msg = payload
+                .downcast_ref::<&str>()
+                .map(ToString::to_string)
+                .or_else(|| payload.downcast_ref::<String>().cloned())
+                .unwrap_or_else(|| "unknown".into());
+            Err(crate::io::error::FormatError::invalid(
+                dir,
+                format!("the fit failed unexpectedly (a bug; please report it): {msg}"),
+            ))
+        })
+        .unwrap_or_else(|e| Outcome::Failed(e.to_string()));
         report(k, dirs.len(), dir, &outcome);
         summary.materials.push((dir.clone(), outcome));
     }
@@ -209,6 +241,8 @@ pub struct SlurmJob {
     pub method: String,
     /// `--model` of a learned fit, if not the shipped one.
     pub model: Option<PathBuf>,
+    /// `--hold-out` of every fit, if any (a rule's canonical form).
+    pub hold_out: Option<String>,
     /// Array tasks.
     pub shards: usize,
     /// Time limit per task, `HH:MM:SS`.
@@ -242,55 +276,76 @@ pub fn parts_dir(report: &Path) -> PathBuf {
     report.with_file_name(format!("{stem}.parts"))
 }
 
+/// A path for a comment line of the script: Rust's escaped form, so a newline
+/// or a control character in it can never end the comment and start a command.
+fn comment(x: &Path) -> String {
+    format!("{:?}", x.display().to_string())
+}
+
 /// A bash script that submits the batch to Slurm: a job array of `shards`
 /// tasks, each running `batch fit --shard $SLURM_ARRAY_TASK_ID/N` and then
 /// `eval --shard` of the same shard into `<report>.parts/`, and a job that
 /// depends on the whole array (`afterok`) and merges the parts into the
 /// report. Run it with `bash`; it prints both job ids.
+///
+/// No path is ever parsed as shell code: each is single-quoted once, in an
+/// assignment of the submitting script; the two job scripts are written from
+/// quoted heredocs (nothing in them is expanded when they are written) and
+/// receive the paths as positional arguments of `sbatch SCRIPT ARGS...`, which
+/// Slurm passes to the job as they are. Whatever a folder's name holds (`$()`,
+/// backticks, quotes, spaces, newlines), it is only ever a word.
 #[must_use]
 pub fn slurm_script(job: &SlurmJob) -> String {
     let n = job.shards;
     let parts = parts_dir(&job.report);
     let p = |x: &Path| sh(&x.display().to_string());
-    let model = job
-        .model
-        .as_ref()
-        .map_or_else(String::new, |m| format!(" --model {}", p(m)));
+    let (model_arg, model_opt) = match &job.model {
+        Some(m) => (format!(" {}", p(m)), r#" --model "$4""#),
+        None => (String::new(), ""),
+    };
     format!(
         r#"#!/usr/bin/env bash
-# Written by `svbrdf-inspector batch slurm` {version}: {method} fits of {set}
+# Written by `svbrdf-inspector batch slurm` {version}: {method_q} fits of
+# {set}
 # in {n} shards as a Slurm job array, then their evaluation merged into
-# {report}. Submit with: bash THIS_FILE
+# {report}.
+# Submit with: bash THIS_FILE
 set -euo pipefail
 prog={prog}
 set_dir={set_q}
 parts={parts_q}
-mkdir -p "$parts"
-array=$(sbatch --parsable --job-name=svbrdf-fit --array=1-{n} \
-    --time={time} --cpus-per-task={cpus} --mem={mem}G \
-    --output="$parts/fit-%A_%a.log" <<EOF
+report={report_q}
+mkdir -p -- "$parts"
+# The job scripts, written verbatim (quoted heredocs: nothing expands here);
+# the paths reach them as arguments, never as script text.
+cat > "$parts/fit-job.sh" <<'JOB'
 #!/usr/bin/env bash
+# Arguments: PROGRAM SET PARTS [MODEL]
 set -eu
-"$prog" batch fit --set "$set_dir" --method {method}{model} --threads {cpus} --shard "\$SLURM_ARRAY_TASK_ID/{n}"
-"$prog" eval --set "$set_dir" --shard "\$SLURM_ARRAY_TASK_ID/{n}" --force --out "$parts/part-\$SLURM_ARRAY_TASK_ID.json"
-EOF
-)
+"$1" batch fit --set "$2" --method {method_q}{model_opt}{hold_opt} --threads {cpus} --shard "$SLURM_ARRAY_TASK_ID/{n}"
+"$1" eval --set "$2" --shard "$SLURM_ARRAY_TASK_ID/{n}" --force --out "$3/part-$SLURM_ARRAY_TASK_ID.json"
+JOB
+cat > "$parts/merge-job.sh" <<'JOB'
+#!/usr/bin/env bash
+# Arguments: PROGRAM PARTS REPORT
+set -eu
+"$1" eval --merge "$2"/part-*.json --force --out "$3"
+JOB
+array=$(sbatch --parsable --job-name=svbrdf-fit --array=1-{n}     --time={time} --cpus-per-task={cpus} --mem={mem}G     --output="$parts/fit-%A_%a.log"     "$parts/fit-job.sh" "$prog" "$set_dir" "$parts"{model_arg})
 array=${{array%%;*}}
-merge=$(sbatch --parsable --job-name=svbrdf-merge --dependency=afterok:"$array" \
-    --time={time} --cpus-per-task=1 --mem={mem}G --output="$parts/merge-%j.log" <<EOF
-#!/usr/bin/env bash
-set -eu
-"$prog" eval --merge "$parts"/part-*.json --force --out {report_q}
-EOF
-)
+merge=$(sbatch --parsable --job-name=svbrdf-merge --dependency=afterok:"$array"     --time={time} --cpus-per-task=1 --mem={mem}G --output="$parts/merge-%j.log"     "$parts/merge-job.sh" "$prog" "$parts" "$report")
 merge=${{merge%%;*}}
 echo "submitted: fits $array (array 1-{n}), merge $merge (after $array)"
 echo "logs in $parts; watch with: squeue -j $array,$merge"
 "#,
         version = env!("CARGO_PKG_VERSION"),
-        method = job.method,
-        set = job.set.display(),
-        report = job.report.display(),
+        method_q = sh(&job.method),
+        hold_opt = job
+            .hold_out
+            .as_ref()
+            .map_or_else(String::new, |r| format!(" --hold-out {}", sh(r))),
+        set = comment(&job.set),
+        report = comment(&job.report),
         prog = p(&job.program),
         set_q = p(&job.set),
         parts_q = p(&parts),
@@ -312,6 +367,7 @@ mod tests {
             set: "/data/set".into(),
             method: "reference".into(),
             model: None,
+            hold_out: Some("every:8".into()),
             shards: 4,
             time: "01:00:00".into(),
             cpus: 8,
@@ -319,10 +375,15 @@ mod tests {
             report: "/data/REPORT.json".into(),
         });
         assert!(s.contains("--array=1-4"), "{s}");
-        assert!(s.contains(r#"--shard "\$SLURM_ARRAY_TASK_ID/4""#), "{s}");
+        assert!(s.contains(r#"--shard "$SLURM_ARRAY_TASK_ID/4""#), "{s}");
         assert!(s.contains(r#"--dependency=afterok:"$array""#), "{s}");
         assert!(s.contains("prog='/opt/svbrdf inspector/bin'"), "{s}");
         assert!(s.contains("parts=/data/REPORT.parts"), "{s}");
-        assert!(s.contains(r#"eval --merge "$parts"/part-*.json --force --out /data/REPORT.json"#));
+        assert!(s.contains("report=/data/REPORT.json"), "{s}");
+        assert!(
+            s.contains("--method reference --hold-out every:8 --threads 8"),
+            "{s}"
+        );
+        assert!(s.contains(r#"eval --merge "$2"/part-*.json --force --out "$3""#));
     }
 }

@@ -40,6 +40,19 @@ pub fn demo_spec() -> SetSpec {
     SetSpec::default()
 }
 
+/// The hold-out rule of the demo set's fits (every eighth point-lit image is
+/// never fitted), so the first set a new user opens reports held-out error
+/// beside the in-sample one.
+pub const DEMO_HOLD_OUT: &str = "every:8";
+
+/// [`DEMO_HOLD_OUT`] as a rule.
+#[must_use]
+pub fn demo_hold_out() -> crate::fit::holdout::HoldOutRule {
+    DEMO_HOLD_OUT
+        .parse()
+        .expect("the demo's hold-out rule is well formed")
+}
+
 /// True if the demo set exists completely.
 #[must_use]
 pub fn demo_ready(dir: &Path) -> bool {
@@ -91,7 +104,7 @@ pub fn ensure_demo(
         ) {
             return Err(FormatError::Cancelled { path: d.clone() });
         }
-        let material = crate::io::ubofab::Material::load(
+        let mut material = crate::io::ubofab::Material::load(
             d,
             crate::io::ubofab::LoadOptions {
                 measurements: true,
@@ -99,8 +112,17 @@ pub fn ensure_demo(
             },
             &mut |_| true,
         )?;
-        crate::learned::write_learned_fit(&material, &out, false, &|_, _| true, &|_| {})
-            .map_err(|e| FormatError::invalid(d, format!("learned fit of the demo: {e}")))?;
+        let held =
+            crate::fit::holdout::HeldOut::apply_to_material(&mut material, &demo_hold_out())?;
+        crate::learned::write_learned_fit(
+            &material,
+            &out,
+            false,
+            Some(&held),
+            &|_, _| true,
+            &|_| {},
+        )
+        .map_err(|e| FormatError::invalid(d, format!("learned fit of the demo: {e}")))?;
     }
     crate::io::atomic::write_bytes_atomically(
         &dir.join(".complete"),

@@ -1,10 +1,10 @@
-//! The evaluation report of a test set (SPEC 5): per material the MAD and RMSE of
+//! The evaluation report of a test set (docs/metrics.md#mad-and-rmse): per material the MAD and RMSE of
 //! the three pairs where both fits exist, and parameter errors against the
 //! reference and against ground truth. Written as JSON with a CSV beside it.
 
 use crate::io::error::{FormatError, Result};
 use crate::io::ubofab::{LoadOptions, Material};
-use crate::metrics::{ParamErrors, compare_stacks, param_errors};
+use crate::metrics::{ParamErrors, param_errors};
 use crate::model::SvbrdfMaps;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -18,7 +18,7 @@ pub const REPORT_FORMAT: &str = crate::io::output::REPORT_FORMAT;
 /// Its version.
 pub const REPORT_VERSION: u32 = 1;
 /// The fit name of the simulator's ground truth.
-pub const GROUND_TRUTH: &str = "ground-truth";
+pub const GROUND_TRUTH: &str = crate::io::fits::GROUND_TRUTH;
 
 /// Which fits play which role.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -81,6 +81,43 @@ pub struct MaterialReport {
     /// Problems with this material (a fit that could not be read, ...).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub problems: Vec<String>,
+    /// Where a fit held observations out: the same pairs over the observations
+    /// fitted and over those held out (absent where no fit held any out).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub held_out: Option<HeldOutNumbers>,
+}
+
+/// A material's numbers split by hold-out (the fits' `fit --hold-out`): each
+/// pair's MAD and RMSE over the observations its fits were fitted to and over
+/// those they never saw, normalised as the in-sample numbers (docs/metrics.md#mad-and-rmse), and the
+/// ratio held-out / fitted (a fit that only explains its inputs has a ratio
+/// well above 1).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct HeldOutNumbers {
+    /// The hold-out rule per fit role (`reference`, `learned`) that had one.
+    pub rules: BTreeMap<String, String>,
+    /// Valid observations no compared fit held out.
+    pub observations_fitted: u64,
+    /// Valid observations every compared fit held out.
+    pub observations_held_out: u64,
+    /// MAD per pair over the fitted observations.
+    pub mad_fitted: BTreeMap<String, f64>,
+    /// MAD per pair over the held-out observations.
+    pub mad_held_out: BTreeMap<String, f64>,
+    /// RMSE per pair over the fitted observations.
+    pub rmse_fitted: BTreeMap<String, f64>,
+    /// RMSE per pair over the held-out observations.
+    pub rmse_held_out: BTreeMap<String, f64>,
+}
+
+impl HeldOutNumbers {
+    /// MAD held-out / fitted of `pair`, where both exist.
+    #[must_use]
+    pub fn mad_ratio(&self, pair: &str) -> Option<f64> {
+        let f = *self.mad_fitted.get(pair)?;
+        let h = *self.mad_held_out.get(pair)?;
+        (f > 0.0).then(|| h / f)
+    }
 }
 
 /// The whole report.
@@ -139,7 +176,7 @@ pub fn figure2_order(a: &MaterialReport, b: &MaterialReport) -> std::cmp::Orderi
     }
 }
 
-/// SPEC 5's normalised MAD and RMSE of each pair a comparison has:
+/// docs/metrics.md#mad-and-rmse's normalised MAD and RMSE of each pair a comparison has:
 /// (`learned_reference` | `measured_reference` | `measured_learned`, MAD, RMSE).
 #[must_use]
 pub fn pair_numbers(
@@ -172,19 +209,67 @@ pub fn evaluate_material(
     let reference = load_fit(dir, &roles.reference, w, h, &mut problems);
     let learned = load_fit(dir, &roles.learned, w, h, &mut problems);
     let truth = load_fit(dir, GROUND_TRUTH, w, h, &mut problems);
-    let cmp = compare_stacks(&material, reference.as_ref(), learned.as_ref(), &|f| {
-        progress(0.3 + 0.7 * f)
-    })
+    // Which observations each fit never saw (recorded in its fit.json).
+    let held = |fit: &Option<SvbrdfMaps>, name: &str| {
+        fit.as_ref()?;
+        crate::fit::holdout::recorded(&crate::io::fits::fit_path(dir, name))
+    };
+    let (ref_held, learned_held) = (
+        held(&reference, &roles.reference),
+        held(&learned, &roles.learned),
+    );
+    let masks =
+        [&ref_held, &learned_held].map(|h| h.as_ref().map(|h| h.observation_mask(&material)));
+    let split = crate::metrics::compare_stacks_split(
+        &material,
+        reference.as_ref(),
+        learned.as_ref(),
+        [masks[0].as_deref(), masks[1].as_deref()],
+        &|f| progress(0.3 + 0.7 * f),
+    )
     .ok_or_else(|| FormatError::Cancelled { path: dir.into() })?;
+    let cmp = split.all;
     let normaliser = reference
         .as_ref()
         .map(|r| f64::from(r.max_diffuse()).max(1e-6));
     let mut mad = BTreeMap::new();
     let mut rmse = BTreeMap::new();
+    let mut held_out = None;
     if let Some(n) = normaliser {
         for (key, m, r) in pair_numbers(&cmp, n) {
             mad.insert(key.to_string(), m);
             rmse.insert(key.to_string(), r);
+        }
+        if ref_held.is_some() || learned_held.is_some() {
+            let mut h = HeldOutNumbers {
+                observations_fitted: split.fitted.observations,
+                observations_held_out: split.held_out.observations,
+                ..HeldOutNumbers::default()
+            };
+            for (role, record) in [("reference", &ref_held), ("learned", &learned_held)] {
+                if let Some(r) = record {
+                    h.rules.insert(role.into(), r.rule.clone());
+                }
+            }
+            for (key, m, r) in pair_numbers(&split.fitted, n) {
+                h.mad_fitted.insert(key.to_string(), m);
+                h.rmse_fitted.insert(key.to_string(), r);
+            }
+            for (key, m, r) in pair_numbers(&split.held_out, n) {
+                // A pair whose fits held nothing out in common has no
+                // held-out observations: no number rather than 0.
+                let counted = match key {
+                    "learned_reference" => split.held_out.learned_reference,
+                    "measured_reference" => split.held_out.measured_reference,
+                    _ => split.held_out.measured_learned,
+                }
+                .is_some_and(|s| s.count > 0);
+                if counted {
+                    h.mad_held_out.insert(key.to_string(), m);
+                    h.rmse_held_out.insert(key.to_string(), r);
+                }
+            }
+            held_out = Some(h);
         }
     }
     let mut params = BTreeMap::new();
@@ -231,6 +316,7 @@ pub fn evaluate_material(
         rmse,
         params,
         problems,
+        held_out,
     })
 }
 
@@ -298,7 +384,7 @@ pub struct NormalsReport {
 }
 
 /// Compares the normals of the fit at `fit` with the ground truth `truth` over
-/// the mask of the directional capture at `capture` (SPEC 2.2), or over every
+/// the mask of the directional capture at `capture` (docs/formats.md#directional-light-captures), or over every
 /// pixel of a scanner material there.
 pub fn evaluate_normals(capture: &Path, fit: &Path, truth: &Path) -> Result<NormalsReport> {
     // A directional capture has a mask; a scanner material counts every pixel.
@@ -355,6 +441,20 @@ pub fn to_csv(report: &Report) -> String {
             head.push(format!("{p}_{f}"));
         }
     }
+    // The hold-out split (empty cells where no fit held observations out).
+    head.push("observations_fitted".into());
+    head.push("observations_held_out".into());
+    for p in PAIRS {
+        for f in [
+            "mad_fitted",
+            "mad_held_out",
+            "mad_held_out_ratio",
+            "rmse_fitted",
+            "rmse_held_out",
+        ] {
+            head.push(format!("{f}_{p}"));
+        }
+    }
     let mut out = head.join(",") + "\n";
     let fmt = |v: Option<f64>| v.map(|x| format!("{x:.6e}")).unwrap_or_default();
     for m in &report.materials {
@@ -376,6 +476,22 @@ pub fn to_csv(report: &Report) -> String {
             ] {
                 row.push(fmt(v));
             }
+        }
+        let h = m.held_out.as_ref();
+        row.push(
+            h.map(|h| h.observations_fitted.to_string())
+                .unwrap_or_default(),
+        );
+        row.push(
+            h.map(|h| h.observations_held_out.to_string())
+                .unwrap_or_default(),
+        );
+        for p in PAIRS {
+            row.push(fmt(h.and_then(|h| h.mad_fitted.get(p).copied())));
+            row.push(fmt(h.and_then(|h| h.mad_held_out.get(p).copied())));
+            row.push(fmt(h.and_then(|h| h.mad_ratio(p))));
+            row.push(fmt(h.and_then(|h| h.rmse_fitted.get(p).copied())));
+            row.push(fmt(h.and_then(|h| h.rmse_held_out.get(p).copied())));
         }
         out += &(row.join(",") + "\n");
     }
@@ -405,7 +521,7 @@ pub fn report_files(report: &Report, path: &Path) -> Result<Vec<(PathBuf, Vec<u8
 }
 
 /// Writes `report` as JSON at `path` and CSV beside it (same stem), by the
-/// output rules (SPEC 10; `opts` says whether an earlier report is replaced),
+/// output rules (docs/outputs.md; `opts` says whether an earlier report is replaced),
 /// all or nothing. Returns the CSV's path.
 pub fn write_report(
     report: &Report,

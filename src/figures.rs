@@ -444,7 +444,13 @@ pub fn figure_files(
     report_path: &Path,
     observation: usize,
 ) -> Result<Vec<(std::path::PathBuf, Vec<u8>)>> {
-    let stem = report_path.with_extension("");
+    // Named from the report's whole stem, as its CSV is (`a.report.json` gives
+    // `a.report.csv` and `a.report.figure2.png`), so two reports never share
+    // a figure.
+    let stem_name = report_path
+        .file_stem()
+        .map_or_else(|| "report".into(), |s| s.to_string_lossy().into_owned());
+    let named = |suffix: String| report_path.with_file_name(format!("{stem_name}.{suffix}"));
     let set = Path::new(&report.set);
     let mut crops = Vec::with_capacity(report.materials.len());
     for m in &report.materials {
@@ -456,17 +462,11 @@ pub fn figure_files(
     let mut out = Vec::with_capacity(4);
     for f in FigureFormat::ALL {
         let ext = f.extension();
-        out.push((
-            stem.with_extension(format!("figure2.{ext}")),
-            figure2(report, f),
-        ));
+        out.push((named(format!("figure2.{ext}")), figure2(report, f)));
     }
     for f in FigureFormat::ALL {
         let ext = f.extension();
-        out.push((
-            stem.with_extension(format!("figure3.{ext}")),
-            figure3(report, &crops, f),
-        ));
+        out.push((named(format!("figure3.{ext}")), figure3(report, &crops, f)));
     }
     Ok(out)
 }

@@ -3,17 +3,17 @@
 //!
 //! A tour of the modules, in dependency order (each may import only those above it):
 //!
-//! - [`model`]: the physics. The Ward BRDF of SPEC 3.3, local frames from the
-//!   heightmap, the measurement model of SPEC 3.4, parameter maps and heightmap
+//! - [`model`]: the physics. The Ward BRDF of docs/model.md#ward-with-fresnel, local frames from the
+//!   heightmap, the measurement model of docs/model.md#measurement-model, parameter maps and heightmap
 //!   visibility. Pure f32 maths, no allocation per evaluation, no I/O.
 //! - [`io`]: file formats. The one OpenEXR loader every EXR read goes through, the
 //!   UBOFAB19 scanner layout (channel names, calibration `.mat`, `matXXXX.txt`),
 //!   the f16 observation store, directional-light captures, the maps folder,
-//!   ground-truth normal maps, and the output rules of SPEC 10 (`io::output`:
+//!   ground-truth normal maps, and the output rules of docs/outputs.md (`io::output`:
 //!   what may be written where, locks, atomic replacement and recovery; the
 //!   identifiers outputs are recognised by in `io::markers`). Typed errors that
 //!   name the file; every read bounded by the file's size.
-//! - [`sim`]: the virtual scanner (SPEC 6): a TAC7-like rig, procedural and
+//! - [`sim`]: the virtual scanner (docs/fitting.md#simulator): a TAC7-like rig, procedural and
 //!   texture-derived material families, shadows, masking, noise, f16 output;
 //!   truths that are not the fitted model (GGX, Beckmann, sheen), capture
 //!   effects (clipping, LED position error, drift), steep geometry (ridges with
@@ -22,12 +22,12 @@
 //! - [`rerender`]: re-renders a fit under measured geometries (the measurement
 //!   model) or a free light on the CPU; the reference the GPU renderer and the
 //!   metrics follow.
-//! - [`fit`]: the reference fit (SPEC 4: Lambertian start, lobe search, robust
+//! - [`fit`]: the reference fit (docs/fitting.md#reference-fit: Lambertian start, lobe search, robust
 //!   Levenberg-Marquardt, colour stage) and the observation sources it and the
 //!   learned fit read (scanner layout, directional captures).
-//! - [`learned`]: the learned fit (SPEC 7): tokens, the set encoder and CNN,
+//! - [`learned`]: the learned fit (docs/fitting.md#learned-fit): tokens, the set encoder and CNN,
 //!   inference with refinement, training, the model file.
-//! - [`metrics`]: SPEC 5's MAD, RMSE, parameter and normal errors;
+//! - [`metrics`]: docs/metrics.md#mad-and-rmse's MAD, RMSE, parameter and normal errors;
 //!   [`ranking`]: where a material fails (heat map, worst regions).
 //! - [`eval`]: the report over a test set; [`eval_cache`]: its per-material
 //!   cache keyed by the inputs; [`triage`]: flags and notes, their CSV.

@@ -30,7 +30,7 @@ enum Command {
     Fit(cli::fit::FitArgs),
     /// Train the learned fit's network on a set with label fits (simulated ground truth or reference fits).
     Train(cli::train::TrainArgs),
-    /// Evaluate a test set: SPEC 5's MAD, RMSE and parameter errors per material.
+    /// Evaluate a test set: docs/metrics.md#mad-and-rmse's MAD, RMSE and parameter errors per material.
     Eval(cli::eval::EvalArgs),
     /// Fit a whole set, or one shard of it, resumably; or print the Slurm job array that does.
     Batch(cli::batch::BatchArgs),

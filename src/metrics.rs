@@ -1,4 +1,4 @@
-//! SPEC 5's metrics: MAD and RMSE between image stacks (measured and fits
+//! docs/metrics.md#mad-and-rmse's metrics: MAD and RMSE between image stacks (measured and fits
 //! re-rendered under the measured geometries), normalised by the reference fit's
 //! largest diffuse albedo value, and per-map parameter errors.
 
@@ -47,7 +47,7 @@ impl PairSums {
     }
 }
 
-/// The three pairs of SPEC 5 for one material, as sums.
+/// The three pairs of docs/metrics.md#mad-and-rmse for one material, as sums.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct StackComparison {
     /// Valid observations (pixel x image where the measurement is not -1 and
@@ -72,6 +72,52 @@ pub fn compare_stacks(
     learned: Option<&SvbrdfMaps>,
     progress: &(dyn Fn(f32) -> bool + Sync),
 ) -> Option<StackComparison> {
+    compare_stacks_split(material, reference, learned, [None, None], progress).map(|s| s.all)
+}
+
+/// [`compare_stacks`] over all observations, and apart over those each fit was
+/// fitted to and those it never saw.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct SplitComparison {
+    /// Every observation (what [`compare_stacks`] returns).
+    pub all: StackComparison,
+    /// The observations the fits of each pair were fitted to (for
+    /// `learned_reference`: those both were fitted to).
+    pub fitted: StackComparison,
+    /// The observations the fits of each pair never saw (for
+    /// `learned_reference`: those neither saw).
+    pub held_out: StackComparison,
+}
+
+/// [`compare_stacks`], split by hold-out: `held[0]` and `held[1]` say per
+/// observation ([`observations`] order) whether the reference and the learned
+/// fit held it out (`None`: it saw them all).
+#[must_use]
+pub fn compare_stacks_split(
+    material: &Material,
+    reference: Option<&SvbrdfMaps>,
+    learned: Option<&SvbrdfMaps>,
+    held: [Option<&[bool]>; 2],
+    progress: &(dyn Fn(f32) -> bool + Sync),
+) -> Option<SplitComparison> {
+    /// Sums per bucket (all, fitted, held out) and pair (mr, ml, lr), and the
+    /// observation counts per bucket.
+    #[derive(Clone, Copy, Default)]
+    struct Acc {
+        sums: [[PairSums; 3]; 3],
+        count: [u64; 3],
+    }
+    impl Acc {
+        fn merge(mut self, o: Self) -> Self {
+            for b in 0..3 {
+                self.count[b] += o.count[b];
+                for p in 0..3 {
+                    self.sums[b][p] = self.sums[b][p].merge(o.sums[b][p]);
+                }
+            }
+            self
+        }
+    }
     let obs = observations(material);
     let (w, h) = (material.width, material.height);
     let n = w * h;
@@ -80,19 +126,19 @@ pub fn compare_stacks(
     let (ref_s, learn_s) = (surfaces(reference), surfaces(learned));
     let valid_fit =
         |i: usize| reference.is_none_or(|m| m.is_valid(i)) && learned.is_none_or(|m| m.is_valid(i));
+    let held_by = |mask: Option<&[bool]>, j: usize| mask.is_some_and(|m| m.get(j) == Some(&true));
+    // Per observation: (reference held it out, learned held it out).
+    let flags: Vec<(bool, bool)> = (0..obs.len())
+        .map(|j| (held_by(held[0], j), held_by(held[1], j)))
+        .collect();
     let cancelled = std::sync::atomic::AtomicBool::new(false);
     let done = std::sync::atomic::AtomicUsize::new(0);
-    let rows: Vec<(u64, PairSums, PairSums, PairSums)> = (0..h)
+    let rows: Vec<Acc> = (0..h)
         .into_par_iter()
         .map(|row| {
-            let (mut count, mut mr, mut ml, mut lr) = (
-                0u64,
-                PairSums::default(),
-                PairSums::default(),
-                PairSums::default(),
-            );
+            let mut acc = Acc::default();
             if cancelled.load(std::sync::atomic::Ordering::Relaxed) {
-                return (count, mr, ml, lr);
+                return acc;
             }
             for col in 0..w {
                 let i = row * w + col;
@@ -100,29 +146,46 @@ pub fn compare_stacks(
                     continue;
                 }
                 let p = material.xyz_mm[i];
-                for MeasuredImage {
-                    stack,
-                    index: k,
-                    geometry: o,
-                    ..
-                } in &obs
+                for (
+                    MeasuredImage {
+                        stack,
+                        index: k,
+                        geometry: o,
+                        ..
+                    },
+                    &(r_held, l_held),
+                ) in obs.iter().zip(&flags)
                 {
                     let m = stack.of(material).get(*k, col, row);
                     if !is_valid(m) {
                         continue;
                     }
                     let m = f64::from(m.to_f32());
-                    count += 1;
+                    let bucket = |held: bool| if held { 2 } else { 1 };
+                    acc.count[0] += 1;
                     let r = ref_s.as_ref().map(|s| f64::from(o.predict(&s[i], p)));
                     let l = learn_s.as_ref().map(|s| f64::from(o.predict(&s[i], p)));
+                    let seen_by_any = (r.is_some() && !r_held) || (l.is_some() && !l_held);
+                    let held_by_any = (r.is_some() && r_held) || (l.is_some() && l_held);
+                    if seen_by_any && !held_by_any {
+                        acc.count[1] += 1;
+                    }
+                    if held_by_any && !seen_by_any {
+                        acc.count[2] += 1;
+                    }
                     if let Some(r) = r {
-                        mr.add(m - r);
+                        acc.sums[0][0].add(m - r);
+                        acc.sums[bucket(r_held)][0].add(m - r);
                     }
                     if let Some(l) = l {
-                        ml.add(m - l);
+                        acc.sums[0][1].add(m - l);
+                        acc.sums[bucket(l_held)][1].add(m - l);
                     }
                     if let (Some(r), Some(l)) = (r, l) {
-                        lr.add(l - r);
+                        acc.sums[0][2].add(l - r);
+                        if r_held == l_held {
+                            acc.sums[bucket(r_held)][2].add(l - r);
+                        }
                     }
                 }
             }
@@ -130,30 +193,27 @@ pub fn compare_stacks(
             if d.is_multiple_of(8) && !progress(d as f32 / h as f32) {
                 cancelled.store(true, std::sync::atomic::Ordering::Relaxed);
             }
-            (count, mr, ml, lr)
+            acc
         })
         .collect();
     if cancelled.load(std::sync::atomic::Ordering::Relaxed) {
         return None;
     }
-    let (count, mr, ml, lr) = rows.into_iter().fold(
-        (
-            0,
-            PairSums::default(),
-            PairSums::default(),
-            PairSums::default(),
-        ),
-        |a, b| (a.0 + b.0, a.1.merge(b.1), a.2.merge(b.2), a.3.merge(b.3)),
-    );
-    Some(StackComparison {
-        observations: count,
-        measured_reference: reference.map(|_| mr),
-        measured_learned: learned.map(|_| ml),
-        learned_reference: (reference.is_some() && learned.is_some()).then_some(lr),
+    let acc = rows.into_iter().fold(Acc::default(), Acc::merge);
+    let bucket = |b: usize| StackComparison {
+        observations: acc.count[b],
+        measured_reference: reference.map(|_| acc.sums[b][0]),
+        measured_learned: learned.map(|_| acc.sums[b][1]),
+        learned_reference: (reference.is_some() && learned.is_some()).then_some(acc.sums[b][2]),
+    };
+    Some(SplitComparison {
+        all: bucket(0),
+        fitted: bucket(1),
+        held_out: bucket(2),
     })
 }
 
-/// Per-map parameter errors between two fits (SPEC 5).
+/// Per-map parameter errors between two fits (docs/metrics.md#mad-and-rmse).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct ParamErrors {
     /// MAE of the diffuse albedo, over pixels and RGB.

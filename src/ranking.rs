@@ -4,7 +4,7 @@
 //!
 //! Per pixel, over every `stride`-th valid observation: the departure
 //! `|learned - reference|` and the miss `min(|meas - reference|, |meas -
-//! learned|)`, each a mean normalised by SPEC 5's N (the reference's largest
+//! learned|)`, each a mean normalised by docs/metrics.md#mad-and-rmse's N (the reference's largest
 //! diffuse albedo), so they read like Figure 2's MAD. A region's score is its
 //! mean departure plus its mean miss; a material's score is that of its worst
 //! region. Parameter differences (ln sigma, normal angle, a_d) are reported per

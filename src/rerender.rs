@@ -1,5 +1,5 @@
 //! Re-renders a fit on the CPU: under a measured observation with the measurement
-//! model of SPEC 3.4 (what a calibrated pixel would hold), or under a free point
+//! model of docs/model.md#measurement-model (what a calibrated pixel would hold), or under a free point
 //! light as radiance with exposure and sRGB tone mapping. The GPU renderer is the
 //! twin of this for interactive use; this one is the reference, and feeds metrics.
 

@@ -61,6 +61,10 @@ pub struct Entry {
     pub other: BTreeMap<String, serde_json::Value>,
 }
 
+/// The most bytes `triage.json` may hold (4 MiB: thousands of materials with
+/// notes).
+pub const TRIAGE_LIMIT: u64 = 4 << 20;
+
 /// The triage of a set.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Triage {
@@ -102,11 +106,12 @@ impl Triage {
     /// foreign one an error (it is never silently replaced).
     pub fn load(set_dir: &Path) -> Result<Self> {
         let path = Self::path(set_dir);
-        let bytes = match std::fs::read(&path) {
-            Ok(b) => b,
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Self::default()),
-            Err(e) => return Err(FormatError::io(&path, "cannot read", e)),
-        };
+        if std::fs::symlink_metadata(&path).is_err() {
+            return Ok(Self::default());
+        }
+        // Notes are a few lines each: a file far larger is not a triage of ours
+        // (and a huge note would only choke the window).
+        let bytes = crate::io::bounded::read_bytes(&path, TRIAGE_LIMIT)?;
         let t: Self = serde_json::from_slice(&bytes)
             .map_err(|e| FormatError::invalid(&path, format!("not a triage file: {e}")))?;
         if t.format != TRIAGE_FORMAT {

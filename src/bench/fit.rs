@@ -5,7 +5,7 @@
 use super::*;
 
 /// Accuracy of a fit against the ground truth over pixels that no shadow or mask
-/// touches (SPEC 7's goals), and MAD(measured, fit) / MAD(measured, truth).
+/// touches (the goals of docs/fitting.md#accuracy-goals), and MAD(measured, fit) / MAD(measured, truth).
 pub(super) fn accuracy_rows(
     m: &Material,
     src: &dyn crate::fit::observations::ObservationSource,
@@ -66,7 +66,7 @@ pub(super) fn fit_rows(
     // The learned fit as shipped (network, lobe search, LM polish on a
     // subset, albedo solve) and the network with only the albedos solved
     // (`fit --network-lobe`), each against this reference fit: the issue's
-    // accuracy ratios (SPEC 5's MAD over every point-lit observation) and speed.
+    // accuracy ratios (docs/metrics.md#mad-and-rmse's MAD over every point-lit observation) and speed.
     for (what, refinement) in [
         ("learned fit", crate::learned::infer::Refinement::default()),
         (

@@ -34,6 +34,11 @@ struct WhichFit {
     /// With --method learned: a model file (default: the shipped patch model).
     #[arg(long)]
     model: Option<PathBuf>,
+    /// Hold these images out of every fit (as `fit --hold-out`): every:N,
+    /// leds:1,9,17, camera:cv04, rotation:090 or random:FRACTION:SEED. A fit
+    /// made with another rule is redone.
+    #[arg(long)]
+    hold_out: Option<svbrdf_inspector::fit::holdout::HoldOutRule>,
 }
 
 impl WhichFit {
@@ -121,6 +126,7 @@ fn fit(a: &FitArgs) -> Result<()> {
         fit_shard(
             &a.set,
             &method,
+            a.fit.hold_out.as_ref(),
             a.shard,
             &|k, n, f| {
                 bar.update(
@@ -183,6 +189,7 @@ fn slurm(a: &SlurmArgs) -> Result<()> {
         set,
         method: method_name(a.fit.method).into(),
         model: a.fit.model.as_deref().map(absolute).transpose()?,
+        hold_out: a.fit.hold_out.as_ref().map(ToString::to_string),
         shards: a.shards,
         time: a.time.clone(),
         cpus: a.cpus.max(1),

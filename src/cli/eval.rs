@@ -1,4 +1,4 @@
-//! `eval`: SPEC 5's report over a test set, or a fit's normals against ground
+//! `eval`: docs/metrics.md#mad-and-rmse's report over a test set, or a fit's normals against ground
 //! truth.
 
 #[allow(clippy::wildcard_imports)]
@@ -62,6 +62,20 @@ pub(crate) fn run(a: EvalArgs) -> Result<()> {
         force,
     } = a;
     let roles = svbrdf_inspector::eval::FitRoles { reference, learned };
+    // The report is the JSON; its CSV and figures are named after it. Any
+    // other name would make the group collide with itself.
+    if normals.is_none()
+        && let Some(o) = &out
+        && !o
+            .extension()
+            .is_some_and(|e| e.eq_ignore_ascii_case("json"))
+    {
+        bail!(
+            "--out {}: name the report's JSON (e.g. {}); its .csv and figures are written beside it",
+            o.display(),
+            o.with_extension("json").display()
+        );
+    }
     match (set, normals, capture, fit, out, shard) {
         (_, Some(truth), Some(capture), Some(fit), out, _) => {
             normals_command(&truth, &capture, &fit, out, force)
@@ -119,6 +133,37 @@ fn write_report(
             f("measured_learned"),
             f("learned_reference")
         );
+    }
+    // Where fits held observations out: how well they predict what they never saw.
+    let split: Vec<_> = report
+        .materials
+        .iter()
+        .filter_map(|m| m.held_out.as_ref().map(|h| (m, h)))
+        .collect();
+    if !split.is_empty() {
+        println!();
+        println!(
+            "{:<12} {:>24} {:>24} {:>10} {:>10}",
+            "held out", "MAD meas-ref fit/held", "MAD meas-lrn fit/held", "ratio ref", "ratio lrn"
+        );
+        for (m, h) in split {
+            let pair = |k: &str| {
+                let f = |v: Option<&f64>| v.map_or("-".to_string(), |v| format!("{v:.5}"));
+                format!("{} / {}", f(h.mad_fitted.get(k)), f(h.mad_held_out.get(k)))
+            };
+            let ratio = |k: &str| {
+                h.mad_ratio(k)
+                    .map_or("-".to_string(), |r| format!("{r:.2}"))
+            };
+            println!(
+                "{:<12} {:>24} {:>24} {:>10} {:>10}",
+                m.name,
+                pair("measured_reference"),
+                pair("measured_learned"),
+                ratio("measured_reference"),
+                ratio("measured_learned")
+            );
+        }
     }
     // The report, its table and both figures appear together or not at all.
     let mut files = svbrdf_inspector::eval::report_files(report, out)?;

@@ -76,6 +76,11 @@ pub(crate) struct FitArgs {
     /// observations see; default 2, 0 turns it off.
     #[arg(long)]
     pub(crate) isotropy: Option<f64>,
+    /// Hold these point-lit images out of the fit (it never sees them; eval
+    /// reports the error on them apart): every:N, leds:1,9,17, camera:cv04,
+    /// rotation:090 or random:FRACTION:SEED. The names go to fit.json.
+    #[arg(long)]
+    pub(crate) hold_out: Option<svbrdf_inspector::fit::holdout::HoldOutRule>,
     /// Replace an earlier output of this program at the output path (never anything else).
     #[arg(long)]
     pub(crate) force: bool,
@@ -98,8 +103,28 @@ pub(crate) fn run(a: FitArgs) -> Result<()> {
         min_observations,
         fixed_robust_scale,
         isotropy,
+        hold_out,
         force,
     } = a;
+    // `fits/ground-truth` is where a set keeps its truth; eval, train and the
+    // window read whatever is there as truth, so a fit may never take that name.
+    if out
+        .file_name()
+        .and_then(|n| n.to_str())
+        .is_some_and(|n| n == svbrdf_inspector::eval::GROUND_TRUTH)
+    {
+        bail!(
+            "{}: `{}` is the name of a material's ground truth (the user's data, read as truth by eval, train and the window); a fit is never written there, with or without --force; choose another name, e.g. {}",
+            out.display(),
+            svbrdf_inspector::eval::GROUND_TRUTH,
+            out.with_file_name(if method == Method::Learned {
+                "learned"
+            } else {
+                "reference"
+            })
+            .display()
+        );
+    }
     if method == Method::Learned {
         if init.is_some() || min_observations.is_some() || fixed_robust_scale {
             bail!(
@@ -133,6 +158,7 @@ pub(crate) fn run(a: FitArgs) -> Result<()> {
             (model.as_deref(), device),
             network_albedos,
             refinement,
+            hold_out.as_ref(),
             force,
         );
     }
@@ -174,6 +200,7 @@ pub(crate) fn run(a: FitArgs) -> Result<()> {
             init.as_deref(),
             compare_cold,
             &settings,
+            hold_out.as_ref(),
             force,
         )
     })
@@ -185,8 +212,10 @@ fn fit_command(
     init: Option<&Path>,
     compare_cold: bool,
     settings: &svbrdf_inspector::fit::reference::ReferenceSettings,
+    hold_out: Option<&svbrdf_inspector::fit::holdout::HoldOutRule>,
     force: bool,
 ) -> Result<()> {
+    use svbrdf_inspector::fit::holdout::HeldOut;
     use svbrdf_inspector::fit::observations::{
         DirectionalSource, ObservationSource, ScannerSource,
     };
@@ -196,16 +225,31 @@ fn fit_command(
     inputs.extend(init.map(Path::to_path_buf));
     let prepared = prepare_fit_output(out, force, inputs)?;
     let t_load = std::time::Instant::now();
-    let capture;
-    let mat;
+    let mut capture;
+    let mut mat;
+    let mut held = None;
     let source: Box<dyn ObservationSource> = if material.join("filenames.txt").is_file() {
         capture = DirectionalCapture::read(material, &mut |_| true)?;
         report_capture(&capture);
+        if let Some(rule) = hold_out {
+            held = Some(HeldOut::apply_to_capture(&mut capture, rule)?);
+        }
         Box::new(DirectionalSource::new(&capture))
     } else {
         mat = Material::load(material, LoadOptions::default(), &mut |_| true)?;
+        if let Some(rule) = hold_out {
+            held = Some(HeldOut::apply_to_material(&mut mat, rule)?);
+        }
         Box::new(ScannerSource::new(&mat))
     };
+    if let Some(h) = &held {
+        println!(
+            "holding out {} of {} point-lit images ({}); the fit never sees them",
+            h.images.len(),
+            h.of,
+            h.rule
+        );
+    }
     let load_seconds = t_load.elapsed().as_secs_f64();
     let init_maps = match init {
         Some(dir) => {
@@ -226,6 +270,7 @@ fn fit_command(
         source.as_ref(),
         init.zip(init_maps.as_ref()),
         settings,
+        held.as_ref(),
         prepared,
         &progress,
         &|_| {},
@@ -291,6 +336,7 @@ fn learned_fit_command(
     ),
     network_albedos: bool,
     refinement: svbrdf_inspector::learned::infer::Refinement,
+    hold_out: Option<&svbrdf_inspector::fit::holdout::HoldOutRule>,
     force: bool,
 ) -> Result<()> {
     use svbrdf_inspector::learned::{LearnedModel, Variant};
@@ -311,11 +357,16 @@ fn learned_fit_command(
     model.refinement = refinement;
     model.network_device = device;
     let bar = Progress::new("learned fit");
-    let run =
-        svbrdf_inspector::learned::run::fit_and_write(material, &model, prepared, &mut |d, n| {
+    let run = svbrdf_inspector::learned::run::fit_and_write(
+        material,
+        &model,
+        hold_out,
+        prepared,
+        &mut |d, n| {
             bar.update((d * 100 / n.max(1)) as i32, "");
             true
-        })?;
+        },
+    )?;
     for w in &run.warnings {
         eprintln!("warning: {w}");
     }

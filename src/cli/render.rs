@@ -169,7 +169,7 @@ fn render(
     Ok(())
 }
 
-/// `convert`: maps folder <-> AxF, by the output rules (SPEC 10).
+/// `convert`: maps folder <-> AxF, by the output rules (docs/outputs.md).
 fn convert(
     input: &std::path::Path,
     output: &std::path::Path,

@@ -93,6 +93,9 @@ pub(crate) fn run(a: TrainArgs) -> Result<()> {
 }
 
 #[allow(clippy::too_many_arguments)]
+/// The largest `--patch` (pixels on a side).
+const MAX_PATCH: usize = 512;
+
 fn train_command(
     set: &Path,
     out: &Path,
@@ -124,6 +127,17 @@ fn train_command(
     if patch < 8 || steps == 0 {
         bail!("--patch must be at least 8 and --steps at least 1");
     }
+    if patch > MAX_PATCH {
+        bail!(
+            "--patch {patch}: at most {MAX_PATCH} pixels (a patch is a square of the training materials)"
+        );
+    }
+    if !(learning_rate.is_finite() && learning_rate > 0.0 && learning_rate <= 1.0) {
+        bail!("--lr {learning_rate}: expected a learning rate in (0, 1]");
+    }
+    if !(render_weight.is_finite() && (0.0..=1000.0).contains(&render_weight)) {
+        bail!("--render-weight {render_weight}: expected a weight in [0, 1000]");
+    }
     let settings = TrainSettings {
         variant,
         steps,
@@ -147,6 +161,21 @@ fn train_command(
         data.len(),
         t.elapsed().as_secs_f64()
     );
+    if let Some(small) = data
+        .iter()
+        .find(|d| d.material.width < patch || d.material.height < patch)
+    {
+        bail!(
+            "--patch {patch}: {} is only {} x {} px; a patch must fit inside every training material (use --patch {} or less)",
+            small.material.files.dir.display(),
+            small.material.width,
+            small.material.height,
+            data.iter()
+                .map(|d| d.material.width.min(d.material.height))
+                .min()
+                .unwrap_or(8)
+        );
+    }
     let ckpt = PathBuf::from(format!("{}.ckpt", out.display()));
     let t = std::time::Instant::now();
     let state = train(

@@ -68,8 +68,7 @@ pub fn read_part(path: &Path) -> Result<ReportPart> {
             what: format!("a report part of {len} bytes"),
         });
     }
-    let text =
-        std::fs::read_to_string(path).map_err(|e| FormatError::io(path, "cannot read", e))?;
+    let text = crate::io::bounded::read_text(path, crate::io::bounded::JSON_LIMIT)?;
     let part: ReportPart = serde_json::from_str(&text).map_err(|e| {
         FormatError::invalid(
             path,

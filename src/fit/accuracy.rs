@@ -1,5 +1,5 @@
 //! How well a fit recovers known parameters on the pixels that no shadow or mask
-//! touches (SPEC 7's accuracy goals are stated there).
+//! touches (the accuracy goals of docs/fitting.md#accuracy-goals are measured there).
 
 use super::observations::ObservationSource;
 use crate::model::{SvbrdfMaps, Vec3};

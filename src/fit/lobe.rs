@@ -108,7 +108,7 @@ impl LobeQuadratic {
     }
 
     /// The lobe as `[ln(a_s F0), ln sx, ln sy, cos 2 alpha, sin 2 alpha, p0, q0,
-    /// 1]` with sx <= sy, inside SPEC 3.1's ranges (the network's features).
+    /// 1]` with sx <= sy, inside docs/model.md#parameter-maps's ranges (the network's features).
     #[must_use]
     pub fn features(&self) -> [f32; 8] {
         let (a11, a12, a22) = self.form();

@@ -3,6 +3,7 @@
 //! [`crate::model`] and [`crate::io`]; knows nothing of egui or wgpu.
 
 pub mod accuracy;
+pub mod holdout;
 pub mod lm;
 pub mod lobe;
 pub mod observations;

@@ -1,5 +1,5 @@
 //! The observations of one pixel, gathered for fitting: directions, measured
-//! values and confidence weights (SPEC 3.4: `w = min(vis, max(0, (n . l)(n . v)))`,
+//! values and confidence weights (docs/model.md#measurement-model: `w = min(vis, max(0, (n . l)(n . v)))`,
 //! the visibility traced through the heightmap with the same test the simulator
 //! uses, `n` the geometric normal of the heightmap).
 
@@ -23,7 +23,7 @@ pub struct GreyObs {
     pub weights: [f32; 3],
     /// Measured reflectance factor.
     pub value: f32,
-    /// Weight in least-squares sums: the confidence (SPEC 3.4) times `count`.
+    /// Weight in least-squares sums: the confidence (docs/model.md#measurement-model) times `count`.
     pub weight: f32,
     /// How many observations this one stands for: 1, or more in a subset
     /// ([`PixelObs::subsample_into`]). Weighted sums use `weight` as it is;
@@ -174,7 +174,7 @@ pub trait ObservationSource: Sync {
     /// The heightmap in mm (row-major), which the fit records.
     fn height_map_mm(&self) -> Vec<f32>;
     /// True where no observation of the pixel is masked (`-1`) or in a cast shadow
-    /// (the pixels the accuracy goals of SPEC 7 are measured on).
+    /// (the pixels the accuracy goals of docs/fitting.md#accuracy-goals are measured on).
     fn clean(&self, col: usize, row: usize) -> bool;
 }
 
@@ -183,7 +183,7 @@ pub struct ScannerSource<'a> {
     material: &'a Material,
     obs: Vec<MeasuredImage>,
     /// Per pan image: the colour image of the same capture where the pan
-    /// image's grey weights are not luminance (a colour-filtered LED, SPEC 2.1).
+    /// image's grey weights are not luminance (a colour-filtered LED, docs/formats.md#scanner-layout).
     filtered_colour: Vec<Option<usize>>,
     /// Per observation: which distinct LED position it is lit from. Visibility
     /// depends on the light's direction only, and the four cameras (and the

@@ -52,12 +52,14 @@ pub struct FitRun {
 /// before the fit ran. `progress` returns false to cancel: the error is
 /// [`FormatError::Cancelled`] and nothing is written; a fit in which no pixel
 /// has enough observations is an error naming the counts, and nothing is
-/// written either.
+/// written either. `hold_out` is what the caller held out of `source`'s
+/// measurements ([`crate::fit::holdout`]), recorded in `fit.json`.
 pub fn fit_and_write(
     material: &Path,
     source: &dyn ObservationSource,
     init: Option<(&Path, &SvbrdfMaps)>,
     settings: &ReferenceSettings,
+    hold_out: Option<&crate::fit::holdout::HeldOut>,
     out: Prepared,
     progress: &(dyn Fn(FitProgress) -> bool + Sync),
     on_tile: &(dyn Fn(&TileResult) + Sync),
@@ -78,7 +80,8 @@ pub fn fit_and_write(
         ));
     }
     let producer = reference_producer(settings, &stats, init.map(|i| i.0), seconds)
-        .with_inputs(&crate::io::stamp::material_inputs(material)?);
+        .with_inputs(&crate::io::stamp::material_inputs(material)?)
+        .with_hold_out(hold_out);
     write_fit_prepared(out, &maps, &producer)?;
     Ok(FitRun {
         maps,

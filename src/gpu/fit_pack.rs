@@ -20,7 +20,7 @@ pub struct FitPack {
 
 impl FitPack {
     /// Packs `maps`, with each pixel's local frame from [`SvbrdfMaps::frame`]
-    /// (the one implementation of SPEC 3.2).
+    /// (the one implementation of docs/model.md#frames).
     #[must_use]
     pub fn new(maps: &SvbrdfMaps) -> Self {
         use rayon::prelude::*;

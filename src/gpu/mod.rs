@@ -1,6 +1,6 @@
 //! The GPU re-renderer of the compare view: `shaders/panel.wgsl` (appended to
 //! the model library `shaders/ward.wgsl`) draws one panel per pass: the measured
-//! image, a fit under a measured observation (the measurement model of SPEC 3.4)
+//! image, a fit under a measured observation (the measurement model of docs/model.md#measurement-model)
 //! or under a free point light (radiance), or an error heat map, with zoom, pan,
 //! exposure, tone mapping and a wipe between two of them.
 //!

@@ -84,7 +84,7 @@ pub struct PanelSpec {
     /// The light.
     pub lighting: Lighting,
     /// Under a free light: the measured observation MEAS shows, to compare
-    /// like for like (SPEC 3.4): MEAS becomes the radiance its value stands
+    /// like for like (docs/model.md#measurement-model): MEAS becomes the radiance its value stands
     /// for under its own LED ([`measured_radiance`]) and the fits' radiance
     /// is reduced to that observation's grey weights or colour channel.
     /// `None`: MEAS as its reflectance factor, the fits in RGB. Ignored under

@@ -1,4 +1,4 @@
-//! The scanner calibration `matXXXX_calibration.mat` (SPEC 2.1): LED and camera
+//! The scanner calibration `matXXXX_calibration.mat` (docs/formats.md#scanner-layout): LED and camera
 //! positions per turntable rotation, the linear light source's corners, and the
 //! poly-to-pan mapping. Everything downstream reads geometry from here, never from
 //! the simulator's constants.
@@ -62,7 +62,7 @@ impl Calibration {
 
     /// Reads a calibration file.
     pub fn read(path: &Path) -> Result<Self> {
-        let bytes = std::fs::read(path).map_err(|e| FormatError::io(path, "cannot read", e))?;
+        let bytes = super::bounded::read_bytes(path, super::bounded::JSON_LIMIT)?;
         let vars = matv5::parse(&bytes).map_err(|e| FormatError::invalid(path, e.to_string()))?;
         Self::from_vars(path, &vars)
     }

@@ -1,4 +1,4 @@
-//! Directional-light captures (SPEC 2.2), the layout of photometric-stereo
+//! Directional-light captures (docs/formats.md#directional-light-captures), the layout of photometric-stereo
 //! benchmarks: `filenames.txt`, the images (16-bit PNG, 8-bit PNG or EXR, linear),
 //! `light_directions.txt` (unit `x y z`, x right, y up, z towards the camera),
 //! `light_intensities.txt` (`r g b` per image, divided out) and `mask.png`
@@ -56,7 +56,44 @@ struct Decoded {
     saturation: Option<f32>,
 }
 
-fn decode_png(path: &Path) -> Result<Decoded> {
+/// The most pixels an image of a capture (or a PNG normal map) may have:
+/// 2^24, e.g. 4096 x 4096. Checked from the header, before anything is decoded.
+pub const MAX_IMAGE_PIXELS: u64 = 1 << 24;
+
+/// Refuses a header's size before decoding: more than [`MAX_IMAGE_PIXELS`], or
+/// not the `expect`ed size (the capture's first image or mask).
+fn check_size(
+    path: &Path,
+    what: &str,
+    w: usize,
+    h: usize,
+    expect: Option<(usize, usize)>,
+) -> Result<()> {
+    if (w as u64).saturating_mul(h as u64) > MAX_IMAGE_PIXELS {
+        return Err(FormatError::Implausible {
+            path: path.into(),
+            what: format!(
+                "a {w} x {h} {what}: more than the {MAX_IMAGE_PIXELS} pixels an image of a capture may have"
+            ),
+        });
+    }
+    if let Some((ew, eh)) = expect
+        && (w, h) != (ew, eh)
+    {
+        return Err(FormatError::SizeMismatch {
+            path: path.into(),
+            what: what.into(),
+            found_width: w,
+            found_height: h,
+            expected_width: ew,
+            expected_height: eh,
+        });
+    }
+    Ok(())
+}
+
+fn decode_png(path: &Path, what: &str, expect: Option<(usize, usize)>) -> Result<Decoded> {
+    super::bounded::check_regular(path)?;
     let file = std::fs::File::open(path).map_err(|e| FormatError::io(path, "cannot open", e))?;
     let mut decoder = png::Decoder::new(std::io::BufReader::new(file));
     // Expand palettes and low bit depths, but keep 16-bit samples at 16 bits.
@@ -64,6 +101,13 @@ fn decode_png(path: &Path) -> Result<Decoded> {
     let mut reader = decoder
         .read_info()
         .map_err(|e| FormatError::invalid(path, format!("not a readable PNG: {e}")))?;
+    check_size(
+        path,
+        what,
+        reader.info().width as usize,
+        reader.info().height as usize,
+        expect,
+    )?;
     let size = reader
         .output_buffer_size()
         .ok_or_else(|| FormatError::invalid(path, "PNG too large"))?;
@@ -111,19 +155,27 @@ fn decode_png(path: &Path) -> Result<Decoded> {
 /// Decodes a PNG to (width, height, channels, values in [0, 1]), bounded by
 /// the file's size; for other readers of PNG data (normal maps).
 pub(crate) fn decode_png_public(path: &Path) -> Result<(usize, usize, usize, Vec<f32>)> {
-    let d = decode_png(path)?;
+    let d = decode_png(path, "normal map", None)?;
     Ok((d.width, d.height, d.channels, d.data))
 }
 
-fn decode(path: &Path) -> Result<Decoded> {
+fn decode(path: &Path, what: &str, expect: Option<(usize, usize)>) -> Result<Decoded> {
     let ext = path
         .extension()
         .and_then(|e| e.to_str())
         .map(str::to_ascii_lowercase);
     match ext.as_deref() {
-        Some("png") => decode_png(path),
+        Some("png") => decode_png(path, what, expect),
         Some("exr") => {
+            super::bounded::check_regular(path)?;
             let info = exr_io::read_info(path)?;
+            check_size(
+                path,
+                what,
+                info.parts[0].width,
+                info.parts[0].height,
+                expect,
+            )?;
             let has = |n: &str| info.parts[0].channel_index(n).is_some();
             let names: &[&str] = if has("R") && has("G") && has("B") {
                 &["R", "G", "B"]
@@ -151,8 +203,7 @@ fn decode(path: &Path) -> Result<Decoded> {
 }
 
 fn read_lines(path: &Path) -> Result<Vec<String>> {
-    let text =
-        std::fs::read_to_string(path).map_err(|e| FormatError::io(path, "cannot read", e))?;
+    let text = super::bounded::read_text(path, super::bounded::TEXT_LIMIT)?;
     Ok(text
         .lines()
         .map(str::trim)
@@ -233,13 +284,17 @@ impl DirectionalCapture {
                 format!("{first:?} must be a file inside the capture folder"),
             ));
         }
-        let img = decode(&dir.join(first))?;
         let mask_path = dir.join("mask.png");
         let mask_img = if mask_path.exists() {
-            Some(decode(&mask_path)?)
+            Some(decode(&mask_path, "mask", None)?)
         } else {
             None
         };
+        let img = decode(
+            &dir.join(first),
+            "image",
+            mask_img.as_ref().map(|m| (m.width, m.height)),
+        )?;
         let mask = mask_of(mask_img.as_ref(), &mask_path, img.width, img.height)?;
         Ok((img.width, img.height, mask))
     }
@@ -312,7 +367,7 @@ impl DirectionalCapture {
         let mut clipped = 0usize;
         let mask_path = dir.join("mask.png");
         let mask_img = if mask_path.exists() {
-            Some(decode(&mask_path)?)
+            Some(decode(&mask_path, "mask", None)?)
         } else {
             None
         };
@@ -327,7 +382,13 @@ impl DirectionalCapture {
                 ));
             }
             let path = dir.join(name);
-            let img = decode(&path)?;
+            // Every image has the size of the first (or of the mask), checked
+            // from its header before it is decoded.
+            let expect = stack
+                .as_ref()
+                .map(|_| (width, height))
+                .or_else(|| mask_img.as_ref().map(|m| (m.width, m.height)));
+            let img = decode(&path, "image", expect)?;
             let s = stack.get_or_insert_with(|| {
                 width = img.width;
                 height = img.height;

@@ -118,7 +118,7 @@ pub enum FormatError {
         /// A measurement file found there.
         found: String,
     },
-    /// The output rules (SPEC 10) refuse this output path.
+    /// The output rules (docs/outputs.md) refuse this output path.
     #[error("{path}: refusing to write: {reason}")]
     OutputRefused {
         /// The output path as given.

@@ -8,6 +8,8 @@ pub use super::markers::is_axf;
 use crate::model::SvbrdfMaps;
 use std::path::{Path, PathBuf};
 
+pub use super::markers::GROUND_TRUTH;
+
 /// Reads a fit from a maps folder or an AxF file (by extension).
 pub fn read_any_fit(path: &Path) -> Result<SvbrdfMaps> {
     if is_axf(path) {

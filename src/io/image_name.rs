@@ -1,4 +1,4 @@
-//! Channel names of the scanner layout (SPEC 2.1), parsed into what they mean:
+//! Channel names of the scanner layout (docs/formats.md#scanner-layout), parsed into what they mean:
 //! `pan_cv01_il009_rot000`, `poly_cv01_il026_rot000_R`,
 //! `lls_cv01_lls01_la22.00_rot045`. The dot in `la22.00` is part of the angle, not
 //! an OpenEXR layer separator, so whole names are parsed.

@@ -1,5 +1,5 @@
 //! The identifiers this program writes into its outputs and recognises them by
-//! (SPEC 10: by content, never by name). A leaf: the writers (`maps_folder`,
+//! (docs/outputs.md: by content, never by name). A leaf: the writers (`maps_folder`,
 //! `axf`, `exr_io`, `eval`, `triage`, the model file) and the output rules
 //! ([`super::output`]) both use it, so neither imports the other for it.
 
@@ -35,3 +35,7 @@ pub fn is_axf(path: &std::path::Path) -> bool {
     path.extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("axf"))
 }
+
+/// The fit name of a material's ground truth (`fits/ground-truth`, what the
+/// simulator writes): the user's data, never replaced by any command.
+pub const GROUND_TRUTH: &str = "ground-truth";

@@ -1,4 +1,4 @@
-//! `matXXXX.txt`: `key: value` lines describing a material (SPEC 2.1).
+//! `matXXXX.txt`: `key: value` lines describing a material (docs/formats.md#scanner-layout).
 
 use super::error::{FormatError, Result};
 use std::fmt::Write as _;
@@ -102,8 +102,7 @@ impl MaterialInfo {
 
     /// Reads a file.
     pub fn read(path: &Path) -> Result<Self> {
-        let text =
-            std::fs::read_to_string(path).map_err(|e| FormatError::io(path, "cannot read", e))?;
+        let text = super::bounded::read_text(path, super::bounded::TEXT_LIMIT)?;
         Self::parse(path, &text)
     }
 

@@ -1,8 +1,9 @@
-//! File formats (SPEC 2 and 4.2). Every EXR goes through [`exr_io`]; every output
-//! follows the rules of [`output`] (SPEC 10) and is written atomically. Knows the model's types, nothing of egui or wgpu.
+//! File formats (docs/formats.md). Every EXR goes through [`exr_io`]; every output
+//! follows the rules of [`output`] (docs/outputs.md) and is written atomically. Knows the model's types, nothing of egui or wgpu.
 
 pub mod atomic;
 pub mod axf;
+pub mod bounded;
 pub mod calibration;
 pub mod directional;
 pub mod error;

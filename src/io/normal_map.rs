@@ -29,7 +29,7 @@ fn from_mat(path: &Path) -> Result<NormalMap> {
             what: format!("{len} bytes for a normal map"),
         });
     }
-    let bytes = std::fs::read(path).map_err(|e| FormatError::io(path, "cannot read", e))?;
+    let bytes = super::bounded::read_bytes(path, super::bounded::BINARY_LIMIT)?;
     let vars =
         super::matv5::parse(&bytes).map_err(|e| FormatError::invalid(path, e.to_string()))?;
     for (_, v) in vars {

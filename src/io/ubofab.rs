@@ -1,4 +1,4 @@
-//! The scanner layout of the public Bonn UBOFAB19 release (SPEC 2.1): one folder
+//! The scanner layout of the public Bonn UBOFAB19 release (docs/formats.md#scanner-layout): one folder
 //! per material with `matXXXX.txt`, the calibration, the pan / poly / lls EXRs and
 //! the position maps. Loading streams each EXR straight into the f16
 //! [`ObservationStack`]s, so peak memory is the stacks plus a few decoded blocks.
@@ -110,6 +110,14 @@ impl MaterialFiles {
     pub fn fit_dir(&self, name: &str) -> PathBuf {
         self.dir.join("fits").join(name)
     }
+}
+
+/// Whether a folder entry is hidden (its name starts with a dot): our own
+/// temporaries and parked outputs (`.mat0001.tmp-PID`, `.NAME.old-PID`) are,
+/// and so no listing, eval or batch ever takes one for a material.
+#[must_use]
+pub fn is_hidden(name: &std::ffi::OsStr) -> bool {
+    name.as_encoded_bytes().first() == Some(&b'.')
 }
 
 /// True if `dir` looks like a material folder.
@@ -532,6 +540,7 @@ pub fn list_materials(set_dir: &Path) -> Result<Vec<PathBuf>> {
         .map_err(|e| FormatError::io(set_dir, "cannot list folder", e))?;
     let mut dirs: Vec<PathBuf> = entries
         .flatten()
+        .filter(|e| !is_hidden(&e.file_name()))
         .map(|e| e.path())
         .filter(|p| p.is_dir() && is_material_dir(p))
         .collect();

@@ -180,7 +180,32 @@ pub fn load_model_bytes(
             format!("weights do not fit the network of the header: {e:?}"),
         )
     })?;
+    // A diverged training run (NaN or infinite weights) is no model: refused
+    // here, so no fit ever computes with it.
+    if let Some(bad) = non_finite_weights(&net) {
+        return Err(FormatError::invalid(
+            path,
+            format!("{bad} weights are NaN or infinite (a training run that diverged?); refused"),
+        ));
+    }
     Ok((net, header))
+}
+
+/// How many weights of `net` are not finite, if any.
+fn non_finite_weights(net: &Net) -> Option<usize> {
+    struct Count(usize);
+    impl burn::module::ModuleVisitor for Count {
+        fn visit_float<const D: usize>(
+            &mut self,
+            param: &burn::module::Param<burn::tensor::Tensor<D>>,
+        ) {
+            let data = param.val().into_data();
+            self.0 += data.iter::<f32>().filter(|v| !v.is_finite()).count();
+        }
+    }
+    let mut c = Count(0);
+    burn::module::Module::visit(net, &mut c);
+    (c.0 > 0).then_some(c.0)
 }
 
 /// Loads a model file.

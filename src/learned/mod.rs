@@ -1,10 +1,10 @@
-//! The learned fit (SPEC 8, after Merzbach et al. 2019): a network that predicts
+//! The learned fit (docs/fitting.md#learned-fit, after Merzbach et al. 2019): a network that predicts
 //! the 13 parameter maps from a material's observations in seconds.
 //!
 //! - [`tokens`]: each valid observation of a pixel as one token (value, light
 //!   and view direction), so one model serves any rig and observation count.
 //! - [`net`]: the burn network (set encoder, patch CNN or pixel MLP, range-safe
-//!   heads) and its losses (parameters; rendering through SPEC 3.4's model).
+//!   heads) and its losses (parameters; rendering through docs/model.md#measurement-model's model).
 //! - [`train`]: the `train` command's loop, checkpoints and exact resume.
 //! - [`infer`]: whole materials, fused CPU encoder, CNN tiles without seams;
 //!   [`infer::gpu`] the encoder and the CNN as WGSL compute shaders, where
@@ -32,11 +32,13 @@ pub const NETWORK_FIT: &str = "learned-network";
 /// network's own maps are written, without the refinement against the
 /// measurements (`fit --network-albedos`): what the network alone gets wrong.
 /// Otherwise `on_network` sees the network's maps before the refinement
-/// starts.
+/// starts. `held_out` records what the caller held out of `material`
+/// ([`crate::fit::holdout`]).
 pub fn write_learned_fit(
     material: &crate::io::ubofab::Material,
     out: &std::path::Path,
     network_only: bool,
+    held_out: Option<&crate::fit::holdout::HeldOut>,
     progress: &(dyn Fn(usize, usize) -> bool + Sync),
     on_network: &dyn Fn(&crate::model::SvbrdfMaps),
 ) -> Result<(), String> {
@@ -56,7 +58,9 @@ pub fn write_learned_fit(
         other => other.to_string(),
     })?;
     let inputs = run::learned_inputs(&material.files.dir, &model).map_err(|e| e.to_string())?;
-    let producer = producer(&model, &stats, t.elapsed().as_secs_f64()).with_inputs(&inputs);
+    let producer = producer(&model, &stats, t.elapsed().as_secs_f64())
+        .with_inputs(&inputs)
+        .with_hold_out(held_out);
     crate::io::maps_folder::write_fit(out, &maps, &producer)
         .map(|_| ())
         .map_err(|e| e.to_string())

@@ -3,10 +3,10 @@
 //! observations, then either a patch CNN over the pooled features and the height
 //! slopes (variant `patch`, dilated residual blocks, receptive field 31 px) or the
 //! same depth of pixel-wise layers (variant `pixel`, the seed's ablation). Heads
-//! with activations that keep every parameter inside SPEC 3.1's ranges.
+//! with activations that keep every parameter inside docs/model.md#parameter-maps's ranges.
 //!
 //! The losses live here too: the parameter loss against label maps and the
-//! rendering loss through SPEC 3.4's measurement model, written with tensor
+//! rendering loss through docs/model.md#measurement-model's measurement model, written with tensor
 //! operations (the differentiable twin of `model::measurement`; a test compares
 //! the two).
 
@@ -312,7 +312,7 @@ pub fn prior_raw(extra: &Tensor<4>) -> Tensor<4> {
     )
 }
 
-/// The parameters a network predicts, as tensors [B, c, P, P] inside SPEC 3.1's
+/// The parameters a network predicts, as tensors [B, c, P, P] inside docs/model.md#parameter-maps's
 /// ranges.
 #[derive(Clone, Debug)]
 pub struct Heads {
@@ -401,13 +401,13 @@ pub struct RenderInputs {
     pub weights: [Tensor<4>; 3],
     /// 1 for colour tokens.
     pub colour: Tensor<4>,
-    /// Confidence of SPEC 3.4 times the valid mask.
+    /// Confidence of docs/model.md#measurement-model times the valid mask.
     pub confidence: Tensor<4>,
     /// Geometric tangent per pixel, [B, 3, P, P].
     pub tangent: Tensor<4>,
 }
 
-/// The reflectance factor `m(l, v)` of SPEC 3.4 for every token and colour
+/// The reflectance factor `m(l, v)` of docs/model.md#measurement-model for every token and colour
 /// channel: the tensor twin of `Surface::reflectance_factor` (per-pixel maps
 /// [B, 1, P, P] broadcast over the K tokens).
 #[must_use]

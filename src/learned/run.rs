@@ -43,19 +43,29 @@ pub fn learned_inputs(material: &Path, model: &LearnedModel) -> Result<Vec<FileS
 /// `out`, prepared (checked and locked) before. `progress(done, total)`
 /// returns false to cancel ([`FormatError::Cancelled`], nothing written). A
 /// fit in which no pixel is valid is an error, and nothing is written.
+/// With `hold_out`, the images it chooses are held out of the fit's own copy
+/// of the measurements ([`crate::fit::holdout`]) and recorded in `fit.json`.
 pub fn fit_and_write(
     material: &Path,
     model: &LearnedModel,
+    hold_out: Option<&crate::fit::holdout::HoldOutRule>,
     out: Prepared,
     progress: &mut (dyn FnMut(usize, usize) -> bool + Send),
 ) -> Result<LearnedRun> {
     let t_load = std::time::Instant::now();
-    let (mat, capture);
+    let (mut mat, mut capture);
     let (mut warnings, mut notes) = (Vec::new(), Vec::new());
+    let mut held = None;
     let source = if material.join("filenames.txt").is_file() {
         capture = crate::io::directional::DirectionalCapture::read(material, &mut |_| true)?;
         warnings.extend(capture.warnings.iter().cloned());
         notes.extend(capture.clipped_note());
+        if let Some(rule) = hold_out {
+            held = Some(crate::fit::holdout::HeldOut::apply_to_capture(
+                &mut capture,
+                rule,
+            )?);
+        }
         TokenSource::directional(&capture)
     } else {
         mat = Material::load(
@@ -66,6 +76,11 @@ pub fn fit_and_write(
             },
             &mut |_| true,
         )?;
+        if let Some(rule) = hold_out {
+            held = Some(crate::fit::holdout::HeldOut::apply_to_material(
+                &mut mat, rule,
+            )?);
+        }
         TokenSource::new(&mat)
     };
     let load_seconds = t_load.elapsed().as_secs_f64();
@@ -80,8 +95,9 @@ pub fn fit_and_write(
             "no pixel has enough valid observations to fit; nothing written",
         ));
     }
-    let producer =
-        super::producer(model, &stats, seconds).with_inputs(&learned_inputs(material, model)?);
+    let producer = super::producer(model, &stats, seconds)
+        .with_inputs(&learned_inputs(material, model)?)
+        .with_hold_out(held.as_ref());
     write_fit_prepared(out, &maps, &producer)?;
     Ok(LearnedRun {
         maps,

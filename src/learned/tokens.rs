@@ -423,7 +423,7 @@ impl<'a> TokenSource<'a> {
         }
     }
 
-    /// The confidence weight of SPEC 3.4 for a token: visibility traced through
+    /// The confidence weight of docs/model.md#measurement-model for a token: visibility traced through
     /// the heightmap times `(n_g . l)(n_g . v)`, clamped to [0, 1].
     #[must_use]
     pub fn confidence(&self, col: usize, row: usize, l: Vec3, v: Vec3) -> f32 {

@@ -1,5 +1,5 @@
 //! Local shading frames from the heightmap, the shading normal and the anisotropy
-//! angle (SPEC 3.2).
+//! angle (docs/model.md#frames).
 //!
 //! Sample frame: x along increasing image column, y along decreasing image row
 //! (up), z out of the sample towards the top camera; mm and radians. The geometric
@@ -141,7 +141,7 @@ pub fn height_gradient(
     (h_x, h_y)
 }
 
-/// The unit normal from its stored x and y (SPEC 3.1: z = sqrt(1 - x^2 - y^2)).
+/// The unit normal from its stored x and y (docs/model.md#parameter-maps: z = sqrt(1 - x^2 - y^2)).
 #[inline]
 #[must_use]
 pub fn normal_from_xy(x: f32, y: f32) -> Vec3 {
@@ -155,7 +155,7 @@ pub fn normal_from_xy(x: f32, y: f32) -> Vec3 {
 }
 
 /// Wraps an anisotropy angle into [-pi/2, pi/2): alpha and alpha + pi are the
-/// same lobe (SPEC 3.3).
+/// same lobe (docs/model.md#ward-with-fresnel).
 #[must_use]
 pub fn wrap_alpha(a: f32) -> f32 {
     let w = (a + std::f32::consts::FRAC_PI_2).rem_euclid(std::f32::consts::PI)

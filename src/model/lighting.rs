@@ -1,5 +1,5 @@
 //! How a pixel is lit and seen: a measured observation (an LED and a camera of
-//! the calibration, the measurement model of SPEC 3.4) or a free point light
+//! the calibration, the measurement model of docs/model.md#measurement-model) or a free point light
 //! (radiance), with the one rule for a free light's camera and reference
 //! distance that the CLI (`render --light`), the window, the GPU uniform and
 //! the probe all use.
@@ -58,7 +58,7 @@ pub struct FreeLight {
 
 impl FreeLight {
     /// A free light at this distance gives unit irradiance: where the rig's
-    /// LEDs are (SPEC 2), so a free light placed on an LED is as bright as it.
+    /// LEDs are (docs/formats.md#scanner-layout), so a free light placed on an LED is as bright as it.
     pub const REFERENCE_DISTANCE_MM: f32 = 500.0;
 
     /// The camera of a material without one (no calibration at hand): straight

@@ -1,11 +1,11 @@
-//! The 13 parameter maps of an SVBRDF fit (SPEC 3.1), row 0 at the top.
+//! The 13 parameter maps of an SVBRDF fit (docs/model.md#parameter-maps), row 0 at the top.
 
 use super::frame::{LocalFrame, geometric_tangent, normal_from_xy};
 use super::measurement::Surface;
 use super::vec3::Vec3;
 use super::ward::{SIGMA_MAX, SIGMA_MIN, WardParams};
 
-/// Names of the maps, in the order of SPEC 4.2, for messages and file names.
+/// Names of the maps, in the order of docs/formats.md#maps-folder, for messages and file names.
 pub const MAP_NAMES: [&str; 7] = [
     "diffuse_albedo",
     "specular_albedo",
@@ -72,7 +72,7 @@ pub enum MapProblem {
         /// Row.
         row: usize,
     },
-    /// A value outside SPEC 3.1's range.
+    /// A value outside docs/model.md#parameter-maps's range.
     #[error("map {map} holds {value} at pixel (col {col}, row {row}), expected {expected}")]
     OutOfRange {
         /// Which map.
@@ -129,6 +129,42 @@ impl SvbrdfMaps {
         let mut m = Self::uniform(width, height, width_mm, height_mm, &neutral);
         m.validity = Some(vec![0.0; width * height]);
         m
+    }
+
+    /// Marks every pixel with a value that is not finite (a damaged model, a
+    /// degenerate solve) invalid, with the neutral values of
+    /// [`SvbrdfMaps::unfitted`] in place of its numbers, so the maps can be
+    /// written and shown. Returns how many pixels it marked.
+    pub fn invalidate_non_finite(&mut self) -> usize {
+        let n = self.len();
+        let mut marked = 0;
+        for i in 0..n {
+            let finite = self.diffuse[i].iter().all(|x| x.is_finite())
+                && self.specular[i].iter().all(|x| x.is_finite())
+                && self.f0[i].is_finite()
+                && self.sigma[i].iter().all(|x| x.is_finite())
+                && self.normal[i].iter().all(|x| x.is_finite())
+                && self.alpha[i].is_finite();
+            if finite {
+                continue;
+            }
+            marked += 1;
+            self.diffuse[i] = [0.0; 3];
+            self.specular[i] = [0.0; 3];
+            self.f0[i] = 0.04;
+            self.sigma[i] = [0.3, 0.3];
+            self.normal[i] = [0.0, 0.0, 1.0];
+            self.alpha[i] = 0.0;
+            self.validity.get_or_insert_with(|| vec![1.0; n])[i] = 0.0;
+        }
+        if !self.height_map_mm.iter().all(|h| h.is_finite()) {
+            for h in &mut self.height_map_mm {
+                if !h.is_finite() {
+                    *h = 0.0;
+                }
+            }
+        }
+        marked
     }
 
     /// Pixel pitch along x in mm.
@@ -197,7 +233,7 @@ impl SvbrdfMaps {
         self.validity.as_ref().is_none_or(|v| v[i] > 0.5)
     }
 
-    /// The largest RGB value of the diffuse albedo over valid pixels: SPEC 5's
+    /// The largest RGB value of the diffuse albedo over valid pixels: docs/metrics.md#mad-and-rmse's
     /// normaliser N.
     #[must_use]
     pub fn max_diffuse(&self) -> f32 {
@@ -210,7 +246,7 @@ impl SvbrdfMaps {
         m
     }
 
-    /// Checks sizes, finiteness and SPEC 3.1's ranges. Invalid pixels (validity 0)
+    /// Checks sizes, finiteness and docs/model.md#parameter-maps's ranges. Invalid pixels (validity 0)
     /// must still be finite but are not range-checked.
     pub fn check(&self) -> Result<(), MapProblem> {
         let n = self.len();

@@ -1,4 +1,4 @@
-//! The measurement model (SPEC 3.4): what a white-frame calibrated pixel holds, and
+//! The measurement model (docs/model.md#measurement-model): what a white-frame calibrated pixel holds, and
 //! the radiance under a free light. Keep in sync with `shaders/ward.wgsl`.
 //!
 //! A point-lit pixel holds the reflectance factor
@@ -14,7 +14,7 @@ use std::f32::consts::PI;
 /// The smallest `z . l` the white-frame division uses, so grazing lights stay finite.
 pub const MIN_Z_DOT_L: f32 = 1e-3;
 
-/// The white-frame scale of SPEC 3.4: a calibrated value is the sample's
+/// The white-frame scale of docs/model.md#measurement-model: a calibrated value is the sample's
 /// radiance over that of a white Lambertian frame lit from `l`, i.e. its
 /// reflectance times `1 / (z . l)`. A directional capture, which holds
 /// `pi f (n . l)`, becomes a scanner-like value when multiplied by it.
@@ -24,7 +24,7 @@ pub fn white_frame_scale(l: Vec3) -> f32 {
     1.0 / l.z.max(MIN_Z_DOT_L)
 }
 
-/// The confidence weight of SPEC 3.4 of an observation: 0 where the light is
+/// The confidence weight of docs/model.md#measurement-model of an observation: 0 where the light is
 /// hidden (`visible` false), else `(n_g . l)(n_g . v)` clamped to [0, 1], with
 /// `n_g` the heightmap's geometric normal.
 #[inline]
@@ -101,7 +101,7 @@ impl Surface {
 }
 
 /// The radiance that a measured reflectance factor `m` stands for under the
-/// LED it was taken with: SPEC 3.4 read backwards, `m max(eps, z . l) / pi`
+/// LED it was taken with: docs/model.md#measurement-model read backwards, `m max(eps, z . l) / pi`
 /// times that LED's irradiance `(distance_scale_mm / d)^2` at `pos_mm` (the
 /// free light's rule, so an LED and a free light at the same place give the
 /// same radiance). The compare view shows MEAS this way under a free light,

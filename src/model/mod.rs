@@ -1,4 +1,4 @@
-//! The reflectance model (SPEC 3): vectors, frames, the Ward BRDF, the
+//! The reflectance model (docs/model.md): vectors, frames, the Ward BRDF, the
 //! measurement model, how a pixel is lit (a measured observation or a free
 //! light), parameter maps and heightmap visibility. Knows nothing of
 //! files, egui or wgpu.

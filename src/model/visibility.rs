@@ -1,7 +1,7 @@
 //! Cast shadows and masking from the heightmap: is the direction towards a light
 //! (or camera) blocked by the surface itself? The simulator uses this to make
 //! shadows and `-1` observations, and the fitters use the same test to weight
-//! observations (SPEC 3.4's visibility), so both agree by construction.
+//! observations (docs/model.md#measurement-model's visibility), so both agree by construction.
 
 use super::vec3::Vec3;
 

@@ -1,4 +1,4 @@
-//! Simulated directional-light captures of steep geometry (SPEC 2.2's layout, as
+//! Simulated directional-light captures of steep geometry (docs/formats.md#directional-light-captures's layout, as
 //! photometric-stereo benchmarks ship them): an orthographic camera looking down
 //! `-z`, distant lights on the hemisphere (a Fibonacci spiral over a cap), 16-bit
 //! linear PNGs clipped at the sensor's maximum, `mask.png`, and

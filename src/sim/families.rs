@@ -1,4 +1,4 @@
-//! Material families of the virtual scanner (SPEC 6): woven fabrics (plain, twill,
+//! Material families of the virtual scanner (docs/fitting.md#simulator): woven fabrics (plain, twill,
 //! satin) with anisotropy along the threads and thread-scale height, knits,
 //! leather, brushed metal, coated plastic, and maps derived from real PBR texture
 //! sets (see [`super::texture_sets`]). Each family draws its parameters from a

@@ -1,4 +1,4 @@
-//! The virtual scanner (SPEC 6): writes simulated test sets in the scanner layout
+//! The virtual scanner (docs/fitting.md#simulator): writes simulated test sets in the scanner layout
 //! with their ground-truth fits. A stand-in for a real TAC7-class device; every
 //! other module reads the geometry it used from the calibration files it writes.
 
@@ -89,7 +89,8 @@ pub fn simulate_set(
     use crate::io::error::FormatError;
     let marker_path = out.join(crate::io::output::SET_MARKER);
     let marker = set_marker(spec);
-    if let Ok(text) = std::fs::read_to_string(&marker_path) {
+    if std::fs::symlink_metadata(&marker_path).is_ok() {
+        let text = crate::io::bounded::read_text(&marker_path, crate::io::bounded::JSON_LIMIT)?;
         let found: serde_json::Value = serde_json::from_str(&text).unwrap_or_default();
         if found != marker {
             return Err(FormatError::OutputRefused {

@@ -48,7 +48,7 @@ pub struct ScanSettings {
 /// The true BRDF family of a simulated scan.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ScanTruth {
-    /// The fitted model (SPEC 3.3).
+    /// The fitted model (docs/model.md#ward-with-fresnel).
     Ward,
     /// GGX with Smith masking, roughness = the Ward widths.
     Ggx,
@@ -299,7 +299,7 @@ impl Scene<'_> {
         let value =
             (m * (1.0 + self.settings.noise * n1) + 0.1 * self.settings.noise * n2).max(0.0);
         match self.settings.saturation {
-            // A saturated pixel is no measurement (SPEC 2: -1), never a value.
+            // A saturated pixel is no measurement (docs/formats.md#scanner-layout: -1), never a value.
             Some(max) if value >= max => -1.0,
             _ => value,
         }

@@ -1,4 +1,4 @@
-//! Steep geometry (SPEC 6): shapes whose normals reach the rim of the visible
+//! Steep geometry (docs/fitting.md#simulator): shapes whose normals reach the rim of the visible
 //! hemisphere, in place of a family's gentle thread-scale relief. The ridges'
 //! profile is shared by the scanner layout ([`apply`]) and the directional
 //! captures ([`super::capture`]).

@@ -2,7 +2,7 @@
 //! the closed loop: GGX (Trowbridge-Reitz) and Beckmann microfacet lobes with
 //! height-correlated Smith masking, isotropic or anisotropic, and a fabric sheen
 //! lobe (Estevez and Kulla 2017's "Charlie" distribution with Neubelt and
-//! Pettineo's visibility) on top of any of them. The Ward model of SPEC 3.3 is
+//! Pettineo's visibility) on top of any of them. The Ward model of docs/model.md#ward-with-fresnel is
 //! one of the choices too, through [`crate::model`] (its one implementation).
 //!
 //! Conventions as in the model: directions in the local frame (z the shading
@@ -24,7 +24,7 @@ pub enum Microfacet {
 /// One ground-truth BRDF.
 #[derive(Clone, Debug, PartialEq)]
 pub enum TruthBrdf {
-    /// The fitted model itself (SPEC 3.3).
+    /// The fitted model itself (docs/model.md#ward-with-fresnel).
     Ward(WardParams),
     /// A microfacet lobe: `a_d / pi + a_s D G F / (4 (n.l)(n.v))`.
     Microfacet {

@@ -3,6 +3,7 @@
 //! observation, and every running job in the status bar.
 
 mod chrome;
+mod demo_jobs;
 mod entries;
 mod fit_jobs;
 mod fit_watch;
@@ -500,6 +501,8 @@ impl InspectorApp {
             start_fit = ui.add_enabled(self.fit_jobs.fit_job.is_none(), egui::Button::new(label)).on_hover_text("Run the classical per-pixel optimiser in the background and save it as fits/reference").clicked();
             if let Some(e) = &self.fit_jobs.fit_error {
                 ui.colored_label(ui.visuals().error_fg_color, format!("Reference fit failed: {e}"));
+            } else if let Some(n) = &self.fit_jobs.fit_notice {
+                ui.colored_label(ui.visuals().warn_fg_color, n);
             }
         });
         let has_learned = loaded.fits.iter().any(|(n, r)| n == "learned" && r.is_ok());
@@ -527,6 +530,8 @@ impl InspectorApp {
             }
             if let Some(e) = &self.fit_jobs.learned_error {
                 ui.colored_label(ui.visuals().error_fg_color, format!("Learned fit failed: {e}"));
+            } else if let Some(n) = &self.fit_jobs.learned_notice {
+                ui.colored_label(ui.visuals().warn_fg_color, n);
             }
         });
         if start_fit {

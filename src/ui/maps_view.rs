@@ -6,7 +6,7 @@ use crate::metrics::angle_diff_mod_pi;
 use crate::model::SvbrdfMaps;
 use crate::rerender::linear_to_srgb;
 
-/// One parameter map of SPEC 3.1 as shown.
+/// One parameter map of docs/model.md#parameter-maps as shown.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum MapKind {
     /// a_d, sRGB.
@@ -60,7 +60,7 @@ impl MapKind {
     pub fn legend(self) -> &'static str {
         match self {
             Self::Diffuse => "linear RGB, sRGB-encoded",
-            Self::Specular => "shown as a_s x F0 (SPEC 3.1), sRGB-encoded",
+            Self::Specular => "shown as a_s x F0, sRGB-encoded",
             Self::F0 => "0 (black) .. 1 (white)",
             Self::SigmaX | Self::SigmaY => "log scale 0.005 (dark) .. 1 (bright)",
             Self::Normal => "RGB = (n + 1) / 2",

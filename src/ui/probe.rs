@@ -1,6 +1,6 @@
 //! The pixel probe: one pixel's measured values over every point-lit
 //! observation beside what each fit predicts for them (the measurement model of
-//! SPEC 3.4), in observation order or sorted by half-angle.
+//! docs/model.md#measurement-model), in observation order or sorted by half-angle.
 
 use crate::io::observations::is_valid;
 use crate::io::ubofab::Material;

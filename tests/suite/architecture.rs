@@ -425,3 +425,138 @@ fn no_function_is_over_150_lines_before_its_tests() {
     long.sort();
     assert!(long.is_empty(), "split these into named steps: {long:#?}");
 }
+
+/// GitHub's anchor of a Markdown heading: lower case, punctuation but `-` and
+/// `_` dropped, spaces as `-`.
+fn slug(heading: &str) -> String {
+    heading
+        .trim()
+        .to_lowercase()
+        .chars()
+        .filter(|c| c.is_alphanumeric() || *c == '-' || *c == '_' || *c == ' ')
+        .map(|c| if c == ' ' { '-' } else { c })
+        .collect()
+}
+
+/// The references to `docs/PAGE.md#anchor` (and, inside docs/, to
+/// `PAGE.md#anchor`) in `text` that do not resolve against `pages` (page name
+/// to its headings' anchors).
+fn unresolved_docs_references(
+    text: &str,
+    in_docs: bool,
+    pages: &BTreeMap<String, BTreeSet<String>>,
+) -> Vec<String> {
+    let mut bad = Vec::new();
+    for (i, _) in text.match_indices(".md") {
+        let start = text[..i]
+            .rfind(|c: char| !(c.is_ascii_alphanumeric() || "/_-".contains(c)))
+            .map_or(0, |k| k + 1);
+        let name = &text[start..i];
+        let page = if let Some(p) = name.strip_prefix("docs/") {
+            p
+        } else if in_docs && !name.contains('/') {
+            name
+        } else {
+            continue;
+        };
+        // `docs/PAGE.md` is how the docs name the form itself.
+        if page.is_empty() || page == "PAGE" {
+            continue;
+        }
+        let rest = &text[i + 3..];
+        let anchor = rest.strip_prefix('#').map(|r| {
+            let end = r
+                .find(|c: char| !(c.is_ascii_alphanumeric() || "-_".contains(c)))
+                .unwrap_or(r.len());
+            &r[..end]
+        });
+        let Some(anchors) = pages.get(page) else {
+            bad.push(format!("{name}.md (no such page)"));
+            continue;
+        };
+        if let Some(a) = anchor
+            && !anchors.contains(a)
+        {
+            bad.push(format!("{name}.md#{a} (no such heading)"));
+        }
+    }
+    bad
+}
+
+/// Issue 32: the code cites the repository's own docs, never an outside
+/// document: no "SPEC n" is left, and every `docs/PAGE.md#anchor` names a page
+/// and a heading that exist (checked on a planted bad reference too).
+#[test]
+fn docs_references_resolve() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut pages = BTreeMap::new();
+    for e in std::fs::read_dir(root.join("docs")).unwrap().flatten() {
+        let p = e.path();
+        if p.extension().is_some_and(|x| x == "md") {
+            let text = std::fs::read_to_string(&p).unwrap();
+            let anchors: BTreeSet<String> = text
+                .lines()
+                .filter_map(|l| l.strip_prefix('#'))
+                .map(|l| slug(l.trim_start_matches('#')))
+                .collect();
+            pages.insert(
+                p.file_stem().unwrap().to_string_lossy().into_owned(),
+                anchors,
+            );
+        }
+    }
+    assert!(pages.len() >= 6, "{pages:?}");
+    // The check fails where it should.
+    assert_eq!(
+        unresolved_docs_references(
+            "see docs/model.md#no-such-part and docs/nope.md",
+            false,
+            &pages
+        )
+        .len(),
+        2
+    );
+    assert!(
+        unresolved_docs_references("docs/model.md#measurement-model", false, &pages).is_empty()
+    );
+    let mut files = Vec::new();
+    sources(&root.join("src"), &mut files);
+    sources(&root.join("tests"), &mut files);
+    files.retain(|f| f.extension().is_some_and(|x| x == "rs"));
+    for e in std::fs::read_dir(root.join("shaders")).unwrap().flatten() {
+        files.push(e.path());
+    }
+    files.push(root.join("README.md"));
+    files.push(root.join("assets/models/README.md"));
+    let docs: Vec<PathBuf> = std::fs::read_dir(root.join("docs"))
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .collect();
+    let (mut bad, mut checked) = (Vec::new(), 0);
+    // This file plants bad references on purpose (above).
+    files.retain(|f| !f.ends_with("architecture.rs"));
+    for f in files.iter().chain(&docs) {
+        let text = std::fs::read_to_string(f).unwrap();
+        let in_docs = docs.contains(f);
+        checked += text.matches(".md#").count();
+        for b in unresolved_docs_references(&text, in_docs, &pages) {
+            bad.push(format!("{}: {b}", f.display()));
+        }
+        // This test's own planted strings aside, no outside spec is cited.
+        if !f.ends_with("architecture.rs") {
+            let spec = ["SPEC", " "].concat();
+            for (i, _) in text.match_indices(&spec) {
+                if text[i + 5..].starts_with(|c: char| c.is_ascii_digit()) {
+                    bad.push(format!(
+                        "{}: cites {}",
+                        f.display(),
+                        &text[i..i + 8.min(text.len() - i)]
+                    ));
+                }
+            }
+        }
+    }
+    assert!(checked >= 50, "only {checked} anchored references found");
+    assert!(bad.is_empty(), "unresolved docs references: {bad:#?}");
+}

@@ -20,6 +20,18 @@ fn fixture(name: &str) -> PathBuf {
         .join(name)
 }
 
+/// Whether python3 with h5py is here; prints a note naming `check` where not.
+fn have_h5py(check: &str) -> bool {
+    let have = std::process::Command::new("python3")
+        .args(["-c", "import h5py"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !have {
+        println!("note: python3 with h5py is not installed here; skipping {check}");
+    }
+    have
+}
+
 fn close(a: f32, b: f32) -> bool {
     (a - b).abs() <= 1e-6 * b.abs().max(1.0)
 }
@@ -144,12 +156,7 @@ fn ground_truth_round_trips_and_renders_the_same() {
 
 #[test]
 fn h5py_reads_our_file_exactly() {
-    let have_h5py = std::process::Command::new("python3")
-        .args(["-c", "import h5py"])
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if !have_h5py {
-        println!("note: python3 with h5py is not installed here; skipping the h5py check");
+    if !have_h5py("the h5py check") {
         return;
     }
     let t = TempDir::new("axf-h5py");
@@ -196,7 +203,7 @@ print(json.dumps(out))
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(v["root"]["axf.version.major"], 1);
-    // Our producer mark (SPEC 10) is a string attribute beside the version numbers.
+    // Our producer mark (docs/outputs.md) is a string attribute beside the version numbers.
     assert!(
         v["root"]["svbrdf-inspector.producer"]
             .as_str()
@@ -330,4 +337,69 @@ fn opening_an_axf_file_opens_its_material() {
     write_axf(&lone, &gt, "mat0001").unwrap();
     let e = svbrdf_inspector::ui::app::list_entries(&[lone]).unwrap_err();
     assert!(e.contains("an AxF file on its own"), "{e}");
+}
+
+/// Data stored outside the file is refused before a byte of it is read (issue
+/// 31.1): an external raw-storage list (h5py's `external=`), a virtual dataset
+/// and an external link, each in the committed fixtures made by h5py.
+#[test]
+fn data_outside_the_file_is_refused() {
+    for (name, says) in [
+        ("external_storage.axf", "external file"),
+        ("virtual_dataset.axf", "virtual dataset"),
+        ("external_link.axf", "external link"),
+    ] {
+        let e = read_axf(&fixture(name)).unwrap_err().to_string();
+        assert!(e.contains(name), "{name}: {e}");
+        assert!(e.contains("DiffuseModel/Color/Data"), "{name}: {e}");
+        assert!(e.contains(says), "{name}: {e}");
+    }
+}
+
+/// External storage pointed at a FIFO and at a secret of our own, made with
+/// h5py at test time (where it is installed): the read returns at once with the
+/// typed error (it used to hang on the FIFO and copy the secret's bytes).
+#[test]
+fn external_storage_at_a_fifo_or_a_secret_does_not_hang_or_leak() {
+    if !have_h5py("the FIFO check") {
+        return;
+    }
+    let t = TempDir::new("axf-external");
+    let secret = t.path().join("secret.bin");
+    std::fs::write(&secret, [0x3eu8; 6 * 4 * 3 * 4]).unwrap();
+    let fifo = t.path().join("fifo");
+    let made = std::process::Command::new("mkfifo")
+        .arg(&fifo)
+        .status()
+        .unwrap();
+    assert!(made.success());
+    for (i, target) in [&secret, &fifo].into_iter().enumerate() {
+        let file = t.path().join(format!("hostile{i}.axf"));
+        std::fs::copy(fixture("anisotropic_fresnel_map.axf"), &file).unwrap();
+        let script = r#"
+import sys, h5py, numpy as np
+with h5py.File(sys.argv[1], "a") as f:
+    r = f["com.xrite.Materials/mat0001/com.xrite.Resources/DiffuseModel/Color"]
+    del r["Data"]
+    r.create_dataset("Data", shape=(4, 6, 3), dtype=np.float32, external=[(sys.argv[2], 0, 4 * 6 * 3 * 4)])
+"#;
+        let o = std::process::Command::new("python3")
+            .arg("-c")
+            .arg(script)
+            .arg(&file)
+            .arg(target)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let (tx, rx) = std::sync::mpsc::channel();
+        let f = file.clone();
+        std::thread::spawn(move || {
+            let _ = tx.send(read_axf(&f).map(|_| ()).map_err(|e| e.to_string()));
+        });
+        let got = rx
+            .recv_timeout(std::time::Duration::from_secs(30))
+            .expect("read_axf returns (it hung on external storage)");
+        let e = got.unwrap_err();
+        assert!(e.contains("external file"), "{e}");
+    }
 }

@@ -432,3 +432,126 @@ fn the_slurm_job_array_fits_and_evaluates_the_set() {
         std::fs::read(single_report.with_extension("csv")).unwrap()
     );
 }
+
+/// Issue 31.2: a set path full of shell syntax (`$()`, backticks, both quotes,
+/// spaces, a newline) is only ever a word. The generated script runs with a stub
+/// `sbatch` that runs each job script with its arguments, as Slurm does, and a
+/// stub program that records its arguments: nothing in the path is executed,
+/// and every command gets the set, the parts folder and the report exactly.
+#[test]
+fn the_slurm_script_runs_no_path_as_code() {
+    use std::os::unix::fs::PermissionsExt;
+    let tmp = TempDir::new("batch-slurm-hostile");
+    let bin_dir = tmp.path().join("bin");
+    std::fs::create_dir_all(&bin_dir).unwrap();
+    let executable = |p: &Path, text: &str| {
+        std::fs::write(p, text).unwrap();
+        std::fs::set_permissions(p, std::fs::Permissions::from_mode(0o755)).unwrap();
+    };
+    // Skips sbatch's options, reads nothing from stdin but drains it, runs the
+    // job script with its arguments once (task 1) and prints a job id.
+    executable(
+        &bin_dir.join("sbatch"),
+        r#"#!/usr/bin/env bash
+while [ $# -gt 0 ]; do case "$1" in --*) shift ;; *) break ;; esac; done
+[ $# -gt 0 ] || { echo "stub sbatch: no job script file given" >&2; exit 1; }
+script=$1; shift
+cat >/dev/null
+SLURM_ARRAY_TASK_ID=1 bash "$script" "$@" >>"$STUB_LOG" 2>&1
+echo "$((RANDOM + 1000));cluster"
+"#,
+    );
+    let prog = bin_dir.join("prog");
+    executable(
+        &prog,
+        "#!/usr/bin/env bash\nprintf '%s\\0' \"$@\" >>\"$ARGS_LOG\"\nprintf '\\1\\0' >>\"$ARGS_LOG\"\n",
+    );
+    let hostile = "x$(touch PWNED)`touch PWNED2` \"q\" 'a' ;touch PWNED3\nb";
+    let set = tmp.path().join(hostile);
+    std::fs::create_dir_all(&set).unwrap();
+    let report = set.join("REPORT.json");
+    let script = svbrdf_inspector::batch::slurm_script(&svbrdf_inspector::batch::SlurmJob {
+        program: prog.clone(),
+        set: set.clone(),
+        method: "reference".into(),
+        model: Some(set.join("m $(touch PWNED4).svbrdfnet")),
+        hold_out: Some("every:4".into()),
+        shards: 2,
+        time: "00:10:00".into(),
+        cpus: 1,
+        mem_gib: 1,
+        report: report.clone(),
+    });
+    let submit = tmp.path().join("submit.sh");
+    std::fs::write(&submit, &script).unwrap();
+    let (args_log, stub_log) = (tmp.path().join("args"), tmp.path().join("stub.log"));
+    let path = format!(
+        "{}:{}",
+        bin_dir.display(),
+        std::env::var("PATH").unwrap_or_default()
+    );
+    let out = Command::new("bash")
+        .arg(&submit)
+        .current_dir(tmp.path())
+        .env("PATH", path)
+        .env("ARGS_LOG", &args_log)
+        .env("STUB_LOG", &stub_log)
+        .stdin(std::process::Stdio::null())
+        .output()
+        .unwrap();
+    let log = std::fs::read_to_string(&stub_log).unwrap_or_default();
+    assert!(
+        out.status.success(),
+        "{}{}\n{log}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // Nothing ran: no file made by the path's commands, here or in the set.
+    for name in ["PWNED", "PWNED2", "PWNED3", "PWNED4"] {
+        for dir in [tmp.path(), set.as_path(), Path::new(".")] {
+            assert!(!dir.join(name).exists(), "{name} in {}", dir.display());
+        }
+    }
+    // Three commands (fit, eval of the shard, merge), each with the exact paths.
+    let raw = std::fs::read(&args_log).unwrap();
+    let calls: Vec<Vec<String>> = raw
+        .split(|&b| b == 0)
+        .map(|w| String::from_utf8(w.to_vec()).unwrap())
+        .collect::<Vec<_>>()
+        .split(|w| w == "\u{1}")
+        .filter(|c| c.iter().any(|w| !w.is_empty()))
+        .map(<[String]>::to_vec)
+        .collect();
+    assert_eq!(calls.len(), 3, "{calls:?}\n{log}");
+    let after = |c: &[String], flag: &str| -> String {
+        let k = c.iter().position(|w| w == flag).unwrap_or_else(|| {
+            panic!("{flag} missing in {c:?}");
+        });
+        c[k + 1].clone()
+    };
+    let set_s = set.display().to_string();
+    assert_eq!(calls[0][..2], ["batch".to_string(), "fit".to_string()]);
+    assert_eq!(after(&calls[0], "--set"), set_s);
+    assert_eq!(
+        after(&calls[0], "--model"),
+        set.join("m $(touch PWNED4).svbrdfnet")
+            .display()
+            .to_string()
+    );
+    assert_eq!(after(&calls[0], "--shard"), "1/2");
+    assert_eq!(after(&calls[0], "--hold-out"), "every:4");
+    assert_eq!(after(&calls[1], "--set"), set_s);
+    let parts = set.join("REPORT.parts");
+    assert_eq!(
+        after(&calls[1], "--out"),
+        parts.join("part-1.json").display().to_string()
+    );
+    assert_eq!(after(&calls[2], "--out"), report.display().to_string());
+    // The merge's glob matched nothing (no part was written by the stub), so bash
+    // passes the pattern itself, under the exact parts folder.
+    assert_eq!(
+        after(&calls[2], "--merge"),
+        format!("{}/part-*.json", parts.display())
+    );
+    assert!(parts.is_dir(), "the parts folder at the exact path");
+}

@@ -1,4 +1,4 @@
-//! SPEC 10, the user's data: outputs that would overwrite or delete anything the
+//! docs/outputs.md, the user's data: outputs that would overwrite or delete anything the
 //! program did not write are refused (with the inputs unchanged byte for byte),
 //! a replacement killed at any step leaves the old or the new fit under the
 //! name, a second writer is refused, leftovers of killed runs are recovered, an
@@ -588,4 +588,48 @@ fn a_full_disk_is_named_as_a_write_error_and_leaves_nothing() {
             .collect();
         assert!(left.is_empty(), "a failed write left {left:?}");
     }
+}
+
+/// Issue 28.3: the simulator's ground truth is the user's data. `fit` never
+/// writes under its name, and neither `fit --force` into another name that
+/// holds a truth nor `convert --force` replaces it; the truth stays byte for
+/// byte.
+#[test]
+fn ground_truth_is_never_replaced_with_or_without_force() {
+    let (_t, set) = copy_set("safety-gt");
+    let mat = set.join("mat0001");
+    let gt = mat.join("fits/ground-truth");
+    let before = tree_bytes(&gt);
+    // A copy of the truth under another name is still a truth.
+    let copy = mat.join("fits/truth-copy");
+    copy_tree(&gt, &copy);
+    for args in [
+        vec!["fit", "--material", s(&mat), "--out", s(&gt), "--force"],
+        vec!["fit", "--material", s(&mat), "--out", s(&gt)],
+        vec![
+            "fit",
+            "--method",
+            "learned",
+            "--material",
+            s(&mat),
+            "--out",
+            s(&gt),
+            "--force",
+        ],
+        vec!["fit", "--material", s(&mat), "--out", s(&copy), "--force"],
+        vec!["convert", s(&copy), s(&gt), "--force"],
+    ] {
+        let (code, text) = run(&args);
+        assert_ne!(code, 0, "{args:?} must fail: {text}");
+        assert!(text.contains("ground truth"), "{args:?}: {text}");
+        assert!(text.contains("never"), "{args:?}: {text}");
+    }
+    assert!(tree_bytes(&gt) == before, "the ground truth changed");
+    assert!(
+        tree_bytes(&copy)
+            .iter()
+            .map(|(_, b)| b)
+            .eq(before.iter().map(|(_, b)| b)),
+        "the copied truth changed"
+    );
 }

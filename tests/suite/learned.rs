@@ -147,7 +147,7 @@ fn tensor_measurement_model_matches_rust() {
     println!("tensor vs Rust measurement model: worst relative difference {worst:.2e}");
 }
 
-/// The heads keep every parameter inside SPEC 3.1's ranges, even for extreme
+/// The heads keep every parameter inside docs/model.md#parameter-maps's ranges, even for extreme
 /// raw outputs.
 #[test]
 fn heads_respect_ranges() {

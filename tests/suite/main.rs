@@ -15,6 +15,7 @@ mod batch;
 mod calibration_scipy;
 mod data_safety;
 mod gpu_render;
+mod hold_out;
 mod learned;
 mod learned_gpu;
 mod ranking;

@@ -1,5 +1,5 @@
 //! The reference fit recovers the simulator's ground truth on a tiny set (looser
-//! versions of SPEC 7's goals, so that a regression fails CI), marks pixels
+//! versions of the goals of docs/fitting.md#accuracy-goals, so that a regression fails CI), marks pixels
 //! without observations invalid, and warm-starts from a fit.
 
 use crate::common;
@@ -278,7 +278,7 @@ fn fits_a_narrow_anisotropic_lobe_off_the_grid() {
     assert!(ratio <= 1.2, "MAD ratio {ratio}");
 }
 
-/// The gather's weights are SPEC 3.4's confidence with the visibility traced
+/// The gather's weights are docs/model.md#measurement-model's confidence with the visibility traced
 /// towards each observation's own light: the per-LED visibility cache changes
 /// none of them (checked against a fresh trace per observation, on a woven
 /// material whose heightmap casts shadows).

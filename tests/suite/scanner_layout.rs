@@ -1,4 +1,4 @@
-//! The virtual scanner writes exactly the layout of SPEC 2.1, deterministically,
+//! The virtual scanner writes exactly the layout of docs/formats.md#scanner-layout, deterministically,
 //! and our loader reads it back; the ground truth explains its own measurements
 //! to noise level; the report's numbers behave.
 

@@ -174,6 +174,57 @@ fn cancelling_a_fit_stops_it_and_writes_nothing() {
     h.get_by_label("Fit reference");
 }
 
+/// Issue 28.2: Refit reference, then Cancel: the earlier fit (untouched on disk)
+/// is back in the REF panel, pixel for pixel as before the refit, with a notice
+/// that says so, not the partial fit under the plain title.
+#[test]
+fn cancelling_a_refit_restores_the_earlier_fit() {
+    let t = TempDir::new("ui-cancel-refit");
+    // 96 px: 36 tiles, so the refit still runs after a screenshot of its
+    // partial maps.
+    let dirs = simulate(t.path(), 1, 96, 8, 0.01, false);
+    let reference = dirs[0].join("fits/reference");
+    common::copy_tree(&dirs[0].join("fits/ground-truth"), &reference);
+    // A reference fit of ours (a truth, even copied, is never replaced).
+    let json = reference.join("fit.json");
+    let mut v: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    v["producer"]["method"] = "reference".into();
+    std::fs::write(&json, serde_json::to_vec_pretty(&v).unwrap()).unwrap();
+    let on_disk = common::tree_bytes(&reference);
+    let mut h = harness(vec![t.path().to_path_buf()]);
+    wait_until(&mut h, "the panels", |a| {
+        a.loaded.is_some() && !a.busy() && a.panel_titles().iter().any(|t| t == "REF")
+    });
+    let rect = panel(&h, "REF");
+    let before = crop(&h.render().unwrap(), rect);
+    h.get_by_label("Refit reference").click();
+    wait_until(&mut h, "the partial fit", |a| {
+        a.panel_titles().iter().any(|t| t == "REF (fitting)")
+    });
+    // The same place on screen (the status bar's job row may move the panel).
+    let partial = crop(&h.render().unwrap(), rect);
+    assert!(
+        mean_abs_difference(&before, &partial) > 1.0,
+        "the partial fit looked like the earlier one: the test shows nothing"
+    );
+    h.get_by_label("Cancel fit").click();
+    wait_until(&mut h, "the fit to stop", |a| !a.fitting() && !a.busy());
+    assert_eq!(
+        h.state().fit_jobs.fit_notice.as_deref(),
+        Some("Reference fit cancelled; earlier fit kept")
+    );
+    h.get_by_label("Reference fit cancelled; earlier fit kept");
+    assert!(h.state().panel_titles().iter().any(|t| t == "REF"));
+    assert_eq!(panel(&h, "REF"), rect, "the layout moved after the cancel");
+    let after = crop(&h.render().unwrap(), rect);
+    let d = mean_abs_difference(&before, &after);
+    assert!(
+        d < 0.01,
+        "REF after the cancel differs from the earlier fit ({d})"
+    );
+    assert!(common::tree_bytes(&reference) == on_disk);
+}
+
 /// Clicks `button` (a learned-fit job) and waits until it is done, the material
 /// reloaded and a panel titled `panel` shown; the job must not have failed.
 fn run_learned_job(h: &mut Harness<'_, InspectorApp>, button: &str, panel: &str) {

@@ -13,7 +13,7 @@ use super::*;
 /// seen by no colour image, or by one or two whose value a small error of the
 /// lobe's width changes by a factor: a weak ridge ([`COLOUR_RIDGE`]) towards the
 /// grey stage's albedos (white) keeps what the colour images cannot tell.
-/// Bounds: `0 <= a_d <= 1`, `0 <= a_s F0 <= 1` (SPEC 3.1).
+/// Bounds: `0 <= a_d <= 1`, `0 <= a_s F0 <= 1` (docs/model.md#parameter-maps).
 #[must_use]
 pub fn colour_stage(lobe: &Lobe, px: &PixelObs) -> ([f32; 3], [f32; 3]) {
     if px.colour.is_empty() {

@@ -1,4 +1,4 @@
-//! The grey stage: the parameterisation that keeps every value in SPEC 3.1's
+//! The grey stage: the parameterisation that keeps every value in docs/model.md#parameter-maps's
 //! ranges, the robust least-squares problem of a pixel's grey observations
 //! (residuals, exact Jacobian, fused normal equations with their AVX2 twin) and
 //! its Levenberg-Marquardt driver.
@@ -24,7 +24,7 @@ pub(super) const NORMAL_SLOPE_MAX: f64 = 20.0;
 pub(super) fn project(p: &mut [f64; MAX_PARAMS]) {
     p[0] = p[0].clamp(0.0, 1.0);
     p[2] = p[2].clamp(-7.0, 7.0);
-    // a_s F0 <= 1 (SPEC 3.1): ln a_s <= -ln F0.
+    // a_s F0 <= 1 (docs/model.md#parameter-maps): ln a_s <= -ln F0.
     p[1] = p[1].clamp(-14.0, -logistic(p[2]).ln());
     p[3] = p[3].clamp(LN_SIGMA_MIN, f64::from(SIGMA_MAX).ln());
     p[4] = p[4].clamp(LN_SIGMA_MIN, f64::from(SIGMA_MAX).ln());

@@ -60,6 +60,13 @@ impl NnlsSums {
             sm,
             mm,
         } = *self;
+        // A bound that is NaN or negative (from a damaged model's lobe) would
+        // make `clamp` panic: such a pixel gets no specular term instead.
+        let b_max = if b_max.is_finite() && b_max > 0.0 {
+            b_max
+        } else {
+            0.0
+        };
         let det = dd * ss - ds * ds;
         let mut best = (0.0, 0.0);
         let mut best_cost = f64::INFINITY;

@@ -1,9 +1,9 @@
-//! The reference fit (SPEC 7): per-pixel weighted, robust nonlinear least squares
-//! of the model of SPEC 3 to all valid point-lit observations, as vendor tools do.
+//! The reference fit (docs/fitting.md#reference-fit): per-pixel weighted, robust nonlinear least squares
+//! of the model of docs/model.md to all valid point-lit observations, as vendor tools do.
 //!
 //! 1. Achromatic stage on the grey observations: grey a_d, grey a_s, F0, sigma_x,
 //!    sigma_y, alpha and the normal, by Levenberg-Marquardt ([`super::lm`]), in a
-//!    parameterisation that cannot leave SPEC 3.1's ranges: a_d clamped to [0, 1],
+//!    parameterisation that cannot leave docs/model.md#parameter-maps's ranges: a_d clamped to [0, 1],
 //!    ln a_s, logit F0, ln sigma clamped to [ln 0.01, 0], alpha free (wrapped modulo
 //!    pi at the end), and the normal as `normalize(p, q, 1)` (no pole at the top).
 //! 2. Colour stage: RGB a_d and a_s from the colour observations by linear least
@@ -17,7 +17,7 @@
 //! the sigma_x/sigma_y swap) and the lowest final cost wins.
 //!
 //! Residuals are `sqrt(w) (model - measured) / s`, with `w` the confidence of
-//! SPEC 3.4 and `s = 0.01 m + 0.002` the noise scale, passed through a Cauchy loss
+//! docs/model.md#measurement-model and `s = 0.01 m + 0.002` the noise scale, passed through a Cauchy loss
 //! (scale 3) so that remaining shadows and inter-reflections do not pull the lobe.
 //!
 //! Here: the settings, the lobe, the statistics and one pixel's fit

@@ -67,7 +67,7 @@ pub(super) fn line_search<T: Copy>(
 /// normal kept: two rounds of one-dimensional searches ([`line_search`]) over
 /// the log of both widths together (steps of 0.3, then 0.09), the log of their
 /// ratio (0.2, 0.06) and the angle (0.12 rad, 0.036), with a_d and a_s solved
-/// linearly at every point (within SPEC 3.1's ranges): about 40 evaluations of
+/// linearly at every point (within docs/model.md#parameter-maps's ranges): about 40 evaluations of
 /// the linear cost for one preparation of the observations. Returns the best
 /// lobe with its grey cost (`start`'s own widths and orientation where nothing
 /// is better). The learned fit runs it on the network's lobe (and on the

@@ -1,5 +1,5 @@
 //! Writing: channels as half or float planes, atomically, optionally with
-//! our marker attribute (SPEC 10).
+//! our marker attribute (docs/outputs.md).
 
 #[allow(clippy::wildcard_imports)]
 use super::*;

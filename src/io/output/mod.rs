@@ -1,4 +1,4 @@
-//! The one owner of outputs (SPEC 10). Every command and the window write what
+//! The one owner of outputs (docs/outputs.md). Every command and the window write what
 //! they make through here, so that nothing the user gave us is ever lost:
 //!
 //! - **Rules** ([`check`]): an output path is new, or an output this program wrote
@@ -7,7 +7,7 @@
 //!   EXR, our simulated set's `simulate.json`), never by its name. Anything else is
 //!   refused with a message that says what is there. `force` replaces our own
 //!   earlier output, never anything else. Nothing is written into a folder that
-//!   holds measurement files (except the `fits/` folder SPEC 4.2 puts there), into
+//!   holds measurement files (except the `fits/` folder docs/formats.md#maps-folder puts there), into
 //!   a maps folder, over any input of the same command, or through a symbolic link.
 //! - **Locks**: one lock file per output (`.NAME.lock` beside it, `flock`ed, with the
 //!   holder's process id), so a second writer gets "output in use by process N"
@@ -40,7 +40,7 @@ use {lock::*, recovery::*, replace::*};
 /// What kind of output a command writes; decides how an existing one is recognised.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum OutputKind {
-    /// A maps folder (SPEC 4.2).
+    /// A maps folder (docs/formats.md#maps-folder).
     MapsFolder,
     /// An AxF file.
     Axf,

@@ -1,4 +1,4 @@
-//! The rules (SPEC 10): what may be written where, and what an existing
+//! The rules (docs/outputs.md): what may be written where, and what an existing
 //! output is, recognised by its content.
 
 #[allow(clippy::wildcard_imports)]
@@ -11,7 +11,7 @@ pub(super) fn refused(path: &Path, reason: impl Into<String>) -> FormatError {
     }
 }
 
-/// Files that make a folder a measurement folder (SPEC 2): the scanner layout's
+/// Files that make a folder a measurement folder (docs/formats.md#scanner-layout): the scanner layout's
 /// files, a directional-light capture's lists, the vendor's AxF beside them.
 #[must_use]
 pub fn measurement_file_in(dir: &Path) -> Option<String> {
@@ -110,6 +110,23 @@ pub(super) fn our_maps_folder(dir: &Path) -> Option<String> {
         size("width"),
         size("height")
     ))
+}
+
+/// Whether `dir` is a ground-truth maps folder (a simulator's truth, or any fit
+/// whose producer says it is ground truth): the user's data, never replaced.
+#[must_use]
+pub fn is_ground_truth(dir: &Path) -> bool {
+    let fit = dir.join("fit.json");
+    if fs::symlink_metadata(&fit).map_or(true, |m| !m.is_file()) {
+        return false;
+    }
+    let Ok(text) = String::from_utf8(head(&fit, 1 << 20)) else {
+        return false;
+    };
+    serde_json::from_str::<serde_json::Value>(&text).is_ok_and(|v| {
+        v.pointer("/producer/method").and_then(|m| m.as_str())
+            == Some(crate::io::markers::GROUND_TRUTH)
+    })
 }
 
 pub(super) fn our_report(path: &Path) -> Option<String> {
@@ -350,6 +367,12 @@ pub fn check(
             ));
         }
         Ok(meta) if kind.is_folder() && meta.is_dir() && is_empty_dir(&target) => None,
+        Ok(meta) if meta.is_dir() && is_ground_truth(&target) => {
+            return Err(refused(
+                path,
+                "it holds a ground truth (the simulator's or one you gave), which is your data: it is never replaced, with or without --force; choose a new name",
+            ));
+        }
         Ok(_) => match ours(&target, kind) {
             Some(what) if opts.force || kind == OutputKind::SimulatedSet => Some(what),
             Some(what) => {
@@ -382,7 +405,7 @@ pub fn check(
         }
     }
     if let Some(found) = measurement_file_in(&existing) {
-        // SPEC 4.2 puts fits in the material's own `fits/` folder.
+        // docs/formats.md#maps-folder puts fits in the material's own `fits/` folder.
         let into_fits = first_new
             .as_ref()
             .and_then(|f| f.file_name())

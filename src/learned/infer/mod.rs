@@ -541,6 +541,9 @@ pub fn fit_learned_showing(
     } else {
         0.0
     };
+    // A NaN anywhere (a damaged model, a degenerate solve) is an invalid
+    // pixel, never a panic or a map that cannot be written.
+    let empty_pixels = empty_pixels + maps.invalidate_non_finite();
     // Over the pixels that have observations: a capture's masked background
     // (none at all) says nothing about what the model sees where it fits.
     let observed = counts.iter().filter(|&&n| n > 0).count();

@@ -73,7 +73,7 @@ impl Refinement {
 /// (normal, F0, lobe), both on an importance-weighted subset of the
 /// observations (see [`Refinement`]), and last the RGB diffuse and specular
 /// albedos solved over every observation for that geometry (the reference
-/// fit's colour stage: one linear least-squares solve in the box of SPEC 3.1;
+/// fit's colour stage: one linear least-squares solve in the box of docs/model.md#parameter-maps;
 /// the albedos enter the model linearly, so for a given geometry they have one
 /// best value, which the network's heads only approximate). What the steps
 /// bring is measured in [`Refinement::default`]'s documentation.

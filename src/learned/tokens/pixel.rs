@@ -142,7 +142,7 @@ pub const NO_LOBE: [f32; LOBE_FEATURES] = [
 /// albedo `albedo` and the normal `n`.
 ///
 /// Returns `[ln(a_s F0), ln sx, ln sy, cos 2 alpha, sin 2 alpha, p0, q0, found]`
-/// with sx <= sy, inside SPEC 3.1's ranges; [`NO_LOBE`] where fewer than eight
+/// with sx <= sy, inside docs/model.md#parameter-maps's ranges; [`NO_LOBE`] where fewer than eight
 /// tokens carry a residual or the quadratic is not a lobe.
 #[must_use]
 pub fn lobe_estimate(

@@ -174,6 +174,17 @@ pub fn train(
         let losses = forward_losses(&net, &t);
         let lp = losses.parameter.clone().into_scalar::<f32>();
         let lr_ = losses.render.clone().into_scalar::<f32>();
+        // A diverged run never becomes a model: its weights would be NaN.
+        if !(lp.is_finite() && lr_.is_finite()) {
+            return Err(FormatError::invalid(
+                set,
+                format!(
+                    "training diverged at step {}: parameter loss {lp}, rendering loss {lr_} (lower --lr or --render-weight); no model written, the last checkpoint in {} is kept",
+                    state.step + 1,
+                    ckpt.display()
+                ),
+            ));
+        }
         let loss = losses.parameter + losses.render * settings.render_weight;
         let grads = GradientsParams::from_grads(loss.backward(), &net);
         net = optim.step(learning_rate(settings, step), net, grads);

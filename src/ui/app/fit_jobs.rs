@@ -24,10 +24,15 @@ pub struct FitJobs {
     pub(super) partial_shown: std::time::Instant,
     /// Error of the last fit.
     pub fit_error: Option<String>,
+    /// What became of the last reference fit when it did not land: cancelled,
+    /// with the earlier fit (if any) back on screen.
+    pub fit_notice: Option<String>,
     /// The running learned fit: material index and job.
     pub(super) learned_job: Option<(usize, Job<PathBuf>)>,
     /// Error of the last learned fit.
     pub learned_error: Option<String>,
+    /// The last learned fit's cancel notice (as `fit_notice`).
+    pub learned_notice: Option<String>,
     /// The running learned fit's network maps with their GPU pack (sent once,
     /// before its refinement), and the maps taken from it with the material
     /// generation they belong to, shown as "OURS (network; refining)" until
@@ -51,8 +56,10 @@ impl Default for FitJobs {
             partial: None,
             partial_shown: std::time::Instant::now(),
             fit_error: None,
+            fit_notice: None,
             learned_job: None,
             learned_error: None,
+            learned_notice: None,
             learned_network_rx: None,
             learned_partial: None,
             watch: None,
@@ -61,116 +68,6 @@ impl Default for FitJobs {
 }
 
 impl InspectorApp {
-    /// Opens the built-in demo set, creating it in the background on first run.
-    pub fn open_demo(&mut self, ctx: &egui::Context) {
-        if self.demo_job.is_some() {
-            return;
-        }
-        let dir = self.demo_dir.clone();
-        if demo::demo_ready(&dir) {
-            self.open(ctx, vec![dir]);
-        } else {
-            let spec = self.demo_spec.clone();
-            self.demo_job = Some(Job::spawn(
-                ctx,
-                "demo-builder",
-                "Creating the demo set (first run)",
-                0,
-                move |h| {
-                    // On its own low-priority pool: rayon's global pool stays
-                    // free for the UI thread's work (e.g. stepping images).
-                    let pool = crate::ui::jobs::background_pool("demo-builder")?;
-                    pool.install(|| {
-                        demo::ensure_demo(&dir, &spec, &mut |f, what| h.progress(f, what))
-                    })
-                    .map_err(|e| e.to_string())
-                },
-            ));
-        }
-    }
-
-    /// Lists the demo materials that have landed so far: opens the demo set at
-    /// the first, appends the next ones to the list as they come (the shown
-    /// material stays selected).
-    pub(super) fn list_landed_demo_materials(&mut self, ctx: &egui::Context) {
-        let dir = self.demo_dir.clone();
-        let landed = list_materials(&dir).unwrap_or_default();
-        if landed.is_empty() {
-            return;
-        }
-        let showing_demo = self.sources.len() == 1 && self.sources[0] == dir;
-        if !showing_demo || self.materials.is_empty() {
-            if self.sources.is_empty() || showing_demo {
-                self.open(ctx, vec![dir]);
-            }
-            return;
-        }
-        if landed.len() > self.materials.len() {
-            let new: Vec<MaterialEntry> = landed
-                .iter()
-                .filter(|d| !self.materials.iter().any(|m| &m.dir == *d))
-                .map(|d| entries::entry(d))
-                .collect();
-            self.materials.extend(new);
-            self.generation_of_list += 1;
-        }
-    }
-
-    /// Fits the reference of every demo material that has none, in the
-    /// background on every core at low priority, one material after another, each saved
-    /// as `fits/reference` as it finishes (so the next start has them).
-    pub(super) fn start_demo_fits(&mut self, ctx: &egui::Context) {
-        if self.fit_jobs.demo_fits_job.is_some() {
-            return;
-        }
-        let todo: Vec<(String, PathBuf)> = self
-            .materials
-            .iter()
-            .filter(|m| !m.fits.iter().any(|f| f == "reference"))
-            .map(|m| (m.id.clone(), m.dir.clone()))
-            .collect();
-        if todo.is_empty() {
-            return;
-        }
-        let n = todo.len();
-        self.fit_jobs.demo_fits_job = Some(Job::spawn(
-            ctx,
-            "demo-reference-fits",
-            format!("Reference fits of the demo set ({n} to do)"),
-            0,
-            move |h| {
-                use crate::fit::observations::ScannerSource;
-                use crate::fit::reference::ReferenceSettings;
-                let pool = crate::ui::jobs::background_pool("demo-fit")?;
-                let settings = ReferenceSettings::default();
-                for (k, (id, dir)) in todo.iter().enumerate() {
-                    let m = Material::load(dir, LoadOptions::default(), &mut |_| !h.cancelled())
-                        .map_err(|e| e.to_string())?;
-                    let src = ScannerSource::new(&m);
-                    let out = prepare_own_fit(&m.files.fit_dir("reference"))?;
-                    pool.install(|| {
-                        crate::fit::run::fit_and_write(
-                            dir,
-                            &src,
-                            None,
-                            &settings,
-                            out,
-                            &|p| {
-                                h.progress(
-                                    (k as f32 + p.done as f32 / p.total.max(1) as f32) / n as f32,
-                                    format!("{id} ({} of {n})", k + 1),
-                                )
-                            },
-                            &|_| {},
-                        )
-                    })
-                    .map_err(job_error)?;
-                }
-                Ok(())
-            },
-        ));
-    }
-
     /// Lists every material's fits again ([`Self::take_fit_versions`]).
     pub(super) fn refresh_fit_lists(&mut self, ctx: &egui::Context) {
         let changes: Vec<_> = self
@@ -222,6 +119,7 @@ impl InspectorApp {
             return;
         }
         self.fit_jobs.fit_error = None;
+        self.fit_jobs.fit_notice = None;
         let material = loaded.material.clone();
         let out = material.files.fit_dir("reference");
         let id = self.materials[index].id.clone();
@@ -238,6 +136,9 @@ impl InspectorApp {
         );
         partial.height_map_mm = material.xyz_mm.iter().map(|p| p.z).collect();
         self.fit_jobs.partial = Some((self.generation, Arc::new(partial)));
+        // The renderer takes the partial maps now (not at the first tile), so
+        // the panel titled "REF (fitting)" never shows the earlier fit.
+        self.fits_version += 1;
         let repaint = ctx.clone();
         let job = Job::spawn(
             ctx,
@@ -248,6 +149,9 @@ impl InspectorApp {
                 use crate::fit::observations::ScannerSource;
                 use crate::fit::reference::ReferenceSettings;
                 let settings = ReferenceSettings::default();
+                // A refit keeps the hold-out of the fit it replaces (on the
+                // fit's own copy of the measurements).
+                let (material, held) = held_out_like(material, &out)?;
                 let source = ScannerSource::new(&material);
                 let prepared = prepare_own_fit(&out)?;
                 let pool = crate::ui::jobs::background_pool("reference-fit")?;
@@ -257,6 +161,7 @@ impl InspectorApp {
                         &source,
                         None,
                         &settings,
+                        held.as_ref(),
                         prepared,
                         &|p| {
                             h.progress(
@@ -289,6 +194,7 @@ impl InspectorApp {
             return;
         }
         self.fit_jobs.learned_error = None;
+        self.fit_jobs.learned_notice = None;
         let material = loaded.material.clone();
         let out = material.files.fit_dir(if network_only {
             crate::learned::NETWORK_FIT
@@ -312,12 +218,14 @@ impl InspectorApp {
             format!("{what} of {id}"),
             self.generation,
             move |h| {
+                let (material, held) = held_out_like(material, &out)?;
                 let pool = crate::ui::jobs::background_pool("learned-fit")?;
                 pool.install(|| {
                     crate::learned::write_learned_fit(
                         &material,
                         &out,
                         network_only,
+                        held.as_ref(),
                         &|d, n| h.progress(d as f32 / n.max(1) as f32, format!("{d} / {n}")),
                         &|maps| {
                             // Packed for the GPU here, not on the UI thread.
@@ -419,6 +327,29 @@ impl InspectorApp {
         }
     }
 
+    /// The notice of a cancelled fit of material `index`: whether the earlier
+    /// `fit` (the one on disk, untouched) is back on screen or there is none.
+    fn cancel_notice(
+        &self,
+        index: usize,
+        result: &Result<PathBuf, String>,
+        fit: &str,
+        what: &str,
+    ) -> Option<String> {
+        if !matches!(result, Err(e) if e == "cancelled") {
+            return None;
+        }
+        let had = self
+            .materials
+            .get(index)
+            .is_some_and(|m| m.fits.iter().any(|f| f == fit));
+        Some(if had {
+            format!("{what} cancelled; earlier fit kept")
+        } else {
+            format!("{what} cancelled; nothing was written")
+        })
+    }
+
     pub(super) fn poll_jobs(&mut self, ctx: &egui::Context) {
         self.drain_tiles();
         self.take_learned_network_maps();
@@ -450,6 +381,7 @@ impl InspectorApp {
             if r.is_err() && self.fit_jobs.learned_partial.take().is_some() {
                 self.fits_version += 1;
             }
+            self.fit_jobs.learned_notice = self.cancel_notice(index, &r, "learned", "Learned fit");
             self.fit_jobs.learned_error = self.fit_finished(ctx, index, r);
             self.note_failure(index, "learned", self.fit_jobs.learned_error.clone());
         }
@@ -459,7 +391,13 @@ impl InspectorApp {
             let index = *index;
             self.fit_jobs.fit_job = None;
             self.fit_jobs.fit_tiles = None;
-            self.fit_jobs.partial = None;
+            // The partial maps leave the REF slot: the renderer, the errors
+            // and the maps take the fit list again (the earlier fit, or none),
+            // so a half fit never stays on screen under the plain title.
+            if self.fit_jobs.partial.take().is_some() {
+                self.fits_version += 1;
+            }
+            self.fit_jobs.fit_notice = self.cancel_notice(index, &r, "reference", "Reference fit");
             self.fit_jobs.fit_error = self.fit_finished(ctx, index, r);
             self.note_failure(index, "reference", self.fit_jobs.fit_error.clone());
         }
@@ -519,6 +457,7 @@ impl InspectorApp {
                     rows: Vec::new(),
                     observations: 0,
                     note: format!("Not computed ({e}); reopen the material to try again."),
+                    hold_out: String::new(),
                 }));
             }
         }
@@ -547,6 +486,24 @@ impl InspectorApp {
             }
         }
     }
+}
+
+/// The material a refit of `out` sees: the hold-out rule recorded by the fit
+/// it replaces applied to a copy of the measurements (which costs a copy of
+/// them for as long as the fit runs), or the shared material as it is.
+fn held_out_like(
+    material: Arc<Material>,
+    out: &Path,
+) -> Result<(Arc<Material>, Option<crate::fit::holdout::HeldOut>), String> {
+    let Some(rule) = crate::fit::holdout::recorded(out)
+        .and_then(|h| h.rule.parse::<crate::fit::holdout::HoldOutRule>().ok())
+    else {
+        return Ok((material, None));
+    };
+    let mut own = Arc::unwrap_or_clone(material);
+    let held = crate::fit::holdout::HeldOut::apply_to_material(&mut own, &rule)
+        .map_err(|e| e.to_string())?;
+    Ok((Arc::new(own), Some(held)))
 }
 
 /// A window job's error as it shows it ("cancelled" is not shown).

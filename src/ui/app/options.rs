@@ -16,7 +16,7 @@ pub enum Mode {
 pub enum Tab {
     /// MEAS | REF | OURS (| GT) re-rendered.
     Compare,
-    /// Error heat maps and this material's SPEC 5 numbers.
+    /// Error heat maps and this material's docs/metrics.md#mad-and-rmse numbers.
     Errors,
     /// Each parameter map of the fits and their difference.
     Maps,
@@ -86,7 +86,7 @@ pub struct Wipe {
     pub position: f32,
 }
 
-/// This material's SPEC 5 numbers (MAD and RMSE, normalised).
+/// This material's docs/metrics.md#mad-and-rmse numbers (MAD and RMSE, normalised).
 #[derive(Clone, Debug, PartialEq)]
 pub struct MaterialNumbers {
     /// The fit in the reference role.
@@ -97,4 +97,7 @@ pub struct MaterialNumbers {
     pub observations: u64,
     /// Why there are no rows, if there are none.
     pub note: String,
+    /// What the fits held out (empty where nothing): the rows then include
+    /// each pair over the fitted and over the held-out observations.
+    pub hold_out: String,
 }

@@ -27,7 +27,7 @@ type TableActions = (
 
 /// What the set view has for one material.
 pub struct SetResult {
-    /// Its SPEC 5 numbers.
+    /// Its docs/metrics.md#mad-and-rmse numbers.
     pub report: MaterialReport,
     /// Its ranking (needs both a reference and a learned fit).
     pub ranking: Option<Ranking>,

@@ -45,6 +45,7 @@ pub(super) fn evaluate(
             rmse: std::collections::BTreeMap::default(),
             params: std::collections::BTreeMap::default(),
             problems: Vec::new(),
+            held_out: None,
         }
     };
     let m =

@@ -5,7 +5,7 @@
 use super::*;
 
 impl InspectorApp {
-    /// This material's SPEC 5 numbers (computed in the background).
+    /// This material's docs/metrics.md#mad-and-rmse numbers (computed in the background).
     pub(in crate::ui::app) fn numbers_ui(
         &mut self,
         ui: &mut egui::Ui,
@@ -20,10 +20,16 @@ impl InspectorApp {
             }
             Some(n) => {
                 ui.label(format!(
-                    "SPEC 5 over {} valid observations, normalised by the largest diffuse albedo of {}:",
+                    "MAD and RMSE over {} valid observations, normalised by the largest diffuse albedo of {}:",
                     n.observations,
                     fit_title(&n.reference)
                 ));
+                if !n.hold_out.is_empty() {
+                    ui.label(format!(
+                        "{}: each pair also over the observations fitted and those held out (a fit that predicts has held-out errors near its fitted ones).",
+                        n.hold_out
+                    ));
+                }
                 egui::Grid::new("numbers").striped(true).show(ui, |ui| {
                     ui.strong("pair");
                     ui.strong("MAD");
@@ -68,7 +74,8 @@ impl InspectorApp {
                 reference: "reference".into(),
                 rows: Vec::new(),
                 observations: 0,
-                note: "No numbers: SPEC 5 normalises by the reference fit, and this material has neither a reference nor a ground-truth fit.".into(),
+                note: "No numbers: MAD and RMSE are normalised by the reference fit, and this material has neither a reference nor a ground-truth fit.".into(),
+                hold_out: String::new(),
             });
             return;
         };
@@ -80,31 +87,71 @@ impl InspectorApp {
             self.generation,
             move |h| {
                 let learned_maps = learned.as_ref().map(|(_, m)| m.as_ref());
-                let cmp = crate::metrics::compare_stacks(
+                // What each fit never saw, from its fit.json (read here, on
+                // the worker).
+                let dir = &material.files.dir;
+                let held = |name: &str| {
+                    crate::fit::holdout::recorded(&crate::io::fits::fit_path(dir, name))
+                };
+                let ref_held = held(&reference_name);
+                let learned_held = learned.as_ref().and_then(|(name, _)| held(name));
+                let masks = [&ref_held, &learned_held]
+                    .map(|h| h.as_ref().map(|h| h.observation_mask(&material)));
+                let split = crate::metrics::compare_stacks_split(
                     &material,
                     Some(&reference),
                     learned_maps,
+                    [masks[0].as_deref(), masks[1].as_deref()],
                     &|f| h.progress(f, "comparing"),
                 )
                 .ok_or_else(|| "cancelled".to_string())?;
                 let n = f64::from(reference.max_diffuse()).max(1e-6);
                 let r = fit_title(&reference_name);
-                let rows = crate::eval::pair_numbers(&cmp, n)
+                let label = |pair: &str| match pair {
+                    "learned_reference" => format!("OURS vs {r}"),
+                    "measured_reference" => format!("MEAS vs {r}"),
+                    _ => "MEAS vs OURS".to_string(),
+                };
+                let mut rows: Vec<(String, f64, f64)> = crate::eval::pair_numbers(&split.all, n)
                     .into_iter()
-                    .map(|(pair, mad, rmse)| {
-                        let label = match pair {
-                            "learned_reference" => format!("OURS vs {r}"),
-                            "measured_reference" => format!("MEAS vs {r}"),
-                            _ => "MEAS vs OURS".to_string(),
-                        };
-                        (label, mad, rmse)
-                    })
+                    .map(|(pair, mad, rmse)| (label(pair), mad, rmse))
                     .collect();
+                let mut hold_out = String::new();
+                if ref_held.is_some() || learned_held.is_some() {
+                    let parts: Vec<String> = [(r.as_str(), &ref_held), ("OURS", &learned_held)]
+                        .into_iter()
+                        .filter_map(|(who, h)| {
+                            h.as_ref().map(|h| {
+                                format!(
+                                    "{who} never saw {} of {} images ({})",
+                                    h.images.len(),
+                                    h.of,
+                                    h.rule
+                                )
+                            })
+                        })
+                        .collect();
+                    hold_out = parts.join("; ");
+                    for (bucket, cmp) in [("fitted", &split.fitted), ("held out", &split.held_out)]
+                    {
+                        for (pair, mad, rmse) in crate::eval::pair_numbers(cmp, n) {
+                            let sums = match pair {
+                                "learned_reference" => cmp.learned_reference,
+                                "measured_reference" => cmp.measured_reference,
+                                _ => cmp.measured_learned,
+                            };
+                            if sums.is_some_and(|s| s.count > 0) {
+                                rows.push((format!("{}, {bucket}", label(pair)), mad, rmse));
+                            }
+                        }
+                    }
+                }
                 Ok(MaterialNumbers {
                     reference: reference_name,
                     rows,
-                    observations: cmp.observations,
+                    observations: split.all.observations,
                     note: String::new(),
+                    hold_out,
                 })
             },
         ));

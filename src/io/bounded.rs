@@ -1,0 +1,109 @@
+//! The one reader of side files (text lists, JSON records, small binary files):
+//! it refuses what is not a regular file (a FIFO would block, a device such as
+//! `/dev/zero` never ends) and anything longer than a documented limit, before
+//! reading more than the limit. Links are followed (a side file may be a link
+//! to the user's own file), but the file they reach is what is checked.
+
+use super::error::{FormatError, Result};
+use std::io::Read;
+use std::path::Path;
+
+/// The most bytes a text side file of a capture or material may hold
+/// (`filenames.txt`, `light_directions.txt`, `light_intensities.txt`,
+/// `matXXXX.txt`): 16 MiB, about 300,000 lines of three numbers.
+pub const TEXT_LIMIT: u64 = 16 << 20;
+
+/// The most bytes a JSON record of ours may hold (`simulate.json`, a report
+/// part, `triage.json`): 64 MiB.
+pub const JSON_LIMIT: u64 = 64 << 20;
+
+/// The most bytes a calibration `.mat` or a normal map may hold: 1 GiB.
+pub const BINARY_LIMIT: u64 = 1 << 30;
+
+/// Reads at most `limit` bytes of the regular file at `path`; longer files and
+/// anything that is not a regular file are typed errors naming the file.
+pub fn read_bytes(path: &Path, limit: u64) -> Result<Vec<u8>> {
+    let meta = std::fs::metadata(path).map_err(|e| FormatError::io(path, "cannot read", e))?;
+    if !meta.is_file() {
+        return Err(FormatError::invalid(
+            path,
+            "not a regular file (a FIFO, device or folder); refused",
+        ));
+    }
+    if meta.len() > limit {
+        return Err(FormatError::Implausible {
+            path: path.into(),
+            what: format!(
+                "{} bytes, more than the {limit} bytes a file of this kind may hold",
+                meta.len()
+            ),
+        });
+    }
+    let file = std::fs::File::open(path).map_err(|e| FormatError::io(path, "cannot open", e))?;
+    let mut buf = Vec::with_capacity(meta.len() as usize);
+    // The length may change while reading (a file still being written): never
+    // past the limit.
+    file.take(limit + 1)
+        .read_to_end(&mut buf)
+        .map_err(|e| FormatError::io(path, "cannot read", e))?;
+    if buf.len() as u64 > limit {
+        return Err(FormatError::Implausible {
+            path: path.into(),
+            what: format!("grew past the {limit} bytes a file of this kind may hold while read"),
+        });
+    }
+    Ok(buf)
+}
+
+/// [`read_bytes`] as UTF-8 text.
+pub fn read_text(path: &Path, limit: u64) -> Result<String> {
+    String::from_utf8(read_bytes(path, limit)?)
+        .map_err(|_| FormatError::invalid(path, "not UTF-8 text"))
+}
+
+/// Refuses a path that exists but is not a regular file (before an image
+/// decoder opens it and blocks on a FIFO).
+pub fn check_regular(path: &Path) -> Result<()> {
+    let meta = std::fs::metadata(path).map_err(|e| FormatError::io(path, "cannot open", e))?;
+    if meta.is_file() {
+        Ok(())
+    } else {
+        Err(FormatError::invalid(
+            path,
+            "not a regular file (a FIFO, device or folder); refused",
+        ))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn devices_fifos_folders_and_long_files_are_refused() {
+        let e = read_bytes(Path::new("/dev/zero"), 1024)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("/dev/zero") && e.contains("not a regular file"),
+            "{e}"
+        );
+        let e = read_bytes(Path::new("/"), 1024).unwrap_err().to_string();
+        assert!(e.contains("not a regular file"), "{e}");
+        let dir = std::env::temp_dir().join(format!("bounded-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let long = dir.join("long.txt");
+        std::fs::write(&long, vec![b'x'; 2000]).unwrap();
+        let e = read_text(&long, 1000).unwrap_err().to_string();
+        assert!(e.contains("2000 bytes") && e.contains("1000"), "{e}");
+        assert_eq!(read_text(&long, 2000).unwrap().len(), 2000);
+        let fifo = dir.join("fifo");
+        let made = std::process::Command::new("mkfifo").arg(&fifo).status();
+        if made.is_ok_and(|s| s.success()) {
+            let e = read_bytes(&fifo, 1000).unwrap_err().to_string();
+            assert!(e.contains("not a regular file"), "{e}");
+            assert!(check_regular(&fifo).is_err());
+        }
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}

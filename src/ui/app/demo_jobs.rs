@@ -1,0 +1,127 @@
+//! The demo set's jobs in the window: creating it on first start (its
+//! materials listed as they land) and the reference fits of its materials, one
+//! after another, with the demo's hold-out rule.
+
+use super::fit_jobs::{job_error, prepare_own_fit};
+#[allow(clippy::wildcard_imports)]
+use super::*;
+
+impl InspectorApp {
+    /// Opens the built-in demo set, creating it in the background on first run.
+    pub fn open_demo(&mut self, ctx: &egui::Context) {
+        if self.demo_job.is_some() {
+            return;
+        }
+        let dir = self.demo_dir.clone();
+        if demo::demo_ready(&dir) {
+            self.open(ctx, vec![dir]);
+        } else {
+            let spec = self.demo_spec.clone();
+            self.demo_job = Some(Job::spawn(
+                ctx,
+                "demo-builder",
+                "Creating the demo set (first run)",
+                0,
+                move |h| {
+                    // On its own low-priority pool: rayon's global pool stays
+                    // free for the UI thread's work (e.g. stepping images).
+                    let pool = crate::ui::jobs::background_pool("demo-builder")?;
+                    pool.install(|| {
+                        demo::ensure_demo(&dir, &spec, &mut |f, what| h.progress(f, what))
+                    })
+                    .map_err(|e| e.to_string())
+                },
+            ));
+        }
+    }
+
+    /// Lists the demo materials that have landed so far: opens the demo set at
+    /// the first, appends the next ones to the list as they come (the shown
+    /// material stays selected).
+    pub(super) fn list_landed_demo_materials(&mut self, ctx: &egui::Context) {
+        let dir = self.demo_dir.clone();
+        let landed = list_materials(&dir).unwrap_or_default();
+        if landed.is_empty() {
+            return;
+        }
+        let showing_demo = self.sources.len() == 1 && self.sources[0] == dir;
+        if !showing_demo || self.materials.is_empty() {
+            if self.sources.is_empty() || showing_demo {
+                self.open(ctx, vec![dir]);
+            }
+            return;
+        }
+        if landed.len() > self.materials.len() {
+            let new: Vec<MaterialEntry> = landed
+                .iter()
+                .filter(|d| !self.materials.iter().any(|m| &m.dir == *d))
+                .map(|d| entries::entry(d))
+                .collect();
+            self.materials.extend(new);
+            self.generation_of_list += 1;
+        }
+    }
+
+    /// Fits the reference of every demo material that has none, in the
+    /// background on every core at low priority, one material after another, each saved
+    /// as `fits/reference` as it finishes (so the next start has them).
+    pub(super) fn start_demo_fits(&mut self, ctx: &egui::Context) {
+        if self.fit_jobs.demo_fits_job.is_some() {
+            return;
+        }
+        let todo: Vec<(String, PathBuf)> = self
+            .materials
+            .iter()
+            .filter(|m| !m.fits.iter().any(|f| f == "reference"))
+            .map(|m| (m.id.clone(), m.dir.clone()))
+            .collect();
+        if todo.is_empty() {
+            return;
+        }
+        let n = todo.len();
+        self.fit_jobs.demo_fits_job = Some(Job::spawn(
+            ctx,
+            "demo-reference-fits",
+            format!("Reference fits of the demo set ({n} to do)"),
+            0,
+            move |h| {
+                use crate::fit::observations::ScannerSource;
+                use crate::fit::reference::ReferenceSettings;
+                let pool = crate::ui::jobs::background_pool("demo-fit")?;
+                let settings = ReferenceSettings::default();
+                for (k, (id, dir)) in todo.iter().enumerate() {
+                    let mut m =
+                        Material::load(dir, LoadOptions::default(), &mut |_| !h.cancelled())
+                            .map_err(|e| e.to_string())?;
+                    // The demo's fits never see the same held-out images.
+                    let held = crate::fit::holdout::HeldOut::apply_to_material(
+                        &mut m,
+                        &crate::demo::demo_hold_out(),
+                    )
+                    .map_err(|e| e.to_string())?;
+                    let src = ScannerSource::new(&m);
+                    let out = prepare_own_fit(&m.files.fit_dir("reference"))?;
+                    pool.install(|| {
+                        crate::fit::run::fit_and_write(
+                            dir,
+                            &src,
+                            None,
+                            &settings,
+                            Some(&held),
+                            out,
+                            &|p| {
+                                h.progress(
+                                    (k as f32 + p.done as f32 / p.total.max(1) as f32) / n as f32,
+                                    format!("{id} ({} of {n})", k + 1),
+                                )
+                            },
+                            &|_| {},
+                        )
+                    })
+                    .map_err(job_error)?;
+                }
+                Ok(())
+            },
+        ));
+    }
+}
