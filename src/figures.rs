@@ -77,16 +77,44 @@ pub fn pair_label(label: &str, reference_label: &str) -> String {
     label.replace("REF", reference_label)
 }
 
-/// The label of a tick on Figure 2's log10 axis: `10^-2` at whole exponents,
-/// nothing between them (plain ASCII: every font has it, and SVG text stays
-/// searchable).
+/// The label of a tick on Figure 2's log10 axis, as the number it stands for:
+/// `0.01` at a whole exponent, `0.02` and `0.05` at the 2 and 5 of a decade
+/// (so a range under one decade still gets labelled ticks), nothing between
+/// them; `1e-6` where a decimal would be long. Plain ASCII (every font has
+/// it, and SVG text stays searchable), no carets.
 #[must_use]
 pub fn log_tick_label(exponent: f64) -> String {
-    let k = exponent.round();
-    if (exponent - k).abs() > 1e-6 || !k.is_finite() {
+    if !exponent.is_finite() {
         return String::new();
     }
-    format!("10^{}", k as i64)
+    let k = exponent.floor();
+    let frac = exponent - k;
+    let Some(mantissa) = [
+        (0.0, 1.0),
+        (2f64.log10(), 2.0),
+        (5f64.log10(), 5.0),
+        (1.0, 10.0),
+    ]
+    .iter()
+    .find(|(l, _)| (frac - l).abs() < 0.012)
+    .map(|&(_, m)| m) else {
+        return String::new();
+    };
+    let (mantissa, k) = if mantissa == 10.0 {
+        (1.0, k + 1.0)
+    } else {
+        (mantissa, k)
+    };
+    let k = k as i64;
+    if (-4..=4).contains(&k) {
+        if k >= 0 {
+            format!("{}", mantissa as i64 * 10i64.pow(k as u32))
+        } else {
+            format!("{:.*}", (-k) as usize, mantissa * 10f64.powi(k as i32))
+        }
+    } else {
+        format!("{}e{k}", mantissa as i64)
+    }
 }
 
 /// Figure 2, as the window shows it and the file holds it: the three curves of
@@ -149,7 +177,9 @@ pub fn figure2_plot(
     let hover_r = r;
     egui_plot::Plot::new(id_salt)
         .height(style.height)
-        .x_axis_label(format!("material (sorted by OURS vs {r} {what})"))
+        // Both panels keep the MAD order (a material has the same column in
+        // both), and say so.
+        .x_axis_label(format!("material (sorted by OURS vs {r} MAD)"))
         .y_axis_label(if linear {
             format!("normalised {what}")
         } else {
@@ -494,11 +524,15 @@ mod tests {
     use super::*;
 
     #[test]
-    fn log_ticks_are_powers_of_ten() {
-        assert_eq!(log_tick_label(-2.0), "10^-2");
-        assert_eq!(log_tick_label(0.0), "10^0");
-        assert_eq!(log_tick_label(1.0), "10^1");
-        assert_eq!(log_tick_label(-12.0), "10^-12");
+    fn log_ticks_are_numbers_at_decades_and_their_2_and_5() {
+        assert_eq!(log_tick_label(-2.0), "0.01");
+        assert_eq!(log_tick_label(0.0), "1");
+        assert_eq!(log_tick_label(1.0), "10");
+        assert_eq!(log_tick_label(-12.0), "1e-12");
+        assert_eq!(log_tick_label(0.02f64.log10()), "0.02");
+        assert_eq!(log_tick_label(-1.3), "0.05");
+        assert_eq!(log_tick_label(-1.7), "0.02");
+        assert_eq!(log_tick_label(-0.999_999), "0.1");
         assert_eq!(log_tick_label(-2.5), "");
         assert_eq!(log_tick_label(f64::NAN), "");
         assert_eq!(pair_label("OURS vs REF", "PANT"), "OURS vs PANT");

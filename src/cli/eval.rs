@@ -62,20 +62,6 @@ pub(crate) fn run(a: EvalArgs) -> Result<()> {
         force,
     } = a;
     let roles = svbrdf_inspector::eval::FitRoles { reference, learned };
-    // The report is the JSON; its CSV and figures are named after it. Any
-    // other name would make the group collide with itself.
-    if normals.is_none()
-        && let Some(o) = &out
-        && !o
-            .extension()
-            .is_some_and(|e| e.eq_ignore_ascii_case("json"))
-    {
-        bail!(
-            "--out {}: name the report's JSON (e.g. {}); its .csv and figures are written beside it",
-            o.display(),
-            o.with_extension("json").display()
-        );
-    }
     match (set, normals, capture, fit, out, shard) {
         (_, Some(truth), Some(capture), Some(fit), out, _) => {
             normals_command(&truth, &capture, &fit, out, force)
@@ -97,6 +83,7 @@ pub(crate) fn run(a: EvalArgs) -> Result<()> {
                 },
             )?;
             print_notes(&prepared.notes);
+            report_name(&out)?;
             for d in svbrdf_inspector::io::ubofab::list_materials(&set)? {
                 print_notes(&svbrdf_inspector::io::output::recover_fits(&d));
             }
@@ -105,10 +92,41 @@ pub(crate) fn run(a: EvalArgs) -> Result<()> {
             let report = svbrdf_inspector::eval::evaluate_set(&set, &roles, &|d, t, f| {
                 bar.lock().map_or(true, |mut b| b(d, t, f))
             })?;
+            // Nothing to compare: say so instead of writing an empty report.
+            if report
+                .materials
+                .iter()
+                .all(|m| m.normaliser.is_none() && m.problems.is_empty())
+            {
+                bail!(
+                    "{}: none of its {} materials has a fit in the reference role (fits/{}); nothing written. Fit them first (batch fit --set {}), or name another fit with --reference (e.g. --reference ground-truth)",
+                    set.display(),
+                    report.materials.len(),
+                    roles.reference,
+                    set.display()
+                );
+            }
             write_report(&report, &out, observation, prepared)
         }
         _ => bail!("eval needs --set and --out, or --normals with --capture and --fit"),
     }
+}
+
+/// The report is the JSON; its CSV and figures are named after it, so any
+/// other name would make the group collide with itself. Checked after the
+/// output rules (which refuse a measurement file there first), before the work.
+fn report_name(out: &Path) -> Result<()> {
+    if out
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("json"))
+    {
+        return Ok(());
+    }
+    bail!(
+        "--out {}: name the report's JSON (e.g. {}); its .csv and figures are written beside it",
+        out.display(),
+        out.with_extension("json").display()
+    )
 }
 
 /// Prints the report's table and writes it (JSON, CSV and both figures, all
@@ -119,6 +137,7 @@ fn write_report(
     observation: usize,
     prepared: svbrdf_inspector::io::output::Prepared,
 ) -> Result<()> {
+    report_name(out)?;
     println!(
         "{:<12} {:>12} {:>14} {:>14} {:>14}",
         "material", "observations", "MAD meas-ref", "MAD meas-lrn", "MAD lrn-ref"

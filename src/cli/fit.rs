@@ -108,10 +108,13 @@ pub(crate) fn run(a: FitArgs) -> Result<()> {
     } = a;
     // `fits/ground-truth` is where a set keeps its truth; eval, train and the
     // window read whatever is there as truth, so a fit may never take that name.
-    if out
-        .file_name()
-        .and_then(|n| n.to_str())
-        .is_some_and(|n| n == svbrdf_inspector::eval::GROUND_TRUTH)
+    // (An existing truth there is refused by the output rules, after they
+    // check the inputs.)
+    if std::fs::symlink_metadata(&out).is_err()
+        && out
+            .file_name()
+            .and_then(|n| n.to_str())
+            .is_some_and(|n| n == svbrdf_inspector::eval::GROUND_TRUTH)
     {
         bail!(
             "{}: `{}` is the name of a material's ground truth (the user's data, read as truth by eval, train and the window); a fit is never written there, with or without --force; choose another name, e.g. {}",

@@ -178,6 +178,29 @@ fn convert(
 ) -> Result<()> {
     use svbrdf_inspector::io::axf::{is_axf, write_axf};
     use svbrdf_inspector::io::output::{OutputKind, OutputOptions, prepare};
+    // A material folder is not a fit: say which fits it has.
+    if input.is_dir() && !input.join("fit.json").exists() {
+        let fits = svbrdf_inspector::io::fits::list_fits(input);
+        if fits.is_empty() {
+            bail!(
+                "{}: not a fit (no fit.json); convert reads a maps folder such as MATERIAL/fits/reference or an .axf file",
+                input.display()
+            );
+        }
+        let named: Vec<String> = fits
+            .iter()
+            .map(|f| {
+                svbrdf_inspector::io::fits::fit_path(input, f)
+                    .display()
+                    .to_string()
+            })
+            .collect();
+        bail!(
+            "{}: a material folder, not a fit; convert one of its fits: {}",
+            input.display(),
+            named.join(", ")
+        );
+    }
     let kind = if is_axf(output) {
         OutputKind::Axf
     } else {
@@ -189,6 +212,18 @@ fn convert(
     };
     let prepared = prepare(output, kind, &opts)?;
     print_notes(&prepared.notes);
+    // (After the output rules, which refuse a measurement file there first.)
+    // A maps folder has no extension; any other than .axf is a mistake (a
+    // folder named out.txt helps nobody).
+    if !is_axf(output)
+        && let Some(ext) = output.extension()
+    {
+        bail!(
+            "{}: name an AxF file (.axf) or a maps folder (no extension), not .{}",
+            output.display(),
+            ext.to_string_lossy()
+        );
+    }
     let maps = read_any_fit(input)?;
     if is_axf(output) {
         // The material folder a maps folder sits in: matXXXX/fits/NAME.

@@ -13,6 +13,7 @@ mod axf;
 mod bad_input;
 mod batch;
 mod calibration_scipy;
+mod cli_messages;
 mod data_safety;
 mod gpu_render;
 mod hold_out;

@@ -112,21 +112,14 @@ pub(super) fn our_maps_folder(dir: &Path) -> Option<String> {
     ))
 }
 
-/// Whether `dir` is a ground-truth maps folder (a simulator's truth, or any fit
-/// whose producer says it is ground truth): the user's data, never replaced.
+/// Whether `dir` is a material's ground truth: a folder named `ground-truth`
+/// (what `simulate` writes as `fits/ground-truth`, or a truth you put there),
+/// the user's data, never replaced.
 #[must_use]
 pub fn is_ground_truth(dir: &Path) -> bool {
-    let fit = dir.join("fit.json");
-    if fs::symlink_metadata(&fit).map_or(true, |m| !m.is_file()) {
-        return false;
-    }
-    let Ok(text) = String::from_utf8(head(&fit, 1 << 20)) else {
-        return false;
-    };
-    serde_json::from_str::<serde_json::Value>(&text).is_ok_and(|v| {
-        v.pointer("/producer/method").and_then(|m| m.as_str())
-            == Some(crate::io::markers::GROUND_TRUTH)
-    })
+    dir.file_name()
+        .is_some_and(|n| n == crate::io::markers::GROUND_TRUTH)
+        && fs::symlink_metadata(dir).is_ok_and(|m| m.is_dir())
 }
 
 pub(super) fn our_report(path: &Path) -> Option<String> {
@@ -370,7 +363,7 @@ pub fn check(
         Ok(meta) if meta.is_dir() && is_ground_truth(&target) => {
             return Err(refused(
                 path,
-                "it holds a ground truth (the simulator's or one you gave), which is your data: it is never replaced, with or without --force; choose a new name",
+                "it holds a ground truth (the simulator's, or one you put there), which is your data: it is never replaced, with or without --force; choose a new name",
             ));
         }
         Ok(_) => match ours(&target, kind) {

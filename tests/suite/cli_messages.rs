@@ -1,0 +1,83 @@
+//! Issue 28.10 and 31.8: what the command line says where nothing useful can
+//! be written, through the real binary: each case a clear message, a non-zero
+//! exit and nothing on disk; report groups named from the whole stem.
+
+use crate::common::{TempDir, run, simulate};
+use std::path::Path;
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+#[test]
+fn useless_outputs_are_refused_with_what_to_do() {
+    let t = TempDir::new("cli-messages");
+    let set = t.path().join("set");
+    let dirs = simulate(&set, 1, 8, 41, 0.01, false);
+    // No fit in the reference role: nothing to evaluate.
+    let report = t.path().join("r/REPORT.json");
+    let (code, text) = run(&["eval", "--set", s(&set), "--out", s(&report)]);
+    assert_ne!(code, 0, "{text}");
+    assert!(text.contains("--reference ground-truth"), "{text}");
+    assert!(!report.exists() && !report.with_extension("csv").exists());
+    // A report named .csv would collide with its own table.
+    let csv = t.path().join("t.csv");
+    let (code, text) = run(&[
+        "eval",
+        "--set",
+        s(&set),
+        "--reference",
+        "ground-truth",
+        "--out",
+        s(&csv),
+    ]);
+    assert_ne!(code, 0, "{text}");
+    assert!(text.contains("name the report's JSON"), "{text}");
+    assert!(!csv.exists());
+    // A material folder is not a fit: its fits are named.
+    let (code, text) = run(&["convert", s(&dirs[0]), s(&t.path().join("x.axf"))]);
+    assert_ne!(code, 0, "{text}");
+    assert!(text.contains("fits/ground-truth"), "{text}");
+    // A maps folder named like a text file.
+    let gt = dirs[0].join("fits/ground-truth");
+    let txt = t.path().join("out.txt");
+    let (code, text) = run(&["convert", s(&gt), s(&txt)]);
+    assert_ne!(code, 0, "{text}");
+    assert!(text.contains("not .txt"), "{text}");
+    assert!(!txt.exists());
+}
+
+#[test]
+fn a_report_group_is_named_from_its_whole_stem() {
+    let t = TempDir::new("cli-stem");
+    let set = t.path().join("set");
+    simulate(&set, 1, 8, 42, 0.01, false);
+    let eval = |out: &Path| {
+        let (code, text) = run(&[
+            "eval",
+            "--set",
+            s(&set),
+            "--reference",
+            "ground-truth",
+            "--out",
+            s(out),
+        ]);
+        assert_eq!(code, 0, "{text}");
+    };
+    eval(&t.path().join("a.report.json"));
+    eval(&t.path().join("a.report2.json"));
+    for stem in ["a.report", "a.report2"] {
+        for ext in [
+            "json",
+            "csv",
+            "figure2.png",
+            "figure2.svg",
+            "figure3.png",
+            "figure3.svg",
+        ] {
+            let f = t.path().join(format!("{stem}.{ext}"));
+            assert!(f.is_file(), "{}", f.display());
+        }
+    }
+    assert!(!t.path().join("a.figure2.png").exists());
+}
