@@ -116,10 +116,7 @@ fn fit(a: &FitArgs) -> Result<()> {
         })),
     };
     a.fit.check()?;
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(a.threads.unwrap_or(0))
-        .thread_name(|i| format!("batch-{i}"))
-        .build()?;
+    let pool = worker_pool(a.threads, "batch")?;
     let t = std::time::Instant::now();
     let bar = Progress::new(format!("shard {} {} fits", a.shard, method.name()));
     let summary = pool.install(|| {

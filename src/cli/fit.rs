@@ -175,10 +175,7 @@ pub(crate) fn run(a: FitArgs) -> Result<()> {
             "--network-albedos, --network-lobe, --polish, --polish-stride and --network-device apply to --method learned only"
         );
     }
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads.unwrap_or(0))
-        .thread_name(|i| format!("fit-{i}"))
-        .build()?;
+    let pool = worker_pool(threads, "fit")?;
     let mut settings = svbrdf_inspector::fit::reference::ReferenceSettings::default();
     if let Some(w) = isotropy {
         if !(w.is_finite() && w >= 0.0) {

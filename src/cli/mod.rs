@@ -33,6 +33,24 @@ fn report_capture(c: &svbrdf_inspector::io::directional::DirectionalCapture) {
 }
 
 /// Prints what recovery of killed runs did (restored or removed leftovers).
+/// The most worker threads `--threads` may ask for.
+const MAX_THREADS: usize = 1024;
+
+/// A worker pool of `threads` (all cores by default), `--threads` checked
+/// against [`MAX_THREADS`] before any thread is made.
+fn worker_pool(threads: Option<usize>, name: &'static str) -> Result<rayon::ThreadPool> {
+    if let Some(n) = threads
+        && !(1..=MAX_THREADS).contains(&n)
+    {
+        bail!("--threads {n}: expected 1 to {MAX_THREADS} (default: all cores)");
+    }
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads.unwrap_or(0))
+        .thread_name(move |i| format!("{name}-{i}"))
+        .build()
+        .with_context(|| format!("cannot start {} worker threads", threads.unwrap_or(0)))
+}
+
 fn print_notes(notes: &[String]) {
     for n in notes {
         eprintln!("note: {n}");

@@ -72,6 +72,11 @@ pub(crate) struct SimulateArgs {
     pub(crate) drift: f32,
 }
 
+/// The largest `--size` of a scanner set.
+const MAX_SET_SIZE: usize = 2048;
+/// The most `--materials` of a set.
+const MAX_SET_MATERIALS: usize = 10_000;
+
 pub(crate) fn run(a: SimulateArgs) -> Result<()> {
     use svbrdf_inspector::io::output::{OutputKind, OutputOptions, prepare};
     let SimulateArgs {
@@ -105,6 +110,14 @@ pub(crate) fn run(a: SimulateArgs) -> Result<()> {
     }
     if size < 8 || materials == 0 {
         bail!("--size must be at least 8 and --materials at least 1");
+    }
+    // Checked before anything is written: a simulated material holds about
+    // 780 half-float images of size^2 pixels in memory while it is made.
+    if size > MAX_SET_SIZE || materials > MAX_SET_MATERIALS {
+        bail!(
+            "--size {size} --materials {materials}: at most {MAX_SET_SIZE} px and {MAX_SET_MATERIALS} materials (a {MAX_SET_SIZE}^2 material takes about {} GB while simulated)",
+            (MAX_SET_SIZE * MAX_SET_SIZE * 780 * 2) >> 30
+        );
     }
     let Some(geometry_kind) = svbrdf_inspector::sim::steep::Geometry::parse(&geometry) else {
         bail!(

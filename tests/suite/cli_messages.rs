@@ -81,3 +81,90 @@ fn a_report_group_is_named_from_its_whole_stem() {
     }
     assert!(!t.path().join("a.figure2.png").exists());
 }
+
+/// Issue 31.5 and 31.9: out-of-range options are refused, with the limit
+/// named, before anything is made or written.
+#[test]
+fn out_of_range_options_are_refused_before_the_work() {
+    let t = TempDir::new("cli-options");
+    let set = t.path().join("set");
+    let dirs = simulate(&set, 1, 16, 43, 0.01, false);
+    let big = t.path().join("big");
+    for (args, says) in [
+        (
+            vec!["simulate", "--out", s(&big), "--size", "100000"],
+            "at most 2048 px",
+        ),
+        (
+            vec!["simulate", "--out", s(&big), "--size", "65537"],
+            "at most 2048 px",
+        ),
+        (
+            vec![
+                "fit",
+                "--material",
+                s(&dirs[0]),
+                "--out",
+                s(&dirs[0].join("fits/reference")),
+                "--threads",
+                "100000",
+            ],
+            "expected 1 to 1024",
+        ),
+        (
+            vec![
+                "train",
+                "--set",
+                s(&set),
+                "--out",
+                s(&t.path().join("m.svbrdfnet")),
+                "--lr",
+                "NaN",
+            ],
+            "--lr NaN",
+        ),
+        (
+            vec![
+                "train",
+                "--set",
+                s(&set),
+                "--out",
+                s(&t.path().join("m.svbrdfnet")),
+                "--render-weight",
+                "inf",
+            ],
+            "--render-weight inf",
+        ),
+        (
+            vec![
+                "train",
+                "--set",
+                s(&set),
+                "--out",
+                s(&t.path().join("m.svbrdfnet")),
+                "--patch",
+                "100000",
+            ],
+            "at most 512",
+        ),
+        (
+            vec![
+                "train",
+                "--set",
+                s(&set),
+                "--out",
+                s(&t.path().join("m.svbrdfnet")),
+                "--patch",
+                "32",
+            ],
+            "a patch must fit inside every training material",
+        ),
+    ] {
+        let (code, text) = run(&args);
+        assert_ne!(code, 0, "{args:?}: {text}");
+        assert!(text.contains(says), "{args:?}: {text}");
+    }
+    assert!(!big.exists(), "simulate wrote before refusing");
+    assert!(!t.path().join("m.svbrdfnet").exists());
+    assert!(!dirs[0].join("fits/reference").exists());
+}

@@ -107,12 +107,20 @@ fn eval_writes_figures_2_and_3_as_png_and_svg() {
         .descendants()
         .filter(|n| n.has_tag_name("text"))
         .filter_map(|n| n.text().map(str::trim))
-        .filter(|t| t.starts_with("10^"))
+        .filter(|t| t.parse::<f64>().is_ok())
         .collect();
+    // At least 3 labelled ticks, each the number it stands for at a 1, 2 or 5
+    // of its decade (no `10^-2` with a caret).
+    let nice = |t: &&str| {
+        let v: f64 = t.parse().unwrap();
+        let m = v / 10f64.powf(v.log10().floor());
+        v > 0.0 && [1.0, 2.0, 5.0].iter().any(|n| (m - n).abs() < 1e-6 * n)
+    };
     assert!(
-        ticks.len() >= 2 && ticks.iter().all(|t| t[3..].parse::<i32>().is_ok()),
-        "Figure 2's log axis is labelled in powers of ten: {ticks:?}"
+        ticks.len() >= 3 && ticks.iter().all(nice),
+        "Figure 2's log axis has at least 3 ticks labelled as numbers: {ticks:?}"
     );
+    assert!(!f2_text.contains("10^"), "a caret in Figure 2");
     let (f2, f3) = (files[0].clone(), files[2].clone());
     for (p, min_w) in [(&f2, 700), (&f3, 1000)] {
         let img = image::open(p).unwrap().to_rgb8();

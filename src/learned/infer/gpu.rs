@@ -187,9 +187,18 @@ impl GpuNetwork {
         if choice == NetworkDevice::Cpu {
             return Ok(None);
         }
-        let instance =
-            wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
-        let adapters = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()));
+        // Vulkan, Metal and DX12 only, unless WGPU_BACKEND names one: the GL
+        // backend loads libEGL, whose exit-time destructor corrupted the heap
+        // while worker threads shut down (`batch fit --method learned` ended
+        // in SIGSEGV about once in 40 runs), and a GL adapter is never the
+        // compute device we want.
+        let mut desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
+        if std::env::var_os("WGPU_BACKEND").is_none() {
+            desc.backends = wgpu::Backends::PRIMARY;
+        }
+        let backends = desc.backends;
+        let instance = wgpu::Instance::new(desc);
+        let adapters = pollster::block_on(instance.enumerate_adapters(backends));
         let rank = |a: &wgpu::Adapter| match a.get_info().device_type {
             wgpu::DeviceType::DiscreteGpu => 0,
             wgpu::DeviceType::IntegratedGpu => 1,
