@@ -225,6 +225,50 @@ fn cancelling_a_refit_restores_the_earlier_fit() {
     assert!(common::tree_bytes(&reference) == on_disk);
 }
 
+/// Issue 26: an observation a fit never saw (`fit --hold-out`) is marked in the
+/// chooser and in the fit's panel title, which says it is a prediction.
+#[test]
+fn held_out_observations_are_marked_in_the_chooser_and_the_titles() {
+    let t = TempDir::new("ui-held-out");
+    let dirs = simulate(t.path(), 1, 16, 8, 0.01, false);
+    let out = dirs[0].join("fits/reference");
+    let (code, text) = common::run(&[
+        "fit",
+        "--material",
+        dirs[0].to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--hold-out",
+        "every:2",
+    ]);
+    assert_eq!(code, 0, "{text}");
+    let mut h = harness(vec![t.path().to_path_buf()]);
+    wait_until(&mut h, "the panels", |a| {
+        a.loaded.is_some() && !a.busy() && a.panel_titles().iter().any(|t| t == "REF")
+    });
+    // Image 1 of every:2 is the first held out.
+    assert!(h.state().held_out_by(0).is_empty());
+    assert_eq!(h.state().held_out_by(1), ["REF"]);
+    h.get_by_label("Next >").click();
+    h.run_steps(3);
+    assert_eq!(h.state().view.observation, 1);
+    assert!(
+        h.state()
+            .panel_titles()
+            .iter()
+            .any(|t| t == "REF (held out: predicted)"),
+        "{:?}",
+        h.state().panel_titles()
+    );
+    let name = h.state().loaded.as_ref().unwrap().observations[1].name;
+    let first = h.state().loaded.as_ref().unwrap().observations[0].name;
+    // The chooser's list names it so (and not the first, which REF saw).
+    h.get_all_by_label("Observation").last().unwrap().click();
+    h.run_steps(3);
+    h.get_by_label(&format!("{name} (held out: REF)"));
+    h.get_by_label(&first.to_string());
+}
+
 /// Clicks `button` (a learned-fit job) and waits until it is done, the material
 /// reloaded and a panel titled `panel` shown; the job must not have failed.
 fn run_learned_job(h: &mut Harness<'_, InspectorApp>, button: &str, panel: &str) {

@@ -320,10 +320,25 @@ impl InspectorApp {
         errors: bool,
         meas_title: &str,
     ) -> Vec<PanelDef> {
+        // Under a measured observation, a fit that never saw it says so: its
+        // panel is a prediction, not a fit.
+        let held = if self.view.free_light.is_none() {
+            self.held_out_by(self.view.observation)
+        } else {
+            Vec::new()
+        };
+        let fit_name = |k: usize| {
+            let t = fit_title(&slots[k].0);
+            if held.contains(&t) {
+                format!("{t} (held out: predicted)")
+            } else {
+                t
+            }
+        };
         let title_of = |s: Source| match s {
             Source::Measured => meas_title.to_string(),
-            Source::Fit(k) => fit_title(&slots[k].0),
-            Source::ErrorMeasured(k) => format!("|{} − MEAS|", fit_title(&slots[k].0)),
+            Source::Fit(k) => fit_name(k),
+            Source::ErrorMeasured(k) => format!("|{} − MEAS|", fit_name(k)),
             Source::ErrorFits(a, b) => {
                 format!("|{} − {}|", fit_title(&slots[a].0), fit_title(&slots[b].0))
             }

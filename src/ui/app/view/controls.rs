@@ -34,16 +34,26 @@ impl InspectorApp {
             if ui.button("< Prev").clicked() {
                 self.view.observation = self.view.observation.saturating_sub(1);
             }
+            // An image a fit never saw says so, and by which fits.
+            let label = |k: usize, o: &crate::rerender::MeasuredImage| {
+                let by = self.held_out_by(k);
+                if by.is_empty() {
+                    o.name.to_string()
+                } else {
+                    format!("{} (held out: {})", o.name, by.join(", "))
+                }
+            };
             let name = obs
                 .get(self.view.observation)
-                .map(|o| o.name.to_string())
+                .map(|o| label(self.view.observation, o))
                 .unwrap_or_default();
+            let labels: Vec<String> = obs.iter().enumerate().map(|(k, o)| label(k, o)).collect();
             egui::ComboBox::from_id_salt("observation")
                 .selected_text(name)
                 .height(400.0)
                 .show_ui(ui, |ui| {
-                    for (k, o) in obs.iter().enumerate() {
-                        ui.selectable_value(&mut self.view.observation, k, o.name.to_string());
+                    for (k, l) in labels.into_iter().enumerate() {
+                        ui.selectable_value(&mut self.view.observation, k, l);
                     }
                 })
                 .response

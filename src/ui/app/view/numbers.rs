@@ -186,11 +186,21 @@ impl InspectorApp {
                         pos as f64
                     }
                 };
-                let measured: Vec<[f64; 2]> = order
-                    .iter()
-                    .enumerate()
-                    .filter_map(|(pos, &k)| p.measured[k].map(|v| [x(pos, k), f64::from(v)]))
+                // Observations some fit never saw are drawn apart: there the
+                // fits predict rather than explain.
+                let held: Vec<bool> = (0..p.measured.len())
+                    .map(|k| !self.held_out_by(k).is_empty())
                     .collect();
+                let measured_where = |want_held: bool| -> Vec<[f64; 2]> {
+                    order
+                        .iter()
+                        .enumerate()
+                        .filter(|(_, k)| held.get(**k).copied().unwrap_or(false) == want_held)
+                        .filter_map(|(pos, &k)| p.measured[k].map(|v| [x(pos, k), f64::from(v)]))
+                        .collect()
+                };
+                let measured = measured_where(false);
+                let measured_held = measured_where(true);
                 let masked: Vec<[f64; 2]> = order
                     .iter()
                     .enumerate()
@@ -217,6 +227,15 @@ impl InspectorApp {
                                 .radius(2.0)
                                 .color(egui::Color32::from_gray(220)),
                         );
+                        if !measured_held.is_empty() {
+                            plot.points(
+                                egui_plot::Points::new("MEAS (held out)", measured_held)
+                                    .shape(egui_plot::MarkerShape::Square)
+                                    .filled(false)
+                                    .radius(3.0)
+                                    .color(egui::Color32::from_rgb(255, 220, 60)),
+                            );
+                        }
                         if !masked.is_empty() {
                             plot.points(
                                 egui_plot::Points::new("masked", masked)
