@@ -299,8 +299,8 @@ fn fit_command(
         100.0 * stats.adapted as f64 / px
     );
     println!(
-        "cpu seconds: init {:.2}, LM {:.2}, colour {:.2}",
-        stats.init_seconds, stats.lm_seconds, stats.colour_seconds
+        "cpu seconds: init {:.2}, LM {:.2}, colour {:.2}, uncertainty {:.2}",
+        stats.init_seconds, stats.lm_seconds, stats.colour_seconds, stats.uncertainty_seconds
     );
     if compare_cold {
         let t = std::time::Instant::now();

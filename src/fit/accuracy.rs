@@ -58,3 +58,93 @@ pub fn clean_accuracy(
     a.log_sigma_mae /= n;
     a
 }
+
+/// How often the truth lies within one and two predicted standard deviations
+/// of a fit, per parameter of [`crate::model::maps::ParamSigma`]
+/// (docs/fitting.md#uncertainty): the check that error bars mean what they say
+/// (ideal 68 % and 95 %).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Coverage {
+    /// Pixels compared (clean, fully fitted, with an uncertainty).
+    pub pixels: usize,
+    /// Per parameter in `ParamSigma::NAMES` order: the fraction within 1 sigma.
+    pub within_1: [f64; 7],
+    /// The fraction within 2 sigma.
+    pub within_2: [f64; 7],
+}
+
+/// The 68 % and 95 % radii of a 2D Gaussian in units of its standard
+/// deviation: the normal's error is an angle in the tangent plane, compared
+/// with its cone's larger axis (conservative where the cone is elongated).
+const DISC_68: f64 = 1.515;
+const DISC_95: f64 = 2.448;
+
+/// [`Coverage`] of `fit`'s uncertainty against `truth` on the clean pixels of
+/// `source` that the full fit reached (validity 1); `None` where the fit has no
+/// uncertainty. Lobes are compared in canonical form (sigma_x <= sigma_y).
+#[must_use]
+pub fn uncertainty_coverage(
+    source: &dyn ObservationSource,
+    fit: &SvbrdfMaps,
+    truth: &SvbrdfMaps,
+) -> Option<Coverage> {
+    let u = fit.uncertainty.as_ref()?;
+    let lum = |c: [f32; 3]| {
+        let w = crate::model::measurement::LUMINANCE_WEIGHTS;
+        f64::from(c[0] * w[0] + c[1] * w[1] + c[2] * w[2])
+    };
+    let (w, h) = (source.width(), source.height());
+    let mut cov = Coverage::default();
+    for row in 0..h {
+        for col in 0..w {
+            let i = row * w + col;
+            let full = fit.validity.as_ref().is_none_or(|v| v[i] > 0.99);
+            if !source.clean(col, row) || !full {
+                continue;
+            }
+            cov.pixels += 1;
+            let s = u[i].to_array().map(f64::from);
+            let (mut tx, mut ty, mut ta) = (truth.sigma[i][0], truth.sigma[i][1], truth.alpha[i]);
+            if tx > ty {
+                std::mem::swap(&mut tx, &mut ty);
+                ta += std::f32::consts::FRAC_PI_2;
+            }
+            let normal = f64::from(
+                Vec3::from_array(fit.normal[i])
+                    .dot(Vec3::from_array(truth.normal[i]))
+                    .clamp(-1.0, 1.0),
+            )
+            .acos()
+            .to_degrees();
+            let errors = [
+                normal,
+                f64::from(fit.sigma[i][0].ln() - tx.ln()),
+                f64::from(fit.sigma[i][1].ln() - ty.ln()),
+                lum(fit.specular[i]) * f64::from(fit.f0[i])
+                    - lum(truth.specular[i]) * f64::from(truth.f0[i]),
+                lum(fit.diffuse[i]) - lum(truth.diffuse[i]),
+                f64::from(fit.f0[i] - truth.f0[i]),
+                {
+                    // An anisotropy angle and its opposite are one lobe.
+                    let d = (fit.alpha[i] - ta).rem_euclid(std::f32::consts::PI);
+                    f64::from(d.min(std::f32::consts::PI - d).to_degrees())
+                },
+            ];
+            for (k, e) in errors.iter().enumerate() {
+                let (one, two) = if k == 0 {
+                    (DISC_68, DISC_95)
+                } else {
+                    (1.0, 2.0)
+                };
+                cov.within_1[k] += f64::from(u8::from(e.abs() <= one * s[k]));
+                cov.within_2[k] += f64::from(u8::from(e.abs() <= two * s[k]));
+            }
+        }
+    }
+    let n = cov.pixels.max(1) as f64;
+    for k in 0..7 {
+        cov.within_1[k] /= n;
+        cov.within_2[k] /= n;
+    }
+    Some(cov)
+}

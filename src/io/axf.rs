@@ -433,6 +433,7 @@ fn read_axf_inner(path: &Path) -> Result<SvbrdfMaps> {
         alpha: rotation.map_or_else(|| vec![0.0; n], |r| r.values),
         height_map_mm: height.map_or_else(|| vec![0.0; n], |r| r.values),
         validity,
+        uncertainty: None,
     };
     let _ = c;
     maps.check().map_err(|problem| FormatError::BadMap {

@@ -7,6 +7,7 @@ use super::exr_io::{self, ChannelSpec};
 use super::output::{OutputKind, OutputOptions, prepare};
 use super::ubofab::find_measurement_file;
 use crate::model::SvbrdfMaps;
+use crate::model::maps::ParamSigma;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -112,7 +113,7 @@ pub struct FitJson {
     pub maps: BTreeMap<String, String>,
 }
 
-const FILES: [(&str, &str, &[&str]); 8] = [
+const FILES: [(&str, &str, &[&str]); 9] = [
     ("diffuse_albedo", "diffuse_albedo.exr", &["R", "G", "B"]),
     ("specular_albedo", "specular_albedo.exr", &["R", "G", "B"]),
     ("fresnel_f0", "fresnel_f0.exr", &["Y"]),
@@ -121,7 +122,13 @@ const FILES: [(&str, &str, &[&str]); 8] = [
     ("anisotropy_angle", "anisotropy_angle.exr", &["Y"]),
     ("height", "height.exr", &["Y"]),
     ("validity", "validity.exr", &["Y"]),
+    ("uncertainty", "uncertainty.exr", &ParamSigma::NAMES),
 ];
+
+/// Maps a fit may go without (a missing one is absent, not an error).
+fn optional_map(name: &str) -> bool {
+    matches!(name, "validity" | "uncertainty")
+}
 
 fn map_values(maps: &SvbrdfMaps, name: &str) -> Option<Vec<Vec<f32>>> {
     let n = maps.len();
@@ -139,6 +146,12 @@ fn map_values(maps: &SvbrdfMaps, name: &str) -> Option<Vec<Vec<f32>>> {
         "anisotropy_angle" => vec![maps.alpha.clone()],
         "height" => vec![maps.height_map_mm.clone()],
         "validity" => vec![maps.validity.clone()?],
+        "uncertainty" => {
+            let u = maps.uncertainty.as_ref()?;
+            (0..7)
+                .map(|k| u.iter().map(|s| s.to_array()[k]).collect())
+                .collect()
+        }
         _ => return None,
     })
 }
@@ -200,7 +213,17 @@ pub fn write_fit_files(tmp: &Path, maps: &SvbrdfMaps, json: &mut FitJson) -> Res
         let Some(values) = map_values(maps, name) else {
             continue;
         };
-        let specs: Vec<ChannelSpec> = channels.iter().map(|c| ChannelSpec::float(*c)).collect();
+        // Error bars need three digits, not seven: half floats.
+        let specs: Vec<ChannelSpec> = channels
+            .iter()
+            .map(|c| {
+                if name == "uncertainty" {
+                    ChannelSpec::half(*c)
+                } else {
+                    ChannelSpec::float(*c)
+                }
+            })
+            .collect();
         exr_io::write_planes(&tmp.join(file), maps.width, maps.height, &specs, &values)?;
         json.maps.insert(name.into(), file.into());
     }
@@ -330,13 +353,14 @@ pub fn read_fit(dir: &Path) -> Result<(SvbrdfMaps, FitJson)> {
         alpha: Vec::new(),
         height_map_mm: Vec::new(),
         validity: None,
+        uncertainty: None,
     };
     for (name, default_file, channels) in FILES {
         let Some(file) = json
             .maps
             .get(name)
             .map(String::as_str)
-            .or((name != "validity").then_some(default_file))
+            .or((!optional_map(name)).then_some(default_file))
         else {
             continue;
         };
@@ -372,6 +396,13 @@ pub fn read_fit(dir: &Path) -> Result<(SvbrdfMaps, FitJson)> {
             "normal" => maps.normal = rgb(&v),
             "anisotropy_angle" => maps.alpha = v.into_iter().next().unwrap_or_default(),
             "height" => maps.height_map_mm = v.into_iter().next().unwrap_or_default(),
+            "uncertainty" => {
+                maps.uncertainty = Some(
+                    (0..n)
+                        .map(|i| ParamSigma::from_array(std::array::from_fn(|k| v[k][i])))
+                        .collect(),
+                );
+            }
             _ => maps.validity = v.into_iter().next(),
         }
     }

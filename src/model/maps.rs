@@ -43,6 +43,99 @@ pub struct SvbrdfMaps {
     pub height_map_mm: Vec<f32>,
     /// 1 where the fit is valid, 0 where it is not; `None` means valid everywhere.
     pub validity: Option<Vec<f32>>,
+    /// How sure the fit is of each parameter, per pixel (the reference fit's
+    /// and the learned fit's polish; `None` for fits that have none: the
+    /// network alone, a vendor AxF, ground truth, fits written before).
+    pub uncertainty: Option<Vec<ParamSigma>>,
+}
+
+/// The standard deviations of one pixel's fitted parameters
+/// (docs/fitting.md#uncertainty), in the units a scientist reads them in. A
+/// value the data does not constrain is capped at [`ParamSigma::CAP`]'s.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ParamSigma {
+    /// The larger axis of the shading normal's cone, degrees.
+    pub normal_deg: f32,
+    /// Of ln sigma_x.
+    pub ln_sigma_x: f32,
+    /// Of ln sigma_y.
+    pub ln_sigma_y: f32,
+    /// Of a_s x F0 (grey).
+    pub specular: f32,
+    /// Of a_d (grey).
+    pub diffuse: f32,
+    /// Of F0.
+    pub f0: f32,
+    /// Of the anisotropy angle, degrees.
+    pub alpha_deg: f32,
+}
+
+impl ParamSigma {
+    /// The channel names of `uncertainty.exr`, in [`ParamSigma::to_array`]'s order.
+    pub const NAMES: [&'static str; 7] = [
+        "normal_deg",
+        "ln_sigma_x",
+        "ln_sigma_y",
+        "specular",
+        "diffuse",
+        "f0",
+        "alpha_deg",
+    ];
+
+    /// The largest value of each: "the data does not constrain this" (a
+    /// normal anywhere in the hemisphere, a lobe width unknown by a factor of
+    /// e^10, an albedo or F0 anywhere in its range, any anisotropy angle).
+    pub const CAP: Self = Self {
+        normal_deg: 90.0,
+        ln_sigma_x: 10.0,
+        ln_sigma_y: 10.0,
+        specular: 1.0,
+        diffuse: 1.0,
+        f0: 1.0,
+        alpha_deg: 90.0,
+    };
+
+    /// As an array in [`ParamSigma::NAMES`]' order.
+    #[must_use]
+    pub fn to_array(self) -> [f32; 7] {
+        [
+            self.normal_deg,
+            self.ln_sigma_x,
+            self.ln_sigma_y,
+            self.specular,
+            self.diffuse,
+            self.f0,
+            self.alpha_deg,
+        ]
+    }
+
+    /// From an array in [`ParamSigma::NAMES`]' order.
+    #[must_use]
+    pub fn from_array(a: [f32; 7]) -> Self {
+        Self {
+            normal_deg: a[0],
+            ln_sigma_x: a[1],
+            ln_sigma_y: a[2],
+            specular: a[3],
+            diffuse: a[4],
+            f0: a[5],
+            alpha_deg: a[6],
+        }
+    }
+
+    /// Every value that is not finite, negative or above its cap set to the
+    /// cap (never NaN in a map).
+    #[must_use]
+    pub fn capped(self) -> Self {
+        let cap = Self::CAP.to_array();
+        let mut a = self.to_array();
+        for (v, c) in a.iter_mut().zip(cap) {
+            if !(v.is_finite() && *v >= 0.0 && *v <= c) {
+                *v = c;
+            }
+        }
+        Self::from_array(a)
+    }
 }
 
 /// A problem found by [`SvbrdfMaps::check`].
@@ -112,6 +205,7 @@ impl SvbrdfMaps {
             alpha: vec![0.0; n],
             height_map_mm: vec![0.0; n],
             validity: None,
+            uncertainty: None,
         }
     }
 
@@ -267,6 +361,27 @@ impl SvbrdfMaps {
                     expected: n,
                     width: self.width,
                     height: self.height,
+                });
+            }
+        }
+        if let Some(u) = &self.uncertainty {
+            if u.len() != n {
+                return Err(MapProblem::SizeMismatch {
+                    map: "uncertainty",
+                    found: u.len(),
+                    expected: n,
+                    width: self.width,
+                    height: self.height,
+                });
+            }
+            if let Some(i) = u
+                .iter()
+                .position(|s| s.to_array().iter().any(|v| !v.is_finite() || *v < 0.0))
+            {
+                return Err(MapProblem::NonFinite {
+                    map: "uncertainty",
+                    col: i % self.width.max(1),
+                    row: i / self.width.max(1),
                 });
             }
         }

@@ -135,6 +135,7 @@ fn build(
         alpha: Vec::with_capacity(n),
         height_map_mm: Vec::with_capacity(n),
         validity: None,
+        uncertainty: None,
     };
     for row in 0..size {
         for col in 0..size {

@@ -25,3 +25,4 @@ mod reference_fit;
 mod scanner_layout;
 mod shaders;
 mod ui_app;
+mod uncertainty;

@@ -37,6 +37,9 @@ impl TileResult {
             maps.sigma[i] = [p.lobe.sigma_x, p.lobe.sigma_y];
             maps.normal[i] = p.lobe.normal.to_array();
             maps.alpha[i] = p.lobe.alpha;
+            let n = maps.len();
+            maps.uncertainty
+                .get_or_insert_with(|| vec![ParamSigma::CAP; n])[i] = p.sigma;
             if let Some(v) = &mut maps.validity {
                 v[i] = match (p.valid, p.constrained) {
                     (true, false) => 1.0,

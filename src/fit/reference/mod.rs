@@ -29,6 +29,7 @@ use super::lm::{self, LmSettings, LmWorkspace, MAX_PARAMS, Problem};
 use super::lobe::LobeQuadratic;
 use super::observations::{GreyObs, ObservationSource, PixelObs};
 use crate::model::frame::LocalFrame;
+use crate::model::maps::ParamSigma;
 use crate::model::ward::{
     LOBE_CUTOFF, LobeGeometry, LobeWidths, SIGMA_MAX, SIGMA_MIN, lobe_from_columns, specular_lobe,
     specular_lobe_gradient,
@@ -46,6 +47,7 @@ mod grey;
 mod init;
 mod linear;
 mod search;
+pub mod uncertainty;
 
 pub use colour::colour_stage;
 pub use driver::{FIT_TILE, FitProgress, TileResult, check_init, fit_source};
@@ -182,6 +184,10 @@ pub struct FitStats {
     pub lm_seconds: f64,
     /// Seconds in the colour stage.
     pub colour_seconds: f64,
+    /// Seconds computing the parameters' uncertainty (the sandwich
+    /// covariance at the final point).
+    #[serde(default)]
+    pub uncertainty_seconds: f64,
     /// Seconds gathering the observations (values, directions, visibility).
     #[serde(default)]
     pub gather_seconds: f64,
@@ -223,6 +229,7 @@ impl FitStats {
         self.init_seconds += o.init_seconds;
         self.lm_seconds += o.lm_seconds;
         self.colour_seconds += o.colour_seconds;
+        self.uncertainty_seconds += o.uncertainty_seconds;
         self.gather_seconds += o.gather_seconds;
         self.search_seconds += o.search_seconds;
         self.first_start_won += o.first_start_won;
@@ -248,6 +255,9 @@ pub struct PixelFit {
     pub valid: bool,
     /// True if it had too few for the full fit and got the constrained one.
     pub constrained: bool,
+    /// How sure the grey stage is of each parameter ([`ParamSigma::CAP`]
+    /// where it is not: invalid and constrained pixels).
+    pub sigma: ParamSigma,
 }
 
 /// Fewest usable observations for the constrained fit (three determine a
@@ -313,6 +323,7 @@ fn constrained_fit(px: &PixelObs) -> PixelFit {
         specular,
         valid: true,
         constrained: true,
+        sigma: ParamSigma::CAP,
     }
 }
 
@@ -348,6 +359,7 @@ pub fn fit_pixel(
             specular: [0.0; 3],
             valid: false,
             constrained: false,
+            sigma: ParamSigma::CAP,
         };
     }
     let t0 = Instant::now();
@@ -395,6 +407,7 @@ pub fn fit_pixel(
         }
     }
     let (_, mut lobe, winner) = best.unwrap_or((0.0, starts[0].1, 0));
+    let mut robust_scale = settings.robust_scale;
     // The Cauchy scale is in sensor-noise units; where the model cannot
     // explain the pixel to the noise (a real material is not the Ward model),
     // the residuals' own robust spread sets it, so that model error is fitted
@@ -412,9 +425,13 @@ pub fn fit_pixel(
             stats.iterations += rep.iterations as u64;
             stats.lm_evaluations += (rep.residual_calls * px.grey.len()) as u64;
             lobe = l;
+            robust_scale = wide.robust_scale;
         }
     }
     let lobe = canonical(lobe);
+    let t_sigma = Instant::now();
+    let sigma = uncertainty::grey_uncertainty(&lobe, &px.grey, px.tangent, robust_scale, isotropy);
+    stats.uncertainty_seconds += t_sigma.elapsed().as_secs_f64();
     if winner == 0 {
         stats.first_start_won += 1;
     }
@@ -435,6 +452,7 @@ pub fn fit_pixel(
         specular,
         valid: true,
         constrained: false,
+        sigma,
     }
 }
 

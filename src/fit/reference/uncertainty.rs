@@ -1,0 +1,160 @@
+//! How sure the grey stage is of each parameter: the covariance of the
+//! parameters at the final Levenberg-Marquardt point, as a sandwich
+//! `(J^T J)^-1 (sum r_i^2 j_i j_i^T) (J^T J)^-1 n / (n - p)`, with `J` the exact
+//! Jacobian of the robust (Cauchy) residuals in sensor-noise units (so the
+//! robust weights are in it). The plain `s^2 (J^T J)^-1` assumes the weights are
+//! inverse variances, which the confidence weights are not; the sandwich holds
+//! either way and widens where model error or outliers remain. Mapped by the
+//! delta method to the quantities a scientist reads (`ParamSigma`).
+
+#[allow(clippy::wildcard_imports)]
+use super::*;
+
+/// Ridge added to the diagonal of `J^T J` relative to its trace, so that a
+/// parameter the data does not constrain gets a huge (capped) sigma instead of
+/// a failed inversion.
+const RIDGE: f64 = 1e-12;
+
+/// The standard deviations of `lobe`'s grey parameters given the observations
+/// it was fitted to (`c` the Cauchy scale and `isotropy` the prior's weight the
+/// fit used); values the data does not constrain are capped
+/// ([`ParamSigma::capped`]).
+#[must_use]
+pub fn grey_uncertainty(
+    lobe: &Lobe,
+    obs: &[GreyObs],
+    tangent: Vec3,
+    c: f64,
+    isotropy: f64,
+) -> ParamSigma {
+    let p = to_params(lobe);
+    let problem = GreyProblem::new(obs, tangent, c, isotropy, false);
+    // The bread J^T J (with the isotropy prior) and the meat sum r_i^2 j_i j_i^T
+    // over the observations: the sandwich (White's HC0 with the n / (n - p)
+    // correction), right whatever the weights and the residuals' spread
+    // (the confidence weights are not inverse variances, and model error or a
+    // leftover outlier widens the residuals).
+    let mut jtj = [[0.0f64; MAX_PARAMS]; MAX_PARAMS];
+    let mut meat = [[0.0f64; MAX_PARAMS]; MAX_PARAMS];
+    let mut count = 0usize;
+    problem.exact_pass(&p, |i, r, row, _| {
+        let observation = i < obs.len();
+        count += usize::from(observation);
+        for a in 0..GREY_PARAMS {
+            for b in a..GREY_PARAMS {
+                let x = row[a] * row[b];
+                jtj[a][b] += x;
+                if observation {
+                    meat[a][b] += r * r * x;
+                }
+            }
+        }
+    });
+    for a in 0..GREY_PARAMS {
+        for b in 0..a {
+            jtj[a][b] = jtj[b][a];
+            meat[a][b] = meat[b][a];
+        }
+    }
+    let correction = count as f64 / count.saturating_sub(GREY_PARAMS).max(1) as f64;
+    let trace: f64 = (0..GREY_PARAMS).map(|a| jtj[a][a]).sum();
+    for (a, row) in jtj.iter_mut().enumerate().take(GREY_PARAMS) {
+        row[a] += RIDGE * trace.max(1e-300);
+    }
+    // The bread's inverse, column by column (a column that does not solve
+    // leaves its parameters unconstrained: infinite, then capped).
+    let mut inv = [[f64::NAN; MAX_PARAMS]; MAX_PARAMS];
+    for k in 0..GREY_PARAMS {
+        let mut e = [0.0f64; MAX_PARAMS];
+        e[k] = 1.0;
+        if let Some(x) = lm::cholesky_solve(&jtj, &e, GREY_PARAMS) {
+            for (a, v) in x.iter().enumerate().take(GREY_PARAMS) {
+                inv[a][k] = *v;
+            }
+        }
+    }
+    let mut cov = [[f64::INFINITY; MAX_PARAMS]; MAX_PARAMS];
+    for a in 0..GREY_PARAMS {
+        for b in 0..GREY_PARAMS {
+            let mut v = 0.0;
+            for x in 0..GREY_PARAMS {
+                for y in 0..GREY_PARAMS {
+                    v += inv[a][x] * meat[x][y] * inv[y][b];
+                }
+            }
+            cov[a][b] = if v.is_finite() {
+                v * correction
+            } else {
+                f64::INFINITY
+            };
+        }
+    }
+    sigmas_of(&p, &cov)
+}
+
+/// The delta method from the covariance of [`to_params`]'s parameters to
+/// [`ParamSigma`].
+fn sigmas_of(p: &[f64; MAX_PARAMS], cov: &[[f64; MAX_PARAMS]; MAX_PARAMS]) -> ParamSigma {
+    let sd = |v: f64| {
+        if v.is_finite() && v >= 0.0 {
+            v.sqrt()
+        } else {
+            f64::INFINITY
+        }
+    };
+    let f0 = logistic(p[2]);
+    // ln(a_s F0) = ln a_s + ln F0, d ln F0 / d logit F0 = 1 - F0.
+    let g = 1.0 - f0;
+    let var_ln_spec = cov[1][1] + g * g * cov[2][2] + 2.0 * g * cov[1][2];
+    let spec = p[1].exp() * f0;
+    // The normal normalize(p, q, 1): its angular displacement per unit of the
+    // slopes is A = [dn/dp, dn/dq]; the cone's larger axis is the largest
+    // eigenvalue of A^T A times the slopes' covariance.
+    let (sp, sq) = (p[6], p[7]);
+    let u2 = sp * sp + sq * sq + 1.0;
+    let u = u2.sqrt();
+    let n = [sp / u, sq / u, 1.0 / u];
+    let dn = |axis: usize| -> [f64; 3] {
+        let mut e = [0.0; 3];
+        e[axis] = 1.0;
+        [0, 1, 2].map(|j| (e[j] - n[j] * n[axis]) / u)
+    };
+    let (a, b) = (dn(0), dn(1));
+    let dot = |x: [f64; 3], y: [f64; 3]| x[0] * y[0] + x[1] * y[1] + x[2] * y[2];
+    let ata = [[dot(a, a), dot(a, b)], [dot(a, b), dot(b, b)]];
+    let s = [[cov[6][6], cov[6][7]], [cov[7][6], cov[7][7]]];
+    let m = [
+        [
+            ata[0][0] * s[0][0] + ata[0][1] * s[1][0],
+            ata[0][0] * s[0][1] + ata[0][1] * s[1][1],
+        ],
+        [
+            ata[1][0] * s[0][0] + ata[1][1] * s[1][0],
+            ata[1][0] * s[0][1] + ata[1][1] * s[1][1],
+        ],
+    ];
+    let tr = m[0][0] + m[1][1];
+    let det = m[0][0] * m[1][1] - m[0][1] * m[1][0];
+    let largest = tr / 2.0 + (tr * tr / 4.0 - det).max(0.0).sqrt();
+    // The anisotropy angle means something only where the lobe is
+    // anisotropic beyond its own error: a lobe round within two standard
+    // deviations of ln(sigma_y / sigma_x) has any angle (capped), which the
+    // linearisation would not say.
+    let var_aspect = cov[3][3] + cov[4][4] - 2.0 * cov[3][4];
+    let round = (p[4] - p[3]).abs() < 2.0 * sd(var_aspect);
+    let alpha_deg = if round {
+        f64::INFINITY
+    } else {
+        sd(cov[5][5]).to_degrees()
+    };
+    ParamSigma {
+        normal_deg: (sd(largest).to_degrees()) as f32,
+        ln_sigma_x: sd(cov[3][3]) as f32,
+        ln_sigma_y: sd(cov[4][4]) as f32,
+        specular: (spec * sd(var_ln_spec)) as f32,
+        diffuse: sd(cov[0][0]) as f32,
+        f0: (f0 * (1.0 - f0) * sd(cov[2][2])) as f32,
+        alpha_deg: alpha_deg as f32,
+    }
+    .capped()
+}

@@ -1,0 +1,125 @@
+//! Issue 27: the reference fit's per-pixel uncertainty (the sandwich
+//! covariance of its grey stage, docs/fitting.md#uncertainty) is written with
+//! the fit, read back, and calibrated against the simulator's truth: on Ward
+//! truth, pooled over the woven and knitted families, the fraction of clean
+//! pixels whose true ln sigma_x, ln sigma_y, a_s x F0, a_d and anisotropy angle
+//! lie within 1 and 2 predicted standard deviations stays in the goal band
+//! (60-76 % and 90-98 %); the normal's cone (its larger axis) is never
+//! overconfident. Every family's numbers are printed.
+
+use crate::common::{TempDir, run, simulate};
+use svbrdf_inspector::fit::accuracy::{Coverage, uncertainty_coverage};
+use svbrdf_inspector::fit::observations::ScannerSource;
+use svbrdf_inspector::fit::reference::{ReferenceSettings, fit_source};
+use svbrdf_inspector::io::maps_folder::read_fit;
+use svbrdf_inspector::io::ubofab::{LoadOptions, Material};
+use svbrdf_inspector::model::maps::ParamSigma;
+
+#[test]
+fn error_bars_cover_the_truth_as_often_as_they_say() {
+    let t = TempDir::new("uncertainty");
+    let dirs = simulate(t.path(), 9, 24, 11, 0.01, false);
+    let mut fabrics = Coverage::default();
+    for d in &dirs {
+        let m = Material::load(d, LoadOptions::default(), &mut |_| true).unwrap();
+        let src = ScannerSource::new(&m);
+        let (fit, _) = fit_source(
+            &src,
+            None,
+            &ReferenceSettings::default(),
+            &|_| true,
+            &|_| {},
+        )
+        .unwrap();
+        let (truth, _) = read_fit(&d.join("fits/ground-truth")).unwrap();
+        let c = uncertainty_coverage(&src, &fit, &truth).unwrap();
+        println!(
+            "{:<45} {} px; within 1 sigma {:?}, 2 sigma {:?} ({:?})",
+            m.info.name,
+            c.pixels,
+            c.within_1.map(|x| (x * 100.0).round()),
+            c.within_2.map(|x| (x * 100.0).round()),
+            ParamSigma::NAMES
+        );
+        let fabric = ["weave", "twill", "satin", "knit"]
+            .iter()
+            .any(|f| m.info.name.contains(f));
+        if fabric {
+            let n = (fabrics.pixels + c.pixels) as f64;
+            for k in 0..7 {
+                fabrics.within_1[k] = (fabrics.within_1[k] * fabrics.pixels as f64
+                    + c.within_1[k] * c.pixels as f64)
+                    / n;
+                fabrics.within_2[k] = (fabrics.within_2[k] * fabrics.pixels as f64
+                    + c.within_2[k] * c.pixels as f64)
+                    / n;
+            }
+            fabrics.pixels += c.pixels;
+        }
+    }
+    println!(
+        "fabrics pooled: {} px; 1 sigma {:?}, 2 sigma {:?}",
+        fabrics.pixels,
+        fabrics.within_1.map(|x| (x * 1000.0).round() / 10.0),
+        fabrics.within_2.map(|x| (x * 1000.0).round() / 10.0)
+    );
+    assert!(fabrics.pixels > 1500, "{}", fabrics.pixels);
+    for (k, name) in ParamSigma::NAMES.iter().enumerate() {
+        let (one, two) = (fabrics.within_1[k], fabrics.within_2[k]);
+        match *name {
+            // Reported, not yet calibrated (docs/fitting.md#uncertainty).
+            "f0" => {}
+            "normal_deg" => assert!(one >= 0.60 && two >= 0.90, "{name}: {one} {two}"),
+            _ => assert!(
+                (0.60..=0.76).contains(&one) && (0.90..=0.98).contains(&two),
+                "{name}: within 1 sigma {one}, 2 sigma {two}"
+            ),
+        }
+    }
+}
+
+#[test]
+fn the_uncertainty_is_written_with_the_fit_and_read_back() {
+    let t = TempDir::new("uncertainty-file");
+    let dirs = simulate(t.path(), 1, 12, 12, 0.01, false);
+    let out = dirs[0].join("fits/reference");
+    let (code, text) = run(&[
+        "fit",
+        "--material",
+        dirs[0].to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{text}");
+    assert!(out.join("uncertainty.exr").is_file());
+    let (fit, json) = read_fit(&out).unwrap();
+    assert_eq!(json.maps["uncertainty"], "uncertainty.exr");
+    let u = fit.uncertainty.clone().expect("the uncertainty maps");
+    assert_eq!(u.len(), 144);
+    // Finite, within their caps, and informative where the fit is full.
+    let cap = ParamSigma::CAP.to_array();
+    for s in &u {
+        for (v, c) in s.to_array().iter().zip(cap) {
+            assert!(v.is_finite() && *v >= 0.0 && *v <= c, "{s:?}");
+        }
+    }
+    let informative = u.iter().filter(|s| s.normal_deg < 5.0).count();
+    assert!(
+        informative > 72,
+        "{informative} of 144 pixels know their normal to 5 degrees"
+    );
+    // A fit without one (the ground truth) reads as before.
+    let (gt, _) = read_fit(&dirs[0].join("fits/ground-truth")).unwrap();
+    assert!(gt.uncertainty.is_none());
+    // Damaged: NaN in the file is a typed error naming it.
+    let mut bad = fit.clone();
+    bad.uncertainty = Some(vec![
+        ParamSigma {
+            normal_deg: f32::NAN,
+            ..ParamSigma::CAP
+        };
+        144
+    ]);
+    let e = bad.check().unwrap_err().to_string();
+    assert!(e.contains("uncertainty"), "{e}");
+}
