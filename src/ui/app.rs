@@ -7,6 +7,7 @@ mod demo_jobs;
 mod entries;
 mod fit_jobs;
 mod fit_watch;
+mod held_out;
 mod material_view;
 mod options;
 mod set_view;
@@ -52,24 +53,6 @@ pub struct Loaded {
     /// Per fit that held images out (`fit --hold-out`): per observation,
     /// whether that fit never saw it (read from `fit.json` by the loader).
     pub held_out: Vec<(String, Vec<bool>)>,
-}
-
-/// Which observations each fit of `fits` held out (the fits without a
-/// hold-out record are left out). Reads `fit.json`s: worker threads only.
-fn held_out_masks(
-    material: &Material,
-    fits: &[(String, Result<Arc<SvbrdfMaps>, String>)],
-) -> Vec<(String, Vec<bool>)> {
-    fits.iter()
-        .filter(|(_, r)| r.is_ok())
-        .filter_map(|(name, _)| {
-            let h = crate::fit::holdout::recorded(&crate::io::fits::fit_path(
-                &material.files.dir,
-                name,
-            ))?;
-            Some((name.clone(), h.observation_mask(material)))
-        })
-        .collect()
 }
 
 /// The maps tab's textures: per map kind, per fit, and the difference.
@@ -385,7 +368,7 @@ impl InspectorApp {
                     let pool = super::jobs::background_pool("fit-loader")?;
                     let (fits, fit_versions, packs) = pool
                         .install(|| read_fits(&e, (material.width, material.height), &previous));
-                    let held_out = held_out_masks(&material, &fits);
+                    let held_out = held_out::masks(&material, &fits);
                     Ok(Loaded {
                         material,
                         fits,
@@ -421,7 +404,7 @@ impl InspectorApp {
                     .map_err(|err| err.to_string())?;
                 let (fits, fit_versions, packs) =
                     pool.install(|| read_fits(&e, (material.width, material.height), &[]));
-                let held_out = held_out_masks(&material, &fits);
+                let held_out = held_out::masks(&material, &fits);
                 Ok(Loaded {
                     held_out,
                     observations: Arc::new(rerender::observations(&material)),
@@ -432,19 +415,6 @@ impl InspectorApp {
                 })
             },
         ));
-    }
-
-    /// The fits (by panel title) that never saw observation `k` (held out
-    /// by `fit --hold-out`).
-    #[must_use]
-    pub fn held_out_by(&self, k: usize) -> Vec<String> {
-        self.loaded.as_ref().map_or_else(Vec::new, |l| {
-            l.held_out
-                .iter()
-                .filter(|(_, mask)| mask.get(k) == Some(&true))
-                .map(|(name, _)| fit_title(name))
-                .collect()
-        })
     }
 
     /// The number of point-lit observations of the loaded material.
@@ -592,15 +562,6 @@ impl InspectorApp {
             }
         }
     }
-}
-
-#[must_use]
-/// The names of the point-lit observations, in panel order.
-pub fn observation_names(m: &Material) -> Vec<String> {
-    rerender::observations(m)
-        .into_iter()
-        .map(|o| o.name.to_string())
-        .collect()
 }
 
 impl eframe::App for InspectorApp {
