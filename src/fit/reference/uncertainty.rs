@@ -73,15 +73,17 @@ pub fn grey_uncertainty(
             }
         }
     }
+    // inv meat inv, in two products.
+    let mut half = [[0.0f64; MAX_PARAMS]; MAX_PARAMS];
+    for a in 0..GREY_PARAMS {
+        for y in 0..GREY_PARAMS {
+            half[a][y] = (0..GREY_PARAMS).map(|x| inv[a][x] * meat[x][y]).sum();
+        }
+    }
     let mut cov = [[f64::INFINITY; MAX_PARAMS]; MAX_PARAMS];
     for a in 0..GREY_PARAMS {
         for b in 0..GREY_PARAMS {
-            let mut v = 0.0;
-            for x in 0..GREY_PARAMS {
-                for y in 0..GREY_PARAMS {
-                    v += inv[a][x] * meat[x][y] * inv[y][b];
-                }
-            }
+            let v: f64 = (0..GREY_PARAMS).map(|y| half[a][y] * inv[y][b]).sum();
             cov[a][b] = if v.is_finite() {
                 v * correction
             } else {
