@@ -25,11 +25,37 @@ pub enum MapKind {
     Alpha,
     /// The heightmap, its range through the colour map.
     Height,
+    /// The standard deviation of a parameter (`ParamSigma::NAMES[k]`), log
+    /// scale through the colour map; its difference column is the two fits'
+    /// difference in that parameter over their combined standard deviation.
+    Uncertainty(usize),
 }
+
+/// Per uncertainty channel: the label, and the range shown on the log scale.
+const UNCERTAINTY: [(&str, f32, f32); 7] = [
+    ("sd normal (deg)", 0.1, 90.0),
+    ("sd ln sigma_x", 0.01, 10.0),
+    ("sd ln sigma_y", 0.01, 10.0),
+    ("sd a_s x F0", 0.001, 1.0),
+    ("sd a_d", 0.001, 1.0),
+    ("sd F0", 0.001, 1.0),
+    ("sd alpha (deg)", 0.1, 90.0),
+];
+
+/// The parameter an uncertainty channel is the standard deviation of.
+const UNCERTAIN_OF: [MapKind; 7] = [
+    MapKind::Normal,
+    MapKind::SigmaX,
+    MapKind::SigmaY,
+    MapKind::Specular,
+    MapKind::Diffuse,
+    MapKind::F0,
+    MapKind::Alpha,
+];
 
 impl MapKind {
     /// Every map in display order.
-    pub const ALL: [Self; 8] = [
+    pub const ALL: [Self; 15] = [
         Self::Diffuse,
         Self::Specular,
         Self::F0,
@@ -38,6 +64,13 @@ impl MapKind {
         Self::Normal,
         Self::Alpha,
         Self::Height,
+        Self::Uncertainty(0),
+        Self::Uncertainty(1),
+        Self::Uncertainty(2),
+        Self::Uncertainty(3),
+        Self::Uncertainty(4),
+        Self::Uncertainty(5),
+        Self::Uncertainty(6),
     ];
 
     /// The label shown.
@@ -52,6 +85,7 @@ impl MapKind {
             Self::Normal => "normal",
             Self::Alpha => "alpha",
             Self::Height => "height",
+            Self::Uncertainty(k) => UNCERTAINTY[k.min(6)].0,
         }
     }
 
@@ -66,6 +100,13 @@ impl MapKind {
             Self::Normal => "RGB = (n + 1) / 2",
             Self::Alpha => "0 (dark) .. pi (bright)",
             Self::Height => "lowest (dark) .. highest (bright)",
+            Self::Uncertainty(k) => match k {
+                0 | 6 => {
+                    "log scale 0.1 (dark) .. 90 degrees (bright); blank where the fit has none"
+                }
+                1 | 2 => "log scale 0.01 (dark) .. 10 (bright); blank where the fit has none",
+                _ => "log scale 0.001 (dark) .. 1 (bright); blank where the fit has none",
+            },
         }
     }
 
@@ -94,6 +135,19 @@ impl MapKind {
             }
             Self::Alpha => angle_diff_mod_pi(a.alpha[i], b.alpha[i]).to_degrees(),
             Self::Height => (a.height_map_mm[i] - b.height_map_mm[i]).abs(),
+            Self::Uncertainty(k) => {
+                // How many combined standard deviations apart the two fits
+                // are (a fit without uncertainty counts as exact; NaN where
+                // neither has one).
+                let k = k.min(6);
+                let s = |m: &SvbrdfMaps| m.uncertainty.as_ref().map(|u| u[i].to_array()[k]);
+                let (sa, sb) = (s(a), s(b));
+                if sa.is_none() && sb.is_none() {
+                    return f32::NAN;
+                }
+                let combined = (sa.unwrap_or(0.0).powi(2) + sb.unwrap_or(0.0).powi(2)).sqrt();
+                UNCERTAIN_OF[k].difference(a, b, i) / combined.max(1e-12)
+            }
         }
     }
 
@@ -105,6 +159,7 @@ impl MapKind {
             Self::SigmaX | Self::SigmaY => (1.0, "in ln sigma"),
             Self::Normal | Self::Alpha => (20.0, "degrees"),
             Self::Height => (0.1, "mm"),
+            Self::Uncertainty(_) => (3.0, "combined sd"),
         }
     }
 }
@@ -140,6 +195,14 @@ pub fn map_image(maps: &SvbrdfMaps, kind: MapKind) -> egui::ColorImage {
                     inferno8(maps.alpha[i].rem_euclid(std::f32::consts::PI) / std::f32::consts::PI)
                 }
                 MapKind::Height => inferno8((maps.height_map_mm[i] - lo) / span),
+                MapKind::Uncertainty(k) => match &maps.uncertainty {
+                    Some(u) => {
+                        let (_, lo, hi) = UNCERTAINTY[k.min(6)];
+                        let v = u[i].to_array()[k.min(6)].max(lo);
+                        inferno8((v / lo).ln() / (hi / lo).ln())
+                    }
+                    None => INVALID,
+                },
             }
         } else {
             INVALID
@@ -158,8 +221,12 @@ pub fn difference_image(a: &SvbrdfMaps, b: &SvbrdfMaps, kind: MapKind) -> (egui:
     let mut rgb = Vec::with_capacity(a.len() * 3);
     let (mut sum, mut n) = (0.0f64, 0usize);
     for i in 0..a.len().min(b.len()) {
-        if a.is_valid(i) && b.is_valid(i) {
-            let d = kind.difference(a, b, i);
+        let d = if a.is_valid(i) && b.is_valid(i) {
+            kind.difference(a, b, i)
+        } else {
+            f32::NAN
+        };
+        if d.is_finite() {
             sum += f64::from(d);
             n += 1;
             rgb.extend(inferno8(d / scale));
@@ -215,6 +282,7 @@ mod tests {
     fn images_mark_invalid_pixels() {
         let mut m = maps(0.1);
         m.validity = Some(vec![1.0, 0.0, 1.0, 1.0, 1.0, 1.0]);
+        m.uncertainty = Some(vec![crate::model::maps::ParamSigma::CAP; 6]);
         for kind in MapKind::ALL {
             let img = map_image(&m, kind);
             assert_eq!(
@@ -226,5 +294,49 @@ mod tests {
         }
         // sRGB of a_d's red channel 0.5.
         assert_eq!(map_image(&m, MapKind::Diffuse).pixels[0].r(), 188);
+    }
+
+    #[test]
+    fn uncertainty_maps_and_the_difference_over_combined_sigma() {
+        use crate::model::maps::ParamSigma;
+        let (mut a, mut b) = (maps(0.1), maps(0.1 * std::f32::consts::E));
+        // Without uncertainty: blank images, no difference.
+        let img = map_image(&a, MapKind::Uncertainty(1));
+        assert!(
+            img.pixels
+                .iter()
+                .all(|p| *p == egui::Color32::from_rgb(INVALID[0], INVALID[1], INVALID[2]))
+        );
+        assert!(MapKind::Uncertainty(1).difference(&a, &b, 0).is_nan());
+        let (_, mean) = difference_image(&a, &b, MapKind::Uncertainty(1));
+        assert_eq!(mean, 0.0);
+        // ln sigma_x differs by 1; sds 0.3 and 0.4 combine to 0.5: 2 apart.
+        let sd = |x| ParamSigma {
+            ln_sigma_x: x,
+            ..ParamSigma::CAP
+        };
+        a.uncertainty = Some(vec![sd(0.3); 6]);
+        b.uncertainty = Some(vec![sd(0.4); 6]);
+        let z = MapKind::Uncertainty(1).difference(&a, &b, 0);
+        assert!((z - 2.0).abs() < 1e-4, "{z}");
+        // One fit without uncertainty counts as exact: 1 / 0.3.
+        b.uncertainty = None;
+        let z = MapKind::Uncertainty(1).difference(&a, &b, 0);
+        assert!((z - 1.0 / 0.3).abs() < 1e-3, "{z}");
+        // Brighter where less sure.
+        a.uncertainty = Some(vec![
+            sd(0.01),
+            sd(1.0),
+            sd(10.0),
+            sd(0.01),
+            sd(0.01),
+            sd(0.01),
+        ]);
+        let img = map_image(&a, MapKind::Uncertainty(1));
+        assert!(img.pixels[0].r() < img.pixels[1].r() || img.pixels[0].g() < img.pixels[1].g());
+        assert_eq!(
+            img.pixels[2],
+            egui::Color32::from_rgb(inferno8(1.0)[0], inferno8(1.0)[1], inferno8(1.0)[2])
+        );
     }
 }

@@ -23,6 +23,41 @@ pub struct ProbeData {
     /// Per fit (panel title): its prediction per observation, `None` where the
     /// fit is invalid at this pixel.
     pub predictions: Vec<(String, Option<Vec<f32>>)>,
+    /// Per fit valid here: its parameters at this pixel, with their standard
+    /// deviations where the fit has them ([`parameter_line`]).
+    pub parameters: Vec<(String, String)>,
+}
+
+/// A fit's parameters at pixel `i` in words, each with +- its standard
+/// deviation where the fit carries an uncertainty (docs/fitting.md#uncertainty).
+#[must_use]
+pub fn parameter_line(maps: &SvbrdfMaps, i: usize) -> String {
+    let lum = |c: [f32; 3]| {
+        let w = crate::model::measurement::LUMINANCE_WEIGHTS;
+        c[0] * w[0] + c[1] * w[1] + c[2] * w[2]
+    };
+    let s = maps.uncertainty.as_ref().map(|u| u[i]);
+    let pm =
+        |v: Option<f32>, digits: usize| v.map_or_else(String::new, |v| format!(" ± {v:.digits$}"));
+    let n = maps.normal[i];
+    let zenith = n[2].clamp(-1.0, 1.0).acos().to_degrees();
+    format!(
+        "a_d {:.3}{}, a_s×F0 {:.3}{}, F0 {:.3}{}, ln σx {:.2}{}, ln σy {:.2}{}, α {:.1}°{}, normal zenith {:.1}°{}",
+        lum(maps.diffuse[i]),
+        pm(s.map(|s| s.diffuse), 3),
+        lum(maps.specular[i]) * maps.f0[i],
+        pm(s.map(|s| s.specular), 3),
+        maps.f0[i],
+        pm(s.map(|s| s.f0), 3),
+        maps.sigma[i][0].ln(),
+        pm(s.map(|s| s.ln_sigma_x), 2),
+        maps.sigma[i][1].ln(),
+        pm(s.map(|s| s.ln_sigma_y), 2),
+        maps.alpha[i].to_degrees(),
+        pm(s.map(|s| s.alpha_deg), 1),
+        zenith,
+        pm(s.map(|s| s.normal_deg), 1),
+    )
 }
 
 impl ProbeData {
@@ -101,11 +136,58 @@ pub fn probe(
             (title.clone(), series)
         })
         .collect();
+    let parameters = fits
+        .iter()
+        .filter(|(_, maps)| maps.is_valid(i))
+        .map(|(title, maps)| (title.clone(), parameter_line(maps, i)))
+        .collect();
     Some(ProbeData {
         pixel: (col, row),
         names,
         measured,
         half_angle_deg: half,
         predictions,
+        parameters,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::WardParams;
+    use crate::model::maps::ParamSigma;
+
+    #[test]
+    fn the_parameter_line_gives_each_value_with_its_sd_where_there_is_one() {
+        let mut m = SvbrdfMaps::uniform(
+            2,
+            1,
+            2.0,
+            1.0,
+            &WardParams {
+                diffuse: [0.5; 3],
+                specular: [0.8; 3],
+                f0: 0.5,
+                sigma_x: 0.1,
+                sigma_y: 0.2,
+            },
+        );
+        let plain = parameter_line(&m, 0);
+        assert!(
+            plain.contains("a_d 0.500,") && !plain.contains('±'),
+            "{plain}"
+        );
+        m.uncertainty = Some(vec![
+            ParamSigma {
+                normal_deg: 1.25,
+                ln_sigma_x: 0.05,
+                ..ParamSigma::CAP
+            };
+            2
+        ]);
+        let line = parameter_line(&m, 1);
+        assert!(line.contains("ln σx -2.30 ± 0.05"), "{line}");
+        assert!(line.contains("normal zenith 0.0° ± 1.2"), "{line}");
+        assert!(line.contains("a_s×F0 0.400 ± 1.000"), "{line}");
+    }
 }

@@ -619,8 +619,18 @@ fn the_errors_tab_shows_heat_maps_and_numbers_and_the_maps_tab_every_map() {
     assert!(n.rows[0].1 > 0.0 && n.rows[0].1 < 0.05, "{n:?}");
     h.get_by_label_contains("MEAS vs REF");
     h.get_by_label("Maps").click();
-    wait_until(&mut h, "the maps", |a| a.maps_shown() == 8 && !a.busy());
-    for label in ["a_d", "sigma_x", "normal", "height", "|REF − GT|"] {
+    wait_until(&mut h, "the maps", |a| {
+        a.maps_shown() == svbrdf_inspector::ui::maps_view::MapKind::ALL.len() && !a.busy()
+    });
+    for label in [
+        "a_d",
+        "sigma_x",
+        "normal",
+        "height",
+        "|REF − GT|",
+        "sd normal (deg)",
+        "sd ln sigma_x",
+    ] {
         h.get_by_label(label);
     }
 }

@@ -55,7 +55,7 @@ impl InspectorApp {
                 move |h| {
                     let mut out = Vec::new();
                     for (k, kind) in MapKind::ALL.into_iter().enumerate() {
-                        if !h.progress(k as f32 / 8.0, kind.label()) {
+                        if !h.progress(k as f32 / MapKind::ALL.len() as f32, kind.label()) {
                             return Err("cancelled".into());
                         }
                         let per_fit = fits.iter().map(|m| map_image(m, kind)).collect();

@@ -178,6 +178,10 @@ impl InspectorApp {
                         }
                     }
                 });
+                // Each fit's parameters here, with their error bars.
+                for (title, line) in &p.parameters {
+                    ui.label(format!("{title}: {line}"));
+                }
                 let order = p.order(by_half);
                 let x = |pos: usize, k: usize| {
                     if by_half {
