@@ -85,6 +85,38 @@ pub struct MaterialReport {
     /// fitted and over those held out (absent where no fit held any out).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub held_out: Option<HeldOutNumbers>,
+    /// Per fit role that carries an uncertainty (`reference`, `learned`), per
+    /// parameter (`ParamSigma::NAMES`): the median and the 95th percentile of
+    /// its standard deviation over the fit's fully fitted pixels.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub uncertainty: BTreeMap<String, BTreeMap<String, [f64; 2]>>,
+}
+
+/// The median and 95th percentile of each standard deviation of `fit` over
+/// its fully fitted pixels (validity 1); empty where it has no uncertainty.
+#[must_use]
+pub fn uncertainty_summary(fit: &SvbrdfMaps) -> BTreeMap<String, [f64; 2]> {
+    use crate::model::maps::ParamSigma;
+    let Some(u) = &fit.uncertainty else {
+        return BTreeMap::new();
+    };
+    let full: Vec<&ParamSigma> = u
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| fit.validity.as_ref().is_none_or(|v| v[*i] > 0.99))
+        .map(|(_, s)| s)
+        .collect();
+    let mut out = BTreeMap::new();
+    if full.is_empty() {
+        return out;
+    }
+    for (k, name) in ParamSigma::NAMES.iter().enumerate() {
+        let mut v: Vec<f64> = full.iter().map(|s| f64::from(s.to_array()[k])).collect();
+        v.sort_by(f64::total_cmp);
+        let at = |q: f64| v[((q * (v.len() - 1) as f64).round() as usize).min(v.len() - 1)];
+        out.insert((*name).to_string(), [at(0.5), at(0.95)]);
+    }
+    out
 }
 
 /// A material's numbers split by hold-out (the fits' `fit --hold-out`): each
@@ -308,6 +340,15 @@ pub fn evaluate_material(
             }
         }
     }
+    let mut uncertainty = BTreeMap::new();
+    for (role, fit) in [("reference", &reference), ("learned", &learned)] {
+        if let Some(f) = fit {
+            let s = uncertainty_summary(f);
+            if !s.is_empty() {
+                uncertainty.insert(role.to_string(), s);
+            }
+        }
+    }
     Ok(MaterialReport {
         name,
         observations: cmp.observations,
@@ -317,6 +358,7 @@ pub fn evaluate_material(
         params,
         problems,
         held_out,
+        uncertainty,
     })
 }
 
@@ -455,6 +497,14 @@ pub fn to_csv(report: &Report) -> String {
             head.push(format!("{f}_{p}"));
         }
     }
+    // Each role's median and 95th percentile sd per parameter (empty cells
+    // where a fit has no uncertainty).
+    for role in ["reference", "learned"] {
+        for name in crate::model::maps::ParamSigma::NAMES {
+            head.push(format!("{role}_sd_{name}_median"));
+            head.push(format!("{role}_sd_{name}_p95"));
+        }
+    }
     let mut out = head.join(",") + "\n";
     let fmt = |v: Option<f64>| v.map(|x| format!("{x:.6e}")).unwrap_or_default();
     for m in &report.materials {
@@ -492,6 +542,14 @@ pub fn to_csv(report: &Report) -> String {
             row.push(fmt(h.and_then(|h| h.mad_ratio(p))));
             row.push(fmt(h.and_then(|h| h.rmse_fitted.get(p).copied())));
             row.push(fmt(h.and_then(|h| h.rmse_held_out.get(p).copied())));
+        }
+        for role in ["reference", "learned"] {
+            let u = m.uncertainty.get(role);
+            for name in crate::model::maps::ParamSigma::NAMES {
+                let v = u.and_then(|u| u.get(name));
+                row.push(fmt(v.map(|v| v[0])));
+                row.push(fmt(v.map(|v| v[1])));
+            }
         }
         out += &(row.join(",") + "\n");
     }

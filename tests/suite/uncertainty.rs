@@ -108,6 +108,30 @@ fn the_uncertainty_is_written_with_the_fit_and_read_back() {
         informative > 72,
         "{informative} of 144 pixels know their normal to 5 degrees"
     );
+    // eval reports each sd's median and 95th percentile, in JSON and CSV.
+    let report = t.path().join("r/REPORT.json");
+    let (code, text) = run(&[
+        "eval",
+        "--set",
+        t.path().to_str().unwrap(),
+        "--out",
+        report.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{text}");
+    let r: svbrdf_inspector::eval::Report =
+        serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
+    let s = &r.materials[0].uncertainty["reference"]["normal_deg"];
+    assert!(s[0] > 0.0 && s[0] <= s[1], "{s:?}");
+    assert!(!r.materials[0].uncertainty.contains_key("learned"));
+    let csv = std::fs::read_to_string(report.with_extension("csv")).unwrap();
+    let mut lines = csv.lines();
+    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let row: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = head
+        .iter()
+        .position(|h| *h == "reference_sd_normal_deg_median")
+        .unwrap();
+    assert!((row[col].parse::<f64>().unwrap() - s[0]).abs() < 1e-6 * s[0]);
     // A fit without one (the ground truth) reads as before.
     let (gt, _) = read_fit(&dirs[0].join("fits/ground-truth")).unwrap();
     assert!(gt.uncertainty.is_none());

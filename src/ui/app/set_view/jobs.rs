@@ -46,6 +46,7 @@ pub(super) fn evaluate(
             params: std::collections::BTreeMap::default(),
             problems: Vec::new(),
             held_out: None,
+            uncertainty: std::collections::BTreeMap::default(),
         }
     };
     let m =
