@@ -145,8 +145,10 @@ impl MapKind {
                 if sa.is_none() && sb.is_none() {
                     return f32::NAN;
                 }
+                // Never below the scale's floor: a sd of 0 (a value at its
+                // bound) would make any difference infinitely significant.
                 let combined = (sa.unwrap_or(0.0).powi(2) + sb.unwrap_or(0.0).powi(2)).sqrt();
-                UNCERTAIN_OF[k].difference(a, b, i) / combined.max(1e-12)
+                UNCERTAIN_OF[k].difference(a, b, i) / combined.max(UNCERTAINTY[k].1)
             }
         }
     }
