@@ -127,7 +127,7 @@ pub enum FormatError {
         reason: String,
     },
     /// Another process holds the output's lock.
-    #[error("{path}: output in use by process {pid}")]
+    #[error("{path}: output in use by {}", if *pid == 0 { "another process (it is just starting)".to_string() } else { format!("process {pid}") })]
     OutputInUse {
         /// The output path.
         path: PathBuf,

@@ -89,6 +89,8 @@ pub fn simulate_set(
     use crate::io::error::FormatError;
     let marker_path = out.join(crate::io::output::SET_MARKER);
     let marker = set_marker(spec);
+    // A run killed while writing the marker left only its temporary.
+    crate::io::output::recover(&marker_path)?;
     if std::fs::symlink_metadata(&marker_path).is_ok() {
         let text = crate::io::bounded::read_text(&marker_path, crate::io::bounded::JSON_LIMIT)?;
         let found: serde_json::Value = serde_json::from_str(&text).unwrap_or_default();
@@ -113,10 +115,21 @@ pub fn simulate_set(
         let dir = out.join(&id);
         // Leftovers of a killed run (its half-built material) go first.
         crate::io::output::recover(&dir)?;
-        if dir.exists() {
-            // Renamed into place only when complete: this one is done.
-            dirs.push(dir);
-            continue;
+        if let Ok(meta) = std::fs::symlink_metadata(&dir) {
+            // Renamed into place only when complete: this one is done, if it
+            // is a material folder (not a file, a link or an empty folder
+            // someone put under its name).
+            if meta.is_dir() && crate::io::ubofab::is_material_dir(&dir) {
+                dirs.push(dir);
+                continue;
+            }
+            return Err(FormatError::OutputRefused {
+                path: dir.clone(),
+                reason: format!(
+                    "the set's material {id} is {}, not a complete material of this run; move it away and run again to simulate it",
+                    crate::io::output::describe(&dir)
+                ),
+            });
         }
         let tmp = out.join(format!(".{id}.tmp-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&tmp);

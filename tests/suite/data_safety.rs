@@ -636,3 +636,79 @@ fn ground_truth_is_never_replaced_with_or_without_force() {
     assert!(text.contains("never written there"), "{text}");
     assert!(!other.join("fits/ground-truth").exists());
 }
+
+/// Issue 31.7: simulate's resume takes only complete materials for done (a
+/// file, an empty folder or a link under a material's name is refused, naming
+/// it), a run killed while writing its first `simulate.json` does not block the
+/// next one for good, and stale lock files are cleaned by the next reader.
+#[test]
+fn simulate_resume_checks_its_materials_and_its_own_leftovers() {
+    let t = TempDir::new("safety-resume");
+    let out = t.path().join("set");
+    let args = |o: &Path| {
+        vec![
+            "simulate".to_string(),
+            "--out".into(),
+            o.display().to_string(),
+            "--materials".into(),
+            "2".into(),
+            "--size".into(),
+            "8".into(),
+            "--no-lls".into(),
+        ]
+    };
+    let go = |o: &Path| {
+        let a = args(o);
+        run(&a.iter().map(String::as_str).collect::<Vec<_>>())
+    };
+    let (code, text) = go(&out);
+    assert_eq!(code, 0, "{text}");
+    let mat2 = out.join("mat0002");
+    std::fs::remove_dir_all(&mat2).unwrap();
+    for (make, says) in [
+        (
+            Box::new(|p: &Path| std::fs::write(p, b"x").unwrap()) as Box<dyn Fn(&Path)>,
+            "a file of 1 bytes",
+        ),
+        (
+            Box::new(|p: &Path| std::fs::create_dir(p).unwrap()),
+            "an empty folder",
+        ),
+        (
+            Box::new(|p: &Path| std::os::unix::fs::symlink("/tmp", p).unwrap()),
+            "a symbolic link",
+        ),
+    ] {
+        make(&mat2);
+        let (code, text) = go(&out);
+        assert_ne!(code, 0, "{text}");
+        assert!(
+            text.contains("mat0002")
+                && text.contains(says)
+                && text.contains("not a complete material"),
+            "{text}"
+        );
+        crate::common::remove_any(&mat2);
+    }
+    let (code, text) = go(&out);
+    assert_eq!(code, 0, "{text}");
+    assert!(svbrdf_inspector::io::ubofab::is_material_dir(&mat2));
+    // Killed while writing the first simulate.json: only its temporary is there.
+    let fresh = t.path().join("fresh");
+    std::fs::create_dir_all(&fresh).unwrap();
+    let leftover = fresh.join(format!(".simulate.json.tmp-{}", dead_pid()));
+    std::fs::write(&leftover, b"{").unwrap();
+    let (code, text) = go(&fresh);
+    assert_eq!(code, 0, "{text}");
+    assert!(!leftover.exists(), "the dead run's temporary is removed");
+    // A lock file nobody holds goes when the fits are next read.
+    let lock = out.join("mat0001/fits/.reference.lock");
+    std::fs::write(&lock, b"12345").unwrap();
+    let _ = svbrdf_inspector::io::output::recover_fits(&out.join("mat0001"));
+    assert!(!lock.exists(), "a stale lock file stays");
+    // A temporary material folder of a killed simulate is no material to
+    // listing, eval or batch.
+    copy_tree(&out.join("mat0001"), &out.join(".mat0003.tmp-99999"));
+    let listed = svbrdf_inspector::io::ubofab::list_materials(&out).unwrap();
+    assert_eq!(listed.len(), 2, "{listed:?}");
+}

@@ -116,6 +116,17 @@ pub fn recover_fits(material_dir: &Path) -> Vec<String> {
             }
         }
     }
+    // Lock files nobody holds (a run killed between unlocking and removing
+    // it, or on a full disk): taking and dropping the lock removes them.
+    for e in fs::read_dir(&fits).into_iter().flatten().flatten() {
+        let n = e.file_name().to_string_lossy().into_owned();
+        if let Some(name) = n.strip_prefix('.').and_then(|r| r.strip_suffix(".lock"))
+            && !name.is_empty()
+            && let Ok(lock) = OutputLock::acquire(&fits.join(name))
+        {
+            drop(lock);
+        }
+    }
     let mut notes = Vec::new();
     for name in names {
         match recover(&fits.join(&name)) {

@@ -312,8 +312,31 @@ pub fn describe(path: &Path) -> String {
     }
 }
 
+/// Empty, or holding nothing but leftovers of our own killed runs (hidden
+/// `.NAME.tmp-PID` and `.NAME.old-PID` of processes that are gone, stale
+/// `.NAME.lock` files): what a run killed before its first rename leaves.
 pub(super) fn is_empty_dir(path: &Path) -> bool {
-    fs::read_dir(path).is_ok_and(|mut d| d.next().is_none())
+    fs::read_dir(path).is_ok_and(|d| {
+        d.flatten().all(|e| {
+            let name = e.file_name().to_string_lossy().into_owned();
+            our_dead_leftover(&name)
+        })
+    })
+}
+
+/// Whether a folder entry's name is a leftover of a dead run of ours.
+fn our_dead_leftover(name: &str) -> bool {
+    let Some(rest) = name.strip_prefix('.') else {
+        return false;
+    };
+    if rest.strip_suffix(".lock").is_some() {
+        return true;
+    }
+    ["tmp-", "old-"].iter().any(|tag| {
+        rest.rsplit_once(&format!(".{tag}"))
+            .and_then(|(_, pid)| pid.parse::<u32>().ok())
+            .is_some_and(|pid| !super::lock::process_alive(pid))
+    })
 }
 
 /// Checks the rules for writing `kind` at `path`. Returns the resolved path and,
