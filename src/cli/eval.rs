@@ -120,6 +120,15 @@ fn report_name(out: &Path) -> Result<()> {
         .extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("json"))
     {
+        // Its longest member, STEM.figure3.png, must fit beside it too.
+        let stem = out.file_stem().map_or(0, std::ffi::OsStr::len);
+        let max = svbrdf_inspector::io::output::MAX_NAME_BYTES;
+        if stem + ".figure3.png".len() > max {
+            bail!(
+                "--out {}: the report's figures would be named {stem} + 12 bytes (STEM.figure3.png), more than the {max} an output may have; choose a shorter name",
+                out.display()
+            );
+        }
         return Ok(());
     }
     bail!(

@@ -403,3 +403,29 @@ with h5py.File(sys.argv[1], "a") as f:
         assert!(e.contains("external file"), "{e}");
     }
 }
+
+/// Issue 31.10: an AxF whose resources say WidthMM = 0 is blamed on the AxF,
+/// not on the maps folder converted from it.
+#[test]
+fn a_zero_physical_size_is_the_axf_files_fault() {
+    if !have_h5py("the WidthMM check") {
+        return;
+    }
+    let t = TempDir::new("axf-zero");
+    let file = t.path().join("zero.axf");
+    std::fs::copy(fixture("anisotropic_fresnel_map.axf"), &file).unwrap();
+    let script = r#"
+import sys, h5py, numpy as np
+with h5py.File(sys.argv[1], "a") as f:
+    f["com.xrite.Materials/mat0001/com.xrite.Resources/DiffuseModel/Color"].attrs["WidthMM"] = np.float32(0)
+"#;
+    let o = std::process::Command::new("python3")
+        .arg("-c")
+        .arg(script)
+        .arg(&file)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let e = read_axf(&file).unwrap_err().to_string();
+    assert!(e.contains("zero.axf") && e.contains("width_mm"), "{e}");
+}

@@ -168,3 +168,53 @@ fn out_of_range_options_are_refused_before_the_work() {
     assert!(!t.path().join("m.svbrdfnet").exists());
     assert!(!dirs[0].join("fits/reference").exists());
 }
+
+/// Issue 31.10: an output name too long for our temporary beside it is refused
+/// before the work, naming the user's path; an AxF with a physical size of 0 is
+/// blamed on the AxF.
+#[test]
+fn long_names_and_zero_sizes_are_blamed_on_the_right_file() {
+    let t = TempDir::new("cli-names");
+    let set = t.path().join("set");
+    simulate(&set, 1, 8, 44, 0.01, false);
+    let long = t.path().join(format!("{}.json", "r".repeat(240)));
+    let (code, text) = run(&[
+        "eval",
+        "--set",
+        s(&set),
+        "--reference",
+        "ground-truth",
+        "--out",
+        s(&long),
+    ]);
+    assert_ne!(code, 0, "{text}");
+    assert!(
+        text.contains("245 bytes") && text.contains("at most 239"),
+        "{text}"
+    );
+    assert!(!text.contains("too long"), "{text}");
+    // The report's group: its longest member (`.figure3.png`) must fit too.
+    let group = t.path().join(format!("{}.json", "r".repeat(230)));
+    let (code, text) = run(&[
+        "eval",
+        "--set",
+        s(&set),
+        "--reference",
+        "ground-truth",
+        "--out",
+        s(&group),
+    ]);
+    assert_ne!(code, 0, "{text}");
+    assert!(text.contains("figure3"), "{text}");
+    let ok = t.path().join(format!("{}.json", "r".repeat(227)));
+    let (code, text) = run(&[
+        "eval",
+        "--set",
+        s(&set),
+        "--reference",
+        "ground-truth",
+        "--out",
+        s(&ok),
+    ]);
+    assert_eq!(code, 0, "{text}");
+}

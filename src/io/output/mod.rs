@@ -33,7 +33,7 @@ mod rules;
 
 pub use recovery::{recover, recover_fits};
 pub use replace::FaultPlan;
-pub use rules::{check, describe, measurement_file_in, ours};
+pub use rules::{MAX_NAME_BYTES, check, describe, measurement_file_in, ours};
 #[allow(clippy::wildcard_imports)]
 use {lock::*, recovery::*, replace::*};
 

@@ -11,6 +11,10 @@ pub(super) fn refused(path: &Path, reason: impl Into<String>) -> FormatError {
     }
 }
 
+/// The longest output name, in bytes: 255 less room for `.` + `.tmp-` and a
+/// process id of up to 10 digits.
+pub const MAX_NAME_BYTES: usize = 255 - 16;
+
 /// Files that make a folder a measurement folder (docs/formats.md#scanner-layout): the scanner layout's
 /// files, a directional-light capture's lists, the vendor's AxF beside them.
 #[must_use]
@@ -347,6 +351,20 @@ pub fn check(
     kind: OutputKind,
     opts: &OutputOptions,
 ) -> Result<(PathBuf, Option<String>)> {
+    // Outputs are written through `.NAME.tmp-PID` beside them (and locked with
+    // `.NAME.lock`): a name that leaves no room for that is refused now,
+    // naming the user's path, not our temporary after the work.
+    if let Some(name) = path.file_name() {
+        let len = name.len();
+        if len > MAX_NAME_BYTES {
+            return Err(refused(
+                path,
+                format!(
+                    "its name is {len} bytes; outputs may have at most {MAX_NAME_BYTES} (the file system allows 255, and the program writes through a temporary .NAME.tmp-PID beside it)"
+                ),
+            ));
+        }
+    }
     let target = resolve(path)?;
     // Inputs: never the output, never inside it.
     for input in &opts.inputs {
