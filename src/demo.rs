@@ -114,15 +114,22 @@ pub fn ensure_demo(
         )?;
         let held =
             crate::fit::holdout::HeldOut::apply_to_material(&mut material, &demo_hold_out())?;
-        crate::learned::write_learned_fit(
-            &material,
+        let prepared = crate::io::output::prepare(
             &out,
-            false,
+            crate::io::output::OutputKind::MapsFolder,
+            &crate::io::output::OutputOptions::replace_own(),
+        )?;
+        let model = crate::learned::LearnedModel::shipped(crate::learned::Variant::Patch)?;
+        let source = crate::learned::tokens::TokenSource::new(&material);
+        crate::learned::run::fit_source_and_write(
+            d,
+            &source,
+            &model,
             Some(&held),
-            &|_, _| true,
+            prepared,
+            &mut |_, _| true,
             &|_| {},
-        )
-        .map_err(|e| FormatError::invalid(d, format!("learned fit of the demo: {e}")))?;
+        )?;
     }
     crate::io::atomic::write_bytes_atomically(
         &dir.join(".complete"),

@@ -26,46 +26,6 @@ pub use net::Variant;
 /// inspector's "Fit network only" writes beside `fits/learned`.
 pub const NETWORK_FIT: &str = "learned-network";
 
-/// Runs the shipped patch model on `material` and writes the maps folder `out`
-/// (the inspector's learned-fit job and the demo set; `progress(done, total)` returns false to
-/// cancel, which gives the error "cancelled"). With `network_only` the
-/// network's own maps are written, without the refinement against the
-/// measurements (`fit --network-albedos`): what the network alone gets wrong.
-/// Otherwise `on_network` sees the network's maps before the refinement
-/// starts. `held_out` records what the caller held out of `material`
-/// ([`crate::fit::holdout`]).
-pub fn write_learned_fit(
-    material: &crate::io::ubofab::Material,
-    out: &std::path::Path,
-    network_only: bool,
-    held_out: Option<&crate::fit::holdout::HeldOut>,
-    progress: &(dyn Fn(usize, usize) -> bool + Sync),
-    on_network: &dyn Fn(&crate::model::SvbrdfMaps),
-) -> Result<(), String> {
-    let mut model = LearnedModel::shipped(Variant::Patch).map_err(|e| e.to_string())?;
-    model.solve_albedos = !network_only;
-    let source = tokens::TokenSource::new(material);
-    let t = std::time::Instant::now();
-    let (maps, stats) = infer::fit_learned_showing(
-        &source,
-        &model,
-        infer::TILE,
-        &mut |d, n| progress(d, n),
-        on_network,
-    )
-    .map_err(|e| match e {
-        crate::io::error::FormatError::Cancelled { .. } => "cancelled".to_string(),
-        other => other.to_string(),
-    })?;
-    let inputs = run::learned_inputs(&material.files.dir, &model).map_err(|e| e.to_string())?;
-    let producer = producer(&model, &stats, t.elapsed().as_secs_f64())
-        .with_inputs(&inputs)
-        .with_hold_out(held_out);
-    crate::io::maps_folder::write_fit(out, &maps, &producer)
-        .map(|_| ())
-        .map_err(|e| e.to_string())
-}
-
 /// The `producer` record of a learned fit's `fit.json`: the model, its training
 /// record, the coverage (and its warning) and the time split.
 #[must_use]

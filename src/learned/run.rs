@@ -3,7 +3,7 @@
 //! record and inputs. The CLI's `fit --method learned`, `batch fit` and the
 //! window's learned-fit job call these.
 
-use super::infer::{LearnedModel, LearnedStats, fit_learned};
+use super::infer::{LearnedModel, LearnedStats, TILE, fit_learned_showing};
 use super::tokens::TokenSource;
 use crate::io::error::{FormatError, Result};
 use crate::io::maps_folder::write_fit_prepared;
@@ -84,8 +84,37 @@ pub fn fit_and_write(
         TokenSource::new(&mat)
     };
     let load_seconds = t_load.elapsed().as_secs_f64();
+    let (maps, stats, seconds) =
+        fit_source_and_write(material, &source, model, held.as_ref(), out, progress, &|_| {})?;
+    Ok(LearnedRun {
+        maps,
+        stats,
+        load_seconds,
+        seconds,
+        warnings,
+        notes,
+    })
+}
+
+/// The one learned-fit use case under every caller: runs the network on
+/// `source` (the measurements of the folder `material`, which errors name)
+/// with its refinement, and writes the maps folder into `out`, prepared
+/// (checked and locked) before the fit ran. `held` records what the caller
+/// held out of the measurements; `on_network` sees the network's maps before
+/// the refinement starts (the window shows them). A fit in which no pixel is
+/// valid is an error, and nothing is written. Returns the maps, the
+/// statistics and the fit's seconds.
+pub fn fit_source_and_write(
+    material: &Path,
+    source: &TokenSource<'_>,
+    model: &LearnedModel,
+    held: Option<&crate::fit::holdout::HeldOut>,
+    out: Prepared,
+    progress: &mut (dyn FnMut(usize, usize) -> bool + Send),
+    on_network: &dyn Fn(&SvbrdfMaps),
+) -> Result<(SvbrdfMaps, LearnedStats, f64)> {
     let t = std::time::Instant::now();
-    let (maps, stats) = fit_learned(&source, model, progress)?;
+    let (maps, stats) = fit_learned_showing(source, model, TILE, progress, on_network)?;
     let seconds = t.elapsed().as_secs_f64();
     if let Some(v) = &maps.validity
         && !v.iter().any(|&x| x > 0.5)
@@ -97,14 +126,7 @@ pub fn fit_and_write(
     }
     let producer = super::producer(model, &stats, seconds)
         .with_inputs(&learned_inputs(material, model)?)
-        .with_hold_out(held.as_ref());
+        .with_hold_out(held);
     write_fit_prepared(out, &maps, &producer)?;
-    Ok(LearnedRun {
-        maps,
-        stats,
-        load_seconds,
-        seconds,
-        warnings,
-        notes,
-    })
+    Ok((maps, stats, seconds))
 }

@@ -218,15 +218,24 @@ impl InspectorApp {
             format!("{what} of {id}"),
             self.generation,
             move |h| {
+                // Checked and locked first, as every writer of a fit.
+                let prepared = prepare_own_fit(&out)?;
                 let (material, held) = held_out_like(material, &out)?;
+                let mut model = crate::learned::LearnedModel::shipped(crate::learned::Variant::Patch)
+                    .map_err(job_error)?;
+                model.solve_albedos = !network_only;
+                let source = crate::learned::tokens::TokenSource::new(&material);
                 let pool = crate::ui::jobs::background_pool("learned-fit")?;
                 pool.install(|| {
-                    crate::learned::write_learned_fit(
-                        &material,
-                        &out,
-                        network_only,
+                    crate::learned::run::fit_source_and_write(
+                        &material.files.dir,
+                        &source,
+                        &model,
                         held.as_ref(),
-                        &|d, n| h.progress(d as f32 / n.max(1) as f32, format!("{d} / {n}")),
+                        prepared,
+                        // The work's units mean nothing to a user: the bar
+                        // shows the percentage.
+                        &mut |d, n| h.progress(d as f32 / n.max(1) as f32, String::new()),
                         &|maps| {
                             // Packed for the GPU here, not on the UI thread.
                             let pack = crate::gpu::FitPack::new(maps);
@@ -235,7 +244,8 @@ impl InspectorApp {
                         },
                     )
                 })
-                .map(|()| out)
+                .map_err(job_error)?;
+                Ok(out)
             },
         );
         self.fit_jobs.learned_job = Some((index, job));
