@@ -16,7 +16,7 @@ pub struct FitJobs {
     /// The demo builder's last status (a change may mean a material landed).
     pub(super) demo_status: String,
     /// The running reference fit: material index, start time, job.
-    pub(super) fit_job: Option<(usize, std::time::Instant, Job<PathBuf>)>,
+    pub(super) fit_job: Option<(usize, std::time::Instant, Job<FitVersions>)>,
     /// Tiles of the running fit as they finish, and the partial maps they fill
     /// (pixels not yet fitted are invalid), shown as "REF (fitting)".
     pub(super) fit_tiles: Option<std::sync::mpsc::Receiver<crate::fit::reference::TileResult>>,
@@ -28,7 +28,7 @@ pub struct FitJobs {
     /// with the earlier fit (if any) back on screen.
     pub fit_notice: Option<String>,
     /// The running learned fit: material index and job.
-    pub(super) learned_job: Option<(usize, Job<PathBuf>)>,
+    pub(super) learned_job: Option<(usize, Job<FitVersions>)>,
     /// Error of the last learned fit.
     pub learned_error: Option<String>,
     /// The last learned fit's cancel notice (as `fit_notice`).
@@ -43,6 +43,11 @@ pub struct FitJobs {
     /// The watcher of fits other processes write.
     pub(super) watch: Option<super::fit_watch::FitWatch>,
 }
+
+/// What a fit job returns: the material's fits as they are once it wrote its
+/// own ([`crate::io::fits::fit_versions`], listed on the worker, so the UI
+/// thread never lists folders when a fit lands).
+pub(super) type FitVersions = Vec<(String, u64)>;
 
 impl Default for FitJobs {
     fn default() -> Self {
@@ -69,14 +74,11 @@ impl Default for FitJobs {
 
 impl InspectorApp {
     /// Lists every material's fits again ([`Self::take_fit_versions`]).
-    pub(super) fn refresh_fit_lists(&mut self, ctx: &egui::Context) {
-        let changes: Vec<_> = self
-            .materials
-            .iter()
-            .enumerate()
-            .map(|(k, m)| (k, crate::io::fits::fit_versions(&m.dir)))
-            .collect();
-        self.take_fit_versions(ctx, changes);
+    /// (On the watcher's thread: the UI thread lists no folders.)
+    pub(super) fn refresh_fit_lists(&mut self) {
+        if let Some(w) = &self.fit_jobs.watch {
+            w.nudge();
+        }
     }
 
     /// Takes the fits materials have now (index, [`crate::io::fits::fit_versions`]):
@@ -176,7 +178,7 @@ impl InspectorApp {
                     )
                 })
                 .map_err(job_error)?;
-                Ok(out)
+                Ok(crate::io::fits::fit_versions(&material.files.dir))
             },
         );
         self.fit_jobs.fit_job = Some((index, std::time::Instant::now(), job));
@@ -245,7 +247,7 @@ impl InspectorApp {
                     )
                 })
                 .map_err(job_error)?;
-                Ok(out)
+                Ok(crate::io::fits::fit_versions(&material.files.dir))
             },
         );
         self.fit_jobs.learned_job = Some((index, job));
@@ -319,13 +321,12 @@ impl InspectorApp {
         &mut self,
         ctx: &egui::Context,
         index: usize,
-        result: Result<PathBuf, String>,
+        result: Result<FitVersions, String>,
     ) -> Option<String> {
         match result {
-            Ok(_) => {
-                let dir = self.materials[index].dir.clone();
-                self.materials[index].fits = list_fits(&dir);
-                self.materials[index].fit_versions = crate::io::fits::fit_versions(&dir);
+            Ok(versions) => {
+                self.materials[index].fits = versions.iter().map(|(n, _)| n.clone()).collect();
+                self.materials[index].fit_versions = versions;
                 if self.selected == Some(index) {
                     self.reload(ctx, index);
                 }
@@ -342,7 +343,7 @@ impl InspectorApp {
     fn cancel_notice(
         &self,
         index: usize,
-        result: &Result<PathBuf, String>,
+        result: &Result<FitVersions, String>,
         fit: &str,
         what: &str,
     ) -> Option<String> {
@@ -377,7 +378,7 @@ impl InspectorApp {
                 if done.is_some() {
                     self.fit_jobs.demo_fits_job = None;
                 }
-                self.refresh_fit_lists(ctx);
+                self.refresh_fit_lists();
             }
         }
         if let Some((index, j)) = &mut self.fit_jobs.learned_job

@@ -19,6 +19,8 @@ pub struct FitWatch {
     pub(super) list: u64,
     rx: Receiver<Change>,
     stop: Arc<AtomicBool>,
+    /// Set to look again now rather than at the next interval.
+    nudge: Arc<AtomicBool>,
 }
 
 impl FitWatch {
@@ -34,14 +36,25 @@ impl FitWatch {
         // One slot per material: a change waits until the UI takes it.
         let (tx, rx) = std::sync::mpsc::sync_channel(dirs.len().max(1));
         let stop = Arc::new(AtomicBool::new(false));
-        let (ctx, stop_w) = (ctx.clone(), stop.clone());
+        let nudge = Arc::new(AtomicBool::new(false));
+        let (ctx, stop_w, nudge_w) = (ctx.clone(), stop.clone(), nudge.clone());
         let spawned = std::thread::Builder::new()
             .name("fit-watcher".into())
-            .spawn(move || watch(&ctx, dirs, &tx, &stop_w));
+            .spawn(move || watch(&ctx, dirs, &tx, &stop_w, &nudge_w));
         if let Err(e) = spawned {
             eprintln!("note: fits written by other processes will not show until reopened: {e}");
         }
-        Self { list, rx, stop }
+        Self {
+            list,
+            rx,
+            stop,
+            nudge,
+        }
+    }
+
+    /// Looks at the fits again now (a job of ours just wrote one).
+    pub(super) fn nudge(&self) {
+        self.nudge.store(true, Ordering::Relaxed);
     }
 
     /// The changes seen since the last call.
@@ -61,11 +74,12 @@ fn watch(
     mut dirs: Vec<(PathBuf, Vec<(String, u64)>)>,
     tx: &SyncSender<Change>,
     stop: &AtomicBool,
+    nudge: &AtomicBool,
 ) {
     let step = std::time::Duration::from_millis(100);
     loop {
         let mut waited = std::time::Duration::ZERO;
-        while waited < FitWatch::INTERVAL {
+        while waited < FitWatch::INTERVAL && !nudge.swap(false, Ordering::Relaxed) {
             if stop.load(Ordering::Relaxed) {
                 return;
             }
