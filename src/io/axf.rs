@@ -398,7 +398,7 @@ fn read_axf_inner(path: &Path) -> Result<SvbrdfMaps> {
     })?;
     // A size of 0 (or an absurd one) is this file's fault, said here rather
     // than by whatever is written from it.
-    super::maps_folder::check_sizes_mm(path, width_mm, height_mm)?;
+    super::physical::check_sizes_mm(path, width_mm, height_mm)?;
     let rgb = |r: &Resource| -> Vec<[f32; 3]> {
         r.values
             .chunks_exact(3)

@@ -17,6 +17,7 @@ pub mod matv5;
 pub mod normal_map;
 pub mod observations;
 pub mod output;
+pub mod physical;
 pub mod shard;
 pub mod stamp;
 pub mod ubofab;

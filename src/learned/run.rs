@@ -84,8 +84,15 @@ pub fn fit_and_write(
         TokenSource::new(&mat)
     };
     let load_seconds = t_load.elapsed().as_secs_f64();
-    let (maps, stats, seconds) =
-        fit_source_and_write(material, &source, model, held.as_ref(), out, progress, &|_| {})?;
+    let (maps, stats, seconds) = fit_source_and_write(
+        material,
+        &source,
+        model,
+        held.as_ref(),
+        out,
+        progress,
+        &|_| {},
+    )?;
     Ok(LearnedRun {
         maps,
         stats,

@@ -165,6 +165,8 @@ pub struct InspectorApp {
     fits_version: u64,
     demo_job: Option<Job<PathBuf>>,
     load_job: Option<Job<Loaded>>,
+    /// Listing the folders just opened (the paths, and the job).
+    list_job: Option<(Vec<PathBuf>, Job<Vec<MaterialEntry>>)>,
     numbers_job: Option<Job<MaterialNumbers>>,
     maps_job: Option<Job<MapImages>>,
     maps_key: Option<(u64, (usize, usize))>,
@@ -223,6 +225,7 @@ impl InspectorApp {
             fits_version: 0,
             demo_job: None,
             load_job: None,
+            list_job: None,
             numbers_job: None,
             maps_job: None,
             maps_key: None,
@@ -279,43 +282,6 @@ impl InspectorApp {
                 .map(|(n, m)| (fit_title(&n), m))
                 .collect();
             self.view.probe = super::probe::probe(&loaded.material, &slots, c, r);
-        }
-    }
-
-    /// Opens folders: lists their materials and selects the first.
-    pub fn open(&mut self, ctx: &egui::Context, paths: Vec<PathBuf>) {
-        self.path_text = paths
-            .iter()
-            .map(|p| p.display().to_string())
-            .collect::<Vec<_>>()
-            .join(" ");
-        match list_entries(&paths) {
-            Ok(list) => {
-                if let Some(file) = &self.recent_file
-                    && paths.iter().all(|p| p != &self.demo_dir)
-                {
-                    self.recent.push(&paths);
-                    // Remembering is a convenience: a read-only data folder is no error.
-                    let _ = self.recent.save(file);
-                }
-                self.fit_jobs.fit_failures.clear();
-                self.materials = list;
-                self.list_error = None;
-                self.generation_of_list += 1;
-                let demo = paths.len() == 1 && paths[0] == self.demo_dir;
-                self.sources = paths;
-                self.selected = None;
-                self.reset_set_view();
-                if !self.materials.is_empty() {
-                    self.select(ctx, 0);
-                }
-                // The demo's reference fits start once the set is complete
-                // (a first run shows each material as it lands).
-                if demo && demo::demo_ready(&self.demo_dir) {
-                    self.start_demo_fits(ctx);
-                }
-            }
-            Err(e) => self.list_error = Some(e),
         }
     }
 
@@ -429,6 +395,7 @@ impl InspectorApp {
     #[must_use]
     pub fn busy(&self) -> bool {
         self.demo_job.is_some()
+            || self.list_job.is_some()
             || self.load_job.is_some()
             || self.numbers_job.is_some()
             || self.fit_jobs.demo_fits_job.is_some()
@@ -575,7 +542,9 @@ impl eframe::App for InspectorApp {
         egui::Panel::top("open").show(ui, |ui| self.open_ui(ui));
         self.shortcuts_ui(&ctx);
         egui::Panel::bottom("status").show(ui, |ui| self.status_ui(ui));
-        egui::Panel::left("materials")
+        // Sized to the list it shows: a new list (listed on a worker, so the
+        // first frames show none) lays the panel out afresh.
+        egui::Panel::left(egui::Id::unique(("materials", self.generation_of_list)))
             .default_size(260.0)
             .show(ui, |ui| self.list_ui(ui));
         egui::CentralPanel::default().show(ui, |ui| {

@@ -114,7 +114,7 @@ fn a_failed_load_shows_its_error() {
 fn opening_a_folder_without_materials_says_so() {
     let t = TempDir::new("ui-empty");
     let mut h = harness(vec![t.path().to_path_buf()]);
-    h.run_steps(2);
+    wait_until(&mut h, "the listing", |a| !a.busy());
     h.get_by_label_contains("no material folders");
 }
 

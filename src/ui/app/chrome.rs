@@ -86,6 +86,11 @@ impl InspectorApp {
             {
                 j.cancel();
             }
+            if let Some((_, j)) = &self.list_job
+                && row(ui, j, "list")
+            {
+                j.cancel();
+            }
             if let Some(j) = &self.load_job
                 && row(ui, j, "load")
             {

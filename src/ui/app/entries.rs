@@ -41,6 +41,83 @@ pub(super) fn entry(dir: &Path) -> MaterialEntry {
     }
 }
 
+impl InspectorApp {
+    /// Opens folders: lists their materials on a worker (reading each one's
+    /// description, recovering and listing its fits), then selects the first.
+    pub fn open(&mut self, ctx: &egui::Context, paths: Vec<PathBuf>) {
+        self.path_text = paths
+            .iter()
+            .map(|p| p.display().to_string())
+            .collect::<Vec<_>>()
+            .join(" ");
+        if let Some((_, j)) = self.list_job.take() {
+            j.cancel();
+        }
+        let p = paths.clone();
+        let job = Job::spawn(
+            ctx,
+            "material-lister",
+            format!("Listing {}", self.path_text),
+            self.generation_of_list,
+            move |_| list_entries(&p),
+        );
+        self.list_job = Some((paths, job));
+    }
+
+    /// Takes the listing of the folders last opened when it is done.
+    pub(super) fn poll_listing(&mut self, ctx: &egui::Context) {
+        let Some((_, j)) = &mut self.list_job else {
+            return;
+        };
+        let Some(result) = j.poll() else {
+            return;
+        };
+        let Some((paths, _)) = self.list_job.take() else {
+            return;
+        };
+        if matches!(&result, Err(e) if e == "cancelled") {
+            return;
+        }
+        self.finish_open(ctx, paths, result);
+    }
+
+    fn finish_open(
+        &mut self,
+        ctx: &egui::Context,
+        paths: Vec<PathBuf>,
+        result: Result<Vec<MaterialEntry>, String>,
+    ) {
+        match result {
+            Ok(list) => {
+                if let Some(file) = &self.recent_file
+                    && paths.iter().all(|p| p != &self.demo_dir)
+                {
+                    self.recent.push(&paths);
+                    // Remembering is a convenience: a read-only data folder is no error.
+                    let _ = self.recent.save(file);
+                }
+                self.fit_jobs.fit_failures.clear();
+                self.materials = list;
+                self.list_error = None;
+                self.generation_of_list += 1;
+                let demo = paths.len() == 1 && paths[0] == self.demo_dir;
+                self.sources = paths;
+                self.selected = None;
+                self.reset_set_view();
+                if !self.materials.is_empty() {
+                    self.select(ctx, 0);
+                }
+                // The demo's reference fits start once the set is complete
+                // (a first run shows each material as it lands).
+                if demo && demo::demo_ready(&self.demo_dir) {
+                    self.start_demo_fits(ctx);
+                }
+            }
+            Err(e) => self.list_error = Some(e),
+        }
+    }
+}
+
 /// Lists the materials of the given folders (material folders or set folders).
 pub fn list_entries(paths: &[PathBuf]) -> Result<Vec<MaterialEntry>, String> {
     let mut out = Vec::new();

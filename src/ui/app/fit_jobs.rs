@@ -223,8 +223,9 @@ impl InspectorApp {
                 // Checked and locked first, as every writer of a fit.
                 let prepared = prepare_own_fit(&out)?;
                 let (material, held) = held_out_like(material, &out)?;
-                let mut model = crate::learned::LearnedModel::shipped(crate::learned::Variant::Patch)
-                    .map_err(job_error)?;
+                let mut model =
+                    crate::learned::LearnedModel::shipped(crate::learned::Variant::Patch)
+                        .map_err(job_error)?;
                 model.solve_albedos = !network_only;
                 let source = crate::learned::tokens::TokenSource::new(&material);
                 let pool = crate::ui::jobs::background_pool("learned-fit")?;
@@ -362,6 +363,7 @@ impl InspectorApp {
     }
 
     pub(super) fn poll_jobs(&mut self, ctx: &egui::Context) {
+        self.poll_listing(ctx);
         self.drain_tiles();
         self.take_learned_network_maps();
         self.poll_fit_watch(ctx);
