@@ -90,6 +90,24 @@ pub struct MaterialReport {
     /// its standard deviation over the fit's fully fitted pixels.
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub uncertainty: BTreeMap<String, BTreeMap<String, [f64; 2]>>,
+    /// Where the reference carries an uncertainty and both fits exist: how
+    /// many of the failure ranking's 4 x 4 regions are "REF unsure" (most of
+    /// their pixels beyond [`crate::ranking::REF_UNSURE_NORMAL_DEG`] or
+    /// [`crate::ranking::REF_UNSURE_LN_SIGMA`]), and how many are within the
+    /// fits' error bars (not failures of OURS).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub regions: Option<RegionCounts>,
+}
+
+/// The failure ranking's regions by what the error bars say of them.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct RegionCounts {
+    /// Regions ranked.
+    pub total: usize,
+    /// Where the reference itself is unsure.
+    pub ref_unsure: usize,
+    /// Where the fits agree within their combined error bars.
+    pub within_error: usize,
 }
 
 /// The median and 95th percentile of each standard deviation of `fit` over
@@ -349,6 +367,17 @@ pub fn evaluate_material(
             }
         }
     }
+    let regions = match (&reference, &learned) {
+        (Some(r), Some(l)) if r.uncertainty.is_some() => {
+            let rk = crate::ranking::rank_material(&material, r, l, 4, 8);
+            Some(RegionCounts {
+                total: rk.regions.len(),
+                ref_unsure: rk.ref_unsure_regions(),
+                within_error: rk.regions.iter().filter(|g| g.explained_by_error()).count(),
+            })
+        }
+        _ => None,
+    };
     Ok(MaterialReport {
         name,
         observations: cmp.observations,
@@ -359,6 +388,7 @@ pub fn evaluate_material(
         problems,
         held_out,
         uncertainty,
+        regions,
     })
 }
 
@@ -505,6 +535,8 @@ pub fn to_csv(report: &Report) -> String {
             head.push(format!("{role}_sd_{name}_p95"));
         }
     }
+    head.push("regions_ref_unsure".into());
+    head.push("regions_within_error".into());
     let mut out = head.join(",") + "\n";
     let fmt = |v: Option<f64>| v.map(|x| format!("{x:.6e}")).unwrap_or_default();
     for m in &report.materials {
@@ -551,6 +583,8 @@ pub fn to_csv(report: &Report) -> String {
                 row.push(fmt(v.map(|v| v[1])));
             }
         }
+        row.push(m.regions.map(|r| r.ref_unsure.to_string()).unwrap_or_default());
+        row.push(m.regions.map(|r| r.within_error.to_string()).unwrap_or_default());
         out += &(row.join(",") + "\n");
     }
     out

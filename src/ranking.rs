@@ -38,6 +38,54 @@ pub struct Region {
     pub alpha_deg: f64,
     /// departure + miss.
     pub score: f64,
+    /// Where the reference carries an uncertainty (docs/fitting.md#uncertainty):
+    /// the fraction of the region's pixels where the fits' normals and lobe
+    /// widths agree within [`WITHIN`] combined standard deviations. A region
+    /// mostly within them is no failure of OURS, however far the renderings
+    /// depart.
+    pub within_error: Option<f64>,
+    /// The fraction of its pixels where the reference itself is unsure
+    /// ([`REF_UNSURE_NORMAL_DEG`], [`REF_UNSURE_LN_SIGMA`]).
+    pub ref_unsure: Option<f64>,
+}
+
+/// Combined standard deviations within which two fits agree.
+pub const WITHIN: f32 = 2.0;
+/// A reference normal less sure than this (degrees, sd) is unsure.
+pub const REF_UNSURE_NORMAL_DEG: f32 = 5.0;
+/// A reference lobe width less sure than this (sd of ln sigma) is unsure.
+pub const REF_UNSURE_LN_SIGMA: f32 = 0.5;
+
+impl Region {
+    /// Most of it within the fits' error bars: not an OURS failure.
+    #[must_use]
+    pub fn explained_by_error(&self) -> bool {
+        self.within_error.is_some_and(|f| f >= 0.5)
+    }
+
+    /// Most of it where the reference is unsure: its own category.
+    #[must_use]
+    pub fn ref_unsure(&self) -> bool {
+        self.ref_unsure.is_some_and(|f| f >= 0.5)
+    }
+}
+
+/// Per pixel: whether the fits agree within their error bars, and whether the
+/// reference is unsure there (`None` where the reference has no uncertainty).
+fn error_bars(a: &SvbrdfMaps, b: &SvbrdfMaps, i: usize) -> Option<(bool, bool)> {
+    let sa = a.uncertainty.as_ref()?[i];
+    let sb = b.uncertainty.as_ref().map(|u| u[i]);
+    let comb = |x: f32, y: Option<f32>| (x * x + y.map_or(0.0, |y| y * y)).sqrt().max(1e-6);
+    let (na, nb) = (a.normal[i], b.normal[i]);
+    let dot = (na[0] * nb[0] + na[1] * nb[1] + na[2] * nb[2]).clamp(-1.0, 1.0);
+    let within = dot.acos().to_degrees() <= WITHIN * comb(sa.normal_deg, sb.map(|s| s.normal_deg))
+        && (a.sigma[i][0].ln() - b.sigma[i][0].ln()).abs()
+            <= WITHIN * comb(sa.ln_sigma_x, sb.map(|s| s.ln_sigma_x))
+        && (a.sigma[i][1].ln() - b.sigma[i][1].ln()).abs()
+            <= WITHIN * comb(sa.ln_sigma_y, sb.map(|s| s.ln_sigma_y));
+    let unsure = sa.normal_deg > REF_UNSURE_NORMAL_DEG
+        || sa.ln_sigma_x.max(sa.ln_sigma_y) > REF_UNSURE_LN_SIGMA;
+    Some((within, unsure))
 }
 
 /// A material's ranking.
@@ -53,10 +101,21 @@ pub struct Ranking {
 }
 
 impl Ranking {
-    /// The worst region's score (0 for none).
+    /// The worst region's score (0 for none), over the regions that may be
+    /// failures of OURS: a region within the fits' error bars, or where the
+    /// reference itself is unsure, is not one.
     #[must_use]
     pub fn score(&self) -> f64 {
-        self.regions.first().map_or(0.0, |r| r.score)
+        self.regions
+            .iter()
+            .find(|r| !r.explained_by_error() && !r.ref_unsure())
+            .map_or(0.0, |r| r.score)
+    }
+
+    /// How many regions are "REF unsure".
+    #[must_use]
+    pub fn ref_unsure_regions(&self) -> usize {
+        self.regions.iter().filter(|r| r.ref_unsure()).count()
     }
 }
 
@@ -121,11 +180,17 @@ pub fn rank_material(
             let (y0, y1) = (gy * h / grid, (gy + 1) * h / grid);
             let mut sums = [0.0f64; 6];
             let mut count = 0usize;
+            let (mut within, mut unsure, mut bars) = (0usize, 0usize, 0usize);
             for y in y0..y1 {
                 for x in x0..x1 {
                     let i = y * w + x;
                     let Some((d, m)) = per_pixel[i] else { continue };
                     let (a, b) = (reference, learned);
+                    if let Some((w_in, u)) = error_bars(a, b, i) {
+                        bars += 1;
+                        within += usize::from(w_in);
+                        unsure += usize::from(u);
+                    }
                     let ls = (a.sigma[i][0].ln() - b.sigma[i][0].ln()).abs()
                         + (a.sigma[i][1].ln() - b.sigma[i][1].ln()).abs();
                     let (na, nb) = (a.normal[i], b.normal[i]);
@@ -161,6 +226,8 @@ pub fn rank_material(
                 diffuse: sums[4] * k,
                 alpha_deg: sums[5] * k,
                 score: (sums[0] + sums[1]) * k,
+                within_error: (bars > 0).then(|| within as f64 / bars as f64),
+                ref_unsure: (bars > 0).then(|| unsure as f64 / bars as f64),
             });
         }
     }

@@ -184,3 +184,57 @@ fn the_evaluation_cache_misses_once_an_input_changes() {
     };
     assert_ne!(key(&dirs[0], &other), k2);
 }
+
+/// Issue 27: the ranking reads the error bars. The same spoilt learned fit (its
+/// lobes twice as wide everywhere) is a failure against a sure reference, no
+/// failure against one whose error bars cover the difference (every region
+/// "within error bars"), and "REF unsure" against one that knows nothing.
+#[test]
+fn error_bars_decide_what_counts_as_a_failure() {
+    use svbrdf_inspector::model::maps::ParamSigma;
+    let t = TempDir::new("ranking-sd");
+    let dirs = simulate(t.path(), 1, 16, 18, 0.01, false);
+    let m = Material::load(&dirs[0], LoadOptions::default(), &mut |_| true).unwrap();
+    let (gt, _) = read_fit(&dirs[0].join("fits/ground-truth")).unwrap();
+    let mut learned = gt.clone();
+    for s in &mut learned.sigma {
+        s[0] = (s[0] * 2.0).min(1.0);
+        s[1] = (s[1] * 2.0).min(1.0);
+    }
+    let with = |sd: ParamSigma| {
+        let mut r = gt.clone();
+        r.uncertainty = Some(vec![sd; r.len()]);
+        r
+    };
+    let sure = ParamSigma {
+        normal_deg: 0.01,
+        ln_sigma_x: 0.001,
+        ln_sigma_y: 0.001,
+        ..ParamSigma::default()
+    };
+    let wide = ParamSigma {
+        normal_deg: 1.0,
+        ln_sigma_x: 0.4,
+        ln_sigma_y: 0.4,
+        ..ParamSigma::default()
+    };
+    let none = rank_material(&m, &gt, &learned, 4, 8);
+    let a = rank_material(&m, &with(sure), &learned, 4, 8);
+    let b = rank_material(&m, &with(wide), &learned, 4, 8);
+    let c = rank_material(&m, &with(ParamSigma::CAP), &learned, 4, 8);
+    println!(
+        "scores: no sd {:.4}, sure {:.4}, wide {:.4}, unknown {:.4}",
+        none.score(),
+        a.score(),
+        b.score(),
+        c.score()
+    );
+    assert!(none.score() > 0.0 && none.regions.iter().all(|r| r.within_error.is_none()));
+    assert_eq!(a.score(), none.score(), "a sure reference changes nothing");
+    assert!(a.regions.iter().all(|r| r.within_error == Some(0.0)));
+    // ln 2 = 0.69 < 2 x 0.4: within the error bars everywhere.
+    assert_eq!(b.score(), 0.0);
+    assert!(b.regions.iter().all(|r| r.explained_by_error() && !r.ref_unsure()));
+    assert_eq!(c.score(), 0.0);
+    assert_eq!(c.ref_unsure_regions(), c.regions.len());
+}

@@ -108,7 +108,18 @@ fn the_uncertainty_is_written_with_the_fit_and_read_back() {
         informative > 72,
         "{informative} of 144 pixels know their normal to 5 degrees"
     );
-    // eval reports each sd's median and 95th percentile, in JSON and CSV.
+    // eval reports each sd's median and 95th percentile, in JSON and CSV, and
+    // with a learned fit beside it the ranking's regions by their error bars.
+    let (code, text) = run(&[
+        "fit",
+        "--method",
+        "learned",
+        "--material",
+        dirs[0].to_str().unwrap(),
+        "--out",
+        dirs[0].join("fits/learned").to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{text}");
     let report = t.path().join("r/REPORT.json");
     let (code, text) = run(&[
         "eval",
@@ -123,6 +134,9 @@ fn the_uncertainty_is_written_with_the_fit_and_read_back() {
     let s = &r.materials[0].uncertainty["reference"]["normal_deg"];
     assert!(s[0] > 0.0 && s[0] <= s[1], "{s:?}");
     assert!(!r.materials[0].uncertainty.contains_key("learned"));
+    let regions = r.materials[0].regions.expect("region counts");
+    assert_eq!(regions.total, 16);
+    assert!(regions.ref_unsure + regions.within_error <= 2 * regions.total);
     let csv = std::fs::read_to_string(report.with_extension("csv")).unwrap();
     let mut lines = csv.lines();
     let head: Vec<&str> = lines.next().unwrap().split(',').collect();

@@ -47,6 +47,7 @@ pub(super) fn evaluate(
             problems: Vec::new(),
             held_out: None,
             uncertainty: std::collections::BTreeMap::default(),
+            regions: None,
         }
     };
     let m =

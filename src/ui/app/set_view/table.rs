@@ -100,10 +100,17 @@ impl InspectorApp {
                         row.col(|ui| match r.ranking.as_ref().and_then(|rk| rk.regions.first()) {
                             Some(reg) => {
                                 let text = format!(
-                                    "{:.4} at cell {:?}{}",
+                                    "{:.4} at cell {:?}{}{}",
                                     reg.score,
                                     reg.cell,
-                                    if suggested { "  likely failure" } else { "" }
+                                    if suggested { "  likely failure" } else { "" },
+                                    if reg.ref_unsure() {
+                                        "  REF unsure"
+                                    } else if reg.explained_by_error() {
+                                        "  within error bars"
+                                    } else {
+                                        ""
+                                    }
                                 );
                                 let label = if suggested {
                                     ui.colored_label(egui::Color32::from_rgb(255, 160, 40), text)
