@@ -10,7 +10,9 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+mod csv;
 mod parts;
+pub use csv::to_csv;
 pub use parts::{REPORT_PART_FORMAT, ReportPart, evaluate_shard, merge_parts};
 
 /// `format` of the report.
@@ -426,12 +428,12 @@ fn evaluate_materials(
     Ok(materials)
 }
 
-const PAIRS: [&str; 3] = [
+pub(crate) const PAIRS: [&str; 3] = [
     "learned_reference",
     "measured_reference",
     "measured_learned",
 ];
-const PARAM_PAIRS: [&str; 3] = [
+pub(crate) const PARAM_PAIRS: [&str; 3] = [
     "reference_vs_ground_truth",
     "learned_vs_ground_truth",
     "learned_vs_reference",
@@ -491,104 +493,6 @@ pub fn evaluate_normals(capture: &Path, fit: &Path, truth: &Path) -> Result<Norm
 
 /// How the CSV's header row starts (how an earlier report table of ours is recognised).
 pub const CSV_HEADER_START: &str = crate::io::output::REPORT_CSV_START;
-
-/// The CSV of a report: one row per material, empty cells where a pair is missing.
-#[must_use]
-pub fn to_csv(report: &Report) -> String {
-    let mut head = vec!["material".to_string(), "observations".into()];
-    for p in PAIRS {
-        head.push(format!("mad_{p}"));
-    }
-    for p in PAIRS {
-        head.push(format!("rmse_{p}"));
-    }
-    for p in PARAM_PAIRS {
-        for f in [
-            "diffuse_mae",
-            "specular_mae",
-            "log_sigma_mae",
-            "normal_deg",
-            "anisotropy_deg",
-        ] {
-            head.push(format!("{p}_{f}"));
-        }
-    }
-    // The hold-out split (empty cells where no fit held observations out).
-    head.push("observations_fitted".into());
-    head.push("observations_held_out".into());
-    for p in PAIRS {
-        for f in [
-            "mad_fitted",
-            "mad_held_out",
-            "mad_held_out_ratio",
-            "rmse_fitted",
-            "rmse_held_out",
-        ] {
-            head.push(format!("{f}_{p}"));
-        }
-    }
-    // Each role's median and 95th percentile sd per parameter (empty cells
-    // where a fit has no uncertainty).
-    for role in ["reference", "learned"] {
-        for name in crate::model::maps::ParamSigma::NAMES {
-            head.push(format!("{role}_sd_{name}_median"));
-            head.push(format!("{role}_sd_{name}_p95"));
-        }
-    }
-    head.push("regions_ref_unsure".into());
-    head.push("regions_within_error".into());
-    let mut out = head.join(",") + "\n";
-    let fmt = |v: Option<f64>| v.map(|x| format!("{x:.6e}")).unwrap_or_default();
-    for m in &report.materials {
-        let mut row = vec![m.name.replace(',', "_"), m.observations.to_string()];
-        for p in PAIRS {
-            row.push(fmt(m.mad.get(p).copied()));
-        }
-        for p in PAIRS {
-            row.push(fmt(m.rmse.get(p).copied()));
-        }
-        for p in PARAM_PAIRS {
-            let e = m.params.get(p);
-            for v in [
-                e.map(|e| e.diffuse_mae),
-                e.map(|e| e.specular_mae),
-                e.map(|e| e.log_sigma_mae),
-                e.map(|e| e.normal_deg),
-                e.map(|e| e.anisotropy_deg),
-            ] {
-                row.push(fmt(v));
-            }
-        }
-        let h = m.held_out.as_ref();
-        row.push(
-            h.map(|h| h.observations_fitted.to_string())
-                .unwrap_or_default(),
-        );
-        row.push(
-            h.map(|h| h.observations_held_out.to_string())
-                .unwrap_or_default(),
-        );
-        for p in PAIRS {
-            row.push(fmt(h.and_then(|h| h.mad_fitted.get(p).copied())));
-            row.push(fmt(h.and_then(|h| h.mad_held_out.get(p).copied())));
-            row.push(fmt(h.and_then(|h| h.mad_ratio(p))));
-            row.push(fmt(h.and_then(|h| h.rmse_fitted.get(p).copied())));
-            row.push(fmt(h.and_then(|h| h.rmse_held_out.get(p).copied())));
-        }
-        for role in ["reference", "learned"] {
-            let u = m.uncertainty.get(role);
-            for name in crate::model::maps::ParamSigma::NAMES {
-                let v = u.and_then(|u| u.get(name));
-                row.push(fmt(v.map(|v| v[0])));
-                row.push(fmt(v.map(|v| v[1])));
-            }
-        }
-        row.push(m.regions.map(|r| r.ref_unsure.to_string()).unwrap_or_default());
-        row.push(m.regions.map(|r| r.within_error.to_string()).unwrap_or_default());
-        out += &(row.join(",") + "\n");
-    }
-    out
-}
 
 impl Report {
     /// Every problem of every material, named by material: a report with any is

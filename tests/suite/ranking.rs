@@ -234,7 +234,11 @@ fn error_bars_decide_what_counts_as_a_failure() {
     assert!(a.regions.iter().all(|r| r.within_error == Some(0.0)));
     // ln 2 = 0.69 < 2 x 0.4: within the error bars everywhere.
     assert_eq!(b.score(), 0.0);
-    assert!(b.regions.iter().all(|r| r.explained_by_error() && !r.ref_unsure()));
+    assert!(
+        b.regions
+            .iter()
+            .all(|r| r.explained_by_error() && !r.ref_unsure())
+    );
     assert_eq!(c.score(), 0.0);
     assert_eq!(c.ref_unsure_regions(), c.regions.len());
 }
