@@ -6,6 +6,8 @@ use super::*;
 
 #[derive(clap::Args)]
 #[allow(clippy::struct_excessive_bools)]
+// One of the two, and a missing one names both.
+#[command(group(clap::ArgGroup::new("what").required(true).args(["image", "light"])))]
 pub(crate) struct RenderArgs {
     /// The material folder (geometry and calibration).
     #[arg(long)]
@@ -14,7 +16,7 @@ pub(crate) struct RenderArgs {
     #[arg(long)]
     pub(crate) fit: PathBuf,
     /// A measured image: a pan channel, a poly channel, or a poly image name without colour (RGB).
-    #[arg(long, conflicts_with = "light", required_unless_present = "light")]
+    #[arg(long, conflicts_with = "light")]
     pub(crate) image: Option<String>,
     /// A free point light at X,Y,Z mm: radiance, irradiance 1 at 500 mm, seen
     /// from the camera of observation 0 (as the window's free light, which

@@ -58,11 +58,20 @@ pub fn material_seed(seed: u64, index: usize) -> u64 {
 /// What `simulate.json` records: the settings that decide a material's bytes
 /// (the number of materials is not among them: a rerun may add more).
 fn set_marker(spec: &SetSpec) -> serde_json::Value {
+    let s = &spec.settings;
     let mut marker = serde_json::json!({
         "format": "svbrdf-inspector-simulated-set",
         "size": spec.size,
         "seed": spec.seed,
-        "settings": format!("{:?}", spec.settings),
+        "settings": {
+            "noise": s.noise,
+            "shadow_residual": s.shadow_residual,
+            "lls": s.lls,
+            "truth": format!("{:?}", s.truth).to_lowercase(),
+            "saturation": s.saturation,
+            "led_error_mm": s.led_error_mm,
+            "drift": s.drift,
+        },
     });
     // Recorded only where it is not the family's, so sets simulated before the
     // option existed still resume.
@@ -94,7 +103,11 @@ pub fn simulate_set(
     if std::fs::symlink_metadata(&marker_path).is_ok() {
         let text = crate::io::bounded::read_text(&marker_path, crate::io::bounded::JSON_LIMIT)?;
         let found: serde_json::Value = serde_json::from_str(&text).unwrap_or_default();
-        if found != marker {
+        // Sets written before the settings were JSON fields recorded them as
+        // one debug string: the same settings either way.
+        let mut legacy = marker.clone();
+        legacy["settings"] = format!("{:?}", spec.settings).into();
+        if found != marker && found != legacy {
             return Err(FormatError::OutputRefused {
                 path: out.into(),
                 reason: format!(

@@ -1,5 +1,5 @@
-//! The virtual scanner: renders ground-truth maps into the scanner layout of SPEC
-//! 2.1 with near-field point lights and cameras, positions from the heightmap,
+//! The virtual scanner: renders ground-truth maps into the scanner layout
+//! (docs/formats.md#scanner-layout) with near-field point lights and cameras, positions from the heightmap,
 //! masking (`-1`) and cast shadows from the heightmap, HDR sensor noise and
 //! half-float storage. Files are generated block by block while they are written,
 //! so a 1306 x 1199 material needs no more than a block of images in memory.
@@ -34,8 +34,9 @@ pub struct ScanSettings {
     /// per pixel from the material's maps (same albedos, F0 and frame; the Ward
     /// widths as the microfacet roughness): [`ScanTruth`].
     pub truth: ScanTruth,
-    /// Values above this reflectance factor are clipped: stored as `-1` (SPEC
-    /// 2: no measurement), as a saturated sensor pixel. None: no clipping.
+    /// Values above this reflectance factor are clipped: stored as `-1` (no
+    /// measurement, docs/formats.md#scanner-layout), as a saturated sensor
+    /// pixel. None: no clipping.
     pub saturation: Option<f32>,
     /// Calibration error: every LED is rendered this many mm (at most) away from
     /// where the calibration file says it is (a fixed offset per LED).

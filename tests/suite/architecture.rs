@@ -543,17 +543,19 @@ fn docs_references_resolve() {
         for b in unresolved_docs_references(&text, in_docs, &pages) {
             bad.push(format!("{}: {b}", f.display()));
         }
-        // This test's own planted strings aside, no outside spec is cited.
-        if !f.ends_with("architecture.rs") {
-            let spec = ["SPEC", " "].concat();
-            for (i, _) in text.match_indices(&spec) {
-                if text[i + 5..].starts_with(|c: char| c.is_ascii_digit()) {
-                    bad.push(format!(
-                        "{}: cites {}",
-                        f.display(),
-                        &text[i..i + 8.min(text.len() - i)]
-                    ));
-                }
+        // No outside spec is cited: "SPEC 3.4", or split over a comment's
+        // lines ("SPEC" at a line's end, "//! 3.4" on the next).
+        let spec = ["SP", "EC"].concat();
+        for (i, _) in text.match_indices(&spec) {
+            let before = if i > 0 { text.as_bytes()[i - 1] } else { b' ' };
+            let rest = text[i + 4..]
+                .trim_start_matches(|c: char| c.is_whitespace() || c == '/' || c == '!');
+            if !before.is_ascii_alphanumeric()
+                && before != b'_'
+                && rest.starts_with(|c: char| c.is_ascii_digit())
+            {
+                let line = text[..i].matches('\n').count() + 1;
+                bad.push(format!("{}:{line}: cites an outside spec", f.display()));
             }
         }
     }

@@ -165,6 +165,18 @@ fn out_of_range_options_are_refused_before_the_work() {
         assert!(text.contains(says), "{args:?}: {text}");
     }
     assert!(!big.exists(), "simulate wrote before refusing");
+    // render names both ways of saying what to render.
+    let (code, text) = run(&[
+        "render",
+        "--material",
+        s(&dirs[0]),
+        "--fit",
+        s(&dirs[0].join("fits/ground-truth")),
+        "--out",
+        s(&t.path().join("x.png")),
+    ]);
+    assert_ne!(code, 0, "{text}");
+    assert!(text.contains("--image") && text.contains("--light"), "{text}");
     assert!(!t.path().join("m.svbrdfnet").exists());
     assert!(!dirs[0].join("fits/reference").exists());
 }

@@ -712,3 +712,38 @@ fn simulate_resume_checks_its_materials_and_its_own_leftovers() {
     let listed = svbrdf_inspector::io::ubofab::list_materials(&out).unwrap();
     assert_eq!(listed.len(), 2, "{listed:?}");
 }
+
+/// Issue 28.10: `simulate.json` records the settings as JSON fields, and a set
+/// written before (settings as one debug string) still resumes.
+#[test]
+fn simulate_json_holds_fields_and_old_sets_still_resume() {
+    use svbrdf_inspector::sim::{SetSpec, simulate_set};
+    let t = TempDir::new("safety-marker");
+    let out = t.path().join("set");
+    let spec = SetSpec {
+        materials: 1,
+        size: 8,
+        ..SetSpec::default()
+    };
+    simulate_set(&out, &spec, &mut |_, _, _| true).unwrap();
+    let marker = out.join("simulate.json");
+    let mut v: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&marker).unwrap()).unwrap();
+    assert_eq!(v["settings"]["truth"], "ward", "{v}");
+    assert!(v["settings"]["noise"].is_number(), "{v}");
+    assert!(v["settings"]["saturation"].is_null(), "{v}");
+    v["settings"] = format!("{:?}", spec.settings).into();
+    std::fs::write(&marker, serde_json::to_vec_pretty(&v).unwrap()).unwrap();
+    let more = SetSpec {
+        materials: 2,
+        ..spec.clone()
+    };
+    // A legacy marker of other settings is still refused.
+    let other = SetSpec {
+        seed: spec.seed + 1,
+        ..spec.clone()
+    };
+    assert!(simulate_set(&out, &other, &mut |_, _, _| true).is_err());
+    let dirs = simulate_set(&out, &more, &mut |_, _, _| true).unwrap();
+    assert_eq!(dirs.len(), 2);
+}
