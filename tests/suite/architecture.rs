@@ -326,6 +326,9 @@ fn paths_named_in_comments_exist() {
     }
     files.push(root.join("README.md"));
     files.push(root.join("assets/models/README.md"));
+    for e in std::fs::read_dir(root.join("docs")).unwrap().flatten() {
+        files.push(e.path());
+    }
     let (mut missing, mut checked) = (Vec::new(), 0);
     for f in &files {
         let text = std::fs::read_to_string(f).unwrap();
