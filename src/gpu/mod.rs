@@ -98,6 +98,17 @@ mod tests {
         assert!((ErrorMeasure::Absolute.of(0.3, 0.5) - 0.2).abs() < 1e-7);
         assert!((ErrorMeasure::Squared.of(0.3, 0.5) - 0.04).abs() < 1e-7);
         assert!((ErrorMeasure::Relative.of(0.3, 0.5) - 0.4).abs() < 1e-6);
+        assert_eq!(ErrorMeasure::Absolute.title("REF", "MEAS"), "|REF − MEAS|");
+        assert_eq!(ErrorMeasure::Squared.title("REF", "MEAS"), "(REF − MEAS)²");
+        assert_eq!(
+            ErrorMeasure::Relative.title("OURS", "REF"),
+            "|OURS − REF| / REF"
+        );
+        // The defaults read the same error: 0.05 absolute is 0.0025 squared.
+        let abs = ErrorMeasure::Absolute.default_scale();
+        assert!((ErrorMeasure::Squared.default_scale() - abs * abs).abs() < 1e-9);
+        assert_eq!(ErrorMeasure::Squared.readout(0.000_123), "1.23e-4");
+        assert_eq!(ErrorMeasure::Absolute.readout(0.0123), "0.0123");
     }
 
     #[test]

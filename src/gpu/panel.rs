@@ -70,6 +70,38 @@ impl ErrorMeasure {
             Self::Relative => d / b.abs().max(1e-3),
         }
     }
+
+    /// The heat map's title for sources `a` and `b`.
+    #[must_use]
+    pub fn title(self, a: &str, b: &str) -> String {
+        match self {
+            Self::Absolute => format!("|{a} − {b}|"),
+            Self::Squared => format!("({a} − {b})²"),
+            Self::Relative => format!("|{a} − {b}| / {b}"),
+        }
+    }
+
+    /// The colour bar's top when this measure is chosen: the absolute
+    /// default's 0.05 as the other measures read it (squared 0.0025, relative
+    /// 20 %).
+    #[must_use]
+    pub fn default_scale(self) -> f32 {
+        match self {
+            Self::Absolute => 0.05,
+            Self::Squared => 0.0025,
+            Self::Relative => 0.2,
+        }
+    }
+
+    /// A value of this measure as read out (squared errors are small: in
+    /// scientific notation).
+    #[must_use]
+    pub fn readout(self, v: f32) -> String {
+        match self {
+            Self::Squared => format!("{v:.2e}"),
+            _ => format!("{v:.4}"),
+        }
+    }
 }
 
 /// Everything that decides one panel's pixels.

@@ -150,7 +150,10 @@ pub fn colour_bar(ui: &mut egui::Ui, max: f32, label: &str) {
             }
         }
         ui.painter().add(egui::Shape::mesh(mesh));
-        ui.label(format!("{max:.3} {label}"));
+        // Three significant digits whatever the range (a squared error's
+        // 0.0025 is not 0.003).
+        let digits = (2 - max.abs().max(1e-12).log10().floor() as i32).max(0) as usize;
+        ui.label(format!("{max:.digits$} {label}"));
     });
 }
 

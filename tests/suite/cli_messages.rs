@@ -176,7 +176,10 @@ fn out_of_range_options_are_refused_before_the_work() {
         s(&t.path().join("x.png")),
     ]);
     assert_ne!(code, 0, "{text}");
-    assert!(text.contains("--image") && text.contains("--light"), "{text}");
+    assert!(
+        text.contains("--image") && text.contains("--light"),
+        "{text}"
+    );
     assert!(!t.path().join("m.svbrdfnet").exists());
     assert!(!dirs[0].join("fits/reference").exists());
 }

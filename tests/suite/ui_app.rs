@@ -618,6 +618,13 @@ fn the_errors_tab_shows_heat_maps_and_numbers_and_the_maps_tab_every_map() {
     assert_eq!(n.rows.len(), 1, "{n:?}");
     assert!(n.rows[0].1 > 0.0 && n.rows[0].1 < 0.05, "{n:?}");
     h.get_by_label_contains("MEAS vs REF");
+    // Issue 28.5: another measure, its own titles and scale.
+    h.get_by_label("Error measure").click();
+    h.run_steps(2);
+    h.get_by_label("squared").click();
+    h.run_steps(3);
+    assert_eq!(h.state().panel_titles(), ["(REF − MEAS)²", "(GT − MEAS)²"]);
+    assert_eq!(h.state().view.error_scale, 0.0025);
     h.get_by_label("Maps").click();
     wait_until(&mut h, "the maps", |a| {
         a.maps_shown() == svbrdf_inspector::ui::maps_view::MapKind::ALL.len() && !a.busy()

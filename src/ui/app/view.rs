@@ -338,10 +338,11 @@ impl InspectorApp {
         let title_of = |s: Source| match s {
             Source::Measured => meas_title.to_string(),
             Source::Fit(k) => fit_name(k),
-            Source::ErrorMeasured(k) => format!("|{} − MEAS|", fit_name(k)),
-            Source::ErrorFits(a, b) => {
-                format!("|{} − {}|", fit_title(&slots[a].0), fit_title(&slots[b].0))
-            }
+            Source::ErrorMeasured(k) => self.view.error_measure.title(&fit_name(k), "MEAS"),
+            Source::ErrorFits(a, b) => self
+                .view
+                .error_measure
+                .title(&fit_title(&slots[a].0), &fit_title(&slots[b].0)),
         };
         // The panels: (title, left, right, wipe).
         let mut defs: Vec<PanelDef> = Vec::new();
@@ -512,11 +513,17 @@ impl InspectorApp {
             Source::Measured => meas.map_or("masked".to_string(), |m| format!("{m:.4}")),
             Source::Fit(k) => value(predict(k), grey),
             Source::ErrorMeasured(k) => match (predict(k), meas) {
-                (Some(p), Some(m)) => format!("{:.4}", self.view.error_measure.of(p[0], m)),
+                (Some(p), Some(m)) => {
+                    let e = self.view.error_measure;
+                    e.readout(e.of(p[0], m))
+                }
                 _ => "invalid".into(),
             },
             Source::ErrorFits(a, b) => match (predict(a), predict(b)) {
-                (Some(p), Some(q)) => format!("{:.4}", self.view.error_measure.of(p[0], q[0])),
+                (Some(p), Some(q)) => {
+                    let e = self.view.error_measure;
+                    e.readout(e.of(p[0], q[0]))
+                }
                 _ => "invalid".into(),
             },
         };

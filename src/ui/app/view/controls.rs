@@ -137,6 +137,7 @@ impl InspectorApp {
         ui.horizontal(|ui| {
             if errors {
                 ui.label("Error");
+                let before = self.view.error_measure;
                 egui::ComboBox::from_id_salt("error measure")
                     .selected_text(match self.view.error_measure {
                         gpu::ErrorMeasure::Absolute => "absolute",
@@ -162,12 +163,24 @@ impl InspectorApp {
                     })
                     .response
                     .accessible_name("Error measure");
+                // Another measure, another range: its own default scale.
+                if self.view.error_measure != before {
+                    self.view.error_scale = self.view.error_measure.default_scale();
+                }
                 ui.add(
                     egui::Slider::new(&mut self.view.error_scale, 1e-4..=2.0)
                         .logarithmic(true)
                         .text("scale"),
                 );
-                compare::colour_bar(ui, self.view.error_scale, "");
+                compare::colour_bar(
+                    ui,
+                    self.view.error_scale,
+                    match self.view.error_measure {
+                        gpu::ErrorMeasure::Absolute => "",
+                        gpu::ErrorMeasure::Squared => "squared",
+                        gpu::ErrorMeasure::Relative => "relative",
+                    },
+                );
             } else {
                 ui.add(
                     egui::Slider::new(&mut self.view.exposure, -8.0..=8.0).text("exposure (stops)"),
