@@ -20,6 +20,10 @@ fn error_bars_cover_the_truth_as_often_as_they_say() {
     let t = TempDir::new("uncertainty");
     let dirs = simulate(t.path(), 9, 24, 11, 0.01, false);
     let mut fabrics = Coverage::default();
+    let model = svbrdf_inspector::learned::LearnedModel::shipped(
+        svbrdf_inspector::learned::Variant::Patch,
+    )
+    .unwrap();
     for d in &dirs {
         let m = Material::load(d, LoadOptions::default(), &mut |_| true).unwrap();
         let src = ScannerSource::new(&m);
@@ -33,6 +37,18 @@ fn error_bars_cover_the_truth_as_often_as_they_say() {
         .unwrap();
         let (truth, _) = read_fit(&d.join("fits/ground-truth")).unwrap();
         let c = uncertainty_coverage(&src, &fit, &truth).unwrap();
+        // The learned fit's (from its polish on a subset): reported.
+        let tokens = svbrdf_inspector::learned::tokens::TokenSource::new(&m);
+        let (learned, _) =
+            svbrdf_inspector::learned::infer::fit_learned(&tokens, &model, &mut |_, _| true)
+                .unwrap();
+        let lc = uncertainty_coverage(&src, &learned, &truth).unwrap();
+        println!(
+            "{:<45} OURS: within 1 sigma {:?}, 2 sigma {:?}",
+            m.info.name,
+            lc.within_1.map(|x| (x * 100.0).round()),
+            lc.within_2.map(|x| (x * 100.0).round())
+        );
         println!(
             "{:<45} {} px; within 1 sigma {:?}, 2 sigma {:?} ({:?})",
             m.info.name,
@@ -133,7 +149,8 @@ fn the_uncertainty_is_written_with_the_fit_and_read_back() {
         serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
     let s = &r.materials[0].uncertainty["reference"]["normal_deg"];
     assert!(s[0] > 0.0 && s[0] <= s[1], "{s:?}");
-    assert!(!r.materials[0].uncertainty.contains_key("learned"));
+    // The learned fit's polish carries error bars too.
+    assert!(r.materials[0].uncertainty.contains_key("learned"));
     let regions = r.materials[0].regions.expect("region counts");
     assert_eq!(regions.total, 16);
     assert!(regions.ref_unsure + regions.within_error <= 2 * regions.total);

@@ -492,6 +492,24 @@ pub fn polish(
     canonical(lobe)
 }
 
+/// The uncertainty of a [`polish`]ed lobe (the same sandwich as the reference
+/// fit's, [`uncertainty::grey_uncertainty`], with the polish's Cauchy scale and
+/// isotropy prior), on the observations it was polished on: for a subset, the
+/// subset's (wider) error bars, which is what the polish knows.
+#[must_use]
+pub fn polish_uncertainty(px: &PixelObs, lobe: &Lobe) -> ParamSigma {
+    let settings = ReferenceSettings::default();
+    if px.grey.len() < settings.min_observations {
+        return ParamSigma::CAP;
+    }
+    let isotropy = if lobe_support(&px.grey, px.tangent, lobe) < LOBE_PARAMS {
+        settings.isotropy
+    } else {
+        0.0
+    };
+    uncertainty::grey_uncertainty(lobe, &px.grey, px.tangent, settings.robust_scale, isotropy)
+}
+
 #[cfg(test)]
 mod tests {
     use super::colour::box_least_squares;

@@ -98,8 +98,13 @@ pub fn refine(
         alpha,
         normal,
         validity,
+        uncertainty,
         ..
     } = maps;
+    // Where the polish runs, each pixel's error bars from it; elsewhere none.
+    let n_px = diffuse.len();
+    let mut sd =
+        (how.polish_iterations > 0).then(|| vec![crate::model::maps::ParamSigma::CAP; n_px]);
     let validity = &*validity;
     let lum = |x: [f32; 3]| {
         crate::model::measurement::LUMINANCE_WEIGHTS
@@ -109,81 +114,109 @@ pub fn refine(
             .sum::<f32>()
     };
     let changes_geometry = how.search_lobe || how.polish_iterations > 0;
-    let stats = diffuse
-        .par_chunks_mut(w)
-        .zip(specular.par_chunks_mut(w))
-        .zip(f0.par_chunks_mut(w))
-        .zip(sigma.par_chunks_mut(w))
-        .zip(alpha.par_chunks_mut(w))
-        .zip(normal.par_chunks_mut(w))
-        .enumerate()
-        .map_init(
-            || {
-                (
-                    PixelObs::default(),
-                    PixelObs::default(),
-                    LmWorkspace::default(),
-                )
-            },
-            |(px, sub, ws), (row, (((((d_row, s_row), f0_row), sigma_row), alpha_row), n_row))| {
-                let mut stats = FitStats::default();
-                if stop.load(std::sync::atomic::Ordering::Relaxed) {
-                    return stats;
-                }
-                for col in 0..w {
-                    let i = row * w + col;
-                    if validity.as_ref().is_some_and(|v| v[i] < 0.5) {
-                        continue;
+    let stats =
+        diffuse
+            .par_chunks_mut(w)
+            .zip(specular.par_chunks_mut(w))
+            .zip(f0.par_chunks_mut(w))
+            .zip(sigma.par_chunks_mut(w))
+            .zip(alpha.par_chunks_mut(w))
+            .zip(normal.par_chunks_mut(w))
+            .zip(sd_rows(sd.as_deref_mut(), w))
+            .enumerate()
+            .map_init(
+                || {
+                    (
+                        PixelObs::default(),
+                        PixelObs::default(),
+                        LmWorkspace::default(),
+                    )
+                },
+                |(px, sub, ws),
+                 (
+                    row,
+                    ((((((d_row, s_row), f0_row), sigma_row), alpha_row), n_row), mut sd_row),
+                )| {
+                    let mut stats = FitStats::default();
+                    if stop.load(std::sync::atomic::Ordering::Relaxed) {
+                        return stats;
                     }
-                    let t = std::time::Instant::now();
-                    source.gather(col, row, px);
-                    px.grey.retain(|o| o.weight > 0.0);
-                    stats.gather_seconds += t.elapsed().as_secs_f64();
-                    let t = std::time::Instant::now();
-                    let mut lobe = Lobe {
-                        a_d: lum(d_row[col]),
-                        a_s: lum(s_row[col]),
-                        f0: f0_row[col],
-                        sigma_x: sigma_row[col][0],
-                        sigma_y: sigma_row[col][1],
-                        alpha: alpha_row[col],
-                        normal: crate::model::Vec3::from_array(n_row[col]).normalize(),
-                    };
-                    // A different subset per pixel, so that no image's
-                    // absence shows as a pattern across the map.
-                    if changes_geometry {
-                        let phase = ((i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 40) as f32
-                            / (1u64 << 24) as f32;
-                        px.subsample_into(how.keep_brightest, how.stride, phase, sub);
-                    }
-                    stats.init_seconds += t.elapsed().as_secs_f64();
-                    if changes_geometry {
-                        lobe = searched_start(px, sub, lobe, how, &mut stats);
-                        // Only the polish moves F0 and the normal (written back
-                        // only then, so that the search alone keeps them bit
-                        // for bit).
-                        if how.polish_iterations > 0 {
-                            lobe = polish(sub, &lobe, how.polish_iterations, ws, &mut stats);
-                            f0_row[col] = lobe.f0;
-                            n_row[col] = lobe.normal.to_array();
+                    for col in 0..w {
+                        let i = row * w + col;
+                        if validity.as_ref().is_some_and(|v| v[i] < 0.5) {
+                            continue;
                         }
-                        sigma_row[col] = [lobe.sigma_x, lobe.sigma_y];
-                        alpha_row[col] = lobe.alpha;
+                        let t = std::time::Instant::now();
+                        source.gather(col, row, px);
+                        px.grey.retain(|o| o.weight > 0.0);
+                        stats.gather_seconds += t.elapsed().as_secs_f64();
+                        let t = std::time::Instant::now();
+                        let mut lobe = Lobe {
+                            a_d: lum(d_row[col]),
+                            a_s: lum(s_row[col]),
+                            f0: f0_row[col],
+                            sigma_x: sigma_row[col][0],
+                            sigma_y: sigma_row[col][1],
+                            alpha: alpha_row[col],
+                            normal: crate::model::Vec3::from_array(n_row[col]).normalize(),
+                        };
+                        // A different subset per pixel, so that no image's
+                        // absence shows as a pattern across the map.
+                        if changes_geometry {
+                            let phase = ((i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 40)
+                                as f32
+                                / (1u64 << 24) as f32;
+                            px.subsample_into(how.keep_brightest, how.stride, phase, sub);
+                        }
+                        stats.init_seconds += t.elapsed().as_secs_f64();
+                        if changes_geometry {
+                            lobe = searched_start(px, sub, lobe, how, &mut stats);
+                            // Only the polish moves F0 and the normal (written back
+                            // only then, so that the search alone keeps them bit
+                            // for bit).
+                            if how.polish_iterations > 0 {
+                                lobe = polish(sub, &lobe, how.polish_iterations, ws, &mut stats);
+                                f0_row[col] = lobe.f0;
+                                n_row[col] = lobe.normal.to_array();
+                                if let Some(r) = sd_row.as_deref_mut() {
+                                    let t = std::time::Instant::now();
+                                    r[col] = crate::fit::reference::polish_uncertainty(sub, &lobe);
+                                    stats.uncertainty_seconds += t.elapsed().as_secs_f64();
+                                }
+                            }
+                            sigma_row[col] = [lobe.sigma_x, lobe.sigma_y];
+                            alpha_row[col] = lobe.alpha;
+                        }
+                        let t = std::time::Instant::now();
+                        let (d, s) = colour_stage(&lobe, px);
+                        d_row[col] = d;
+                        s_row[col] = s;
+                        stats.colour_seconds += t.elapsed().as_secs_f64();
                     }
-                    let t = std::time::Instant::now();
-                    let (d, s) = colour_stage(&lobe, px);
-                    d_row[col] = d;
-                    s_row[col] = s;
-                    stats.colour_seconds += t.elapsed().as_secs_f64();
-                }
-                if !row_done() {
-                    stop.store(true, std::sync::atomic::Ordering::Relaxed);
-                }
-                stats
-            },
-        )
-        .reduce(FitStats::default, |a, b| a.merge(&b));
+                    if !row_done() {
+                        stop.store(true, std::sync::atomic::Ordering::Relaxed);
+                    }
+                    stats
+                },
+            )
+            .reduce(FitStats::default, |a, b| a.merge(&b));
+    if sd.is_some() {
+        *uncertainty = sd;
+    }
     (!stop.load(std::sync::atomic::Ordering::Relaxed)).then_some(stats)
+}
+
+/// The rows of an optional uncertainty map, as a parallel iterator of
+/// `Option<&mut [ParamSigma]>` to zip beside the maps' rows.
+fn sd_rows(
+    sd: Option<&mut [crate::model::maps::ParamSigma]>,
+    w: usize,
+) -> impl rayon::iter::IndexedParallelIterator<Item = Option<&mut [crate::model::maps::ParamSigma]>>
+{
+    match sd {
+        Some(s) => rayon::iter::Either::Left(s.par_chunks_mut(w.max(1)).map(Some)),
+        None => rayon::iter::Either::Right(rayon::iter::repeat_n((), usize::MAX).map(|()| None)),
+    }
 }
 
 /// The start of the polish: the lobe searched around the network's
