@@ -20,10 +20,9 @@ fn error_bars_cover_the_truth_as_often_as_they_say() {
     let t = TempDir::new("uncertainty");
     let dirs = simulate(t.path(), 9, 24, 11, 0.01, false);
     let mut fabrics = Coverage::default();
-    let model = svbrdf_inspector::learned::LearnedModel::shipped(
-        svbrdf_inspector::learned::Variant::Patch,
-    )
-    .unwrap();
+    let model =
+        svbrdf_inspector::learned::LearnedModel::shipped(svbrdf_inspector::learned::Variant::Patch)
+            .unwrap();
     for d in &dirs {
         let m = Material::load(d, LoadOptions::default(), &mut |_| true).unwrap();
         let src = ScannerSource::new(&m);
