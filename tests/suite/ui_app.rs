@@ -229,6 +229,7 @@ fn cancelling_a_refit_restores_the_earlier_fit() {
 /// chooser and in the fit's panel title, which says it is a prediction.
 #[test]
 fn held_out_observations_are_marked_in_the_chooser_and_the_titles() {
+    use egui_kittest::kittest::NodeT;
     let t = TempDir::new("ui-held-out");
     let dirs = simulate(t.path(), 1, 16, 8, 0.01, false);
     let out = dirs[0].join("fits/reference");
@@ -265,8 +266,41 @@ fn held_out_observations_are_marked_in_the_chooser_and_the_titles() {
     // The chooser's list names it so (and not the first, which REF saw).
     h.get_all_by_label("Observation").last().unwrap().click();
     h.run_steps(3);
-    h.get_by_label(&format!("{name} (held out: REF)"));
-    h.get_by_label(&first.to_string());
+    // Each entry names its image, its light's and camera's angles, and who
+    // never saw it.
+    let labels = |h: &Harness<'_, InspectorApp>, part: &str| -> Vec<String> {
+        h.root()
+            .children_recursive()
+            .filter_map(|n| n.accesskit_node().label())
+            .filter(|l| l.contains(part))
+            .collect()
+    };
+    let held = labels(&h, &format!("{name}   light θ"));
+    assert!(
+        held.iter().any(|l| l.ends_with("(held out: REF)")),
+        "{held:?}"
+    );
+    let seen = labels(&h, &format!("{first}   light θ"));
+    assert!(
+        !seen.is_empty()
+            && seen
+                .iter()
+                .all(|l| !l.contains("held out") && l.contains("view θ")),
+        "{seen:?}"
+    );
+    // The filter narrows the list to one rotation.
+    let all = labels(&h, "light θ").len();
+    h.get_by_label("Observation filter").click();
+    h.run_steps(2);
+    h.get_by_label("Observation filter").type_text("rot090");
+    h.run_steps(3);
+    let some = labels(&h, "light θ");
+    assert!(
+        !some.is_empty() && some.len() < all / 2,
+        "{} of {all}",
+        some.len()
+    );
+    assert!(some.iter().all(|l| l.contains("rot090")), "{some:?}");
 }
 
 /// Clicks `button` (a learned-fit job) and waits until it is done, the material
@@ -738,7 +772,9 @@ fn the_test_set_view_lists_sorts_opens_and_keeps_flags() {
     h.state_mut().set_flag("mat0002", Flag::Failure);
     drop(h);
     assert!(t.path().join("triage.json").is_file());
-    let h2 = harness(vec![t.path().to_path_buf()]);
+    let mut h2 = harness(vec![t.path().to_path_buf()]);
+    // The folders are listed on a worker: wait for the list.
+    wait_until(&mut h2, "the listing", |a| !a.materials.is_empty());
     assert_eq!(h2.state().set.triage.get("mat0002").flag, Flag::Failure);
 }
 

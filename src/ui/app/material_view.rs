@@ -8,6 +8,9 @@ use crate::ui::compare::{FreeLightState, ViewState};
 pub struct MaterialView {
     /// The observation shown (index into the point-lit observations).
     pub observation: usize,
+    /// The observation chooser's filter (a camera `cv02`, an LED `il009`, a
+    /// rotation `rot090`, `poly`, ...; empty: all).
+    pub observation_filter: String,
     /// Exposure in stops.
     pub exposure: f32,
     /// The tab shown.
@@ -56,6 +59,7 @@ impl Default for MaterialView {
             tone: crate::gpu::Tone::Srgb,
             error_measure: crate::gpu::ErrorMeasure::Absolute,
             error_scale: 0.05,
+            observation_filter: String::new(),
             wipe: None,
             probe: None,
             probe_by_half_angle: false,

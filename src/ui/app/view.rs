@@ -46,6 +46,26 @@ fn slot_rank(name: &str) -> usize {
     }
 }
 
+/// How the observation chooser names an image: its channel name, then its
+/// light's and its camera's zenith and azimuth (degrees, seen from the sample's
+/// centre), so an image can be picked by where it was lit and seen from.
+#[must_use]
+pub fn observation_label(o: &MeasuredImage) -> String {
+    let angles = |p: crate::model::Vec3| {
+        let d = p.normalize();
+        (
+            d.z.clamp(-1.0, 1.0).acos().to_degrees(),
+            d.y.atan2(d.x).to_degrees().rem_euclid(360.0),
+        )
+    };
+    let (lt, lp) = angles(o.geometry.led_mm);
+    let (vt, vp) = angles(o.geometry.camera_mm);
+    format!(
+        "{}   light θ {lt:.0}° φ {lp:.0}°, view θ {vt:.0}° φ {vp:.0}°",
+        o.name
+    )
+}
+
 /// The observation in `obs` from the camera of `camera_mm` whose LED is nearest
 /// to the direction of `light_mm` (both seen from the sample centre): index and
 /// angle in degrees. Pan observations only.

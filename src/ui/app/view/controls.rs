@@ -37,10 +37,11 @@ impl InspectorApp {
             // An image a fit never saw says so, and by which fits.
             let label = |k: usize, o: &crate::rerender::MeasuredImage| {
                 let by = self.held_out_by(k);
+                let name = super::observation_label(o);
                 if by.is_empty() {
-                    o.name.to_string()
+                    name
                 } else {
-                    format!("{} (held out: {})", o.name, by.join(", "))
+                    format!("{name} (held out: {})", by.join(", "))
                 }
             };
             let name = obs
@@ -51,9 +52,26 @@ impl InspectorApp {
             egui::ComboBox::from_id_salt("observation")
                 .selected_text(name)
                 .height(400.0)
+                // Typing into the filter must not close the list.
+                .close_behavior(egui::PopupCloseBehavior::CloseOnClickOutside)
                 .show_ui(ui, |ui| {
+                    // Narrowed by a filter: a camera, an LED, a rotation.
+                    ui.add(
+                        egui::TextEdit::singleline(&mut self.view.observation_filter)
+                            .hint_text("filter: cv02, il009, rot090, poly …"),
+                    )
+                    .accessible_name("Observation filter");
+                    let filter = self.view.observation_filter.to_lowercase();
                     for (k, l) in labels.into_iter().enumerate() {
-                        ui.selectable_value(&mut self.view.observation, k, l);
+                        if (filter.is_empty() || l.to_lowercase().contains(&filter))
+                            && ui
+                                .selectable_value(&mut self.view.observation, k, l)
+                                .clicked()
+                        {
+                            // Chosen: the list closes (a click in the filter
+                            // does not).
+                            ui.close();
+                        }
                     }
                 })
                 .response
