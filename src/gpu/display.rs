@@ -51,6 +51,24 @@ pub fn view_rect(
     [centre.0 - 0.5 * ext_x, centre.1 - 0.5 * ext_y, ext_x, ext_y]
 }
 
+/// Where the centre of pixel (`col`, `row`) is in a panel showing `view`, as a
+/// fraction of the panel's width and height ([`pixel_at`] backwards); `None`
+/// for a pixel outside the material.
+#[must_use]
+pub fn screen_of_pixel(
+    view: [f32; 4],
+    (col, row): (usize, usize),
+    width: usize,
+    height: usize,
+) -> Option<(f32, f32)> {
+    if col >= width || row >= height || view[2] == 0.0 || view[3] == 0.0 {
+        return None;
+    }
+    let u = (col as f32 + 0.5) / width as f32;
+    let v = (row as f32 + 0.5) / height as f32;
+    Some(((u - view[0]) / view[2], (v - view[1]) / view[3]))
+}
+
 /// The image pixel under a point at `frag` (in [0, 1] over the panel) for the
 /// view `view`, if it is inside the image.
 #[must_use]

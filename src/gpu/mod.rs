@@ -30,7 +30,7 @@ mod panel;
 mod renderer;
 mod target;
 
-pub use display::{inferno, inferno8, pixel_at, view_rect};
+pub use display::{inferno, inferno8, pixel_at, screen_of_pixel, view_rect};
 pub use fit_pack::FitPack;
 pub use panel::{ErrorMeasure, PanelSpec, PanelUniform, Show, Tone};
 #[allow(clippy::wildcard_imports)]
@@ -91,6 +91,17 @@ mod tests {
         }
         assert!(lum(inferno(0.0)) < 0.01 && lum(inferno(1.0)) > 0.9);
         assert_eq!(inferno(f32::NAN), inferno(0.0));
+    }
+
+    #[test]
+    fn a_pixel_maps_to_the_screen_and_back() {
+        // Zoomed 3x about (0.4, 0.6) on a 64 x 48 material in a square panel.
+        let view = view_rect((300.0, 300.0), 64, 48, (0.4, 0.6), 3.0);
+        for (c, r) in [(25, 28), (20, 30), (30, 26)] {
+            let frag = screen_of_pixel(view, (c, r), 64, 48).unwrap();
+            assert_eq!(pixel_at(view, frag, 64, 48), Some((c, r)), "{frag:?}");
+        }
+        assert_eq!(screen_of_pixel(view, (64, 0), 64, 48), None);
     }
 
     #[test]

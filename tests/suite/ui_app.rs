@@ -615,6 +615,17 @@ fn the_free_light_gives_the_same_pixels_in_the_window_and_in_render() {
 fn clicking_a_pixel_opens_the_probe_plot() {
     let (_t, mut h) = three_panels("ui-probe");
     let rect = panel(&h, "MEAS");
+    // The probed pixel is ringed on every panel (yellow, which no grey
+    // rendering has).
+    let yellow = |h: &mut Harness<'_, InspectorApp>, title: &str| {
+        let r = panel(h, title);
+        let img = h.render().unwrap();
+        crop(&img, r)
+            .chunks_exact(4)
+            .filter(|p| p[0] > 200 && p[1] > 170 && p[2] < 120)
+            .count()
+    };
+    assert_eq!(yellow(&mut h, "MEAS"), 0);
     // The centre of a 32 px image.
     h.hover_at(rect.center());
     h.run_steps(1);
@@ -639,6 +650,10 @@ fn clicking_a_pixel_opens_the_probe_plot() {
     assert_eq!(probe.predictions[0].1, probe.predictions[1].1);
     h.get_by_label_contains("Pixel probe (16, 16)");
     h.get_by_label_contains("MAD REF");
+    for title in ["MEAS", "REF", "GT"] {
+        let n = yellow(&mut h, title);
+        assert!(n > 10, "{title}: {n} ring pixels");
+    }
 }
 
 #[test]

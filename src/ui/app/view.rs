@@ -295,6 +295,23 @@ impl InspectorApp {
                             fit_b,
                         },
                     ));
+                    // The probed pixel, marked on every panel.
+                    if let Some(probe) = &self.view.probe
+                        && let Some(at) = gpu::screen_of_pixel(view, probe.pixel, w, h)
+                    {
+                        let pos = rect.min + egui::vec2(at.0 * pw, at.1 * ph);
+                        if rect.contains(pos) {
+                            let painter = ui.painter_at(rect);
+                            let ring =
+                                egui::Stroke::new(1.5, egui::Color32::from_rgb(255, 220, 60));
+                            painter.circle_stroke(
+                                pos,
+                                6.0,
+                                egui::Stroke::new(3.0, egui::Color32::BLACK),
+                            );
+                            painter.circle_stroke(pos, 6.0, ring);
+                        }
+                    }
                     if let Some(p) = response.hover_pos() {
                         let frag = ((p.x - rect.left()) / pw, (p.y - rect.top()) / ph);
                         hover = gpu::pixel_at(view, frag, w, h);
