@@ -613,6 +613,7 @@ fn the_free_light_gives_the_same_pixels_in_the_window_and_in_render() {
 
 #[test]
 fn clicking_a_pixel_opens_the_probe_plot() {
+    use egui_kittest::kittest::NodeT;
     let (_t, mut h) = three_panels("ui-probe");
     let rect = panel(&h, "MEAS");
     // The probed pixel is ringed on every panel (yellow, which no grey
@@ -654,6 +655,23 @@ fn clicking_a_pixel_opens_the_probe_plot() {
         let n = yellow(&mut h, title);
         assert!(n > 10, "{title}: {n} ring pixels");
     }
+    // Docked below the panels, never over them.
+    let close = h
+        .get_by_label("Close probe")
+        .accesskit_node()
+        .bounding_box()
+        .unwrap();
+    for p in &h.state().view.panels {
+        assert!(
+            p.rect.bottom() <= close.y0 as f32,
+            "{:?} over the probe at {}",
+            p.rect,
+            close.y0
+        );
+    }
+    h.get_by_label("Close probe").click();
+    h.run_steps(2);
+    assert!(h.state().view.probe.is_none());
 }
 
 #[test]

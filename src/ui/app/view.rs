@@ -210,6 +210,8 @@ impl InspectorApp {
         let free = self.view.free_light.is_some() && !errors;
         self.geometry_ui(ui, &obs, errors);
         self.display_ui(ui, &slots, errors);
+        // Docked below, before the panels take the rest of the height.
+        self.probe_window(ui);
         let Some((shown, angle)) = self.shown_observation(&obs) else {
             ui.label("This material has no point-lit observation.");
             return;
@@ -346,7 +348,6 @@ impl InspectorApp {
         if errors {
             self.numbers_ui(ui, &slots);
         }
-        self.probe_window(ui.ctx());
     }
 
     /// The panels of the tab: the errors tab's heat maps, the wipe's one

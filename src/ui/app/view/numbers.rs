@@ -158,16 +158,21 @@ impl InspectorApp {
     }
 
     /// The probe plot in its own window.
-    pub(in crate::ui::app) fn probe_window(&mut self, ctx: &egui::Context) {
+    /// The probe, docked below the panels (resizable; it never covers them).
+    pub(in crate::ui::app) fn probe_window(&mut self, ui: &mut egui::Ui) {
         let Some(p) = &self.view.probe else { return };
         let mut open = true;
         let mut by_half = self.view.probe_by_half_angle;
-        egui::Window::new(format!("Pixel probe ({}, {})", p.pixel.0, p.pixel.1))
-            .id(egui::Id::unique("pixel probe"))
-            .open(&mut open)
-            .default_size([620.0, 300.0])
-            .default_pos(egui::pos2(270.0, 460.0))
-            .show(ctx, |ui| {
+        egui::Panel::bottom("pixel probe")
+            .resizable(true)
+            .default_size(300.0)
+            .show(ui, |ui| {
+                ui.horizontal(|ui| {
+                    ui.strong(format!("Pixel probe ({}, {})", p.pixel.0, p.pixel.1));
+                    if ui.button("Close probe").clicked() {
+                        open = false;
+                    }
+                });
                 ui.horizontal(|ui| {
                     ui.label("order by");
                     ui.selectable_value(&mut by_half, false, "observation");
