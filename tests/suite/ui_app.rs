@@ -669,6 +669,9 @@ fn clicking_a_pixel_opens_the_probe_plot() {
             close.y0
         );
     }
+    h.get_by_label("log y").click();
+    h.run_steps(2);
+    assert!(h.state().view.probe_log_y);
     h.get_by_label("Close probe").click();
     h.run_steps(2);
     assert!(h.state().view.probe.is_none());

@@ -38,6 +38,8 @@ pub struct MaterialView {
     pub probe: Option<crate::ui::probe::ProbeData>,
     /// Probe plot ordered by half-angle instead of observation.
     pub probe_by_half_angle: bool,
+    /// The probe's values on a log scale.
+    pub probe_log_y: bool,
     /// The pixel under the cursor.
     pub hover: Option<(usize, usize)>,
     /// The panels drawn in the last frame.
@@ -63,6 +65,7 @@ impl Default for MaterialView {
             wipe: None,
             probe: None,
             probe_by_half_angle: false,
+            probe_log_y: false,
             hover: None,
             panels: Vec::new(),
             maps_pair: (0, 1),

@@ -163,6 +163,8 @@ impl InspectorApp {
         let Some(p) = &self.view.probe else { return };
         let mut open = true;
         let mut by_half = self.view.probe_by_half_angle;
+        let mut log_y = self.view.probe_log_y;
+        let mut jump = None;
         egui::Panel::bottom("pixel probe")
             .resizable(true)
             .default_size(300.0)
@@ -177,6 +179,7 @@ impl InspectorApp {
                     ui.label("order by");
                     ui.selectable_value(&mut by_half, false, "observation");
                     ui.selectable_value(&mut by_half, true, "half-angle");
+                    ui.checkbox(&mut log_y, "log y");
                     for (k, (title, _)) in p.predictions.iter().enumerate() {
                         if let Some((mad, n)) = p.mad(k) {
                             ui.label(format!("MAD {title}: {mad:.4} over {n}"));
@@ -197,6 +200,13 @@ impl InspectorApp {
                 };
                 // Observations some fit never saw are drawn apart: there the
                 // fits predict rather than explain.
+                let yv = |v: f32| {
+                    if log_y {
+                        f64::from(v.max(1e-4)).log10()
+                    } else {
+                        f64::from(v)
+                    }
+                };
                 let held: Vec<bool> = (0..p.measured.len())
                     .map(|k| !self.held_out_by(k).is_empty())
                     .collect();
@@ -205,7 +215,7 @@ impl InspectorApp {
                         .iter()
                         .enumerate()
                         .filter(|(_, k)| held.get(**k).copied().unwrap_or(false) == want_held)
-                        .filter_map(|(pos, &k)| p.measured[k].map(|v| [x(pos, k), f64::from(v)]))
+                        .filter_map(|(pos, &k)| p.measured[k].map(|v| [x(pos, k), yv(v)]))
                         .collect()
                 };
                 let measured = measured_where(false);
@@ -214,7 +224,7 @@ impl InspectorApp {
                     .iter()
                     .enumerate()
                     .filter(|(_, k)| p.measured[**k].is_none())
-                    .map(|(pos, &k)| [x(pos, k), 0.0])
+                    .map(|(pos, &k)| [x(pos, k), yv(0.0)])
                     .collect();
                 let colours = [
                     egui::Color32::from_rgb(230, 120, 40),
@@ -222,14 +232,40 @@ impl InspectorApp {
                     egui::Color32::from_rgb(120, 200, 90),
                     egui::Color32::from_rgb(200, 90, 200),
                 ];
-                egui_plot::Plot::new("probe plot")
+                let shown = egui_plot::Plot::new("probe plot")
                     .legend(egui_plot::Legend::default())
                     .x_axis_label(if by_half {
                         "half-angle (degrees)"
                     } else {
                         "observation"
                     })
-                    .y_axis_label("reflectance factor")
+                    .y_axis_label(if log_y {
+                        "reflectance factor (log scale)"
+                    } else {
+                        "reflectance factor"
+                    })
+                    .y_axis_formatter(move |mark, _| {
+                        if log_y {
+                            crate::figures::log_tick_label(mark.value)
+                        } else {
+                            format!("{:.3}", mark.value)
+                        }
+                    })
+                    // Hovering says which observation and what value.
+                    .label_formatter({
+                        let order = order.clone();
+                        let names = p.names.clone();
+                        let half = p.half_angle_deg.clone();
+                        move |hovered| {
+                            let pt = match hovered {
+                                egui_plot::HoverPosition::NearDataPoint { position, .. }
+                                | egui_plot::HoverPosition::Elsewhere { position } => *position,
+                            };
+                            let k = nearest_observation_at(&order, &half, by_half, pt.x)?;
+                            let v = if log_y { 10f64.powf(pt.y) } else { pt.y };
+                            Some(format!("{} (click to show it)\nvalue {v:.4}", names[k]))
+                        }
+                    })
                     .show(ui, |plot| {
                         plot.points(
                             egui_plot::Points::new("MEAS", measured)
@@ -258,7 +294,7 @@ impl InspectorApp {
                             let pts: Vec<[f64; 2]> = order
                                 .iter()
                                 .enumerate()
-                                .map(|(pos, &j)| [x(pos, j), f64::from(series[j])])
+                                .map(|(pos, &j)| [x(pos, j), yv(series[j])])
                                 .collect();
                             let colour = colours[k % colours.len()];
                             if by_half {
@@ -271,11 +307,57 @@ impl InspectorApp {
                                 plot.line(egui_plot::Line::new(title.clone(), pts).color(colour));
                             }
                         }
+                        plot.pointer_coordinate()
                     });
+                // A click on the plot shows that observation in the panels.
+                if shown.response.clicked()
+                    && let Some(c) = shown.inner
+                {
+                    jump = nearest_observation_at(&order, &p.half_angle_deg, by_half, c.x);
+                }
             });
         self.view.probe_by_half_angle = by_half;
+        self.view.probe_log_y = log_y;
+        if let Some(k) = jump {
+            self.view.observation = k;
+            self.view.set_free_light(false);
+        }
         if !open {
             self.view.probe = None;
         }
+    }
+}
+
+/// The observation at plot abscissa `x`: the `x`-th in `order` (observation
+/// order), or the one whose half-angle is nearest (half-angle order).
+fn nearest_observation_at(order: &[usize], half: &[f32], by_half: bool, x: f64) -> Option<usize> {
+    if by_half {
+        order.iter().copied().min_by(|&a, &b| {
+            (f64::from(half[a]) - x)
+                .abs()
+                .total_cmp(&(f64::from(half[b]) - x).abs())
+        })
+    } else {
+        let pos = x.round();
+        (pos >= 0.0)
+            .then(|| order.get(pos as usize).copied())
+            .flatten()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::nearest_observation_at;
+
+    #[test]
+    fn a_plot_position_names_its_observation() {
+        // Observation order: the x-th plotted; half-angle order: the nearest.
+        let order = [2, 0, 1];
+        let half = [30.0, 5.0, 60.0];
+        assert_eq!(nearest_observation_at(&order, &half, false, 1.2), Some(0));
+        assert_eq!(nearest_observation_at(&order, &half, false, 2.6), None);
+        assert_eq!(nearest_observation_at(&order, &half, false, -0.7), None);
+        assert_eq!(nearest_observation_at(&order, &half, true, 50.0), Some(2));
+        assert_eq!(nearest_observation_at(&order, &half, true, 0.0), Some(1));
     }
 }
