@@ -98,7 +98,7 @@ impl MapKind {
             Self::F0 => "0 (black) .. 1 (white)",
             Self::SigmaX | Self::SigmaY => "log scale 0.005 (dark) .. 1 (bright)",
             Self::Normal => "RGB = (n + 1) / 2",
-            Self::Alpha => "0 (dark) .. pi (bright)",
+            Self::Alpha => "cyclic hue: 0 and pi the same red, pi/2 cyan",
             Self::Height => "lowest (dark) .. highest (bright)",
             Self::Uncertainty(k) => match k {
                 0 | 6 => {
@@ -153,6 +153,42 @@ impl MapKind {
         }
     }
 
+    /// This map's value at pixel `i` of `m` in words, with its unit (for the
+    /// value under the cursor).
+    #[must_use]
+    pub fn value_text(self, m: &SvbrdfMaps, i: usize) -> String {
+        if !m.is_valid(i) {
+            return "not fitted".into();
+        }
+        let rgb = |c: [f32; 3]| format!("{:.3} {:.3} {:.3}", c[0], c[1], c[2]);
+        match self {
+            Self::Diffuse => rgb(m.diffuse[i]),
+            Self::Specular => rgb(m.specular[i].map(|c| c * m.f0[i])),
+            Self::F0 => format!("{:.3}", m.f0[i]),
+            Self::SigmaX => format!("{:.4}", m.sigma[i][0]),
+            Self::SigmaY => format!("{:.4}", m.sigma[i][1]),
+            Self::Normal => {
+                let n = m.normal[i];
+                format!(
+                    "({:.3}, {:.3}, {:.3}), zenith {:.1}°",
+                    n[0],
+                    n[1],
+                    n[2],
+                    n[2].clamp(-1.0, 1.0).acos().to_degrees()
+                )
+            }
+            Self::Alpha => format!(
+                "{:.1}°",
+                m.alpha[i].rem_euclid(std::f32::consts::PI).to_degrees()
+            ),
+            Self::Height => format!("{:.4} mm", m.height_map_mm[i]),
+            Self::Uncertainty(k) => m.uncertainty.as_ref().map_or_else(
+                || "no uncertainty".into(),
+                |u| format!("± {:.4}", u[i].to_array()[k.min(6)]),
+            ),
+        }
+    }
+
     /// The difference shown at the top of the heat map, and its unit.
     #[must_use]
     pub fn difference_scale(self) -> (f32, &'static str) {
@@ -167,6 +203,25 @@ impl MapKind {
 }
 
 const INVALID: [u8; 3] = crate::rerender::INVALID_SRGB8;
+
+/// A cyclic colour map for angles modulo pi (`t` in [0, 1) for [0, pi)): a hue
+/// wheel at constant lightness, so an angle and its neighbour across 0 = pi
+/// look alike, as they are.
+#[must_use]
+pub fn cyclic8(t: f32) -> [u8; 3] {
+    let h = t.rem_euclid(1.0) * 6.0;
+    let x = 1.0 - (h % 2.0 - 1.0).abs();
+    let (r, g, b) = match h as u32 {
+        0 => (1.0, x, 0.0),
+        1 => (x, 1.0, 0.0),
+        2 => (0.0, 1.0, x),
+        3 => (0.0, x, 1.0),
+        4 => (x, 0.0, 1.0),
+        _ => (1.0, 0.0, x),
+    };
+    // Softened towards grey so that no hue shouts.
+    [r, g, b].map(|c: f32| ((0.25 + 0.65 * c) * 255.0 + 0.5) as u8)
+}
 
 /// `kind` of `maps` as an RGB image (invalid pixels dim magenta).
 #[must_use]
@@ -194,7 +249,7 @@ pub fn map_image(maps: &SvbrdfMaps, kind: MapKind) -> egui::ColorImage {
                 MapKind::SigmaY => inferno8(log_sigma(maps.sigma[i][1])),
                 MapKind::Normal => maps.normal[i].map(|x| ((x + 1.0) * 0.5 * 255.0 + 0.5) as u8),
                 MapKind::Alpha => {
-                    inferno8(maps.alpha[i].rem_euclid(std::f32::consts::PI) / std::f32::consts::PI)
+                    cyclic8(maps.alpha[i].rem_euclid(std::f32::consts::PI) / std::f32::consts::PI)
                 }
                 MapKind::Height => inferno8((maps.height_map_mm[i] - lo) / span),
                 MapKind::Uncertainty(k) => match &maps.uncertainty {
@@ -278,6 +333,40 @@ mod tests {
         let (img, mean) = difference_image(&a, &b, MapKind::SigmaX);
         assert_eq!(img.size, [3, 2]);
         assert!((mean - 1.0).abs() < 1e-5);
+    }
+
+    #[test]
+    fn values_under_the_cursor_say_their_unit() {
+        let mut m = maps(0.1);
+        assert_eq!(MapKind::Diffuse.value_text(&m, 0), "0.500 0.200 0.100");
+        assert_eq!(MapKind::Specular.value_text(&m, 0), "0.400 0.400 0.400");
+        assert!(MapKind::Normal.value_text(&m, 0).ends_with("zenith 0.0°"));
+        assert_eq!(MapKind::Uncertainty(0).value_text(&m, 0), "no uncertainty");
+        m.validity = Some(vec![0.0; 6]);
+        assert_eq!(MapKind::F0.value_text(&m, 0), "not fitted");
+    }
+
+    #[test]
+    fn the_angle_map_is_cyclic() {
+        // 0 and pi (t = 0 and t -> 1) look alike; pi/2 is far from both.
+        let near = |a: [u8; 3], b: [u8; 3]| {
+            a.iter()
+                .zip(b)
+                .map(|(x, y)| x.abs_diff(y) as u32)
+                .sum::<u32>()
+        };
+        assert!(near(cyclic8(0.0), cyclic8(0.999)) < 10);
+        assert!(near(cyclic8(0.0), cyclic8(0.5)) > 200);
+        // alpha = 0.01 and alpha = pi - 0.01 get neighbouring colours.
+        let mut m = maps(0.1);
+        m.alpha[0] = 0.01;
+        m.alpha[1] = std::f32::consts::PI - 0.01;
+        let img = map_image(&m, MapKind::Alpha);
+        let (a, b) = (img.pixels[0], img.pixels[1]);
+        assert!(
+            near([a.r(), a.g(), a.b()], [b.r(), b.g(), b.b()]) < 20,
+            "{a:?} {b:?}"
+        );
     }
 
     #[test]

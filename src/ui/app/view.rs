@@ -15,7 +15,9 @@ use std::sync::Arc;
 
 mod controls;
 mod maps;
+mod marks;
 mod numbers;
+pub use marks::observation_label;
 
 /// The slot of a running learned fit's network maps, shown until its refined
 /// fit lands.
@@ -44,26 +46,6 @@ fn slot_rank(name: &str) -> usize {
         "ground-truth" => 2,
         _ => 3,
     }
-}
-
-/// How the observation chooser names an image: its channel name, then its
-/// light's and its camera's zenith and azimuth (degrees, seen from the sample's
-/// centre), so an image can be picked by where it was lit and seen from.
-#[must_use]
-pub fn observation_label(o: &MeasuredImage) -> String {
-    let angles = |p: crate::model::Vec3| {
-        let d = p.normalize();
-        (
-            d.z.clamp(-1.0, 1.0).acos().to_degrees(),
-            d.y.atan2(d.x).to_degrees().rem_euclid(360.0),
-        )
-    };
-    let (lt, lp) = angles(o.geometry.led_mm);
-    let (vt, vp) = angles(o.geometry.camera_mm);
-    format!(
-        "{}   light θ {lt:.0}° φ {lp:.0}°, view θ {vt:.0}° φ {vp:.0}°",
-        o.name
-    )
 }
 
 /// The observation in `obs` from the camera of `camera_mm` whose LED is nearest
@@ -297,23 +279,7 @@ impl InspectorApp {
                             fit_b,
                         },
                     ));
-                    // The probed pixel, marked on every panel.
-                    if let Some(probe) = &self.view.probe
-                        && let Some(at) = gpu::screen_of_pixel(view, probe.pixel, w, h)
-                    {
-                        let pos = rect.min + egui::vec2(at.0 * pw, at.1 * ph);
-                        if rect.contains(pos) {
-                            let painter = ui.painter_at(rect);
-                            let ring =
-                                egui::Stroke::new(1.5, egui::Color32::from_rgb(255, 220, 60));
-                            painter.circle_stroke(
-                                pos,
-                                6.0,
-                                egui::Stroke::new(3.0, egui::Color32::BLACK),
-                            );
-                            painter.circle_stroke(pos, 6.0, ring);
-                        }
-                    }
+                    self.ring_probed_pixel(ui, rect, view, (w, h));
                     if let Some(p) = response.hover_pos() {
                         let frag = ((p.x - rect.left()) / pw, (p.y - rect.top()) / ph);
                         hover = gpu::pixel_at(view, frag, w, h);

@@ -94,15 +94,40 @@ impl InspectorApp {
                             ui.strong(kind.label());
                             ui.small(kind.legend());
                         });
-                        for t in per_fit {
+                        // The pixel under the cursor of an image of size `t`.
+                        let pixel_under = |r: &egui::Response, t: &egui::TextureHandle| {
+                            let p = r.hover_pos()?;
+                            let f = (p - r.rect.min) / r.rect.size();
+                            let (w, h) = (t.size()[0], t.size()[1]);
+                            let (c, row) = ((f.x * w as f32) as usize, (f.y * h as f32) as usize);
+                            (c < w && row < h).then_some(row * w + c)
+                        };
+                        for (k, t) in per_fit.iter().enumerate() {
                             let aspect = t.size()[1] as f32 / t.size()[0] as f32;
-                            ui.image((t.id(), egui::vec2(side, side * aspect)));
+                            let r = ui.image((t.id(), egui::vec2(side, side * aspect)));
+                            if let (Some(i), Some((_, m))) = (pixel_under(&r, t), slots.get(k)) {
+                                r.on_hover_text(kind.value_text(m, i));
+                            }
                         }
                         if let Some((t, mean)) = diff {
                             let aspect = t.size()[1] as f32 / t.size()[0] as f32;
                             let (scale, unit) = kind.difference_scale();
                             ui.vertical(|ui| {
-                                ui.image((t.id(), egui::vec2(side, side * aspect)));
+                                let r = ui.image((t.id(), egui::vec2(side, side * aspect)));
+                                if let (Some(i), Some((_, a)), Some((_, b))) =
+                                    (pixel_under(&r, t), slots.get(pair.0), slots.get(pair.1))
+                                {
+                                    let d = if a.is_valid(i) && b.is_valid(i) {
+                                        kind.difference(a, b, i)
+                                    } else {
+                                        f32::NAN
+                                    };
+                                    r.on_hover_text(if d.is_finite() {
+                                        format!("{d:.4} {unit}")
+                                    } else {
+                                        "no difference here".to_string()
+                                    });
+                                }
                                 ui.small(format!("mean {mean:.4} {unit}; bright = {scale} {unit}"));
                             });
                         } else {
