@@ -129,6 +129,20 @@ pub fn hemisphere(ui: &mut egui::Ui, light: &mut FreeLightState, size: f32) -> e
         .on_hover_text("Light direction seen from above (rings: 30, 60, 90 degrees); drag to move")
 }
 
+/// The exposure (stops) at which the 99th percentile of an image's valid
+/// values (non-negative, finite) shows at 80 % of white; `None` for an image
+/// with none above 0. Takes `values` to reorder them.
+#[must_use]
+pub fn auto_exposure(values: &mut Vec<f32>) -> Option<f32> {
+    values.retain(|v| v.is_finite() && *v > 0.0);
+    if values.is_empty() {
+        return None;
+    }
+    let k = ((values.len() - 1) as f32 * 0.99) as usize;
+    let (_, p99, _) = values.select_nth_unstable_by(k, f32::total_cmp);
+    Some((0.8 / *p99).log2().clamp(-8.0, 8.0))
+}
+
 /// A horizontal colour bar from 0 to `max` (the heat maps' scale).
 pub fn colour_bar(ui: &mut egui::Ui, max: f32, label: &str) {
     ui.horizontal(|ui| {
@@ -160,6 +174,19 @@ pub fn colour_bar(ui: &mut egui::Ui, max: f32, label: &str) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn auto_exposure_puts_the_brightest_percent_at_80_percent() {
+        // 1000 values 0.001..1.0 and masked -1s: the 99th percentile is 0.99.
+        let mut v: Vec<f32> = (1..=1000).map(|k| k as f32 / 1000.0).collect();
+        v.extend([-1.0; 50]);
+        let e = auto_exposure(&mut v).unwrap();
+        assert!((0.99 * 2f32.powf(e) - 0.8).abs() < 0.01, "{e}");
+        // A dark image is brightened, within the slider's range.
+        let mut dark = vec![1e-6f32; 10];
+        assert_eq!(auto_exposure(&mut dark), Some(8.0));
+        assert_eq!(auto_exposure(&mut vec![-1.0; 5]), None);
+    }
 
     #[test]
     fn zoom_keeps_the_point_under_the_cursor() {

@@ -65,6 +65,10 @@ fn lists_materials_loads_and_steps_observations() {
     for id in ["mat0001", "mat0002", "mat0003"] {
         h.get_by_label_contains(id);
     }
+    // Issue 28.9: a new material opens auto-exposed, and remembers it.
+    let e = h.state().view.exposure;
+    assert!(e != 0.0 && e.abs() < 8.0, "{e}");
+    assert_eq!(h.state().view.exposures.len(), 1);
     assert_eq!(
         h.state().panel_titles(),
         vec!["MEAS".to_string(), "GT".to_string()]

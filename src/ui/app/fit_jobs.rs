@@ -453,7 +453,20 @@ impl InspectorApp {
                         if self.fit_jobs.learned_job.is_none() {
                             self.fit_jobs.learned_partial = None;
                         }
+                        let dir = l.material.files.dir.clone();
+                        let new_material = self
+                            .loaded
+                            .as_ref()
+                            .is_none_or(|old| old.material.files.dir != dir);
                         self.loaded = Some(l);
+                        // Each material opens as it was left, a new one
+                        // auto-exposed (brushed metal no longer opens white).
+                        if new_material {
+                            match self.view.exposures.get(&dir) {
+                                Some(&e) => self.view.exposure = e,
+                                None => self.auto_expose(),
+                            }
+                        }
                     }
                     Err(e) => self.load_error = Some(e),
                 }

@@ -13,6 +13,9 @@ pub struct MaterialView {
     pub observation_filter: String,
     /// Exposure in stops.
     pub exposure: f32,
+    /// The exposure chosen per material (by hand or by Auto), so that each
+    /// opens as it was left, and a new one auto-exposed.
+    pub exposures: std::collections::HashMap<std::path::PathBuf, f32>,
     /// The tab shown.
     pub tab: Tab,
     /// The free light, when it replaces the measured observation's light.
@@ -53,6 +56,7 @@ impl Default for MaterialView {
         Self {
             observation: 0,
             exposure: 0.0,
+            exposures: std::collections::HashMap::new(),
             tab: Tab::Compare,
             free_light: None,
             last_free_light: FreeLightState::default(),

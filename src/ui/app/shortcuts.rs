@@ -12,6 +12,10 @@ pub const SHORTCUTS: &[(&str, &str)] = &[
         "N",
         "under the free light: snap to the nearest LED of the camera",
     ),
+    (
+        "E",
+        "auto exposure: the measured image's brightest 1 % at 80 % of white",
+    ),
     ("Scroll on an image", "zoom about the cursor (every panel)"),
     (
         "Drag on an image",

@@ -200,9 +200,23 @@ impl InspectorApp {
                     },
                 );
             } else {
-                ui.add(
-                    egui::Slider::new(&mut self.view.exposure, -8.0..=8.0).text("exposure (stops)"),
-                );
+                let moved = ui
+                    .add(
+                        egui::Slider::new(&mut self.view.exposure, -8.0..=8.0)
+                            .text("exposure (stops)"),
+                    )
+                    .changed();
+                let typing = ui.ctx().memory(|m| m.focused().is_some());
+                if ui
+                    .button("Auto")
+                    .on_hover_text("Expose the measured image so its brightest 1 % reach 80 % of white (key E)")
+                    .clicked()
+                    || (!typing && ui.input(|i| i.key_pressed(egui::Key::E)))
+                {
+                    self.auto_expose();
+                } else if moved {
+                    self.remember_exposure();
+                }
                 egui::ComboBox::from_id_salt("tone")
                     .selected_text(match self.view.tone {
                         Tone::FalseColour => "false colour",
@@ -267,5 +281,30 @@ impl InspectorApp {
             }
             ui.label(format!("zoom {:.1}x", self.view.zoom_pan.zoom));
         });
+    }
+
+    /// Exposes the shown measured image so that its brightest 1 % reach 80 %
+    /// of white, and remembers that for this material.
+    pub(in crate::ui::app) fn auto_expose(&mut self) {
+        let Some(loaded) = &self.loaded else { return };
+        let Some(o) = loaded.observations.get(self.view.observation) else {
+            return;
+        };
+        let m = &loaded.material;
+        let mut values = vec![0.0f32; m.width * m.height];
+        o.values_into(m, &mut values);
+        if let Some(e) = compare::auto_exposure(&mut values) {
+            self.view.exposure = e;
+            self.remember_exposure();
+        }
+    }
+
+    /// Keeps the exposure chosen for the loaded material.
+    pub(in crate::ui::app) fn remember_exposure(&mut self) {
+        if let Some(l) = &self.loaded {
+            self.view
+                .exposures
+                .insert(l.material.files.dir.clone(), self.view.exposure);
+        }
     }
 }
