@@ -254,7 +254,8 @@ impl InspectorApp {
                     // A long title (MEAS under the free light) is cut to the
                     // panel's width, whole on hover, so the panels keep theirs.
                     ui.set_max_width(pw);
-                    ui.add(egui::Label::new(egui::RichText::new(title).strong()).truncate());
+                    ui.add(egui::Label::new(egui::RichText::new(title).strong()).truncate())
+                        .on_hover_text(format!("{title}: {}", marks::panel_tooltip(title)));
                     let (rect, response) =
                         ui.allocate_exact_size(egui::vec2(pw, ph), egui::Sense::click_and_drag());
                     let (ls, rs_, fit_a, fit_b) = resolve(*left, *right);
@@ -574,6 +575,16 @@ fn resolve(left: Source, right: Source) -> (Show, Show, Option<usize>, Option<us
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn every_panel_title_says_what_it_is() {
+        use super::marks::panel_tooltip;
+        assert!(panel_tooltip("MEAS").starts_with("the measurement"));
+        assert!(panel_tooltip("REF (held out: predicted)").starts_with("the reference fit"));
+        assert!(panel_tooltip("|OURS − MEAS|").starts_with("the learned fit"));
+        assert!(panel_tooltip("(GT − MEAS)²").starts_with("the ground truth"));
+        assert!(panel_tooltip("PANT").starts_with("the vendor"));
+    }
+
     use super::*;
 
     #[test]

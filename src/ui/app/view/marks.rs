@@ -25,6 +25,29 @@ pub fn observation_label(o: &MeasuredImage) -> String {
     )
 }
 
+/// What a panel shows, in words, by its title's first word (for the title's
+/// tooltip).
+#[must_use]
+pub fn panel_tooltip(title: &str) -> &'static str {
+    let first = title
+        .trim_start_matches(['|', '('])
+        .split([' ', '|'])
+        .next()
+        .unwrap_or("");
+    match first {
+        "MEAS" => {
+            "the measurement: the calibrated image of this observation (reflectance factor, or radiance like for like)"
+        }
+        "REF" => {
+            "the reference fit: the classical per-pixel optimiser (fits/reference), re-rendered"
+        }
+        "OURS" => "the learned fit: the network with its refinement (fits/learned), re-rendered",
+        "GT" => "the ground truth the simulator rendered the measurements from, re-rendered",
+        "PANT" => "the vendor's fit (matXXXX_svfresnel.axf), re-rendered",
+        _ => "a fit of this material, re-rendered",
+    }
+}
+
 impl InspectorApp {
     /// The probed pixel, ringed on a panel at `rect` showing `view` of a
     /// `w` x `h` material.
