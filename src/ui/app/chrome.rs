@@ -72,11 +72,21 @@ impl InspectorApp {
                 (false, true) => j.status.clone(),
                 (false, false) => format!("{}, {eta}", j.status),
             };
+            // The text stays inside its bar: cut to what fits, whole on hover.
+            let width = 240.0;
+            let fits = (width / 7.0) as usize;
+            let shown = if text.chars().count() > fits {
+                let cut: String = text.chars().take(fits.saturating_sub(1)).collect();
+                format!("{cut}…")
+            } else {
+                text.clone()
+            };
             ui.add(
                 egui::ProgressBar::new(j.progress)
-                    .desired_width(200.0)
-                    .text(text),
-            );
+                    .desired_width(width)
+                    .text(shown),
+            )
+            .on_hover_text(text);
             let label = if id == "fit" { "Cancel fit" } else { "Cancel" };
             ui.push_id(id, |ui| ui.button(label).clicked()).inner
         }
