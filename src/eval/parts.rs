@@ -46,10 +46,13 @@ pub fn evaluate_shard(
 ) -> Result<ReportPart> {
     let all = shard_materials(set, Shard::ALL)?;
     let dirs = shard.pick(&all);
+    // The set as an absolute, resolved path: parts made with `--set S` and
+    // `--set /abs/S` are of one set, and a merge run from anywhere finds it.
+    let set_abs = std::fs::canonicalize(set).unwrap_or_else(|_| set.to_path_buf());
     Ok(ReportPart {
         format: REPORT_PART_FORMAT.into(),
         version: REPORT_VERSION,
-        set: set.display().to_string(),
+        set: set_abs.display().to_string(),
         fits: roles.clone(),
         shard: shard.to_string(),
         set_materials: all.iter().map(|d| folder_name(d)).collect(),
@@ -125,7 +128,8 @@ pub fn merge_parts(paths: &[PathBuf]) -> Result<Report> {
         if shard.count != count {
             return Err(differs("the shard count"));
         }
-        if part.set != first.set {
+        let resolved = |s: &str| std::fs::canonicalize(s).unwrap_or_else(|_| PathBuf::from(s));
+        if part.set != first.set && resolved(&part.set) != resolved(&first.set) {
             return Err(differs("the set"));
         }
         if part.fits != first.fits {

@@ -555,3 +555,71 @@ echo "$((RANDOM + 1000));cluster"
     );
     assert!(parts.is_dir(), "the parts folder at the exact path");
 }
+
+/// Issue 31.10: parts made with a relative and with an absolute `--set` of the
+/// same folder merge, and the merge runs from another working directory.
+#[test]
+fn parts_of_one_set_merge_however_it_was_named() {
+    let tmp = TempDir::new("batch-relative");
+    let set = tmp.path().join("set");
+    simulate(&set, 2, 8, 33, 0.01, false);
+    let in_dir = |dir: &Path, args: &[&str]| {
+        let out = bin().args(args).current_dir(dir).output().unwrap();
+        let text = format!(
+            "{}{}",
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert!(out.status.success(), "{args:?}: {text}");
+    };
+    let parts = tmp.path().join("parts");
+    std::fs::create_dir_all(&parts).unwrap();
+    // Shard 1 with the set named relative to the temporary folder, shard 2
+    // absolute.
+    in_dir(
+        tmp.path(),
+        &[
+            "eval",
+            "--set",
+            "set",
+            "--reference",
+            "ground-truth",
+            "--shard",
+            "1/2",
+            "--out",
+            "parts/p1.json",
+        ],
+    );
+    in_dir(
+        tmp.path(),
+        &[
+            "eval",
+            "--set",
+            s(&set),
+            "--reference",
+            "ground-truth",
+            "--shard",
+            "2/2",
+            "--out",
+            "parts/p2.json",
+        ],
+    );
+    // Merged from elsewhere (the figures read the set's images).
+    let elsewhere = tmp.path().join("elsewhere");
+    std::fs::create_dir_all(&elsewhere).unwrap();
+    let report = tmp.path().join("merged/REPORT.json");
+    in_dir(
+        &elsewhere,
+        &[
+            "eval",
+            "--merge",
+            s(&parts.join("p1.json")),
+            s(&parts.join("p2.json")),
+            "--out",
+            s(&report),
+        ],
+    );
+    let r: svbrdf_inspector::eval::Report =
+        serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
+    assert_eq!(r.materials.len(), 2);
+}
