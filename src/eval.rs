@@ -245,6 +245,28 @@ pub fn pair_numbers(
     .collect()
 }
 
+/// [`pair_numbers`] of the pairs that have observations in `cmp` (a subset
+/// such as the held-out observations may leave a pair none: no number rather
+/// than 0).
+#[must_use]
+pub fn observed_pair_numbers(
+    cmp: &crate::metrics::StackComparison,
+    normaliser: f64,
+) -> Vec<(&'static str, f64, f64)> {
+    let count = |key: &str| {
+        match key {
+            "learned_reference" => cmp.learned_reference,
+            "measured_reference" => cmp.measured_reference,
+            _ => cmp.measured_learned,
+        }
+        .map_or(0, |s| s.count)
+    };
+    pair_numbers(cmp, normaliser)
+        .into_iter()
+        .filter(|(key, _, _)| count(key) > 0)
+        .collect()
+}
+
 /// Evaluates one material folder.
 pub fn evaluate_material(
     dir: &Path,
@@ -303,23 +325,15 @@ pub fn evaluate_material(
                     h.rules.insert(role.into(), r.rule.clone());
                 }
             }
-            for (key, m, r) in pair_numbers(&split.fitted, n) {
+            for (key, m, r) in observed_pair_numbers(&split.fitted, n) {
                 h.mad_fitted.insert(key.to_string(), m);
                 h.rmse_fitted.insert(key.to_string(), r);
             }
-            for (key, m, r) in pair_numbers(&split.held_out, n) {
-                // A pair whose fits held nothing out in common has no
-                // held-out observations: no number rather than 0.
-                let counted = match key {
-                    "learned_reference" => split.held_out.learned_reference,
-                    "measured_reference" => split.held_out.measured_reference,
-                    _ => split.held_out.measured_learned,
-                }
-                .is_some_and(|s| s.count > 0);
-                if counted {
-                    h.mad_held_out.insert(key.to_string(), m);
-                    h.rmse_held_out.insert(key.to_string(), r);
-                }
+            // A pair whose fits held nothing out in common has no held-out
+            // observations, and no held-out number.
+            for (key, m, r) in observed_pair_numbers(&split.held_out, n) {
+                h.mad_held_out.insert(key.to_string(), m);
+                h.rmse_held_out.insert(key.to_string(), r);
             }
             held_out = Some(h);
         }

@@ -170,17 +170,19 @@ fn scanner_candidate(n: &ImageName) -> Candidate {
     }
 }
 
+/// "`what` here: 1, 2, 4": the distinct `values`, sorted (for errors that
+/// name what exists).
+fn listed(mut values: Vec<u16>, what: &str) -> String {
+    values.sort_unstable();
+    values.dedup();
+    let v: Vec<String> = values.iter().map(ToString::to_string).collect();
+    format!("{what} here: {}", v.join(", "))
+}
+
 /// Which of `images` the rule chooses; an error (naming `dir`) where the rule
 /// names what does not exist or would leave nothing to fit.
 fn choose(dir: &Path, rule: &HoldOutRule, images: &[Candidate]) -> Result<Vec<bool>> {
     let n = images.len();
-    let listed = |values: Vec<u16>, what: &str| {
-        let mut v = values;
-        v.sort_unstable();
-        v.dedup();
-        let v: Vec<String> = v.iter().map(ToString::to_string).collect();
-        format!("{what} here: {}", v.join(", "))
-    };
     let chosen: Vec<bool> = match rule {
         HoldOutRule::Every(k) => (0..n).map(|i| (i + 1) % k == 0).collect(),
         HoldOutRule::Leds(leds) => {
@@ -249,7 +251,7 @@ fn by_place(
     want: u16,
     what: &str,
 ) -> Result<Vec<bool>> {
-    let mut have: Vec<u16> = images.iter().filter_map(&of).collect();
+    let have: Vec<u16> = images.iter().filter_map(&of).collect();
     if have.is_empty() {
         return Err(FormatError::invalid(
             dir,
@@ -259,14 +261,11 @@ fn by_place(
         ));
     }
     if !have.contains(&want) {
-        have.sort_unstable();
-        have.dedup();
-        let have: Vec<String> = have.iter().map(ToString::to_string).collect();
         return Err(FormatError::invalid(
             dir,
             format!(
-                "hold-out rule {rule}: no image of {what} {want}; {what}s here: {}",
-                have.join(", ")
+                "hold-out rule {rule}: no image of {what} {want}; {}",
+                listed(have, &format!("{what}s"))
             ),
         ));
     }

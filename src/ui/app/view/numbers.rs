@@ -134,15 +134,8 @@ impl InspectorApp {
                     hold_out = parts.join("; ");
                     for (bucket, cmp) in [("fitted", &split.fitted), ("held out", &split.held_out)]
                     {
-                        for (pair, mad, rmse) in crate::eval::pair_numbers(cmp, n) {
-                            let sums = match pair {
-                                "learned_reference" => cmp.learned_reference,
-                                "measured_reference" => cmp.measured_reference,
-                                _ => cmp.measured_learned,
-                            };
-                            if sums.is_some_and(|s| s.count > 0) {
-                                rows.push((format!("{}, {bucket}", label(pair)), mad, rmse));
-                            }
+                        for (pair, mad, rmse) in crate::eval::observed_pair_numbers(cmp, n) {
+                            rows.push((format!("{}, {bucket}", label(pair)), mad, rmse));
                         }
                     }
                 }
