@@ -17,7 +17,6 @@ mod controls;
 mod maps;
 mod marks;
 mod numbers;
-pub use marks::observation_label;
 
 /// The slot of a running learned fit's network maps, shown until its refined
 /// fit lands.

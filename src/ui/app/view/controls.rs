@@ -34,21 +34,10 @@ impl InspectorApp {
             if ui.button("< Prev").clicked() {
                 self.view.observation = self.view.observation.saturating_sub(1);
             }
-            // An image a fit never saw says so, and by which fits.
-            let label = |k: usize, o: &crate::rerender::MeasuredImage| {
-                let by = self.held_out_by(k);
-                let name = super::observation_label(o);
-                if by.is_empty() {
-                    name
-                } else {
-                    format!("{name} (held out: {})", by.join(", "))
-                }
-            };
             let name = obs
                 .get(self.view.observation)
-                .map(|o| label(self.view.observation, o))
+                .map(|o| self.chooser_label(self.view.observation, o))
                 .unwrap_or_default();
-            let labels: Vec<String> = obs.iter().enumerate().map(|(k, o)| label(k, o)).collect();
             egui::ComboBox::from_id_salt("observation")
                 .selected_text(name)
                 .height(400.0)
@@ -62,6 +51,12 @@ impl InspectorApp {
                     )
                     .accessible_name("Observation filter");
                     let filter = self.view.observation_filter.to_lowercase();
+                    // Labelled only while the list is open.
+                    let labels: Vec<String> = obs
+                        .iter()
+                        .enumerate()
+                        .map(|(k, o)| self.chooser_label(k, o))
+                        .collect();
                     for (k, l) in labels.into_iter().enumerate() {
                         if (filter.is_empty() || l.to_lowercase().contains(&filter))
                             && ui

@@ -49,6 +49,18 @@ pub fn panel_tooltip(title: &str) -> &'static str {
 }
 
 impl InspectorApp {
+    /// The chooser's entry for observation `k`: [`observation_label`], and
+    /// which fits never saw it.
+    pub(in crate::ui::app) fn chooser_label(&self, k: usize, o: &MeasuredImage) -> String {
+        let by = self.held_out_by(k);
+        let name = observation_label(o);
+        if by.is_empty() {
+            name
+        } else {
+            format!("{name} (held out: {})", by.join(", "))
+        }
+    }
+
     /// The probed pixel, ringed on a panel at `rect` showing `view` of a
     /// `w` x `h` material.
     pub(in crate::ui::app) fn ring_probed_pixel(
