@@ -182,6 +182,7 @@ fn gpu_rows(rows: &mut Vec<Row>) {
             camera_mm: crate::model::Vec3::new(0.0, -150.0, 600.0),
             weights: crate::model::measurement::LUMINANCE_WEIGHTS,
             colour: None,
+            bar: None,
         };
         let shows = [Show::Measured, Show::FitA, Show::FitB];
         let frame = |renderer: &mut Renderer, k: usize| {

@@ -12,8 +12,11 @@ use std::path::{Path, PathBuf};
 
 mod csv;
 mod parts;
+mod split;
 pub use csv::to_csv;
 pub use parts::{REPORT_PART_FORMAT, ReportPart, evaluate_shard, merge_parts};
+use split::lls_numbers;
+pub use split::{HeldOutNumbers, LlsNumbers};
 
 /// `format` of the report.
 pub const REPORT_FORMAT: &str = crate::io::output::REPORT_FORMAT;
@@ -99,6 +102,10 @@ pub struct MaterialReport {
     /// fits' error bars (not failures of OURS).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub regions: Option<RegionCounts>,
+    /// The pairs over the linear-light-source images, which no fit reads
+    /// (absent where the material has none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lls: Option<LlsNumbers>,
 }
 
 /// The failure ranking's regions by what the error bars say of them.
@@ -137,39 +144,6 @@ pub fn uncertainty_summary(fit: &SvbrdfMaps) -> BTreeMap<String, [f64; 2]> {
         out.insert((*name).to_string(), [at(0.5), at(0.95)]);
     }
     out
-}
-
-/// A material's numbers split by hold-out (the fits' `fit --hold-out`): each
-/// pair's MAD and RMSE over the observations its fits were fitted to and over
-/// those they never saw, normalised as the in-sample numbers (docs/metrics.md#mad-and-rmse), and the
-/// ratio held-out / fitted (a fit that only explains its inputs has a ratio
-/// well above 1).
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct HeldOutNumbers {
-    /// The hold-out rule per fit role (`reference`, `learned`) that had one.
-    pub rules: BTreeMap<String, String>,
-    /// Valid observations no compared fit held out.
-    pub observations_fitted: u64,
-    /// Valid observations every compared fit held out.
-    pub observations_held_out: u64,
-    /// MAD per pair over the fitted observations.
-    pub mad_fitted: BTreeMap<String, f64>,
-    /// MAD per pair over the held-out observations.
-    pub mad_held_out: BTreeMap<String, f64>,
-    /// RMSE per pair over the fitted observations.
-    pub rmse_fitted: BTreeMap<String, f64>,
-    /// RMSE per pair over the held-out observations.
-    pub rmse_held_out: BTreeMap<String, f64>,
-}
-
-impl HeldOutNumbers {
-    /// MAD held-out / fitted of `pair`, where both exist.
-    #[must_use]
-    pub fn mad_ratio(&self, pair: &str) -> Option<f64> {
-        let f = *self.mad_fitted.get(pair)?;
-        let h = *self.mad_held_out.get(pair)?;
-        (f > 0.0).then(|| h / f)
-    }
 }
 
 /// The whole report.
@@ -277,7 +251,9 @@ pub fn evaluate_material(
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
-    let material = Material::load(dir, LoadOptions::default(), &mut |f| progress(0.3 * f))?;
+    let material = Material::load(dir, LoadOptions::with_lls(), &mut |f| progress(0.3 * f))?;
+    // The point-lit comparison's share of the progress bar, the rest the LLS.
+    let lit_share = if material.lls.images() > 0 { 0.5 } else { 0.7 };
     let (w, h) = (material.width, material.height);
     let mut problems = Vec::new();
     let reference = load_fit(dir, &roles.reference, w, h, &mut problems);
@@ -299,7 +275,7 @@ pub fn evaluate_material(
         reference.as_ref(),
         learned.as_ref(),
         [masks[0].as_deref(), masks[1].as_deref()],
-        &|f| progress(0.3 + 0.7 * f),
+        &|f| progress(0.3 + lit_share * f),
     )
     .ok_or_else(|| FormatError::Cancelled { path: dir.into() })?;
     let cmp = split.all;
@@ -338,6 +314,13 @@ pub fn evaluate_material(
             held_out = Some(h);
         }
     }
+    let lls = lls_numbers(
+        &material,
+        reference.as_ref(),
+        learned.as_ref(),
+        normaliser,
+        &|f| progress(0.3 + lit_share + (0.7 - lit_share) * f),
+    )?;
     let mut params = BTreeMap::new();
     let pairs = [
         ("reference_vs_ground_truth", &reference, &truth),
@@ -405,6 +388,7 @@ pub fn evaluate_material(
         held_out,
         uncertainty,
         regions,
+        lls,
     })
 }
 

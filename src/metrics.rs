@@ -100,6 +100,38 @@ pub fn compare_stacks_split(
     held: [Option<&[bool]>; 2],
     progress: &(dyn Fn(f32) -> bool + Sync),
 ) -> Option<SplitComparison> {
+    compare_images(
+        material,
+        &observations(material),
+        reference,
+        learned,
+        held,
+        progress,
+    )
+}
+
+/// [`compare_stacks`] over the material's linear-light-source images (which
+/// no fit reads: a test of prediction every fit takes); `None` observations
+/// where it has none loaded. `progress` as there.
+#[must_use]
+pub fn compare_lls(
+    material: &Material,
+    reference: Option<&SvbrdfMaps>,
+    learned: Option<&SvbrdfMaps>,
+    progress: &(dyn Fn(f32) -> bool + Sync),
+) -> Option<StackComparison> {
+    let lls = crate::rerender::lls_observations(material);
+    compare_images(material, &lls, reference, learned, [None, None], progress).map(|s| s.all)
+}
+
+fn compare_images(
+    material: &Material,
+    obs: &[MeasuredImage],
+    reference: Option<&SvbrdfMaps>,
+    learned: Option<&SvbrdfMaps>,
+    held: [Option<&[bool]>; 2],
+    progress: &(dyn Fn(f32) -> bool + Sync),
+) -> Option<SplitComparison> {
     /// Sums per bucket (all, fitted, held out) and pair (mr, ml, lr), and the
     /// observation counts per bucket.
     #[derive(Clone, Copy, Default)]
@@ -118,7 +150,6 @@ pub fn compare_stacks_split(
             self
         }
     }
-    let obs = observations(material);
     let (w, h) = (material.width, material.height);
     let n = w * h;
     let surfaces =

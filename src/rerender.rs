@@ -15,6 +15,8 @@ pub enum Stack {
     Pan,
     /// Poly images, one channel each.
     Poly,
+    /// Linear-light-source images (grey; never fitted).
+    Lls,
 }
 
 impl Stack {
@@ -24,6 +26,7 @@ impl Stack {
         match self {
             Self::Pan => &material.pan,
             Self::Poly => &material.poly,
+            Self::Lls => &material.lls,
         }
     }
 }
@@ -71,6 +74,7 @@ pub fn observations(material: &Material) -> Vec<MeasuredImage> {
                     camera_mm,
                     weights: material.pan_weights[k],
                     colour: None,
+                    bar: None,
                 },
                 name: *n,
             });
@@ -97,6 +101,7 @@ pub fn observations(material: &Material) -> Vec<MeasuredImage> {
                         camera_mm,
                         weights: LUMINANCE_WEIGHTS,
                         colour: Some(c),
+                        bar: None,
                     },
                     name,
                 });
@@ -104,6 +109,30 @@ pub fn observations(material: &Material) -> Vec<MeasuredImage> {
         }
     }
     out
+}
+
+/// The LLS images of a material (none where they were not loaded), in file
+/// order: grey under the calibration's bar (docs/model.md#linear-light-source),
+/// never seen by a fit.
+#[must_use]
+pub fn lls_observations(material: &Material) -> Vec<MeasuredImage> {
+    if material.lls.images() != material.lls_names.len() {
+        return Vec::new();
+    }
+    material
+        .lls_names
+        .iter()
+        .enumerate()
+        .filter_map(|(k, n)| {
+            let (bar, camera_mm) = material.bar_and_camera(n)?;
+            Some(MeasuredImage {
+                stack: Stack::Lls,
+                index: k,
+                geometry: Observation::under_bar(bar, camera_mm, LUMINANCE_WEIGHTS),
+                name: *n,
+            })
+        })
+        .collect()
 }
 
 /// Renders `maps` under one observation into `out` (row-major), positions from
@@ -187,6 +216,7 @@ mod tests {
             camera_mm: Vec3::new(0.0, -100.0, 600.0),
             weights: LUMINANCE_WEIGHTS,
             colour: None,
+            bar: None,
         };
         let mut out = vec![0.0; 30];
         render_observation(&maps, &xyz, &obs, &mut out);

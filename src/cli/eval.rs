@@ -193,6 +193,32 @@ fn write_report(
             );
         }
     }
+    // The linear-light-source images: a test no fit was fitted to.
+    let lls: Vec<_> = report
+        .materials
+        .iter()
+        .filter_map(|m| m.lls.as_ref().map(|l| (m, l)))
+        .collect();
+    if !lls.is_empty() {
+        println!();
+        println!(
+            "{:<12} {:>12} {:>22} {:>22}",
+            "LLS (never fitted)", "observations", "MAD meas-ref lit/LLS", "MAD meas-lrn lit/LLS"
+        );
+        for (m, l) in lls {
+            let pair = |k: &str| {
+                let f = |v: Option<&f64>| v.map_or("-".to_string(), |v| format!("{v:.5}"));
+                format!("{} / {}", f(m.mad.get(k)), f(l.mad.get(k)))
+            };
+            println!(
+                "{:<18} {:>6} {:>22} {:>22}",
+                m.name,
+                l.observations,
+                pair("measured_reference"),
+                pair("measured_learned")
+            );
+        }
+    }
     // The report, its table and both figures appear together or not at all.
     let mut files = svbrdf_inspector::eval::report_files(report, out)?;
     files.extend(svbrdf_inspector::figures::figure_files(

@@ -48,6 +48,12 @@ pub fn to_csv(report: &Report) -> String {
     }
     head.push("regions_ref_unsure".into());
     head.push("regions_within_error".into());
+    // The linear-light-source images, never fitted (empty where none).
+    head.push("observations_lls".into());
+    for p in PAIRS {
+        head.push(format!("mad_lls_{p}"));
+        head.push(format!("rmse_lls_{p}"));
+    }
     let mut out = head.join(",") + "\n";
     let fmt = |v: Option<f64>| v.map(|x| format!("{x:.6e}")).unwrap_or_default();
     for m in &report.materials {
@@ -104,6 +110,12 @@ pub fn to_csv(report: &Report) -> String {
                 .map(|r| r.within_error.to_string())
                 .unwrap_or_default(),
         );
+        let l = m.lls.as_ref();
+        row.push(l.map(|l| l.observations.to_string()).unwrap_or_default());
+        for p in PAIRS {
+            row.push(fmt(l.and_then(|l| l.mad.get(p).copied())));
+            row.push(fmt(l.and_then(|l| l.rmse.get(p).copied())));
+        }
         out += &(row.join(",") + "\n");
     }
     out

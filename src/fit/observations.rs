@@ -292,6 +292,8 @@ impl ObservationSource for ScannerSource<'_> {
             let l = (o.led_mm - p).normalize();
             let v = (o.camera_mm - p).normalize();
             match stack {
+                // No fit reads the linear light source (its never-fitted test).
+                Stack::Lls => {}
                 Stack::Pan => {
                     let value = m.pan.get(*k, col, row);
                     if !is_valid(value) {

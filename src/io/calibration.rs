@@ -233,6 +233,37 @@ impl Calibration {
         vars
     }
 
+    /// An LLS channel's angle (`la22.00`) must be the calibration's
+    /// `llsAnglesDegrees` at its position (`lls01` the first): a file whose names
+    /// disagree with its calibration would be rendered under another bar.
+    pub fn check_lls_angles(
+        &self,
+        lls_path: &Path,
+        names: &[crate::io::image_name::ImageName],
+    ) -> Result<()> {
+        if self.lls_angles_deg.is_empty() {
+            return Ok(());
+        }
+        for n in names {
+            if let crate::io::image_name::Light::Lls { index, angle_deg } = n.light {
+                let want = self.lls_angles_deg.get(index as usize - 1).copied();
+                if want.is_none_or(|a| (a - angle_deg).abs() > 0.006) {
+                    return Err(FormatError::invalid(
+                        lls_path,
+                        format!(
+                            "channel {n} says angle {angle_deg:.2} deg for LLS position {index}, \
+                         the calibration's llsAnglesDegrees {}",
+                            want.map_or("has no such position".to_string(), |a| format!(
+                                "says {a:.2}"
+                            ))
+                        ),
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+
     /// Writes the calibration atomically.
     pub fn write(&self, path: &Path) -> Result<()> {
         super::atomic::write_bytes_atomically(path, &matv5::write(&self.to_vars()))

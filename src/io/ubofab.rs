@@ -133,7 +133,9 @@ pub struct LoadOptions {
     /// description, calibration, image names and positions are read (for
     /// rendering a fit under the material's geometry).
     pub measurements: bool,
-    /// Also load the LLS images (optional for fitting; 280 more images).
+    /// Also load the LLS images where the material has them (no fit uses
+    /// them; 280 more images, the never-fitted test of `eval` and the
+    /// window). A material without an LLS file loads without them.
     pub lls: bool,
 }
 
@@ -147,6 +149,15 @@ impl Default for LoadOptions {
 }
 
 impl LoadOptions {
+    /// Every measurement, the LLS images too where they exist.
+    #[must_use]
+    pub fn with_lls() -> Self {
+        Self {
+            measurements: true,
+            lls: true,
+        }
+    }
+
     /// Geometry only: no measurement stacks.
     #[must_use]
     pub fn geometry_only() -> Self {
@@ -184,8 +195,8 @@ pub struct Material {
     pub poly: ObservationStack,
     /// LLS images, if loaded.
     pub lls_names: Vec<ImageName>,
-    /// LLS measurements, if loaded.
-    pub lls: Option<ObservationStack>,
+    /// LLS measurements (no images where not loaded).
+    pub lls: ObservationStack,
 }
 
 /// A progress callback: gets the fraction done, returns false to cancel.
@@ -431,7 +442,8 @@ impl Material {
             .collect();
         drop(xyz);
 
-        let (lls_share, n_lls) = if options.lls { (0.25, 1.0) } else { (0.0, 0.0) };
+        let with_lls = options.lls && options.measurements && files.lls.is_file();
+        let (lls_share, n_lls) = if with_lls { (0.25, 1.0) } else { (0.0, 0.0) };
         let pan_share = (1.0 - lls_share) * 0.6;
         let pan_slot: Vec<usize> = (0..pan_names.len()).collect();
         let (pan, poly) = if options.measurements {
@@ -471,6 +483,7 @@ impl Material {
                 size,
             )?;
             check_geometry(&files.calibration, &calibration, &names)?;
+            calibration.check_lls_angles(&files.lls, &names)?;
             let slot: Vec<usize> = (0..names.len()).collect();
             let stack = load_stack(
                 &files.lls,
@@ -481,9 +494,9 @@ impl Material {
                 1.0 - lls_share,
                 lls_share,
             )?;
-            (names, Some(stack))
+            (names, stack)
         } else {
-            (Vec::new(), None)
+            (Vec::new(), ObservationStack::new(size.0, size.1, 0))
         };
         progress(1.0);
         Ok(Self {
@@ -513,6 +526,20 @@ impl Material {
         ))
     }
 
+    /// The linear light source and camera position (mm) of an LLS image.
+    #[must_use]
+    pub fn bar_and_camera(&self, name: &ImageName) -> Option<(crate::model::BarLight, Vec3)> {
+        let rot = self.calibration.rotation(name.rotation_deg)?;
+        let crate::io::image_name::Light::Lls { index, .. } = name.light else {
+            return None;
+        };
+        let corners = *rot.lls_corners_mm.get((index as usize).checked_sub(1)?)?;
+        Some((
+            crate::model::BarLight::new(corners),
+            *rot.cameras_mm.get(&name.camera)?,
+        ))
+    }
+
     /// The sample's relief: the position map's heights at the pitch of the
     /// material's physical size.
     #[must_use]
@@ -530,7 +557,7 @@ impl Material {
     /// Bytes of measurement data held.
     #[must_use]
     pub fn measurement_bytes(&self) -> usize {
-        self.pan.bytes() + self.poly.bytes() + self.lls.as_ref().map_or(0, ObservationStack::bytes)
+        self.pan.bytes() + self.poly.bytes() + self.lls.bytes()
     }
 }
 

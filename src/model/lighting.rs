@@ -4,13 +4,15 @@
 //! distance that the CLI (`render --light`), the window, the GPU uniform and
 //! the probe all use.
 
+use super::bar::BarLight;
 use super::measurement::Surface;
 use super::vec3::Vec3;
 
 /// The geometry of one measured image (one channel of the stack).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Observation {
-    /// LED position in mm.
+    /// LED position in mm (for an LLS image, the bar's centre: where its
+    /// light comes from for shadows and the half-angle view).
     pub led_mm: Vec3,
     /// Camera position in mm.
     pub camera_mm: Vec3,
@@ -18,6 +20,8 @@ pub struct Observation {
     pub weights: [f32; 3],
     /// Colour channel (poly images), or `None` for grey.
     pub colour: Option<usize>,
+    /// The linear light source of an LLS image (`None`: a point LED).
+    pub bar: Option<BarLight>,
 }
 
 impl Observation {
@@ -25,9 +29,33 @@ impl Observation {
     #[inline]
     #[must_use]
     pub fn predict(&self, s: &Surface, pos_mm: Vec3) -> f32 {
-        let l = (self.led_mm - pos_mm).normalize();
-        let v = (self.camera_mm - pos_mm).normalize();
-        self.as_observed(s.reflectance_factor(l, v))
+        let m = if let Some(bar) = &self.bar {
+            bar.reflectance_factor(s, pos_mm, self.camera_mm)
+        } else {
+            let l = (self.led_mm - pos_mm).normalize();
+            let v = (self.camera_mm - pos_mm).normalize();
+            s.reflectance_factor(l, v)
+        };
+        self.as_observed(m)
+    }
+
+    /// The observation of an LLS image: `bar` seen from `camera_mm`, grey
+    /// with `weights`.
+    #[must_use]
+    pub fn under_bar(bar: BarLight, camera_mm: Vec3, weights: [f32; 3]) -> Self {
+        Self {
+            led_mm: bar.centre_mm(),
+            camera_mm,
+            weights,
+            colour: None,
+            bar: Some(bar),
+        }
+    }
+
+    /// Whether this is an LLS image.
+    #[must_use]
+    pub fn is_bar(&self) -> bool {
+        self.bar.is_some()
     }
 
     /// RGB values as this image sees them: its colour channel, or its grey
@@ -141,6 +169,7 @@ mod tests {
             camera_mm: cam,
             weights: [1.0, 0.0, 0.0],
             colour: None,
+            bar: None,
         };
         let f = FreeLight::seen_from(led, Some(cam));
         let l = (led - p).normalize();

@@ -3,6 +3,7 @@
 //! light), parameter maps and heightmap visibility. Knows nothing of
 //! files, egui or wgpu.
 
+pub mod bar;
 pub mod frame;
 pub mod lighting;
 pub mod maps;
@@ -12,6 +13,7 @@ pub mod vec3;
 pub mod visibility;
 pub mod ward;
 
+pub use bar::BarLight;
 pub use frame::LocalFrame;
 pub use lighting::{FreeLight, Lighting, Observation};
 pub use maps::SvbrdfMaps;

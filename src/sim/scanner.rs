@@ -16,7 +16,7 @@ use crate::io::material_info::MaterialInfo;
 use crate::io::ubofab::MaterialFiles;
 use crate::model::measurement::{LUMINANCE_WEIGHTS, MIN_Z_DOT_L, Surface};
 use crate::model::visibility::HeightField;
-use crate::model::{SvbrdfMaps, Vec3};
+use crate::model::{BarLight, SvbrdfMaps, Vec3};
 use rayon::prelude::*;
 use std::path::Path;
 
@@ -121,11 +121,8 @@ struct ChannelGeometry {
 #[derive(Clone, Copy)]
 enum LightGeometry {
     Point(Vec3),
-    Bar([Vec3; 4]),
+    Bar(BarLight),
 }
-
-/// Samples along the LLS bar.
-const BAR_SAMPLES: usize = 8;
 
 fn resolve(cal: &Calibration, names: &[ImageName], weights: &[[f32; 3]]) -> Vec<ChannelGeometry> {
     let rot_index = |deg: u16| {
@@ -152,7 +149,10 @@ fn resolve(cal: &Calibration, names: &[ImageName], weights: &[[f32; 3]]) -> Vec<
                         .get(index as usize - 1)
                         .copied()
                         .unwrap_or([Vec3::Z; 4]);
-                    (LightGeometry::Bar(q), ri * 64 + 40 + index as usize)
+                    (
+                        LightGeometry::Bar(BarLight::new(q)),
+                        ri * 64 + 40 + index as usize,
+                    )
                 }
             };
             ChannelGeometry {
@@ -254,40 +254,29 @@ impl Scene<'_> {
                     m * self.settings.shadow_residual
                 }
             }
-            LightGeometry::Bar(q) => {
-                // White-frame calibration of an extended source: the sample's
-                // radiance over a white Lambertian reference's, both summed over
-                // points along the bar.
-                let centre = (q[0] + q[1] + q[2] + q[3]) * 0.25;
+            LightGeometry::Bar(bar) => {
+                // The measurement model's bar (docs/model.md#linear-light-source),
+                // with the truth's BRDF; shadowed as a whole by its centre.
                 let lit = self.visible(
                     &mut vis.lights[ch.light_slot % vis.lights.len()],
                     col,
                     row,
-                    (centre - p).normalize(),
+                    (bar.centre_mm() - p).normalize(),
                 );
-                let (mut sample, mut white) = (0.0f32, 0.0f32);
-                let (a, b) = ((q[0] + q[3]) * 0.5, (q[1] + q[2]) * 0.5);
-                let lv = s.frame.to_local(v);
-                for k in 0..BAR_SAMPLES {
-                    let t = (k as f32 + 0.5) / BAR_SAMPLES as f32;
-                    let pt = a + (b - a) * t;
-                    let d = pt - p;
-                    let d2 = d.dot(d).max(1e-6);
-                    let l = d * (1.0 / d2.sqrt());
-                    white += l.z.max(MIN_Z_DOT_L) / (std::f32::consts::PI * d2);
-                    let n_dot_l = s.frame.n.dot(l);
-                    if n_dot_l > 0.0 {
-                        let f = match &self.truths {
-                            None => s.brdf.eval(s.frame.to_local(l), lv),
-                            Some(t) => t[i].eval(s.frame.to_local(l), lv),
-                        };
-                        let g = LUMINANCE_WEIGHTS[0] * f[0]
-                            + LUMINANCE_WEIGHTS[1] * f[1]
-                            + LUMINANCE_WEIGHTS[2] * f[2];
-                        sample += g * n_dot_l / d2;
+                let rgb = match &self.truths {
+                    None => bar.reflectance_factor(s, p, ch.camera_mm),
+                    Some(t) => {
+                        let lv = s.frame.to_local(v);
+                        bar.reflectance_factor_with(p, |l| {
+                            let n_dot_l = s.frame.n.dot(l);
+                            if n_dot_l <= 0.0 {
+                                return [0.0; 3];
+                            }
+                            t[i].eval(s.frame.to_local(l), lv).map(|f| f * n_dot_l)
+                        })
                     }
-                }
-                let m = sample / white.max(1e-12);
+                };
+                let m = ch.weights[0] * rgb[0] + ch.weights[1] * rgb[1] + ch.weights[2] * rgb[2];
                 if lit {
                     m
                 } else {

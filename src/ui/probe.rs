@@ -118,6 +118,7 @@ pub fn probe(
         let v = match stack {
             Stack::Pan => pan[*k],
             Stack::Poly => poly[*k],
+            Stack::Lls => m.lls.get(*k, col, row),
         };
         names.push(name.to_string());
         measured.push(is_valid(v).then(|| v.to_f32()));

@@ -344,6 +344,7 @@ fn an_offered_pack_is_what_the_sync_uploads() {
         camera_mm: Vec3::new(0.0, 0.0, 640.0),
         weights: svbrdf_inspector::model::measurement::LUMINANCE_WEIGHTS,
         colour: None,
+        bar: None,
     };
     let lit = spec(Show::FitA, Lighting::Observation(o));
     let dark = std::sync::Arc::new(dark);

@@ -19,6 +19,7 @@ mod gpu_render;
 mod hold_out;
 mod learned;
 mod learned_gpu;
+mod lls;
 mod ranking;
 mod real_materials;
 mod reference_fit;

@@ -135,7 +135,7 @@ fn loads_back_with_masking_shadows_and_lls() {
     assert_eq!(m.pan.images(), 388);
     assert_eq!(m.poly_names.len(), 100);
     assert_eq!(m.poly.images(), 300);
-    assert_eq!(m.lls.as_ref().unwrap().images(), 280);
+    assert_eq!(m.lls.images(), 280);
     assert_eq!(m.measurement_bytes(), 2 * 48 * 48 * (388 + 300 + 280));
     // The plain weave masks some pixels from the grazing camera (-1), never the top one.
     let mut invalid_grazing = 0;

@@ -48,6 +48,7 @@ pub(super) fn evaluate(
             held_out: None,
             uncertainty: std::collections::BTreeMap::default(),
             regions: None,
+            lls: None,
         }
     };
     let m =
