@@ -36,7 +36,8 @@ const ERROR_RELATIVE: u32 = 2u;
 struct Panel {
     // uv = view.xy + frag * view.zw, frag in [0, 1] over the panel.
     view: vec4<f32>,
-    // Light position in mm; w: 0 = measured observation (LED), 1 = free light.
+    // Light position in mm; w: 0 = measured observation (LED), 1 = free light,
+    // 2 = measured observation under the linear light source (`bar`).
     light: vec4<f32>,
     // Camera position in mm; w: free light's reference distance in mm.
     camera: vec4<f32>,
@@ -56,6 +57,9 @@ struct Panel {
     modes: vec4<u32>,
     // Image width and height in pixels.
     size: vec4<u32>,
+    // The linear light source's corners in mm (long sides 0-1 and 3-2), where
+    // light.w = 2.
+    bar: array<vec4<f32>, 4>,
 }
 
 // Group 0: the material (per-pixel position in mm; the measured image shown).
@@ -110,12 +114,43 @@ fn shade(t: Texel, p: vec2<i32>) -> vec4<f32> {
     let frame = LocalFrame(t.lobe.xyz, cross(n, t.lobe.xyz), n);
     let pos = textureLoad(positions, p, 0).xyz;
     let v = normalize(panel.camera.xyz - pos);
+    if (panel.light.w > 1.5) {
+        return as_observed(bar_reflectance_factor(params, frame, pos, v));
+    }
     if (panel.light.w > 0.5) {
         let rad = point_light_radiance(params, frame, pos, panel.light.xyz, v, panel.camera.w);
         return as_observed(rad);
     }
     let l = normalize(panel.light.xyz - pos);
     return as_observed(reflectance_factor(params, frame, l, v));
+}
+
+// Points along the linear light source (BAR_ALONG x BAR_ACROSS = 16 x 1 in
+// src/model/bar.rs, whose sum this is; docs/model.md#linear-light-source).
+const BAR_ALONG: u32 = 16u;
+
+// The reflectance factor under the whole bar: the sample's radiance over the
+// white frame's, both summed over the bar's points. f max(0, n . l) is the
+// point-light reflectance factor times max(eps, z . l) / pi.
+fn bar_reflectance_factor(p: WardParams, f: LocalFrame, pos: vec3<f32>, v: vec3<f32>) -> vec3<f32> {
+    var sum = vec3<f32>(0.0);
+    var white = 0.0;
+    let c0 = panel.bar[0].xyz;
+    let c1 = panel.bar[1].xyz;
+    let c2 = panel.bar[2].xyz;
+    let c3 = panel.bar[3].xyz;
+    for (var i = 0u; i < BAR_ALONG; i = i + 1u) {
+        let u = (f32(i) + 0.5) / f32(BAR_ALONG);
+        let a = c0 + (c1 - c0) * u;
+        let b = c3 + (c2 - c3) * u;
+        let d = a + (b - a) * 0.5 - pos;
+        let d2 = max(dot(d, d), 1e-6);
+        let l = d / sqrt(d2);
+        let z_dot_l = max(l.z, MIN_Z_DOT_L);
+        white = white + z_dot_l / d2;
+        sum = sum + reflectance_factor(p, f, l, v) * (z_dot_l / d2);
+    }
+    return sum / max(white, 1e-30);
 }
 
 // RGB values as the observation of panel.weights sees them: its grey weights,

@@ -135,6 +135,15 @@ pub fn lls_observations(material: &Material) -> Vec<MeasuredImage> {
         .collect()
 }
 
+/// Every image of a material the window steps through: the point-lit ones
+/// ([`observations`], so their indices are the same) and then the LLS ones.
+#[must_use]
+pub fn all_images(material: &Material) -> Vec<MeasuredImage> {
+    let mut out = observations(material);
+    out.extend(lls_observations(material));
+    out
+}
+
 /// Renders `maps` under one observation into `out` (row-major), positions from
 /// `xyz_mm`. Invalid fit pixels give -1.
 pub fn render_observation(maps: &SvbrdfMaps, xyz_mm: &[Vec3], obs: &Observation, out: &mut [f32]) {

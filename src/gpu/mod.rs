@@ -44,8 +44,8 @@ mod tests {
 
     #[test]
     fn the_uniform_block_matches_the_wgsl_layout() {
-        // 8 vec4 of 16 bytes, in the order of `struct Panel`.
-        assert_eq!(std::mem::size_of::<PanelUniform>(), 8 * 16);
+        // 8 vec4 and the bar's 4 corners of 16 bytes, in the order of `struct Panel`.
+        assert_eq!(std::mem::size_of::<PanelUniform>(), 12 * 16);
         let module = naga::front::wgsl::parse_str(SHADER).expect("panel shader parses");
         let panel = module
             .types
@@ -59,7 +59,8 @@ mod tests {
                 assert_eq!(
                     names,
                     [
-                        "view", "light", "camera", "weights", "tone", "meas", "modes", "size"
+                        "view", "light", "camera", "weights", "tone", "meas", "modes", "size",
+                        "bar"
                     ]
                 );
             }

@@ -164,6 +164,7 @@ pub struct PanelUniform {
     meas: [f32; 4],
     pub(super) modes: [u32; 4],
     size: [u32; 4],
+    bar: [[f32; 4]; 4],
 }
 
 impl PanelSpec {
@@ -173,7 +174,12 @@ impl PanelSpec {
     pub fn uniform(&self, width: usize, height: usize, srgb_target: bool) -> PanelUniform {
         let (light, camera, weights) = match self.lighting {
             Lighting::Observation(o) => (
-                [o.led_mm.x, o.led_mm.y, o.led_mm.z, 0.0],
+                [
+                    o.led_mm.x,
+                    o.led_mm.y,
+                    o.led_mm.z,
+                    if o.is_bar() { 2.0 } else { 0.0 },
+                ],
                 [o.camera_mm.x, o.camera_mm.y, o.camera_mm.z, 0.0],
                 observation_weights(&o),
             ),
@@ -222,6 +228,12 @@ impl PanelSpec {
                 },
             ],
             size: [width as u32, height as u32, 0, 0],
+            bar: match self.lighting {
+                Lighting::Observation(Observation { bar: Some(b), .. }) => {
+                    b.corners_mm().map(|c| [c.x, c.y, c.z, 0.0])
+                }
+                _ => [[0.0; 4]; 4],
+            },
         }
     }
 }

@@ -363,7 +363,7 @@ impl InspectorApp {
                 let pool = super::jobs::background_pool("material-decode")?;
                 let material = pool
                     .install(|| {
-                        Material::load(&e.dir, LoadOptions::default(), &mut |f| {
+                        Material::load(&e.dir, LoadOptions::with_lls(), &mut |f| {
                             h.progress(f, "reading measurements")
                         })
                     })
@@ -373,7 +373,7 @@ impl InspectorApp {
                 let held_out = held_out::masks(&material, &fits);
                 Ok(Loaded {
                     held_out,
-                    observations: Arc::new(rerender::observations(&material)),
+                    observations: Arc::new(rerender::all_images(&material)),
                     material: Arc::new(material),
                     fits,
                     fit_versions,

@@ -5,7 +5,7 @@
 use crate::io::observations::is_valid;
 use crate::io::ubofab::Material;
 use crate::model::SvbrdfMaps;
-use crate::rerender::{MeasuredImage, Stack, observations};
+use crate::rerender::{MeasuredImage, Stack, all_images};
 use half::f16;
 use std::sync::Arc;
 
@@ -103,7 +103,7 @@ pub fn probe(
     let mut poly = vec![f16::ZERO; m.poly.images()];
     m.pan.pixel_into(col, row, &mut pan);
     m.poly.pixel_into(col, row, &mut poly);
-    let obs = observations(m);
+    let obs = all_images(m);
     let p = m.xyz_mm[i];
     let mut names = Vec::with_capacity(obs.len());
     let mut measured = Vec::with_capacity(obs.len());

@@ -149,6 +149,42 @@ fn panels_match_the_cpu_renderer() {
                 }
             }
         }
+        // Under the linear light source (the bar's 16-point sum in both).
+        for (r, k) in [(0usize, 0usize), (1, 5), (2, 9), (4, 13)] {
+            let rot = &m.calibration.rotations[r];
+            let bar = svbrdf_inspector::model::BarLight::new(rot.lls_corners_mm[k]);
+            let camera = *rot
+                .cameras_mm
+                .values()
+                .nth(k % rot.cameras_mm.len())
+                .unwrap();
+            let o = svbrdf_inspector::model::Observation::under_bar(
+                bar,
+                camera,
+                svbrdf_inspector::model::measurement::LUMINANCE_WEIGHTS,
+            );
+            let mut cpu = vec![0.0; w * h];
+            rerender::render_observation(&gt, &m.xyz_mm, &o, &mut cpu);
+            let lit = spec(Show::FitA, Lighting::Observation(o));
+            let gpu = draw_panel(&state, &mut renderer, &target, 0, &lit);
+            worst = worst.max(compare(
+                &format!("LLS rot {r} angle {k}"),
+                &gpu,
+                &cpu,
+                0,
+                &cpu,
+            ));
+            // Not the point light at the bar's centre (so the check can fail).
+            let mut point = vec![0.0; w * h];
+            let centre = svbrdf_inspector::model::Observation { bar: None, ..o };
+            rerender::render_observation(&gt, &m.xyz_mm, &centre, &mut point);
+            assert!(
+                point
+                    .iter()
+                    .zip(&cpu)
+                    .any(|(a, b)| (a - b).abs() > 1e-2 * b.abs().max(0.1))
+            );
+        }
         // Free lights from several directions and distances; camera overhead.
         for (k, &(theta, phi, d)) in [
             (0.2f32, 0.3f32, 400.0f32),

@@ -307,6 +307,64 @@ fn held_out_observations_are_marked_in_the_chooser_and_the_titles() {
     assert!(some.iter().all(|l| l.contains("rot090")), "{some:?}");
 }
 
+#[test]
+fn lls_images_are_stepped_through_as_never_fitted() {
+    use egui_kittest::kittest::NodeT;
+    let t = TempDir::new("ui-lls");
+    let dirs = simulate(t.path(), 1, 12, 9, 0.01, true);
+    let out = dirs[0].join("fits/reference");
+    let (code, text) = common::run(&[
+        "fit",
+        "--material",
+        dirs[0].to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{text}");
+    let mut h = harness(vec![t.path().to_path_buf()]);
+    wait_until(&mut h, "the panels", |a| {
+        a.loaded.is_some() && !a.busy() && a.panel_titles().iter().any(|t| t == "REF")
+    });
+    let obs = h.state().loaded.as_ref().unwrap().observations.clone();
+    let lit =
+        svbrdf_inspector::rerender::observations(&h.state().loaded.as_ref().unwrap().material)
+            .len();
+    assert_eq!(
+        obs.len(),
+        lit + 280,
+        "the point-lit images, then the 280 LLS ones"
+    );
+    assert!(obs[lit..].iter().all(|o| o.geometry.is_bar()));
+    // The point-lit images REF saw are not marked; every LLS image is, for
+    // REF but not for the ground truth.
+    assert!(h.state().held_out_by(0).is_empty());
+    assert_eq!(h.state().held_out_by(lit + 3), ["REF"]);
+    h.state_mut().view.observation = lit + 3;
+    h.run_steps(3);
+    assert!(
+        h.state()
+            .panel_titles()
+            .iter()
+            .any(|t| t == "REF (held out: predicted)")
+            && h.state().panel_titles().iter().any(|t| t == "GT"),
+        "{:?}",
+        h.state().panel_titles()
+    );
+    h.get_all_by_label("Observation").last().unwrap().click();
+    h.run_steps(3);
+    let name = obs[lit + 3].name.to_string();
+    let entries: Vec<String> = h
+        .root()
+        .children_recursive()
+        .filter_map(|n| n.accesskit_node().label())
+        .filter(|l| l.starts_with(&name))
+        .collect();
+    assert!(
+        entries.iter().any(|l| l.ends_with("(LLS: no fit saw it)")),
+        "{entries:?}"
+    );
+}
+
 /// Clicks `button` (a learned-fit job) and waits until it is done, the material
 /// reloaded and a panel titled `panel` shown; the job must not have failed.
 fn run_learned_job(h: &mut Harness<'_, InspectorApp>, button: &str, panel: &str) {

@@ -54,7 +54,9 @@ impl InspectorApp {
     pub(in crate::ui::app) fn chooser_label(&self, k: usize, o: &MeasuredImage) -> String {
         let by = self.held_out_by(k);
         let name = observation_label(o);
-        if by.is_empty() {
+        if self.is_lls(k) {
+            format!("{name} (LLS: no fit saw it)")
+        } else if by.is_empty() {
             name
         } else {
             format!("{name} (held out: {})", by.join(", "))
