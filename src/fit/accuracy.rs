@@ -148,3 +148,81 @@ pub fn uncertainty_coverage(
     }
     Some(cov)
 }
+/// How many clipped samples (docs/fitting.md#clipped-samples) a fit predicts at
+/// least at their clip level, of how many, over the grey and the colour
+/// observations of `source` on the fit's valid pixels.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct ClipReach {
+    /// Clipped grey observations predicted at or above their level.
+    pub grey_reached: u64,
+    /// Clipped grey observations.
+    pub grey: u64,
+    /// Clipped colour channels predicted at or above their level.
+    pub colour_reached: u64,
+    /// Clipped colour channels.
+    pub colour: u64,
+}
+
+impl ClipReach {
+    /// The share of all clipped samples reached (1 where none clipped).
+    #[must_use]
+    pub fn fraction(&self) -> f64 {
+        let all = self.grey + self.colour;
+        if all == 0 {
+            1.0
+        } else {
+            (self.grey_reached + self.colour_reached) as f64 / all as f64
+        }
+    }
+}
+
+/// Counts [`ClipReach`] of `fit` over `source`; `slack` is the fraction of the
+/// level a prediction may fall short by and still count (0: strictly).
+#[must_use]
+pub fn clipped_reached(source: &dyn ObservationSource, fit: &SvbrdfMaps, slack: f32) -> ClipReach {
+    use crate::model::measurement::MIN_Z_DOT_L;
+    use rayon::prelude::*;
+    let (w, h) = (source.width(), source.height());
+    (0..h)
+        .into_par_iter()
+        .map(|row| {
+            let mut r = ClipReach::default();
+            let mut px = super::observations::PixelObs::default();
+            for col in 0..w {
+                let i = row * w + col;
+                if !fit.is_valid(i) {
+                    continue;
+                }
+                source.gather(col, row, &mut px);
+                let s = fit.surface(i);
+                // The sources' value model: pi f (n . l) times their norm.
+                let predict = |l: Vec3, v: Vec3, norm: f32| {
+                    let k = l.z.max(MIN_Z_DOT_L) * norm;
+                    s.reflectance_factor(l, v).map(|m| m * k)
+                };
+                for o in px.grey.iter().filter(|o| o.clipped) {
+                    let m = predict(o.l, o.v, o.norm);
+                    let g: f32 = (0..3).map(|c| o.weights[c] * m[c]).sum();
+                    r.grey += 1;
+                    r.grey_reached += u64::from(g >= o.value * (1.0 - slack));
+                }
+                for o in &px.colour {
+                    if !o.clipped.contains(&true) {
+                        continue;
+                    }
+                    let m = predict(o.l, o.v, o.norm);
+                    for c in (0..3).filter(|&c| o.clipped[c]) {
+                        r.colour += 1;
+                        r.colour_reached += u64::from(m[c] >= o.rgb[c] * (1.0 - slack));
+                    }
+                }
+            }
+            r
+        })
+        .reduce(ClipReach::default, |a, b| ClipReach {
+            grey_reached: a.grey_reached + b.grey_reached,
+            grey: a.grey + b.grey,
+            colour_reached: a.colour_reached + b.colour_reached,
+            colour: a.colour + b.colour,
+        })
+}

@@ -306,11 +306,14 @@ impl HeldOut {
             .collect();
         let chosen = choose(&material.files.dir, rule, &images)?;
         for (k, _) in chosen.iter().enumerate().filter(|(_, c)| **c) {
+            // Its clipped samples (lower bounds) go too.
             if k < pan {
                 invalidate(&mut material.pan, k);
+                material.pan_clipped.forget_image(k);
             } else {
                 for c in 0..3 {
                     invalidate(&mut material.poly, 3 * (k - pan) + c);
+                    material.poly_clipped.forget_image(3 * (k - pan) + c);
                 }
             }
         }
@@ -335,6 +338,7 @@ impl HeldOut {
         for (k, _) in chosen.iter().enumerate().filter(|(_, c)| **c) {
             for c in 0..3 {
                 invalidate(&mut capture.rgb, 3 * k + c);
+                capture.rgb_clipped.forget_image(3 * k + c);
             }
         }
         Ok(record(rule, &images, &chosen))

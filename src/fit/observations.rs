@@ -35,6 +35,10 @@ pub struct GreyObs {
     /// white-frame calibrated scanner, 1 for directional captures (which hold
     /// `pi f (n . l)` once the intensities are divided out).
     pub norm: f32,
+    /// The sample clipped at the sensor: `value` is its clip level, a lower
+    /// bound (docs/fitting.md#clipped-samples). The fits penalise a prediction
+    /// only where it falls below it.
+    pub clipped: bool,
 }
 
 /// One colour observation (some channels may be invalid, weight 0).
@@ -50,6 +54,8 @@ pub struct ColourObs {
     pub weight: [f32; 3],
     /// As [`GreyObs::norm`].
     pub norm: f32,
+    /// Per channel: it clipped, `rgb` holds its clip level (a lower bound).
+    pub clipped: [bool; 3],
 }
 
 /// Everything the fitter needs of one pixel.
@@ -70,6 +76,19 @@ pub struct PixelObs {
 const GOLDEN: f32 = 0.618_034;
 
 impl PixelObs {
+    /// The grey observations that are measurements (the clipped ones, lower
+    /// bounds, left out): what a fit's starts are searched on, since a clip
+    /// level reads as a dimmer highlight than the one that clipped. Borrowed
+    /// where nothing clipped.
+    #[must_use]
+    pub fn unclipped_grey(&self) -> std::borrow::Cow<'_, [GreyObs]> {
+        if self.grey.iter().any(|o| o.clipped) {
+            self.grey.iter().filter(|o| !o.clipped).copied().collect()
+        } else {
+            std::borrow::Cow::Borrowed(&self.grey)
+        }
+    }
+
     /// An importance-weighted subset of the grey observations for the cheap
     /// stages of a fit (the learned fit's lobe search and polish): the
     /// `keep_brightest` brightest (a narrow highlight lives in a few of them)
@@ -111,9 +130,17 @@ impl PixelObs {
         role: &mut Vec<u8>,
     ) {
         let n = self.grey.len();
-        // The value below which an observation is not among the brightest.
+        // The value below which an observation is not among the brightest
+        // measured ones. Clipped samples (lower bounds where a highlight
+        // clipped) are all kept besides: they take no place of a measurement.
         values.clear();
-        values.extend(self.grey.iter().map(|o| o.value));
+        values.extend(self.grey.iter().map(|o| {
+            if o.clipped {
+                f32::NEG_INFINITY
+            } else {
+                o.value
+            }
+        }));
         let cut = if keep_brightest == 0 {
             f32::INFINITY
         } else {
@@ -128,6 +155,9 @@ impl PixelObs {
         let (mut rest_weight, mut chosen_weight) = (0.0f64, 0.0f64);
         role.clear();
         role.extend(self.grey.iter().map(|o| {
+            if o.clipped {
+                return 2;
+            }
             if o.value >= cut && brightest < keep_brightest {
                 brightest += 1;
                 return 2;
@@ -296,16 +326,23 @@ impl ObservationSource for ScannerSource<'_> {
                 Stack::Lls => {}
                 Stack::Pan => {
                     let value = m.pan.get(*k, col, row);
-                    if !is_valid(value) {
-                        continue;
-                    }
+                    let clip = if is_valid(value) {
+                        None
+                    } else {
+                        match m.pan_clipped.level(*k, col, row) {
+                            // A colour-filtered image's luminance needs all
+                            // three channels: a clipped one is left out.
+                            Some(level) if self.filtered_colour[*k].is_none() => Some(level),
+                            _ => continue,
+                        }
+                    };
                     // The grey stage fits luminance. A pan image taken under a
                     // colour-filtered LED holds its filter's weighted sum of
                     // RGB instead, which on a coloured material differs from
                     // luminance by a factor (0.58 on a reddish stone under a
                     // blue filter): take the luminance of its colour image.
                     let (value, weights) = match self.filtered_colour[*k] {
-                        None => (value.to_f32(), o.weights),
+                        None => (clip.unwrap_or_else(|| value.to_f32()), o.weights),
                         Some(c) => {
                             let rgb = [0, 1, 2].map(|ch| m.poly.get(3 * c + ch, col, row));
                             if !rgb.iter().all(|&x| is_valid(x)) {
@@ -328,6 +365,7 @@ impl ObservationSource for ScannerSource<'_> {
                         weight,
                         count: 1.0,
                         norm: white_frame_scale(l),
+                        clipped: clip.is_some(),
                     });
                 }
                 Stack::Poly => {
@@ -345,6 +383,7 @@ impl ObservationSource for ScannerSource<'_> {
                                 rgb: [0.0; 3],
                                 weight: [wgt; 3],
                                 norm: white_frame_scale(l),
+                                clipped: [false; 3],
                             });
                             let idx = out.colour.len() - 1;
                             colour_slot = Some((image, idx));
@@ -354,6 +393,9 @@ impl ObservationSource for ScannerSource<'_> {
                     let obs = &mut out.colour[idx];
                     if is_valid(value) {
                         obs.rgb[c] = value.to_f32();
+                    } else if let Some(level) = m.poly_clipped.level(*k, col, row) {
+                        obs.rgb[c] = level;
+                        obs.clipped[c] = true;
                     } else {
                         obs.weight[c] = 0.0;
                     }
@@ -412,15 +454,21 @@ impl ObservationSource for DirectionalSource<'_> {
         for (k, &l) in c.light_dirs.iter().enumerate() {
             let mut rgb = [0.0f32; 3];
             let mut wgt = [0.0f32; 3];
+            let mut clipped = [false; 3];
             let w0 = confidence(Vec3::Z, l, VIEW_DIR, true);
             for ch in 0..3 {
                 let v = c.rgb.get(3 * k + ch, col, row);
                 if is_valid(v) {
                     rgb[ch] = v.to_f32();
                     wgt[ch] = w0;
+                } else if let Some(level) = c.rgb_clipped.level(3 * k + ch, col, row) {
+                    rgb[ch] = level;
+                    wgt[ch] = w0;
+                    clipped[ch] = true;
                 }
             }
             if wgt.iter().all(|&x| x > 0.0) {
+                // With a clipped channel the luminance is a lower bound too.
                 let lum = crate::model::measurement::LUMINANCE_WEIGHTS;
                 let value = lum[0] * rgb[0] + lum[1] * rgb[1] + lum[2] * rgb[2];
                 out.grey.push(GreyObs {
@@ -431,6 +479,7 @@ impl ObservationSource for DirectionalSource<'_> {
                     weight: w0,
                     count: 1.0,
                     norm: 1.0,
+                    clipped: clipped.iter().any(|&x| x),
                 });
             }
             out.colour.push(ColourObs {
@@ -439,6 +488,7 @@ impl ObservationSource for DirectionalSource<'_> {
                 rgb,
                 weight: wgt,
                 norm: 1.0,
+                clipped,
             });
         }
     }
@@ -464,6 +514,7 @@ mod tests {
                     weight: 0.5 + 0.05 * camera as f32,
                     count: 1.0,
                     norm: 1.0,
+                    clipped: false,
                 }
             })
             .collect();

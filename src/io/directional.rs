@@ -37,8 +37,11 @@ pub struct DirectionalCapture {
     /// outside the mask, where the sensor clipped (a clipped value is only a
     /// lower bound, never a measurement) and for skipped images.
     pub rgb: ObservationStack,
-    /// Samples dropped because they were clipped at the sensor's maximum.
+    /// Samples clipped at the sensor's maximum (invalid in `rgb`).
     pub clipped: usize,
+    /// Those samples as lower bounds: image `3 k + c` is at least the
+    /// sensor's maximum over its intensity (docs/formats.md#clipped-samples).
+    pub rgb_clipped: crate::io::clipped::ClippedSamples,
     /// What was skipped and why (an image whose intensity row is all zeros).
     pub warnings: Vec<String>,
 }
@@ -372,6 +375,7 @@ impl DirectionalCapture {
             None
         };
         let mut stack: Option<ObservationStack> = None;
+        let mut rgb_clipped: Option<crate::io::clipped::ClippedSamples> = None;
         let (mut width, mut height) = (0, 0);
         let mut mask = Vec::new();
         for (k, name) in image_names.iter().enumerate() {
@@ -407,26 +411,17 @@ impl DirectionalCapture {
             if mask.is_empty() {
                 mask = mask_of(mask_img.as_ref(), &mask_path, width, height)?;
             }
-            let inten = intensities[k];
-            let saturation = img.saturation.unwrap_or(f32::INFINITY);
-            for row in 0..height {
-                for (c, &scale) in inten.iter().enumerate() {
-                    let ch = if img.channels >= 3 { c } else { 0 };
-                    let run = (0..width).map(|col| {
-                        let i = row * width + col;
-                        let raw = img.data[i * img.channels + ch];
-                        if !mask[i] || skipped[k] {
-                            INVALID
-                        } else if raw >= saturation {
-                            clipped += 1;
-                            INVALID
-                        } else {
-                            f16::from_f32(raw / scale)
-                        }
-                    });
-                    s.set_run(3 * k + c, row, 0, run);
-                }
-            }
+            let bounds = rgb_clipped.get_or_insert_with(|| {
+                crate::io::clipped::ClippedSamples::new(width, height, 3 * n)
+            });
+            clipped += store_image(
+                s,
+                bounds,
+                &img,
+                k,
+                intensities[k],
+                if skipped[k] { &[] } else { &mask },
+            );
             if !progress((k + 1) as f32 / n as f32) {
                 return Err(FormatError::Cancelled { path: dir.into() });
             }
@@ -442,9 +437,55 @@ impl DirectionalCapture {
             mask,
             rgb,
             clipped,
+            rgb_clipped: rgb_clipped.unwrap_or_default(),
             warnings,
         })
     }
+}
+
+/// Stores image `k` (`img`, divided by its intensities) into the capture's
+/// stack, `-1` outside `mask` (empty: the whole image is skipped), its samples
+/// at the sensor's maximum as lower bounds in `bounds`; returns how many
+/// clipped.
+fn store_image(
+    s: &mut ObservationStack,
+    bounds: &mut crate::io::clipped::ClippedSamples,
+    img: &Decoded,
+    k: usize,
+    inten: [f32; 3],
+    mask: &[bool],
+) -> usize {
+    let (width, height) = (img.width, img.height);
+    let saturation = img.saturation.unwrap_or(f32::INFINITY);
+    for (c, &scale) in inten.iter().enumerate() {
+        bounds.set_level(3 * k + c, saturation / scale);
+    }
+    let mut clipped = 0;
+    let mut at = Vec::new();
+    for row in 0..height {
+        for (c, &scale) in inten.iter().enumerate() {
+            let ch = if img.channels >= 3 { c } else { 0 };
+            at.clear();
+            let run = (0..width).map(|col| {
+                let i = row * width + col;
+                let raw = img.data[i * img.channels + ch];
+                if !mask.get(i).copied().unwrap_or(false) {
+                    INVALID
+                } else if raw >= saturation {
+                    at.push(col);
+                    INVALID
+                } else {
+                    f16::from_f32(raw / scale)
+                }
+            });
+            s.set_run(3 * k + c, row, 0, run);
+            clipped += at.len();
+            for &col in &at {
+                bounds.mark(3 * k + c, col, row);
+            }
+        }
+    }
+    clipped
 }
 
 #[cfg(test)]

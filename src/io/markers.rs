@@ -22,6 +22,12 @@ pub const MODEL_MAGIC: &[u8] = b"svbrdf-net\n";
 pub const MARKER: &str = "svbrdf-inspector";
 /// The EXR attribute that holds [`MARKER`] on our rendered images.
 pub const EXR_MARKER_ATTRIBUTE: &str = "svbrdfInspectorOutput";
+
+/// The float attribute of a scanner-layout EXR (docs/formats.md#clipped-samples)
+/// saying that its values at or above it clipped at the sensor: lower bounds,
+/// not measurements. A vendor file never has it; the simulator's
+/// `--saturation` writes it.
+pub const EXR_CLIP_LEVEL_ATTRIBUTE: &str = "clipLevel";
 /// The file in a simulated set's (or capture's) folder that records how it was made.
 pub const SET_MARKER: &str = "simulate.json";
 /// `format` of a simulated capture's `simulate.json`.

@@ -5,6 +5,7 @@ pub mod atomic;
 pub mod axf;
 pub mod bounded;
 pub mod calibration;
+pub mod clipped;
 pub mod directional;
 pub mod error;
 pub mod exr_io;

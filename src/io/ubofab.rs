@@ -4,6 +4,7 @@
 //! [`ObservationStack`]s, so peak memory is the stacks plus a few decoded blocks.
 
 use super::calibration::Calibration;
+use super::clipped::ClippedSamples;
 use super::error::{FormatError, Result};
 use super::exr_io::{self, ExrInfo, LineSamples};
 use super::image_name::{Colour, EXPECTED_FORM, ImageKind, ImageName};
@@ -193,6 +194,10 @@ pub struct Material {
     pub poly_names: Vec<ImageName>,
     /// Poly measurements: image `3 k + c` is colour `c` (R, G, B) of `poly_names[k]`.
     pub poly: ObservationStack,
+    /// The pan samples that clipped (invalid in `pan`; lower bounds for the fits).
+    pub pan_clipped: ClippedSamples,
+    /// The poly samples that clipped.
+    pub poly_clipped: ClippedSamples,
     /// LLS images, if loaded.
     pub lls_names: Vec<ImageName>,
     /// LLS measurements (no images where not loaded).
@@ -446,7 +451,7 @@ impl Material {
         let (lls_share, n_lls) = if with_lls { (0.25, 1.0) } else { (0.0, 0.0) };
         let pan_share = (1.0 - lls_share) * 0.6;
         let pan_slot: Vec<usize> = (0..pan_names.len()).collect();
-        let (pan, poly) = if options.measurements {
+        let (mut pan, mut poly) = if options.measurements {
             let pan = load_stack(
                 &files.pan,
                 &pan_info,
@@ -473,6 +478,14 @@ impl Material {
                 ObservationStack::new(size.0, size.1, 0),
             )
         };
+        // Samples at or above a file's clipLevel are lower bounds, not values.
+        let clipped =
+            |stack: &mut ObservationStack, info: &exr_io::ExrInfo| match info.parts[0].clip_level {
+                Some(level) if stack.images() > 0 => ClippedSamples::take_from(stack, level),
+                _ => ClippedSamples::none(),
+            };
+        let pan_clipped = clipped(&mut pan, &pan_info);
+        let poly_clipped = clipped(&mut poly, &poly_info);
         let (lls_names, lls) = if n_lls > 0.0 {
             let lls_info = exr_io::read_info(&files.lls)?;
             let names = parse_names(&lls_info, ImageKind::Lls)?;
@@ -485,7 +498,7 @@ impl Material {
             check_geometry(&files.calibration, &calibration, &names)?;
             calibration.check_lls_angles(&files.lls, &names)?;
             let slot: Vec<usize> = (0..names.len()).collect();
-            let stack = load_stack(
+            let mut stack = load_stack(
                 &files.lls,
                 &lls_info,
                 names.len(),
@@ -494,6 +507,8 @@ impl Material {
                 1.0 - lls_share,
                 lls_share,
             )?;
+            // No fit reads them: a clipped LLS sample is only invalid.
+            clipped(&mut stack, &lls_info);
             (names, stack)
         } else {
             (Vec::new(), ObservationStack::new(size.0, size.1, 0))
@@ -511,6 +526,8 @@ impl Material {
             pan,
             poly_names,
             poly,
+            pan_clipped,
+            poly_clipped,
             lls_names,
             lls,
         })
@@ -557,7 +574,11 @@ impl Material {
     /// Bytes of measurement data held.
     #[must_use]
     pub fn measurement_bytes(&self) -> usize {
-        self.pan.bytes() + self.poly.bytes() + self.lls.bytes()
+        self.pan.bytes()
+            + self.poly.bytes()
+            + self.lls.bytes()
+            + self.pan_clipped.bytes()
+            + self.poly_clipped.bytes()
     }
 }
 

@@ -289,8 +289,10 @@ impl Scene<'_> {
         let value =
             (m * (1.0 + self.settings.noise * n1) + 0.1 * self.settings.noise * n2).max(0.0);
         match self.settings.saturation {
-            // A saturated pixel is no measurement (docs/formats.md#scanner-layout: -1), never a value.
-            Some(max) if value >= max => -1.0,
+            // A saturated pixel holds the clip level, and the file's clipLevel
+            // attribute says so (docs/formats.md#clipped-samples): a lower
+            // bound, not a measurement.
+            Some(max) if value >= max => max,
             _ => value,
         }
     }
@@ -310,7 +312,7 @@ impl Scene<'_> {
             .map(|n| ChannelSpec::half(n.to_string()))
             .collect();
         let nch = names.len();
-        exr_io::write_exr(path, w, h, &specs, |row0, rows, out| {
+        let fill = |row0: usize, rows: usize, out: &mut [f32]| {
             let per_row: Vec<Vec<f32>> = (0..rows)
                 .into_par_iter()
                 .map(|r| {
@@ -342,7 +344,11 @@ impl Scene<'_> {
             } else {
                 Err(FormatError::Cancelled { path: path.into() })
             }
-        })
+        };
+        match self.settings.saturation {
+            Some(level) => exr_io::write_exr_clipped(path, w, h, &specs, level, fill),
+            None => exr_io::write_exr(path, w, h, &specs, fill),
+        }
     }
 }
 

@@ -39,6 +39,10 @@ fn the_lls_renderer_reproduces_the_simulators_lls_images() {
     let m = Material::load(&dirs[0], LoadOptions::with_lls(), &mut |_| true).unwrap();
     let lls = svbrdf_inspector::rerender::lls_observations(&m);
     assert_eq!(lls.len(), 280, "every LLS image of the layout");
+    // Without --saturation nothing says it clipped.
+    let info = svbrdf_inspector::io::exr_io::read_info(&m.files.pan).unwrap();
+    assert_eq!(info.parts[0].clip_level, None);
+    assert_eq!(m.pan_clipped.count(), 0);
     assert!(
         svbrdf_inspector::rerender::observations(&m)
             .iter()

@@ -14,6 +14,7 @@ mod bad_input;
 mod batch;
 mod calibration_scipy;
 mod cli_messages;
+mod clipped;
 mod data_safety;
 mod gpu_render;
 mod hold_out;

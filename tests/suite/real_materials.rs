@@ -78,7 +78,7 @@ fn a_ggx_sphere_keeps_its_normals() {
 }
 
 #[test]
-fn clipped_highlights_are_dropped_not_fitted() {
+fn clipped_highlights_are_lower_bounds_not_values() {
     let t = TempDir::new("clipped");
     // Four times the exposure: every highlight and the brightest diffuse
     // values clip at the sensor's maximum.
@@ -90,8 +90,9 @@ fn clipped_highlights_are_dropped_not_fitted() {
     let (e, cap, _) = fit_sphere(t.path(), &spec);
     println!("clipped: {} samples; {e:?}", cap.clipped);
     assert!(cap.clipped > 1000, "{} clipped", cap.clipped);
-    // Every sample at the sensor's maximum (read from the PNGs here) is
-    // dropped, and only those.
+    // Every sample at the sensor's maximum (read from the PNGs here) is no
+    // value, and only those: each is a lower bound at the sensor's maximum
+    // over its light's intensity.
     let mut saturated = 0;
     for (k, name) in cap.image_names.iter().enumerate() {
         let dec = png::Decoder::new(std::io::BufReader::new(
@@ -108,17 +109,24 @@ fn clipped_highlights_are_dropped_not_fitted() {
                     let stored = cap.rgb.get(3 * k + c, col, row);
                     let valid = svbrdf_inspector::io::observations::is_valid(stored);
                     let inside = cap.mask[row * cap.width + col];
+                    let bound = cap.rgb_clipped.level(3 * k + c, col, row);
                     if inside && raw == u16::MAX {
                         saturated += 1;
                         assert!(!valid, "image {k} ({col}, {row}) clipped but kept");
+                        let want = 1.0 / cap.intensities[k][c];
+                        assert!(
+                            bound.is_some_and(|b| (b - want).abs() < 1e-5 * want),
+                            "image {k} ({col}, {row}): bound {bound:?}, want {want}"
+                        );
                     } else if inside {
-                        assert!(valid, "image {k} ({col}, {row}) dropped");
+                        assert!(valid && bound.is_none(), "image {k} ({col}, {row}) dropped");
                     }
                 }
             }
         }
     }
     assert_eq!(saturated, cap.clipped);
+    assert_eq!(cap.rgb_clipped.count(), cap.clipped);
     for k in 0..3 {
         assert!(band(&e, k) < 1.0, "band {k}: {e:?}");
     }

@@ -14,20 +14,100 @@ use super::*;
 /// lobe's width changes by a factor: a weak ridge ([`COLOUR_RIDGE`]) towards the
 /// grey stage's albedos (white) keeps what the colour images cannot tell.
 /// Bounds: `0 <= a_d <= 1`, `0 <= a_s F0 <= 1` (docs/model.md#parameter-maps).
+///
+/// A clipped sample (docs/fitting.md#clipped-samples) is a lower bound: the
+/// solve leaves it out, and takes it in (as a value at its clip level) where
+/// the albedos predict it darker, until none is (at most [`CLIP_ROUNDS`]
+/// solves).
 #[must_use]
 pub fn colour_stage(lobe: &Lobe, px: &PixelObs) -> ([f32; 3], [f32; 3]) {
     if px.colour.is_empty() {
         return ([lobe.a_d; 3], [lobe.a_s; 3]);
     }
     let frame = LocalFrame::new(px.tangent, lobe.normal, lobe.alpha);
+    let clipped =
+        px.grey.iter().any(|o| o.clipped) || px.colour.iter().any(|o| o.clipped.contains(&true));
+    let x = if clipped {
+        let mut grey_on: Vec<bool> = px.grey.iter().map(|o| !o.clipped).collect();
+        let mut colour_on: Vec<[bool; 3]> =
+            px.colour.iter().map(|o| o.clipped.map(|c| !c)).collect();
+        let mut x = solve_albedos(lobe, &frame, px, &grey_on, &colour_on);
+        for _ in 1..CLIP_ROUNDS {
+            if !take_in_violated(lobe, &frame, px, &x, &mut grey_on, &mut colour_on) {
+                break;
+            }
+            x = solve_albedos(lobe, &frame, px, &grey_on, &colour_on);
+        }
+        x
+    } else {
+        solve_albedos(lobe, &frame, px, &[], &[])
+    };
+    let f = |i: usize| x[i] as f32;
+    ([f(0), f(1), f(2)], [f(3), f(4), f(5)])
+}
+
+/// The most solves of the colour stage where samples clipped.
+pub const CLIP_ROUNDS: usize = 4;
+
+/// Takes in every clipped sample left out that `x` predicts below its clip
+/// level; true if any was.
+fn take_in_violated(
+    lobe: &Lobe,
+    frame: &LocalFrame,
+    px: &PixelObs,
+    x: &[f64; 6],
+    grey_on: &mut [bool],
+    colour_on: &mut [[bool; 3]],
+) -> bool {
+    let mut any = false;
+    for (o, on) in px.grey.iter().zip(grey_on.iter_mut()) {
+        if *on {
+            continue;
+        }
+        let (d, s) = basis(lobe, frame, o.l, o.v, o.norm);
+        let pred: f64 = (0..3)
+            .map(|c| f64::from(o.weights[c]) * (x[c] * f64::from(d) + x[3 + c] * f64::from(s)))
+            .sum();
+        if pred < f64::from(o.value) {
+            *on = true;
+            any = true;
+        }
+    }
+    for (o, on) in px.colour.iter().zip(colour_on.iter_mut()) {
+        if on.iter().all(|&x| x) {
+            continue;
+        }
+        let (d, s) = basis(lobe, frame, o.l, o.v, o.norm);
+        for c in 0..3 {
+            if !on[c] && x[c] * f64::from(d) + x[3 + c] * f64::from(s) < f64::from(o.rgb[c]) {
+                on[c] = true;
+                any = true;
+            }
+        }
+    }
+    any
+}
+
+/// One box-constrained solve of the six albedos over the observations that
+/// are on (`grey_on`, `colour_on` per channel; empty: all).
+fn solve_albedos(
+    lobe: &Lobe,
+    frame: &LocalFrame,
+    px: &PixelObs,
+    grey_on: &[bool],
+    colour_on: &[[bool; 3]],
+) -> [f64; 6] {
     // Each row is (d, s) times the image's weights (grey) or one channel's
     // unit vector (colour), so the normal equations are sums of 2 x 2 blocks
     // `[dd ds; ds ss]` (and `[dm; sm]`) times fixed 3 x 3 patterns: the sums are
     // gathered per distinct weight vector and per channel, then expanded once.
     // Grey images: in practice one weight vector (luminance), a few at most.
     let mut groups: Vec<([f32; 3], Sums)> = Vec::with_capacity(2);
-    for o in &px.grey {
-        let (d, s) = basis(lobe, &frame, o.l, o.v, o.norm);
+    for (j, o) in px.grey.iter().enumerate() {
+        if grey_on.get(j) == Some(&false) {
+            continue;
+        }
+        let (d, s) = basis(lobe, frame, o.l, o.v, o.norm);
         let ns = noise_scale(o.value);
         let w = f64::from(o.weight) / (ns * ns);
         let k = if let Some(k) = groups.iter().position(|(g, _)| *g == o.weights) {
@@ -41,10 +121,10 @@ pub fn colour_stage(lobe: &Lobe, px: &PixelObs) -> ([f32; 3], [f32; 3]) {
             .add(f64::from(d), f64::from(s), f64::from(o.value), w);
     }
     let mut channels = [Sums::default(); 3];
-    for o in &px.colour {
-        let (d, s) = basis(lobe, &frame, o.l, o.v, o.norm);
+    for (j, o) in px.colour.iter().enumerate() {
+        let (d, s) = basis(lobe, frame, o.l, o.v, o.norm);
         for (c, sums) in channels.iter_mut().enumerate() {
-            if o.weight[c] <= 0.0 {
+            if o.weight[c] <= 0.0 || colour_on.get(j).is_some_and(|on| !on[c]) {
                 continue;
             }
             let ns = noise_scale(o.rgb[c]);
@@ -102,9 +182,7 @@ pub fn colour_stage(lobe: &Lobe, px: &PixelObs) -> ([f32; 3], [f32; 3]) {
         1.0 / f64::from(lobe.f0.max(1e-3)),
         1.0 / f64::from(lobe.f0.max(1e-3)),
     ];
-    let x = box_least_squares(&m, &b, &upper).unwrap_or(prior);
-    let f = |i: usize| x[i] as f32;
-    ([f(0), f(1), f(2)], [f(3), f(4), f(5)])
+    box_least_squares(&m, &b, &upper).unwrap_or(prior)
 }
 
 /// Weighted sums of one 2 x 2 block of the colour stage's normal equations.

@@ -81,6 +81,14 @@ pub(super) fn basis(lobe: &Lobe, frame: &LocalFrame, l: Vec3, v: Vec3, norm: f32
     )
 }
 
+/// A model error `e` (prediction minus value) as the fits count it: a
+/// clipped sample (docs/fitting.md#clipped-samples) is a lower bound, so a
+/// prediction at or above its clip level costs nothing.
+#[inline]
+pub(super) fn one_sided(o: &GreyObs, e: f64) -> f64 {
+    if o.clipped && e > 0.0 { 0.0 } else { e }
+}
+
 #[inline]
 pub(super) fn noise_scale(m: f32) -> f64 {
     f64::from(0.01 * m.abs() + 0.002)
@@ -93,8 +101,11 @@ pub fn grey_cost(lobe: &Lobe, tangent: Vec3, obs: &[GreyObs]) -> f64 {
     obs.iter()
         .map(|o| {
             let (d, s) = basis(lobe, &frame, o.l, o.v, o.norm);
-            let r = (f64::from(lobe.a_d * d + lobe.a_s * s) - f64::from(o.value))
-                / noise_scale(o.value);
+            let r = one_sided(
+                o,
+                (f64::from(lobe.a_d * d + lobe.a_s * s) - f64::from(o.value))
+                    / noise_scale(o.value),
+            );
             f64::from(o.weight) * r * r
         })
         .sum()
@@ -199,7 +210,10 @@ impl Problem for GreyProblem<'_> {
             .zip(&self.root_counts)
         {
             let (d, s) = basis(&lobe, &frame, o.l, o.v, o.norm);
-            let e = (f64::from(lobe.a_d * d + lobe.a_s * s) - f64::from(o.value)) * scale;
+            let e = one_sided(
+                o,
+                (f64::from(lobe.a_d * d + lobe.a_s * s) - f64::from(o.value)) * scale,
+            );
             *r = self.robust(e) * root_count;
         }
         if let Some(r) = out.get_mut(self.obs.len()) {
@@ -360,6 +374,11 @@ impl GreyProblem<'_> {
                 // The lobe is exactly zero here (`LobeGeometry::lobe_with`), so
                 // are its derivatives: only the diffuse term and n . l move.
                 let e = (a_d * k - f64::from(o.value)) * scale;
+                if one_sided(o, e) == 0.0 && o.clipped {
+                    // At or above a clipped sample's level: no residual, no slope.
+                    visit(i, 0.0, &row, false);
+                    continue;
+                }
                 let r = self.robust(e);
                 let dm = self.robust_derivative(e, r) * scale;
                 row[0] = dm * k;
@@ -372,6 +391,10 @@ impl GreyProblem<'_> {
             let g = specular_lobe_gradient(lobe.f0, lobe.sigma_x, lobe.sigma_y, ll, vl);
             let s = std::f64::consts::PI * f64::from(g.value) * k;
             let e = (a_d * k + a_s * s - f64::from(o.value)) * scale;
+            if one_sided(o, e) == 0.0 && o.clipped {
+                visit(i, 0.0, &row, false);
+                continue;
+            }
             let r = self.robust(e);
             let dm = self.robust_derivative(e, r) * scale;
             let spec = dm * a_s * s;

@@ -39,7 +39,8 @@ fn lambertian_init_with(obs: &[GreyObs], s: &mut InitScratch) -> Vec3 {
     usable.extend(
         obs.iter()
             .enumerate()
-            .filter(|(_, o)| o.weight > 0.0)
+            // A clipped sample is only a lower bound (likely a highlight).
+            .filter(|(_, o)| o.weight > 0.0 && !o.clipped)
             .map(|(k, o)| (o.value / o.norm, k as u32)),
     );
     if usable.is_empty() {

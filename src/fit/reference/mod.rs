@@ -277,8 +277,12 @@ fn residual_spread(lobe: &Lobe, tangent: Vec3, obs: &[GreyObs]) -> f64 {
         .filter(|o| o.weight > 0.0)
         .map(|o| {
             let (d, s) = basis(lobe, &frame, o.l, o.v, o.norm);
-            ((f64::from(lobe.a_d * d + lobe.a_s * s) - f64::from(o.value)) / noise_scale(o.value))
-                .abs()
+            one_sided(
+                o,
+                (f64::from(lobe.a_d * d + lobe.a_s * s) - f64::from(o.value))
+                    / noise_scale(o.value),
+            )
+            .abs()
         })
         .collect();
     if r.is_empty() {
@@ -363,20 +367,24 @@ pub fn fit_pixel(
         };
     }
     let t0 = Instant::now();
+    // The starts come from the measured values alone; the LM then takes the
+    // clipped samples as lower bounds.
+    let unclipped = px.unclipped_grey();
+    let start_obs: &[GreyObs] = &unclipped;
     let mut starts: Vec<(f64, Lobe)> = if let Some(l) = init {
         vec![(grey_cost(l, px.tangent, &px.grey), *l)]
     } else {
         coarse_search(
-            &px.grey,
+            start_obs,
             px.tangent,
-            lambertian_init(&px.grey),
+            lambertian_init(start_obs),
             settings.starts.max(1),
         )
     };
 
     let mut lobe_start = None;
     if init.is_none()
-        && let Some(start) = lobe_estimate_start(&px.grey, px.tangent, &starts[0].1)
+        && let Some(start) = lobe_estimate_start(start_obs, px.tangent, &starts[0].1)
     {
         let at = starts.partition_point(|(c, _)| *c <= start.0);
         starts.insert(at, start);
@@ -385,7 +393,7 @@ pub fn fit_pixel(
     }
     // The isotropy prior only where too few observations see the lobe to fix
     // its shape.
-    let isotropy = if lobe_support(&px.grey, px.tangent, &starts[0].1) < LOBE_PARAMS {
+    let isotropy = if lobe_support(start_obs, px.tangent, &starts[0].1) < LOBE_PARAMS {
         stats.isotropy_prior += 1;
         settings.isotropy
     } else {
@@ -626,6 +634,7 @@ mod tests {
                     weight: 0.5 + 0.1 * (j as f32),
                     count: 1.0,
                     norm,
+                    clipped: false,
                 });
             }
         }

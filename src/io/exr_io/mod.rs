@@ -24,7 +24,7 @@ mod write;
 
 #[allow(clippy::wildcard_imports)]
 use bounds::*;
-pub use write::{ChannelSpec, write_exr, write_planes, write_planes_marked};
+pub use write::{ChannelSpec, write_exr, write_exr_clipped, write_planes, write_planes_marked};
 
 /// The sample type of a channel.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -91,6 +91,9 @@ pub struct PartInfo {
     /// The output marker attribute, on images this program rendered
     /// ([`super::markers::EXR_MARKER_ATTRIBUTE`]).
     pub marker: Option<String>,
+    /// The level at or above which values clipped at the sensor
+    /// ([`super::markers::EXR_CLIP_LEVEL_ATTRIBUTE`]; a float, or a double).
+    pub clip_level: Option<f32>,
 }
 
 impl PartInfo {
@@ -244,6 +247,15 @@ fn part_info(h: &Header) -> PartInfo {
             .get(&Text::from(super::markers::EXR_MARKER_ATTRIBUTE))
             .and_then(|v| match v {
                 exr::meta::attribute::AttributeValue::Text(t) => Some(t.to_string()),
+                _ => None,
+            }),
+        clip_level: h
+            .own_attributes
+            .other
+            .get(&Text::from(super::markers::EXR_CLIP_LEVEL_ATTRIBUTE))
+            .and_then(|v| match v {
+                exr::meta::attribute::AttributeValue::F32(x) => Some(*x),
+                exr::meta::attribute::AttributeValue::F64(x) => Some(*x as f32),
                 _ => None,
             }),
     }

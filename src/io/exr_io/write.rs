@@ -84,12 +84,46 @@ pub fn write_exr(
     write_exr_marked(path, width, height, channels, false, fill)
 }
 
+/// [`write_exr`] with the header's `clipLevel` attribute
+/// ([`crate::io::markers::EXR_CLIP_LEVEL_ATTRIBUTE`]): values at or above
+/// `clip_level` clipped at the sensor (docs/formats.md#clipped-samples).
+pub fn write_exr_clipped(
+    path: &Path,
+    width: usize,
+    height: usize,
+    channels: &[ChannelSpec],
+    clip_level: f32,
+    fill: impl FnMut(usize, usize, &mut [f32]) -> Result<()>,
+) -> Result<()> {
+    write_exr_with(
+        path,
+        width,
+        height,
+        channels,
+        (false, Some(clip_level)),
+        fill,
+    )
+}
+
 pub(super) fn write_exr_marked(
     path: &Path,
     width: usize,
     height: usize,
     channels: &[ChannelSpec],
     marked: bool,
+    fill: impl FnMut(usize, usize, &mut [f32]) -> Result<()>,
+) -> Result<()> {
+    write_exr_with(path, width, height, channels, (marked, None), fill)
+}
+
+/// The writer; `(marked, clip_level)` are the header's attributes: our
+/// output marker, and the level at which values clipped.
+fn write_exr_with(
+    path: &Path,
+    width: usize,
+    height: usize,
+    channels: &[ChannelSpec],
+    (marked, clip_level): (bool, Option<f32>),
     mut fill: impl FnMut(usize, usize, &mut [f32]) -> Result<()>,
 ) -> Result<()> {
     if width == 0 || height == 0 || channels.is_empty() {
@@ -132,6 +166,12 @@ pub(super) fn write_exr_marked(
         header.own_attributes.other.insert(
             Text::from(crate::io::markers::EXR_MARKER_ATTRIBUTE),
             exr::meta::attribute::AttributeValue::Text(Text::from(crate::io::markers::MARKER)),
+        );
+    }
+    if let Some(level) = clip_level {
+        header.own_attributes.other.insert(
+            Text::from(crate::io::markers::EXR_CLIP_LEVEL_ATTRIBUTE),
+            exr::meta::attribute::AttributeValue::F32(level),
         );
     }
     let mut fill_error: Option<FormatError> = None;

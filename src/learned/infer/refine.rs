@@ -257,8 +257,11 @@ fn searched_start(
     }
     stats.init_seconds += t.elapsed().as_secs_f64();
     let t = std::time::Instant::now();
-    let kept = lobe_search(&sub.grey, sub.tangent, &lobe);
-    let best = match restart.map(|r| lobe_search(&sub.grey, sub.tangent, &r)) {
+    // As the reference fit's starts: on the measured values, the clipped
+    // samples (lower bounds) left to the polish.
+    let measured = sub.unclipped_grey();
+    let kept = lobe_search(&measured, sub.tangent, &lobe);
+    let best = match restart.map(|r| lobe_search(&measured, sub.tangent, &r)) {
         Some(other) if other.0 < kept.0 => {
             stats.lambertian_start += 1;
             other.1
