@@ -829,6 +829,83 @@ mod tests {
         assert!(!problem.residuals_and_normal_equations(&p, n, &mut fused_r, &mut jtj, &mut jtr));
     }
 
+    /// A clipped sample (a lower bound) costs nothing where the prediction
+    /// reaches its level and what a measurement would below it, in the plain
+    /// residuals, the exact Jacobian and the fused (AVX2) normal equations
+    /// alike.
+    #[test]
+    fn a_clipped_sample_is_one_sided_in_every_pass() {
+        let (mut obs, lobe) = synthetic_pixel(0.05);
+        let plain = obs.clone();
+        for (k, o) in obs.iter_mut().enumerate() {
+            if k % 3 == 0 {
+                // Levels both above and below what the start predicts.
+                o.value *= if k % 2 == 0 { 0.5 } else { 1.5 };
+                o.clipped = true;
+            }
+        }
+        let unclipped: Vec<GreyObs> = obs
+            .iter()
+            .map(|o| GreyObs {
+                clipped: false,
+                ..*o
+            })
+            .collect();
+        let tangent = Vec3::new(1.0, 0.0, 0.05).normalize();
+        let p = to_params(&rough_start(&lobe));
+        let (m, n) = (obs.len() + 1, GREY_PARAMS);
+        let mut problem = GreyProblem::new(&obs, tangent, 3.0, 1.0, false);
+        let mut two_sided = GreyProblem::new(&unclipped, tangent, 3.0, 1.0, false);
+        let (mut r, mut r2) = (vec![0.0; m], vec![0.0; m]);
+        problem.residuals(&p, &mut r);
+        two_sided.residuals(&p, &mut r2);
+        let (mut jac, mut jac2, mut scratch) = (vec![0.0; m * n], vec![0.0; m * n], vec![0.0; m]);
+        problem.jacobian(&p, n, &r, &mut jac, &mut scratch);
+        two_sided.jacobian(&p, n, &r2, &mut jac2, &mut scratch);
+        let (mut above, mut below) = (0, 0);
+        for (i, o) in obs.iter().enumerate() {
+            let (row, row2) = (&jac[i * n..(i + 1) * n], &jac2[i * n..(i + 1) * n]);
+            if o.clipped && r2[i] > 0.0 {
+                above += 1;
+                assert!(
+                    r[i] == 0.0 && row.iter().all(|&x| x == 0.0),
+                    "observation {i}"
+                );
+            } else {
+                below += usize::from(o.clipped);
+                assert!(r[i] == r2[i] && row == row2, "observation {i}");
+            }
+        }
+        assert!(above > 0 && below > 0, "{above} {below}");
+        let mut fused_r = vec![0.0; m];
+        let mut jtj = [[0.0; MAX_PARAMS]; MAX_PARAMS];
+        let mut jtr = [0.0; MAX_PARAMS];
+        assert!(problem.residuals_and_normal_equations(&p, n, &mut fused_r, &mut jtj, &mut jtr));
+        for (a, b) in r.iter().zip(&fused_r) {
+            assert!((a - b).abs() <= 1e-5 * a.abs().max(1.0), "{a} vs {b}");
+        }
+        for a in 0..n {
+            let g: f64 = jac
+                .chunks_exact(n)
+                .zip(&r)
+                .map(|(row, ri)| row[a] * ri)
+                .sum();
+            assert!(
+                (g - jtr[a]).abs() <= 1e-5 * g.abs().max(1.0),
+                "J^T r {a}: {g} vs {}",
+                jtr[a]
+            );
+        }
+        // The unclipped samples are what they were.
+        assert!(
+            plain
+                .iter()
+                .zip(&obs)
+                .enumerate()
+                .all(|(k, (a, b))| k % 3 == 0 || a == b)
+        );
+    }
+
     /// An observation that stands for `count` of them (a subset's) weighs in
     /// the robust cost and the normal equations exactly as that many copies.
     #[test]
