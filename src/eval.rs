@@ -202,6 +202,32 @@ pub fn figure2_order(a: &MaterialReport, b: &MaterialReport) -> std::cmp::Orderi
     }
 }
 
+/// The held-out error a material is ranked by: MEAS vs OURS over the
+/// observations its fits never saw, or MEAS vs REF where there is no OURS.
+#[must_use]
+pub fn held_out_error(m: &MaterialReport) -> Option<f64> {
+    let h = m.held_out.as_ref()?;
+    h.mad_held_out
+        .get("measured_learned")
+        .or_else(|| h.mad_held_out.get("measured_reference"))
+        .copied()
+}
+
+/// The x axis's label of Figure 2 in [`held_out_order`].
+pub const HELD_OUT_ORDER: &str = "held-out MEAS vs OURS MAD (MEAS vs REF without OURS)";
+
+/// The order of the failure ranking by prediction: by [`held_out_error`],
+/// best first, those without one last (then as [`figure2_order`]).
+#[must_use]
+pub fn held_out_order(a: &MaterialReport, b: &MaterialReport) -> std::cmp::Ordering {
+    match (held_out_error(a), held_out_error(b)) {
+        (Some(x), Some(y)) => x.total_cmp(&y).then_with(|| a.name.cmp(&b.name)),
+        (Some(_), None) => std::cmp::Ordering::Less,
+        (None, Some(_)) => std::cmp::Ordering::Greater,
+        (None, None) => figure2_order(a, b),
+    }
+}
+
 /// docs/metrics.md#mad-and-rmse's normalised MAD and RMSE of each pair a comparison has:
 /// (`learned_reference` | `measured_reference` | `measured_learned`, MAD, RMSE).
 #[must_use]

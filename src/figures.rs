@@ -50,6 +50,10 @@ pub struct Figure2Column {
     pub flagged: bool,
     /// Ranked above the failure threshold (an orange ring).
     pub suspected: bool,
+    /// Its numbers over the observations the fits never saw (`fit
+    /// --hold-out`) by report key, where it has them: drawn dashed with
+    /// [`Figure2Style::held_out`].
+    pub held_out: Option<std::collections::BTreeMap<String, f64>>,
 }
 
 /// How Figure 2 is drawn.
@@ -68,7 +72,25 @@ pub struct Figure2Style {
     /// The failure threshold, drawn as a dashed line (the set view's worst-
     /// region threshold, in the same normalised units).
     pub threshold: Option<f64>,
+    /// Draw each column's held-out numbers (MEAS vs REF and MEAS vs OURS over
+    /// the observations the fits never saw) as dashed series beside them.
+    pub held_out: bool,
+    /// What the columns are sorted by, for the x axis's label.
+    pub order: &'static str,
 }
+
+/// How the figures of a report are made.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct FigureOptions {
+    /// The observation (index) of Figure 3's crops.
+    pub observation: usize,
+    /// Figure 2 also draws the held-out series ([`Figure2Style::held_out`]).
+    pub held_out: bool,
+}
+
+/// The measured pairs a held-out series is drawn for (OURS vs REF over the
+/// observations both never saw is in the numbers, not drawn).
+const HELD_OUT_PAIRS: [usize; 2] = [1, 2];
 
 /// A curve's label with the reference role's name (`OURS vs REF` becomes
 /// `OURS vs PANT` for a vendor fit).
@@ -130,6 +152,7 @@ pub fn figure2_plot(
     let linear = style.linear;
     let y = move |v: f64| if linear { v } else { v.max(1e-6).log10() };
     let mut series: Vec<Vec<[f64; 2]>> = vec![Vec::new(); PAIRS.len()];
+    let mut held: Vec<Vec<[f64; 2]>> = vec![Vec::new(); PAIRS.len()];
     let (mut flagged, mut suspected) = (Vec::new(), Vec::new());
     for (pos, c) in columns.iter().enumerate() {
         let Some(nums) = &c.values else {
@@ -138,6 +161,11 @@ pub fn figure2_plot(
         for (j, (key, _, _)) in PAIRS.iter().enumerate() {
             if let Some(v) = nums.get(*key) {
                 series[j].push([pos as f64, y(*v)]);
+            }
+            if style.held_out
+                && let Some(v) = c.held_out.as_ref().and_then(|h| h.get(*key))
+            {
+                held[j].push([pos as f64, y(*v)]);
             }
         }
         let top = y(nums.values().copied().fold(0.0f64, f64::max));
@@ -173,13 +201,19 @@ pub fn figure2_plot(
                 "- - failure threshold",
             );
         }
+        if held.iter().any(|h| !h.is_empty()) {
+            ui.label("- - dashed: over the held-out observations (never fitted)");
+        }
     });
     let hover_r = r;
     egui_plot::Plot::new(id_salt)
         .height(style.height)
         // Both panels keep the MAD order (a material has the same column in
         // both), and say so.
-        .x_axis_label(format!("material (sorted by OURS vs {r} MAD)"))
+        .x_axis_label(format!(
+            "material (sorted by {})",
+            style.order.replace("REF", r)
+        ))
         .y_axis_label(if linear {
             format!("normalised {what}")
         } else {
@@ -209,7 +243,15 @@ pub fn figure2_plot(
             };
             let c = hover.get(p.x.round().max(0.0) as usize)?;
             let nums = c.values.as_ref()?;
-            let f = |k: &str| nums.get(k).map_or("-".to_string(), |v| format!("{v:.4}"));
+            let f = |k: &str| {
+                let held = c
+                    .held_out
+                    .as_ref()
+                    .and_then(|h| h.get(k))
+                    .map_or(String::new(), |v| format!(" (held out {v:.4})"));
+                nums.get(k)
+                    .map_or("-".to_string(), |v| format!("{v:.4}{held}"))
+            };
             Some(format!(
                 "{} {}\nOURS vs {hover_r} {}\nMEAS vs {hover_r} {}\nMEAS vs OURS {}",
                 c.id,
@@ -231,10 +273,17 @@ pub fn figure2_plot(
                 let name = pair_label(name, r);
                 plot.line(egui_plot::Line::new(name.clone(), series[j].clone()).color(*colour));
                 plot.points(
-                    egui_plot::Points::new(name, series[j].clone())
+                    egui_plot::Points::new(name.clone(), series[j].clone())
                         .color(*colour)
                         .radius(3.0),
                 );
+                if HELD_OUT_PAIRS.contains(&j) && !held[j].is_empty() {
+                    plot.line(
+                        egui_plot::Line::new(format!("{name} (held out)"), held[j].clone())
+                            .color(*colour)
+                            .style(egui_plot::LineStyle::dashed_dense()),
+                    );
+                }
             }
             if !flagged.is_empty() {
                 plot.points(
@@ -255,6 +304,19 @@ pub fn figure2_plot(
             }
             plot.pointer_coordinate()
         })
+}
+
+/// The x axis's label of Figure 2 in the report's order
+/// ([`crate::eval::figure2_order`]).
+pub const FIGURE2_ORDER: &str = "OURS vs REF MAD";
+
+/// A set's name as figures title it: its folder's name, not the path it
+/// has on one machine.
+#[must_use]
+pub fn set_name(set: &str) -> String {
+    Path::new(set)
+        .file_name()
+        .map_or_else(|| set.to_string(), |n| n.to_string_lossy().into_owned())
 }
 
 /// The file formats of the figures.
@@ -292,14 +354,14 @@ impl FigureFormat {
 /// Figure 2 of a report as a PNG (see [`figure2`]).
 #[must_use]
 pub fn figure2_png(report: &Report) -> Vec<u8> {
-    figure2(report, FigureFormat::Png)
+    figure2(report, FigureFormat::Png, false)
 }
 
 /// Figure 2 of a report: MAD (top) and RMSE (bottom) per material in the
 /// report's order, drawn by [`figure2_plot`] as in the window, in the light
-/// theme.
+/// theme; with `held_out`, the held-out series where the report has them.
 #[must_use]
-pub fn figure2(report: &Report, format: FigureFormat) -> Vec<u8> {
+pub fn figure2(report: &Report, format: FigureFormat, held_out: bool) -> Vec<u8> {
     let n = report.materials.len();
     let width = (220 + 60 * n).clamp(700, 2400) as u32;
     let columns = |rmse: bool| -> Vec<Figure2Column> {
@@ -312,13 +374,20 @@ pub fn figure2(report: &Report, format: FigureFormat) -> Vec<u8> {
                 values: Some(if rmse { m.rmse.clone() } else { m.mad.clone() }),
                 flagged: false,
                 suspected: false,
+                held_out: m.held_out.as_ref().map(|h| {
+                    if rmse {
+                        h.rmse_held_out.clone()
+                    } else {
+                        h.mad_held_out.clone()
+                    }
+                }),
             })
             .collect()
     };
     format.render(width, 720, |ui| {
         ui.heading(format!(
             "Figure 2: {} ({} materials, {} = {}, OURS = {})",
-            report.set,
+            set_name(&report.set),
             n,
             report.fits.reference_label(),
             report.fits.reference,
@@ -335,6 +404,8 @@ pub fn figure2(report: &Report, format: FigureFormat) -> Vec<u8> {
                     rmse,
                     linear: false,
                     height: 300.0,
+                    held_out,
+                    order: FIGURE2_ORDER,
                 },
             );
         }
@@ -378,7 +449,7 @@ pub fn figure3(report: &Report, crops: &[Vec<egui::ColorImage>], format: FigureF
         ui.heading(format!(
             "Figure 3: MEAS / {} / OURS of {} ({n} materials)",
             report.fits.reference_label(),
-            report.set
+            set_name(&report.set)
         ));
         egui::Grid::new("figure 3")
             .spacing([12.0, 8.0])
@@ -472,7 +543,7 @@ pub fn material_crops(
 pub fn figure_files(
     report: &Report,
     report_path: &Path,
-    observation: usize,
+    options: &FigureOptions,
 ) -> Result<Vec<(std::path::PathBuf, Vec<u8>)>> {
     // Named from the report's whole stem, as its CSV is (`a.report.json` gives
     // `a.report.csv` and `a.report.figure2.png`), so two reports never share
@@ -485,14 +556,17 @@ pub fn figure_files(
     let mut crops = Vec::with_capacity(report.materials.len());
     for m in &report.materials {
         crops.push(
-            material_crops(&set.join(&m.name), &report.fits, observation)
+            material_crops(&set.join(&m.name), &report.fits, options.observation)
                 .map_err(|e| FormatError::invalid(set.join(&m.name), e))?,
         );
     }
     let mut out = Vec::with_capacity(4);
     for f in FigureFormat::ALL {
         let ext = f.extension();
-        out.push((named(format!("figure2.{ext}")), figure2(report, f)));
+        out.push((
+            named(format!("figure2.{ext}")),
+            figure2(report, f, options.held_out),
+        ));
     }
     for f in FigureFormat::ALL {
         let ext = f.extension();
@@ -506,9 +580,9 @@ pub fn figure_files(
 pub fn write_figures(
     report: &Report,
     report_path: &Path,
-    observation: usize,
+    options: &FigureOptions,
 ) -> Result<Vec<std::path::PathBuf>> {
-    let files = figure_files(report, report_path, observation)?;
+    let files = figure_files(report, report_path, options)?;
     let paths = files.iter().map(|f| f.0.clone()).collect();
     crate::io::output::prepare(
         &files[0].0,

@@ -42,6 +42,10 @@ pub(crate) struct EvalArgs {
     /// The observation (index) of Figure 3's crops.
     #[arg(long, default_value_t = 0)]
     pub(crate) observation: usize,
+    /// Figure 2 also draws each material's MEAS vs REF and MEAS vs OURS over
+    /// the observations its fits never saw (`fit --hold-out`), dashed.
+    #[arg(long)]
+    pub(crate) held_out_series: bool,
     /// Replace an earlier output of this program at the output path (never anything else).
     #[arg(long)]
     pub(crate) force: bool,
@@ -59,15 +63,20 @@ pub(crate) fn run(a: EvalArgs) -> Result<()> {
         learned,
         out,
         observation,
+        held_out_series,
         force,
     } = a;
+    let figures = svbrdf_inspector::figures::FigureOptions {
+        observation,
+        held_out: held_out_series,
+    };
     let roles = svbrdf_inspector::eval::FitRoles { reference, learned };
     match (set, normals, capture, fit, out, shard) {
         (_, Some(truth), Some(capture), Some(fit), out, _) => {
             normals_command(&truth, &capture, &fit, out, force)
         }
         (None, None, _, _, Some(out), _) if !merge.is_empty() => {
-            merge_command(&merge, &out, observation, force)
+            merge_command(&merge, &out, &figures, force)
         }
         (Some(set), None, _, _, Some(out), Some(shard)) => {
             shard_command(&set, shard, &roles, &out, force)
@@ -106,7 +115,7 @@ pub(crate) fn run(a: EvalArgs) -> Result<()> {
                     set.display()
                 );
             }
-            write_report(&report, &out, observation, prepared)
+            write_report(&report, &out, &figures, prepared)
         }
         _ => bail!("eval needs --set and --out, or --normals with --capture and --fit"),
     }
@@ -143,7 +152,7 @@ fn report_name(out: &Path) -> Result<()> {
 fn write_report(
     report: &svbrdf_inspector::eval::Report,
     out: &Path,
-    observation: usize,
+    figures: &svbrdf_inspector::figures::FigureOptions,
     prepared: svbrdf_inspector::io::output::Prepared,
 ) -> Result<()> {
     report_name(out)?;
@@ -222,9 +231,7 @@ fn write_report(
     // The report, its table and both figures appear together or not at all.
     let mut files = svbrdf_inspector::eval::report_files(report, out)?;
     files.extend(svbrdf_inspector::figures::figure_files(
-        report,
-        out,
-        observation,
+        report, out, figures,
     )?);
     let names: Vec<String> = files.iter().map(|(p, _)| p.display().to_string()).collect();
     prepared.write_files(&files)?;
@@ -278,7 +285,12 @@ fn shard_command(
 }
 
 /// `eval --merge PARTS`: the parts of every shard into the whole report.
-fn merge_command(parts: &[PathBuf], out: &Path, observation: usize, force: bool) -> Result<()> {
+fn merge_command(
+    parts: &[PathBuf],
+    out: &Path,
+    figures: &svbrdf_inspector::figures::FigureOptions,
+    force: bool,
+) -> Result<()> {
     use svbrdf_inspector::io::output::{OutputKind, OutputOptions, prepare};
     let report = svbrdf_inspector::eval::merge_parts(parts)?;
     let mut inputs = parts.to_vec();
@@ -290,7 +302,7 @@ fn merge_command(parts: &[PathBuf], out: &Path, observation: usize, force: bool)
         parts.len(),
         report.materials.len()
     );
-    write_report(&report, out, observation, prepared)
+    write_report(&report, out, figures, prepared)
 }
 
 /// `eval --normals`: a fit's normals against a capture's ground truth.

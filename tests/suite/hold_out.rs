@@ -149,6 +149,57 @@ fn fit_records_the_held_out_images_and_eval_splits_the_errors() {
         row[col("observations_held_out")],
         h.observations_held_out.to_string()
     );
+    // Figure 2 draws the held-out series on request, and titles the set by
+    // its folder's name, not by where it lives on this machine.
+    let svg = |p: &Path| std::fs::read_to_string(p.with_extension("figure2.svg")).unwrap();
+    let plain = svg(&report);
+    let dashed = t.path().join("report/DASHED.json");
+    let (code, text) = run(&[
+        "eval",
+        "--set",
+        s(&set),
+        "--out",
+        s(&dashed),
+        "--held-out-series",
+    ]);
+    assert_eq!(code, 0, "{text}");
+    let with = svg(&dashed);
+    assert!(with.contains("held-out observations") && !plain.contains("held-out observations"));
+    assert!(with.len() > plain.len(), "a series more");
+    let parent = t.path().to_string_lossy().into_owned();
+    assert!(!plain.contains(&parent) && plain.contains("Figure 2: set"), "the title");
+}
+
+/// The failure ranking by prediction: materials ordered by their held-out
+/// MEAS vs OURS error (MEAS vs REF without OURS), those without one last.
+#[test]
+fn materials_rank_by_held_out_error() {
+    use svbrdf_inspector::eval::{HeldOutNumbers, MaterialReport, held_out_order};
+    let material = |name: &str, held: Option<(&str, f64)>| MaterialReport {
+        name: name.into(),
+        observations: 1,
+        normaliser: Some(1.0),
+        mad: [("learned_reference".to_string(), 0.01)].into(),
+        rmse: Default::default(),
+        params: Default::default(),
+        problems: Vec::new(),
+        held_out: held.map(|(k, v)| HeldOutNumbers {
+            mad_held_out: [(k.to_string(), v)].into(),
+            ..HeldOutNumbers::default()
+        }),
+        uncertainty: Default::default(),
+        regions: None,
+        lls: None,
+    };
+    let mut v = [
+        material("a", Some(("measured_learned", 0.3))),
+        material("b", None),
+        material("c", Some(("measured_reference", 0.1))),
+        material("d", Some(("measured_learned", 0.2))),
+    ];
+    v.sort_by(held_out_order);
+    let names: Vec<&str> = v.iter().map(|m| m.name.as_str()).collect();
+    assert_eq!(names, ["c", "d", "a", "b"]);
 }
 
 #[test]

@@ -69,7 +69,15 @@ fn eval_writes_figures_2_and_3_as_png_and_svg() {
     };
     let report = evaluate_set(t.path(), &roles, &|_, _, _| true).unwrap();
     let out = t.path().join("report.json");
-    let files = svbrdf_inspector::figures::write_figures(&report, &out, 10).unwrap();
+    let files = svbrdf_inspector::figures::write_figures(
+        &report,
+        &out,
+        &svbrdf_inspector::figures::FigureOptions {
+            observation: 10,
+            held_out: false,
+        },
+    )
+    .unwrap();
     let name = |p: &std::path::PathBuf| p.file_name().unwrap().to_string_lossy().into_owned();
     let names: Vec<String> = files.iter().map(name).collect();
     assert_eq!(

@@ -854,7 +854,7 @@ fn the_test_set_view_lists_sorts_opens_and_keeps_flags() {
     // "Worst region" of the first row opens that material, zoomed in.
     h.get_by_label("RMSE").click();
     h.run_steps(2);
-    assert!(h.state().set.rmse);
+    assert!(h.state().set.figure.rmse);
     h.query_all_by_label("Worst region")
         .next()
         .unwrap()

@@ -52,10 +52,8 @@ pub struct SetState {
     rx: Option<Receiver<(usize, SetResult)>>,
     /// Which list (generation of the open) the results belong to.
     key: Option<u64>,
-    /// RMSE instead of MAD in Figure 2.
-    pub rmse: bool,
-    /// Figure 2's y axis linear instead of logarithmic.
-    pub linear: bool,
+    /// How Figure 2 and the table show the set (kept when another set opens).
+    pub figure: FigureView,
     /// Materials whose worst region scores above this are suggested as failures.
     pub threshold: f64,
     /// The observation of the overview crops.
@@ -93,6 +91,31 @@ impl SetState {
     }
 }
 
+/// How Figure 2 and the table show a set.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct FigureView {
+    /// RMSE instead of MAD in Figure 2.
+    pub rmse: bool,
+    /// Figure 2's y axis linear instead of logarithmic.
+    pub linear: bool,
+    /// Figure 2 also draws the held-out series (dashed), where fits held
+    /// observations out.
+    pub held_out_series: bool,
+    /// The order of the materials in Figure 2 and the table.
+    pub order: SetOrder,
+}
+
+/// The order of a set's materials.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum SetOrder {
+    /// By OURS vs REF MAD ([`figure2_order`], as `eval`'s report).
+    #[default]
+    OursVsRef,
+    /// By held-out error ([`crate::eval::held_out_order`]): the fits that
+    /// predict worst last.
+    HeldOut,
+}
+
 /// x0, y0, x1, y1 in pixels.
 type PixelRect = (usize, usize, usize, usize);
 
@@ -102,11 +125,15 @@ impl InspectorApp {
     #[must_use]
     pub fn set_order(&self) -> Vec<usize> {
         let mut idx: Vec<usize> = (0..self.materials.len()).collect();
+        let by_held_out = self.set.figure.order == SetOrder::HeldOut;
         idx.sort_by(|&a, &b| {
             match (
                 self.set.results.get(a).and_then(Option::as_ref),
                 self.set.results.get(b).and_then(Option::as_ref),
             ) {
+                (Some(x), Some(y)) if by_held_out => {
+                    crate::eval::held_out_order(&x.report, &y.report)
+                }
                 (Some(x), Some(y)) => figure2_order(&x.report, &y.report),
                 (Some(_), None) => std::cmp::Ordering::Less,
                 (None, Some(_)) => std::cmp::Ordering::Greater,
@@ -135,9 +162,13 @@ impl InspectorApp {
         if let Some(j) = self.set.job.take() {
             j.cancel();
         }
-        let keep = (self.set.rmse, self.set.threshold, self.set.cache_dir.take());
+        let keep = (
+            self.set.figure,
+            self.set.threshold,
+            self.set.cache_dir.take(),
+        );
         self.set = SetState {
-            rmse: keep.0,
+            figure: keep.0,
             threshold: if keep.1 > 0.0 { keep.1 } else { 0.05 },
             cache_dir: keep.2,
             ..SetState::default()
@@ -273,9 +304,24 @@ impl InspectorApp {
         ui.horizontal_wrapped(|ui| {
             ui.strong(format!("Test set: {n} materials, {done} evaluated"));
             ui.separator();
-            ui.selectable_value(&mut self.set.rmse, false, "MAD");
-            ui.selectable_value(&mut self.set.rmse, true, "RMSE");
-            ui.checkbox(&mut self.set.linear, "linear axis");
+            ui.selectable_value(&mut self.set.figure.rmse, false, "MAD");
+            ui.selectable_value(&mut self.set.figure.rmse, true, "RMSE");
+            ui.checkbox(&mut self.set.figure.linear, "linear axis");
+            let any_held = self
+                .set
+                .results
+                .iter()
+                .flatten()
+                .any(|r| r.report.held_out.is_some());
+            ui.add_enabled(any_held, egui::Checkbox::new(&mut self.set.figure.held_out_series, "held-out series"))
+                .on_hover_text("Draws MEAS vs REF and MEAS vs OURS over the observations the fits never saw (fit --hold-out), dashed")
+                .on_disabled_hover_text("No fit of this set held observations out (fit --hold-out)");
+            ui.label("order:");
+            ui.selectable_value(&mut self.set.figure.order, SetOrder::OursVsRef, "OURS vs REF");
+            ui.add_enabled_ui(any_held, |ui| {
+                ui.selectable_value(&mut self.set.figure.order, SetOrder::HeldOut, "held-out error")
+                    .on_hover_text("Orders Figure 2 and the table by the held-out MEAS vs OURS error (MEAS vs REF without OURS): the fits that predict worst last");
+            });
             ui.separator();
             // Labels apart from their sliders (a slider and its value do not
             // wrap), in two rows that fit a 1280 px window.
@@ -335,7 +381,7 @@ impl InspectorApp {
     /// Figure 2: three curves over the materials in `order`
     /// ([`crate::figures::figure2_plot`], as in `eval`'s file).
     fn figure2(&mut self, ui: &mut egui::Ui, order: &[usize]) {
-        let rmse = self.set.rmse;
+        let rmse = self.set.figure.rmse;
         let columns: Vec<crate::figures::Figure2Column> = order
             .iter()
             .map(|&k| {
@@ -358,6 +404,15 @@ impl InspectorApp {
                             r.report.mad.clone()
                         }
                     }),
+                    held_out: r.and_then(|r| {
+                        r.report.held_out.as_ref().map(|h| {
+                            if rmse {
+                                h.rmse_held_out.clone()
+                            } else {
+                                h.mad_held_out.clone()
+                            }
+                        })
+                    }),
                     name: self.materials[k].name.clone(),
                     id,
                 }
@@ -371,8 +426,14 @@ impl InspectorApp {
                 reference_label: crate::eval::role_label(&self.set.reference_role),
                 threshold: Some(self.set.threshold),
                 rmse,
-                linear: self.set.linear,
+                linear: self.set.figure.linear,
                 height: 220.0,
+                held_out: self.set.figure.held_out_series,
+                order: if self.set.figure.order == SetOrder::HeldOut {
+                    crate::eval::HELD_OUT_ORDER
+                } else {
+                    crate::figures::FIGURE2_ORDER
+                },
             },
         );
         if response.response.clicked()

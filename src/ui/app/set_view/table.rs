@@ -89,7 +89,7 @@ impl InspectorApp {
                             });
                             return;
                         };
-                        let nums = if self.set.rmse { &r.report.rmse } else { &r.report.mad };
+                        let nums = if self.set.figure.rmse { &r.report.rmse } else { &r.report.mad };
                         for key in ["learned_reference", "measured_reference", "measured_learned"] {
                             row.col(|ui| {
                                 ui.label(nums.get(key).map_or("-".to_string(), |v| format!("{v:.4}")));
@@ -282,6 +282,7 @@ impl InspectorApp {
             return;
         }
         self.set.message = None;
+        let held_out = self.set.figure.held_out_series;
         self.set.export_job = Some(Job::spawn(
             ctx,
             "figure-export",
@@ -292,7 +293,10 @@ impl InspectorApp {
                 for f in FigureFormat::ALL {
                     let ext = f.extension();
                     h.progress(files.len() as f32 / 4.0, format!("Figure 2 ({ext})"));
-                    files.push((dir.join(format!("figure2.{ext}")), figure2(&report, f)));
+                    files.push((
+                        dir.join(format!("figure2.{ext}")),
+                        figure2(&report, f, held_out),
+                    ));
                     h.progress(files.len() as f32 / 4.0, format!("Figure 3 ({ext})"));
                     files.push((
                         dir.join(format!("figure3.{ext}")),
