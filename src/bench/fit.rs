@@ -131,6 +131,7 @@ pub(super) fn fit_rows(
         stats.iterations as f64 / px,
         "",
     ));
+    hold_out_rows(&m, label, secs, stats.lm_evaluations, rows)?;
     if compare_finite_differences {
         // The same fit with every Jacobian column by forward differences (the
         // solver before the exact columns), in the same run.
@@ -165,6 +166,51 @@ pub(super) fn fit_rows(
         "    (bare model, one thread)",
         evals_per_second / 1e6,
         "M/s",
+    ));
+    Ok(())
+}
+
+/// The reference fit of `m` holding out every eighth image (the demo's
+/// rule) against the full fit's `secs` and `lm_evaluations`, per fitted
+/// observation: a hold-out should cost no more per observation it fits.
+fn hold_out_rows(
+    m: &Material,
+    label: &str,
+    secs: f64,
+    lm_evaluations: u64,
+    rows: &mut Vec<Row>,
+) -> anyhow::Result<()> {
+    use crate::fit::observations::ScannerSource;
+    use crate::fit::reference::{ReferenceSettings, fit_source};
+    let mut held = m.clone();
+    let rule = crate::demo::demo_hold_out();
+    let record = crate::fit::holdout::HeldOut::apply_to_material(&mut held, &rule)?;
+    let fitted_share = 1.0 - record.images.len() as f64 / record.of.max(1) as f64;
+    let src = ScannerSource::new(&held);
+    let t = Instant::now();
+    let (_, stats) = fit_source(
+        &src,
+        None,
+        &ReferenceSettings::default(),
+        &|_| true,
+        &|_| {},
+    )
+    .ok_or_else(|| anyhow::anyhow!("cancelled"))?;
+    let held_secs = t.elapsed().as_secs_f64();
+    rows.push(row(
+        format!("{label}: reference fit, --hold-out {rule} wall time"),
+        held_secs,
+        "s",
+    ));
+    rows.push(row(
+        "    time per fitted observation, held out / all (goal <= 1.1)",
+        (held_secs / fitted_share) / secs,
+        "x",
+    ));
+    rows.push(row(
+        "    LM model evaluations, held out / all",
+        stats.lm_evaluations as f64 / lm_evaluations.max(1) as f64,
+        "x",
     ));
     Ok(())
 }

@@ -9,6 +9,9 @@ use crate::model::Vec3;
 use std::collections::BTreeMap;
 use std::path::Path;
 
+/// The most a calibration's compressed variables may inflate to.
+const CALIBRATION_INFLATE_LIMIT: usize = 16 << 20;
+
 /// The positions of one turntable rotation, in mm in the sample's world frame.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RotationGeometry {
@@ -63,7 +66,9 @@ impl Calibration {
     /// Reads a calibration file.
     pub fn read(path: &Path) -> Result<Self> {
         let bytes = super::bounded::read_bytes(path, super::bounded::JSON_LIMIT)?;
-        let vars = matv5::parse(&bytes).map_err(|e| FormatError::invalid(path, e.to_string()))?;
+        // Five rotations of a few dozen 3-vectors and 14 quads: far below 16 MB.
+        let vars = matv5::parse_bounded(&bytes, CALIBRATION_INFLATE_LIMIT)
+            .map_err(|e| FormatError::invalid(path, e.to_string()))?;
         Self::from_vars(path, &vars)
     }
 

@@ -319,6 +319,17 @@ fn parse_matrix(
 
 /// Parses a whole MAT v5 file into its top-level named variables.
 pub fn parse(bytes: &[u8]) -> Result<Vec<(String, MatValue)>, MatError> {
+    parse_bounded(bytes, 1 << 28)
+}
+
+/// [`parse`], inflating at most `max_inflated` bytes over all compressed
+/// elements: a caller that knows how big its variables can be (a normal map
+/// of the capture's size, a calibration's few hundred vectors) refuses a
+/// small file that would inflate to gigabytes before it holds them.
+pub fn parse_bounded(
+    bytes: &[u8],
+    max_inflated: usize,
+) -> Result<Vec<(String, MatValue)>, MatError> {
     if bytes.len() < 128 {
         return Err(MatError::NotV5(format!(
             "{} bytes, shorter than the 128-byte header",
@@ -334,6 +345,7 @@ pub fn parse(bytes: &[u8]) -> Result<Vec<(String, MatValue)>, MatError> {
         _ => return Err(MatError::NotV5("no endian indicator at byte 126".into())),
     };
     let mut out = Vec::new();
+    let mut budget = max_inflated;
     let mut c = Cursor {
         bytes: &bytes[128..],
         pos: 0,
@@ -346,7 +358,8 @@ pub fn parse(bytes: &[u8]) -> Result<Vec<(String, MatValue)>, MatError> {
         match ty {
             MI_MATRIX => out.push(parse_matrix(payload, at + 8, big, 0)?),
             MI_COMPRESSED => {
-                let limit = payload.len().saturating_mul(MAX_INFLATE_RATIO).min(1 << 28);
+                let ratio_limit = payload.len().saturating_mul(MAX_INFLATE_RATIO);
+                let limit = ratio_limit.min(budget);
                 let mut inflated = Vec::new();
                 flate2::read::ZlibDecoder::new(payload)
                     .take(limit as u64 + 1)
@@ -358,9 +371,16 @@ pub fn parse(bytes: &[u8]) -> Result<Vec<(String, MatValue)>, MatError> {
                 if inflated.len() > limit {
                     return Err(MatError::Damaged {
                         offset: at,
-                        what: "compressed element inflates implausibly".into(),
+                        what: if limit == ratio_limit {
+                            "compressed element inflates implausibly".into()
+                        } else {
+                            format!(
+                                "compressed element inflates beyond the {max_inflated} bytes this file's variables can need"
+                            )
+                        },
                     });
                 }
+                budget -= inflated.len();
                 let mut inner = Cursor {
                     bytes: &inflated,
                     pos: 0,

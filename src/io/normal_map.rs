@@ -19,7 +19,10 @@ pub struct NormalMap {
     pub normals: Vec<[f32; 3]>,
 }
 
-fn from_mat(path: &Path) -> Result<NormalMap> {
+/// A `.mat` normal map of at most `pixels` pixels (the capture's): its
+/// compressed variables may inflate to what H x W x 3 doubles take, and no
+/// more.
+fn from_mat(path: &Path, pixels: usize) -> Result<NormalMap> {
     let len = std::fs::metadata(path)
         .map_err(|e| FormatError::io(path, "cannot read", e))?
         .len();
@@ -30,8 +33,9 @@ fn from_mat(path: &Path) -> Result<NormalMap> {
         });
     }
     let bytes = super::bounded::read_bytes(path, super::bounded::BINARY_LIMIT)?;
-    let vars =
-        super::matv5::parse(&bytes).map_err(|e| FormatError::invalid(path, e.to_string()))?;
+    let room = pixels.saturating_mul(3 * 8).saturating_add(1 << 20);
+    let vars = super::matv5::parse_bounded(&bytes, room)
+        .map_err(|e| FormatError::invalid(path, e.to_string()))?;
     for (_, v) in vars {
         if let super::matv5::MatValue::Numeric { dims, data } = v
             && let [h, w, 3] = dims[..]
@@ -110,7 +114,7 @@ pub fn read_normal_map(
         .and_then(|e| e.to_str())
         .map(str::to_ascii_lowercase);
     let map = match ext.as_deref() {
-        Some("mat") => from_mat(path)?,
+        Some("mat") => from_mat(path, width * height)?,
         Some("exr") => from_exr(path)?,
         Some("png") => from_png(path)?,
         _ => {

@@ -276,3 +276,55 @@ fn pan_exr_missing_channels() {
         "{e}"
     );
 }
+
+/// A MAT v5 file holding one variable, compressed.
+fn compressed_mat(dims: Vec<usize>, data: Vec<f64>) -> Vec<u8> {
+    use std::io::Write as _;
+    use svbrdf_inspector::io::matv5::{MatValue, write};
+    let plain = write(&[("v".to_string(), MatValue::Numeric { dims, data })]);
+    let mut z = flate2::write::ZlibEncoder::new(Vec::new(), flate2::Compression::best());
+    z.write_all(&plain[128..]).unwrap();
+    let payload = z.finish().unwrap();
+    let mut out = plain[..128].to_vec();
+    out.extend_from_slice(&15u32.to_le_bytes());
+    out.extend_from_slice(&(payload.len() as u32).to_le_bytes());
+    out.extend_from_slice(&payload);
+    out
+}
+
+/// A `.mat` whose compressed variable inflates far beyond what its use can
+/// need (a normal map of the capture's size, a calibration) is refused
+/// before it is held: a small file cannot take hundreds of megabytes.
+#[test]
+fn a_mat_that_inflates_beyond_its_use_is_refused() {
+    let t = TempDir::new("mat-bomb");
+    // 600 x 600 x 3 doubles (8.6 MB, normals (0, 0, 1)) in a file of some
+    // 10 KB.
+    let n = 600 * 600;
+    let mut data = vec![0.0; 3 * n];
+    data[2 * n..].fill(1.0);
+    let bomb = compressed_mat(vec![600, 600, 3], data);
+    assert!(bomb.len() < 64 << 10, "{} bytes", bomb.len());
+    let path = t.path().join("truth.mat");
+    std::fs::write(&path, &bomb).unwrap();
+    // As the normal map of a 32 x 32 capture: refused, the limit named.
+    let e = svbrdf_inspector::io::normal_map::read_normal_map(&path, 32, 32, &[true; 1024])
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("truth.mat") && e.contains("inflates beyond"),
+        "{e}"
+    );
+    // As the normal map of a 600 x 600 one it is what it says.
+    let m = svbrdf_inspector::io::normal_map::read_normal_map(&path, 600, 600, &vec![true; n]);
+    assert!(m.is_ok_and(|m| m.normals[7] == [0.0, 0.0, 1.0]));
+    // A calibration takes at most 16 MB: 19 MB of zeros are refused.
+    let cal = t.path().join("mat0001_calibration.mat");
+    std::fs::write(
+        &cal,
+        compressed_mat(vec![1100, 1100, 2], vec![0.0; 1100 * 1100 * 2]),
+    )
+    .unwrap();
+    let e = Calibration::read(&cal).unwrap_err().to_string();
+    assert!(e.contains("inflates beyond"), "{e}");
+}

@@ -167,7 +167,10 @@ fn fit_records_the_held_out_images_and_eval_splits_the_errors() {
     assert!(with.contains("held-out observations") && !plain.contains("held-out observations"));
     assert!(with.len() > plain.len(), "a series more");
     let parent = t.path().to_string_lossy().into_owned();
-    assert!(!plain.contains(&parent) && plain.contains("Figure 2: set"), "the title");
+    assert!(
+        !plain.contains(&parent) && plain.contains("Figure 2: set"),
+        "the title"
+    );
 }
 
 /// The failure ranking by prediction: materials ordered by their held-out
