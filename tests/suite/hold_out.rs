@@ -183,14 +183,14 @@ fn materials_rank_by_held_out_error() {
         observations: 1,
         normaliser: Some(1.0),
         mad: [("learned_reference".to_string(), 0.01)].into(),
-        rmse: Default::default(),
-        params: Default::default(),
+        rmse: std::collections::BTreeMap::default(),
+        params: std::collections::BTreeMap::default(),
         problems: Vec::new(),
         held_out: held.map(|(k, v)| HeldOutNumbers {
             mad_held_out: [(k.to_string(), v)].into(),
             ..HeldOutNumbers::default()
         }),
-        uncertainty: Default::default(),
+        uncertainty: std::collections::BTreeMap::default(),
         regions: None,
         lls: None,
     };
