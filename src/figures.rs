@@ -13,9 +13,11 @@ use std::path::Path;
 
 mod render;
 mod svg;
+mod ticks;
 
 pub use render::render_ui_png;
 pub use svg::render_ui_svg;
+pub use ticks::log_tick_label;
 
 /// Figure 2's curves: report key, label, colour (the window's figure uses them
 /// too).
@@ -99,44 +101,32 @@ pub fn pair_label(label: &str, reference_label: &str) -> String {
     label.replace("REF", reference_label)
 }
 
-/// The label of a tick on Figure 2's log10 axis, as the number it stands for:
-/// `0.01` at a whole exponent, `0.02` and `0.05` at the 2 and 5 of a decade
-/// (so a range under one decade still gets labelled ticks), nothing between
-/// them; `1e-6` where a decimal would be long. Plain ASCII (every font has
-/// it, and SVG text stays searchable), no carets.
-#[must_use]
-pub fn log_tick_label(exponent: f64) -> String {
-    if !exponent.is_finite() {
-        return String::new();
-    }
-    let k = exponent.floor();
-    let frac = exponent - k;
-    let Some(mantissa) = [
-        (0.0, 1.0),
-        (2f64.log10(), 2.0),
-        (5f64.log10(), 5.0),
-        (1.0, 10.0),
-    ]
-    .iter()
-    .find(|(l, _)| (frac - l).abs() < 0.012)
-    .map(|&(_, m)| m) else {
-        return String::new();
-    };
-    let (mantissa, k) = if mantissa == 10.0 {
-        (1.0, k + 1.0)
-    } else {
-        (mantissa, k)
-    };
-    let k = k as i64;
-    if (-4..=4).contains(&k) {
-        if k >= 0 {
-            format!("{}", mantissa as i64 * 10i64.pow(k as u32))
-        } else {
-            format!("{:.*}", (-k) as usize, mantissa * 10f64.powi(k as i32))
+/// Figure 2's legend: the curves, the marks and the threshold there are.
+fn legend(ui: &mut egui::Ui, columns: &[Figure2Column], style: &Figure2Style, any_held: bool) {
+    let r = style.reference_label;
+    ui.horizontal_wrapped(|ui| {
+        for (_, name, colour) in PAIRS {
+            ui.colored_label(colour, format!("— {}", pair_label(name, r)));
         }
-    } else {
-        format!("{}e{k}", mantissa as i64)
-    }
+        if columns.iter().any(|c| c.flagged) {
+            ui.colored_label(egui::Color32::from_rgb(230, 60, 60), "red diamond: flagged");
+        }
+        if columns.iter().any(|c| c.suspected) {
+            ui.colored_label(
+                egui::Color32::from_rgb(255, 160, 40),
+                "orange ring: likely failure",
+            );
+        }
+        if style.threshold.is_some() {
+            ui.colored_label(
+                egui::Color32::from_rgb(255, 160, 40),
+                "- - failure threshold",
+            );
+        }
+        if any_held {
+            ui.label("- - dashed: over the held-out observations (never fitted)");
+        }
+    });
 }
 
 /// Figure 2, as the window shows it and the file holds it: the three curves of
@@ -182,29 +172,7 @@ pub fn figure2_plot(
     let what = if style.rmse { "RMSE" } else { "MAD" };
     let r = style.reference_label;
     // The legend above the plot, outside the data.
-    ui.horizontal_wrapped(|ui| {
-        for (_, name, colour) in PAIRS {
-            ui.colored_label(colour, format!("— {}", pair_label(name, r)));
-        }
-        if columns.iter().any(|c| c.flagged) {
-            ui.colored_label(egui::Color32::from_rgb(230, 60, 60), "red diamond: flagged");
-        }
-        if columns.iter().any(|c| c.suspected) {
-            ui.colored_label(
-                egui::Color32::from_rgb(255, 160, 40),
-                "orange ring: likely failure",
-            );
-        }
-        if style.threshold.is_some() {
-            ui.colored_label(
-                egui::Color32::from_rgb(255, 160, 40),
-                "- - failure threshold",
-            );
-        }
-        if held.iter().any(|h| !h.is_empty()) {
-            ui.label("- - dashed: over the held-out observations (never fitted)");
-        }
-    });
+    legend(ui, columns, &style, held.iter().any(|h| !h.is_empty()));
     let hover_r = r;
     egui_plot::Plot::new(id_salt)
         .height(style.height)

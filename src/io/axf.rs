@@ -44,7 +44,9 @@ use rust_hdf5::{H5File, H5Group};
 use std::path::Path;
 
 mod inside;
-use inside::{check_hard_link, check_storage, hard_group};
+mod resource;
+use inside::hard_group;
+use resource::{Resource, resource};
 
 /// The group of materials.
 pub const MATERIALS: &str = "com.xrite.Materials";
@@ -99,100 +101,6 @@ fn attr_number(a: &rust_hdf5::H5Attribute) -> Option<f64> {
 
 fn attr_f32(g: &H5Group, name: &str) -> Option<f32> {
     attr_number(&g.attr(name).ok()?).map(|v| v as f32)
-}
-
-/// A dataset's values as f32 from f16, f32, f64 or integer storage.
-fn dataset_f32(ds: &rust_hdf5::H5Dataset) -> rust_hdf5::Result<Vec<f32>> {
-    match ds.read_numeric_as::<f32>() {
-        Ok(v) => Ok(v),
-        Err(first) => ds
-            .read_numeric_as::<f64>()
-            .map(|v| v.into_iter().map(|x| x as f32).collect())
-            .or_else(|_| {
-                ds.read_numeric_as::<i64>()
-                    .map(|v| v.into_iter().map(|x| x as f32).collect())
-            })
-            .map_err(|_| first),
-    }
-}
-
-/// One resource: its values, (height, width, channels) and physical size.
-struct Resource {
-    values: Vec<f32>,
-    shape: (usize, usize, usize),
-    size_mm: Option<(f32, f32)>,
-}
-
-fn resource(
-    path: &Path,
-    file: &H5File,
-    base: &str,
-    res: &H5Group,
-    name: &str,
-) -> Result<Option<Resource>> {
-    let mut g: Option<H5Group> = None;
-    for part in name.split('/') {
-        let parent = g.as_ref().unwrap_or(res);
-        let names = parent.group_names().map_err(|e| h5err(path, name, e))?;
-        if !names.iter().any(|n| n == part) {
-            return Ok(None);
-        }
-        g = Some(hard_group(path, parent, part, name)?);
-    }
-    let Some(g) = g else { return Ok(None) };
-    let shown = format!("{name}/Data");
-    check_hard_link(path, &g, "Data", &shown)?;
-    let ds = file
-        .dataset(&format!("{base}/{name}/Data"))
-        .map_err(|e| h5err(path, &shown, e))?;
-    check_storage(path, &ds, &shown)?;
-    let shape = ds.shape();
-    // Nothing is allocated from the dataset's claimed shape before the file's
-    // size can back it (deflate cannot expand more than 1032:1; values widen to
-    // at most 8 bytes while read).
-    let claimed = shape
-        .iter()
-        .try_fold(1u64, |a, &d| a.checked_mul(d as u64))
-        .and_then(|n| n.checked_mul(8))
-        .unwrap_or(u64::MAX);
-    let file_len = std::fs::metadata(path).map_or(0, |m| m.len());
-    let possible = file_len.saturating_mul(1100).saturating_add(1 << 16);
-    if claimed > possible {
-        return Err(FormatError::Implausible {
-            path: path.into(),
-            what: format!(
-                "{name}/Data claims shape {shape:?} ({claimed} bytes as read), but a {file_len}-byte file can hold at most {possible}"
-            ),
-        });
-    }
-    let values = dataset_f32(&ds).map_err(|e| h5err(path, &format!("{name}/Data"), e))?;
-    let shape = match shape.as_slice() {
-        [h, w, c] => (*h, *w, *c),
-        [h, w] => (*h, *w, 1),
-        [n] => (1, 1, *n),
-        [] => (1, 1, 1),
-        other => {
-            return Err(FormatError::invalid(
-                path,
-                format!("{name}/Data has shape {other:?}, expected [height, width, channels]"),
-            ));
-        }
-    };
-    if values.len() != shape.0 * shape.1 * shape.2 {
-        return Err(FormatError::invalid(
-            path,
-            format!(
-                "{name}/Data holds {} values for shape {shape:?}",
-                values.len()
-            ),
-        ));
-    }
-    let size_mm = attr_f32(&g, "WidthMM").zip(attr_f32(&g, "HeightMM"));
-    Ok(Some(Resource {
-        values,
-        shape,
-        size_mm,
-    }))
 }
 
 /// Reads the SVBRDF of the first material in an AxF file. A decoder panic on
@@ -301,6 +209,43 @@ fn unit_normals(path: &Path, id: &str, values: &[f32], w: usize) -> Result<Vec<[
     Ok(normals)
 }
 
+/// A resource of material `id` must be `h x w` with one of `channels`.
+fn check_shape(
+    path: &Path,
+    id: &str,
+    (h, w): (usize, usize),
+    r: &Resource,
+    name: &str,
+    channels: &[usize],
+) -> Result<()> {
+    if (r.shape.0, r.shape.1) != (h, w) {
+        return Err(FormatError::SizeMismatch {
+            path: path.into(),
+            what: format!("material {id}: {name}"),
+            found_width: r.shape.1,
+            found_height: r.shape.0,
+            expected_width: w,
+            expected_height: h,
+        });
+    }
+    if !channels.contains(&r.shape.2) {
+        return Err(unsupported(
+            path,
+            id,
+            format!(
+                "{name} has {} channels, expected {channels:?}{}",
+                r.shape.2,
+                if r.shape.2 > 4 {
+                    " (spectral data: converting it needs the spectral sampling and an illuminant and observer; refused, not guessed)"
+                } else {
+                    ""
+                }
+            ),
+        ));
+    }
+    Ok(())
+}
+
 fn read_axf_inner(path: &Path) -> Result<SvbrdfMaps> {
     if !path.is_file() {
         return Err(FormatError::invalid(path, "no such AxF file"));
@@ -340,33 +285,17 @@ fn read_axf_inner(path: &Path) -> Result<SvbrdfMaps> {
     let colour = need("DiffuseModel/Color")?;
     let (h, w, c) = colour.shape;
     let n = w * h;
-    let check = |r: &Resource, name: &str, channels: &[usize]| -> Result<()> {
-        if (r.shape.0, r.shape.1) != (h, w) {
-            return Err(FormatError::SizeMismatch {
-                path: path.into(),
-                what: format!("material {id}: {name}"),
-                found_width: r.shape.1,
-                found_height: r.shape.0,
-                expected_width: w,
-                expected_height: h,
-            });
-        }
-        if !channels.contains(&r.shape.2) {
-            return Err(unsupported(
-                path,
-                &id,
-                format!(
-                    "{name} has {} channels, expected {channels:?}{}",
-                    r.shape.2,
-                    if r.shape.2 > 4 {
-                        " (spectral data: converting it needs the spectral sampling and an illuminant and observer; refused, not guessed)"
-                    } else {
-                        ""
-                    }
-                ),
-            ));
-        }
-        Ok(())
+    if n as u64 > crate::io::directional::MAX_IMAGE_PIXELS {
+        return Err(FormatError::Implausible {
+            path: path.into(),
+            what: format!(
+                "material {id}: DiffuseModel/Color is {w} x {h}, more than the {} pixels a map may have",
+                crate::io::directional::MAX_IMAGE_PIXELS
+            ),
+        });
+    }
+    let check = |r: &Resource, name: &str, channels: &[usize]| {
+        check_shape(path, &id, (h, w), r, name, channels)
     };
     check(&colour, "DiffuseModel/Color", &[3])?;
     let normal = need("DiffuseModel/Normal")?;
@@ -376,7 +305,7 @@ fn read_axf_inner(path: &Path) -> Result<SvbrdfMaps> {
     let lobes = need("SpecularModel/Lobes")?;
     check(&lobes, "SpecularModel/Lobes", &[1, 2])?;
     let fresnel = need("SpecularModel/Fresnel")?;
-    let scalar_fresnel = fresnel.values.len() == 1;
+    let scalar_fresnel = fresnel.len() == 1;
     if !scalar_fresnel {
         check(&fresnel, "SpecularModel/Fresnel", &[1])?;
     }
@@ -399,42 +328,52 @@ fn read_axf_inner(path: &Path) -> Result<SvbrdfMaps> {
     // A size of 0 (or an absurd one) is this file's fault, said here rather
     // than by whatever is written from it.
     super::physical::check_sizes_mm(path, width_mm, height_mm)?;
-    let rgb = |r: &Resource| -> Vec<[f32; 3]> {
-        r.values
+    // Every shape checked: now the values, one resource at a time.
+    let rgb = |r: &Resource| -> Result<Vec<[f32; 3]>> {
+        Ok(r.values(path)?
             .chunks_exact(3)
             .map(|c| [c[0], c[1], c[2]])
-            .collect()
+            .collect())
     };
-    let normals = unit_normals(path, &id, &normal.values, w)?;
+    let normals = unit_normals(path, &id, &normal.values(path)?, w)?;
+    let lobe_values = lobes.values(path)?;
     let sigma = if lobes.shape.2 == 2 {
-        lobes.values.chunks_exact(2).map(|c| [c[0], c[1]]).collect()
+        lobe_values.chunks_exact(2).map(|c| [c[0], c[1]]).collect()
     } else {
-        lobes.values.iter().map(|&s| [s, s]).collect()
+        lobe_values.iter().map(|&s| [s, s]).collect()
     };
-    let validity = coverage.and_then(|a| {
-        let v: Vec<f32> = a
-            .values
-            .iter()
-            .map(|&x| if x >= 0.5 { 1.0 } else { 0.0 })
-            .collect();
-        v.iter().any(|&x| x < 0.5).then_some(v)
-    });
+    drop(lobe_values);
+    let validity = match coverage {
+        Some(a) => {
+            let v: Vec<f32> = a
+                .values(path)?
+                .iter()
+                .map(|&x| if x >= 0.5 { 1.0 } else { 0.0 })
+                .collect();
+            v.iter().any(|&x| x < 0.5).then_some(v)
+        }
+        None => None,
+    };
+    let fresnel_values = fresnel.values(path)?;
+    let optional_map = |r: Option<Resource>| -> Result<Vec<f32>> {
+        r.map_or_else(|| Ok(vec![0.0; n]), |r| r.values(path))
+    };
     let maps = SvbrdfMaps {
         width: w,
         height: h,
         width_mm,
         height_mm,
-        diffuse: rgb(&colour),
-        specular: rgb(&spec),
+        diffuse: rgb(&colour)?,
+        specular: rgb(&spec)?,
         f0: if scalar_fresnel {
-            vec![fresnel.values[0]; n]
+            vec![fresnel_values[0]; n]
         } else {
-            fresnel.values
+            fresnel_values
         },
         sigma,
         normal: normals,
-        alpha: rotation.map_or_else(|| vec![0.0; n], |r| r.values),
-        height_map_mm: height.map_or_else(|| vec![0.0; n], |r| r.values),
+        alpha: optional_map(rotation)?,
+        height_map_mm: optional_map(height)?,
         validity,
         uncertainty: None,
     };
