@@ -164,6 +164,9 @@ pub struct InspectorApp {
     /// Bumped whenever the fits shown change (reload, partial fit tiles).
     fits_version: u64,
     demo_job: Option<Job<PathBuf>>,
+    /// Listing the demo materials that landed so far (on a worker: it reads
+    /// their folders).
+    demo_listing: Option<demo_jobs::DemoListing>,
     load_job: Option<Job<Loaded>>,
     /// Listing the folders just opened (the paths, and the job).
     list_job: Option<(Vec<PathBuf>, Job<Vec<MaterialEntry>>)>,
@@ -224,6 +227,7 @@ impl InspectorApp {
             generation: 0,
             fits_version: 0,
             demo_job: None,
+            demo_listing: None,
             load_job: None,
             list_job: None,
             numbers_job: None,
@@ -395,6 +399,7 @@ impl InspectorApp {
     #[must_use]
     pub fn busy(&self) -> bool {
         self.demo_job.is_some()
+            || self.demo_listing.is_some()
             || self.list_job.is_some()
             || self.load_job.is_some()
             || self.numbers_job.is_some()

@@ -38,6 +38,28 @@ impl Recent {
         self.sets.truncate(MAX_RECENT);
     }
 
+    /// [`Self::save`] on a named thread of its own, so the UI thread never
+    /// writes a file. Saves run one at a time, and each writes the latest list
+    /// asked for (a save that runs late never puts an older list back).
+    /// Remembering is a convenience: a read-only data folder is no error.
+    pub fn save_in_background(&self, file: std::path::PathBuf) {
+        static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+        static LATEST: std::sync::Mutex<Option<(Recent, std::path::PathBuf)>> =
+            std::sync::Mutex::new(None);
+        if let Ok(mut latest) = LATEST.lock() {
+            *latest = Some((self.clone(), file));
+        }
+        let _ = std::thread::Builder::new()
+            .name("recent-writer".into())
+            .spawn(|| {
+                let _turn = ONE_AT_A_TIME.lock();
+                let job = LATEST.lock().ok().and_then(|mut l| l.take());
+                if let Some((list, file)) = job {
+                    let _ = list.save(&file);
+                }
+            });
+    }
+
     /// Writes the list to `file` atomically.
     pub fn save(&self, file: &Path) -> crate::io::error::Result<()> {
         let out = Self {

@@ -6,6 +6,15 @@ use super::fit_jobs::{job_error, prepare_own_fit};
 #[allow(clippy::wildcard_imports)]
 use super::*;
 
+/// A listing of the demo materials that landed, on its worker.
+pub(super) struct DemoListing {
+    job: Job<Vec<MaterialEntry>>,
+    /// Another listing was asked for meanwhile (more may have landed).
+    again: bool,
+    /// The demo set is complete: fit the references once it is listed.
+    then_fit: bool,
+}
+
 impl InspectorApp {
     /// Opens the built-in demo set, creating it in the background on first run.
     pub fn open_demo(&mut self, ctx: &egui::Context) {
@@ -35,30 +44,69 @@ impl InspectorApp {
         }
     }
 
-    /// Lists the demo materials that have landed so far: opens the demo set at
-    /// the first, appends the next ones to the list as they come (the shown
-    /// material stays selected).
-    pub(super) fn list_landed_demo_materials(&mut self, ctx: &egui::Context) {
+    /// Lists the demo materials that have landed so far, on a worker (it
+    /// reads their folders); [`Self::poll_demo_listing`] takes the result.
+    pub(super) fn list_landed_demo_materials(&mut self, ctx: &egui::Context, then_fit: bool) {
+        if let Some(l) = &mut self.demo_listing {
+            l.again = true;
+            l.then_fit |= then_fit;
+            return;
+        }
         let dir = self.demo_dir.clone();
-        let landed = list_materials(&dir).unwrap_or_default();
-        if landed.is_empty() {
+        let job = Job::spawn(
+            ctx,
+            "demo-lister",
+            "Listing the demo's materials",
+            self.generation_of_list,
+            move |_| {
+                let landed = list_materials(&dir).map_err(|e| e.to_string())?;
+                Ok(landed.iter().map(|d| entries::entry(d)).collect())
+            },
+        );
+        self.demo_listing = Some(DemoListing {
+            job,
+            again: false,
+            then_fit,
+        });
+    }
+
+    /// Takes a finished listing of the landed demo materials: opens the demo
+    /// set at the first, appends the next ones to the list as they come (the
+    /// shown material stays selected).
+    pub(super) fn poll_demo_listing(&mut self, ctx: &egui::Context) {
+        let Some(l) = &mut self.demo_listing else {
             return;
-        }
-        let showing_demo = self.sources.len() == 1 && self.sources[0] == dir;
-        if !showing_demo || self.materials.is_empty() {
-            if self.sources.is_empty() || showing_demo {
-                self.open(ctx, vec![dir]);
+        };
+        let Some(result) = l.job.poll() else {
+            return;
+        };
+        let Some(DemoListing {
+            again, then_fit, ..
+        }) = self.demo_listing.take()
+        else {
+            return;
+        };
+        let landed = result.unwrap_or_default();
+        if !landed.is_empty() {
+            let dir = self.demo_dir.clone();
+            let showing_demo = self.sources.len() == 1 && self.sources[0] == dir;
+            if !showing_demo || self.materials.is_empty() {
+                if self.sources.is_empty() || showing_demo {
+                    self.open(ctx, vec![dir]);
+                }
+            } else if landed.len() > self.materials.len() {
+                let new: Vec<MaterialEntry> = landed
+                    .into_iter()
+                    .filter(|e| !self.materials.iter().any(|m| m.dir == e.dir))
+                    .collect();
+                self.materials.extend(new);
+                self.generation_of_list += 1;
             }
-            return;
         }
-        if landed.len() > self.materials.len() {
-            let new: Vec<MaterialEntry> = landed
-                .iter()
-                .filter(|d| !self.materials.iter().any(|m| &m.dir == *d))
-                .map(|d| entries::entry(d))
-                .collect();
-            self.materials.extend(new);
-            self.generation_of_list += 1;
+        if again {
+            self.list_landed_demo_materials(ctx, then_fit);
+        } else if then_fit {
+            self.start_demo_fits(ctx);
         }
     }
 

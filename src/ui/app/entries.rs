@@ -93,8 +93,7 @@ impl InspectorApp {
                     && paths.iter().all(|p| p != &self.demo_dir)
                 {
                     self.recent.push(&paths);
-                    // Remembering is a convenience: a read-only data folder is no error.
-                    let _ = self.recent.save(file);
+                    self.recent.save_in_background(file.clone());
                 }
                 self.fit_jobs.fit_failures.clear();
                 self.materials = list;

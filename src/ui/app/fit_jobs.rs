@@ -364,6 +364,7 @@ impl InspectorApp {
 
     pub(super) fn poll_jobs(&mut self, ctx: &egui::Context) {
         self.poll_listing(ctx);
+        self.poll_demo_listing(ctx);
         self.drain_tiles();
         self.take_learned_network_maps();
         self.poll_fit_watch(ctx);
@@ -419,18 +420,18 @@ impl InspectorApp {
             match j.poll() {
                 Some(Ok(_)) => {
                     self.demo_job = None;
-                    self.list_landed_demo_materials(ctx);
-                    self.start_demo_fits(ctx);
+                    // The references are fitted once the whole set is listed.
+                    self.list_landed_demo_materials(ctx, true);
                 }
                 Some(Err(e)) => {
                     self.demo_job = None;
-                    self.list_landed_demo_materials(ctx);
+                    self.list_landed_demo_materials(ctx, false);
                     self.list_error = Some(format!("Could not create the demo set: {e}"));
                 }
                 None if status != self.fit_jobs.demo_status => {
                     // A material may have landed: show it while the rest follow.
                     self.fit_jobs.demo_status = status;
-                    self.list_landed_demo_materials(ctx);
+                    self.list_landed_demo_materials(ctx, false);
                 }
                 None => {}
             }

@@ -307,6 +307,16 @@ impl InspectorApp {
             ui.selectable_value(&mut self.set.figure.rmse, false, "MAD");
             ui.selectable_value(&mut self.set.figure.rmse, true, "RMSE");
             ui.checkbox(&mut self.set.figure.linear, "linear axis");
+            ui.separator();
+            // Labels apart from their sliders (a slider and its value do not
+            // wrap), in two rows that fit a 1280 px window.
+            let label = ui.label("likely failure above (worst-region score)");
+            ui.add(egui::Slider::new(&mut self.set.threshold, 0.001..=0.5).logarithmic(true))
+                .labelled_by(label.id);
+        });
+        // What the fits never saw: its own row (a 1280 px window keeps the
+        // one above on one line).
+        ui.horizontal_wrapped(|ui| {
             let any_held = self
                 .set
                 .results
@@ -322,12 +332,6 @@ impl InspectorApp {
                 ui.selectable_value(&mut self.set.figure.order, SetOrder::HeldOut, "held-out error")
                     .on_hover_text("Orders Figure 2 and the table by the held-out MEAS vs OURS error (MEAS vs REF without OURS): the fits that predict worst last");
             });
-            ui.separator();
-            // Labels apart from their sliders (a slider and its value do not
-            // wrap), in two rows that fit a 1280 px window.
-            let label = ui.label("likely failure above (worst-region score)");
-            ui.add(egui::Slider::new(&mut self.set.threshold, 0.001..=0.5).logarithmic(true))
-                .labelled_by(label.id);
         });
         ui.horizontal_wrapped(|ui| {
             let count = self
