@@ -24,6 +24,7 @@ mod lls;
 mod ranking;
 mod real_materials;
 mod reference_fit;
+mod rim;
 mod scanner_layout;
 mod shaders;
 mod ui_app;

@@ -209,6 +209,11 @@ pub struct FitStats {
     pub isotropy_prior: u64,
     /// Model evaluations (observations x residual calls) inside LM.
     pub lm_evaluations: u64,
+    /// Learned fit: pixels its polish left unexplained that got the
+    /// reference fit's full search instead (and kept it where it explained
+    /// them better).
+    #[serde(default)]
+    pub reference_fallback: u64,
     /// Sum over pixels of the final cost relative to the best coarse candidate's
     /// cost (how much LM improved on the initialisation).
     pub cost_ratio_sum: f64,
@@ -238,6 +243,7 @@ impl FitStats {
         self.isotropy_prior += o.isotropy_prior;
         self.cost_ratio_sum += o.cost_ratio_sum;
         self.lm_evaluations += o.lm_evaluations;
+        self.reference_fallback += o.reference_fallback;
         self
     }
 }
@@ -462,6 +468,15 @@ pub fn fit_pixel(
         constrained: false,
         sigma,
     }
+}
+
+/// The mean weighted squared residual of `lobe` over `px`'s grey
+/// observations, in sensor-noise units (about 1 where it explains them to the
+/// noise).
+#[must_use]
+pub fn mean_grey_cost(lobe: &Lobe, px: &PixelObs) -> f64 {
+    let weight: f64 = px.grey.iter().map(|o| f64::from(o.weight)).sum();
+    grey_cost(lobe, px.tangent, &px.grey) / weight.max(1e-12)
 }
 
 /// At most `max_iterations` of the grey stage's Levenberg-Marquardt from

@@ -176,11 +176,18 @@ pub fn refine(
                             // for bit).
                             if how.polish_iterations > 0 {
                                 lobe = polish(sub, &lobe, how.polish_iterations, ws, &mut stats);
+                                let fallback = fall_back(px, &lobe, ws, &mut stats);
+                                if let Some(f) = &fallback {
+                                    lobe = f.lobe;
+                                }
                                 f0_row[col] = lobe.f0;
                                 n_row[col] = lobe.normal.to_array();
                                 if let Some(r) = sd_row.as_deref_mut() {
                                     let t = std::time::Instant::now();
-                                    r[col] = crate::fit::reference::polish_uncertainty(sub, &lobe);
+                                    r[col] = fallback.map_or_else(
+                                        || crate::fit::reference::polish_uncertainty(sub, &lobe),
+                                        |f| f.sigma,
+                                    );
                                     stats.uncertainty_seconds += t.elapsed().as_secs_f64();
                                 }
                             }
@@ -204,6 +211,38 @@ pub fn refine(
         *uncertainty = sd;
     }
     (!stop.load(std::sync::atomic::Ordering::Relaxed)).then_some(stats)
+}
+
+/// The mean squared residual (noise units) above which a polished pixel is
+/// left unexplained and gets the reference fit's full search
+/// ([`fall_back`]). At the noise the mean is about 1; a lobe the polish could
+/// not reach (a steep flank the network has seen little of, a normal a cast
+/// shadow pulled away) leaves it far above.
+pub const FALLBACK_COST: f64 = 4.0;
+
+/// Where the polished `lobe` leaves `px` unexplained ([`FALLBACK_COST`]), the
+/// reference fit of the pixel from its own starts, if it explains all of the
+/// pixel's observations better; counted in `reference_fallback`.
+fn fall_back(
+    px: &crate::fit::observations::PixelObs,
+    lobe: &crate::fit::reference::Lobe,
+    ws: &mut crate::fit::lm::LmWorkspace,
+    stats: &mut crate::fit::reference::FitStats,
+) -> Option<crate::fit::reference::PixelFit> {
+    use crate::fit::reference::{ReferenceSettings, fit_pixel, mean_grey_cost};
+    let polished = mean_grey_cost(lobe, px);
+    if polished <= FALLBACK_COST {
+        return None;
+    }
+    let mut own = crate::fit::reference::FitStats::default();
+    let fit = fit_pixel(px, None, &ReferenceSettings::default(), ws, &mut own);
+    stats.lm_seconds += own.init_seconds + own.lm_seconds;
+    stats.iterations += own.iterations;
+    stats.lm_evaluations += own.lm_evaluations;
+    (fit.valid && !fit.constrained && mean_grey_cost(&fit.lobe, px) < polished).then(|| {
+        stats.reference_fallback += 1;
+        fit
+    })
 }
 
 /// The rows of an optional uncertainty map, as a parallel iterator of
