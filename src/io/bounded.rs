@@ -75,9 +75,62 @@ pub fn check_regular(path: &Path) -> Result<()> {
     }
 }
 
+/// The memory this machine has free for new allocations (Linux's
+/// `MemAvailable`), or `None` where it cannot be told.
+#[must_use]
+pub fn available_memory() -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
+}
+
+/// Refuses to hold `bytes` for `what` of `path` where they exceed 90 % of the
+/// memory available (a hostile file that decodes to more than the machine
+/// has, or a real one too big for it), with an error that says both numbers,
+/// before anything is allocated: the system would otherwise kill the process
+/// part way. Where the available memory cannot be told, nothing is refused.
+pub fn check_memory(path: &Path, what: &str, bytes: u64) -> Result<()> {
+    check_memory_against(path, what, bytes, available_memory())
+}
+
+/// [`check_memory`] against `available` bytes.
+pub fn check_memory_against(
+    path: &Path,
+    what: &str,
+    bytes: u64,
+    available: Option<u64>,
+) -> Result<()> {
+    match available {
+        Some(free) if bytes > free / 10 * 9 => Err(FormatError::Implausible {
+            path: path.into(),
+            what: format!(
+                "{what} would take {:.2} GB in memory, more than the {:.2} GB this machine has available",
+                bytes as f64 / 1e9,
+                free as f64 / 1e9
+            ),
+        }),
+        _ => Ok(()),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn what_would_not_fit_in_memory_is_refused_before_it_is_held() {
+        let p = Path::new("cap");
+        let gb = 1_000_000_000u64;
+        // 96 RGB images of 4000^2 in half floats: 9.2 GB.
+        let need = 96 * 4000 * 4000 * 6;
+        let e = check_memory_against(p, "96 images", need, Some(8 * gb)).unwrap_err();
+        assert!(e.to_string().contains("9.22 GB") && e.to_string().contains("8.00 GB"), "{e}");
+        assert!(check_memory_against(p, "96 images", need, Some(24 * gb)).is_ok());
+        // Unknown: nothing refused.
+        assert!(check_memory_against(p, "96 images", u64::MAX, None).is_ok());
+        assert!(available_memory().is_none_or(|m| m > 0));
+    }
 
     #[test]
     fn devices_fifos_folders_and_long_files_are_refused() {

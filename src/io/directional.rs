@@ -393,6 +393,15 @@ impl DirectionalCapture {
                 .map(|_| (width, height))
                 .or_else(|| mask_img.as_ref().map(|m| (m.width, m.height)));
             let img = decode(&path, "image", expect)?;
+            if stack.is_none() {
+                // Every image has the first one's size: the whole stack.
+                let bytes = (img.width as u64 * img.height as u64).saturating_mul(6 * n as u64);
+                super::bounded::check_memory(
+                    dir,
+                    &format!("{n} images of {} x {} (RGB, half float)", img.width, img.height),
+                    bytes,
+                )?;
+            }
             let s = stack.get_or_insert_with(|| {
                 width = img.width;
                 height = img.height;

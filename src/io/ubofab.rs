@@ -390,6 +390,10 @@ fn load_stack(
     share: f32,
 ) -> Result<ObservationStack> {
     let part = &info.parts[0];
+    let bytes = (part.width as u64)
+        .saturating_mul(part.height as u64)
+        .saturating_mul(images as u64 * 2);
+    super::bounded::check_memory(path, &format!("{images} half-float images"), bytes)?;
     let mut stack = ObservationStack::new(part.width, part.height, images);
     let total_lines = (part.channels.len() * part.height).max(1);
     let mut lines = 0usize;
