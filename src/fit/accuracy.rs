@@ -148,6 +148,48 @@ pub fn uncertainty_coverage(
     }
     Some(cov)
 }
+
+/// How often the true colour albedos lie within one and two of the colour
+/// solve's standard deviations ([`SvbrdfMaps::colour_uncertainty`]), pooled
+/// over R, G and B, on the clean fully fitted pixels of `source`: `[a_d,
+/// a_s F0]` each as (within 1, within 2) and the count of values compared;
+/// `None` where the fit has none.
+#[must_use]
+pub fn colour_coverage(
+    source: &dyn ObservationSource,
+    fit: &SvbrdfMaps,
+    truth: &SvbrdfMaps,
+) -> Option<([(f64, f64); 2], usize)> {
+    let u = fit.colour_uncertainty.as_ref()?;
+    let (w, h) = (source.width(), source.height());
+    let mut hits = [[0usize; 2]; 2];
+    let mut count = 0usize;
+    for row in 0..h {
+        for col in 0..w {
+            let i = row * w + col;
+            let full = fit.validity.as_ref().is_none_or(|v| v[i] > 0.99);
+            if !source.clean(col, row) || !full {
+                continue;
+            }
+            for c in 0..3 {
+                let errors = [
+                    fit.diffuse[i][c] - truth.diffuse[i][c],
+                    fit.specular[i][c] * fit.f0[i] - truth.specular[i][c] * truth.f0[i],
+                ];
+                for (k, e) in errors.iter().enumerate() {
+                    let s = u[i][3 * k + c];
+                    hits[k][0] += usize::from(e.abs() <= s);
+                    hits[k][1] += usize::from(e.abs() <= 2.0 * s);
+                }
+            }
+            count += 3;
+        }
+    }
+    let n = count.max(1) as f64;
+    let pair = |k: usize| (hits[k][0] as f64 / n, hits[k][1] as f64 / n);
+    Some(([pair(0), pair(1)], count))
+}
+
 /// How many clipped samples (docs/fitting.md#clipped-samples) a fit predicts at
 /// least at their clip level, of how many, over the grey and the colour
 /// observations of `source` on the fit's valid pixels.

@@ -376,6 +376,7 @@ fn read_axf_inner(path: &Path) -> Result<SvbrdfMaps> {
         height_map_mm: optional_map(height)?,
         validity,
         uncertainty: None,
+        colour_uncertainty: None,
     };
     let _ = c;
     maps.check().map_err(|problem| FormatError::BadMap {

@@ -125,7 +125,10 @@ mod tests {
         // 96 RGB images of 4000^2 in half floats: 9.2 GB.
         let need = 96 * 4000 * 4000 * 6;
         let e = check_memory_against(p, "96 images", need, Some(8 * gb)).unwrap_err();
-        assert!(e.to_string().contains("9.22 GB") && e.to_string().contains("8.00 GB"), "{e}");
+        assert!(
+            e.to_string().contains("9.22 GB") && e.to_string().contains("8.00 GB"),
+            "{e}"
+        );
         assert!(check_memory_against(p, "96 images", need, Some(24 * gb)).is_ok());
         // Unknown: nothing refused.
         assert!(check_memory_against(p, "96 images", u64::MAX, None).is_ok());

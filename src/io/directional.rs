@@ -398,7 +398,10 @@ impl DirectionalCapture {
                 let bytes = (img.width as u64 * img.height as u64).saturating_mul(6 * n as u64);
                 super::bounded::check_memory(
                     dir,
-                    &format!("{n} images of {} x {} (RGB, half float)", img.width, img.height),
+                    &format!(
+                        "{n} images of {} x {} (RGB, half float)",
+                        img.width, img.height
+                    ),
                     bytes,
                 )?;
             }

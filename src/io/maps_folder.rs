@@ -113,7 +113,7 @@ pub struct FitJson {
     pub maps: BTreeMap<String, String>,
 }
 
-const FILES: [(&str, &str, &[&str]); 9] = [
+const FILES: [(&str, &str, &[&str]); 10] = [
     ("diffuse_albedo", "diffuse_albedo.exr", &["R", "G", "B"]),
     ("specular_albedo", "specular_albedo.exr", &["R", "G", "B"]),
     ("fresnel_f0", "fresnel_f0.exr", &["Y"]),
@@ -123,11 +123,16 @@ const FILES: [(&str, &str, &[&str]); 9] = [
     ("height", "height.exr", &["Y"]),
     ("validity", "validity.exr", &["Y"]),
     ("uncertainty", "uncertainty.exr", &ParamSigma::NAMES),
+    (
+        "colour_uncertainty",
+        "colour_uncertainty.exr",
+        &crate::model::maps::COLOUR_SIGMA_NAMES,
+    ),
 ];
 
 /// Maps a fit may go without (a missing one is absent, not an error).
 fn optional_map(name: &str) -> bool {
-    matches!(name, "validity" | "uncertainty")
+    matches!(name, "validity" | "uncertainty" | "colour_uncertainty")
 }
 
 fn map_values(maps: &SvbrdfMaps, name: &str) -> Option<Vec<Vec<f32>>> {
@@ -151,6 +156,10 @@ fn map_values(maps: &SvbrdfMaps, name: &str) -> Option<Vec<Vec<f32>>> {
             (0..7)
                 .map(|k| u.iter().map(|s| s.to_array()[k]).collect())
                 .collect()
+        }
+        "colour_uncertainty" => {
+            let u = maps.colour_uncertainty.as_ref()?;
+            (0..6).map(|k| u.iter().map(|s| s[k]).collect()).collect()
         }
         _ => return None,
     })
@@ -217,7 +226,7 @@ pub fn write_fit_files(tmp: &Path, maps: &SvbrdfMaps, json: &mut FitJson) -> Res
         let specs: Vec<ChannelSpec> = channels
             .iter()
             .map(|c| {
-                if name == "uncertainty" {
+                if name.ends_with("uncertainty") {
                     ChannelSpec::half(*c)
                 } else {
                     ChannelSpec::float(*c)
@@ -336,6 +345,7 @@ pub fn read_fit(dir: &Path) -> Result<(SvbrdfMaps, FitJson)> {
         height_map_mm: Vec::new(),
         validity: None,
         uncertainty: None,
+        colour_uncertainty: None,
     };
     for (name, default_file, channels) in FILES {
         let Some(file) = json
@@ -384,6 +394,10 @@ pub fn read_fit(dir: &Path) -> Result<(SvbrdfMaps, FitJson)> {
                         .map(|i| ParamSigma::from_array(std::array::from_fn(|k| v[k][i])))
                         .collect(),
                 );
+            }
+            "colour_uncertainty" => {
+                maps.colour_uncertainty =
+                    Some((0..n).map(|i| std::array::from_fn(|k| v[k][i])).collect());
             }
             _ => maps.validity = v.into_iter().next(),
         }

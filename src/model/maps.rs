@@ -47,7 +47,22 @@ pub struct SvbrdfMaps {
     /// and the learned fit's polish; `None` for fits that have none: the
     /// network alone, a vendor AxF, ground truth, fits written before).
     pub uncertainty: Option<Vec<ParamSigma>>,
+    /// How sure the colour solve is of each albedo, per pixel: the standard
+    /// deviations of a_d R, G, B and of a_s F0 R, G, B
+    /// ([`COLOUR_SIGMA_NAMES`]); `None` where the fit has none.
+    pub colour_uncertainty: Option<Vec<[f32; 6]>>,
 }
+
+/// The channel names of `colour_uncertainty.exr`, in the order of
+/// [`SvbrdfMaps::colour_uncertainty`]'s entries.
+pub const COLOUR_SIGMA_NAMES: [&str; 6] = [
+    "diffuse_R",
+    "diffuse_G",
+    "diffuse_B",
+    "specular_R",
+    "specular_G",
+    "specular_B",
+];
 
 /// The standard deviations of one pixel's fitted parameters
 /// (docs/fitting.md#uncertainty), in the units a scientist reads them in. A
@@ -206,6 +221,7 @@ impl SvbrdfMaps {
             height_map_mm: vec![0.0; n],
             validity: None,
             uncertainty: None,
+            colour_uncertainty: None,
         }
     }
 
@@ -361,6 +377,27 @@ impl SvbrdfMaps {
                     expected: n,
                     width: self.width,
                     height: self.height,
+                });
+            }
+        }
+        if let Some(u) = &self.colour_uncertainty {
+            if u.len() != n {
+                return Err(MapProblem::SizeMismatch {
+                    map: "colour_uncertainty",
+                    found: u.len(),
+                    expected: n,
+                    width: self.width,
+                    height: self.height,
+                });
+            }
+            if let Some(i) = u
+                .iter()
+                .position(|s| s.iter().any(|v| !v.is_finite() || *v < 0.0))
+            {
+                return Err(MapProblem::NonFinite {
+                    map: "colour_uncertainty",
+                    col: i % self.width.max(1),
+                    row: i / self.width.max(1),
                 });
             }
         }

@@ -136,6 +136,7 @@ fn build(
         height_map_mm: Vec::with_capacity(n),
         validity: None,
         uncertainty: None,
+        colour_uncertainty: None,
     };
     for row in 0..size {
         for col in 0..size {

@@ -20,6 +20,10 @@ fn error_bars_cover_the_truth_as_often_as_they_say() {
     let t = TempDir::new("uncertainty");
     let dirs = simulate(t.path(), 9, 24, 11, 0.01, false);
     let mut fabrics = Coverage::default();
+    // The colour solve's a_d and a_s F0 over the fabrics: hits within 1 and 2
+    // sd, values.
+    let mut colour_hits = [[0.0f64; 2]; 2];
+    let mut colour_values = 0usize;
     let model =
         svbrdf_inspector::learned::LearnedModel::shipped(svbrdf_inspector::learned::Variant::Patch)
             .unwrap();
@@ -36,6 +40,16 @@ fn error_bars_cover_the_truth_as_often_as_they_say() {
         .unwrap();
         let (truth, _) = read_fit(&d.join("fits/ground-truth")).unwrap();
         let c = uncertainty_coverage(&src, &fit, &truth).unwrap();
+        let (colour, values) =
+            svbrdf_inspector::fit::accuracy::colour_coverage(&src, &fit, &truth).unwrap();
+        println!(
+            "{:<45} colour solve: a_d within 1/2 sd {:.0}/{:.0} %, a_s F0 {:.0}/{:.0} % ({values} values)",
+            m.info.name,
+            100.0 * colour[0].0,
+            100.0 * colour[0].1,
+            100.0 * colour[1].0,
+            100.0 * colour[1].1
+        );
         // The learned fit's (from its polish on a subset): reported.
         let tokens = svbrdf_inspector::learned::tokens::TokenSource::new(&m);
         let (learned, _) =
@@ -60,6 +74,11 @@ fn error_bars_cover_the_truth_as_often_as_they_say() {
             .iter()
             .any(|f| m.info.name.contains(f));
         if fabric {
+            for (k, (one, two)) in colour.iter().enumerate() {
+                colour_hits[k][0] += one * values as f64;
+                colour_hits[k][1] += two * values as f64;
+            }
+            colour_values += values;
             let n = (fabrics.pixels + c.pixels) as f64;
             for k in 0..7 {
                 fabrics.within_1[k] = (fabrics.within_1[k] * fabrics.pixels as f64
@@ -79,6 +98,17 @@ fn error_bars_cover_the_truth_as_often_as_they_say() {
         fabrics.within_2.map(|x| (x * 1000.0).round() / 10.0)
     );
     assert!(fabrics.pixels > 1500, "{}", fabrics.pixels);
+    for (k, name) in ["a_d (colour)", "a_s F0 (colour)"].iter().enumerate() {
+        let (one, two) = (
+            colour_hits[k][0] / colour_values as f64,
+            colour_hits[k][1] / colour_values as f64,
+        );
+        println!("fabrics pooled, {name}: within 1 sd {one:.3}, 2 sd {two:.3}");
+        assert!(
+            (0.60..=0.76).contains(&one) && (0.90..=0.98).contains(&two),
+            "{name}: within 1 sigma {one}, 2 sigma {two}"
+        );
+    }
     for (k, name) in ParamSigma::NAMES.iter().enumerate() {
         let (one, two) = (fabrics.within_1[k], fabrics.within_2[k]);
         match *name {
@@ -118,6 +148,40 @@ fn the_uncertainty_is_written_with_the_fit_and_read_back() {
             assert!(v.is_finite() && *v >= 0.0 && *v <= c, "{s:?}");
         }
     }
+    // The colour solve's error bars beside them, read back as written.
+    assert_eq!(json.maps["colour_uncertainty"], "colour_uncertainty.exr");
+    let cu = fit
+        .colour_uncertainty
+        .clone()
+        .expect("the colour uncertainty");
+    assert!(
+        cu.len() == 144
+            && cu
+                .iter()
+                .flatten()
+                .all(|v| v.is_finite() && (0.0..=1.0).contains(v))
+    );
+    assert!(
+        cu.iter().filter(|c| c[1] < 0.05).count() > 72,
+        "a_d known to 0.05"
+    );
+    // A colour uncertainty of another size is an error naming its file.
+    let copy = t.path().join("copy");
+    std::fs::create_dir_all(&copy).unwrap();
+    for e in std::fs::read_dir(&out).unwrap().flatten() {
+        std::fs::copy(e.path(), copy.join(e.file_name())).unwrap();
+    }
+    svbrdf_inspector::io::exr_io::write_planes(
+        &copy.join("colour_uncertainty.exr"),
+        6,
+        6,
+        &svbrdf_inspector::model::maps::COLOUR_SIGMA_NAMES
+            .map(svbrdf_inspector::io::exr_io::ChannelSpec::half),
+        &vec![vec![0.1; 36]; 6],
+    )
+    .unwrap();
+    let e = read_fit(&copy).unwrap_err().to_string();
+    assert!(e.contains("colour_uncertainty.exr"), "{e}");
     let informative = u.iter().filter(|s| s.normal_deg < 5.0).count();
     assert!(
         informative > 72,

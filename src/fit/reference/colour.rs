@@ -21,29 +21,40 @@ use super::*;
 /// solves).
 #[must_use]
 pub fn colour_stage(lobe: &Lobe, px: &PixelObs) -> ([f32; 3], [f32; 3]) {
+    let (d, s, _) = colour_stage_with_sd(lobe, px);
+    (d, s)
+}
+
+/// [`colour_stage`] and the standard deviations of its albedos (a_d R, G, B,
+/// then a_s F0 R, G, B): the sandwich covariance of the final linear solve
+/// over the observations it used (docs/fitting.md#uncertainty), capped at 1.
+/// Without colour observations the grey albedos and the cap.
+#[must_use]
+pub fn colour_stage_with_sd(lobe: &Lobe, px: &PixelObs) -> ([f32; 3], [f32; 3], [f32; 6]) {
     if px.colour.is_empty() {
-        return ([lobe.a_d; 3], [lobe.a_s; 3]);
+        return ([lobe.a_d; 3], [lobe.a_s; 3], [1.0; 6]);
     }
     let frame = LocalFrame::new(px.tangent, lobe.normal, lobe.alpha);
     let clipped =
         px.grey.iter().any(|o| o.clipped) || px.colour.iter().any(|o| o.clipped.contains(&true));
-    let x = if clipped {
-        let mut grey_on: Vec<bool> = px.grey.iter().map(|o| !o.clipped).collect();
-        let mut colour_on: Vec<[bool; 3]> =
-            px.colour.iter().map(|o| o.clipped.map(|c| !c)).collect();
-        let mut x = solve_albedos(lobe, &frame, px, &grey_on, &colour_on);
+    let (mut grey_on, mut colour_on) = (Vec::new(), Vec::new());
+    let (x, m) = if clipped {
+        grey_on = px.grey.iter().map(|o| !o.clipped).collect();
+        colour_on = px.colour.iter().map(|o| o.clipped.map(|c| !c)).collect();
+        let mut solved = solve_albedos(lobe, &frame, px, &grey_on, &colour_on);
         for _ in 1..CLIP_ROUNDS {
-            if !take_in_violated(lobe, &frame, px, &x, &mut grey_on, &mut colour_on) {
+            if !take_in_violated(lobe, &frame, px, &solved.0, &mut grey_on, &mut colour_on) {
                 break;
             }
-            x = solve_albedos(lobe, &frame, px, &grey_on, &colour_on);
+            solved = solve_albedos(lobe, &frame, px, &grey_on, &colour_on);
         }
-        x
+        solved
     } else {
         solve_albedos(lobe, &frame, px, &[], &[])
     };
+    let sd = super::uncertainty::albedo_sd(lobe, &frame, px, (&grey_on, &colour_on), &x, &m);
     let f = |i: usize| x[i] as f32;
-    ([f(0), f(1), f(2)], [f(3), f(4), f(5)])
+    ([f(0), f(1), f(2)], [f(3), f(4), f(5)], sd)
 }
 
 /// The most solves of the colour stage where samples clipped.
@@ -89,14 +100,15 @@ fn take_in_violated(
 }
 
 /// One box-constrained solve of the six albedos over the observations that
-/// are on (`grey_on`, `colour_on` per channel; empty: all).
+/// are on (`grey_on`, `colour_on` per channel; empty: all), with the normal
+/// matrix it solved (its ridge included).
 fn solve_albedos(
     lobe: &Lobe,
     frame: &LocalFrame,
     px: &PixelObs,
     grey_on: &[bool],
     colour_on: &[[bool; 3]],
-) -> [f64; 6] {
+) -> ([f64; 6], [[f64; MAX_PARAMS]; MAX_PARAMS]) {
     // Each row is (d, s) times the image's weights (grey) or one channel's
     // unit vector (colour), so the normal equations are sums of 2 x 2 blocks
     // `[dd ds; ds ss]` (and `[dm; sm]`) times fixed 3 x 3 patterns: the sums are
@@ -182,7 +194,7 @@ fn solve_albedos(
         1.0 / f64::from(lobe.f0.max(1e-3)),
         1.0 / f64::from(lobe.f0.max(1e-3)),
     ];
-    box_least_squares(&m, &b, &upper).unwrap_or(prior)
+    (box_least_squares(&m, &b, &upper).unwrap_or(prior), m)
 }
 
 /// Weighted sums of one 2 x 2 block of the colour stage's normal equations.

@@ -40,6 +40,8 @@ impl TileResult {
             let n = maps.len();
             maps.uncertainty
                 .get_or_insert_with(|| vec![ParamSigma::CAP; n])[i] = p.sigma;
+            maps.colour_uncertainty
+                .get_or_insert_with(|| vec![[1.0; 6]; n])[i] = p.colour_sigma;
             if let Some(v) = &mut maps.validity {
                 v[i] = match (p.valid, p.constrained) {
                     (true, false) => 1.0,

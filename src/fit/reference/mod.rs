@@ -49,7 +49,7 @@ mod linear;
 mod search;
 pub mod uncertainty;
 
-pub use colour::colour_stage;
+pub use colour::{colour_stage, colour_stage_with_sd};
 pub use driver::{FIT_TILE, FitProgress, TileResult, check_init, fit_source};
 pub use grey::{canonical, grey_cost};
 pub use init::lambertian_init;
@@ -264,6 +264,9 @@ pub struct PixelFit {
     /// How sure the grey stage is of each parameter ([`ParamSigma::CAP`]
     /// where it is not: invalid and constrained pixels).
     pub sigma: ParamSigma,
+    /// How sure the colour solve is of each albedo (a_d R, G, B, a_s F0 R,
+    /// G, B; 1 where it is not).
+    pub colour_sigma: [f32; 6],
 }
 
 /// Fewest usable observations for the constrained fit (three determine a
@@ -334,6 +337,7 @@ fn constrained_fit(px: &PixelObs) -> PixelFit {
         valid: true,
         constrained: true,
         sigma: ParamSigma::CAP,
+        colour_sigma: [1.0; 6],
     }
 }
 
@@ -370,6 +374,7 @@ pub fn fit_pixel(
             valid: false,
             constrained: false,
             sigma: ParamSigma::CAP,
+            colour_sigma: [1.0; 6],
         };
     }
     let t0 = Instant::now();
@@ -455,7 +460,8 @@ pub fn fit_pixel(
     let init_cost = starts[0].0.max(1e-30);
     stats.cost_ratio_sum += grey_cost(&lobe, px.tangent, &px.grey) / init_cost;
     let t2 = Instant::now();
-    let (diffuse, specular) = colour_stage(&lobe, px);
+    let (diffuse, specular, mut colour_sigma) = colour::colour_stage_with_sd(&lobe, px);
+    with_lobe_sigma(&mut colour_sigma, &sigma, &lobe, specular);
     let t3 = Instant::now();
     stats.init_seconds += (t1 - t0).as_secs_f64();
     stats.lm_seconds += (t2 - t1).as_secs_f64();
@@ -467,6 +473,23 @@ pub fn fit_pixel(
         valid: true,
         constrained: false,
         sigma,
+        colour_sigma,
+    }
+}
+
+/// Adds to the colour solve's error bars of a_s F0 (`colour_sigma[3..]`,
+/// which hold the lobe and F0 fixed) the grey stage's error bar of a_s F0
+/// (`sigma.specular`: the lobe's and F0's with their correlation), each channel
+/// in proportion to its albedo; capped at 1.
+pub fn with_lobe_sigma(
+    colour_sigma: &mut [f32; 6],
+    sigma: &ParamSigma,
+    lobe: &Lobe,
+    specular: [f32; 3],
+) {
+    for c in 0..3 {
+        let from_lobe = sigma.specular * specular[c] / lobe.a_s.max(1e-6);
+        colour_sigma[3 + c] = colour_sigma[3 + c].hypot(from_lobe).min(1.0);
     }
 }
 

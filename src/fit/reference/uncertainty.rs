@@ -160,3 +160,97 @@ fn sigmas_of(p: &[f64; MAX_PARAMS], cov: &[[f64; MAX_PARAMS]; MAX_PARAMS]) -> Pa
     }
     .capped()
 }
+
+/// The standard deviations of the colour stage's six albedos (a_d R, G, B,
+/// then a_s F0 R, G, B) at its solution `x` with normal matrix `m`: the
+/// sandwich `M^-1 (sum_i W_i^2 r_i^2 a_i a_i^T) M^-1` over the observations
+/// the solve used (`on`: grey, colour per channel; empty: all), scaled by
+/// `N / (N - 6)`; each capped at 1 (no constraint). Observations are weighted
+/// as in the solve (confidence over the noise variance), so the residuals'
+/// own spread, not the noise model, sets the error bars.
+pub(super) fn albedo_sd(
+    lobe: &Lobe,
+    frame: &LocalFrame,
+    px: &PixelObs,
+    (grey_on, colour_on): (&[bool], &[[bool; 3]]),
+    x: &[f64; 6],
+    m: &[[f64; MAX_PARAMS]; MAX_PARAMS],
+) -> [f32; 6] {
+    let mut b = [[0.0f64; 6]; 6];
+    let mut count = 0usize;
+    let mut add = |a: [f64; 6], value: f64, w: f64| {
+        let pred: f64 = a.iter().zip(x).map(|(a, x)| a * x).sum();
+        let wr = w * (pred - value);
+        for i in 0..6 {
+            for j in 0..6 {
+                b[i][j] += wr * wr * a[i] * a[j];
+            }
+        }
+        count += 1;
+    };
+    for (k, o) in px.grey.iter().enumerate() {
+        if grey_on.get(k) == Some(&false) || o.weight <= 0.0 {
+            continue;
+        }
+        let (d, s) = basis(lobe, frame, o.l, o.v, o.norm);
+        let (d, s) = (f64::from(d), f64::from(s));
+        let wt = o.weights.map(f64::from);
+        let ns = noise_scale(o.value);
+        add(
+            [
+                wt[0] * d,
+                wt[1] * d,
+                wt[2] * d,
+                wt[0] * s,
+                wt[1] * s,
+                wt[2] * s,
+            ],
+            f64::from(o.value),
+            f64::from(o.weight) / (ns * ns),
+        );
+    }
+    for (k, o) in px.colour.iter().enumerate() {
+        let (d, s) = basis(lobe, frame, o.l, o.v, o.norm);
+        for c in 0..3 {
+            if o.weight[c] <= 0.0 || colour_on.get(k).is_some_and(|on| !on[c]) {
+                continue;
+            }
+            let mut a = [0.0; 6];
+            a[c] = f64::from(d);
+            a[3 + c] = f64::from(s);
+            let ns = noise_scale(o.rgb[c]);
+            add(a, f64::from(o.rgb[c]), f64::from(o.weight[c]) / (ns * ns));
+        }
+    }
+    let mut sd = [1.0f32; 6];
+    if count <= 6 {
+        return sd;
+    }
+    // M^-1 column by column.
+    let mut inv = [[0.0f64; 6]; 6];
+    for (j, col) in inv.iter_mut().enumerate() {
+        let mut e = [0.0f64; MAX_PARAMS];
+        e[j] = 1.0;
+        let Some(c) = lm::cholesky_solve(m, &e, 6) else {
+            return sd;
+        };
+        col.copy_from_slice(&c[..6]);
+    }
+    let correction = count as f64 / (count - 6) as f64;
+    let f0 = f64::from(lobe.f0);
+    for (i, out) in sd.iter_mut().enumerate() {
+        // (M^-1 B M^-1)_ii; M^-1 is symmetric, inv[j] its column j.
+        let mut v = 0.0;
+        for j in 0..6 {
+            for k in 0..6 {
+                v += inv[j][i] * b[j][k] * inv[k][i];
+            }
+        }
+        let scale = if i < 3 { 1.0 } else { f0 };
+        let s = (v * correction).max(0.0).sqrt() * scale;
+        if s.is_finite() {
+            *out = (s as f32).min(1.0);
+        }
+    }
+    sd
+}

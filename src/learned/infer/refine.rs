@@ -87,7 +87,7 @@ pub fn refine(
 ) -> Option<crate::fit::reference::FitStats> {
     use crate::fit::lm::LmWorkspace;
     use crate::fit::observations::PixelObs;
-    use crate::fit::reference::{FitStats, Lobe, colour_stage, polish};
+    use crate::fit::reference::{FitStats, Lobe, colour_stage_with_sd, polish};
     let w = maps.width;
     let stop = std::sync::atomic::AtomicBool::new(false);
     let SvbrdfMaps {
@@ -99,12 +99,15 @@ pub fn refine(
         normal,
         validity,
         uncertainty,
+        colour_uncertainty,
         ..
     } = maps;
     // Where the polish runs, each pixel's error bars from it; elsewhere none.
     let n_px = diffuse.len();
     let mut sd =
         (how.polish_iterations > 0).then(|| vec![crate::model::maps::ParamSigma::CAP; n_px]);
+    // Every pixel's albedos are solved: their error bars with them.
+    let mut colour_sd = vec![[1.0f32; 6]; n_px];
     let validity = &*validity;
     let lum = |x: [f32; 3]| {
         crate::model::measurement::LUMINANCE_WEIGHTS
@@ -114,102 +117,106 @@ pub fn refine(
             .sum::<f32>()
     };
     let changes_geometry = how.search_lobe || how.polish_iterations > 0;
-    let stats =
-        diffuse
-            .par_chunks_mut(w)
-            .zip(specular.par_chunks_mut(w))
-            .zip(f0.par_chunks_mut(w))
-            .zip(sigma.par_chunks_mut(w))
-            .zip(alpha.par_chunks_mut(w))
-            .zip(normal.par_chunks_mut(w))
-            .zip(sd_rows(sd.as_deref_mut(), w))
-            .enumerate()
-            .map_init(
-                || {
-                    (
-                        PixelObs::default(),
-                        PixelObs::default(),
-                        LmWorkspace::default(),
-                    )
-                },
-                |(px, sub, ws),
-                 (
-                    row,
-                    ((((((d_row, s_row), f0_row), sigma_row), alpha_row), n_row), mut sd_row),
-                )| {
-                    let mut stats = FitStats::default();
-                    if stop.load(std::sync::atomic::Ordering::Relaxed) {
-                        return stats;
+    let stats = diffuse
+        .par_chunks_mut(w)
+        .zip(specular.par_chunks_mut(w))
+        .zip(f0.par_chunks_mut(w))
+        .zip(sigma.par_chunks_mut(w))
+        .zip(alpha.par_chunks_mut(w))
+        .zip(normal.par_chunks_mut(w))
+        .zip(sd_rows(sd.as_deref_mut(), w))
+        .zip(colour_sd.par_chunks_mut(w.max(1)))
+        .enumerate()
+        .map_init(
+            || {
+                (
+                    PixelObs::default(),
+                    PixelObs::default(),
+                    LmWorkspace::default(),
+                )
+            },
+            |(px, sub, ws),
+             (
+                row,
+                (((((((d_row, s_row), f0_row), sigma_row), alpha_row), n_row), mut sd_row), cu_row),
+            )| {
+                let mut stats = FitStats::default();
+                if stop.load(std::sync::atomic::Ordering::Relaxed) {
+                    return stats;
+                }
+                for col in 0..w {
+                    let i = row * w + col;
+                    if validity.as_ref().is_some_and(|v| v[i] < 0.5) {
+                        continue;
                     }
-                    for col in 0..w {
-                        let i = row * w + col;
-                        if validity.as_ref().is_some_and(|v| v[i] < 0.5) {
-                            continue;
-                        }
-                        let t = std::time::Instant::now();
-                        source.gather(col, row, px);
-                        px.grey.retain(|o| o.weight > 0.0);
-                        stats.gather_seconds += t.elapsed().as_secs_f64();
-                        let t = std::time::Instant::now();
-                        let mut lobe = Lobe {
-                            a_d: lum(d_row[col]),
-                            a_s: lum(s_row[col]),
-                            f0: f0_row[col],
-                            sigma_x: sigma_row[col][0],
-                            sigma_y: sigma_row[col][1],
-                            alpha: alpha_row[col],
-                            normal: crate::model::Vec3::from_array(n_row[col]).normalize(),
-                        };
-                        // A different subset per pixel, so that no image's
-                        // absence shows as a pattern across the map.
-                        if changes_geometry {
-                            let phase = ((i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 40)
-                                as f32
-                                / (1u64 << 24) as f32;
-                            px.subsample_into(how.keep_brightest, how.stride, phase, sub);
-                        }
-                        stats.init_seconds += t.elapsed().as_secs_f64();
-                        if changes_geometry {
-                            lobe = searched_start(px, sub, lobe, how, &mut stats);
-                            // Only the polish moves F0 and the normal (written back
-                            // only then, so that the search alone keeps them bit
-                            // for bit).
-                            if how.polish_iterations > 0 {
-                                lobe = polish(sub, &lobe, how.polish_iterations, ws, &mut stats);
-                                let fallback = fall_back(px, &lobe, ws, &mut stats);
-                                if let Some(f) = &fallback {
-                                    lobe = f.lobe;
-                                }
-                                f0_row[col] = lobe.f0;
-                                n_row[col] = lobe.normal.to_array();
-                                if let Some(r) = sd_row.as_deref_mut() {
-                                    let t = std::time::Instant::now();
-                                    r[col] = fallback.map_or_else(
-                                        || crate::fit::reference::polish_uncertainty(sub, &lobe),
-                                        |f| f.sigma,
-                                    );
-                                    stats.uncertainty_seconds += t.elapsed().as_secs_f64();
-                                }
+                    let t = std::time::Instant::now();
+                    source.gather(col, row, px);
+                    px.grey.retain(|o| o.weight > 0.0);
+                    stats.gather_seconds += t.elapsed().as_secs_f64();
+                    let t = std::time::Instant::now();
+                    let mut lobe = Lobe {
+                        a_d: lum(d_row[col]),
+                        a_s: lum(s_row[col]),
+                        f0: f0_row[col],
+                        sigma_x: sigma_row[col][0],
+                        sigma_y: sigma_row[col][1],
+                        alpha: alpha_row[col],
+                        normal: crate::model::Vec3::from_array(n_row[col]).normalize(),
+                    };
+                    // A different subset per pixel, so that no image's
+                    // absence shows as a pattern across the map.
+                    if changes_geometry {
+                        let phase = ((i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 40) as f32
+                            / (1u64 << 24) as f32;
+                        px.subsample_into(how.keep_brightest, how.stride, phase, sub);
+                    }
+                    stats.init_seconds += t.elapsed().as_secs_f64();
+                    if changes_geometry {
+                        lobe = searched_start(px, sub, lobe, how, &mut stats);
+                        // Only the polish moves F0 and the normal (written back
+                        // only then, so that the search alone keeps them bit
+                        // for bit).
+                        if how.polish_iterations > 0 {
+                            lobe = polish(sub, &lobe, how.polish_iterations, ws, &mut stats);
+                            let fallback = fall_back(px, &lobe, ws, &mut stats);
+                            if let Some(f) = &fallback {
+                                lobe = f.lobe;
                             }
-                            sigma_row[col] = [lobe.sigma_x, lobe.sigma_y];
-                            alpha_row[col] = lobe.alpha;
+                            f0_row[col] = lobe.f0;
+                            n_row[col] = lobe.normal.to_array();
+                            if let Some(r) = sd_row.as_deref_mut() {
+                                let t = std::time::Instant::now();
+                                r[col] = fallback.map_or_else(
+                                    || crate::fit::reference::polish_uncertainty(sub, &lobe),
+                                    |f| f.sigma,
+                                );
+                                stats.uncertainty_seconds += t.elapsed().as_secs_f64();
+                            }
                         }
-                        let t = std::time::Instant::now();
-                        let (d, s) = colour_stage(&lobe, px);
-                        d_row[col] = d;
-                        s_row[col] = s;
-                        stats.colour_seconds += t.elapsed().as_secs_f64();
+                        sigma_row[col] = [lobe.sigma_x, lobe.sigma_y];
+                        alpha_row[col] = lobe.alpha;
                     }
-                    if !row_done() {
-                        stop.store(true, std::sync::atomic::Ordering::Relaxed);
+                    let t = std::time::Instant::now();
+                    let (d, s, mut c) = colour_stage_with_sd(&lobe, px);
+                    if let Some(r) = sd_row.as_deref() {
+                        crate::fit::reference::with_lobe_sigma(&mut c, &r[col], &lobe, s);
                     }
-                    stats
-                },
-            )
-            .reduce(FitStats::default, |a, b| a.merge(&b));
+                    d_row[col] = d;
+                    s_row[col] = s;
+                    cu_row[col] = c;
+                    stats.colour_seconds += t.elapsed().as_secs_f64();
+                }
+                if !row_done() {
+                    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+                }
+                stats
+            },
+        )
+        .reduce(FitStats::default, |a, b| a.merge(&b));
     if sd.is_some() {
         *uncertainty = sd;
     }
+    *colour_uncertainty = Some(colour_sd);
     (!stop.load(std::sync::atomic::Ordering::Relaxed)).then_some(stats)
 }
 
