@@ -382,19 +382,23 @@ pub fn figure2(report: &Report, format: FigureFormat, held_out: bool) -> Vec<u8>
 
 /// Figure 3 as a PNG (see [`figure3`]).
 #[must_use]
-pub fn figure3_png(report: &Report, crops: &[Vec<egui::ColorImage>]) -> Vec<u8> {
+pub fn figure3_png(report: &Report, crops: &[Vec<(String, egui::ColorImage)>]) -> Vec<u8> {
     figure3(report, crops, FigureFormat::Png)
 }
 
 /// Figure 3: MEAS / REF / OURS crops (`crops[k]`, in the report's order) of
 /// every material, with its name.
 #[must_use]
-pub fn figure3(report: &Report, crops: &[Vec<egui::ColorImage>], format: FigureFormat) -> Vec<u8> {
+pub fn figure3(
+    report: &Report,
+    crops: &[Vec<(String, egui::ColorImage)>],
+    format: FigureFormat,
+) -> Vec<u8> {
     let n = report.materials.len();
     let cols = 4usize;
     let rows = n.div_ceil(cols).max(1);
-    let height = (60 + rows * 110) as u32;
-    let mut textures: Vec<Vec<egui::TextureHandle>> = Vec::new();
+    let height = (60 + rows * 126) as u32;
+    let mut textures: Vec<Vec<(String, egui::TextureHandle)>> = Vec::new();
     format.render(4 * 260, height, |ui| {
         if textures.is_empty() {
             textures = crops
@@ -403,11 +407,14 @@ pub fn figure3(report: &Report, crops: &[Vec<egui::ColorImage>], format: FigureF
                 .map(|(k, imgs)| {
                     imgs.iter()
                         .enumerate()
-                        .map(|(j, img)| {
-                            ui.ctx().load_texture(
-                                format!("crop-{k}-{j}"),
-                                img.clone(),
-                                egui::TextureOptions::NEAREST,
+                        .map(|(j, (title, img))| {
+                            (
+                                title.clone(),
+                                ui.ctx().load_texture(
+                                    format!("crop-{k}-{j}"),
+                                    img.clone(),
+                                    egui::TextureOptions::NEAREST,
+                                ),
                             )
                         })
                         .collect()
@@ -425,9 +432,14 @@ pub fn figure3(report: &Report, crops: &[Vec<egui::ColorImage>], format: FigureF
                 for (k, m) in report.materials.iter().enumerate() {
                     ui.vertical(|ui| {
                         ui.label(&m.name);
+                        // Each crop under its column's label (MEAS, the
+                        // reference role, OURS: a material may lack a fit).
                         ui.horizontal(|ui| {
-                            for t in textures.get(k).into_iter().flatten() {
-                                ui.image((t.id(), egui::vec2(76.0, 76.0)));
+                            for (title, t) in textures.get(k).into_iter().flatten() {
+                                ui.vertical(|ui| {
+                                    ui.small(title);
+                                    ui.image((t.id(), egui::vec2(76.0, 76.0)));
+                                });
                             }
                         });
                     });
@@ -490,7 +502,7 @@ pub fn material_crops(
     dir: &std::path::Path,
     roles: &crate::eval::FitRoles,
     observation: usize,
-) -> Result<Vec<egui::ColorImage>, String> {
+) -> Result<Vec<(String, egui::ColorImage)>, String> {
     let m =
         Material::load(dir, LoadOptions::default(), &mut |_| true).map_err(|e| e.to_string())?;
     let fit = |name: &str| read_any_fit(&fit_path(dir, name)).ok();
@@ -500,10 +512,7 @@ pub fn material_crops(
         (roles.reference_label(), r.as_ref()),
         l.as_ref(),
         observation,
-    )
-    .into_iter()
-    .map(|(_, img)| img)
-    .collect())
+    ))
 }
 
 /// Figures 2 and 3 of a report as files beside `report_path` (same stem):

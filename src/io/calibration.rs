@@ -238,6 +238,51 @@ impl Calibration {
         vars
     }
 
+    /// Every image of `names` has its rotation, camera and light (LED or LLS
+    /// position) in this calibration (read from `cal_path`).
+    pub fn check_geometry(
+        &self,
+        cal_path: &Path,
+        names: &[crate::io::image_name::ImageName],
+    ) -> Result<()> {
+        let cal = self;
+        for n in names {
+            let missing = |what: String| FormatError::MissingGeometry {
+                path: cal_path.into(),
+                name: what,
+                image: n.to_string(),
+            };
+            let rot = cal
+                .rotation(n.rotation_deg)
+                .ok_or_else(|| missing(format!("rotation rot{:03}", n.rotation_deg)))?;
+            if !rot.cameras_mm.contains_key(&n.camera) {
+                return Err(missing(format!(
+                    "camera cv{:02} in rot{:03}",
+                    n.camera, n.rotation_deg
+                )));
+            }
+            match n.light {
+                crate::io::image_name::Light::Led(il) => {
+                    if !rot.leds_mm.contains_key(&il) {
+                        return Err(missing(format!(
+                            "LED il{il:02} in rot{:03}",
+                            n.rotation_deg
+                        )));
+                    }
+                }
+                crate::io::image_name::Light::Lls { index, .. } => {
+                    if index == 0 || index as usize > rot.lls_corners_mm.len() {
+                        return Err(missing(format!(
+                            "LLS position {index} in rot{:03}.llsCorners",
+                            n.rotation_deg
+                        )));
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
     /// An LLS channel's angle (`la22.00`) must be the calibration's
     /// `llsAnglesDegrees` at its position (`lls01` the first): a file whose names
     /// disagree with its calibration would be rendered under another bar.

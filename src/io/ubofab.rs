@@ -245,44 +245,6 @@ fn check_size(
     }
 }
 
-fn check_geometry(cal_path: &Path, cal: &Calibration, names: &[ImageName]) -> Result<()> {
-    for n in names {
-        let missing = |what: String| FormatError::MissingGeometry {
-            path: cal_path.into(),
-            name: what,
-            image: n.to_string(),
-        };
-        let rot = cal
-            .rotation(n.rotation_deg)
-            .ok_or_else(|| missing(format!("rotation rot{:03}", n.rotation_deg)))?;
-        if !rot.cameras_mm.contains_key(&n.camera) {
-            return Err(missing(format!(
-                "camera cv{:02} in rot{:03}",
-                n.camera, n.rotation_deg
-            )));
-        }
-        match n.light {
-            crate::io::image_name::Light::Led(il) => {
-                if !rot.leds_mm.contains_key(&il) {
-                    return Err(missing(format!(
-                        "LED il{il:02} in rot{:03}",
-                        n.rotation_deg
-                    )));
-                }
-            }
-            crate::io::image_name::Light::Lls { index, .. } => {
-                if index == 0 || index as usize > rot.lls_corners_mm.len() {
-                    return Err(missing(format!(
-                        "LLS position {index} in rot{:03}.llsCorners",
-                        n.rotation_deg
-                    )));
-                }
-            }
-        }
-    }
-    Ok(())
-}
-
 /// The colour images of a poly file: distinct names without colour (sorted),
 /// and for every channel its slot `3 * image + colour`. Each image needs its R,
 /// G and B channels.
@@ -438,8 +400,8 @@ impl Material {
             (poly_info.parts[0].width, poly_info.parts[0].height),
             size,
         )?;
-        check_geometry(&files.calibration, &calibration, &pan_names)?;
-        check_geometry(&files.calibration, &calibration, &poly_channels)?;
+        calibration.check_geometry(&files.calibration, &pan_names)?;
+        calibration.check_geometry(&files.calibration, &poly_channels)?;
 
         let (poly_names, poly_slot) = colour_images(&files.poly, &poly_channels)?;
         let pan_weights = pan_weights(&files, &calibration, &pan_names, &poly_names)?;
@@ -499,7 +461,7 @@ impl Material {
                 (lls_info.parts[0].width, lls_info.parts[0].height),
                 size,
             )?;
-            check_geometry(&files.calibration, &calibration, &names)?;
+            calibration.check_geometry(&files.calibration, &names)?;
             calibration.check_lls_angles(&files.lls, &names)?;
             let slot: Vec<usize> = (0..names.len()).collect();
             let mut stack = load_stack(

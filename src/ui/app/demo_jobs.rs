@@ -110,6 +110,32 @@ impl InspectorApp {
         }
     }
 
+    /// Takes the demo builder's news: a landed material is listed, the end
+    /// lists the rest (and fits the references once all are listed).
+    pub(super) fn poll_demo_job(&mut self, ctx: &egui::Context) {
+        if let Some(j) = &mut self.demo_job {
+            let status = j.status.clone();
+            match j.poll() {
+                Some(Ok(_)) => {
+                    self.demo_job = None;
+                    // The references are fitted once the whole set is listed.
+                    self.list_landed_demo_materials(ctx, true);
+                }
+                Some(Err(e)) => {
+                    self.demo_job = None;
+                    self.list_landed_demo_materials(ctx, false);
+                    self.list_error = Some(format!("Could not create the demo set: {e}"));
+                }
+                None if status != self.fit_jobs.demo_status => {
+                    // A material may have landed: show it while the rest follow.
+                    self.fit_jobs.demo_status = status;
+                    self.list_landed_demo_materials(ctx, false);
+                }
+                None => {}
+            }
+        }
+    }
+
     /// Fits the reference of every demo material that has none, in the
     /// background on every core at low priority, one material after another, each saved
     /// as `fits/reference` as it finishes (so the next start has them).

@@ -415,27 +415,7 @@ impl InspectorApp {
             self.fit_jobs.fit_error = self.fit_finished(ctx, index, r);
             self.note_failure(index, "reference", self.fit_jobs.fit_error.clone());
         }
-        if let Some(j) = &mut self.demo_job {
-            let status = j.status.clone();
-            match j.poll() {
-                Some(Ok(_)) => {
-                    self.demo_job = None;
-                    // The references are fitted once the whole set is listed.
-                    self.list_landed_demo_materials(ctx, true);
-                }
-                Some(Err(e)) => {
-                    self.demo_job = None;
-                    self.list_landed_demo_materials(ctx, false);
-                    self.list_error = Some(format!("Could not create the demo set: {e}"));
-                }
-                None if status != self.fit_jobs.demo_status => {
-                    // A material may have landed: show it while the rest follow.
-                    self.fit_jobs.demo_status = status;
-                    self.list_landed_demo_materials(ctx, false);
-                }
-                None => {}
-            }
-        }
+        self.poll_demo_job(ctx);
         if let Some(j) = &mut self.load_job
             && let Some(r) = j.poll()
         {

@@ -244,7 +244,7 @@ impl InspectorApp {
     fn set_report(
         &self,
         dir: &std::path::Path,
-    ) -> (crate::eval::Report, Vec<Vec<egui::ColorImage>>) {
+    ) -> (crate::eval::Report, Vec<Vec<(String, egui::ColorImage)>>) {
         let order = self.set_order();
         let done: Vec<&super::SetResult> = order
             .iter()
@@ -260,10 +260,7 @@ impl InspectorApp {
             },
             materials: done.iter().map(|r| r.report.clone()).collect(),
         };
-        let crops = done
-            .iter()
-            .map(|r| r.thumbs.iter().map(|(_, img)| img.clone()).collect())
-            .collect();
+        let crops = done.iter().map(|r| r.thumbs.clone()).collect();
         (report, crops)
     }
 
