@@ -11,9 +11,12 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 mod csv;
+mod error_bars;
 mod parts;
 mod split;
 pub use csv::to_csv;
+use error_bars::error_bar_numbers;
+pub use error_bars::{RegionCounts, uncertainty_summary};
 pub use parts::{REPORT_PART_FORMAT, ReportPart, evaluate_shard, merge_parts};
 use split::lls_numbers;
 pub use split::{HeldOutNumbers, LlsNumbers};
@@ -106,44 +109,6 @@ pub struct MaterialReport {
     /// (absent where the material has none).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub lls: Option<LlsNumbers>,
-}
-
-/// The failure ranking's regions by what the error bars say of them.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-pub struct RegionCounts {
-    /// Regions ranked.
-    pub total: usize,
-    /// Where the reference itself is unsure.
-    pub ref_unsure: usize,
-    /// Where the fits agree within their combined error bars.
-    pub within_error: usize,
-}
-
-/// The median and 95th percentile of each standard deviation of `fit` over
-/// its fully fitted pixels (validity 1); empty where it has no uncertainty.
-#[must_use]
-pub fn uncertainty_summary(fit: &SvbrdfMaps) -> BTreeMap<String, [f64; 2]> {
-    use crate::model::maps::ParamSigma;
-    let Some(u) = &fit.uncertainty else {
-        return BTreeMap::new();
-    };
-    let full: Vec<&ParamSigma> = u
-        .iter()
-        .enumerate()
-        .filter(|(i, _)| fit.validity.as_ref().is_none_or(|v| v[*i] > 0.99))
-        .map(|(_, s)| s)
-        .collect();
-    let mut out = BTreeMap::new();
-    if full.is_empty() {
-        return out;
-    }
-    for (k, name) in ParamSigma::NAMES.iter().enumerate() {
-        let mut v: Vec<f64> = full.iter().map(|s| f64::from(s.to_array()[k])).collect();
-        v.sort_by(f64::total_cmp);
-        let at = |q: f64| v[((q * (v.len() - 1) as f64).round() as usize).min(v.len() - 1)];
-        out.insert((*name).to_string(), [at(0.5), at(0.95)]);
-    }
-    out
 }
 
 /// The whole report.
@@ -316,6 +281,12 @@ pub fn evaluate_material(
             mad.insert(key.to_string(), m);
             rmse.insert(key.to_string(), r);
         }
+        if let Some((m, r)) = noise_floor(&material, truth.as_ref(), n, &|f| {
+            progress(0.3 + lit_share * f)
+        })? {
+            mad.insert(NOISE_FLOOR.to_string(), m);
+            rmse.insert(NOISE_FLOOR.to_string(), r);
+        }
         if ref_held.is_some() || learned_held.is_some() {
             let mut h = HeldOutNumbers {
                 observations_fitted: split.fitted.observations,
@@ -383,26 +354,7 @@ pub fn evaluate_material(
             }
         }
     }
-    let mut uncertainty = BTreeMap::new();
-    for (role, fit) in [("reference", &reference), ("learned", &learned)] {
-        if let Some(f) = fit {
-            let s = uncertainty_summary(f);
-            if !s.is_empty() {
-                uncertainty.insert(role.to_string(), s);
-            }
-        }
-    }
-    let regions = match (&reference, &learned) {
-        (Some(r), Some(l)) if r.uncertainty.is_some() => {
-            let rk = crate::ranking::rank_material(&material, r, l, 4, 8);
-            Some(RegionCounts {
-                total: rk.regions.len(),
-                ref_unsure: rk.ref_unsure_regions(),
-                within_error: rk.regions.iter().filter(|g| g.explained_by_error()).count(),
-            })
-        }
-        _ => None,
-    };
+    let (uncertainty, regions) = error_bar_numbers(&material, reference.as_ref(), learned.as_ref());
     Ok(MaterialReport {
         name,
         observations: cmp.observations,
@@ -416,6 +368,30 @@ pub fn evaluate_material(
         regions,
         lls,
     })
+}
+
+/// The noise floor where the truth is known: MAD and RMSE (normaliser `n`)
+/// of the measurements against the truth re-rendered (noise, shadows,
+/// clipping), which no fit can be expected to beat.
+fn noise_floor(
+    material: &Material,
+    truth: Option<&SvbrdfMaps>,
+    n: f64,
+    progress: &(dyn Fn(f32) -> bool + Sync),
+) -> Result<Option<(f64, f64)>> {
+    let Some(t) = truth else {
+        return Ok(None);
+    };
+    let floor =
+        crate::metrics::compare_stacks(material, Some(t), None, progress).ok_or_else(|| {
+            FormatError::Cancelled {
+                path: material.files.dir.clone(),
+            }
+        })?;
+    Ok(floor
+        .measured_reference
+        .filter(|s| s.count > 0)
+        .map(|s| (s.mad(n), s.rmse(n))))
 }
 
 /// Evaluates every material of a set. `progress(material, total, fraction)`
@@ -451,6 +427,10 @@ fn evaluate_materials(
     }
     Ok(materials)
 }
+
+/// The key of the noise floor in a material's `mad` and `rmse`: measured vs
+/// ground truth re-rendered, where the set has its truth.
+pub const NOISE_FLOOR: &str = "measured_ground_truth";
 
 pub(crate) const PAIRS: [&str; 3] = [
     "learned_reference",

@@ -13,6 +13,8 @@ pub fn to_csv(report: &Report) -> String {
     for p in PAIRS {
         head.push(format!("rmse_{p}"));
     }
+    head.push(format!("mad_{}", super::NOISE_FLOOR));
+    head.push(format!("rmse_{}", super::NOISE_FLOOR));
     for p in PARAM_PAIRS {
         for f in [
             "diffuse_mae",
@@ -64,6 +66,8 @@ pub fn to_csv(report: &Report) -> String {
         for p in PAIRS {
             row.push(fmt(m.rmse.get(p).copied()));
         }
+        row.push(fmt(m.mad.get(super::NOISE_FLOOR).copied()));
+        row.push(fmt(m.rmse.get(super::NOISE_FLOOR).copied()));
         for p in PARAM_PAIRS {
             let e = m.params.get(p);
             for v in [

@@ -164,8 +164,24 @@ fn fit_records_the_held_out_images_and_eval_splits_the_errors() {
     ]);
     assert_eq!(code, 0, "{text}");
     let with = svg(&dashed);
-    assert!(with.contains("held-out observations") && !plain.contains("held-out observations"));
-    assert!(with.len() > plain.len(), "a series more");
+    assert!(
+        with.contains("held-out observations") && !plain.contains("held-out observations"),
+        "with {} plain {}",
+        with.contains("held-out observations"),
+        plain.contains("held-out observations")
+    );
+    // The dashed series: more line pieces (a dashed line is drawn as its
+    // dashes).
+    // The dashed MEAS vs REF series: more shapes in its colour (one per
+    // panel), and the noise floor's grey in both (the set has its truth).
+    let orange = |svg: &str| svg.matches("fill=\"rgb(230,120,40)\"").count();
+    assert!(
+        orange(&with) > orange(&plain),
+        "{} vs {}",
+        orange(&with),
+        orange(&plain)
+    );
+    assert!(plain.contains("fill=\"rgb(150,150,150)\"") && plain.contains("noise floor"));
     let parent = t.path().to_string_lossy().into_owned();
     assert!(
         !plain.contains(&parent) && plain.contains("Figure 2: set"),

@@ -141,3 +141,53 @@ fn an_lls_file_that_disagrees_with_the_calibration_is_an_error_naming_it() {
     // Without the LLS images the material still loads.
     Material::load(&dirs[0], LoadOptions::default(), &mut |_| true).unwrap();
 }
+
+/// Where the set has its truth, `eval` reports the noise floor: MEAS vs GT
+/// re-rendered (JSON key `measured_ground_truth`, CSV columns), what no fit
+/// can be expected to beat. Noise-free and shadow-free, it is half-float
+/// rounding; with 5 % sensor noise it is about that noise.
+#[test]
+fn eval_reports_the_noise_floor_where_the_truth_is_known() {
+    let t = TempDir::new("noise-floor");
+    let floor = |noise: f32, name: &str| {
+        let set = t.path().join(name);
+        let spec = SetSpec {
+            materials: 1,
+            size: 10,
+            seed: 44,
+            settings: ScanSettings {
+                noise,
+                shadow_residual: 1.0,
+                lls: false,
+                ..ScanSettings::default()
+            },
+            ..SetSpec::default()
+        };
+        simulate_set(&set, &spec, &mut |_, _, _| true).unwrap();
+        let report = t.path().join(format!("{name}-report/REPORT.json"));
+        let (code, text) = run(&[
+            "eval",
+            "--set",
+            s(&set),
+            "--reference",
+            "ground-truth",
+            "--out",
+            s(&report),
+        ]);
+        assert_eq!(code, 0, "{text}");
+        let r: svbrdf_inspector::eval::Report =
+            serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
+        let csv = std::fs::read_to_string(report.with_extension("csv")).unwrap();
+        assert!(
+            csv.lines()
+                .next()
+                .unwrap()
+                .contains("mad_measured_ground_truth")
+        );
+        r.materials[0].mad[svbrdf_inspector::eval::NOISE_FLOOR]
+    };
+    let (clean, noisy) = (floor(0.0, "clean"), floor(0.05, "noisy"));
+    println!("noise floor (MAD / N): noise-free {clean:.2e}, 5 % noise {noisy:.2e}");
+    assert!(clean < 2e-3, "{clean}");
+    assert!(noisy > 10.0 * clean && noisy > 0.01, "{noisy}");
+}
