@@ -9,6 +9,12 @@
 //! mean departure plus its mean miss; a material's score is that of its worst
 //! region. Parameter differences (ln sigma, normal angle, a_d) are reported per
 //! region beside it, to say *why*.
+//!
+//! Where the truth is known ([`rank_material_over`] with a ground truth), the
+//! miss is relative to the noise floor: per pixel the mean `|meas - truth|`
+//! (what noise, shadows and clipping leave, docs/metrics.md#held-out-split) is
+//! taken off it (never below 0), so fits that miss the measurements only by
+//! the measurements' own error score their departure alone.
 
 use crate::io::observations::is_valid;
 use crate::io::ubofab::Material;
@@ -36,8 +42,11 @@ pub struct Region {
     pub diffuse: f64,
     /// Mean alpha difference modulo pi, degrees.
     pub alpha_deg: f64,
-    /// departure + miss.
+    /// departure + miss (the miss less the noise floor where it is known).
     pub score: f64,
+    /// Mean normalised |meas - truth| where the truth is known: the noise
+    /// floor taken off the score.
+    pub noise_floor: Option<f64>,
     /// Where the reference carries an uncertainty (docs/fitting.md#uncertainty):
     /// the fraction of the region's pixels where the fits' normals and lobe
     /// widths agree within [`WITHIN`] combined standard deviations. A region
@@ -119,6 +128,17 @@ impl Ranking {
     }
 }
 
+/// A pixel's score: departure plus miss, the miss (how far both fits are
+/// from the measurement, which holds the noise) less the noise floor `f`
+/// where it is known (never below 0). The departure of OURS from REF is a
+/// difference of fits, not of measurements, and is kept whole.
+fn relative(departure: f64, miss: f64, floor: Option<f64>) -> f64 {
+    match floor {
+        Some(f) => departure + (miss - f).max(0.0),
+        None => departure + miss,
+    }
+}
+
 /// Ranks one material's regions (a `grid` x `grid` partition) by how far the
 /// learned fit departs from the reference or both miss the measurement, over
 /// every `stride`-th point-lit observation.
@@ -130,6 +150,21 @@ pub fn rank_material(
     grid: usize,
     stride: usize,
 ) -> Ranking {
+    rank_material_over(material, reference, learned, None, grid, stride)
+}
+
+/// [`rank_material`], relative to the noise floor of `truth` where it is
+/// given (a simulated set's ground truth, of the material's size).
+#[must_use]
+pub fn rank_material_over(
+    material: &Material,
+    reference: &SvbrdfMaps,
+    learned: &SvbrdfMaps,
+    truth: Option<&SvbrdfMaps>,
+    grid: usize,
+    stride: usize,
+) -> Ranking {
+    let truth = truth.filter(|t| (t.width, t.height) == (material.width, material.height));
     let (w, h) = (material.width, material.height);
     let grid = grid.max(1);
     let obs: Vec<_> = observations(material)
@@ -137,8 +172,8 @@ pub fn rank_material(
         .step_by(stride.max(1))
         .collect();
     let n = f64::from(reference.max_diffuse()).max(1e-6);
-    // Per pixel: (departure, miss) means, or None.
-    let per_pixel: Vec<Option<(f64, f64)>> = (0..w * h)
+    // Per pixel: (departure, miss, floor) means, or None.
+    let per_pixel: Vec<Option<(f64, f64, Option<f64>)>> = (0..w * h)
         .into_par_iter()
         .map(|i| {
             if !reference.is_valid(i) || !learned.is_valid(i) {
@@ -146,8 +181,9 @@ pub fn rank_material(
             }
             let (col, row) = (i % w, i / w);
             let (sr, sl) = (reference.surface(i), learned.surface(i));
+            let st = truth.filter(|t| t.is_valid(i)).map(|t| t.surface(i));
             let p = material.xyz_mm[i];
-            let (mut dep, mut miss, mut count) = (0.0f64, 0.0f64, 0usize);
+            let (mut dep, mut miss, mut floor, mut count) = (0.0f64, 0.0f64, 0.0f64, 0usize);
             for MeasuredImage {
                 stack,
                 index: k,
@@ -164,14 +200,18 @@ pub fn rank_material(
                 let l = f64::from(o.predict(&sl, p));
                 dep += (l - r).abs();
                 miss += (m - r).abs().min((m - l).abs());
+                if let Some(st) = &st {
+                    floor += (m - f64::from(o.predict(st, p))).abs();
+                }
                 count += 1;
             }
-            (count > 0).then(|| (dep / count as f64 / n, miss / count as f64 / n))
+            let k = 1.0 / count as f64 / n;
+            (count > 0).then(|| (dep * k, miss * k, st.map(|_| floor * k)))
         })
         .collect();
     let heat = per_pixel
         .iter()
-        .map(|p| p.map_or(-1.0, |(d, m)| (d + m) as f32))
+        .map(|p| p.map_or(-1.0, |(d, m, f)| relative(d, m, f) as f32))
         .collect();
     let mut regions = Vec::with_capacity(grid * grid);
     for gy in 0..grid {
@@ -179,12 +219,20 @@ pub fn rank_material(
             let (x0, x1) = (gx * w / grid, (gx + 1) * w / grid);
             let (y0, y1) = (gy * h / grid, (gy + 1) * h / grid);
             let mut sums = [0.0f64; 6];
+            let (mut score, mut floor, mut floored) = (0.0f64, 0.0f64, 0usize);
             let mut count = 0usize;
             let (mut within, mut unsure, mut bars) = (0usize, 0usize, 0usize);
             for y in y0..y1 {
                 for x in x0..x1 {
                     let i = y * w + x;
-                    let Some((d, m)) = per_pixel[i] else { continue };
+                    let Some((d, m, f)) = per_pixel[i] else {
+                        continue;
+                    };
+                    score += relative(d, m, f);
+                    if let Some(f) = f {
+                        floor += f;
+                        floored += 1;
+                    }
                     let (a, b) = (reference, learned);
                     if let Some((w_in, u)) = error_bars(a, b, i) {
                         bars += 1;
@@ -225,7 +273,8 @@ pub fn rank_material(
                 normal_deg: sums[3] * k,
                 diffuse: sums[4] * k,
                 alpha_deg: sums[5] * k,
-                score: (sums[0] + sums[1]) * k,
+                score: score * k,
+                noise_floor: (floored > 0).then(|| floor / floored as f64),
                 within_error: (bars > 0).then(|| within as f64 / bars as f64),
                 ref_unsure: (bars > 0).then(|| unsure as f64 / bars as f64),
             });

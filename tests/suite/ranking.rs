@@ -250,3 +250,79 @@ fn error_bars_decide_what_counts_as_a_failure() {
     assert_eq!(c.score(), 0.0);
     assert_eq!(c.ref_unsure_regions(), c.regions.len());
 }
+
+/// Where the truth is known the ranking is relative to the noise floor: a
+/// material whose fits differ from the measurements by what the sensor noise
+/// and shadows leave (brushed metal, normalised by a small diffuse albedo) is
+/// no likely failure, while one whose OURS is really wrong still is.
+#[test]
+fn the_ranking_is_relative_to_the_noise_floor_where_the_truth_is_known() {
+    use svbrdf_inspector::fit::observations::ScannerSource;
+    use svbrdf_inspector::fit::reference::{ReferenceSettings, fit_source};
+    use svbrdf_inspector::ranking::rank_material_over;
+    let t = TempDir::new("ranking-floor");
+    // Material 6 of a set is brushed metal (sim::family_of(5)).
+    let dirs = simulate(t.path(), 6, 24, 18, 0.01, false);
+    let model =
+        svbrdf_inspector::learned::LearnedModel::shipped(svbrdf_inspector::learned::Variant::Patch)
+            .unwrap();
+    let threshold = 0.05;
+    for (k, dir) in dirs.iter().enumerate() {
+        let m = Material::load(dir, LoadOptions::default(), &mut |_| true).unwrap();
+        let (gt, _) = read_fit(&dir.join("fits/ground-truth")).unwrap();
+        let (reference, _) = fit_source(
+            &ScannerSource::new(&m),
+            None,
+            &ReferenceSettings::default(),
+            &|_| true,
+            &|_| {},
+        )
+        .unwrap();
+        let tokens = svbrdf_inspector::learned::tokens::TokenSource::new(&m);
+        let (learned, _) =
+            svbrdf_inspector::learned::infer::fit_learned(&tokens, &model, &mut |_, _| true)
+                .unwrap();
+        let plain = rank_material(&m, &reference, &learned, 4, 8);
+        let floored = rank_material_over(&m, &reference, &learned, Some(&gt), 4, 8);
+        // OURS made wrong on purpose: every lobe four times as wide.
+        let mut spoilt = learned.clone();
+        for s in &mut spoilt.sigma {
+            *s = s.map(|x| (x * 4.0).min(1.0));
+        }
+        let bad = rank_material_over(&m, &reference, &spoilt, Some(&gt), 4, 8);
+        let worst = |r: &svbrdf_inspector::ranking::Ranking| r.regions[0].score;
+        println!(
+            "{} ({}): score {:.4}, relative to the noise floor {:.4} (floor {:.4}); worst region before the error bars {:.4} -> {:.4}; OURS spoilt {:.4}",
+            dir.file_name().unwrap().to_string_lossy(),
+            m.info.name,
+            plain.score(),
+            floored.score(),
+            floored.regions[0].noise_floor.unwrap_or(0.0),
+            worst(&plain),
+            worst(&floored),
+            bad.score()
+        );
+        assert!(floored.score() <= plain.score() + 1e-12);
+        assert!(floored.regions.iter().all(|r| r.noise_floor.is_some()));
+        if m.info.name.contains("brushed") {
+            // Its raw worst region is mostly the floor (0.34 in these units).
+            assert!(
+                floored.score() < threshold,
+                "brushed metal flagged: {}",
+                floored.score()
+            );
+            assert!(
+                worst(&floored) < 0.5 * worst(&plain),
+                "{} {}",
+                worst(&floored),
+                worst(&plain)
+            );
+        }
+        assert!(
+            bad.score() > floored.score() + 0.02,
+            "{k}: a spoilt OURS must stand out: {} vs {}",
+            bad.score(),
+            floored.score()
+        );
+    }
+}

@@ -7,7 +7,7 @@ use super::InspectorApp;
 use crate::eval::{FitRoles, MaterialReport, evaluate_material, figure2_order};
 use crate::io::fits::{fit_path, read_any_fit};
 use crate::io::ubofab::{LoadOptions, Material};
-use crate::ranking::{Ranking, rank_material};
+use crate::ranking::Ranking;
 use crate::rerender;
 use crate::triage::{Flag, Triage};
 use crate::ui::jobs::Job;

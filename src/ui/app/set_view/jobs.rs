@@ -60,7 +60,17 @@ pub(super) fn evaluate(
             if (r.width, r.height) == (m.width, m.height)
                 && (l.width, l.height) == (m.width, m.height) =>
         {
-            Some(rank_material(&m, r, l, 4, 8))
+            // Relative to the noise floor where the set has its truth.
+            let truth = fit(crate::io::fits::GROUND_TRUTH)
+                .filter(|t| (t.width, t.height) == (m.width, m.height));
+            Some(crate::ranking::rank_material_over(
+                &m,
+                r,
+                l,
+                truth.as_ref(),
+                4,
+                8,
+            ))
         }
         _ => None,
     };
