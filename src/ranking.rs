@@ -79,6 +79,24 @@ impl Region {
     }
 }
 
+/// Whether the fits' diffuse albedos agree within [`WITHIN`] combined
+/// standard deviations in every channel, where the reference's colour solve
+/// has error bars ([`SvbrdfMaps::colour_uncertainty`]; true where it has
+/// none: nothing to say). Without this, an OURS with the right normal and
+/// lobe but half the albedo would count as within its error bars.
+fn albedos_within(a: &SvbrdfMaps, b: &SvbrdfMaps, i: usize) -> bool {
+    let Some(ca) = a.colour_uncertainty.as_ref().map(|u| u[i]) else {
+        return true;
+    };
+    let cb = b.colour_uncertainty.as_ref().map(|u| u[i]);
+    (0..3).all(|c| {
+        let comb = (ca[c] * ca[c] + cb.map_or(0.0, |s| s[c] * s[c]))
+            .sqrt()
+            .max(1e-6);
+        (a.diffuse[i][c] - b.diffuse[i][c]).abs() <= WITHIN * comb
+    })
+}
+
 /// Per pixel: whether the fits agree within their error bars, and whether the
 /// reference is unsure there (`None` where the reference has no uncertainty).
 fn error_bars(a: &SvbrdfMaps, b: &SvbrdfMaps, i: usize) -> Option<(bool, bool)> {
@@ -91,7 +109,8 @@ fn error_bars(a: &SvbrdfMaps, b: &SvbrdfMaps, i: usize) -> Option<(bool, bool)> 
         && (a.sigma[i][0].ln() - b.sigma[i][0].ln()).abs()
             <= WITHIN * comb(sa.ln_sigma_x, sb.map(|s| s.ln_sigma_x))
         && (a.sigma[i][1].ln() - b.sigma[i][1].ln()).abs()
-            <= WITHIN * comb(sa.ln_sigma_y, sb.map(|s| s.ln_sigma_y));
+            <= WITHIN * comb(sa.ln_sigma_y, sb.map(|s| s.ln_sigma_y))
+        && albedos_within(a, b, i);
     let unsure = sa.normal_deg > REF_UNSURE_NORMAL_DEG
         || sa.ln_sigma_x.max(sa.ln_sigma_y) > REF_UNSURE_LN_SIGMA;
     Some((within, unsure))

@@ -324,5 +324,18 @@ fn the_ranking_is_relative_to_the_noise_floor_where_the_truth_is_known() {
             bad.score(),
             floored.score()
         );
+        // An OURS with half the diffuse albedo is no longer "within the
+        // error bars" (the colour solve's say otherwise).
+        let mut dim = learned.clone();
+        for d in &mut dim.diffuse {
+            *d = d.map(|x| 0.5 * x);
+        }
+        let dim = rank_material_over(&m, &reference, &dim, Some(&gt), 4, 8);
+        println!("  OURS with half the diffuse albedo: {:.4}", dim.score());
+        assert!(
+            dim.score() > threshold,
+            "{k}: a halved albedo must be flagged: {}",
+            dim.score()
+        );
     }
 }
