@@ -29,6 +29,39 @@ pub enum MapKind {
     /// scale through the colour map; its difference column is the two fits'
     /// difference in that parameter over their combined standard deviation.
     Uncertainty(usize),
+    /// The standard deviation of a colour albedo (`COLOUR_SIGMA_NAMES[k]`:
+    /// a_d R, G, B, then a_s x F0 R, G, B), log scale through the colour
+    /// map; its difference column as [`Self::Uncertainty`]'s.
+    ColourUncertainty(usize),
+}
+
+/// Per colour-albedo uncertainty channel: its label.
+const COLOUR_UNCERTAINTY: [&str; 6] = [
+    "sd a_d R",
+    "sd a_d G",
+    "sd a_d B",
+    "sd a_s x F0 R",
+    "sd a_s x F0 G",
+    "sd a_s x F0 B",
+];
+
+/// The albedo channel of a colour sd: (a_s x F0 instead of a_d, channel).
+fn colour_channel(k: usize) -> (bool, usize) {
+    let k = k.min(5);
+    (k >= 3, k % 3)
+}
+
+/// The colour sd of `m` at pixel `i`, channel `k`.
+fn colour_sd(m: &SvbrdfMaps, i: usize, k: usize) -> Option<f32> {
+    m.colour_uncertainty.as_ref().map(|u| u[i][k.min(5)])
+}
+
+/// One colour albedo channel of `m` at pixel `i` (a_s x F0 or a_d).
+fn albedo(m: &SvbrdfMaps, i: usize, k: usize) -> f32 {
+    match colour_channel(k) {
+        (true, c) => m.specular[i][c] * m.f0[i],
+        (false, c) => m.diffuse[i][c],
+    }
 }
 
 /// Per uncertainty channel: the label, and the range shown on the log scale.
@@ -55,7 +88,7 @@ const UNCERTAIN_OF: [MapKind; 7] = [
 
 impl MapKind {
     /// Every map in display order.
-    pub const ALL: [Self; 15] = [
+    pub const ALL: [Self; 21] = [
         Self::Diffuse,
         Self::Specular,
         Self::F0,
@@ -71,6 +104,12 @@ impl MapKind {
         Self::Uncertainty(4),
         Self::Uncertainty(5),
         Self::Uncertainty(6),
+        Self::ColourUncertainty(0),
+        Self::ColourUncertainty(1),
+        Self::ColourUncertainty(2),
+        Self::ColourUncertainty(3),
+        Self::ColourUncertainty(4),
+        Self::ColourUncertainty(5),
     ];
 
     /// The label shown.
@@ -86,6 +125,7 @@ impl MapKind {
             Self::Alpha => "alpha",
             Self::Height => "height",
             Self::Uncertainty(k) => UNCERTAINTY[k.min(6)].0,
+            Self::ColourUncertainty(k) => COLOUR_UNCERTAINTY[k.min(5)],
         }
     }
 
@@ -107,6 +147,9 @@ impl MapKind {
                 1 | 2 => "log scale 0.01 (dark) .. 10 (bright); blank where the fit has none",
                 _ => "log scale 0.001 (dark) .. 1 (bright); blank where the fit has none",
             },
+            Self::ColourUncertainty(_) => {
+                "log scale 0.001 (dark) .. 1 (bright); blank where the fit has none"
+            }
         }
     }
 
@@ -150,6 +193,14 @@ impl MapKind {
                 let combined = (sa.unwrap_or(0.0).powi(2) + sb.unwrap_or(0.0).powi(2)).sqrt();
                 UNCERTAIN_OF[k].difference(a, b, i) / combined.max(UNCERTAINTY[k].1)
             }
+            Self::ColourUncertainty(k) => {
+                let (sa, sb) = (colour_sd(a, i, k), colour_sd(b, i, k));
+                if sa.is_none() && sb.is_none() {
+                    return f32::NAN;
+                }
+                let combined = (sa.unwrap_or(0.0).powi(2) + sb.unwrap_or(0.0).powi(2)).sqrt();
+                (albedo(a, i, k) - albedo(b, i, k)).abs() / combined.max(0.001)
+            }
         }
     }
 
@@ -186,6 +237,10 @@ impl MapKind {
                 || "no uncertainty".into(),
                 |u| format!("± {:.4}", u[i].to_array()[k.min(6)]),
             ),
+            Self::ColourUncertainty(k) => colour_sd(m, i, k).map_or_else(
+                || "no uncertainty".into(),
+                |s| format!("{:.4} ± {s:.4}", albedo(m, i, k)),
+            ),
         }
     }
 
@@ -197,7 +252,7 @@ impl MapKind {
             Self::SigmaX | Self::SigmaY => (1.0, "in ln sigma"),
             Self::Normal | Self::Alpha => (20.0, "degrees"),
             Self::Height => (0.1, "mm"),
-            Self::Uncertainty(_) => (3.0, "combined sd"),
+            Self::Uncertainty(_) | Self::ColourUncertainty(_) => (3.0, "combined sd"),
         }
     }
 }
@@ -257,6 +312,13 @@ pub fn map_image(maps: &SvbrdfMaps, kind: MapKind) -> egui::ColorImage {
                         let (_, lo, hi) = UNCERTAINTY[k.min(6)];
                         let v = u[i].to_array()[k.min(6)].max(lo);
                         inferno8((v / lo).ln() / (hi / lo).ln())
+                    }
+                    None => INVALID,
+                },
+                MapKind::ColourUncertainty(k) => match colour_sd(maps, i, k) {
+                    Some(v) => {
+                        let (lo, hi) = (0.001f32, 1.0f32);
+                        inferno8((v.max(lo) / lo).ln() / (hi / lo).ln())
                     }
                     None => INVALID,
                 },
@@ -374,6 +436,7 @@ mod tests {
         let mut m = maps(0.1);
         m.validity = Some(vec![1.0, 0.0, 1.0, 1.0, 1.0, 1.0]);
         m.uncertainty = Some(vec![crate::model::maps::ParamSigma::CAP; 6]);
+        m.colour_uncertainty = Some(vec![[0.01; 6]; 6]);
         for kind in MapKind::ALL {
             let img = map_image(&m, kind);
             assert_eq!(
@@ -385,6 +448,38 @@ mod tests {
         }
         // sRGB of a_d's red channel 0.5.
         assert_eq!(map_image(&m, MapKind::Diffuse).pixels[0].r(), 188);
+    }
+
+    #[test]
+    fn colour_albedo_error_bars_are_maps_with_values_and_z_scores() {
+        let (mut a, mut b) = (maps(0.1), maps(0.1));
+        assert_eq!(
+            MapKind::ColourUncertainty(0).value_text(&a, 0),
+            "no uncertainty"
+        );
+        assert!(MapKind::ColourUncertainty(0).difference(&a, &b, 0).is_nan());
+        // a_d red 0.5 against 0.3, sds 0.06 and 0.08 combine to 0.1: 2 apart.
+        b.diffuse = vec![[0.3, 0.2, 0.1]; 6];
+        a.colour_uncertainty = Some(vec![[0.06; 6]; 6]);
+        b.colour_uncertainty = Some(vec![[0.08; 6]; 6]);
+        let z = MapKind::ColourUncertainty(0).difference(&a, &b, 0);
+        assert!((z - 2.0).abs() < 1e-4, "{z}");
+        assert_eq!(MapKind::ColourUncertainty(1).difference(&a, &b, 0), 0.0);
+        assert_eq!(
+            MapKind::ColourUncertainty(0).value_text(&a, 0),
+            "0.5000 ± 0.0600"
+        );
+        // a_s x F0 green: 0.8 x 0.5.
+        assert_eq!(
+            MapKind::ColourUncertainty(4).value_text(&a, 0),
+            "0.4000 ± 0.0600"
+        );
+        // Brighter where less sure.
+        a.colour_uncertainty = Some(vec![
+            [0.002; 6], [0.5; 6], [0.01; 6], [0.01; 6], [0.01; 6], [0.01; 6],
+        ]);
+        let img = map_image(&a, MapKind::ColourUncertainty(3));
+        assert!(img.pixels[1].r() > img.pixels[0].r());
     }
 
     #[test]
