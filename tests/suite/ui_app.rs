@@ -1080,6 +1080,43 @@ fn question_mark_lists_every_shortcut() {
     h.run_steps(2);
     assert!(!h.state().show_shortcuts);
     assert!(h.query_by_label("Shortcuts").is_none());
+    // The keys do what the list says.
+    h.key_press(egui::Key::Num2);
+    h.run_steps(2);
+    assert_eq!(h.state().view.tab, svbrdf_inspector::ui::app::Tab::Errors);
+    h.key_press(egui::Key::Num3);
+    h.run_steps(2);
+    assert_eq!(h.state().view.tab, svbrdf_inspector::ui::app::Tab::Maps);
+    h.key_press(egui::Key::Num1);
+    h.key_press(egui::Key::T);
+    h.run_steps(2);
+    assert_eq!(h.state().view.tab, svbrdf_inspector::ui::app::Tab::Compare);
+    assert_eq!(
+        h.state().view.tone,
+        svbrdf_inspector::gpu::Tone::FalseColour
+    );
+    h.key_press(egui::Key::T);
+    h.run_steps(2);
+    assert_eq!(h.state().view.tone, svbrdf_inspector::gpu::Tone::Srgb);
+}
+
+/// Down and Up step through the materials of the list.
+#[test]
+fn arrow_keys_step_through_the_materials() {
+    let t = TempDir::new("ui-keys-materials");
+    simulate(t.path(), 2, 12, 4, 0.01, false);
+    let mut h = harness(vec![t.path().to_path_buf()]);
+    wait_until(&mut h, "the material", |a| a.loaded.is_some() && !a.busy());
+    assert_eq!(h.state().selected, Some(0));
+    h.key_press(egui::Key::ArrowDown);
+    h.run_steps(2);
+    assert_eq!(h.state().selected, Some(1));
+    h.key_press(egui::Key::ArrowDown);
+    h.run_steps(2);
+    assert_eq!(h.state().selected, Some(1), "stays at the last");
+    h.key_press(egui::Key::ArrowUp);
+    h.run_steps(2);
+    assert_eq!(h.state().selected, Some(0));
 }
 
 /// Issue 18: on a first start the demo's first material opens as soon as it

@@ -8,6 +8,9 @@ use super::*;
 pub const SHORTCUTS: &[(&str, &str)] = &[
     ("?", "show or hide this list"),
     ("Right / Left arrow", "next / previous observation"),
+    ("Down / Up arrow", "next / previous material of the list"),
+    ("1 / 2 / 3", "the Compare / Errors / Maps tab"),
+    ("T", "tone: sRGB or false colour"),
     (
         "N",
         "under the free light: snap to the nearest LED of the camera",
@@ -41,6 +44,9 @@ impl InspectorApp {
         if !typing && ctx.input(|i| i.key_pressed(egui::Key::Questionmark)) {
             self.show_shortcuts = !self.show_shortcuts;
         }
+        if !typing {
+            self.view_keys(ctx);
+        }
         let mut open = self.show_shortcuts;
         egui::Window::new("Shortcuts")
             .open(&mut open)
@@ -57,5 +63,39 @@ impl InspectorApp {
                 });
             });
         self.show_shortcuts = open;
+    }
+
+    /// The keys of [`SHORTCUTS`] that change the view: tabs, tone, material.
+    fn view_keys(&mut self, ctx: &egui::Context) {
+        let pressed = |k: egui::Key| ctx.input(|i| i.key_pressed(k));
+        for (key, tab) in [
+            (egui::Key::Num1, Tab::Compare),
+            (egui::Key::Num2, Tab::Errors),
+            (egui::Key::Num3, Tab::Maps),
+        ] {
+            if pressed(key) {
+                self.view.tab = tab;
+            }
+        }
+        if pressed(egui::Key::T) {
+            self.view.tone = match self.view.tone {
+                crate::gpu::Tone::Srgb => crate::gpu::Tone::FalseColour,
+                _ => crate::gpu::Tone::Srgb,
+            };
+        }
+        let n = self.materials.len();
+        if n > 0 {
+            let at = self.selected.unwrap_or(0);
+            let next = if pressed(egui::Key::ArrowDown) {
+                Some((at + 1).min(n - 1))
+            } else if pressed(egui::Key::ArrowUp) {
+                Some(at.saturating_sub(1))
+            } else {
+                None
+            };
+            if let Some(k) = next.filter(|&k| Some(k) != self.selected) {
+                self.select(ctx, k);
+            }
+        }
     }
 }
