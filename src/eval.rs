@@ -313,8 +313,7 @@ pub fn evaluate_material(
     }
     let lls = lls_numbers(
         &material,
-        reference.as_ref(),
-        learned.as_ref(),
+        (reference.as_ref(), learned.as_ref(), truth.as_ref()),
         normaliser,
         &|f| progress(0.3 + lit_share + (0.7 - lit_share) * f),
     )?;

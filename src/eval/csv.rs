@@ -52,7 +52,7 @@ pub fn to_csv(report: &Report) -> String {
     head.push("regions_within_error".into());
     // The linear-light-source images, never fitted (empty where none).
     head.push("observations_lls".into());
-    for p in PAIRS {
+    for p in PAIRS.iter().chain(&[super::NOISE_FLOOR]) {
         head.push(format!("mad_lls_{p}"));
         head.push(format!("rmse_lls_{p}"));
     }
@@ -116,9 +116,9 @@ pub fn to_csv(report: &Report) -> String {
         );
         let l = m.lls.as_ref();
         row.push(l.map(|l| l.observations.to_string()).unwrap_or_default());
-        for p in PAIRS {
-            row.push(fmt(l.and_then(|l| l.mad.get(p).copied())));
-            row.push(fmt(l.and_then(|l| l.rmse.get(p).copied())));
+        for p in PAIRS.iter().chain(&[super::NOISE_FLOOR]) {
+            row.push(fmt(l.and_then(|l| l.mad.get(*p).copied())));
+            row.push(fmt(l.and_then(|l| l.rmse.get(*p).copied())));
         }
         out += &(row.join(",") + "\n");
     }

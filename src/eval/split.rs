@@ -58,8 +58,11 @@ pub struct LlsNumbers {
 /// none or there is no normaliser).
 pub(super) fn lls_numbers(
     material: &Material,
-    reference: Option<&SvbrdfMaps>,
-    learned: Option<&SvbrdfMaps>,
+    (reference, learned, truth): (
+        Option<&SvbrdfMaps>,
+        Option<&SvbrdfMaps>,
+        Option<&SvbrdfMaps>,
+    ),
     normaliser: Option<f64>,
     progress: &(dyn Fn(f32) -> bool + Sync),
 ) -> Result<Option<LlsNumbers>> {
@@ -79,6 +82,17 @@ pub(super) fn lls_numbers(
     for (key, m, r) in observed_pair_numbers(&c, n) {
         l.mad.insert(key.to_string(), m);
         l.rmse.insert(key.to_string(), r);
+    }
+    // The noise floor under the bar where the truth is known (as the
+    // point-lit one, `super::NOISE_FLOOR`).
+    if let Some(t) = truth {
+        let floor = crate::metrics::compare_lls(material, Some(t), None, &|_| true)
+            .and_then(|f| f.measured_reference)
+            .filter(|s| s.count > 0);
+        if let Some(s) = floor {
+            l.mad.insert(super::NOISE_FLOOR.to_string(), s.mad(n));
+            l.rmse.insert(super::NOISE_FLOOR.to_string(), s.rmse(n));
+        }
     }
     Ok(Some(l))
 }

@@ -113,6 +113,10 @@ fn eval_reports_the_lls_images_as_never_fitted() {
     assert!(lls.is_finite() && lls > 0.0);
     // A fit that predicts misses the LLS images by little more than its inputs.
     assert!(lls < 3.0 * lit, "{lls} vs {lit}");
+    // And by little more than the measurements miss the truth under the bar.
+    let floor = l.mad[svbrdf_inspector::eval::NOISE_FLOOR];
+    println!("LLS noise floor {floor:.5}");
+    assert!(floor > 0.0 && lls < 1.5 * floor, "{lls} vs floor {floor}");
     let csv = std::fs::read_to_string(report.with_extension("csv")).unwrap();
     let mut lines = csv.lines();
     let head: Vec<&str> = lines.next().unwrap().split(',').collect();
