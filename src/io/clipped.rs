@@ -46,21 +46,9 @@ impl ClippedSamples {
     /// stack then holds it as invalid, and this as a lower bound of `level`
     /// (the file's `clipLevel`, every image of it).
     pub fn take_from(stack: &mut ObservationStack, level: f32) -> Self {
-        let (w, h, n) = (stack.width(), stack.height(), stack.images());
-        let mut out = Self::new(w, h, n);
-        let at = f16::from_f32(level);
-        for image in 0..n {
-            out.levels[image] = at.to_f32();
-            for row in 0..h {
-                for col in 0..w {
-                    let v = stack.get(image, col, row);
-                    if is_valid(v) && v >= at {
-                        stack.set(image, col, row, INVALID);
-                        out.mark(image, col, row);
-                    }
-                }
-            }
-        }
+        let mut out = Self::new(stack.width(), stack.height(), stack.images());
+        out.levels.fill(f16::from_f32(level).to_f32());
+        invalidate_clipped(stack, level, |image, col, row| out.mark(image, col, row));
         out
     }
 
@@ -126,6 +114,28 @@ impl ClippedSamples {
     #[must_use]
     pub fn bytes(&self) -> usize {
         self.bits.len() * 8 + self.levels.len() * 4
+    }
+}
+
+/// Makes every valid sample of `stack` at or above `level` (compared in half
+/// float) invalid, telling `clipped(image, col, row)` of each: a stack no fit
+/// reads (the LLS images) drops them without keeping their bounds.
+pub fn invalidate_clipped(
+    stack: &mut ObservationStack,
+    level: f32,
+    mut clipped: impl FnMut(usize, usize, usize),
+) {
+    let at = f16::from_f32(level);
+    for image in 0..stack.images() {
+        for row in 0..stack.height() {
+            for col in 0..stack.width() {
+                let v = stack.get(image, col, row);
+                if is_valid(v) && v >= at {
+                    stack.set(image, col, row, INVALID);
+                    clipped(image, col, row);
+                }
+            }
+        }
     }
 }
 

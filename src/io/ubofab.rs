@@ -474,7 +474,9 @@ impl Material {
                 lls_share,
             )?;
             // No fit reads them: a clipped LLS sample is only invalid.
-            clipped(&mut stack, &lls_info);
+            if let Some(level) = lls_info.parts[0].clip_level {
+                super::clipped::invalidate_clipped(&mut stack, level, |_, _, _| {});
+            }
             (names, stack)
         } else {
             (Vec::new(), ObservationStack::new(size.0, size.1, 0))
