@@ -16,6 +16,7 @@ pub use crate::io::shard::{Shard, shard_materials};
 use crate::io::stamp::{FileStamp, material_inputs};
 use crate::io::ubofab::{LoadOptions, Material};
 use crate::learned::LearnedModel;
+use crate::model::FitRole;
 use std::path::{Path, PathBuf};
 
 /// Which fit a batch makes.
@@ -31,8 +32,8 @@ impl BatchMethod {
     #[must_use]
     pub fn name(&self) -> &'static str {
         match self {
-            Self::Reference(_) => "reference",
-            Self::Learned(_) => "learned",
+            Self::Reference(_) => FitRole::Reference.name(),
+            Self::Learned(_) => FitRole::Learned.name(),
         }
     }
 
@@ -365,7 +366,7 @@ mod tests {
         let s = slurm_script(&SlurmJob {
             program: "/opt/svbrdf inspector/bin".into(),
             set: "/data/set".into(),
-            method: "reference".into(),
+            method: FitRole::Reference.name().into(),
             model: None,
             hold_out: Some("every:8".into()),
             shards: 4,

@@ -5,6 +5,7 @@
 //! resumes; `.complete` says the set is done.
 
 use crate::io::error::{FormatError, Result};
+use crate::model::FitRole;
 use crate::sim::{SetSpec, simulate_set};
 use std::path::{Path, PathBuf};
 
@@ -94,7 +95,7 @@ pub fn ensure_demo(
         )
     })?;
     for (k, d) in dirs.iter().enumerate() {
-        let out = d.join("fits").join("learned");
+        let out = d.join("fits").join(FitRole::Learned.name());
         if out.join("fit.json").is_file() {
             continue;
         }

@@ -5,6 +5,7 @@
 use crate::io::error::{FormatError, Result};
 use crate::io::ubofab::{LoadOptions, Material};
 use crate::metrics::{ParamErrors, param_errors};
+use crate::model::FitRole;
 use crate::model::SvbrdfMaps;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -51,20 +52,18 @@ impl FitRoles {
 /// [`FitRoles::reference_label`]).
 #[must_use]
 pub fn role_label(fit: &str) -> &'static str {
-    if fit.ends_with("_svfresnel.axf") {
-        "PANT"
-    } else if fit == GROUND_TRUTH {
-        "GT"
-    } else {
-        "REF"
+    use crate::model::FitRole;
+    match FitRole::of(fit) {
+        r @ (FitRole::GroundTruth | FitRole::VendorAxf) => r.label(),
+        _ => FitRole::Reference.label(),
     }
 }
 
 impl Default for FitRoles {
     fn default() -> Self {
         Self {
-            reference: "reference".into(),
-            learned: "learned".into(),
+            reference: crate::model::FitRole::Reference.name().into(),
+            learned: crate::model::FitRole::Learned.name().into(),
         }
     }
 }
@@ -293,7 +292,10 @@ pub fn evaluate_material(
                 observations_held_out: split.held_out.observations,
                 ..HeldOutNumbers::default()
             };
-            for (role, record) in [("reference", &ref_held), ("learned", &learned_held)] {
+            for (role, record) in [
+                (FitRole::Reference.name(), &ref_held),
+                (FitRole::Learned.name(), &learned_held),
+            ] {
                 if let Some(r) = record {
                     h.rules.insert(role.into(), r.rule.clone());
                 }
@@ -343,7 +345,10 @@ pub fn evaluate_material(
             })
             .collect();
         let shadowed: Vec<bool> = clean.iter().map(|c| !c).collect();
-        for (name, fit) in [("reference", &reference), ("learned", &learned)] {
+        for (name, fit) in [
+            (FitRole::Reference.name(), &reference),
+            (FitRole::Learned.name(), &learned),
+        ] {
             if let (Some(a), Some(b)) = (fit, &truth) {
                 for (region, mask) in [("shadowed", &shadowed), ("clean", &clean)] {
                     if let Some(e) = crate::metrics::param_errors_where(a, b, Some(mask)) {

@@ -6,6 +6,7 @@
 
 use crate::eval::{FitRoles, MaterialReport};
 use crate::io::fits::fit_path;
+use crate::model::FitRole;
 use serde::{Deserialize, Serialize};
 use std::hash::{Hash, Hasher};
 use std::path::{Path, PathBuf};
@@ -53,7 +54,7 @@ pub fn key(material_dir: &Path, roles: &FitRoles) -> String {
     for name in [
         &roles.reference,
         &roles.learned,
-        &"ground-truth".to_string(),
+        &FitRole::GroundTruth.name().to_string(),
     ] {
         let p = fit_path(material_dir, name);
         if p.is_dir() {

@@ -5,6 +5,7 @@
 use super::*;
 use svbrdf_inspector::batch::{BatchMethod, Outcome, SlurmJob, fit_shard, slurm_script};
 use svbrdf_inspector::io::shard::Shard;
+use svbrdf_inspector::model::FitRole;
 
 #[derive(clap::Args)]
 pub(crate) struct BatchArgs {
@@ -92,8 +93,8 @@ struct SlurmArgs {
 
 fn method_name(m: super::fit::Method) -> &'static str {
     match m {
-        super::fit::Method::Reference => "reference",
-        super::fit::Method::Learned => "learned",
+        super::fit::Method::Reference => FitRole::Reference.name(),
+        super::fit::Method::Learned => FitRole::Learned.name(),
     }
 }
 

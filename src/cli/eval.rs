@@ -3,6 +3,7 @@
 
 #[allow(clippy::wildcard_imports)]
 use super::*;
+use svbrdf_inspector::model::FitRole;
 
 #[derive(clap::Args)]
 #[allow(clippy::struct_excessive_bools)]
@@ -30,10 +31,10 @@ pub(crate) struct EvalArgs {
     #[arg(long)]
     pub(crate) fit: Option<PathBuf>,
     /// The fit used as reference.
-    #[arg(long, default_value = "reference")]
+    #[arg(long, default_value = FitRole::Reference.name())]
     pub(crate) reference: String,
     /// The fit used as learned.
-    #[arg(long, default_value = "learned")]
+    #[arg(long, default_value = FitRole::Learned.name())]
     pub(crate) learned: String,
     /// The report (.json; a .csv and the Figure 2 and 3 PNGs are written beside
     /// it). With --normals the default is FIT.normals.json beside the fit.

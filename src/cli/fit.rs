@@ -2,6 +2,7 @@
 
 #[allow(clippy::wildcard_imports)]
 use super::*;
+use svbrdf_inspector::model::FitRole;
 
 /// Which fit.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -121,9 +122,9 @@ pub(crate) fn run(a: FitArgs) -> Result<()> {
             out.display(),
             svbrdf_inspector::eval::GROUND_TRUTH,
             out.with_file_name(if method == Method::Learned {
-                "learned"
+                FitRole::Learned.name()
             } else {
-                "reference"
+                FitRole::Reference.name()
             })
             .display()
         );

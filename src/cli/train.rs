@@ -2,6 +2,7 @@
 
 #[allow(clippy::wildcard_imports)]
 use super::*;
+use svbrdf_inspector::model::FitRole;
 
 #[derive(clap::Args)]
 #[allow(clippy::struct_excessive_bools)]
@@ -25,7 +26,7 @@ pub(crate) struct TrainArgs {
     #[arg(long)]
     pub(crate) resume: Option<PathBuf>,
     /// The fit used as labels.
-    #[arg(long, default_value = "ground-truth")]
+    #[arg(long, default_value = FitRole::GroundTruth.name())]
     pub(crate) labels: String,
     /// Patch edge in pixels.
     #[arg(long, default_value_t = 32)]

@@ -2,6 +2,7 @@
 //! (docs/formats.md#reports).
 
 use super::{PAIRS, PARAM_PAIRS, Report};
+use crate::model::FitRole;
 
 /// The CSV of a report: one row per material, empty cells where a pair is missing.
 #[must_use]
@@ -42,7 +43,7 @@ pub fn to_csv(report: &Report) -> String {
     }
     // Each role's median and 95th percentile sd per parameter (empty cells
     // where a fit has no uncertainty).
-    for role in ["reference", "learned"] {
+    for role in [FitRole::Reference.name(), FitRole::Learned.name()] {
         for name in crate::model::maps::ParamSigma::NAMES {
             head.push(format!("{role}_sd_{name}_median"));
             head.push(format!("{role}_sd_{name}_p95"));
@@ -96,7 +97,7 @@ pub fn to_csv(report: &Report) -> String {
             row.push(fmt(h.and_then(|h| h.rmse_fitted.get(p).copied())));
             row.push(fmt(h.and_then(|h| h.rmse_held_out.get(p).copied())));
         }
-        for role in ["reference", "learned"] {
+        for role in [FitRole::Reference.name(), FitRole::Learned.name()] {
             let u = m.uncertainty.get(role);
             for name in crate::model::maps::ParamSigma::NAMES {
                 let v = u.and_then(|u| u.get(name));

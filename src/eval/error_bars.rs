@@ -2,6 +2,7 @@
 //! parameter, and the failure ranking's regions by the error bars.
 
 use crate::io::ubofab::Material;
+use crate::model::FitRole;
 use crate::model::SvbrdfMaps;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -56,7 +57,10 @@ pub(super) fn error_bar_numbers(
     learned: Option<&SvbrdfMaps>,
 ) -> (Summaries, Option<RegionCounts>) {
     let mut uncertainty = BTreeMap::new();
-    for (role, fit) in [("reference", reference), ("learned", learned)] {
+    for (role, fit) in [
+        (FitRole::Reference.name(), reference),
+        (FitRole::Learned.name(), learned),
+    ] {
         if let Some(f) = fit {
             let s = uncertainty_summary(f);
             if !s.is_empty() {

@@ -9,6 +9,7 @@ use super::reference::{
 use crate::io::error::{FormatError, Result};
 use crate::io::maps_folder::{Producer, write_fit_prepared};
 use crate::io::output::Prepared;
+use crate::model::FitRole;
 use crate::model::SvbrdfMaps;
 use std::path::Path;
 
@@ -22,7 +23,7 @@ pub fn reference_producer(
     seconds: f64,
 ) -> Producer {
     Producer {
-        method: "reference".into(),
+        method: FitRole::Reference.name().into(),
         settings: serde_json::json!({
             "fitter": "svbrdf-inspector reference (Levenberg-Marquardt)",
             "settings": settings,

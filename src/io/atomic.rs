@@ -23,6 +23,7 @@ pub fn write_file_atomically(
     path: &Path,
     write: impl FnOnce(&mut fs::File) -> Result<()>,
 ) -> Result<()> {
+    crate::io::ui_thread::disk("write", path);
     if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
         fs::create_dir_all(parent)
             .map_err(|e| FormatError::io(parent, "cannot create folder", e))?;

@@ -106,6 +106,7 @@ fn attr_f32(g: &H5Group, name: &str) -> Option<f32> {
 /// Reads the SVBRDF of the first material in an AxF file. A decoder panic on
 /// damaged data becomes an error naming the file.
 pub fn read_axf(path: &Path) -> Result<SvbrdfMaps> {
+    crate::io::ui_thread::disk("read AxF", path);
     std::panic::catch_unwind(|| read_axf_inner(path)).unwrap_or_else(|payload| {
         let msg = payload
             .downcast_ref::<&str>()
@@ -246,6 +247,18 @@ fn check_shape(
     Ok(())
 }
 
+/// Refuses `resources` whose values (as f32) would be a decompression bomb
+/// of the file at `path` ([`crate::io::bounded::check_inflation`]).
+fn check_inflation<'a>(
+    path: &Path,
+    what: &str,
+    resources: impl Iterator<Item = &'a Resource>,
+) -> Result<()> {
+    let decoded = resources.map(|r| r.len() as u64 * 4).sum();
+    let on_disk = std::fs::metadata(path).map_or(0, |m| m.len());
+    crate::io::bounded::check_inflation(path, what, decoded, on_disk)
+}
+
 fn read_axf_inner(path: &Path) -> Result<SvbrdfMaps> {
     if !path.is_file() {
         return Err(FormatError::invalid(path, "no such AxF file"));
@@ -328,7 +341,15 @@ fn read_axf_inner(path: &Path) -> Result<SvbrdfMaps> {
     // A size of 0 (or an absurd one) is this file's fault, said here rather
     // than by whatever is written from it.
     super::physical::check_sizes_mm(path, width_mm, height_mm)?;
-    // Every shape checked: now the values, one resource at a time.
+    // Every shape checked: the whole decode against the file's size.
+    check_inflation(
+        path,
+        &format!("material {id}'s {w} x {h} maps"),
+        [&colour, &normal, &spec, &lobes, &fresnel]
+            .into_iter()
+            .chain([&rotation, &height, &coverage].into_iter().flatten()),
+    )?;
+    // Now the values, one resource at a time.
     let rgb = |r: &Resource| -> Result<Vec<[f32; 3]>> {
         Ok(r.values(path)?
             .chunks_exact(3)

@@ -23,6 +23,7 @@ pub const BINARY_LIMIT: u64 = 1 << 30;
 /// Reads at most `limit` bytes of the regular file at `path`; longer files and
 /// anything that is not a regular file are typed errors naming the file.
 pub fn read_bytes(path: &Path, limit: u64) -> Result<Vec<u8>> {
+    crate::io::ui_thread::disk("read", path);
     let meta = std::fs::metadata(path).map_err(|e| FormatError::io(path, "cannot read", e))?;
     if !meta.is_file() {
         return Err(FormatError::invalid(
@@ -64,6 +65,7 @@ pub fn read_text(path: &Path, limit: u64) -> Result<String> {
 /// Refuses a path that exists but is not a regular file (before an image
 /// decoder opens it and blocks on a FIFO).
 pub fn check_regular(path: &Path) -> Result<()> {
+    crate::io::ui_thread::disk("look at", path);
     let meta = std::fs::metadata(path).map_err(|e| FormatError::io(path, "cannot open", e))?;
     if meta.is_file() {
         Ok(())
@@ -114,9 +116,58 @@ pub fn check_memory_against(
     }
 }
 
+/// The most a file may expand when decoded, where it decodes to more than
+/// [`INFLATION_FLOOR`]: 64 times. Real measurements are noisy and compress
+/// poorly (16-bit photographs about 1.5-3 : 1, half-float EXR and float AxF
+/// maps 1.2-4 : 1); only a crafted file (a flat image, all zeros) comes near
+/// deflate's 1032 : 1.
+pub const MAX_INFLATION: u64 = 64;
+
+/// Below this many decoded bytes (256 MiB) no file is refused for its
+/// compression ratio: small or smooth files may compress well and cannot
+/// hurt.
+pub const INFLATION_FLOOR: u64 = 256 << 20;
+
+/// Refuses `what` of `path` that would decode to `decoded` bytes from
+/// `on_disk` bytes of files where that is a decompression bomb: more than
+/// [`INFLATION_FLOOR`] and more than [`MAX_INFLATION`] times the files' size.
+/// Checked from the headers, before anything is decoded or allocated.
+pub fn check_inflation(path: &Path, what: &str, decoded: u64, on_disk: u64) -> Result<()> {
+    if decoded > INFLATION_FLOOR && decoded > on_disk.saturating_mul(MAX_INFLATION) {
+        return Err(FormatError::Implausible {
+            path: path.into(),
+            what: format!(
+                "{what} would decode to {:.2} GB from {:.2} MB of files ({:.0} : 1); measurements do not compress more than {MAX_INFLATION} : 1, so this is refused as a decompression bomb",
+                decoded as f64 / 1e9,
+                on_disk as f64 / 1e6,
+                decoded as f64 / on_disk.max(1) as f64
+            ),
+        });
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn files_that_inflate_past_the_rule_are_refused_before_decoding() {
+        let p = Path::new("cap");
+        // 96 flat 4000^2 RGB PNGs of 94 KB each: 9.2 GB from 9 MB.
+        let e = check_inflation(p, "96 images", 96 * 4000 * 4000 * 6, 96 * 94_000).unwrap_err();
+        assert!(e.to_string().contains("decompression bomb"), "{e}");
+        assert!(e.to_string().contains("9.22 GB"), "{e}");
+        // The same capture as real 16-bit photographs (about 2.5 : 1): kept.
+        assert!(check_inflation(p, "96 images", 96 * 4000 * 4000 * 6, 96 * 38_000_000).is_ok());
+        // Small decodes are never refused, however well they compress.
+        assert!(check_inflation(p, "a mask", INFLATION_FLOOR, 1).is_ok());
+        assert!(check_inflation(p, "a map", INFLATION_FLOOR + 1, 1).is_err());
+        // Exactly at the ratio: kept; one byte past: refused.
+        let on_disk = INFLATION_FLOOR;
+        assert!(check_inflation(p, "x", on_disk * MAX_INFLATION, on_disk).is_ok());
+        assert!(check_inflation(p, "x", on_disk * MAX_INFLATION + 1, on_disk).is_err());
+    }
 
     #[test]
     fn what_would_not_fit_in_memory_is_refused_before_it_is_held() {

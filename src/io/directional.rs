@@ -71,6 +71,7 @@ fn check_size(
     w: usize,
     h: usize,
     expect: Option<(usize, usize)>,
+    admit: Admit<'_>,
 ) -> Result<()> {
     if (w as u64).saturating_mul(h as u64) > MAX_IMAGE_PIXELS {
         return Err(FormatError::Implausible {
@@ -92,10 +93,25 @@ fn check_size(
             expected_height: eh,
         });
     }
+    admit(w, h)
+}
+
+/// A last check of an image's size from its header, before it is decoded
+/// (the first image of a capture: the whole stack it implies).
+type Admit<'a> = &'a dyn Fn(usize, usize) -> Result<()>;
+
+/// Admits any size (after the checks every image gets).
+#[allow(clippy::unnecessary_wraps)] // An `Admit`: the type is the contract.
+fn any_size(_: usize, _: usize) -> Result<()> {
     Ok(())
 }
 
-fn decode_png(path: &Path, what: &str, expect: Option<(usize, usize)>) -> Result<Decoded> {
+fn decode_png(
+    path: &Path,
+    what: &str,
+    expect: Option<(usize, usize)>,
+    admit: Admit<'_>,
+) -> Result<Decoded> {
     super::bounded::check_regular(path)?;
     let file = std::fs::File::open(path).map_err(|e| FormatError::io(path, "cannot open", e))?;
     let mut decoder = png::Decoder::new(std::io::BufReader::new(file));
@@ -110,6 +126,7 @@ fn decode_png(path: &Path, what: &str, expect: Option<(usize, usize)>) -> Result
         reader.info().width as usize,
         reader.info().height as usize,
         expect,
+        admit,
     )?;
     let size = reader
         .output_buffer_size()
@@ -158,17 +175,22 @@ fn decode_png(path: &Path, what: &str, expect: Option<(usize, usize)>) -> Result
 /// Decodes a PNG to (width, height, channels, values in [0, 1]), bounded by
 /// the file's size; for other readers of PNG data (normal maps).
 pub(crate) fn decode_png_public(path: &Path) -> Result<(usize, usize, usize, Vec<f32>)> {
-    let d = decode_png(path, "normal map", None)?;
+    let d = decode_png(path, "normal map", None, &any_size)?;
     Ok((d.width, d.height, d.channels, d.data))
 }
 
-fn decode(path: &Path, what: &str, expect: Option<(usize, usize)>) -> Result<Decoded> {
+fn decode(
+    path: &Path,
+    what: &str,
+    expect: Option<(usize, usize)>,
+    admit: Admit<'_>,
+) -> Result<Decoded> {
     let ext = path
         .extension()
         .and_then(|e| e.to_str())
         .map(str::to_ascii_lowercase);
     match ext.as_deref() {
-        Some("png") => decode_png(path, what, expect),
+        Some("png") => decode_png(path, what, expect, admit),
         Some("exr") => {
             super::bounded::check_regular(path)?;
             let info = exr_io::read_info(path)?;
@@ -178,6 +200,7 @@ fn decode(path: &Path, what: &str, expect: Option<(usize, usize)>) -> Result<Dec
                 info.parts[0].width,
                 info.parts[0].height,
                 expect,
+                admit,
             )?;
             let has = |n: &str| info.parts[0].channel_index(n).is_some();
             let names: &[&str] = if has("R") && has("G") && has("B") {
@@ -289,7 +312,7 @@ impl DirectionalCapture {
         }
         let mask_path = dir.join("mask.png");
         let mask_img = if mask_path.exists() {
-            Some(decode(&mask_path, "mask", None)?)
+            Some(decode(&mask_path, "mask", None, &any_size)?)
         } else {
             None
         };
@@ -297,6 +320,7 @@ impl DirectionalCapture {
             &dir.join(first),
             "image",
             mask_img.as_ref().map(|m| (m.width, m.height)),
+            &any_size,
         )?;
         let mask = mask_of(mask_img.as_ref(), &mask_path, img.width, img.height)?;
         Ok((img.width, img.height, mask))
@@ -304,6 +328,7 @@ impl DirectionalCapture {
 
     /// Reads a capture folder. `progress(fraction)` returns false to cancel.
     pub fn read(dir: &Path, progress: &mut dyn FnMut(f32) -> bool) -> Result<Self> {
+        crate::io::ui_thread::disk("read capture", dir);
         let image_names = read_lines(&dir.join("filenames.txt"))?;
         let dirs_path = dir.join("light_directions.txt");
         let light_dirs: Vec<Vec3> = read_triples(&dirs_path)?
@@ -370,7 +395,7 @@ impl DirectionalCapture {
         let mut clipped = 0usize;
         let mask_path = dir.join("mask.png");
         let mask_img = if mask_path.exists() {
-            Some(decode(&mask_path, "mask", None)?)
+            Some(decode(&mask_path, "mask", None, &any_size)?)
         } else {
             None
         };
@@ -392,19 +417,17 @@ impl DirectionalCapture {
                 .as_ref()
                 .map(|_| (width, height))
                 .or_else(|| mask_img.as_ref().map(|m| (m.width, m.height)));
-            let img = decode(&path, "image", expect)?;
-            if stack.is_none() {
-                // Every image has the first one's size: the whole stack.
-                let bytes = (img.width as u64 * img.height as u64).saturating_mul(6 * n as u64);
-                super::bounded::check_memory(
-                    dir,
-                    &format!(
-                        "{n} images of {} x {} (RGB, half float)",
-                        img.width, img.height
-                    ),
-                    bytes,
-                )?;
-            }
+            // The first image's header tells the whole stack's size: checked
+            // before that image is decoded.
+            let first = stack.is_none();
+            let admit = |w: usize, h: usize| {
+                if first {
+                    check_stack(dir, &image_names, w, h)
+                } else {
+                    Ok(())
+                }
+            };
+            let img = decode(&path, "image", expect, &admit)?;
             let s = stack.get_or_insert_with(|| {
                 width = img.width;
                 height = img.height;
@@ -453,6 +476,26 @@ impl DirectionalCapture {
             warnings,
         })
     }
+}
+
+/// Refuses a stack of the capture's images at `w` x `h` (RGB, half float)
+/// that would be a decompression bomb or not fit in memory.
+fn check_stack(dir: &Path, names: &[String], w: usize, h: usize) -> Result<()> {
+    let n = names.len() as u64;
+    let bytes = (w as u64 * h as u64).saturating_mul(6 * n);
+    let what = format!("{n} images of {w} x {h}");
+    super::bounded::check_inflation(dir, &what, bytes, files_size(dir, names))?;
+    super::bounded::check_memory(dir, &format!("{what} (RGB, half float)"), bytes)
+}
+
+/// The bytes the capture's image files take on disk (a missing one counts 0:
+/// its decode names it).
+fn files_size(dir: &Path, names: &[String]) -> u64 {
+    names
+        .iter()
+        .filter_map(|n| std::fs::metadata(dir.join(n)).ok())
+        .map(|m| m.len())
+        .sum()
 }
 
 /// Stores image `k` (`img`, divided by its intensities) into the capture's
@@ -561,6 +604,46 @@ mod tests {
             e.contains("light_intensities.txt") && e.contains("expected one per image"),
             "{e}"
         );
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_capture_of_flat_images_is_refused_as_a_bomb_before_it_is_decoded() {
+        let dir = std::env::temp_dir().join(format!("svbrdf-dir-bomb-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        // 12 constant 2048^2 RGB 16-bit PNGs: 302 MB as half floats, a few
+        // hundred KB on disk.
+        write_png16(
+            &dir.join("0.png"),
+            2048,
+            2048,
+            &vec![30000u16; 2048 * 2048 * 3],
+        );
+        let n = 12;
+        let names = (0..n)
+            .map(|k| format!("{k}.png"))
+            .collect::<Vec<_>>()
+            .join("\n");
+        for k in 1..n {
+            std::fs::copy(dir.join("0.png"), dir.join(format!("{k}.png"))).unwrap();
+        }
+        std::fs::write(dir.join("filenames.txt"), names).unwrap();
+        std::fs::write(dir.join("light_directions.txt"), "0 0 1\n".repeat(n)).unwrap();
+        std::fs::write(dir.join("light_intensities.txt"), "1 1 1\n".repeat(n)).unwrap();
+        let mut reached = 0.0f32;
+        let e = DirectionalCapture::read(&dir, &mut |p| {
+            reached = p;
+            true
+        })
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("decompression bomb") && e.contains("12 images of 2048 x 2048"),
+            "{e}"
+        );
+        // Refused at the first image, before the stack was allocated.
+        assert!(reached == 0.0, "{reached}");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -12,6 +12,7 @@ pub use super::markers::GROUND_TRUTH;
 
 /// Reads a fit from a maps folder or an AxF file (by extension).
 pub fn read_any_fit(path: &Path) -> Result<SvbrdfMaps> {
+    crate::io::ui_thread::disk("read fit", path);
     if is_axf(path) {
         super::axf::read_axf(path)
     } else {
@@ -37,6 +38,7 @@ pub fn fit_path(material_dir: &Path, name: &str) -> PathBuf {
 /// measurements (the Bonn release's vendor fits), sorted.
 #[must_use]
 pub fn list_fits(material_dir: &Path) -> Vec<String> {
+    crate::io::ui_thread::disk("list fits of", material_dir);
     let axf = |p: &Path| p.is_file() && is_axf(p);
     let mut names: Vec<String> = std::fs::read_dir(material_dir.join("fits"))
         .into_iter()
@@ -63,6 +65,7 @@ pub fn list_fits(material_dir: &Path) -> Vec<String> {
 /// (a batch job) shows as a change although its name stays.
 #[must_use]
 pub fn fit_versions(material_dir: &Path) -> Vec<(String, u64)> {
+    crate::io::ui_thread::disk("list fit versions of", material_dir);
     list_fits(material_dir)
         .into_iter()
         .map(|name| {

@@ -261,6 +261,7 @@ pub use super::physical::{SIZE_MM_RANGE, check_sizes_mm};
 
 /// Reads `fit.json` alone.
 pub fn read_fit_json(dir: &Path) -> Result<FitJson> {
+    crate::io::ui_thread::disk("read fit.json of", dir);
     let path = dir.join("fit.json");
     // fit.json is a few hundred bytes; a huge one is not ours (and is not read
     // whole into memory).
@@ -329,6 +330,7 @@ pub const MAX_EDGE: usize = 65_536;
 
 /// Reads a fit: checks every map's size, finiteness and range.
 pub fn read_fit(dir: &Path) -> Result<(SvbrdfMaps, FitJson)> {
+    crate::io::ui_thread::disk("read fit", dir);
     let json = read_fit_json(dir)?;
     let (w, h) = (json.width, json.height);
     let mut maps = SvbrdfMaps {

@@ -44,4 +44,4 @@ pub fn is_axf(path: &std::path::Path) -> bool {
 
 /// The fit name of a material's ground truth (`fits/ground-truth`, what the
 /// simulator writes): the user's data, never replaced by any command.
-pub const GROUND_TRUTH: &str = "ground-truth";
+pub const GROUND_TRUTH: &str = crate::model::FitRole::GroundTruth.name();

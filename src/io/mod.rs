@@ -22,5 +22,6 @@ pub mod physical;
 pub mod shard;
 pub mod stamp;
 pub mod ubofab;
+pub mod ui_thread;
 
 pub use error::FormatError;

@@ -39,6 +39,7 @@ impl FileStamp {
 /// measurement files (those of its layout that exist), or every file directly
 /// in a capture folder; sorted by name.
 pub fn material_inputs(dir: &Path) -> Result<Vec<FileStamp>> {
+    crate::io::ui_thread::disk("stamp inputs of", dir);
     let paths: Vec<std::path::PathBuf> = match super::ubofab::MaterialFiles::find(dir) {
         Ok(f) => [
             f.info,

@@ -124,6 +124,7 @@ pub fn is_hidden(name: &std::ffi::OsStr) -> bool {
 /// True if `dir` looks like a material folder.
 #[must_use]
 pub fn is_material_dir(dir: &Path) -> bool {
+    crate::io::ui_thread::disk("look at", dir);
     MaterialFiles::find(dir).is_ok()
 }
 
@@ -356,6 +357,8 @@ fn load_stack(
         .saturating_mul(part.height as u64)
         .saturating_mul(images as u64 * 2);
     super::bounded::check_memory(path, &format!("{images} half-float images"), bytes)?;
+    let on_disk = std::fs::metadata(path).map_or(0, |m| m.len());
+    super::bounded::check_inflation(path, &format!("{images} half-float images"), bytes, on_disk)?;
     let mut stack = ObservationStack::new(part.width, part.height, images);
     let total_lines = (part.channels.len() * part.height).max(1);
     let mut lines = 0usize;
@@ -384,6 +387,7 @@ fn load_stack(
 impl Material {
     /// Loads a material folder.
     pub fn load(dir: &Path, options: LoadOptions, progress: Progress<'_>) -> Result<Self> {
+        crate::io::ui_thread::disk("load material", dir);
         let files = MaterialFiles::find(dir)?;
         let info = MaterialInfo::read(&files.info)?;
         let calibration = Calibration::read(&files.calibration)?;
@@ -552,6 +556,7 @@ impl Material {
 
 /// The material folders of a test set, sorted by name.
 pub fn list_materials(set_dir: &Path) -> Result<Vec<PathBuf>> {
+    crate::io::ui_thread::disk("list materials of", set_dir);
     let entries = std::fs::read_dir(set_dir)
         .map_err(|e| FormatError::io(set_dir, "cannot list folder", e))?;
     let mut dirs: Vec<PathBuf> = entries

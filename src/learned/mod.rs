@@ -24,7 +24,7 @@ pub use net::Variant;
 
 /// The fit folder of the network's own maps (no refinement), which the
 /// inspector's "Fit network only" writes beside `fits/learned`.
-pub const NETWORK_FIT: &str = "learned-network";
+pub const NETWORK_FIT: &str = crate::model::FitRole::LearnedNetwork.name();
 
 /// The `producer` record of a learned fit's `fit.json`: the model, its training
 /// record, the coverage (and its warning) and the time split.
@@ -35,7 +35,7 @@ pub fn producer(
     seconds: f64,
 ) -> crate::io::maps_folder::Producer {
     crate::io::maps_folder::Producer {
-        method: "learned".into(),
+        method: crate::model::FitRole::Learned.name().into(),
         settings: serde_json::json!({
             "fitter": "svbrdf-inspector learned (set encoder + CNN, burn flex)",
             "model": model.source.display().to_string(),

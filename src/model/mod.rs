@@ -4,6 +4,7 @@
 //! files, egui or wgpu.
 
 pub mod bar;
+pub mod fit_role;
 pub mod frame;
 pub mod lighting;
 pub mod maps;
@@ -14,6 +15,7 @@ pub mod visibility;
 pub mod ward;
 
 pub use bar::BarLight;
+pub use fit_role::{FitRole, fit_label};
 pub use frame::LocalFrame;
 pub use lighting::{FreeLight, Lighting, Observation};
 pub use maps::SvbrdfMaps;

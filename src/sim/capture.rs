@@ -16,6 +16,7 @@
 use super::rng::Rng;
 use super::truth::TruthBrdf;
 use crate::io::error::{FormatError, Result};
+use crate::model::FitRole;
 use crate::model::{LocalFrame, SvbrdfMaps, Vec3, WardParams};
 use std::fmt::Write as _;
 use std::path::Path;
@@ -500,7 +501,7 @@ fn write_truth(dir: &Path, spec: &CaptureSpec, maps: &SvbrdfMaps, heights: &[f32
     )?;
     if spec.brdf.as_ward().is_some() {
         let producer = crate::io::maps_folder::Producer {
-            method: "ground-truth".into(),
+            method: FitRole::GroundTruth.name().into(),
             settings: serde_json::json!({
                 "simulator": "svbrdf-inspector directional capture",
                 "shape": format!("{:?}", spec.shape),

@@ -14,6 +14,7 @@ use crate::io::image_name::{ImageName, Light};
 use crate::io::maps_folder::{Producer, write_fit};
 use crate::io::material_info::MaterialInfo;
 use crate::io::ubofab::MaterialFiles;
+use crate::model::FitRole;
 use crate::model::measurement::{LUMINANCE_WEIGHTS, MIN_Z_DOT_L, Surface};
 use crate::model::visibility::HeightField;
 use crate::model::{BarLight, SvbrdfMaps, Vec3};
@@ -463,12 +464,12 @@ pub fn scan_material(
         })?;
     }
     let producer = Producer {
-        method: "ground-truth".into(),
+        method: FitRole::GroundTruth.name().into(),
         settings: serde_json::json!({"simulator": "svbrdf-inspector virtual scanner", "family": family.name(), "seed": seed, "noise": settings.noise}),
         seconds: 0.0,
     };
     if settings.truth == ScanTruth::Ward {
-        write_fit(&files.fit_dir("ground-truth"), maps, &producer)?;
+        write_fit(&files.fit_dir(FitRole::GroundTruth.name()), maps, &producer)?;
     } else {
         // Only the normal, the diffuse albedo and the height are true of a
         // material that is not the Ward model.

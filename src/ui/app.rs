@@ -14,7 +14,7 @@ mod set_view;
 mod shortcuts;
 mod view;
 
-pub use entries::{MaterialEntry, list_entries};
+pub use entries::{Listing, MaterialEntry, list_entries};
 pub use fit_jobs::FitJobs;
 pub use material_view::MaterialView;
 
@@ -28,6 +28,7 @@ use crate::demo;
 use crate::io::fits::list_fits;
 use crate::io::material_info::MaterialInfo;
 use crate::io::ubofab::{LoadOptions, Material, MaterialFiles, is_material_dir, list_materials};
+use crate::model::FitRole;
 use crate::model::SvbrdfMaps;
 use crate::rerender;
 use std::path::{Path, PathBuf};
@@ -169,7 +170,7 @@ pub struct InspectorApp {
     demo_listing: Option<demo_jobs::DemoListing>,
     load_job: Option<Job<Loaded>>,
     /// Listing the folders just opened (the paths, and the job).
-    list_job: Option<(Vec<PathBuf>, Job<Vec<MaterialEntry>>)>,
+    list_job: Option<(Vec<PathBuf>, Job<entries::Listing>)>,
     numbers_job: Option<Job<MaterialNumbers>>,
     maps_job: Option<Job<MapImages>>,
     maps_key: Option<(u64, (usize, usize))>,
@@ -398,16 +399,7 @@ impl InspectorApp {
     /// True while any job runs.
     #[must_use]
     pub fn busy(&self) -> bool {
-        self.demo_job.is_some()
-            || self.demo_listing.is_some()
-            || self.list_job.is_some()
-            || self.load_job.is_some()
-            || self.numbers_job.is_some()
-            || self.fit_jobs.demo_fits_job.is_some()
-            || self.set_job().is_some()
-            || self.maps_job.is_some()
-            || self.fit_jobs.fit_job.is_some()
-            || self.fit_jobs.learned_job.is_some()
+        !self.running_jobs().is_empty()
     }
 
     /// The titles of the panels drawn in the last frame.
@@ -474,7 +466,7 @@ impl InspectorApp {
         let has_reference = loaded
             .fits
             .iter()
-            .any(|(n, r)| n == "reference" && r.is_ok());
+            .any(|(n, r)| n == FitRole::Reference.name() && r.is_ok());
         let mut start_fit = false;
         ui.horizontal(|ui| {
             let label = if has_reference { "Refit reference" } else { "Fit reference" };
@@ -485,7 +477,10 @@ impl InspectorApp {
                 ui.colored_label(ui.visuals().warn_fg_color, n);
             }
         });
-        let has_learned = loaded.fits.iter().any(|(n, r)| n == "learned" && r.is_ok());
+        let has_learned = loaded
+            .fits
+            .iter()
+            .any(|(n, r)| n == FitRole::Learned.name() && r.is_ok());
         let has_network = loaded
             .fits
             .iter()
@@ -538,6 +533,9 @@ impl InspectorApp {
 
 impl eframe::App for InspectorApp {
     fn ui(&mut self, ui: &mut egui::Ui, frame: &mut eframe::Frame) {
+        // Every file-system call of ours inside the frame is counted (none
+        // may happen: the window never waits on the disk).
+        let _frame = crate::io::ui_thread::frame();
         let ctx = ui.ctx().clone();
         self.log_frame(&ctx, frame);
         self.poll_jobs(&ctx);

@@ -6,6 +6,59 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{Receiver, SyncSender, TrySendError, sync_channel};
 
+/// Why a job gave no result: the user cancelled it (never shown as an
+/// error), or it failed with the text shown to the user.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum JobError {
+    /// The user cancelled the job (or replaced its request).
+    Cancelled,
+    /// The job failed; the error as shown to the user.
+    Failed(String),
+}
+
+impl JobError {
+    /// The text shown for the error (`None` for a cancelled job).
+    #[must_use]
+    pub fn shown(&self) -> Option<&str> {
+        match self {
+            Self::Cancelled => None,
+            Self::Failed(e) => Some(e),
+        }
+    }
+}
+
+impl std::fmt::Display for JobError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Cancelled => f.write_str("cancelled"),
+            Self::Failed(e) => f.write_str(e),
+        }
+    }
+}
+
+impl From<String> for JobError {
+    fn from(e: String) -> Self {
+        Self::Failed(e)
+    }
+}
+
+impl From<&str> for JobError {
+    fn from(e: &str) -> Self {
+        Self::Failed(e.to_string())
+    }
+}
+
+impl From<crate::io::error::FormatError> for JobError {
+    /// A file error as the window shows it; the loader's cancellation is a
+    /// cancelled job.
+    fn from(e: crate::io::error::FormatError) -> Self {
+        match e {
+            crate::io::error::FormatError::Cancelled { .. } => Self::Cancelled,
+            other => Self::Failed(other.to_string()),
+        }
+    }
+}
+
 /// A message from a worker.
 #[derive(Debug)]
 pub enum JobEvent<T> {
@@ -13,8 +66,8 @@ pub enum JobEvent<T> {
     Progress(f32, String),
     /// The result.
     Done(T),
-    /// The error, as shown to the user.
-    Failed(String),
+    /// Why there is no result.
+    Failed(JobError),
 }
 
 /// The UI side of a running job.
@@ -122,7 +175,7 @@ impl<T: Send + 'static> Job<T> {
         thread_name: &str,
         label: impl Into<String>,
         generation: u64,
-        work: impl FnOnce(&JobHandle<T>) -> Result<T, String> + Send + 'static,
+        work: impl FnOnce(&JobHandle<T>) -> Result<T, JobError> + Send + 'static,
     ) -> Self {
         let (tx, rx) = sync_channel(16);
         let cancel = Arc::new(AtomicBool::new(false));
@@ -147,9 +200,9 @@ impl<T: Send + 'static> Job<T> {
         let rx = match spawned {
             Ok(_) => rx,
             Err(e) => {
-                let _ = tx2.send(JobEvent::Failed(format!(
+                let _ = tx2.send(JobEvent::Failed(JobError::Failed(format!(
                     "cannot start a worker thread: {e}"
-                )));
+                ))));
                 rx2
             }
         };
@@ -177,7 +230,7 @@ impl<T: Send + 'static> Job<T> {
     }
 
     /// Drains the channel: the final result if it arrived.
-    pub fn poll(&mut self) -> Option<Result<T, String>> {
+    pub fn poll(&mut self) -> Option<Result<T, JobError>> {
         while let Ok(ev) = self.rx.try_recv() {
             match ev {
                 JobEvent::Progress(p, s) => {
@@ -189,6 +242,39 @@ impl<T: Send + 'static> Job<T> {
             }
         }
         None
+    }
+}
+
+/// What the window's job registry sees of a running job, whatever its
+/// result type: the status bar's row, `busy()` and cancellation.
+pub trait RunningJob {
+    /// What the job does.
+    fn label(&self) -> &str;
+    /// The latest progress in [0, 1].
+    fn fraction(&self) -> f32;
+    /// The latest status text.
+    fn status_text(&self) -> &str;
+    /// The time left ("" until it can be told).
+    fn time_left(&self) -> String;
+    /// Asks the worker to stop.
+    fn stop(&self);
+}
+
+impl<T: Send + 'static> RunningJob for Job<T> {
+    fn label(&self) -> &str {
+        &self.label
+    }
+    fn fraction(&self) -> f32 {
+        self.progress
+    }
+    fn status_text(&self) -> &str {
+        &self.status
+    }
+    fn time_left(&self) -> String {
+        self.eta()
+    }
+    fn stop(&self) {
+        self.cancel();
     }
 }
 

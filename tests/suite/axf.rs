@@ -429,3 +429,29 @@ with h5py.File(sys.argv[1], "a") as f:
     let e = read_axf(&file).unwrap_err().to_string();
     assert!(e.contains("zero.axf") && e.contains("width_mm"), "{e}");
 }
+
+#[test]
+fn a_bomb_of_constant_maps_is_refused_before_a_value_is_decoded() {
+    if !have_h5py("the AxF decompression-bomb check") {
+        return;
+    }
+    let t = TempDir::new("axf-bomb");
+    let file = t.path().join("bomb.axf");
+    let o = std::process::Command::new("python3")
+        .arg(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/tests/fixtures/axf/make_bomb.py"
+        ))
+        .arg(&file)
+        .arg("2500")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let e = read_axf(&file).unwrap_err().to_string();
+    assert!(
+        e.contains("decompression bomb")
+            && e.contains("2500 x 2500 maps")
+            && e.contains("bomb.axf"),
+        "{e}"
+    );
+}

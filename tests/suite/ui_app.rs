@@ -1156,3 +1156,46 @@ fn the_first_demo_material_opens_before_the_set_is_complete() {
         "the shown material stayed selected"
     );
 }
+
+#[test]
+fn the_ui_thread_makes_no_file_system_call_in_a_frame() {
+    // Issue 32: open a set, load a material, step through it, the Errors and
+    // Maps tabs, the test-set view, a reference refit and its landing: every
+    // file the window reads or writes is read or written by a worker.
+    use svbrdf_inspector::io::ui_thread::calls_in_frames;
+    let t = TempDir::new("ui-no-disk");
+    let dirs = simulate(t.path(), 2, 16, 8, 0.01, false);
+    for d in &dirs {
+        common::copy_tree(&d.join("fits/ground-truth"), &d.join("fits/reference"));
+        let json = d.join("fits/reference/fit.json");
+        let mut v: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+        v["producer"]["method"] = "reference".into();
+        std::fs::write(&json, serde_json::to_vec_pretty(&v).unwrap()).unwrap();
+    }
+    let before = calls_in_frames().0;
+    let mut h = harness(vec![t.path().to_path_buf()]);
+    wait_until(&mut h, "the panels", |a| a.loaded.is_some() && !a.busy());
+    for _ in 0..3 {
+        h.get_by_label("Next >").click();
+        h.run_steps(1);
+    }
+    h.get_by_label("Errors").click();
+    wait_until(&mut h, "the numbers", |a| a.numbers.is_some() && !a.busy());
+    h.get_by_label("Maps").click();
+    wait_until(&mut h, "the maps", |a| a.maps_shown() > 0 && !a.busy());
+    h.get_by_label("Compare").click();
+    h.get_by_label("Refit reference").click();
+    h.run_steps(2);
+    wait_until(&mut h, "the refit", |a| !a.fitting() && !a.busy());
+    h.get_by_label("Test set").click();
+    wait_until(&mut h, "the set's numbers", |a| {
+        a.set_complete() && !a.busy()
+    });
+    let (after, first) = calls_in_frames();
+    assert_eq!(
+        after - before,
+        0,
+        "file-system calls on the UI thread inside frames; the first: {first:?}"
+    );
+}

@@ -272,6 +272,7 @@ fn open(path: &Path) -> Result<(BufReader<std::fs::File>, u64)> {
 
 /// Reads the headers of a file (all parts) without decoding pixels.
 pub fn read_info(path: &Path) -> Result<ExrInfo> {
+    crate::io::ui_thread::disk("read EXR header", path);
     precheck(path)?;
     let (reader, file_len) = open(path)?;
     let meta = catch_unwind(AssertUnwindSafe(|| {

@@ -126,6 +126,7 @@ pub struct Prepared {
 
 /// Checks the rules for `path`, locks it and recovers leftovers.
 pub fn prepare(path: &Path, kind: OutputKind, opts: &OutputOptions) -> Result<Prepared> {
+    crate::io::ui_thread::disk("prepare output", path);
     let (target, _) = check(path, kind, opts)?;
     if let Some(parent) = target.parent().filter(|p| !p.as_os_str().is_empty()) {
         fs::create_dir_all(parent)

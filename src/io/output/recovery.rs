@@ -85,6 +85,7 @@ pub(super) fn recover_locked(path: &Path) -> Result<Vec<String>> {
 /// Takes the lock of `path` and recovers what killed runs left there, without
 /// writing anything; for the window and for tests.
 pub fn recover(path: &Path) -> Result<Vec<String>> {
+    crate::io::ui_thread::disk("recover", path);
     if !path.parent().is_some_and(Path::is_dir) {
         return Ok(Vec::new());
     }
@@ -100,6 +101,7 @@ pub fn recover(path: &Path) -> Result<Vec<String>> {
 /// done, in words.
 #[must_use]
 pub fn recover_fits(material_dir: &Path) -> Vec<String> {
+    crate::io::ui_thread::disk("recover fits of", material_dir);
     let fits = material_dir.join("fits");
     let mut names: Vec<String> = Vec::new();
     for e in fs::read_dir(&fits).into_iter().flatten().flatten() {

@@ -18,6 +18,7 @@ use crate::io::atomic::write_bytes_atomically;
 use crate::io::error::{FormatError, Result};
 use crate::io::maps_folder::read_fit;
 use crate::io::ubofab::{LoadOptions, Material, list_materials};
+use crate::model::FitRole;
 use crate::model::SvbrdfMaps;
 use crate::sim::rng::{Rng, mix};
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
@@ -131,7 +132,7 @@ impl Default for TrainSettings {
             learning_rate: 2e-3,
             render_weight: 0.3,
             checkpoint_every: 25,
-            labels: "ground-truth".into(),
+            labels: FitRole::GroundTruth.name().into(),
             fresh_every: 0,
             init_model: None,
             fresh_truths: false,

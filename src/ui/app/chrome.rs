@@ -3,8 +3,42 @@
 
 #[allow(clippy::wildcard_imports)]
 use super::*;
+use crate::ui::jobs::RunningJob;
 
 impl InspectorApp {
+    /// Every background job now running, each with its status-bar id: the
+    /// one registry that `busy()`, the status bar and its Cancel buttons go
+    /// through (a new job is one line here).
+    #[must_use]
+    pub fn running_jobs(&self) -> Vec<(&'static str, &dyn crate::ui::jobs::RunningJob)> {
+        use crate::ui::jobs::RunningJob;
+        fn one<'a, T: Send + 'static>(
+            id: &'static str,
+            j: Option<&'a Job<T>>,
+        ) -> Option<(&'static str, &'a dyn RunningJob)> {
+            j.map(|j| (id, j as &dyn RunningJob))
+        }
+        [
+            one("demo", self.demo_job.as_ref()),
+            one("demo listing", self.demo_listing.as_ref().map(|l| &l.job)),
+            one("list", self.list_job.as_ref().map(|(_, j)| j)),
+            one("load", self.load_job.as_ref()),
+            one("fit", self.fit_jobs.fit_job.as_ref().map(|(_, _, j)| j)),
+            one(
+                "learned",
+                self.fit_jobs.learned_job.as_ref().map(|(_, j)| j),
+            ),
+            one("demo fits", self.fit_jobs.demo_fits_job.as_ref()),
+            one("set", self.set_job()),
+            one("export", self.set_export_job()),
+            one("numbers", self.numbers_job.as_ref()),
+            one("maps", self.maps_job.as_ref()),
+        ]
+        .into_iter()
+        .flatten()
+        .collect()
+    }
+
     pub(super) fn list_ui(&mut self, ui: &mut egui::Ui) {
         ui.heading("Materials");
         if let Some(e) = &self.list_error {
@@ -63,14 +97,15 @@ impl InspectorApp {
     pub(super) fn status_ui(&mut self, ui: &mut egui::Ui) {
         /// One job in the status bar: label, progress with status and ETA,
         /// cancel. Returns true when cancel was clicked.
-        fn row<T: Send + 'static>(ui: &mut egui::Ui, j: &Job<T>, id: &str) -> bool {
-            ui.label(&j.label);
-            let eta = j.eta();
-            let text = match (j.status.is_empty(), eta.is_empty()) {
-                (true, true) => format!("{:.0} %", 100.0 * j.progress),
-                (true, false) => format!("{:.0} %, {eta}", 100.0 * j.progress),
-                (false, true) => j.status.clone(),
-                (false, false) => format!("{}, {eta}", j.status),
+        fn row(ui: &mut egui::Ui, j: &dyn RunningJob, id: &str) -> bool {
+            ui.label(j.label());
+            let eta = j.time_left();
+            let (status, progress) = (j.status_text(), j.fraction());
+            let text = match (status.is_empty(), eta.is_empty()) {
+                (true, true) => format!("{:.0} %", 100.0 * progress),
+                (true, false) => format!("{:.0} %, {eta}", 100.0 * progress),
+                (false, true) => status.to_string(),
+                (false, false) => format!("{status}, {eta}"),
             };
             // The text stays inside its bar: cut to what fits, whole on hover.
             let width = 240.0;
@@ -82,7 +117,7 @@ impl InspectorApp {
                 text.clone()
             };
             ui.add(
-                egui::ProgressBar::new(j.progress)
+                egui::ProgressBar::new(progress)
                     .desired_width(width)
                     .text(shown),
             )
@@ -91,52 +126,13 @@ impl InspectorApp {
             ui.push_id(id, |ui| ui.button(label).clicked()).inner
         }
         ui.horizontal(|ui| {
-            if let Some(j) = &self.demo_job
-                && row(ui, j, "demo")
-            {
-                j.cancel();
+            let jobs = self.running_jobs();
+            for (id, j) in &jobs {
+                if row(ui, *j, id) {
+                    j.stop();
+                }
             }
-            if let Some((_, j)) = &self.list_job
-                && row(ui, j, "list")
-            {
-                j.cancel();
-            }
-            if let Some(j) = &self.load_job
-                && row(ui, j, "load")
-            {
-                j.cancel();
-            }
-            if let Some((_, _, j)) = &self.fit_jobs.fit_job
-                && row(ui, j, "fit")
-            {
-                j.cancel();
-            }
-            if let Some((_, j)) = &self.fit_jobs.learned_job
-                && row(ui, j, "learned")
-            {
-                j.cancel();
-            }
-            if let Some(j) = &self.fit_jobs.demo_fits_job
-                && row(ui, j, "demo fits")
-            {
-                j.cancel();
-            }
-            if let Some(j) = self.set_job()
-                && row(ui, j, "set")
-            {
-                j.cancel();
-            }
-            if let Some(j) = &self.numbers_job
-                && row(ui, j, "numbers")
-            {
-                j.cancel();
-            }
-            if let Some(j) = &self.maps_job
-                && row(ui, j, "maps")
-            {
-                j.cancel();
-            }
-            if !self.busy() {
+            if jobs.is_empty() {
                 ui.label("Ready");
             }
         });

@@ -2,13 +2,15 @@
 //! materials listed as they land) and the reference fits of its materials, one
 //! after another, with the demo's hold-out rule.
 
-use super::fit_jobs::{job_error, prepare_own_fit};
+use super::fit_jobs::prepare_own_fit;
 #[allow(clippy::wildcard_imports)]
 use super::*;
+use crate::model::FitRole;
+use crate::ui::jobs::JobError;
 
 /// A listing of the demo materials that landed, on its worker.
 pub(super) struct DemoListing {
-    job: Job<Vec<MaterialEntry>>,
+    pub(super) job: Job<Vec<MaterialEntry>>,
     /// Another listing was asked for meanwhile (more may have landed).
     again: bool,
     /// The demo set is complete: fit the references once it is listed.
@@ -38,7 +40,7 @@ impl InspectorApp {
                     pool.install(|| {
                         demo::ensure_demo(&dir, &spec, &mut |f, what| h.progress(f, what))
                     })
-                    .map_err(|e| e.to_string())
+                    .map_err(|e| JobError::Failed(e.to_string()))
                 },
             ));
         }
@@ -146,7 +148,7 @@ impl InspectorApp {
         let todo: Vec<(String, PathBuf)> = self
             .materials
             .iter()
-            .filter(|m| !m.fits.iter().any(|f| f == "reference"))
+            .filter(|m| !m.fits.iter().any(|f| f == FitRole::Reference.name()))
             .map(|m| (m.id.clone(), m.dir.clone()))
             .collect();
         if todo.is_empty() {
@@ -174,7 +176,7 @@ impl InspectorApp {
                     )
                     .map_err(|e| e.to_string())?;
                     let src = ScannerSource::new(&m);
-                    let out = prepare_own_fit(&m.files.fit_dir("reference"))?;
+                    let out = prepare_own_fit(&m.files.fit_dir(FitRole::Reference.name()))?;
                     pool.install(|| {
                         crate::fit::run::fit_and_write(
                             dir,
@@ -192,7 +194,7 @@ impl InspectorApp {
                             &|_| {},
                         )
                     })
-                    .map_err(job_error)?;
+                    .map_err(JobError::from)?;
                 }
                 Ok(())
             },

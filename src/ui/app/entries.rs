@@ -41,6 +41,38 @@ pub(super) fn entry(dir: &Path) -> MaterialEntry {
     }
 }
 
+/// What listing the folders just opened found, all read on the lister's
+/// worker: the materials, the set's triage file (where one set folder was
+/// opened) and whether the demo set is complete.
+pub struct Listing {
+    /// The materials, in order.
+    pub entries: Vec<MaterialEntry>,
+    /// The set folder opened and its triage file as read (or why not).
+    pub set_triage: Option<(PathBuf, Result<crate::triage::Triage, String>)>,
+    /// The demo set was opened and every material of it is there.
+    pub demo_ready: bool,
+}
+
+impl Listing {
+    /// Lists `paths` (see [`list_entries`]) and reads what the window needs
+    /// of the set besides; `demo_dir` is where the demo set lives.
+    pub fn read(paths: &[PathBuf], demo_dir: &Path) -> Result<Self, String> {
+        let entries = list_entries(paths)?;
+        let set_triage =
+            (paths.len() == 1 && !crate::io::ubofab::is_material_dir(&paths[0])).then(|| {
+                let dir = paths[0].clone();
+                let triage = crate::triage::Triage::load(&dir).map_err(|e| e.to_string());
+                (dir, triage)
+            });
+        let demo_ready = paths.len() == 1 && paths[0] == demo_dir && demo::demo_ready(demo_dir);
+        Ok(Self {
+            entries,
+            set_triage,
+            demo_ready,
+        })
+    }
+}
+
 impl InspectorApp {
     /// Opens folders: lists their materials on a worker (reading each one's
     /// description, recovering and listing its fits), then selects the first.
@@ -54,12 +86,13 @@ impl InspectorApp {
             j.cancel();
         }
         let p = paths.clone();
+        let demo_dir = self.demo_dir.clone();
         let job = Job::spawn(
             ctx,
             "material-lister",
             format!("Listing {}", self.path_text),
             self.generation_of_list,
-            move |_| list_entries(&p),
+            move |_| Listing::read(&p, &demo_dir).map_err(crate::ui::jobs::JobError::Failed),
         );
         self.list_job = Some((paths, job));
     }
@@ -75,20 +108,21 @@ impl InspectorApp {
         let Some((paths, _)) = self.list_job.take() else {
             return;
         };
-        if matches!(&result, Err(e) if e == "cancelled") {
-            return;
+        match result {
+            Err(crate::ui::jobs::JobError::Cancelled) => {}
+            Err(crate::ui::jobs::JobError::Failed(e)) => self.finish_open(ctx, paths, Err(e)),
+            Ok(list) => self.finish_open(ctx, paths, Ok(list)),
         }
-        self.finish_open(ctx, paths, result);
     }
 
     fn finish_open(
         &mut self,
         ctx: &egui::Context,
         paths: Vec<PathBuf>,
-        result: Result<Vec<MaterialEntry>, String>,
+        result: Result<Listing, String>,
     ) {
         match result {
-            Ok(list) => {
+            Ok(listing) => {
                 if let Some(file) = &self.recent_file
                     && paths.iter().all(|p| p != &self.demo_dir)
                 {
@@ -96,19 +130,18 @@ impl InspectorApp {
                     self.recent.save_in_background(file.clone());
                 }
                 self.fit_jobs.fit_failures.clear();
-                self.materials = list;
+                self.materials = listing.entries;
                 self.list_error = None;
                 self.generation_of_list += 1;
-                let demo = paths.len() == 1 && paths[0] == self.demo_dir;
                 self.sources = paths;
                 self.selected = None;
-                self.reset_set_view();
+                self.reset_set_view(listing.set_triage);
                 if !self.materials.is_empty() {
                     self.select(ctx, 0);
                 }
                 // The demo's reference fits start once the set is complete
                 // (a first run shows each material as it lands).
-                if demo && demo::demo_ready(&self.demo_dir) {
+                if listing.demo_ready {
                     self.start_demo_fits(ctx);
                 }
             }

@@ -4,6 +4,7 @@
 
 #[allow(clippy::wildcard_imports)]
 use super::*;
+use crate::ui::jobs::JobError;
 
 /// The window's fits: the demo set's reference fits, and the shown
 /// material's reference and learned fits with their progress and errors.
@@ -123,7 +124,7 @@ impl InspectorApp {
         self.fit_jobs.fit_error = None;
         self.fit_jobs.fit_notice = None;
         let material = loaded.material.clone();
-        let out = material.files.fit_dir("reference");
+        let out = material.files.fit_dir(FitRole::Reference.name());
         let id = self.materials[index].id.clone();
         // One slot per tile: the channel is bounded and a worker never blocks.
         let tiles = material.width.div_ceil(crate::fit::reference::FIT_TILE)
@@ -177,7 +178,7 @@ impl InspectorApp {
                         },
                     )
                 })
-                .map_err(job_error)?;
+                .map_err(JobError::from)?;
                 Ok(crate::io::fits::fit_versions(&material.files.dir))
             },
         );
@@ -201,7 +202,7 @@ impl InspectorApp {
         let out = material.files.fit_dir(if network_only {
             crate::learned::NETWORK_FIT
         } else {
-            "learned"
+            FitRole::Learned.name()
         });
         let id = self.materials[index].id.clone();
         let what = if network_only {
@@ -225,7 +226,7 @@ impl InspectorApp {
                 let (material, held) = held_out_like(material, &out)?;
                 let mut model =
                     crate::learned::LearnedModel::shipped(crate::learned::Variant::Patch)
-                        .map_err(job_error)?;
+                        .map_err(JobError::from)?;
                 model.solve_albedos = !network_only;
                 let source = crate::learned::tokens::TokenSource::new(&material);
                 let pool = crate::ui::jobs::background_pool("learned-fit")?;
@@ -247,7 +248,7 @@ impl InspectorApp {
                         },
                     )
                 })
-                .map_err(job_error)?;
+                .map_err(JobError::from)?;
                 Ok(crate::io::fits::fit_versions(&material.files.dir))
             },
         );
@@ -322,7 +323,7 @@ impl InspectorApp {
         &mut self,
         ctx: &egui::Context,
         index: usize,
-        result: Result<FitVersions, String>,
+        result: Result<FitVersions, JobError>,
     ) -> Option<String> {
         match result {
             Ok(versions) => {
@@ -334,8 +335,8 @@ impl InspectorApp {
                 None
             }
             // A cancelled fit is no error.
-            Err(e) if e == "cancelled" => None,
-            Err(e) => Some(e),
+            Err(JobError::Cancelled) => None,
+            Err(JobError::Failed(e)) => Some(e),
         }
     }
 
@@ -344,11 +345,11 @@ impl InspectorApp {
     fn cancel_notice(
         &self,
         index: usize,
-        result: &Result<FitVersions, String>,
+        result: &Result<FitVersions, JobError>,
         fit: &str,
         what: &str,
     ) -> Option<String> {
-        if !matches!(result, Err(e) if e == "cancelled") {
+        if !matches!(result, Err(JobError::Cancelled)) {
             return None;
         }
         let had = self
@@ -373,9 +374,7 @@ impl InspectorApp {
             if j.status != self.fit_jobs.demo_fits_status || done.is_some() {
                 // A material finished (or the job ended): show its new fit.
                 self.fit_jobs.demo_fits_status = j.status.clone();
-                if let Some(Err(e)) = &done
-                    && e != "cancelled"
-                {
+                if let Some(Err(JobError::Failed(e))) = &done {
                     self.list_error = Some(format!("Reference fits of the demo set: {e}"));
                 }
                 if done.is_some() {
@@ -395,9 +394,14 @@ impl InspectorApp {
             if r.is_err() && self.fit_jobs.learned_partial.take().is_some() {
                 self.fits_version += 1;
             }
-            self.fit_jobs.learned_notice = self.cancel_notice(index, &r, "learned", "Learned fit");
+            self.fit_jobs.learned_notice =
+                self.cancel_notice(index, &r, FitRole::Learned.name(), "Learned fit");
             self.fit_jobs.learned_error = self.fit_finished(ctx, index, r);
-            self.note_failure(index, "learned", self.fit_jobs.learned_error.clone());
+            self.note_failure(
+                index,
+                FitRole::Learned.name(),
+                self.fit_jobs.learned_error.clone(),
+            );
         }
         if let Some((index, _, j)) = &mut self.fit_jobs.fit_job
             && let Some(r) = j.poll()
@@ -411,9 +415,14 @@ impl InspectorApp {
             if self.fit_jobs.partial.take().is_some() {
                 self.fits_version += 1;
             }
-            self.fit_jobs.fit_notice = self.cancel_notice(index, &r, "reference", "Reference fit");
+            self.fit_jobs.fit_notice =
+                self.cancel_notice(index, &r, FitRole::Reference.name(), "Reference fit");
             self.fit_jobs.fit_error = self.fit_finished(ctx, index, r);
-            self.note_failure(index, "reference", self.fit_jobs.fit_error.clone());
+            self.note_failure(
+                index,
+                FitRole::Reference.name(),
+                self.fit_jobs.fit_error.clone(),
+            );
         }
         self.poll_demo_job(ctx);
         if let Some(j) = &mut self.load_job
@@ -449,7 +458,8 @@ impl InspectorApp {
                             }
                         }
                     }
-                    Err(e) => self.load_error = Some(e),
+                    Err(JobError::Cancelled) => {}
+                    Err(JobError::Failed(e)) => self.load_error = Some(e),
                 }
             }
         }
@@ -511,14 +521,6 @@ fn held_out_like(
     let held = crate::fit::holdout::HeldOut::apply_to_material(&mut own, &rule)
         .map_err(|e| e.to_string())?;
     Ok((Arc::new(own), Some(held)))
-}
-
-/// A window job's error as it shows it ("cancelled" is not shown).
-pub(super) fn job_error(e: crate::io::error::FormatError) -> String {
-    match e {
-        crate::io::error::FormatError::Cancelled { .. } => "cancelled".to_string(),
-        other => other.to_string(),
-    }
 }
 
 /// Checks and locks a fit folder the window writes (ours may be replaced).

@@ -7,6 +7,7 @@ use super::InspectorApp;
 use crate::eval::{FitRoles, MaterialReport, evaluate_material, figure2_order};
 use crate::io::fits::{fit_path, read_any_fit};
 use crate::io::ubofab::{LoadOptions, Material};
+use crate::model::FitRole;
 use crate::ranking::Ranking;
 use crate::rerender;
 use crate::triage::{Flag, Triage};
@@ -84,7 +85,7 @@ impl SetState {
     #[must_use]
     pub fn learned_role(&self) -> &str {
         if self.learned_role.is_empty() {
-            "learned"
+            FitRole::Learned.name()
         } else {
             &self.learned_role
         }
@@ -149,6 +150,12 @@ impl InspectorApp {
         self.set.job.as_ref()
     }
 
+    /// The running export of the set's figures and tables, if any.
+    #[must_use]
+    pub fn set_export_job(&self) -> Option<&Job<Vec<PathBuf>>> {
+        self.set.export_job.as_ref()
+    }
+
     /// True once every material of the set is evaluated.
     #[must_use]
     pub fn set_complete(&self) -> bool {
@@ -157,8 +164,9 @@ impl InspectorApp {
             && self.set.results.iter().all(Option::is_some)
     }
 
-    /// Called when a new list of materials is open.
-    pub(super) fn reset_set_view(&mut self) {
+    /// Called when a new list of materials is open, with the set folder's
+    /// triage file as the lister read it (where one set folder was opened).
+    pub(super) fn reset_set_view(&mut self, set_triage: Option<(PathBuf, Result<Triage, String>)>) {
         if let Some(j) = self.set.job.take() {
             j.cancel();
         }
@@ -173,21 +181,21 @@ impl InspectorApp {
             cache_dir: keep.2,
             ..SetState::default()
         };
-        let set_dir = (self.sources.len() == 1
-            && !crate::io::ubofab::is_material_dir(&self.sources[0]))
-        .then(|| self.sources[0].clone());
-        if let Some(dir) = &set_dir {
-            match Triage::load(dir) {
-                Ok(t) => self.set.triage = t,
-                Err(e) => {
-                    // Never overwrite a triage file we cannot read.
-                    self.set.message = Some(format!("{e} (triage is read-only until fixed)"));
-                    self.set.triage_dir = None;
-                    return;
-                }
+        let Some((dir, triage)) = set_triage else {
+            self.set.triage_dir = None;
+            return;
+        };
+        match triage {
+            Ok(t) => {
+                self.set.triage = t;
+                self.set.triage_dir = Some(dir);
+            }
+            Err(e) => {
+                // Never overwrite a triage file we cannot read.
+                self.set.message = Some(format!("{e} (triage is read-only until fixed)"));
+                self.set.triage_dir = None;
             }
         }
-        self.set.triage_dir = set_dir;
     }
 
     /// Opens material `k` in the compare view, optionally zoomed to a region.
@@ -276,11 +284,12 @@ impl InspectorApp {
                     .iter()
                     .all(|m| m.fits.iter().any(|f| f == name))
             };
-            self.set.reference_role = if !all("reference") && all("ground-truth") {
-                "ground-truth".into()
-            } else {
-                "reference".into()
-            };
+            self.set.reference_role =
+                if !all(FitRole::Reference.name()) && all(FitRole::GroundTruth.name()) {
+                    FitRole::GroundTruth.name().into()
+                } else {
+                    FitRole::Reference.name().into()
+                };
         }
         let roles = (
             self.set.reference_role.clone(),
@@ -349,7 +358,7 @@ impl InspectorApp {
             egui::ComboBox::from_id_salt("reference role")
                 .selected_text(self.set.reference_role.clone())
                 .show_ui(ui, |ui| {
-                    for r in ["reference", "ground-truth"] {
+                    for r in [FitRole::Reference.name(), FitRole::GroundTruth.name()] {
                         ui.selectable_value(&mut self.set.reference_role, r.to_string(), r);
                     }
                 })
@@ -360,7 +369,7 @@ impl InspectorApp {
             egui::ComboBox::from_id_salt("learned role")
                 .selected_text(learned.clone())
                 .show_ui(ui, |ui| {
-                    for r in ["learned", crate::learned::NETWORK_FIT] {
+                    for r in [FitRole::Learned.name(), crate::learned::NETWORK_FIT] {
                         ui.selectable_value(&mut learned, r.to_string(), r);
                     }
                 })

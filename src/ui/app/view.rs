@@ -3,7 +3,7 @@
 
 use super::{InspectorApp, MaterialNumbers, PanelInfo, Source, Tab, Wipe};
 use crate::gpu::{self, PanelSpec, Show, Tone};
-use crate::model::SvbrdfMaps;
+use crate::model::{FitRole, SvbrdfMaps};
 use crate::model::{FreeLight, Lighting};
 use crate::rerender::{MeasuredImage, Stack};
 use crate::ui::compare::{self, ViewState};
@@ -22,28 +22,29 @@ mod numbers;
 /// fit lands.
 pub const LEARNED_REFINING: &str = "learned (refining)";
 
+/// The slot of a running reference fit's partial maps, shown until it lands.
+pub const REFERENCE_FITTING: &str = "reference (fitting)";
+
 /// The panel title of a fit folder name.
 #[must_use]
 pub fn fit_title(name: &str) -> String {
     match name {
-        "reference" => "REF".into(),
-        "reference (fitting)" => "REF (fitting)".into(),
-        "learned" => "OURS".into(),
+        REFERENCE_FITTING => "REF (fitting)".into(),
         LEARNED_REFINING => "OURS (network; refining)".into(),
-        crate::learned::NETWORK_FIT => "OURS (network)".into(),
-        "ground-truth" => "GT".into(),
-        other if other.ends_with("_svfresnel.axf") => "PANT".into(),
-        other => other.into(),
+        other => crate::model::fit_label(other),
     }
 }
 
 fn slot_rank(name: &str) -> usize {
     match name {
-        "reference" | "reference (fitting)" => 0,
-        n if n.ends_with("_svfresnel.axf") => 0,
-        "learned" | LEARNED_REFINING | crate::learned::NETWORK_FIT => 1,
-        "ground-truth" => 2,
-        _ => 3,
+        REFERENCE_FITTING => 0,
+        LEARNED_REFINING => 1,
+        n => match FitRole::of(n) {
+            FitRole::Reference | FitRole::VendorAxf => 0,
+            FitRole::Learned | FitRole::LearnedNetwork => 1,
+            FitRole::GroundTruth => 2,
+            FitRole::Other => 3,
+        },
     }
 }
 
@@ -95,13 +96,13 @@ impl InspectorApp {
         if let Some((generation, partial)) = &self.fit_jobs.partial
             && *generation == self.generation
         {
-            out.retain(|(n, _)| n != "reference");
-            out.push(("reference (fitting)".to_string(), partial.clone()));
+            out.retain(|(n, _)| !FitRole::Reference.is(n));
+            out.push((REFERENCE_FITTING.to_string(), partial.clone()));
         }
         if let Some((generation, partial)) = &self.fit_jobs.learned_partial
             && *generation == self.generation
         {
-            out.retain(|(n, _)| n != "learned");
+            out.retain(|(n, _)| !FitRole::Learned.is(n));
             out.push((LEARNED_REFINING.to_string(), partial.clone()));
         }
         out.sort_by_key(|(n, _)| slot_rank(n));
@@ -356,8 +357,8 @@ impl InspectorApp {
                 defs.push((title_of(s), s, s, None));
             }
             let find = |n: &str| slots.iter().position(|(s, _)| s == n);
-            let reference = find("reference").or_else(|| find("reference (fitting)"));
-            let learned = find("learned").or_else(|| find(LEARNED_REFINING));
+            let reference = find(FitRole::Reference.name()).or_else(|| find(REFERENCE_FITTING));
+            let learned = find(FitRole::Learned.name()).or_else(|| find(LEARNED_REFINING));
             if let (Some(l), Some(r)) = (learned, reference) {
                 let s = Source::ErrorFits(l, r);
                 defs.push((title_of(s), s, s, None));

@@ -124,7 +124,7 @@ impl InspectorApp {
                         done as f32 / n as f32,
                         format!("{name} ({} of {n})", done + 1),
                     ) {
-                        return Err("cancelled".into());
+                        return Err(crate::ui::jobs::JobError::Cancelled);
                     }
                     let r = pool
                         .install(|| evaluate(&dir, &roles, observation, metrics, cache.as_deref()))
@@ -182,9 +182,7 @@ impl InspectorApp {
             && let Some(r) = j.poll()
         {
             self.set.job = None;
-            if let Err(e) = r
-                && e != "cancelled"
-            {
+            if let Err(crate::ui::jobs::JobError::Failed(e)) = r {
                 self.set.message = Some(format!("Evaluation stopped: {e}"));
             }
         }

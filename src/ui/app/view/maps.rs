@@ -56,7 +56,7 @@ impl InspectorApp {
                     let mut out = Vec::new();
                     for (k, kind) in MapKind::ALL.into_iter().enumerate() {
                         if !h.progress(k as f32 / MapKind::ALL.len() as f32, kind.label()) {
-                            return Err("cancelled".into());
+                            return Err(crate::ui::jobs::JobError::Cancelled);
                         }
                         let per_fit = fits.iter().map(|m| map_image(m, kind)).collect();
                         let diff = (pair.0 != pair.1)

@@ -3,6 +3,7 @@
 
 #[allow(clippy::wildcard_imports)]
 use super::*;
+use crate::model::FitRole;
 
 impl InspectorApp {
     /// This material's docs/metrics.md#mad-and-rmse numbers (computed in the background).
@@ -65,13 +66,13 @@ impl InspectorApp {
             .iter()
             .find(|(s, _)| s.ends_with("_svfresnel.axf"))
             .map(|(s, m)| (s.clone(), m.clone()));
-        let reference = find("reference")
+        let reference = find(FitRole::Reference.name())
             .or(vendor)
-            .or_else(|| find("ground-truth"));
-        let learned = find("learned");
+            .or_else(|| find(FitRole::GroundTruth.name()));
+        let learned = find(FitRole::Learned.name());
         let Some((reference_name, reference)) = reference else {
             self.numbers = Some(MaterialNumbers {
-                reference: "reference".into(),
+                reference: FitRole::Reference.name().into(),
                 rows: Vec::new(),
                 observations: 0,
                 note: "No numbers: MAD and RMSE are normalised by the reference fit, and this material has neither a reference nor a ground-truth fit.".into(),
@@ -104,7 +105,7 @@ impl InspectorApp {
                     [masks[0].as_deref(), masks[1].as_deref()],
                     &|f| h.progress(f, "comparing"),
                 )
-                .ok_or_else(|| "cancelled".to_string())?;
+                .ok_or(crate::ui::jobs::JobError::Cancelled)?;
                 let n = f64::from(reference.max_diffuse()).max(1e-6);
                 let r = fit_title(&reference_name);
                 let label = |pair: &str| match pair {
