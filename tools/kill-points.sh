@@ -30,15 +30,22 @@ check_fits() {
     local l; l="$(leftovers "$1")"; [ -z "$l" ] || { echo "left: $l"; return 1; }
 }
 
-simulate() { "$bin" simulate --out "$1" --materials 2 --size 16 --no-lls --seed 3; }
-batch() { "$bin" batch fit --set "$1"; }
+args_of() { # the arguments of command $1 on the folder S
+    case "$1" in
+        simulate) echo simulate --out S --materials 2 --size 16 --no-lls --seed 3 ;;
+        batch) echo batch fit --set S ;;
+    esac
+}
+simulate() { "$bin" $(args_of simulate); }
+batch() { "$bin" $(args_of batch); }
 
 run() { # what, syscall, make-fresh, command, check
     local what="$1" call="$2" fresh="$3" cmd="$4" check="$5" k=1 clean=0 bad=0
     while :; do
         rm -rf S; $fresh S
-        strace -f -qq -o /dev/null -e trace="$call" -e inject="$call":signal=SIGKILL:when="$k" \
-            bash -c "$(declare -f simulate batch); bin='$bin'; $cmd S" >/dev/null 2>&1
+        # The binary itself under strace (its loader's opens count too).
+        { strace -f -qq -o /dev/null -e trace="$call" -e inject="$call":signal=SIGKILL:when="$k" \
+            "$bin" $(args_of "$cmd") >/dev/null 2>&1; } 2>/dev/null
         local rc=$?
         if [ "$rc" -ne 137 ] && [ "$rc" -ne 9 ] && ! [ "$rc" -gt 128 ]; then break; fi
         if $cmd S >/dev/null 2>err.txt && msg="$($check S)"; then
@@ -57,9 +64,9 @@ nothing() { :; }
 copy_base() { cp -r base "$1"; }
 echo "| command | syscall | kill points | clean after rerun | failed |"
 echo "|---|---|---|---|---|"
-for call in rename mkdir unlinkat; do
+for call in rename mkdir fsync unlink openat; do
     run simulate "$call" nothing simulate check_set
 done
-for call in rename mkdir unlinkat; do
+for call in rename mkdir fsync unlink openat; do
     run "batch fit" "$call" copy_base batch check_fits
 done

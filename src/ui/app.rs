@@ -40,20 +40,43 @@ pub use options::{MaterialNumbers, Mode, PanelInfo, Source, Tab, ViewOptions, Wi
 pub struct Loaded {
     /// The measurements.
     pub material: Arc<Material>,
-    /// Fits by name that could be read, with the errors of those that could not.
-    pub fits: Vec<(String, Result<Arc<SvbrdfMaps>, String>)>,
-    /// When each fit file was written as it was read
-    /// ([`crate::io::fits::fit_versions`]): a fits-only reload keeps the fits
-    /// that did not change (the same `Arc`, which the GPU renderer does not
-    /// upload again).
-    pub fit_versions: Vec<(String, u64)>,
+    /// Its fits, in the order the entry lists them.
+    pub fits: Vec<LoadedFit>,
     /// GPU packs of the fits read from disk, made on the loader's thread.
     pub packs: Vec<(Arc<SvbrdfMaps>, crate::gpu::FitPack)>,
     /// Its point-lit observations (geometry and name), listed once at load.
     pub observations: Arc<Vec<rerender::MeasuredImage>>,
-    /// Per fit that held images out (`fit --hold-out`): per observation,
-    /// whether that fit never saw it (read from `fit.json` by the loader).
-    pub held_out: Vec<(String, Vec<bool>)>,
+}
+
+/// One fit of the loaded material, as the loader read it.
+pub struct LoadedFit {
+    /// Its name (folder under `fits/`, or an AxF file's name).
+    pub name: String,
+    /// Its maps, or why they could not be read.
+    pub maps: Result<Arc<SvbrdfMaps>, String>,
+    /// When its file was written as it was read
+    /// ([`crate::io::fits::fit_versions`]): a fits-only reload keeps the fits
+    /// that did not change (the same `Arc`, which the GPU renderer does not
+    /// upload again).
+    pub version: Option<u64>,
+    /// Per observation, whether this fit never saw it (`fit --hold-out`, read
+    /// from `fit.json` by the loader); `None` where it held none out.
+    pub held_out: Option<Vec<bool>>,
+}
+
+impl Loaded {
+    /// The fits that could be read, by name.
+    pub fn readable(&self) -> impl Iterator<Item = (&str, &Arc<SvbrdfMaps>)> {
+        self.fits
+            .iter()
+            .filter_map(|f| f.maps.as_ref().ok().map(|m| (f.name.as_str(), m)))
+    }
+
+    /// Whether the fit called `name` could be read.
+    #[must_use]
+    pub fn has(&self, name: &str) -> bool {
+        self.readable().any(|(n, _)| n == name)
+    }
 }
 
 /// The maps tab's textures: per map kind, per fit, and the difference.
@@ -74,16 +97,12 @@ pub type MapImages = Vec<(
 /// Reads the fits the entry lists; each must have the material's size.
 /// The fits of `e` and the versions they were read at; a fit of `previous`
 /// whose version is the same is kept as it is instead of being read again.
-#[allow(clippy::type_complexity)]
 fn read_fits(
     e: &MaterialEntry,
-    (w, h): (usize, usize),
+    material: &Material,
     previous: &[(String, Arc<SvbrdfMaps>, u64)],
-) -> (
-    Vec<(String, Result<Arc<SvbrdfMaps>, String>)>,
-    Vec<(String, u64)>,
-    Vec<(Arc<SvbrdfMaps>, crate::gpu::FitPack)>,
-) {
+) -> (Vec<LoadedFit>, Vec<(Arc<SvbrdfMaps>, crate::gpu::FitPack)>) {
+    let (w, h) = (material.width, material.height);
     let versions = crate::io::fits::fit_versions(&e.dir);
     let mut packs = Vec::new();
     let version = |name: &str| versions.iter().find(|(n, _)| n == name).map(|v| v.1);
@@ -91,30 +110,48 @@ fn read_fits(
         .fits
         .iter()
         .map(|name| {
-            if let Some((_, m, _)) = previous
+            let maps = previous
                 .iter()
                 .find(|(n, _, v)| n == name && Some(*v) == version(name))
-            {
-                return (name.clone(), Ok(m.clone()));
+                .map_or_else(
+                    || read_fit_packed(e, name, (w, h), &mut packs),
+                    |(_, m, _)| Ok(m.clone()),
+                );
+            LoadedFit {
+                name: name.clone(),
+                held_out: maps
+                    .is_ok()
+                    .then(|| held_out::mask(material, name))
+                    .flatten(),
+                maps,
+                version: version(name),
             }
-            let r = crate::io::fits::read_any_fit(&crate::io::fits::fit_path(&e.dir, name))
-                .map_err(|err| err.to_string())
-                .and_then(|m| {
-                    if (m.width, m.height) == (w, h) {
-                        let m = Arc::new(m);
-                        packs.push((m.clone(), crate::gpu::FitPack::new(&m)));
-                        Ok(m)
-                    } else {
-                        Err(format!(
-                            "fit {name} is {} x {}, the material {w} x {h}",
-                            m.width, m.height
-                        ))
-                    }
-                });
-            (name.clone(), r)
         })
         .collect();
-    (fits, versions, packs)
+    (fits, packs)
+}
+
+/// Reads a fit of `e`'s material of `w` x `h`, packing it for the GPU.
+fn read_fit_packed(
+    e: &MaterialEntry,
+    name: &str,
+    (w, h): (usize, usize),
+    packs: &mut Vec<(Arc<SvbrdfMaps>, crate::gpu::FitPack)>,
+) -> Result<Arc<SvbrdfMaps>, String> {
+    crate::io::fits::read_any_fit(&crate::io::fits::fit_path(&e.dir, name))
+        .map_err(|err| err.to_string())
+        .and_then(|m| {
+            if (m.width, m.height) == (w, h) {
+                let m = Arc::new(m);
+                packs.push((m.clone(), crate::gpu::FitPack::new(&m)));
+                Ok(m)
+            } else {
+                Err(format!(
+                    "fit {name} is {} x {}, the material {w} x {h}",
+                    m.width, m.height
+                ))
+            }
+        })
 }
 
 /// The application state.
@@ -312,9 +349,8 @@ impl InspectorApp {
                 let previous: Vec<(String, Arc<SvbrdfMaps>, u64)> = l
                     .fits
                     .iter()
-                    .filter_map(|(n, r)| {
-                        let v = l.fit_versions.iter().find(|(m, _)| m == n)?.1;
-                        Some((n.clone(), r.as_ref().ok()?.clone(), v))
+                    .filter_map(|f| {
+                        Some((f.name.clone(), f.maps.as_ref().ok()?.clone(), f.version?))
                     })
                     .collect();
                 (l.material.clone(), l.observations.clone(), previous)
@@ -337,16 +373,12 @@ impl InspectorApp {
                 move |_| {
                     // Packing the fits runs on a low-priority pool of its own.
                     let pool = super::jobs::background_pool("fit-loader")?;
-                    let (fits, fit_versions, packs) = pool
-                        .install(|| read_fits(&e, (material.width, material.height), &previous));
-                    let held_out = held_out::masks(&material, &fits);
+                    let (fits, packs) = pool.install(|| read_fits(&e, &material, &previous));
                     Ok(Loaded {
                         material,
                         fits,
-                        fit_versions,
                         packs,
                         observations,
-                        held_out,
                     })
                 },
             ));
@@ -373,15 +405,11 @@ impl InspectorApp {
                         })
                     })
                     .map_err(|err| err.to_string())?;
-                let (fits, fit_versions, packs) =
-                    pool.install(|| read_fits(&e, (material.width, material.height), &[]));
-                let held_out = held_out::masks(&material, &fits);
+                let (fits, packs) = pool.install(|| read_fits(&e, &material, &[]));
                 Ok(Loaded {
-                    held_out,
                     observations: Arc::new(rerender::all_images(&material)),
                     material: Arc::new(material),
                     fits,
-                    fit_versions,
                     packs,
                 })
             },
@@ -458,15 +486,12 @@ impl InspectorApp {
                 m.poly_names.len()
             ));
         });
-        for (name, r) in &loaded.fits {
-            if let Err(e) = r {
-                ui.colored_label(ui.visuals().error_fg_color, format!("fit {name}: {e}"));
+        for f in &loaded.fits {
+            if let Err(e) = &f.maps {
+                ui.colored_label(ui.visuals().error_fg_color, format!("fit {}: {e}", f.name));
             }
         }
-        let has_reference = loaded
-            .fits
-            .iter()
-            .any(|(n, r)| n == FitRole::Reference.name() && r.is_ok());
+        let has_reference = loaded.has(FitRole::Reference.name());
         let mut start_fit = false;
         ui.horizontal(|ui| {
             let label = if has_reference { "Refit reference" } else { "Fit reference" };
@@ -477,14 +502,8 @@ impl InspectorApp {
                 ui.colored_label(ui.visuals().warn_fg_color, n);
             }
         });
-        let has_learned = loaded
-            .fits
-            .iter()
-            .any(|(n, r)| n == FitRole::Learned.name() && r.is_ok());
-        let has_network = loaded
-            .fits
-            .iter()
-            .any(|(n, r)| n == crate::learned::NETWORK_FIT && r.is_ok());
+        let has_learned = loaded.has(FitRole::Learned.name());
+        let has_network = loaded.has(FitRole::LearnedNetwork.name());
         let mut start_learned = None;
         ui.horizontal(|ui| {
             let label = if has_learned { "Refit learned" } else { "Fit learned" };

@@ -5,22 +5,11 @@
 #[allow(clippy::wildcard_imports)]
 use super::*;
 
-/// Which observations each fit of `fits` held out (the fits without a
-/// hold-out record are left out). Reads `fit.json`s: worker threads only.
-pub(super) fn masks(
-    material: &Material,
-    fits: &[(String, Result<Arc<SvbrdfMaps>, String>)],
-) -> Vec<(String, Vec<bool>)> {
-    fits.iter()
-        .filter(|(_, r)| r.is_ok())
-        .filter_map(|(name, _)| {
-            let h = crate::fit::holdout::recorded(&crate::io::fits::fit_path(
-                &material.files.dir,
-                name,
-            ))?;
-            Some((name.clone(), h.observation_mask(material)))
-        })
-        .collect()
+/// Which observations the fit `name` of `material` held out (`None` where
+/// it has no hold-out record). Reads its `fit.json`: worker threads only.
+pub(super) fn mask(material: &Material, name: &str) -> Option<Vec<bool>> {
+    crate::fit::holdout::recorded(&crate::io::fits::fit_path(&material.files.dir, name))
+        .map(|h| h.observation_mask(material))
 }
 
 impl InspectorApp {
@@ -32,16 +21,15 @@ impl InspectorApp {
         self.loaded.as_ref().map_or_else(Vec::new, |l| {
             if self.is_lls(k) {
                 return l
-                    .fits
-                    .iter()
-                    .filter(|(name, r)| r.is_ok() && name != crate::io::fits::GROUND_TRUTH)
+                    .readable()
+                    .filter(|(name, _)| !FitRole::GroundTruth.is(name))
                     .map(|(name, _)| fit_title(name))
                     .collect();
             }
-            l.held_out
+            l.fits
                 .iter()
-                .filter(|(_, mask)| mask.get(k) == Some(&true))
-                .map(|(name, _)| fit_title(name))
+                .filter(|f| f.held_out.as_ref().and_then(|m| m.get(k)) == Some(&true))
+                .map(|f| fit_title(&f.name))
                 .collect()
         })
     }

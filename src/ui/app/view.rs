@@ -89,9 +89,8 @@ impl InspectorApp {
             return Vec::new();
         };
         let mut out: Vec<(String, Arc<SvbrdfMaps>)> = loaded
-            .fits
-            .iter()
-            .filter_map(|(n, r)| r.as_ref().ok().map(|m| (n.clone(), m.clone())))
+            .readable()
+            .map(|(n, m)| (n.to_string(), m.clone()))
             .collect();
         if let Some((generation, partial)) = &self.fit_jobs.partial
             && *generation == self.generation
