@@ -133,6 +133,9 @@ pub(super) fn fit_rows(
     ));
     hold_out_rows(&m, label, secs, stats.lm_evaluations, rows)?;
     if compare_finite_differences {
+        uncertainty_rows(&m, label, rows)?;
+    }
+    if compare_finite_differences {
         // The same fit with every Jacobian column by forward differences (the
         // solver before the exact columns), in the same run.
         let t = Instant::now();
@@ -212,6 +215,43 @@ fn hold_out_rows(
         stats.lm_evaluations as f64 / lm_evaluations.max(1) as f64,
         "x",
     ));
+    Ok(())
+}
+
+/// The error bars' cost: the reference fit with and without them, in
+/// alternating runs on the same material (this machine's speed drifts, so
+/// each pair is compared in turn), the median of the pairs' ratios.
+fn uncertainty_rows(m: &Material, label: &str, rows: &mut Vec<Row>) -> anyhow::Result<()> {
+    use crate::fit::observations::ScannerSource;
+    use crate::fit::reference::{ReferenceSettings, fit_source};
+    let src = ScannerSource::new(m);
+    let time = |uncertainty: bool| -> anyhow::Result<f64> {
+        let settings = ReferenceSettings {
+            uncertainty,
+            ..ReferenceSettings::default()
+        };
+        let t = Instant::now();
+        fit_source(&src, None, &settings, &|_| true, &|_| {})
+            .ok_or_else(|| anyhow::anyhow!("cancelled"))?;
+        Ok(t.elapsed().as_secs_f64())
+    };
+    let mut ratios = Vec::new();
+    let (mut with, mut without) = (0.0, 0.0);
+    for _ in 0..4 {
+        let w = time(true)?;
+        let o = time(false)?;
+        with += w;
+        without += o;
+        ratios.push(w / o);
+    }
+    ratios.sort_by(f64::total_cmp);
+    rows.push(row(
+        format!("{label}: reference fit with / without error bars (4 alternating pairs)"),
+        0.5 * (ratios[1] + ratios[2]),
+        "x (goal <= 1.15)",
+    ));
+    rows.push(row("    mean wall time with error bars", with / 4.0, "s"));
+    rows.push(row("    mean wall time without", without / 4.0, "s"));
     Ok(())
 }
 

@@ -31,8 +31,25 @@ pub fn colour_stage(lobe: &Lobe, px: &PixelObs) -> ([f32; 3], [f32; 3]) {
 /// Without colour observations the grey albedos and the cap.
 #[must_use]
 pub fn colour_stage_with_sd(lobe: &Lobe, px: &PixelObs) -> ([f32; 3], [f32; 3], [f32; 6]) {
+    let (d, s, sd) = colour_stage_inner(lobe, px, true);
+    (d, s, sd.unwrap_or([1.0; 6]))
+}
+
+/// [`colour_stage`] without its error bars (their cost measured by
+/// `bench --fit`).
+#[must_use]
+pub fn colour_stage_without_sd(lobe: &Lobe, px: &PixelObs) -> ([f32; 3], [f32; 3]) {
+    let (d, s, _) = colour_stage_inner(lobe, px, false);
+    (d, s)
+}
+
+fn colour_stage_inner(
+    lobe: &Lobe,
+    px: &PixelObs,
+    with_sd: bool,
+) -> ([f32; 3], [f32; 3], Option<[f32; 6]>) {
     if px.colour.is_empty() {
-        return ([lobe.a_d; 3], [lobe.a_s; 3], [1.0; 6]);
+        return ([lobe.a_d; 3], [lobe.a_s; 3], None);
     }
     let frame = LocalFrame::new(px.tangent, lobe.normal, lobe.alpha);
     let clipped =
@@ -52,7 +69,8 @@ pub fn colour_stage_with_sd(lobe: &Lobe, px: &PixelObs) -> ([f32; 3], [f32; 3], 
     } else {
         solve_albedos(lobe, &frame, px, &[], &[])
     };
-    let sd = super::uncertainty::albedo_sd(lobe, &frame, px, (&grey_on, &colour_on), &x, &m);
+    let sd = with_sd
+        .then(|| super::uncertainty::albedo_sd(lobe, &frame, px, (&grey_on, &colour_on), &x, &m));
     let f = |i: usize| x[i] as f32;
     ([f(0), f(1), f(2)], [f(3), f(4), f(5)], sd)
 }

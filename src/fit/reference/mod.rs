@@ -85,6 +85,11 @@ pub struct ReferenceSettings {
     /// (model error), refit once with the Cauchy scale times that spread.
     #[serde(default = "default_adaptive")]
     pub adaptive_scale: bool,
+    /// Compute each pixel's error bars (docs/fitting.md#uncertainty); off
+    /// only to measure their cost (`bench --fit`), which leaves every bar
+    /// at its cap.
+    #[serde(default = "default_adaptive")]
+    pub uncertainty: bool,
 }
 
 fn default_adaptive() -> bool {
@@ -127,6 +132,7 @@ impl Default for ReferenceSettings {
             finite_differences: false,
             isotropy: default_isotropy(),
             adaptive_scale: default_adaptive(),
+            uncertainty: true,
         }
     }
 }
@@ -449,7 +455,11 @@ pub fn fit_pixel(
     }
     let lobe = canonical(lobe);
     let t_sigma = Instant::now();
-    let sigma = uncertainty::grey_uncertainty(&lobe, &px.grey, px.tangent, robust_scale, isotropy);
+    let sigma = if settings.uncertainty {
+        uncertainty::grey_uncertainty(&lobe, &px.grey, px.tangent, robust_scale, isotropy)
+    } else {
+        ParamSigma::CAP
+    };
     stats.uncertainty_seconds += t_sigma.elapsed().as_secs_f64();
     if winner == 0 {
         stats.first_start_won += 1;
@@ -460,8 +470,14 @@ pub fn fit_pixel(
     let init_cost = starts[0].0.max(1e-30);
     stats.cost_ratio_sum += grey_cost(&lobe, px.tangent, &px.grey) / init_cost;
     let t2 = Instant::now();
-    let (diffuse, specular, mut colour_sigma) = colour::colour_stage_with_sd(&lobe, px);
-    with_lobe_sigma(&mut colour_sigma, &sigma, &lobe, specular);
+    let (diffuse, specular, colour_sigma) = if settings.uncertainty {
+        let (d, s, mut sd) = colour::colour_stage_with_sd(&lobe, px);
+        with_lobe_sigma(&mut sd, &sigma, &lobe, s);
+        (d, s, sd)
+    } else {
+        let (d, s) = colour::colour_stage_without_sd(&lobe, px);
+        (d, s, [1.0; 6])
+    };
     let t3 = Instant::now();
     stats.init_seconds += (t1 - t0).as_secs_f64();
     stats.lm_seconds += (t2 - t1).as_secs_f64();
