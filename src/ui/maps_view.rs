@@ -257,6 +257,105 @@ impl MapKind {
     }
 }
 
+/// How the colours of a map (or of a difference) read as values: the strip
+/// drawn under its label, with the values at its start, middle and end.
+#[derive(Clone, Debug)]
+pub struct ColourBar {
+    /// The colour at `t` in [0, 1] (the map's own colour function).
+    pub colour: fn(f32) -> [u8; 3],
+    /// The values at t = 0, 1/2 and 1, as labelled.
+    pub ticks: [String; 3],
+    /// The values' unit ("" for none).
+    pub unit: &'static str,
+}
+
+fn grey8(t: f32) -> [u8; 3] {
+    [(t.clamp(0.0, 1.0) * 255.0 + 0.5) as u8; 3]
+}
+
+/// A log-scale bar from `lo` to `hi` (its middle the geometric mean).
+fn log_bar(lo: f32, hi: f32, unit: &'static str) -> ColourBar {
+    let tick = |v: f32| format!("{v}");
+    ColourBar {
+        colour: inferno8,
+        ticks: [tick(lo), format!("{:.2}", (lo * hi).sqrt()), tick(hi)],
+        unit,
+    }
+}
+
+impl MapKind {
+    /// The colour bar of this map's images (`None` for colour and normal
+    /// maps, whose colours are the values themselves).
+    #[must_use]
+    pub fn colour_bar(self) -> Option<ColourBar> {
+        Some(match self {
+            Self::Diffuse | Self::Specular | Self::Normal => return None,
+            Self::F0 => ColourBar {
+                colour: grey8,
+                ticks: ["0".into(), "0.5".into(), "1".into()],
+                unit: "",
+            },
+            Self::SigmaX | Self::SigmaY => log_bar(0.005, 1.0, ""),
+            Self::Alpha => ColourBar {
+                colour: cyclic8,
+                ticks: ["0".into(), "π/2".into(), "π".into()],
+                unit: "rad",
+            },
+            Self::Height => ColourBar {
+                colour: inferno8,
+                ticks: ["lowest".into(), String::new(), "highest".into()],
+                unit: "",
+            },
+            Self::Uncertainty(k) => {
+                let (_, lo, hi) = UNCERTAINTY[k.min(6)];
+                log_bar(lo, hi, if k == 0 || k == 6 { "deg" } else { "" })
+            }
+            Self::ColourUncertainty(_) => log_bar(0.001, 1.0, ""),
+        })
+    }
+
+    /// The colour bar of the difference column (linear, 0 .. the scale).
+    #[must_use]
+    pub fn difference_bar(self) -> ColourBar {
+        let (scale, unit) = self.difference_scale();
+        ColourBar {
+            colour: inferno8,
+            ticks: ["0".into(), format!("{}", scale / 2.0), format!("{scale}")],
+            unit,
+        }
+    }
+}
+
+/// Draws `bar` as a strip `width` wide with its ticks below.
+pub fn colour_bar_ui(ui: &mut egui::Ui, bar: &ColourBar, width: f32) {
+    let (rect, _) = ui.allocate_exact_size(egui::vec2(width, 8.0), egui::Sense::hover());
+    let steps = 48;
+    for s in 0..steps {
+        let t0 = s as f32 / steps as f32;
+        let [r, g, b] = (bar.colour)((s as f32 + 0.5) / steps as f32);
+        let x0 = rect.left() + t0 * rect.width();
+        let x1 = rect.left() + (s + 1) as f32 / steps as f32 * rect.width();
+        ui.painter().rect_filled(
+            egui::Rect::from_x_y_ranges(x0..=x1, rect.y_range()),
+            0.0,
+            egui::Color32::from_rgb(r, g, b),
+        );
+    }
+    ui.allocate_ui(egui::vec2(width, 14.0), |ui| {
+        ui.columns(3, |c| {
+            c[0].small(&bar.ticks[0]);
+            c[1].vertical_centered(|ui| ui.small(&bar.ticks[1]));
+            c[2].with_layout(egui::Layout::right_to_left(egui::Align::Min), |ui| {
+                ui.small(if bar.unit.is_empty() {
+                    bar.ticks[2].clone()
+                } else {
+                    format!("{} {}", bar.ticks[2], bar.unit)
+                })
+            });
+        });
+    });
+}
+
 const INVALID: [u8; 3] = crate::rerender::INVALID_SRGB8;
 
 /// A cyclic colour map for angles modulo pi (`t` in [0, 1) for [0, pi)): a hue
@@ -361,6 +460,37 @@ pub fn difference_image(a: &SvbrdfMaps, b: &SvbrdfMaps, kind: MapKind) -> (egui:
 mod tests {
     use super::*;
     use crate::model::WardParams;
+
+    #[test]
+    fn colour_bars_use_each_maps_own_colours_and_ends() {
+        let m = maps(0.1);
+        // The sigma map's pixel of sigma 1 has the bar's end colour, 0.005 its start.
+        let bar = MapKind::SigmaX.colour_bar().unwrap();
+        let mut at = m.clone();
+        at.sigma[0] = [1.0, 1.0];
+        at.sigma[1] = [0.005, 0.005];
+        let img = map_image(&at, MapKind::SigmaX);
+        let px = |i: usize| [img.pixels[i].r(), img.pixels[i].g(), img.pixels[i].b()];
+        assert_eq!(px(0), (bar.colour)(1.0));
+        assert_eq!(px(1), (bar.colour)(0.0));
+        assert_eq!(bar.ticks, ["0.005", "0.07", "1"]);
+        // Every scalar map has a bar; colour and normal maps have none.
+        for k in MapKind::ALL {
+            let rgb = matches!(k, MapKind::Diffuse | MapKind::Specular | MapKind::Normal);
+            assert_eq!(k.colour_bar().is_none(), rgb, "{k:?}");
+        }
+        let sd = MapKind::Uncertainty(0).colour_bar().unwrap();
+        assert_eq!(
+            (sd.ticks[0].as_str(), sd.ticks[2].as_str(), sd.unit),
+            ("0.1", "90", "deg")
+        );
+        let d = MapKind::Normal.difference_bar();
+        assert_eq!((d.ticks[2].as_str(), d.unit), ("20", "degrees"));
+        assert_eq!(
+            (MapKind::Alpha.colour_bar().unwrap().colour)(0.0),
+            cyclic8(0.0)
+        );
+    }
 
     fn maps(sigma: f32) -> SvbrdfMaps {
         SvbrdfMaps::uniform(

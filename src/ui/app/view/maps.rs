@@ -2,6 +2,7 @@
 
 #[allow(clippy::wildcard_imports)]
 use super::*;
+use crate::ui::maps_view::colour_bar_ui;
 
 impl InspectorApp {
     /// How many map rows the maps tab has ready.
@@ -91,8 +92,12 @@ impl InspectorApp {
                     ui.end_row();
                     for (kind, per_fit, diff) in &self.maps_textures {
                         ui.vertical(|ui| {
+                            ui.set_max_width(132.0);
                             ui.strong(kind.label());
                             ui.small(kind.legend());
+                            if let Some(bar) = kind.colour_bar() {
+                                colour_bar_ui(ui, &bar, 128.0);
+                            }
                         });
                         // The pixel under the cursor of an image of size `t`.
                         let pixel_under = |r: &egui::Response, t: &egui::TextureHandle| {
@@ -128,6 +133,7 @@ impl InspectorApp {
                                         "no difference here".to_string()
                                     });
                                 }
+                                colour_bar_ui(ui, &kind.difference_bar(), side);
                                 ui.small(format!("mean {mean:.4} {unit}; bright = {scale} {unit}"));
                             });
                         } else {
