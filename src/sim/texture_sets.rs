@@ -101,7 +101,10 @@ impl Plane {
     }
 }
 
-fn srgb_to_linear(c: f32) -> f32 {
+/// sRGB-encoded [0, 1] to linear (the inverse of
+/// [`crate::rerender::linear_to_srgb`]).
+#[must_use]
+pub fn srgb_to_linear(c: f32) -> f32 {
     if c <= 0.04045 {
         c / 12.92
     } else {

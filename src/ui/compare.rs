@@ -171,9 +171,51 @@ pub fn colour_bar(ui: &mut egui::Ui, max: f32, label: &str) {
     });
 }
 
+/// The values false colour shows at its colour map's start, middle and end
+/// at `exposure_stops`: brightness (luminance times 2^exposure) is
+/// sRGB-encoded and then coloured, so the bar's middle is sRGB's 0.5
+/// (0.214 linear) over the exposure.
+#[must_use]
+pub fn false_colour_ticks(exposure_stops: f32) -> [f32; 3] {
+    let k = exposure_stops.exp2().max(1e-12);
+    let half = crate::sim::texture_sets::srgb_to_linear(0.5);
+    [0.0, half / k, 1.0 / k]
+}
+
+/// The false-colour bar: the colour map with the luminance at its middle
+/// and end, in the panels' unit.
+pub fn false_colour_bar(ui: &mut egui::Ui, exposure_stops: f32) {
+    let [_, mid, top] = false_colour_ticks(exposure_stops);
+    let bar = crate::ui::maps_view::ColourBar {
+        colour: inferno8,
+        ticks: ["0".into(), format!("{mid:.3}"), format!("{top:.3}")],
+        unit: "(luminance)",
+    };
+    ui.vertical(|ui| crate::ui::maps_view::colour_bar_ui(ui, &bar, 220.0));
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn false_colour_ticks_follow_the_shader() {
+        // At 0 stops white is 1 and the middle colour is sRGB 0.5.
+        let [lo, mid, top] = false_colour_ticks(0.0);
+        assert_eq!(lo, 0.0);
+        assert!(
+            (mid - 0.214).abs() < 1e-3 && (top - 1.0).abs() < 1e-6,
+            "{mid} {top}"
+        );
+        // One stop up halves what reaches the top.
+        assert!((false_colour_ticks(1.0)[2] - 0.5).abs() < 1e-6);
+        // The shader's mapping: luminance L at exposure e is coloured at
+        // srgb_encode(L 2^e); the tick values land on t = 0.5 and 1.
+        let e = -2.0f32;
+        let t = |l: f32| crate::rerender::linear_to_srgb(l * e.exp2());
+        let [_, mid, top] = false_colour_ticks(e);
+        assert!((t(mid) - 0.5).abs() < 1e-3 && (t(top) - 1.0).abs() < 1e-4);
+    }
 
     #[test]
     fn auto_exposure_puts_the_brightest_percent_at_80_percent() {

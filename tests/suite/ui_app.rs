@@ -763,7 +763,10 @@ fn the_errors_tab_shows_heat_maps_and_numbers_and_the_maps_tab_every_map() {
     });
     if let Some(dir) = std::env::var_os("SVBRDF_TEST_SHOTS") {
         // For a look by hand: the maps tab as rendered.
-        let _ = h.render().unwrap().save(std::path::Path::new(&dir).join("maps_tab.png"));
+        let _ = h
+            .render()
+            .unwrap()
+            .save(std::path::Path::new(&dir).join("maps_tab.png"));
     }
     for label in [
         "a_d",

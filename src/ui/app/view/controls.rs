@@ -223,6 +223,9 @@ impl InspectorApp {
                     })
                     .response
                     .accessible_name("Tone mapping");
+                if self.view.tone == Tone::FalseColour {
+                    compare::false_colour_bar(ui, self.view.exposure);
+                }
                 ui.separator();
                 let mut on = self.view.wipe.is_some();
                 if ui
