@@ -194,9 +194,61 @@ pub fn false_colour_bar(ui: &mut egui::Ui, exposure_stops: f32) {
     ui.vertical(|ui| crate::ui::maps_view::colour_bar_ui(ui, &bar, 220.0));
 }
 
+/// The room a panel's title and read-out line take beside its image.
+pub const PANEL_TEXT_HEIGHT: f32 = 46.0;
+
+/// The grid of `n` panels showing a `w` x `h` image in `avail` points: the
+/// number of columns whose panels are largest (one row, a 2 x 2 grid, ...),
+/// and each panel's width and height. Panels are never smaller than 48
+/// points.
+#[must_use]
+pub fn panel_grid(n: usize, avail: egui::Vec2, (w, h): (usize, usize)) -> (usize, f32, f32) {
+    let gap = 8.0;
+    let n = n.max(1);
+    let aspect = h.max(1) as f32 / w.max(1) as f32;
+    let size = |columns: usize| {
+        let rows = n.div_ceil(columns) as f32;
+        let c = columns as f32;
+        let width = (avail.x - gap * (c - 1.0)) / c;
+        let height = (avail.y - rows * PANEL_TEXT_HEIGHT - gap * (rows - 1.0)) / rows;
+        // The image's width within both limits.
+        width.min(height / aspect).max(48.0)
+    };
+    // Ties keep fewer rows (the layout users know).
+    let columns = (1..=n)
+        .rev()
+        .max_by(|&a, &b| size(a).total_cmp(&size(b)))
+        .unwrap_or(n);
+    let pw = size(columns);
+    (columns, pw, (pw * aspect).max(48.0))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn panels_take_a_grid_where_it_makes_them_larger() {
+        // Four square panels in a wide, short area: one row.
+        let (c, pw, _) = panel_grid(4, egui::vec2(1200.0, 400.0), (64, 64));
+        assert_eq!(c, 4);
+        assert!((pw - (1200.0 - 24.0) / 4.0).abs() < 1e-3, "{pw}");
+        // In a squarer area a 2 x 2 grid: 2 columns, larger panels.
+        let (c, pw, ph) = panel_grid(4, egui::vec2(1000.0, 800.0), (64, 64));
+        let one_row = (1000.0 - 24.0) / 4.0;
+        assert_eq!(c, 2);
+        assert!(pw > one_row && (pw - ph).abs() < 1e-3, "{pw} vs {one_row}");
+        // Each panel fits: two rows of titles, images and gaps inside 800.
+        assert!(2.0 * (ph + PANEL_TEXT_HEIGHT) + 8.0 <= 800.0 + 1e-3);
+        // Three panels in the window the snapshot test uses stay in a row.
+        assert_eq!(panel_grid(3, egui::vec2(870.0, 430.0), (32, 32)).0, 3);
+        // A wide image: fewer columns.
+        assert_eq!(panel_grid(2, egui::vec2(800.0, 800.0), (200, 50)).0, 1);
+        assert_eq!(
+            panel_grid(0, egui::vec2(10.0, 10.0), (1, 1)),
+            (1, 48.0, 48.0)
+        );
+    }
 
     #[test]
     fn false_colour_ticks_follow_the_shader() {

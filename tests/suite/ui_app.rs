@@ -1206,3 +1206,29 @@ fn the_ui_thread_makes_no_file_system_call_in_a_frame() {
         "file-system calls on the UI thread inside frames; the first: {first:?}"
     );
 }
+
+#[test]
+fn four_panels_take_a_2_by_2_grid_where_that_makes_them_larger() {
+    // Issue 28.8: MEAS, REF, OURS and GT in a tall window.
+    let t = set_with_reference("ui-grid");
+    let dir = t.path().join("mat0001");
+    common::copy_tree(&dir.join("fits/ground-truth"), &dir.join("fits/learned"));
+    let path = t.path().to_path_buf();
+    let mut h = harness_of(egui::vec2(900.0, 1000.0), move |ctx| {
+        InspectorApp::new(ctx, vec![path])
+    });
+    wait_until(&mut h, "four panels", |a| {
+        a.loaded.is_some() && !a.busy() && a.panel_titles().len() == 4
+    });
+    let rects: Vec<egui::Rect> = h.state().view.panels.iter().map(|p| p.rect).collect();
+    let tops: std::collections::BTreeSet<i64> = rects.iter().map(|r| r.top() as i64).collect();
+    assert_eq!(tops.len(), 2, "two rows: {rects:?}");
+    // Each panel is wider than a quarter of the window (one row's width).
+    assert!(rects.iter().all(|r| r.width() > 900.0 / 4.0), "{rects:?}");
+    // None overlaps another.
+    for (i, a) in rects.iter().enumerate() {
+        for b in &rects[i + 1..] {
+            assert!(!a.shrink(1.0).intersects(b.shrink(1.0)), "{a:?} {b:?}");
+        }
+    }
+}

@@ -230,13 +230,7 @@ impl InspectorApp {
         };
         let defs = self.panel_defs(&slots, errors, &meas_title);
         let (w, h) = (material.width, material.height);
-        let n = defs.len().max(1) as f32;
-        let avail = ui.available_size();
-        let gap = 8.0;
-        let pw = ((avail.x - gap * (n - 1.0)) / n).max(48.0);
-        let ph = (avail.y - 46.0)
-            .min(pw * h as f32 / w as f32 * 1.0)
-            .max(48.0);
+        let (columns, pw, ph) = compare::panel_grid(defs.len(), ui.available_size(), (w, h));
         let view = gpu::view_rect(
             (pw, ph),
             w,
@@ -247,59 +241,62 @@ impl InspectorApp {
         let mut drawn = Vec::with_capacity(defs.len());
         let mut interaction: Option<(egui::Response, egui::Rect)> = None;
         let mut hover = None;
-        ui.horizontal_top(|ui| {
-            for (index, (title, left, right, wipe)) in defs.iter().enumerate() {
-                ui.vertical(|ui| {
-                    // A long title (MEAS under the free light) is cut to the
-                    // panel's width, whole on hover, so the panels keep theirs.
-                    ui.set_max_width(pw);
-                    ui.add(egui::Label::new(egui::RichText::new(title).strong()).truncate())
-                        .on_hover_text(format!("{title}: {}", marks::panel_tooltip(title)));
-                    let (rect, response) =
-                        ui.allocate_exact_size(egui::vec2(pw, ph), egui::Sense::click_and_drag());
-                    let (ls, rs_, fit_a, fit_b) = resolve(*left, *right);
-                    let spec = PanelSpec {
-                        left: ls,
-                        right: rs_,
-                        wipe: *wipe,
-                        lighting,
-                        like_for_like,
-                        exposure_stops: self.view.exposure,
-                        tone: self.view.tone,
-                        error: self.view.error_measure,
-                        error_scale: self.view.error_scale,
-                        view,
-                    };
-                    ui.painter().add(egui_wgpu::Callback::new_paint_callback(
-                        rect,
-                        PanelCallback {
-                            index,
-                            spec,
-                            fit_a,
-                            fit_b,
-                        },
-                    ));
-                    self.ring_probed_pixel(ui, rect, view, (w, h));
-                    if let Some(p) = response.hover_pos() {
-                        let frag = ((p.x - rect.left()) / pw, (p.y - rect.top()) / ph);
-                        hover = gpu::pixel_at(view, frag, w, h);
-                    }
-                    let readout = self.view.hover.map_or_else(String::new, |(c, r)| {
-                        let side = if wipe.is_some() { *right } else { *left };
-                        let light = (lighting, like_for_like);
-                        self.readout(side, &slots, &material.xyz_mm, light, c, r)
+        for (row, row_defs) in defs.chunks(columns).enumerate() {
+            ui.horizontal_top(|ui| {
+                for (k, (title, left, right, wipe)) in row_defs.iter().enumerate() {
+                    let index = row * columns + k;
+                    ui.vertical(|ui| {
+                        // A long title (MEAS under the free light) is cut to the
+                        // panel's width, whole on hover, so the panels keep theirs.
+                        ui.set_max_width(pw);
+                        ui.add(egui::Label::new(egui::RichText::new(title).strong()).truncate())
+                            .on_hover_text(format!("{title}: {}", marks::panel_tooltip(title)));
+                        let (rect, response) = ui
+                            .allocate_exact_size(egui::vec2(pw, ph), egui::Sense::click_and_drag());
+                        let (ls, rs_, fit_a, fit_b) = resolve(*left, *right);
+                        let spec = PanelSpec {
+                            left: ls,
+                            right: rs_,
+                            wipe: *wipe,
+                            lighting,
+                            like_for_like,
+                            exposure_stops: self.view.exposure,
+                            tone: self.view.tone,
+                            error: self.view.error_measure,
+                            error_scale: self.view.error_scale,
+                            view,
+                        };
+                        ui.painter().add(egui_wgpu::Callback::new_paint_callback(
+                            rect,
+                            PanelCallback {
+                                index,
+                                spec,
+                                fit_a,
+                                fit_b,
+                            },
+                        ));
+                        self.ring_probed_pixel(ui, rect, view, (w, h));
+                        if let Some(p) = response.hover_pos() {
+                            let frag = ((p.x - rect.left()) / pw, (p.y - rect.top()) / ph);
+                            hover = gpu::pixel_at(view, frag, w, h);
+                        }
+                        let readout = self.view.hover.map_or_else(String::new, |(c, r)| {
+                            let side = if wipe.is_some() { *right } else { *left };
+                            let light = (lighting, like_for_like);
+                            self.readout(side, &slots, &material.xyz_mm, light, c, r)
+                        });
+                        ui.small(readout);
+                        if response.hovered() || response.dragged() || response.clicked() {
+                            interaction = Some((response, rect));
+                        }
+                        drawn.push(PanelInfo {
+                            title: title.clone(),
+                            rect,
+                        });
                     });
-                    ui.small(readout);
-                    if response.hovered() || response.dragged() || response.clicked() {
-                        interaction = Some((response, rect));
-                    }
-                    drawn.push(PanelInfo {
-                        title: title.clone(),
-                        rect,
-                    });
-                });
-            }
-        });
+                }
+            });
+        }
         self.view.panels = drawn;
         self.view.hover = hover;
         if let Some((response, rect)) = interaction {
