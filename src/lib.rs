@@ -22,6 +22,10 @@
 //! - [`rerender`]: re-renders a fit under measured geometries (the measurement
 //!   model) or a free light on the CPU; the reference the GPU renderer and the
 //!   metrics follow.
+//! - [`gpu`]: the GPU twin of [`rerender`] for the compare view (WGSL in
+//!   `shaders/`, drawn through egui-wgpu paint callbacks or off screen), and
+//!   the one home of GPU plumbing (`gpu::device`: adapter choice, device,
+//!   read-back) that the learned network uses too.
 //! - [`fit`]: the reference fit (docs/fitting.md#reference-fit: Lambertian start, lobe search, robust
 //!   Levenberg-Marquardt, colour stage) and the observation sources it and the
 //!   learned fit read (scanner layout, directional captures).
@@ -36,8 +40,6 @@
 //!   runs them and merges their evaluation.
 //! - [`figures`]: the seed's Figures 2 and 3 as on screen, rasterised on the CPU
 //!   for `eval --out`, and the Figure 3 crops the window shows.
-//! - [`gpu`]: the GPU twin of [`rerender`] for the compare view (WGSL in
-//!   `shaders/`, drawn through egui-wgpu paint callbacks or off screen).
 //! - [`demo`]: the built-in demo set in the user's data directory.
 //! - [`bench`]: the `bench` command's measurements.
 //! - [`ui`]: the eframe application; reads the store, sends commands to workers.

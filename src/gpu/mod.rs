@@ -24,6 +24,7 @@ pub const SHADER: &str = concat!(
     include_str!("../../shaders/panel.wgsl")
 );
 
+pub mod device;
 mod display;
 mod fit_pack;
 mod panel;

@@ -129,19 +129,8 @@ impl Target {
                 depth_or_array_layers: 1,
             },
         );
-        queue.submit([enc.finish()]);
-        let slice = buffer.slice(..);
-        let (tx, rx) = std::sync::mpsc::channel();
-        slice.map_async(wgpu::MapMode::Read, move |r| {
-            let _ = tx.send(r);
-        });
-        let _ = device.poll(wgpu::PollType::Wait {
-            submission_index: None,
-            timeout: Some(std::time::Duration::from_mins(1)),
-        });
         let mut out = Vec::with_capacity((row * h) as usize);
-        if matches!(rx.recv(), Ok(Ok(()))) {
-            let data = slice.get_mapped_range().expect("mapped read-back").to_vec();
+        if let Ok(data) = super::device::map_read(device, queue, enc, &buffer) {
             for y in 0..h as usize {
                 let start = y * padded as usize;
                 out.extend_from_slice(&data[start..start + row as usize]);
@@ -151,10 +140,4 @@ impl Target {
     }
 }
 
-/// Waits until the GPU has finished everything submitted.
-pub fn wait(device: &wgpu::Device) {
-    let _ = device.poll(wgpu::PollType::Wait {
-        submission_index: None,
-        timeout: Some(std::time::Duration::from_mins(1)),
-    });
-}
+pub use super::device::wait;

@@ -187,28 +187,8 @@ impl GpuNetwork {
         if choice == NetworkDevice::Cpu {
             return Ok(None);
         }
-        // Vulkan, Metal and DX12 only, unless WGPU_BACKEND names one: the GL
-        // backend loads libEGL, whose exit-time destructor corrupted the heap
-        // while worker threads shut down (`batch fit --method learned` ended
-        // in SIGSEGV about once in 40 runs), and a GL adapter is never the
-        // compute device we want.
-        let mut desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
-        if std::env::var_os("WGPU_BACKEND").is_none() {
-            desc.backends = wgpu::Backends::PRIMARY;
-        }
-        let backends = desc.backends;
-        let instance = wgpu::Instance::new(desc);
-        let adapters = pollster::block_on(instance.enumerate_adapters(backends));
-        let rank = |a: &wgpu::Adapter| match a.get_info().device_type {
-            wgpu::DeviceType::DiscreteGpu => 0,
-            wgpu::DeviceType::IntegratedGpu => 1,
-            wgpu::DeviceType::VirtualGpu => 2,
-            wgpu::DeviceType::Other => 3,
-            wgpu::DeviceType::Cpu => 4,
-        };
-        let best = adapters.into_iter().min_by_key(rank);
-        let adapter = match (choice, best) {
-            (_, Some(a)) if rank(&a) <= 1 => a,
+        let adapter = match (choice, crate::gpu::device::compute_adapter(true)) {
+            (_, Some(a)) if crate::gpu::device::adapter_rank(a.get_info().device_type) <= 1 => a,
             (NetworkDevice::Gpu, Some(a)) => a,
             (NetworkDevice::Gpu, None) => {
                 return Err(
@@ -217,14 +197,8 @@ impl GpuNetwork {
             }
             _ => return Ok(None),
         };
-        let info = adapter.get_info();
-        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
-            label: Some("learned network"),
-            required_limits: adapter.limits(),
-            ..Default::default()
-        }))
-        .map_err(|e| format!("the GPU adapter {} did not open: {e}", info.name))?;
-        let adapter = format!("{} ({:?}, {:?})", info.name, info.backend, info.device_type);
+        let (device, queue, adapter) =
+            crate::gpu::device::open_device(&adapter, "learned network")?;
         Ok(Some(Self::new(device, queue, adapter, net, encoder)))
     }
 
@@ -501,52 +475,13 @@ impl GpuNetwork {
         }
     }
 
-    /// Submits `enc` with a copy of each of `buffers` (buffer, bytes; bytes a
-    /// multiple of 4) into one read-back buffer, waits once, and returns
-    /// their bytes.
+    /// Submits `enc` and reads `buffers` back ([`crate::gpu::device::read_buffers`]).
     fn read_back(
         &self,
-        mut enc: wgpu::CommandEncoder,
+        enc: wgpu::CommandEncoder,
         buffers: &[(&wgpu::Buffer, u64)],
     ) -> Result<Vec<Vec<u8>>, String> {
-        let total: u64 = buffers.iter().map(|b| b.1).sum();
-        let readback = self.device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("network readback"),
-            size: total.max(4),
-            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-        let mut at = 0;
-        for &(buffer, bytes) in buffers {
-            enc.copy_buffer_to_buffer(buffer, 0, &readback, at, bytes);
-            at += bytes;
-        }
-        self.queue.submit([enc.finish()]);
-        let slice = readback.slice(..);
-        let (tx, rx) = std::sync::mpsc::channel();
-        slice.map_async(wgpu::MapMode::Read, move |r| {
-            let _ = tx.send(r);
-        });
-        self.device
-            .poll(wgpu::PollType::Wait {
-                submission_index: None,
-                timeout: Some(std::time::Duration::from_mins(5)),
-            })
-            .map_err(|e| format!("the GPU network did not finish: {e}"))?;
-        rx.recv()
-            .map_err(|e| e.to_string())?
-            .map_err(|e| format!("the GPU network's result could not be read: {e}"))?;
-        let data = slice
-            .get_mapped_range()
-            .map_err(|e| format!("the GPU network's result could not be read: {e:?}"))?;
-        let mut at = 0;
-        Ok(buffers
-            .iter()
-            .map(|&(_, bytes)| {
-                let part = data[at..at + bytes as usize].to_vec();
-                at += bytes as usize;
-                part
-            })
-            .collect())
+        crate::gpu::device::read_buffers(&self.device, &self.queue, enc, buffers)
+            .map_err(|e| format!("the GPU network: {e}"))
     }
 }
