@@ -315,6 +315,42 @@ pub fn param_errors_where(
     Some(e)
 }
 
+/// Errors of a fit against the ground truth over the pixels no shadow or
+/// mask touches (the accuracy goals of docs/fitting.md#accuracy-goals are
+/// measured there): [`param_errors_where`] over the source's clean pixels.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct CleanAccuracy {
+    /// Pixels counted.
+    pub clean_pixels: usize,
+    /// All pixels.
+    pub pixels: usize,
+    /// Mean angle between the normals in degrees.
+    pub normal_deg: f64,
+    /// MAE of the diffuse albedo over RGB.
+    pub diffuse_mae: f64,
+    /// MAE of ln sigma over both sigmas.
+    pub log_sigma_mae: f64,
+}
+
+/// Compares `fit` with `truth` (same size as `source`) on the clean pixels.
+#[must_use]
+pub fn clean_accuracy(
+    source: &dyn crate::fit::observations::ObservationSource,
+    fit: &SvbrdfMaps,
+    truth: &SvbrdfMaps,
+) -> CleanAccuracy {
+    let (w, h) = (source.width(), source.height());
+    let clean: Vec<bool> = (0..w * h).map(|i| source.clean(i % w, i / w)).collect();
+    let e = param_errors_where(fit, truth, Some(&clean)).unwrap_or_default();
+    CleanAccuracy {
+        clean_pixels: e.pixels as usize,
+        pixels: w * h,
+        normal_deg: e.normal_deg,
+        diffuse_mae: e.diffuse_mae,
+        log_sigma_mae: e.log_sigma_mae,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

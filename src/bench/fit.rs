@@ -14,7 +14,7 @@ pub(super) fn accuracy_rows(
     label: &str,
     rows: &mut Vec<Row>,
 ) {
-    let a = crate::fit::accuracy::clean_accuracy(src, fit, gt);
+    let a = crate::metrics::clean_accuracy(src, fit, gt);
     rows.push(row(
         format!("{label}: clean pixels (no shadow, no mask)"),
         100.0 * a.clean_pixels as f64 / a.pixels as f64,

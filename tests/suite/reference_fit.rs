@@ -5,11 +5,11 @@
 use crate::common;
 
 use common::{TempDir, simulate};
-use svbrdf_inspector::fit::accuracy::clean_accuracy;
 use svbrdf_inspector::fit::observations::ScannerSource;
 use svbrdf_inspector::fit::reference::{ReferenceSettings, fit_source};
 use svbrdf_inspector::io::maps_folder::read_fit;
 use svbrdf_inspector::io::ubofab::{LoadOptions, Material};
+use svbrdf_inspector::metrics::clean_accuracy;
 use svbrdf_inspector::metrics::compare_stacks;
 use svbrdf_inspector::model::Vec3;
 
@@ -200,7 +200,7 @@ fn fits_a_directional_light_capture() {
 fn fit_family(
     family: svbrdf_inspector::sim::families::Family,
     seed: u64,
-) -> (svbrdf_inspector::fit::accuracy::CleanAccuracy, f64) {
+) -> (svbrdf_inspector::metrics::CleanAccuracy, f64) {
     use svbrdf_inspector::sim::families::generate;
     use svbrdf_inspector::sim::scanner::{ScanSettings, scan_material};
     let t = TempDir::new("ref-fit-family");
