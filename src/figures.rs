@@ -237,7 +237,7 @@ pub fn crops(
     learned: Option<&crate::model::SvbrdfMaps>,
     observation: usize,
 ) -> Vec<(String, egui::ColorImage)> {
-    let obs = rerender::observations(m);
+    let obs = crate::io::images::observations(m);
     let mut thumbs = Vec::new();
     if let Some(image) = obs.get(observation.min(obs.len().saturating_sub(1))) {
         let (w, h) = (m.width, m.height);

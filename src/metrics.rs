@@ -2,10 +2,10 @@
 //! re-rendered under the measured geometries), normalised by the reference fit's
 //! largest diffuse albedo value, and per-map parameter errors.
 
+use crate::io::images::{MeasuredImage, observations};
 use crate::io::observations::is_valid;
 use crate::io::ubofab::Material;
 use crate::model::SvbrdfMaps;
-use crate::rerender::{MeasuredImage, observations};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -120,7 +120,7 @@ pub fn compare_lls(
     learned: Option<&SvbrdfMaps>,
     progress: &(dyn Fn(f32) -> bool + Sync),
 ) -> Option<StackComparison> {
-    let lls = crate::rerender::lls_observations(material);
+    let lls = crate::io::images::lls_observations(material);
     compare_images(material, &lls, reference, learned, [None, None], progress).map(|s| s.all)
 }
 

@@ -16,11 +16,11 @@
 //! taken off it (never below 0), so fits that miss the measurements only by
 //! the measurements' own error score their departure alone.
 
+use crate::io::images::{MeasuredImage, observations};
 use crate::io::observations::is_valid;
 use crate::io::ubofab::Material;
 use crate::metrics::angle_diff_mod_pi;
 use crate::model::SvbrdfMaps;
-use crate::rerender::{MeasuredImage, observations};
 use rayon::prelude::*;
 
 /// One region of a material.

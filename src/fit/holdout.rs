@@ -5,7 +5,7 @@
 //! The unit held out is a whole image: a grey (pan) image, or a colour (poly)
 //! image with its three channels together, or one image of a directional
 //! capture. Images are numbered in file order: the pan images first, then the
-//! colour images (the order of [`crate::rerender::observations`]).
+//! colour images (the order of [`crate::io::images::observations`]).
 //!
 //! Rules (`fit --hold-out RULE`):
 //!
@@ -344,13 +344,13 @@ impl HeldOut {
         Ok(record(rule, &images, &chosen))
     }
 
-    /// Per point-lit observation of `material` ([`crate::rerender::observations`],
+    /// Per point-lit observation of `material` ([`crate::io::images::observations`],
     /// colour channels separately): whether this fit held it out.
     #[must_use]
     pub fn observation_mask(&self, material: &Material) -> Vec<bool> {
         let names: std::collections::HashSet<&str> =
             self.images.iter().map(String::as_str).collect();
-        crate::rerender::observations(material)
+        crate::io::images::observations(material)
             .iter()
             .map(|o| {
                 let whole = ImageName {

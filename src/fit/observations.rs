@@ -4,13 +4,13 @@
 //! uses, `n` the geometric normal of the heightmap).
 
 use crate::io::directional::{DirectionalCapture, VIEW_DIR};
+use crate::io::images::{MeasuredImage, Stack, observations};
 use crate::io::observations::is_valid;
 use crate::io::ubofab::Material;
 use crate::model::Vec3;
 use crate::model::measurement::LUMINANCE_WEIGHTS;
 use crate::model::measurement::{confidence, white_frame_scale};
 use crate::model::visibility::Relief;
-use crate::rerender::{MeasuredImage, Stack, observations};
 
 /// One grey observation.
 #[derive(Clone, Copy, Debug, PartialEq)]

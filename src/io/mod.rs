@@ -11,6 +11,7 @@ pub mod error;
 pub mod exr_io;
 pub mod fits;
 pub mod image_name;
+pub mod images;
 pub mod maps_folder;
 pub mod markers;
 pub mod material_info;
