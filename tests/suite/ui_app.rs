@@ -1199,6 +1199,10 @@ fn the_ui_thread_makes_no_file_system_call_in_a_frame() {
     wait_until(&mut h, "the set's numbers", |a| {
         a.set_complete() && !a.busy()
     });
+    h.get_by_label("Export CSV").click();
+    h.run_steps(2);
+    wait_until(&mut h, "the CSV", |a| !a.busy());
+    assert!(t.path().join("triage.csv").is_file());
     let (after, first) = calls_in_frames();
     assert_eq!(
         after - before,
@@ -1231,4 +1235,53 @@ fn four_panels_take_a_2_by_2_grid_where_that_makes_them_larger() {
             assert!(!a.shrink(1.0).intersects(b.shrink(1.0)), "{a:?} {b:?}");
         }
     }
+}
+
+#[test]
+fn exports_go_to_the_folder_the_user_names() {
+    // Issue 28.8: "Export to" a folder of the user's (default: the set folder).
+    let t = TempDir::new("ui-export-to");
+    simulate(t.path(), 2, 16, 22, 0.01, false);
+    let out = t.path().join("chosen");
+    std::fs::create_dir(&out).unwrap();
+    let mut h = harness(vec![t.path().to_path_buf()]);
+    wait_until(&mut h, "the first material", |a| {
+        a.loaded.is_some() && !a.busy()
+    });
+    h.get_by_label("Test set").click();
+    wait_until(&mut h, "the set's numbers", |a| {
+        a.set_complete() && !a.busy()
+    });
+    h.get_by_label("Export folder").click();
+    h.run_steps(1);
+    h.get_by_label("Export folder").type_text(&out.display().to_string());
+    h.run_steps(2);
+    let wrote = |a: &InspectorApp| {
+        a.set
+            .message
+            .as_deref()
+            .is_some_and(|m| m.starts_with("Wrote"))
+    };
+    h.get_by_label("Export CSV").click();
+    wait_until(&mut h, "the CSV", |a| wrote(a) && !a.busy());
+    h.get_by_label("Export figures").click();
+    h.run_steps(2);
+    wait_until(&mut h, "the figures", |a| wrote(a) && !a.busy());
+    for f in ["triage.csv", "figure2.svg", "figure3.png"] {
+        assert!(out.join(f).is_file(), "{f} not in the chosen folder");
+        assert!(!t.path().join(f).exists(), "{f} written into the set folder");
+    }
+    // A folder that does not exist: an error, nothing written.
+    h.get_by_label("Export folder").click();
+    h.run_steps(1);
+    h.get_by_label("Export folder").type_text("/nonexistent");
+    h.run_steps(2);
+    h.get_by_label("Export CSV").click();
+    wait_until(&mut h, "the failed export", |a| {
+        a.set
+            .message
+            .as_deref()
+            .is_some_and(|m| m.contains("no such folder"))
+            && !a.busy()
+    });
 }

@@ -76,8 +76,12 @@ pub struct SetState {
     pub triage_dir: Option<PathBuf>,
     /// The last triage or export problem (or success) message.
     pub message: Option<String>,
-    /// Figures 2 and 3 being written (the files, once written).
+    /// Figures 2 and 3 or the CSV being written (the files, once written).
     export_job: Option<Job<Vec<PathBuf>>>,
+    /// The folder exports go to, as typed or picked ("" for the set folder).
+    pub export_dir: String,
+    /// The folder dialog of "Export to", on its own thread.
+    export_dialog: Option<std::sync::mpsc::Receiver<Option<PathBuf>>>,
 }
 
 impl SetState {
@@ -376,18 +380,24 @@ impl InspectorApp {
                 .response
                 .on_hover_text("Which fit plays OURS: the learned fit (network and refinement), or the network's own maps (\"Fit network only\")");
             self.set.learned_role = learned;
-            if ui.button("Export CSV").on_hover_text("Writes triage.csv beside triage.json: the numbers, the scores, the flags and the notes").clicked() {
-                self.export_csv();
-            }
             let exporting = self.set.export_job.is_some();
             if ui
+                .add_enabled(!exporting, egui::Button::new("Export CSV"))
+                .on_hover_text("Writes triage.csv into the export folder: the numbers, the scores, the flags and the notes")
+                .clicked()
+            {
+                let ctx = ui.ctx().clone();
+                self.export_csv(&ctx);
+            }
+            if ui
                 .add_enabled(!exporting, egui::Button::new("Export figures"))
-                .on_hover_text("Writes Figures 2 and 3 as SVG (text stays text) and PNG into the set folder, in the light theme of eval's files")
+                .on_hover_text("Writes Figures 2 and 3 as SVG (text stays text) and PNG into the export folder, in the light theme of eval's files")
                 .clicked()
             {
                 let ctx = ui.ctx().clone();
                 self.export_figures(&ctx);
             }
+            self.export_folder_ui(ui);
         });
     }
 

@@ -213,9 +213,8 @@ impl InspectorApp {
         (open, flag_changes, notes_changed)
     }
 
-    pub(in crate::ui::app) fn export_csv(&mut self) {
-        let Some(dir) = self.set.triage_dir.clone() else {
-            self.set.message = Some("Export needs a single test-set folder.".into());
+    pub(in crate::ui::app) fn export_csv(&mut self, ctx: &egui::Context) {
+        let Some(dir) = self.export_folder() else {
             return;
         };
         let order = self.set_order();
@@ -226,18 +225,78 @@ impl InspectorApp {
             .collect();
         let csv = self.set.triage.to_csv(&rows);
         let path = dir.join("triage.csv");
-        // By the output rules: an earlier export of ours is replaced, a
-        // triage.csv of anyone else's never.
-        let written = crate::io::output::prepare(
-            &path,
-            crate::io::output::OutputKind::Report,
-            &crate::io::output::OutputOptions::replace_own(),
+        self.set.message = None;
+        self.set.export_job = Some(Job::spawn(
+            ctx,
+            "csv-export",
+            "Exporting triage.csv",
+            self.generation_of_list,
+            move |_| {
+                write_export(&[(path.clone(), csv.into_bytes())])?;
+                Ok(vec![path])
+            },
+        ));
+    }
+
+    /// The folder exports go to: the one typed or picked, else the set
+    /// folder; `None` (with a message) where there is neither.
+    fn export_folder(&mut self) -> Option<PathBuf> {
+        let typed = self.set.export_dir.trim();
+        if !typed.is_empty() {
+            return Some(PathBuf::from(typed));
+        }
+        let dir = self.set.triage_dir.clone();
+        if dir.is_none() {
+            self.set.message =
+                Some("Export needs a single test-set folder, or a folder in \"Export to\".".into());
+        }
+        dir
+    }
+
+    /// "Export to": the folder field (empty: the set folder) and its dialog.
+    pub(in crate::ui::app) fn export_folder_ui(&mut self, ui: &mut egui::Ui) {
+        ui.label("Export to");
+        ui.add(
+            egui::TextEdit::singleline(&mut self.set.export_dir)
+                .hint_text("the set folder")
+                .desired_width(180.0),
         )
-        .and_then(|p| p.write_files(&[(path.clone(), csv.into_bytes())]));
-        self.set.message = Some(match written {
-            Ok(()) => format!("Wrote {}", path.display()),
-            Err(e) => format!("Could not export: {e}"),
-        });
+        .on_hover_text(
+            "The folder the CSV and figures go to (empty: the set folder); it must exist",
+        )
+        .accessible_name("Export folder");
+        if let Some(rx) = &self.set.export_dialog {
+            match rx.try_recv() {
+                Ok(picked) => {
+                    if let Some(p) = picked {
+                        self.set.export_dir = p.display().to_string();
+                    }
+                    self.set.export_dialog = None;
+                }
+                Err(std::sync::mpsc::TryRecvError::Disconnected) => self.set.export_dialog = None,
+                Err(std::sync::mpsc::TryRecvError::Empty) => {}
+            }
+        }
+        if ui
+            .add_enabled(
+                self.set.export_dialog.is_none(),
+                egui::Button::new("Choose…"),
+            )
+            .on_hover_text("Pick the export folder in the system's dialog (where there is one)")
+            .clicked()
+        {
+            let (tx, rx) = std::sync::mpsc::sync_channel(1);
+            let ctx = ui.ctx().clone();
+            let spawned = std::thread::Builder::new()
+                .name("export-dialog".into())
+                .spawn(move || {
+                    let _ = tx.send(rfd::FileDialog::new().pick_folder());
+                    ctx.request_repaint();
+                });
+            if spawned.is_ok() {
+                self.set.export_dialog = Some(rx);
+            }
+        }
     }
 
     /// The set's report as the table orders it (the evaluated materials).
@@ -269,11 +328,11 @@ impl InspectorApp {
     /// anyone else's file never).
     pub(in crate::ui::app) fn export_figures(&mut self, ctx: &egui::Context) {
         use crate::figures::{FigureFormat, figure2, figure3};
-        let Some(dir) = self.set.triage_dir.clone() else {
-            self.set.message = Some("Export needs a single test-set folder.".into());
+        let Some(dir) = self.export_folder() else {
             return;
         };
-        let (report, crops) = self.set_report(&dir);
+        let set_dir = self.set.triage_dir.clone().unwrap_or_else(|| dir.clone());
+        let (report, crops) = self.set_report(&set_dir);
         if report.materials.is_empty() {
             self.set.message = Some("Nothing to export yet: no material is evaluated.".into());
             return;
@@ -301,13 +360,7 @@ impl InspectorApp {
                     ));
                 }
                 let paths: Vec<PathBuf> = files.iter().map(|f| f.0.clone()).collect();
-                crate::io::output::prepare(
-                    &paths[0],
-                    crate::io::output::OutputKind::Report,
-                    &crate::io::output::OutputOptions::replace_own(),
-                )
-                .and_then(|p| p.write_files(&files))
-                .map_err(|e| e.to_string())?;
+                write_export(&files)?;
                 Ok(paths)
             },
         ));
@@ -332,4 +385,23 @@ impl InspectorApp {
             });
         }
     }
+}
+
+/// Writes exported files (on the export's worker) by the output rules: an
+/// earlier export of ours is replaced, anyone else's file never; the folder
+/// must exist.
+fn write_export(files: &[(PathBuf, Vec<u8>)]) -> Result<(), String> {
+    let Some((first, _)) = files.first() else {
+        return Ok(());
+    };
+    if let Some(dir) = first.parent().filter(|d| !d.is_dir()) {
+        return Err(format!("{}: no such folder to export into", dir.display()));
+    }
+    crate::io::output::prepare(
+        first,
+        crate::io::output::OutputKind::Report,
+        &crate::io::output::OutputOptions::replace_own(),
+    )
+    .and_then(|p| p.write_files(files))
+    .map_err(|e| e.to_string())
 }
