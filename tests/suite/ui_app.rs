@@ -1254,7 +1254,8 @@ fn exports_go_to_the_folder_the_user_names() {
     });
     h.get_by_label("Export folder").click();
     h.run_steps(1);
-    h.get_by_label("Export folder").type_text(&out.display().to_string());
+    h.get_by_label("Export folder")
+        .type_text(&out.display().to_string());
     h.run_steps(2);
     let wrote = |a: &InspectorApp| {
         a.set
@@ -1269,7 +1270,10 @@ fn exports_go_to_the_folder_the_user_names() {
     wait_until(&mut h, "the figures", |a| wrote(a) && !a.busy());
     for f in ["triage.csv", "figure2.svg", "figure3.png"] {
         assert!(out.join(f).is_file(), "{f} not in the chosen folder");
-        assert!(!t.path().join(f).exists(), "{f} written into the set folder");
+        assert!(
+            !t.path().join(f).exists(),
+            "{f} written into the set folder"
+        );
     }
     // A folder that does not exist: an error, nothing written.
     h.get_by_label("Export folder").click();

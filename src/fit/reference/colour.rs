@@ -52,27 +52,57 @@ fn colour_stage_inner(
         return ([lobe.a_d; 3], [lobe.a_s; 3], None);
     }
     let frame = LocalFrame::new(px.tangent, lobe.normal, lobe.alpha);
+    // Each observation's diffuse and specular basis, evaluated once for the
+    // solves, the clipped rounds and the error bars.
+    let bases = Bases {
+        grey: px
+            .grey
+            .iter()
+            .map(|o| basis(lobe, &frame, o.l, o.v, o.norm))
+            .collect(),
+        colour: px
+            .colour
+            .iter()
+            .map(|o| basis(lobe, &frame, o.l, o.v, o.norm))
+            .collect(),
+    };
     let clipped =
         px.grey.iter().any(|o| o.clipped) || px.colour.iter().any(|o| o.clipped.contains(&true));
     let (mut grey_on, mut colour_on) = (Vec::new(), Vec::new());
     let (x, m) = if clipped {
         grey_on = px.grey.iter().map(|o| !o.clipped).collect();
         colour_on = px.colour.iter().map(|o| o.clipped.map(|c| !c)).collect();
-        let mut solved = solve_albedos(lobe, &frame, px, &grey_on, &colour_on);
+        let mut solved = solve_albedos(lobe, &bases, px, &grey_on, &colour_on);
         for _ in 1..CLIP_ROUNDS {
-            if !take_in_violated(lobe, &frame, px, &solved.0, &mut grey_on, &mut colour_on) {
+            if !take_in_violated(&bases, px, &solved.0, &mut grey_on, &mut colour_on) {
                 break;
             }
-            solved = solve_albedos(lobe, &frame, px, &grey_on, &colour_on);
+            solved = solve_albedos(lobe, &bases, px, &grey_on, &colour_on);
         }
         solved
     } else {
-        solve_albedos(lobe, &frame, px, &[], &[])
+        solve_albedos(lobe, &bases, px, &[], &[])
     };
-    let sd = with_sd
-        .then(|| super::uncertainty::albedo_sd(lobe, &frame, px, (&grey_on, &colour_on), &x, &m));
+    let sd = with_sd.then(|| {
+        super::uncertainty::albedo_sd(
+            &bases.grey,
+            &bases.colour,
+            f64::from(lobe.f0),
+            px,
+            (&grey_on, &colour_on),
+            &x,
+            &m,
+        )
+    });
     let f = |i: usize| x[i] as f32;
     ([f(0), f(1), f(2)], [f(3), f(4), f(5)], sd)
+}
+
+/// The diffuse and specular basis `(d, s)` of each grey and colour
+/// observation of a pixel under one lobe.
+struct Bases {
+    grey: Vec<(f32, f32)>,
+    colour: Vec<(f32, f32)>,
 }
 
 /// The most solves of the colour stage where samples clipped.
@@ -81,19 +111,17 @@ pub const CLIP_ROUNDS: usize = 4;
 /// Takes in every clipped sample left out that `x` predicts below its clip
 /// level; true if any was.
 fn take_in_violated(
-    lobe: &Lobe,
-    frame: &LocalFrame,
+    bases: &Bases,
     px: &PixelObs,
     x: &[f64; 6],
     grey_on: &mut [bool],
     colour_on: &mut [[bool; 3]],
 ) -> bool {
     let mut any = false;
-    for (o, on) in px.grey.iter().zip(grey_on.iter_mut()) {
+    for ((o, on), &(d, s)) in px.grey.iter().zip(grey_on.iter_mut()).zip(&bases.grey) {
         if *on {
             continue;
         }
-        let (d, s) = basis(lobe, frame, o.l, o.v, o.norm);
         let pred: f64 = (0..3)
             .map(|c| f64::from(o.weights[c]) * (x[c] * f64::from(d) + x[3 + c] * f64::from(s)))
             .sum();
@@ -102,11 +130,15 @@ fn take_in_violated(
             any = true;
         }
     }
-    for (o, on) in px.colour.iter().zip(colour_on.iter_mut()) {
+    for ((o, on), &(d, s)) in px
+        .colour
+        .iter()
+        .zip(colour_on.iter_mut())
+        .zip(&bases.colour)
+    {
         if on.iter().all(|&x| x) {
             continue;
         }
-        let (d, s) = basis(lobe, frame, o.l, o.v, o.norm);
         for c in 0..3 {
             if !on[c] && x[c] * f64::from(d) + x[3 + c] * f64::from(s) < f64::from(o.rgb[c]) {
                 on[c] = true;
@@ -122,7 +154,7 @@ fn take_in_violated(
 /// matrix it solved (its ridge included).
 fn solve_albedos(
     lobe: &Lobe,
-    frame: &LocalFrame,
+    bases: &Bases,
     px: &PixelObs,
     grey_on: &[bool],
     colour_on: &[[bool; 3]],
@@ -137,7 +169,7 @@ fn solve_albedos(
         if grey_on.get(j) == Some(&false) {
             continue;
         }
-        let (d, s) = basis(lobe, frame, o.l, o.v, o.norm);
+        let (d, s) = bases.grey[j];
         let ns = noise_scale(o.value);
         let w = f64::from(o.weight) / (ns * ns);
         let k = if let Some(k) = groups.iter().position(|(g, _)| *g == o.weights) {
@@ -152,7 +184,7 @@ fn solve_albedos(
     }
     let mut channels = [Sums::default(); 3];
     for (j, o) in px.colour.iter().enumerate() {
-        let (d, s) = basis(lobe, frame, o.l, o.v, o.norm);
+        let (d, s) = bases.colour[j];
         for (c, sums) in channels.iter_mut().enumerate() {
             if o.weight[c] <= 0.0 || colour_on.get(j).is_some_and(|on| !on[c]) {
                 continue;

@@ -321,6 +321,74 @@ impl GreyProblem<'_> {
         }
     }
 
+    /// The sandwich covariance's two matrices at `p`, in one pass
+    /// ([`super::uncertainty::grey_uncertainty`]): the bread `J^T J` over
+    /// every residual (the isotropy prior's included), the meat
+    /// `sum r_i^2 j_i j_i^T` over the observations, and their count.
+    #[allow(clippy::type_complexity)]
+    pub(super) fn bread_and_meat(
+        &self,
+        p: &[f64; MAX_PARAMS],
+    ) -> (
+        [[f64; GREY_PARAMS]; GREY_PARAMS],
+        [[f64; GREY_PARAMS]; GREY_PARAMS],
+        usize,
+    ) {
+        crate::simd_dispatch!(self.bread_and_meat_avx2(p), self.bread_and_meat_body(p))
+    }
+
+    /// [`Self::bread_and_meat`] compiled with AVX2 and FMA.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    #[allow(clippy::type_complexity)]
+    fn bread_and_meat_avx2(
+        &self,
+        p: &[f64; MAX_PARAMS],
+    ) -> (
+        [[f64; GREY_PARAMS]; GREY_PARAMS],
+        [[f64; GREY_PARAMS]; GREY_PARAMS],
+        usize,
+    ) {
+        self.bread_and_meat_body(p)
+    }
+
+    #[allow(
+        clippy::inline_always,
+        clippy::needless_range_loop,
+        clippy::type_complexity
+    )]
+    #[inline(always)]
+    fn bread_and_meat_body(
+        &self,
+        p: &[f64; MAX_PARAMS],
+    ) -> (
+        [[f64; GREY_PARAMS]; GREY_PARAMS],
+        [[f64; GREY_PARAMS]; GREY_PARAMS],
+        usize,
+    ) {
+        let observations = self.obs.len();
+        let mut bread = [[0.0f64; GREY_PARAMS]; GREY_PARAMS];
+        let mut meat = [[0.0f64; GREY_PARAMS]; GREY_PARAMS];
+        let mut count = 0usize;
+        self.exact_pass(p, |i, r, row, _| {
+            let weight = if i < observations {
+                count += 1;
+                r * r
+            } else {
+                0.0
+            };
+            // The whole square: fixed-length rows the compiler vectorises.
+            for j in 0..GREY_PARAMS {
+                for k in 0..GREY_PARAMS {
+                    let x = row[j] * row[k];
+                    bread[j][k] += x;
+                    meat[j][k] += weight * x;
+                }
+            }
+        });
+        (bread, meat, count)
+    }
+
     /// One pass over the observations at `p`: `visit(i, r_i, row_i, dense)` with each
     /// residual (as [`Problem::residuals`] computes it) and its exact Jacobian
     /// row ([`specular_lobe_gradient`] for the lobe's parameters and its local

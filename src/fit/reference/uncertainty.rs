@@ -34,27 +34,12 @@ pub fn grey_uncertainty(
     // correction), right whatever the weights and the residuals' spread
     // (the confidence weights are not inverse variances, and model error or a
     // leftover outlier widens the residuals).
+    let (bread, meat_small, count) = problem.bread_and_meat(&p);
     let mut jtj = [[0.0f64; MAX_PARAMS]; MAX_PARAMS];
     let mut meat = [[0.0f64; MAX_PARAMS]; MAX_PARAMS];
-    let mut count = 0usize;
-    problem.exact_pass(&p, |i, r, row, _| {
-        let observation = i < obs.len();
-        count += usize::from(observation);
-        for a in 0..GREY_PARAMS {
-            for b in a..GREY_PARAMS {
-                let x = row[a] * row[b];
-                jtj[a][b] += x;
-                if observation {
-                    meat[a][b] += r * r * x;
-                }
-            }
-        }
-    });
     for a in 0..GREY_PARAMS {
-        for b in 0..a {
-            jtj[a][b] = jtj[b][a];
-            meat[a][b] = meat[b][a];
-        }
+        jtj[a][..GREY_PARAMS].copy_from_slice(&bread[a]);
+        meat[a][..GREY_PARAMS].copy_from_slice(&meat_small[a]);
     }
     let correction = count as f64 / count.saturating_sub(GREY_PARAMS).max(1) as f64;
     let trace: f64 = (0..GREY_PARAMS).map(|a| jtj[a][a]).sum();
@@ -168,9 +153,11 @@ fn sigmas_of(p: &[f64; MAX_PARAMS], cov: &[[f64; MAX_PARAMS]; MAX_PARAMS]) -> Pa
 /// `N / (N - 6)`; each capped at 1 (no constraint). Observations are weighted
 /// as in the solve (confidence over the noise variance), so the residuals'
 /// own spread, not the noise model, sets the error bars.
+#[allow(clippy::too_many_arguments)]
 pub(super) fn albedo_sd(
-    lobe: &Lobe,
-    frame: &LocalFrame,
+    grey_basis: &[(f32, f32)],
+    colour_basis: &[(f32, f32)],
+    f0: f64,
     px: &PixelObs,
     (grey_on, colour_on): (&[bool], &[[bool; 3]]),
     x: &[f64; 6],
@@ -188,11 +175,10 @@ pub(super) fn albedo_sd(
         }
         count += 1;
     };
-    for (k, o) in px.grey.iter().enumerate() {
+    for (k, (o, &(d, s))) in px.grey.iter().zip(grey_basis).enumerate() {
         if grey_on.get(k) == Some(&false) || o.weight <= 0.0 {
             continue;
         }
-        let (d, s) = basis(lobe, frame, o.l, o.v, o.norm);
         let (d, s) = (f64::from(d), f64::from(s));
         let wt = o.weights.map(f64::from);
         let ns = noise_scale(o.value);
@@ -209,8 +195,7 @@ pub(super) fn albedo_sd(
             f64::from(o.weight) / (ns * ns),
         );
     }
-    for (k, o) in px.colour.iter().enumerate() {
-        let (d, s) = basis(lobe, frame, o.l, o.v, o.norm);
+    for (k, (o, &(d, s))) in px.colour.iter().zip(colour_basis).enumerate() {
         for c in 0..3 {
             if o.weight[c] <= 0.0 || colour_on.get(k).is_some_and(|on| !on[c]) {
                 continue;
@@ -237,7 +222,6 @@ pub(super) fn albedo_sd(
         col.copy_from_slice(&c[..6]);
     }
     let correction = count as f64 / (count - 6) as f64;
-    let f0 = f64::from(lobe.f0);
     for (i, out) in sd.iter_mut().enumerate() {
         // (M^-1 B M^-1)_ii; M^-1 is symmetric, inv[j] its column j.
         let mut v = 0.0;
