@@ -174,9 +174,8 @@ pub struct InspectorApp {
     pub path_text: String,
     /// The shortcuts overlay is shown.
     pub show_shortcuts: bool,
-    /// Where the demo set is (made on first run) and what it holds.
-    demo_dir: PathBuf,
-    demo_spec: crate::sim::SetSpec,
+    /// The built-in demo set and its jobs.
+    demo: demo_jobs::DemoState,
     /// Material or test-set view.
     pub mode: Mode,
     /// The test-set view.
@@ -201,17 +200,12 @@ pub struct InspectorApp {
     generation: u64,
     /// Bumped whenever the fits shown change (reload, partial fit tiles).
     fits_version: u64,
-    demo_job: Option<Job<PathBuf>>,
-    /// Listing the demo materials that landed so far (on a worker: it reads
-    /// their folders).
-    demo_listing: Option<demo_jobs::DemoListing>,
     load_job: Option<Job<Loaded>>,
     /// Listing the folders just opened (the paths, and the job).
     list_job: Option<(Vec<PathBuf>, Job<entries::Listing>)>,
     numbers_job: Option<Job<MaterialNumbers>>,
-    maps_job: Option<Job<MapImages>>,
-    maps_key: Option<(u64, (usize, usize))>,
-    maps_textures: Vec<MapTextures>,
+    /// The maps tab's images and their job.
+    maps: view::MapsTab,
     /// The measured image on the CPU (for read-outs): (generation, observation).
     meas_cache: Option<((u64, usize), Vec<f32>)>,
     /// GPU packs of fits that worker threads made, for the renderer to take
@@ -250,8 +244,12 @@ impl InspectorApp {
             load_error: None,
             path_text: String::new(),
             show_shortcuts: false,
-            demo_dir: demo::demo_dir(),
-            demo_spec: demo::demo_spec(),
+            demo: demo_jobs::DemoState {
+                dir: demo::demo_dir(),
+                spec: demo::demo_spec(),
+                job: None,
+                listing: None,
+            },
             mode: Mode::Material,
             set: SetState::default(),
             generation_of_list: 0,
@@ -264,20 +262,16 @@ impl InspectorApp {
             numbers: None,
             generation: 0,
             fits_version: 0,
-            demo_job: None,
-            demo_listing: None,
             load_job: None,
             list_job: None,
             numbers_job: None,
-            maps_job: None,
-            maps_key: None,
-            maps_textures: Vec::new(),
+            maps: view::MapsTab::default(),
             meas_cache: None,
             pending_packs: Vec::new(),
         };
         if let Some((dir, spec)) = demo_at {
-            app.demo_dir = dir;
-            app.demo_spec = spec;
+            app.demo.dir = dir;
+            app.demo.spec = spec;
         }
         if paths.is_empty() {
             app.open_demo(ctx);
@@ -449,7 +443,7 @@ impl InspectorApp {
     #[must_use]
     pub fn with_recent_file(mut self, file: PathBuf) -> Self {
         self.recent = super::recent::Recent::load(&file);
-        if !self.sources.is_empty() && self.sources.iter().all(|p| p != &self.demo_dir) {
+        if !self.sources.is_empty() && self.sources.iter().all(|p| p != &self.demo.dir) {
             self.recent.push(&self.sources);
             let _ = self.recent.save(&file);
         }
@@ -468,7 +462,7 @@ impl InspectorApp {
                 // rasteriser (lavapipe) takes the cores from the load; the
                 // status bar shows its progress.
                 ui.weak("Loading…");
-            } else if self.materials.is_empty() && self.demo_job.is_none() {
+            } else if self.materials.is_empty() && self.demo.job.is_none() {
                 ui.label("Open a material or test-set folder.");
             }
             return;

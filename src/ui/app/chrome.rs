@@ -19,8 +19,8 @@ impl InspectorApp {
             j.map(|j| (id, j as &dyn RunningJob))
         }
         [
-            one("demo", self.demo_job.as_ref()),
-            one("demo listing", self.demo_listing.as_ref().map(|l| &l.job)),
+            one("demo", self.demo.job.as_ref()),
+            one("demo listing", self.demo.listing.as_ref().map(|l| &l.job)),
             one("list", self.list_job.as_ref().map(|(_, j)| j)),
             one("load", self.load_job.as_ref()),
             one("fit", self.fit_jobs.fit_job.as_ref().map(|(_, _, j)| j)),
@@ -32,7 +32,7 @@ impl InspectorApp {
             one("set", self.set_job()),
             one("export", self.set_export_job()),
             one("numbers", self.numbers_job.as_ref()),
-            one("maps", self.maps_job.as_ref()),
+            one("maps", self.maps.job.as_ref()),
         ]
         .into_iter()
         .flatten()
@@ -44,7 +44,7 @@ impl InspectorApp {
         if let Some(e) = &self.list_error {
             ui.colored_label(ui.visuals().error_fg_color, e);
         }
-        if self.demo_job.is_some() {
+        if self.demo.job.is_some() {
             ui.label("Creating the demo set...");
         }
         let mut clicked = None;

@@ -8,6 +8,20 @@ use super::*;
 use crate::model::FitRole;
 use crate::ui::jobs::JobError;
 
+/// The built-in demo set: where it is, what it holds, and the jobs that make
+/// and list it.
+pub(super) struct DemoState {
+    /// Where the demo set is (made on first run).
+    pub(super) dir: PathBuf,
+    /// What it holds.
+    pub(super) spec: crate::sim::SetSpec,
+    /// Simulating it.
+    pub(super) job: Option<Job<PathBuf>>,
+    /// Listing the demo materials that landed so far (on a worker: it reads
+    /// their folders).
+    pub(super) listing: Option<DemoListing>,
+}
+
 /// A listing of the demo materials that landed, on its worker.
 pub(super) struct DemoListing {
     pub(super) job: Job<Vec<MaterialEntry>>,
@@ -20,15 +34,15 @@ pub(super) struct DemoListing {
 impl InspectorApp {
     /// Opens the built-in demo set, creating it in the background on first run.
     pub fn open_demo(&mut self, ctx: &egui::Context) {
-        if self.demo_job.is_some() {
+        if self.demo.job.is_some() {
             return;
         }
-        let dir = self.demo_dir.clone();
+        let dir = self.demo.dir.clone();
         if demo::demo_ready(&dir) {
             self.open(ctx, vec![dir]);
         } else {
-            let spec = self.demo_spec.clone();
-            self.demo_job = Some(Job::spawn(
+            let spec = self.demo.spec.clone();
+            self.demo.job = Some(Job::spawn(
                 ctx,
                 "demo-builder",
                 "Creating the demo set (first run)",
@@ -49,12 +63,12 @@ impl InspectorApp {
     /// Lists the demo materials that have landed so far, on a worker (it
     /// reads their folders); [`Self::poll_demo_listing`] takes the result.
     pub(super) fn list_landed_demo_materials(&mut self, ctx: &egui::Context, then_fit: bool) {
-        if let Some(l) = &mut self.demo_listing {
+        if let Some(l) = &mut self.demo.listing {
             l.again = true;
             l.then_fit |= then_fit;
             return;
         }
-        let dir = self.demo_dir.clone();
+        let dir = self.demo.dir.clone();
         let job = Job::spawn(
             ctx,
             "demo-lister",
@@ -65,7 +79,7 @@ impl InspectorApp {
                 Ok(landed.iter().map(|d| entries::entry(d)).collect())
             },
         );
-        self.demo_listing = Some(DemoListing {
+        self.demo.listing = Some(DemoListing {
             job,
             again: false,
             then_fit,
@@ -76,7 +90,7 @@ impl InspectorApp {
     /// set at the first, appends the next ones to the list as they come (the
     /// shown material stays selected).
     pub(super) fn poll_demo_listing(&mut self, ctx: &egui::Context) {
-        let Some(l) = &mut self.demo_listing else {
+        let Some(l) = &mut self.demo.listing else {
             return;
         };
         let Some(result) = l.job.poll() else {
@@ -84,13 +98,13 @@ impl InspectorApp {
         };
         let Some(DemoListing {
             again, then_fit, ..
-        }) = self.demo_listing.take()
+        }) = self.demo.listing.take()
         else {
             return;
         };
         let landed = result.unwrap_or_default();
         if !landed.is_empty() {
-            let dir = self.demo_dir.clone();
+            let dir = self.demo.dir.clone();
             let showing_demo = self.sources.len() == 1 && self.sources[0] == dir;
             if !showing_demo || self.materials.is_empty() {
                 if self.sources.is_empty() || showing_demo {
@@ -115,16 +129,16 @@ impl InspectorApp {
     /// Takes the demo builder's news: a landed material is listed, the end
     /// lists the rest (and fits the references once all are listed).
     pub(super) fn poll_demo_job(&mut self, ctx: &egui::Context) {
-        if let Some(j) = &mut self.demo_job {
+        if let Some(j) = &mut self.demo.job {
             let status = j.status.clone();
             match j.poll() {
                 Some(Ok(_)) => {
-                    self.demo_job = None;
+                    self.demo.job = None;
                     // The references are fitted once the whole set is listed.
                     self.list_landed_demo_materials(ctx, true);
                 }
                 Some(Err(e)) => {
-                    self.demo_job = None;
+                    self.demo.job = None;
                     self.list_landed_demo_materials(ctx, false);
                     self.list_error = Some(format!("Could not create the demo set: {e}"));
                 }

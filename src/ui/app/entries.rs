@@ -86,7 +86,7 @@ impl InspectorApp {
             j.cancel();
         }
         let p = paths.clone();
-        let demo_dir = self.demo_dir.clone();
+        let demo_dir = self.demo.dir.clone();
         let job = Job::spawn(
             ctx,
             "material-lister",
@@ -124,7 +124,7 @@ impl InspectorApp {
         match result {
             Ok(listing) => {
                 if let Some(file) = &self.recent_file
-                    && paths.iter().all(|p| p != &self.demo_dir)
+                    && paths.iter().all(|p| p != &self.demo.dir)
                 {
                     self.recent.push(&paths);
                     self.recent.save_in_background(file.clone());

@@ -478,16 +478,16 @@ impl InspectorApp {
                 }));
             }
         }
-        if let Some(j) = &mut self.maps_job
+        if let Some(j) = &mut self.maps.job
             && let Some(r) = j.poll()
         {
             let current = j.generation == self.fits_version;
-            self.maps_job = None;
+            self.maps.job = None;
             if current && let Ok(images) = r {
                 let tex = |name: String, img: egui::ColorImage| {
                     ctx.load_texture(name, img, egui::TextureOptions::NEAREST)
                 };
-                self.maps_textures = images
+                self.maps.textures = images
                     .into_iter()
                     .map(|(kind, per_fit, diff)| {
                         let per_fit = per_fit

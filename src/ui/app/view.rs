@@ -18,6 +18,16 @@ mod maps;
 mod marks;
 mod numbers;
 
+/// The maps tab: its images' job, what they were drawn for, and the
+/// textures on screen.
+#[derive(Default)]
+pub(super) struct MapsTab {
+    pub(super) job: Option<Job<super::MapImages>>,
+    /// (fits version, the difference's pair) the textures show.
+    pub(super) key: Option<(u64, (usize, usize))>,
+    pub(super) textures: Vec<super::MapTextures>,
+}
+
 /// The slot of a running learned fit's network maps, shown until its refined
 /// fit lands.
 pub const LEARNED_REFINING: &str = "learned (refining)";

@@ -8,7 +8,7 @@ impl InspectorApp {
     /// How many map rows the maps tab has ready.
     #[must_use]
     pub fn maps_shown(&self) -> usize {
-        self.maps_textures.len()
+        self.maps.textures.len()
     }
 
     /// The maps tab: every map of every fit, and the difference of a pair.
@@ -41,14 +41,14 @@ impl InspectorApp {
             }
         });
         let key = (self.fits_version, self.view.maps_pair);
-        if self.maps_key != Some(key) {
-            self.maps_key = Some(key);
-            if let Some(j) = self.maps_job.take() {
+        if self.maps.key != Some(key) {
+            self.maps.key = Some(key);
+            if let Some(j) = self.maps.job.take() {
                 j.cancel();
             }
             let pair = self.view.maps_pair;
             let fits: Vec<Arc<SvbrdfMaps>> = slots.iter().map(|(_, m)| m.clone()).collect();
-            self.maps_job = Some(Job::spawn(
+            self.maps.job = Some(Job::spawn(
                 ui.ctx(),
                 "maps-images",
                 "Drawing the maps",
@@ -68,11 +68,11 @@ impl InspectorApp {
                 },
             ));
         }
-        if self.maps_textures.is_empty() {
+        if self.maps.textures.is_empty() {
             ui.weak("Drawing the maps…");
             return;
         }
-        let columns = self.maps_textures.first().map_or(0, |t| t.1.len()) + 1;
+        let columns = self.maps.textures.first().map_or(0, |t| t.1.len()) + 1;
         let side = ((ui.available_width() - 140.0) / columns as f32 - 8.0).clamp(48.0, 256.0);
         let titles: Vec<String> = slots.iter().map(|(n, _)| fit_title(n)).collect();
         let pair = self.view.maps_pair;
@@ -90,7 +90,7 @@ impl InspectorApp {
                         titles[pair.1.min(titles.len() - 1)]
                     ));
                     ui.end_row();
-                    for (kind, per_fit, diff) in &self.maps_textures {
+                    for (kind, per_fit, diff) in &self.maps.textures {
                         ui.vertical(|ui| {
                             ui.set_max_width(132.0);
                             ui.strong(kind.label());
