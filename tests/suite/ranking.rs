@@ -111,6 +111,38 @@ fn eval_writes_figures_2_and_3_as_png_and_svg() {
     }
     let f2_text = std::fs::read_to_string(&files[1]).unwrap();
     let doc = roxmltree::Document::parse(&f2_text).unwrap();
+    // Issue 28.8: text is placed by its measured width (`textLength`, the
+    // laid-out glyphs' advances), so no two labels on one line overlap (the
+    // legend's entries included).
+    let mut lines: Vec<(f64, f64, f64, String)> = doc
+        .descendants()
+        .filter(|n| n.has_tag_name("text") && n.attribute("transform").is_none())
+        .map(|n| {
+            let num = |a: &str| n.attribute(a).unwrap().parse::<f64>().unwrap();
+            (
+                num("y"),
+                num("x"),
+                num("textLength"),
+                n.text().unwrap_or("").to_string(),
+            )
+        })
+        .collect();
+    lines.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
+    assert!(
+        lines.iter().any(|l| l.3.contains("noise floor")),
+        "no legend in {lines:?}"
+    );
+    for w in lines.windows(2) {
+        let (a, b) = (&w[0], &w[1]);
+        if (a.0 - b.0).abs() < 1.0 {
+            assert!(
+                a.1 + a.2 <= b.1 + 0.5,
+                "{:?} runs into {:?} in Figure 2's SVG",
+                a.3,
+                b.3
+            );
+        }
+    }
     let ticks: Vec<&str> = doc
         .descendants()
         .filter(|n| n.has_tag_name("text"))
