@@ -169,11 +169,20 @@ pub fn rank_material(
     grid: usize,
     stride: usize,
 ) -> Ranking {
-    rank_material_over(material, reference, learned, None, grid, stride)
+    rank_with(material, reference, learned, Floor::None, grid, stride)
 }
 
-/// [`rank_material`], relative to the noise floor of `truth` where it is
-/// given (a simulated set's ground truth, of the material's size).
+/// The share of pixels whose reference-fit residual sets the noise floor
+/// estimated without a truth ([`rank_material_over`]): the best fifth.
+pub const ESTIMATE_QUANTILE: f64 = 0.2;
+
+/// [`rank_material`], relative to the noise floor: that of `truth` where it
+/// is given (a simulated set's ground truth, of the material's size), else
+/// one estimated from the measurement itself: the mean `|meas - REF|` of the
+/// reference fit's best pixels (the [`ESTIMATE_QUANTILE`] of its per-pixel
+/// residuals), which a fit of the right model reaches only by the noise. It
+/// is taken off every pixel's miss; being the best pixels' residual it
+/// underestimates the floor where noise is larger, so it hides no failure.
 #[must_use]
 pub fn rank_material_over(
     material: &Material,
@@ -183,7 +192,49 @@ pub fn rank_material_over(
     grid: usize,
     stride: usize,
 ) -> Ranking {
-    let truth = truth.filter(|t| (t.width, t.height) == (material.width, material.height));
+    let floor = truth.map_or(Floor::Estimated, Floor::Truth);
+    rank_with(material, reference, learned, floor, grid, stride)
+}
+
+/// A pixel's means over the observations: departure, miss, the truth's
+/// floor, and the reference fit's own miss (`None` where not compared).
+type PixelMeans = Option<(f64, f64, Option<f64>, f64)>;
+
+/// Where a ranking's noise floor comes from.
+#[derive(Clone, Copy)]
+enum Floor<'a> {
+    /// No floor: the raw miss.
+    None,
+    /// The truth's per-pixel `|meas - truth|`.
+    Truth(&'a SvbrdfMaps),
+    /// Estimated from the reference fit's best pixels.
+    Estimated,
+}
+
+/// The per-pixel floor estimated from the reference fit's residuals
+/// (`ref_miss`, per pixel where valid): their [`ESTIMATE_QUANTILE`].
+fn estimated_floor(ref_miss: &[Option<f64>]) -> Option<f64> {
+    let mut v: Vec<f64> = ref_miss.iter().flatten().copied().collect();
+    if v.is_empty() {
+        return None;
+    }
+    let k = ((v.len() - 1) as f64 * ESTIMATE_QUANTILE).round() as usize;
+    Some(*v.select_nth_unstable_by(k, f64::total_cmp).1)
+}
+
+fn rank_with(
+    material: &Material,
+    reference: &SvbrdfMaps,
+    learned: &SvbrdfMaps,
+    floor_from: Floor<'_>,
+    grid: usize,
+    stride: usize,
+) -> Ranking {
+    let truth = match floor_from {
+        Floor::Truth(t) => Some(t),
+        _ => None,
+    }
+    .filter(|t| (t.width, t.height) == (material.width, material.height));
     let (w, h) = (material.width, material.height);
     let grid = grid.max(1);
     let obs: Vec<_> = observations(material)
@@ -191,8 +242,8 @@ pub fn rank_material_over(
         .step_by(stride.max(1))
         .collect();
     let n = f64::from(reference.max_diffuse()).max(1e-6);
-    // Per pixel: (departure, miss, floor) means, or None.
-    let per_pixel: Vec<Option<(f64, f64, Option<f64>)>> = (0..w * h)
+    // Per pixel: (departure, miss, floor, REF's own miss) means, or None.
+    let measured: Vec<PixelMeans> = (0..w * h)
         .into_par_iter()
         .map(|i| {
             if !reference.is_valid(i) || !learned.is_valid(i) {
@@ -203,6 +254,7 @@ pub fn rank_material_over(
             let st = truth.filter(|t| t.is_valid(i)).map(|t| t.surface(i));
             let p = material.xyz_mm[i];
             let (mut dep, mut miss, mut floor, mut count) = (0.0f64, 0.0f64, 0.0f64, 0usize);
+            let mut ref_miss = 0.0f64;
             for MeasuredImage {
                 stack,
                 index: k,
@@ -219,14 +271,25 @@ pub fn rank_material_over(
                 let l = f64::from(o.predict(&sl, p));
                 dep += (l - r).abs();
                 miss += (m - r).abs().min((m - l).abs());
+                ref_miss += (m - r).abs();
                 if let Some(st) = &st {
                     floor += (m - f64::from(o.predict(st, p))).abs();
                 }
                 count += 1;
             }
             let k = 1.0 / count as f64 / n;
-            (count > 0).then(|| (dep * k, miss * k, st.map(|_| floor * k)))
+            (count > 0).then(|| (dep * k, miss * k, st.map(|_| floor * k), ref_miss * k))
         })
+        .collect();
+    let estimate = match floor_from {
+        Floor::Estimated => {
+            estimated_floor(&measured.iter().map(|p| p.map(|q| q.3)).collect::<Vec<_>>())
+        }
+        _ => None,
+    };
+    let per_pixel: Vec<Option<(f64, f64, Option<f64>)>> = measured
+        .iter()
+        .map(|p| p.map(|(d, m, f, _)| (d, m, f.or(estimate))))
         .collect();
     let heat = per_pixel
         .iter()

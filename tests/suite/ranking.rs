@@ -369,5 +369,32 @@ fn the_ranking_is_relative_to_the_noise_floor_where_the_truth_is_known() {
             "{k}: a halved albedo must be flagged: {}",
             dim.score()
         );
+        // Without the truth (a real scan): the floor estimated from the
+        // reference fit's best pixels does the same job.
+        let estimated = rank_material_over(&m, &reference, &learned, None, 4, 8);
+        let bad_estimated = rank_material_over(&m, &reference, &spoilt, None, 4, 8);
+        println!(
+            "  without the truth: score {:.4} (estimated floor {:.4}), worst region before the error bars {:.4}, OURS spoilt {:.4}",
+            estimated.score(),
+            estimated.regions[0].noise_floor.unwrap_or(0.0),
+            worst(&estimated),
+            bad_estimated.score()
+        );
+        assert!(estimated.score() <= plain.score() + 1e-12);
+        assert!(estimated.regions.iter().all(|r| r.noise_floor.is_some()));
+        if m.info.name.contains("brushed") {
+            assert!(
+                estimated.score() < threshold,
+                "brushed metal flagged without the truth: {}",
+                estimated.score()
+            );
+            assert!(worst(&estimated) < 0.7 * worst(&plain));
+        }
+        assert!(
+            bad_estimated.score() > estimated.score() + 0.02,
+            "{k}: a spoilt OURS must stand out without the truth too: {} vs {}",
+            bad_estimated.score(),
+            estimated.score()
+        );
     }
 }
