@@ -31,13 +31,14 @@ mod panel;
 mod renderer;
 mod target;
 
+pub use device::wait;
 pub use display::{inferno, inferno8, pixel_at, screen_of_pixel, view_rect};
 pub use fit_pack::FitPack;
 pub use panel::{ErrorMeasure, PanelSpec, PanelUniform, Show, Tone};
 #[allow(clippy::wildcard_imports)]
 use renderer::*;
 pub use renderer::{GpuError, MAX_PANELS, Renderer};
-pub use target::{Target, headless, wait};
+pub use target::{Target, headless};
 
 #[cfg(test)]
 mod tests {

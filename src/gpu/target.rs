@@ -139,5 +139,3 @@ impl Target {
         out
     }
 }
-
-pub use super::device::wait;

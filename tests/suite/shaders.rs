@@ -161,12 +161,6 @@ fn compute_pass_matches_the_rust_model() {
         usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
         mapped_at_creation: false,
     });
-    let readback = device.create_buffer(&wgpu::BufferDescriptor {
-        label: Some("readback"),
-        size,
-        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-        mapped_at_creation: false,
-    });
     let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
         label: Some("ward_check"),
         layout: None,
@@ -199,21 +193,9 @@ fn compute_pass_matches_the_rust_model() {
         pass.set_bind_group(0, &bind, &[]);
         pass.dispatch_workgroups(cases.len().div_ceil(64) as u32, 1, 1);
     }
-    enc.copy_buffer_to_buffer(&output, 0, &readback, 0, size);
-    queue.submit([enc.finish()]);
-    let slice = readback.slice(..);
-    let (tx, rx) = std::sync::mpsc::channel();
-    slice.map_async(wgpu::MapMode::Read, move |r| {
-        let _ = tx.send(r);
-    });
-    device
-        .poll(wgpu::PollType::Wait {
-            submission_index: None,
-            timeout: Some(std::time::Duration::from_mins(1)),
-        })
-        .unwrap();
-    rx.recv().unwrap().unwrap();
-    let bytes = slice.get_mapped_range().expect("mapped readback").to_vec();
+    let bytes = svbrdf_inspector::gpu::device::read_buffers(device, queue, enc, &[(&output, size)])
+        .unwrap()
+        .remove(0);
     let gpu: Vec<f32> = bytes
         .chunks_exact(4)
         .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))

@@ -261,6 +261,14 @@ impl Problem for GreyProblem<'_> {
     }
 }
 
+/// The grey sandwich's bread `J^T J`, meat `sum r_i^2 j_i j_i^T` and the
+/// number of observations ([`GreyProblem::bread_and_meat`]).
+pub(super) type Sandwich = (
+    [[f64; GREY_PARAMS]; GREY_PARAMS],
+    [[f64; GREY_PARAMS]; GREY_PARAMS],
+    usize,
+);
+
 /// Parameters of the achromatic stage: a_d, ln a_s, logit F0, ln sigma_x,
 /// ln sigma_y, alpha and the normal's two slopes.
 pub(super) const GREY_PARAMS: usize = 8;
@@ -325,30 +333,14 @@ impl GreyProblem<'_> {
     /// ([`super::uncertainty::grey_uncertainty`]): the bread `J^T J` over
     /// every residual (the isotropy prior's included), the meat
     /// `sum r_i^2 j_i j_i^T` over the observations, and their count.
-    #[allow(clippy::type_complexity)]
-    pub(super) fn bread_and_meat(
-        &self,
-        p: &[f64; MAX_PARAMS],
-    ) -> (
-        [[f64; GREY_PARAMS]; GREY_PARAMS],
-        [[f64; GREY_PARAMS]; GREY_PARAMS],
-        usize,
-    ) {
+    pub(super) fn bread_and_meat(&self, p: &[f64; MAX_PARAMS]) -> Sandwich {
         crate::simd_dispatch!(self.bread_and_meat_avx2(p), self.bread_and_meat_body(p))
     }
 
     /// [`Self::bread_and_meat`] compiled with AVX2 and FMA.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
-    #[allow(clippy::type_complexity)]
-    fn bread_and_meat_avx2(
-        &self,
-        p: &[f64; MAX_PARAMS],
-    ) -> (
-        [[f64; GREY_PARAMS]; GREY_PARAMS],
-        [[f64; GREY_PARAMS]; GREY_PARAMS],
-        usize,
-    ) {
+    fn bread_and_meat_avx2(&self, p: &[f64; MAX_PARAMS]) -> Sandwich {
         self.bread_and_meat_body(p)
     }
 
@@ -358,14 +350,7 @@ impl GreyProblem<'_> {
         clippy::type_complexity
     )]
     #[inline(always)]
-    fn bread_and_meat_body(
-        &self,
-        p: &[f64; MAX_PARAMS],
-    ) -> (
-        [[f64; GREY_PARAMS]; GREY_PARAMS],
-        [[f64; GREY_PARAMS]; GREY_PARAMS],
-        usize,
-    ) {
+    fn bread_and_meat_body(&self, p: &[f64; MAX_PARAMS]) -> Sandwich {
         let observations = self.obs.len();
         let mut bread = [[0.0f64; GREY_PARAMS]; GREY_PARAMS];
         let mut meat = [[0.0f64; GREY_PARAMS]; GREY_PARAMS];

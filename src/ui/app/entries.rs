@@ -108,10 +108,8 @@ impl InspectorApp {
         let Some((paths, _)) = self.list_job.take() else {
             return;
         };
-        match result {
-            Err(crate::ui::jobs::JobError::Cancelled) => {}
-            Err(crate::ui::jobs::JobError::Failed(e)) => self.finish_open(ctx, paths, Err(e)),
-            Ok(list) => self.finish_open(ctx, paths, Ok(list)),
+        if !matches!(result, Err(crate::ui::jobs::JobError::Cancelled)) {
+            self.finish_open(ctx, paths, result.map_err(|e| e.to_string()));
         }
     }
 
