@@ -64,7 +64,11 @@ pub fn observations(material: &Material) -> Vec<MeasuredImage> {
                 geometry: Observation {
                     led_mm,
                     camera_mm,
-                    weights: material.pan_weights[k],
+                    weights: material
+                        .pan_weights
+                        .get(k)
+                        .copied()
+                        .unwrap_or(LUMINANCE_WEIGHTS),
                     colour: None,
                     bar: None,
                 },

@@ -199,32 +199,28 @@ impl<'a> TokenSource<'a> {
     /// Prepares a material.
     #[must_use]
     pub fn new(material: &'a Material) -> Self {
-        let mut images = Vec::new();
-        for (k, n) in material.pan_names.iter().enumerate() {
-            if let Some((led_mm, camera_mm)) = material.led_and_camera(n) {
-                images.push(ImageGeom {
-                    light: Place::Point(led_mm),
-                    camera: Place::Point(camera_mm),
-                    kind: ImageKind::Pan {
-                        k,
-                        weights: material
-                            .pan_weights
-                            .get(k)
-                            .copied()
-                            .unwrap_or(LUMINANCE_WEIGHTS),
+        // The one image listing (io::images): pan images as they are, a poly
+        // image once (its red channel's entry) as one colour token.
+        let images: Vec<ImageGeom> = crate::io::images::observations(material)
+            .into_iter()
+            .filter_map(|im| {
+                let kind = match (im.stack, im.geometry.colour) {
+                    (crate::io::images::Stack::Pan, _) => ImageKind::Pan {
+                        k: im.index,
+                        weights: im.geometry.weights,
                     },
-                });
-            }
-        }
-        for (k, n) in material.poly_names.iter().enumerate() {
-            if let Some((led_mm, camera_mm)) = material.led_and_camera(n) {
-                images.push(ImageGeom {
-                    light: Place::Point(led_mm),
-                    camera: Place::Point(camera_mm),
-                    kind: ImageKind::Colour { k },
-                });
-            }
-        }
+                    (crate::io::images::Stack::Poly, Some(0)) => {
+                        ImageKind::Colour { k: im.index / 3 }
+                    }
+                    _ => return None,
+                };
+                Some(ImageGeom {
+                    light: Place::Point(im.geometry.led_mm),
+                    camera: Place::Point(im.geometry.camera_mm),
+                    kind,
+                })
+            })
+            .collect();
         let (places, image_places) = index_places(&images);
         Self {
             values: Values::Scanner(material),
