@@ -2,6 +2,8 @@
 //! re-rendered under the measured geometries), normalised by the reference fit's
 //! largest diffuse albedo value, and per-map parameter errors.
 
+pub mod perceptual;
+
 use crate::io::images::{MeasuredImage, observations};
 use crate::io::observations::is_valid;
 use crate::io::ubofab::Material;

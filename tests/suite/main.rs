@@ -21,6 +21,7 @@ mod hold_out;
 mod learned;
 mod learned_gpu;
 mod lls;
+mod perceptual;
 mod ranking;
 mod real_materials;
 mod reference_fit;

@@ -1,0 +1,285 @@
+//! Perceptual error maps between two renderings of a material: NVIDIA's FLIP
+//! (through the `nv-flip` crate, the C++ reference implementation) on the
+//! images as the window displays them, and CIEDE2000 colour differences
+//! (through `palette`) on their linear colours. See
+//! docs/metrics.md#perceptual-errors for the conventions (display, white point,
+//! what counts as a valid pixel).
+
+use crate::rerender::tonemap_srgb8;
+use palette::color_difference::Ciede2000;
+use palette::{IntoColor, Lab, LinSrgb};
+
+/// The viewing condition FLIP assumes, in pixels per degree of visual angle:
+/// FLIP's own default (a 0.7 m wide 3840-pixel monitor seen from 0.7 m).
+pub const FLIP_PIXELS_PER_DEGREE: f32 = nv_flip::DEFAULT_PIXELS_PER_DEGREE;
+
+/// Which perceptual error.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Perceptual {
+    /// NVIDIA FLIP (LDR) on the displayed sRGB images, 0 (same) to 1.
+    Flip,
+    /// CIEDE2000 between the linear colours, in Delta E units (1: just
+    /// noticeable side by side).
+    DeltaE2000,
+}
+
+impl Perceptual {
+    /// Its name on the command line (`render --error`).
+    #[must_use]
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Flip => "flip",
+            Self::DeltaE2000 => "deltae2000",
+        }
+    }
+
+    /// Parses a command-line name.
+    #[must_use]
+    pub fn parse(s: &str) -> Option<Self> {
+        [Self::Flip, Self::DeltaE2000]
+            .into_iter()
+            .find(|p| p.name() == s)
+    }
+
+    /// Its map between `reference` and `test` (see [`flip_map`],
+    /// [`delta_e2000_map`]).
+    ///
+    /// # Errors
+    /// Images whose sizes disagree.
+    pub fn map(self, images: &ImagePair<'_>, exposure_stops: f32) -> Result<Vec<f32>, SizeError> {
+        match self {
+            Self::Flip => flip_map(images, exposure_stops),
+            Self::DeltaE2000 => delta_e2000_map(images, exposure_stops),
+        }
+    }
+}
+
+/// Two linear RGB renderings of the same `width` x `height` pixels (row-major)
+/// and which pixels both have (`valid`: measured, unmasked).
+#[derive(Clone, Copy, Debug)]
+pub struct ImagePair<'a> {
+    /// Width in pixels.
+    pub width: usize,
+    /// Height in pixels.
+    pub height: usize,
+    /// The reference (the measurement, or the first fit).
+    pub reference: &'a [[f32; 3]],
+    /// The image judged against it.
+    pub test: &'a [[f32; 3]],
+    /// Pixels both images have.
+    pub valid: &'a [bool],
+}
+
+/// The sizes of an [`ImagePair`] disagree.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error(
+    "a {width} x {height} comparison needs {} pixels in each image; got {reference} (reference), {test} (test), {valid} (valid mask)",
+    width * height
+)]
+pub struct SizeError {
+    /// Width in pixels.
+    pub width: usize,
+    /// Height in pixels.
+    pub height: usize,
+    /// Pixels in the reference.
+    pub reference: usize,
+    /// Pixels in the test image.
+    pub test: usize,
+    /// Entries in the mask.
+    pub valid: usize,
+}
+
+impl ImagePair<'_> {
+    fn check(&self) -> Result<usize, SizeError> {
+        let n = self.width * self.height;
+        if self.reference.len() == n && self.test.len() == n && self.valid.len() == n {
+            Ok(n)
+        } else {
+            Err(SizeError {
+                width: self.width,
+                height: self.height,
+                reference: self.reference.len(),
+                test: self.test.len(),
+                valid: self.valid.len(),
+            })
+        }
+    }
+}
+
+/// The 8-bit sRGB image (RGB, row-major) the window displays for linear `rgb`
+/// at `exposure_stops` (negative values shown black), as FLIP sees it: pixels
+/// not `valid` are black (in both images, so FLIP sees no difference there).
+#[must_use]
+pub fn displayed(rgb: &[[f32; 3]], valid: &[bool], exposure_stops: f32) -> Vec<u8> {
+    let mut out = Vec::with_capacity(rgb.len() * 3);
+    for (p, &ok) in rgb.iter().zip(valid) {
+        let shown = if ok {
+            tonemap_srgb8(
+                p.map(|c| if c.is_finite() { c.max(0.0) } else { 0.0 }),
+                exposure_stops,
+            )
+        } else {
+            [0; 3]
+        };
+        out.extend(shown);
+    }
+    out
+}
+
+/// FLIP (LDR, [`FLIP_PIXELS_PER_DEGREE`]) per pixel between the two images as
+/// displayed at `exposure_stops`; NaN where a pixel is not valid. FLIP filters
+/// over neighbourhoods, so a valid pixel next to an invalid one sees black
+/// there in both images.
+///
+/// # Errors
+/// Images whose sizes disagree.
+pub fn flip_map(images: &ImagePair<'_>, exposure_stops: f32) -> Result<Vec<f32>, SizeError> {
+    let n = images.check()?;
+    if n == 0 {
+        return Ok(Vec::new());
+    }
+    let (w, h) = (images.width as u32, images.height as u32);
+    let reference = nv_flip::FlipImageRgb8::with_data(
+        w,
+        h,
+        &displayed(images.reference, images.valid, exposure_stops),
+    );
+    let test = nv_flip::FlipImageRgb8::with_data(
+        w,
+        h,
+        &displayed(images.test, images.valid, exposure_stops),
+    );
+    let map = nv_flip::flip(reference, test, FLIP_PIXELS_PER_DEGREE).to_vec();
+    Ok(map
+        .into_iter()
+        .zip(images.valid)
+        .map(|(e, &ok)| if ok { e } else { f32::NAN })
+        .collect())
+}
+
+/// CIELAB (D65 white, L* = 100 for a linear value of 1 in every channel) of a
+/// linear sRGB colour scaled by `exposure_stops`; negative values count as 0.
+#[must_use]
+pub fn lab_of_linear(rgb: [f32; 3], exposure_stops: f32) -> [f64; 3] {
+    let k = f64::from(exposure_stops).exp2();
+    let [r, g, b] = rgb.map(|c| {
+        if c.is_finite() {
+            f64::from(c.max(0.0)) * k
+        } else {
+            0.0
+        }
+    });
+    let lab: Lab<palette::white_point::D65, f64> = LinSrgb::new(r, g, b).into_color();
+    [lab.l, lab.a, lab.b]
+}
+
+/// CIEDE2000 between two CIELAB colours (kL = kC = kH = 1).
+#[must_use]
+pub fn delta_e2000(a: [f64; 3], b: [f64; 3]) -> f64 {
+    let a: Lab<palette::white_point::D65, f64> = Lab::new(a[0], a[1], a[2]);
+    let b: Lab<palette::white_point::D65, f64> = Lab::new(b[0], b[1], b[2]);
+    a.difference(b)
+}
+
+/// CIEDE2000 per pixel between the linear colours at `exposure_stops`
+/// ([`lab_of_linear`]); NaN where a pixel is not valid.
+///
+/// # Errors
+/// Images whose sizes disagree.
+pub fn delta_e2000_map(images: &ImagePair<'_>, exposure_stops: f32) -> Result<Vec<f32>, SizeError> {
+    images.check()?;
+    Ok(images
+        .reference
+        .iter()
+        .zip(images.test)
+        .zip(images.valid)
+        .map(|((&r, &t), &ok)| {
+            if ok {
+                delta_e2000(
+                    lab_of_linear(r, exposure_stops),
+                    lab_of_linear(t, exposure_stops),
+                ) as f32
+            } else {
+                f32::NAN
+            }
+        })
+        .collect())
+}
+
+/// The mean of a map's finite values (`None` where it has none).
+#[must_use]
+pub fn mean_finite(map: &[f32]) -> Option<f64> {
+    let (sum, n) = map
+        .iter()
+        .filter(|v| v.is_finite())
+        .fold((0.0, 0usize), |(s, n), &v| (s + f64::from(v), n + 1));
+    (n > 0).then(|| sum / n as f64)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn identical_images_have_no_error_and_sizes_are_checked() {
+        let img: Vec<[f32; 3]> = (0..64).map(|i| [i as f32 / 64.0, 0.3, 0.1]).collect();
+        let valid = vec![true; 64];
+        let pair = ImagePair {
+            width: 8,
+            height: 8,
+            reference: &img,
+            test: &img,
+            valid: &valid,
+        };
+        for p in [Perceptual::Flip, Perceptual::DeltaE2000] {
+            let m = p.map(&pair, 0.0).unwrap();
+            assert!(m.iter().all(|&e| e.abs() < 1e-6), "{p:?}: {m:?}");
+            assert_eq!(Perceptual::parse(p.name()), Some(p));
+        }
+        let short = ImagePair {
+            test: &img[..63],
+            ..pair
+        };
+        let e = flip_map(&short, 0.0).unwrap_err();
+        assert_eq!(e.test, 63);
+        assert!(e.to_string().contains("8 x 8"), "{e}");
+    }
+
+    #[test]
+    fn invalid_pixels_are_nan_and_left_out_of_the_mean() {
+        let a = vec![[0.2f32; 3]; 16];
+        let mut b = a.clone();
+        b[5] = [0.9, 0.1, 0.1];
+        let mut valid = vec![true; 16];
+        valid[5] = false;
+        let pair = ImagePair {
+            width: 4,
+            height: 4,
+            reference: &a,
+            test: &b,
+            valid: &valid,
+        };
+        let de = delta_e2000_map(&pair, 0.0).unwrap();
+        assert!(de[5].is_nan());
+        assert_eq!(mean_finite(&de), Some(0.0));
+        let flip = flip_map(&pair, 0.0).unwrap();
+        assert!(flip[5].is_nan());
+        assert!(mean_finite(&flip).unwrap() < 1e-6);
+        assert_eq!(mean_finite(&[f32::NAN]), None);
+    }
+
+    #[test]
+    fn white_is_l_100_and_exposure_scales_the_linear_value() {
+        let w = lab_of_linear([1.0; 3], 0.0);
+        assert!(
+            (w[0] - 100.0).abs() < 1e-6 && w[1].abs() < 1e-6 && w[2].abs() < 1e-6,
+            "{w:?}"
+        );
+        // Linear 0.5 one stop up is white.
+        let w2 = lab_of_linear([0.5; 3], 1.0);
+        assert!((w2[0] - 100.0).abs() < 1e-6, "{w2:?}");
+        // 18 % grey: L* 49.5 (CIE 1976).
+        let g = lab_of_linear([0.18; 3], 0.0);
+        assert!((g[0] - 49.496).abs() < 0.01, "{g:?}");
+    }
+}

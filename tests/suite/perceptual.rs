@@ -1,0 +1,352 @@
+//! The perceptual errors against independent references: CIEDE2000 against
+//! Sharma, Wu and Dalal's published test pairs ("The CIEDE2000 color-difference
+//! formula: implementation notes, supplementary test data, and mathematical
+//! observations", Color Res. Appl. 30(1), 2005, Table 1), and FLIP against
+//! NVIDIA's own Python package (`flip-evaluator` on PyPI) on image pairs.
+
+use svbrdf_inspector::metrics::perceptual::{
+    FLIP_PIXELS_PER_DEGREE, ImagePair, delta_e2000, displayed, flip_map, mean_finite,
+};
+
+/// Table 1: L*a*b* of sample 1 and sample 2, and their Delta E 2000, all 34.
+const SHARMA_2005: [([f64; 3], [f64; 3], f64); 34] = [
+    (
+        [50.0000, 2.6772, -79.7751],
+        [50.0000, 0.0000, -82.7485],
+        2.0425,
+    ),
+    (
+        [50.0000, 3.1571, -77.2803],
+        [50.0000, 0.0000, -82.7485],
+        2.8615,
+    ),
+    (
+        [50.0000, 2.8361, -74.0200],
+        [50.0000, 0.0000, -82.7485],
+        3.4412,
+    ),
+    (
+        [50.0000, -1.3802, -84.2814],
+        [50.0000, 0.0000, -82.7485],
+        1.0000,
+    ),
+    (
+        [50.0000, -1.1848, -84.8006],
+        [50.0000, 0.0000, -82.7485],
+        1.0000,
+    ),
+    (
+        [50.0000, -0.9009, -85.5211],
+        [50.0000, 0.0000, -82.7485],
+        1.0000,
+    ),
+    (
+        [50.0000, 0.0000, 0.0000],
+        [50.0000, -1.0000, 2.0000],
+        2.3669,
+    ),
+    (
+        [50.0000, -1.0000, 2.0000],
+        [50.0000, 0.0000, 0.0000],
+        2.3669,
+    ),
+    (
+        [50.0000, 2.4900, -0.0010],
+        [50.0000, -2.4900, 0.0009],
+        7.1792,
+    ),
+    (
+        [50.0000, 2.4900, -0.0010],
+        [50.0000, -2.4900, 0.0010],
+        7.1792,
+    ),
+    (
+        [50.0000, 2.4900, -0.0010],
+        [50.0000, -2.4900, 0.0011],
+        7.2195,
+    ),
+    (
+        [50.0000, 2.4900, -0.0010],
+        [50.0000, -2.4900, 0.0012],
+        7.2195,
+    ),
+    (
+        [50.0000, -0.0010, 2.4900],
+        [50.0000, 0.0009, -2.4900],
+        4.8045,
+    ),
+    (
+        [50.0000, -0.0010, 2.4900],
+        [50.0000, 0.0010, -2.4900],
+        4.8045,
+    ),
+    (
+        [50.0000, -0.0010, 2.4900],
+        [50.0000, 0.0011, -2.4900],
+        4.7461,
+    ),
+    (
+        [50.0000, 2.5000, 0.0000],
+        [50.0000, 0.0000, -2.5000],
+        4.3065,
+    ),
+    (
+        [50.0000, 2.5000, 0.0000],
+        [73.0000, 25.0000, -18.0000],
+        27.1492,
+    ),
+    (
+        [50.0000, 2.5000, 0.0000],
+        [61.0000, -5.0000, 29.0000],
+        22.8977,
+    ),
+    (
+        [50.0000, 2.5000, 0.0000],
+        [56.0000, -27.0000, -3.0000],
+        31.9030,
+    ),
+    (
+        [50.0000, 2.5000, 0.0000],
+        [58.0000, 24.0000, 15.0000],
+        19.4535,
+    ),
+    ([50.0000, 2.5000, 0.0000], [50.0000, 3.1736, 0.5854], 1.0000),
+    ([50.0000, 2.5000, 0.0000], [50.0000, 3.2972, 0.0000], 1.0000),
+    ([50.0000, 2.5000, 0.0000], [50.0000, 1.8634, 0.5757], 1.0000),
+    ([50.0000, 2.5000, 0.0000], [50.0000, 3.2592, 0.3350], 1.0000),
+    (
+        [60.2574, -34.0099, 36.2677],
+        [60.4626, -34.1751, 39.4387],
+        1.2644,
+    ),
+    (
+        [63.0109, -31.0961, -5.8663],
+        [62.8187, -29.7946, -4.0864],
+        1.2630,
+    ),
+    (
+        [61.2901, 3.7196, -5.3901],
+        [61.4292, 2.2480, -4.9620],
+        1.8731,
+    ),
+    (
+        [35.0831, -44.1164, 3.7933],
+        [35.0232, -40.0716, 1.5901],
+        1.8645,
+    ),
+    (
+        [22.7233, 20.0904, -46.6940],
+        [23.0331, 14.9730, -42.5619],
+        2.0373,
+    ),
+    (
+        [36.4612, 47.8580, 18.3852],
+        [36.2715, 50.5065, 21.2231],
+        1.4146,
+    ),
+    (
+        [90.8027, -2.0831, 1.4410],
+        [91.1528, -1.6435, 0.0447],
+        1.4441,
+    ),
+    (
+        [90.9257, -0.5406, -0.9208],
+        [88.6381, -0.8985, -0.7239],
+        1.5381,
+    ),
+    (
+        [6.7747, -0.2908, -2.4247],
+        [5.8714, -0.0985, -2.2286],
+        0.6377,
+    ),
+    (
+        [2.0776, 0.0795, -1.1350],
+        [0.9033, -0.0636, -0.5514],
+        0.9082,
+    ),
+];
+
+#[test]
+fn delta_e_2000_reproduces_sharma_wu_dalal_table_1_to_4_decimals() {
+    println!("pair | L1 a1 b1 | L2 a2 b2 | published | ours");
+    let mut worst = 0.0f64;
+    for (k, (a, b, want)) in SHARMA_2005.iter().enumerate() {
+        let got = delta_e2000(*a, *b);
+        // Symmetric, as the formula is.
+        let back = delta_e2000(*b, *a);
+        println!("{:2} | {a:?} | {b:?} | {want:.4} | {got:.4}", k + 1);
+        assert!(
+            (got - want).abs() < 0.5e-4,
+            "pair {}: {got:.6} vs published {want:.4}",
+            k + 1
+        );
+        assert!((got - back).abs() < 1e-9, "pair {} not symmetric", k + 1);
+        worst = worst.max((got - want).abs());
+    }
+    println!("largest difference from the published values: {worst:.2e}");
+}
+
+/// Whether python3 with NVIDIA's `flip_evaluator` is here. Where
+/// `SVBRDF_FLIP_REQUIRED` is set (CI installs it), its absence fails the test.
+fn have_flip_evaluator() -> bool {
+    let have = std::process::Command::new("python3")
+        .args(["-c", "import flip_evaluator"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !have {
+        assert!(
+            std::env::var_os("SVBRDF_FLIP_REQUIRED").is_none(),
+            "SVBRDF_FLIP_REQUIRED is set but python3 cannot import flip_evaluator (pip install flip-evaluator)"
+        );
+        println!(
+            "note: python3 with flip_evaluator (pip install flip-evaluator) is not here; skipping the FLIP comparison"
+        );
+    }
+    have
+}
+
+/// A deterministic pseudo-random value in [0, 1).
+fn hash01(i: u32) -> f32 {
+    let mut x = i.wrapping_mul(0x9E37_79B9) ^ 0x85EB_CA6B;
+    x ^= x >> 15;
+    x = x.wrapping_mul(0x2C1B_3C6D);
+    x ^= x >> 12;
+    (x >> 8) as f32 / (1u32 << 24) as f32
+}
+
+/// A linear RGB image.
+type Rgb = Vec<[f32; 3]>;
+
+/// The test's image pairs (linear RGB, 64 x 48): what each stands for.
+fn pairs(w: usize, h: usize) -> Vec<(&'static str, Rgb, Rgb)> {
+    let n = w * h;
+    let xy = |i: usize| ((i % w) as f32 / w as f32, (i / w) as f32 / h as f32);
+    // A weave-like texture with a highlight.
+    let texture: Vec<[f32; 3]> = (0..n)
+        .map(|i| {
+            let (x, y) = xy(i);
+            let weave = 0.5 + 0.5 * ((x * 40.0).sin() * (y * 40.0).cos());
+            let spot = (-((x - 0.6).powi(2) + (y - 0.4).powi(2)) * 30.0).exp();
+            [
+                0.3 * weave + spot,
+                0.2 * weave + 0.8 * spot,
+                0.1 + 0.6 * spot,
+            ]
+        })
+        .collect();
+    // The same, its highlight predicted dark (the clipped-highlight failure).
+    let dark_highlight: Vec<[f32; 3]> = (0..n)
+        .map(|i| {
+            let (x, y) = xy(i);
+            let spot = (-((x - 0.6).powi(2) + (y - 0.4).powi(2)) * 30.0).exp();
+            texture[i].map(|c| c - 0.7 * spot * c)
+        })
+        .collect();
+    // Noise added, and a box-blurred copy (texture lost).
+    let noisy: Vec<[f32; 3]> = (0..n)
+        .map(|i| {
+            let e = 0.08 * (hash01(i as u32) - 0.5);
+            texture[i].map(|c| c + e)
+        })
+        .collect();
+    let blurred: Vec<[f32; 3]> = (0..n)
+        .map(|i| {
+            let (c, r) = ((i % w) as isize, (i / w) as isize);
+            let mut s = [0.0f32; 3];
+            let mut k = 0.0;
+            for dr in -2..=2 {
+                for dc in -2..=2 {
+                    let (cc, rr) = (c + dc, r + dr);
+                    if (0..w as isize).contains(&cc) && (0..h as isize).contains(&rr) {
+                        let p = texture[rr as usize * w + cc as usize];
+                        for ch in 0..3 {
+                            s[ch] += p[ch];
+                        }
+                        k += 1.0;
+                    }
+                }
+            }
+            s.map(|v| v / k)
+        })
+        .collect();
+    vec![
+        ("highlight predicted dark", texture.clone(), dark_highlight),
+        ("noise +-0.04", texture.clone(), noisy),
+        ("5 x 5 box blur", texture, blurred),
+    ]
+}
+
+#[test]
+fn flip_matches_nvidias_python_package_on_image_pairs() {
+    if !have_flip_evaluator() {
+        return;
+    }
+    let (w, h) = (64usize, 48usize);
+    let tmp = crate::common::TempDir::new("flip");
+    let dir = tmp.path();
+    let valid = vec![true; w * h];
+    println!(
+        "pair | mean FLIP (ours, nv-flip) | mean FLIP (flip-evaluator) | largest per-pixel difference"
+    );
+    for (k, (what, reference, test)) in pairs(w, h).into_iter().enumerate() {
+        let images = ImagePair {
+            width: w,
+            height: h,
+            reference: &reference,
+            test: &test,
+            valid: &valid,
+        };
+        let ours = flip_map(&images, 0.0).unwrap();
+        // What FLIP saw, as PNG files for NVIDIA's package to read.
+        let paths: Vec<std::path::PathBuf> = [("ref", &reference), ("test", &test)]
+            .iter()
+            .map(|(n, img)| {
+                let p = dir.join(format!("{k}-{n}.png"));
+                let bytes =
+                    svbrdf_inspector::io::output::png_bytes(w, h, &displayed(img, &valid, 0.0));
+                std::fs::write(&p, bytes).unwrap();
+                p
+            })
+            .collect();
+        let map_path = dir.join(format!("{k}-map.f32"));
+        let script = format!(
+            "import flip_evaluator as f\n\
+             m, mean, _ = f.evaluate({:?}, {:?}, 'LDR', inputsRGB=True, applyMagma=False, parameters={{'ppd': {}}})\n\
+             m.astype('<f4').tofile({:?})\n\
+             print(repr(float(mean)))\n",
+            paths[0].to_str().unwrap(),
+            paths[1].to_str().unwrap(),
+            FLIP_PIXELS_PER_DEGREE,
+            map_path.to_str().unwrap()
+        );
+        let o = std::process::Command::new("python3")
+            .args(["-c", &script])
+            .output()
+            .unwrap();
+        assert!(
+            o.status.success(),
+            "flip_evaluator failed: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let theirs_mean: f64 = String::from_utf8_lossy(&o.stdout).trim().parse().unwrap();
+        let theirs: Vec<f32> = std::fs::read(&map_path)
+            .unwrap()
+            .chunks_exact(4)
+            .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+            .collect();
+        assert_eq!(theirs.len(), w * h, "{what}: map size");
+        let ours_mean = mean_finite(&ours).unwrap();
+        let worst = ours
+            .iter()
+            .zip(&theirs)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0f32, f32::max);
+        println!("{what} | {ours_mean:.5} | {theirs_mean:.5} | {worst:.2e}");
+        assert!(ours_mean > 0.005, "{what}: a visible difference must show");
+        assert!(
+            (ours_mean - theirs_mean).abs() < 1e-3 * theirs_mean.max(0.01),
+            "{what}: mean FLIP {ours_mean} vs flip-evaluator {theirs_mean}"
+        );
+        assert!(worst < 1e-3, "{what}: a pixel differs by {worst}");
+    }
+}
