@@ -23,7 +23,18 @@ pub(crate) struct RenderArgs {
     /// opens on it).
     #[arg(long, value_parser = parse_vec3)]
     pub(crate) light: Option<Vec3>,
-    /// Output .exr (linear) or .png (exposure, sRGB).
+    /// Write a perceptual error map instead of the rendering: `flip` (NVIDIA
+    /// FLIP on the images as displayed at --exposure) or `deltae2000` (CIEDE2000
+    /// of the linear colours at --exposure, D65 white), between the measured
+    /// image (or --against) and the fit under it (docs/metrics.md#perceptual-errors).
+    #[arg(long, value_parser = parse_perceptual)]
+    pub(crate) error: Option<Perceptual>,
+    /// With --error: compare with this fit re-rendered instead of the measurement.
+    #[arg(long, requires = "error")]
+    pub(crate) against: Option<PathBuf>,
+    /// Output .exr (linear; an error map's one channel `Y`, NaN where a pixel
+    /// has no value) or .png (exposure, sRGB; an error map in FLIP's magma
+    /// colours, 0 to 1 for FLIP, 0 to 10 for Delta E).
     #[arg(long)]
     pub(crate) out: PathBuf,
     /// Exposure in stops for PNG output.
@@ -49,49 +60,23 @@ pub(crate) struct ConvertArgs {
     pub(crate) force: bool,
 }
 
+use svbrdf_inspector::metrics::perceptual::Perceptual;
+use svbrdf_inspector::model::SvbrdfMaps;
+
+fn parse_perceptual(s: &str) -> Result<Perceptual, String> {
+    Perceptual::parse(s).ok_or_else(|| format!("{s:?}: the error maps are flip and deltae2000"))
+}
+
 pub(crate) fn run_render(a: &RenderArgs) -> Result<()> {
-    render(
-        &a.material,
-        &a.fit,
-        a.image.as_deref(),
-        a.light,
-        &a.out,
-        a.exposure,
-        a.force,
-    )
+    render(a)
 }
 
 pub(crate) fn run_convert(a: ConvertArgs) -> Result<()> {
     convert(&a.input, &a.output, a.id, a.force)
 }
 
-fn render(
-    material: &Path,
-    fit: &Path,
-    image: Option<&str>,
-    light: Option<Vec3>,
-    out: &Path,
-    exposure: f32,
-    force: bool,
-) -> Result<()> {
-    use svbrdf_inspector::io::output::{OutputKind, OutputOptions, prepare};
-    let ext = out
-        .extension()
-        .and_then(|e| e.to_str())
-        .map(str::to_ascii_lowercase);
-    if !matches!(ext.as_deref(), Some("exr" | "png")) {
-        bail!("{}: output must end in .exr or .png", out.display());
-    }
-    let prepared = prepare(
-        out,
-        OutputKind::Image,
-        &OutputOptions {
-            force,
-            inputs: vec![material.to_path_buf(), fit.to_path_buf()],
-        },
-    )?;
-    print_notes(&prepared.notes);
-    let mat = Material::load(material, LoadOptions::geometry_only(), &mut |_| true)?;
+/// The fit's (or a material's) maps, checked to be the material's size.
+fn fit_of_size(fit: &Path, material: &Path, mat: &Material) -> Result<SvbrdfMaps> {
     let maps = read_any_fit(fit)?;
     if (maps.width, maps.height) != (mat.width, mat.height) {
         bail!(
@@ -104,70 +89,218 @@ fn render(
             mat.height
         );
     }
-    let (w, h) = (mat.width, mat.height);
-    let channels: Vec<Vec<f32>> = if let Some(name) = image {
-        let obs = rerender::observations(&mat);
-        if let Some(MeasuredImage { geometry: o, .. }) =
-            obs.iter().find(|o| o.name.to_string() == name)
-        {
-            let mut img = vec![0.0; w * h];
-            rerender::render_observation(&maps, &mat.xyz_mm, o, &mut img);
-            vec![img]
-        } else {
-            let rgb: Vec<_> = obs
-                .iter()
-                .filter(|o| o.name.without_colour().to_string() == name && o.name.colour.is_some())
-                .collect();
-            if rgb.len() != 3 {
-                bail!(
-                    "{}: no image named {name:?} (pan channels like pan_cv01_il009_rot000, poly channels like poly_cv01_il026_rot000_R, or a poly image without colour)",
-                    material.display()
-                );
-            }
-            rgb.iter()
-                .map(|MeasuredImage { geometry: o, .. }| {
-                    let mut img = vec![0.0; w * h];
-                    rerender::render_observation(&maps, &mat.xyz_mm, o, &mut img);
-                    img
-                })
-                .collect()
-        }
+    Ok(maps)
+}
+
+/// The measured images `name` names: one pan or poly channel, or a poly
+/// image's three channels.
+fn named_images(mat: &Material, material: &Path, name: &str) -> Result<Vec<MeasuredImage>> {
+    let obs = rerender::observations(mat);
+    if let Some(o) = obs.iter().find(|o| o.name.to_string() == name) {
+        return Ok(vec![*o]);
+    }
+    let rgb: Vec<MeasuredImage> = obs
+        .iter()
+        .filter(|o| o.name.without_colour().to_string() == name && o.name.colour.is_some())
+        .copied()
+        .collect();
+    if rgb.len() != 3 {
+        bail!(
+            "{}: no image named {name:?} (pan channels like pan_cv01_il009_rot000, poly channels like poly_cv01_il026_rot000_R, or a poly image without colour)",
+            material.display()
+        );
+    }
+    Ok(rgb)
+}
+
+fn render(a: &RenderArgs) -> Result<()> {
+    use svbrdf_inspector::io::output::{OutputKind, OutputOptions, prepare};
+    if a.error.is_some() && a.image.is_none() {
+        bail!(
+            "--error compares a fit with a measured image: name the image with --image, not --light"
+        );
+    }
+    let out = a.out.as_path();
+    let ext = out
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase);
+    if !matches!(ext.as_deref(), Some("exr" | "png")) {
+        bail!("{}: output must end in .exr or .png", out.display());
+    }
+    let mut inputs = vec![a.material.clone(), a.fit.clone()];
+    inputs.extend(a.against.clone());
+    let prepared = prepare(
+        out,
+        OutputKind::Image,
+        &OutputOptions {
+            force: a.force,
+            inputs,
+        },
+    )?;
+    print_notes(&prepared.notes);
+    let options = if a.error.is_some() && a.against.is_none() {
+        LoadOptions::default()
     } else {
-        let light_mm = light.context("--light or --image is required")?;
+        LoadOptions::geometry_only()
+    };
+    let mat = Material::load(&a.material, options, &mut |_| true)?;
+    let maps = fit_of_size(&a.fit, &a.material, &mat)?;
+    let (w, h) = (mat.width, mat.height);
+    let under = |maps: &SvbrdfMaps, images: &[MeasuredImage]| -> Vec<Vec<f32>> {
+        images
+            .iter()
+            .map(|im| {
+                let mut img = vec![0.0; w * h];
+                rerender::render_observation(maps, &mat.xyz_mm, &im.geometry, &mut img);
+                img
+            })
+            .collect()
+    };
+    let channels: Vec<Vec<f32>> = if let Some(name) = a.image.as_deref() {
+        let images = named_images(&mat, &a.material, name)?;
+        let rendered = under(&maps, &images);
+        if let Some(kind) = a.error {
+            let reference = if let Some(other) = &a.against {
+                under(&fit_of_size(other, &a.material, &mat)?, &images)
+            } else {
+                images
+                    .iter()
+                    .map(|im| {
+                        let mut img = vec![0.0; w * h];
+                        im.values_into(&mat, &mut img);
+                        img
+                    })
+                    .collect()
+            };
+            return write_error_map(
+                prepared,
+                out,
+                ext.as_deref(),
+                kind,
+                (w, h),
+                &reference,
+                &rendered,
+                a.exposure,
+            );
+        }
+        rendered
+    } else {
+        let light_mm = a.light.context("--light or --image is required")?;
         // The window's rule: seen from the camera of the observation it
         // opens on (observation 0), irradiance 1 at 500 mm.
         let fl = rerender::free_light(&rerender::observations(&mat), 0, light_mm);
         let rad = rerender::render_free_light(&maps, &mat.xyz_mm, &fl);
         (0..3).map(|c| rad.iter().map(|p| p[c]).collect()).collect()
     };
-    match ext.as_deref() {
-        Some("exr") => {
-            let names: &[&str] = if channels.len() == 1 {
-                &["Y"]
-            } else {
-                &["R", "G", "B"]
-            };
-            let specs: Vec<ChannelSpec> = names.iter().map(|n| ChannelSpec::float(*n)).collect();
-            prepared.write_file(|tmp| {
-                exr_io::write_planes_marked(tmp, w, h, &specs, &channels, true)
-            })?;
+    if ext.as_deref() == Some("exr") {
+        let names: &[&str] = if channels.len() == 1 {
+            &["Y"]
+        } else {
+            &["R", "G", "B"]
+        };
+        let specs: Vec<ChannelSpec> = names.iter().map(|n| ChannelSpec::float(*n)).collect();
+        prepared
+            .write_file(|tmp| exr_io::write_planes_marked(tmp, w, h, &specs, &channels, true))?;
+    } else {
+        let mut rgb = Vec::with_capacity(w * h * 3);
+        for i in 0..w * h {
+            rgb.extend(rerender::tonemap_srgb8(
+                rgb_at(&channels, i).map(|v| v.max(0.0)),
+                a.exposure,
+            ));
         }
-        Some("png") => {
-            let mut rgb = Vec::with_capacity(w * h * 3);
-            for i in 0..w * h {
-                let px = if channels.len() == 1 {
-                    [channels[0][i]; 3]
-                } else {
-                    [channels[0][i], channels[1][i], channels[2][i]]
-                };
-                rgb.extend(rerender::tonemap_srgb8(px.map(|v| v.max(0.0)), exposure));
-            }
-            let bytes = svbrdf_inspector::io::output::png_bytes(w, h, &rgb);
-            prepared.write_files(&[(out.to_path_buf(), bytes)])?;
-        }
-        _ => bail!("{}: output must end in .exr or .png", out.display()),
+        let bytes = svbrdf_inspector::io::output::png_bytes(w, h, &rgb);
+        prepared.write_files(&[(out.to_path_buf(), bytes)])?;
     }
     println!("wrote {}", out.display());
+    Ok(())
+}
+
+/// Pixel `i` of one grey or three colour planes as RGB.
+fn rgb_at(planes: &[Vec<f32>], i: usize) -> [f32; 3] {
+    if planes.len() == 1 {
+        [planes[0][i]; 3]
+    } else {
+        [planes[0][i], planes[1][i], planes[2][i]]
+    }
+}
+
+/// `render --error`: the perceptual map between `reference` and `test` (grey
+/// or RGB planes), over the pixels both have, written as EXR (NaN where none)
+/// or PNG (magma, black where none), its mean printed.
+#[allow(clippy::too_many_arguments)]
+fn write_error_map(
+    prepared: svbrdf_inspector::io::output::Prepared,
+    out: &Path,
+    ext: Option<&str>,
+    kind: Perceptual,
+    (w, h): (usize, usize),
+    reference: &[Vec<f32>],
+    test: &[Vec<f32>],
+    exposure: f32,
+) -> Result<()> {
+    use svbrdf_inspector::metrics::perceptual::{ImagePair, mean_finite};
+    let have =
+        |planes: &[Vec<f32>], i: usize| planes.iter().all(|p| p[i] >= 0.0 && p[i].is_finite());
+    let valid: Vec<bool> = (0..w * h)
+        .map(|i| have(reference, i) && have(test, i))
+        .collect();
+    let r: Vec<[f32; 3]> = (0..w * h).map(|i| rgb_at(reference, i)).collect();
+    let t: Vec<[f32; 3]> = (0..w * h).map(|i| rgb_at(test, i)).collect();
+    let map = kind.map(
+        &ImagePair {
+            width: w,
+            height: h,
+            reference: &r,
+            test: &t,
+            valid: &valid,
+        },
+        exposure,
+    )?;
+    if ext == Some("exr") {
+        prepared.write_file(|tmp| {
+            exr_io::write_planes_marked(
+                tmp,
+                w,
+                h,
+                &[ChannelSpec::float("Y")],
+                std::slice::from_ref(&map),
+                true,
+            )
+        })?;
+    } else {
+        let top = match kind {
+            Perceptual::Flip => 1.0,
+            Perceptual::DeltaE2000 => 10.0,
+        };
+        let lut = nv_flip::magma_lut().to_vec();
+        let mut rgb = Vec::with_capacity(w * h * 3);
+        for &e in &map {
+            if e.is_finite() {
+                let k = ((e / top).clamp(0.0, 1.0) * 255.0).round() as usize;
+                rgb.extend_from_slice(&lut[3 * k..3 * k + 3]);
+            } else {
+                rgb.extend([0; 3]);
+            }
+        }
+        let bytes = svbrdf_inspector::io::output::png_bytes(w, h, &rgb);
+        prepared.write_files(&[(out.to_path_buf(), bytes)])?;
+    }
+    let valid_px = valid.iter().filter(|&&v| v).count();
+    match mean_finite(&map) {
+        Some(m) => println!(
+            "wrote {} ({}: mean {m:.4} over {valid_px} of {} pixels)",
+            out.display(),
+            kind.name(),
+            w * h
+        ),
+        None => println!(
+            "wrote {} ({}: no pixel has both values)",
+            out.display(),
+            kind.name()
+        ),
+    }
     Ok(())
 }
 

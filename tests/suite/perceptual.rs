@@ -350,3 +350,146 @@ fn flip_matches_nvidias_python_package_on_image_pairs() {
         assert!(worst < 1e-3, "{what}: a pixel differs by {worst}");
     }
 }
+
+#[test]
+fn render_error_writes_the_map_the_library_computes_and_says_its_mean() {
+    use svbrdf_inspector::io::fits::read_any_fit;
+    use svbrdf_inspector::io::images::observations;
+    use svbrdf_inspector::io::ubofab::{LoadOptions, Material};
+    use svbrdf_inspector::metrics::perceptual::delta_e2000_map;
+    let tmp = crate::common::TempDir::new("render-error");
+    let dirs = crate::common::simulate(tmp.path(), 1, 24, 5, 0.03, false);
+    let m = &dirs[0];
+    let gt = m.join("fits/ground-truth");
+    let mat = Material::load(m, LoadOptions::default(), &mut |_| true).unwrap();
+    let maps = read_any_fit(&gt).unwrap();
+    // A poly image (three channels) named without its colour.
+    let obs = observations(&mat);
+    let red = obs.iter().find(|o| o.name.colour.is_some()).unwrap();
+    let name = red.name.without_colour().to_string();
+    let channels: Vec<_> = obs
+        .iter()
+        .filter(|o| o.name.without_colour() == red.name.without_colour() && o.name.colour.is_some())
+        .collect();
+    let n = mat.width * mat.height;
+    let mut meas = vec![[0.0f32; 3]; n];
+    let mut fit = vec![[0.0f32; 3]; n];
+    let mut plane = vec![0.0; n];
+    for (c, im) in channels.iter().enumerate() {
+        im.values_into(&mat, &mut plane);
+        for i in 0..n {
+            meas[i][c] = plane[i];
+        }
+        svbrdf_inspector::rerender::render_observation(
+            &maps,
+            &mat.xyz_mm,
+            &im.geometry,
+            &mut plane,
+        );
+        for i in 0..n {
+            fit[i][c] = plane[i];
+        }
+    }
+    let valid: Vec<bool> = (0..n)
+        .map(|i| meas[i].iter().chain(&fit[i]).all(|v| *v >= 0.0))
+        .collect();
+    let want = delta_e2000_map(
+        &ImagePair {
+            width: mat.width,
+            height: mat.height,
+            reference: &meas,
+            test: &fit,
+            valid: &valid,
+        },
+        1.0,
+    )
+    .unwrap();
+
+    let out = tmp.path().join("de.exr");
+    let (code, text) = crate::common::run(&[
+        "render",
+        "--material",
+        m.to_str().unwrap(),
+        "--fit",
+        gt.to_str().unwrap(),
+        "--image",
+        &name,
+        "--error",
+        "deltae2000",
+        "--exposure",
+        "1",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{text}");
+    let (w, h, planes) = svbrdf_inspector::io::exr_io::read_channels_f32(&out, &["Y"]).unwrap();
+    assert_eq!((w, h), (mat.width, mat.height));
+    for (k, (got, want)) in planes[0].iter().zip(&want).enumerate() {
+        assert!(
+            (got.is_nan() && want.is_nan()) || (got - want).abs() < 1e-5,
+            "pixel {k}: {got} vs {want}"
+        );
+    }
+    let mean = mean_finite(&want).unwrap();
+    // 3 % noise on a ground-truth rendering: visible but small.
+    assert!(mean > 0.05 && mean < 5.0, "mean Delta E {mean}");
+    assert!(
+        text.contains(&format!("deltae2000: mean {mean:.4}")),
+        "{text}"
+    );
+
+    // FLIP as PNG; a fit against itself has no error.
+    let png = tmp.path().join("flip.png");
+    let (code, text) = crate::common::run(&[
+        "render",
+        "--material",
+        m.to_str().unwrap(),
+        "--fit",
+        gt.to_str().unwrap(),
+        "--image",
+        &name,
+        "--error",
+        "flip",
+        "--against",
+        gt.to_str().unwrap(),
+        "--out",
+        png.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{text}");
+    assert!(text.contains("flip: mean 0.0000"), "{text}");
+    assert!(png.is_file());
+
+    // Asked wrongly: a clear message, nothing written.
+    let bad = tmp.path().join("bad.exr");
+    let (code, text) = crate::common::run(&[
+        "render",
+        "--material",
+        m.to_str().unwrap(),
+        "--fit",
+        gt.to_str().unwrap(),
+        "--light",
+        "0,0,500",
+        "--error",
+        "flip",
+        "--out",
+        bad.to_str().unwrap(),
+    ]);
+    assert_ne!(code, 0);
+    assert!(text.contains("--image"), "{text}");
+    let (code, text) = crate::common::run(&[
+        "render",
+        "--material",
+        m.to_str().unwrap(),
+        "--fit",
+        gt.to_str().unwrap(),
+        "--image",
+        &name,
+        "--error",
+        "ssim",
+        "--out",
+        bad.to_str().unwrap(),
+    ]);
+    assert_ne!(code, 0);
+    assert!(text.contains("flip and deltae2000"), "{text}");
+    assert!(!bad.exists());
+}
