@@ -14,6 +14,7 @@ use std::path::{Path, PathBuf};
 mod csv;
 mod error_bars;
 mod parts;
+mod perceptual;
 mod split;
 pub use csv::to_csv;
 use error_bars::error_bar_numbers;
@@ -108,6 +109,11 @@ pub struct MaterialReport {
     /// (absent where the material has none).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub lls: Option<LlsNumbers>,
+    /// Mean FLIP per pair (the keys of `mad`, the noise floor's included) over
+    /// the displayed images as the window shows them at exposure 0
+    /// (docs/metrics.md#perceptual-errors).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub flip: BTreeMap<String, f64>,
 }
 
 /// The whole report.
@@ -243,7 +249,8 @@ pub fn evaluate_material(
         .unwrap_or_default();
     let material = Material::load(dir, LoadOptions::with_lls(), &mut |f| progress(0.3 * f))?;
     // The point-lit comparison's share of the progress bar, the rest the LLS.
-    let lit_share = if material.lls.images() > 0 { 0.5 } else { 0.7 };
+    // (0.3 loading, the last 0.1 the mean FLIP.)
+    let lit_share = if material.lls.images() > 0 { 0.4 } else { 0.6 };
     let (w, h) = (material.width, material.height);
     let mut problems = Vec::new();
     let reference = load_fit(dir, &roles.reference, w, h, &mut problems);
@@ -317,7 +324,12 @@ pub fn evaluate_material(
         &material,
         (reference.as_ref(), learned.as_ref(), truth.as_ref()),
         normaliser,
-        &|f| progress(0.3 + lit_share + (0.7 - lit_share) * f),
+        &|f| progress(0.3 + lit_share + (0.6 - lit_share) * f),
+    )?;
+    let flip = perceptual::flip_numbers(
+        &material,
+        (reference.as_ref(), learned.as_ref(), truth.as_ref()),
+        &|f| progress(0.9 + 0.1 * f),
     )?;
     let mut params = BTreeMap::new();
     let pairs = [
@@ -371,6 +383,7 @@ pub fn evaluate_material(
         uncertainty,
         regions,
         lls,
+        flip,
     })
 }
 

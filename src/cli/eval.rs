@@ -158,18 +158,27 @@ fn write_report(
 ) -> Result<()> {
     report_name(out)?;
     println!(
-        "{:<12} {:>12} {:>14} {:>14} {:>14}",
-        "material", "observations", "MAD meas-ref", "MAD meas-lrn", "MAD lrn-ref"
+        "{:<12} {:>12} {:>14} {:>14} {:>14} {:>15} {:>15}",
+        "material",
+        "observations",
+        "MAD meas-ref",
+        "MAD meas-lrn",
+        "MAD lrn-ref",
+        "FLIP meas-ref",
+        "FLIP lrn-ref"
     );
     for m in &report.materials {
         let f = |k: &str| m.mad.get(k).map_or("-".to_string(), |v| format!("{v:.5}"));
+        let flip = |k: &str| m.flip.get(k).map_or("-".to_string(), |v| format!("{v:.4}"));
         println!(
-            "{:<12} {:>12} {:>14} {:>14} {:>14}",
+            "{:<12} {:>12} {:>14} {:>14} {:>14} {:>15} {:>15}",
             m.name,
             m.observations,
             f("measured_reference"),
             f("measured_learned"),
-            f("learned_reference")
+            f("learned_reference"),
+            flip("measured_reference"),
+            flip("learned_reference")
         );
     }
     // Where fits held observations out: how well they predict what they never saw.

@@ -57,6 +57,10 @@ pub fn to_csv(report: &Report) -> String {
         head.push(format!("mad_lls_{p}"));
         head.push(format!("rmse_lls_{p}"));
     }
+    // Mean FLIP (docs/metrics.md#perceptual-errors).
+    for p in PAIRS.iter().chain(&[super::NOISE_FLOOR]) {
+        head.push(format!("flip_{p}"));
+    }
     let mut out = head.join(",") + "\n";
     let fmt = |v: Option<f64>| v.map(|x| format!("{x:.6e}")).unwrap_or_default();
     for m in &report.materials {
@@ -120,6 +124,9 @@ pub fn to_csv(report: &Report) -> String {
         for p in PAIRS.iter().chain(&[super::NOISE_FLOOR]) {
             row.push(fmt(l.and_then(|l| l.mad.get(*p).copied())));
             row.push(fmt(l.and_then(|l| l.rmse.get(*p).copied())));
+        }
+        for p in PAIRS.iter().chain(&[super::NOISE_FLOOR]) {
+            row.push(fmt(m.flip.get(*p).copied()));
         }
         out += &(row.join(",") + "\n");
     }

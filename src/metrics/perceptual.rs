@@ -5,6 +5,9 @@
 //! docs/metrics.md#perceptual-errors for the conventions (display, white point,
 //! what counts as a valid pixel).
 
+use crate::io::images::{MeasuredImage, Stack, observations};
+use crate::io::ubofab::Material;
+use crate::model::SvbrdfMaps;
 use crate::rerender::tonemap_srgb8;
 use palette::color_difference::Ciede2000;
 use palette::{IntoColor, Lab, LinSrgb};
@@ -214,6 +217,140 @@ pub fn mean_finite(map: &[f32]) -> Option<f64> {
         .filter(|v| v.is_finite())
         .fold((0.0, 0usize), |(s, n), &v| (s + f64::from(v), n + 1));
     (n > 0).then(|| sum / n as f64)
+}
+
+/// At most FLIP_IMAGES displayed images per material enter `eval`'s mean
+/// FLIP, evenly spaced in file order (FLIP costs about 40 times a MAD sum).
+pub const FLIP_IMAGES: usize = 64;
+
+/// The images a viewer sees of a material, in file order: each pan image alone
+/// (grey) and each poly image's three channels together (RGB).
+#[must_use]
+pub fn displayed_images(material: &Material) -> Vec<Vec<MeasuredImage>> {
+    let mut out: Vec<Vec<MeasuredImage>> = Vec::new();
+    for im in observations(material) {
+        match (im.stack, im.geometry.colour) {
+            (Stack::Poly, Some(c)) if c > 0 => {
+                if let Some(last) = out.last_mut() {
+                    last.push(im);
+                }
+            }
+            _ => out.push(vec![im]),
+        }
+    }
+    out
+}
+
+/// At most `limit` of the indices `0..n`, evenly spaced, the first included.
+#[must_use]
+pub fn evenly_spaced(n: usize, limit: usize) -> Vec<usize> {
+    if n <= limit {
+        return (0..n).collect();
+    }
+    (0..limit).map(|k| k * n / limit).collect()
+}
+
+/// What one side of a comparison shows: the measurement, or a fit re-rendered.
+#[derive(Clone, Copy)]
+pub enum Source<'a> {
+    /// The measured values.
+    Measured,
+    /// A fit re-rendered under the measured geometry.
+    Fit(&'a SvbrdfMaps),
+}
+
+/// `source` under `image` (one grey or three colour channels) as RGB, with a
+/// channel below 0 where a pixel has no value.
+fn rgb_of(material: &Material, image: &[MeasuredImage], source: Source<'_>) -> Vec<[f32; 3]> {
+    let n = material.width * material.height;
+    let mut plane = vec![0.0f32; n];
+    let mut out = vec![[0.0f32; 3]; n];
+    for (c, im) in image.iter().enumerate() {
+        match source {
+            Source::Measured => im.values_into(material, &mut plane),
+            Source::Fit(maps) => {
+                crate::rerender::render_observation(
+                    maps,
+                    &material.xyz_mm,
+                    &im.geometry,
+                    &mut plane,
+                );
+            }
+        }
+        for (o, &v) in out.iter_mut().zip(&plane) {
+            if image.len() == 1 {
+                *o = [v; 3];
+            } else {
+                o[c] = v;
+            }
+        }
+    }
+    out
+}
+
+/// Mean FLIP of each pair of sources (reference, test) over at most `limit`
+/// of the material's displayed images ([`evenly_spaced`]), at exposure 0
+/// (a reflectance factor of 1 is white), weighted by each image's valid
+/// pixels (both sides have every channel); `None` for a pair without one.
+/// `progress(fraction)` returns false to cancel (then `None`).
+#[must_use]
+pub fn mean_flip(
+    material: &Material,
+    pairs: &[(Source<'_>, Source<'_>)],
+    limit: usize,
+    progress: &(dyn Fn(f32) -> bool + Sync),
+) -> Option<Vec<Option<f64>>> {
+    use rayon::prelude::*;
+    use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+    let images = displayed_images(material);
+    let chosen = evenly_spaced(images.len(), limit);
+    let (done, cancelled) = (AtomicUsize::new(0), AtomicBool::new(false));
+    let sums: Vec<Vec<(f64, usize)>> = chosen
+        .par_iter()
+        .map(|&k| {
+            if cancelled.load(Ordering::Relaxed) {
+                return Vec::new();
+            }
+            let image = &images[k];
+            let per_pair = pairs
+                .iter()
+                .map(|&(a, b)| {
+                    let (ra, rb) = (rgb_of(material, image, a), rgb_of(material, image, b));
+                    let has = |p: &[f32; 3]| p.iter().all(|v| *v >= 0.0 && v.is_finite());
+                    let valid: Vec<bool> =
+                        ra.iter().zip(&rb).map(|(x, y)| has(x) && has(y)).collect();
+                    let pair = ImagePair {
+                        width: material.width,
+                        height: material.height,
+                        reference: &ra,
+                        test: &rb,
+                        valid: &valid,
+                    };
+                    let map = flip_map(&pair, 0.0).unwrap_or_default();
+                    let n = map.iter().filter(|v| v.is_finite()).count();
+                    (mean_finite(&map).unwrap_or(0.0) * n as f64, n)
+                })
+                .collect();
+            let d = done.fetch_add(1, Ordering::Relaxed) + 1;
+            if !progress(d as f32 / chosen.len().max(1) as f32) {
+                cancelled.store(true, Ordering::Relaxed);
+            }
+            per_pair
+        })
+        .collect();
+    if cancelled.load(Ordering::Relaxed) {
+        return None;
+    }
+    Some(
+        (0..pairs.len())
+            .map(|p| {
+                let (s, n) = sums
+                    .iter()
+                    .fold((0.0, 0usize), |(s, n), v| (s + v[p].0, n + v[p].1));
+                (n > 0).then(|| s / n as f64)
+            })
+            .collect(),
+    )
 }
 
 #[cfg(test)]

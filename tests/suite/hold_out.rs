@@ -209,6 +209,7 @@ fn materials_rank_by_held_out_error() {
         uncertainty: std::collections::BTreeMap::default(),
         regions: None,
         lls: None,
+        flip: std::collections::BTreeMap::default(),
     };
     let mut v = [
         material("a", Some(("measured_learned", 0.3))),

@@ -493,3 +493,59 @@ fn render_error_writes_the_map_the_library_computes_and_says_its_mean() {
     assert!(text.contains("flip and deltae2000"), "{text}");
     assert!(!bad.exists());
 }
+
+#[test]
+fn eval_reports_a_mean_flip_per_pair_that_sees_a_spoilt_fit() {
+    use svbrdf_inspector::eval::{FitRoles, evaluate_material, to_csv};
+    use svbrdf_inspector::io::maps_folder::{Producer, read_fit, write_fit};
+    let t = crate::common::TempDir::new("eval-flip");
+    let dirs = crate::common::simulate(t.path(), 1, 24, 7, 0.02, false);
+    let (gt, _) = read_fit(&dirs[0].join("fits/ground-truth")).unwrap();
+    let p = Producer {
+        method: "test".into(),
+        settings: serde_json::Value::Null,
+        seconds: 0.0,
+    };
+    // REF is the truth itself; OURS the truth with its diffuse albedo 30 % darker.
+    write_fit(&dirs[0].join("fits/reference"), &gt, &p).unwrap();
+    let mut dark = gt.clone();
+    for d in &mut dark.diffuse {
+        *d = d.map(|c| 0.7 * c);
+    }
+    write_fit(&dirs[0].join("fits/learned"), &dark, &p).unwrap();
+    let r = evaluate_material(&dirs[0], &FitRoles::default(), &|_| true).unwrap();
+    println!("mean FLIP: {:?}", r.flip);
+    let f = |k: &str| r.flip[k];
+    // The same fit: the same FLIP against the measurement, to the last bit.
+    assert_eq!(f("measured_reference"), f("measured_ground_truth"));
+    // Noise alone is a small FLIP; a 30 % darker albedo a large one, against
+    // the measurement and against REF alike.
+    assert!(f("measured_reference") < 0.1, "{:?}", r.flip);
+    assert!(
+        f("learned_reference") > 2.0 * f("measured_reference"),
+        "{:?}",
+        r.flip
+    );
+    assert!(
+        f("measured_learned") > f("measured_reference"),
+        "{:?}",
+        r.flip
+    );
+    let report = svbrdf_inspector::eval::Report {
+        format: svbrdf_inspector::eval::REPORT_FORMAT.into(),
+        version: svbrdf_inspector::eval::REPORT_VERSION,
+        set: String::new(),
+        fits: FitRoles::default(),
+        materials: vec![r.clone()],
+    };
+    let csv = to_csv(&report);
+    let mut lines = csv.lines();
+    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let row: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = head
+        .iter()
+        .position(|h| *h == "flip_learned_reference")
+        .unwrap();
+    let v: f64 = row[col].parse().unwrap();
+    assert!((v - f("learned_reference")).abs() < 1e-6 * v, "{v}");
+}

@@ -49,6 +49,7 @@ pub(super) fn evaluate(
             uncertainty: std::collections::BTreeMap::default(),
             regions: None,
             lls: None,
+            flip: std::collections::BTreeMap::default(),
         }
     };
     let m =
