@@ -408,8 +408,10 @@ mod tests {
     #[test]
     fn white_is_l_100_and_exposure_scales_the_linear_value() {
         let w = lab_of_linear([1.0; 3], 0.0);
+        // (a* and b* within 1e-4: palette's sRGB matrix is rounded against
+        // its D65 white, by 2e-5.)
         assert!(
-            (w[0] - 100.0).abs() < 1e-6 && w[1].abs() < 1e-6 && w[2].abs() < 1e-6,
+            (w[0] - 100.0).abs() < 1e-6 && w[1].abs() < 1e-4 && w[2].abs() < 1e-4,
             "{w:?}"
         );
         // Linear 0.5 one stop up is white.
