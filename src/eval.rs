@@ -4,7 +4,7 @@
 
 use crate::io::error::{FormatError, Result};
 use crate::io::ubofab::{LoadOptions, Material};
-use crate::metrics::{ParamErrors, param_errors};
+use crate::metrics::ParamErrors;
 use crate::model::FitRole;
 use crate::model::SvbrdfMaps;
 use serde::{Deserialize, Serialize};
@@ -13,6 +13,7 @@ use std::path::{Path, PathBuf};
 
 mod csv;
 mod error_bars;
+mod params;
 mod parts;
 mod perceptual;
 mod split;
@@ -114,6 +115,10 @@ pub struct MaterialReport {
     /// (docs/metrics.md#perceptual-errors).
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub flip: BTreeMap<String, f64>,
+    /// The region the numbers are restricted to (`eval --region`), absent for
+    /// the whole material.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub region: Option<crate::metrics::region::Rect>,
 }
 
 /// The whole report.
@@ -243,16 +248,48 @@ pub fn evaluate_material(
     roles: &FitRoles,
     progress: &(dyn Fn(f32) -> bool + Sync),
 ) -> Result<MaterialReport> {
+    evaluate_material_in(dir, roles, None, progress)
+}
+
+/// [`evaluate_material`] restricted to a region (`X,Y,W,H` or a name saved in
+/// the set's `regions.json`, docs/metrics.md#regions): every pair, the
+/// hold-out split, the LLS images, FLIP and the parameter errors over its
+/// pixels only, with the whole material's normaliser; the error-bar
+/// summaries are left out.
+pub fn evaluate_material_in(
+    dir: &Path,
+    roles: &FitRoles,
+    region: Option<&str>,
+    progress: &(dyn Fn(f32) -> bool + Sync),
+) -> Result<MaterialReport> {
     let name = dir
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
     let material = Material::load(dir, LoadOptions::with_lls(), &mut |f| progress(0.3 * f))?;
+    let (rect, cut_note) = match region {
+        Some(spec) => {
+            let set = dir.parent().unwrap_or(dir);
+            match crate::metrics::regions_file::resolve(
+                set,
+                &name,
+                (material.width, material.height),
+                spec,
+            ) {
+                Ok((rect, note)) => (Some(rect), note),
+                // Reported, not fatal: a set's other materials go on.
+                Err(e) => return Ok(MaterialReport::with_problem(name, e)),
+            }
+        }
+        None => (None, None),
+    };
+    let within_mask = rect.map(|r| r.mask(material.width, material.height));
+    let within = within_mask.as_deref();
     // The point-lit comparison's share of the progress bar, the rest the LLS.
     // (0.3 loading, the last 0.1 the mean FLIP.)
     let lit_share = if material.lls.images() > 0 { 0.4 } else { 0.6 };
     let (w, h) = (material.width, material.height);
-    let mut problems = Vec::new();
+    let mut problems: Vec<String> = cut_note.into_iter().collect();
     let reference = load_fit(dir, &roles.reference, w, h, &mut problems);
     let learned = load_fit(dir, &roles.learned, w, h, &mut problems);
     let truth = load_fit(dir, GROUND_TRUTH, w, h, &mut problems);
@@ -269,9 +306,9 @@ pub fn evaluate_material(
         [&ref_held, &learned_held].map(|h| h.as_ref().map(|h| h.observation_mask(&material)));
     let split = crate::metrics::compare_stacks_split(
         &material,
-        reference.as_ref(),
-        learned.as_ref(),
+        (reference.as_ref(), learned.as_ref()),
         [masks[0].as_deref(), masks[1].as_deref()],
+        within,
         &|f| progress(0.3 + lit_share * f),
     )
     .ok_or_else(|| FormatError::Cancelled { path: dir.into() })?;
@@ -287,7 +324,7 @@ pub fn evaluate_material(
             mad.insert(key.to_string(), m);
             rmse.insert(key.to_string(), r);
         }
-        if let Some((m, r)) = noise_floor(&material, truth.as_ref(), n, &|f| {
+        if let Some((m, r)) = noise_floor(&material, truth.as_ref(), n, within, &|f| {
             progress(0.3 + lit_share * f)
         })? {
             mad.insert(NOISE_FLOOR.to_string(), m);
@@ -324,53 +361,25 @@ pub fn evaluate_material(
         &material,
         (reference.as_ref(), learned.as_ref(), truth.as_ref()),
         normaliser,
+        within,
         &|f| progress(0.3 + lit_share + (0.6 - lit_share) * f),
     )?;
     let flip = perceptual::flip_numbers(
         &material,
         (reference.as_ref(), learned.as_ref(), truth.as_ref()),
+        within,
         &|f| progress(0.9 + 0.1 * f),
     )?;
-    let mut params = BTreeMap::new();
-    let pairs = [
-        ("reference_vs_ground_truth", &reference, &truth),
-        ("learned_vs_ground_truth", &learned, &truth),
-        ("learned_vs_reference", &learned, &reference),
-    ];
-    for (key, a, b) in pairs {
-        if let (Some(a), Some(b)) = (a, b)
-            && let Some(e) = param_errors(a, b)
-        {
-            params.insert(key.to_string(), e);
-        }
-    }
-    // Against ground truth, also split by region: pixels where some observation
-    // is masked or in a cast shadow (what the patch network is for) and the rest.
-    if truth.is_some() && (reference.is_some() || learned.is_some()) {
-        use rayon::prelude::*;
-        let src = crate::fit::observations::ScannerSource::new(&material);
-        let clean: Vec<bool> = (0..w * h)
-            .into_par_iter()
-            .map(|i| {
-                use crate::fit::observations::ObservationSource;
-                src.clean(i % w, i / w)
-            })
-            .collect();
-        let shadowed: Vec<bool> = clean.iter().map(|c| !c).collect();
-        for (name, fit) in [
-            (FitRole::Reference.name(), &reference),
-            (FitRole::Learned.name(), &learned),
-        ] {
-            if let (Some(a), Some(b)) = (fit, &truth) {
-                for (region, mask) in [("shadowed", &shadowed), ("clean", &clean)] {
-                    if let Some(e) = crate::metrics::param_errors_where(a, b, Some(mask)) {
-                        params.insert(format!("{name}_vs_ground_truth_{region}"), e);
-                    }
-                }
-            }
-        }
-    }
-    let (uncertainty, regions) = error_bar_numbers(&material, reference.as_ref(), learned.as_ref());
+    let params = params::param_numbers(
+        &material,
+        (reference.as_ref(), learned.as_ref(), truth.as_ref()),
+        within,
+    );
+    let (uncertainty, regions) = if rect.is_some() {
+        (BTreeMap::new(), None)
+    } else {
+        error_bar_numbers(&material, reference.as_ref(), learned.as_ref())
+    };
     Ok(MaterialReport {
         name,
         observations: cmp.observations,
@@ -384,6 +393,7 @@ pub fn evaluate_material(
         regions,
         lls,
         flip,
+        region: rect,
     })
 }
 
@@ -394,18 +404,24 @@ fn noise_floor(
     material: &Material,
     truth: Option<&SvbrdfMaps>,
     n: f64,
+    within: Option<&[bool]>,
     progress: &(dyn Fn(f32) -> bool + Sync),
 ) -> Result<Option<(f64, f64)>> {
     let Some(t) = truth else {
         return Ok(None);
     };
-    let floor =
-        crate::metrics::compare_stacks(material, Some(t), None, progress).ok_or_else(|| {
-            FormatError::Cancelled {
-                path: material.files.dir.clone(),
-            }
-        })?;
+    let floor = crate::metrics::compare_stacks_split(
+        material,
+        (Some(t), None),
+        [None, None],
+        within,
+        progress,
+    )
+    .ok_or_else(|| FormatError::Cancelled {
+        path: material.files.dir.clone(),
+    })?;
     Ok(floor
+        .all
         .measured_reference
         .filter(|s| s.count > 0)
         .map(|s| (s.mad(n), s.rmse(n))))
@@ -418,8 +434,20 @@ pub fn evaluate_set(
     roles: &FitRoles,
     progress: &(dyn Fn(usize, usize, f32) -> bool + Sync),
 ) -> Result<Report> {
+    evaluate_set_in(set, roles, None, progress)
+}
+
+/// [`evaluate_set`] with every material restricted to `region`
+/// ([`evaluate_material_in`]); a material it cannot apply to is reported
+/// with that problem and no numbers.
+pub fn evaluate_set_in(
+    set: &Path,
+    roles: &FitRoles,
+    region: Option<&str>,
+    progress: &(dyn Fn(usize, usize, f32) -> bool + Sync),
+) -> Result<Report> {
     let dirs = crate::io::shard::shard_materials(set, crate::io::shard::Shard::ALL)?;
-    let mut materials = evaluate_materials(&dirs, roles, progress)?;
+    let mut materials = evaluate_materials(&dirs, roles, region, progress)?;
     materials.sort_by(figure2_order);
     Ok(Report {
         format: REPORT_FORMAT.into(),
@@ -434,11 +462,12 @@ pub fn evaluate_set(
 fn evaluate_materials(
     dirs: &[PathBuf],
     roles: &FitRoles,
+    region: Option<&str>,
     progress: &(dyn Fn(usize, usize, f32) -> bool + Sync),
 ) -> Result<Vec<MaterialReport>> {
     let mut materials = Vec::with_capacity(dirs.len());
     for (k, d) in dirs.iter().enumerate() {
-        materials.push(evaluate_material(d, roles, &|f| {
+        materials.push(evaluate_material_in(d, roles, region, &|f| {
             progress(k, dirs.len(), f)
         })?);
     }

@@ -3,6 +3,8 @@
 //! largest diffuse albedo value, and per-map parameter errors.
 
 pub mod perceptual;
+pub mod region;
+pub mod regions_file;
 
 use crate::io::images::{MeasuredImage, observations};
 use crate::io::observations::is_valid;
@@ -74,7 +76,8 @@ pub fn compare_stacks(
     learned: Option<&SvbrdfMaps>,
     progress: &(dyn Fn(f32) -> bool + Sync),
 ) -> Option<StackComparison> {
-    compare_stacks_split(material, reference, learned, [None, None], progress).map(|s| s.all)
+    compare_stacks_split(material, (reference, learned), [None, None], None, progress)
+        .map(|s| s.all)
 }
 
 /// [`compare_stacks`] over all observations, and apart over those each fit was
@@ -93,45 +96,54 @@ pub struct SplitComparison {
 
 /// [`compare_stacks`], split by hold-out: `held[0]` and `held[1]` say per
 /// observation ([`observations`] order) whether the reference and the learned
-/// fit held it out (`None`: it saw them all).
+/// fit held it out (`None`: it saw them all). `within`, where given, keeps
+/// only the pixels it marks (a region, docs/metrics.md#regions).
 #[must_use]
 pub fn compare_stacks_split(
     material: &Material,
-    reference: Option<&SvbrdfMaps>,
-    learned: Option<&SvbrdfMaps>,
+    (reference, learned): (Option<&SvbrdfMaps>, Option<&SvbrdfMaps>),
     held: [Option<&[bool]>; 2],
+    within: Option<&[bool]>,
     progress: &(dyn Fn(f32) -> bool + Sync),
 ) -> Option<SplitComparison> {
     compare_images(
         material,
         &observations(material),
-        reference,
-        learned,
-        held,
+        (reference, learned),
+        (held, within),
         progress,
     )
 }
 
 /// [`compare_stacks`] over the material's linear-light-source images (which
 /// no fit reads: a test of prediction every fit takes); `None` observations
-/// where it has none loaded. `progress` as there.
+/// where it has none loaded. `within` and `progress` as there.
 #[must_use]
 pub fn compare_lls(
     material: &Material,
-    reference: Option<&SvbrdfMaps>,
-    learned: Option<&SvbrdfMaps>,
+    (reference, learned): (Option<&SvbrdfMaps>, Option<&SvbrdfMaps>),
+    within: Option<&[bool]>,
     progress: &(dyn Fn(f32) -> bool + Sync),
 ) -> Option<StackComparison> {
     let lls = crate::io::images::lls_observations(material);
-    compare_images(material, &lls, reference, learned, [None, None], progress).map(|s| s.all)
+    compare_images(
+        material,
+        &lls,
+        (reference, learned),
+        ([None, None], within),
+        progress,
+    )
+    .map(|s| s.all)
 }
+
+/// The hold-out flags of each fit, and the pixels kept (all where `None`).
+type Selection<'a> = ([Option<&'a [bool]>; 2], Option<&'a [bool]>);
 
 fn compare_images(
     material: &Material,
     obs: &[MeasuredImage],
-    reference: Option<&SvbrdfMaps>,
-    learned: Option<&SvbrdfMaps>,
-    held: [Option<&[bool]>; 2],
+    (reference, learned): (Option<&SvbrdfMaps>, Option<&SvbrdfMaps>),
+    (held, within): Selection<'_>,
     progress: &(dyn Fn(f32) -> bool + Sync),
 ) -> Option<SplitComparison> {
     /// Sums per bucket (all, fitted, held out) and pair (mr, ml, lr), and the
@@ -157,8 +169,11 @@ fn compare_images(
     let surfaces =
         |m: Option<&SvbrdfMaps>| m.map(|m| (0..n).map(|i| m.surface(i)).collect::<Vec<_>>());
     let (ref_s, learn_s) = (surfaces(reference), surfaces(learned));
-    let valid_fit =
-        |i: usize| reference.is_none_or(|m| m.is_valid(i)) && learned.is_none_or(|m| m.is_valid(i));
+    let valid_fit = |i: usize| {
+        within.is_none_or(|m| m.get(i) == Some(&true))
+            && reference.is_none_or(|m| m.is_valid(i))
+            && learned.is_none_or(|m| m.is_valid(i))
+    };
     let held_by = |mask: Option<&[bool]>, j: usize| mask.is_some_and(|m| m.get(j) == Some(&true));
     // Per observation: (reference held it out, learned held it out).
     let flags: Vec<(bool, bool)> = (0..obs.len())

@@ -47,6 +47,11 @@ pub(crate) struct EvalArgs {
     /// the observations its fits never saw (`fit --hold-out`), dashed.
     #[arg(long)]
     pub(crate) held_out_series: bool,
+    /// Restrict every number to a region of each material: X,Y,W,H in pixels
+    /// (cut to the image) or the name of a region saved in the set's
+    /// regions.json (docs/metrics.md#regions).
+    #[arg(long)]
+    pub(crate) region: Option<String>,
     /// Replace an earlier output of this program at the output path (never anything else).
     #[arg(long)]
     pub(crate) force: bool,
@@ -65,6 +70,7 @@ pub(crate) fn run(a: EvalArgs) -> Result<()> {
         out,
         observation,
         held_out_series,
+        region,
         force,
     } = a;
     let figures = svbrdf_inspector::figures::FigureOptions {
@@ -80,7 +86,7 @@ pub(crate) fn run(a: EvalArgs) -> Result<()> {
             merge_command(&merge, &out, &figures, force)
         }
         (Some(set), None, _, _, Some(out), Some(shard)) => {
-            shard_command(&set, shard, &roles, &out, force)
+            shard_command(&set, shard, &roles, region.as_deref(), &out, force)
         }
         (Some(set), None, _, _, Some(out), None) => {
             use svbrdf_inspector::io::output::{OutputKind, OutputOptions, prepare};
@@ -99,9 +105,12 @@ pub(crate) fn run(a: EvalArgs) -> Result<()> {
             }
             let mut bar = progress_bar("evaluating");
             let bar = std::sync::Mutex::new(&mut bar);
-            let report = svbrdf_inspector::eval::evaluate_set(&set, &roles, &|d, t, f| {
-                bar.lock().map_or(true, |mut b| b(d, t, f))
-            })?;
+            let report = svbrdf_inspector::eval::evaluate_set_in(
+                &set,
+                &roles,
+                region.as_deref(),
+                &|d, t, f| bar.lock().map_or(true, |mut b| b(d, t, f)),
+            )?;
             // Nothing to compare: say so instead of writing an empty report.
             if report
                 .materials
@@ -265,6 +274,7 @@ fn shard_command(
     set: &Path,
     shard: svbrdf_inspector::io::shard::Shard,
     roles: &svbrdf_inspector::eval::FitRoles,
+    region: Option<&str>,
     out: &Path,
     force: bool,
 ) -> Result<()> {
@@ -280,7 +290,7 @@ fn shard_command(
     print_notes(&prepared.notes);
     let mut bar = progress_bar("evaluating");
     let bar = std::sync::Mutex::new(&mut bar);
-    let part = svbrdf_inspector::eval::evaluate_shard(set, roles, shard, &|d, t, f| {
+    let part = svbrdf_inspector::eval::evaluate_shard(set, roles, shard, region, &|d, t, f| {
         bar.lock().map_or(true, |mut b| b(d, t, f))
     })?;
     let json = serde_json::to_string_pretty(&part)?;

@@ -37,11 +37,13 @@ fn folder_name(p: &Path) -> String {
         .map_or_else(String::new, |n| n.to_string_lossy().into_owned())
 }
 
-/// Evaluates the materials of `shard` of `set`.
+/// Evaluates the materials of `shard` of `set` (each restricted to `region`
+/// where given, as `evaluate_set_in`).
 pub fn evaluate_shard(
     set: &Path,
     roles: &FitRoles,
     shard: Shard,
+    region: Option<&str>,
     progress: &(dyn Fn(usize, usize, f32) -> bool + Sync),
 ) -> Result<ReportPart> {
     let all = shard_materials(set, Shard::ALL)?;
@@ -56,7 +58,7 @@ pub fn evaluate_shard(
         fits: roles.clone(),
         shard: shard.to_string(),
         set_materials: all.iter().map(|d| folder_name(d)).collect(),
-        materials: super::evaluate_materials(&dirs, roles, progress)?,
+        materials: super::evaluate_materials(&dirs, roles, region, progress)?,
     })
 }
 

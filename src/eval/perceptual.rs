@@ -16,6 +16,7 @@ pub(super) fn flip_numbers(
         Option<&SvbrdfMaps>,
         Option<&SvbrdfMaps>,
     ),
+    within: Option<&[bool]>,
     progress: &(dyn Fn(f32) -> bool + Sync),
 ) -> Result<BTreeMap<String, f64>> {
     let mut keys = Vec::new();
@@ -37,7 +38,7 @@ pub(super) fn flip_numbers(
     if pairs.is_empty() {
         return Ok(BTreeMap::new());
     }
-    let means = mean_flip(material, &pairs, FLIP_IMAGES, progress).ok_or_else(|| {
+    let means = mean_flip(material, &pairs, FLIP_IMAGES, within, progress).ok_or_else(|| {
         FormatError::Cancelled {
             path: material.files.dir.clone(),
         }

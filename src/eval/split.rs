@@ -64,16 +64,15 @@ pub(super) fn lls_numbers(
         Option<&SvbrdfMaps>,
     ),
     normaliser: Option<f64>,
+    within: Option<&[bool]>,
     progress: &(dyn Fn(f32) -> bool + Sync),
 ) -> Result<Option<LlsNumbers>> {
     let Some(n) = normaliser.filter(|_| material.lls.images() > 0) else {
         return Ok(None);
     };
-    let c =
-        crate::metrics::compare_lls(material, reference, learned, progress).ok_or_else(|| {
-            FormatError::Cancelled {
-                path: material.files.dir.clone(),
-            }
+    let c = crate::metrics::compare_lls(material, (reference, learned), within, progress)
+        .ok_or_else(|| FormatError::Cancelled {
+            path: material.files.dir.clone(),
         })?;
     let mut l = LlsNumbers {
         observations: c.observations,
@@ -86,7 +85,7 @@ pub(super) fn lls_numbers(
     // The noise floor under the bar where the truth is known (as the
     // point-lit one, `super::NOISE_FLOOR`).
     if let Some(t) = truth {
-        let floor = crate::metrics::compare_lls(material, Some(t), None, &|_| true)
+        let floor = crate::metrics::compare_lls(material, (Some(t), None), within, &|_| true)
             .and_then(|f| f.measured_reference)
             .filter(|s| s.count > 0);
         if let Some(s) = floor {

@@ -7,6 +7,7 @@
 
 use crate::io::images::{MeasuredImage, Stack, observations};
 use crate::io::ubofab::Material;
+use crate::metrics::region::has_value;
 use crate::model::SvbrdfMaps;
 use crate::rerender::tonemap_srgb8;
 use palette::color_difference::Ciede2000;
@@ -291,13 +292,16 @@ fn rgb_of(material: &Material, image: &[MeasuredImage], source: Source<'_>) -> V
 /// Mean FLIP of each pair of sources (reference, test) over at most `limit`
 /// of the material's displayed images ([`evenly_spaced`]), at exposure 0
 /// (a reflectance factor of 1 is white), weighted by each image's valid
-/// pixels (both sides have every channel); `None` for a pair without one.
-/// `progress(fraction)` returns false to cancel (then `None`).
+/// pixels (both sides have every channel, and `within` marks it where
+/// given: a region, whose pixels FLIP still sees in their whole image);
+/// `None` for a pair without one. `progress(fraction)` returns false to
+/// cancel (then `None`).
 #[must_use]
 pub fn mean_flip(
     material: &Material,
     pairs: &[(Source<'_>, Source<'_>)],
     limit: usize,
+    within: Option<&[bool]>,
     progress: &(dyn Fn(f32) -> bool + Sync),
 ) -> Option<Vec<Option<f64>>> {
     use rayon::prelude::*;
@@ -316,9 +320,13 @@ pub fn mean_flip(
                 .iter()
                 .map(|&(a, b)| {
                     let (ra, rb) = (rgb_of(material, image, a), rgb_of(material, image, b));
-                    let has = |p: &[f32; 3]| p.iter().all(|v| *v >= 0.0 && v.is_finite());
-                    let valid: Vec<bool> =
-                        ra.iter().zip(&rb).map(|(x, y)| has(x) && has(y)).collect();
+                    let within = |i: usize| within.is_none_or(|m| m.get(i) == Some(&true));
+                    let valid: Vec<bool> = ra
+                        .iter()
+                        .zip(&rb)
+                        .enumerate()
+                        .map(|(i, (x, y))| has_value(x) && has_value(y) && within(i))
+                        .collect();
                     let pair = ImagePair {
                         width: material.width,
                         height: material.height,

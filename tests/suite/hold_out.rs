@@ -210,6 +210,7 @@ fn materials_rank_by_held_out_error() {
         regions: None,
         lls: None,
         flip: std::collections::BTreeMap::default(),
+        region: None,
     };
     let mut v = [
         material("a", Some(("measured_learned", 0.3))),

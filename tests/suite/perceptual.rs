@@ -549,3 +549,118 @@ fn eval_reports_a_mean_flip_per_pair_that_sees_a_spoilt_fit() {
     let v: f64 = row[col].parse().unwrap();
     assert!((v - f("learned_reference")).abs() < 1e-6 * v, "{v}");
 }
+
+#[test]
+fn eval_region_restricts_every_pair_to_its_pixels_by_numbers_or_by_name() {
+    use svbrdf_inspector::eval::{FitRoles, evaluate_material, evaluate_material_in};
+    use svbrdf_inspector::io::maps_folder::{Producer, read_fit, write_fit};
+    use svbrdf_inspector::metrics::region::Rect;
+    use svbrdf_inspector::metrics::regions_file::{Regions, SavedRegion};
+    let t = crate::common::TempDir::new("eval-region");
+    let dirs = crate::common::simulate(t.path(), 1, 24, 9, 0.01, false);
+    let (gt, _) = read_fit(&dirs[0].join("fits/ground-truth")).unwrap();
+    let p = Producer {
+        method: "test".into(),
+        settings: serde_json::Value::Null,
+        seconds: 0.0,
+    };
+    write_fit(&dirs[0].join("fits/reference"), &gt, &p).unwrap();
+    // OURS is the truth but for its top-left 12 x 12 quadrant, 40 % darker.
+    let mut spoilt = gt.clone();
+    for i in 0..24 * 24 {
+        if i % 24 < 12 && i / 24 < 12 {
+            spoilt.diffuse[i] = spoilt.diffuse[i].map(|c| 0.6 * c);
+        }
+    }
+    write_fit(&dirs[0].join("fits/learned"), &spoilt, &p).unwrap();
+    let roles = FitRoles::default();
+    let whole = evaluate_material(&dirs[0], &roles, &|_| true).unwrap();
+    let bad = evaluate_material_in(&dirs[0], &roles, Some("0,0,12,12"), &|_| true).unwrap();
+    let good = evaluate_material_in(&dirs[0], &roles, Some("12,12,12,12"), &|_| true).unwrap();
+    let lr = |r: &svbrdf_inspector::eval::MaterialReport| r.mad["learned_reference"];
+    println!(
+        "MAD OURS vs REF: whole {:.5}, spoilt quadrant {:.5}, clean quadrant {:.5}; FLIP {:.4} / {:.4}",
+        lr(&whole),
+        lr(&bad),
+        lr(&good),
+        bad.flip["learned_reference"],
+        good.flip["learned_reference"]
+    );
+    assert_eq!(lr(&good), 0.0, "the same maps there");
+    assert!(
+        lr(&bad) > 3.0 * lr(&whole),
+        "a quarter of the pixels carry it all"
+    );
+    assert_eq!(good.flip["learned_reference"], 0.0);
+    assert!(bad.flip["learned_reference"] > 0.05);
+    // Same normaliser as the whole material; fewer observations.
+    assert_eq!(bad.normaliser, whole.normaliser);
+    assert!(bad.observations < whole.observations / 3);
+    assert_eq!(
+        bad.region,
+        Some(Rect {
+            x: 0,
+            y: 0,
+            w: 12,
+            h: 12
+        })
+    );
+    assert!(bad.params["learned_vs_reference"].diffuse_mae > 0.0);
+    assert_eq!(good.params["learned_vs_reference"].diffuse_mae, 0.0);
+
+    // By name, saved with the set: the same numbers.
+    let mut regions = Regions::default();
+    regions.put(
+        "mat0001",
+        &SavedRegion {
+            name: "dark corner".into(),
+            rect: Rect {
+                x: 0,
+                y: 0,
+                w: 12,
+                h: 12,
+            },
+            material_size: [24, 24],
+        },
+    );
+    regions.save(t.path()).unwrap();
+    let named = evaluate_material_in(&dirs[0], &roles, Some("dark corner"), &|_| true).unwrap();
+    assert_eq!(named.mad, bad.mad);
+
+    // Cut to the image (noted), outside (a problem, no numbers), and the CLI.
+    let cut = evaluate_material_in(&dirs[0], &roles, Some("20,20,10,10"), &|_| true).unwrap();
+    assert_eq!(
+        cut.region,
+        Some(Rect {
+            x: 20,
+            y: 20,
+            w: 4,
+            h: 4
+        })
+    );
+    assert!(
+        cut.problems.iter().any(|p| p.contains("cut")),
+        "{:?}",
+        cut.problems
+    );
+    let out = evaluate_material_in(&dirs[0], &roles, Some("30,0,4,4"), &|_| true).unwrap();
+    assert!(out.mad.is_empty());
+    assert!(
+        out.problems[0].contains("outside the 24 x 24"),
+        "{:?}",
+        out.problems
+    );
+    let report = t.path().join("r.json");
+    let (code, text) = crate::common::run(&[
+        "eval",
+        "--set",
+        t.path().to_str().unwrap(),
+        "--region",
+        "dark corner",
+        "--out",
+        report.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{text}");
+    let json: serde_json::Value = serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
+    assert_eq!(json["materials"][0]["region"]["w"], 12);
+}

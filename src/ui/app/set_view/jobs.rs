@@ -37,20 +37,7 @@ pub(super) fn evaluate(
             r
         }
     } else {
-        MaterialReport {
-            name: String::new(),
-            observations: 0,
-            normaliser: None,
-            mad: std::collections::BTreeMap::default(),
-            rmse: std::collections::BTreeMap::default(),
-            params: std::collections::BTreeMap::default(),
-            problems: Vec::new(),
-            held_out: None,
-            uncertainty: std::collections::BTreeMap::default(),
-            regions: None,
-            lls: None,
-            flip: std::collections::BTreeMap::default(),
-        }
+        MaterialReport::empty(String::new())
     };
     let m =
         Material::load(dir, LoadOptions::default(), &mut |_| true).map_err(|e| e.to_string())?;

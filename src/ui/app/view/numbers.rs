@@ -100,9 +100,9 @@ impl InspectorApp {
                     .map(|h| h.as_ref().map(|h| h.observation_mask(&material)));
                 let split = crate::metrics::compare_stacks_split(
                     &material,
-                    Some(&reference),
-                    learned_maps,
+                    (Some(&reference), learned_maps),
                     [masks[0].as_deref(), masks[1].as_deref()],
+                    None,
                     &|f| h.progress(f, "comparing"),
                 )
                 .ok_or(crate::ui::jobs::JobError::Cancelled)?;
