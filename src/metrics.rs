@@ -4,6 +4,7 @@
 
 pub mod perceptual;
 pub mod region;
+pub mod region_sources;
 pub mod regions_file;
 
 use crate::io::images::{MeasuredImage, observations};

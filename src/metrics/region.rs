@@ -159,9 +159,10 @@ pub struct ChannelStats {
 pub struct RegionStats {
     /// Pixels with a value (every channel finite and not below 0).
     pub valid: usize,
-    /// Pixels without one (masked, unmeasured, outside a fit).
+    /// Pixels without one (masked, unmeasured, outside a fit) that did not clip.
     pub masked: usize,
-    /// Valid pixels whose measurement clipped (a lower bound).
+    /// Pixels without a value because the measurement clipped (a lower
+    /// bound: the truth is at least the clip level).
     pub clipped: usize,
     /// Per channel (one for grey, three for colour); `None` where no pixel is valid.
     pub channels: Vec<Option<ChannelStats>>,
@@ -204,7 +205,8 @@ pub fn has_value(p: &[f32]) -> bool {
 
 /// The statistics of `planes` (one grey or three colour planes, row-major,
 /// `width` wide; a value below 0 or not finite is no value) over `rect`;
-/// `clipped`, where given, marks pixels whose measurement clipped.
+/// `clipped`, where given, marks pixels whose measurement clipped (counted
+/// apart from the masked ones).
 #[must_use]
 pub fn region_stats(
     planes: &[&[f32]],
@@ -221,12 +223,11 @@ pub fn region_stats(
         }
         if has_value(&px[..planes.len()]) {
             out.valid += 1;
-            if clipped.is_some_and(|m| m.get(i) == Some(&true)) {
-                out.clipped += 1;
-            }
             for (c, v) in values.iter_mut().enumerate() {
                 v.push(px[c]);
             }
+        } else if clipped.is_some_and(|m| m.get(i) == Some(&true)) {
+            out.clipped += 1;
         } else {
             out.masked += 1;
         }

@@ -25,6 +25,7 @@ mod perceptual;
 mod ranking;
 mod real_materials;
 mod reference_fit;
+mod regions;
 mod rim;
 mod scanner_layout;
 mod shaders;
