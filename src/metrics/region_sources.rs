@@ -200,6 +200,9 @@ pub fn region_observation(
     }
 }
 
+/// A pair's key (as `eval`'s report names it), MAD and RMSE.
+pub type PairRow = (&'static str, f64, f64);
+
 /// The pairs over every point-lit observation of the region's pixels
 /// (docs/metrics.md#regions), as `eval --region` reports them: (pair key of
 /// [`crate::eval`]'s report, MAD, RMSE), and the observations compared; `None`
@@ -211,7 +214,7 @@ pub fn region_all_observations(
     rect: Rect,
     normaliser: f64,
     progress: &(dyn Fn(f32) -> bool + Sync),
-) -> Option<(Vec<(&'static str, f64, f64)>, u64)> {
+) -> Option<(Vec<PairRow>, u64)> {
     let within = rect.mask(material.width, material.height);
     let split = super::compare_stacks_split(
         material,
