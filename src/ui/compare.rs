@@ -215,8 +215,8 @@ pub fn panel_grid(n: usize, avail: egui::Vec2, (w, h): (usize, usize)) -> (usize
         width.min(height / aspect).max(48.0)
     };
     // Ties keep fewer rows (the layout users know).
+    // (max_by keeps the last of equal ones: the most columns.)
     let columns = (1..=n)
-        .rev()
         .max_by(|&a, &b| size(a).total_cmp(&size(b)))
         .unwrap_or(n);
     let pw = size(columns);

@@ -1289,3 +1289,116 @@ fn exports_go_to_the_folder_the_user_names() {
             && !a.busy()
     });
 }
+
+/// Steps the window until a label containing `text` is on screen.
+fn wait_for_label(h: &mut Harness<'_, InspectorApp>, text: &str) {
+    let start = std::time::Instant::now();
+    while h.query_all_by_label_contains(text).next().is_none() {
+        assert!(
+            start.elapsed().as_secs() < 120,
+            "timed out waiting for {text:?}"
+        );
+        h.step();
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    h.run_steps(2);
+}
+
+/// Issue 29: Shift + drag on a panel draws a region that every panel
+/// outlines; its panel shows each source's statistics and the pairs under
+/// this observation and, from the background, over every observation; it is
+/// saved by name with the set and cleared. A plain drag still pans.
+#[test]
+fn shift_drag_draws_a_region_on_every_panel_with_its_numbers() {
+    let (t, mut h) = three_panels("ui-region");
+    let rect = panel(&h, "MEAS");
+    let cyan = |h: &mut Harness<'_, InspectorApp>, title: &str| {
+        let r = panel(h, title);
+        let img = h.render().unwrap();
+        crop(&img, r)
+            .chunks_exact(4)
+            // Cyan, which no grey rendering has.
+            .filter(|p| i32::from(p[2]) - i32::from(p[0]) > 80 && p[1] > p[0])
+            .count()
+    };
+    assert_eq!(cyan(&mut h, "GT"), 0);
+    let zoom_before = h.state().view.zoom_pan;
+    // From a quarter to three quarters of the 32 px image.
+    let from = rect.min + rect.size() * 0.26;
+    let to = rect.min + rect.size() * 0.74;
+    let shift = egui::Modifiers::SHIFT;
+    h.hover_at(from);
+    h.run_steps(1);
+    h.event_modifiers(
+        egui::Event::PointerButton {
+            pos: from,
+            button: egui::PointerButton::Primary,
+            pressed: true,
+            modifiers: shift,
+        },
+        shift,
+    );
+    h.run_steps(1);
+    for k in 1..=5 {
+        h.event_modifiers(
+            egui::Event::PointerMoved(from + (to - from) * (k as f32 / 5.0)),
+            shift,
+        );
+        h.run_steps(1);
+    }
+    h.event_modifiers(
+        egui::Event::PointerButton {
+            pos: to,
+            button: egui::PointerButton::Primary,
+            pressed: false,
+            modifiers: shift,
+        },
+        shift,
+    );
+    h.event(egui::Event::ModifiersChanged(egui::Modifiers::NONE));
+    h.run_steps(3);
+    // The drag drew the region instead of panning.
+    assert_eq!(h.state().view.zoom_pan, zoom_before);
+    h.get_by_label_contains("Region x 8 y 8, 16 x 16 px (256 pixels)");
+    // Outlined on every panel, the other panels included.
+    for title in ["MEAS", "REF", "GT"] {
+        let n = cyan(&mut h, title);
+        assert!(n > 20, "{title}: {n} outline pixels");
+    }
+    // This observation's statistics, then every observation's pairs.
+    wait_for_label(&mut h, "|MEAS - REF|");
+    h.get_by_label_contains("MEAS: 256 valid, 0 masked, 0 clipped");
+    wait_for_label(&mut h, " observations");
+    assert!(
+        h.query_by_label_contains("every observation: computing")
+            .is_none()
+    );
+    // Under this observation and over every observation.
+    assert_eq!(h.query_all_by_label("MEAS vs REF").count(), 2);
+    // Saved by name with the set.
+    h.get_by_label("Region name").click();
+    h.run_steps(1);
+    h.get_by_label("Region name").type_text("centre");
+    h.run_steps(2);
+    h.get_by_label("Save region").click();
+    h.run_steps(2);
+    wait_for_label(&mut h, "saved as \"centre\"");
+    let saved = svbrdf_inspector::metrics::regions_file::Regions::load(t.path()).unwrap();
+    let (regions, problems) = saved.of("mat0001");
+    assert!(problems.is_empty());
+    assert_eq!(regions.len(), 1);
+    assert_eq!(regions[0].name, "centre");
+    assert_eq!(
+        regions[0].rect,
+        svbrdf_inspector::metrics::region::Rect {
+            x: 8,
+            y: 8,
+            w: 16,
+            h: 16
+        }
+    );
+    h.get_by_label("Clear region").click();
+    h.run_steps(3);
+    assert!(h.query_by_label_contains("Region x").is_none());
+    assert_eq!(cyan(&mut h, "REF"), 0);
+}

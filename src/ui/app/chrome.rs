@@ -36,6 +36,12 @@ impl InspectorApp {
         ]
         .into_iter()
         .flatten()
+        .chain(
+            ["region save", "region", "region over every observation"]
+                .into_iter()
+                .zip(self.view.region.jobs())
+                .filter_map(|(id, j)| Some((id, j?))),
+        )
         .collect()
     }
 

@@ -49,6 +49,8 @@ pub struct MaterialView {
     pub panels: Vec<PanelInfo>,
     /// The maps tab's difference pair (fit slots).
     pub maps_pair: (usize, usize),
+    /// The region drawn on the panels (Shift + drag) and its numbers.
+    pub(in crate::ui::app) region: super::view::RegionView,
 }
 
 impl Default for MaterialView {
@@ -73,6 +75,7 @@ impl Default for MaterialView {
             hover: None,
             panels: Vec::new(),
             maps_pair: (0, 1),
+            region: super::view::RegionView::default(),
         }
     }
 }

@@ -227,6 +227,16 @@ impl InspectorApp {
             );
             self.view.zoom_pan.zoom =
                 (w as f32 / (x1 - x0).max(1) as f32).min(h as f32 / (y1 - y0).max(1) as f32);
+            // And as a region, with its numbers.
+            self.view.region.open(
+                crate::metrics::region::Rect {
+                    x: x0,
+                    y: y0,
+                    w: x1.saturating_sub(x0),
+                    h: y1.saturating_sub(y0),
+                },
+                "worst region",
+            );
         }
     }
 

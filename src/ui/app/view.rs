@@ -17,6 +17,9 @@ mod controls;
 mod maps;
 mod marks;
 mod numbers;
+mod region;
+
+pub(super) use region::RegionView;
 
 /// The maps tab: its images' job, what they were drawn for, and the
 /// textures on screen.
@@ -203,6 +206,7 @@ impl InspectorApp {
         self.display_ui(ui, &slots, errors);
         // Docked below, before the panels take the rest of the height.
         self.probe_window(ui);
+        self.region_window(ui, &slots);
         let Some((shown, angle)) = self.shown_observation(&obs) else {
             ui.label("This material has no point-lit observation.");
             return;
@@ -261,8 +265,15 @@ impl InspectorApp {
                         ui.set_max_width(pw);
                         ui.add(egui::Label::new(egui::RichText::new(title).strong()).truncate())
                             .on_hover_text(format!("{title}: {}", marks::panel_tooltip(title)));
-                        let (rect, response) = ui
-                            .allocate_exact_size(egui::vec2(pw, ph), egui::Sense::click_and_drag());
+                        // A stable id: a drag goes on when a docked panel
+                        // (probe, region) opens and moves the panels.
+                        let (rect, _) =
+                            ui.allocate_exact_size(egui::vec2(pw, ph), egui::Sense::hover());
+                        let response = ui.interact(
+                            rect,
+                            egui::Id::unique(("compare panel", index)),
+                            egui::Sense::click_and_drag(),
+                        );
                         let (ls, rs_, fit_a, fit_b) = resolve(*left, *right);
                         let spec = PanelSpec {
                             left: ls,
@@ -286,6 +297,7 @@ impl InspectorApp {
                             },
                         ));
                         self.ring_probed_pixel(ui, rect, view, (w, h));
+                        self.outline_region(ui, rect, view, (w, h));
                         if let Some(p) = response.hover_pos() {
                             let frag = ((p.x - rect.left()) / pw, (p.y - rect.top()) / ph);
                             hover = gpu::pixel_at(view, frag, w, h);
@@ -410,6 +422,9 @@ impl InspectorApp {
         slots: &[(String, Arc<SvbrdfMaps>)],
     ) {
         let (w, h) = (material.width, material.height);
+        if self.region_drag(ui, response, rect, view, (w, h)) {
+            return;
+        }
         let frag_of = |p: egui::Pos2| {
             (
                 (p.x - rect.left()) / rect.width(),

@@ -1,0 +1,543 @@
+//! Regions on the panels (docs/metrics.md#regions): Shift + drag on any panel
+//! draws a rectangle that every panel outlines; the region panel, docked
+//! below, shows each source's statistics under the current observation and
+//! their histograms overlaid, the pairs there and over every observation
+//! (each computed on a worker, dropped and restarted when the region, the
+//! observation or the fits change), and saves the region by name with the set.
+
+#[allow(clippy::wildcard_imports)]
+use super::*;
+use crate::metrics::region::Rect;
+use crate::metrics::region_sources::{
+    PairRow, RegionObservation, region_all_observations, region_observation,
+};
+use crate::metrics::regions_file::{Regions, SavedRegion};
+
+/// What a region's numbers were computed for: the material folder, the
+/// rectangle, the observation (for the one-observation numbers) and the fits.
+type RegionKey = (std::path::PathBuf, Rect, usize, u64);
+
+/// The pairs over every observation, and how many observations.
+type AllObservations = (Vec<PairRow>, u64);
+
+/// The region drawn on the panels and its numbers.
+#[derive(Default)]
+pub(in crate::ui::app) struct RegionView {
+    /// The region, in image pixels.
+    pub(in crate::ui::app) rect: Option<Rect>,
+    /// Where a Shift-drag started (image pixel).
+    drag_from: Option<(usize, usize)>,
+    /// The name it is saved under.
+    name: String,
+    /// Histogram counts on a log scale.
+    log_counts: bool,
+    /// Under the current observation.
+    numbers: Option<(RegionKey, RegionObservation)>,
+    job: Option<(RegionKey, Job<RegionObservation>)>,
+    /// Over every observation.
+    all: Option<(RegionKey, AllObservations)>,
+    all_job: Option<(RegionKey, Job<AllObservations>)>,
+    /// Saving it (on a worker: the UI thread never touches the disk).
+    save_job: Option<Job<String>>,
+    /// The last save's or load's outcome.
+    message: Option<(bool, String)>,
+}
+
+impl RegionView {
+    /// The region's jobs, for the window's job registry.
+    pub(in crate::ui::app) fn jobs(&self) -> [Option<&dyn crate::ui::jobs::RunningJob>; 3] {
+        [
+            self.save_job
+                .as_ref()
+                .map(|j| j as &dyn crate::ui::jobs::RunningJob),
+            self.job
+                .as_ref()
+                .map(|(_, j)| j as &dyn crate::ui::jobs::RunningJob),
+            self.all_job
+                .as_ref()
+                .map(|(_, j)| j as &dyn crate::ui::jobs::RunningJob),
+        ]
+    }
+
+    /// Shows `rect` as the region, named `name` (the ranking's worst region
+    /// opens so).
+    pub(in crate::ui::app) fn open(&mut self, rect: Rect, name: &str) {
+        self.clear();
+        self.rect = Some(rect);
+        self.name = name.into();
+    }
+
+    /// Forgets the region and cancels its jobs.
+    pub(in crate::ui::app) fn clear(&mut self) {
+        if let Some((_, j)) = self.job.take() {
+            j.cancel();
+        }
+        if let Some((_, j)) = self.all_job.take() {
+            j.cancel();
+        }
+        *self = Self {
+            log_counts: self.log_counts,
+            ..Self::default()
+        };
+    }
+}
+
+impl InspectorApp {
+    /// Shift + drag draws the region; true where this frame's drag was one
+    /// (so it neither pans nor moves the light).
+    pub(in crate::ui::app) fn region_drag(
+        &mut self,
+        ui: &egui::Ui,
+        response: &egui::Response,
+        rect: egui::Rect,
+        view: [f32; 4],
+        (w, h): (usize, usize),
+    ) -> bool {
+        let shift = ui.input(|i| i.modifiers.shift);
+        let pixel = |p: egui::Pos2| {
+            let frag = (
+                (p.x - rect.left()) / rect.width(),
+                (p.y - rect.top()) / rect.height(),
+            );
+            // Clamped to the image, so a drag past its edge ends there.
+            let u = (view[0] + frag.0 * view[2]).clamp(0.0, 0.999_999);
+            let v = (view[1] + frag.1 * view[3]).clamp(0.0, 0.999_999);
+            ((u * w as f32) as usize, (v * h as f32) as usize)
+        };
+        let r = &mut self.view.region;
+        if response.drag_started_by(egui::PointerButton::Primary) && shift {
+            // From where the button went down, not where the drag was seen.
+            let origin = ui.input(|i| i.pointer.press_origin());
+            r.drag_from = origin.or(response.interact_pointer_pos()).map(pixel);
+        }
+        let Some(from) = r.drag_from else {
+            return false;
+        };
+        if let Some(p) = response.interact_pointer_pos() {
+            r.rect = Some(Rect::spanning(from, pixel(p)));
+        }
+        if response.drag_stopped() || !response.dragged() {
+            r.drag_from = None;
+        }
+        true
+    }
+
+    /// Outlines the region on a panel.
+    pub(in crate::ui::app) fn outline_region(
+        &self,
+        ui: &egui::Ui,
+        rect: egui::Rect,
+        view: [f32; 4],
+        (w, h): (usize, usize),
+    ) {
+        let Some(r) = self.view.region.rect else {
+            return;
+        };
+        if view[2] == 0.0 || view[3] == 0.0 {
+            return;
+        }
+        let at = |col: usize, row: usize| {
+            let u = col as f32 / w as f32;
+            let v = row as f32 / h as f32;
+            rect.min
+                + egui::vec2(
+                    (u - view[0]) / view[2] * rect.width(),
+                    (v - view[1]) / view[3] * rect.height(),
+                )
+        };
+        let shown = egui::Rect::from_min_max(at(r.x, r.y), at(r.x + r.w, r.y + r.h));
+        let painter = ui.painter_at(rect);
+        painter.rect_stroke(
+            shown,
+            0.0,
+            egui::Stroke::new(3.0, egui::Color32::BLACK),
+            egui::StrokeKind::Middle,
+        );
+        painter.rect_stroke(
+            shown,
+            0.0,
+            egui::Stroke::new(1.5, egui::Color32::from_rgb(80, 220, 255)),
+            egui::StrokeKind::Middle,
+        );
+    }
+
+    /// Starts the region's jobs where what they were computed for changed.
+    fn region_jobs(&mut self, ctx: &egui::Context, slots: &[(String, Arc<SvbrdfMaps>)]) {
+        let Some(loaded) = &self.loaded else { return };
+        let Some(asked) = self.view.region.rect else {
+            return;
+        };
+        // Another material: the region is cut to it, or dropped where none of
+        // it is on the image.
+        let rect = match asked.clamped(loaded.material.width, loaded.material.height) {
+            Ok((rect, cut)) => {
+                if cut {
+                    self.view.region.rect = Some(rect);
+                    self.view.region.message =
+                        Some((true, format!("region {asked} cut to this material: {rect}")));
+                }
+                rect
+            }
+            Err(e) => {
+                self.view.region.clear();
+                self.view.region.message = Some((false, e.to_string()));
+                return;
+            }
+        };
+        let Some(image) = loaded.observations.get(self.view.observation).copied() else {
+            return;
+        };
+        let material = loaded.material.clone();
+        let key: RegionKey = (
+            material.files.dir.clone(),
+            rect,
+            self.view.observation,
+            self.fits_version,
+        );
+        let all_key: RegionKey = (key.0.clone(), rect, 0, self.fits_version);
+        let fits: Vec<(String, Arc<SvbrdfMaps>)> = slots
+            .iter()
+            .map(|(n, m)| (fit_title(n), m.clone()))
+            .collect();
+        let normaliser = fits
+            .first()
+            .map_or(1.0, |(_, m)| f64::from(m.max_diffuse()).max(1e-6));
+        let generation = self.generation;
+        let r = &mut self.view.region;
+        if r.numbers.as_ref().is_none_or(|(k, _)| *k != key)
+            && r.job.as_ref().is_none_or(|(k, _)| *k != key)
+        {
+            if let Some((_, j)) = r.job.take() {
+                j.cancel();
+            }
+            let (m, f) = (material.clone(), fits.clone());
+            r.job = Some((
+                key,
+                Job::spawn(
+                    ctx,
+                    "region",
+                    "Region statistics".to_string(),
+                    generation,
+                    move |_| {
+                        let refs: Vec<(String, &SvbrdfMaps)> =
+                            f.iter().map(|(t, m)| (t.clone(), m.as_ref())).collect();
+                        Ok(region_observation(&m, &refs, &image, rect, normaliser))
+                    },
+                ),
+            ));
+        }
+        if r.all.as_ref().is_none_or(|(k, _)| *k != all_key)
+            && r.all_job.as_ref().is_none_or(|(k, _)| *k != all_key)
+        {
+            if let Some((_, j)) = r.all_job.take() {
+                j.cancel();
+            }
+            let find = |role: FitRole| {
+                slots
+                    .iter()
+                    .find(|(n, _)| role.is(n))
+                    .map(|(_, m)| m.clone())
+            };
+            let (reference, learned) = (find(FitRole::Reference), find(FitRole::Learned));
+            r.all_job = Some((
+                all_key,
+                Job::spawn(
+                    ctx,
+                    "region-all",
+                    "Region over every observation".to_string(),
+                    generation,
+                    move |h| {
+                        region_all_observations(
+                            &material,
+                            (reference.as_deref(), learned.as_deref()),
+                            rect,
+                            normaliser,
+                            &|f| h.progress(f, "comparing the region"),
+                        )
+                        .ok_or(crate::ui::jobs::JobError::Cancelled)
+                    },
+                ),
+            ));
+        }
+    }
+
+    /// Collects the region's finished jobs.
+    fn poll_region(&mut self) {
+        let r = &mut self.view.region;
+        if let Some((key, job)) = &mut r.job
+            && let Some(done) = job.poll()
+        {
+            let key = key.clone();
+            r.job = None;
+            if let Ok(n) = done {
+                r.numbers = Some((key, n));
+            }
+        }
+        if let Some(job) = &mut r.save_job
+            && let Some(done) = job.poll()
+        {
+            r.save_job = None;
+            r.message = Some(match done {
+                Ok(m) => (true, m),
+                Err(e) => (
+                    false,
+                    format!("not saved: {}", e.shown().unwrap_or("cancelled")),
+                ),
+            });
+        }
+        if let Some((key, job)) = &mut r.all_job
+            && let Some(done) = job.poll()
+        {
+            let key = key.clone();
+            r.all_job = None;
+            if let Ok(n) = done {
+                r.all = Some((key, n));
+            }
+        }
+    }
+
+    /// The region panel, docked below the panels.
+    pub(in crate::ui::app) fn region_window(
+        &mut self,
+        ui: &mut egui::Ui,
+        slots: &[(String, Arc<SvbrdfMaps>)],
+    ) {
+        // Opened once the drag ends (the panels keep their place meanwhile).
+        if self.view.region.rect.is_none() || self.view.region.drag_from.is_some() {
+            return;
+        }
+        self.poll_region();
+        self.region_jobs(ui.ctx(), slots);
+        let mut close = false;
+        let mut save = false;
+        egui::Panel::bottom("region panel")
+            .resizable(true)
+            .default_size(230.0)
+            .show(ui, |ui| {
+                let r = &mut self.view.region;
+                let Some(rect) = r.rect else { return };
+                ui.horizontal(|ui| {
+                    ui.strong(format!(
+                        "Region x {} y {}, {} x {} px ({} pixels)",
+                        rect.x,
+                        rect.y,
+                        rect.w,
+                        rect.h,
+                        rect.area()
+                    ));
+                    ui.label("name");
+                    ui.add(egui::TextEdit::singleline(&mut r.name).desired_width(120.0))
+                        .accessible_name("Region name");
+                    save = ui
+                        .add_enabled(!r.name.trim().is_empty(), egui::Button::new("Save region"))
+                        .on_hover_text("Saved with the set in regions.json, beside triage.json")
+                        .clicked();
+                    ui.checkbox(&mut r.log_counts, "log counts");
+                    if ui.button("Clear region").clicked() {
+                        close = true;
+                    }
+                });
+                if let Some((ok, m)) = &r.message {
+                    let colour = if *ok {
+                        ui.visuals().text_color()
+                    } else {
+                        ui.visuals().error_fg_color
+                    };
+                    ui.colored_label(colour, m);
+                }
+                region_numbers_ui(ui, r);
+            });
+        if save {
+            self.save_region(ui.ctx());
+        }
+        if close {
+            self.view.region.clear();
+        }
+    }
+
+    /// Saves the region under its name in the set's `regions.json`, on a
+    /// worker.
+    fn save_region(&mut self, ctx: &egui::Context) {
+        let (Some(loaded), Some(rect)) = (&self.loaded, self.view.region.rect) else {
+            return;
+        };
+        let m = &loaded.material;
+        let dir = m.files.dir.clone();
+        let set = dir.parent().unwrap_or(&dir).to_path_buf();
+        let material = dir
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let region = SavedRegion {
+            name: self.view.region.name.trim().to_string(),
+            rect,
+            material_size: [m.width, m.height],
+        };
+        self.view.region.save_job = Some(Job::spawn(
+            ctx,
+            "region-save",
+            "Saving the region".to_string(),
+            self.generation,
+            move |_| {
+                // A damaged file is refused, never replaced (the other
+                // regions in it are not lost).
+                let mut all = Regions::load(&set).map_err(|e| e.to_string())?;
+                all.put(&material, &region);
+                all.save(&set).map_err(|e| e.to_string())?;
+                Ok(format!(
+                    "saved as {:?} in {}",
+                    region.name,
+                    Regions::path(&set).display()
+                ))
+            },
+        ));
+    }
+}
+
+/// The region panel's tables and histograms.
+fn region_numbers_ui(ui: &mut egui::Ui, r: &RegionView) {
+    let Some((_, n)) = &r.numbers else {
+        ui.weak("computing the region's statistics…");
+        return;
+    };
+    ui.horizontal(|ui| {
+        let meas = &n.sources[0].stats;
+        ui.label(format!(
+            "MEAS: {} valid, {} masked, {} clipped (lower bounds)",
+            meas.valid, meas.masked, meas.clipped
+        ));
+        if let Some(p) = n.specular_peak {
+            ui.label(format!(
+                "{p} in the specular peak (half-angle under {:.0}°)",
+                crate::metrics::region_sources::SPECULAR_PEAK_DEG
+            ));
+        }
+    });
+    ui.columns(2, |cols| {
+        // The tables scroll; the histograms keep their place beside them.
+        egui::ScrollArea::vertical()
+            .id_salt("region tables")
+            .show(&mut cols[0], |ui| {
+                stats_table(ui, n);
+                ui.add_space(6.0);
+                pairs_table(ui, n, r.all.as_ref().map(|(_, a)| a));
+            });
+        histogram_plot(&mut cols[1], n, r.log_counts);
+    });
+}
+
+/// Each source's statistics under the observation.
+fn stats_table(ui: &mut egui::Ui, n: &RegionObservation) {
+    egui::Grid::new("region stats")
+        .striped(true)
+        .show(ui, |ui| {
+            for h in [
+                "source", "mean", "sd", "min", "p5", "p50", "p95", "max", "valid",
+            ] {
+                ui.strong(h);
+            }
+            ui.end_row();
+            for s in &n.sources {
+                ui.label(&s.title);
+                match s.stats.channels.first().copied().flatten() {
+                    Some(c) => {
+                        for v in [c.mean, c.sd, c.min, c.p5, c.p50, c.p95, c.max] {
+                            ui.label(format!("{v:.4}"));
+                        }
+                    }
+                    None => {
+                        for _ in 0..7 {
+                            ui.label("-");
+                        }
+                    }
+                }
+                ui.label(s.stats.valid.to_string());
+                ui.end_row();
+            }
+        });
+}
+
+/// The pairs under the observation and over every observation.
+fn pairs_table(ui: &mut egui::Ui, n: &RegionObservation, all: Option<&AllObservations>) {
+    egui::Grid::new("region pairs")
+        .striped(true)
+        .show(ui, |ui| {
+            for h in ["pair", "MAD", "RMSE", "over"] {
+                ui.strong(h);
+            }
+            ui.end_row();
+            for (title, mad, rmse, count) in &n.pairs {
+                ui.label(title);
+                ui.label(format!("{mad:.5}"));
+                ui.label(format!("{rmse:.5}"));
+                ui.label(format!("{count} px, this observation"));
+                ui.end_row();
+            }
+            if let Some((rows, observations)) = all {
+                for (key, mad, rmse) in rows {
+                    ui.label(pair_label(key));
+                    ui.label(format!("{mad:.5}"));
+                    ui.label(format!("{rmse:.5}"));
+                    ui.label(format!("{observations} observations"));
+                    ui.end_row();
+                }
+            } else {
+                ui.weak("every observation: computing…");
+                ui.end_row();
+            }
+        });
+}
+
+/// A pair key of the report as the panels label it.
+fn pair_label(key: &str) -> String {
+    match key {
+        "learned_reference" => "OURS vs REF".into(),
+        "measured_reference" => "MEAS vs REF".into(),
+        "measured_learned" => "MEAS vs OURS".into(),
+        other => other.into(),
+    }
+}
+
+/// The sources' histograms overlaid (values, then errors on their own range).
+fn histogram_plot(ui: &mut egui::Ui, n: &RegionObservation, log: bool) {
+    let colours = [
+        egui::Color32::from_gray(220),
+        egui::Color32::from_rgb(240, 140, 60),
+        egui::Color32::from_rgb(60, 160, 240),
+        egui::Color32::from_rgb(120, 200, 90),
+        egui::Color32::from_rgb(200, 90, 200),
+    ];
+    for (id, errors) in [("region values", false), ("region errors", true)] {
+        egui_plot::Plot::new(id)
+            .height(85.0)
+            .legend(egui_plot::Legend::default())
+            .x_axis_label(if errors {
+                "|MEAS - fit|"
+            } else {
+                "reflectance factor"
+            })
+            .y_axis_label(if log { "log10 count" } else { "count" })
+            .show(ui, |plot| {
+                for (k, s) in n.sources.iter().filter(|s| s.error == errors).enumerate() {
+                    let pts: Vec<[f64; 2]> = s
+                        .histogram
+                        .counts
+                        .iter()
+                        .enumerate()
+                        .map(|(b, &c)| {
+                            let y = if log {
+                                (c as f64 + 1.0).log10()
+                            } else {
+                                c as f64
+                            };
+                            [s.histogram.centre(b), y]
+                        })
+                        .collect();
+                    plot.line(
+                        egui_plot::Line::new(s.title.clone(), pts)
+                            .color(colours[k % colours.len()]),
+                    );
+                }
+            });
+    }
+}
