@@ -270,19 +270,15 @@ fn write_error_map(
             )
         })?;
     } else {
-        let top = match kind {
-            Perceptual::Flip => 1.0,
-            Perceptual::DeltaE2000 => 10.0,
-        };
-        let lut = nv_flip::magma_lut().to_vec();
+        use svbrdf_inspector::metrics::perceptual::{magma, scale_top};
+        let top = scale_top(kind);
         let mut rgb = Vec::with_capacity(w * h * 3);
         for &e in &map {
-            if e.is_finite() {
-                let k = ((e / top).clamp(0.0, 1.0) * 255.0).round() as usize;
-                rgb.extend_from_slice(&lut[3 * k..3 * k + 3]);
+            rgb.extend(if e.is_finite() {
+                magma(e / top)
             } else {
-                rgb.extend([0; 3]);
-            }
+                [0; 3]
+            });
         }
         let bytes = svbrdf_inspector::io::output::png_bytes(w, h, &rgb);
         prepared.write_files(&[(out.to_path_buf(), bytes)])?;

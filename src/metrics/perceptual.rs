@@ -289,6 +289,57 @@ fn rgb_of(material: &Material, image: &[MeasuredImage], source: Source<'_>) -> V
     out
 }
 
+/// The perceptual map between two sources under observation `k` (an index
+/// into [`observations`]) as the viewer sees it: a pan image grey, a poly
+/// channel with its image's other two channels (RGB); `None` where `k` is
+/// not a point-lit observation.
+#[must_use]
+pub fn observation_map(
+    material: &Material,
+    k: usize,
+    (a, b): (Source<'_>, Source<'_>),
+    kind: Perceptual,
+    exposure_stops: f32,
+) -> Option<Vec<f32>> {
+    let obs = observations(material);
+    let target = obs.get(k)?;
+    let group = displayed_images(material)
+        .into_iter()
+        .find(|g| g.iter().any(|im| im == target))?;
+    let (ra, rb) = (rgb_of(material, &group, a), rgb_of(material, &group, b));
+    let valid: Vec<bool> = ra
+        .iter()
+        .zip(&rb)
+        .map(|(x, y)| has_value(x) && has_value(y))
+        .collect();
+    let pair = ImagePair {
+        width: material.width,
+        height: material.height,
+        reference: &ra,
+        test: &rb,
+        valid: &valid,
+    };
+    kind.map(&pair, exposure_stops).ok()
+}
+
+/// FLIP's magma colour map at `t` in [0, 1] (the colours of its error maps).
+#[must_use]
+pub fn magma(t: f32) -> [u8; 3] {
+    static LUT: std::sync::OnceLock<Vec<u8>> = std::sync::OnceLock::new();
+    let lut = LUT.get_or_init(|| nv_flip::magma_lut().to_vec());
+    let k = ((if t.is_finite() { t } else { 0.0 }).clamp(0.0, 1.0) * 255.0).round() as usize;
+    [lut[3 * k], lut[3 * k + 1], lut[3 * k + 2]]
+}
+
+/// The value at the top of a map's colour scale: 1 for FLIP, 10 Delta E.
+#[must_use]
+pub fn scale_top(kind: Perceptual) -> f32 {
+    match kind {
+        Perceptual::Flip => 1.0,
+        Perceptual::DeltaE2000 => 10.0,
+    }
+}
+
 /// Mean FLIP of each pair of sources (reference, test) over at most `limit`
 /// of the material's displayed images ([`evenly_spaced`]), at exposure 0
 /// (a reflectance factor of 1 is white), weighted by each image's valid

@@ -338,10 +338,15 @@ mod tests {
 
     #[test]
     fn statistics_of_known_values() {
-        // A 4 x 2 grey image; the region is its right 3 x 2, one pixel masked,
-        // one clipped.
-        let img = [9.0, 1.0, 2.0, 3.0, 9.0, 4.0, -1.0, 6.0];
-        let clipped = [false, false, false, true, false, false, false, false];
+        // A 4 x 3 grey image; the region is its right 3 x 3: five values, one
+        // pixel masked, three clipped (no value, marked).
+        let img = [
+            9.0, 1.0, 2.0, 3.0, 9.0, 4.0, -1.0, 6.0, 9.0, -1.0, -1.0, -1.0,
+        ];
+        let mut clipped = [false; 12];
+        for k in [9, 10, 11] {
+            clipped[k] = true;
+        }
         let s = region_stats(
             &[&img],
             4,
@@ -349,11 +354,11 @@ mod tests {
                 x: 1,
                 y: 0,
                 w: 3,
-                h: 2,
+                h: 3,
             },
             Some(&clipped),
         );
-        assert_eq!((s.valid, s.masked, s.clipped), (5, 1, 1));
+        assert_eq!((s.valid, s.masked, s.clipped), (5, 1, 3));
         let c = s.channels[0].unwrap();
         // 1, 2, 3, 4, 6: mean 3.2, population sd sqrt(2.96).
         assert!((c.mean - 3.2).abs() < 1e-12);

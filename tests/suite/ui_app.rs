@@ -1402,3 +1402,53 @@ fn shift_drag_draws_a_region_on_every_panel_with_its_numbers() {
     assert!(h.query_by_label_contains("Region x").is_none());
     assert_eq!(cyan(&mut h, "REF"), 0);
 }
+
+/// Issue 29: the errors tab's perceptual maps, FLIP and Delta E 2000 of MEAS
+/// against each fit under the shown observation (computed in the
+/// background), with the means the library computes.
+#[test]
+fn the_errors_tab_shows_flip_and_delta_e_maps() {
+    use svbrdf_inspector::metrics::perceptual::{Perceptual, Source, mean_finite, observation_map};
+    let (t, mut h) = three_panels("ui-flip");
+    h.get_by_label("Errors").click();
+    wait_until(&mut h, "the numbers", |a| a.numbers.is_some() && !a.busy());
+    let m = svbrdf_inspector::io::ubofab::Material::load(
+        &t.path().join("mat0001"),
+        svbrdf_inspector::io::ubofab::LoadOptions::default(),
+        &mut |_| true,
+    )
+    .unwrap();
+    let (gt, _) =
+        svbrdf_inspector::io::maps_folder::read_fit(&t.path().join("mat0001/fits/ground-truth"))
+            .unwrap();
+    let exposure = h.state().view.exposure;
+    for (choice, kind, title) in [
+        ("FLIP", Perceptual::Flip, "FLIP(MEAS, REF)"),
+        ("ΔE 2000", Perceptual::DeltaE2000, "ΔE(MEAS, REF)"),
+    ] {
+        h.get_by_label("Perceptual error").click();
+        h.run_steps(2);
+        h.get_by_label(choice).click();
+        h.run_steps(2);
+        wait_for_label(&mut h, title);
+        wait_for_label(&mut h, "mean ");
+        let want = mean_finite(
+            &observation_map(&m, 0, (Source::Measured, Source::Fit(&gt)), kind, exposure).unwrap(),
+        )
+        .unwrap();
+        // REF and GT are the same maps: two panels with the library's mean.
+        let shown = format!("mean {want:.4}");
+        assert_eq!(
+            h.query_all_by_label(&shown).count(),
+            2,
+            "{choice}: {shown} twice"
+        );
+        assert!(want > 0.0, "{choice}: noise shows");
+    }
+    // Back to the heat maps.
+    h.get_by_label("Perceptual error").click();
+    h.run_steps(2);
+    h.get_by_label("off").click();
+    h.run_steps(3);
+    assert_eq!(h.state().panel_titles(), ["|REF − MEAS|", "|GT − MEAS|"]);
+}

@@ -42,6 +42,7 @@ impl InspectorApp {
                 .zip(self.view.region.jobs())
                 .filter_map(|(id, j)| Some((id, j?))),
         )
+        .chain(self.view.perceptual.job().map(|j| ("perceptual", j)))
         .collect()
     }
 

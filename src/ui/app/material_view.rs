@@ -51,6 +51,8 @@ pub struct MaterialView {
     pub maps_pair: (usize, usize),
     /// The region drawn on the panels (Shift + drag) and its numbers.
     pub(in crate::ui::app) region: super::view::RegionView,
+    /// The errors tab's perceptual maps.
+    pub(in crate::ui::app) perceptual: super::view::PerceptualView,
 }
 
 impl Default for MaterialView {
@@ -76,6 +78,7 @@ impl Default for MaterialView {
             panels: Vec::new(),
             maps_pair: (0, 1),
             region: super::view::RegionView::default(),
+            perceptual: super::view::PerceptualView::default(),
         }
     }
 }

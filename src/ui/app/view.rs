@@ -17,8 +17,10 @@ mod controls;
 mod maps;
 mod marks;
 mod numbers;
+mod perceptual;
 mod region;
 
+pub(super) use perceptual::PerceptualView;
 pub(super) use region::RegionView;
 
 /// The maps tab: its images' job, what they were drawn for, and the
@@ -207,6 +209,12 @@ impl InspectorApp {
         // Docked below, before the panels take the rest of the height.
         self.probe_window(ui);
         self.region_window(ui, &slots);
+        // A perceptual map (computed on the CPU) in place of the heat maps.
+        if errors && self.view.perceptual.kind.is_some() {
+            self.perceptual_panels(ui, &slots);
+            self.numbers_ui(ui, &slots);
+            return;
+        }
         let Some((shown, angle)) = self.shown_observation(&obs) else {
             ui.label("This material has no point-lit observation.");
             return;

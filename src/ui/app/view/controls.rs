@@ -149,6 +149,8 @@ impl InspectorApp {
     ) {
         ui.horizontal(|ui| {
             if errors {
+                ui.label("Perceptual");
+                self.perceptual_choice_ui(ui);
                 ui.label("Error");
                 let before = self.view.error_measure;
                 egui::ComboBox::from_id_salt("error measure")
