@@ -59,6 +59,13 @@ pub(crate) struct OpenArgs {
     /// Select this material of the set (index, 0 = the first).
     #[arg(long, default_value_t = 0)]
     pub(crate) material: usize,
+    /// Draw this region (X,Y,W,H pixels) on the panels, with its panel.
+    #[arg(long, value_name = "X,Y,W,H", value_parser = |s: &str| svbrdf_inspector::metrics::region::Rect::parse(s).map_err(|e| e.to_string()))]
+    pub(crate) region: Option<svbrdf_inspector::metrics::region::Rect>,
+    /// In the errors tab, show this perceptual map (flip or deltae2000) in
+    /// place of the heat maps.
+    #[arg(long, value_parser = |s: &str| svbrdf_inspector::metrics::perceptual::Perceptual::parse(s).ok_or_else(|| format!("{s:?}: flip or deltae2000")))]
+    pub(crate) perceptual: Option<svbrdf_inspector::metrics::perceptual::Perceptual>,
 }
 
 pub(crate) fn run(a: OpenArgs) -> Result<()> {
@@ -76,6 +83,8 @@ pub(crate) fn run(a: OpenArgs) -> Result<()> {
             free_light_deg: a.free_light,
             probe: a.probe,
             material: a.material,
+            region: a.region,
+            perceptual: a.perceptual,
         },
     )
 }

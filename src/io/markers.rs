@@ -14,6 +14,9 @@ pub const NORMALS_FORMAT: &str = "svbrdf-inspector-normal-errors";
 /// How a report's CSV header row starts.
 pub const REPORT_CSV_START: &str = "material,observations,mad_";
 /// The header row of the window's `triage.csv` export.
+/// The header row of an exported `regions.csv` (how an earlier export of
+/// ours is recognised).
+pub const REGIONS_CSV_HEADER: &str = "material,region,x,y,w,h,material_width,material_height\n";
 pub const TRIAGE_CSV_HEADER: &str = "material,mad_learned_reference,mad_measured_reference,mad_measured_learned,rmse_learned_reference,rmse_measured_reference,rmse_measured_learned,worst_region_score,flag,note\n";
 /// The first bytes of every learned-fit model file.
 pub const MODEL_MAGIC: &[u8] = b"svbrdf-net\n";

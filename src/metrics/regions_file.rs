@@ -153,7 +153,7 @@ impl Regions {
     #[must_use]
     pub fn to_csv(&self) -> String {
         use std::fmt::Write as _;
-        let mut out = String::from("material,region,x,y,w,h,material_width,material_height\n");
+        let mut out = String::from(crate::io::markers::REGIONS_CSV_HEADER);
         for m in self.materials.keys() {
             for r in self.of(m).0 {
                 let _ = writeln!(

@@ -299,6 +299,10 @@ impl InspectorApp {
         }
         self.pending_probe = v.probe;
         self.pending_material = v.material;
+        if let Some(r) = v.region {
+            self.view.region.open(r, "");
+        }
+        self.view.perceptual.kind = v.perceptual;
         self
     }
 

@@ -1397,6 +1397,11 @@ fn shift_drag_draws_a_region_on_every_panel_with_its_numbers() {
             h: 16
         }
     );
+    // Exported as CSV beside it.
+    h.get_by_label("Export regions CSV").click();
+    wait_for_label(&mut h, "regions.csv");
+    let csv = std::fs::read_to_string(t.path().join("regions.csv")).unwrap();
+    assert!(csv.contains("mat0001,\"centre\",8,8,16,16,32,32"), "{csv}");
     h.get_by_label("Clear region").click();
     h.run_steps(3);
     assert!(h.query_by_label_contains("Region x").is_none());

@@ -172,6 +172,7 @@ pub(super) fn our_csv(path: &Path) -> bool {
     let bytes = head(path, 4096);
     bytes.starts_with(REPORT_CSV_START.as_bytes())
         || bytes.starts_with(TRIAGE_CSV_HEADER.as_bytes())
+        || bytes.starts_with(crate::io::markers::REGIONS_CSV_HEADER.as_bytes())
 }
 
 pub(super) fn our_model(path: &Path) -> bool {

@@ -38,6 +38,10 @@ pub struct ViewOptions {
     pub probe: Option<(usize, usize)>,
     /// The material of the set to select.
     pub material: usize,
+    /// A region to draw (cut to the material once it is loaded).
+    pub region: Option<crate::metrics::region::Rect>,
+    /// A perceptual map in the errors tab in place of the heat maps.
+    pub perceptual: Option<crate::metrics::perceptual::Perceptual>,
 }
 
 impl Default for ViewOptions {
@@ -48,6 +52,8 @@ impl Default for ViewOptions {
             observation: 0,
             free_light_deg: None,
             probe: None,
+            region: None,
+            perceptual: None,
             material: 0,
         }
     }

@@ -310,6 +310,7 @@ impl InspectorApp {
         self.region_jobs(ui.ctx(), slots);
         let mut close = false;
         let mut save = false;
+        let mut export = false;
         egui::Panel::bottom("region panel")
             .resizable(true)
             .default_size(230.0)
@@ -332,6 +333,12 @@ impl InspectorApp {
                         .add_enabled(!r.name.trim().is_empty(), egui::Button::new("Save region"))
                         .on_hover_text("Saved with the set in regions.json, beside triage.json")
                         .clicked();
+                    export = ui
+                        .button("Export regions CSV")
+                        .on_hover_text(
+                            "Every saved region of the set as regions.csv in the set folder",
+                        )
+                        .clicked();
                     ui.checkbox(&mut r.log_counts, "log counts");
                     if ui.button("Clear region").clicked() {
                         close = true;
@@ -348,16 +355,20 @@ impl InspectorApp {
                 region_numbers_ui(ui, r);
             });
         if save {
-            self.save_region(ui.ctx());
+            self.save_region(ui.ctx(), false);
+        }
+        if export {
+            self.save_region(ui.ctx(), true);
         }
         if close {
             self.view.region.clear();
         }
     }
 
-    /// Saves the region under its name in the set's `regions.json`, on a
-    /// worker.
-    fn save_region(&mut self, ctx: &egui::Context) {
+    /// Saves the region under its name in the set's `regions.json`, or
+    /// (`export`) writes every saved region as `regions.csv` into the set
+    /// folder, on a worker.
+    fn save_region(&mut self, ctx: &egui::Context, export: bool) {
         let (Some(loaded), Some(rect)) = (&self.loaded, self.view.region.rect) else {
             return;
         };
@@ -382,6 +393,17 @@ impl InspectorApp {
                 // A damaged file is refused, never replaced (the other
                 // regions in it are not lost).
                 let mut all = Regions::load(&set).map_err(|e| e.to_string())?;
+                if export {
+                    let csv = set.join("regions.csv");
+                    crate::io::output::prepare(
+                        &csv,
+                        crate::io::output::OutputKind::Report,
+                        &crate::io::output::OutputOptions::replace_own(),
+                    )
+                    .and_then(|p| p.write_files(&[(csv.clone(), all.to_csv().into_bytes())]))
+                    .map_err(|e| e.to_string())?;
+                    return Ok(format!("wrote {}", csv.display()));
+                }
                 all.put(&material, &region);
                 all.save(&set).map_err(|e| e.to_string())?;
                 Ok(format!(
