@@ -166,10 +166,8 @@ fn compare_images(
         }
     }
     let (w, h) = (material.width, material.height);
-    let n = w * h;
-    let surfaces =
-        |m: Option<&SvbrdfMaps>| m.map(|m| (0..n).map(|i| m.surface(i)).collect::<Vec<_>>());
-    let (ref_s, learn_s) = (surfaces(reference), surfaces(learned));
+    // (Each pixel's surfaces are made where the pixel is compared: no
+    // per-pixel copy of the fits, whatever the material's size.)
     let valid_fit = |i: usize| {
         within.is_none_or(|m| m.get(i) == Some(&true))
             && reference.is_none_or(|m| m.is_valid(i))
@@ -195,6 +193,10 @@ fn compare_images(
                     continue;
                 }
                 let p = material.xyz_mm[i];
+                let (ref_s, learn_s) = (
+                    reference.map(|m| m.surface(i)),
+                    learned.map(|m| m.surface(i)),
+                );
                 for (
                     MeasuredImage {
                         stack,
@@ -212,8 +214,8 @@ fn compare_images(
                     let m = f64::from(m.to_f32());
                     let bucket = |held: bool| if held { 2 } else { 1 };
                     acc.count[0] += 1;
-                    let r = ref_s.as_ref().map(|s| f64::from(o.predict(&s[i], p)));
-                    let l = learn_s.as_ref().map(|s| f64::from(o.predict(&s[i], p)));
+                    let r = ref_s.as_ref().map(|s| f64::from(o.predict(s, p)));
+                    let l = learn_s.as_ref().map(|s| f64::from(o.predict(s, p)));
                     let seen_by_any = (r.is_some() && !r_held) || (l.is_some() && !l_held);
                     let held_by_any = (r.is_some() && r_held) || (l.is_some() && l_held);
                     if seen_by_any && !held_by_any {

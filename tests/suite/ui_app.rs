@@ -1457,3 +1457,95 @@ fn the_errors_tab_shows_flip_and_delta_e_maps() {
     h.run_steps(3);
     assert_eq!(h.state().panel_titles(), ["|REF − MEAS|", "|GT − MEAS|"]);
 }
+
+/// Issue 29: what a region drag costs a frame. Times every frame (the
+/// harness's `step`: our UI code and egui's layout; the GPU draws the panels
+/// apart, in `render`) while the
+/// pointer moves over a panel without and then with Shift, and prints both
+/// (no timed assert: this machine is noisy). The statistics arrive from the
+/// background. `SVBRDF_REGION_FRAME_SIZE=1024` measures a 1024 px material.
+#[test]
+fn region_drag_frames_are_timed() {
+    let size: usize = std::env::var("SVBRDF_REGION_FRAME_SIZE")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(48);
+    let t = TempDir::new("ui-region-frames");
+    let dirs = simulate(t.path(), 1, size, 8, 0.01, false);
+    common::copy_tree(
+        &dirs[0].join("fits/ground-truth"),
+        &dirs[0].join("fits/reference"),
+    );
+    let mut h = harness(vec![t.path().to_path_buf()]);
+    wait_until(&mut h, "the panels", |a| {
+        a.loaded.is_some() && !a.busy() && a.view.panels.len() == 3
+    });
+    let rect = panel(&h, "MEAS");
+    let mut timed = |h: &mut Harness<'_, InspectorApp>, shift: bool| {
+        let m = if shift {
+            egui::Modifiers::SHIFT
+        } else {
+            egui::Modifiers::NONE
+        };
+        let (from, to) = (rect.min + rect.size() * 0.2, rect.min + rect.size() * 0.7);
+        h.hover_at(from);
+        h.run_steps(1);
+        h.event_modifiers(
+            egui::Event::PointerButton {
+                pos: from,
+                button: egui::PointerButton::Secondary,
+                pressed: false,
+                modifiers: m,
+            },
+            m,
+        );
+        if shift {
+            h.event_modifiers(
+                egui::Event::PointerButton {
+                    pos: from,
+                    button: egui::PointerButton::Primary,
+                    pressed: true,
+                    modifiers: m,
+                },
+                m,
+            );
+        }
+        let mut frames = Vec::new();
+        for k in 1..=20 {
+            h.event_modifiers(
+                egui::Event::PointerMoved(from + (to - from) * (k as f32 / 20.0)),
+                m,
+            );
+            let t0 = std::time::Instant::now();
+            h.step();
+            frames.push(t0.elapsed().as_secs_f64() * 1000.0);
+        }
+        if shift {
+            h.event_modifiers(
+                egui::Event::PointerButton {
+                    pos: to,
+                    button: egui::PointerButton::Primary,
+                    pressed: false,
+                    modifiers: m,
+                },
+                m,
+            );
+        }
+        h.event(egui::Event::ModifiersChanged(egui::Modifiers::NONE));
+        h.step();
+        frames.sort_by(f64::total_cmp);
+        (frames[frames.len() / 2], frames[frames.len() - 1])
+    };
+    let (hover_median, hover_max) = timed(&mut h, false);
+    let (drag_median, drag_max) = timed(&mut h, true);
+    println!(
+        "{size} px material, frame (UI code) median / slowest: hovering {hover_median:.1} / {hover_max:.1} ms, Shift-dragging a region {drag_median:.1} / {drag_max:.1} ms"
+    );
+    let t0 = std::time::Instant::now();
+    wait_for_label(&mut h, " observations");
+    println!(
+        "the region's statistics over every observation arrived {:.2} s after the drag",
+        t0.elapsed().as_secs_f64()
+    );
+    h.get_by_label_contains("Region x");
+}

@@ -25,6 +25,10 @@ pub const SHORTCUTS: &[(&str, &str)] = &[
         "pan; under the free light: move the light; with a wipe: move the wipe",
     ),
     ("Right- or middle-drag", "pan (also under the free light)"),
+    (
+        "Shift + drag on an image",
+        "draw a region: outlined on every panel, its statistics and histograms below",
+    ),
     ("Double-click an image", "reset zoom and pan"),
     (
         "Click an image",
