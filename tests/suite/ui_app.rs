@@ -1481,7 +1481,7 @@ fn region_drag_frames_are_timed() {
         a.loaded.is_some() && !a.busy() && a.view.panels.len() == 3
     });
     let rect = panel(&h, "MEAS");
-    let mut timed = |h: &mut Harness<'_, InspectorApp>, shift: bool| {
+    let timed = |h: &mut Harness<'_, InspectorApp>, shift: bool| {
         let m = if shift {
             egui::Modifiers::SHIFT
         } else {
