@@ -4,14 +4,19 @@
 #
 #   bash screenshots/make.sh            # all shots into screenshots/
 #   WAIT=20 bash screenshots/make.sh    # slower machine: wait longer per shot
+#   BIN=target/debug/svbrdf-inspector bash screenshots/make.sh region perceptual
+#                                       # a built binary, only the shots named
 #
 # Needs: xvfb, imagemagick, mesa-vulkan-drivers (apt). The demo set is created
 # on first run (SVBRDF_INSPECTOR_DATA picks where); set MATERIAL to show another
 # material of it (index, default 3).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-cargo build --release
-BIN=target/release/svbrdf-inspector
+if [ -z "${BIN:-}" ]; then
+    cargo build --release
+    BIN=target/release/svbrdf-inspector
+fi
+ONLY=" $* "
 WAIT=${WAIT:-12}
 MATERIAL=${MATERIAL:-0}
 Xvfb :99 -screen 0 1600x900x24 >/dev/null 2>&1 &
@@ -23,6 +28,9 @@ export DISPLAY=:99 WGPU_BACKEND=vulkan
 shot() {
     local name=$1
     shift
+    if [ "$ONLY" != "  " ] && [[ "$ONLY" != *" $name "* ]]; then
+        return
+    fi
     "$BIN" open --material "$MATERIAL" "$@" >/dev/null 2>&1 &
     local app=$!
     sleep "$WAIT"
@@ -39,3 +47,5 @@ shot error-view --tab errors --observation 30
 shot probe --observation 30 --probe 64,64
 shot maps --tab maps
 shot test-set --tab set
+shot region --observation 30 --region 40,40,48,48
+shot perceptual --tab errors --perceptual flip --observation 30

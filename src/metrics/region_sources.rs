@@ -43,7 +43,17 @@ pub struct RegionObservation {
     /// Valid pixels in the specular peak ([`SPECULAR_PEAK_DEG`] from the first
     /// fit's normal; `None` under a linear light source or without a fit).
     pub specular_peak: Option<usize>,
+    /// Per pixel of the region (row-major within it): [`CLIPPED`],
+    /// [`MASKED`] and [`PEAK`] bits, for the panels' overlays.
+    pub flags: Vec<u8>,
 }
+
+/// A region pixel whose measurement clipped (a lower bound).
+pub const CLIPPED: u8 = 1;
+/// A region pixel without a measurement that did not clip.
+pub const MASKED: u8 = 2;
+/// A region pixel in the specular peak of the observation.
+pub const PEAK: u8 = 4;
 
 /// Which measurements of `image` clipped, as a row-major mask.
 fn clipped_mask(material: &Material, image: &MeasuredImage) -> Option<Vec<bool>> {
@@ -176,27 +186,39 @@ pub fn region_observation(
         let (mad, rmse, count) = pair_in(&rendered[1], &rendered[0], rect, w, normaliser);
         pairs.push((format!("{} vs {}", fits[1].0, fits[0].0), mad, rmse, count));
     }
-    let specular_peak = match (fits.first(), image.geometry.bar) {
-        (Some((_, maps)), None) => Some(
-            rect.pixels(w)
-                .filter(|&i| measured[i] >= 0.0 && maps.is_valid(i))
-                .filter(|&i| {
-                    let p = material.xyz_mm[i];
-                    let l = (image.geometry.led_mm - p).normalize();
-                    let v = (image.geometry.camera_mm - p).normalize();
-                    let h = (l + v).normalize();
-                    let cos = h.dot(maps.frame(i).n).clamp(-1.0, 1.0);
-                    cos.acos().to_degrees() < SPECULAR_PEAK_DEG
-                })
-                .count(),
-        ),
-        _ => None,
+    let in_peak = |i: usize| match (fits.first(), image.geometry.bar) {
+        (Some((_, maps)), None) if measured[i] >= 0.0 && maps.is_valid(i) => {
+            let p = material.xyz_mm[i];
+            let l = (image.geometry.led_mm - p).normalize();
+            let v = (image.geometry.camera_mm - p).normalize();
+            let h = (l + v).normalize();
+            let cos = h.dot(maps.frame(i).n).clamp(-1.0, 1.0);
+            cos.acos().to_degrees() < SPECULAR_PEAK_DEG
+        }
+        _ => false,
     };
+    let flags: Vec<u8> = rect
+        .pixels(w)
+        .map(|i| {
+            let clip = clipped.as_ref().is_some_and(|c| c[i]);
+            let mut f = 0;
+            if measured[i] < 0.0 {
+                f |= if clip { CLIPPED } else { MASKED };
+            }
+            if in_peak(i) {
+                f |= PEAK;
+            }
+            f
+        })
+        .collect();
+    let specular_peak = (!fits.is_empty() && image.geometry.bar.is_none())
+        .then(|| flags.iter().filter(|&&f| f & PEAK != 0).count());
     RegionObservation {
         rect,
         sources,
         pairs,
         specular_peak,
+        flags,
     }
 }
 

@@ -7,7 +7,9 @@ use svbrdf_inspector::io::images::observations;
 use svbrdf_inspector::io::maps_folder::{Producer, read_fit, write_fit};
 use svbrdf_inspector::io::ubofab::{LoadOptions, Material};
 use svbrdf_inspector::metrics::region::Rect;
-use svbrdf_inspector::metrics::region_sources::{region_all_observations, region_observation};
+use svbrdf_inspector::metrics::region_sources::{
+    CLIPPED, MASKED, PEAK, region_all_observations, region_observation,
+};
 
 #[test]
 fn region_numbers_match_direct_sums_and_eval_region() {
@@ -81,7 +83,19 @@ fn region_numbers_match_direct_sums_and_eval_region() {
     assert!((mad - abs / k as f64 / n).abs() < 1e-9, "{mad}");
     assert_eq!(r.pairs[2].0, "OURS vs REF");
     assert!(r.pairs[2].1 > 10.0 * r.pairs[0].1, "{:?}", r.pairs);
-    assert!(r.specular_peak.is_some());
+    // The overlays' flags: one per region pixel, the peak count theirs.
+    assert_eq!(r.flags.len(), 70);
+    assert_eq!(
+        r.flags.iter().filter(|&&f| f & PEAK != 0).count(),
+        r.specular_peak.unwrap()
+    );
+    assert_eq!(
+        r.flags
+            .iter()
+            .filter(|&&f| f & (CLIPPED | MASKED) != 0)
+            .count(),
+        meas.masked + meas.clipped
+    );
 
     // Over every observation: eval --region's numbers, to the last bit.
     let (rows, observations) =

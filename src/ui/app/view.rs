@@ -20,6 +20,7 @@ mod numbers;
 mod perceptual;
 mod readout;
 mod region;
+mod region_tables;
 
 pub(super) use perceptual::PerceptualView;
 pub(super) use region::RegionView;

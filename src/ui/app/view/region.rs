@@ -5,20 +5,18 @@
 //! (each computed on a worker, dropped and restarted when the region, the
 //! observation or the fits change), and saves the region by name with the set.
 
+use super::region_tables::{AllObservations, MARK_COLOURS, overlay_image, region_numbers_ui};
 #[allow(clippy::wildcard_imports)]
 use super::*;
 use crate::metrics::region::Rect;
 use crate::metrics::region_sources::{
-    PairRow, RegionObservation, region_all_observations, region_observation,
+    RegionObservation, region_all_observations, region_observation,
 };
 use crate::metrics::regions_file::{Regions, SavedRegion};
 
 /// What a region's numbers were computed for: the material folder, the
 /// rectangle, the observation (for the one-observation numbers) and the fits.
 type RegionKey = (std::path::PathBuf, Rect, usize, u64);
-
-/// The pairs over every observation, and how many observations.
-type AllObservations = (Vec<PairRow>, u64);
 
 /// The region drawn on the panels and its numbers.
 #[derive(Default)]
@@ -41,6 +39,10 @@ pub(in crate::ui::app) struct RegionView {
     save_job: Option<Job<String>>,
     /// The last save's or load's outcome.
     message: Option<(bool, String)>,
+    /// Overlays on every panel: clipped, masked, specular-peak pixels.
+    marks: [bool; 3],
+    /// The overlay drawn for (the numbers' key, `marks`).
+    overlay: Option<(RegionKey, [bool; 3], egui::TextureHandle)>,
 }
 
 impl RegionView {
@@ -77,6 +79,7 @@ impl RegionView {
         }
         *self = Self {
             log_counts: self.log_counts,
+            marks: self.marks,
             ..Self::default()
         };
     }
@@ -147,6 +150,16 @@ impl InspectorApp {
         };
         let shown = egui::Rect::from_min_max(at(r.x, r.y), at(r.x + r.w, r.y + r.h));
         let painter = ui.painter_at(rect);
+        if let Some((key, _, texture)) = &self.view.region.overlay
+            && key.1 == r
+        {
+            painter.image(
+                texture.id(),
+                shown,
+                egui::Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1.0, 1.0)),
+                egui::Color32::WHITE,
+            );
+        }
         painter.rect_stroke(
             shown,
             0.0,
@@ -339,9 +352,22 @@ impl InspectorApp {
                             "Every saved region of the set as regions.csv in the set folder",
                         )
                         .clicked();
-                    ui.checkbox(&mut r.log_counts, "log counts");
                     if ui.button("Clear region").clicked() {
                         close = true;
+                    }
+                });
+                // The marks laid over every panel, on a row of their own.
+                ui.horizontal(|ui| {
+                    ui.checkbox(&mut r.log_counts, "log counts");
+                    for (k, what) in ["mark clipped", "mark masked", "mark specular peak"]
+                        .into_iter()
+                        .enumerate()
+                    {
+                        let [cr, cg, cb, _] = MARK_COLOURS[k];
+                        ui.checkbox(
+                            &mut r.marks[k],
+                            egui::RichText::new(what).color(egui::Color32::from_rgb(cr, cg, cb)),
+                        );
                     }
                 });
                 if let Some((ok, m)) = &r.message {
@@ -352,8 +378,31 @@ impl InspectorApp {
                     };
                     ui.colored_label(colour, m);
                 }
-                region_numbers_ui(ui, r);
+                region_numbers_ui(
+                    ui,
+                    r.numbers.as_ref().map(|(_, n)| n),
+                    r.all.as_ref().map(|(_, a)| a),
+                    r.log_counts,
+                );
             });
+        // The overlay follows the numbers and the marks.
+        let r = &mut self.view.region;
+        match &r.numbers {
+            Some((key, n)) if r.marks.iter().any(|&m| m) => {
+                if r.overlay
+                    .as_ref()
+                    .is_none_or(|(k, m, _)| k != key || *m != r.marks)
+                {
+                    let t = ui.ctx().load_texture(
+                        "region overlay",
+                        overlay_image(n, r.marks),
+                        egui::TextureOptions::NEAREST,
+                    );
+                    r.overlay = Some((key.clone(), r.marks, t));
+                }
+            }
+            _ => r.overlay = None,
+        }
         if save {
             self.save_region(ui.ctx(), false);
         }
@@ -413,153 +462,5 @@ impl InspectorApp {
                 ))
             },
         ));
-    }
-}
-
-/// The region panel's tables and histograms.
-fn region_numbers_ui(ui: &mut egui::Ui, r: &RegionView) {
-    let Some((_, n)) = &r.numbers else {
-        ui.weak("computing the region's statistics…");
-        return;
-    };
-    ui.horizontal(|ui| {
-        let meas = &n.sources[0].stats;
-        ui.label(format!(
-            "MEAS: {} valid, {} masked, {} clipped (lower bounds)",
-            meas.valid, meas.masked, meas.clipped
-        ));
-        if let Some(p) = n.specular_peak {
-            ui.label(format!(
-                "{p} in the specular peak (half-angle under {:.0}°)",
-                crate::metrics::region_sources::SPECULAR_PEAK_DEG
-            ));
-        }
-    });
-    ui.columns(2, |cols| {
-        // The tables scroll; the histograms keep their place beside them.
-        egui::ScrollArea::vertical()
-            .id_salt("region tables")
-            .show(&mut cols[0], |ui| {
-                stats_table(ui, n);
-                ui.add_space(6.0);
-                pairs_table(ui, n, r.all.as_ref().map(|(_, a)| a));
-            });
-        histogram_plot(&mut cols[1], n, r.log_counts);
-    });
-}
-
-/// Each source's statistics under the observation.
-fn stats_table(ui: &mut egui::Ui, n: &RegionObservation) {
-    egui::Grid::new("region stats")
-        .striped(true)
-        .show(ui, |ui| {
-            for h in [
-                "source", "mean", "sd", "min", "p5", "p50", "p95", "max", "valid",
-            ] {
-                ui.strong(h);
-            }
-            ui.end_row();
-            for s in &n.sources {
-                ui.label(&s.title);
-                match s.stats.channels.first().copied().flatten() {
-                    Some(c) => {
-                        for v in [c.mean, c.sd, c.min, c.p5, c.p50, c.p95, c.max] {
-                            ui.label(format!("{v:.4}"));
-                        }
-                    }
-                    None => {
-                        for _ in 0..7 {
-                            ui.label("-");
-                        }
-                    }
-                }
-                ui.label(s.stats.valid.to_string());
-                ui.end_row();
-            }
-        });
-}
-
-/// The pairs under the observation and over every observation.
-fn pairs_table(ui: &mut egui::Ui, n: &RegionObservation, all: Option<&AllObservations>) {
-    egui::Grid::new("region pairs")
-        .striped(true)
-        .show(ui, |ui| {
-            for h in ["pair", "MAD", "RMSE", "over"] {
-                ui.strong(h);
-            }
-            ui.end_row();
-            for (title, mad, rmse, count) in &n.pairs {
-                ui.label(title);
-                ui.label(format!("{mad:.5}"));
-                ui.label(format!("{rmse:.5}"));
-                ui.label(format!("{count} px, this observation"));
-                ui.end_row();
-            }
-            if let Some((rows, observations)) = all {
-                for (key, mad, rmse) in rows {
-                    ui.label(pair_label(key));
-                    ui.label(format!("{mad:.5}"));
-                    ui.label(format!("{rmse:.5}"));
-                    ui.label(format!("{observations} observations"));
-                    ui.end_row();
-                }
-            } else {
-                ui.weak("every observation: computing…");
-                ui.end_row();
-            }
-        });
-}
-
-/// A pair key of the report as the panels label it.
-fn pair_label(key: &str) -> String {
-    match key {
-        "learned_reference" => "OURS vs REF".into(),
-        "measured_reference" => "MEAS vs REF".into(),
-        "measured_learned" => "MEAS vs OURS".into(),
-        other => other.into(),
-    }
-}
-
-/// The sources' histograms overlaid (values, then errors on their own range).
-fn histogram_plot(ui: &mut egui::Ui, n: &RegionObservation, log: bool) {
-    let colours = [
-        egui::Color32::from_gray(220),
-        egui::Color32::from_rgb(240, 140, 60),
-        egui::Color32::from_rgb(60, 160, 240),
-        egui::Color32::from_rgb(120, 200, 90),
-        egui::Color32::from_rgb(200, 90, 200),
-    ];
-    for (id, errors) in [("region values", false), ("region errors", true)] {
-        egui_plot::Plot::new(id)
-            .height(85.0)
-            .legend(egui_plot::Legend::default())
-            .x_axis_label(if errors {
-                "|MEAS - fit|"
-            } else {
-                "reflectance factor"
-            })
-            .y_axis_label(if log { "log10 count" } else { "count" })
-            .show(ui, |plot| {
-                for (k, s) in n.sources.iter().filter(|s| s.error == errors).enumerate() {
-                    let pts: Vec<[f64; 2]> = s
-                        .histogram
-                        .counts
-                        .iter()
-                        .enumerate()
-                        .map(|(b, &c)| {
-                            let y = if log {
-                                (c as f64 + 1.0).log10()
-                            } else {
-                                c as f64
-                            };
-                            [s.histogram.centre(b), y]
-                        })
-                        .collect();
-                    plot.line(
-                        egui_plot::Line::new(s.title.clone(), pts)
-                            .color(colours[k % colours.len()]),
-                    );
-                }
-            });
     }
 }
