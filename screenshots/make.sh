@@ -9,7 +9,8 @@
 #
 # Needs: xvfb, imagemagick, mesa-vulkan-drivers (apt). The demo set is created
 # on first run (SVBRDF_INSPECTOR_DATA picks where); set MATERIAL to show another
-# material of it (index, default 3).
+# material of it (index, default 0); SET=FOLDER shows another set instead of the
+# demo.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 if [ -z "${BIN:-}" ]; then
@@ -31,7 +32,7 @@ shot() {
     if [ "$ONLY" != "  " ] && [[ "$ONLY" != *" $name "* ]]; then
         return
     fi
-    "$BIN" open --material "$MATERIAL" "$@" >/dev/null 2>&1 &
+    "$BIN" open --material "$MATERIAL" ${SET:+"$SET"} "$@" >/dev/null 2>&1 &
     local app=$!
     sleep "$WAIT"
     import -window root "/tmp/svbrdf-shot.png"

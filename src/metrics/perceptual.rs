@@ -110,30 +110,44 @@ impl ImagePair<'_> {
     }
 }
 
-/// The 8-bit sRGB image (RGB, row-major) the window displays for linear `rgb`
-/// at `exposure_stops` (negative values shown black), as FLIP sees it: pixels
-/// not `valid` are black (in both images, so FLIP sees no difference there).
+/// The two 8-bit sRGB images (RGB, row-major) the window displays for the
+/// pair at `exposure_stops` (negative values black), as FLIP sees them. A pixel
+/// not `valid` shows the same colour in both: the test image's where it has a
+/// value, else the reference's, else black; so FLIP finds no difference there
+/// and no edge that neither image has (a black hole in both would be one).
 #[must_use]
-pub fn displayed(rgb: &[[f32; 3]], valid: &[bool], exposure_stops: f32) -> Vec<u8> {
-    let mut out = Vec::with_capacity(rgb.len() * 3);
-    for (p, &ok) in rgb.iter().zip(valid) {
-        let shown = if ok {
-            tonemap_srgb8(
-                p.map(|c| if c.is_finite() { c.max(0.0) } else { 0.0 }),
-                exposure_stops,
-            )
+pub fn displayed_pair(images: &ImagePair<'_>, exposure_stops: f32) -> (Vec<u8>, Vec<u8>) {
+    let shown = |p: &[f32; 3]| {
+        tonemap_srgb8(
+            p.map(|c| if c.is_finite() { c.max(0.0) } else { 0.0 }),
+            exposure_stops,
+        )
+    };
+    let n = images.reference.len();
+    let (mut a, mut b) = (Vec::with_capacity(n * 3), Vec::with_capacity(n * 3));
+    for ((r, t), &ok) in images.reference.iter().zip(images.test).zip(images.valid) {
+        if ok {
+            a.extend(shown(r));
+            b.extend(shown(t));
         } else {
-            [0; 3]
-        };
-        out.extend(shown);
+            let fill = if has_value(t) {
+                shown(t)
+            } else if has_value(r) {
+                shown(r)
+            } else {
+                [0; 3]
+            };
+            a.extend(fill);
+            b.extend(fill);
+        }
     }
-    out
+    (a, b)
 }
 
 /// FLIP (LDR, [`FLIP_PIXELS_PER_DEGREE`]) per pixel between the two images as
 /// displayed at `exposure_stops`; NaN where a pixel is not valid. FLIP filters
-/// over neighbourhoods, so a valid pixel next to an invalid one sees black
-/// there in both images.
+/// over neighbourhoods: a valid pixel next to an invalid one sees there the
+/// same colour in both images ([`displayed_pair`]).
 ///
 /// # Errors
 /// Images whose sizes disagree.
@@ -143,16 +157,9 @@ pub fn flip_map(images: &ImagePair<'_>, exposure_stops: f32) -> Result<Vec<f32>,
         return Ok(Vec::new());
     }
     let (w, h) = (images.width as u32, images.height as u32);
-    let reference = nv_flip::FlipImageRgb8::with_data(
-        w,
-        h,
-        &displayed(images.reference, images.valid, exposure_stops),
-    );
-    let test = nv_flip::FlipImageRgb8::with_data(
-        w,
-        h,
-        &displayed(images.test, images.valid, exposure_stops),
-    );
+    let (shown_reference, shown_test) = displayed_pair(images, exposure_stops);
+    let reference = nv_flip::FlipImageRgb8::with_data(w, h, &shown_reference);
+    let test = nv_flip::FlipImageRgb8::with_data(w, h, &shown_test);
     let map = nv_flip::flip(reference, test, FLIP_PIXELS_PER_DEGREE).to_vec();
     Ok(map
         .into_iter()

@@ -5,7 +5,7 @@
 //! NVIDIA's own Python package (`flip-evaluator` on PyPI) on image pairs.
 
 use svbrdf_inspector::metrics::perceptual::{
-    FLIP_PIXELS_PER_DEGREE, ImagePair, delta_e2000, displayed, flip_map, mean_finite,
+    FLIP_PIXELS_PER_DEGREE, ImagePair, delta_e2000, displayed_pair, flip_map, mean_finite,
 };
 
 /// Table 1: L*a*b* of sample 1 and sample 2, and their Delta E 2000, all 34.
@@ -284,11 +284,18 @@ fn flip_matches_nvidias_python_package_on_image_pairs() {
     let (w, h) = (64usize, 48usize);
     let tmp = crate::common::TempDir::new("flip");
     let dir = tmp.path();
-    let valid = vec![true; w * h];
     println!(
         "pair | mean FLIP (ours, nv-flip) | mean FLIP (flip-evaluator) | largest per-pixel difference"
     );
-    for (k, (what, reference, test)) in pairs(w, h).into_iter().enumerate() {
+    let mut all = pairs(w, h);
+    // The highlight pair again with a masked 6 x 6 block (no measurement):
+    // filled alike in both images, left out of our mean and our map.
+    let masked = all[0].clone();
+    all.push(("highlight, 6 x 6 masked", masked.1, masked.2));
+    for (k, (what, reference, test)) in all.into_iter().enumerate() {
+        let valid: Vec<bool> = (0..w * h)
+            .map(|i| !(k == 3 && (20..26).contains(&(i % w)) && (10..16).contains(&(i / w))))
+            .collect();
         let images = ImagePair {
             width: w,
             height: h,
@@ -298,13 +305,12 @@ fn flip_matches_nvidias_python_package_on_image_pairs() {
         };
         let ours = flip_map(&images, 0.0).unwrap();
         // What FLIP saw, as PNG files for NVIDIA's package to read.
-        let paths: Vec<std::path::PathBuf> = [("ref", &reference), ("test", &test)]
+        let (shown_ref, shown_test) = displayed_pair(&images, 0.0);
+        let paths: Vec<std::path::PathBuf> = [("ref", &shown_ref), ("test", &shown_test)]
             .iter()
             .map(|(n, img)| {
                 let p = dir.join(format!("{k}-{n}.png"));
-                let bytes =
-                    svbrdf_inspector::io::output::png_bytes(w, h, &displayed(img, &valid, 0.0));
-                std::fs::write(&p, bytes).unwrap();
+                std::fs::write(&p, svbrdf_inspector::io::output::png_bytes(w, h, img)).unwrap();
                 p
             })
             .collect();
@@ -339,8 +345,21 @@ fn flip_matches_nvidias_python_package_on_image_pairs() {
         let worst = ours
             .iter()
             .zip(&theirs)
+            .filter(|(a, _)| a.is_finite())
             .map(|(a, b)| (a - b).abs())
             .fold(0.0f32, f32::max);
+        // Their mean counts the filled pixels too; ours leaves them out.
+        let theirs_mean = if valid.iter().all(|&v| v) {
+            theirs_mean
+        } else {
+            let kept: Vec<f32> = theirs
+                .iter()
+                .zip(&valid)
+                .filter(|(_, v)| **v)
+                .map(|(e, _)| *e)
+                .collect();
+            mean_finite(&kept).unwrap()
+        };
         println!("{what} | {ours_mean:.5} | {theirs_mean:.5} | {worst:.2e}");
         assert!(ours_mean > 0.005, "{what}: a visible difference must show");
         assert!(

@@ -151,6 +151,9 @@ impl InspectorApp {
             if errors {
                 ui.label("Perceptual");
                 self.perceptual_choice_ui(ui);
+            }
+            // The heat maps' own settings, while they are shown.
+            if errors && self.view.perceptual.kind.is_none() {
                 ui.label("Error");
                 let before = self.view.error_measure;
                 egui::ComboBox::from_id_salt("error measure")
