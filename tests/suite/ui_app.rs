@@ -1376,23 +1376,29 @@ fn shift_drag_draws_a_region_on_every_panel_with_its_numbers() {
     // Under this observation and over every observation.
     assert_eq!(h.query_all_by_label("MEAS vs REF").count(), 2);
     // The specular peak marked on the panels (green, which no grey rendering has).
-    let green = |h: &mut Harness<'_, InspectorApp>| {
-        let r = panel(h, "REF");
+    let green_on = |h: &mut Harness<'_, InspectorApp>, title: &str| {
+        let r = panel(h, title);
         let img = h.render().unwrap();
         crop(&img, r)
             .chunks_exact(4)
             .filter(|p| i32::from(p[1]) - i32::from(p[0]) > 80 && p[1] > p[2])
             .count()
     };
-    assert_eq!(green(&mut h), 0);
+    assert_eq!(green_on(&mut h, "REF"), 0);
     h.get_by_label("mark specular peak").click();
     h.run_steps(3);
-    let marked = green(&mut h);
+    let marked = green_on(&mut h, "REF");
     println!("specular-peak overlay: {marked} green pixels on REF");
     assert!(marked > 50, "{marked}");
+    // Switched off on REF alone.
+    h.get_by_label("on REF").click();
+    h.run_steps(3);
+    assert_eq!(green_on(&mut h, "REF"), 0);
+    assert_eq!(green_on(&mut h, "GT"), marked);
+    h.get_by_label("on REF").click();
     h.get_by_label("mark specular peak").click();
     h.run_steps(3);
-    assert_eq!(green(&mut h), 0);
+    assert_eq!(green_on(&mut h, "REF"), 0);
     // Saved by name with the set.
     h.get_by_label("Region name").click();
     h.run_steps(1);

@@ -307,7 +307,7 @@ impl InspectorApp {
                             },
                         ));
                         self.ring_probed_pixel(ui, rect, view, (w, h));
-                        self.outline_region(ui, rect, view, (w, h));
+                        self.outline_region(ui, (index, rect), view, (w, h));
                         if let Some(p) = response.hover_pos() {
                             let frag = ((p.x - rect.left()) / pw, (p.y - rect.top()) / ph);
                             hover = gpu::pixel_at(view, frag, w, h);

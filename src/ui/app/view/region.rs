@@ -41,6 +41,8 @@ pub(in crate::ui::app) struct RegionView {
     message: Option<(bool, String)>,
     /// Overlays on every panel: clipped, masked, specular-peak pixels.
     marks: [bool; 3],
+    /// The panels (by index in the layout) the marks are switched off on.
+    unmarked: std::collections::BTreeSet<usize>,
     /// The overlay drawn for (the numbers' key, `marks`).
     overlay: Option<(RegionKey, [bool; 3], egui::TextureHandle)>,
 }
@@ -80,6 +82,7 @@ impl RegionView {
         *self = Self {
             log_counts: self.log_counts,
             marks: self.marks,
+            unmarked: std::mem::take(&mut self.unmarked),
             ..Self::default()
         };
     }
@@ -125,11 +128,12 @@ impl InspectorApp {
         true
     }
 
-    /// Outlines the region on a panel.
+    /// Outlines the region on panel `index`, with the marks where they are on
+    /// for it.
     pub(in crate::ui::app) fn outline_region(
         &self,
         ui: &egui::Ui,
-        rect: egui::Rect,
+        (index, rect): (usize, egui::Rect),
         view: [f32; 4],
         (w, h): (usize, usize),
     ) {
@@ -152,6 +156,7 @@ impl InspectorApp {
         let painter = ui.painter_at(rect);
         if let Some((key, _, texture)) = &self.view.region.overlay
             && key.1 == r
+            && !self.view.region.unmarked.contains(&index)
         {
             painter.image(
                 texture.id(),
@@ -324,6 +329,7 @@ impl InspectorApp {
         let mut close = false;
         let mut save = false;
         let mut export = false;
+        let titles: Vec<String> = self.view.panels.iter().map(|p| p.title.clone()).collect();
         egui::Panel::bottom("region panel")
             .resizable(true)
             .default_size(230.0)
@@ -368,6 +374,18 @@ impl InspectorApp {
                             &mut r.marks[k],
                             egui::RichText::new(what).color(egui::Color32::from_rgb(cr, cg, cb)),
                         );
+                    }
+                    // Which panels carry the marks.
+                    for (k, title) in titles.iter().enumerate() {
+                        let on = !r.unmarked.contains(&k);
+                        if ui
+                            .selectable_label(on, format!("on {title}"))
+                            .on_hover_text("Marks on this panel (click to switch)")
+                            .clicked()
+                            && !r.unmarked.remove(&k)
+                        {
+                            r.unmarked.insert(k);
+                        }
                     }
                 });
                 if let Some((ok, m)) = &r.message {
