@@ -1430,6 +1430,15 @@ fn shift_drag_draws_a_region_on_every_panel_with_its_numbers() {
     h.run_steps(3);
     assert!(h.query_by_label_contains("Region x").is_none());
     assert_eq!(cyan(&mut h, "REF"), 0);
+    // Drawn again from the saved list (read back on a worker after the save).
+    wait_for_label(&mut h, "Saved regions");
+    h.get_by_label("Saved regions").click();
+    h.run_steps(2);
+    h.get_by_label_contains("centre  (8, 8, 16 x 16 px)")
+        .click();
+    h.run_steps(3);
+    h.get_by_label_contains("Region x 8 y 8, 16 x 16 px");
+    assert!(cyan(&mut h, "REF") > 20);
 }
 
 /// Issue 29: the errors tab's perceptual maps, FLIP and Delta E 2000 of MEAS

@@ -43,6 +43,7 @@ impl InspectorApp {
                 .filter_map(|(id, j)| Some((id, j?))),
         )
         .chain(self.view.perceptual.job().map(|j| ("perceptual", j)))
+        .chain(self.view.saved_regions.job().map(|j| ("saved regions", j)))
         .collect()
     }
 

@@ -51,6 +51,8 @@ pub struct MaterialView {
     pub maps_pair: (usize, usize),
     /// The region drawn on the panels (Shift + drag) and its numbers.
     pub(in crate::ui::app) region: super::view::RegionView,
+    /// The material's saved regions.
+    pub(in crate::ui::app) saved_regions: super::view::SavedRegions,
     /// The errors tab's perceptual maps.
     pub(in crate::ui::app) perceptual: super::view::PerceptualView,
 }
@@ -79,6 +81,7 @@ impl Default for MaterialView {
             maps_pair: (0, 1),
             region: super::view::RegionView::default(),
             perceptual: super::view::PerceptualView::default(),
+            saved_regions: super::view::SavedRegions::default(),
         }
     }
 }

@@ -21,9 +21,11 @@ mod perceptual;
 mod readout;
 mod region;
 mod region_tables;
+mod saved_regions;
 
 pub(super) use perceptual::PerceptualView;
 pub(super) use region::RegionView;
+pub(super) use saved_regions::SavedRegions;
 
 /// The maps tab: its images' job, what they were drawn for, and the
 /// textures on screen.

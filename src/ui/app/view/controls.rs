@@ -283,6 +283,7 @@ impl InspectorApp {
                 self.view.zoom_pan = ViewState::default();
             }
             ui.label(format!("zoom {:.1}x", self.view.zoom_pan.zoom));
+            self.saved_regions_ui(ui);
         });
     }
 

@@ -41,6 +41,8 @@ pub(in crate::ui::app) struct RegionView {
     message: Option<(bool, String)>,
     /// Overlays on every panel: clipped, masked, specular-peak pixels.
     marks: [bool; 3],
+    /// Regions saved so far this session (the saved list reloads on each).
+    pub(in crate::ui::app) saves: u64,
     /// The panels (by index in the layout) the marks are switched off on.
     unmarked: std::collections::BTreeSet<usize>,
     /// The overlay drawn for (the numbers' key, `marks`).
@@ -71,6 +73,20 @@ impl RegionView {
         self.name = name.into();
     }
 
+    /// Says why a region could not be drawn (shown in the status bar's place
+    /// for messages: the view's controls).
+    pub(in crate::ui::app) fn open_refused(&mut self, why: String) {
+        self.message = Some((false, why));
+    }
+
+    /// The message to show where no region is drawn (a refused one).
+    pub(in crate::ui::app) fn refusal(&self) -> Option<&str> {
+        match (&self.rect, &self.message) {
+            (None, Some((false, m))) => Some(m),
+            _ => None,
+        }
+    }
+
     /// Forgets the region and cancels its jobs.
     pub(in crate::ui::app) fn clear(&mut self) {
         if let Some((_, j)) = self.job.take() {
@@ -82,6 +98,7 @@ impl RegionView {
         *self = Self {
             log_counts: self.log_counts,
             marks: self.marks,
+            saves: self.saves,
             unmarked: std::mem::take(&mut self.unmarked),
             ..Self::default()
         };
@@ -296,7 +313,10 @@ impl InspectorApp {
         {
             r.save_job = None;
             r.message = Some(match done {
-                Ok(m) => (true, m),
+                Ok(m) => {
+                    r.saves += 1;
+                    (true, m)
+                }
                 Err(e) => (
                     false,
                     format!("not saved: {}", e.shown().unwrap_or("cancelled")),
