@@ -43,6 +43,10 @@ pub struct RegionObservation {
     /// Valid pixels in the specular peak ([`SPECULAR_PEAK_DEG`] from the first
     /// fit's normal; `None` under a linear light source or without a fit).
     pub specular_peak: Option<usize>,
+    /// Mean FLIP over the region per pair (title, mean; `None` where no
+    /// pixel has both), filled by whoever knows the exposure shown (empty
+    /// here).
+    pub flip: Vec<(String, Option<f64>)>,
     /// Per pixel of the region (row-major within it): [`CLIPPED`],
     /// [`MASKED`] and [`PEAK`] bits, for the panels' overlays.
     pub flags: Vec<u8>,
@@ -218,6 +222,7 @@ pub fn region_observation(
         sources,
         pairs,
         specular_peak,
+        flip: Vec::new(),
         flags,
     }
 }

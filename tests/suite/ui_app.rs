@@ -1375,6 +1375,9 @@ fn shift_drag_draws_a_region_on_every_panel_with_its_numbers() {
     );
     // Under this observation and over every observation.
     assert_eq!(h.query_all_by_label("MEAS vs REF").count(), 2);
+    // And the region's FLIP of the images as shown.
+    h.get_by_label("FLIP MEAS vs REF");
+    h.get_by_label("FLIP MEAS vs GT");
     // The specular peak marked on the panels (green, which no grey rendering has).
     let green_on = |h: &mut Harness<'_, InspectorApp>, title: &str| {
         let r = panel(h, title);

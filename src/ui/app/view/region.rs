@@ -16,7 +16,8 @@ use crate::metrics::regions_file::{Regions, SavedRegion};
 
 /// What a region's numbers were computed for: the material folder, the
 /// rectangle, the observation (for the one-observation numbers) and the fits.
-type RegionKey = (std::path::PathBuf, Rect, usize, u64);
+/// (The exposure's bits too: the region's FLIP is of the images as shown.)
+type RegionKey = (std::path::PathBuf, Rect, usize, u64, u32);
 
 /// The region drawn on the panels and its numbers.
 #[derive(Default)]
@@ -228,8 +229,10 @@ impl InspectorApp {
             rect,
             self.view.observation,
             self.fits_version,
+            self.view.exposure.to_bits(),
         );
-        let all_key: RegionKey = (key.0.clone(), rect, 0, self.fits_version);
+        let all_key: RegionKey = (key.0.clone(), rect, 0, self.fits_version, 0);
+        let (observation, exposure) = (self.view.observation, self.view.exposure);
         let fits: Vec<(String, Arc<SvbrdfMaps>)> = slots
             .iter()
             .map(|(n, m)| (fit_title(n), m.clone()))
@@ -253,10 +256,35 @@ impl InspectorApp {
                     "region",
                     "Region statistics".to_string(),
                     generation,
-                    move |_| {
+                    move |h| {
                         let refs: Vec<(String, &SvbrdfMaps)> =
                             f.iter().map(|(t, m)| (t.clone(), m.as_ref())).collect();
-                        Ok(region_observation(&m, &refs, &image, rect, normaliser))
+                        let mut n = region_observation(&m, &refs, &image, rect, normaliser);
+                        // Then each fit's FLIP over the region, of the whole
+                        // images as shown (FLIP sees a pixel's surroundings).
+                        for (title, maps) in &refs {
+                            if h.cancelled() {
+                                return Err(crate::ui::jobs::JobError::Cancelled);
+                            }
+                            let map = crate::metrics::perceptual::observation_map(
+                                &m,
+                                observation,
+                                (
+                                    crate::metrics::perceptual::Source::Measured,
+                                    crate::metrics::perceptual::Source::Fit(maps),
+                                ),
+                                crate::metrics::perceptual::Perceptual::Flip,
+                                exposure,
+                            );
+                            let inside: Vec<f32> = map
+                                .map(|map| rect.pixels(m.width).map(|i| map[i]).collect())
+                                .unwrap_or_default();
+                            n.flip.push((
+                                format!("MEAS vs {title}"),
+                                crate::metrics::perceptual::mean_finite(&inside),
+                            ));
+                        }
+                        Ok(n)
                     },
                 ),
             ));

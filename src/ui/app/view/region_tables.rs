@@ -110,6 +110,14 @@ fn pairs_table(ui: &mut egui::Ui, n: &RegionObservation, all: Option<&AllObserva
                 ui.label(format!("{count} px, this observation"));
                 ui.end_row();
             }
+            // FLIP of the images as shown (docs/metrics.md#perceptual-errors).
+            for (title, mean) in &n.flip {
+                ui.label(format!("FLIP {title}"));
+                ui.label(mean.map_or_else(|| "-".to_string(), |m| format!("{m:.4}")));
+                ui.label("");
+                ui.label("as shown, this observation");
+                ui.end_row();
+            }
             if let Some((rows, observations)) = all {
                 for (key, mad, rmse) in rows {
                     ui.label(pair_label(key));
