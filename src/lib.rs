@@ -31,7 +31,8 @@
 //!   learned fit read (scanner layout, directional captures).
 //! - [`learned`]: the learned fit (docs/fitting.md#learned-fit): tokens, the set encoder and CNN,
 //!   inference with refinement, training, the model file.
-//! - [`metrics`]: docs/metrics.md#mad-and-rmse's MAD, RMSE, parameter and normal errors;
+//! - [`metrics`]: docs/metrics.md#mad-and-rmse's MAD, RMSE, parameter and normal errors,
+//!   perceptual errors (FLIP, Delta E 2000) and regions with their statistics;
 //!   [`ranking`]: where a material fails (heat map, worst regions).
 //! - [`eval`]: the report over a test set; [`eval_cache`]: its per-material
 //!   cache keyed by the inputs; [`triage`]: flags and notes, their CSV.
