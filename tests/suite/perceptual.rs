@@ -683,3 +683,42 @@ fn eval_region_restricts_every_pair_to_its_pixels_by_numbers_or_by_name() {
     let json: serde_json::Value = serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
     assert_eq!(json["materials"][0]["region"]["w"], 12);
 }
+
+#[test]
+fn a_poly_channel_is_judged_with_its_image_s_other_two_channels() {
+    use svbrdf_inspector::io::images::observations;
+    use svbrdf_inspector::io::maps_folder::read_fit;
+    use svbrdf_inspector::io::ubofab::{LoadOptions, Material};
+    use svbrdf_inspector::metrics::perceptual::{
+        Perceptual, Source, displayed_images, observation_map,
+    };
+    let t = crate::common::TempDir::new("poly-group");
+    let dirs = crate::common::simulate(t.path(), 1, 16, 3, 0.02, false);
+    let m = Material::load(&dirs[0], LoadOptions::default(), &mut |_| true).unwrap();
+    let (gt, _) = read_fit(&dirs[0].join("fits/ground-truth")).unwrap();
+    let obs = observations(&m);
+    let groups = displayed_images(&m);
+    // Every point-lit image once: pan images alone, poly images as three.
+    assert_eq!(groups.iter().map(Vec::len).sum::<usize>(), obs.len());
+    assert!(groups.iter().all(|g| g.len() == 1 || g.len() == 3));
+    let red = obs.iter().position(|o| o.name.colour.is_some()).unwrap();
+    let pair = (Source::Measured, Source::Fit(&gt));
+    for kind in [Perceptual::Flip, Perceptual::DeltaE2000] {
+        let r = observation_map(&m, red, pair, kind, 0.0).unwrap();
+        let g = observation_map(&m, red + 1, pair, kind, 0.0).unwrap();
+        let b = observation_map(&m, red + 2, pair, kind, 0.0).unwrap();
+        assert!(
+            r.iter().zip(&g).all(|(x, y)| x.to_bits() == y.to_bits()),
+            "{kind:?}"
+        );
+        assert!(
+            r.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()),
+            "{kind:?}"
+        );
+        // A pan image is another map.
+        let pan = observation_map(&m, 0, pair, kind, 0.0).unwrap();
+        assert_ne!(pan, r, "{kind:?}");
+    }
+    // Past the point-lit images: none.
+    assert!(observation_map(&m, obs.len(), pair, Perceptual::Flip, 0.0).is_none());
+}
