@@ -166,6 +166,15 @@ fn write_report(
     prepared: svbrdf_inspector::io::output::Prepared,
 ) -> Result<()> {
     report_name(out)?;
+    // Restricted to a region: say which pixels the numbers are over.
+    for m in &report.materials {
+        if let Some(r) = m.region {
+            println!(
+                "{}: every number over region x {} y {}, {} x {} px",
+                m.name, r.x, r.y, r.w, r.h
+            );
+        }
+    }
     println!(
         "{:<12} {:>12} {:>14} {:>14} {:>14} {:>15} {:>15}",
         "material",

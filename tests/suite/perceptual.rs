@@ -680,6 +680,10 @@ fn eval_region_restricts_every_pair_to_its_pixels_by_numbers_or_by_name() {
         report.to_str().unwrap(),
     ]);
     assert_eq!(code, 0, "{text}");
+    assert!(
+        text.contains("mat0001: every number over region x 0 y 0, 12 x 12 px"),
+        "{text}"
+    );
     let json: serde_json::Value = serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
     assert_eq!(json["materials"][0]["region"]["w"], 12);
 }
