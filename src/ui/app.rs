@@ -195,15 +195,14 @@ pub struct InspectorApp {
     pending_probe: Option<(usize, usize)>,
     /// The material to select once the set is listed.
     pending_material: usize,
-    /// This material's numbers, once computed.
-    pub numbers: Option<MaterialNumbers>,
+    /// This material's numbers and their job.
+    numbers: view::ErrorNumbers,
     generation: u64,
     /// Bumped whenever the fits shown change (reload, partial fit tiles).
     fits_version: u64,
     load_job: Option<Job<Loaded>>,
     /// Listing the folders just opened (the paths, and the job).
     list_job: Option<(Vec<PathBuf>, Job<entries::Listing>)>,
-    numbers_job: Option<Job<MaterialNumbers>>,
     /// The maps tab's images and their job.
     maps: view::MapsTab,
     /// The measured image on the CPU (for read-outs): (generation, observation).
@@ -259,12 +258,11 @@ impl InspectorApp {
             recent_file: None,
             dialog: None,
             recent: super::recent::Recent::default(),
-            numbers: None,
+            numbers: view::ErrorNumbers::default(),
             generation: 0,
             fits_version: 0,
             load_job: None,
             list_job: None,
-            numbers_job: None,
             maps: view::MapsTab::default(),
             meas_cache: None,
             pending_packs: Vec::new(),
@@ -355,10 +353,7 @@ impl InspectorApp {
             });
         self.selected = Some(index);
         self.load_error = None;
-        self.numbers = None;
-        if let Some(j) = self.numbers_job.take() {
-            j.cancel();
-        }
+        self.numbers.clear();
         if let Some(j) = self.load_job.take() {
             j.cancel();
         }
@@ -426,6 +421,12 @@ impl InspectorApp {
     #[must_use]
     pub fn busy(&self) -> bool {
         !self.running_jobs().is_empty()
+    }
+
+    /// The errors tab's numbers of the material shown, once computed.
+    #[must_use]
+    pub fn material_numbers(&self) -> Option<&MaterialNumbers> {
+        self.numbers.shown.as_ref()
     }
 
     /// The titles of the panels drawn in the last frame.

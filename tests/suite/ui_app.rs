@@ -743,9 +743,11 @@ fn clicking_a_pixel_opens_the_probe_plot() {
 fn the_errors_tab_shows_heat_maps_and_numbers_and_the_maps_tab_every_map() {
     let (_t, mut h) = three_panels("ui-errors");
     h.get_by_label("Errors").click();
-    wait_until(&mut h, "the numbers", |a| a.numbers.is_some() && !a.busy());
+    wait_until(&mut h, "the numbers", |a| {
+        a.material_numbers().is_some() && !a.busy()
+    });
     assert_eq!(h.state().panel_titles(), ["|REF − MEAS|", "|GT − MEAS|"]);
-    let n = h.state().numbers.clone().unwrap();
+    let n = h.state().material_numbers().cloned().unwrap();
     assert_eq!(n.reference, "reference");
     assert_eq!(n.rows.len(), 1, "{n:?}");
     assert!(n.rows[0].1 > 0.0 && n.rows[0].1 < 0.05, "{n:?}");
@@ -1188,7 +1190,9 @@ fn the_ui_thread_makes_no_file_system_call_in_a_frame() {
         h.run_steps(1);
     }
     h.get_by_label("Errors").click();
-    wait_until(&mut h, "the numbers", |a| a.numbers.is_some() && !a.busy());
+    wait_until(&mut h, "the numbers", |a| {
+        a.material_numbers().is_some() && !a.busy()
+    });
     h.get_by_label("Maps").click();
     wait_until(&mut h, "the maps", |a| a.maps_shown() > 0 && !a.busy());
     h.get_by_label("Compare").click();
@@ -1452,7 +1456,9 @@ fn the_errors_tab_shows_flip_and_delta_e_maps() {
     use svbrdf_inspector::metrics::perceptual::{Perceptual, Source, mean_finite, observation_map};
     let (t, mut h) = three_panels("ui-flip");
     h.get_by_label("Errors").click();
-    wait_until(&mut h, "the numbers", |a| a.numbers.is_some() && !a.busy());
+    wait_until(&mut h, "the numbers", |a| {
+        a.material_numbers().is_some() && !a.busy()
+    });
     let m = svbrdf_inspector::io::ubofab::Material::load(
         &t.path().join("mat0001"),
         svbrdf_inspector::io::ubofab::LoadOptions::default(),

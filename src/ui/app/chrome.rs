@@ -31,7 +31,7 @@ impl InspectorApp {
             one("demo fits", self.fit_jobs.demo_fits_job.as_ref()),
             one("set", self.set_job()),
             one("export", self.set_export_job()),
-            one("numbers", self.numbers_job.as_ref()),
+            one("numbers", self.numbers.job.as_ref()),
             one("maps", self.maps.job.as_ref()),
         ]
         .into_iter()

@@ -463,21 +463,7 @@ impl InspectorApp {
                 }
             }
         }
-        if let Some(j) = &mut self.numbers_job
-            && let Some(r) = j.poll()
-        {
-            let current = j.generation == self.generation;
-            self.numbers_job = None;
-            if current {
-                self.numbers = Some(r.unwrap_or_else(|e| MaterialNumbers {
-                    reference: String::new(),
-                    rows: Vec::new(),
-                    observations: 0,
-                    note: format!("Not computed ({e}); reopen the material to try again."),
-                    hold_out: String::new(),
-                }));
-            }
-        }
+        self.numbers.poll(self.generation);
         if let Some(j) = &mut self.maps.job
             && let Some(r) = j.poll()
         {

@@ -27,6 +27,41 @@ pub(super) use perceptual::PerceptualView;
 pub(super) use region::RegionView;
 pub(super) use saved_regions::SavedRegions;
 
+/// The errors tab's numbers: the result shown and the job computing it.
+#[derive(Default)]
+pub(super) struct ErrorNumbers {
+    pub(super) shown: Option<MaterialNumbers>,
+    pub(super) job: Option<Job<MaterialNumbers>>,
+}
+
+impl ErrorNumbers {
+    /// Forgets them (another material) and cancels their job.
+    pub(super) fn clear(&mut self) {
+        self.shown = None;
+        if let Some(j) = self.job.take() {
+            j.cancel();
+        }
+    }
+
+    /// Takes the job's result where it is for the material shown
+    /// (`generation`); a failure is shown as a note.
+    pub(super) fn poll(&mut self, generation: u64) {
+        let Some(j) = &mut self.job else { return };
+        let Some(r) = j.poll() else { return };
+        let current = j.generation == generation;
+        self.job = None;
+        if current {
+            self.shown = Some(r.unwrap_or_else(|e| MaterialNumbers {
+                reference: String::new(),
+                rows: Vec::new(),
+                observations: 0,
+                note: format!("Not computed ({e}); reopen the material to try again."),
+                hold_out: String::new(),
+            }));
+        }
+    }
+}
+
 /// The maps tab: its images' job, what they were drawn for, and the
 /// textures on screen.
 #[derive(Default)]
