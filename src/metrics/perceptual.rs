@@ -313,11 +313,28 @@ pub fn observation_map(
     let group = displayed_images(material)
         .into_iter()
         .find(|g| g.iter().any(|im| im == target))?;
-    let (ra, rb) = (rgb_of(material, &group, a), rgb_of(material, &group, b));
+    group_map(material, &group, (a, b), kind, exposure_stops, None)
+}
+
+/// The map between two sources under one displayed image (`group`: one grey
+/// or three colour channels), over the pixels both have and `within` marks
+/// where given (NaN elsewhere).
+fn group_map(
+    material: &Material,
+    group: &[MeasuredImage],
+    (a, b): (Source<'_>, Source<'_>),
+    kind: Perceptual,
+    exposure_stops: f32,
+    within: Option<&[bool]>,
+) -> Option<Vec<f32>> {
+    let (ra, rb) = (rgb_of(material, group, a), rgb_of(material, group, b));
     let valid: Vec<bool> = ra
         .iter()
         .zip(&rb)
-        .map(|(x, y)| has_value(x) && has_value(y))
+        .enumerate()
+        .map(|(i, (x, y))| {
+            has_value(x) && has_value(y) && within.is_none_or(|m| m.get(i) == Some(&true))
+        })
         .collect();
     let pair = ImagePair {
         width: material.width,
@@ -376,23 +393,9 @@ pub fn mean_flip(
             let image = &images[k];
             let per_pair = pairs
                 .iter()
-                .map(|&(a, b)| {
-                    let (ra, rb) = (rgb_of(material, image, a), rgb_of(material, image, b));
-                    let within = |i: usize| within.is_none_or(|m| m.get(i) == Some(&true));
-                    let valid: Vec<bool> = ra
-                        .iter()
-                        .zip(&rb)
-                        .enumerate()
-                        .map(|(i, (x, y))| has_value(x) && has_value(y) && within(i))
-                        .collect();
-                    let pair = ImagePair {
-                        width: material.width,
-                        height: material.height,
-                        reference: &ra,
-                        test: &rb,
-                        valid: &valid,
-                    };
-                    let map = flip_map(&pair, 0.0).unwrap_or_default();
+                .map(|&pair| {
+                    let map = group_map(material, image, pair, Perceptual::Flip, 0.0, within)
+                        .unwrap_or_default();
                     let n = map.iter().filter(|v| v.is_finite()).count();
                     (mean_finite(&map).unwrap_or(0.0) * n as f64, n)
                 })
