@@ -41,6 +41,9 @@
 //!   runs them and merges their evaluation.
 //! - [`figures`]: the seed's Figures 2 and 3 as on screen, rasterised on the CPU
 //!   for `eval --out`, and the Figure 3 crops the window shows.
+//! - [`export`]: a fit for renderers: Ward converted to glTF's microfacet
+//!   material, its error under the measured geometries, glTF 2.0, MaterialX
+//!   and USD writers with 16-bit textures and provenance.
 //! - [`demo`]: the built-in demo set in the user's data directory.
 //! - [`bench`]: the `bench` command's measurements.
 //! - [`ui`]: the eframe application; reads the store, sends commands to workers.
@@ -53,6 +56,7 @@ pub mod bench;
 pub mod demo;
 pub mod eval;
 pub mod eval_cache;
+pub mod export;
 pub mod figures;
 pub mod fit;
 pub mod gpu;

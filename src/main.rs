@@ -1,5 +1,5 @@
 //! The `svbrdf-inspector` binary: the inspector window (default) and the
-//! command-line tools (simulate, render, fit, train, eval, batch, bench).
+//! command-line tools (simulate, render, convert, export, fit, train, eval, batch, bench).
 
 mod cli;
 
@@ -26,6 +26,8 @@ enum Command {
     Render(cli::render::RenderArgs),
     /// Convert a fit between a maps folder and an AxF file (either direction).
     Convert(cli::render::ConvertArgs),
+    /// Export a fit for renderers: glTF 2.0, MaterialX or USD, with its conversion error and provenance.
+    Export(cli::export::ExportArgs),
     /// Fit SVBRDF parameter maps to a material's measurements (or a directional-light capture).
     Fit(cli::fit::FitArgs),
     /// Train the learned fit's network on a set with label fits (simulated ground truth or reference fits).
@@ -48,6 +50,7 @@ fn main() -> anyhow::Result<()> {
         Some(Command::Simulate(a)) => cli::simulate::run(a),
         Some(Command::Render(a)) => cli::render::run_render(&a),
         Some(Command::Convert(a)) => cli::render::run_convert(a),
+        Some(Command::Export(a)) => cli::export::run(a),
         Some(Command::Fit(a)) => cli::fit::run(a),
         Some(Command::Train(a)) => cli::train::run(a),
         Some(Command::Eval(a)) => cli::eval::run(a),

@@ -6,6 +6,7 @@
 pub(crate) mod batch;
 pub(crate) mod bench;
 pub(crate) mod eval;
+pub(crate) mod export;
 pub(crate) mod fit;
 pub(crate) mod open;
 pub(crate) mod render;

@@ -5,6 +5,8 @@
 
 /// `format` of a maps folder's fit.json.
 pub const FIT_FORMAT: &str = "svbrdf-inspector-fit";
+/// `format` of an export folder's `export.json` (`export`).
+pub const EXPORT_FORMAT: &str = "svbrdf-inspector-export";
 /// `format` of an evaluation report (`eval --out`).
 pub const REPORT_FORMAT: &str = "svbrdf-inspector-report";
 /// `format` of one shard's part of a report (`eval --shard`).

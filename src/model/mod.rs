@@ -9,6 +9,8 @@ pub mod frame;
 pub mod lighting;
 pub mod maps;
 pub mod measurement;
+pub mod microfacet;
+pub mod pbr;
 pub mod simd;
 pub mod vec3;
 pub mod visibility;

@@ -2,24 +2,19 @@
 //! the closed loop: GGX (Trowbridge-Reitz) and Beckmann microfacet lobes with
 //! height-correlated Smith masking, isotropic or anisotropic, and a fabric sheen
 //! lobe (Estevez and Kulla 2017's "Charlie" distribution with Neubelt and
-//! Pettineo's visibility) on top of any of them. The Ward model of docs/model.md#ward-with-fresnel is
+//! Pettineo's visibility) on top of any of them. The microfacet terms are
+//! [`crate::model::microfacet`]'s (the exports are judged by the same ones). The Ward model of docs/model.md#ward-with-fresnel is
 //! one of the choices too, through [`crate::model`] (its one implementation).
 //!
 //! Conventions as in the model: directions in the local frame (z the shading
 //! normal), the BRDF `f(l, v)` in 1/sr without the cosine, Schlick's Fresnel on
-//! `v . h`, the diffuse term `a_d / pi`. Only the simulator uses these.
+//! `v . h`, the diffuse term `a_d / pi`. Only the simulator uses these truths.
 
+pub use crate::model::microfacet::Microfacet;
+use crate::model::microfacet::lobe;
+use crate::model::ward::schlick;
 use crate::model::{Vec3, WardParams};
 use std::f32::consts::PI;
-
-/// A microfacet distribution.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Microfacet {
-    /// Trowbridge-Reitz (GGX).
-    Ggx,
-    /// Beckmann.
-    Beckmann,
-}
 
 /// One ground-truth BRDF.
 #[derive(Clone, Debug, PartialEq)]
@@ -51,54 +46,6 @@ pub enum TruthBrdf {
     },
 }
 
-fn schlick(f0: f32, c: f32) -> f32 {
-    let m = (1.0 - c).clamp(0.0, 1.0);
-    f0 + (1.0 - f0) * m * m * m * m * m
-}
-
-/// The distribution `D(h)` (area-normalised: the integral of `D (n . h)` over
-/// the hemisphere is 1).
-fn distribution(kind: Microfacet, (ax, ay): (f32, f32), h: Vec3) -> f32 {
-    if h.z <= 0.0 {
-        return 0.0;
-    }
-    let (x, y, z) = (h.x / ax, h.y / ay, h.z);
-    match kind {
-        Microfacet::Ggx => {
-            let t = x * x + y * y + z * z;
-            1.0 / (PI * ax * ay * t * t)
-        }
-        Microfacet::Beckmann => {
-            let z2 = z * z;
-            (-(x * x + y * y) / z2).exp() / (PI * ax * ay * z2 * z2)
-        }
-    }
-}
-
-/// Smith's Lambda for direction `w`.
-fn lambda(kind: Microfacet, (ax, ay): (f32, f32), w: Vec3) -> f32 {
-    let z2 = w.z * w.z;
-    if z2 <= 0.0 {
-        return f32::INFINITY;
-    }
-    let a2_tan2 = (ax * ax * w.x * w.x + ay * ay * w.y * w.y) / z2;
-    match kind {
-        Microfacet::Ggx => 0.5 * (-1.0 + (1.0 + a2_tan2).sqrt()),
-        Microfacet::Beckmann => {
-            if a2_tan2 <= 0.0 {
-                return 0.0;
-            }
-            // Walter et al. 2007's rational approximation.
-            let a = 1.0 / a2_tan2.sqrt();
-            if a >= 1.6 {
-                0.0
-            } else {
-                (1.0 - 1.259 * a + 0.396 * a * a) / (3.535 * a + 2.181 * a * a)
-            }
-        }
-    }
-}
-
 impl TruthBrdf {
     /// `f(l, v)` in 1/sr, RGB, no cosine; zero below the horizon.
     #[must_use]
@@ -116,10 +63,7 @@ impl TruthBrdf {
                 alpha,
             } => {
                 let h = (l + v).normalize();
-                let d = distribution(*kind, *alpha, h);
-                let g = 1.0 / (1.0 + lambda(*kind, *alpha, l) + lambda(*kind, *alpha, v));
-                let f = schlick(*f0, v.dot(h).max(0.0));
-                let spec = d * g * f / (4.0 * l.z * v.z);
+                let spec = lobe(*kind, *alpha, l, v) * schlick(*f0, v.dot(h).max(0.0));
                 [0, 1, 2].map(|c| diffuse[c] / PI + specular[c] * spec)
             }
             Self::Sheen {
@@ -226,34 +170,6 @@ mod tests {
             }
         }
         sum.map(|x| x as f32)
-    }
-
-    #[test]
-    fn distributions_are_normalised() {
-        // The integral of D(h) (n . h) over the hemisphere is 1.
-        for kind in [Microfacet::Ggx, Microfacet::Beckmann] {
-            for alpha in [(0.2, 0.2), (0.1, 0.4), (0.5, 0.5)] {
-                let (nt, np) = (800, 200);
-                let mut s = 0.0f64;
-                for i in 0..nt {
-                    let t = (i as f64 + 0.5) / nt as f64 * std::f64::consts::FRAC_PI_2;
-                    for j in 0..np {
-                        let p = (j as f64 + 0.5) / np as f64 * 2.0 * std::f64::consts::PI;
-                        let h = Vec3::new(
-                            (t.sin() * p.cos()) as f32,
-                            (t.sin() * p.sin()) as f32,
-                            t.cos() as f32,
-                        );
-                        s += f64::from(distribution(kind, alpha, h))
-                            * t.cos()
-                            * t.sin()
-                            * (std::f64::consts::FRAC_PI_2 / nt as f64)
-                            * (2.0 * std::f64::consts::PI / np as f64);
-                    }
-                }
-                assert!((s - 1.0).abs() < 0.01, "{kind:?} {alpha:?}: {s}");
-            }
-        }
     }
 
     #[test]

@@ -8,7 +8,7 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
 /// The layers, lowest first: the order of the `lib.rs` tour.
-const LAYERS: [&str; 17] = [
+const LAYERS: [&str; 18] = [
     "model",
     "io",
     "sim",
@@ -23,6 +23,7 @@ const LAYERS: [&str; 17] = [
     "triage",
     "batch",
     "figures",
+    "export",
     "demo",
     "bench",
     "ui",

@@ -54,6 +54,8 @@ pub enum OutputKind {
     SimulatedSet,
     /// A simulated directional-light capture (a folder).
     SimulatedCapture,
+    /// An export for renderers (a folder with `export.json`).
+    Export,
 }
 
 impl OutputKind {
@@ -66,13 +68,14 @@ impl OutputKind {
             Self::Model => "model file",
             Self::SimulatedSet => "simulated set",
             Self::SimulatedCapture => "simulated capture",
+            Self::Export => "export",
         }
     }
 
     fn is_folder(self) -> bool {
         matches!(
             self,
-            Self::MapsFolder | Self::SimulatedSet | Self::SimulatedCapture
+            Self::MapsFolder | Self::SimulatedSet | Self::SimulatedCapture | Self::Export
         )
     }
 }

@@ -196,6 +196,15 @@ pub(super) fn our_set(dir: &Path) -> Option<String> {
         .then(|| "a simulated set written by this program".to_string())
 }
 
+pub(super) fn our_export(dir: &Path) -> Option<String> {
+    let text = crate::io::bounded::read_text(&dir.join("export.json"), 4 << 20).ok()?;
+    let v: serde_json::Value = serde_json::from_str(&text).ok()?;
+    (v.get("format")?.as_str()? == EXPORT_FORMAT).then(|| {
+        let target = v.get("target").and_then(|t| t.as_str()).unwrap_or("?");
+        format!("an export for renderers ({target}) written by this program")
+    })
+}
+
 pub(super) fn our_capture(dir: &Path) -> Option<String> {
     (marker_format(dir)? == CAPTURE_FORMAT)
         .then(|| "a directional capture simulated by this program".to_string())
@@ -216,6 +225,7 @@ pub fn ours(path: &Path, kind: OutputKind) -> Option<String> {
         OutputKind::MapsFolder if meta.is_dir() => our_maps_folder(path),
         OutputKind::SimulatedSet if meta.is_dir() => our_set(path),
         OutputKind::SimulatedCapture if meta.is_dir() => our_capture(path),
+        OutputKind::Export if meta.is_dir() => our_export(path),
         OutputKind::Axf if meta.is_file() => our_axf(path),
         OutputKind::Report if meta.is_file() => match ext.as_deref() {
             Some("json") => our_report(path),
@@ -278,6 +288,9 @@ pub fn describe(path: &Path) -> String {
         return "something that is neither a file nor a folder".into();
     }
     if let Some(d) = our_capture(path) {
+        return d;
+    }
+    if let Some(d) = our_export(path) {
         return d;
     }
     if let Some(found) = measurement_file_in(path) {
