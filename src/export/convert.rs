@@ -147,7 +147,8 @@ pub type Directions = Vec<(Vec3, Vec3)>;
 
 /// Refines one pixel: for each of [`REFINE_SCALES`], the base colour by linear
 /// least squares against Ward's reflectance factors under `dirs`; keeps the
-/// scale with the smallest squared difference. Returns the parameters and the
+/// candidate (the closed form among them) with the smallest absolute
+/// difference. Returns the parameters and the
 /// scale chosen.
 #[must_use]
 pub fn refine(
@@ -164,7 +165,18 @@ pub fn refine(
         .iter()
         .map(|&(l, v)| ward.reflectance_factor(l, v))
         .collect();
-    let mut best = (closed_form(w, ward_frame, 1.0).0, 1.0, f64::INFINITY);
+    // The closed form itself is a candidate: the refinement never does worse
+    // on its own directions.
+    let closed = closed_form(w, ward_frame, 1.0).0;
+    let closed_l1: f64 = dirs
+        .iter()
+        .zip(&targets)
+        .map(|(&(l, v), t)| {
+            let m = reflectance_factor(&closed, frame, l, v);
+            (0..3).map(|c| f64::from((m[c] - t[c]).abs())).sum::<f64>()
+        })
+        .sum();
+    let mut best = (closed, 1.0, closed_l1);
     for &k in &REFINE_SCALES {
         let mut p = closed_form(w, ward_frame, k).0;
         let mut gg = 0.0f64;
@@ -440,4 +452,123 @@ fn conversion_error(
         refined_pixels: 0,
         median_scale: 1.0,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn dir(theta_deg: f32, phi_deg: f32) -> Vec3 {
+        let (t, p) = (theta_deg.to_radians(), phi_deg.to_radians());
+        Vec3::new(t.sin() * p.cos(), t.sin() * p.sin(), t.cos())
+    }
+
+    fn ward(specular: [f32; 3], sigma: (f32, f32)) -> WardParams {
+        WardParams {
+            diffuse: [0.5, 0.3, 0.2],
+            specular,
+            f0: 0.05,
+            sigma_x: sigma.0,
+            sigma_y: sigma.1,
+        }
+    }
+
+    #[test]
+    fn a_lambertian_pixel_converts_exactly() {
+        let w = ward([0.0; 3], (0.2, 0.2));
+        let frame = LocalFrame::flat(normal_from_xy(0.1, -0.2), 0.3);
+        let (p, rot) = closed_form(&w, &frame, 1.0);
+        let export_frame = LocalFrame::flat(frame.n, rot);
+        let surface = crate::model::Surface { brdf: w, frame };
+        for (l, v) in [
+            (dir(10.0, 0.0), dir(40.0, 200.0)),
+            (dir(60.0, 90.0), dir(5.0, 10.0)),
+        ] {
+            let a = surface.reflectance_factor(l, v);
+            let b = reflectance_factor(&p, &export_frame, l, v);
+            for c in 0..3 {
+                assert!((a[c] - b[c]).abs() < 1e-6, "{a:?} {b:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn the_fresnel_term_is_wards_for_a_grey_specular_albedo() {
+        let w = ward([0.6; 3], (0.2, 0.2));
+        let (p, _) = closed_form(&w, &LocalFrame::flat(Vec3::Z, 0.0), 1.0);
+        for c in [0.0, 0.2, 0.5, 0.9, 1.0] {
+            let want = 0.6 * crate::model::ward::schlick(0.05, c);
+            for f in p.fresnel(c) {
+                assert!((f - want).abs() < 1e-6, "{c}: {f} vs {want}");
+            }
+        }
+        // A coloured one: normal incidence per channel, the weight the largest.
+        let w = ward([0.2, 0.4, 0.8], (0.2, 0.2));
+        let (p, _) = closed_form(&w, &LocalFrame::flat(Vec3::Z, 0.0), 1.0);
+        assert!((p.specular - 0.8).abs() < 1e-6);
+        let f = p.fresnel(1.0);
+        for (c, a) in [0.2f32, 0.4, 0.8].iter().enumerate() {
+            assert!((f[c] - a * 0.05).abs() < 1e-6);
+        }
+    }
+
+    #[test]
+    fn the_anisotropy_direction_is_the_wider_lobe_axis() {
+        // Ward's frame from a tilted heightmap tangent: the exported rotation
+        // must point the glTF frame's x along Ward's wide axis, whichever it is.
+        let n = normal_from_xy(0.2, 0.1);
+        let t_g = Vec3::new(1.0, 0.0, 0.3).normalize();
+        for alpha in [-1.2f32, 0.0, 0.4, 1.5] {
+            let wf = LocalFrame::new(t_g, n, alpha);
+            for (sx, sy) in [(0.3, 0.1), (0.1, 0.3)] {
+                let w = ward([0.5; 3], (sx, sy));
+                let (p, rot) = closed_form(&w, &wf, 1.0);
+                assert!((0.0..PI).contains(&rot));
+                let ef = LocalFrame::flat(n, rot);
+                let wide = if sx > sy { wf.t } else { wf.b };
+                assert!(ef.t.dot(wide).abs() > 1.0 - 1e-5, "{alpha} {sx}");
+                assert_eq!(p.alpha, (0.3, 0.1));
+                // glTF's strength and roughness give the same widths back.
+                let (r, a) = p.roughness_anisotropy();
+                let back = PbrParams::alpha_of(r, a);
+                assert!((back.0 - 0.3).abs() < 1e-5 && (back.1 - 0.1).abs() < 1e-5);
+            }
+        }
+    }
+
+    #[test]
+    fn refinement_never_does_worse_than_the_closed_form_on_its_own_directions() {
+        let w = ward([0.5; 3], (0.25, 0.12));
+        let wf = LocalFrame::flat(normal_from_xy(0.05, 0.0), 0.2);
+        let (closed, rot) = closed_form(&w, &wf, 1.0);
+        let ef = LocalFrame::flat(wf.n, rot);
+        let dirs: Directions = (0..40)
+            .map(|k| {
+                (
+                    dir(5.0 + k as f32, 9.0 * k as f32),
+                    dir(30.0, 180.0 + 3.0 * k as f32),
+                )
+            })
+            .collect();
+        let surface = crate::model::Surface { brdf: w, frame: wf };
+        let l1 = |p: &PbrParams| -> f32 {
+            dirs.iter()
+                .map(|&(l, v)| {
+                    let (a, b) = (
+                        surface.reflectance_factor(l, v),
+                        reflectance_factor(p, &ef, l, v),
+                    );
+                    (0..3).map(|c| (a[c] - b[c]).abs()).sum::<f32>()
+                })
+                .sum()
+        };
+        let (refined, k) = refine(&w, &wf, &ef, &dirs);
+        assert!(REFINE_SCALES.contains(&k));
+        assert!(
+            l1(&refined) <= l1(&closed) * 1.0001,
+            "{} vs {}",
+            l1(&refined),
+            l1(&closed)
+        );
+    }
 }

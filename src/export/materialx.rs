@@ -6,6 +6,7 @@
 use super::convert::PbrMaps;
 use super::textures::Slot;
 use crate::model::pbr::DIELECTRIC_F0;
+use std::fmt::Write as _;
 
 /// The textures the MaterialX document reads.
 pub const SLOTS: [Slot; 7] = [
@@ -41,8 +42,9 @@ fn image(name: &str, kind: &str, slot: Slot, colour: bool) -> String {
 pub fn document(maps: &PbrMaps, provenance: &serde_json::Value) -> String {
     let k = maps.specular_colour_scale();
     let mut s = String::from("<?xml version=\"1.0\"?>\n");
-    s += &format!(
-        "<materialx version=\"1.39\" colorspace=\"lin_rec709\" svbrdf_generator=\"svbrdf-inspector {}\" svbrdf_size_mm=\"{} {}\" svbrdf_provenance=\"{}\">\n",
+    let _ = writeln!(
+        s,
+        "<materialx version=\"1.39\" colorspace=\"lin_rec709\" svbrdf_generator=\"svbrdf-inspector {}\" svbrdf_size_mm=\"{} {}\" svbrdf_provenance=\"{}\">",
         env!("CARGO_PKG_VERSION"),
         maps.width_mm,
         maps.height_mm,
@@ -57,11 +59,13 @@ pub fn document(maps: &PbrMaps, provenance: &serde_json::Value) -> String {
     s += &image("normal_image", "vector3", Slot::Normal, false);
     // The texture holds k / K; standard_surface's specular colour is k
     // (its specular IOR 1.5 gives glTF's F0 of 0.04).
-    s += &format!(
+    let _ = write!(
+        s,
         "  <multiply name=\"specular_color\" type=\"color3\">\n    <input name=\"in1\" type=\"color3\" nodename=\"specular_color_image\" />\n    <input name=\"in2\" type=\"color3\" value=\"{k}, {k}, {k}\" />\n  </multiply>\n"
     );
     s += "  <normalmap name=\"normal_map\" type=\"vector3\">\n    <input name=\"in\" type=\"vector3\" nodename=\"normal_image\" />\n  </normalmap>\n";
-    s += &format!(
+    let _ = write!(
+        s,
         "  <standard_surface name=\"surface\" type=\"surfaceshader\">\n    <input name=\"base\" type=\"float\" value=\"1.0\" />\n    <input name=\"base_color\" type=\"color3\" nodename=\"base_color_image\" />\n    <input name=\"metalness\" type=\"float\" value=\"0.0\" />\n    <input name=\"specular\" type=\"float\" nodename=\"specular_image\" />\n    <input name=\"specular_color\" type=\"color3\" nodename=\"specular_color\" />\n    <input name=\"specular_IOR\" type=\"float\" value=\"{ior}\" />\n    <input name=\"specular_roughness\" type=\"float\" nodename=\"roughness_image\" />\n    <input name=\"specular_anisotropy\" type=\"float\" nodename=\"anisotropy_image\" />\n    <input name=\"specular_rotation\" type=\"float\" nodename=\"rotation_image\" />\n    <input name=\"normal\" type=\"vector3\" nodename=\"normal_map\" />\n  </standard_surface>\n",
         ior = ior_of_f0(DIELECTRIC_F0)
     );

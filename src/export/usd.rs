@@ -5,6 +5,7 @@
 
 use super::convert::PbrMaps;
 use super::textures::Slot;
+use std::fmt::Write as _;
 
 /// The textures the USD layer reads.
 pub const SLOTS: [Slot; 4] = [
@@ -56,17 +57,19 @@ pub fn document(
         usd_string(&format!("svbrdf-inspector {}", env!("CARGO_PKG_VERSION")))
     );
     for (k, v) in summary {
-        data += &format!("        string {k} = {}\n", usd_string(v));
+        let _ = writeln!(data, "        string {k} = {}", usd_string(v));
     }
-    data += &format!(
-        "        string provenance = {}\n",
+    let _ = writeln!(
+        data,
+        "        string provenance = {}",
         usd_string(&provenance.to_string())
     );
     let mut s = format!(
         "#usda 1.0\n(\n    customLayerData = {{\n{data}    }}\n    defaultPrim = \"Sample\"\n    metersPerUnit = 0.001\n    upAxis = \"Z\"\n)\n\n"
     );
     s += "def Xform \"Sample\" (\n    kind = \"component\"\n)\n{\n";
-    s += &format!(
+    let _ = write!(
+        s,
         "    def Mesh \"Quad\" (\n        prepend apiSchemas = [\"MaterialBindingAPI\"]\n    )\n    {{\n        float3[] extent = [(0, 0, 0), ({w}, {h}, 0)]\n        int[] faceVertexCounts = [4]\n        int[] faceVertexIndices = [0, 1, 2, 3]\n        rel material:binding = </Sample/Materials/Material>\n        normal3f[] normals = [(0, 0, 1), (0, 0, 1), (0, 0, 1), (0, 0, 1)] (\n            interpolation = \"vertex\"\n        )\n        point3f[] points = [(0, 0, 0), ({w}, 0, 0), ({w}, {h}, 0), (0, {h}, 0)]\n        texCoord2f[] primvars:st = [(0, 0), (1, 0), (1, 1), (0, 1)] (\n            interpolation = \"vertex\"\n        )\n        uniform token subdivisionScheme = \"none\"\n    }}\n\n"
     );
     s += "    def Scope \"Materials\"\n    {\n        def Material \"Material\"\n        {\n            token outputs:surface.connect = </Sample/Materials/Material/Surface.outputs:surface>\n\n";

@@ -138,6 +138,7 @@ mod tests {
     }
 
     #[test]
+    #[allow(clippy::needless_range_loop)]
     fn the_specular_extension_golden_values() {
         // Normal incidence, normal reflection: F = s min(0.04 k, 1), the
         // diffuse keeps 1 - max F.

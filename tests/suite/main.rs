@@ -16,6 +16,7 @@ mod calibration_scipy;
 mod cli_messages;
 mod clipped;
 mod data_safety;
+mod export;
 mod gpu_render;
 mod hold_out;
 mod learned;

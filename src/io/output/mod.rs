@@ -68,7 +68,7 @@ impl OutputKind {
             Self::Model => "model file",
             Self::SimulatedSet => "simulated set",
             Self::SimulatedCapture => "simulated capture",
-            Self::Export => "export",
+            Self::Export => "renderer export",
         }
     }
 
