@@ -1591,3 +1591,45 @@ fn region_drag_frames_are_timed() {
     );
     h.get_by_label_contains("Region x");
 }
+
+/// Issue 30: "Export for renderers" in the maps tab writes the export on a
+/// worker beside the material by default, shows its conversion error, and
+/// shows a refusal (into the material's measurement folder) as an error.
+#[test]
+fn the_maps_tab_exports_for_renderers() {
+    let (t, mut h) = three_panels("ui-export");
+    h.get_by_label("Maps").click();
+    h.run_steps(3);
+    wait_for_label(&mut h, "Export for renderers:");
+    h.get_by_label("Export").click();
+    h.run_steps(1);
+    wait_until(&mut h, "the export", |a| {
+        a.renderer_export_outcome().is_some() && !a.busy()
+    });
+    let outcome = h.state().renderer_export_outcome().unwrap();
+    let text = outcome.expect("the export succeeds");
+    assert!(
+        text.contains("MAD glTF vs Ward") && text.contains("x the fit's own error"),
+        "{text}"
+    );
+    let folder = t.path().join("mat0001-reference-gltf");
+    assert!(folder.join("material.gltf").is_file(), "{text}");
+    assert!(folder.join("export.json").is_file());
+    wait_for_label(&mut h, "Exported to");
+    // Into the material folder: refused, said, nothing written there.
+    let into = t.path().join("mat0001/out");
+    h.get_by_label("Renderer export folder").click();
+    h.run_steps(1);
+    h.get_by_label("Renderer export folder")
+        .type_text(&into.display().to_string());
+    h.run_steps(2);
+    h.get_by_label("Export").click();
+    h.run_steps(1);
+    wait_until(&mut h, "the refusal", |a| {
+        a.renderer_export_outcome().is_some_and(|o| o.is_err()) && !a.busy()
+    });
+    let e = h.state().renderer_export_outcome().unwrap().unwrap_err();
+    assert!(e.contains("measurement files"), "{e}");
+    assert!(!into.exists());
+    wait_for_label(&mut h, "Export failed:");
+}

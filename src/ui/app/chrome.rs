@@ -44,6 +44,12 @@ impl InspectorApp {
         )
         .chain(self.view.perceptual.job().map(|j| ("perceptual", j)))
         .chain(self.view.saved_regions.job().map(|j| ("saved regions", j)))
+        .chain(
+            self.view
+                .renderer_export
+                .job()
+                .map(|j| ("renderer export", j)),
+        )
         .collect()
     }
 

@@ -369,6 +369,7 @@ impl InspectorApp {
         self.drain_tiles();
         self.take_learned_network_maps();
         self.poll_fit_watch(ctx);
+        self.view.renderer_export.poll();
         if let Some(j) = &mut self.fit_jobs.demo_fits_job {
             let done = j.poll();
             if j.status != self.fit_jobs.demo_fits_status || done.is_some() {

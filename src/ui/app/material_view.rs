@@ -55,6 +55,8 @@ pub struct MaterialView {
     pub(in crate::ui::app) saved_regions: super::view::SavedRegions,
     /// The errors tab's perceptual maps.
     pub(in crate::ui::app) perceptual: super::view::PerceptualView,
+    /// The maps tab's export for renderers.
+    pub(in crate::ui::app) renderer_export: super::view::RendererExport,
 }
 
 impl Default for MaterialView {
@@ -82,6 +84,7 @@ impl Default for MaterialView {
             region: super::view::RegionView::default(),
             perceptual: super::view::PerceptualView::default(),
             saved_regions: super::view::SavedRegions::default(),
+            renderer_export: super::view::RendererExport::default(),
         }
     }
 }

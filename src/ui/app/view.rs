@@ -21,10 +21,12 @@ mod perceptual;
 mod readout;
 mod region;
 mod region_tables;
+mod renderer_export;
 mod saved_regions;
 
 pub(super) use perceptual::PerceptualView;
 pub(super) use region::RegionView;
+pub(super) use renderer_export::RendererExport;
 pub(super) use saved_regions::SavedRegions;
 
 /// The errors tab's numbers: the result shown and the job computing it.

@@ -18,6 +18,8 @@ impl InspectorApp {
             ui.label("This material has no fit yet: run a fit to see its maps.");
             return;
         }
+        self.renderer_export_ui(ui);
+        ui.separator();
         let n = slots.len();
         self.view.maps_pair = (
             self.view.maps_pair.0.min(n - 1),
