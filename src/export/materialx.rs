@@ -13,7 +13,7 @@ pub const SLOTS: [Slot; 7] = [
     Slot::BaseColour,
     Slot::Specular,
     Slot::SpecularColour,
-    Slot::Roughness,
+    Slot::RoughnessIsotropic,
     Slot::AnisotropyStrength,
     Slot::AnisotropyRotation,
     Slot::Normal,
@@ -53,7 +53,7 @@ pub fn document(maps: &PbrMaps, provenance: &serde_json::Value) -> String {
     s += &image("base_color_image", "color3", Slot::BaseColour, true);
     s += &image("specular_image", "float", Slot::Specular, false);
     s += &image("specular_color_image", "color3", Slot::SpecularColour, true);
-    s += &image("roughness_image", "float", Slot::Roughness, false);
+    s += &image("roughness_image", "float", Slot::RoughnessIsotropic, false);
     s += &image("anisotropy_image", "float", Slot::AnisotropyStrength, false);
     s += &image("rotation_image", "float", Slot::AnisotropyRotation, false);
     s += &image("normal_image", "vector3", Slot::Normal, false);

@@ -128,15 +128,15 @@ pub enum Slot {
     SpecularColour,
     /// glTF's anisotropy: RG the direction `(cos, sin) / 2 + 1/2`, B the strength.
     Anisotropy,
-    /// Roughness `r` alone, linear grey.
-    Roughness,
-    /// Anisotropy strength alone, linear grey.
+    /// MaterialX `standard_surface`'s `specular_anisotropy`, `1 - alpha_b /
+    /// alpha_t` (its roughness_anisotropy node's inverse), linear grey.
     AnisotropyStrength,
     /// Anisotropy rotation as a fraction of a full turn, linear grey.
     AnisotropyRotation,
     /// The normal-incidence specular reflectance `s f0`, sRGB RGB (USD).
     SpecularF0,
-    /// An isotropic roughness `sqrt(sqrt(alpha_t alpha_b))`, linear grey (USD).
+    /// `sqrt(sqrt(alpha_t alpha_b))`, linear grey: MaterialX's
+    /// `specular_roughness` (with its anisotropy) and USD's isotropic one.
     RoughnessIsotropic,
 }
 
@@ -151,7 +151,6 @@ impl Slot {
             Self::Specular => "specular.png",
             Self::SpecularColour => "specular_color.png",
             Self::Anisotropy => "anisotropy.png",
-            Self::Roughness => "roughness.png",
             Self::AnisotropyStrength => "anisotropy_strength.png",
             Self::AnisotropyRotation => "anisotropy_rotation.png",
             Self::SpecularF0 => "specular_f0.png",
@@ -195,12 +194,10 @@ impl Slot {
                     1.0,
                 ]
             }),
-            Self::Roughness => {
-                Texture::build(name, maps, 1, |i| [p[i].roughness_anisotropy().0; 4])
-            }
-            Self::AnisotropyStrength => {
-                Texture::build(name, maps, 1, |i| [p[i].roughness_anisotropy().1; 4])
-            }
+            Self::AnisotropyStrength => Texture::build(name, maps, 1, |i| {
+                let (at, ab) = p[i].alpha;
+                [(1.0 - ab / at.max(1e-6)).clamp(0.0, 0.98); 4]
+            }),
             Self::AnisotropyRotation => {
                 Texture::build(name, maps, 1, |i| [maps.rotation[i] / (2.0 * PI); 4])
             }
@@ -211,5 +208,52 @@ impl Slot {
                 [(p[i].alpha.0 * p[i].alpha.1).sqrt().sqrt(); 4]
             }),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::export::convert::NEUTRAL;
+    use crate::model::pbr::PbrParams;
+
+    fn one_pixel(alpha: (f32, f32)) -> PbrMaps {
+        PbrMaps {
+            width: 1,
+            height: 1,
+            width_mm: 1.0,
+            height_mm: 1.0,
+            params: vec![PbrParams { alpha, ..NEUTRAL }],
+            rotation: vec![0.7],
+            normal: vec![[0.0, 0.0, 1.0]],
+            invalid: 0,
+        }
+    }
+
+    #[test]
+    fn materialx_roughness_and_anisotropy_give_the_widths_back() {
+        // MaterialX's roughness_anisotropy: alpha_x = rho^2 / sqrt(1 - a),
+        // alpha_y = rho^2 sqrt(1 - a).
+        for alpha in [(0.3, 0.1), (0.5, 0.5), (0.08, 0.02)] {
+            let maps = one_pixel(alpha);
+            let rho = dequantise(Slot::RoughnessIsotropic.texture(&maps).data[0]);
+            let a = dequantise(Slot::AnisotropyStrength.texture(&maps).data[0]);
+            let r2 = rho * rho;
+            let (ax, ay) = (r2 / (1.0 - a).sqrt(), r2 * (1.0 - a).sqrt());
+            assert!(
+                (ax - alpha.0).abs() < 2e-4 && (ay - alpha.1).abs() < 2e-4,
+                "{alpha:?}: {ax} {ay}"
+            );
+        }
+        // The rotation as a fraction of a turn; glTF's direction as (cos, sin).
+        let maps = one_pixel((0.3, 0.1));
+        let turn = dequantise(Slot::AnisotropyRotation.texture(&maps).data[0]);
+        assert!((turn * 2.0 * PI - 0.7).abs() < 1e-4);
+        let dir = Slot::Anisotropy.texture(&maps).data;
+        let (c, s) = (
+            dequantise(dir[0]) * 2.0 - 1.0,
+            dequantise(dir[1]) * 2.0 - 1.0,
+        );
+        assert!((s.atan2(c) - 0.7).abs() < 1e-4);
     }
 }
