@@ -3,6 +3,7 @@
 
 pub mod app;
 pub mod compare;
+pub mod folder_dialog;
 pub mod jobs;
 pub mod maps_view;
 pub mod panel_callback;

@@ -81,7 +81,7 @@ pub struct SetState {
     /// The folder exports go to, as typed or picked ("" for the set folder).
     pub export_dir: String,
     /// The folder dialog of "Export to", on its own thread.
-    export_dialog: Option<std::sync::mpsc::Receiver<Option<PathBuf>>>,
+    export_dialog: crate::ui::folder_dialog::FolderDialog,
 }
 
 impl SetState {

@@ -265,38 +265,11 @@ impl InspectorApp {
             "The folder the CSV and figures go to (empty: the set folder); it must exist",
         )
         .accessible_name("Export folder");
-        if let Some(rx) = &self.set.export_dialog {
-            match rx.try_recv() {
-                Ok(picked) => {
-                    if let Some(p) = picked {
-                        self.set.export_dir = p.display().to_string();
-                    }
-                    self.set.export_dialog = None;
-                }
-                Err(std::sync::mpsc::TryRecvError::Disconnected) => self.set.export_dialog = None,
-                Err(std::sync::mpsc::TryRecvError::Empty) => {}
-            }
-        }
-        if ui
-            .add_enabled(
-                self.set.export_dialog.is_none(),
-                egui::Button::new("Choose…"),
-            )
-            .on_hover_text("Pick the export folder in the system's dialog (where there is one)")
-            .clicked()
-        {
-            let (tx, rx) = std::sync::mpsc::sync_channel(1);
-            let ctx = ui.ctx().clone();
-            let spawned = std::thread::Builder::new()
-                .name("export-dialog".into())
-                .spawn(move || {
-                    let _ = tx.send(rfd::FileDialog::new().pick_folder());
-                    ctx.request_repaint();
-                });
-            if spawned.is_ok() {
-                self.set.export_dialog = Some(rx);
-            }
-        }
+        self.set.export_dialog.poll(&mut self.set.export_dir);
+        self.set.export_dialog.button(
+            ui,
+            "Pick the export folder in the system's dialog (where there is one)",
+        );
     }
 
     /// The set's report as the table orders it (the evaluated materials).

@@ -8,8 +8,6 @@
 use super::*;
 use crate::export::{ExportOptions, ExportReport, Format};
 
-type Picked = std::sync::mpsc::Receiver<Option<std::path::PathBuf>>;
-
 /// The export row's state.
 pub(in crate::ui::app) struct RendererExport {
     /// The fit slot exported.
@@ -17,7 +15,7 @@ pub(in crate::ui::app) struct RendererExport {
     format: Format,
     /// The folder typed or picked; empty: the default beside the material.
     folder: String,
-    dialog: Option<Picked>,
+    dialog: crate::ui::folder_dialog::FolderDialog,
     job: Option<Job<ExportReport>>,
     /// The last export's outcome, in words (Ok) or its error.
     outcome: Option<Result<String, String>>,
@@ -29,7 +27,7 @@ impl Default for RendererExport {
             fit: 0,
             format: Format::Gltf,
             folder: String::new(),
-            dialog: None,
+            dialog: crate::ui::folder_dialog::FolderDialog::default(),
             job: None,
             outcome: None,
         }
@@ -98,18 +96,7 @@ impl InspectorApp {
         let x = &mut self.view.renderer_export;
         x.poll();
         x.fit = x.fit.min(slots.len() - 1);
-        if let Some(rx) = &x.dialog {
-            match rx.try_recv() {
-                Ok(picked) => {
-                    if let Some(p) = picked {
-                        x.folder = p.display().to_string();
-                    }
-                    x.dialog = None;
-                }
-                Err(std::sync::mpsc::TryRecvError::Disconnected) => x.dialog = None,
-                Err(std::sync::mpsc::TryRecvError::Empty) => {}
-            }
-        }
+        x.dialog.poll(&mut x.folder);
         let material_name = dir
             .file_name()
             .map(|n| n.to_string_lossy().into_owned())
@@ -149,23 +136,8 @@ impl InspectorApp {
             )
             .on_hover_text("The export folder: new, or an earlier export of this program (replaced)")
             .accessible_name("Renderer export folder");
-            if ui
-                .add_enabled(x.dialog.is_none(), egui::Button::new("Choose…"))
-                .on_hover_text("Pick the folder in the system's dialog (where there is one)")
-                .clicked()
-            {
-                let (tx, rx) = std::sync::mpsc::sync_channel(1);
-                let ctx = ui.ctx().clone();
-                let spawned = std::thread::Builder::new()
-                    .name("export-dialog".into())
-                    .spawn(move || {
-                        let _ = tx.send(rfd::FileDialog::new().pick_folder());
-                        ctx.request_repaint();
-                    });
-                if spawned.is_ok() {
-                    x.dialog = Some(rx);
-                }
-            }
+            x.dialog
+                .button(ui, "Pick the folder in the system's dialog (where there is one)");
             start = ui
                 .add_enabled(x.job.is_none(), egui::Button::new("Export"))
                 .on_hover_text("Convert and write on a worker; Cancel in the status bar stops it")
