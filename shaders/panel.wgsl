@@ -42,7 +42,8 @@ struct Panel {
     // Camera position in mm; w: free light's reference distance in mm.
     camera: vec4<f32>,
     // Grey weights of a pan image (rgb); w: colour channel 0..2 of a poly
-    // image, -1 for grey, -2 for RGB (a free light without like for like).
+    // image, -1 for grey, -2 for RGB (a colour image's three channels, or a
+    // free light without like for like).
     weights: vec4<f32>,
     // x: exposure factor 2^stops, y: the error that maps to the top of the
     // colour bar, z: wipe position in [0, 1] (> 1: no wipe), w: 1 when the
@@ -189,18 +190,19 @@ fn fit_b(p: vec2<i32>) -> vec4<f32> {
     ), p);
 }
 
-// The measured value; w = 0 where the observation is masked (-1).
+// The measured value (a grey image in all three channels, a colour image's
+// three channels as they are); w = 0 where it is masked (-1 in any channel).
 fn measured_value(p: vec2<i32>) -> vec4<f32> {
-    let m = textureLoad(measured, p, 0).x;
-    if (m < 0.0) {
+    let m = textureLoad(measured, p, 0).xyz;
+    if (min(m.x, min(m.y, m.z)) < 0.0) {
         return vec4<f32>(0.0);
     }
     if (panel.meas.w > 0.0) {
         let pos = textureLoad(positions, p, 0).xyz;
-        let r = measured_radiance(m, pos, panel.meas.xyz, panel.meas.w);
+        let r = measured_radiance(m.x, pos, panel.meas.xyz, panel.meas.w);
         return vec4<f32>(r, r, r, 1.0);
     }
-    return vec4<f32>(m, m, m, 1.0);
+    return vec4<f32>(m, 1.0);
 }
 
 fn error_of(a: vec4<f32>, b: vec4<f32>) -> vec4<f32> {

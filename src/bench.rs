@@ -195,6 +195,7 @@ fn gpu_rows(rows: &mut Vec<Row>) {
                     wipe: None,
                     lighting: Lighting::Observation(o),
                     like_for_like: None,
+                    rgb: false,
                     // A different exposure every frame: nothing can be cached.
                     exposure_stops: (k % 5) as f32 * 0.1,
                     tone: Tone::Srgb,

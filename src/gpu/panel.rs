@@ -124,6 +124,11 @@ pub struct PanelSpec {
     ///
     /// [`measured_radiance`]: crate::model::measurement::measured_radiance
     pub like_for_like: Option<Observation>,
+    /// Under a measured observation of a colour image: show its three
+    /// channels as colour (MEAS uploaded with
+    /// [`super::Renderer::set_measured_rgb`], the fits in RGB) instead of the
+    /// one channel the observation names.
+    pub rgb: bool,
     /// Exposure in stops.
     pub exposure_stops: f32,
     /// Tone mapping.
@@ -137,8 +142,8 @@ pub struct PanelSpec {
     pub view: [f32; 4],
 }
 
-/// `Panel.weights.w` for RGB values (a free light without a like-for-like
-/// observation).
+/// `Panel.weights.w` for RGB values (a colour image's three channels, or a
+/// free light without a like-for-like observation).
 const RGB_CHANNELS: f32 = -2.0;
 
 /// `Panel.weights` of an observation: its grey weights, and its colour channel
@@ -181,7 +186,11 @@ impl PanelSpec {
                     if o.is_bar() { 2.0 } else { 0.0 },
                 ],
                 [o.camera_mm.x, o.camera_mm.y, o.camera_mm.z, 0.0],
-                observation_weights(&o),
+                if self.rgb {
+                    [0.0, 0.0, 0.0, RGB_CHANNELS]
+                } else {
+                    observation_weights(&o)
+                },
             ),
             Lighting::Free(f) => (
                 [f.light_mm.x, f.light_mm.y, f.light_mm.z, 1.0],

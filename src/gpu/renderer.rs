@@ -89,8 +89,9 @@ struct Uploaded {
     material: Option<u64>,
     /// The version of its fits.
     fits: Option<u64>,
-    /// The observation in the measured texture.
-    measured: Option<usize>,
+    /// The observation in the measured texture (the caller's key: an index,
+    /// and whether it is a colour image's three channels).
+    measured: Option<(usize, bool)>,
 }
 
 /// The override constants of one panel pipeline: left mode, right mode, tone,
@@ -310,13 +311,14 @@ impl Renderer {
             wgpu::TextureFormat::Rgba32Float,
             bytemuck::cast_slice(&pos),
         );
-        let masked = vec![-1.0f32; width * height];
+        // RGB (a grey image in all three), alpha unused.
+        let masked = vec![-1.0f32; 4 * width * height];
         let measured = texture_with_data(
             device,
             queue,
             "measured",
             (width, height),
-            wgpu::TextureFormat::R32Float,
+            wgpu::TextureFormat::Rgba32Float,
             bytemuck::cast_slice(&masked),
         );
         let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
@@ -423,19 +425,20 @@ impl Renderer {
         self.fits_packed
     }
 
-    /// Uploads the measured image of `observation` unless it is the one
-    /// uploaded for this material. True when it uploaded.
+    /// Uploads the measured image the caller calls `key` (an observation,
+    /// and whether it is a colour image's RGB) unless it is the one uploaded
+    /// for this material. True when it uploaded.
     pub fn sync_measured(
         &mut self,
         queue: &wgpu::Queue,
-        observation: usize,
-        values: &[f32],
+        key: (usize, bool),
+        rgb: &[[f32; 3]],
     ) -> Result<bool, GpuError> {
-        if self.uploaded.measured == Some(observation) {
+        if self.uploaded.measured == Some(key) {
             return Ok(false);
         }
-        self.set_measured(queue, values)?;
-        self.uploaded.measured = Some(observation);
+        self.set_measured_rgb(queue, rgb)?;
+        self.uploaded.measured = Some(key);
         Ok(true)
     }
 
@@ -445,16 +448,29 @@ impl Renderer {
         self.material.as_ref().map(|m| (m.width, m.height))
     }
 
-    /// Replaces the measured image shown (row-major, -1 for masked).
+    /// Replaces the measured image shown with a grey one (row-major, -1 for
+    /// masked).
     pub fn set_measured(&mut self, queue: &wgpu::Queue, values: &[f32]) -> Result<(), GpuError> {
+        let rgb: Vec<[f32; 3]> = values.iter().map(|&v| [v; 3]).collect();
+        self.set_measured_rgb(queue, &rgb)
+    }
+
+    /// Replaces the measured image shown with a colour image's three
+    /// channels (row-major; a pixel is masked where any channel is -1).
+    pub fn set_measured_rgb(
+        &mut self,
+        queue: &wgpu::Queue,
+        rgb: &[[f32; 3]],
+    ) -> Result<(), GpuError> {
         self.uploaded.measured = None;
+        let values: Vec<f32> = rgb.iter().flat_map(|c| [c[0], c[1], c[2], 1.0]).collect();
         let Some(m) = &self.material else {
             return Ok(());
         };
-        if values.len() != m.width * m.height {
+        if rgb.len() != m.width * m.height {
             return Err(GpuError::Size {
                 what: "the measured image",
-                got: values.len(),
+                got: rgb.len(),
                 want: m.width * m.height,
             });
         }
@@ -465,10 +481,10 @@ impl Renderer {
                 origin: wgpu::Origin3d::ZERO,
                 aspect: wgpu::TextureAspect::All,
             },
-            bytemuck::cast_slice(values),
+            bytemuck::cast_slice(&values),
             wgpu::TexelCopyBufferLayout {
                 offset: 0,
-                bytes_per_row: Some(4 * m.width as u32),
+                bytes_per_row: Some(16 * m.width as u32),
                 rows_per_image: Some(m.height as u32),
             },
             wgpu::Extent3d {

@@ -36,6 +36,11 @@ use std::sync::Arc;
 
 pub use options::{MaterialNumbers, Mode, PanelInfo, Source, Tab, ViewOptions, Wipe};
 
+/// The measured image MEAS shows, as uploaded: for (material generation,
+/// observation, as RGB), each pixel's three channels (a grey image in all
+/// three; -1 where masked).
+type MeasCache = ((u64, usize, bool), Vec<[f32; 3]>);
+
 /// A loaded material with its fits.
 pub struct Loaded {
     /// The measurements.
@@ -206,7 +211,7 @@ pub struct InspectorApp {
     /// The maps tab's images and their job.
     maps: view::MapsTab,
     /// The measured image on the CPU (for read-outs): (generation, observation).
-    meas_cache: Option<((u64, usize), Vec<f32>)>,
+    meas_cache: Option<MeasCache>,
     /// GPU packs of fits that worker threads made, for the renderer to take
     /// on its next sync (so the UI thread does not pack a large fit).
     pending_packs: Vec<(Arc<SvbrdfMaps>, crate::gpu::FitPack)>,

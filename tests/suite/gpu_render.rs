@@ -25,6 +25,7 @@ fn spec(left: Show, lighting: Lighting) -> PanelSpec {
         wipe: None,
         lighting,
         like_for_like: None,
+        rgb: false,
         exposure_stops: 0.0,
         tone: Tone::Raw,
         error: ErrorMeasure::Absolute,
@@ -312,13 +313,13 @@ fn the_renderer_uploads_only_what_changed() {
     let (mut r, _, maps) = small_renderer(device, queue);
     let pos = rerender::nominal_positions(&maps);
     let maps = std::sync::Arc::new(maps);
-    let meas = [0.25f32; 16];
+    let meas = [[0.25f32; 3]; 16];
     let sync = |r: &mut Renderer, id: u64, fits: u64, obs: usize| {
         [
             r.sync_material(device, queue, id, (4, 4), &pos).unwrap(),
             r.sync_fits(device, queue, fits, std::slice::from_ref(&maps))
                 .unwrap(),
-            r.sync_measured(queue, obs, &meas).unwrap(),
+            r.sync_measured(queue, (obs, false), &meas).unwrap(),
         ]
     };
     assert_eq!(sync(&mut r, 1, 0, 0), [true; 3]);
@@ -327,8 +328,10 @@ fn the_renderer_uploads_only_what_changed() {
     assert_eq!(sync(&mut r, 1, 1, 3), [false, false, true]);
     assert_eq!(sync(&mut r, 2, 1, 3), [true; 3]);
     // A failed upload leaves nothing recorded: the next sync tries again.
-    assert!(r.sync_measured(queue, 4, &meas[..3]).is_err());
-    assert!(r.sync_measured(queue, 4, &meas).unwrap());
+    assert!(r.sync_measured(queue, (4, false), &meas[..3]).is_err());
+    assert!(r.sync_measured(queue, (4, false), &meas).unwrap());
+    // The same observation as a colour image's RGB is another upload.
+    assert!(r.sync_measured(queue, (4, true), &meas).unwrap());
     // A new list of fits packs only those it did not hold: the same fit
     // (the same Arc) is reused, an equal copy is packed.
     let packed = r.fits_packed();
@@ -396,4 +399,75 @@ fn an_offered_pack_is_what_the_sync_uploads() {
     r.sync_fits(device, queue, 2, &[copy]).unwrap();
     let shown = draw_panel(&state, &mut r, &target, 0, &lit)[0];
     assert!((shown - 0.5).abs() < 2e-3, "{shown}");
+}
+
+/// Issue 28: a colour image shown as one RGB entry: MEAS carries its three
+/// channels as uploaded, the fit under its geometry is the CPU's RGB
+/// reflectance factor (`Surface::reflectance_factor`) channel by channel, and
+/// a pixel masked in one channel is masked.
+#[test]
+fn a_colour_image_renders_as_rgb() {
+    let t = TempDir::new("gpu-rgb");
+    let dirs = simulate(t.path(), 1, 16, 9, 0.01, false);
+    let state = match headless() {
+        Ok(s) => s,
+        Err(e) => panic!("the GPU renderer needs a wgpu adapter (lavapipe in CI): {e}"),
+    };
+    let (device, queue) = (&state.device, &state.queue);
+    let format = svbrdf_inspector::gpu::wgpu::TextureFormat::Rgba32Float;
+    let mut renderer = Renderer::new(device, queue, format);
+    let m = Material::load(&dirs[0], LoadOptions::default(), &mut |_| true).unwrap();
+    let (gt, _) = read_fit(&dirs[0].join("fits/ground-truth")).unwrap();
+    let (w, h) = (m.width, m.height);
+    renderer
+        .set_material(device, queue, w, h, &m.xyz_mm)
+        .unwrap();
+    renderer.set_fits(device, queue, &[&gt]).unwrap();
+    let target = Target::new(device, w as u32, h as u32, format);
+    let obs = rerender::observations(&m);
+    let red = obs
+        .iter()
+        .position(|o| o.geometry.colour == Some(0))
+        .expect("a poly image");
+    let o = obs[red].geometry;
+    let mut rgb = vec![[0.0f32; 3]; w * h];
+    for (c, k) in (0..obs.len())
+        .filter(|&k| obs[k].name.without_colour() == obs[red].name.without_colour())
+        .map(|k| (obs[k].geometry.colour.unwrap(), k))
+    {
+        let mut v = vec![0.0; w * h];
+        obs[k].values_into(&m, &mut v);
+        for (p, x) in rgb.iter_mut().zip(v) {
+            p[c] = x;
+        }
+    }
+    rgb[5][1] = -1.0; // masked in green alone
+    renderer.set_measured_rgb(queue, &rgb).unwrap();
+    let mut lit = spec(Show::Measured, Lighting::Observation(o));
+    lit.rgb = true;
+    let gpu = draw_panel(&state, &mut renderer, &target, 0, &lit);
+    for (i, p) in rgb.iter().enumerate() {
+        if i == 5 {
+            assert_eq!(gpu[4 * i + 3], 0.0, "masked in one channel: masked");
+        } else {
+            assert_eq!(&gpu[4 * i..4 * i + 3], p, "pixel {i}");
+        }
+    }
+    assert!(rgb.iter().any(|p| p[0] != p[2]), "the channels differ");
+    lit.left = Show::FitA;
+    lit.right = Show::FitA;
+    let gpu = draw_panel(&state, &mut renderer, &target, 1, &lit);
+    let mut worst = 0.0f32;
+    for c in 0..3 {
+        let cpu: Vec<f32> = (0..w * h)
+            .map(|i| {
+                let x = m.xyz_mm[i];
+                gt.surface(i)
+                    .reflectance_factor((o.led_mm - x).normalize(), (o.camera_mm - x).normalize())
+                    [c]
+            })
+            .collect();
+        worst = worst.max(compare(&format!("RGB channel {c}"), &gpu, &cpu, c, &cpu));
+    }
+    println!("RGB fit panel vs CPU: worst relative difference {worst:.2e}");
 }

@@ -1633,3 +1633,69 @@ fn the_maps_tab_exports_for_renderers() {
     assert!(!into.exists());
     wait_for_label(&mut h, "Export failed:");
 }
+
+/// Issue 28: a colour image is one entry of the chooser (its three channels
+/// are not listed apart), shown as colour on MEAS and the fits; the channel
+/// selector shows one channel alone, in grey; Next steps over whole entries.
+#[test]
+fn a_colour_image_is_one_rgb_entry_shown_in_colour() {
+    let (_t, mut h) = three_panels("ui-rgb");
+    let colourfulness = |px: &[u8]| -> f64 {
+        px.chunks_exact(4)
+            .map(|p| f64::from(p[0].abs_diff(p[2])))
+            .sum::<f64>()
+            / (px.len() / 4) as f64
+    };
+    h.get_all_by_label("Observation").last().unwrap().click();
+    h.run_steps(3);
+    h.get_by_label("Observation filter").click();
+    h.run_steps(2);
+    h.get_by_label("Observation filter").type_text("poly");
+    h.run_steps(2);
+    assert!(
+        h.query_all_by_label_contains("_R ").next().is_none(),
+        "no channel is listed apart"
+    );
+    let entries = h.query_all_by_label_contains("(RGB)").count();
+    assert!(entries > 0, "colour images are listed");
+    h.query_all_by_label_contains("(RGB)")
+        .next()
+        .unwrap()
+        .click();
+    h.run_steps(4);
+    let (k, rgb) = (h.state().view.observation, h.state().view.rgb);
+    assert!(rgb);
+    let obs = h.state().loaded.as_ref().unwrap().observations.clone();
+    assert_eq!(
+        obs[k].geometry.colour,
+        Some(0),
+        "the entry is its red channel"
+    );
+    let img = h.render().unwrap();
+    let meas = colourfulness(&crop(&img, panel(&h, "MEAS")));
+    let fit = colourfulness(&crop(&img, panel(&h, "REF")));
+    assert!(
+        meas > 2.0 && fit > 2.0,
+        "in colour: MEAS {meas:.2}, REF {fit:.2}"
+    );
+    // One channel alone: grey.
+    h.get_by_label("Channel").click();
+    h.run_steps(2);
+    h.get_by_label("G").click();
+    h.run_steps(4);
+    assert!(!h.state().view.rgb);
+    assert_eq!(obs[h.state().view.observation].geometry.colour, Some(1));
+    let img = h.render().unwrap();
+    let grey = colourfulness(&crop(&img, panel(&h, "MEAS")));
+    assert!(grey < 0.5, "one channel is grey: {grey:.2}");
+    // Next: the next entry, not the next channel.
+    let before = h.state().view.observation;
+    h.get_by_label("Next >").click();
+    h.run_steps(3);
+    let after = h.state().view.observation;
+    assert_ne!(
+        obs[after].name.without_colour(),
+        obs[before].name.without_colour()
+    );
+    assert!(h.state().view.rgb, "a colour image opens in colour");
+}

@@ -5,6 +5,7 @@ use super::options::{PanelInfo, Tab, Wipe};
 use crate::ui::compare::{FreeLightState, ViewState};
 
 /// The material view's state.
+#[allow(clippy::struct_excessive_bools)] // independent view toggles
 pub struct MaterialView {
     /// The observation shown (index into the point-lit observations).
     pub observation: usize,
@@ -47,6 +48,9 @@ pub struct MaterialView {
     pub hover: Option<(usize, usize)>,
     /// The panels drawn in the last frame.
     pub panels: Vec<PanelInfo>,
+    /// A colour image's three channels shown as colour (else the chosen
+    /// channel alone).
+    pub rgb: bool,
     /// The maps tab's difference pair (fit slots).
     pub maps_pair: (usize, usize),
     /// The region drawn on the panels (Shift + drag) and its numbers.
@@ -80,6 +84,7 @@ impl Default for MaterialView {
             probe_log_y: false,
             hover: None,
             panels: Vec::new(),
+            rgb: true,
             maps_pair: (0, 1),
             region: super::view::RegionView::default(),
             perceptual: super::view::PerceptualView::default(),

@@ -13,6 +13,7 @@ use crate::ui::panel_callback::PanelCallback;
 use eframe::egui_wgpu;
 use std::sync::Arc;
 
+mod colour_images;
 mod controls;
 mod maps;
 mod marks;
@@ -219,16 +220,31 @@ impl InspectorApp {
         }
         r.sync_fits(&rs.device, &rs.queue, self.fits_version, &maps)
             .map_err(|e| e.to_string())?;
-        let meas_key = (self.generation, shown);
+        let group = self.shown_rgb(obs);
+        let meas_key = (self.generation, shown, group.is_some());
         if self.meas_cache.as_ref().map(|c| c.0) != Some(meas_key) {
-            let mut values = vec![0.0; m.width * m.height];
-            if let Some(image) = obs.get(shown) {
-                image.values_into(m, &mut values);
+            let n = m.width * m.height;
+            let mut rgb = vec![[-1.0f32; 3]; n];
+            let mut values = vec![0.0; n];
+            let channels: Vec<(usize, Option<usize>)> = match group {
+                Some(g) => (0..3).map(|c| (g[c], Some(c))).collect(),
+                None => vec![(shown, None)],
+            };
+            for (k, c) in channels {
+                if let Some(image) = obs.get(k) {
+                    image.values_into(m, &mut values);
+                    for (p, &v) in rgb.iter_mut().zip(&values) {
+                        match c {
+                            Some(c) => p[c] = v,
+                            None => *p = [v; 3],
+                        }
+                    }
+                }
             }
-            self.meas_cache = Some((meas_key, values));
+            self.meas_cache = Some((meas_key, rgb));
         }
-        if let Some((_, values)) = &self.meas_cache {
-            r.sync_measured(&rs.queue, shown, values)
+        if let Some((_, rgb)) = &self.meas_cache {
+            r.sync_measured(&rs.queue, (shown, group.is_some()), rgb)
                 .map_err(|e| e.to_string())?;
         }
         Ok(())
@@ -291,6 +307,7 @@ impl InspectorApp {
             }
             _ => "MEAS".to_string(),
         };
+        let shown_rgb = self.shown_rgb(&obs).is_some();
         let defs = self.panel_defs(&slots, errors, &meas_title);
         let (w, h) = (material.width, material.height);
         let (columns, pw, ph) = compare::panel_grid(defs.len(), ui.available_size(), (w, h));
@@ -330,6 +347,7 @@ impl InspectorApp {
                             wipe: *wipe,
                             lighting,
                             like_for_like,
+                            rgb: shown_rgb,
                             exposure_stops: self.view.exposure,
                             tone: self.view.tone,
                             error: self.view.error_measure,
@@ -374,10 +392,10 @@ impl InspectorApp {
             self.interact(ui, &response, rect, view, &material, &slots);
         }
         if ui.input(|i| i.key_pressed(egui::Key::ArrowRight)) {
-            self.view.observation = (self.view.observation + 1).min(count.saturating_sub(1));
+            self.step_observation(&obs, 1);
         }
         if ui.input(|i| i.key_pressed(egui::Key::ArrowLeft)) {
-            self.view.observation = self.view.observation.saturating_sub(1);
+            self.step_observation(&obs, -1);
         }
         if errors {
             self.numbers_ui(ui, &slots);

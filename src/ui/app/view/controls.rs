@@ -32,12 +32,22 @@ impl InspectorApp {
                 "Observation"
             });
             if ui.button("< Prev").clicked() {
-                self.view.observation = self.view.observation.saturating_sub(1);
+                self.step_observation(obs, -1);
             }
-            let name = obs
-                .get(self.view.observation)
-                .map(|o| self.chooser_label(self.view.observation, o))
-                .unwrap_or_default();
+            let entries = colour_images::chooser_entries(obs);
+            let current = self.current_entry(&entries, obs);
+            let name = if colour_images::colour_group(obs, self.view.observation).is_some()
+                && !self.view.rgb
+            {
+                obs.get(self.view.observation)
+                    .map(|o| self.chooser_label(self.view.observation, o))
+                    .unwrap_or_default()
+            } else {
+                entries
+                    .get(current)
+                    .map(|&e| self.entry_label(obs, e))
+                    .unwrap_or_default()
+            };
             egui::ComboBox::from_id_salt("observation")
                 .selected_text(name)
                 .height(400.0)
@@ -52,17 +62,17 @@ impl InspectorApp {
                     .accessible_name("Observation filter");
                     let filter = self.view.observation_filter.to_lowercase();
                     // Labelled only while the list is open.
-                    let labels: Vec<String> = obs
-                        .iter()
-                        .enumerate()
-                        .map(|(k, o)| self.chooser_label(k, o))
-                        .collect();
-                    for (k, l) in labels.into_iter().enumerate() {
+                    let labels: Vec<String> =
+                        entries.iter().map(|&e| self.entry_label(obs, e)).collect();
+                    for (j, l) in labels.into_iter().enumerate() {
                         if (filter.is_empty() || l.to_lowercase().contains(&filter))
-                            && ui
-                                .selectable_value(&mut self.view.observation, k, l)
-                                .clicked()
+                            && ui.selectable_label(j == current, l).clicked()
                         {
+                            let (k, rgb) = entries[j];
+                            self.view.observation = k;
+                            if rgb {
+                                self.view.rgb = true;
+                            }
                             // Chosen: the list closes (a click in the filter
                             // does not).
                             ui.close();
@@ -71,8 +81,9 @@ impl InspectorApp {
                 })
                 .response
                 .accessible_name("Observation");
+            self.channel_ui(ui, obs);
             if ui.button("Next >").clicked() {
-                self.view.observation = (self.view.observation + 1).min(count.saturating_sub(1));
+                self.step_observation(obs, 1);
             }
             ui.label(format!("{} / {count}", self.view.observation + 1));
         });

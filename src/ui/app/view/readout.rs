@@ -20,18 +20,23 @@ impl InspectorApp {
         };
         let w = loaded.material.width;
         let i = r * w + c;
-        let meas = self
+        // A colour image shown as RGB: MEAS's three channels, the fits' RGB.
+        let rgb = matches!(lighting, Lighting::Observation(_))
+            && self.meas_cache.as_ref().is_some_and(|(k, _)| k.2);
+        let meas: Option<[f32; 3]> = self
             .meas_cache
             .as_ref()
             .and_then(|(_, v)| v.get(i).copied())
-            .filter(|v| *v >= 0.0)
+            .filter(|v| v.iter().all(|x| *x >= 0.0))
             .map(|m| match (lighting, like_for_like) {
-                (Lighting::Free(f), Some(o)) => crate::model::measurement::measured_radiance(
-                    m,
-                    xyz_mm[i],
-                    o.led_mm,
-                    f.reference_distance_mm,
-                ),
+                (Lighting::Free(f), Some(o)) => {
+                    [crate::model::measurement::measured_radiance(
+                        m[0],
+                        xyz_mm[i],
+                        o.led_mm,
+                        f.reference_distance_mm,
+                    ); 3]
+                }
                 _ => m,
             });
         let predict = |k: usize| -> Option<[f32; 3]> {
@@ -40,40 +45,47 @@ impl InspectorApp {
                 return None;
             }
             let s = maps.surface(i);
+            let x = xyz_mm[i];
             Some(match lighting {
-                Lighting::Observation(o) => [o.predict(&s, xyz_mm[i]); 3],
+                Lighting::Observation(o) if rgb => {
+                    s.reflectance_factor((o.led_mm - x).normalize(), (o.camera_mm - x).normalize())
+                }
+                Lighting::Observation(o) => [o.predict(&s, x); 3],
                 Lighting::Free(f) => {
                     let rgb = s.point_light_radiance(
-                        xyz_mm[i],
+                        x,
                         f.light_mm,
-                        (f.camera_mm - xyz_mm[i]).normalize(),
+                        (f.camera_mm - x).normalize(),
                         f.reference_distance_mm,
                     );
                     like_for_like.map_or(rgb, |o| [o.as_observed(rgb); 3])
                 }
             })
         };
-        let value = |v: Option<[f32; 3]>, grey: bool| match v {
+        let grey =
+            (matches!(lighting, Lighting::Observation(_)) && !rgb) || like_for_like.is_some();
+        let value = |v: Option<[f32; 3]>| match v {
             None => "invalid".to_string(),
             Some(v) if grey => format!("{:.4}", v[0]),
             Some(v) => format!("{:.4} {:.4} {:.4}", v[0], v[1], v[2]),
         };
-        let grey = matches!(lighting, Lighting::Observation(_)) || like_for_like.is_some();
+        let error = |p: [f32; 3], q: [f32; 3]| {
+            let e = self.view.error_measure;
+            let channels = if grey { 1 } else { 3 };
+            (0..channels)
+                .map(|c| e.readout(e.of(p[c], q[c])))
+                .collect::<Vec<_>>()
+                .join(" ")
+        };
         let text = match side {
-            Source::Measured => meas.map_or("masked".to_string(), |m| format!("{m:.4}")),
-            Source::Fit(k) => value(predict(k), grey),
+            Source::Measured => meas.map_or("masked".to_string(), |m| value(Some(m))),
+            Source::Fit(k) => value(predict(k)),
             Source::ErrorMeasured(k) => match (predict(k), meas) {
-                (Some(p), Some(m)) => {
-                    let e = self.view.error_measure;
-                    e.readout(e.of(p[0], m))
-                }
+                (Some(p), Some(m)) => error(p, m),
                 _ => "invalid".into(),
             },
             Source::ErrorFits(a, b) => match (predict(a), predict(b)) {
-                (Some(p), Some(q)) => {
-                    let e = self.view.error_measure;
-                    e.readout(e.of(p[0], q[0]))
-                }
+                (Some(p), Some(q)) => error(p, q),
                 _ => "invalid".into(),
             },
         };
