@@ -11,7 +11,7 @@ use std::path::Path;
 use std::time::Instant;
 
 mod fit;
-use fit::{fit_rows, learned_rows};
+use fit::{fit_rows, learned_rows, uncertainty_rows};
 
 /// One row of the table.
 #[derive(Clone, Debug, PartialEq)]
@@ -254,6 +254,20 @@ fn scan_plain_weave(
         &settings,
         &mut |_| true,
     )
+}
+
+/// Only the error bars' cost (`bench --error-bars`): the reference fit of a
+/// simulated 128 x 128 plain weave four times with and four times without
+/// its uncertainty, alternating, with files under `dir`.
+pub fn error_bars_only(dir: &Path) -> anyhow::Result<Vec<Row>> {
+    let mut rows = vec![row("threads", rayon::current_num_threads() as f64, "")];
+    let mdir = dir.join("weave128/mat0001");
+    if !mdir.join("fits/ground-truth/fit.json").exists() {
+        scan_plain_weave(&mdir, &families::generate(Family::PlainWeave, 128, 3), 3)?;
+    }
+    let m = Material::load(&mdir, LoadOptions::default(), &mut |_| true)?;
+    uncertainty_rows(&m, "128 x 128 plain weave", &mut rows)?;
+    Ok(rows)
 }
 
 /// Runs the benchmarks with files under `dir`. `large` adds the 1306 x 1199

@@ -221,7 +221,11 @@ fn hold_out_rows(
 /// The error bars' cost: the reference fit with and without them, in
 /// alternating runs on the same material (this machine's speed drifts, so
 /// each pair is compared in turn), the median of the pairs' ratios.
-fn uncertainty_rows(m: &Material, label: &str, rows: &mut Vec<Row>) -> anyhow::Result<()> {
+pub(super) fn uncertainty_rows(
+    m: &Material,
+    label: &str,
+    rows: &mut Vec<Row>,
+) -> anyhow::Result<()> {
     use crate::fit::observations::ScannerSource;
     use crate::fit::reference::{ReferenceSettings, fit_source};
     let src = ScannerSource::new(m);

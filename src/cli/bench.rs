@@ -15,6 +15,10 @@ pub(crate) struct BenchArgs {
     /// Only the GPU renderer's rows (frames per second of the compare view).
     #[arg(long)]
     pub(crate) gpu_only: bool,
+    /// Only the cost of the reference fit's error bars (a 128 x 128 weave
+    /// fitted four times with and four times without them, alternating).
+    #[arg(long)]
+    pub(crate) error_bars: bool,
     /// Folder for the benchmark's files (default: a temporary folder).
     #[arg(long)]
     pub(crate) dir: Option<PathBuf>,
@@ -25,6 +29,7 @@ pub(crate) fn run(a: BenchArgs) -> Result<()> {
         large,
         fit,
         gpu_only,
+        error_bars,
         dir,
     } = a;
     if gpu_only {
@@ -40,7 +45,11 @@ pub(crate) fn run(a: BenchArgs) -> Result<()> {
             true,
         ),
     };
-    let rows = svbrdf_inspector::bench::run(&dir, large, fit)?;
+    let rows = if error_bars {
+        svbrdf_inspector::bench::error_bars_only(&dir)?
+    } else {
+        svbrdf_inspector::bench::run(&dir, large, fit)?
+    };
     svbrdf_inspector::bench::print_table(&rows);
     if temporary {
         let _ = std::fs::remove_dir_all(&dir);

@@ -2,8 +2,8 @@
 //! covariance of its grey stage, docs/fitting.md#uncertainty) is written with
 //! the fit, read back, and calibrated against the simulator's truth: on Ward
 //! truth, pooled over the woven and knitted families, the fraction of clean
-//! pixels whose true ln sigma_x, ln sigma_y, a_s x F0, a_d and anisotropy angle
-//! lie within 1 and 2 predicted standard deviations stays in the goal band
+//! pixels whose true ln sigma_x, ln sigma_y, a_s x F0, a_d, F0 and anisotropy
+//! angle lie within 1 and 2 predicted standard deviations stays in the goal band
 //! (60-76 % and 90-98 %); the normal's cone (its larger axis) is never
 //! overconfident. Every family's numbers are printed.
 
@@ -112,8 +112,6 @@ fn error_bars_cover_the_truth_as_often_as_they_say() {
     for (k, name) in ParamSigma::NAMES.iter().enumerate() {
         let (one, two) = (fabrics.within_1[k], fabrics.within_2[k]);
         match *name {
-            // Reported, not yet calibrated (docs/fitting.md#uncertainty).
-            "f0" => {}
             "normal_deg" => assert!(one >= 0.60 && two >= 0.90, "{name}: {one} {two}"),
             _ => assert!(
                 (0.60..=0.76).contains(&one) && (0.90..=0.98).contains(&two),

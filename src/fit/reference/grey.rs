@@ -261,7 +261,12 @@ impl Problem for GreyProblem<'_> {
     }
 }
 
-/// The grey sandwich's bread `J^T J`, meat `sum r_i^2 j_i j_i^T` and the
+/// The largest leverage an observation is given in the HC3 meat
+/// ([`GreyProblem::bread_and_meat`]): an observation that alone fixes a
+/// parameter (h near 1) counts at most 100 times its squared residual.
+pub(super) const MAX_LEVERAGE: f64 = 0.9;
+
+/// The grey sandwich's bread `J^T J`, meat `sum w_i r_i^2 j_i j_i^T` and the
 /// number of observations ([`GreyProblem::bread_and_meat`]).
 pub(super) type Sandwich = (
     [[f64; GREY_PARAMS]; GREY_PARAMS],
@@ -332,16 +337,30 @@ impl GreyProblem<'_> {
     /// The sandwich covariance's two matrices at `p`, in one pass
     /// ([`super::uncertainty::grey_uncertainty`]): the bread `J^T J` over
     /// every residual (the isotropy prior's included), the meat
-    /// `sum r_i^2 j_i j_i^T` over the observations, and their count.
-    pub(super) fn bread_and_meat(&self, p: &[f64; MAX_PARAMS]) -> Sandwich {
-        crate::simd_dispatch!(self.bread_and_meat_avx2(p), self.bread_and_meat_body(p))
+    /// `sum w_i r_i^2 j_i j_i^T` over the observations, and their count. With
+    /// `inverse` (the bread's inverse from a first pass) each observation's
+    /// weight is `1 / (1 - h_i)^2` with `h_i = j_i^T inverse j_i` its leverage
+    /// (MacKinnon and White's HC3; `h_i` at most [`MAX_LEVERAGE`]), else 1.
+    pub(super) fn bread_and_meat(
+        &self,
+        p: &[f64; MAX_PARAMS],
+        inverse: Option<&[[f64; GREY_PARAMS]; GREY_PARAMS]>,
+    ) -> Sandwich {
+        crate::simd_dispatch!(
+            self.bread_and_meat_avx2(p, inverse),
+            self.bread_and_meat_body(p, inverse)
+        )
     }
 
     /// [`Self::bread_and_meat`] compiled with AVX2 and FMA.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
-    fn bread_and_meat_avx2(&self, p: &[f64; MAX_PARAMS]) -> Sandwich {
-        self.bread_and_meat_body(p)
+    fn bread_and_meat_avx2(
+        &self,
+        p: &[f64; MAX_PARAMS],
+        inverse: Option<&[[f64; GREY_PARAMS]; GREY_PARAMS]>,
+    ) -> Sandwich {
+        self.bread_and_meat_body(p, inverse)
     }
 
     #[allow(
@@ -350,7 +369,11 @@ impl GreyProblem<'_> {
         clippy::type_complexity
     )]
     #[inline(always)]
-    fn bread_and_meat_body(&self, p: &[f64; MAX_PARAMS]) -> Sandwich {
+    fn bread_and_meat_body(
+        &self,
+        p: &[f64; MAX_PARAMS],
+        inverse: Option<&[[f64; GREY_PARAMS]; GREY_PARAMS]>,
+    ) -> Sandwich {
         let observations = self.obs.len();
         let mut bread = [[0.0f64; GREY_PARAMS]; GREY_PARAMS];
         let mut meat = [[0.0f64; GREY_PARAMS]; GREY_PARAMS];
@@ -358,7 +381,23 @@ impl GreyProblem<'_> {
         self.exact_pass(p, |i, r, row, _| {
             let weight = if i < observations {
                 count += 1;
-                r * r
+                let inflation = inverse.map_or(1.0, |inv| {
+                    let mut h = 0.0;
+                    for j in 0..GREY_PARAMS {
+                        let mut t = 0.0;
+                        for k in 0..GREY_PARAMS {
+                            t += inv[j][k] * row[k];
+                        }
+                        h += row[j] * t;
+                    }
+                    let h = if h.is_finite() {
+                        h.clamp(0.0, MAX_LEVERAGE)
+                    } else {
+                        0.0
+                    };
+                    1.0 / ((1.0 - h) * (1.0 - h))
+                });
+                inflation * r * r
             } else {
                 0.0
             };

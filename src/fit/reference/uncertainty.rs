@@ -1,6 +1,7 @@
 //! How sure the grey stage is of each parameter: the covariance of the
 //! parameters at the final Levenberg-Marquardt point, as a sandwich
-//! `(J^T J)^-1 (sum r_i^2 j_i j_i^T) (J^T J)^-1 n / (n - p)`, with `J` the exact
+//! `(J^T J)^-1 (sum r_i^2 j_i j_i^T / (1 - h_i)^2) (J^T J)^-1` (HC3, `h_i` each
+//! observation's leverage), with `J` the exact
 //! Jacobian of the robust (Cauchy) residuals in sensor-noise units (so the
 //! robust weights are in it). The plain `s^2 (J^T J)^-1` assumes the weights are
 //! inverse variances, which the confidence weights are not; the sandwich holds
@@ -29,19 +30,21 @@ pub fn grey_uncertainty(
 ) -> ParamSigma {
     let p = to_params(lobe);
     let problem = GreyProblem::new(obs, tangent, c, isotropy, false);
-    // The bread J^T J (with the isotropy prior) and the meat sum r_i^2 j_i j_i^T
-    // over the observations: the sandwich (White's HC0 with the n / (n - p)
-    // correction), right whatever the weights and the residuals' spread
-    // (the confidence weights are not inverse variances, and model error or a
-    // leftover outlier widens the residuals).
-    let (bread, meat_small, count) = problem.bread_and_meat(&p);
+    // The bread J^T J (with the isotropy prior), then the meat
+    // sum r_i^2 j_i j_i^T / (1 - h_i)^2 over the observations with h_i their
+    // leverage under the bread's inverse: the sandwich (MacKinnon and White's
+    // HC3), right whatever the weights and the residuals' spread (the
+    // confidence weights are not inverse variances, and model error or a
+    // leftover outlier widens the residuals). HC3 rather than White's HC0
+    // with n / (n - p): a parameter that few observations fix (F0, by the
+    // grazing ones) is fitted to them, so their residuals understate its
+    // spread; HC0 made F0 overconfident (54 / 85 % within 1 / 2 sd on Ward
+    // truth).
+    let (bread, _, _) = problem.bread_and_meat(&p, None);
     let mut jtj = [[0.0f64; MAX_PARAMS]; MAX_PARAMS];
-    let mut meat = [[0.0f64; MAX_PARAMS]; MAX_PARAMS];
     for a in 0..GREY_PARAMS {
         jtj[a][..GREY_PARAMS].copy_from_slice(&bread[a]);
-        meat[a][..GREY_PARAMS].copy_from_slice(&meat_small[a]);
     }
-    let correction = count as f64 / count.saturating_sub(GREY_PARAMS).max(1) as f64;
     let trace: f64 = (0..GREY_PARAMS).map(|a| jtj[a][a]).sum();
     for (a, row) in jtj.iter_mut().enumerate().take(GREY_PARAMS) {
         row[a] += RIDGE * trace.max(1e-300);
@@ -58,6 +61,15 @@ pub fn grey_uncertainty(
             }
         }
     }
+    let mut inv_small = [[0.0f64; GREY_PARAMS]; GREY_PARAMS];
+    for a in 0..GREY_PARAMS {
+        inv_small[a].copy_from_slice(&inv[a][..GREY_PARAMS]);
+    }
+    let (_, meat_small, _) = problem.bread_and_meat(&p, Some(&inv_small));
+    let mut meat = [[0.0f64; MAX_PARAMS]; MAX_PARAMS];
+    for a in 0..GREY_PARAMS {
+        meat[a][..GREY_PARAMS].copy_from_slice(&meat_small[a]);
+    }
     // inv meat inv, in two products.
     let mut half = [[0.0f64; MAX_PARAMS]; MAX_PARAMS];
     for a in 0..GREY_PARAMS {
@@ -69,11 +81,7 @@ pub fn grey_uncertainty(
     for a in 0..GREY_PARAMS {
         for b in 0..GREY_PARAMS {
             let v: f64 = (0..GREY_PARAMS).map(|y| half[a][y] * inv[y][b]).sum();
-            cov[a][b] = if v.is_finite() {
-                v * correction
-            } else {
-                f64::INFINITY
-            };
+            cov[a][b] = if v.is_finite() { v } else { f64::INFINITY };
         }
     }
     sigmas_of(&p, &cov)
