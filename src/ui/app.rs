@@ -10,6 +10,7 @@ mod fit_watch;
 mod held_out;
 mod material_view;
 mod options;
+mod polling;
 mod set_view;
 mod shortcuts;
 mod view;
@@ -39,7 +40,7 @@ pub use options::{MaterialNumbers, Mode, PanelInfo, Source, Tab, ViewOptions, Wi
 /// The measured image MEAS shows, as uploaded: for (material generation,
 /// observation, as RGB), each pixel's three channels (a grey image in all
 /// three; -1 where masked).
-type MeasCache = ((u64, usize, bool), Vec<[f32; 3]>);
+pub(super) type MeasCache = ((u64, usize, bool), Vec<[f32; 3]>);
 
 /// A loaded material with its fits.
 pub struct Loaded {
@@ -162,35 +163,33 @@ fn read_fit_packed(
 /// The application state.
 pub struct InspectorApp {
     /// Folders the user opened (empty: the demo set).
-    pub sources: Vec<PathBuf>,
+    sources: Vec<PathBuf>,
     /// Materials listed on the left.
-    pub materials: Vec<MaterialEntry>,
+    materials: Vec<MaterialEntry>,
     /// An error to show instead of the list.
-    pub list_error: Option<String>,
+    list_error: Option<String>,
     /// Index into `materials`.
-    pub selected: Option<usize>,
+    selected: Option<usize>,
     /// The selected material, once loaded.
-    pub loaded: Option<Loaded>,
+    loaded: Option<Loaded>,
     /// Error of the last load.
-    pub load_error: Option<String>,
+    load_error: Option<String>,
     /// What the material view shows.
-    pub view: MaterialView,
+    view: MaterialView,
     /// The path field's text.
-    pub path_text: String,
+    path_text: String,
     /// The shortcuts overlay is shown.
-    pub show_shortcuts: bool,
+    show_shortcuts: bool,
     /// The built-in demo set and its jobs.
     demo: demo_jobs::DemoState,
     /// Material or test-set view.
-    pub mode: Mode,
+    mode: Mode,
     /// The test-set view.
-    pub set: SetState,
+    set: SetState,
     /// Bumped whenever another list of materials is opened.
     generation_of_list: u64,
-    /// A problem of the GPU renderer (shown instead of the panels).
-    pub gpu_error: Option<String>,
     /// The running fits and their results.
-    pub fit_jobs: FitJobs,
+    fit_jobs: FitJobs,
     /// The folder dialog running on its own thread, if one is open.
     dialog: Option<std::sync::mpsc::Receiver<Option<Vec<PathBuf>>>>,
     /// Where recently opened sets are remembered (the real window only).
@@ -200,21 +199,12 @@ pub struct InspectorApp {
     pending_probe: Option<(usize, usize)>,
     /// The material to select once the set is listed.
     pending_material: usize,
-    /// This material's numbers and their job.
-    numbers: view::ErrorNumbers,
     generation: u64,
     /// Bumped whenever the fits shown change (reload, partial fit tiles).
     fits_version: u64,
     load_job: Option<Job<Loaded>>,
     /// Listing the folders just opened (the paths, and the job).
     list_job: Option<(Vec<PathBuf>, Job<entries::Listing>)>,
-    /// The maps tab's images and their job.
-    maps: view::MapsTab,
-    /// The measured image on the CPU (for read-outs): (generation, observation).
-    meas_cache: Option<MeasCache>,
-    /// GPU packs of fits that worker threads made, for the renderer to take
-    /// on its next sync (so the UI thread does not pack a large fit).
-    pending_packs: Vec<(Arc<SvbrdfMaps>, crate::gpu::FitPack)>,
 }
 
 impl InspectorApp {
@@ -248,29 +238,19 @@ impl InspectorApp {
             load_error: None,
             path_text: String::new(),
             show_shortcuts: false,
-            demo: demo_jobs::DemoState {
-                dir: demo::demo_dir(),
-                spec: demo::demo_spec(),
-                job: None,
-                listing: None,
-            },
+            demo: demo_jobs::DemoState::new(demo::demo_dir(), demo::demo_spec()),
             mode: Mode::Material,
             set: SetState::default(),
             generation_of_list: 0,
-            gpu_error: None,
             pending_probe: None,
             pending_material: 0,
             recent_file: None,
             dialog: None,
             recent: super::recent::Recent::default(),
-            numbers: view::ErrorNumbers::default(),
             generation: 0,
             fits_version: 0,
             load_job: None,
             list_job: None,
-            maps: view::MapsTab::default(),
-            meas_cache: None,
-            pending_packs: Vec::new(),
         };
         if let Some((dir, spec)) = demo_at {
             app.demo.dir = dir;
@@ -358,7 +338,7 @@ impl InspectorApp {
             });
         self.selected = Some(index);
         self.load_error = None;
-        self.numbers.clear();
+        self.view.numbers.clear();
         if let Some(j) = self.load_job.take() {
             j.cancel();
         }
@@ -385,8 +365,8 @@ impl InspectorApp {
         self.generation += 1;
         self.loaded = None;
         self.fits_version += 1;
-        self.meas_cache = None;
-        self.pending_packs.clear();
+        self.view.meas_cache = None;
+        self.view.pending_packs.clear();
         self.load_job = Some(Job::spawn(
             ctx,
             "material-loader",
@@ -422,6 +402,55 @@ impl InspectorApp {
             .map_or(0, |l| l.material.pan.images() + l.material.poly.images())
     }
 
+    /// The materials listed on the left.
+    #[must_use]
+    pub fn materials(&self) -> &[MaterialEntry] {
+        &self.materials
+    }
+
+    /// The selected material's index in the list.
+    #[must_use]
+    pub fn selected(&self) -> Option<usize> {
+        self.selected
+    }
+
+    /// The selected material with its fits, once loaded.
+    #[must_use]
+    pub fn loaded(&self) -> Option<&Loaded> {
+        self.loaded.as_ref()
+    }
+
+    /// Why the last load failed.
+    #[must_use]
+    pub fn load_error(&self) -> Option<&str> {
+        self.load_error.as_deref()
+    }
+
+    /// What the material view shows.
+    #[must_use]
+    pub fn view(&self) -> &MaterialView {
+        &self.view
+    }
+
+    /// The material or the test-set view.
+    #[must_use]
+    pub fn mode(&self) -> Mode {
+        self.mode
+    }
+
+    /// Whether the shortcuts overlay is shown.
+    #[must_use]
+    pub fn shortcuts_shown(&self) -> bool {
+        self.show_shortcuts
+    }
+
+    /// Shows observation `k` of the loaded material, point-lit or LLS (as
+    /// the chooser does).
+    pub fn show_observation(&mut self, k: usize) {
+        let count = self.loaded.as_ref().map_or(0, |l| l.observations.len());
+        self.view.observation = k.min(count.saturating_sub(1));
+    }
+
     /// True while any job runs.
     #[must_use]
     pub fn busy(&self) -> bool {
@@ -431,7 +460,7 @@ impl InspectorApp {
     /// The errors tab's numbers of the material shown, once computed.
     #[must_use]
     pub fn material_numbers(&self) -> Option<&MaterialNumbers> {
-        self.numbers.shown.as_ref()
+        self.view.numbers.shown.as_ref()
     }
 
     /// The titles of the panels drawn in the last frame.
@@ -495,48 +524,12 @@ impl InspectorApp {
                 ui.colored_label(ui.visuals().error_fg_color, format!("fit {}: {e}", f.name));
             }
         }
-        let has_reference = loaded.has(FitRole::Reference.name());
-        let mut start_fit = false;
-        ui.horizontal(|ui| {
-            let label = if has_reference { "Refit reference" } else { "Fit reference" };
-            start_fit = ui.add_enabled(self.fit_jobs.fit_job.is_none(), egui::Button::new(label)).on_hover_text("Run the classical per-pixel optimiser in the background and save it as fits/reference").clicked();
-            if let Some(e) = &self.fit_jobs.fit_error {
-                ui.colored_label(ui.visuals().error_fg_color, format!("Reference fit failed: {e}"));
-            } else if let Some(n) = &self.fit_jobs.fit_notice {
-                ui.colored_label(ui.visuals().warn_fg_color, n);
+        match self.fit_jobs.controls_ui(ui, loaded) {
+            Some(fit_jobs::FitRequest::Reference) => self.start_reference_fit(ui.ctx()),
+            Some(fit_jobs::FitRequest::Learned { network_only }) => {
+                self.start_learned_fit(ui.ctx(), network_only);
             }
-        });
-        let has_learned = loaded.has(FitRole::Learned.name());
-        let has_network = loaded.has(FitRole::LearnedNetwork.name());
-        let mut start_learned = None;
-        ui.horizontal(|ui| {
-            let label = if has_learned { "Refit learned" } else { "Fit learned" };
-            if ui
-                .add_enabled(self.fit_jobs.learned_job.is_none(), egui::Button::new(label))
-                .on_hover_text("Run the shipped patch network in the background, refine its prediction for the measurements (lobe search, a few LM iterations, albedo solve; seconds) and save it as fits/learned (OURS)")
-                .clicked()
-            {
-                start_learned = Some(false);
-            }
-            let label = if has_network { "Refit network only" } else { "Fit network only" };
-            if ui
-                .add_enabled(self.fit_jobs.learned_job.is_none(), egui::Button::new(label))
-                .on_hover_text("The shipped patch network's own maps, without the refinement, saved as fits/learned-network and shown as OURS (network): where the network alone fails")
-                .clicked()
-            {
-                start_learned = Some(true);
-            }
-            if let Some(e) = &self.fit_jobs.learned_error {
-                ui.colored_label(ui.visuals().error_fg_color, format!("Learned fit failed: {e}"));
-            } else if let Some(n) = &self.fit_jobs.learned_notice {
-                ui.colored_label(ui.visuals().warn_fg_color, n);
-            }
-        });
-        if start_fit {
-            self.start_reference_fit(ui.ctx());
-        }
-        if let Some(network_only) = start_learned {
-            self.start_learned_fit(ui.ctx(), network_only);
+            None => {}
         }
         ui.horizontal(|ui| {
             ui.selectable_value(&mut self.view.tab, Tab::Compare, "Compare");

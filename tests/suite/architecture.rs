@@ -566,3 +566,117 @@ fn docs_references_resolve() {
     assert!(checked >= 50, "only {checked} anchored references found");
     assert!(bad.is_empty(), "unresolved docs references: {bad:#?}");
 }
+
+/// The fields of `code`'s structs whose type holds a background job
+/// (`name: ... Job<...>`), and the text of its job lists: the bodies of
+/// every `fn jobs`, `fn job` and `fn running_jobs`.
+fn job_fields_and_lists(code: &str) -> (Vec<String>, String) {
+    let mut fields = Vec::new();
+    let mut in_struct = false;
+    for l in code.lines() {
+        let t = l.trim_start();
+        if t.contains("struct ") && t.ends_with('{') {
+            in_struct = true;
+            continue;
+        }
+        if t == "}" {
+            in_struct = false;
+        }
+        if !in_struct {
+            continue;
+        }
+        let t = t
+            .strip_prefix("pub(super) ")
+            .or_else(|| t.strip_prefix("pub(in crate::ui::app) "))
+            .or_else(|| t.strip_prefix("pub "))
+            .unwrap_or(t);
+        let Some((name, ty)) = t.split_once(": ") else {
+            continue;
+        };
+        if !name.is_empty()
+            && name.chars().all(|c| c.is_ascii_lowercase() || c == '_')
+            && ty.contains("Job<")
+            && ty.trim_end().ends_with(',')
+        {
+            fields.push(name.to_string());
+        }
+    }
+    let lines: Vec<&str> = code.lines().collect();
+    let mut lists = String::new();
+    for (i, l) in lines.iter().enumerate() {
+        let t = l.trim_start();
+        let indent = &l[..l.len() - t.len()];
+        let is_list = ["fn jobs(", "fn job(", "fn running_jobs("]
+            .iter()
+            .any(|f| t.contains(f));
+        if !is_list {
+            continue;
+        }
+        let close = format!("{indent}}}");
+        let end = lines[i + 1..]
+            .iter()
+            .position(|m| *m == close)
+            .map_or(lines.len(), |j| i + 1 + j);
+        lists.push_str(&lines[i..end].join("\n"));
+    }
+    (fields, lists)
+}
+
+/// Every background job a window component holds is in a job list (its
+/// component's `jobs()`, which the app's `running_jobs` registry chains), so
+/// `busy()`, the status bar and Cancel see it; and `InspectorApp`, the
+/// composition root, has no public field (tests and the binary use its
+/// methods).
+#[test]
+fn every_window_job_is_in_the_registry_and_the_app_has_no_public_field() {
+    // Planted: a job field no list names, and a public field.
+    let planted = "struct S {\n    pub(super) sneaky_job: Option<Job<()>>,\n    shown_job: Option<Job<u8>>,\n}\nimpl S {\n    fn jobs(&self) -> X {\n        self.shown_job.as_ref()\n    }\n}\n";
+    let (fields, lists) = job_fields_and_lists(planted);
+    assert_eq!(fields, ["sneaky_job", "shown_job"]);
+    let unlisted: Vec<_> = fields
+        .iter()
+        .filter(|f| !lists.contains(&format!(".{f}")))
+        .collect();
+    assert_eq!(unlisted, ["sneaky_job"]);
+
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("src/ui");
+    let mut files = Vec::new();
+    sources(&dir, &mut files);
+    let (mut all_fields, mut all_lists) = (Vec::new(), String::new());
+    for f in &files {
+        let (fields, lists) = job_fields_and_lists(&code(f));
+        all_fields.extend(fields.into_iter().map(|n| (f.clone(), n)));
+        all_lists.push_str(&lists);
+    }
+    assert!(
+        all_fields.len() >= 10,
+        "only {} job fields found",
+        all_fields.len()
+    );
+    let unlisted: Vec<String> = all_fields
+        .iter()
+        .filter(|(_, n)| !all_lists.contains(&format!(".{n}")))
+        .map(|(f, n)| format!("{}: {n}", f.display()))
+        .collect();
+    assert!(unlisted.is_empty(), "jobs no job list names: {unlisted:#?}");
+
+    let app = std::fs::read_to_string(dir.join("app.rs")).unwrap();
+    let body = app
+        .split("pub struct InspectorApp {")
+        .nth(1)
+        .and_then(|b| b.split("\n}\n").next())
+        .expect("InspectorApp's fields");
+    let public: Vec<&str> = body
+        .lines()
+        .filter(|l| l.trim_start().starts_with("pub "))
+        .collect();
+    assert!(
+        public.is_empty(),
+        "InspectorApp's public fields: {public:#?}"
+    );
+    let fields = body
+        .lines()
+        .filter(|l| l.starts_with("    ") && !l.trim_start().starts_with("//") && l.contains(": "))
+        .count();
+    println!("InspectorApp: {fields} fields");
+}

@@ -60,15 +60,15 @@ fn lists_materials_loads_and_steps_observations() {
     simulate(t.path(), 3, 16, 8, 0.01, false);
     let mut h = harness(vec![t.path().to_path_buf()]);
     wait_until(&mut h, "the first material and its panels", |a| {
-        a.loaded.is_some() && a.panel_titles().len() == 2
+        a.loaded().is_some() && a.panel_titles().len() == 2
     });
     for id in ["mat0001", "mat0002", "mat0003"] {
         h.get_by_label_contains(id);
     }
     // Issue 28.9: a new material opens auto-exposed, and remembers it.
-    let e = h.state().view.exposure;
+    let e = h.state().view().exposure;
     assert!(e != 0.0 && e.abs() < 8.0, "{e}");
-    assert_eq!(h.state().view.exposures.len(), 1);
+    assert_eq!(h.state().view().exposures.len(), 1);
     assert_eq!(
         h.state().panel_titles(),
         vec!["MEAS".to_string(), "GT".to_string()]
@@ -83,16 +83,15 @@ fn lists_materials_loads_and_steps_observations() {
     assert_eq!(h.state().observation_count(), 688);
     h.get_by_label("Next >").click();
     h.run_steps(2);
-    assert_eq!(h.state().view.observation, 1);
+    assert_eq!(h.state().view().observation, 1);
     // Selecting another material loads it.
     h.get_by_label_contains("mat0003").click();
     wait_until(&mut h, "the third material", |a| {
-        a.selected == Some(2) && a.loaded.is_some() && !a.busy()
+        a.selected() == Some(2) && a.loaded().is_some() && !a.busy()
     });
     assert!(
         h.state()
-            .loaded
-            .as_ref()
+            .loaded()
             .unwrap()
             .material
             .files
@@ -109,7 +108,7 @@ fn a_failed_load_shows_its_error() {
     let bytes = std::fs::read(&pan).unwrap();
     std::fs::write(&pan, &bytes[..bytes.len() / 2]).unwrap();
     let mut h = harness(vec![t.path().to_path_buf()]);
-    wait_until(&mut h, "the load to fail", |a| a.load_error.is_some());
+    wait_until(&mut h, "the load to fail", |a| a.load_error().is_some());
     h.get_by_label_contains("Could not load");
     h.get_by_label_contains("mat0001_pan.exr");
 }
@@ -129,7 +128,9 @@ fn fits_the_reference_in_the_background_and_shows_it() {
     // a partial result is shown before it ends.
     simulate(t.path(), 1, 48, 8, 0.01, false);
     let mut h = harness(vec![t.path().to_path_buf()]);
-    wait_until(&mut h, "the material", |a| a.loaded.is_some() && !a.busy());
+    wait_until(&mut h, "the material", |a| {
+        a.loaded().is_some() && !a.busy()
+    });
     h.get_by_label("Fit reference").click();
     h.run_steps(2);
     assert!(h.state().fitting());
@@ -145,10 +146,10 @@ fn fits_the_reference_in_the_background_and_shows_it() {
     wait_until(&mut h, "the reference fit and the reload", |a| {
         !a.fitting() && a.panel_titles().iter().any(|t| t == "REF") && !a.busy()
     });
-    assert!(h.state().fit_jobs.fit_error.is_none());
+    assert!(h.state().fit_jobs().reference_error().is_none());
     assert!(t.path().join("mat0001/fits/reference/fit.json").exists());
     assert_eq!(
-        h.state().materials[0].fits,
+        h.state().materials()[0].fits,
         vec!["ground-truth".to_string(), "reference".to_string()]
     );
     h.get_by_label("Refit reference");
@@ -159,7 +160,9 @@ fn cancelling_a_fit_stops_it_and_writes_nothing() {
     let t = TempDir::new("ui-cancel");
     simulate(t.path(), 1, 48, 8, 0.01, false);
     let mut h = harness(vec![t.path().to_path_buf()]);
-    wait_until(&mut h, "the material", |a| a.loaded.is_some() && !a.busy());
+    wait_until(&mut h, "the material", |a| {
+        a.loaded().is_some() && !a.busy()
+    });
     h.get_by_label("Fit reference").click();
     wait_until(&mut h, "the partial fit", |a| {
         a.panel_titles().iter().any(|t| t == "REF (fitting)")
@@ -167,9 +170,9 @@ fn cancelling_a_fit_stops_it_and_writes_nothing() {
     h.get_by_label("Cancel fit").click();
     wait_until(&mut h, "the fit to stop", |a| !a.fitting());
     assert!(
-        h.state().fit_jobs.fit_error.is_none(),
+        h.state().fit_jobs().reference_error().is_none(),
         "{:?}",
-        h.state().fit_jobs.fit_error
+        h.state().fit_jobs().reference_error()
     );
     assert!(
         !t.path().join("mat0001/fits/reference").exists(),
@@ -197,7 +200,7 @@ fn cancelling_a_refit_restores_the_earlier_fit() {
     let on_disk = common::tree_bytes(&reference);
     let mut h = harness(vec![t.path().to_path_buf()]);
     wait_until(&mut h, "the panels", |a| {
-        a.loaded.is_some() && !a.busy() && a.panel_titles().iter().any(|t| t == "REF")
+        a.loaded().is_some() && !a.busy() && a.panel_titles().iter().any(|t| t == "REF")
     });
     let rect = panel(&h, "REF");
     let before = crop(&h.render().unwrap(), rect);
@@ -214,7 +217,7 @@ fn cancelling_a_refit_restores_the_earlier_fit() {
     h.get_by_label("Cancel fit").click();
     wait_until(&mut h, "the fit to stop", |a| !a.fitting() && !a.busy());
     assert_eq!(
-        h.state().fit_jobs.fit_notice.as_deref(),
+        h.state().fit_jobs().reference_notice(),
         Some("Reference fit cancelled; earlier fit kept")
     );
     h.get_by_label("Reference fit cancelled; earlier fit kept");
@@ -249,14 +252,14 @@ fn held_out_observations_are_marked_in_the_chooser_and_the_titles() {
     assert_eq!(code, 0, "{text}");
     let mut h = harness(vec![t.path().to_path_buf()]);
     wait_until(&mut h, "the panels", |a| {
-        a.loaded.is_some() && !a.busy() && a.panel_titles().iter().any(|t| t == "REF")
+        a.loaded().is_some() && !a.busy() && a.panel_titles().iter().any(|t| t == "REF")
     });
     // Image 1 of every:2 is the first held out.
     assert!(h.state().held_out_by(0).is_empty());
     assert_eq!(h.state().held_out_by(1), ["REF"]);
     h.get_by_label("Next >").click();
     h.run_steps(3);
-    assert_eq!(h.state().view.observation, 1);
+    assert_eq!(h.state().view().observation, 1);
     assert!(
         h.state()
             .panel_titles()
@@ -265,8 +268,8 @@ fn held_out_observations_are_marked_in_the_chooser_and_the_titles() {
         "{:?}",
         h.state().panel_titles()
     );
-    let name = h.state().loaded.as_ref().unwrap().observations[1].name;
-    let first = h.state().loaded.as_ref().unwrap().observations[0].name;
+    let name = h.state().loaded().unwrap().observations[1].name;
+    let first = h.state().loaded().unwrap().observations[0].name;
     // The chooser's list names it so (and not the first, which REF saw).
     h.get_all_by_label("Observation").last().unwrap().click();
     h.run_steps(3);
@@ -323,12 +326,10 @@ fn lls_images_are_stepped_through_as_never_fitted() {
     assert_eq!(code, 0, "{text}");
     let mut h = harness(vec![t.path().to_path_buf()]);
     wait_until(&mut h, "the panels", |a| {
-        a.loaded.is_some() && !a.busy() && a.panel_titles().iter().any(|t| t == "REF")
+        a.loaded().is_some() && !a.busy() && a.panel_titles().iter().any(|t| t == "REF")
     });
-    let obs = h.state().loaded.as_ref().unwrap().observations.clone();
-    let lit =
-        svbrdf_inspector::rerender::observations(&h.state().loaded.as_ref().unwrap().material)
-            .len();
+    let obs = h.state().loaded().unwrap().observations.clone();
+    let lit = svbrdf_inspector::rerender::observations(&h.state().loaded().unwrap().material).len();
     assert_eq!(
         obs.len(),
         lit + 280,
@@ -339,7 +340,7 @@ fn lls_images_are_stepped_through_as_never_fitted() {
     // REF but not for the ground truth.
     assert!(h.state().held_out_by(0).is_empty());
     assert_eq!(h.state().held_out_by(lit + 3), ["REF"]);
-    h.state_mut().view.observation = lit + 3;
+    h.state_mut().show_observation(lit + 3);
     h.run_steps(3);
     assert!(
         h.state()
@@ -374,9 +375,9 @@ fn run_learned_job(h: &mut Harness<'_, InspectorApp>, button: &str, panel: &str)
         !a.learned_fitting() && a.panel_titles().iter().any(|t| t == panel) && !a.busy()
     });
     assert!(
-        h.state().fit_jobs.learned_error.is_none(),
+        h.state().fit_jobs().learned_error().is_none(),
         "{:?}",
-        h.state().fit_jobs.learned_error
+        h.state().fit_jobs().learned_error()
     );
 }
 
@@ -385,12 +386,14 @@ fn fits_the_learned_model_in_the_background_and_shows_ours() {
     let t = TempDir::new("ui-learned");
     simulate(t.path(), 1, 32, 8, 0.01, false);
     let mut h = harness(vec![t.path().to_path_buf()]);
-    wait_until(&mut h, "the material", |a| a.loaded.is_some() && !a.busy());
+    wait_until(&mut h, "the material", |a| {
+        a.loaded().is_some() && !a.busy()
+    });
     assert!(!h.state().panel_titles().iter().any(|t| t == "OURS"));
     run_learned_job(&mut h, "Fit learned", "OURS");
     assert!(t.path().join("mat0001/fits/learned/fit.json").exists());
     assert_eq!(
-        h.state().materials[0].fits,
+        h.state().materials()[0].fits,
         vec!["ground-truth".to_string(), "learned".to_string()]
     );
     h.get_by_label("Refit learned");
@@ -413,7 +416,9 @@ fn the_network_maps_show_while_the_learned_fit_refines() {
     let t = TempDir::new("ui-learned-early");
     simulate(t.path(), 1, 64, 8, 0.01, false);
     let mut h = harness(vec![t.path().to_path_buf()]);
-    wait_until(&mut h, "the material", |a| a.loaded.is_some() && !a.busy());
+    wait_until(&mut h, "the material", |a| {
+        a.loaded().is_some() && !a.busy()
+    });
     h.get_by_label("Fit learned").click();
     h.run_steps(1);
     let start = std::time::Instant::now();
@@ -434,7 +439,7 @@ fn the_network_maps_show_while_the_learned_fit_refines() {
     assert!(seen_while_fitting, "the network's maps never showed");
     let titles = h.state().panel_titles();
     assert!(!titles.iter().any(|t| t.contains("refining")), "{titles:?}");
-    assert!(h.state().fit_jobs.learned_error.is_none());
+    assert!(h.state().fit_jobs().learned_error().is_none());
 }
 
 /// The panel's pixels in a rendered frame (1 point = 1 pixel in these tests).
@@ -456,14 +461,14 @@ fn three_panels(tag: &str) -> (TempDir, Harness<'static, InspectorApp>) {
     let t = set_with_reference(tag);
     let mut h = harness(vec![t.path().to_path_buf()]);
     wait_until(&mut h, "the panels", |a| {
-        a.loaded.is_some() && !a.busy() && a.view.panels.len() == 3
+        a.loaded().is_some() && !a.busy() && a.view().panels.len() == 3
     });
     (t, h)
 }
 
 fn panel(h: &Harness<'_, InspectorApp>, title: &str) -> egui::Rect {
     h.state()
-        .view
+        .view()
         .panels
         .iter()
         .find(|p| p.title.starts_with(title))
@@ -496,7 +501,7 @@ fn another_observation_changes_the_meas_panel() {
     let t = set_with_reference("ui-obs");
     let mut h = harness(vec![t.path().to_path_buf()]);
     wait_until(&mut h, "the panels", |a| {
-        a.loaded.is_some() && !a.busy() && a.panel_titles().len() == 3
+        a.loaded().is_some() && !a.busy() && a.panel_titles().len() == 3
     });
     assert_eq!(h.state().panel_titles(), ["MEAS", "REF", "GT"]);
     let before = crop(&h.render().unwrap(), panel(&h, "MEAS"));
@@ -506,7 +511,7 @@ fn another_observation_changes_the_meas_panel() {
         h.run_steps(1);
     }
     h.run_steps(2);
-    assert_eq!(h.state().view.observation, 5);
+    assert_eq!(h.state().view().observation, 5);
     let after = crop(&h.render().unwrap(), panel(&h, "MEAS"));
     let d = mean_abs_difference(&before, &after);
     println!("MEAS panel: mean |difference| {d:.2} of 255");
@@ -518,10 +523,10 @@ fn dragging_the_free_light_changes_the_ref_panel() {
     let (_t, mut h) = three_panels("ui-light");
     h.get_by_label("Free light").click();
     h.run_steps(3);
-    assert!(h.state().view.free_light.is_some());
+    assert!(h.state().view().free_light.is_some());
     let rect = panel(&h, "REF");
     let before = crop(&h.render().unwrap(), rect);
-    let light_before = h.state().view.free_light_or_last();
+    let light_before = h.state().view().free_light_or_last();
     // Drag on the REF image from its centre to the lower left.
     let from = rect.center();
     let to = rect.left_bottom() + egui::vec2(10.0, -10.0);
@@ -535,7 +540,7 @@ fn dragging_the_free_light_changes_the_ref_panel() {
     }
     h.drop_at(to);
     h.run_steps(2);
-    let light = h.state().view.free_light_or_last();
+    let light = h.state().view().free_light_or_last();
     assert_ne!(light, light_before);
     // Lower left of the image = light towards -x, -y.
     assert!(
@@ -560,22 +565,25 @@ fn snap_to_nearest_led_shows_one_observation_in_every_panel() {
     let (_t, mut h) = three_panels("ui-snap");
     h.get_by_label("Free light").click();
     h.run_steps(3);
-    let obs = h.state().loaded.as_ref().unwrap().observations.clone();
-    let camera = obs[h.state().view.observation].geometry.camera_mm;
-    let light = h.state().view.free_light_or_last().light_mm();
+    let obs = h.state().loaded().unwrap().observations.clone();
+    let camera = obs[h.state().view().observation].geometry.camera_mm;
+    let light = h.state().view().free_light_or_last().light_mm();
     let (want, angle) =
         svbrdf_inspector::ui::app::nearest_observation(&obs, camera, light).unwrap();
     assert!(h.state().panel_titles()[0].starts_with("MEAS (nearest LED"));
     h.get_by_label_contains("Snap to nearest LED").click();
     h.run_steps(3);
     let app = h.state();
-    assert!(app.view.free_light.is_none(), "still under the free light");
-    assert_eq!(app.view.observation, want, "{angle:.1} degrees away");
+    assert!(
+        app.view().free_light.is_none(),
+        "still under the free light"
+    );
+    assert_eq!(app.view().observation, want, "{angle:.1} degrees away");
     assert_eq!(app.panel_titles(), vec!["MEAS", "REF", "GT"]);
     // Switching the free light on again puts it back where it was.
     h.get_by_label("Free light").click();
     h.run_steps(3);
-    assert_eq!(h.state().view.free_light_or_last().light_mm(), light);
+    assert_eq!(h.state().view().free_light_or_last().light_mm(), light);
 }
 
 /// Issue 18: under the free light, like for like (the default) shows every
@@ -587,10 +595,13 @@ fn like_for_like_shows_every_panel_in_one_quantity() {
     let (_t, mut h) = three_panels("ui-like");
     h.get_by_label("Free light").click();
     h.run_steps(3);
-    assert!(h.state().view.like_for_like, "like for like is the default");
-    let obs = h.state().loaded.as_ref().unwrap().observations.clone();
-    let camera = obs[h.state().view.observation].geometry.camera_mm;
-    let light = h.state().view.free_light_or_last().light_mm();
+    assert!(
+        h.state().view().like_for_like,
+        "like for like is the default"
+    );
+    let obs = h.state().loaded().unwrap().observations.clone();
+    let camera = obs[h.state().view().observation].geometry.camera_mm;
+    let light = h.state().view().free_light_or_last().light_mm();
     let (k, _) = svbrdf_inspector::ui::app::nearest_observation(&obs, camera, light).unwrap();
     let title = h.state().panel_titles()[0].clone();
     assert!(
@@ -611,7 +622,7 @@ fn like_for_like_shows_every_panel_in_one_quantity() {
     }
     h.get_by_label("Like for like").click();
     h.run_steps(3);
-    assert!(!h.state().view.like_for_like);
+    assert!(!h.state().view().like_for_like);
     let title = h.state().panel_titles()[0].clone();
     assert!(title.contains("reflectance factor"), "MEAS title: {title}");
     let after = crop(&h.render().unwrap(), panel(&h, "REF"));
@@ -627,10 +638,14 @@ fn the_free_light_gives_the_same_pixels_in_the_window_and_in_render() {
     h.get_by_label("Free light").click();
     h.run_steps(3);
     let app = h.state();
-    assert_eq!(app.view.observation, 0, "the window opens on observation 0");
-    let obs = app.loaded.as_ref().unwrap().observations.clone();
+    assert_eq!(
+        app.view().observation,
+        0,
+        "the window opens on observation 0"
+    );
+    let obs = app.loaded().unwrap().observations.clone();
     let window = app.free_light_geometry(&obs);
-    let light = app.view.free_light_or_last().light_mm();
+    let light = app.view().free_light_or_last().light_mm();
     let dir = t.path().join("mat0001");
     // The command line's free light, at the same position.
     let out = t.path().join("free.exr");
@@ -705,7 +720,7 @@ fn clicking_a_pixel_opens_the_probe_plot() {
         modifiers: egui::Modifiers::NONE,
     });
     h.run_steps(3);
-    let probe = h.state().view.probe.clone().expect("the probe opened");
+    let probe = h.state().view().probe.clone().expect("the probe opened");
     assert_eq!(probe.pixel, (16, 16));
     assert_eq!(probe.names.len(), h.state().observation_count());
     // REF and GT are the same maps: the same predictions.
@@ -723,7 +738,7 @@ fn clicking_a_pixel_opens_the_probe_plot() {
         .accesskit_node()
         .bounding_box()
         .unwrap();
-    for p in &h.state().view.panels {
+    for p in &h.state().view().panels {
         assert!(
             p.rect.bottom() <= close.y0 as f32,
             "{:?} over the probe at {}",
@@ -733,10 +748,10 @@ fn clicking_a_pixel_opens_the_probe_plot() {
     }
     h.get_by_label("log y").click();
     h.run_steps(2);
-    assert!(h.state().view.probe_log_y);
+    assert!(h.state().view().probe_log_y);
     h.get_by_label("Close probe").click();
     h.run_steps(2);
-    assert!(h.state().view.probe.is_none());
+    assert!(h.state().view().probe.is_none());
 }
 
 #[test]
@@ -758,7 +773,7 @@ fn the_errors_tab_shows_heat_maps_and_numbers_and_the_maps_tab_every_map() {
     h.get_by_label("squared").click();
     h.run_steps(3);
     assert_eq!(h.state().panel_titles(), ["(REF − MEAS)²", "(GT − MEAS)²"]);
-    assert_eq!(h.state().view.error_scale, 0.0025);
+    assert_eq!(h.state().view().error_scale, 0.0025);
     h.get_by_label("Maps").click();
     wait_until(&mut h, "the maps", |a| {
         a.maps_shown() == svbrdf_inspector::ui::maps_view::MapKind::ALL.len() && !a.busy()
@@ -833,7 +848,7 @@ fn the_test_set_view_lists_sorts_opens_and_keeps_flags() {
     let t = set_with_a_spoilt_learned_fit("ui-set");
     let mut h = harness(vec![t.path().to_path_buf()]);
     wait_until(&mut h, "the first material", |a| {
-        a.loaded.is_some() && !a.busy()
+        a.loaded().is_some() && !a.busy()
     });
     h.get_by_label("Test set").click();
     wait_until(&mut h, "the set's numbers", |a| {
@@ -850,39 +865,42 @@ fn the_test_set_view_lists_sorts_opens_and_keeps_flags() {
         .state()
         .set_order()
         .iter()
-        .map(|&k| h.state().materials[k].id.clone())
+        .map(|&k| h.state().materials()[k].id.clone())
         .collect();
     assert_eq!(got, want);
     // The spoilt material departs most: last in Figure 2's order, suggested as
     // a likely failure, its worst region in the spoilt quadrant.
     assert_eq!(got[2], "mat0002");
-    let r = h.state().set.results[1].as_ref().unwrap();
+    let r = h.state().set_view().results[1].as_ref().unwrap();
     let worst = &r.ranking.as_ref().unwrap().regions[0];
     assert!(worst.cell.0 >= 2 && worst.cell.1 >= 2, "{worst:?}");
     h.get_by_label_contains("  likely failure");
     // "Worst region" of the first row opens that material, zoomed in.
     h.get_by_label("RMSE").click();
     h.run_steps(2);
-    assert!(h.state().set.figure.rmse);
+    assert!(h.state().set_view().figure.rmse);
     h.query_all_by_label("Worst region")
         .next()
         .unwrap()
         .click_accesskit();
     wait_until(&mut h, "the opened material", |a| {
-        a.loaded.is_some() && !a.busy()
+        a.loaded().is_some() && !a.busy()
     });
     let first = h.state().set_order()[0];
-    assert_eq!(h.state().selected, Some(first));
-    assert_eq!(h.state().mode, svbrdf_inspector::ui::app::Mode::Material);
-    assert!(h.state().view.zoom_pan.zoom > 1.5);
+    assert_eq!(h.state().selected(), Some(first));
+    assert_eq!(h.state().mode(), svbrdf_inspector::ui::app::Mode::Material);
+    assert!(h.state().view().zoom_pan.zoom > 1.5);
     // A flag survives a restart.
     h.state_mut().set_flag("mat0002", Flag::Failure);
     drop(h);
     assert!(t.path().join("triage.json").is_file());
     let mut h2 = harness(vec![t.path().to_path_buf()]);
     // The folders are listed on a worker: wait for the list.
-    wait_until(&mut h2, "the listing", |a| !a.materials.is_empty());
-    assert_eq!(h2.state().set.triage.get("mat0002").flag, Flag::Failure);
+    wait_until(&mut h2, "the listing", |a| !a.materials().is_empty());
+    assert_eq!(
+        h2.state().set_view().triage.get("mat0002").flag,
+        Flag::Failure
+    );
 }
 
 /// The OURS role picks which fit the test-set view compares: the learned fit
@@ -910,16 +928,16 @@ fn the_ours_role_switches_the_set_view_to_the_network_fit() {
     }
     let mut h = harness(vec![t.path().to_path_buf()]);
     wait_until(&mut h, "the first material", |a| {
-        a.loaded.is_some() && !a.busy()
+        a.loaded().is_some() && !a.busy()
     });
     h.get_by_label("Test set").click();
     wait_until(&mut h, "the set's numbers", |a| {
         a.set_complete() && !a.busy()
     });
-    assert_eq!(h.state().set.learned_role(), "learned");
+    assert_eq!(h.state().set_view().learned_role(), "learned");
     let ours_vs_ref = |h: &Harness<'_, InspectorApp>| -> Vec<f64> {
         h.state()
-            .set
+            .set_view()
             .results
             .iter()
             .map(|r| {
@@ -931,7 +949,7 @@ fn the_ours_role_switches_the_set_view_to_the_network_fit() {
     };
     let before = ours_vs_ref(&h);
     assert!(before.iter().all(|&v| v < 1e-3), "{before:?}");
-    h.state_mut().set.learned_role = NETWORK_FIT.into();
+    h.state_mut().set_learned_role(NETWORK_FIT);
     h.run_steps(2);
     wait_until(&mut h, "the set's numbers in the new role", |a| {
         a.set_complete() && !a.busy()
@@ -940,7 +958,7 @@ fn the_ours_role_switches_the_set_view_to_the_network_fit() {
     println!("OURS vs REF MAD: learned {before:?}, network {after:?}");
     assert!(after[1] > 10.0 * after[0].max(1e-6), "{after:?}");
     let last = *h.state().set_order().last().unwrap();
-    assert_eq!(h.state().materials[last].id, "mat0002");
+    assert_eq!(h.state().materials()[last].id, "mat0002");
 }
 
 /// Issue 19: fits another process writes (here `batch fit`, the real binary)
@@ -952,7 +970,7 @@ fn fits_a_batch_job_writes_show_as_they_land() {
     simulate(t.path(), 2, 16, 12, 0.01, false);
     let mut h = harness(vec![t.path().to_path_buf()]);
     wait_until(&mut h, "the first material and its panels", |a| {
-        a.loaded.is_some() && a.panel_titles().len() == 2
+        a.loaded().is_some() && a.panel_titles().len() == 2
     });
     assert_eq!(h.state().panel_titles(), vec!["MEAS", "GT"]);
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_svbrdf-inspector"))
@@ -970,9 +988,9 @@ fn fits_a_batch_job_writes_show_as_they_land() {
         &mut h,
         "the batch job's REF panel and both list entries",
         |a| {
-            a.loaded.is_some()
+            a.loaded().is_some()
                 && a.panel_titles().iter().any(|p| p == "REF")
-                && a.materials
+                && a.materials()
                     .iter()
                     .all(|m| m.fits.iter().any(|f| f == "reference"))
         },
@@ -987,7 +1005,7 @@ fn the_set_view_exports_both_figures_as_svg_and_png() {
     simulate(t.path(), 3, 16, 21, 0.01, false);
     let mut h = harness(vec![t.path().to_path_buf()]);
     wait_until(&mut h, "the first material", |a| {
-        a.loaded.is_some() && !a.busy()
+        a.loaded().is_some() && !a.busy()
     });
     h.get_by_label("Test set").click();
     wait_until(&mut h, "the set's numbers", |a| {
@@ -995,7 +1013,7 @@ fn the_set_view_exports_both_figures_as_svg_and_png() {
     });
     h.get_by_label("Export figures").click();
     wait_until(&mut h, "the export", |a| {
-        a.set
+        a.set_view()
             .message
             .as_deref()
             .is_some_and(|m| m.starts_with("Wrote"))
@@ -1019,7 +1037,7 @@ fn the_set_view_exports_both_figures_as_svg_and_png() {
     h.get_by_label("Export figures").click();
     h.run_steps(2);
     wait_until(&mut h, "the second export", |a| {
-        a.set
+        a.set_view()
             .message
             .as_deref()
             .is_some_and(|m| m.starts_with("Wrote"))
@@ -1038,7 +1056,7 @@ fn the_test_set_view_fits_a_1280_by_800_window() {
         InspectorApp::new(ctx, paths)
     });
     wait_until(&mut h, "the first material", |a| {
-        a.loaded.is_some() && !a.busy()
+        a.loaded().is_some() && !a.busy()
     });
     h.get_by_label("Test set").click();
     wait_until(&mut h, "the set's numbers", |a| {
@@ -1075,11 +1093,13 @@ fn question_mark_lists_every_shortcut() {
     let t = TempDir::new("ui-keys");
     simulate(t.path(), 1, 16, 3, 0.01, false);
     let mut h = harness(vec![t.path().to_path_buf()]);
-    wait_until(&mut h, "the material", |a| a.loaded.is_some() && !a.busy());
+    wait_until(&mut h, "the material", |a| {
+        a.loaded().is_some() && !a.busy()
+    });
     assert!(h.query_by_label("Shortcuts").is_none());
     h.key_press(egui::Key::Questionmark);
     h.run_steps(2);
-    assert!(h.state().show_shortcuts);
+    assert!(h.state().shortcuts_shown());
     h.get_by_label("Shortcuts");
     for (key, what) in svbrdf_inspector::ui::app::SHORTCUTS {
         assert!(h.query_all_by_label(key).next().is_some(), "{key}");
@@ -1087,26 +1107,29 @@ fn question_mark_lists_every_shortcut() {
     }
     h.key_press(egui::Key::Questionmark);
     h.run_steps(2);
-    assert!(!h.state().show_shortcuts);
+    assert!(!h.state().shortcuts_shown());
     assert!(h.query_by_label("Shortcuts").is_none());
     // The keys do what the list says.
     h.key_press(egui::Key::Num2);
     h.run_steps(2);
-    assert_eq!(h.state().view.tab, svbrdf_inspector::ui::app::Tab::Errors);
+    assert_eq!(h.state().view().tab, svbrdf_inspector::ui::app::Tab::Errors);
     h.key_press(egui::Key::Num3);
     h.run_steps(2);
-    assert_eq!(h.state().view.tab, svbrdf_inspector::ui::app::Tab::Maps);
+    assert_eq!(h.state().view().tab, svbrdf_inspector::ui::app::Tab::Maps);
     h.key_press(egui::Key::Num1);
     h.key_press(egui::Key::T);
     h.run_steps(2);
-    assert_eq!(h.state().view.tab, svbrdf_inspector::ui::app::Tab::Compare);
     assert_eq!(
-        h.state().view.tone,
+        h.state().view().tab,
+        svbrdf_inspector::ui::app::Tab::Compare
+    );
+    assert_eq!(
+        h.state().view().tone,
         svbrdf_inspector::gpu::Tone::FalseColour
     );
     h.key_press(egui::Key::T);
     h.run_steps(2);
-    assert_eq!(h.state().view.tone, svbrdf_inspector::gpu::Tone::Srgb);
+    assert_eq!(h.state().view().tone, svbrdf_inspector::gpu::Tone::Srgb);
 }
 
 /// Down and Up step through the materials of the list.
@@ -1115,17 +1138,19 @@ fn arrow_keys_step_through_the_materials() {
     let t = TempDir::new("ui-keys-materials");
     simulate(t.path(), 2, 12, 4, 0.01, false);
     let mut h = harness(vec![t.path().to_path_buf()]);
-    wait_until(&mut h, "the material", |a| a.loaded.is_some() && !a.busy());
-    assert_eq!(h.state().selected, Some(0));
+    wait_until(&mut h, "the material", |a| {
+        a.loaded().is_some() && !a.busy()
+    });
+    assert_eq!(h.state().selected(), Some(0));
     h.key_press(egui::Key::ArrowDown);
     h.run_steps(2);
-    assert_eq!(h.state().selected, Some(1));
+    assert_eq!(h.state().selected(), Some(1));
     h.key_press(egui::Key::ArrowDown);
     h.run_steps(2);
-    assert_eq!(h.state().selected, Some(1), "stays at the last");
+    assert_eq!(h.state().selected(), Some(1), "stays at the last");
     h.key_press(egui::Key::ArrowUp);
     h.run_steps(2);
-    assert_eq!(h.state().selected, Some(0));
+    assert_eq!(h.state().selected(), Some(0));
 }
 
 /// Issue 18: on a first start the demo's first material opens as soon as it
@@ -1146,7 +1171,7 @@ fn the_first_demo_material_opens_before_the_set_is_complete() {
     });
     let start = std::time::Instant::now();
     wait_until(&mut h, "the first demo material's panels", |a| {
-        a.loaded.is_some() && a.panel_titles().first().is_some_and(|t| t == "MEAS")
+        a.loaded().is_some() && a.panel_titles().first().is_some_and(|t| t == "MEAS")
     });
     println!(
         "first demo material on screen after {:.1} s",
@@ -1157,10 +1182,10 @@ fn the_first_demo_material_opens_before_the_set_is_complete() {
         "the set was complete before its first material was shown"
     );
     wait_until(&mut h, "the whole demo set", |a| {
-        a.materials.len() == 5 && svbrdf_inspector::demo::demo_ready(&dir)
+        a.materials().len() == 5 && svbrdf_inspector::demo::demo_ready(&dir)
     });
     assert_eq!(
-        h.state().selected,
+        h.state().selected(),
         Some(0),
         "the shown material stayed selected"
     );
@@ -1184,7 +1209,7 @@ fn the_ui_thread_makes_no_file_system_call_in_a_frame() {
     }
     let before = calls_in_frames().0;
     let mut h = harness(vec![t.path().to_path_buf()]);
-    wait_until(&mut h, "the panels", |a| a.loaded.is_some() && !a.busy());
+    wait_until(&mut h, "the panels", |a| a.loaded().is_some() && !a.busy());
     for _ in 0..3 {
         h.get_by_label("Next >").click();
         h.run_steps(1);
@@ -1226,9 +1251,9 @@ fn four_panels_take_a_2_by_2_grid_where_that_makes_them_larger() {
         InspectorApp::new(ctx, vec![path])
     });
     wait_until(&mut h, "four panels", |a| {
-        a.loaded.is_some() && !a.busy() && a.panel_titles().len() == 4
+        a.loaded().is_some() && !a.busy() && a.panel_titles().len() == 4
     });
-    let rects: Vec<egui::Rect> = h.state().view.panels.iter().map(|p| p.rect).collect();
+    let rects: Vec<egui::Rect> = h.state().view().panels.iter().map(|p| p.rect).collect();
     let tops: std::collections::BTreeSet<i64> = rects.iter().map(|r| r.top() as i64).collect();
     assert_eq!(tops.len(), 2, "two rows: {rects:?}");
     // Each panel is wider than a quarter of the window (one row's width).
@@ -1250,7 +1275,7 @@ fn exports_go_to_the_folder_the_user_names() {
     std::fs::create_dir(&out).unwrap();
     let mut h = harness(vec![t.path().to_path_buf()]);
     wait_until(&mut h, "the first material", |a| {
-        a.loaded.is_some() && !a.busy()
+        a.loaded().is_some() && !a.busy()
     });
     h.get_by_label("Test set").click();
     wait_until(&mut h, "the set's numbers", |a| {
@@ -1262,7 +1287,7 @@ fn exports_go_to_the_folder_the_user_names() {
         .type_text(&out.display().to_string());
     h.run_steps(2);
     let wrote = |a: &InspectorApp| {
-        a.set
+        a.set_view()
             .message
             .as_deref()
             .is_some_and(|m| m.starts_with("Wrote"))
@@ -1286,7 +1311,7 @@ fn exports_go_to_the_folder_the_user_names() {
     h.run_steps(2);
     h.get_by_label("Export CSV").click();
     wait_until(&mut h, "the failed export", |a| {
-        a.set
+        a.set_view()
             .message
             .as_deref()
             .is_some_and(|m| m.contains("no such folder"))
@@ -1326,7 +1351,7 @@ fn shift_drag_draws_a_region_on_every_panel_with_its_numbers() {
             .count()
     };
     assert_eq!(cyan(&mut h, "GT"), 0);
-    let zoom_before = h.state().view.zoom_pan;
+    let zoom_before = h.state().view().zoom_pan;
     // From a quarter to three quarters of the 32 px image.
     let from = rect.min + rect.size() * 0.26;
     let to = rect.min + rect.size() * 0.74;
@@ -1362,7 +1387,7 @@ fn shift_drag_draws_a_region_on_every_panel_with_its_numbers() {
     h.event(egui::Event::ModifiersChanged(egui::Modifiers::NONE));
     h.run_steps(3);
     // The drag drew the region instead of panning.
-    assert_eq!(h.state().view.zoom_pan, zoom_before);
+    assert_eq!(h.state().view().zoom_pan, zoom_before);
     h.get_by_label_contains("Region x 8 y 8, 16 x 16 px (256 pixels)");
     // Outlined on every panel, the other panels included.
     for title in ["MEAS", "REF", "GT"] {
@@ -1468,7 +1493,7 @@ fn the_errors_tab_shows_flip_and_delta_e_maps() {
     let (gt, _) =
         svbrdf_inspector::io::maps_folder::read_fit(&t.path().join("mat0001/fits/ground-truth"))
             .unwrap();
-    let exposure = h.state().view.exposure;
+    let exposure = h.state().view().exposure;
     for (choice, kind, title) in [
         ("FLIP", Perceptual::Flip, "FLIP(MEAS, REF)"),
         ("ΔE 2000", Perceptual::DeltaE2000, "ΔE(MEAS, REF)"),
@@ -1520,7 +1545,7 @@ fn region_drag_frames_are_timed() {
     );
     let mut h = harness(vec![t.path().to_path_buf()]);
     wait_until(&mut h, "the panels", |a| {
-        a.loaded.is_some() && !a.busy() && a.view.panels.len() == 3
+        a.loaded().is_some() && !a.busy() && a.view().panels.len() == 3
     });
     let rect = panel(&h, "MEAS");
     let timed = |h: &mut Harness<'_, InspectorApp>, shift: bool| {
@@ -1663,9 +1688,9 @@ fn a_colour_image_is_one_rgb_entry_shown_in_colour() {
         .unwrap()
         .click();
     h.run_steps(4);
-    let (k, rgb) = (h.state().view.observation, h.state().view.rgb);
+    let (k, rgb) = (h.state().view().observation, h.state().view().rgb);
     assert!(rgb);
-    let obs = h.state().loaded.as_ref().unwrap().observations.clone();
+    let obs = h.state().loaded().unwrap().observations.clone();
     assert_eq!(
         obs[k].geometry.colour,
         Some(0),
@@ -1683,19 +1708,19 @@ fn a_colour_image_is_one_rgb_entry_shown_in_colour() {
     h.run_steps(2);
     h.get_by_label("G").click();
     h.run_steps(4);
-    assert!(!h.state().view.rgb);
-    assert_eq!(obs[h.state().view.observation].geometry.colour, Some(1));
+    assert!(!h.state().view().rgb);
+    assert_eq!(obs[h.state().view().observation].geometry.colour, Some(1));
     let img = h.render().unwrap();
     let grey = colourfulness(&crop(&img, panel(&h, "MEAS")));
     assert!(grey < 0.5, "one channel is grey: {grey:.2}");
     // Next: the next entry, not the next channel.
-    let before = h.state().view.observation;
+    let before = h.state().view().observation;
     h.get_by_label("Next >").click();
     h.run_steps(3);
-    let after = h.state().view.observation;
+    let after = h.state().view().observation;
     assert_ne!(
         obs[after].name.without_colour(),
         obs[before].name.without_colour()
     );
-    assert!(h.state().view.rgb, "a colour image opens in colour");
+    assert!(h.state().view().rgb, "a colour image opens in colour");
 }

@@ -19,37 +19,15 @@ impl InspectorApp {
             j.map(|j| (id, j as &dyn RunningJob))
         }
         [
-            one("demo", self.demo.job.as_ref()),
-            one("demo listing", self.demo.listing.as_ref().map(|l| &l.job)),
             one("list", self.list_job.as_ref().map(|(_, j)| j)),
             one("load", self.load_job.as_ref()),
-            one("fit", self.fit_jobs.fit_job.as_ref().map(|(_, _, j)| j)),
-            one(
-                "learned",
-                self.fit_jobs.learned_job.as_ref().map(|(_, j)| j),
-            ),
-            one("demo fits", self.fit_jobs.demo_fits_job.as_ref()),
-            one("set", self.set_job()),
-            one("export", self.set_export_job()),
-            one("numbers", self.numbers.job.as_ref()),
-            one("maps", self.maps.job.as_ref()),
         ]
         .into_iter()
         .flatten()
-        .chain(
-            ["region save", "region", "region over every observation"]
-                .into_iter()
-                .zip(self.view.region.jobs())
-                .filter_map(|(id, j)| Some((id, j?))),
-        )
-        .chain(self.view.perceptual.job().map(|j| ("perceptual", j)))
-        .chain(self.view.saved_regions.job().map(|j| ("saved regions", j)))
-        .chain(
-            self.view
-                .renderer_export
-                .job()
-                .map(|j| ("renderer export", j)),
-        )
+        .chain(self.demo.jobs())
+        .chain(self.fit_jobs.jobs())
+        .chain(self.set.jobs())
+        .chain(self.view.jobs())
         .collect()
     }
 
@@ -77,27 +55,14 @@ impl InspectorApp {
                     format!("fits: {}", m.fits.join(", "))
                 };
                 ui.small(fits);
-                if let Some((_, _, j)) = self.fit_jobs.fit_job.as_ref().filter(|(i, _, _)| *i == k)
-                {
+                for (what, progress) in self.fit_jobs.progress_of(k) {
                     ui.add(
-                        egui::ProgressBar::new(j.progress)
+                        egui::ProgressBar::new(progress)
                             .desired_height(8.0)
-                            .text(format!("reference fitting {:.0} %", 100.0 * j.progress)),
+                            .text(format!("{what} {:.0} %", 100.0 * progress)),
                     );
                 }
-                if let Some((_, j)) = self.fit_jobs.learned_job.as_ref().filter(|(i, _)| *i == k) {
-                    ui.add(
-                        egui::ProgressBar::new(j.progress)
-                            .desired_height(8.0)
-                            .text(format!("learned fitting {:.0} %", 100.0 * j.progress)),
-                    );
-                }
-                for (_, fit, e) in self
-                    .fit_jobs
-                    .fit_failures
-                    .iter()
-                    .filter(|(i, _, _)| *i == k)
-                {
+                for (fit, e) in self.fit_jobs.failures_of(k) {
                     ui.colored_label(ui.visuals().error_fg_color, format!("{fit} failed: {e}"))
                         .on_hover_text(e);
                 }

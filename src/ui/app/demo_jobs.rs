@@ -20,6 +20,47 @@ pub(super) struct DemoState {
     /// Listing the demo materials that landed so far (on a worker: it reads
     /// their folders).
     pub(super) listing: Option<DemoListing>,
+    /// The builder's last status (a change may mean a material landed).
+    pub(super) status: String,
+    /// Reference fits of its materials, one after another, and the job's
+    /// last status (a change means a material's fit landed).
+    pub(super) fits_job: Option<Job<()>>,
+    fits_status: String,
+}
+
+impl DemoState {
+    /// The demo set at `dir` holding `spec`, with nothing running.
+    pub(super) fn new(dir: PathBuf, spec: crate::sim::SetSpec) -> Self {
+        Self {
+            dir,
+            spec,
+            job: None,
+            listing: None,
+            status: String::new(),
+            fits_job: None,
+            fits_status: String::new(),
+        }
+    }
+
+    /// Its running jobs, with their status-bar ids (for the app's registry).
+    pub(super) fn jobs(
+        &self,
+    ) -> impl Iterator<Item = (&'static str, &dyn crate::ui::jobs::RunningJob)> {
+        use crate::ui::jobs::RunningJob;
+        [
+            ("demo", self.job.as_ref().map(|j| j as &dyn RunningJob)),
+            (
+                "demo listing",
+                self.listing.as_ref().map(|l| &l.job as &dyn RunningJob),
+            ),
+            (
+                "demo fits",
+                self.fits_job.as_ref().map(|j| j as &dyn RunningJob),
+            ),
+        ]
+        .into_iter()
+        .filter_map(|(id, j)| Some((id, j?)))
+    }
 }
 
 /// A listing of the demo materials that landed, on its worker.
@@ -142,12 +183,26 @@ impl InspectorApp {
                     self.list_landed_demo_materials(ctx, false);
                     self.list_error = Some(format!("Could not create the demo set: {e}"));
                 }
-                None if status != self.fit_jobs.demo_status => {
+                None if status != self.demo.status => {
                     // A material may have landed: show it while the rest follow.
-                    self.fit_jobs.demo_status = status;
+                    self.demo.status = status;
                     self.list_landed_demo_materials(ctx, false);
                 }
                 None => {}
+            }
+        }
+        if let Some(j) = &mut self.demo.fits_job {
+            let done = j.poll();
+            if j.status != self.demo.fits_status || done.is_some() {
+                // A material finished (or the job ended): show its new fit.
+                self.demo.fits_status = j.status.clone();
+                if let Some(Err(JobError::Failed(e))) = &done {
+                    self.list_error = Some(format!("Reference fits of the demo set: {e}"));
+                }
+                if done.is_some() {
+                    self.demo.fits_job = None;
+                }
+                self.refresh_fit_lists();
             }
         }
     }
@@ -156,7 +211,7 @@ impl InspectorApp {
     /// background on every core at low priority, one material after another, each saved
     /// as `fits/reference` as it finishes (so the next start has them).
     pub(super) fn start_demo_fits(&mut self, ctx: &egui::Context) {
-        if self.fit_jobs.demo_fits_job.is_some() {
+        if self.demo.fits_job.is_some() {
             return;
         }
         let todo: Vec<(String, PathBuf)> = self
@@ -169,7 +224,7 @@ impl InspectorApp {
             return;
         }
         let n = todo.len();
-        self.fit_jobs.demo_fits_job = Some(Job::spawn(
+        self.demo.fits_job = Some(Job::spawn(
             ctx,
             "demo-reference-fits",
             format!("Reference fits of the demo set ({n} to do)"),

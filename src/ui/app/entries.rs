@@ -127,13 +127,13 @@ impl InspectorApp {
                     self.recent.push(&paths);
                     self.recent.save_in_background(file.clone());
                 }
-                self.fit_jobs.fit_failures.clear();
+                self.fit_jobs.clear_failures();
                 self.materials = listing.entries;
                 self.list_error = None;
                 self.generation_of_list += 1;
                 self.sources = paths;
                 self.selected = None;
-                self.reset_set_view(listing.set_triage);
+                self.set.reset(listing.set_triage);
                 if !self.materials.is_empty() {
                     self.select(ctx, 0);
                 }

@@ -106,31 +106,3 @@ fn watch(
         }
     }
 }
-
-impl InspectorApp {
-    /// Starts the watcher for a newly opened list, and applies what it saw:
-    /// new or replaced fits are listed, the shown material is reloaded and the
-    /// set view evaluates the changed materials again. A material one of the
-    /// window's own fit jobs is writing is left to that job.
-    pub(super) fn poll_fit_watch(&mut self, ctx: &egui::Context) {
-        if self
-            .fit_jobs
-            .watch
-            .as_ref()
-            .is_none_or(|w| w.list != self.generation_of_list)
-        {
-            self.fit_jobs.watch = (!self.materials.is_empty())
-                .then(|| FitWatch::start(ctx, self.generation_of_list, &self.materials));
-        }
-        let Some(w) = &self.fit_jobs.watch else {
-            return;
-        };
-        let own = |k: usize| {
-            self.fit_jobs.demo_fits_job.is_some()
-                || self.fit_jobs.fit_job.as_ref().is_some_and(|j| j.0 == k)
-                || self.fit_jobs.learned_job.as_ref().is_some_and(|j| j.0 == k)
-        };
-        let changes: Vec<_> = w.changes().into_iter().filter(|(k, _)| !own(*k)).collect();
-        self.take_fit_versions(ctx, changes);
-    }
-}

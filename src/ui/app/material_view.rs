@@ -61,6 +61,20 @@ pub struct MaterialView {
     pub(in crate::ui::app) perceptual: super::view::PerceptualView,
     /// The maps tab's export for renderers.
     pub(in crate::ui::app) renderer_export: super::view::RendererExport,
+    /// The errors tab's numbers of the material and their job.
+    pub(in crate::ui::app) numbers: super::view::ErrorNumbers,
+    /// The maps tab's images and their job.
+    pub(in crate::ui::app) maps: super::view::MapsTab,
+    /// The measured image on the CPU (for read-outs).
+    pub(in crate::ui::app) meas_cache: Option<super::MeasCache>,
+    /// GPU packs of fits that worker threads made, for the renderer to take
+    /// on its next sync (so the UI thread does not pack a large fit).
+    pub(in crate::ui::app) pending_packs: Vec<(
+        std::sync::Arc<crate::model::SvbrdfMaps>,
+        crate::gpu::FitPack,
+    )>,
+    /// A problem of the GPU renderer (shown instead of the panels).
+    pub(in crate::ui::app) gpu_error: Option<String>,
 }
 
 impl Default for MaterialView {
@@ -90,6 +104,11 @@ impl Default for MaterialView {
             perceptual: super::view::PerceptualView::default(),
             saved_regions: super::view::SavedRegions::default(),
             renderer_export: super::view::RendererExport::default(),
+            numbers: super::view::ErrorNumbers::default(),
+            maps: super::view::MapsTab::default(),
+            meas_cache: None,
+            pending_packs: Vec::new(),
+            gpu_error: None,
         }
     }
 }
@@ -105,6 +124,32 @@ impl MaterialView {
             }
             _ => {}
         }
+    }
+
+    /// The running jobs of its components (regions, perceptual maps, the
+    /// renderer export), with their status-bar ids (for the app's registry).
+    pub(super) fn jobs(
+        &self,
+    ) -> impl Iterator<Item = (&'static str, &dyn crate::ui::jobs::RunningJob)> {
+        ["region save", "region", "region over every observation"]
+            .into_iter()
+            .zip(self.region.jobs())
+            .filter_map(|(id, j)| Some((id, j?)))
+            .chain(self.perceptual.job().map(|j| ("perceptual", j)))
+            .chain(self.saved_regions.job().map(|j| ("saved regions", j)))
+            .chain(self.renderer_export.job().map(|j| ("renderer export", j)))
+            .chain(
+                self.numbers
+                    .job
+                    .as_ref()
+                    .map(|j| ("numbers", j as &dyn crate::ui::jobs::RunningJob)),
+            )
+            .chain(
+                self.maps
+                    .job
+                    .as_ref()
+                    .map(|j| ("maps", j as &dyn crate::ui::jobs::RunningJob)),
+            )
     }
 
     /// The free light in use, or the one last used.

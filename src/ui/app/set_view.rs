@@ -85,6 +85,82 @@ pub struct SetState {
 }
 
 impl SetState {
+    /// The materials (`n` listed) in Figure 2's order (indices into the
+    /// list; those not yet evaluated last).
+    #[must_use]
+    pub fn order(&self, n: usize) -> Vec<usize> {
+        let mut idx: Vec<usize> = (0..n).collect();
+        let by_held_out = self.figure.order == SetOrder::HeldOut;
+        idx.sort_by(|&a, &b| {
+            match (
+                self.results.get(a).and_then(Option::as_ref),
+                self.results.get(b).and_then(Option::as_ref),
+            ) {
+                (Some(x), Some(y)) if by_held_out => {
+                    crate::eval::held_out_order(&x.report, &y.report)
+                }
+                (Some(x), Some(y)) => figure2_order(&x.report, &y.report),
+                (Some(_), None) => std::cmp::Ordering::Less,
+                (None, Some(_)) => std::cmp::Ordering::Greater,
+                (None, None) => a.cmp(&b),
+            }
+        });
+        idx
+    }
+
+    /// True once every one of the `n` listed materials is evaluated.
+    #[must_use]
+    pub fn complete(&self, n: usize) -> bool {
+        n > 0 && self.results.len() == n && self.results.iter().all(Option::is_some)
+    }
+
+    /// Its running jobs, with their status-bar ids (for the app's registry).
+    pub(super) fn jobs(
+        &self,
+    ) -> impl Iterator<Item = (&'static str, &dyn crate::ui::jobs::RunningJob)> {
+        use crate::ui::jobs::RunningJob;
+        [
+            ("set", self.job.as_ref().map(|j| j as &dyn RunningJob)),
+            (
+                "export",
+                self.export_job.as_ref().map(|j| j as &dyn RunningJob),
+            ),
+        ]
+        .into_iter()
+        .filter_map(|(id, j)| Some((id, j?)))
+    }
+
+    /// Starts afresh for a new list of materials, with the set folder's
+    /// triage file as the lister read it (where one set folder was opened);
+    /// the figure settings, the threshold and the cache stay.
+    pub(super) fn reset(&mut self, set_triage: Option<(PathBuf, Result<Triage, String>)>) {
+        if let Some(j) = self.job.take() {
+            j.cancel();
+        }
+        let keep = (self.figure, self.threshold, self.cache_dir.take());
+        *self = Self {
+            figure: keep.0,
+            threshold: if keep.1 > 0.0 { keep.1 } else { 0.05 },
+            cache_dir: keep.2,
+            ..Self::default()
+        };
+        let Some((dir, triage)) = set_triage else {
+            self.triage_dir = None;
+            return;
+        };
+        match triage {
+            Ok(t) => {
+                self.triage = t;
+                self.triage_dir = Some(dir);
+            }
+            Err(e) => {
+                // Never overwrite a triage file we cannot read.
+                self.message = Some(format!("{e} (triage is read-only until fixed)"));
+                self.triage_dir = None;
+            }
+        }
+    }
+
     /// The fit in the learned role.
     #[must_use]
     pub fn learned_role(&self) -> &str {
@@ -121,84 +197,286 @@ pub enum SetOrder {
     HeldOut,
 }
 
+/// What the set view reads of the app.
+pub(super) struct SetContext<'a> {
+    /// The materials listed.
+    pub(super) materials: &'a [super::MaterialEntry],
+    /// Which list they are (bumped whenever another list is opened).
+    pub(super) list: u64,
+    /// The shown material's point-lit observations (the overview slider's
+    /// range), once one is loaded.
+    pub(super) observations: Option<usize>,
+}
+
 /// x0, y0, x1, y1 in pixels.
 type PixelRect = (usize, usize, usize, usize);
+
+impl SetState {
+    /// The test-set view; returns the material the user asked to open (and
+    /// the region to zoom to).
+    pub(super) fn ui(
+        &mut self,
+        ui: &mut egui::Ui,
+        cx: &SetContext,
+    ) -> Option<(usize, Option<PixelRect>)> {
+        let ctx = ui.ctx().clone();
+        self.sync_roles(cx);
+        self.poll(&ctx);
+        let n = cx.materials.len();
+        if n == 0 {
+            ui.label("Open a test-set folder (a folder of materials) to see its figures.");
+            return None;
+        }
+        let incomplete = self.results.len() != n || self.results.iter().any(Option::is_none);
+        if self.job.is_none() && (incomplete || self.thumbs_for != self.observation) {
+            if self.thumbs_for != self.observation {
+                // New overview observation: thumbs again, numbers kept.
+                for r in self.results.iter_mut().flatten() {
+                    r.thumbs.clear();
+                }
+            }
+            self.start_job(&ctx, cx);
+        }
+        let done = self.results.iter().filter(|r| r.is_some()).count();
+        self.toolbar(ui, cx, n, done);
+        if let Some(m) = &self.message {
+            ui.label(m);
+        }
+        if self.triage_dir.is_none() {
+            ui.small("Flags and notes are kept only for a single test-set folder (they live in its triage.json).");
+        }
+        let order = self.order(cx.materials.len());
+        let clicked = self.figure2(ui, cx, &order);
+        ui.separator();
+        let (open, flag_changes, notes_changed) = self.table(ui, cx, &order);
+        for (id, f) in flag_changes {
+            self.set_flag(&id, f);
+        }
+        if notes_changed {
+            self.save_triage();
+        }
+        open.or(clicked.map(|k| (k, None)))
+    }
+
+    /// Starts over when the list changed (the REF role: ground truth where the
+    /// set has no reference fits), and drops results of other roles.
+    fn sync_roles(&mut self, cx: &SetContext) {
+        if self.key != Some(cx.list) {
+            self.key = Some(cx.list);
+            self.results.clear();
+            self.textures.clear();
+            // Ground truth as the reference where the set has no reference fits
+            // (a simulated set before anyone ran the reference fit).
+            let all = |name: &str| {
+                cx.materials
+                    .iter()
+                    .all(|m| m.fits.iter().any(|f| f == name))
+            };
+            self.reference_role =
+                if !all(FitRole::Reference.name()) && all(FitRole::GroundTruth.name()) {
+                    FitRole::GroundTruth.name().into()
+                } else {
+                    FitRole::Reference.name().into()
+                };
+        }
+        let roles = (self.reference_role.clone(), self.learned_role().to_string());
+        if self.roles_for.as_ref().is_some_and(|done| *done != roles) && self.job.is_none() {
+            self.results.clear();
+            self.textures.clear();
+        }
+    }
+
+    /// The figures' settings: measure, axis, threshold, overview observation,
+    /// roles, CSV export.
+    fn toolbar(&mut self, ui: &mut egui::Ui, cx: &SetContext, n: usize, done: usize) {
+        ui.horizontal_wrapped(|ui| {
+            ui.strong(format!("Test set: {n} materials, {done} evaluated"));
+            ui.separator();
+            ui.selectable_value(&mut self.figure.rmse, false, "MAD");
+            ui.selectable_value(&mut self.figure.rmse, true, "RMSE");
+            ui.checkbox(&mut self.figure.linear, "linear axis");
+            ui.separator();
+            // Labels apart from their sliders (a slider and its value do not
+            // wrap), in two rows that fit a 1280 px window.
+            let label = ui.label("likely failure above (worst-region score)");
+            ui.add(egui::Slider::new(&mut self.threshold, 0.001..=0.5).logarithmic(true))
+                .labelled_by(label.id);
+        });
+        // What the fits never saw: its own row (a 1280 px window keeps the
+        // one above on one line).
+        ui.horizontal_wrapped(|ui| {
+            let any_held = self
+                .results
+                .iter()
+                .flatten()
+                .any(|r| r.report.held_out.is_some());
+            ui.add_enabled(any_held, egui::Checkbox::new(&mut self.figure.held_out_series, "held-out series"))
+                .on_hover_text("Draws MEAS vs REF and MEAS vs OURS over the observations the fits never saw (fit --hold-out), dashed")
+                .on_disabled_hover_text("No fit of this set held observations out (fit --hold-out)");
+            ui.label("order:");
+            ui.selectable_value(&mut self.figure.order, SetOrder::OursVsRef, "OURS vs REF");
+            ui.add_enabled_ui(any_held, |ui| {
+                ui.selectable_value(&mut self.figure.order, SetOrder::HeldOut, "held-out error")
+                    .on_hover_text("Orders Figure 2 and the table by the held-out MEAS vs OURS error (MEAS vs REF without OURS): the fits that predict worst last");
+            });
+        });
+        ui.horizontal_wrapped(|ui| {
+            let count = cx.observations.unwrap_or(688);
+            let label = ui.label("overview observation");
+            ui.add(egui::Slider::new(
+                &mut self.observation,
+                0..=count.saturating_sub(1),
+            ))
+            .labelled_by(label.id);
+            ui.separator();
+            ui.label("REF role");
+            egui::ComboBox::from_id_salt("reference role")
+                .selected_text(self.reference_role.clone())
+                .show_ui(ui, |ui| {
+                    for r in [FitRole::Reference.name(), FitRole::GroundTruth.name()] {
+                        ui.selectable_value(&mut self.reference_role, r.to_string(), r);
+                    }
+                })
+                .response
+                .on_hover_text("Which fit plays REF in the figures: the reference fit, or the simulator's ground truth");
+            ui.label("OURS role");
+            let mut learned = self.learned_role().to_string();
+            egui::ComboBox::from_id_salt("learned role")
+                .selected_text(learned.clone())
+                .show_ui(ui, |ui| {
+                    for r in [FitRole::Learned.name(), crate::learned::NETWORK_FIT] {
+                        ui.selectable_value(&mut learned, r.to_string(), r);
+                    }
+                })
+                .response
+                .on_hover_text("Which fit plays OURS: the learned fit (network and refinement), or the network's own maps (\"Fit network only\")");
+            self.learned_role = learned;
+            let exporting = self.export_job.is_some();
+            if ui
+                .add_enabled(!exporting, egui::Button::new("Export CSV"))
+                .on_hover_text("Writes triage.csv into the export folder: the numbers, the scores, the flags and the notes")
+                .clicked()
+            {
+                let ctx = ui.ctx().clone();
+                self.export_csv(&ctx, cx);
+            }
+            if ui
+                .add_enabled(!exporting, egui::Button::new("Export figures"))
+                .on_hover_text("Writes Figures 2 and 3 as SVG (text stays text) and PNG into the export folder, in the light theme of eval's files")
+                .clicked()
+            {
+                let ctx = ui.ctx().clone();
+                self.export_figures(&ctx, cx);
+            }
+            self.export_folder_ui(ui);
+        });
+    }
+
+    /// Figure 2: three curves over the materials in `order`
+    /// ([`crate::figures::figure2_plot`], as in `eval`'s file).
+    fn figure2(&mut self, ui: &mut egui::Ui, cx: &SetContext, order: &[usize]) -> Option<usize> {
+        let rmse = self.figure.rmse;
+        let columns: Vec<crate::figures::Figure2Column> = order
+            .iter()
+            .map(|&k| {
+                let id = cx.materials[k].id.clone();
+                let r = self.results.get(k).and_then(Option::as_ref);
+                crate::figures::Figure2Column {
+                    flagged: matches!(self.triage.get(&id).flag, Flag::Failure | Flag::NeedsALook),
+                    suspected: r.is_some_and(|r| {
+                        r.ranking
+                            .as_ref()
+                            .is_some_and(|rk| rk.score() > self.threshold)
+                    }),
+                    values: r.map(|r| {
+                        if rmse {
+                            r.report.rmse.clone()
+                        } else {
+                            r.report.mad.clone()
+                        }
+                    }),
+                    held_out: r.and_then(|r| {
+                        r.report.held_out.as_ref().map(|h| {
+                            if rmse {
+                                h.rmse_held_out.clone()
+                            } else {
+                                h.mad_held_out.clone()
+                            }
+                        })
+                    }),
+                    name: cx.materials[k].name.clone(),
+                    id,
+                }
+            })
+            .collect();
+        let response = crate::figures::figure2_plot(
+            ui,
+            "figure 2",
+            &columns,
+            crate::figures::Figure2Style {
+                reference_label: crate::eval::role_label(&self.reference_role),
+                threshold: Some(self.threshold),
+                rmse,
+                linear: self.figure.linear,
+                height: 220.0,
+                held_out: self.figure.held_out_series,
+                order: if self.figure.order == SetOrder::HeldOut {
+                    crate::eval::HELD_OUT_ORDER
+                } else {
+                    crate::figures::FIGURE2_ORDER
+                },
+            },
+        );
+        let p = response.inner.filter(|_| response.response.clicked())?;
+        let pos = p.x.round();
+        (pos >= 0.0 && (pos as usize) < order.len()).then(|| order[pos as usize])
+    }
+}
 
 impl InspectorApp {
     /// The materials in Figure 2's order (indices into the list; those not yet
     /// evaluated last).
     #[must_use]
     pub fn set_order(&self) -> Vec<usize> {
-        let mut idx: Vec<usize> = (0..self.materials.len()).collect();
-        let by_held_out = self.set.figure.order == SetOrder::HeldOut;
-        idx.sort_by(|&a, &b| {
-            match (
-                self.set.results.get(a).and_then(Option::as_ref),
-                self.set.results.get(b).and_then(Option::as_ref),
-            ) {
-                (Some(x), Some(y)) if by_held_out => {
-                    crate::eval::held_out_order(&x.report, &y.report)
-                }
-                (Some(x), Some(y)) => figure2_order(&x.report, &y.report),
-                (Some(_), None) => std::cmp::Ordering::Less,
-                (None, Some(_)) => std::cmp::Ordering::Greater,
-                (None, None) => a.cmp(&b),
-            }
-        });
-        idx
-    }
-
-    /// The running set evaluation, for the status bar.
-    #[must_use]
-    pub fn set_job(&self) -> Option<&Job<()>> {
-        self.set.job.as_ref()
-    }
-
-    /// The running export of the set's figures and tables, if any.
-    #[must_use]
-    pub fn set_export_job(&self) -> Option<&Job<Vec<PathBuf>>> {
-        self.set.export_job.as_ref()
+        self.set.order(self.materials.len())
     }
 
     /// True once every material of the set is evaluated.
     #[must_use]
     pub fn set_complete(&self) -> bool {
-        !self.materials.is_empty()
-            && self.set.results.len() == self.materials.len()
-            && self.set.results.iter().all(Option::is_some)
+        self.set.complete(self.materials.len())
     }
 
-    /// Called when a new list of materials is open, with the set folder's
-    /// triage file as the lister read it (where one set folder was opened).
-    pub(super) fn reset_set_view(&mut self, set_triage: Option<(PathBuf, Result<Triage, String>)>) {
-        if let Some(j) = self.set.job.take() {
-            j.cancel();
-        }
-        let keep = (
-            self.set.figure,
-            self.set.threshold,
-            self.set.cache_dir.take(),
-        );
-        self.set = SetState {
-            figure: keep.0,
-            threshold: if keep.1 > 0.0 { keep.1 } else { 0.05 },
-            cache_dir: keep.2,
-            ..SetState::default()
+    /// The test-set view's state.
+    #[must_use]
+    pub fn set_view(&self) -> &SetState {
+        &self.set
+    }
+
+    /// Sets a material's flag and saves the triage.
+    pub fn set_flag(&mut self, id: &str, flag: Flag) {
+        self.set.set_flag(id, flag);
+    }
+
+    /// Plays `role` as OURS in the set view (`learned` or the network's own
+    /// maps), as its combo box does.
+    pub fn set_learned_role(&mut self, role: &str) {
+        self.set.learned_role = role.to_string();
+    }
+
+    /// The test-set view, and the material it asks to open.
+    pub(super) fn set_ui(&mut self, ui: &mut egui::Ui) {
+        let cx = SetContext {
+            materials: &self.materials,
+            list: self.generation_of_list,
+            observations: self
+                .loaded
+                .as_ref()
+                .map(|l| l.material.pan.images() + l.material.poly.images()),
         };
-        let Some((dir, triage)) = set_triage else {
-            self.set.triage_dir = None;
-            return;
-        };
-        match triage {
-            Ok(t) => {
-                self.set.triage = t;
-                self.set.triage_dir = Some(dir);
-            }
-            Err(e) => {
-                // Never overwrite a triage file we cannot read.
-                self.set.message = Some(format!("{e} (triage is read-only until fixed)"));
-                self.set.triage_dir = None;
-            }
+        if let Some((k, region)) = self.set.ui(ui, &cx) {
+            let ctx = ui.ctx().clone();
+            self.open_from_set(&ctx, k, region);
         }
     }
 
@@ -217,7 +495,7 @@ impl InspectorApp {
             region,
             self.materials
                 .get(k)
-                .and_then(|_| self.set.results[k].as_ref()),
+                .and_then(|_| self.set.results.get(k)?.as_ref()),
         ) && let Some(rk) = &m.ranking
         {
             let (w, h) = rk.size;
@@ -237,247 +515,6 @@ impl InspectorApp {
                 },
                 "worst region",
             );
-        }
-    }
-
-    /// The test-set view.
-    pub(super) fn set_ui(&mut self, ui: &mut egui::Ui) {
-        let ctx = ui.ctx().clone();
-        self.sync_set_roles();
-        self.poll_set(&ctx);
-        let n = self.materials.len();
-        if n == 0 {
-            ui.label("Open a test-set folder (a folder of materials) to see its figures.");
-            return;
-        }
-        let incomplete =
-            self.set.results.len() != n || self.set.results.iter().any(Option::is_none);
-        if self.set.job.is_none() && (incomplete || self.set.thumbs_for != self.set.observation) {
-            if self.set.thumbs_for != self.set.observation {
-                // New overview observation: thumbs again, numbers kept.
-                for r in self.set.results.iter_mut().flatten() {
-                    r.thumbs.clear();
-                }
-            }
-            self.start_set_job(&ctx);
-        }
-        let done = self.set.results.iter().filter(|r| r.is_some()).count();
-        self.set_toolbar(ui, n, done);
-        if let Some(m) = &self.set.message {
-            ui.label(m);
-        }
-        if self.set.triage_dir.is_none() {
-            ui.small("Flags and notes are kept only for a single test-set folder (they live in its triage.json).");
-        }
-        let order = self.set_order();
-        self.figure2(ui, &order);
-        ui.separator();
-        let (open, flag_changes, notes_changed) = self.set_table(ui, &order);
-        for (id, f) in flag_changes {
-            self.set_flag(&id, f);
-        }
-        if notes_changed {
-            self.save_triage();
-        }
-        if let Some((k, region)) = open {
-            self.open_from_set(&ctx, k, region);
-        }
-    }
-
-    /// Starts over when the list changed (the REF role: ground truth where the
-    /// set has no reference fits), and drops results of other roles.
-    fn sync_set_roles(&mut self) {
-        if self.set.key != Some(self.generation_of_list) {
-            self.set.key = Some(self.generation_of_list);
-            self.set.results.clear();
-            self.set.textures.clear();
-            // Ground truth as the reference where the set has no reference fits
-            // (a simulated set before anyone ran the reference fit).
-            let all = |name: &str| {
-                self.materials
-                    .iter()
-                    .all(|m| m.fits.iter().any(|f| f == name))
-            };
-            self.set.reference_role =
-                if !all(FitRole::Reference.name()) && all(FitRole::GroundTruth.name()) {
-                    FitRole::GroundTruth.name().into()
-                } else {
-                    FitRole::Reference.name().into()
-                };
-        }
-        let roles = (
-            self.set.reference_role.clone(),
-            self.set.learned_role().to_string(),
-        );
-        if self
-            .set
-            .roles_for
-            .as_ref()
-            .is_some_and(|done| *done != roles)
-            && self.set.job.is_none()
-        {
-            self.set.results.clear();
-            self.set.textures.clear();
-        }
-    }
-
-    /// The figures' settings: measure, axis, threshold, overview observation,
-    /// roles, CSV export.
-    fn set_toolbar(&mut self, ui: &mut egui::Ui, n: usize, done: usize) {
-        ui.horizontal_wrapped(|ui| {
-            ui.strong(format!("Test set: {n} materials, {done} evaluated"));
-            ui.separator();
-            ui.selectable_value(&mut self.set.figure.rmse, false, "MAD");
-            ui.selectable_value(&mut self.set.figure.rmse, true, "RMSE");
-            ui.checkbox(&mut self.set.figure.linear, "linear axis");
-            ui.separator();
-            // Labels apart from their sliders (a slider and its value do not
-            // wrap), in two rows that fit a 1280 px window.
-            let label = ui.label("likely failure above (worst-region score)");
-            ui.add(egui::Slider::new(&mut self.set.threshold, 0.001..=0.5).logarithmic(true))
-                .labelled_by(label.id);
-        });
-        // What the fits never saw: its own row (a 1280 px window keeps the
-        // one above on one line).
-        ui.horizontal_wrapped(|ui| {
-            let any_held = self
-                .set
-                .results
-                .iter()
-                .flatten()
-                .any(|r| r.report.held_out.is_some());
-            ui.add_enabled(any_held, egui::Checkbox::new(&mut self.set.figure.held_out_series, "held-out series"))
-                .on_hover_text("Draws MEAS vs REF and MEAS vs OURS over the observations the fits never saw (fit --hold-out), dashed")
-                .on_disabled_hover_text("No fit of this set held observations out (fit --hold-out)");
-            ui.label("order:");
-            ui.selectable_value(&mut self.set.figure.order, SetOrder::OursVsRef, "OURS vs REF");
-            ui.add_enabled_ui(any_held, |ui| {
-                ui.selectable_value(&mut self.set.figure.order, SetOrder::HeldOut, "held-out error")
-                    .on_hover_text("Orders Figure 2 and the table by the held-out MEAS vs OURS error (MEAS vs REF without OURS): the fits that predict worst last");
-            });
-        });
-        ui.horizontal_wrapped(|ui| {
-            let count = self
-                .loaded
-                .as_ref()
-                .map_or(688, |l| l.material.pan.images() + l.material.poly.images());
-            let label = ui.label("overview observation");
-            ui.add(egui::Slider::new(
-                &mut self.set.observation,
-                0..=count.saturating_sub(1),
-            ))
-            .labelled_by(label.id);
-            ui.separator();
-            ui.label("REF role");
-            egui::ComboBox::from_id_salt("reference role")
-                .selected_text(self.set.reference_role.clone())
-                .show_ui(ui, |ui| {
-                    for r in [FitRole::Reference.name(), FitRole::GroundTruth.name()] {
-                        ui.selectable_value(&mut self.set.reference_role, r.to_string(), r);
-                    }
-                })
-                .response
-                .on_hover_text("Which fit plays REF in the figures: the reference fit, or the simulator's ground truth");
-            ui.label("OURS role");
-            let mut learned = self.set.learned_role().to_string();
-            egui::ComboBox::from_id_salt("learned role")
-                .selected_text(learned.clone())
-                .show_ui(ui, |ui| {
-                    for r in [FitRole::Learned.name(), crate::learned::NETWORK_FIT] {
-                        ui.selectable_value(&mut learned, r.to_string(), r);
-                    }
-                })
-                .response
-                .on_hover_text("Which fit plays OURS: the learned fit (network and refinement), or the network's own maps (\"Fit network only\")");
-            self.set.learned_role = learned;
-            let exporting = self.set.export_job.is_some();
-            if ui
-                .add_enabled(!exporting, egui::Button::new("Export CSV"))
-                .on_hover_text("Writes triage.csv into the export folder: the numbers, the scores, the flags and the notes")
-                .clicked()
-            {
-                let ctx = ui.ctx().clone();
-                self.export_csv(&ctx);
-            }
-            if ui
-                .add_enabled(!exporting, egui::Button::new("Export figures"))
-                .on_hover_text("Writes Figures 2 and 3 as SVG (text stays text) and PNG into the export folder, in the light theme of eval's files")
-                .clicked()
-            {
-                let ctx = ui.ctx().clone();
-                self.export_figures(&ctx);
-            }
-            self.export_folder_ui(ui);
-        });
-    }
-
-    /// Figure 2: three curves over the materials in `order`
-    /// ([`crate::figures::figure2_plot`], as in `eval`'s file).
-    fn figure2(&mut self, ui: &mut egui::Ui, order: &[usize]) {
-        let rmse = self.set.figure.rmse;
-        let columns: Vec<crate::figures::Figure2Column> = order
-            .iter()
-            .map(|&k| {
-                let id = self.materials[k].id.clone();
-                let r = self.set.results.get(k).and_then(Option::as_ref);
-                crate::figures::Figure2Column {
-                    flagged: matches!(
-                        self.set.triage.get(&id).flag,
-                        Flag::Failure | Flag::NeedsALook
-                    ),
-                    suspected: r.is_some_and(|r| {
-                        r.ranking
-                            .as_ref()
-                            .is_some_and(|rk| rk.score() > self.set.threshold)
-                    }),
-                    values: r.map(|r| {
-                        if rmse {
-                            r.report.rmse.clone()
-                        } else {
-                            r.report.mad.clone()
-                        }
-                    }),
-                    held_out: r.and_then(|r| {
-                        r.report.held_out.as_ref().map(|h| {
-                            if rmse {
-                                h.rmse_held_out.clone()
-                            } else {
-                                h.mad_held_out.clone()
-                            }
-                        })
-                    }),
-                    name: self.materials[k].name.clone(),
-                    id,
-                }
-            })
-            .collect();
-        let response = crate::figures::figure2_plot(
-            ui,
-            "figure 2",
-            &columns,
-            crate::figures::Figure2Style {
-                reference_label: crate::eval::role_label(&self.set.reference_role),
-                threshold: Some(self.set.threshold),
-                rmse,
-                linear: self.set.figure.linear,
-                height: 220.0,
-                held_out: self.set.figure.held_out_series,
-                order: if self.set.figure.order == SetOrder::HeldOut {
-                    crate::eval::HELD_OUT_ORDER
-                } else {
-                    crate::figures::FIGURE2_ORDER
-                },
-            },
-        );
-        if response.response.clicked()
-            && let Some(p) = response.inner
-        {
-            let pos = p.x.round();
-            if pos >= 0.0 && (pos as usize) < order.len() {
-                let k = order[pos as usize];
-                let ctx = ui.ctx().clone();
-                self.open_from_set(&ctx, k, None);
-            }
         }
     }
 }

@@ -149,17 +149,9 @@ impl InspectorApp {
             .readable()
             .map(|(n, m)| (n.to_string(), m.clone()))
             .collect();
-        if let Some((generation, partial)) = &self.fit_jobs.partial
-            && *generation == self.generation
-        {
-            out.retain(|(n, _)| !FitRole::Reference.is(n));
-            out.push((REFERENCE_FITTING.to_string(), partial.clone()));
-        }
-        if let Some((generation, partial)) = &self.fit_jobs.learned_partial
-            && *generation == self.generation
-        {
-            out.retain(|(n, _)| !FitRole::Learned.is(n));
-            out.push((LEARNED_REFINING.to_string(), partial.clone()));
+        for (role, slot, maps) in self.fit_jobs.live_maps(self.generation) {
+            out.retain(|(n, _)| !role.is(n));
+            out.push((slot.to_string(), maps.clone()));
         }
         out.sort_by_key(|(n, _)| slot_rank(n));
         out
@@ -215,14 +207,14 @@ impl InspectorApp {
         )
         .map_err(|e| e.to_string())?;
         let maps: Vec<Arc<SvbrdfMaps>> = slots.iter().map(|(_, m)| m.clone()).collect();
-        for (m, pack) in self.pending_packs.drain(..) {
+        for (m, pack) in self.view.pending_packs.drain(..) {
             r.offer_pack(m, pack);
         }
         r.sync_fits(&rs.device, &rs.queue, self.fits_version, &maps)
             .map_err(|e| e.to_string())?;
         let group = self.shown_rgb(obs);
         let meas_key = (self.generation, shown, group.is_some());
-        if self.meas_cache.as_ref().map(|c| c.0) != Some(meas_key) {
+        if self.view.meas_cache.as_ref().map(|c| c.0) != Some(meas_key) {
             let n = m.width * m.height;
             let mut rgb = vec![[-1.0f32; 3]; n];
             let mut values = vec![0.0; n];
@@ -241,13 +233,28 @@ impl InspectorApp {
                     }
                 }
             }
-            self.meas_cache = Some((meas_key, rgb));
+            self.view.meas_cache = Some((meas_key, rgb));
         }
-        if let Some((_, rgb)) = &self.meas_cache {
+        if let Some((_, rgb)) = &self.view.meas_cache {
             r.sync_measured(&rs.queue, (shown, group.is_some()), rgb)
                 .map_err(|e| e.to_string())?;
         }
         Ok(())
+    }
+
+    /// The region panel, docked below the panels (`region::RegionView`).
+    fn region_window(&mut self, ui: &mut egui::Ui, slots: &[(String, Arc<SvbrdfMaps>)]) {
+        let Some(loaded) = &self.loaded else { return };
+        let titles: Vec<String> = self.view.panels.iter().map(|p| p.title.clone()).collect();
+        let shown = region::Shown {
+            loaded,
+            slots,
+            observation: self.view.observation,
+            exposure: self.view.exposure,
+            fits_version: self.fits_version,
+            generation: self.generation,
+        };
+        self.view.region.window_ui(ui, &shown, &titles);
     }
 
     /// The compare and errors tabs.
@@ -284,9 +291,9 @@ impl InspectorApp {
             return;
         };
         if let Err(e) = self.sync_gpu(rs, &slots, &obs, shown) {
-            self.gpu_error = Some(e);
+            self.view.gpu_error = Some(e);
         }
-        if let Some(e) = &self.gpu_error {
+        if let Some(e) = &self.view.gpu_error {
             ui.colored_label(ui.visuals().error_fg_color, format!("GPU renderer: {e}"));
             return;
         }
@@ -364,7 +371,7 @@ impl InspectorApp {
                             },
                         ));
                         self.ring_probed_pixel(ui, rect, view, (w, h));
-                        self.outline_region(ui, (index, rect), view, (w, h));
+                        self.view.region.outline(ui, (index, rect), view, (w, h));
                         if let Some(p) = response.hover_pos() {
                             let frag = ((p.x - rect.left()) / pw, (p.y - rect.top()) / ph);
                             hover = gpu::pixel_at(view, frag, w, h);
@@ -489,7 +496,7 @@ impl InspectorApp {
         slots: &[(String, Arc<SvbrdfMaps>)],
     ) {
         let (w, h) = (material.width, material.height);
-        if self.region_drag(ui, response, rect, view, (w, h)) {
+        if self.view.region.drag(ui, response, rect, view, (w, h)) {
             return;
         }
         let frag_of = |p: egui::Pos2| {

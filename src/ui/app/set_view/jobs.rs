@@ -75,32 +75,32 @@ pub(super) fn evaluate(
     })
 }
 
-impl InspectorApp {
-    pub(in crate::ui::app) fn start_set_job(&mut self, ctx: &egui::Context) {
-        let n = self.materials.len();
-        self.set.results.resize_with(n, || None);
-        self.set.textures.resize_with(n, || None);
-        let observation = self.set.observation;
+impl SetState {
+    pub(in crate::ui::app) fn start_job(&mut self, ctx: &egui::Context, cx: &SetContext) {
+        let n = cx.materials.len();
+        self.results.resize_with(n, || None);
+        self.textures.resize_with(n, || None);
+        let observation = self.observation;
         let roles = FitRoles {
-            reference: self.set.reference_role.clone(),
-            learned: self.set.learned_role().to_string(),
+            reference: self.reference_role.clone(),
+            learned: self.learned_role().to_string(),
         };
-        self.set.roles_for = Some((roles.reference.clone(), roles.learned.clone()));
-        let todo: Vec<(usize, PathBuf, bool)> = self
+        self.roles_for = Some((roles.reference.clone(), roles.learned.clone()));
+        let todo: Vec<(usize, PathBuf, bool)> = cx
             .materials
             .iter()
             .enumerate()
-            .map(|(k, m)| (k, m.dir.clone(), self.set.results[k].is_none()))
+            .map(|(k, m)| (k, m.dir.clone(), self.results[k].is_none()))
             .collect();
         let (tx, rx) = std::sync::mpsc::sync_channel(n.max(1));
-        self.set.rx = Some(rx);
-        let cache = self.set.cache_dir.clone();
-        self.set.thumbs_for = observation;
-        self.set.job = Some(Job::spawn(
+        self.rx = Some(rx);
+        let cache = self.cache_dir.clone();
+        self.thumbs_for = observation;
+        self.job = Some(Job::spawn(
             ctx,
             "set-metrics",
             format!("Evaluating the test set ({n} materials)"),
-            self.generation,
+            cx.list,
             move |h| {
                 let pool = crate::ui::jobs::background_pool("set-metrics")?;
                 for (done, (k, dir, metrics)) in todo.into_iter().enumerate() {
@@ -126,15 +126,15 @@ impl InspectorApp {
         ));
     }
 
-    pub(in crate::ui::app) fn poll_set(&mut self, ctx: &egui::Context) {
+    pub(in crate::ui::app) fn poll(&mut self, ctx: &egui::Context) {
         self.poll_export();
-        if let Some(rx) = &self.set.rx {
+        if let Some(rx) = &self.rx {
             while let Ok((k, mut r)) = rx.try_recv() {
-                if k >= self.set.results.len() {
+                if k >= self.results.len() {
                     continue;
                 }
                 // Thumbs only: keep the numbers computed before.
-                if let Some(old) = self.set.results[k].take()
+                if let Some(old) = self.results[k].take()
                     && r.report.name.is_empty()
                 {
                     r.report = old.report;
@@ -158,20 +158,20 @@ impl InspectorApp {
                 let heat = r.ranking.as_ref().map(|rk| {
                     ctx.load_texture(
                         format!("set-heat-{k}"),
-                        heat_image(rk, 2.0 * self.set.threshold),
+                        heat_image(rk, 2.0 * self.threshold),
                         egui::TextureOptions::NEAREST,
                     )
                 });
-                self.set.textures[k] = Some((thumbs, heat));
-                self.set.results[k] = Some(r);
+                self.textures[k] = Some((thumbs, heat));
+                self.results[k] = Some(r);
             }
         }
-        if let Some(j) = &mut self.set.job
+        if let Some(j) = &mut self.job
             && let Some(r) = j.poll()
         {
-            self.set.job = None;
+            self.job = None;
             if let Err(crate::ui::jobs::JobError::Failed(e)) = r {
-                self.set.message = Some(format!("Evaluation stopped: {e}"));
+                self.message = Some(format!("Evaluation stopped: {e}"));
             }
         }
     }

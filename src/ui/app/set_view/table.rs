@@ -4,11 +4,10 @@
 #[allow(clippy::wildcard_imports)]
 use super::*;
 
-impl InspectorApp {
+impl SetState {
     /// Sets a material's flag and saves the triage.
     pub fn set_flag(&mut self, id: &str, flag: Flag) {
-        self.set
-            .triage
+        self.triage
             .materials
             .entry(id.to_string())
             .or_default()
@@ -17,24 +16,25 @@ impl InspectorApp {
     }
 
     pub(in crate::ui::app) fn save_triage(&mut self) {
-        if let Some(dir) = &self.set.triage_dir
-            && let Err(e) = self.set.triage.save(dir)
+        if let Some(dir) = &self.triage_dir
+            && let Err(e) = self.triage.save(dir)
         {
-            self.set.message = Some(format!("Could not save the triage: {e}"));
+            self.message = Some(format!("Could not save the triage: {e}"));
         }
     }
 
     /// The table of materials in Figure 2's order, with the material to open
     /// (and the region to zoom to), the flags changed and whether a note was.
-    pub(in crate::ui::app) fn set_table(
+    pub(in crate::ui::app) fn table(
         &mut self,
         ui: &mut egui::Ui,
+        cx: &SetContext,
         order: &[usize],
     ) -> TableActions {
         let mut open: Option<(usize, Option<PixelRect>)> = None;
         let mut flag_changes: Vec<(String, Flag)> = Vec::new();
         let mut notes_changed = false;
-        let r_label = crate::eval::role_label(&self.set.reference_role);
+        let r_label = crate::eval::role_label(&self.reference_role);
         let headers = [
             "#".to_string(),
             "material".into(),
@@ -75,7 +75,7 @@ impl InspectorApp {
             .body(|mut body| {
                 for (pos, &k) in order.iter().enumerate() {
                     body.row(54.0, |mut row| {
-                        let m = &self.materials[k];
+                        let m = &cx.materials[k];
                         row.col(|ui| {
                             ui.label(format!("{}", pos + 1));
                         });
@@ -83,20 +83,20 @@ impl InspectorApp {
                             ui.label(format!("{}  {}", m.id, m.name))
                                 .on_hover_text(format!("{}  {}", m.id, m.name));
                         });
-                        let Some(r) = self.set.results.get(k).and_then(Option::as_ref) else {
+                        let Some(r) = self.results.get(k).and_then(Option::as_ref) else {
                             row.col(|ui| {
                                 ui.weak("evaluating…");
                             });
                             return;
                         };
-                        let nums = if self.set.figure.rmse { &r.report.rmse } else { &r.report.mad };
+                        let nums = if self.figure.rmse { &r.report.rmse } else { &r.report.mad };
                         for key in ["learned_reference", "measured_reference", "measured_learned"] {
                             row.col(|ui| {
                                 ui.label(nums.get(key).map_or("-".to_string(), |v| format!("{v:.4}")));
                             });
                         }
-                        let entry = self.set.triage.get(&m.id);
-                        let suggested = r.ranking.as_ref().is_some_and(|rk| rk.score() > self.set.threshold);
+                        let entry = self.triage.get(&m.id);
+                        let suggested = r.ranking.as_ref().is_some_and(|rk| rk.score() > self.threshold);
                         row.col(|ui| match r.ranking.as_ref().and_then(|rk| rk.regions.first()) {
                             Some(reg) => {
                                 let text = format!(
@@ -140,7 +140,7 @@ impl InspectorApp {
                             Flag::Ok => egui::Color32::from_rgb(80, 180, 90),
                             Flag::Unchecked => egui::Color32::TRANSPARENT,
                         };
-                        let textures = self.set.textures.get(k).and_then(Option::as_ref);
+                        let textures = self.textures.get(k).and_then(Option::as_ref);
                         row.col(|ui| {
                             let thumbs = egui::Frame::new()
                                 .stroke(egui::Stroke::new(2.0, frame_colour))
@@ -184,7 +184,7 @@ impl InspectorApp {
                         }
                         let id = m.id.clone();
                         row.col(|ui| {
-                            let note = &mut self.set.triage.materials.entry(id).or_default().note;
+                            let note = &mut self.triage.materials.entry(id).or_default().note;
                             let edit = ui.add(
                                 egui::TextEdit::singleline(note)
                                     .hint_text("note")
@@ -213,24 +213,24 @@ impl InspectorApp {
         (open, flag_changes, notes_changed)
     }
 
-    pub(in crate::ui::app) fn export_csv(&mut self, ctx: &egui::Context) {
+    pub(in crate::ui::app) fn export_csv(&mut self, ctx: &egui::Context, cx: &SetContext) {
         let Some(dir) = self.export_folder() else {
             return;
         };
-        let order = self.set_order();
+        let order = self.order(cx.materials.len());
         let rows: Vec<(&MaterialReport, Option<f64>)> = order
             .iter()
-            .filter_map(|&k| self.set.results[k].as_ref())
+            .filter_map(|&k| self.results[k].as_ref())
             .map(|r| (&r.report, r.ranking.as_ref().map(Ranking::score)))
             .collect();
-        let csv = self.set.triage.to_csv(&rows);
+        let csv = self.triage.to_csv(&rows);
         let path = dir.join("triage.csv");
-        self.set.message = None;
-        self.set.export_job = Some(Job::spawn(
+        self.message = None;
+        self.export_job = Some(Job::spawn(
             ctx,
             "csv-export",
             "Exporting triage.csv",
-            self.generation_of_list,
+            cx.list,
             move |_| {
                 write_export(&[(path.clone(), csv.into_bytes())])?;
                 Ok(vec![path])
@@ -241,13 +241,13 @@ impl InspectorApp {
     /// The folder exports go to: the one typed or picked, else the set
     /// folder; `None` (with a message) where there is neither.
     fn export_folder(&mut self) -> Option<PathBuf> {
-        let typed = self.set.export_dir.trim();
+        let typed = self.export_dir.trim();
         if !typed.is_empty() {
             return Some(PathBuf::from(typed));
         }
-        let dir = self.set.triage_dir.clone();
+        let dir = self.triage_dir.clone();
         if dir.is_none() {
-            self.set.message =
+            self.message =
                 Some("Export needs a single test-set folder, or a folder in \"Export to\".".into());
         }
         dir
@@ -257,7 +257,7 @@ impl InspectorApp {
     pub(in crate::ui::app) fn export_folder_ui(&mut self, ui: &mut egui::Ui) {
         ui.label("Export to");
         ui.add(
-            egui::TextEdit::singleline(&mut self.set.export_dir)
+            egui::TextEdit::singleline(&mut self.export_dir)
                 .hint_text("the set folder")
                 .desired_width(180.0),
         )
@@ -265,30 +265,31 @@ impl InspectorApp {
             "The folder the CSV and figures go to (empty: the set folder); it must exist",
         )
         .accessible_name("Export folder");
-        self.set.export_dialog.poll(&mut self.set.export_dir);
-        self.set.export_dialog.button(
+        self.export_dialog.poll(&mut self.export_dir);
+        self.export_dialog.button(
             ui,
             "Pick the export folder in the system's dialog (where there is one)",
         );
     }
 
     /// The set's report as the table orders it (the evaluated materials).
-    fn set_report(
+    fn report(
         &self,
+        cx: &SetContext,
         dir: &std::path::Path,
     ) -> (crate::eval::Report, Vec<Vec<(String, egui::ColorImage)>>) {
-        let order = self.set_order();
+        let order = self.order(cx.materials.len());
         let done: Vec<&super::SetResult> = order
             .iter()
-            .filter_map(|&k| self.set.results.get(k).and_then(Option::as_ref))
+            .filter_map(|&k| self.results.get(k).and_then(Option::as_ref))
             .collect();
         let report = crate::eval::Report {
             format: crate::eval::REPORT_FORMAT.into(),
             version: crate::eval::REPORT_VERSION,
             set: dir.display().to_string(),
             fits: crate::eval::FitRoles {
-                reference: self.set.reference_role.clone(),
-                learned: self.set.learned_role().to_string(),
+                reference: self.reference_role.clone(),
+                learned: self.learned_role().to_string(),
             },
             materials: done.iter().map(|r| r.report.clone()).collect(),
         };
@@ -299,24 +300,24 @@ impl InspectorApp {
     /// Writes Figures 2 and 3 (SVG and PNG) into the set folder on a worker
     /// thread, by the output rules (an earlier export of ours is replaced,
     /// anyone else's file never).
-    pub(in crate::ui::app) fn export_figures(&mut self, ctx: &egui::Context) {
+    pub(in crate::ui::app) fn export_figures(&mut self, ctx: &egui::Context, cx: &SetContext) {
         use crate::figures::{FigureFormat, figure2, figure3};
         let Some(dir) = self.export_folder() else {
             return;
         };
-        let set_dir = self.set.triage_dir.clone().unwrap_or_else(|| dir.clone());
-        let (report, crops) = self.set_report(&set_dir);
+        let set_dir = self.triage_dir.clone().unwrap_or_else(|| dir.clone());
+        let (report, crops) = self.report(cx, &set_dir);
         if report.materials.is_empty() {
-            self.set.message = Some("Nothing to export yet: no material is evaluated.".into());
+            self.message = Some("Nothing to export yet: no material is evaluated.".into());
             return;
         }
-        self.set.message = None;
-        let held_out = self.set.figure.held_out_series;
-        self.set.export_job = Some(Job::spawn(
+        self.message = None;
+        let held_out = self.figure.held_out_series;
+        self.export_job = Some(Job::spawn(
             ctx,
             "figure-export",
             "Exporting Figures 2 and 3",
-            self.generation_of_list,
+            cx.list,
             move |h| {
                 let mut files = Vec::new();
                 for f in FigureFormat::ALL {
@@ -341,11 +342,11 @@ impl InspectorApp {
 
     /// Takes the export's result once it is done.
     pub(in crate::ui::app) fn poll_export(&mut self) {
-        if let Some(j) = &mut self.set.export_job
+        if let Some(j) = &mut self.export_job
             && let Some(r) = j.poll()
         {
-            self.set.export_job = None;
-            self.set.message = Some(match r {
+            self.export_job = None;
+            self.message = Some(match r {
                 Ok(paths) => format!(
                     "Wrote {}",
                     paths

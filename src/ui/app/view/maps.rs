@@ -8,7 +8,7 @@ impl InspectorApp {
     /// How many map rows the maps tab has ready.
     #[must_use]
     pub fn maps_shown(&self) -> usize {
-        self.maps.textures.len()
+        self.view.maps.textures.len()
     }
 
     /// The maps tab: every map of every fit, and the difference of a pair.
@@ -43,14 +43,14 @@ impl InspectorApp {
             }
         });
         let key = (self.fits_version, self.view.maps_pair);
-        if self.maps.key != Some(key) {
-            self.maps.key = Some(key);
-            if let Some(j) = self.maps.job.take() {
+        if self.view.maps.key != Some(key) {
+            self.view.maps.key = Some(key);
+            if let Some(j) = self.view.maps.job.take() {
                 j.cancel();
             }
             let pair = self.view.maps_pair;
             let fits: Vec<Arc<SvbrdfMaps>> = slots.iter().map(|(_, m)| m.clone()).collect();
-            self.maps.job = Some(Job::spawn(
+            self.view.maps.job = Some(Job::spawn(
                 ui.ctx(),
                 "maps-images",
                 "Drawing the maps",
@@ -70,11 +70,11 @@ impl InspectorApp {
                 },
             ));
         }
-        if self.maps.textures.is_empty() {
+        if self.view.maps.textures.is_empty() {
             ui.weak("Drawing the maps…");
             return;
         }
-        let columns = self.maps.textures.first().map_or(0, |t| t.1.len()) + 1;
+        let columns = self.view.maps.textures.first().map_or(0, |t| t.1.len()) + 1;
         let side = ((ui.available_width() - 140.0) / columns as f32 - 8.0).clamp(48.0, 256.0);
         let titles: Vec<String> = slots.iter().map(|(n, _)| fit_title(n)).collect();
         let pair = self.view.maps_pair;
@@ -92,7 +92,7 @@ impl InspectorApp {
                         titles[pair.1.min(titles.len() - 1)]
                     ));
                     ui.end_row();
-                    for (kind, per_fit, diff) in &self.maps.textures {
+                    for (kind, per_fit, diff) in &self.view.maps.textures {
                         ui.vertical(|ui| {
                             ui.set_max_width(132.0);
                             ui.strong(kind.label());
@@ -145,5 +145,38 @@ impl InspectorApp {
                     }
                 });
         });
+    }
+}
+
+impl MapsTab {
+    /// Takes the maps job's images as textures when it ends, if they are of
+    /// the fits shown now (`fits_version`); a stale result is dropped.
+    pub(in crate::ui::app) fn poll(&mut self, ctx: &egui::Context, fits_version: u64) {
+        let Some(j) = &mut self.job else {
+            return;
+        };
+        let Some(r) = j.poll() else {
+            return;
+        };
+        let current = j.generation == fits_version;
+        self.job = None;
+        if current && let Ok(images) = r {
+            let tex = |name: String, img: egui::ColorImage| {
+                ctx.load_texture(name, img, egui::TextureOptions::NEAREST)
+            };
+            self.textures = images
+                .into_iter()
+                .map(|(kind, per_fit, diff)| {
+                    let per_fit = per_fit
+                        .into_iter()
+                        .enumerate()
+                        .map(|(k, img)| tex(format!("map-{kind:?}-{k}"), img))
+                        .collect();
+                    let diff =
+                        diff.map(|(img, mean)| (tex(format!("map-{kind:?}-diff"), img), mean));
+                    (kind, per_fit, diff)
+                })
+                .collect();
+        }
     }
 }

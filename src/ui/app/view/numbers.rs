@@ -12,10 +12,10 @@ impl InspectorApp {
         ui: &mut egui::Ui,
         slots: &[(String, Arc<SvbrdfMaps>)],
     ) {
-        if self.numbers.shown.is_none() && self.numbers.job.is_none() {
+        if self.view.numbers.shown.is_none() && self.view.numbers.job.is_none() {
             self.start_numbers(ui.ctx(), slots);
         }
-        match &self.numbers.shown {
+        match &self.view.numbers.shown {
             Some(n) if n.rows.is_empty() => {
                 ui.label(&n.note);
             }
@@ -71,7 +71,7 @@ impl InspectorApp {
             .or_else(|| find(FitRole::GroundTruth.name()));
         let learned = find(FitRole::Learned.name());
         let Some((reference_name, reference)) = reference else {
-            self.numbers.shown = Some(MaterialNumbers {
+            self.view.numbers.shown = Some(MaterialNumbers {
                 reference: FitRole::Reference.name().into(),
                 rows: Vec::new(),
                 observations: 0,
@@ -81,7 +81,7 @@ impl InspectorApp {
             return;
         };
         let material = loaded.material.clone();
-        self.numbers.job = Some(Job::spawn(
+        self.view.numbers.job = Some(Job::spawn(
             ctx,
             "metrics",
             format!("Metrics of {}", material.info.name),

@@ -22,8 +22,9 @@ impl InspectorApp {
         let i = r * w + c;
         // A colour image shown as RGB: MEAS's three channels, the fits' RGB.
         let rgb = matches!(lighting, Lighting::Observation(_))
-            && self.meas_cache.as_ref().is_some_and(|(k, _)| k.2);
+            && self.view.meas_cache.as_ref().is_some_and(|(k, _)| k.2);
         let meas: Option<[f32; 3]> = self
+            .view
             .meas_cache
             .as_ref()
             .and_then(|(_, v)| v.get(i).copied())

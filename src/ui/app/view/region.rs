@@ -13,6 +13,7 @@ use crate::metrics::region_sources::{
     RegionObservation, region_all_observations, region_observation,
 };
 use crate::metrics::regions_file::{Regions, SavedRegion};
+use crate::ui::app::Loaded;
 
 /// What a region's numbers were computed for: the material folder, the
 /// rectangle, the observation (for the one-observation numbers) and the fits.
@@ -106,10 +107,24 @@ impl RegionView {
     }
 }
 
-impl InspectorApp {
+/// What the region reads of the shown material.
+pub(in crate::ui::app) struct Shown<'a> {
+    /// The material and its fits.
+    pub(in crate::ui::app) loaded: &'a Loaded,
+    /// The fits the panels show (`InspectorApp::fit_slots`).
+    pub(in crate::ui::app) slots: &'a [(String, Arc<SvbrdfMaps>)],
+    /// The observation, exposure and fits version shown, and the material's
+    /// generation.
+    pub(in crate::ui::app) observation: usize,
+    pub(in crate::ui::app) exposure: f32,
+    pub(in crate::ui::app) fits_version: u64,
+    pub(in crate::ui::app) generation: u64,
+}
+
+impl RegionView {
     /// Shift + drag draws the region; true where this frame's drag was one
     /// (so it neither pans nor moves the light).
-    pub(in crate::ui::app) fn region_drag(
+    pub(in crate::ui::app) fn drag(
         &mut self,
         ui: &egui::Ui,
         response: &egui::Response,
@@ -128,7 +143,7 @@ impl InspectorApp {
             let v = (view[1] + frag.1 * view[3]).clamp(0.0, 0.999_999);
             ((u * w as f32) as usize, (v * h as f32) as usize)
         };
-        let r = &mut self.view.region;
+        let r = self;
         if response.drag_started_by(egui::PointerButton::Primary) && shift {
             // From where the button went down, not where the drag was seen.
             let origin = ui.input(|i| i.pointer.press_origin());
@@ -148,14 +163,14 @@ impl InspectorApp {
 
     /// Outlines the region on panel `index`, with the marks where they are on
     /// for it.
-    pub(in crate::ui::app) fn outline_region(
+    pub(in crate::ui::app) fn outline(
         &self,
         ui: &egui::Ui,
         (index, rect): (usize, egui::Rect),
         view: [f32; 4],
         (w, h): (usize, usize),
     ) {
-        let Some(r) = self.view.region.rect else {
+        let Some(r) = self.rect else {
             return;
         };
         if view[2] == 0.0 || view[3] == 0.0 {
@@ -172,9 +187,9 @@ impl InspectorApp {
         };
         let shown = egui::Rect::from_min_max(at(r.x, r.y), at(r.x + r.w, r.y + r.h));
         let painter = ui.painter_at(rect);
-        if let Some((key, _, texture)) = &self.view.region.overlay
+        if let Some((key, _, texture)) = &self.overlay
             && key.1 == r
-            && !self.view.region.unmarked.contains(&index)
+            && !self.unmarked.contains(&index)
         {
             painter.image(
                 texture.id(),
@@ -198,9 +213,9 @@ impl InspectorApp {
     }
 
     /// Starts the region's jobs where what they were computed for changed.
-    fn region_jobs(&mut self, ctx: &egui::Context, slots: &[(String, Arc<SvbrdfMaps>)]) {
-        let Some(loaded) = &self.loaded else { return };
-        let Some(asked) = self.view.region.rect else {
+    fn start_jobs(&mut self, ctx: &egui::Context, cx: &Shown) {
+        let (loaded, slots) = (cx.loaded, cx.slots);
+        let Some(asked) = self.rect else {
             return;
         };
         // Another material: the region is cut to it, or dropped where none of
@@ -208,31 +223,31 @@ impl InspectorApp {
         let rect = match asked.clamped(loaded.material.width, loaded.material.height) {
             Ok((rect, cut)) => {
                 if cut {
-                    self.view.region.rect = Some(rect);
-                    self.view.region.message =
+                    self.rect = Some(rect);
+                    self.message =
                         Some((true, format!("region {asked} cut to this material: {rect}")));
                 }
                 rect
             }
             Err(e) => {
-                self.view.region.clear();
-                self.view.region.message = Some((false, e.to_string()));
+                self.clear();
+                self.message = Some((false, e.to_string()));
                 return;
             }
         };
-        let Some(image) = loaded.observations.get(self.view.observation).copied() else {
+        let Some(image) = loaded.observations.get(cx.observation).copied() else {
             return;
         };
         let material = loaded.material.clone();
         let key: RegionKey = (
             material.files.dir.clone(),
             rect,
-            self.view.observation,
-            self.fits_version,
-            self.view.exposure.to_bits(),
+            cx.observation,
+            cx.fits_version,
+            cx.exposure.to_bits(),
         );
-        let all_key: RegionKey = (key.0.clone(), rect, 0, self.fits_version, 0);
-        let (observation, exposure) = (self.view.observation, self.view.exposure);
+        let all_key: RegionKey = (key.0.clone(), rect, 0, cx.fits_version, 0);
+        let (observation, exposure) = (cx.observation, cx.exposure);
         let fits: Vec<(String, Arc<SvbrdfMaps>)> = slots
             .iter()
             .map(|(n, m)| (fit_title(n), m.clone()))
@@ -240,8 +255,8 @@ impl InspectorApp {
         let normaliser = fits
             .first()
             .map_or(1.0, |(_, m)| f64::from(m.max_diffuse()).max(1e-6));
-        let generation = self.generation;
-        let r = &mut self.view.region;
+        let generation = cx.generation;
+        let r = self;
         if r.numbers.as_ref().is_none_or(|(k, _)| *k != key)
             && r.job.as_ref().is_none_or(|(k, _)| *k != key)
         {
@@ -325,8 +340,8 @@ impl InspectorApp {
     }
 
     /// Collects the region's finished jobs.
-    fn poll_region(&mut self) {
-        let r = &mut self.view.region;
+    fn poll(&mut self) {
+        let r = self;
         if let Some((key, job)) = &mut r.job
             && let Some(done) = job.poll()
         {
@@ -363,26 +378,27 @@ impl InspectorApp {
     }
 
     /// The region panel, docked below the panels.
-    pub(in crate::ui::app) fn region_window(
+    /// `titles`: the panels' titles (the marks go on those chosen).
+    pub(in crate::ui::app) fn window_ui(
         &mut self,
         ui: &mut egui::Ui,
-        slots: &[(String, Arc<SvbrdfMaps>)],
+        cx: &Shown,
+        titles: &[String],
     ) {
         // Opened once the drag ends (the panels keep their place meanwhile).
-        if self.view.region.rect.is_none() || self.view.region.drag_from.is_some() {
+        if self.rect.is_none() || self.drag_from.is_some() {
             return;
         }
-        self.poll_region();
-        self.region_jobs(ui.ctx(), slots);
+        self.poll();
+        self.start_jobs(ui.ctx(), cx);
         let mut close = false;
         let mut save = false;
         let mut export = false;
-        let titles: Vec<String> = self.view.panels.iter().map(|p| p.title.clone()).collect();
         egui::Panel::bottom("region panel")
             .resizable(true)
             .default_size(230.0)
             .show(ui, |ui| {
-                let r = &mut self.view.region;
+                let r = &mut *self;
                 let Some(rect) = r.rect else { return };
                 ui.horizontal(|ui| {
                     ui.strong(format!(
@@ -452,7 +468,7 @@ impl InspectorApp {
                 );
             });
         // The overlay follows the numbers and the marks.
-        let r = &mut self.view.region;
+        let r = &mut *self;
         match &r.numbers {
             Some((key, n)) if r.marks.iter().any(|&m| m) => {
                 if r.overlay
@@ -470,24 +486,24 @@ impl InspectorApp {
             _ => r.overlay = None,
         }
         if save {
-            self.save_region(ui.ctx(), false);
+            self.save(ui.ctx(), cx, false);
         }
         if export {
-            self.save_region(ui.ctx(), true);
+            self.save(ui.ctx(), cx, true);
         }
         if close {
-            self.view.region.clear();
+            self.clear();
         }
     }
 
     /// Saves the region under its name in the set's `regions.json`, or
     /// (`export`) writes every saved region as `regions.csv` into the set
     /// folder, on a worker.
-    fn save_region(&mut self, ctx: &egui::Context, export: bool) {
-        let (Some(loaded), Some(rect)) = (&self.loaded, self.view.region.rect) else {
+    fn save(&mut self, ctx: &egui::Context, cx: &Shown, export: bool) {
+        let Some(rect) = self.rect else {
             return;
         };
-        let m = &loaded.material;
+        let m = &cx.loaded.material;
         let dir = m.files.dir.clone();
         let set = dir.parent().unwrap_or(&dir).to_path_buf();
         let material = dir
@@ -495,15 +511,15 @@ impl InspectorApp {
             .map(|n| n.to_string_lossy().into_owned())
             .unwrap_or_default();
         let region = SavedRegion {
-            name: self.view.region.name.trim().to_string(),
+            name: self.name.trim().to_string(),
             rect,
             material_size: [m.width, m.height],
         };
-        self.view.region.save_job = Some(Job::spawn(
+        self.save_job = Some(Job::spawn(
             ctx,
             "region-save",
             "Saving the region".to_string(),
-            self.generation,
+            cx.generation,
             move |_| {
                 // A damaged file is refused, never replaced (the other
                 // regions in it are not lost).
