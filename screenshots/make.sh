@@ -50,3 +50,18 @@ shot maps --tab maps
 shot test-set --tab set
 shot region --observation 30 --region 40,40,48,48
 shot perceptual --tab errors --perceptual flip --observation 30
+# The README's uncertainty shot is of a shadowed weave with a clipped highlight:
+#   simulate --geometry ridges --saturation 0.6 ..., fit both, then
+#   SET=that-set BIN=... bash screenshots/make.sh uncertainty
+# (only when named: it needs its own SET).
+if [[ "$ONLY" == *" uncertainty "* ]]; then
+    shot uncertainty --tab maps --map "sd ln sigma_y"
+fi
+# Figure 2 on a small and on a large set (the README's pair): simulate 3 (or
+# 67) materials, `batch fit` both methods, then SET=that-set ... make.sh
+# figure2-3 (or figure2-67). Only when named (they need their own SET).
+for n in 3 67; do
+    if [[ "$ONLY" == *" figure2-$n "* ]]; then
+        shot "figure2-$n" --tab set
+    fi
+done

@@ -66,6 +66,10 @@ pub(crate) struct OpenArgs {
     /// place of the heat maps.
     #[arg(long, value_parser = |s: &str| svbrdf_inspector::metrics::perceptual::Perceptual::parse(s).ok_or_else(|| format!("{s:?}: flip or deltae2000")))]
     pub(crate) perceptual: Option<svbrdf_inspector::metrics::perceptual::Perceptual>,
+    /// In the maps tab, scroll to this map (its label there, e.g. "sd ln
+    /// sigma_y").
+    #[arg(long, value_parser = svbrdf_inspector::ui::maps_view::MapKind::by_label)]
+    pub(crate) map: Option<svbrdf_inspector::ui::maps_view::MapKind>,
 }
 
 pub(crate) fn run(a: OpenArgs) -> Result<()> {
@@ -85,6 +89,7 @@ pub(crate) fn run(a: OpenArgs) -> Result<()> {
             material: a.material,
             region: a.region,
             perceptual: a.perceptual,
+            map: a.map,
         },
     )
 }

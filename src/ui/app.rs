@@ -286,6 +286,7 @@ impl InspectorApp {
             self.view.region.open(r, "");
         }
         self.view.perceptual.kind = v.perceptual;
+        self.view.scroll_to_map = v.map;
         self
     }
 

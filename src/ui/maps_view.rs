@@ -112,6 +112,24 @@ impl MapKind {
         Self::ColourUncertainty(5),
     ];
 
+    /// The map whose label is `label` (as the maps tab shows it); the error
+    /// lists the labels there are.
+    ///
+    /// # Errors
+    /// Where no map has that label.
+    pub fn by_label(label: &str) -> Result<Self, String> {
+        Self::ALL
+            .into_iter()
+            .find(|k| k.label() == label)
+            .ok_or_else(|| {
+                let all: Vec<String> = Self::ALL
+                    .iter()
+                    .map(|k| format!("{:?}", k.label()))
+                    .collect();
+                format!("{label:?} is no map; the maps are {}", all.join(", "))
+            })
+    }
+
     /// The label shown.
     #[must_use]
     pub fn label(self) -> &'static str {
@@ -460,6 +478,18 @@ pub fn difference_image(a: &SvbrdfMaps, b: &SvbrdfMaps, kind: MapKind) -> (egui:
 mod tests {
     use super::*;
     use crate::model::WardParams;
+
+    #[test]
+    fn every_map_is_found_by_its_label_and_an_unknown_one_lists_them() {
+        for k in MapKind::ALL {
+            assert_eq!(MapKind::by_label(k.label()), Ok(k));
+        }
+        let e = MapKind::by_label("sd sigma").unwrap_err();
+        assert!(
+            e.contains("\"sd ln sigma_y\"") && e.contains("\"a_d\""),
+            "{e}"
+        );
+    }
 
     #[test]
     fn colour_bars_use_each_maps_own_colours_and_ends() {

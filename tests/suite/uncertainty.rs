@@ -239,3 +239,90 @@ fn the_uncertainty_is_written_with_the_fit_and_read_back() {
     let e = bad.check().unwrap_err().to_string();
     assert!(e.contains("uncertainty"), "{e}");
 }
+
+/// On truths that are not our model (GGX, and sheen over GGX) the error bars
+/// only propagate the noise, so they cover the truth less often than they say
+/// (docs/fitting.md#uncertainty reports how far). Only the normal and a_d
+/// are the same quantity in both models, and a_d is biased (Ward's a_d takes
+/// up the other lobe's energy), so it is printed; the normal's coverage is
+/// held at the level measured (pooled over the fabrics, GGX 51 / 80 %,
+/// sheen 47 / 66 % within 1 / 2 sd), so a change that makes it more
+/// overconfident fails.
+#[test]
+fn error_bars_on_truths_that_are_not_our_model_are_reported() {
+    use svbrdf_inspector::sim::scanner::{ScanSettings, ScanTruth};
+    use svbrdf_inspector::sim::{SetSpec, simulate_set};
+    let t = TempDir::new("uncertainty-not-ward");
+    let spec = |truth| SetSpec {
+        materials: 4,
+        size: 24,
+        seed: 11,
+        settings: ScanSettings {
+            noise: 0.01,
+            lls: false,
+            truth,
+            ..ScanSettings::default()
+        },
+        ..SetSpec::default()
+    };
+    // A set that is not of our model has no ground-truth fit; the same set
+    // simulated with Ward truth has the maps its normals and a_d came from.
+    let ward = simulate_set(
+        &t.path().join("ward"),
+        &spec(ScanTruth::Ward),
+        &mut |_, _, _| true,
+    )
+    .unwrap();
+    for (name, truth) in [("ggx", ScanTruth::Ggx), ("sheen", ScanTruth::Sheen)] {
+        let dirs = simulate_set(&t.path().join(name), &spec(truth), &mut |_, _, _| true).unwrap();
+        let (mut pixels, mut normal, mut diffuse) = (0usize, [0.0f64; 2], [0.0f64; 2]);
+        for (d, w) in dirs.iter().zip(&ward) {
+            let m = Material::load(d, LoadOptions::default(), &mut |_| true).unwrap();
+            let src = ScannerSource::new(&m);
+            let (fit, _) = fit_source(
+                &src,
+                None,
+                &ReferenceSettings::default(),
+                &|_| true,
+                &|_| {},
+            )
+            .unwrap();
+            let (truth, _) = read_fit(&w.join("fits/ground-truth")).unwrap();
+            let c = uncertainty_coverage(&src, &fit, &truth).unwrap();
+            println!(
+                "{name} truth, {:<30} {} px: normal within 1/2 sd {:.0}/{:.0} %, a_d {:.0}/{:.0} %",
+                m.info.name,
+                c.pixels,
+                100.0 * c.within_1[0],
+                100.0 * c.within_2[0],
+                100.0 * c.within_1[4],
+                100.0 * c.within_2[4]
+            );
+            let n = c.pixels as f64;
+            for k in 0..2 {
+                normal[k] += n * [c.within_1[0], c.within_2[0]][k];
+                diffuse[k] += n * [c.within_1[4], c.within_2[4]][k];
+            }
+            pixels += c.pixels;
+        }
+        let p = pixels.max(1) as f64;
+        let (normal, diffuse) = (normal.map(|x| x / p), diffuse.map(|x| x / p));
+        println!(
+            "{name} truth, pooled ({pixels} px): normal {:.1}/{:.1} %, a_d {:.1}/{:.1} %",
+            100.0 * normal[0],
+            100.0 * normal[1],
+            100.0 * diffuse[0],
+            100.0 * diffuse[1]
+        );
+        assert!(pixels > 1000, "{pixels}");
+        let floor = if truth == ScanTruth::Ggx {
+            [0.46, 0.75]
+        } else {
+            [0.42, 0.61]
+        };
+        assert!(
+            normal[0] >= floor[0] && normal[1] >= floor[1],
+            "{name}: the normal within 1 / 2 sd {normal:?}, below {floor:?}"
+        );
+    }
+}

@@ -262,17 +262,77 @@ impl Problem for GreyProblem<'_> {
 }
 
 /// The largest leverage an observation is given in the HC3 meat
-/// ([`GreyProblem::bread_and_meat`]): an observation that alone fixes a
-/// parameter (h near 1) counts at most 100 times its squared residual.
+/// ([`hc3_meat`]): an observation that alone fixes a parameter (h near 1)
+/// counts at most 100 times its squared residual.
 pub(super) const MAX_LEVERAGE: f64 = 0.9;
 
-/// The grey sandwich's bread `J^T J`, meat `sum w_i r_i^2 j_i j_i^T` and the
-/// number of observations ([`GreyProblem::bread_and_meat`]).
-pub(super) type Sandwich = (
-    [[f64; GREY_PARAMS]; GREY_PARAMS],
-    [[f64; GREY_PARAMS]; GREY_PARAMS],
-    usize,
-);
+/// One observation's residual and exact Jacobian row.
+pub(super) type ResidualRow = (f64, [f64; GREY_PARAMS]);
+
+/// The grey sandwich's bread `J^T J` and the observations' residuals with
+/// their rows ([`GreyProblem::bread_and_rows`]).
+pub(super) type Sandwich = ([[f64; GREY_PARAMS]; GREY_PARAMS], Vec<ResidualRow>);
+
+/// The sandwich's meat `sum r_i^2 / (1 - h_i)^2 j_i j_i^T` with
+/// `h_i = j_i^T inverse j_i` each observation's leverage under the bread's
+/// `inverse` (MacKinnon and White's HC3; `h_i` at most [`MAX_LEVERAGE`]; a
+/// leverage that is not finite counts as 0).
+#[must_use]
+pub(super) fn hc3_meat(
+    rows: &[ResidualRow],
+    inverse: &[[f64; GREY_PARAMS]; GREY_PARAMS],
+) -> [[f64; GREY_PARAMS]; GREY_PARAMS] {
+    crate::simd_dispatch!(hc3_meat_avx2(rows, inverse), hc3_meat_body(rows, inverse))
+}
+
+/// [`hc3_meat`] compiled with AVX2 and FMA.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn hc3_meat_avx2(
+    rows: &[ResidualRow],
+    inverse: &[[f64; GREY_PARAMS]; GREY_PARAMS],
+) -> [[f64; GREY_PARAMS]; GREY_PARAMS] {
+    hc3_meat_body(rows, inverse)
+}
+
+#[allow(clippy::inline_always, clippy::needless_range_loop)]
+#[inline(always)]
+fn hc3_meat_body(
+    rows: &[ResidualRow],
+    inverse: &[[f64; GREY_PARAMS]; GREY_PARAMS],
+) -> [[f64; GREY_PARAMS]; GREY_PARAMS] {
+    // Both the leverage and the outer product over the upper triangle only
+    // (the bread's inverse and the meat are symmetric), mirrored at the end.
+    let mut meat = [[0.0f64; GREY_PARAMS]; GREY_PARAMS];
+    for (r, row) in rows {
+        let mut h = 0.0;
+        for j in 0..GREY_PARAMS {
+            let mut t = 0.5 * inverse[j][j] * row[j];
+            for k in j + 1..GREY_PARAMS {
+                t += inverse[j][k] * row[k];
+            }
+            h += 2.0 * row[j] * t;
+        }
+        let h = if h.is_finite() {
+            h.clamp(0.0, MAX_LEVERAGE)
+        } else {
+            0.0
+        };
+        let weight = r * r / ((1.0 - h) * (1.0 - h));
+        for j in 0..GREY_PARAMS {
+            let wj = weight * row[j];
+            for k in j..GREY_PARAMS {
+                meat[j][k] += wj * row[k];
+            }
+        }
+    }
+    for j in 0..GREY_PARAMS {
+        for k in 0..j {
+            meat[j][k] = meat[k][j];
+        }
+    }
+    meat
+}
 
 /// Parameters of the achromatic stage: a_d, ln a_s, logit F0, ln sigma_x,
 /// ln sigma_y, alpha and the normal's two slopes.
@@ -334,83 +394,42 @@ impl GreyProblem<'_> {
         }
     }
 
-    /// The sandwich covariance's two matrices at `p`, in one pass
+    /// The sandwich covariance's bread at `p` and what its meat is made of, in
+    /// one pass of the exact Jacobian
     /// ([`super::uncertainty::grey_uncertainty`]): the bread `J^T J` over
-    /// every residual (the isotropy prior's included), the meat
-    /// `sum w_i r_i^2 j_i j_i^T` over the observations, and their count. With
-    /// `inverse` (the bread's inverse from a first pass) each observation's
-    /// weight is `1 / (1 - h_i)^2` with `h_i = j_i^T inverse j_i` its leverage
-    /// (MacKinnon and White's HC3; `h_i` at most [`MAX_LEVERAGE`]), else 1.
-    pub(super) fn bread_and_meat(
-        &self,
-        p: &[f64; MAX_PARAMS],
-        inverse: Option<&[[f64; GREY_PARAMS]; GREY_PARAMS]>,
-    ) -> Sandwich {
-        crate::simd_dispatch!(
-            self.bread_and_meat_avx2(p, inverse),
-            self.bread_and_meat_body(p, inverse)
-        )
+    /// every residual (the isotropy prior's included), and each
+    /// observation's residual with its Jacobian row (the meat weighs them by
+    /// their leverage, which needs the bread's inverse first:
+    /// [`hc3_meat`]).
+    pub(super) fn bread_and_rows(&self, p: &[f64; MAX_PARAMS]) -> Sandwich {
+        crate::simd_dispatch!(self.bread_and_rows_avx2(p), self.bread_and_rows_body(p))
     }
 
-    /// [`Self::bread_and_meat`] compiled with AVX2 and FMA.
+    /// [`Self::bread_and_rows`] compiled with AVX2 and FMA.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
-    fn bread_and_meat_avx2(
-        &self,
-        p: &[f64; MAX_PARAMS],
-        inverse: Option<&[[f64; GREY_PARAMS]; GREY_PARAMS]>,
-    ) -> Sandwich {
-        self.bread_and_meat_body(p, inverse)
+    fn bread_and_rows_avx2(&self, p: &[f64; MAX_PARAMS]) -> Sandwich {
+        self.bread_and_rows_body(p)
     }
 
-    #[allow(
-        clippy::inline_always,
-        clippy::needless_range_loop,
-        clippy::type_complexity
-    )]
+    #[allow(clippy::inline_always, clippy::needless_range_loop)]
     #[inline(always)]
-    fn bread_and_meat_body(
-        &self,
-        p: &[f64; MAX_PARAMS],
-        inverse: Option<&[[f64; GREY_PARAMS]; GREY_PARAMS]>,
-    ) -> Sandwich {
+    fn bread_and_rows_body(&self, p: &[f64; MAX_PARAMS]) -> Sandwich {
         let observations = self.obs.len();
         let mut bread = [[0.0f64; GREY_PARAMS]; GREY_PARAMS];
-        let mut meat = [[0.0f64; GREY_PARAMS]; GREY_PARAMS];
-        let mut count = 0usize;
+        let mut rows = Vec::with_capacity(observations);
         self.exact_pass(p, |i, r, row, _| {
-            let weight = if i < observations {
-                count += 1;
-                let inflation = inverse.map_or(1.0, |inv| {
-                    let mut h = 0.0;
-                    for j in 0..GREY_PARAMS {
-                        let mut t = 0.0;
-                        for k in 0..GREY_PARAMS {
-                            t += inv[j][k] * row[k];
-                        }
-                        h += row[j] * t;
-                    }
-                    let h = if h.is_finite() {
-                        h.clamp(0.0, MAX_LEVERAGE)
-                    } else {
-                        0.0
-                    };
-                    1.0 / ((1.0 - h) * (1.0 - h))
-                });
-                inflation * r * r
-            } else {
-                0.0
-            };
             // The whole square: fixed-length rows the compiler vectorises.
             for j in 0..GREY_PARAMS {
                 for k in 0..GREY_PARAMS {
-                    let x = row[j] * row[k];
-                    bread[j][k] += x;
-                    meat[j][k] += weight * x;
+                    bread[j][k] += row[j] * row[k];
                 }
             }
+            if i < observations {
+                rows.push((r, *row));
+            }
         });
-        (bread, meat, count)
+        (bread, rows)
     }
 
     /// One pass over the observations at `p`: `visit(i, r_i, row_i, dense)` with each
@@ -563,4 +582,62 @@ pub fn canonical(mut l: Lobe) -> Lobe {
     }
     l.alpha = crate::model::frame::wrap_alpha(l.alpha);
     l
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The HC3 meat over the upper triangles equals the plain formula:
+    /// h = j^T A j with the full matrix, the weight r^2 / (1 - h)^2, the full
+    /// outer product; a leverage above the cap counts as the cap.
+    #[test]
+    #[allow(clippy::needless_range_loop)]
+    fn the_hc3_meat_is_the_leverage_weighted_outer_product() {
+        let mut a = [[0.0f64; GREY_PARAMS]; GREY_PARAMS];
+        for j in 0..GREY_PARAMS {
+            for k in 0..GREY_PARAMS {
+                a[j][k] = if j == k {
+                    0.05 + 0.01 * j as f64
+                } else {
+                    0.002 * ((j + k) % 3) as f64
+                };
+            }
+        }
+        let rows: Vec<ResidualRow> = (0..5)
+            .map(|i| {
+                let row = std::array::from_fn(|k| ((i * 7 + k * 3) % 5) as f64 * 0.4 - 0.7);
+                (0.3 + 0.2 * i as f64, row)
+            })
+            .chain([(1.0, [3.0; GREY_PARAMS])])
+            .collect();
+        let got = hc3_meat(&rows, &a);
+        let mut want = [[0.0f64; GREY_PARAMS]; GREY_PARAMS];
+        for (r, row) in &rows {
+            let mut h = 0.0;
+            for j in 0..GREY_PARAMS {
+                for k in 0..GREY_PARAMS {
+                    h += row[j] * a[j][k] * row[k];
+                }
+            }
+            let h = h.clamp(0.0, MAX_LEVERAGE);
+            for j in 0..GREY_PARAMS {
+                for k in 0..GREY_PARAMS {
+                    want[j][k] += r * r / ((1.0 - h) * (1.0 - h)) * row[j] * row[k];
+                }
+            }
+        }
+        for j in 0..GREY_PARAMS {
+            for k in 0..GREY_PARAMS {
+                assert!(
+                    (got[j][k] - want[j][k]).abs() <= 1e-12 * (1.0 + want[j][k].abs()),
+                    "{j} {k}: {} vs {}",
+                    got[j][k],
+                    want[j][k]
+                );
+            }
+        }
+        // The last row's leverage (9 x 0.6 at least) is over the cap: weight 100.
+        assert!(want[0][0] > 100.0 * 9.0 * 0.99);
+    }
 }

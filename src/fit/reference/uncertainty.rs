@@ -40,7 +40,7 @@ pub fn grey_uncertainty(
     // grazing ones) is fitted to them, so their residuals understate its
     // spread; HC0 made F0 overconfident (54 / 85 % within 1 / 2 sd on Ward
     // truth).
-    let (bread, _, _) = problem.bread_and_meat(&p, None);
+    let (bread, rows) = problem.bread_and_rows(&p);
     let mut jtj = [[0.0f64; MAX_PARAMS]; MAX_PARAMS];
     for a in 0..GREY_PARAMS {
         jtj[a][..GREY_PARAMS].copy_from_slice(&bread[a]);
@@ -65,7 +65,7 @@ pub fn grey_uncertainty(
     for a in 0..GREY_PARAMS {
         inv_small[a].copy_from_slice(&inv[a][..GREY_PARAMS]);
     }
-    let (_, meat_small, _) = problem.bread_and_meat(&p, Some(&inv_small));
+    let meat_small = grey::hc3_meat(&rows, &inv_small);
     let mut meat = [[0.0f64; MAX_PARAMS]; MAX_PARAMS];
     for a in 0..GREY_PARAMS {
         meat[a][..GREY_PARAMS].copy_from_slice(&meat_small[a]);

@@ -53,6 +53,8 @@ pub struct MaterialView {
     pub rgb: bool,
     /// The maps tab's difference pair (fit slots).
     pub maps_pair: (usize, usize),
+    /// The maps tab scrolls to this map's row once it is drawn (`open --map`).
+    pub scroll_to_map: Option<crate::ui::maps_view::MapKind>,
     /// The region drawn on the panels (Shift + drag) and its numbers.
     pub(in crate::ui::app) region: super::view::RegionView,
     /// The material's saved regions.
@@ -100,6 +102,7 @@ impl Default for MaterialView {
             panels: Vec::new(),
             rgb: true,
             maps_pair: (0, 1),
+            scroll_to_map: None,
             region: super::view::RegionView::default(),
             perceptual: super::view::PerceptualView::default(),
             saved_regions: super::view::SavedRegions::default(),

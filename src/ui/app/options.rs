@@ -42,6 +42,8 @@ pub struct ViewOptions {
     pub region: Option<crate::metrics::region::Rect>,
     /// A perceptual map in the errors tab in place of the heat maps.
     pub perceptual: Option<crate::metrics::perceptual::Perceptual>,
+    /// The maps tab scrolled to this map's row once it is drawn.
+    pub map: Option<crate::ui::maps_view::MapKind>,
 }
 
 impl Default for ViewOptions {
@@ -55,6 +57,7 @@ impl Default for ViewOptions {
             region: None,
             perceptual: None,
             material: 0,
+            map: None,
         }
     }
 }

@@ -78,6 +78,8 @@ impl InspectorApp {
         let side = ((ui.available_width() - 140.0) / columns as f32 - 8.0).clamp(48.0, 256.0);
         let titles: Vec<String> = slots.iter().map(|(n, _)| fit_title(n)).collect();
         let pair = self.view.maps_pair;
+        // Once, on the first frame the rows are drawn.
+        let scroll_to = self.view.scroll_to_map.take();
         egui::ScrollArea::vertical().show(ui, |ui| {
             egui::Grid::new("maps grid")
                 .spacing([8.0, 8.0])
@@ -95,7 +97,10 @@ impl InspectorApp {
                     for (kind, per_fit, diff) in &self.view.maps.textures {
                         ui.vertical(|ui| {
                             ui.set_max_width(132.0);
-                            ui.strong(kind.label());
+                            let label = ui.strong(kind.label());
+                            if scroll_to == Some(*kind) {
+                                label.scroll_to_me(Some(egui::Align::TOP));
+                            }
                             ui.small(kind.legend());
                             if let Some(bar) = kind.colour_bar() {
                                 colour_bar_ui(ui, &bar, 128.0);
