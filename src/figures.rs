@@ -17,7 +17,7 @@ mod ticks;
 
 pub use render::render_ui_png;
 pub use svg::render_ui_svg;
-pub use ticks::log_tick_label;
+pub use ticks::{log_grid_marks, log_tick_label, log_value_label};
 
 mod figure2;
 pub use figure2::{Figure2Column, Figure2Style, PAIRS, figure2_plot, pair_label};
@@ -344,5 +344,48 @@ mod tests {
         assert_eq!(log_tick_label(-2.5), "");
         assert_eq!(log_tick_label(f64::NAN), "");
         assert_eq!(pair_label("OURS vs REF", "PANT"), "OURS vs PANT");
+    }
+
+    /// Figure 2's own grid: at least 3 labelled marks (those egui_plot labels:
+    /// a decade's step) whatever the range, each label the number it stands
+    /// for.
+    #[test]
+    fn figure_2_has_three_labelled_ticks_whatever_the_range() {
+        let labelled = |lo: f64, hi: f64| -> Vec<String> {
+            log_grid_marks((lo, hi))
+                .into_iter()
+                .filter(|m| m.step_size >= 1.0)
+                .map(|m| log_value_label(m.value))
+                .collect()
+        };
+        // 3 materials: 0.001 .. 0.05.
+        assert_eq!(
+            labelled(-3.05, -1.25),
+            ["0.001", "0.002", "0.005", "0.01", "0.02", "0.05"]
+        );
+        // Many decades: the decades alone.
+        assert_eq!(labelled(-4.2, 0.1), ["0.0001", "0.001", "0.01", "0.1", "1"]);
+        // Under a decade, and under a tenth of one.
+        assert_eq!(
+            labelled(-2.2, -1.9),
+            ["0.007", "0.008", "0.009", "0.01", "0.011", "0.012"]
+        );
+        let tiny = labelled(-2.2, -2.18);
+        assert!(tiny.len() >= 3, "{tiny:?}");
+        for (lo, hi) in [
+            (-2.31, -2.3),
+            (-0.5, 0.4),
+            (1.0, 1.2),
+            (-7.3, -6.9),
+            (-3.0, -2.0),
+        ] {
+            let l = labelled(lo, hi);
+            assert!(l.len() >= 3, "{lo} {hi}: {l:?}");
+            assert!(l.iter().all(|t| !t.is_empty()), "{l:?}");
+        }
+        assert_eq!(log_value_label(0.025f64.log10()), "0.025");
+        assert_eq!(log_value_label(-6.0), "1e-6");
+        assert_eq!(log_value_label(2.5e-6f64.log10()), "2.5e-6");
+        assert_eq!(log_value_label(2.0), "100");
     }
 }

@@ -1,8 +1,6 @@
 //! Figure 2 as the window and the files draw it: the curves over the
 //! materials, the held-out and noise-floor series, the marks and the legend.
 
-use super::log_tick_label;
-
 /// Figure 2's curves: report key, label, colour (the window's figure uses them
 /// too).
 pub const PAIRS: [(&str, &str, egui::Color32); 3] = [
@@ -214,11 +212,18 @@ pub fn figure2_plot(
         } else {
             format!("normalised {what} (log scale)")
         })
+        .y_grid_spacer(move |input| {
+            if linear {
+                egui_plot::log_grid_spacer(10)(input)
+            } else {
+                super::log_grid_marks(input.bounds)
+            }
+        })
         .y_axis_formatter(move |mark, _range| {
             if linear {
                 format!("{:.3}", mark.value)
             } else {
-                log_tick_label(mark.value)
+                super::log_value_label(mark.value)
             }
         })
         .x_axis_formatter(move |mark, _range| {
