@@ -539,10 +539,16 @@ impl InspectorApp {
         });
         ui.separator();
         match self.view.tab {
-            Tab::Compare | Tab::Errors => self.panels_ui(ui, rs),
+            Tab::Compare | Tab::Errors => {
+                if let Some((view, cx)) = self.material_view() {
+                    view.panels_ui(&cx, ui, rs);
+                }
+            }
             Tab::Maps => {
                 self.view.panels.clear();
-                self.maps_ui(ui);
+                if let Some((view, cx)) = self.material_view() {
+                    view.maps_ui(&cx, ui);
+                }
             }
         }
     }

@@ -1,5 +1,7 @@
 //! What the material view shows: the observation or free light, zoom, tone,
-//! wipe and probe. Plain state; the drawing is in `view`.
+//! wipe and probe, with the caches and jobs of its parts. Its drawing and
+//! behaviour are `impl MaterialView` in `view` and `view/`, given a
+//! `view::ViewContext` (what it reads of the app) each frame.
 
 use super::options::{PanelInfo, Tab, Wipe};
 use crate::ui::compare::{FreeLightState, ViewState};

@@ -59,7 +59,11 @@ impl InspectorApp {
         if new_material {
             match self.view.exposures.get(&dir) {
                 Some(&e) => self.view.exposure = e,
-                None => self.auto_expose(),
+                None => {
+                    if let Some((view, cx)) = self.material_view() {
+                        view.auto_expose(&cx);
+                    }
+                }
             }
         }
     }

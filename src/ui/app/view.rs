@@ -1,7 +1,7 @@
 //! The material view's tabs: compare and errors (GPU panels with one zoom and
 //! pan, read-outs, free light, wipe, heat maps), the pixel probe and the maps.
 
-use super::{InspectorApp, MaterialNumbers, PanelInfo, Source, Tab, Wipe};
+use super::{InspectorApp, MaterialNumbers, MaterialView, PanelInfo, Source, Tab, Wipe};
 use crate::gpu::{self, PanelSpec, Show, Tone};
 use crate::model::{FitRole, SvbrdfMaps};
 use crate::model::{FreeLight, Lighting};
@@ -25,55 +25,12 @@ mod region_tables;
 mod renderer_export;
 mod saved_regions;
 
+pub(super) use maps::MapsTab;
+pub(super) use numbers::ErrorNumbers;
 pub(super) use perceptual::PerceptualView;
 pub(super) use region::RegionView;
 pub(super) use renderer_export::RendererExport;
 pub(super) use saved_regions::SavedRegions;
-
-/// The errors tab's numbers: the result shown and the job computing it.
-#[derive(Default)]
-pub(super) struct ErrorNumbers {
-    pub(super) shown: Option<MaterialNumbers>,
-    pub(super) job: Option<Job<MaterialNumbers>>,
-}
-
-impl ErrorNumbers {
-    /// Forgets them (another material) and cancels their job.
-    pub(super) fn clear(&mut self) {
-        self.shown = None;
-        if let Some(j) = self.job.take() {
-            j.cancel();
-        }
-    }
-
-    /// Takes the job's result where it is for the material shown
-    /// (`generation`); a failure is shown as a note.
-    pub(super) fn poll(&mut self, generation: u64) {
-        let Some(j) = &mut self.job else { return };
-        let Some(r) = j.poll() else { return };
-        let current = j.generation == generation;
-        self.job = None;
-        if current {
-            self.shown = Some(r.unwrap_or_else(|e| MaterialNumbers {
-                reference: String::new(),
-                rows: Vec::new(),
-                observations: 0,
-                note: format!("Not computed ({e}); reopen the material to try again."),
-                hold_out: String::new(),
-            }));
-        }
-    }
-}
-
-/// The maps tab: its images' job, what they were drawn for, and the
-/// textures on screen.
-#[derive(Default)]
-pub(super) struct MapsTab {
-    pub(super) job: Option<Job<super::MapImages>>,
-    /// (fits version, the difference's pair) the textures show.
-    pub(super) key: Option<(u64, (usize, usize))>,
-    pub(super) textures: Vec<super::MapTextures>,
-}
 
 /// The slot of a running learned fit's network maps, shown until its refined
 /// fit lands.
@@ -134,36 +91,29 @@ pub fn nearest_observation(
         .min_by(|a, b| a.1.total_cmp(&b.1))
 }
 
+/// What the material view reads of the app each frame: the loaded material,
+/// the fits its panels show (`InspectorApp::fit_slots`, a running fit's live
+/// maps included) and the versions its caches are keyed by.
+pub(in crate::ui::app) struct ViewContext<'a> {
+    pub(in crate::ui::app) loaded: &'a super::Loaded,
+    pub(in crate::ui::app) slots: Vec<(String, Arc<SvbrdfMaps>)>,
+    /// The material's generation (bumped per material loaded).
+    pub(in crate::ui::app) generation: u64,
+    /// Bumped whenever the fits shown change.
+    pub(in crate::ui::app) fits_version: u64,
+}
+
 /// A panel: its title, left and right source, and the wipe's position.
 type PanelDef = (String, Source, Source, Option<f32>);
 
-impl InspectorApp {
-    /// The fits panels can show, in display order (REF, OURS, GT, others):
-    /// (folder name, maps). A running reference fit shows as its partial maps.
-    #[must_use]
-    pub fn fit_slots(&self) -> Vec<(String, Arc<SvbrdfMaps>)> {
-        let Some(loaded) = &self.loaded else {
-            return Vec::new();
-        };
-        let mut out: Vec<(String, Arc<SvbrdfMaps>)> = loaded
-            .readable()
-            .map(|(n, m)| (n.to_string(), m.clone()))
-            .collect();
-        for (role, slot, maps) in self.fit_jobs.live_maps(self.generation) {
-            out.retain(|(n, _)| !role.is(n));
-            out.push((slot.to_string(), maps.clone()));
-        }
-        out.sort_by_key(|(n, _)| slot_rank(n));
-        out
-    }
-
+impl MaterialView {
     /// The observation whose measurement MEAS shows: the chosen one, or under
     /// the free light the nearest LED of the same camera. With its angle to the
     /// free light.
     fn shown_observation(&self, obs: &[MeasuredImage]) -> Option<(usize, Option<f32>)> {
-        let chosen = obs.get(self.view.observation)?;
-        let Some(light) = &self.view.free_light else {
-            return Some((self.view.observation, None));
+        let chosen = obs.get(self.observation)?;
+        let Some(light) = &self.free_light else {
+            return Some((self.observation, None));
         };
         nearest_observation(obs, chosen.geometry.camera_mm, light.light_mm())
             .map(|(k, a)| (k, Some(a)))
@@ -173,22 +123,21 @@ impl InspectorApp {
     /// [`crate::rerender::free_light`] with the chosen observation on screen.
     #[must_use]
     pub fn free_light_geometry(&self, obs: &[MeasuredImage]) -> FreeLight {
-        let light = self.view.free_light_or_last();
-        crate::rerender::free_light(obs, self.view.observation, light.light_mm())
+        let light = self.free_light_or_last();
+        crate::rerender::free_light(obs, self.observation, light.light_mm())
     }
 
     /// Uploads what changed to the GPU renderer kept in egui's callback
     /// resources: the material, its fits and the measured image shown.
     fn sync_gpu(
         &mut self,
+        cx: &ViewContext,
         rs: &egui_wgpu::RenderState,
         slots: &[(String, Arc<SvbrdfMaps>)],
         obs: &[MeasuredImage],
         shown: usize,
     ) -> Result<(), String> {
-        let Some(loaded) = &self.loaded else {
-            return Ok(());
-        };
+        let loaded = cx.loaded;
         let m = &loaded.material;
         let mut guard = rs.renderer.write();
         let resources = &mut guard.callback_resources;
@@ -201,20 +150,20 @@ impl InspectorApp {
         r.sync_material(
             &rs.device,
             &rs.queue,
-            self.generation,
+            cx.generation,
             (m.width, m.height),
             &m.xyz_mm,
         )
         .map_err(|e| e.to_string())?;
         let maps: Vec<Arc<SvbrdfMaps>> = slots.iter().map(|(_, m)| m.clone()).collect();
-        for (m, pack) in self.view.pending_packs.drain(..) {
+        for (m, pack) in self.pending_packs.drain(..) {
             r.offer_pack(m, pack);
         }
-        r.sync_fits(&rs.device, &rs.queue, self.fits_version, &maps)
+        r.sync_fits(&rs.device, &rs.queue, cx.fits_version, &maps)
             .map_err(|e| e.to_string())?;
         let group = self.shown_rgb(obs);
-        let meas_key = (self.generation, shown, group.is_some());
-        if self.view.meas_cache.as_ref().map(|c| c.0) != Some(meas_key) {
+        let meas_key = (cx.generation, shown, group.is_some());
+        if self.meas_cache.as_ref().map(|c| c.0) != Some(meas_key) {
             let n = m.width * m.height;
             let mut rgb = vec![[-1.0f32; 3]; n];
             let mut values = vec![0.0; n];
@@ -233,9 +182,9 @@ impl InspectorApp {
                     }
                 }
             }
-            self.view.meas_cache = Some((meas_key, rgb));
+            self.meas_cache = Some((meas_key, rgb));
         }
-        if let Some((_, rgb)) = &self.view.meas_cache {
+        if let Some((_, rgb)) = &self.meas_cache {
             r.sync_measured(&rs.queue, (shown, group.is_some()), rgb)
                 .map_err(|e| e.to_string())?;
         }
@@ -243,40 +192,50 @@ impl InspectorApp {
     }
 
     /// The region panel, docked below the panels (`region::RegionView`).
-    fn region_window(&mut self, ui: &mut egui::Ui, slots: &[(String, Arc<SvbrdfMaps>)]) {
-        let Some(loaded) = &self.loaded else { return };
-        let titles: Vec<String> = self.view.panels.iter().map(|p| p.title.clone()).collect();
+    fn region_window(
+        &mut self,
+        cx: &ViewContext,
+        ui: &mut egui::Ui,
+        slots: &[(String, Arc<SvbrdfMaps>)],
+    ) {
+        let loaded = cx.loaded;
+        let titles: Vec<String> = self.panels.iter().map(|p| p.title.clone()).collect();
         let shown = region::Shown {
             loaded,
             slots,
-            observation: self.view.observation,
-            exposure: self.view.exposure,
-            fits_version: self.fits_version,
-            generation: self.generation,
+            observation: self.observation,
+            exposure: self.exposure,
+            fits_version: cx.fits_version,
+            generation: cx.generation,
         };
-        self.view.region.window_ui(ui, &shown, &titles);
+        self.region.window_ui(ui, &shown, &titles);
     }
 
     /// The compare and errors tabs.
-    pub(super) fn panels_ui(&mut self, ui: &mut egui::Ui, rs: Option<&egui_wgpu::RenderState>) {
-        let Some(loaded) = &self.loaded else { return };
+    pub(super) fn panels_ui(
+        &mut self,
+        cx: &ViewContext,
+        ui: &mut egui::Ui,
+        rs: Option<&egui_wgpu::RenderState>,
+    ) {
+        let loaded = cx.loaded;
         let material = loaded.material.clone();
         let obs = loaded.observations.clone();
-        let slots = self.fit_slots();
+        let slots = cx.slots.clone();
         let count = obs.len();
-        self.view.observation = self.view.observation.min(count.saturating_sub(1));
-        let errors = self.view.tab == Tab::Errors;
+        self.observation = self.observation.min(count.saturating_sub(1));
+        let errors = self.tab == Tab::Errors;
         // Heat maps against the measurement need its geometry.
-        let free = self.view.free_light.is_some() && !errors;
-        self.geometry_ui(ui, &obs, errors);
-        self.display_ui(ui, &slots, errors);
+        let free = self.free_light.is_some() && !errors;
+        self.geometry_ui(cx, ui, &obs, errors);
+        self.display_ui(cx, ui, &slots, errors);
         // Docked below, before the panels take the rest of the height.
-        self.probe_window(ui);
-        self.region_window(ui, &slots);
+        self.probe_window(cx, ui);
+        self.region_window(cx, ui, &slots);
         // A perceptual map (computed on the CPU) in place of the heat maps.
-        if errors && self.view.perceptual.kind.is_some() {
-            self.perceptual_panels(ui, &slots);
-            self.numbers_ui(ui, &slots);
+        if errors && self.perceptual.kind.is_some() {
+            self.perceptual_panels(cx, ui, &slots);
+            self.numbers_ui(cx, ui, &slots);
             return;
         }
         let Some((shown, angle)) = self.shown_observation(&obs) else {
@@ -290,21 +249,21 @@ impl InspectorApp {
             );
             return;
         };
-        if let Err(e) = self.sync_gpu(rs, &slots, &obs, shown) {
-            self.view.gpu_error = Some(e);
+        if let Err(e) = self.sync_gpu(cx, rs, &slots, &obs, shown) {
+            self.gpu_error = Some(e);
         }
-        if let Some(e) = &self.view.gpu_error {
+        if let Some(e) = &self.gpu_error {
             ui.colored_label(ui.visuals().error_fg_color, format!("GPU renderer: {e}"));
             return;
         }
         let lighting = if free {
             Lighting::Free(self.free_light_geometry(&obs))
         } else {
-            Lighting::Observation(obs[self.view.observation].geometry)
+            Lighting::Observation(obs[self.observation].geometry)
         };
         // Like for like: MEAS as radiance under its own LED, the fits as that
         // image sees their radiance under the free light.
-        let like_for_like = (free && self.view.like_for_like).then(|| obs[shown].geometry);
+        let like_for_like = (free && self.like_for_like).then(|| obs[shown].geometry);
         let meas_title = match angle {
             Some(a) if free && like_for_like.is_some() => {
                 format!("MEAS (nearest LED, {a:.0}° away: radiance under its own LED)")
@@ -315,16 +274,10 @@ impl InspectorApp {
             _ => "MEAS".to_string(),
         };
         let shown_rgb = self.shown_rgb(&obs).is_some();
-        let defs = self.panel_defs(&slots, errors, &meas_title);
+        let defs = self.panel_defs(cx, &slots, errors, &meas_title);
         let (w, h) = (material.width, material.height);
         let (columns, pw, ph) = compare::panel_grid(defs.len(), ui.available_size(), (w, h));
-        let view = gpu::view_rect(
-            (pw, ph),
-            w,
-            h,
-            self.view.zoom_pan.centre,
-            self.view.zoom_pan.zoom,
-        );
+        let view = gpu::view_rect((pw, ph), w, h, self.zoom_pan.centre, self.zoom_pan.zoom);
         let mut drawn = Vec::with_capacity(defs.len());
         let mut interaction: Option<(egui::Response, egui::Rect)> = None;
         let mut hover = None;
@@ -355,10 +308,10 @@ impl InspectorApp {
                             lighting,
                             like_for_like,
                             rgb: shown_rgb,
-                            exposure_stops: self.view.exposure,
-                            tone: self.view.tone,
-                            error: self.view.error_measure,
-                            error_scale: self.view.error_scale,
+                            exposure_stops: self.exposure,
+                            tone: self.tone,
+                            error: self.error_measure,
+                            error_scale: self.error_scale,
                             view,
                         };
                         ui.painter().add(egui_wgpu::Callback::new_paint_callback(
@@ -371,15 +324,15 @@ impl InspectorApp {
                             },
                         ));
                         self.ring_probed_pixel(ui, rect, view, (w, h));
-                        self.view.region.outline(ui, (index, rect), view, (w, h));
+                        self.region.outline(ui, (index, rect), view, (w, h));
                         if let Some(p) = response.hover_pos() {
                             let frag = ((p.x - rect.left()) / pw, (p.y - rect.top()) / ph);
                             hover = gpu::pixel_at(view, frag, w, h);
                         }
-                        let readout = self.view.hover.map_or_else(String::new, |(c, r)| {
+                        let readout = self.hover.map_or_else(String::new, |(c, r)| {
                             let side = if wipe.is_some() { *right } else { *left };
                             let light = (lighting, like_for_like);
-                            self.readout(side, &slots, &material.xyz_mm, light, c, r)
+                            self.readout(cx, side, &slots, &material.xyz_mm, light, c, r)
                         });
                         ui.small(readout);
                         if response.hovered() || response.dragged() || response.clicked() {
@@ -393,8 +346,8 @@ impl InspectorApp {
                 }
             });
         }
-        self.view.panels = drawn;
-        self.view.hover = hover;
+        self.panels = drawn;
+        self.hover = hover;
         if let Some((response, rect)) = interaction {
             self.interact(ui, &response, rect, view, &material, &slots);
         }
@@ -405,7 +358,7 @@ impl InspectorApp {
             self.step_observation(&obs, -1);
         }
         if errors {
-            self.numbers_ui(ui, &slots);
+            self.numbers_ui(cx, ui, &slots);
         }
     }
 
@@ -413,14 +366,15 @@ impl InspectorApp {
     /// panel, or MEAS beside every fit.
     fn panel_defs(
         &self,
+        cx: &ViewContext,
         slots: &[(String, Arc<SvbrdfMaps>)],
         errors: bool,
         meas_title: &str,
     ) -> Vec<PanelDef> {
         // Under a measured observation, a fit that never saw it says so: its
         // panel is a prediction, not a fit.
-        let held = if self.view.free_light.is_none() {
-            self.held_out_by(self.view.observation)
+        let held = if self.free_light.is_none() {
+            Self::held_out_by(cx, self.observation)
         } else {
             Vec::new()
         };
@@ -435,9 +389,8 @@ impl InspectorApp {
         let title_of = |s: Source| match s {
             Source::Measured => meas_title.to_string(),
             Source::Fit(k) => fit_name(k),
-            Source::ErrorMeasured(k) => self.view.error_measure.title(&fit_name(k), "MEAS"),
+            Source::ErrorMeasured(k) => self.error_measure.title(&fit_name(k), "MEAS"),
             Source::ErrorFits(a, b) => self
-                .view
                 .error_measure
                 .title(&fit_title(&slots[a].0), &fit_title(&slots[b].0)),
         };
@@ -456,7 +409,6 @@ impl InspectorApp {
                 defs.push((title_of(s), s, s, None));
             }
         } else if let Some(w) = self
-            .view
             .wipe
             .filter(|w| valid_source(w.left, slots.len()) && valid_source(w.right, slots.len()))
         {
@@ -496,7 +448,7 @@ impl InspectorApp {
         slots: &[(String, Arc<SvbrdfMaps>)],
     ) {
         let (w, h) = (material.width, material.height);
-        if self.view.region.drag(ui, response, rect, view, (w, h)) {
+        if self.region.drag(ui, response, rect, view, (w, h)) {
             return;
         }
         let frag_of = |p: egui::Pos2| {
@@ -511,39 +463,35 @@ impl InspectorApp {
             if (factor - 1.0).abs() > 1e-4
                 && let Some(p) = response.hover_pos()
             {
-                self.view.zoom_pan.zoom_about(view, frag_of(p), factor);
+                self.zoom_pan.zoom_about(view, frag_of(p), factor);
             }
         }
         if response.double_clicked() {
-            self.view.zoom_pan = ViewState::default();
+            self.zoom_pan = ViewState::default();
         }
         let primary = response.dragged_by(egui::PointerButton::Primary);
         let other = response.dragged_by(egui::PointerButton::Secondary)
             || response.dragged_by(egui::PointerButton::Middle);
-        let compare = self.view.tab == Tab::Compare;
+        let compare = self.tab == Tab::Compare;
         if primary && let Some(p) = response.interact_pointer_pos() {
             let frag = frag_of(p);
-            if let Some(wipe) = &mut self.view.wipe
-                && self.view.tab == Tab::Compare
+            if let Some(wipe) = &mut self.wipe
+                && self.tab == Tab::Compare
             {
                 wipe.position = frag.0.clamp(0.0, 1.0);
-            } else if compare && let Some(light) = &mut self.view.free_light {
+            } else if compare && let Some(light) = &mut self.free_light {
                 light.set_from_disc(2.0 * frag.0 - 1.0, 1.0 - 2.0 * frag.1);
             } else {
-                self.view
-                    .zoom_pan
-                    .pan(view, response.drag_delta(), rect.size());
+                self.zoom_pan.pan(view, response.drag_delta(), rect.size());
             }
         } else if other {
-            self.view
-                .zoom_pan
-                .pan(view, response.drag_delta(), rect.size());
+            self.zoom_pan.pan(view, response.drag_delta(), rect.size());
         }
         if response.clicked()
             && let Some(p) = response.interact_pointer_pos()
             && let Some((c, r)) = gpu::pixel_at(view, frag_of(p), w, h)
         {
-            self.view.probe = crate::ui::probe::probe(
+            self.probe = crate::ui::probe::probe(
                 material,
                 &slots
                     .iter()
@@ -553,6 +501,51 @@ impl InspectorApp {
                 r,
             );
         }
+    }
+}
+
+impl InspectorApp {
+    /// The material view and what it reads of the app, borrowed apart (the
+    /// view mutably, the rest shared); `None` until a material is loaded.
+    pub(in crate::ui::app) fn material_view(
+        &mut self,
+    ) -> Option<(&mut MaterialView, ViewContext<'_>)> {
+        let slots = self.fit_slots();
+        let loaded = self.loaded.as_ref()?;
+        Some((
+            &mut self.view,
+            ViewContext {
+                loaded,
+                slots,
+                generation: self.generation,
+                fits_version: self.fits_version,
+            },
+        ))
+    }
+
+    /// The free light of the panels ([`MaterialView::free_light_geometry`]).
+    #[must_use]
+    pub fn free_light_geometry(&self, obs: &[MeasuredImage]) -> FreeLight {
+        self.view.free_light_geometry(obs)
+    }
+
+    /// The fits panels can show, in display order (REF, OURS, GT, others):
+    /// (folder name, maps). A running reference fit shows as its partial maps.
+    #[must_use]
+    pub fn fit_slots(&self) -> Vec<(String, Arc<SvbrdfMaps>)> {
+        let Some(loaded) = &self.loaded else {
+            return Vec::new();
+        };
+        let mut out: Vec<(String, Arc<SvbrdfMaps>)> = loaded
+            .readable()
+            .map(|(n, m)| (n.to_string(), m.clone()))
+            .collect();
+        for (role, slot, maps) in self.fit_jobs.live_maps(self.generation) {
+            out.retain(|(n, _)| !role.is(n));
+            out.push((slot.to_string(), maps.clone()));
+        }
+        out.sort_by_key(|(n, _)| slot_rank(n));
+        out
     }
 }
 

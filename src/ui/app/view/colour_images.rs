@@ -47,20 +47,20 @@ pub fn chooser_entries(obs: &[MeasuredImage]) -> Vec<(usize, bool)> {
     out
 }
 
-impl InspectorApp {
+impl MaterialView {
     /// The three channels MEAS and the fits show as colour, where the chosen
     /// observation is a colour image shown as RGB (never under the free light).
     #[must_use]
     pub(in crate::ui::app) fn shown_rgb(&self, obs: &[MeasuredImage]) -> Option<[usize; 3]> {
-        if !self.view.rgb || self.view.free_light.is_some() {
+        if !self.rgb || self.free_light.is_some() {
             return None;
         }
-        colour_group(obs, self.view.observation)
+        colour_group(obs, self.observation)
     }
 
     /// The chooser's label of an entry.
     pub(in crate::ui::app) fn entry_label(
-        &self,
+        cx: &ViewContext,
         obs: &[MeasuredImage],
         (k, rgb): (usize, bool),
     ) -> String {
@@ -70,9 +70,9 @@ impl InspectorApp {
         if rgb {
             let mut image = *o;
             image.name = o.name.without_colour();
-            format!("{} (RGB)", self.chooser_label(k, &image))
+            format!("{} (RGB)", Self::chooser_label(cx, k, &image))
         } else {
-            self.chooser_label(k, o)
+            Self::chooser_label(cx, k, o)
         }
     }
 
@@ -83,7 +83,7 @@ impl InspectorApp {
         entries: &[(usize, bool)],
         obs: &[MeasuredImage],
     ) -> usize {
-        let k = self.view.observation;
+        let k = self.observation;
         let red = colour_group(obs, k).map_or(k, |g| g[0]);
         entries.iter().position(|e| e.0 == red).unwrap_or(0)
     }
@@ -96,39 +96,35 @@ impl InspectorApp {
         }
         let at = self.current_entry(&entries, obs) as isize + delta;
         let (k, rgb) = entries[at.clamp(0, entries.len() as isize - 1) as usize];
-        self.view.observation = k;
+        self.observation = k;
         if rgb {
-            self.view.rgb = true;
+            self.rgb = true;
         }
     }
 
     /// Beside the chooser, for a colour image: RGB, or one channel alone.
     pub(in crate::ui::app) fn channel_ui(&mut self, ui: &mut egui::Ui, obs: &[MeasuredImage]) {
-        let Some(group) = colour_group(obs, self.view.observation) else {
+        let Some(group) = colour_group(obs, self.observation) else {
             return;
         };
-        let current = if self.view.rgb {
+        let current = if self.rgb {
             "RGB"
         } else {
-            ["R", "G", "B"][obs[self.view.observation]
-                .geometry
-                .colour
-                .unwrap_or(0)
-                .min(2)]
+            ["R", "G", "B"][obs[self.observation].geometry.colour.unwrap_or(0).min(2)]
         };
         egui::ComboBox::from_id_salt("channel")
             .selected_text(current)
             .width(52.0)
             .show_ui(ui, |ui| {
-                if ui.selectable_label(self.view.rgb, "RGB").clicked() {
-                    self.view.rgb = true;
-                    self.view.observation = group[0];
+                if ui.selectable_label(self.rgb, "RGB").clicked() {
+                    self.rgb = true;
+                    self.observation = group[0];
                 }
                 for (c, name) in ["R", "G", "B"].into_iter().enumerate() {
-                    let on = !self.view.rgb && self.view.observation == group[c];
+                    let on = !self.rgb && self.observation == group[c];
                     if ui.selectable_label(on, name).clicked() {
-                        self.view.rgb = false;
-                        self.view.observation = group[c];
+                        self.rgb = false;
+                        self.observation = group[c];
                     }
                 }
             })

@@ -4,10 +4,11 @@
 #[allow(clippy::wildcard_imports)]
 use super::*;
 
-impl InspectorApp {
+impl MaterialView {
     /// Observation or free light.
     pub(in crate::ui::app) fn geometry_ui(
         &mut self,
+        cx: &ViewContext,
         ui: &mut egui::Ui,
         obs: &[MeasuredImage],
         errors: bool,
@@ -17,16 +18,16 @@ impl InspectorApp {
             if errors {
                 ui.label("Geometry: measured observation (heat maps compare with it)");
             } else {
-                let free = self.view.free_light.is_some();
+                let free = self.free_light.is_some();
                 if ui.selectable_label(!free, "Observation").clicked() {
-                    self.view.set_free_light(false);
+                    self.set_free_light(false);
                 }
                 if ui.selectable_label(free, "Free light").clicked() {
-                    self.view.set_free_light(true);
+                    self.set_free_light(true);
                 }
             }
             ui.separator();
-            ui.label(if self.view.free_light.is_some() && !errors {
+            ui.label(if self.free_light.is_some() && !errors {
                 "Camera of"
             } else {
                 "Observation"
@@ -36,16 +37,15 @@ impl InspectorApp {
             }
             let entries = colour_images::chooser_entries(obs);
             let current = self.current_entry(&entries, obs);
-            let name = if colour_images::colour_group(obs, self.view.observation).is_some()
-                && !self.view.rgb
+            let name = if colour_images::colour_group(obs, self.observation).is_some() && !self.rgb
             {
-                obs.get(self.view.observation)
-                    .map(|o| self.chooser_label(self.view.observation, o))
+                obs.get(self.observation)
+                    .map(|o| Self::chooser_label(cx, self.observation, o))
                     .unwrap_or_default()
             } else {
                 entries
                     .get(current)
-                    .map(|&e| self.entry_label(obs, e))
+                    .map(|&e| Self::entry_label(cx, obs, e))
                     .unwrap_or_default()
             };
             egui::ComboBox::from_id_salt("observation")
@@ -56,22 +56,24 @@ impl InspectorApp {
                 .show_ui(ui, |ui| {
                     // Narrowed by a filter: a camera, an LED, a rotation.
                     ui.add(
-                        egui::TextEdit::singleline(&mut self.view.observation_filter)
+                        egui::TextEdit::singleline(&mut self.observation_filter)
                             .hint_text("filter: cv02, il009, rot090, poly …"),
                     )
                     .accessible_name("Observation filter");
-                    let filter = self.view.observation_filter.to_lowercase();
+                    let filter = self.observation_filter.to_lowercase();
                     // Labelled only while the list is open.
-                    let labels: Vec<String> =
-                        entries.iter().map(|&e| self.entry_label(obs, e)).collect();
+                    let labels: Vec<String> = entries
+                        .iter()
+                        .map(|&e| Self::entry_label(cx, obs, e))
+                        .collect();
                     for (j, l) in labels.into_iter().enumerate() {
                         if (filter.is_empty() || l.to_lowercase().contains(&filter))
                             && ui.selectable_label(j == current, l).clicked()
                         {
                             let (k, rgb) = entries[j];
-                            self.view.observation = k;
+                            self.observation = k;
                             if rgb {
-                                self.view.rgb = true;
+                                self.rgb = true;
                             }
                             // Chosen: the list closes (a click in the filter
                             // does not).
@@ -85,11 +87,11 @@ impl InspectorApp {
             if ui.button("Next >").clicked() {
                 self.step_observation(obs, 1);
             }
-            ui.label(format!("{} / {count}", self.view.observation + 1));
+            ui.label(format!("{} / {count}", self.observation + 1));
         });
         let nearest = self.shown_observation(obs);
         let mut snap = false;
-        if let Some(light) = &mut self.view.free_light
+        if let Some(light) = &mut self.free_light
             && !errors
         {
             ui.horizontal(|ui| {
@@ -116,7 +118,7 @@ impl InspectorApp {
                             None => "its grey weights".to_string(),
                         })
                         .unwrap_or_default();
-                    ui.checkbox(&mut self.view.like_for_like, "Like for like")
+                    ui.checkbox(&mut self.like_for_like, "Like for like")
                         .on_hover_text(format!(
                             "On: every panel is radiance in one quantity. MEAS shows the nearest LED's image as the radiance under that LED, the fits their radiance under the free light as that image sees it ({seen}). Off: MEAS as its reflectance factor, the fits in RGB."
                         ));
@@ -141,19 +143,20 @@ impl InspectorApp {
 
     /// Under the free light: jumps to the measured observation of the shown
     /// camera whose LED is nearest the light, and shows it in every panel.
-    pub fn snap_to_nearest_led(&mut self, obs: &[MeasuredImage]) {
-        if self.view.free_light.is_none() {
+    pub(in crate::ui::app) fn snap_to_nearest_led(&mut self, obs: &[MeasuredImage]) {
+        if self.free_light.is_none() {
             return;
         }
         if let Some((k, _)) = self.shown_observation(obs) {
-            self.view.observation = k;
-            self.view.set_free_light(false);
+            self.observation = k;
+            self.set_free_light(false);
         }
     }
 
     /// Exposure, tone mapping, view, wipe or heat-map settings.
     pub(in crate::ui::app) fn display_ui(
         &mut self,
+        cx: &ViewContext,
         ui: &mut egui::Ui,
         slots: &[(String, Arc<SvbrdfMaps>)],
         errors: bool,
@@ -164,28 +167,28 @@ impl InspectorApp {
                 self.perceptual_choice_ui(ui);
             }
             // The heat maps' own settings, while they are shown.
-            if errors && self.view.perceptual.kind.is_none() {
+            if errors && self.perceptual.kind.is_none() {
                 ui.label("Error");
-                let before = self.view.error_measure;
+                let before = self.error_measure;
                 egui::ComboBox::from_id_salt("error measure")
-                    .selected_text(match self.view.error_measure {
+                    .selected_text(match self.error_measure {
                         gpu::ErrorMeasure::Absolute => "absolute",
                         gpu::ErrorMeasure::Squared => "squared",
                         gpu::ErrorMeasure::Relative => "relative",
                     })
                     .show_ui(ui, |ui| {
                         ui.selectable_value(
-                            &mut self.view.error_measure,
+                            &mut self.error_measure,
                             gpu::ErrorMeasure::Absolute,
                             "absolute",
                         );
                         ui.selectable_value(
-                            &mut self.view.error_measure,
+                            &mut self.error_measure,
                             gpu::ErrorMeasure::Squared,
                             "squared",
                         );
                         ui.selectable_value(
-                            &mut self.view.error_measure,
+                            &mut self.error_measure,
                             gpu::ErrorMeasure::Relative,
                             "relative",
                         );
@@ -193,18 +196,18 @@ impl InspectorApp {
                     .response
                     .accessible_name("Error measure");
                 // Another measure, another range: its own default scale.
-                if self.view.error_measure != before {
-                    self.view.error_scale = self.view.error_measure.default_scale();
+                if self.error_measure != before {
+                    self.error_scale = self.error_measure.default_scale();
                 }
                 ui.add(
-                    egui::Slider::new(&mut self.view.error_scale, 1e-4..=2.0)
+                    egui::Slider::new(&mut self.error_scale, 1e-4..=2.0)
                         .logarithmic(true)
                         .text("scale"),
                 );
                 compare::colour_bar(
                     ui,
-                    self.view.error_scale,
-                    match self.view.error_measure {
+                    self.error_scale,
+                    match self.error_measure {
                         gpu::ErrorMeasure::Absolute => "",
                         gpu::ErrorMeasure::Squared => "squared",
                         gpu::ErrorMeasure::Relative => "relative",
@@ -213,7 +216,7 @@ impl InspectorApp {
             } else {
                 let moved = ui
                     .add(
-                        egui::Slider::new(&mut self.view.exposure, -8.0..=8.0)
+                        egui::Slider::new(&mut self.exposure, -8.0..=8.0)
                             .text("exposure (stops)"),
                     )
                     .changed();
@@ -224,26 +227,26 @@ impl InspectorApp {
                     .clicked()
                     || (!typing && ui.input(|i| i.key_pressed(egui::Key::E)))
                 {
-                    self.auto_expose();
+                    self.auto_expose(cx);
                 } else if moved {
-                    self.remember_exposure();
+                    self.remember_exposure(cx);
                 }
                 egui::ComboBox::from_id_salt("tone")
-                    .selected_text(match self.view.tone {
+                    .selected_text(match self.tone {
                         Tone::FalseColour => "false colour",
                         _ => "sRGB",
                     })
                     .show_ui(ui, |ui| {
-                        ui.selectable_value(&mut self.view.tone, Tone::Srgb, "sRGB");
-                        ui.selectable_value(&mut self.view.tone, Tone::FalseColour, "false colour");
+                        ui.selectable_value(&mut self.tone, Tone::Srgb, "sRGB");
+                        ui.selectable_value(&mut self.tone, Tone::FalseColour, "false colour");
                     })
                     .response
                     .accessible_name("Tone mapping");
-                if self.view.tone == Tone::FalseColour {
-                    compare::false_colour_bar(ui, self.view.exposure);
+                if self.tone == Tone::FalseColour {
+                    compare::false_colour_bar(ui, self.exposure);
                 }
                 ui.separator();
-                let mut on = self.view.wipe.is_some();
+                let mut on = self.wipe.is_some();
                 if ui
                     .checkbox(&mut on, "Wipe")
                     .on_hover_text(
@@ -251,13 +254,13 @@ impl InspectorApp {
                     )
                     .changed()
                 {
-                    self.view.wipe = on.then_some(Wipe {
+                    self.wipe = on.then_some(Wipe {
                         left: Source::Measured,
                         right: Source::Fit(0),
                         position: 0.5,
                     });
                 }
-                if let Some(w) = &mut self.view.wipe {
+                if let Some(w) = &mut self.wipe {
                     let names: Vec<(Source, String)> =
                         std::iter::once((Source::Measured, "MEAS".to_string()))
                             .chain(
@@ -291,35 +294,32 @@ impl InspectorApp {
                 .on_hover_text("Fit the image (or double-click a panel); scroll to zoom")
                 .clicked()
             {
-                self.view.zoom_pan = ViewState::default();
+                self.zoom_pan = ViewState::default();
             }
-            ui.label(format!("zoom {:.1}x", self.view.zoom_pan.zoom));
-            self.saved_regions_ui(ui);
+            ui.label(format!("zoom {:.1}x", self.zoom_pan.zoom));
+            self.saved_regions_ui(cx, ui);
         });
     }
 
     /// Exposes the shown measured image so that its brightest 1 % reach 80 %
     /// of white, and remembers that for this material.
-    pub(in crate::ui::app) fn auto_expose(&mut self) {
-        let Some(loaded) = &self.loaded else { return };
-        let Some(o) = loaded.observations.get(self.view.observation) else {
+    pub(in crate::ui::app) fn auto_expose(&mut self, cx: &ViewContext) {
+        let loaded = cx.loaded;
+        let Some(o) = loaded.observations.get(self.observation) else {
             return;
         };
         let m = &loaded.material;
         let mut values = vec![0.0f32; m.width * m.height];
         o.values_into(m, &mut values);
         if let Some(e) = compare::auto_exposure(&mut values) {
-            self.view.exposure = e;
-            self.remember_exposure();
+            self.exposure = e;
+            self.remember_exposure(cx);
         }
     }
 
     /// Keeps the exposure chosen for the loaded material.
-    pub(in crate::ui::app) fn remember_exposure(&mut self) {
-        if let Some(l) = &self.loaded {
-            self.view
-                .exposures
-                .insert(l.material.files.dir.clone(), self.view.exposure);
-        }
+    pub(in crate::ui::app) fn remember_exposure(&mut self, cx: &ViewContext) {
+        self.exposures
+            .insert(cx.loaded.material.files.dir.clone(), self.exposure);
     }
 }

@@ -4,32 +4,33 @@
 use super::*;
 use crate::ui::maps_view::colour_bar_ui;
 
-impl InspectorApp {
-    /// How many map rows the maps tab has ready.
-    #[must_use]
-    pub fn maps_shown(&self) -> usize {
-        self.view.maps.textures.len()
-    }
+/// The maps tab: its images' job, what they were drawn for, and the
+/// textures on screen.
+#[derive(Default)]
+pub(in crate::ui::app) struct MapsTab {
+    pub(in crate::ui::app) job: Option<Job<crate::ui::app::MapImages>>,
+    /// (fits version, the difference's pair) the textures show.
+    pub(in crate::ui::app) key: Option<(u64, (usize, usize))>,
+    pub(in crate::ui::app) textures: Vec<crate::ui::app::MapTextures>,
+}
 
+impl MaterialView {
     /// The maps tab: every map of every fit, and the difference of a pair.
-    pub(in crate::ui::app) fn maps_ui(&mut self, ui: &mut egui::Ui) {
-        let slots = self.fit_slots();
+    pub(in crate::ui::app) fn maps_ui(&mut self, cx: &ViewContext, ui: &mut egui::Ui) {
+        let slots = cx.slots.clone();
         if slots.is_empty() {
             ui.label("This material has no fit yet: run a fit to see its maps.");
             return;
         }
-        self.renderer_export_ui(ui);
+        self.renderer_export_ui(cx, ui);
         ui.separator();
         let n = slots.len();
-        self.view.maps_pair = (
-            self.view.maps_pair.0.min(n - 1),
-            self.view.maps_pair.1.min(n - 1),
-        );
+        self.maps_pair = (self.maps_pair.0.min(n - 1), self.maps_pair.1.min(n - 1));
         ui.horizontal(|ui| {
             ui.label("Difference of");
             for (id, side) in [
-                ("first fit of the difference", &mut self.view.maps_pair.0),
-                ("second fit of the difference", &mut self.view.maps_pair.1),
+                ("first fit of the difference", &mut self.maps_pair.0),
+                ("second fit of the difference", &mut self.maps_pair.1),
             ] {
                 egui::ComboBox::from_id_salt(id)
                     .selected_text(fit_title(&slots[*side].0))
@@ -42,19 +43,19 @@ impl InspectorApp {
                     .accessible_name(id);
             }
         });
-        let key = (self.fits_version, self.view.maps_pair);
-        if self.view.maps.key != Some(key) {
-            self.view.maps.key = Some(key);
-            if let Some(j) = self.view.maps.job.take() {
+        let key = (cx.fits_version, self.maps_pair);
+        if self.maps.key != Some(key) {
+            self.maps.key = Some(key);
+            if let Some(j) = self.maps.job.take() {
                 j.cancel();
             }
-            let pair = self.view.maps_pair;
+            let pair = self.maps_pair;
             let fits: Vec<Arc<SvbrdfMaps>> = slots.iter().map(|(_, m)| m.clone()).collect();
-            self.view.maps.job = Some(Job::spawn(
+            self.maps.job = Some(Job::spawn(
                 ui.ctx(),
                 "maps-images",
                 "Drawing the maps",
-                self.fits_version,
+                cx.fits_version,
                 move |h| {
                     let mut out = Vec::new();
                     for (k, kind) in MapKind::ALL.into_iter().enumerate() {
@@ -70,16 +71,16 @@ impl InspectorApp {
                 },
             ));
         }
-        if self.view.maps.textures.is_empty() {
+        if self.maps.textures.is_empty() {
             ui.weak("Drawing the maps…");
             return;
         }
-        let columns = self.view.maps.textures.first().map_or(0, |t| t.1.len()) + 1;
+        let columns = self.maps.textures.first().map_or(0, |t| t.1.len()) + 1;
         let side = ((ui.available_width() - 140.0) / columns as f32 - 8.0).clamp(48.0, 256.0);
         let titles: Vec<String> = slots.iter().map(|(n, _)| fit_title(n)).collect();
-        let pair = self.view.maps_pair;
+        let pair = self.maps_pair;
         // Once, on the first frame the rows are drawn.
-        let scroll_to = self.view.scroll_to_map.take();
+        let scroll_to = self.scroll_to_map.take();
         egui::ScrollArea::vertical().show(ui, |ui| {
             egui::Grid::new("maps grid")
                 .spacing([8.0, 8.0])
@@ -94,7 +95,7 @@ impl InspectorApp {
                         titles[pair.1.min(titles.len() - 1)]
                     ));
                     ui.end_row();
-                    for (kind, per_fit, diff) in &self.view.maps.textures {
+                    for (kind, per_fit, diff) in &self.maps.textures {
                         ui.vertical(|ui| {
                             ui.set_max_width(132.0);
                             let label = ui.strong(kind.label());
@@ -150,6 +151,14 @@ impl InspectorApp {
                     }
                 });
         });
+    }
+}
+
+impl InspectorApp {
+    /// How many map rows the maps tab has ready.
+    #[must_use]
+    pub fn maps_shown(&self) -> usize {
+        self.view.maps.textures.len()
     }
 }
 

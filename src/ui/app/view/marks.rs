@@ -1,7 +1,7 @@
 //! What the panels mark beside the images: the probed pixel's ring, and how
 //! the observation chooser names an image.
 
-use super::InspectorApp;
+use super::{MaterialView, ViewContext};
 use crate::gpu;
 use crate::rerender::MeasuredImage;
 
@@ -48,13 +48,17 @@ pub fn panel_tooltip(title: &str) -> &'static str {
     }
 }
 
-impl InspectorApp {
+impl MaterialView {
     /// The chooser's entry for observation `k`: [`observation_label`], and
     /// which fits never saw it.
-    pub(in crate::ui::app) fn chooser_label(&self, k: usize, o: &MeasuredImage) -> String {
-        let by = self.held_out_by(k);
+    pub(in crate::ui::app) fn chooser_label(
+        cx: &ViewContext,
+        k: usize,
+        o: &MeasuredImage,
+    ) -> String {
+        let by = Self::held_out_by(cx, k);
         let name = observation_label(o);
-        if self.is_lls(k) {
+        if Self::is_lls(cx, k) {
             format!("{name} (LLS: no fit saw it)")
         } else if by.is_empty() {
             name
@@ -72,7 +76,7 @@ impl InspectorApp {
         view: [f32; 4],
         (w, h): (usize, usize),
     ) {
-        let Some(probe) = &self.view.probe else {
+        let Some(probe) = &self.probe else {
             return;
         };
         let Some(at) = gpu::screen_of_pixel(view, probe.pixel, w, h) else {

@@ -5,17 +5,53 @@
 use super::*;
 use crate::model::FitRole;
 
-impl InspectorApp {
+/// The errors tab's numbers: the result shown and the job computing it.
+#[derive(Default)]
+pub(in crate::ui::app) struct ErrorNumbers {
+    pub(in crate::ui::app) shown: Option<MaterialNumbers>,
+    pub(in crate::ui::app) job: Option<Job<MaterialNumbers>>,
+}
+
+impl ErrorNumbers {
+    /// Forgets them (another material) and cancels their job.
+    pub(in crate::ui::app) fn clear(&mut self) {
+        self.shown = None;
+        if let Some(j) = self.job.take() {
+            j.cancel();
+        }
+    }
+
+    /// Takes the job's result where it is for the material shown
+    /// (`generation`); a failure is shown as a note.
+    pub(in crate::ui::app) fn poll(&mut self, generation: u64) {
+        let Some(j) = &mut self.job else { return };
+        let Some(r) = j.poll() else { return };
+        let current = j.generation == generation;
+        self.job = None;
+        if current {
+            self.shown = Some(r.unwrap_or_else(|e| MaterialNumbers {
+                reference: String::new(),
+                rows: Vec::new(),
+                observations: 0,
+                note: format!("Not computed ({e}); reopen the material to try again."),
+                hold_out: String::new(),
+            }));
+        }
+    }
+}
+
+impl MaterialView {
     /// This material's docs/metrics.md#mad-and-rmse numbers (computed in the background).
     pub(in crate::ui::app) fn numbers_ui(
         &mut self,
+        cx: &ViewContext,
         ui: &mut egui::Ui,
         slots: &[(String, Arc<SvbrdfMaps>)],
     ) {
-        if self.view.numbers.shown.is_none() && self.view.numbers.job.is_none() {
-            self.start_numbers(ui.ctx(), slots);
+        if self.numbers.shown.is_none() && self.numbers.job.is_none() {
+            self.start_numbers(cx, ui.ctx(), slots);
         }
-        match &self.view.numbers.shown {
+        match &self.numbers.shown {
             Some(n) if n.rows.is_empty() => {
                 ui.label(&n.note);
             }
@@ -52,10 +88,11 @@ impl InspectorApp {
 
     pub(in crate::ui::app) fn start_numbers(
         &mut self,
+        cx: &ViewContext,
         ctx: &egui::Context,
         slots: &[(String, Arc<SvbrdfMaps>)],
     ) {
-        let Some(loaded) = &self.loaded else { return };
+        let loaded = cx.loaded;
         let find = |n: &str| {
             slots
                 .iter()
@@ -71,7 +108,7 @@ impl InspectorApp {
             .or_else(|| find(FitRole::GroundTruth.name()));
         let learned = find(FitRole::Learned.name());
         let Some((reference_name, reference)) = reference else {
-            self.view.numbers.shown = Some(MaterialNumbers {
+            self.numbers.shown = Some(MaterialNumbers {
                 reference: FitRole::Reference.name().into(),
                 rows: Vec::new(),
                 observations: 0,
@@ -81,11 +118,11 @@ impl InspectorApp {
             return;
         };
         let material = loaded.material.clone();
-        self.view.numbers.job = Some(Job::spawn(
+        self.numbers.job = Some(Job::spawn(
             ctx,
             "metrics",
             format!("Metrics of {}", material.info.name),
-            self.generation,
+            cx.generation,
             move |h| {
                 let learned_maps = learned.as_ref().map(|(_, m)| m.as_ref());
                 // What each fit never saw, from its fit.json (read here, on
@@ -153,11 +190,11 @@ impl InspectorApp {
 
     /// The probe plot in its own window.
     /// The probe, docked below the panels (resizable; it never covers them).
-    pub(in crate::ui::app) fn probe_window(&mut self, ui: &mut egui::Ui) {
-        let Some(p) = &self.view.probe else { return };
+    pub(in crate::ui::app) fn probe_window(&mut self, cx: &ViewContext, ui: &mut egui::Ui) {
+        let Some(p) = &self.probe else { return };
         let mut open = true;
-        let mut by_half = self.view.probe_by_half_angle;
-        let mut log_y = self.view.probe_log_y;
+        let mut by_half = self.probe_by_half_angle;
+        let mut log_y = self.probe_log_y;
         let mut jump = None;
         egui::Panel::bottom("pixel probe")
             .resizable(true)
@@ -202,7 +239,7 @@ impl InspectorApp {
                     }
                 };
                 let held: Vec<bool> = (0..p.measured.len())
-                    .map(|k| !self.held_out_by(k).is_empty())
+                    .map(|k| !Self::held_out_by(cx, k).is_empty())
                     .collect();
                 let measured_where = |want_held: bool| -> Vec<[f64; 2]> {
                     order
@@ -310,14 +347,14 @@ impl InspectorApp {
                     jump = nearest_observation_at(&order, &p.half_angle_deg, by_half, c.x);
                 }
             });
-        self.view.probe_by_half_angle = by_half;
-        self.view.probe_log_y = log_y;
+        self.probe_by_half_angle = by_half;
+        self.probe_log_y = log_y;
         if let Some(k) = jump {
-            self.view.observation = k;
-            self.view.set_free_light(false);
+            self.observation = k;
+            self.set_free_light(false);
         }
         if !open {
-            self.view.probe = None;
+            self.probe = None;
         }
     }
 }

@@ -36,7 +36,7 @@ impl PerceptualView {
     }
 }
 
-impl InspectorApp {
+impl MaterialView {
     /// The errors tab's choice between the GPU heat maps and a perceptual map.
     pub(in crate::ui::app) fn perceptual_choice_ui(&mut self, ui: &mut egui::Ui) {
         let label = |k: Option<Perceptual>| match k {
@@ -44,7 +44,7 @@ impl InspectorApp {
             Some(Perceptual::Flip) => "FLIP",
             Some(Perceptual::DeltaE2000) => "ΔE 2000",
         };
-        let kind = &mut self.view.perceptual.kind;
+        let kind = &mut self.perceptual.kind;
         egui::ComboBox::from_id_salt("perceptual")
             .selected_text(label(*kind))
             .show_ui(ui, |ui| {
@@ -62,22 +62,23 @@ impl InspectorApp {
     /// The perceptual maps in place of the heat maps.
     pub(in crate::ui::app) fn perceptual_panels(
         &mut self,
+        cx: &ViewContext,
         ui: &mut egui::Ui,
         slots: &[(String, Arc<SvbrdfMaps>)],
     ) {
-        let Some(kind) = self.view.perceptual.kind else {
+        let Some(kind) = self.perceptual.kind else {
             return;
         };
-        let Some(loaded) = &self.loaded else { return };
+        let loaded = cx.loaded;
         let material = loaded.material.clone();
         let key: PerceptualKey = (
             material.files.dir.clone(),
-            self.view.observation,
-            self.view.exposure.to_bits(),
-            self.fits_version,
+            self.observation,
+            self.exposure.to_bits(),
+            cx.fits_version,
             kind,
         );
-        let p = &mut self.view.perceptual;
+        let p = &mut self.perceptual;
         if let Some((k, job)) = &mut p.job
             && let Some(done) = job.poll()
         {
@@ -109,14 +110,14 @@ impl InspectorApp {
                 .collect();
             let find = |role: FitRole| slots.iter().position(|(n, _)| role.is(n));
             let pair = find(FitRole::Learned).zip(find(FitRole::Reference));
-            let (k, exposure) = (self.view.observation, self.view.exposure);
+            let (k, exposure) = (self.observation, self.exposure);
             p.job = Some((
                 key.clone(),
                 Job::spawn(
                     ui.ctx(),
                     "perceptual",
                     format!("{} maps", label_of(kind)),
-                    self.generation,
+                    cx.generation,
                     move |h| {
                         let mut out = Vec::new();
                         for (t, m) in &fits {
@@ -168,7 +169,7 @@ impl InspectorApp {
             });
             colour_bar_ui(ui, &bar, 160.0);
         });
-        let Some((k, shown)) = &self.view.perceptual.shown else {
+        let Some((k, shown)) = &self.perceptual.shown else {
             ui.weak("computing the perceptual maps…");
             return;
         };

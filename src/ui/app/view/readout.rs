@@ -4,10 +4,11 @@
 #[allow(clippy::wildcard_imports)]
 use super::*;
 
-impl InspectorApp {
+impl MaterialView {
     /// The value a panel side shows at pixel (c, r), as text.
     pub(in crate::ui::app) fn readout(
         &self,
+        cx: &ViewContext,
         side: Source,
         slots: &[(String, Arc<SvbrdfMaps>)],
         xyz_mm: &[crate::model::Vec3],
@@ -15,16 +16,13 @@ impl InspectorApp {
         c: usize,
         r: usize,
     ) -> String {
-        let Some(loaded) = &self.loaded else {
-            return String::new();
-        };
+        let loaded = cx.loaded;
         let w = loaded.material.width;
         let i = r * w + c;
         // A colour image shown as RGB: MEAS's three channels, the fits' RGB.
         let rgb = matches!(lighting, Lighting::Observation(_))
-            && self.view.meas_cache.as_ref().is_some_and(|(k, _)| k.2);
+            && self.meas_cache.as_ref().is_some_and(|(k, _)| k.2);
         let meas: Option<[f32; 3]> = self
-            .view
             .meas_cache
             .as_ref()
             .and_then(|(_, v)| v.get(i).copied())
@@ -71,7 +69,7 @@ impl InspectorApp {
             Some(v) => format!("{:.4} {:.4} {:.4}", v[0], v[1], v[2]),
         };
         let error = |p: [f32; 3], q: [f32; 3]| {
-            let e = self.view.error_measure;
+            let e = self.error_measure;
             let channels = if grey { 1 } else { 3 };
             (0..channels)
                 .map(|c| e.readout(e.of(p[c], q[c])))

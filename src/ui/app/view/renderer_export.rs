@@ -78,22 +78,16 @@ pub fn summary(r: &ExportReport) -> String {
     )
 }
 
-impl InspectorApp {
-    /// The last export for renderers' outcome: what it wrote, or its error.
-    #[must_use]
-    pub fn renderer_export_outcome(&self) -> Option<Result<String, String>> {
-        self.view.renderer_export.outcome.clone()
-    }
-
+impl MaterialView {
     /// The maps tab's "Export for renderers" row.
-    pub(in crate::ui::app) fn renderer_export_ui(&mut self, ui: &mut egui::Ui) {
-        let Some(loaded) = &self.loaded else { return };
-        let slots = self.fit_slots();
+    pub(in crate::ui::app) fn renderer_export_ui(&mut self, cx: &ViewContext, ui: &mut egui::Ui) {
+        let loaded = cx.loaded;
+        let slots = cx.slots.clone();
         if slots.is_empty() {
             return;
         }
         let dir = loaded.material.files.dir.clone();
-        let x = &mut self.view.renderer_export;
+        let x = &mut self.renderer_export;
         x.poll();
         x.fit = x.fit.min(slots.len() - 1);
         x.dialog.poll(&mut x.folder);
@@ -170,7 +164,7 @@ impl InspectorApp {
                 ui.ctx(),
                 "renderer-export",
                 format!("Exporting {} as {}", fit_title(&fit_name), x.format.name()),
-                self.generation,
+                cx.generation,
                 move |h| {
                     let fit = crate::io::fits::fit_path(&dir, &fit_name);
                     crate::export::export_fit(&fit, &out, &opts, &|f| h.progress(f, "converting"))
@@ -183,5 +177,13 @@ impl InspectorApp {
                 },
             ));
         }
+    }
+}
+
+impl InspectorApp {
+    /// The last export for renderers' outcome: what it wrote, or its error.
+    #[must_use]
+    pub fn renderer_export_outcome(&self) -> Option<Result<String, String>> {
+        self.view.renderer_export.outcome.clone()
     }
 }

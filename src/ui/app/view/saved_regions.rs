@@ -30,14 +30,14 @@ impl SavedRegions {
     }
 }
 
-impl InspectorApp {
+impl MaterialView {
     /// "Saved regions": the material's saved regions to draw again.
-    pub(in crate::ui::app) fn saved_regions_ui(&mut self, ui: &mut egui::Ui) {
-        let Some(loaded) = &self.loaded else { return };
+    pub(in crate::ui::app) fn saved_regions_ui(&mut self, cx: &ViewContext, ui: &mut egui::Ui) {
+        let loaded = cx.loaded;
         let dir = loaded.material.files.dir.clone();
         let size = [loaded.material.width, loaded.material.height];
-        let key: ListingKey = (dir.clone(), self.view.region.saves);
-        let s = &mut self.view.saved_regions;
+        let key: ListingKey = (dir.clone(), self.region.saves);
+        let s = &mut self.saved_regions;
         if let Some((k, job)) = &mut s.job
             && let Some(done) = job.poll()
         {
@@ -60,7 +60,7 @@ impl InspectorApp {
                     ui.ctx(),
                     "regions",
                     "Reading the saved regions".to_string(),
-                    self.generation,
+                    cx.generation,
                     move |_| {
                         Ok(Regions::load(&set)
                             .map(|r| r.of(&name))
@@ -69,10 +69,10 @@ impl InspectorApp {
                 ),
             ));
         }
-        if let Some(m) = self.view.region.refusal() {
+        if let Some(m) = self.region.refusal() {
             ui.colored_label(ui.visuals().error_fg_color, m);
         }
-        let s = &self.view.saved_regions;
+        let s = &self.saved_regions;
         let Some((k, listing)) = &s.listing else {
             return;
         };
@@ -109,10 +109,10 @@ impl InspectorApp {
         }
         if let Some(r) = chosen {
             if r.material_size == size {
-                self.view.region.open(r.rect, &r.name);
+                self.region.open(r.rect, &r.name);
             } else {
-                self.view.region.clear();
-                self.view.region.open_refused(format!(
+                self.region.clear();
+                self.region.open_refused(format!(
                     "region {:?} was drawn on a {} x {} px material; this one is {} x {} px",
                     r.name, r.material_size[0], r.material_size[1], size[0], size[1]
                 ));
