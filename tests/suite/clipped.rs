@@ -182,11 +182,23 @@ fn a_weave_whose_highlights_clip_is_fitted_to_reach_them() {
             m.pan_clipped.count() + m.poly_clipped.count(),
             &c,
         );
-        // The bounds are reached more often than when they are dropped, and
-        // (within the noise) at 95 % where the truth is the model.
+        // The bounds are reached more often than when they are dropped, at
+        // 95 % (strictly) where the truth is the model, with every parameter
+        // closer to the truth. A Ward lobe cannot take a GGX or sheen lobe's
+        // shape: there the levels measured are held (GGX 91.3 %, 96.5 % within
+        // 2 %; sheen 76.3 %, 84.0 %), not the goal (docs/fitting.md: a heavier
+        // bound reaches more only by biasing the Ward truth's parameters).
         assert!(c.reached[0] > c.reached[1], "{name}: {c:?}");
+        let floor = match truth {
+            ScanTruth::Ward => [0.95, 0.99],
+            ScanTruth::Ggx => [0.90, 0.95],
+            ScanTruth::Sheen => [0.75, 0.83],
+        };
+        assert!(
+            c.reached[0] >= floor[0] && c.reached_2pct[0] >= floor[1],
+            "{name}: {c:?}"
+        );
         if ward {
-            assert!(c.reached_2pct[0] >= 0.95, "{c:?}");
             let (s, l) = (c.specular_mae.unwrap(), c.log_sigma_mae.unwrap());
             assert!(s[0] < s[1] && l[0] < l[1], "{c:?}");
             assert!(c.normal_deg[0] <= c.normal_deg[1] * 1.05, "{c:?}");
@@ -222,14 +234,16 @@ fn a_sphere_whose_highlights_clip_is_fitted_to_reach_them() {
         report(&format!("sphere, {name} truth, 24 lights"), cap.clipped, &c);
         // Where only the clipped samples see the lobe, the bounds are what
         // tells the fit how bright it is (dropped, 80 % of them are predicted
-        // below the level with Ward truth, 74 % with GGX). The normals stay
-        // as they were (within 0.1 deg). The lobe's a_s F0 and width do not
-        // get better there: 24 lights see the lobe in a few clipped samples
-        // each, and a bound leaves F0 against a_s free (closing note).
+        // below the level with Ward truth, 74 % with GGX); with them at least
+        // 95 % reach it (strictly) whatever the truth, and with Ward truth the
+        // lobe's a_s F0 and width come out closer to the truth. The normals
+        // stay as they were (within 0.1 deg).
         assert!(c.reached[0] > c.reached[1] + 0.05, "{name}: {c:?}");
+        assert!(c.reached[0] >= 0.95, "{name}: {c:?}");
         assert!(c.normal_deg[0] <= c.normal_deg[1] + 0.1, "{name}: {c:?}");
         if ward {
-            assert!(c.reached_2pct[0] >= 0.95, "{c:?}");
+            let (s, l) = (c.specular_mae.unwrap(), c.log_sigma_mae.unwrap());
+            assert!(s[0] < s[1] && l[0] < l[1], "{c:?}");
         }
     }
 }

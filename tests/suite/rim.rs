@@ -3,8 +3,11 @@
 //! 85 deg stays within 1.25 x the reference fit's (plus a floor of 0.3 deg,
 //! where both are far below what a scientist can see); the refinement sends a
 //! pixel its polish leaves unexplained to the reference fit's own search
-//! (`learned::infer::refine::FALLBACK_COST`). On threads that shadow each
-//! other (`--capture ridges`) the gap is measured and held, not closed.
+//! (`learned::infer::refine::FALLBACK_COST`) and keeps the reference's fit
+//! where it explains the pixel better by the robust cost both minimise. The
+//! same holds on threads that shadow each other (`--capture ridges`), where
+//! by the squared cost a polished normal 30-47 deg off won on a few flank
+//! pixels (OURS 1.05 against REF 0.15 deg at 30-60 deg before).
 
 use crate::common::TempDir;
 use svbrdf_inspector::fit::observations::DirectionalSource;
@@ -25,6 +28,8 @@ fn the_learned_fit_keeps_up_with_the_reference_fit_down_to_the_rim() {
         ("sphere, ggx", CaptureShape::Sphere, "ggx"),
         ("sphere, sheen", CaptureShape::Sphere, "sheen"),
         ("ridges, ward", CaptureShape::Ridges, "ward"),
+        ("ridges, ggx", CaptureShape::Ridges, "ggx"),
+        ("ridges, sheen", CaptureShape::Ridges, "sheen"),
     ] {
         let spec = CaptureSpec {
             shape,
@@ -76,19 +81,6 @@ fn the_learned_fit_keeps_up_with_the_reference_fit_down_to_the_rim() {
         }
     }
     for (name, k, rm, lm) in table {
-        if name.starts_with("ridges") && k >= 1 {
-            // Not there yet on threads that shadow each other: at 30-60 deg
-            // OURS 1.05 against REF 0.15 deg (a few flank pixels whose
-            // polished normal explains the shadowed data to the noise, so
-            // nothing sends them to the reference's search); at 60-75 both
-            // about 30 deg at this size. Held where they are.
-            let bound = [0.0, 1.3, 35.0][k.min(2)];
-            assert!(
-                lm <= bound,
-                "{name}, band {k}: OURS {lm:.2} vs REF {rm:.2} deg"
-            );
-            continue;
-        }
         assert!(
             lm <= 1.25 * rm + 0.3,
             "{name}, band {k}: OURS {lm:.2} vs REF {rm:.2} deg"

@@ -1,6 +1,7 @@
 //! The colour stage: RGB a_d and a_s given the grey lobe, by box-constrained
 //! linear least squares (non-negative, a_d <= 1).
 
+use super::cost::solved_value;
 #[allow(clippy::wildcard_imports)]
 use super::*;
 
@@ -16,8 +17,9 @@ use super::*;
 /// Bounds: `0 <= a_d <= 1`, `0 <= a_s F0 <= 1` (docs/model.md#parameter-maps).
 ///
 /// A clipped sample (docs/fitting.md#clipped-samples) is a lower bound: the
-/// solve leaves it out, and takes it in (as a value at its clip level) where
-/// the albedos predict it darker, until none is (at most [`CLIP_ROUNDS`]
+/// solve leaves it out, and takes it in (as the mean reading of a sample that
+/// clips at a truth at its level, [`CLIP_TAKE_IN_SIGMAS`](super::CLIP_TAKE_IN_SIGMAS)) where the albedos
+/// predict it darker than its level, until none is (at most [`CLIP_ROUNDS`]
 /// solves).
 #[must_use]
 pub fn colour_stage(lobe: &Lobe, px: &PixelObs) -> ([f32; 3], [f32; 3]) {
@@ -178,9 +180,8 @@ fn solve_albedos(
             groups.push((o.weights, Sums::default()));
             groups.len() - 1
         };
-        groups[k]
-            .1
-            .add(f64::from(d), f64::from(s), f64::from(o.value), w);
+        let target = solved_value(o.value, o.clipped);
+        groups[k].1.add(f64::from(d), f64::from(s), target, w);
     }
     let mut channels = [Sums::default(); 3];
     for (j, o) in px.colour.iter().enumerate() {
@@ -191,7 +192,8 @@ fn solve_albedos(
             }
             let ns = noise_scale(o.rgb[c]);
             let w = f64::from(o.weight[c]) / (ns * ns);
-            sums.add(f64::from(d), f64::from(s), f64::from(o.rgb[c]), w);
+            let target = solved_value(o.rgb[c], o.clipped[c]);
+            sums.add(f64::from(d), f64::from(s), target, w);
         }
     }
     let mut m = [[0.0f64; MAX_PARAMS]; MAX_PARAMS];

@@ -94,23 +94,6 @@ pub(super) fn noise_scale(m: f32) -> f64 {
     f64::from(0.01 * m.abs() + 0.002)
 }
 
-/// The grey stage's weighted squared cost (noise units) of `lobe` on `obs`.
-#[must_use]
-pub fn grey_cost(lobe: &Lobe, tangent: Vec3, obs: &[GreyObs]) -> f64 {
-    let frame = LocalFrame::new(tangent, lobe.normal, lobe.alpha);
-    obs.iter()
-        .map(|o| {
-            let (d, s) = basis(lobe, &frame, o.l, o.v, o.norm);
-            let r = one_sided(
-                o,
-                (f64::from(lobe.a_d * d + lobe.a_s * s) - f64::from(o.value))
-                    / noise_scale(o.value),
-            );
-            f64::from(o.weight) * r * r
-        })
-        .sum()
-}
-
 /// The achromatic stage's least-squares problem over the parameters of
 /// [`to_params`]. The Jacobian is exact ([`specular_lobe_gradient`] for the
 /// lobe's parameters and its local directions, [`LocalFrame::derivative`] for
@@ -185,6 +168,28 @@ impl<'a> GreyProblem<'a> {
         e.signum() * c * ln_1p.sqrt()
     }
 
+    /// The residual of observation `o` whose (one-sided, [`one_sided`]) model
+    /// error is `e` in noise units: the Cauchy loss ([`Self::robust`]) for a
+    /// measurement, `e` itself for a clipped sample below its level. A bound
+    /// is certain where a measurement may be an outlier (a shadow the model
+    /// lacks): under the Cauchy loss a highlight predicted far below its clip
+    /// level weighed least of all, and with a truth that is not Ward the fits
+    /// left 11-33 % of the clipped samples below their levels.
+    #[inline]
+    pub(super) fn residual(&self, o: &GreyObs, e: f64) -> f64 {
+        if o.clipped { e } else { self.robust(e) }
+    }
+
+    /// d residual / d e for [`Self::residual`], given `r` already computed.
+    #[inline]
+    pub(super) fn residual_slope(&self, o: &GreyObs, e: f64, r: f64) -> f64 {
+        if o.clipped {
+            1.0
+        } else {
+            self.robust_derivative(e, r)
+        }
+    }
+
     /// d robust / d e, given the residual `r = robust(e)` already computed.
     #[inline]
     pub(super) fn robust_derivative(&self, e: f64, r: f64) -> f64 {
@@ -214,7 +219,7 @@ impl Problem for GreyProblem<'_> {
                 o,
                 (f64::from(lobe.a_d * d + lobe.a_s * s) - f64::from(o.value)) * scale,
             );
-            *r = self.robust(e) * root_count;
+            *r = self.residual(o, e) * root_count;
         }
         if let Some(r) = out.get_mut(self.obs.len()) {
             *r = self.isotropy * (p[3] - p[4]);
@@ -476,7 +481,12 @@ impl GreyProblem<'_> {
             let n_dot_l = frame.n.dot(o.l);
             let (ll, vl) = (frame.to_local(o.l), frame.to_local(o.v));
             if n_dot_l <= 0.0 || ll.z <= 0.0 || vl.z <= 0.0 {
-                visit(i, self.robust(-f64::from(o.value) * scale), &row, false);
+                visit(
+                    i,
+                    self.residual(o, -f64::from(o.value) * scale),
+                    &row,
+                    false,
+                );
                 continue;
             }
             let k = f64::from(n_dot_l * o.norm);
@@ -490,8 +500,8 @@ impl GreyProblem<'_> {
                     visit(i, 0.0, &row, false);
                     continue;
                 }
-                let r = self.robust(e);
-                let dm = self.robust_derivative(e, r) * scale;
+                let r = self.residual(o, e);
+                let dm = self.residual_slope(o, e, r) * scale;
                 row[0] = dm * k;
                 for (slot, df) in row[6..8].iter_mut().zip(&d_frame) {
                     *slot = dm * a_d * f64::from(o.l.dot(df.n) * o.norm);
@@ -506,8 +516,8 @@ impl GreyProblem<'_> {
                 visit(i, 0.0, &row, false);
                 continue;
             }
-            let r = self.robust(e);
-            let dm = self.robust_derivative(e, r) * scale;
+            let r = self.residual(o, e);
+            let dm = self.residual_slope(o, e, r) * scale;
             let spec = dm * a_s * s;
             row[0] = dm * k;
             row[1] = spec;

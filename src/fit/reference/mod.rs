@@ -42,6 +42,7 @@ use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::time::Instant;
 
 mod colour;
+mod cost;
 mod driver;
 mod grey;
 mod init;
@@ -50,8 +51,9 @@ mod search;
 pub mod uncertainty;
 
 pub use colour::{colour_stage, colour_stage_with_sd};
+pub use cost::{CLIP_TAKE_IN_SIGMAS, grey_cost, robust_grey_cost};
 pub use driver::{FIT_TILE, FitProgress, TileResult, check_init, fit_source};
-pub use grey::{canonical, grey_cost};
+pub use grey::canonical;
 pub use init::lambertian_init;
 pub use search::{best_coarse_cost, lobe_search};
 #[allow(clippy::wildcard_imports)]
@@ -518,6 +520,30 @@ pub fn mean_grey_cost(lobe: &Lobe, px: &PixelObs) -> f64 {
     grey_cost(lobe, px.tangent, &px.grey) / weight.max(1e-12)
 }
 
+/// The robust costs ([`robust_grey_cost`]) of two fits of one pixel, at the
+/// Cauchy scale the reference fit would give the one that explains the pixel
+/// better ([`ReferenceSettings::adaptive_scale`]: its scale times the smaller
+/// of the two fits' residual spreads, where above [`ADAPT_ABOVE`]). Where
+/// the model explains most observations to the noise and a few not at all (a
+/// cast shadow, light from a neighbouring thread), the scale stays narrow and
+/// those few weigh little; where the model's error is spread over all of them
+/// (a truth that is not Ward), the scale widens with it and the comparison
+/// comes close to the squared cost's.
+#[must_use]
+pub fn robust_costs(lobes: [&Lobe; 2], px: &PixelObs, settings: &ReferenceSettings) -> [f64; 2] {
+    let mut c = settings.robust_scale;
+    if settings.adaptive_scale {
+        let spread = lobes
+            .map(|l| residual_spread(l, px.tangent, &px.grey))
+            .into_iter()
+            .fold(f64::INFINITY, f64::min);
+        if spread > ADAPT_ABOVE {
+            c *= spread;
+        }
+    }
+    lobes.map(|l| robust_grey_cost(l, px.tangent, &px.grey, c))
+}
+
 /// At most `max_iterations` of the grey stage's Levenberg-Marquardt from
 /// `start` (one start, no coarse search; the isotropy prior gated as in
 /// [`fit_pixel`]), returned in canonical form (sigma_x <= sigma_y). The learned
@@ -884,9 +910,10 @@ mod tests {
     }
 
     /// A clipped sample (a lower bound) costs nothing where the prediction
-    /// reaches its level and what a measurement would below it, in the plain
-    /// residuals, the exact Jacobian and the fused (AVX2) normal equations
-    /// alike.
+    /// reaches its level and below it the plain squared error, not the Cauchy
+    /// loss of a measurement (a bound is certain; a measurement far off may
+    /// be a shadow), in the plain residuals, the exact Jacobian and the fused
+    /// (AVX2) normal equations alike.
     #[test]
     fn a_clipped_sample_is_one_sided_in_every_pass() {
         let (mut obs, lobe) = synthetic_pixel(0.05);
@@ -910,27 +937,41 @@ mod tests {
         let (m, n) = (obs.len() + 1, GREY_PARAMS);
         let mut problem = GreyProblem::new(&obs, tangent, 3.0, 1.0, false);
         let mut two_sided = GreyProblem::new(&unclipped, tangent, 3.0, 1.0, false);
-        let (mut r, mut r2) = (vec![0.0; m], vec![0.0; m]);
+        // At a Cauchy scale of 1e9 the loss is the plain squared error.
+        let mut squared = GreyProblem::new(&unclipped, tangent, 1e9, 1.0, false);
+        let (mut r, mut r2, mut rq) = (vec![0.0; m], vec![0.0; m], vec![0.0; m]);
         problem.residuals(&p, &mut r);
         two_sided.residuals(&p, &mut r2);
-        let (mut jac, mut jac2, mut scratch) = (vec![0.0; m * n], vec![0.0; m * n], vec![0.0; m]);
+        squared.residuals(&p, &mut rq);
+        let mut scratch = vec![0.0; m];
+        let (mut jac, mut jac2, mut jacq) = (vec![0.0; m * n], vec![0.0; m * n], vec![0.0; m * n]);
         problem.jacobian(&p, n, &r, &mut jac, &mut scratch);
         two_sided.jacobian(&p, n, &r2, &mut jac2, &mut scratch);
-        let (mut above, mut below) = (0, 0);
+        squared.jacobian(&p, n, &rq, &mut jacq, &mut scratch);
+        let close = |a: f64, b: f64| (a - b).abs() <= 1e-9 * b.abs().max(1.0);
+        let (mut above, mut below, mut not_robust) = (0, 0, 0);
         for (i, o) in obs.iter().enumerate() {
-            let (row, row2) = (&jac[i * n..(i + 1) * n], &jac2[i * n..(i + 1) * n]);
+            let rows = |j: &[f64]| j[i * n..(i + 1) * n].to_vec();
+            let (row, row2, rowq) = (rows(&jac), rows(&jac2), rows(&jacq));
             if o.clipped && r2[i] > 0.0 {
                 above += 1;
                 assert!(
                     r[i] == 0.0 && row.iter().all(|&x| x == 0.0),
                     "observation {i}"
                 );
+            } else if o.clipped {
+                below += 1;
+                assert!(close(r[i], rq[i]), "observation {i}: {} vs {}", r[i], rq[i]);
+                assert!(row.iter().zip(&rowq).all(|(a, b)| close(*a, *b)), "{i}");
+                not_robust += usize::from(r[i].abs() > 1.5 * r2[i].abs());
             } else {
-                below += usize::from(o.clipped);
                 assert!(r[i] == r2[i] && row == row2, "observation {i}");
             }
         }
-        assert!(above > 0 && below > 0, "{above} {below}");
+        assert!(
+            above > 0 && below > 0 && not_robust > 0,
+            "{above} {below} {not_robust}"
+        );
         let mut fused_r = vec![0.0; m];
         let mut jtj = [[0.0; MAX_PARAMS]; MAX_PARAMS];
         let mut jtr = [0.0; MAX_PARAMS];
@@ -957,6 +998,57 @@ mod tests {
                 .zip(&obs)
                 .enumerate()
                 .all(|(k, (a, b))| k % 3 == 0 || a == b)
+        );
+    }
+
+    /// Two fits of a pixel whose brightest observations lie in a cast shadow
+    /// (read as 0): the squared cost prefers the lobe fitted to every
+    /// observation by least squares, which spreads the shadow's error over
+    /// all of them; [`robust_costs`] prefers the truth, which explains the
+    /// rest to the noise. A clipped sample below its level counts its plain
+    /// squared error in it.
+    #[test]
+    fn the_robust_cost_prefers_the_fit_that_explains_all_but_a_shadow() {
+        let (mut obs, truth) = synthetic_pixel(0.0);
+        let tangent = Vec3::new(1.0, 0.0, 0.05).normalize();
+        let mut by_value: Vec<usize> = (0..obs.len()).collect();
+        by_value.sort_by(|&a, &b| obs[b].value.total_cmp(&obs[a].value));
+        for &k in &by_value[..4] {
+            obs[k].value = 0.0;
+        }
+        let squared = ReferenceSettings {
+            robust_scale: 1e9,
+            ..ReferenceSettings::default()
+        };
+        let (spread, _) = lm_fit(
+            &truth,
+            &obs,
+            tangent,
+            &squared,
+            0.0,
+            &mut LmWorkspace::default(),
+        );
+        assert!(grey_cost(&spread, tangent, &obs) < grey_cost(&truth, tangent, &obs));
+        let px = PixelObs {
+            grey: obs.clone(),
+            colour: Vec::new(),
+            tangent,
+            height_mm: 0.0,
+        };
+        let [t, s] = robust_costs([&truth, &spread], &px, &ReferenceSettings::default());
+        assert!(t < s, "truth {t} vs least squares {s}");
+        // A clipped sample predicted at half its level: its squared error.
+        let mut o = obs[by_value[10]];
+        let frame = LocalFrame::new(tangent, truth.normal, truth.alpha);
+        let (d, sp) = basis(&truth, &frame, o.l, o.v, o.norm);
+        let predicted = truth.a_d * d + truth.a_s * sp;
+        o.value = 2.0 * predicted;
+        o.clipped = true;
+        let e = f64::from(predicted - o.value) / noise_scale(o.value);
+        let cost = robust_grey_cost(&truth, tangent, &[o], 3.0);
+        assert!(
+            (cost - f64::from(o.weight) * e * e).abs() < 1e-6 * cost,
+            "{cost}"
         );
     }
 

@@ -8,6 +8,7 @@
 //! either way and widens where model error or outliers remain. Mapped by the
 //! delta method to the quantities a scientist reads (`ParamSigma`).
 
+use super::cost::solved_value;
 #[allow(clippy::wildcard_imports)]
 use super::*;
 
@@ -199,7 +200,7 @@ pub(super) fn albedo_sd(
                 wt[1] * s,
                 wt[2] * s,
             ],
-            f64::from(o.value),
+            solved_value(o.value, o.clipped),
             f64::from(o.weight) / (ns * ns),
         );
     }
@@ -212,7 +213,11 @@ pub(super) fn albedo_sd(
             a[c] = f64::from(d);
             a[3 + c] = f64::from(s);
             let ns = noise_scale(o.rgb[c]);
-            add(a, f64::from(o.rgb[c]), f64::from(o.weight[c]) / (ns * ns));
+            add(
+                a,
+                solved_value(o.rgb[c], o.clipped[c]),
+                f64::from(o.weight[c]) / (ns * ns),
+            );
         }
     }
     let mut sd = [1.0f32; 6];

@@ -229,24 +229,33 @@ pub const FALLBACK_COST: f64 = 4.0;
 
 /// Where the polished `lobe` leaves `px` unexplained ([`FALLBACK_COST`]), the
 /// reference fit of the pixel from its own starts, if it explains all of the
-/// pixel's observations better; counted in `reference_fallback`.
+/// pixel's observations better by the robust cost both minimise
+/// ([`robust_costs`]: at the Cauchy scale the reference fit gives the better
+/// one); counted in `reference_fallback`. By the squared cost a polished normal tens of
+/// degrees off won on a thread's shadowed flank: it spreads the error of the
+/// observations no normal explains (a cast shadow, light from the next
+/// thread) over all of them, where the true normal explains the rest to the
+/// noise (ridges at 30-60 deg: OURS 1.05 deg against REF 0.15 deg).
+///
+/// [`robust_costs`]: crate::fit::reference::robust_costs
 fn fall_back(
     px: &crate::fit::observations::PixelObs,
     lobe: &crate::fit::reference::Lobe,
     ws: &mut crate::fit::lm::LmWorkspace,
     stats: &mut crate::fit::reference::FitStats,
 ) -> Option<crate::fit::reference::PixelFit> {
-    use crate::fit::reference::{ReferenceSettings, fit_pixel, mean_grey_cost};
-    let polished = mean_grey_cost(lobe, px);
-    if polished <= FALLBACK_COST {
+    use crate::fit::reference::{ReferenceSettings, fit_pixel, mean_grey_cost, robust_costs};
+    if mean_grey_cost(lobe, px) <= FALLBACK_COST {
         return None;
     }
+    let settings = ReferenceSettings::default();
     let mut own = crate::fit::reference::FitStats::default();
-    let fit = fit_pixel(px, None, &ReferenceSettings::default(), ws, &mut own);
+    let fit = fit_pixel(px, None, &settings, ws, &mut own);
     stats.lm_seconds += own.init_seconds + own.lm_seconds;
     stats.iterations += own.iterations;
     stats.lm_evaluations += own.lm_evaluations;
-    (fit.valid && !fit.constrained && mean_grey_cost(&fit.lobe, px) < polished).then(|| {
+    let [own_cost, polished] = robust_costs([&fit.lobe, lobe], px, &settings);
+    (fit.valid && !fit.constrained && own_cost < polished).then(|| {
         stats.reference_fallback += 1;
         fit
     })
