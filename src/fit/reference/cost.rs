@@ -3,7 +3,7 @@
 //! through the robust loss), and the value the colour solve aims a clipped
 //! sample at (docs/fitting.md#clipped-samples).
 
-use super::grey::{basis, noise_scale, one_sided};
+use super::grey::{basis, noise_scale, observation_residual, one_sided};
 use super::{GreyObs, Lobe};
 use crate::model::Vec3;
 use crate::model::frame::LocalFrame;
@@ -14,20 +14,17 @@ pub fn grey_cost(lobe: &Lobe, tangent: Vec3, obs: &[GreyObs]) -> f64 {
     weighted_cost(lobe, tangent, obs, |_, e| e * e)
 }
 
-/// The grey stage's weighted robust cost of `lobe` on `obs`: the Cauchy loss
-/// `c^2 ln(1 + e^2 / c^2)` of each residual in noise units, `c` the loss's
-/// scale, what the Levenberg-Marquardt minimises. Two fits of one pixel are
+/// The grey stage's weighted robust cost of `lobe` on `obs`: each
+/// observation's residual in noise units squared as the Levenberg-Marquardt
+/// takes it ([`observation_residual`]: the Cauchy loss `c^2 ln(1 + e^2 / c^2)`
+/// of a measurement, `c` the loss's scale; a clipped sample's plain square). Two fits of one pixel are
 /// compared by it: a shadowed or inter-reflected observation, which the
 /// model cannot explain, weighs in the squared cost as much as all the others
 /// together and there favours a wrong normal that spreads the error.
 #[must_use]
 pub fn robust_grey_cost(lobe: &Lobe, tangent: Vec3, obs: &[GreyObs], c: f64) -> f64 {
     weighted_cost(lobe, tangent, obs, |o, e| {
-        if o.clipped {
-            e * e
-        } else {
-            c * c * (e * e / (c * c)).ln_1p()
-        }
+        observation_residual(o, e, c).powi(2)
     })
 }
 

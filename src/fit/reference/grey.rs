@@ -89,6 +89,35 @@ pub(super) fn one_sided(o: &GreyObs, e: f64) -> f64 {
     if o.clipped && e > 0.0 { 0.0 } else { e }
 }
 
+/// The residual of observation `o` whose (one-sided, [`one_sided`]) model
+/// error is `e` in noise units, at Cauchy scale `c`: the Cauchy loss as a
+/// residual for a measurement, `sign(e) sqrt(rho(e))` with
+/// `rho(e) = c^2 ln(1 + e^2 / c^2)`, and `e` itself for a clipped sample below
+/// its level. A bound is certain where a measurement may be an outlier (a
+/// shadow the model lacks): under the Cauchy loss a highlight predicted far
+/// below its clip level weighed least of all, and with a truth that is not
+/// Ward the fits left 11-33 % of the clipped samples below their levels.
+/// libm's `ln_1p` was a third of the whole fit's time; `ln(1 + q)` is as exact
+/// except for small `q`, where the series takes over (its error there is
+/// below q^4 / 4).
+#[inline]
+pub(super) fn observation_residual(o: &GreyObs, e: f64, c: f64) -> f64 {
+    if o.clipped {
+        return e;
+    }
+    let q = e * e / (c * c);
+    let ln_1p = if q < 1e-3 {
+        q * (1.0 - q * (0.5 - q / 3.0))
+    } else if q > 1e30 {
+        (1.0 + q).ln()
+    } else {
+        // Single precision (relative error ~1e-7, far below the solver's
+        // tolerance of 1e-4 of the cost) at half the cost of f64's.
+        f64::from((1.0 + q as f32).ln())
+    };
+    e.signum() * c * ln_1p.sqrt()
+}
+
 #[inline]
 pub(super) fn noise_scale(m: f32) -> f64 {
     f64::from(0.01 * m.abs() + 0.002)
@@ -148,36 +177,10 @@ impl<'a> GreyProblem<'a> {
         self.obs.len() + 1
     }
 
-    /// Cauchy loss as a residual, `sign(e) sqrt(rho(e))` with
-    /// `rho(e) = c^2 ln(1 + e^2 / c^2)`. libm's `ln_1p` was a third of the whole
-    /// fit's time; `ln(1 + q)` is as exact except for small `q`, where the
-    /// series takes over (its error there is below q^4 / 4).
-    #[inline]
-    pub(super) fn robust(&self, e: f64) -> f64 {
-        let c = self.c;
-        let q = e * e / (c * c);
-        let ln_1p = if q < 1e-3 {
-            q * (1.0 - q * (0.5 - q / 3.0))
-        } else if q > 1e30 {
-            (1.0 + q).ln()
-        } else {
-            // Single precision (relative error ~1e-7, far below the solver's
-            // tolerance of 1e-4 of the cost) at half the cost of f64's.
-            f64::from((1.0 + q as f32).ln())
-        };
-        e.signum() * c * ln_1p.sqrt()
-    }
-
-    /// The residual of observation `o` whose (one-sided, [`one_sided`]) model
-    /// error is `e` in noise units: the Cauchy loss ([`Self::robust`]) for a
-    /// measurement, `e` itself for a clipped sample below its level. A bound
-    /// is certain where a measurement may be an outlier (a shadow the model
-    /// lacks): under the Cauchy loss a highlight predicted far below its clip
-    /// level weighed least of all, and with a truth that is not Ward the fits
-    /// left 11-33 % of the clipped samples below their levels.
+    /// [`observation_residual`] at this problem's Cauchy scale.
     #[inline]
     pub(super) fn residual(&self, o: &GreyObs, e: f64) -> f64 {
-        if o.clipped { e } else { self.robust(e) }
+        observation_residual(o, e, self.c)
     }
 
     /// d residual / d e for [`Self::residual`], given `r` already computed.
@@ -190,7 +193,8 @@ impl<'a> GreyProblem<'a> {
         }
     }
 
-    /// d robust / d e, given the residual `r = robust(e)` already computed.
+    /// d residual / d e of a measurement's Cauchy residual `r` (from
+    /// [`observation_residual`]).
     #[inline]
     pub(super) fn robust_derivative(&self, e: f64, r: f64) -> f64 {
         let q = e * e / (self.c * self.c);

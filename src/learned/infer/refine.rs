@@ -231,11 +231,12 @@ pub const FALLBACK_COST: f64 = 4.0;
 /// reference fit of the pixel from its own starts, if it explains all of the
 /// pixel's observations better by the robust cost both minimise
 /// ([`robust_costs`]: at the Cauchy scale the reference fit gives the better
-/// one); counted in `reference_fallback`. By the squared cost a polished normal tens of
-/// degrees off won on a thread's shadowed flank: it spreads the error of the
-/// observations no normal explains (a cast shadow, light from the next
-/// thread) over all of them, where the true normal explains the rest to the
-/// noise (ridges at 30-60 deg: OURS 1.05 deg against REF 0.15 deg).
+/// one); counted in `reference_fallback`. By the squared cost a polished
+/// normal tens of degrees off won on a thread's shadowed flank: it spreads
+/// the error of the observations no normal explains (a cast shadow, light
+/// from the next thread) over all of them, where the true normal explains
+/// the rest to the noise (ridges at 30-60 deg: OURS 1.05 deg against REF
+/// 0.15 deg).
 ///
 /// [`robust_costs`]: crate::fit::reference::robust_costs
 fn fall_back(
