@@ -18,26 +18,77 @@ use svbrdf_inspector::io::clipped::ClippedSamples;
 use svbrdf_inspector::io::directional::DirectionalCapture;
 use svbrdf_inspector::io::ubofab::{LoadOptions, Material};
 use svbrdf_inspector::metrics::{normal_errors, param_errors_where};
-use svbrdf_inspector::model::SvbrdfMaps;
+use svbrdf_inspector::model::{SvbrdfMaps, Vec3};
 use svbrdf_inspector::sim::capture::{CaptureSpec, ground_truth, write_capture};
 use svbrdf_inspector::sim::scanner::{ScanSettings, ScanTruth};
 use svbrdf_inspector::sim::truth::TruthBrdf;
 use svbrdf_inspector::sim::{SetSpec, simulate_set};
 
 fn scan(dir: &Path, truth: ScanTruth, saturation: f32, size: usize, seed: u64) -> PathBuf {
+    simulate(dir, truth, Some(saturation), None, size, seed)
+}
+
+/// One simulated material; `noise` replaces the default sensor noise.
+fn simulate(
+    dir: &Path,
+    truth: ScanTruth,
+    saturation: Option<f32>,
+    noise: Option<f32>,
+    size: usize,
+    seed: u64,
+) -> PathBuf {
+    let defaults = ScanSettings::default();
     let spec = SetSpec {
         materials: 1,
         size,
         seed,
         settings: ScanSettings {
             truth,
-            saturation: Some(saturation),
+            saturation,
             lls: false,
-            ..ScanSettings::default()
+            noise: noise.unwrap_or(defaults.noise),
+            ..defaults
         },
         ..SetSpec::default()
     };
     simulate_set(dir, &spec, &mut |_, _, _| true).unwrap()[0].clone()
+}
+
+/// The share of `clipped`'s clipped samples (grey and colour channels, as
+/// [`clipped_reached`] counts them) whose noise-free value reaches the level:
+/// `clean` is the same material simulated without noise and without
+/// clipping, its samples matched by their light and view. A sample also
+/// clips where noise lifts a truth just below the level above it, so even
+/// the truth itself does not reach every level: this is the ceiling a fit
+/// can reach without being pulled above its own data.
+fn truth_reach(clipped: &Material, clean: &Material) -> f64 {
+    let (a, b) = (ScannerSource::new(clipped), ScannerSource::new(clean));
+    let (mut pa, mut pb) = (PixelObs::default(), PixelObs::default());
+    let same = |o: (Vec3, Vec3), t: (Vec3, Vec3)| {
+        (o.0 - t.0).length() < 1e-5 && (o.1 - t.1).length() < 1e-5
+    };
+    let (mut reached, mut all) = (0u64, 0u64);
+    for y in 0..a.height() {
+        for x in 0..a.width() {
+            a.gather(x, y, &mut pa);
+            b.gather(x, y, &mut pb);
+            for o in pa.grey.iter().filter(|o| o.clipped) {
+                let t = pb.grey.iter().find(|t| same((o.l, o.v), (t.l, t.v)));
+                let t = t.expect("the clean twin has every sample");
+                all += 1;
+                reached += u64::from(t.value >= o.value);
+            }
+            for o in pa.colour.iter().filter(|o| o.clipped.contains(&true)) {
+                let t = pb.colour.iter().find(|t| same((o.l, o.v), (t.l, t.v)));
+                let t = t.expect("the clean twin has every sample");
+                for c in (0..3).filter(|&c| o.clipped[c]) {
+                    all += 1;
+                    reached += u64::from(t.rgb[c] >= o.rgb[c]);
+                }
+            }
+        }
+    }
+    reached as f64 / all.max(1) as f64
 }
 
 fn fit(source: &dyn ObservationSource) -> SvbrdfMaps {
@@ -182,13 +233,35 @@ fn a_weave_whose_highlights_clip_is_fitted_to_reach_them() {
             m.pan_clipped.count() + m.poly_clipped.count(),
             &c,
         );
+        // What the truth itself reaches: the same material without noise or
+        // clipping (97.8 / 97.6 / 98.1 % for Ward / GGX / sheen).
+        let clean_dir = simulate(
+            &t.path().join(format!("{name}-clean")),
+            truth,
+            None,
+            Some(0.0),
+            20,
+            61,
+        );
+        let clean = Material::load(&clean_dir, LoadOptions::default(), &mut |_| true).unwrap();
+        let ceiling = truth_reach(&m, &clean);
+        println!(
+            "  the truth itself reaches {:.1} % of those levels (noise clips samples whose truth lies just below)",
+            100.0 * ceiling
+        );
+        assert!((0.95..0.995).contains(&ceiling), "{name}: {ceiling}");
         // The bounds are reached more often than when they are dropped, at
-        // 95 % (strictly) where the truth is the model, with every parameter
-        // closer to the truth. A Ward lobe cannot take a GGX or sheen lobe's
-        // shape: there the levels measured are held (GGX 91.3 %, 96.5 % within
-        // 2 %; sheen 76.3 %, 84.0 %), not the goal (docs/fitting.md: a heavier
-        // bound reaches more only by biasing the Ward truth's parameters).
+        // 95 % (strictly) where the truth is the model, within a point of what
+        // the truth itself reaches, with every parameter closer to the truth.
+        // A Ward lobe cannot take a GGX or sheen lobe's shape: there the levels
+        // measured are held (GGX 91.3 %, 96.5 % within 2 %; sheen 76.3 %,
+        // 84.0 %; the truth 97.6 and 98.1 %), not the goal (docs/fitting.md: a
+        // heavier bound reaches more only by biasing the Ward truth's
+        // parameters).
         assert!(c.reached[0] > c.reached[1], "{name}: {c:?}");
+        if ward {
+            assert!(c.reached[0] >= ceiling - 0.01, "{c:?} vs {ceiling}");
+        }
         let floor = match truth {
             ScanTruth::Ward => [0.95, 0.99],
             ScanTruth::Ggx => [0.90, 0.95],
