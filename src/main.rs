@@ -40,7 +40,31 @@ enum Command {
     Bench(cli::bench::BenchArgs),
 }
 
+/// Mesa's Vulkan drivers come with an implicit layer (device-select) that, at
+/// every Vulkan instance's creation, asks a Wayland compositor which GPU shows
+/// the desktop, and where there is no Wayland session (a server, a batch job,
+/// ssh) prints "error: XDG_RUNTIME_DIR is invalid or not set in the
+/// environment." twice: an error line from a run that succeeds, on every
+/// `fit --method learned`, `batch` and `train`, which probe for a GPU. Without
+/// a session the layer has nothing to choose by (the compute jobs rank the
+/// adapters themselves, `gpu::adapter_rank`), so it is switched off the way
+/// Mesa documents, `NODEVICE_SELECT=1`, unless the user set it either way.
+fn quiet_mesa_device_select() {
+    let no_wayland_session = std::env::var_os("XDG_RUNTIME_DIR").is_none()
+        && std::env::var_os("WAYLAND_DISPLAY").is_none();
+    if no_wayland_session && std::env::var_os("NODEVICE_SELECT").is_none() {
+        // SAFETY: the first statement of `main`, before any thread exists;
+        // setting a variable is unsound only while another thread reads the
+        // environment.
+        #[allow(unsafe_code)]
+        unsafe {
+            std::env::set_var("NODEVICE_SELECT", "1");
+        }
+    }
+}
+
 fn main() -> anyhow::Result<()> {
+    quiet_mesa_device_select();
     match Cli::parse().command {
         None => svbrdf_inspector::ui::run(
             Vec::new(),

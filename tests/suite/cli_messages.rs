@@ -233,3 +233,48 @@ fn long_names_and_zero_sizes_are_blamed_on_the_right_file() {
     ]);
     assert_eq!(code, 0, "{text}");
 }
+
+/// A run that succeeds prints no error line where there is no desktop session
+/// (a server, a batch job): Mesa's device-select layer, loaded with its Vulkan
+/// drivers, printed "error: XDG_RUNTIME_DIR is invalid or not set" twice on
+/// every learned fit, which probes for a GPU.
+#[test]
+fn a_learned_fit_without_a_desktop_session_prints_no_error() {
+    let layer = Path::new("/usr/share/vulkan/implicit_layer.d/VkLayer_MESA_device_select.json");
+    if !layer.exists() {
+        println!(
+            "note: {} is absent (no Mesa Vulkan drivers): the fit runs, but nothing here would print the error this test guards against",
+            layer.display()
+        );
+    }
+    let t = TempDir::new("cli-quiet");
+    let set = t.path().join("set");
+    let dirs = simulate(&set, 1, 8, 43, 0.01, false);
+    let out = t.path().join("fit");
+    let o = crate::common::bin()
+        .args([
+            "fit",
+            "--method",
+            "learned",
+            "--material",
+            s(&dirs[0]),
+            "--out",
+            s(&out),
+        ])
+        .env_remove("XDG_RUNTIME_DIR")
+        .env_remove("WAYLAND_DISPLAY")
+        .env_remove("NODEVICE_SELECT")
+        .output()
+        .unwrap();
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(o.status.success(), "{text}");
+    assert!(out.join("fit.json").exists(), "{text}");
+    assert!(
+        !text.lines().any(|l| l.trim_start().starts_with("error")),
+        "a fit that succeeds printed an error line:\n{text}"
+    );
+}
