@@ -251,27 +251,22 @@ fn a_learned_fit_without_a_desktop_session_prints_no_error() {
     let set = t.path().join("set");
     let dirs = simulate(&set, 1, 8, 43, 0.01, false);
     let out = t.path().join("fit");
-    let o = crate::common::bin()
-        .args([
-            "fit",
-            "--method",
-            "learned",
-            "--material",
-            s(&dirs[0]),
-            "--out",
-            s(&out),
-        ])
-        .env_remove("XDG_RUNTIME_DIR")
-        .env_remove("WAYLAND_DISPLAY")
-        .env_remove("NODEVICE_SELECT")
-        .output()
-        .unwrap();
-    let text = format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
+    let (code, text) = crate::common::run_command(
+        crate::common::bin()
+            .args([
+                "fit",
+                "--method",
+                "learned",
+                "--material",
+                s(&dirs[0]),
+                "--out",
+                s(&out),
+            ])
+            .env_remove("XDG_RUNTIME_DIR")
+            .env_remove("WAYLAND_DISPLAY")
+            .env_remove("NODEVICE_SELECT"),
     );
-    assert!(o.status.success(), "{text}");
+    assert_eq!(code, 0, "{text}");
     assert!(out.join("fit.json").exists(), "{text}");
     assert!(
         !text.lines().any(|l| l.trim_start().starts_with("error")),

@@ -241,7 +241,13 @@ pub fn bin() -> std::process::Command {
 
 /// Runs the program; returns (exit code, stdout + stderr).
 pub fn run(args: &[&str]) -> (i32, String) {
-    let out = bin().args(args).output().unwrap();
+    run_command(bin().args(args))
+}
+
+/// Runs `cmd` (the program with its arguments and environment set); returns
+/// (exit code, stdout + stderr).
+pub fn run_command(cmd: &mut std::process::Command) -> (i32, String) {
+    let out = cmd.output().unwrap();
     let text = format!(
         "{}{}",
         String::from_utf8_lossy(&out.stdout),
